@@ -1,0 +1,208 @@
+"""Controllers from one synthesis recursion (DESIGN section 3), by CasADi automatic differentiation.
+
+Nothing here types eqs. (20)-(23) or (33) of the paper: every law is the recursion
+
+    z1 = y1
+    z2 = c1*z1 + L(z1)
+    M  = z1 + (c2 + c_hat(z2))*z2 + L(z2)
+    P  = z2 + (c3 + c_hat(M))*M + L(M)
+    u  solves (c4 + c_hat(P))*P + M + L(P) = 0
+
+where L is the derivative along the known dynamics (d replaced by d_hat, d_hat held constant)
+and c_hat(z) = sum_j k_j(z)^2/(4*eps_j), k_j(z) = dz/dy*E_j + dz/d(d_hat_j)*lambda_j, the
+auxiliary Young's-inequality gain of the paper. The conventional backstepping-like law (33) is
+the same recursion with d_hat = 0 and c_hat = 0.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import GAIN_NAMES, PAPER_GAINS
+from .errors import InputError
+
+CONTROLLERS = ("passive", "backstepping", "dobc")
+COORDINATES = ("physical", "scaled")
+
+
+@dataclass(frozen=True)
+class Gains:
+    """The eight design parameters, in the units a user writes them.
+
+    Attributes
+    ----------
+    c : tuple of 4 float
+        c1..c4, 1/s.
+    lam : tuple of 2 float
+        lambda1, lambda2, observer bandwidths, 1/s.
+    eps : tuple of 2 float
+        eps1, eps2, Young's-inequality weights (dimensionless in scaled coordinates);
+        ``inf`` switches the auxiliary gains off.
+    """
+
+    c: tuple = PAPER_GAINS[:4]
+    lam: tuple = PAPER_GAINS[4:6]
+    eps: tuple = PAPER_GAINS[6:8]
+
+    def __post_init__(self):
+        for name, vals, n, allow_inf in (("c", self.c, 4, False), ("lambda", self.lam, 2, False),
+                                         ("epsilon", self.eps, 2, True)):
+            vals = tuple(vals)
+            if len(vals) != n:
+                raise InputError(key=name, expected=f"{n} values", found=f"{len(vals)}: {list(vals)}")
+            for v in vals:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) \
+                        or v <= 0 or (math.isinf(v) and not allow_inf):
+                    what = "positive numbers or inf" if allow_inf else "positive finite numbers"
+                    raise InputError(key=name, expected=what, found=repr(v))
+            object.__setattr__(self, {"c": "c", "lambda": "lam", "epsilon": "eps"}[name],
+                               tuple(float(v) for v in vals))
+
+    @classmethod
+    def from_vector(cls, v):
+        v = [float(x) for x in np.asarray(v, dtype=float).ravel()]
+        return cls(tuple(v[:4]), tuple(v[4:6]), tuple(v[6:8]))
+
+    def vector(self):
+        """[c1, c2, c3, c4, lambda1, lambda2, eps1, eps2] as a numpy array."""
+        return np.array(self.c + self.lam + self.eps, dtype=float)
+
+    def as_dict(self):
+        return {"c": list(self.c), "lambda": list(self.lam), "epsilon": list(self.eps)}
+
+
+class Coordinates:
+    """Where a law is derived: state y = S^-1 * Y, time t = tau/omega (DESIGN section 4).
+
+    ``physical``: S = I, omega = 1 (SI units as printed in the paper).
+    ``scaled``: omega = sqrt(Kt*Mb/(Mus*(Mb+Mus))) unless given, and
+    Y = diag(omega^2/Kt, omega/Kt, b2/Kt, b2/(Kt*omega)) * y, so that E_1 = [0, 1, 0, 0] and
+    E_2 = [0, 0, 0, -1] and every coefficient but the force's is of order one.
+    """
+
+    def __init__(self, vehicle, kind="physical", omega=None):
+        if kind not in COORDINATES:
+            raise InputError(key="coordinates", expected=" | ".join(COORDINATES), found=repr(kind))
+        self.kind = kind
+        if kind == "physical":
+            if omega is not None:
+                raise InputError(key="omega", expected="no omega with physical coordinates",
+                                 found=repr(omega))
+            self.omega = 1.0
+            self.S = np.eye(4)
+        else:
+            w = vehicle.omega if omega is None else omega
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
+                raise InputError(key="omega", expected="a positive number in rad/s", found=repr(w))
+            self.omega = float(w)
+            kt, b2 = vehicle.Kt, vehicle.b2
+            self.S = np.diag([w**2 / kt, w / kt, b2 / kt, b2 / (kt * w)])
+        A, B, E = vehicle.matrices()
+        Si = np.linalg.inv(self.S)
+        self.A = self.S @ A @ Si / self.omega
+        self.B = self.S @ B / self.omega
+        self.E = self.S @ E / self.omega
+
+
+class Design:
+    """A controller derived by the recursion: the law u(y, d_hat; gains) and what the proof needs.
+
+    Attributes
+    ----------
+    controller : str
+        'passive', 'backstepping' or 'dobc'.
+    coordinates : Coordinates
+        Where the law was derived.
+    uses_observer : bool
+        Whether u depends on d_hat (dobc only).
+    young_counts : tuple of int or None
+        n_j, how many Young's inequalities the recursion spends on channel j; the theorem's
+        conditions are lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j).
+    law : casadi.Function
+        (y[4], d_hat[2], gains[8]) -> u, N; y in physical units, gains as in :class:`Gains`.
+    aux : casadi.Function
+        gains[8] -> auxiliary gains [c_hat(z2), c_hat(M), c_hat(P)] in design coordinates.
+    """
+
+    def __init__(self, vehicle, controller="dobc", coordinates="physical", omega=None):
+        if controller not in CONTROLLERS:
+            raise InputError(key="controller", expected=" | ".join(CONTROLLERS), found=repr(controller))
+        self.vehicle, self.controller = vehicle, controller
+        self.coordinates = Coordinates(vehicle, coordinates, omega)
+        self.uses_observer = controller == "dobc"
+        y = ca.SX.sym("y", 4)
+        dhat = ca.SX.sym("dhat", 2)
+        theta = ca.SX.sym("gains", len(GAIN_NAMES))
+        self._symbols = (y, dhat, theta)
+        if controller == "passive":
+            u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
+        else:
+            u, aux, counts = self._synthesize(y, dhat, theta)
+        self.young_counts = counts
+        self.u_expr = u
+        self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
+        self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])
+        # The plant is linear, so the law is u = K(gains) @ [y; d_hat].
+        self.feedback = ca.Function("feedback", [theta], [ca.jacobian(u, ca.vertcat(y, dhat))],
+                                    ["gains"], ["K"])
+
+    def _synthesize(self, y, dhat, theta):
+        co = self.coordinates
+        w = co.omega
+        # The recursion runs in design coordinates X = S y with time tau = omega*t.
+        X = ca.SX.sym("X", 4)
+        u = ca.SX.sym("u")
+        c = [theta[i] / w for i in range(4)]
+        lam = [theta[4] / w, theta[5] / w]
+        inv4eps = [1.0 / (4 * theta[6]), 1.0 / (4 * theta[7])]
+        obs = self.uses_observer
+        dh = dhat if obs else ca.SX.zeros(2)
+        A, B, E = (ca.DM(m) for m in (co.A, co.B, co.E))
+        xdot = ca.mtimes(A, X) + B * u + ca.mtimes(E, dh)
+        counts = [0, 0]
+
+        def L(z):
+            return ca.jtimes(z, X, xdot)
+
+        def c_hat(z):
+            if not obs:
+                return 0
+            total = 0
+            for j in range(2):
+                k = ca.mtimes(ca.jacobian(z, X), E[:, j]) + ca.jacobian(z, dhat[j]) * lam[j]
+                if k.is_zero():
+                    continue
+                counts[j] += 1
+                total = total + k**2 * inv4eps[j]
+            return total
+
+        z1 = X[0]
+        z2 = c[0] * z1 + L(z1)
+        ch2 = c_hat(z2)
+        M = z1 + (c[1] + ch2) * z2 + L(z2)
+        ch3 = c_hat(M)
+        P = z2 + (c[2] + ch3) * M + L(M)
+        ch4 = c_hat(P)
+        residual = (c[3] + ch4) * P + M + L(P)
+        a = ca.substitute(residual, u, 0)
+        b = ca.jacobian(residual, u)
+        if ca.depends_on(b, u):
+            raise RuntimeError("the recursion's last step is not affine in u")
+        U = -a / b
+        u_phys = ca.substitute(U, X, ca.mtimes(ca.DM(co.S), y))
+        aux = ca.vertcat(ch2, ch3, ch4) if obs else ca.SX.zeros(3)
+        return u_phys, aux, (tuple(counts) if obs else None)
+
+    def theorem_conditions(self, gains):
+        """Whether lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j); None without observer."""
+        if self.young_counts is None:
+            return None
+        w = self.coordinates.omega
+        return all(lam / w > n * eps for lam, n, eps in zip(gains.lam, self.young_counts, gains.eps))
+
+    def gain_matrix(self, gains):
+        """K with u = K @ [y; d_hat], numpy (1, 6)."""
+        return np.array(self.feedback(gains.vector()), dtype=float).reshape(1, 6)

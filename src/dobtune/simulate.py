@@ -1,0 +1,226 @@
+"""The closed loop (plant + observer + law) integrated with CVODES, piece by piece along the road."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, asdict
+
+import casadi as ca
+import numpy as np
+
+from . import _casadi
+from .errors import InputError, SimulationError
+from .observer import Observer
+from .road import Bump
+
+#: integrands of the quadratures, in this order: body acceleration^2, force^2,
+#: dynamic tire load^2, suspension travel^2
+QUAD_NAMES = ("acc", "force", "tire_load", "travel")
+#: signals evaluated on the output grid
+SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load", "dhat1", "dhat2")
+
+
+@dataclass(frozen=True)
+class SimOptions:
+    """Horizon, output grid and CVODES settings; recorded with every result.
+
+    Attributes
+    ----------
+    t_end : float
+        Horizon T, s (metrics are over [0, T]).
+    dt : float
+        Output grid spacing, s (peaks are taken on this grid).
+    reltol, abstol : float
+        CVODES relative and absolute tolerances.
+    max_num_steps : int
+        CVODES step limit per road piece.
+    """
+
+    t_end: float = 3.0
+    dt: float = 1e-3
+    reltol: float = 1e-8
+    abstol: float = 1e-10
+    max_num_steps: int = 100000
+
+    def __post_init__(self):
+        for k in ("t_end", "dt", "reltol", "abstol"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise InputError(key=k.replace("_", "-"), expected="a positive number", found=repr(v))
+        if self.dt > self.t_end:
+            raise InputError(key="dt", expected=f"at most t_end = {self.t_end}", found=repr(self.dt))
+
+    def grid(self):
+        n = int(round(self.t_end / self.dt))
+        return np.linspace(0.0, self.t_end, n + 1) if abs(n * self.dt - self.t_end) < 1e-9 * self.t_end \
+            else np.append(np.arange(0.0, self.t_end, self.dt), self.t_end)
+
+    def tighter(self, factor=100.0):
+        """The same settings with both tolerances divided by ``factor``."""
+        return SimOptions(self.t_end, self.dt, self.reltol / factor, self.abstol / factor,
+                          self.max_num_steps * 4)
+
+    def as_dict(self):
+        return asdict(self)
+
+
+@dataclass
+class Trajectory:
+    """What one simulation computed.
+
+    Attributes
+    ----------
+    time : ndarray (N,)
+        Output grid, s.
+    states : ndarray (nx, N)
+        y1..y4 then the observer state p (if any).
+    signals : dict of ndarray (N,)
+        :data:`SIGNALS` on the grid, SI units.
+    road : ndarray (N,)
+        r on the grid, m.
+    integrals : dict of float
+        Time integrals over [0, T] of the squares in :data:`QUAD_NAMES` (from quadratures).
+    stats : dict
+        CVODES statistics summed over the road pieces, and wall time.
+    options : SimOptions
+    gains : Gains
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    signals: dict
+    road: np.ndarray
+    integrals: dict
+    stats: dict
+    options: SimOptions
+    gains: object
+
+
+class ClosedLoop:
+    """Plant + observer + law for one design, one car and one road.
+
+    Parameters
+    ----------
+    design : Design
+        The controller (derived for its own ``design.vehicle``).
+    plant : Vehicle, optional
+        The car that is driven; defaults to the design car.
+    observer : {'nominal', 'printed'}
+        Observer form (used by dobc only).
+    road : Road
+        Defaults to the paper's bump.
+    """
+
+    def __init__(self, design, plant=None, observer="nominal", road=None):
+        self.design = design
+        self.plant = plant if plant is not None else design.vehicle
+        self.road = road if road is not None else Bump()
+        self.observer = Observer(design.vehicle, observer) if design.uses_observer else None
+        if not design.uses_observer and observer not in ("nominal", "printed"):
+            Observer(design.vehicle, observer)  # validates the name
+        self.observer_kind = observer
+        self.nx = 4 + (2 if self.observer else 0)
+        x = ca.SX.sym("x", self.nx)
+        th = ca.SX.sym("gains", 8)
+        r = ca.SX.sym("r")
+        y = x[:4]
+        if self.observer:
+            p = x[4:]
+            dhat = self.observer.estimate(y, p, th[4:6])
+        else:
+            dhat = ca.SX.zeros(2)
+        u = design.law(y, dhat, th)
+        ydot = self.plant.dynamics(y, u, ca.vertcat(r, r))
+        xdot = ca.vertcat(ydot, self.observer.dynamics(y, p, u, th[4:6])) if self.observer else ydot
+        out = self.plant.outputs(y, u, r)
+        quad = ca.vertcat(out["acc"] ** 2, u ** 2, out["tire_load"] ** 2, out["travel"] ** 2)
+        sig = ca.vertcat(out["acc"], u, out["body"], out["wheel"], out["travel"], out["tire_load"],
+                         dhat[0], dhat[1])
+        self._sym = (x, th, r)
+        self.rhs = ca.Function("rhs", [x, th, r], [xdot, quad], ["x", "gains", "r"], ["xdot", "quad"])
+        self.signals = ca.Function("signals", [x, th, r], [sig], ["x", "gains", "r"], ["signals"])
+        self._jac = ca.Function("A_cl", [th], [ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, r),
+                                                             ca.DM.zeros(self.nx + 1))])
+        self._segments = {}
+
+    def closed_loop_matrix(self, gains):
+        """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
+        return np.array(self._jac(gains.vector()), dtype=float)
+
+    def segments(self, options, sensitivity=None):
+        """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
+
+        Returns a list of (integrator, index of grid points it outputs, whether its last output
+        time is a grid point).
+        """
+        key = (options, sensitivity)
+        if key in self._segments:
+            return self._segments[key]
+        grid = options.grid()
+        x, th, r = self._sym
+        t = ca.SX.sym("t")
+        segs = []
+        for i, a, b in self.road.intervals(0.0, options.t_end):
+            inside = np.nonzero((grid > a + 1e-12) & (grid < b - 1e-12))[0]
+            end_on_grid = bool(np.any(np.abs(grid - b) <= 1e-12))
+            idx = list(inside) + ([int(np.argmin(np.abs(grid - b)))] if end_on_grid else [])
+            tout = [grid[k] for k in inside] + [b]
+            xdot, quad = self.rhs(x, th, self.road.piece(i, t))
+            dae = {"x": x, "p": th, "t": t, "ode": xdot, "quad": quad}
+            F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol,
+                                   abstol=options.abstol, max_num_steps=options.max_num_steps,
+                                   sensitivity=sensitivity)
+            segs.append((F, np.array(idx, dtype=int), end_on_grid))
+        self._segments[key] = segs
+        return segs
+
+    def symbolic(self, options, sensitivity=None):
+        """An MX Function (x0, gains) -> (X on the grid [nx, N], integrals at T [4]) to differentiate."""
+        x0 = ca.MX.sym("x0", self.nx)
+        th = ca.MX.sym("gains", 8)
+        cols, q, xk = [x0], 0, x0
+        for F, idx, end_on_grid in self.segments(options, sensitivity):
+            res = F(x0=xk, p=th)
+            n = len(idx) if end_on_grid else len(idx)
+            cols.append(res["xf"][:, :n])
+            xk = res["xf"][:, -1]
+            q = q + res["qf"][:, -1]
+        return ca.Function("closed_loop", [x0, th], [ca.hcat(cols), q], ["x0", "gains"], ["X", "Q"])
+
+    def simulate(self, gains, options=None, x0=None):
+        """Integrate from x0 (zero by default) over [0, T].
+
+        Raises
+        ------
+        SimulationError
+            When CVODES fails or returns non-finite values.
+        """
+        options = options or SimOptions()
+        grid = options.grid()
+        th = gains.vector()
+        xk = np.zeros(self.nx) if x0 is None else np.asarray(x0, dtype=float)
+        X = np.empty((self.nx, grid.size))
+        X[:, 0] = xk
+        q = np.zeros(len(QUAD_NAMES))
+        stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
+        t0 = time.perf_counter()
+        for F, idx, end_on_grid in self.segments(options):
+            try:
+                res = F(x0=xk, p=th)
+            except RuntimeError as err:
+                raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
+            xf = np.array(res["xf"], dtype=float)
+            X[:, idx] = xf[:, : len(idx)]
+            xk = xf[:, -1]
+            q += np.array(res["qf"], dtype=float)[:, -1]
+            st = F.stats()
+            for k in ("nsteps", "nfevals", "netfails", "nlinsetups"):
+                stats[k] += int(st.get(k, 0))
+            stats["pieces"] += 1
+        stats["seconds"] = time.perf_counter() - t0
+        if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
+            raise SimulationError("CVODES returned non-finite values")
+        road = np.asarray(self.road(grid), dtype=float)
+        S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
+        signals = {k: S[i] for i, k in enumerate(SIGNALS)}
+        return Trajectory(grid, X, signals, road, dict(zip(QUAD_NAMES, q)), stats, options, gains)

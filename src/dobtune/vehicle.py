@@ -1,0 +1,160 @@
+"""Quarter-car parameters and the affine model of paper eq. (5), as CasADi expressions."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+import casadi as ca
+import numpy as np
+
+from .errors import InputError
+
+GRAVITY = 9.80665  # m/s^2
+
+# file key -> (attribute, unit)
+_KEYS = {
+    "body_mass": ("Mb", "kg"),
+    "wheel_mass": ("Mus", "kg"),
+    "spring_stiffness": ("Ka", "N/m"),
+    "tire_stiffness": ("Kt", "N/m"),
+    "damping": ("Ca", "N s/m"),
+}
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """Quarter-car parameters in SI units (paper eq. 1).
+
+    Attributes
+    ----------
+    Mb, Mus : float
+        Body (sprung) and wheel (unsprung) mass, kg.
+    Ka, Kt : float
+        Suspension spring and tire stiffness, N/m.
+    Ca : float
+        Suspension damping, N s/m.
+    name : str
+        A label for tables.
+    """
+
+    Mb: float = 290.0
+    Mus: float = 59.0
+    Ka: float = 16812.0
+    Kt: float = 190000.0
+    Ca: float = 1000.0
+    name: str = "paper"
+
+    def __post_init__(self):
+        for f in fields(self):
+            if f.name == "name":
+                continue
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                key = next(k for k, (a, _) in _KEYS.items() if a == f.name)
+                raise InputError(key=key, expected="a positive finite number", found=repr(v))
+            object.__setattr__(self, f.name, float(v))
+
+    @classmethod
+    def from_mapping(cls, data, source=None):
+        """Build from a mapping with the file keys (``body_mass`` ...); unknown keys are errors."""
+        if not isinstance(data, dict):
+            raise InputError(source=source, expected="a mapping of vehicle parameters",
+                             found=type(data).__name__)
+        unknown = sorted(set(data) - set(_KEYS) - {"name"})
+        if unknown:
+            raise InputError(f"unknown key '{unknown[0]}'", source=source, key=unknown[0],
+                             expected="one of " + ", ".join(["name", *_KEYS]))
+        missing = [k for k in _KEYS if k not in data]
+        if missing:
+            raise InputError(f"missing key '{missing[0]}'", source=source, key=missing[0],
+                             expected=f"a positive number in {_KEYS[missing[0]][1]}")
+        kw = {}
+        for k, (attr, unit) in _KEYS.items():
+            v = data[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+                raise InputError(source=source, key=k, expected=f"a positive number in {unit}",
+                                 found=repr(v))
+            kw[attr] = float(v)
+        name = data.get("name", "vehicle")
+        if not isinstance(name, str):
+            raise InputError(source=source, key="name", expected="a string", found=repr(name))
+        return cls(name=name, **kw)
+
+    def to_mapping(self):
+        """The file form (inverse of :meth:`from_mapping`)."""
+        out = {"name": self.name}
+        out.update({k: getattr(self, a) for k, (a, _) in _KEYS.items()})
+        return out
+
+    def scaled(self, **factors):
+        """A variant with parameters multiplied by factors, e.g. ``scaled(Mb=1.2)``."""
+        return replace(self, **{k: getattr(self, k) * v for k, v in factors.items()})
+
+    # Coefficients of eq. (5); names follow the paper (beta_i written b_i).
+    @property
+    def g4(self):
+        return 1.0 / self.Mb + 1.0 / self.Mus
+
+    @property
+    def g4r(self):
+        return -self.Kt / self.Mus
+
+    @property
+    def b1(self):
+        return -self.Kt / (self.Mb + self.Mus)
+
+    @property
+    def b2(self):
+        return self.Kt * self.Mb / (self.Mb + self.Mus)
+
+    @property
+    def b3(self):
+        return self.Kt / (self.Mus * (self.Mb + self.Mus))
+
+    @property
+    def b4(self):
+        return -(self.Ka * self.g4 + self.b3 * self.Mb)
+
+    @property
+    def b5(self):
+        return -self.Ca * self.g4
+
+    @property
+    def omega(self):
+        """Time scale of the scaled design coordinates, sqrt(Kt*Mb/(Mus*(Mb+Mus))), rad/s."""
+        return math.sqrt(self.Kt * self.Mb / (self.Mus * (self.Mb + self.Mus)))
+
+    @property
+    def static_load(self):
+        """Static tire load (Mb+Mus)*g, N."""
+        return (self.Mb + self.Mus) * GRAVITY
+
+    def matrices(self):
+        """(A, B, E) of eq. (5): dy = A y + B u + E [d1, d2], numpy arrays."""
+        A = np.array([
+            [0.0, 1.0, 0.0, 0.0],
+            [self.b1, 0.0, self.b2, 0.0],
+            [0.0, 0.0, 0.0, 1.0],
+            [self.b3, 0.0, self.b4, self.b5],
+        ])
+        B = np.array([[0.0], [0.0], [0.0], [self.g4]])
+        E = np.array([[0.0, 0.0], [self.Kt, 0.0], [0.0, 0.0], [0.0, self.g4r]])
+        return A, B, E
+
+    def dynamics(self, y, u, d):
+        """Right-hand side of eq. (5) as a CasADi expression; ``d`` is [d1, d2]."""
+        A, B, E = self.matrices()
+        return ca.mtimes(ca.DM(A), y) + ca.DM(B) * u + ca.mtimes(ca.DM(E), d)
+
+    def outputs(self, y, u, r):
+        """Physical outputs, exact in y (DESIGN section 1), as a dict of CasADi expressions.
+
+        Keys: ``body`` xs and ``wheel`` xw (m), ``travel`` xs - xw (m), ``acc`` body
+        acceleration (m/s^2, includes u), ``tire_load`` dynamic tire load Kt*(xw - r) (N).
+        """
+        m = self.Mb + self.Mus
+        xw = (y[0] - self.Mb * y[2]) / m
+        xs = (y[0] + self.Mus * y[2]) / m
+        acc = (-self.Ka * y[2] - self.Ca * y[3] + u) / self.Mb
+        return {"body": xs, "wheel": xw, "travel": y[2], "acc": acc,
+                "tire_load": self.Kt * (xw - r)}
