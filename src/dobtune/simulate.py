@@ -147,14 +147,14 @@ class ClosedLoop:
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
         return np.array(self._jac(gains.vector()), dtype=float)
 
-    def segments(self, options, sensitivity=None):
+    def segments(self, options, sensitivity=None, fresh=False):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
 
         Returns a list of (integrator, index of grid points it outputs, whether its last output
-        time is a grid point).
+        time is a grid point). ``fresh`` builds new ones and does not cache them.
         """
         key = (options, sensitivity)
-        if key in self._segments:
+        if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
         x, th, r = self._sym
@@ -171,7 +171,8 @@ class ClosedLoop:
                                    abstol=options.abstol, max_num_steps=options.max_num_steps,
                                    sensitivity=sensitivity)
             segs.append((F, np.array(idx, dtype=int), end_on_grid))
-        self._segments[key] = segs
+        if not fresh:
+            self._segments[key] = segs
         return segs
 
     def symbolic(self, options, sensitivity=None):
@@ -187,8 +188,10 @@ class ClosedLoop:
             q = q + res["qf"][:, -1]
         return ca.Function("closed_loop", [x0, th], [ca.hcat(cols), q], ["x0", "gains"], ["X", "Q"])
 
-    def simulate(self, gains, options=None, x0=None):
+    def simulate(self, gains, options=None, x0=None, fresh=False):
         """Integrate from x0 (zero by default) over [0, T].
+
+        ``fresh`` uses newly built integrators (for independent checks).
 
         Raises
         ------
@@ -204,7 +207,7 @@ class ClosedLoop:
         q = np.zeros(len(QUAD_NAMES))
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
-        for F, idx, end_on_grid in self.segments(options):
+        for F, idx, end_on_grid in self.segments(options, fresh=fresh):
             try:
                 res = F(x0=xk, p=th)
             except RuntimeError as err:

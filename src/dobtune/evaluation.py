@@ -1,0 +1,116 @@
+"""One design on one car and road: derive, judge, simulate. What the CLI and the runner call."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from . import __version__
+from ._casadi import CASADI_VERSION
+from .design import Design, Gains
+from .metrics import GAIN_CAP, assess
+from .road import Bump
+from .simulate import ClosedLoop, SimOptions
+from .vehicle import Vehicle
+
+
+@dataclass
+class Evaluation:
+    """A judged design and the settings that produced it.
+
+    Attributes
+    ----------
+    controller, coordinates, observer : str
+    gains : Gains
+    theorem_conditions : bool or None
+    assessment : Assessment
+    loop : ClosedLoop
+    options : SimOptions
+    """
+
+    controller: str
+    coordinates: str
+    observer: str
+    gains: Gains
+    theorem_conditions: bool | None
+    assessment: object
+    loop: object
+    options: SimOptions
+
+    @property
+    def realizable(self):
+        return self.assessment.realizable
+
+    @property
+    def metrics(self):
+        return self.assessment.metrics
+
+    @property
+    def label(self):
+        if self.controller == "passive":
+            return "passive"
+        return f"{self.controller} ({self.coordinates})"
+
+    def gains_dict(self):
+        """Gains the controller uses; None for those it does not (passive uses none, backstepping only c)."""
+        g = self.gains.as_dict()
+        if self.controller == "passive":
+            return {"c": None, "lambda": None, "epsilon": None}
+        if self.controller == "backstepping":
+            return {"c": g["c"], "lambda": None, "epsilon": None}
+        return {k: [v if v != float("inf") else "inf" for v in vals] for k, vals in g.items()}
+
+    def as_dict(self):
+        """The `dobtune simulate --json` object (a contract: extend, never rename)."""
+        a = self.assessment
+        d = self.loop.design
+        return {
+            "controller": self.controller,
+            "coordinates": self.coordinates,
+            "observer": self.observer if d.uses_observer else None,
+            "gains": self.gains_dict(),
+            "theorem_conditions": self.theorem_conditions,
+            "young_counts": list(d.young_counts) if d.young_counts else None,
+            "omega": d.coordinates.omega,
+            "realizable": bool(a.realizable),
+            "reason": a.reason,
+            "diagnostics": a.diagnostics.as_dict(),
+            "metrics": a.metrics,
+            "check": a.check,
+            "settings": {"simulation": self.options.as_dict(), "road": self.loop.road.describe(),
+                         "vehicle": self.loop.plant.to_mapping(), "integrator": "cvodes",
+                         "dobtune": __version__, "casadi": CASADI_VERSION},
+        }
+
+
+def evaluate(controller="dobc", gains=None, coordinates="physical", observer="nominal",
+             vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP):
+    """Derive a controller, judge whether it can be computed, and simulate it if so.
+
+    Parameters
+    ----------
+    controller : {'passive', 'backstepping', 'dobc'}
+    gains : Gains, optional
+        Defaults to the paper's (c_i = 40, lambda_j = 200, eps_j = 0.001).
+    coordinates : {'physical', 'scaled'}
+    observer : {'nominal', 'printed'}
+    vehicle : Vehicle, optional
+        Defaults to the published car.
+    road : Road, optional
+        Defaults to the paper's bump.
+    options : SimOptions, optional
+    omega : float, optional
+        Time scale of scaled coordinates, rad/s.
+    gain_cap : float
+        Refuse designs whose largest feedback gain exceeds this.
+
+    Returns
+    -------
+    Evaluation
+    """
+    vehicle = vehicle or Vehicle()
+    gains = gains or Gains()
+    options = options or SimOptions()
+    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
+    loop = ClosedLoop(design, observer=observer, road=road or Bump())
+    a = assess(loop, gains, options, gain_cap=gain_cap)
+    return Evaluation(controller, coordinates, observer, gains, design.theorem_conditions(gains), a,
+                      loop, options)
