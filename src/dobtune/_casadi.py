@@ -26,14 +26,18 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
     reltol, abstol : float
         CVODES tolerances.
     sensitivity : {'forward', 'adjoint'}, optional
-        Preferred sensitivity method when the integrator is differentiated.
+        How the integrator is differentiated: 'forward' (default) lets CasADi propagate
+        forward sensitivities; 'adjoint' asks it to prefer reverse mode (backward integration).
     """
     opts = {"reltol": reltol, "abstol": abstol, "max_num_steps": max_num_steps,
-            "show_eval_warnings": False, "error_on_fail": True}
-    if sensitivity == "forward":
-        opts.update({"fsens_err_con": True})
-    elif sensitivity == "adjoint":
-        opts.update({"nfwd": 0} if False else {})
+            "show_eval_warnings": False, "error_on_fail": True,
+            # CVODES warns (t + h = t) when a design the optimiser visits is extremely stiff;
+            # failures still raise, and results are checked independently.
+            "disable_internal_warnings": True}
+    if sensitivity == "adjoint":
+        opts.update({"ad_weight": 1.0, "ad_weight_sp": 1.0})
+    elif sensitivity == "forward":
+        opts.update({"ad_weight": 0.0, "ad_weight_sp": 0.0, "fsens_err_con": False})
     if extra:
         opts.update(extra)
     return ca.integrator(name, "cvodes", dae, float(t0), [float(t) for t in tout], opts)

@@ -1,19 +1,30 @@
-"""The `dobtune` command. Exit codes: 0 done, 2 bad input, 3 a design refused, 4 tuning infeasible."""
+"""The `dobtune` command.
+
+Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
+5 a tuned design failed its verification (tune), 130 interrupted.
+"""
 from __future__ import annotations
 
 import argparse
 import json
 import math
+import os
+import re
 import sys
 
 from . import __version__
 from .errors import DobtuneError, InputError
 
-EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE = 0, 2, 3, 4
+EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line, exit 2."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # '-1,200' is a (bad) value, not an option: let the converters say what is wrong with it
+        self._negative_number_matcher = re.compile(r"^-\d|^-\.\d|^-inf")
 
     def error(self, message):
         raise InputError(f"{self.prog}: {message}")
@@ -42,9 +53,9 @@ def _positive(option):
         try:
             v = float(text)
         except ValueError:
-            raise InputError(key=option, expected="a number", found=repr(text)) from None
-        if not math.isfinite(v) or v <= 0:
-            raise InputError(key=option, expected="a positive number", found=repr(text))
+            v = None
+        if v is None or not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"expected a positive number; found {text!r}")
         return v
     return conv
 
@@ -108,6 +119,9 @@ def cmd_simulate(args):
             raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
     gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
                   _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
+    if args.omega is not None and args.coordinates != "scaled":
+        raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
+                         found=f"--coordinates {args.coordinates}")
     vehicle = load_vehicle(args.vehicle)
     options = _sim_options(args)
     evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, options=options,
@@ -121,6 +135,152 @@ def cmd_simulate(args):
     else:
         print(simulation_table(evals))
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _gain_text(v):
+    if v is None:
+        return "-"
+    if v == "inf" or v == float("inf"):
+        return "inf"
+    return f"{v:.4g}"
+
+
+def comparison_table(rows):
+    """The tuned-versus-paper comparison: one line per design, gains beside the metrics."""
+    from .metrics import METRIC_NAMES
+
+    header = ["design", "gains", "status", "c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2",
+              *METRIC_NAMES, "within limits"]
+    body = []
+    for r in rows:
+        g = r.gains or {}
+        gains = (g.get("c") or [None] * 4) + (g.get("lambda") or [None] * 2) + (g.get("epsilon") or [None] * 2)
+        body.append([r.label, r.source, r.status] + [_gain_text(v) for v in gains]
+                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES] + [r.within_limits])
+    text = format_table(header, body)
+    notes = [f"{r.label} [{r.source}] {r.status}: {r.reason}" for r in rows if r.reason]
+    return text + ("\n\n" + "\n".join(notes) if notes else "")
+
+
+def _progress(label):
+    def report(k, n, r):
+        obj = f"{r.objective:.5g}" if math.isfinite(r.objective) else "-"
+        print(f"[{label}] start {k}/{n}: {r.status}, objective {obj}, {r.iterations} iterations, "
+              f"{r.seconds:.1f} s", file=sys.stderr, flush=True)
+    return report
+
+
+def _parse_fix(items):
+    from . import GAIN_NAMES
+
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in GAIN_NAMES:
+            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(GAIN_NAMES),
+                             found=repr(item))
+        try:
+            v = float(value)
+        except ValueError:
+            raise InputError(key=f"--fix {name}", expected="a number", found=repr(value)) from None
+        out[name] = v
+    return tuple(out.items())
+
+
+def _parse_bounds(items):
+    from . import GAIN_NAMES
+
+    out = {}
+    for item in items or []:
+        name, sep, rng = item.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        if not sep or not sep2 or name.strip() not in GAIN_NAMES:
+            raise InputError(key="--bound", expected="NAME=LOW:HIGH", found=repr(item))
+        try:
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise InputError(key=f"--bound {name}", expected="two numbers LOW:HIGH", found=repr(rng)) from None
+    return tuple(out.items())
+
+
+def _count(option, lo):
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or v < lo:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {lo}; found {text!r}")
+        return v
+    return conv
+
+
+def cmd_tune(args):
+    from .config import load_vehicle
+    from .tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, Limits, SolverSettings, TuningProblem,
+                       comparison)
+
+    coords = args.coordinates or ("scaled" if args.controller == "dobc" else "physical")
+    vehicle = load_vehicle(args.vehicle)
+    problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
+                            options=_sim_options(args), fixed=_parse_fix(args.fix),
+                            bounds=_parse_bounds(args.bound),
+                            limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
+                            theorem=not args.no_theorem, gain_cap=args.gain_cap)
+    settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
+                              constraints=args.constraints)
+    if not args.json:
+        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
+              f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
+              f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
+              f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
+    from .tune import tune
+    main = tune(problem, settings, _progress(problem.controller))
+    rows, tuned = comparison(problem, settings, _progress("comparison"), {problem.controller: main})
+    if args.json:
+        out = main.as_dict()
+        out["comparison"] = [r.as_dict() for r in rows]
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(tuning_summary(main))
+        print()
+        print("comparison under the same limits:")
+        print(comparison_table(rows))
+    if main.status == STATUS_OPTIMAL:
+        return EXIT_OK
+    return EXIT_INFEASIBLE if main.status == STATUS_INFEASIBLE else EXIT_FAILED
+
+
+def _json_default(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return str(v)
+
+
+def tuning_summary(res):
+    """A readable summary of a TuningResult."""
+    pb = res.problem
+    lines = [f"status: {res.status} ({res.message})"]
+    if res.status != "optimal":
+        lines.append("NOT A TUNED DESIGN: the gains below are the least-violating point found.")
+    g = res.evaluation.gains_dict() if res.evaluation else None
+    if g:
+        parts = [f"{k} = " + ", ".join(_gain_text(v) for v in vals) for k, vals in g.items() if vals]
+        lines.append("gains: " + "; ".join(parts))
+    if res.constraints:
+        lines.append("constraints (re-simulated):")
+        for name, c in res.constraints.items():
+            sense = c.get("sense", "<=")
+            v, lim = c["value"], c["limit"]
+            ok = (v > lim) if sense == ">" else (v <= lim)
+            margin = (v - lim) / lim if sense == ">" else (lim - v) / lim
+            lines.append(f"  {name:18s} {v:.5g} {sense} {lim:.5g}   margin {100 * margin:+.1f}%"
+                         f"{'' if ok else '   VIOLATED'}")
+    if res.metrics:
+        lines.append("metrics: " + ", ".join(f"{k} {v:.4g}" for k, v in res.metrics.items()))
+    lines.append(f"{len(res.starts)} starts in {res.seconds:.1f} s")
+    return "\n".join(lines)
 
 
 def build_parser():
@@ -146,6 +306,33 @@ def build_parser():
     s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
     s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
     s.set_defaults(func=cmd_simulate)
+
+    t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
+    t.add_argument("--controller", default="dobc", choices=["dobc", "backstepping"])
+    t.add_argument("--coordinates", default=None, choices=["scaled", "physical"],
+                   help="default: scaled for dobc, physical for backstepping")
+    t.add_argument("--travel-limit", type=_positive("--travel-limit"), default=0.08, help="m (0.08)")
+    t.add_argument("--force-limit", type=_positive("--force-limit"), default=2500.0, help="N (2500)")
+    t.add_argument("--tire-load-limit", action="store_true",
+                   help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
+    t.add_argument("--starts", type=_count("--starts", 0), default=8, help="space-filling starts (8)")
+    t.add_argument("--seed", type=_count("--seed", 0), default=0)
+    t.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a gain at a value")
+    t.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH", help="bounds of a gain")
+    t.add_argument("--no-theorem", action="store_true", help="do not impose lambda_j > n_j*eps_j")
+    t.add_argument("--gain-cap", type=_positive("--gain-cap"), default=1e12,
+                   help="largest |feedback gain| allowed (1e12)")
+    t.add_argument("--constraints", default="aggregate", choices=["aggregate", "pointwise"])
+    t.add_argument("--max-iter", type=_count("--max-iter", 1), default=100)
+    t.add_argument("--jobs", type=_count("--jobs", 1), default=min(2, os.cpu_count() or 1),
+                   help="parallel processes for the starts (default: min(2, cores))")
+    t.add_argument("--t-end", type=_positive("--t-end"), default=3.0)
+    t.add_argument("--dt", type=_positive("--dt"), default=1e-3)
+    t.add_argument("--reltol", type=_positive("--reltol"), default=1e-8)
+    t.add_argument("--abstol", type=_positive("--abstol"), default=1e-10)
+    t.add_argument("--vehicle", default=None)
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_tune)
     return p
 
 
@@ -163,6 +350,12 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("dobtune: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `dobtune simulate --json | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
 
 
 if __name__ == "__main__":

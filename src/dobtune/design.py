@@ -16,6 +16,7 @@ the same recursion with d_hat = 0 and c_hat = 0.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import casadi as ca
@@ -54,7 +55,7 @@ class Gains:
             if len(vals) != n:
                 raise InputError(key=name, expected=f"{n} values", found=f"{len(vals)}: {list(vals)}")
             for v in vals:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or math.isnan(v) \
+                if isinstance(v, bool) or not isinstance(v, numbers.Real) or math.isnan(v) \
                         or v <= 0 or (math.isinf(v) and not allow_inf):
                     what = "positive numbers or inf" if allow_inf else "positive finite numbers"
                     raise InputError(key=name, expected=what, found=repr(v))
@@ -95,7 +96,7 @@ class Coordinates:
             self.S = np.eye(4)
         else:
             w = vehicle.omega if omega is None else omega
-            if isinstance(w, bool) or not isinstance(w, (int, float)) or not math.isfinite(w) or w <= 0:
+            if isinstance(w, bool) or not isinstance(w, numbers.Real) or not math.isfinite(w) or w <= 0:
                 raise InputError(key="omega", expected="a positive number in rad/s", found=repr(w))
             self.omega = float(w)
             kt, b2 = vehicle.Kt, vehicle.b2

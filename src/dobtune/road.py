@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import casadi as ca
@@ -77,7 +78,7 @@ class Bump(Road):
     def __post_init__(self):
         for k in ("height", "start", "duration"):
             v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
                 raise InputError(key=f"road.{k}", expected="a finite number", found=repr(v))
         if self.duration <= 0:
             raise InputError(key="road.duration", expected="a positive number of seconds",

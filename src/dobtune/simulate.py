@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, asdict
 
@@ -45,7 +46,7 @@ class SimOptions:
     def __post_init__(self):
         for k in ("t_end", "dt", "reltol", "abstol"):
             v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 raise InputError(key=k.replace("_", "-"), expected="a positive number", found=repr(v))
         if self.dt > self.t_end:
             raise InputError(key="dt", expected=f"at most t_end = {self.t_end}", found=repr(self.dt))
@@ -182,8 +183,7 @@ class ClosedLoop:
         cols, q, xk = [x0], 0, x0
         for F, idx, end_on_grid in self.segments(options, sensitivity):
             res = F(x0=xk, p=th)
-            n = len(idx) if end_on_grid else len(idx)
-            cols.append(res["xf"][:, :n])
+            cols.append(res["xf"][:, : len(idx)])
             xk = res["xf"][:, -1]
             q = q + res["qf"][:, -1]
         return ca.Function("closed_loop", [x0, th], [ca.hcat(cols), q], ["x0", "gains"], ["X", "Q"])

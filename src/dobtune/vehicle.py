@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields, replace
 
 import casadi as ca
@@ -49,7 +50,7 @@ class Vehicle:
             if f.name == "name":
                 continue
             v = getattr(self, f.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 key = next(k for k, (a, _) in _KEYS.items() if a == f.name)
                 raise InputError(key=key, expected="a positive finite number", found=repr(v))
             object.__setattr__(self, f.name, float(v))
@@ -71,7 +72,7 @@ class Vehicle:
         kw = {}
         for k, (attr, unit) in _KEYS.items():
             v = data[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 raise InputError(source=source, key=k, expected=f"a positive number in {unit}",
                                  found=repr(v))
             kw[attr] = float(v)

@@ -1,0 +1,237 @@
+"""Benchmark: one paper-scenario closed-loop simulation, dobtune (CVODES) vs scipy.
+
+What it measures
+----------------
+The wall time of ``ClosedLoop(design).simulate(gains, SimOptions(...))`` for a computable dobc
+design -- ``Design(Vehicle(), 'dobc', 'scaled')`` with c_i = 40, lambda_j = 200, eps_j = 1 --
+on the paper's bump road, T = 3 s, output grid dt = 1e-3 s (3001 points), reltol 1e-8,
+abstol 1e-10. The integrators are built once and warmed up with one call (ClosedLoop caches
+them per SimOptions), so the timed calls exclude construction; construction is reported
+separately. The dobtune time is the whole ``simulate`` call: integration of the states and the
+four quadratures, the road on the grid and the eight output signals.
+
+It is compared with ``scipy.integrate.solve_ivp`` (methods 'LSODA' and 'Radau') on the same
+closed loop written in numpy, x' = A_cl @ x + b * r(t), where A_cl = loop.closed_loop_matrix(gains)
+and b = d(rhs)/dr (the right-hand side is affine in the road height r). scipy gets the same
+tolerances, the same output grid (t_eval), the constant Jacobian (jac=A_cl) and the road's
+breakpoints: it integrates piecewise over [0, 0.5], [0.5, 0.75], [0.75, 3] like dobtune does.
+scipy computes states only (no quadratures, no signals), so the comparison favours scipy.
+
+Each method is timed as the best (minimum) of several repeats with time.perf_counter. The
+results are checked against each other (suspension travel y3 and body displacement). Targets:
+dobtune at least 10x faster than LSODA and 50x faster than Radau; a missed target is printed as
+BELOW TARGET. The script always exits with status 0: it reports, it does not assert.
+
+Run from the repository root, with the package installed (``make bench`` does this)::
+
+    python bench/bench_simulate.py             # 5 repeats for dobtune, 3 for scipy
+    python bench/bench_simulate.py --repeat 10 # N repeats for dobtune and for scipy
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import platform
+import sys
+import time
+
+import casadi as ca
+import numpy as np
+
+import dobtune
+from dobtune.design import Design, Gains
+from dobtune.road import Bump
+from dobtune.simulate import ClosedLoop, SimOptions
+from dobtune.vehicle import Vehicle
+
+TARGETS = {"LSODA": 10.0, "Radau": 50.0}
+GAINS = Gains(c=(40.0,) * 4, lam=(200.0, 200.0), eps=(1.0, 1.0))
+OPTIONS = SimOptions(t_end=3.0, dt=1e-3, reltol=1e-8, abstol=1e-10)
+
+
+def best_of(fn, repeat):
+    """(minimum wall time over ``repeat`` calls, result of the last call)."""
+    best, out = math.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def road_numpy(road):
+    """The bump r(t) as a plain Python function of a float (what scipy's rhs calls)."""
+    if not isinstance(road, Bump):
+        raise TypeError("this benchmark only knows the bump road")
+    h, t0, dur = road.height, road.start, road.duration
+    w = 2.0 * math.pi / dur
+
+    def r(t):
+        return 0.5 * h * (1.0 - math.cos(w * (t - t0))) if t0 <= t < t0 + dur else 0.0
+
+    return r
+
+
+def linear_model(loop, gains):
+    """(A_cl, b) with x' = A_cl x + b r, from the loop's own CasADi right-hand side."""
+    A = loop.closed_loop_matrix(gains)
+    x = ca.SX.sym("x", loop.nx)
+    th = ca.SX.sym("gains", 8)
+    r = ca.SX.sym("r")
+    xdot = loop.rhs(x, th, r)[0]
+    drdx = ca.Function("b", [x, th, r], [ca.jacobian(xdot, r)])
+    b = np.array(drdx(np.zeros(loop.nx), gains.vector(), 0.0), dtype=float).ravel()
+    # affine in r: check against a finite difference at a nonzero state
+    x1 = np.linspace(0.1, 0.6, loop.nx)
+    f = lambda rv: np.array(loop.rhs(x1, gains.vector(), rv)[0], dtype=float).ravel()
+    if not np.allclose(f(0.01), A @ x1 + b * 0.01, rtol=1e-10, atol=1e-8 * np.abs(A @ x1).max()):
+        print("WARNING: the casadi rhs is not A_cl x + b r; the scipy comparison is not like for like")
+    return A, b
+
+
+def scipy_runner(loop, gains, options, method):
+    """A zero-argument callable integrating the numpy closed loop piecewise on the output grid."""
+    from scipy.integrate import solve_ivp
+
+    A, b = linear_model(loop, gains)
+    r = road_numpy(loop.road)
+    grid = options.grid()
+    pieces = loop.road.intervals(0.0, options.t_end)
+
+    def rhs(t, x):
+        return A @ x + b * r(t)
+
+    def jac(t, x):
+        return A
+
+    def run():
+        X = np.empty((loop.nx, grid.size))
+        X[:, 0] = 0.0
+        xk = np.zeros(loop.nx)
+        nfev = njev = nlu = 0
+        for _, a, e in pieces:
+            sel = np.nonzero((grid > a + 1e-12) & (grid <= e + 1e-12))[0]
+            t_eval = np.clip(grid[sel], a, e)
+            if t_eval.size == 0 or abs(t_eval[-1] - e) > 1e-12:
+                t_eval = np.append(t_eval, e)  # always return the state at the piece's end
+            sol = solve_ivp(rhs, (a, e), xk, method=method, t_eval=t_eval, jac=jac,
+                            rtol=options.reltol, atol=options.abstol)
+            if not sol.success:
+                raise RuntimeError(f"scipy {method} failed: {sol.message}")
+            X[:, sel] = sol.y[:, : sel.size]
+            xk = sol.y[:, -1]
+            nfev += sol.nfev
+            njev += sol.njev
+            nlu += sol.nlu
+        return X, {"nfev": nfev, "njev": njev, "nlu": nlu}
+
+    return run
+
+
+def max_rel_diff(a, b):
+    """max|a - b| / max|a| (the trajectories cross zero, so pointwise ratios are meaningless)."""
+    return float(np.max(np.abs(a - b)) / np.max(np.abs(a)))
+
+
+def time_dobtune(controller, coordinates, gains, options, repeat):
+    """Construction costs, then the best-of-``repeat`` warm simulate time."""
+    t0 = time.perf_counter()
+    design = Design(Vehicle(), controller, coordinates)
+    t_design = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loop = ClosedLoop(design)
+    t_loop = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loop.segments(options)  # builds and caches the three CVODES integrators
+    t_segments = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    loop.simulate(gains, options)  # warm-up (first call also allocates CVODES memory)
+    t_warm = time.perf_counter() - t0
+    best, traj = best_of(lambda: loop.simulate(gains, options), repeat)
+    # where a warm call spends its time: the integrator calls vs. everything after them
+    cvodes = min(loop.simulate(gains, options).stats["seconds"] for _ in range(repeat))
+    grid = options.grid()
+    t_road, road = best_of(lambda: loop.road(grid), repeat)
+    t_sig, _ = best_of(lambda: loop.signals.map(grid.size)(traj.states, gains.vector(),
+                                                           road.reshape(1, -1)), repeat)
+    return {"loop": loop, "traj": traj, "seconds": best, "cvodes": cvodes, "road": t_road,
+            "signals": t_sig,
+            "design": t_design, "closed_loop": t_loop, "integrators": t_segments, "warm_up": t_warm}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--repeat", type=int, default=None, metavar="N",
+                    help="repeats per method, best taken (default: 5 for dobtune, 3 for scipy)")
+    args = ap.parse_args(argv)
+    rep_d = args.repeat if args.repeat else 5
+    rep_s = args.repeat if args.repeat else 3
+    if rep_d < 1:
+        ap.error("--repeat must be at least 1")
+
+    grid = OPTIONS.grid()
+    print(f"dobtune {dobtune.__version__}, casadi {ca.__version__}, numpy {np.__version__}, "
+          f"python {platform.python_version()}")
+    print(f"scenario: dobc (scaled) c=40 lambda=200 eps=1, bump road, T={OPTIONS.t_end} s, "
+          f"dt={OPTIONS.dt} s ({grid.size} points), reltol={OPTIONS.reltol:g}, "
+          f"abstol={OPTIONS.abstol:g}")
+    print(f"repeats: dobtune {rep_d}, scipy {rep_s} (best of)")
+    print()
+
+    d = time_dobtune("dobc", "scaled", GAINS, OPTIONS, rep_d)
+    loop, traj = d["loop"], d["traj"]
+    st = traj.stats
+    print("dobtune construction (not in the timings below):")
+    print(f"  Design(...)            {d['design'] * 1e3:9.2f} ms")
+    print(f"  ClosedLoop(...)        {d['closed_loop'] * 1e3:9.2f} ms")
+    print(f"  3 CVODES integrators   {d['integrators'] * 1e3:9.2f} ms")
+    print(f"  warm-up simulate       {d['warm_up'] * 1e3:9.2f} ms")
+    print(f"dobtune warm simulate: {d['seconds'] * 1e3:.2f} ms (CVODES: {st['nsteps']} steps, "
+          f"{st['nfevals']} rhs evals, {st['nlinsetups']} lin. setups)")
+    print(f"  integrator calls + copies (stats['seconds'])  {d['cvodes'] * 1e3:7.2f} ms")
+    print(f"  rest of simulate                              {(d['seconds'] - d['cvodes']) * 1e3:7.2f} ms"
+          f"  (alone: Road.__call__(grid) {d['road'] * 1e3:.2f} ms, "
+          f"signals.map({grid.size}) {d['signals'] * 1e3:.2f} ms)")
+    print()
+
+    rows = [("dobtune (CVODES)", d["seconds"], None)]
+    checks = []
+    try:
+        import scipy
+    except ImportError:
+        scipy = None
+        print("scipy is not installed: no comparison (pip install scipy)")
+    if scipy is not None:
+        th = GAINS.vector()
+        road = traj.road.reshape(1, -1)
+        for method in ("LSODA", "Radau"):
+            run = scipy_runner(loop, GAINS, OPTIONS, method)
+            secs, (X, info) = best_of(run, rep_s)
+            S = np.array(loop.signals.map(grid.size)(X, th, road), dtype=float)
+            checks.append((method, max_rel_diff(traj.states[2], X[2]),
+                           max_rel_diff(traj.signals["body"], S[2]), info))
+            rows.append((f"scipy {method} (scipy {scipy.__version__})", secs, method))
+
+    print(f"{'method':<34}{'seconds':>12}{'ratio to dobtune':>20}")
+    for name, secs, _ in rows:
+        print(f"{name:<34}{secs:>12.5f}{secs / d['seconds']:>19.1f}x")
+    print()
+    for method, dy3, dbody, info in checks:
+        print(f"agreement with {method}: max rel. diff travel y3 {dy3:.2e}, body {dbody:.2e} "
+              f"(scipy: {info['nfev']} rhs evals, {info['njev']} jac evals, {info['nlu']} LUs)")
+    for name, secs, method in rows:
+        if method is None:
+            continue
+        ratio, target = secs / d["seconds"], TARGETS[method]
+        flag = "" if ratio >= target else "  BELOW TARGET"
+        print(f"speed-up vs {method}: {ratio:.1f}x (target >= {target:g}x){flag}")
+
+    p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
+    print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
+          f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
+    return 0
+
+
+if __name__ == "__main__":
+    main()
+    sys.exit(0)

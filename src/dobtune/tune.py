@@ -1,0 +1,695 @@
+"""Gain tuning: the problem (variables, objective, constraints) apart from how IPOPT solves it.
+
+Decision variables are the natural logarithms of the free gains. The objective is body
+acceleration RMS (or a weighted sum of normalised RMS values) from the CVODES quadratures; the
+travel and force limits are enforced at every point of the output grid, the same grid the
+reported peaks are taken on, so a tuned design's re-simulated peaks honour them directly.
+Gradients come from CasADi differentiating through CVODES (forward sensitivities, measured
+faster than adjoint here: see bench/bench_tune.py).
+"""
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field, replace, asdict
+
+import casadi as ca
+import numpy as np
+
+from . import GAIN_NAMES, PAPER_GAINS, __version__, _casadi
+from .design import Design, Gains
+from .errors import InputError
+from .evaluation import evaluate
+from .errors import SimulationError
+from .metrics import GAIN_CAP, compute_metrics
+from .road import Bump
+from .simulate import ClosedLoop, SimOptions, SIGNALS
+from .vehicle import Vehicle
+
+#: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
+DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
+                  "lambda1": (1.0, 1e4), "lambda2": (1.0, 1e4),
+                  "eps1": (1e-2, 1e3), "eps2": (1e-2, 1e3)}
+#: terms of a weighted objective and what each is normalised by
+OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms")
+#: constraints are tightened by this fraction of the limit so that the solver's own
+#: feasibility tolerance cannot put the re-simulated peak above the limit
+BACKOFF = 1e-3
+#: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
+THEOREM_MARGIN = 1e-3
+#: relative agreement required between the NLP's objective and the independent re-simulation
+VERIFY_RTOL = 1e-4
+
+STATUS_OPTIMAL, STATUS_INFEASIBLE, STATUS_FAILED = "optimal", "infeasible", "failed"
+
+
+def gains_used(controller):
+    """Names of the gains a controller depends on."""
+    return {"passive": (), "backstepping": GAIN_NAMES[:4], "dobc": GAIN_NAMES}[controller]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits over the whole horizon.
+
+    Attributes
+    ----------
+    travel : float
+        |suspension travel| bound, m (default 0.08).
+    force : float
+        |u| bound, N (default 2500).
+    tire_load : bool
+        Also bound |dynamic tire load| by the static load (Mb+Mus)*g.
+    """
+
+    travel: float = 0.08
+    force: float = 2500.0
+    tire_load: bool = False
+
+    def __post_init__(self):
+        for k in ("travel", "force"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
+                raise InputError(key=f"{k}-limit", expected="a positive number", found=repr(v))
+
+
+@dataclass(frozen=True)
+class TuningProblem:
+    """What is tuned, against what, under which limits. Solver settings live elsewhere.
+
+    Attributes
+    ----------
+    controller : {'dobc', 'backstepping'}
+    coordinates : {'scaled', 'physical'}
+    vehicle : Vehicle
+    road : Road
+    options : SimOptions
+    observer : {'nominal', 'printed'}
+    omega : float or None
+    fixed : tuple of (name, value)
+        Gains held at a value (not tuned).
+    bounds : tuple of (name, (low, high))
+        Overrides of :data:`DEFAULT_BOUNDS`.
+    limits : Limits
+    weights : tuple of (term, weight)
+        Objective: sum of weight * (term / normaliser), normalisers the passive car's value
+        (force_rms: the force limit). Default: acc_rms alone.
+    theorem : bool
+        Impose lambda_j > n_j*eps_j (scaled: lambda_j/omega).
+    gain_cap : float
+        Every design must keep max |K| below this (so it stays computable).
+    """
+
+    controller: str = "dobc"
+    coordinates: str = "scaled"
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    road: object = field(default_factory=Bump)
+    options: SimOptions = field(default_factory=SimOptions)
+    observer: str = "nominal"
+    omega: float | None = None
+    fixed: tuple = ()
+    bounds: tuple = ()
+    limits: Limits = field(default_factory=Limits)
+    weights: tuple = (("acc_rms", 1.0),)
+    theorem: bool = True
+    gain_cap: float = GAIN_CAP
+
+    def __post_init__(self):
+        if self.controller not in ("dobc", "backstepping"):
+            raise InputError(key="controller", expected="dobc | backstepping", found=repr(self.controller))
+        used = gains_used(self.controller)
+        for name, value in self.fixed:
+            if name not in GAIN_NAMES:
+                raise InputError(key="fix", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if name not in used:
+                raise InputError(f"{self.controller} does not use {name}", key="fix")
+            if not (isinstance(value, numbers.Real) and value > 0) or math.isnan(value) \
+                    or (math.isinf(value) and not name.startswith("eps")):
+                raise InputError(key=f"fix {name}", expected="a positive number"
+                                 + (" or inf" if name.startswith("eps") else ""), found=repr(value))
+            if math.isinf(value) and self.theorem:
+                raise InputError(f"{name}=inf cannot meet the theorem's conditions "
+                                 "lambda_j > n_j*eps_j; add --no-theorem", key=f"fix {name}")
+        for name, (lo, hi) in self.bounds:
+            if name not in GAIN_NAMES:
+                raise InputError(key="bounds", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if not (0 < lo < hi < math.inf):
+                raise InputError(key=f"bounds {name}", expected="0 < low < high < inf",
+                                 found=f"[{lo}, {hi}]")
+        for term, w in self.weights:
+            if term not in OBJECTIVE_TERMS:
+                raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
+            if not (isinstance(w, numbers.Real) and w >= 0 and math.isfinite(w)):
+                raise InputError(key=f"objective {term}", expected="a weight >= 0", found=repr(w))
+        if not any(w > 0 for _, w in self.weights):
+            raise InputError(key="objective", expected="at least one positive weight", found="none")
+        if not self.free:
+            raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
+
+    @property
+    def free(self):
+        fixed = dict(self.fixed)
+        return tuple(n for n in gains_used(self.controller) if n not in fixed)
+
+    def bound(self, name):
+        return dict(self.bounds).get(name, DEFAULT_BOUNDS[name])
+
+    def base_vector(self):
+        """The full gain vector with fixed values (free ones at the paper's value)."""
+        v = dict(zip(GAIN_NAMES, PAPER_GAINS))
+        if self.controller == "backstepping":
+            v.update({"lambda1": 1.0, "lambda2": 1.0, "eps1": math.inf, "eps2": math.inf})
+        v.update(dict(self.fixed))
+        return np.array([v[n] for n in GAIN_NAMES], dtype=float)
+
+    def describe(self):
+        return {"controller": self.controller, "coordinates": self.coordinates,
+                "observer": self.observer, "omega": self.omega,
+                "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
+                "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
+                "bounds": {n: list(self.bound(n)) for n in self.free},
+                "limits": asdict(self.limits), "objective": dict(self.weights),
+                "theorem": self.theorem, "gain_cap": self.gain_cap}
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How the problem is solved.
+
+    Attributes
+    ----------
+    starts : int
+        Space-filling starts (Latin hypercube in log-gain space); the paper's gains projected
+        into the feasible set are always added as one more start.
+    seed : int
+    jobs : int
+        Parallel processes for the starts.
+    max_iter : int
+    tol : float
+        IPOPT tolerance.
+    hessian : {'limited-memory', 'exact'}
+    sensitivity : {'forward', 'adjoint'}
+    constraints : {'aggregate', 'pointwise'}
+        How peak limits are imposed: 'aggregate' (default), one Kreisselmeier-Steinhauser row
+        per limit that provably bounds the grid maximum (conservative by at most
+        log(2N)/ks_rho of the limit); 'pointwise', two-sided bounds at every grid point.
+    ks_rho : float
+        Sharpness of the aggregate, in units of 1/limit.
+    ipopt : tuple of (key, value)
+        Extra IPOPT options.
+    """
+
+    starts: int = 8
+    seed: int = 0
+    jobs: int = 1
+    max_iter: int = 100
+    tol: float = 1e-6
+    hessian: str = "limited-memory"
+    sensitivity: str = "forward"
+    constraints: str = "aggregate"
+    ks_rho: float = 2000.0
+    ipopt: tuple = ()
+
+    def __post_init__(self):
+        for k, lo in (("starts", 0), ("jobs", 1), ("max_iter", 1)):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                raise InputError(key=k, expected=f"an integer >= {lo}", found=repr(v))
+        if self.hessian not in ("limited-memory", "exact"):
+            raise InputError(key="hessian", expected="limited-memory | exact", found=repr(self.hessian))
+        if self.constraints not in ("aggregate", "pointwise"):
+            raise InputError(key="constraints", expected="aggregate | pointwise", found=repr(self.constraints))
+        if self.sensitivity not in ("forward", "adjoint"):
+            raise InputError(key="sensitivity", expected="forward | adjoint", found=repr(self.sensitivity))
+
+
+class TuningNLP:
+    """The NLP of a :class:`TuningProblem`, built once: CasADi functions and an IPOPT solver."""
+
+    def __init__(self, problem, settings=None):
+        settings = settings or SolverSettings()
+        self.problem, self.settings = problem, settings
+        pb = problem
+        self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
+                             pb.omega if pb.coordinates == "scaled" else None)
+        self.loop = ClosedLoop(self.design, observer=pb.observer, road=pb.road)
+        self.free = pb.free
+        self.index = [GAIN_NAMES.index(n) for n in self.free]
+        base = pb.base_vector()
+        T = pb.options.t_end
+        grid = pb.options.grid()
+        N = grid.size
+
+        passive = evaluate("passive", vehicle=pb.vehicle, road=pb.road, options=pb.options)
+        pm = passive.metrics
+        tr = passive.assessment.trajectory
+        self.normalisers = {"acc_rms": pm["acc_rms"],
+                            "susp_travel_rms": math.sqrt(tr.integrals["travel"] / T),
+                            "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
+
+        w = ca.MX.sym("w", len(self.free))
+        theta = [ca.MX(float(b)) for b in base]
+        for k, i in enumerate(self.index):
+            theta[i] = ca.exp(w[k])
+        theta = ca.vertcat(*theta)
+        sim = self.loop.symbolic(pb.options, settings.sensitivity)
+        X, Q = sim(ca.DM.zeros(self.loop.nx), theta)
+        road = ca.DM(np.asarray(pb.road(grid), dtype=float).reshape(1, -1))
+        S = self.loop.signals.map(N)(X, ca.repmat(theta, 1, N), road)
+        sig = {k: S[i, :] for i, k in enumerate(SIGNALS)}
+        rms = {"acc_rms": ca.sqrt(Q[0] / T), "force_rms": ca.sqrt(Q[1] / T),
+               "tire_load_rms": ca.sqrt(Q[2] / T), "susp_travel_rms": ca.sqrt(Q[3] / T)}
+        f = sum(wt * rms[t] / self.normalisers[t] for t, wt in pb.weights if wt > 0)
+
+        g, lbg, ubg, self.groups = [], [], [], []
+
+        def add(name, expr, lo, hi):
+            n = expr.numel()
+            self.groups.append((name, sum(e.numel() for e in g), n))
+            g.append(ca.vec(expr))
+            lbg.append(np.full(n, lo))
+            ubg.append(np.full(n, hi))
+
+        lim = pb.limits
+        peaks = [("travel", sig["travel"] / lim.travel), ("force", sig["force"] / lim.force)]
+        if lim.tire_load:
+            peaks.append(("tire_load", sig["tire_load"] / pb.vehicle.static_load))
+        for name, v in peaks:
+            if settings.constraints == "pointwise":
+                add(name, v.T, -(1 - BACKOFF), 1 - BACKOFF)
+            else:
+                # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by at most
+                # log(2N)/rho), so KS <= 1 bounds the peak on the grid: an aggregate that
+                # provably bounds the maximum, with 1 row instead of N.
+                rho = settings.ks_rho
+                add(name, ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho, -math.inf, 1 - BACKOFF)
+        if pb.theorem and self.design.young_counts:
+            om = self.design.coordinates.omega
+            logs = ca.log(theta)
+            for j, n in enumerate(self.design.young_counts):
+                # log(lambda_j/omega) - log(n_j*eps_j) > 0, linear in the log-gains
+                add(f"theorem{j + 1}", logs[4 + j] - math.log(om) - math.log(n) - logs[6 + j],
+                    THEOREM_MARGIN, math.inf)
+        K = self.design.feedback(theta)
+        add("gain_cap", ca.vec(K) / pb.gain_cap, -1.0, 1.0)
+        self.g_expr = ca.vertcat(*g)
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        self.lbx = np.log([pb.bound(n)[0] for n in self.free])
+        self.ubx = np.log([pb.bound(n)[1] for n in self.free])
+        self.base = base
+        self.f_expr = f
+        self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
+        # Epigraph form: minimise s subject to f(w) <= s. IPOPT then never asks for the gradient
+        # of f alone (reverse mode, i.e. adjoint CVODES, which fails on the stiff designs);
+        # f's gradient is a row of the constraint Jacobian, built in one forward pass.
+        s = ca.MX.sym("s")
+        self._g_all = ca.densify(ca.vertcat(self.g_expr, f - s))
+        ipopt = {"max_iter": settings.max_iter, "tol": settings.tol, "print_level": 0,
+                 "hessian_approximation": settings.hessian, "acceptable_tol": 1e-4,
+                 "acceptable_iter": 5, "mu_strategy": "adaptive", "sb": "yes"}
+        ipopt.update(dict(settings.ipopt))
+        self.solver = _casadi.ipopt("tune", {"x": ca.vertcat(w, s), "f": s, "g": self._g_all},
+                                    {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
+                                     "show_eval_warnings": False})
+        self._K = ca.Function("K", [w], [K])
+
+    def theta(self, w):
+        th = self.base.copy()
+        th[self.index] = np.exp(np.asarray(w, dtype=float).ravel())
+        return th
+
+    def violation(self, g):
+        """Largest constraint violation, in units of the limits (0 when feasible)."""
+        g = np.asarray(g, dtype=float).ravel()
+        return float(max(np.max(self.lbg - g, initial=0.0), np.max(g - self.ubg, initial=0.0)))
+
+    def project(self, theta):
+        """A start inside the bounds, meeting the theorem's conditions and the gain cap.
+
+        Clips to the bounds, then raises eps (and if needed lambda) in steps of 2x until the
+        design is admissible; this is how the paper's gains become a usable start.
+        """
+        th = np.asarray(theta, dtype=float).copy()
+        pb = self.problem
+        for n in self.free:
+            i = GAIN_NAMES.index(n)
+            lo, hi = pb.bound(n)
+            th[i] = min(max(th[i], lo * 1.0001), hi / 1.0001)
+        design = self.design
+        for _ in range(60):
+            ok_cap = np.max(np.abs(design.gain_matrix(Gains.from_vector(th)))) < pb.gain_cap * 1e-3
+            ok_thm = not (pb.theorem and design.young_counts) or design.theorem_conditions(
+                Gains.from_vector(th))
+            if ok_cap and ok_thm:
+                break
+            if not ok_cap:
+                for n in ("eps1", "eps2"):
+                    if n in self.free:
+                        i = GAIN_NAMES.index(n)
+                        th[i] = min(th[i] * 2, pb.bound(n)[1] / 1.0001)
+            if not ok_thm or not ok_cap:
+                om = design.coordinates.omega
+                for j, n in enumerate(design.young_counts or ()):
+                    li, ei = 4 + j, 6 + j
+                    if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN):
+                        if GAIN_NAMES[li] in self.free:
+                            th[li] = min(n * th[ei] * om * 1.5, pb.bound(GAIN_NAMES[li])[1] / 1.0001)
+                        if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN) \
+                                and GAIN_NAMES[ei] in self.free:
+                            th[ei] = max(th[li] / om / n / 1.5, pb.bound(GAIN_NAMES[ei])[0] * 1.0001)
+        return th
+
+    def solve(self, theta0):
+        """One IPOPT run from a full gain vector; returns a :class:`StartResult`."""
+        w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
+        t0 = time.perf_counter()
+        try:
+            f0 = float(self.evaluate_fg(w0)[0])
+            sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
+                              ubx=np.append(self.ubx, np.inf), lbg=np.append(self.lbg, -np.inf),
+                              ubg=np.append(self.ubg, 0.0))
+            stats = self.solver.stats()
+            w = np.array(sol["x"], dtype=float).ravel()[:-1]
+            fval, g = self.evaluate_fg(w)
+            fval = float(fval)
+            viol = self.violation(g)
+            status = stats.get("return_status", "unknown")
+            iters = int(stats.get("iter_count", 0))
+        except RuntimeError as err:  # a failure IPOPT could not recover from
+            w, fval, viol, iters = w0, math.nan, math.inf, 0
+            status = f"error: {str(err).splitlines()[-1][:120]}"
+        return StartResult(status=status, objective=fval, iterations=iters,
+                           seconds=time.perf_counter() - t0, violation=viol,
+                           gains=self.theta(w).tolist(), start=list(map(float, theta0)))
+
+
+@dataclass
+class StartResult:
+    """One multi-start run."""
+
+    status: str
+    objective: float
+    iterations: int
+    seconds: float
+    violation: float
+    gains: list
+    start: list
+
+    @property
+    def converged(self):
+        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+    @property
+    def feasible(self):
+        return math.isfinite(self.violation) and self.violation <= 1e-6 and math.isfinite(self.objective)
+
+    def as_dict(self):
+        f = self.objective if math.isfinite(self.objective) else None
+        return {"status": self.status, "objective": f, "iterations": self.iterations,
+                "seconds": round(self.seconds, 3),
+                "violation": self.violation if math.isfinite(self.violation) else None,
+                "gains": dict(zip(GAIN_NAMES, self.gains))}
+
+
+def latin_hypercube(n, lows, highs, seed):
+    """n points of a seeded Latin hypercube in log space between the bounds."""
+    rng = np.random.default_rng(seed)
+    d = len(lows)
+    u = (np.argsort(rng.random((d, n)), axis=1).T + rng.random((n, d))) / max(n, 1)
+    lo, hi = np.log(lows), np.log(highs)
+    return np.exp(lo + u * (hi - lo))
+
+
+def start_points(nlp):
+    """Projected Latin-hypercube starts, then the paper's gains projected (always last)."""
+    pb, st = nlp.problem, nlp.settings
+    lows = np.array([pb.bound(n)[0] for n in nlp.free])
+    highs = np.array([pb.bound(n)[1] for n in nlp.free])
+    pts = []
+    for row in latin_hypercube(st.starts, lows, highs, st.seed):
+        th = nlp.base.copy()
+        th[nlp.index] = row
+        pts.append(nlp.project(th))
+    paper = np.array(PAPER_GAINS, dtype=float)
+    th = nlp.base.copy()
+    th[nlp.index] = paper[nlp.index]
+    pts.append(nlp.project(th))
+    return pts
+
+
+_WORKER_NLP = {}
+
+
+def _solve_in_worker(problem, settings, theta0):
+    key = (problem, settings)
+    if key not in _WORKER_NLP:
+        _WORKER_NLP.clear()
+        _WORKER_NLP[key] = TuningNLP(problem, settings)
+    return _WORKER_NLP[key].solve(theta0)
+
+
+@dataclass
+class TuningResult:
+    """A tuned design, verified, with the settings that produced it.
+
+    Attributes
+    ----------
+    status : {'optimal', 'infeasible', 'failed'}
+    gains : Gains
+    metrics : dict or None
+        From the independent re-simulation.
+    constraints : dict
+        name -> {'value', 'limit'} from the re-simulation.
+    starts : list of StartResult
+    best : StartResult or None
+    evaluation : Evaluation
+        The independent re-simulation (fresh integrator; its own tighter check inside).
+    message : str
+    problem : TuningProblem
+    settings : SolverSettings
+    seconds : float
+    """
+
+    status: str
+    gains: Gains
+    metrics: dict | None
+    constraints: dict
+    starts: list
+    best: object
+    evaluation: object
+    message: str
+    problem: TuningProblem
+    settings: SolverSettings
+    seconds: float
+    theorem_conditions: bool | None = None
+
+    def as_dict(self):
+        pb = self.problem
+        return {"controller": pb.controller, "coordinates": pb.coordinates, "status": self.status,
+                "message": self.message,
+                "gains": self.evaluation.gains_dict() if self.evaluation else None,
+                "metrics": self.metrics, "constraints": self.constraints,
+                "theorem_conditions": self.theorem_conditions,
+                "diagnostics": self.evaluation.assessment.diagnostics.as_dict() if self.evaluation else None,
+                "starts": [s.as_dict() for s in self.starts],
+                "seconds": round(self.seconds, 3),
+                "settings": {"problem": pb.describe(), "solver": asdict(self.settings),
+                             "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}
+
+
+def _constraint_table(problem, metrics, diagnostics, theorem_ok, design, gains, traj):
+    lim = problem.limits
+    out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
+           "force_peak": {"value": metrics["force_peak"], "limit": lim.force},
+           "max_abs_gain": {"value": diagnostics.max_abs_gain, "limit": problem.gain_cap}}
+    if lim.tire_load:
+        out["tire_load_peak"] = {"value": float(np.max(np.abs(traj.signals["tire_load"]))),
+                                  "limit": problem.vehicle.static_load}
+    if problem.theorem and design.young_counts:
+        om = design.coordinates.omega
+        for j, n in enumerate(design.young_counts):
+            out[f"theorem{j + 1}"] = {"value": gains.lam[j] / om, "limit": n * gains.eps[j],
+                                      "sense": ">"}
+    return out
+
+
+def _honoured(constraints):
+    for c in constraints.values():
+        if c["value"] is None:
+            return False
+        if c.get("sense") == ">":
+            if not c["value"] > c["limit"]:
+                return False
+        elif c["value"] > c["limit"]:
+            return False
+    return True
+
+
+def tune(problem=None, settings=None, progress=None):
+    """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
+
+    Parameters
+    ----------
+    problem : TuningProblem, optional
+        Default: dobc in scaled coordinates on the paper's car and bump, 0.08 m and 2500 N.
+    settings : SolverSettings, optional
+    progress : callable, optional
+        Called as ``progress(k, n, StartResult)`` when each start finishes.
+
+    Returns
+    -------
+    TuningResult
+    """
+    problem = problem or TuningProblem()
+    settings = settings or SolverSettings()
+    t0 = time.perf_counter()
+    nlp = TuningNLP(problem, settings)
+    starts = start_points(nlp)
+    results = [None] * len(starts)
+    if settings.jobs > 1 and len(starts) > 1:
+        import multiprocessing as mp
+        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+        with ProcessPoolExecutor(max_workers=min(settings.jobs, len(starts)), mp_context=ctx) as ex:
+            futs = {ex.submit(_solve_in_worker, problem, settings, th): k for k, th in enumerate(starts)}
+            from concurrent.futures import as_completed
+            for done, fut in enumerate(as_completed(futs), 1):
+                k = futs[fut]
+                results[k] = fut.result()
+                if progress:
+                    progress(done, len(starts), results[k])
+    else:
+        for k, th in enumerate(starts):
+            results[k] = nlp.solve(th)
+            if progress:
+                progress(k + 1, len(starts), results[k])
+    return _conclude(nlp, results, time.perf_counter() - t0)
+
+
+def _conclude(nlp, results, seconds):
+    pb, st = nlp.problem, nlp.settings
+    feasible = [r for r in results if r.feasible]
+    if feasible:
+        # ties (to solver tolerance) go to the earliest start, so reruns pick the same one
+        fmin = min(r.objective for r in feasible)
+        best = next(r for r in feasible if r.objective <= fmin + 1e-9 * max(1.0, abs(fmin)))
+    else:
+        cands = [r for r in results if math.isfinite(r.violation)] or results
+        best = min(cands, key=lambda r: r.violation)
+    gains = Gains.from_vector(best.gains)
+    ev = evaluate(pb.controller, gains, pb.coordinates, pb.observer, pb.vehicle, pb.road,
+                  pb.options, pb.omega, pb.gain_cap)
+    thm = ev.theorem_conditions
+    if not ev.realizable:
+        return TuningResult(STATUS_FAILED, gains, None, {}, results, best, ev,
+                            f"the best design does not pass the realizability check: {ev.assessment.reason}",
+                            pb, st, seconds, thm)
+    m = ev.metrics
+    cons = _constraint_table(pb, m, ev.assessment.diagnostics, thm, nlp.design, gains,
+                             ev.assessment.trajectory)
+    if not feasible:
+        return TuningResult(STATUS_INFEASIBLE, gains, m, cons, results, best, ev,
+                            "no start found a design within the limits; the least-violating one is "
+                            f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.",
+                            pb, st, seconds, thm)
+    # Independent verification: a freshly built integrator at 100x tighter tolerances.
+    try:
+        tight = ev.loop.simulate(gains, pb.options.tighter(), fresh=True)
+    except SimulationError as err:
+        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
+                            f"the verification re-simulation failed: {err}", pb, st, seconds, thm)
+    mt = compute_metrics(tight)
+    T = pb.options.t_end
+    rms = {"acc_rms": mt["acc_rms"], "force_rms": mt["force_rms"], "tire_load_rms": mt["tire_load_rms"],
+           "susp_travel_rms": math.sqrt(tight.integrals["travel"] / T)}
+    f_check = sum(w * rms[t] / nlp.normalisers[t] for t, w in pb.weights if w > 0)
+    rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
+    cons_tight = _constraint_table(pb, mt, ev.assessment.diagnostics, thm, nlp.design, gains, tight)
+    if rel > VERIFY_RTOL:
+        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
+                            f"the re-simulated objective differs from the solver's by {rel:.1e} "
+                            f"(relative), more than {VERIFY_RTOL:.0e}.", pb, st, seconds, thm)
+    if not (_honoured(cons) and _honoured(cons_tight)):
+        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
+                            "the re-simulated design breaks a limit the solver reported as met.",
+                            pb, st, seconds, thm)
+    n_conv = sum(r.converged for r in results)
+    return TuningResult(STATUS_OPTIMAL, gains, m, cons, results, best, ev,
+                        f"best of {len(results)} starts ({n_conv} converged); verified by a fresh "
+                        f"integrator at 100x tighter tolerances (objective agrees to {rel:.1e}).",
+                        pb, st, seconds, thm)
+
+
+@dataclass
+class ComparisonRow:
+    """One line of the tuned-versus-paper comparison."""
+
+    label: str
+    controller: str
+    coordinates: str
+    source: str
+    status: str
+    gains: dict | None
+    metrics: dict | None
+    within_limits: bool | None
+    reason: str | None = None
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def _within(problem, metrics):
+    if metrics is None:
+        return None
+    lim = problem.limits
+    return bool(metrics["susp_travel_peak"] <= lim.travel and metrics["force_peak"] <= lim.force)
+
+
+def _row_from_evaluation(problem, ev, source):
+    return ComparisonRow(ev.label, ev.controller, ev.coordinates, source,
+                         "simulated" if ev.realizable else "refused", ev.gains_dict(), ev.metrics,
+                         _within(problem, ev.metrics), ev.assessment.reason)
+
+
+def _row_from_tuning(res):
+    pb = res.problem
+    ev = res.evaluation
+    return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
+                         "tuned", res.status, ev.gains_dict() if ev else None, res.metrics,
+                         _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message)
+
+
+def comparison(problem, settings=None, progress=None, tuned=None):
+    """The comparison users need (passive; backstepping paper and tuned; dobc paper and tuned).
+
+    Both controllers are tuned under the limits of ``problem``: the conventional law on c only
+    in physical coordinates, the proposed law as ``problem`` says (or scaled coordinates when
+    ``problem`` is a backstepping problem). ``tuned`` maps controller -> TuningResult already
+    computed. Returns (rows, {controller: TuningResult}).
+    """
+    settings = settings or SolverSettings()
+    tuned = dict(tuned or {})
+    common = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
+                  limits=problem.limits, weights=problem.weights, gain_cap=problem.gain_cap)
+    if "backstepping" not in tuned:
+        pb = problem if problem.controller == "backstepping" else TuningProblem(
+            controller="backstepping", coordinates="physical", **common)
+        tuned["backstepping"] = tune(pb, settings, progress)
+    if "dobc" not in tuned:
+        pb = problem if problem.controller == "dobc" else TuningProblem(
+            controller="dobc", coordinates="scaled", observer=problem.observer,
+            theorem=problem.theorem, **common)
+        tuned["dobc"] = tune(pb, settings, progress)
+    paper = Gains()
+    kw = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
+              gain_cap=problem.gain_cap)
+    rows = [
+        _row_from_evaluation(problem, evaluate("passive", paper, **kw), "-"),
+        _row_from_evaluation(problem, evaluate("backstepping", paper, "physical", **kw), "paper"),
+        _row_from_tuning(tuned["backstepping"]),
+        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", problem.observer, **kw), "paper"),
+        _row_from_tuning(tuned["dobc"]),
+    ]
+    return rows, tuned
