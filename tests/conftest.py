@@ -251,6 +251,13 @@ def designs(paper_car):
 
 
 @pytest.fixture(scope="session")
+def coefficients(paper_car):
+    """b1..b5, g4, g4r of the published car, typed from DESIGN section 1."""
+    v = paper_car
+    return plant_coefficients(v.Mb, v.Mus, v.Ka, v.Kt, v.Ca)
+
+
+@pytest.fixture(scope="session")
 def hand_loop():
     return HandLoop
 

@@ -44,17 +44,11 @@ def _assert_spectrum(ref, got):
     assert not bad.any(), f"eigenvalues differ: ref {a[bad]}, got {b[bad]}"
 
 
-def _closed_form_33(v, c, y):
+def _closed_form_33(k, c, y):
     """The corrected eq. (33) (DESIGN 2.5), physical coordinates, typed by hand."""
     c1, c2, c3, c4 = c
     y1, y2, y3, y4 = y
-    Mb, Mus, Ka, Kt, Ca = v.Mb, v.Mus, v.Ka, v.Kt, v.Ca
-    g4 = 1 / Mb + 1 / Mus
-    b1 = -Kt / (Mb + Mus)
-    b2 = Kt * Mb / (Mb + Mus)
-    b3 = Kt / (Mus * (Mb + Mus))
-    b4 = -(Ka * g4 + b3 * Mb)
-    b5 = -Ca * g4
+    g4, b1, b2, b3, b4, b5 = k["g4"], k["b1"], k["b2"], k["b3"], k["b4"], k["b5"]
     gamma1 = c1 * c2 + 1 + b1
     gamma2 = c1 + c2
     gamma3 = b2
@@ -74,7 +68,7 @@ def _closed_form_33(v, c, y):
 # Backstepping-like law (33)
 # --------------------------------------------------------------------------------------------
 
-def test_backstepping_law_equals_corrected_eq33(paper_car, designs):
+def test_backstepping_law_equals_corrected_eq33(paper_car, designs, coefficients):
     """AD-derived law == hand-typed corrected (33), relative 1e-9, random c in [1, 100]."""
     d = designs[("backstepping", "physical")]
     rng = np.random.default_rng(20240601)
@@ -83,7 +77,7 @@ def test_backstepping_law_equals_corrected_eq33(paper_car, designs):
         gains = Gains(c, tuple(rng.uniform(1.0, 500.0, 2)), tuple(rng.uniform(0.1, 10.0, 2)))
         # states of road-scale size: y1 ~ 349 kg * 5 cm, y2 ~ its rate, y3 ~ 5 cm, y4 ~ its rate
         y = rng.standard_normal(4) * np.array([20.0, 200.0, 0.05, 1.0])
-        ref = _closed_form_33(paper_car, c, y)
+        ref = _closed_form_33(coefficients, c, y)
         got = float(d.law(y, np.zeros(2), gains.vector()))
         assert got == pytest.approx(ref, rel=1e-9, abs=0)
 
@@ -102,7 +96,7 @@ def test_backstepping_law_ignores_dhat(designs):
     assert np.all(K[0, 4:] == 0.0)
 
 
-def test_backstepping_gain_matrix_is_law_jacobian(paper_car, designs):
+def test_backstepping_gain_matrix_is_law_jacobian(paper_car, designs, coefficients):
     """K of u = K @ [y; d_hat] reproduces the closed form at unit states (the law is linear)."""
     d = designs[("backstepping", "physical")]
     c = (11.0, 22.0, 33.0, 44.0)
@@ -110,7 +104,7 @@ def test_backstepping_gain_matrix_is_law_jacobian(paper_car, designs):
     for i in range(4):
         e = np.zeros(4)
         e[i] = 1.0
-        assert K[0, i] == pytest.approx(_closed_form_33(paper_car, c, e), rel=1e-9)
+        assert K[0, i] == pytest.approx(_closed_form_33(coefficients, c, e), rel=1e-9)
 
 
 # --------------------------------------------------------------------------------------------
