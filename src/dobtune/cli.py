@@ -165,8 +165,9 @@ def comparison_table(rows):
 def _progress(label):
     def report(k, n, r):
         obj = f"{r.objective:.5g}" if math.isfinite(r.objective) else "-"
-        print(f"[{label}] start {k}/{n}: {r.status}, objective {obj}, {r.iterations} iterations, "
-              f"{r.seconds:.1f} s", file=sys.stderr, flush=True)
+        which = "paper's gains" if r.index == n - 1 else f"start {r.index + 1}"
+        print(f"[{label}] {k}/{n} done ({which}): {r.status}, objective {obj}, "
+              f"{r.iterations} iterations, {r.seconds:.1f} s", file=sys.stderr, flush=True)
     return report
 
 
@@ -323,7 +324,8 @@ def build_parser():
     t.add_argument("--gain-cap", type=_positive("--gain-cap"), default=1e12,
                    help="largest |feedback gain| allowed (1e12)")
     t.add_argument("--constraints", default="aggregate", choices=["aggregate", "pointwise"])
-    t.add_argument("--max-iter", type=_count("--max-iter", 1), default=100)
+    t.add_argument("--max-iter", type=_count("--max-iter", 1), default=50,
+                   help="IPOPT iterations per start (50)")
     t.add_argument("--jobs", type=_count("--jobs", 1), default=min(2, os.cpu_count() or 1),
                    help="parallel processes for the starts (default: min(2, cores))")
     t.add_argument("--t-end", type=_positive("--t-end"), default=3.0)

@@ -198,6 +198,9 @@ class SolverSettings:
         log(2N)/ks_rho of the limit); 'pointwise', two-sided bounds at every grid point.
     ks_rho : float
         Sharpness of the aggregate, in units of 1/limit.
+    max_steps : int
+        CVODES step limit per road piece inside the solver (a normal design needs ~300-800);
+        designs needing more are treated as evaluation errors, so IPOPT backs off.
     ipopt : tuple of (key, value)
         Extra IPOPT options.
     """
@@ -205,16 +208,17 @@ class SolverSettings:
     starts: int = 8
     seed: int = 0
     jobs: int = 1
-    max_iter: int = 100
+    max_iter: int = 50
     tol: float = 1e-6
     hessian: str = "limited-memory"
     sensitivity: str = "forward"
     constraints: str = "aggregate"
     ks_rho: float = 2000.0
+    max_steps: int = 5000
     ipopt: tuple = ()
 
     def __post_init__(self):
-        for k, lo in (("starts", 0), ("jobs", 1), ("max_iter", 1)):
+        for k, lo in (("starts", 0), ("jobs", 1), ("max_iter", 1), ("max_steps", 100)):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
                 raise InputError(key=k, expected=f"an integer >= {lo}", found=repr(v))
@@ -255,7 +259,10 @@ class TuningNLP:
         for k, i in enumerate(self.index):
             theta[i] = ca.exp(w[k])
         theta = ca.vertcat(*theta)
-        sim = self.loop.symbolic(pb.options, settings.sensitivity)
+        # A design so stiff that CVODES needs more than max_steps steps per road piece fails
+        # fast; IPOPT treats that as an evaluation error and shortens its step.
+        sim = self.loop.symbolic(replace(pb.options, max_num_steps=settings.max_steps),
+                                 settings.sensitivity)
         X, Q = sim(ca.DM.zeros(self.loop.nx), theta)
         road = ca.DM(np.asarray(pb.road(grid), dtype=float).reshape(1, -1))
         S = self.loop.signals.map(N)(X, ca.repmat(theta, 1, N), road)
@@ -329,37 +336,45 @@ class TuningNLP:
     def project(self, theta):
         """A start inside the bounds, meeting the theorem's conditions and the gain cap.
 
-        Clips to the bounds, then raises eps (and if needed lambda) in steps of 2x until the
-        design is admissible; this is how the paper's gains become a usable start.
+        Clips to the bounds; where lambda_j/omega <= n_j*eps_j, lowers eps_j to half the
+        largest value the theorem allows (raising lambda_j only if eps_j is fixed or at its
+        bound); then, while the largest feedback gain exceeds a thousandth of the cap, doubles
+        eps_j (raising lambda_j where the theorem then needs it). This is how the paper's
+        gains become a usable start.
         """
         th = np.asarray(theta, dtype=float).copy()
-        pb = self.problem
+        pb, design = self.problem, self.design
+        free = set(self.free)
+
+        def clip(i, v):
+            lo, hi = pb.bound(GAIN_NAMES[i])
+            return min(max(v, lo * 1.0001), hi / 1.0001)
+
         for n in self.free:
             i = GAIN_NAMES.index(n)
-            lo, hi = pb.bound(n)
-            th[i] = min(max(th[i], lo * 1.0001), hi / 1.0001)
-        design = self.design
+            th[i] = clip(i, th[i])
+        counts = design.young_counts or ()
+        om = design.coordinates.omega
+        def theorem_fix(lower_eps):
+            if not pb.theorem:
+                return
+            for j, n in enumerate(counts):
+                li, ei = 4 + j, 6 + j
+                if th[li] / om > n * th[ei] * math.exp(2 * THEOREM_MARGIN):
+                    continue
+                if lower_eps and GAIN_NAMES[ei] in free:
+                    th[ei] = clip(ei, th[li] / (om * n) / 2)
+                if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN) and GAIN_NAMES[li] in free:
+                    th[li] = clip(li, 2 * n * th[ei] * om)
+
+        theorem_fix(lower_eps=True)
         for _ in range(60):
-            ok_cap = np.max(np.abs(design.gain_matrix(Gains.from_vector(th)))) < pb.gain_cap * 1e-3
-            ok_thm = not (pb.theorem and design.young_counts) or design.theorem_conditions(
-                Gains.from_vector(th))
-            if ok_cap and ok_thm:
+            if np.max(np.abs(design.gain_matrix(Gains.from_vector(th)))) < pb.gain_cap * 1e-3:
                 break
-            if not ok_cap:
-                for n in ("eps1", "eps2"):
-                    if n in self.free:
-                        i = GAIN_NAMES.index(n)
-                        th[i] = min(th[i] * 2, pb.bound(n)[1] / 1.0001)
-            if not ok_thm or not ok_cap:
-                om = design.coordinates.omega
-                for j, n in enumerate(design.young_counts or ()):
-                    li, ei = 4 + j, 6 + j
-                    if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN):
-                        if GAIN_NAMES[li] in self.free:
-                            th[li] = min(n * th[ei] * om * 1.5, pb.bound(GAIN_NAMES[li])[1] / 1.0001)
-                        if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN) \
-                                and GAIN_NAMES[ei] in self.free:
-                            th[ei] = max(th[li] / om / n / 1.5, pb.bound(GAIN_NAMES[ei])[0] * 1.0001)
+            for i in (6, 7):
+                if GAIN_NAMES[i] in free:
+                    th[i] = clip(i, th[i] * 2)
+            theorem_fix(lower_eps=False)
         return th
 
     def solve(self, theta0):
@@ -397,6 +412,7 @@ class StartResult:
     violation: float
     gains: list
     start: list
+    index: int = -1
 
     @property
     def converged(self):
@@ -408,7 +424,7 @@ class StartResult:
 
     def as_dict(self):
         f = self.objective if math.isfinite(self.objective) else None
-        return {"status": self.status, "objective": f, "iterations": self.iterations,
+        return {"index": self.index, "status": self.status, "objective": f, "iterations": self.iterations,
                 "seconds": round(self.seconds, 3),
                 "violation": self.violation if math.isfinite(self.violation) else None,
                 "gains": dict(zip(GAIN_NAMES, self.gains))}
@@ -443,12 +459,14 @@ def start_points(nlp):
 _WORKER_NLP = {}
 
 
-def _solve_in_worker(problem, settings, theta0):
+def _solve_in_worker(problem, settings, theta0, index):
     key = (problem, settings)
     if key not in _WORKER_NLP:
         _WORKER_NLP.clear()
         _WORKER_NLP[key] = TuningNLP(problem, settings)
-    return _WORKER_NLP[key].solve(theta0)
+    res = _WORKER_NLP[key].solve(theta0)
+    res.index = index
+    return res
 
 
 @dataclass
@@ -553,7 +571,7 @@ def tune(problem=None, settings=None, progress=None):
         import multiprocessing as mp
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
         with ProcessPoolExecutor(max_workers=min(settings.jobs, len(starts)), mp_context=ctx) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, th): k for k, th in enumerate(starts)}
+            futs = {ex.submit(_solve_in_worker, problem, settings, th, k): k for k, th in enumerate(starts)}
             from concurrent.futures import as_completed
             for done, fut in enumerate(as_completed(futs), 1):
                 k = futs[fut]
@@ -563,6 +581,7 @@ def tune(problem=None, settings=None, progress=None):
     else:
         for k, th in enumerate(starts):
             results[k] = nlp.solve(th)
+            results[k].index = k
             if progress:
                 progress(k + 1, len(starts), results[k])
     return _conclude(nlp, results, time.perf_counter() - t0)
