@@ -25,6 +25,7 @@ test-slow: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_simulate.py
+	$(BIN)/python bench/bench_tune.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -89,7 +89,7 @@ def linear_model(loop, gains):
     return A, b
 
 
-def scipy_runner(loop, gains, options, method):
+def scipy_runner(loop, gains, options, method, with_jac=True):
     """A zero-argument callable integrating the numpy closed loop piecewise on the output grid."""
     from scipy.integrate import solve_ivp
 
@@ -114,7 +114,8 @@ def scipy_runner(loop, gains, options, method):
             t_eval = np.clip(grid[sel], a, e)
             if t_eval.size == 0 or abs(t_eval[-1] - e) > 1e-12:
                 t_eval = np.append(t_eval, e)  # always return the state at the piece's end
-            sol = solve_ivp(rhs, (a, e), xk, method=method, t_eval=t_eval, jac=jac,
+            sol = solve_ivp(rhs, (a, e), xk, method=method, t_eval=t_eval,
+                            jac=jac if with_jac else None,
                             rtol=options.reltol, atol=options.abstol)
             if not sol.success:
                 raise RuntimeError(f"scipy {method} failed: {sol.message}")
@@ -204,13 +205,17 @@ def main(argv=None):
     if scipy is not None:
         th = GAINS.vector()
         road = traj.road.reshape(1, -1)
+        # The issue's setup is the same numpy right-hand side; scipy then estimates the
+        # Jacobian by finite differences. Giving it the exact constant Jacobian is shown too.
         for method in ("LSODA", "Radau"):
-            run = scipy_runner(loop, GAINS, OPTIONS, method)
-            secs, (X, info) = best_of(run, rep_s)
-            S = np.array(loop.signals.map(grid.size)(X, th, road), dtype=float)
-            checks.append((method, max_rel_diff(traj.states[2], X[2]),
-                           max_rel_diff(traj.signals["body"], S[2]), info))
-            rows.append((f"scipy {method} (scipy {scipy.__version__})", secs, method))
+            for with_jac in (False, True):
+                run = scipy_runner(loop, GAINS, OPTIONS, method, with_jac)
+                secs, (X, info) = best_of(run, rep_s)
+                S = np.array(loop.signals.map(grid.size)(X, th, road), dtype=float)
+                label = f"{method}{' +jac' if with_jac else ''}"
+                checks.append((label, max_rel_diff(traj.states[2], X[2]),
+                               max_rel_diff(traj.signals["body"], S[2]), info))
+                rows.append((f"scipy {label} (scipy {scipy.__version__})", secs, (method, with_jac)))
 
     print(f"{'method':<34}{'seconds':>12}{'ratio to dobtune':>20}")
     for name, secs, _ in rows:
@@ -219,12 +224,14 @@ def main(argv=None):
     for method, dy3, dbody, info in checks:
         print(f"agreement with {method}: max rel. diff travel y3 {dy3:.2e}, body {dbody:.2e} "
               f"(scipy: {info['nfev']} rhs evals, {info['njev']} jac evals, {info['nlu']} LUs)")
-    for name, secs, method in rows:
-        if method is None:
+    for name, secs, key in rows:
+        if key is None:
             continue
+        method, with_jac = key
         ratio, target = secs / d["seconds"], TARGETS[method]
         flag = "" if ratio >= target else "  BELOW TARGET"
-        print(f"speed-up vs {method}: {ratio:.1f}x (target >= {target:g}x){flag}")
+        how = "given the exact Jacobian" if with_jac else "same rhs, scipy's own Jacobian"
+        print(f"speed-up vs {method} ({how}): {ratio:.1f}x (target >= {target:g}x){flag}")
 
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "

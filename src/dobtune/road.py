@@ -6,8 +6,12 @@ import numbers
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from .errors import InputError
+
+#: compiled r(t) per road (roads are immutable and hashable)
+_EVALUATORS = {}
 
 
 class Road:
@@ -42,12 +46,13 @@ class Road:
         return out
 
     def __call__(self, t):
-        """Evaluate r at numeric times (float or array)."""
-        ts = ca.SX.sym("t")
-        f = ca.Function("r", [ts], [self.expression(ts)])
-        import numpy as np
+        """Evaluate r at numeric times (float or array), m."""
+        f = _EVALUATORS.get(self)
+        if f is None:
+            ts = ca.SX.sym("t")
+            f = _EVALUATORS[self] = ca.Function("r", [ts], [self.expression(ts)])
         t = np.asarray(t, dtype=float)
-        return np.array(f.map(t.size)(t.reshape(1, -1))).reshape(t.shape)
+        return np.array(f.map(max(t.size, 1))(t.reshape(1, -1))).reshape(t.shape)
 
     def describe(self):
         """Parameters that define the road, for results."""

@@ -142,6 +142,10 @@ class ClosedLoop:
         self.signals = ca.Function("signals", [x, th, r], [sig], ["x", "gains", "r"], ["signals"])
         self._jac = ca.Function("A_cl", [th], [ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, r),
                                                              ca.DM.zeros(self.nx + 1))])
+        # For this plant the signals are linear in [x; r]: evaluate them as one matrix product.
+        xr = ca.vertcat(x, r)
+        self._signal_matrix = (ca.Function("C", [th], [ca.densify(ca.jacobian(sig, xr))])
+                               if ca.is_linear(sig, xr) else None)
         self._segments = {}
 
     def closed_loop_matrix(self, gains):
@@ -224,6 +228,9 @@ class ClosedLoop:
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
             raise SimulationError("CVODES returned non-finite values")
         road = np.asarray(self.road(grid), dtype=float)
-        S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
+        if self._signal_matrix is not None:
+            S = np.array(self._signal_matrix(th), dtype=float) @ np.vstack([X, road])
+        else:
+            S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
         signals = {k: S[i] for i, k in enumerate(SIGNALS)}
         return Trajectory(grid, X, signals, road, dict(zip(QUAD_NAMES, q)), stats, options, gains)
