@@ -284,6 +284,58 @@ def tuning_summary(res):
     return "\n".join(lines)
 
 
+def cmd_validate(args):
+    from .study import load_study
+
+    study = load_study(args.file, [_override(x) for x in args.set or []])
+    pts = study.points()
+    tuned = sum(p.tuned for p in pts)
+    print(f"{args.file}: valid study '{study.name}': {len(pts)} point(s) "
+          f"({tuned} tuned, {len(pts) - tuned} simulated)")
+    return EXIT_OK
+
+
+def _override(text):
+    from .study import parse_override
+    return parse_override(text)
+
+
+def cmd_run(args):
+    from .report import write_report
+    from .runner import results_dir, run_study
+    from .study import load_study
+
+    study = load_study(args.file, [_override(x) for x in args.set or []])
+    results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
+    scheduler = args.scheduler
+    print(f"running '{study.name}': {len(study.points())} point(s) -> "
+          f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
+    manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
+                         progress=not args.quiet)
+    paths = write_report(manifest["dir"])
+    print(f"report: {os.path.join(manifest['dir'], 'report')} ({len(paths)} files)")
+    bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
+    return EXIT_FAILED if bad else EXIT_OK
+
+
+def cmd_report(args):
+    from .report import write_report
+
+    if not os.path.isdir(args.dir) or not os.path.exists(os.path.join(args.dir, "manifest.json")):
+        raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
+                         found="no manifest.json")
+    paths = write_report(args.dir)
+    print(f"report: {os.path.join(args.dir, 'report')} ({len(paths)} files)")
+    return EXIT_OK
+
+
+def cmd_schema(args):
+    from .study import json_schema
+
+    print(json.dumps(json_schema(), indent=2))
+    return EXIT_OK
+
+
 def build_parser():
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
@@ -335,6 +387,29 @@ def build_parser():
     t.add_argument("--vehicle", default=None)
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
+
+    v = sub.add_parser("validate", help="check a study file (every error at once)")
+    v.add_argument("file")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
+    v.set_defaults(func=cmd_validate)
+
+    r = sub.add_parser("run", help="run a study file and write its report")
+    r.add_argument("file")
+    r.add_argument("--out", default="results", help="results root (default results/)")
+    r.add_argument("--jobs", type=_count("--jobs", 1), default=1, help="local worker processes (1)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (needs dobtune[dask])")
+    r.add_argument("--force", action="store_true", help="recompute points already finished")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("report", help="tables and figures from a study's stored results")
+    rp.add_argument("dir")
+    rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("schema", help="print the study format as JSON Schema")
+    sc.set_defaults(func=cmd_schema)
     return p
 
 

@@ -439,8 +439,9 @@ def latin_hypercube(n, lows, highs, seed):
     return np.exp(lo + u * (hi - lo))
 
 
-def start_points(nlp):
-    """Projected Latin-hypercube starts, then the paper's gains projected (always last)."""
+def start_points(nlp, extra=None):
+    """Projected Latin-hypercube starts, any ``extra`` starts ({gain: value}), then the paper's
+    gains projected (always last)."""
     pb, st = nlp.problem, nlp.settings
     lows = np.array([pb.bound(n)[0] for n in nlp.free])
     highs = np.array([pb.bound(n)[1] for n in nlp.free])
@@ -448,6 +449,12 @@ def start_points(nlp):
     for row in latin_hypercube(st.starts, lows, highs, st.seed):
         th = nlp.base.copy()
         th[nlp.index] = row
+        pts.append(nlp.project(th))
+    for ex in extra or ():
+        th = nlp.base.copy()
+        th[nlp.index] = np.array(PAPER_GAINS, dtype=float)[nlp.index]
+        for name, value in ex.items():
+            th[GAIN_NAMES.index(name)] = float(value)
         pts.append(nlp.project(th))
     paper = np.array(PAPER_GAINS, dtype=float)
     th = nlp.base.copy()
@@ -546,7 +553,7 @@ def _honoured(constraints):
     return True
 
 
-def tune(problem=None, settings=None, progress=None):
+def tune(problem=None, settings=None, progress=None, extra_starts=None):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
 
     Parameters
@@ -556,6 +563,8 @@ def tune(problem=None, settings=None, progress=None):
     settings : SolverSettings, optional
     progress : callable, optional
         Called as ``progress(k, n, StartResult)`` when each start finishes.
+    extra_starts : list of dict, optional
+        More start points, {gain name: value} (others at the paper's values), projected.
 
     Returns
     -------
@@ -565,7 +574,7 @@ def tune(problem=None, settings=None, progress=None):
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
     nlp = TuningNLP(problem, settings)
-    starts = start_points(nlp)
+    starts = start_points(nlp, extra_starts)
     results = [None] * len(starts)
     if settings.jobs > 1 and len(starts) > 1:
         import multiprocessing as mp

@@ -1,0 +1,302 @@
+"""Executing a study's points: serially, in a local process pool, or on a Dask cluster.
+
+Each finished point is written at once, atomically (temporary file, fsync, rename), as
+``points/<hash>.json`` where the hash is that of the point's resolved configuration. A rerun
+skips points whose file exists with the same hash, so an interrupted run loses no finished
+point and leaves no partial file.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from . import PAPER_GAINS, __version__
+from ._casadi import CASADI_VERSION
+from .errors import InputError
+
+RESULT_VERSION = 1
+
+
+def atomic_write(path, text):
+    """Write text to path so that a reader sees the old file or the whole new one, never part."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _clean(v):
+    """JSON-safe copy: non-finite floats become strings, numpy scalars become Python."""
+    if isinstance(v, dict):
+        return {str(k): _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return _clean(v.tolist())
+    if isinstance(v, (np.floating, float)):
+        f = float(v)
+        return f if math.isfinite(f) else ("inf" if f > 0 else "-inf" if f < 0 else "nan")
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _trajectory(traj):
+    if traj is None:
+        return None
+    sig = {k: [float(f"{x:.7g}") for x in v] for k, v in traj.signals.items()}
+    return {"time": [float(f"{x:.7g}") for x in traj.time], "road": [float(f"{x:.7g}") for x in traj.road],
+            "signals": sig}
+
+
+def execute_point(objects, controller, meta, tune_jobs=1):
+    """Run one point (in any process). Returns the result document (a dict).
+
+    Parameters
+    ----------
+    objects : dict
+        From :meth:`dobtune.study.Point.build` (picklable dataclasses).
+    controller : dict
+        The point's controller block.
+    meta : dict
+        hash, labels and configuration, copied into the result.
+    """
+    from .design import Gains
+    from .evaluation import evaluate
+    from .tune import SolverSettings, tune
+
+    t0 = time.perf_counter()
+    out = dict(meta)
+    out["format"] = RESULT_VERSION
+    kind = controller["type"]
+    if "problem" in objects:
+        pb = objects["problem"]
+        settings = replace(objects["settings"], jobs=tune_jobs)
+        res = tune(pb, settings, extra_starts=[objects.get("initial")] if objects.get("initial") else None)
+        out["mode"] = "tuned"
+        out["status"] = res.status
+        out["result"] = res.as_dict()
+        tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
+        paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
+                         pb.omega, pb.gain_cap)
+        out["paper"] = paper.as_dict()
+        out["paper"]["trajectory"] = _trajectory(paper.assessment.trajectory)
+    else:
+        ev = evaluate(kind, objects["gains"], objects["coordinates"], controller["observer"],
+                      objects["vehicle"], objects["road"], objects["options"], controller.get("omega"),
+                      meta["config"]["limits"]["gain_cap"])
+        out["mode"] = "fixed"
+        out["status"] = "simulated" if ev.realizable else "refused"
+        out["result"] = ev.as_dict()
+        tr = ev.assessment.trajectory
+        out["paper"] = None
+    out["trajectory"] = _trajectory(tr)
+    out["seconds"] = time.perf_counter() - t0
+    return _clean(out)
+
+
+def _git_commit():
+    try:
+        here = os.path.dirname(os.path.abspath(__file__))
+        r = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True,
+                           timeout=5)
+        return r.stdout.strip() or None if r.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _now():
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+class Progress:
+    """A progress line on stderr: points done of total, the current point, ETA."""
+
+    def __init__(self, total, stream=None, enabled=True):
+        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def _bar(self, width=24):
+        frac = self.done / self.total if self.total else 1.0
+        n = int(round(frac * width))
+        return "[" + "#" * n + "-" * (width - n) + "]"
+
+    def update(self, label, status, skipped=False):
+        self.done += 1
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.t0
+        rate = elapsed / self.done if self.done else 0
+        eta = rate * (self.total - self.done)
+        what = "cached" if skipped else status
+        line = (f"{self._bar()} {self.done}/{self.total} {label}: {what}  "
+                f"elapsed {elapsed:.0f} s, ETA {eta:.0f} s")
+        print(line, file=self.stream, flush=True)
+
+
+def results_dir(out_root, study_name):
+    """results/<study>, refusing anything that would land outside the results root."""
+    root = os.path.realpath(out_root)
+    target = os.path.realpath(os.path.join(root, study_name))
+    if os.path.dirname(target) != root:
+        raise InputError(key="name", expected="a plain folder name", found=repr(study_name))
+    return target
+
+
+def _load_existing(path, h):
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        return doc if doc.get("hash") == h else None
+    except (OSError, ValueError):
+        return None
+
+
+def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, progress=True):
+    """Run every point of ``study``; returns the manifest (dict).
+
+    Parameters
+    ----------
+    study : Study
+    out_root : str
+        Results root; the study writes to ``out_root/<study name>/``.
+    jobs : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``), or a
+        ``distributed.Client`` / ``LocalCluster`` object.
+    force : bool
+        Recompute points already finished.
+    """
+    import yaml
+
+    points = study.points()
+    out = results_dir(out_root, study.name)
+    pdir = os.path.join(out, "points")
+    os.makedirs(pdir, exist_ok=True)
+    atomic_write(os.path.join(out, "study.resolved.yaml"),
+                 yaml.safe_dump(_clean(study.resolved()), sort_keys=False))
+    manifest = {
+        "study": study.name, "source": os.path.abspath(study.source), "study_hash": study.hash(),
+        "dobtune": __version__, "casadi": CASADI_VERSION, "numpy": np.__version__,
+        "python": platform.python_version(), "git_commit": _git_commit(),
+        "seeds": sorted({p.doc["solver"]["seed"] for p in points if p.tuned}),
+        "started": _now(), "finished": None, "status": "running",
+        "points": [{"hash": p.hash, "label": p.label, "status": "pending",
+                    "file": f"points/{p.hash}.json"} for p in points],
+    }
+    index = {p.hash: i for i, p in enumerate(points)}
+
+    def save_manifest():
+        atomic_write(os.path.join(out, "manifest.json"), json.dumps(manifest, indent=2))
+
+    bar = Progress(len(points), enabled=progress)
+    todo = []
+    seen = set()
+    for p in points:
+        path = os.path.join(pdir, f"{p.hash}.json")
+        if p.hash in seen:
+            continue
+        seen.add(p.hash)
+        doc = None if force else _load_existing(path, p.hash)
+        if doc is not None:
+            manifest["points"][index[p.hash]]["status"] = doc["status"]
+            bar.update(p.label, doc["status"], skipped=True)
+        else:
+            todo.append(p)
+    save_manifest()
+
+    def finish(p, doc):
+        atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(doc))
+        manifest["points"][index[p.hash]]["status"] = doc["status"]
+        save_manifest()
+        bar.update(p.label, doc["status"])
+
+    def payload(p):
+        meta = {"hash": p.hash, "study": study.name, "case": p.case, "overrides": _clean(p.overrides),
+                "label": p.label, "scenario": p.scenario["name"], "controller": p.controller["name"],
+                "controller_type": p.controller["type"], "config": _clean(p.config)}
+        return p.objects, p.controller, meta
+
+    try:
+        if scheduler is not None:
+            _run_dask(todo, payload, finish, scheduler)
+        elif jobs > 1 and len(todo) > 1:
+            _run_pool(todo, payload, finish, jobs)
+        else:
+            # serial points: the tuning's starts may use the cores instead
+            tj = max(1, min(2, os.cpu_count() or 1))
+            for p in todo:
+                finish(p, execute_point(*payload(p), tune_jobs=tj))
+    except KeyboardInterrupt:
+        manifest["status"] = "interrupted"
+        manifest["finished"] = _now()
+        save_manifest()
+        raise
+    manifest["status"] = "complete"
+    manifest["finished"] = _now()
+    save_manifest()
+    manifest["dir"] = out
+    return manifest
+
+
+def _run_pool(todo, payload, finish, jobs):
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
+    ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx)
+    try:
+        futs = {ex.submit(execute_point, *payload(p)): p for p in todo}
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                finish(futs[f], f.result())
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)
+        for proc in list(getattr(ex, "_processes", {}).values()):
+            proc.terminate()
+        raise
+    ex.shutdown(wait=True)
+
+
+def _run_dask(todo, payload, finish, scheduler):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise InputError(key="--scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
+                         found="dask.distributed is not installed") from None
+    own = isinstance(scheduler, str)
+    client = Client(scheduler, timeout=20) if own else (
+        scheduler if hasattr(scheduler, "submit") else Client(scheduler))
+    try:
+        futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
+        for f in as_completed(list(futs)):
+            finish(futs[f], f.result())
+    finally:
+        if own:
+            client.close()
