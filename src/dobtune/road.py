@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import numbers
 from dataclasses import dataclass
 
 import casadi as ca
@@ -104,3 +105,282 @@ class Bump(Road):
     def describe(self):
         return {"type": "bump", "height": self.height, "start": self.start,
                 "duration": self.duration}
+
+
+def _finite(name, v, positive=False, minimum=None):
+    if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+        raise InputError(key=f"road.{name}", expected="a finite number", found=repr(v))
+    if positive and v <= 0:
+        raise InputError(key=f"road.{name}", expected="a positive number", found=repr(v))
+    if minimum is not None and v < minimum:
+        raise InputError(key=f"road.{name}", expected=f"a number >= {minimum}", found=repr(v))
+    return float(v)
+
+
+def _smoothstep(s):
+    """Quintic smoothstep on [0, 1]: C2 joins to 0 and 1 (value, slope and curvature)."""
+    return s**3 * (10 - 15 * s + 6 * s**2)
+
+
+def _zero(t):
+    return ca.SX(0) if isinstance(t, ca.SX) else 0 * t
+
+
+#: ISO 8608 geometric-mean displacement PSD Gd(n0) at n0 = 0.1 cycles/m, m^3, per road class
+ISO8608_GD0 = {c: 16e-6 * 4**k for k, c in enumerate("ABCDEFGH")}
+ISO8608_N0 = 0.1  # cycles/m
+
+
+@dataclass(frozen=True)
+class ISO8608(Road):
+    """A random road of ISO 8608 class A-H driven at a constant speed, deterministic per seed.
+
+    The profile is a sum of sinusoids z(x) = sum_i a_i*cos(2*pi*n_i*x + phi_i) with spatial
+    frequencies n_i log-spaced over [n_min, n_max] (cycles/m), phases drawn from a seeded
+    generator, and amplitudes a_i = sqrt(2*Gd(n_i)*dn_i) so that its one-sided displacement PSD
+    follows Gd(n) = Gd(n0)*(n/n0)^-w with waviness w = 2 and n0 = 0.1 cycles/m. The height is
+    faded in over [0, fade] s with a C2 ramp so the car starts at rest on a level road.
+
+    Parameters
+    ----------
+    road_class : str
+        'A' to 'H' (Gd(n0) = 16e-6 * 4^k m^3).
+    speed : float
+        Vehicle speed, m/s.
+    seed : int
+        Seed of the phases.
+    components : int
+        Number of sinusoids.
+    n_min, n_max : float
+        Spatial frequency band, cycles/m (default 0.011 to 2.83, the standard's range).
+    fade : float
+        Fade-in time, s.
+    """
+
+    road_class: str = "C"
+    speed: float = 20.0
+    seed: int = 0
+    components: int = 200
+    n_min: float = 0.011
+    n_max: float = 2.83
+    fade: float = 0.5
+
+    def __post_init__(self):
+        if self.road_class not in ISO8608_GD0:
+            raise InputError(key="road.road_class", expected="one of A, B, C, D, E, F, G, H",
+                             found=repr(self.road_class))
+        _finite("speed", self.speed, positive=True)
+        _finite("n_min", self.n_min, positive=True)
+        _finite("n_max", self.n_max, positive=True)
+        _finite("fade", self.fade, positive=True)
+        if not self.n_min < self.n_max:
+            raise InputError(key="road.n_max", expected=f"more than n_min = {self.n_min}", found=repr(self.n_max))
+        for k in ("seed", "components"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < (0 if k == "seed" else 1):
+                raise InputError(key=f"road.{k}", expected="a whole number" + (" >= 1" if k == "components" else " >= 0"),
+                                 found=repr(v))
+
+    def psd(self, n):
+        """Gd(n), m^3 (one-sided displacement PSD in spatial frequency)."""
+        return ISO8608_GD0[self.road_class] * (np.asarray(n, dtype=float) / ISO8608_N0) ** -2.0
+
+    def spectrum(self):
+        """(n_i cycles/m, a_i m, phi_i rad): the sinusoids of the profile."""
+        edges = np.geomspace(self.n_min, self.n_max, self.components + 1)
+        n = np.sqrt(edges[:-1] * edges[1:])
+        # exact band power: integral of Gd over each band (w = 2)
+        power = ISO8608_GD0[self.road_class] * ISO8608_N0**2 * (1 / edges[:-1] - 1 / edges[1:])
+        amp = np.sqrt(2 * power)
+        phase = np.random.default_rng(self.seed).uniform(0.0, 2 * np.pi, self.components)
+        return n, amp, phase
+
+    def profile(self, x):
+        """z(x) in m at distances x (m), numpy, without the fade-in."""
+        n, a, ph = self.spectrum()
+        x = np.asarray(x, dtype=float)
+        return np.cos(2 * np.pi * np.multiply.outer(x, n) + ph) @ a
+
+    @property
+    def breakpoints(self):
+        return (float(self.fade),)
+
+    def _sum(self, t):
+        n, a, ph = self.spectrum()
+        w = 2 * np.pi * n * self.speed
+        return sum(float(ai) * ca.cos(float(wi) * t + float(pi)) for ai, wi, pi in zip(a, w, ph))
+
+    def piece(self, i, t):
+        z = self._sum(t)
+        return z * _smoothstep(t / self.fade) if i == 0 else z
+
+    def describe(self):
+        return {"type": "iso8608", "road_class": self.road_class, "speed": self.speed, "seed": self.seed,
+                "components": self.components, "n_min": self.n_min, "n_max": self.n_max, "fade": self.fade}
+
+
+@dataclass(frozen=True)
+class SmoothStep(Road):
+    """A step of ``height`` m rising over ``rise`` s from ``start`` s with a C2 quintic."""
+
+    height: float = 0.05
+    start: float = 0.5
+    rise: float = 0.05
+
+    def __post_init__(self):
+        _finite("height", self.height)
+        _finite("start", self.start, minimum=0.0)
+        _finite("rise", self.rise, positive=True)
+
+    @property
+    def breakpoints(self):
+        return (float(self.start), float(self.start + self.rise))
+
+    def piece(self, i, t):
+        if i == 0:
+            return _zero(t)
+        if i == 1:
+            return self.height * _smoothstep((t - self.start) / self.rise)
+        return _zero(t) + self.height
+
+    def describe(self):
+        return {"type": "step", "height": self.height, "start": self.start, "rise": self.rise}
+
+
+@dataclass(frozen=True)
+class SineSweep(Road):
+    """A linear chirp of amplitude ``amplitude`` m from f_start to f_end Hz over ``duration`` s,
+    from ``start`` s, with C2 amplitude ramps over the first and last ``ramp`` fraction."""
+
+    amplitude: float = 0.01
+    f_start: float = 0.5
+    f_end: float = 20.0
+    start: float = 0.0
+    duration: float = 10.0
+    ramp: float = 0.1
+
+    def __post_init__(self):
+        _finite("amplitude", self.amplitude)
+        _finite("f_start", self.f_start, positive=True)
+        _finite("f_end", self.f_end, positive=True)
+        _finite("start", self.start, minimum=0.0)
+        _finite("duration", self.duration, positive=True)
+        if not (isinstance(self.ramp, numbers.Real) and 0 < self.ramp <= 0.5):
+            raise InputError(key="road.ramp", expected="a fraction in (0, 0.5]", found=repr(self.ramp))
+
+    @property
+    def breakpoints(self):
+        tr = self.ramp * self.duration
+        a, b = self.start, self.start + self.duration
+        return tuple(sorted({float(a), float(a + tr), float(b - tr), float(b)}))
+
+    def _chirp(self, t):
+        tau = t - self.start
+        k = (self.f_end - self.f_start) / self.duration
+        return self.amplitude * ca.sin(2 * math.pi * (self.f_start * tau + 0.5 * k * tau**2))
+
+    def piece(self, i, t):
+        bps = self.breakpoints
+        n = len(bps)
+        if i == 0 or i >= n:
+            return _zero(t)
+        tr = self.ramp * self.duration
+        if i == 1 and n == 4:
+            return self._chirp(t) * _smoothstep((t - self.start) / tr)
+        if i == n - 1:
+            return self._chirp(t) * _smoothstep((self.start + self.duration - t) / tr)
+        return self._chirp(t)
+
+    def describe(self):
+        return {"type": "sine_sweep", "amplitude": self.amplitude, "f_start": self.f_start,
+                "f_end": self.f_end, "start": self.start, "duration": self.duration, "ramp": self.ramp}
+
+
+@dataclass(frozen=True)
+class TableRoad(Road):
+    """A measured profile: heights at times (s), interpolated by a cubic B-spline (C2).
+
+    Outside the table the height is held at its first and last value. Build it from a CSV file
+    with :func:`read_road_csv`.
+    """
+
+    times: tuple = (0.0, 1.0)
+    heights: tuple = (0.0, 0.0)
+    source: str = ""
+
+    def __post_init__(self):
+        t = np.asarray(self.times, dtype=float)
+        z = np.asarray(self.heights, dtype=float)
+        where = self.source or "road table"
+        if t.ndim != 1 or t.size < 4 or t.size != z.size:
+            raise InputError(source=where, expected="at least 4 (abscissa, height) rows", found=f"{t.size} rows")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(z))):
+            bad = int(np.nonzero(~(np.isfinite(t) & np.isfinite(z)))[0][0])
+            raise InputError(source=where, key=f"row {bad + 2}", expected="finite numbers", found="nan or inf")
+        if np.any(np.diff(t) <= 0):
+            bad = int(np.nonzero(np.diff(t) <= 0)[0][0])
+            raise InputError(source=where, key=f"row {bad + 3}", expected="a strictly increasing abscissa",
+                             found=f"{t[bad + 1]!r} after {t[bad]!r}")
+
+    @property
+    def breakpoints(self):
+        return (float(self.times[0]), float(self.times[-1]))
+
+    def _spline(self):
+        f = _EVALUATORS.get(("spline", self))
+        if f is None:
+            f = _EVALUATORS[("spline", self)] = ca.interpolant(
+                "road", "bspline", [list(map(float, self.times))], list(map(float, self.heights)))
+        return f
+
+    def piece(self, i, t):
+        if i == 0:
+            return _zero(t) + float(self.heights[0])
+        if i == 2:
+            return _zero(t) + float(self.heights[-1])
+        return self._spline()(t)
+
+    def describe(self):
+        return {"type": "csv", "source": self.source, "rows": len(self.times),
+                "t_start": float(self.times[0]), "t_end": float(self.times[-1])}
+
+
+def read_road_csv(path, speed=None):
+    """A :class:`TableRoad` from a CSV file with a header naming the units.
+
+    The header must be ``time_s,height_m`` or ``distance_m,height_m``; a distance column
+    needs ``speed`` (m/s) to become time.
+    """
+    import csv
+
+    p = str(path)
+    try:
+        with open(p, newline="", encoding="utf-8") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as err:
+        raise InputError(f"cannot be read ({err.strerror})", source=p) from None
+    except UnicodeDecodeError:
+        raise InputError("not UTF-8 text", source=p, expected="a CSV file") from None
+    if not rows:
+        raise InputError("the file is empty", source=p, expected="a header time_s,height_m")
+    head = [h.strip().lower() for h in rows[0]]
+    if head not in (["time_s", "height_m"], ["distance_m", "height_m"]):
+        raise InputError(source=p, key="header", expected="time_s,height_m or distance_m,height_m",
+                         found=",".join(rows[0]))
+    xs, zs = [], []
+    for k, row in enumerate(rows[1:], start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != 2:
+            raise InputError(source=p, key=f"row {k}", expected="2 columns", found=f"{len(row)}")
+        try:
+            xs.append(float(row[0]))
+            zs.append(float(row[1]))
+        except ValueError:
+            raise InputError(source=p, key=f"row {k}", expected="numbers", found=repr(",".join(row))) from None
+    if head[0] == "distance_m":
+        if speed is None or not speed > 0:
+            raise InputError(source=p, key="speed", expected="a positive speed in m/s for a distance column",
+                             found=repr(speed))
+        xs = [x / speed for x in xs]
+    return TableRoad(tuple(xs), tuple(zs), p)
