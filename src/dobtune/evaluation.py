@@ -82,7 +82,8 @@ class Evaluation:
 
 
 def evaluate(controller="dobc", gains=None, coordinates="physical", observer="nominal",
-             vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP):
+             vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP, plant=None,
+             weighting=None):
     """Derive a controller, judge whether it can be computed, and simulate it if so.
 
     Parameters
@@ -101,6 +102,10 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
         Time scale of scaled coordinates, rad/s.
     gain_cap : float
         Refuse designs whose largest feedback gain exceeds this.
+    plant : Vehicle, optional
+        The car that is driven, when it differs from the one the law is designed for.
+    weighting : {None, 'wk'}
+        Append the ISO 2631-1 Wk filter and report ``acc_wk_rms``.
 
     Returns
     -------
@@ -110,7 +115,7 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
     gains = gains or Gains()
     options = options or SimOptions()
     design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
-    loop = ClosedLoop(design, observer=observer, road=road or Bump())
+    loop = ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)
     a = assess(loop, gains, options, gain_cap=gain_cap)
     return Evaluation(controller, coordinates, observer, gains, design.theorem_conditions(gains), a,
                       loop, options)

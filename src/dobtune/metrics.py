@@ -11,7 +11,7 @@ from .errors import SimulationError
 #: metric names (SI units): m/s^2, m/s^2, m, m, m, N, N, N
 METRIC_NAMES = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak",
                 "wheel_travel_peak", "force_peak", "force_rms", "tire_load_rms")
-METRIC_UNITS = {"acc_rms": "m/s^2", "acc_peak": "m/s^2", "body_travel_peak": "m",
+METRIC_UNITS = {"acc_wk_rms": "m/s^2", "acc_rms": "m/s^2", "acc_peak": "m/s^2", "body_travel_peak": "m",
                 "susp_travel_peak": "m", "wheel_travel_peak": "m", "force_peak": "N",
                 "force_rms": "N", "tire_load_rms": "N"}
 
@@ -35,7 +35,7 @@ def compute_metrics(traj):
     T = traj.options.t_end
     s, q = traj.signals, traj.integrals
     peak = lambda a: float(np.max(np.abs(a)))  # noqa: E731
-    return {
+    out = {
         "acc_rms": rms(q["acc"], T),
         "acc_peak": peak(s["acc"]),
         "body_travel_peak": peak(s["body"]),
@@ -45,6 +45,9 @@ def compute_metrics(traj):
         "force_rms": rms(q["force"], T),
         "tire_load_rms": rms(q["tire_load"], T),
     }
+    if "acc_wk" in q:
+        out["acc_wk_rms"] = rms(q["acc_wk"], T)  # ISO 2631-1 Wk-weighted body acceleration
+    return out
 
 
 @dataclass
@@ -110,7 +113,7 @@ class Assessment:
 
 def _agree(a, b, rtol):
     worst = 0.0
-    for k in METRIC_NAMES:
+    for k in a:
         scale = max(abs(a[k]), abs(b[k]), 1e-12)
         worst = max(worst, abs(a[k] - b[k]) / scale)
     return worst <= rtol, worst

@@ -13,6 +13,7 @@ from . import _casadi
 from .errors import InputError, SimulationError
 from .observer import Observer
 from .road import Bump
+from .vehicle import PARAMETER_NAMES, SymbolicCar, car_vector
 
 #: integrands of the quadratures, in this order: body acceleration^2, force^2,
 #: dynamic tire load^2, suspension travel^2
@@ -112,7 +113,10 @@ class ClosedLoop:
         Defaults to the paper's bump.
     """
 
-    def __init__(self, design, plant=None, observer="nominal", road=None):
+    def __init__(self, design, plant=None, observer="nominal", road=None, weighting=None):
+        if weighting not in (None, "wk"):
+            raise InputError(key="weighting", expected="wk or none", found=repr(weighting))
+        self.weighting = weighting
         self.design = design
         self.plant = plant if plant is not None else design.vehicle
         self.road = road if road is not None else Bump()
@@ -120,24 +124,49 @@ class ClosedLoop:
         if not design.uses_observer and observer not in ("nominal", "printed"):
             Observer(design.vehicle, observer)  # validates the name
         self.observer_kind = observer
-        self.nx = 4 + (2 if self.observer else 0)
+        self.nx_loop = 4 + (2 if self.observer else 0)
+        Aw = Bw = Cw = Dw = None
+        if weighting == "wk":
+            from .comfort import wk_filter
+            Aw, Bw, Cw, Dw = wk_filter()
+        self.nx = self.nx_loop + (Aw.shape[0] if Aw is not None else 0)
         x = ca.SX.sym("x", self.nx)
         th = ca.SX.sym("gains", 8)
         r = ca.SX.sym("r")
         y = x[:4]
         if self.observer:
-            p = x[4:]
+            p = x[4:6]
             dhat = self.observer.estimate(y, p, th[4:6])
         else:
             dhat = ca.SX.zeros(2)
         u = design.law(y, dhat, th)
-        ydot = self.plant.dynamics(y, u, ca.vertcat(r, r))
+        # The plant's parameters are symbols of the integrator, so one integrator serves every
+        # car variant (robust tuning maps it over them); the design and observer stay nominal.
+        P = ca.SX.sym("car", len(PARAMETER_NAMES))
+        car = SymbolicCar(P)
+        ydot = car.dynamics(y, u, ca.vertcat(r, r))
         xdot = ca.vertcat(ydot, self.observer.dynamics(y, p, u, th[4:6])) if self.observer else ydot
-        out = self.plant.outputs(y, u, r)
-        quad = ca.vertcat(out["acc"] ** 2, u ** 2, out["tire_load"] ** 2, out["travel"] ** 2)
-        sig = ca.vertcat(out["acc"], u, out["body"], out["wheel"], out["travel"], out["tire_load"],
-                         dhat[0], dhat[1])
-        self._sym = (x, th, r)
+        out = car.outputs(y, u, r)
+        quads = [out["acc"] ** 2, u ** 2, out["tire_load"] ** 2, out["travel"] ** 2]
+        sigs = [out["acc"], u, out["body"], out["wheel"], out["travel"], out["tire_load"], dhat[0], dhat[1]]
+        self.quad_names, self.signal_names = list(QUAD_NAMES), list(SIGNALS)
+        if Aw is not None:
+            xw = x[self.nx_loop:]
+            xdot = ca.vertcat(xdot, ca.mtimes(ca.DM(Aw), xw) + ca.DM(Bw) * out["acc"])
+            acc_wk = ca.mtimes(ca.DM(Cw), xw) + float(Dw[0, 0]) * out["acc"]
+            quads.append(acc_wk ** 2)
+            sigs.append(acc_wk)
+            self.quad_names.append("acc_wk")
+            self.signal_names.append("acc_wk")
+        quad, sig = ca.vertcat(*quads), ca.vertcat(*sigs)
+        self._sym = (x, th, r, P)
+        self.car = car_vector(self.plant)
+        self.rhs_family = ca.Function("rhs_family", [x, th, P, r], [xdot, quad],
+                                      ["x", "gains", "car", "r"], ["xdot", "quad"])
+        self.signals_family = ca.Function("signals_family", [x, th, P, r], [sig],
+                                          ["x", "gains", "car", "r"], ["signals"])
+        cv = ca.DM(self.car)
+        xdot, quad, sig = (ca.substitute(e, P, cv) for e in (xdot, quad, sig))
         self.rhs = ca.Function("rhs", [x, th, r], [xdot, quad], ["x", "gains", "r"], ["xdot", "quad"])
         self.signals = ca.Function("signals", [x, th, r], [sig], ["x", "gains", "r"], ["signals"])
         self._jac = ca.Function("A_cl", [th], [ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, r),
@@ -162,7 +191,7 @@ class ClosedLoop:
         if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
-        x, th, r = self._sym
+        x, th, r, P = self._sym
         t = ca.SX.sym("t")
         segs = []
         for i, a, b in self.road.intervals(0.0, options.t_end):
@@ -170,8 +199,8 @@ class ClosedLoop:
             end_on_grid = bool(np.any(np.abs(grid - b) <= 1e-12))
             idx = list(inside) + ([int(np.argmin(np.abs(grid - b)))] if end_on_grid else [])
             tout = [grid[k] for k in inside] + [b]
-            xdot, quad = self.rhs(x, th, self.road.piece(i, t))
-            dae = {"x": x, "p": th, "t": t, "ode": xdot, "quad": quad}
+            xdot, quad = self.rhs_family(x, th, P, self.road.piece(i, t))
+            dae = {"x": x, "p": ca.vertcat(th, P), "t": t, "ode": xdot, "quad": quad}
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol,
                                    abstol=options.abstol, max_num_steps=options.max_num_steps,
                                    sensitivity=sensitivity)
@@ -180,16 +209,24 @@ class ClosedLoop:
             self._segments[key] = segs
         return segs
 
-    def symbolic(self, options, sensitivity=None):
-        """An MX Function (x0, gains) -> (X on the grid [nx, N], integrals at T [4]) to differentiate."""
+    def symbolic(self, options, sensitivity=None, family=False):
+        """An MX Function (x0, gains) -> (X on the grid [nx, N], integrals at T) to differentiate.
+
+        With ``family``, the car's parameters [Mb, Mus, Ka, Kt, Ca] are a third input
+        (x0, gains, car), so the same function can be mapped over car variants.
+        """
         x0 = ca.MX.sym("x0", self.nx)
         th = ca.MX.sym("gains", 8)
+        car = ca.MX.sym("car", len(PARAMETER_NAMES)) if family else ca.MX(ca.DM(self.car))
         cols, q, xk = [x0], 0, x0
         for F, idx, end_on_grid in self.segments(options, sensitivity):
-            res = F(x0=xk, p=th)
+            res = F(x0=xk, p=ca.vertcat(th, car))
             cols.append(res["xf"][:, : len(idx)])
             xk = res["xf"][:, -1]
             q = q + res["qf"][:, -1]
+        if family:
+            return ca.Function("closed_loop_family", [x0, th, car], [ca.hcat(cols), q],
+                               ["x0", "gains", "car"], ["X", "Q"])
         return ca.Function("closed_loop", [x0, th], [ca.hcat(cols), q], ["x0", "gains"], ["X", "Q"])
 
     def simulate(self, gains, options=None, x0=None, fresh=False):
@@ -205,15 +242,16 @@ class ClosedLoop:
         options = options or SimOptions()
         grid = options.grid()
         th = gains.vector()
+        pv = np.concatenate([th, self.car])
         xk = np.zeros(self.nx) if x0 is None else np.asarray(x0, dtype=float)
         X = np.empty((self.nx, grid.size))
         X[:, 0] = xk
-        q = np.zeros(len(QUAD_NAMES))
+        q = np.zeros(len(self.quad_names))
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
         for F, idx, end_on_grid in self.segments(options, fresh=fresh):
             try:
-                res = F(x0=xk, p=th)
+                res = F(x0=xk, p=pv)
             except RuntimeError as err:
                 raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
             xf = np.array(res["xf"], dtype=float)
@@ -232,5 +270,5 @@ class ClosedLoop:
             S = np.array(self._signal_matrix(th), dtype=float) @ np.vstack([X, road])
         else:
             S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
-        signals = {k: S[i] for i, k in enumerate(SIGNALS)}
-        return Trajectory(grid, X, signals, road, dict(zip(QUAD_NAMES, q)), stats, options, gains)
+        signals = {k: S[i] for i, k in enumerate(self.signal_names)}
+        return Trajectory(grid, X, signals, road, dict(zip(self.quad_names, q)), stats, options, gains)

@@ -27,14 +27,14 @@ from .errors import SimulationError
 from .metrics import GAIN_CAP, compute_metrics
 from .road import Bump
 from .simulate import ClosedLoop, SimOptions, SIGNALS
-from .vehicle import Vehicle
+from .vehicle import Vehicle, car_vector
 
 #: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
 DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
                   "lambda1": (1.0, 1e4), "lambda2": (1.0, 1e4),
                   "eps1": (1e-2, 1e3), "eps2": (1e-2, 1e3)}
 #: terms of a weighted objective and what each is normalised by
-OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms")
+OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
 #: constraints are tightened by this fraction of the limit so that the solver's own
 #: feasibility tolerance cannot put the re-simulated peak above the limit
 BACKOFF = 1e-3
@@ -77,6 +77,18 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class Scenario:
+    """One case of a robust tuning: the car that is driven (the design stays nominal) and a road."""
+
+    name: str
+    vehicle: Vehicle
+    road: object
+
+    def describe(self):
+        return {"name": self.name, "vehicle": self.vehicle.to_mapping(), "road": self.road.describe()}
+
+
+@dataclass(frozen=True)
 class TuningProblem:
     """What is tuned, against what, under which limits. Solver settings live elsewhere.
 
@@ -116,8 +128,15 @@ class TuningProblem:
     weights: tuple = (("acc_rms", 1.0),)
     theorem: bool = True
     gain_cap: float = GAIN_CAP
+    scenarios: tuple = ()
+    aggregate: str = "mean"
 
     def __post_init__(self):
+        if self.aggregate not in ("mean", "max"):
+            raise InputError(key="aggregate", expected="mean | max", found=repr(self.aggregate))
+        names = [sc.name for sc in self.scenarios]
+        if len(set(names)) != len(names):
+            raise InputError(key="scenarios", expected="unique scenario names", found=repr(names))
         if self.controller not in ("dobc", "backstepping"):
             raise InputError(key="controller", expected="dobc | backstepping", found=repr(self.controller))
         used = gains_used(self.controller)
@@ -149,6 +168,10 @@ class TuningProblem:
         if not self.free:
             raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
 
+    def scenario_list(self):
+        """The scenarios tuned over; without any, the single (vehicle, road) of the problem."""
+        return list(self.scenarios) or [Scenario("nominal", self.vehicle, self.road)]
+
     @property
     def free(self):
         fixed = dict(self.fixed)
@@ -172,7 +195,8 @@ class TuningProblem:
                 "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
                 "bounds": {n: list(self.bound(n)) for n in self.free},
                 "limits": asdict(self.limits), "objective": dict(self.weights),
-                "theorem": self.theorem, "gain_cap": self.gain_cap}
+                "theorem": self.theorem, "gain_cap": self.gain_cap,
+                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate}
 
 
 @dataclass(frozen=True)
@@ -239,37 +263,34 @@ class TuningNLP:
         pb = problem
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
                              pb.omega if pb.coordinates == "scaled" else None)
-        self.loop = ClosedLoop(self.design, observer=pb.observer, road=pb.road)
+        weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
+        self.weighting = weighting
         self.free = pb.free
         self.index = [GAIN_NAMES.index(n) for n in self.free]
         base = pb.base_vector()
         T = pb.options.t_end
         grid = pb.options.grid()
         N = grid.size
-
-        passive = evaluate("passive", vehicle=pb.vehicle, road=pb.road, options=pb.options)
-        pm = passive.metrics
-        tr = passive.assessment.trajectory
-        self.normalisers = {"acc_rms": pm["acc_rms"],
-                            "susp_travel_rms": math.sqrt(tr.integrals["travel"] / T),
-                            "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
+        scenarios = pb.scenario_list()
+        self.scenario_names = [sc.name for sc in scenarios]
+        # per-scenario normalisers: the passive car on the same road and variant
+        self.normaliser_list = []
+        for sc in scenarios:
+            pe = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
+                          options=pb.options, weighting=weighting)
+            pm, tr = pe.metrics, pe.assessment.trajectory
+            norm = {"acc_rms": pm["acc_rms"], "susp_travel_rms": math.sqrt(tr.integrals["travel"] / T),
+                    "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
+            if weighting:
+                norm["acc_wk_rms"] = pm["acc_wk_rms"]
+            self.normaliser_list.append(norm)
+        self.normalisers = self.normaliser_list[0]
 
         w = ca.MX.sym("w", len(self.free))
         theta = [ca.MX(float(b)) for b in base]
         for k, i in enumerate(self.index):
             theta[i] = ca.exp(w[k])
         theta = ca.vertcat(*theta)
-        # A design so stiff that CVODES needs more than max_steps steps per road piece fails
-        # fast; IPOPT treats that as an evaluation error and shortens its step.
-        sim = self.loop.symbolic(replace(pb.options, max_num_steps=settings.max_steps),
-                                 settings.sensitivity)
-        X, Q = sim(ca.DM.zeros(self.loop.nx), theta)
-        road = ca.DM(np.asarray(pb.road(grid), dtype=float).reshape(1, -1))
-        S = self.loop.signals.map(N)(X, ca.repmat(theta, 1, N), road)
-        sig = {k: S[i, :] for i, k in enumerate(SIGNALS)}
-        rms = {"acc_rms": ca.sqrt(Q[0] / T), "force_rms": ca.sqrt(Q[1] / T),
-               "tire_load_rms": ca.sqrt(Q[2] / T), "susp_travel_rms": ca.sqrt(Q[3] / T)}
-        f = sum(wt * rms[t] / self.normalisers[t] for t, wt in pb.weights if wt > 0)
 
         g, lbg, ubg, self.groups = [], [], [], []
 
@@ -280,19 +301,63 @@ class TuningNLP:
             lbg.append(np.full(n, lo))
             ubg.append(np.full(n, hi))
 
+        # Scenarios on the same road share one integrator, mapped over the car variants
+        # (CasADi map), so the cost grows linearly with the number of scenarios.
+        by_road = {}
+        for k, sc in enumerate(scenarios):
+            by_road.setdefault(sc.road, []).append(k)
+        self.loops = {}
+        f_list = [None] * len(scenarios)
         lim = pb.limits
-        peaks = [("travel", sig["travel"] / lim.travel), ("force", sig["force"] / lim.force)]
-        if lim.tire_load:
-            peaks.append(("tire_load", sig["tire_load"] / pb.vehicle.static_load))
-        for name, v in peaks:
-            if settings.constraints == "pointwise":
-                add(name, v.T, -(1 - BACKOFF), 1 - BACKOFF)
-            else:
-                # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by at most
-                # log(2N)/rho), so KS <= 1 bounds the peak on the grid: an aggregate that
-                # provably bounds the maximum, with 1 row instead of N.
-                rho = settings.ks_rho
-                add(name, ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho, -math.inf, 1 - BACKOFF)
+        multi = len(scenarios) > 1
+        for road_obj, ks in by_road.items():
+            loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=weighting)
+            for k in ks:
+                self.loops[k] = loop
+            # A design so stiff that CVODES needs more than max_steps steps per road piece fails
+            # fast; IPOPT treats that as an evaluation error and shortens its step.
+            sim = loop.symbolic(replace(pb.options, max_num_steps=settings.max_steps),
+                                settings.sensitivity, family=True)
+            m = len(ks)
+            cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
+            Fm = sim.map(m) if m > 1 else sim
+            X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
+            r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
+            sig_fn = loop.signals_family.map(N * m)
+            S_all = sig_fn(X_all, ca.repmat(theta, 1, N * m), _repeat_columns(cars, N),
+                           ca.DM(np.tile(r_grid, (1, m))))
+            for j, k in enumerate(ks):
+                S = S_all[:, j * N:(j + 1) * N]
+                Q = Q_all[:, j]
+                sig = {nm: S[i, :] for i, nm in enumerate(loop.signal_names)}
+                qd = dict(zip(loop.quad_names, [Q[i] for i in range(len(loop.quad_names))]))
+                rms = {"acc_rms": ca.sqrt(qd["acc"] / T), "force_rms": ca.sqrt(qd["force"] / T),
+                       "tire_load_rms": ca.sqrt(qd["tire_load"] / T),
+                       "susp_travel_rms": ca.sqrt(qd["travel"] / T)}
+                if weighting:
+                    rms["acc_wk_rms"] = ca.sqrt(qd["acc_wk"] / T)
+                norm = self.normaliser_list[k]
+                f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
+                tag = f"[{scenarios[k].name}]" if multi else ""
+                peaks = [("travel", sig["travel"] / lim.travel), ("force", sig["force"] / lim.force)]
+                if lim.tire_load:
+                    peaks.append(("tire_load", sig["tire_load"] / scenarios[k].vehicle.static_load))
+                for name, v in peaks:
+                    if settings.constraints == "pointwise":
+                        add(name + tag, v.T, -(1 - BACKOFF), 1 - BACKOFF)
+                    else:
+                        # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by
+                        # at most log(2N)/rho), so KS <= 1 bounds the peak on the grid: an
+                        # aggregate that provably bounds the maximum, with 1 row instead of N.
+                        rho = settings.ks_rho
+                        add(name + tag, ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho,
+                            -math.inf, 1 - BACKOFF)
+        self.loop = self.loops[0]
+        self.f_scenarios = ca.vertcat(*f_list)
+        f = ca.sum1(self.f_scenarios) / len(f_list) if pb.aggregate == "mean" else None
+        if f is None:
+            # worst case: f is only used for reporting; the NLP sees f_s <= s for every s
+            f = ca.mmax(self.f_scenarios)
         if pb.theorem and self.design.young_counts:
             om = self.design.coordinates.omega
             logs = ca.log(theta)
@@ -309,11 +374,14 @@ class TuningNLP:
         self.base = base
         self.f_expr = f
         self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
+        self.evaluate_scenarios = ca.Function("f_scenarios", [w], [self.f_scenarios])
         # Epigraph form: minimise s subject to f(w) <= s. IPOPT then never asks for the gradient
         # of f alone (reverse mode, i.e. adjoint CVODES, which fails on the stiff designs);
         # f's gradient is a row of the constraint Jacobian, built in one forward pass.
         s = ca.MX.sym("s")
-        self._g_all = ca.densify(ca.vertcat(self.g_expr, f - s))
+        epi = f - s if pb.aggregate == "mean" or len(f_list) == 1 else self.f_scenarios - s
+        self._n_epi = epi.numel()
+        self._g_all = ca.densify(ca.vertcat(self.g_expr, epi))
         ipopt = {"max_iter": settings.max_iter, "tol": settings.tol, "print_level": 0,
                  "hessian_approximation": settings.hessian, "acceptable_tol": 1e-4,
                  "acceptable_iter": 5, "mu_strategy": "adaptive", "sb": "yes"}
@@ -383,9 +451,11 @@ class TuningNLP:
         t0 = time.perf_counter()
         try:
             f0 = float(self.evaluate_fg(w0)[0])
+            ne = self._n_epi
             sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
-                              ubx=np.append(self.ubx, np.inf), lbg=np.append(self.lbg, -np.inf),
-                              ubg=np.append(self.ubg, 0.0))
+                              ubx=np.append(self.ubx, np.inf),
+                              lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
+                              ubg=np.concatenate([self.ubg, np.zeros(ne)]))
             stats = self.solver.stats()
             w = np.array(sol["x"], dtype=float).ravel()[:-1]
             fval, g = self.evaluate_fg(w)
@@ -428,6 +498,12 @@ class StartResult:
                 "seconds": round(self.seconds, 3),
                 "violation": self.violation if math.isfinite(self.violation) else None,
                 "gains": dict(zip(GAIN_NAMES, self.gains))}
+
+
+def _repeat_columns(M, n):
+    """Each column of M repeated n times, side by side (k columns -> k*n)."""
+    M = ca.DM(M)
+    return ca.horzcat(*[ca.repmat(M[:, j], 1, n) for j in range(M.size2())])
 
 
 def latin_hypercube(n, lows, highs, seed):
@@ -510,6 +586,7 @@ class TuningResult:
     settings: SolverSettings
     seconds: float
     theorem_conditions: bool | None = None
+    scenario_results: list = field(default_factory=list)
 
     def as_dict(self):
         pb = self.problem
@@ -520,6 +597,8 @@ class TuningResult:
                 "theorem_conditions": self.theorem_conditions,
                 "diagnostics": self.evaluation.assessment.diagnostics.as_dict() if self.evaluation else None,
                 "starts": [s.as_dict() for s in self.starts],
+                "scenarios": self.scenario_results,
+                "aggregate": pb.aggregate,
                 "seconds": round(self.seconds, 3),
                 "settings": {"problem": pb.describe(), "solver": asdict(self.settings),
                              "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}
@@ -596,6 +675,21 @@ def tune(problem=None, settings=None, progress=None, extra_starts=None):
     return _conclude(nlp, results, time.perf_counter() - t0)
 
 
+def _scenario_objective(problem, metrics, traj, norm):
+    T = problem.options.t_end
+    rms = dict(metrics)
+    rms["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
+    return sum(w * rms[t] / norm[t] for t, w in problem.weights if w > 0)
+
+
+def evaluate_scenarios(problem, gains, weighting=None):
+    """The design on every scenario of ``problem`` (fresh closed loops): a list of Evaluation."""
+    pb = problem
+    return [evaluate(pb.controller, gains, pb.coordinates, pb.observer, pb.vehicle, sc.road, pb.options,
+                     pb.omega, pb.gain_cap, plant=sc.vehicle, weighting=weighting)
+            for sc in pb.scenario_list()]
+
+
 def _conclude(nlp, results, seconds):
     pb, st = nlp.problem, nlp.settings
     feasible = [r for r in results if r.feasible]
@@ -607,47 +701,58 @@ def _conclude(nlp, results, seconds):
         cands = [r for r in results if math.isfinite(r.violation)] or results
         best = min(cands, key=lambda r: r.violation)
     gains = Gains.from_vector(best.gains)
-    ev = evaluate(pb.controller, gains, pb.coordinates, pb.observer, pb.vehicle, pb.road,
-                  pb.options, pb.omega, pb.gain_cap)
+    scen = pb.scenario_list()
+    multi = len(scen) > 1
+    evs = evaluate_scenarios(pb, gains, nlp.weighting)
+    ev = evs[0]
     thm = ev.theorem_conditions
-    if not ev.realizable:
-        return TuningResult(STATUS_FAILED, gains, None, {}, results, best, ev,
-                            f"the best design does not pass the realizability check: {ev.assessment.reason}",
-                            pb, st, seconds, thm)
+
+    def result(status, metrics, cons, message, per=None):
+        r = TuningResult(status, gains, metrics, cons, results, best, ev, message, pb, st, seconds, thm)
+        r.scenario_results = per or []
+        return r
+
+    bad = next((e for e in evs if not e.realizable), None)
+    if bad is not None:
+        return result(STATUS_FAILED, None, {}, "the best design does not pass the realizability check: "
+                      f"{bad.assessment.reason}")
+    cons, per = {}, []
+    for sc, e in zip(scen, evs):
+        c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, thm, nlp.design, gains,
+                              e.assessment.trajectory)
+        cons.update({(f"{k}[{sc.name}]" if multi and k in ("susp_travel_peak", "force_peak",
+                                                            "tire_load_peak") else k): v
+                     for k, v in c.items()})
+        per.append({"name": sc.name, "metrics": e.metrics, "vehicle": sc.vehicle.to_mapping(),
+                    "road": sc.road.describe()})
     m = ev.metrics
-    cons = _constraint_table(pb, m, ev.assessment.diagnostics, thm, nlp.design, gains,
-                             ev.assessment.trajectory)
     if not feasible:
-        return TuningResult(STATUS_INFEASIBLE, gains, m, cons, results, best, ev,
-                            "no start found a design within the limits; the least-violating one is "
-                            f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.",
-                            pb, st, seconds, thm)
-    # Independent verification: a freshly built integrator at 100x tighter tolerances.
-    try:
-        tight = ev.loop.simulate(gains, pb.options.tighter(), fresh=True)
-    except SimulationError as err:
-        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
-                            f"the verification re-simulation failed: {err}", pb, st, seconds, thm)
-    mt = compute_metrics(tight)
-    T = pb.options.t_end
-    rms = {"acc_rms": mt["acc_rms"], "force_rms": mt["force_rms"], "tire_load_rms": mt["tire_load_rms"],
-           "susp_travel_rms": math.sqrt(tight.integrals["travel"] / T)}
-    f_check = sum(w * rms[t] / nlp.normalisers[t] for t, w in pb.weights if w > 0)
+        return result(STATUS_INFEASIBLE, m, cons,
+                      "no start found a design within the limits; the least-violating one is "
+                      f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.", per)
+    # Independent verification: freshly built integrators at 100x tighter tolerances.
+    f_checks, cons_ok = [], _honoured(cons)
+    for k, (sc, e) in enumerate(zip(scen, evs)):
+        try:
+            tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True)
+        except SimulationError as err:
+            return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
+        mt = compute_metrics(tight)
+        f_checks.append(_scenario_objective(pb, mt, tight, nlp.normaliser_list[k]))
+        per[k]["objective"] = f_checks[-1]
+        cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics, thm,
+                                                          nlp.design, gains, tight))
+    f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
     rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
-    cons_tight = _constraint_table(pb, mt, ev.assessment.diagnostics, thm, nlp.design, gains, tight)
     if rel > VERIFY_RTOL:
-        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
-                            f"the re-simulated objective differs from the solver's by {rel:.1e} "
-                            f"(relative), more than {VERIFY_RTOL:.0e}.", pb, st, seconds, thm)
-    if not (_honoured(cons) and _honoured(cons_tight)):
-        return TuningResult(STATUS_FAILED, gains, m, cons, results, best, ev,
-                            "the re-simulated design breaks a limit the solver reported as met.",
-                            pb, st, seconds, thm)
+        return result(STATUS_FAILED, m, cons, f"the re-simulated objective differs from the solver's by "
+                      f"{rel:.1e} (relative), more than {VERIFY_RTOL:.0e}.", per)
+    if not cons_ok:
+        return result(STATUS_FAILED, m, cons, "the re-simulated design breaks a limit the solver "
+                      "reported as met.", per)
     n_conv = sum(r.converged for r in results)
-    return TuningResult(STATUS_OPTIMAL, gains, m, cons, results, best, ev,
-                        f"best of {len(results)} starts ({n_conv} converged); verified by a fresh "
-                        f"integrator at 100x tighter tolerances (objective agrees to {rel:.1e}).",
-                        pb, st, seconds, thm)
+    return result(STATUS_OPTIMAL, m, cons, f"best of {len(results)} starts ({n_conv} converged); verified "
+                  f"by a fresh integrator at 100x tighter tolerances (objective agrees to {rel:.1e}).", per)
 
 
 @dataclass

@@ -143,9 +143,14 @@ class Vehicle:
         return A, B, E
 
     def dynamics(self, y, u, d):
-        """Right-hand side of eq. (5) as a CasADi expression; ``d`` is [d1, d2]."""
-        A, B, E = self.matrices()
-        return ca.mtimes(ca.DM(A), y) + ca.DM(B) * u + ca.mtimes(ca.DM(E), d)
+        """Right-hand side of eq. (5) as a CasADi expression; ``d`` is [d1, d2].
+
+        Written with plain arithmetic on the parameters, so it also serves a car whose
+        parameters are CasADi symbols (see :func:`symbolic_car`).
+        """
+        return ca.vertcat(y[1], self.b1 * y[0] + self.b2 * y[2] + self.Kt * d[0], y[3],
+                          self.b3 * y[0] + self.b4 * y[2] + self.b5 * y[3] + self.g4 * u
+                          + self.g4r * d[1])
 
     def outputs(self, y, u, r):
         """Physical outputs, exact in y (DESIGN section 1), as a dict of CasADi expressions.
@@ -159,3 +164,27 @@ class Vehicle:
         acc = (-self.Ka * y[2] - self.Ca * y[3] + u) / self.Mb
         return {"body": xs, "wheel": xw, "travel": y[2], "acc": acc,
                 "tire_load": self.Kt * (xw - r)}
+
+
+PARAMETER_NAMES = ("Mb", "Mus", "Ka", "Kt", "Ca")
+
+
+class SymbolicCar:
+    """A car whose five parameters are CasADi symbols: the model and outputs of :class:`Vehicle`
+    evaluated on symbols, so one integrator serves every car variant (robust tuning)."""
+
+    def __init__(self, symbols):
+        for k, name in enumerate(PARAMETER_NAMES):
+            setattr(self, name, symbols[k])
+        self.name = "symbolic"
+
+
+for _name in ("g4", "g4r", "b1", "b2", "b3", "b4", "b5"):
+    setattr(SymbolicCar, _name, getattr(Vehicle, _name))
+SymbolicCar.dynamics = Vehicle.dynamics
+SymbolicCar.outputs = Vehicle.outputs
+
+
+def car_vector(vehicle):
+    """[Mb, Mus, Ka, Kt, Ca] of a Vehicle, numpy."""
+    return np.array([getattr(vehicle, n) for n in PARAMETER_NAMES], dtype=float)
