@@ -5,6 +5,10 @@ CasADi 3.6 moved the integrator's time grid from options into arguments; 3.8 cha
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import casadi as ca
 
 CASADI_VERSION = ca.__version__
@@ -46,3 +50,24 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
 def ipopt(name, nlp, options):
     """IPOPT through ``casadi.nlpsol``; ``options`` are nlpsol options (with an 'ipopt' sub-dict)."""
     return ca.nlpsol(name, "ipopt", nlp, options)
+
+
+@contextlib.contextmanager
+def silenced():
+    """Discard what CasADi's C++ layer prints while the block runs.
+
+    When an integrator fails inside the solver, CasADi writes the failing function's inputs to
+    standard output; IPOPT treats the failure as an evaluation error and backs off, so the dump
+    is noise, and on stdout it would corrupt ``--json`` output.
+    """
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)

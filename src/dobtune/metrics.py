@@ -21,6 +21,7 @@ METRIC_UNITS = {"acc_wk_rms": "m/s^2", "acc_rms": "m/s^2", "acc_peak": "m/s^2", 
 #: largest gain of 1e14, to 5e-5 at 1e18 and not at all at 4e22.
 GAIN_CAP = 1e12
 #: relative agreement required between the result and a 100x tighter, freshly built integrator
+#: (at least; with a looser integrator it is 1000x its reltol)
 AGREEMENT_RTOL = 1e-5
 
 
@@ -152,11 +153,13 @@ def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL):
     except SimulationError as err:
         return Assessment(False, f"the integrator could not compute this design: {err}.", diag, None)
     m, m2 = compute_metrics(traj), compute_metrics(check)
+    rtol = max(rtol, 1000 * options.reltol)
     ok, worst = _agree(m, m2, rtol)
     info = {"reltol": options.reltol / 100, "abstol": options.abstol / 100,
             "max_relative_difference": worst, "rtol": rtol}
     if not ok:
         reason = (f"CVODES results change by {worst:.1e} (relative) when the tolerances are tightened "
-                  f"100x, more than {rtol:.0e}: rounding, not the design, decides the numbers.")
+                  f"100x, more than {rtol:.0e}: the integrator's tolerance or rounding, not the design, "
+                  "decides the numbers (tighten reltol/abstol, or lower the design's gains).")
         return Assessment(False, reason, diag, None, None, info)
     return Assessment(True, None, diag, m, traj, info)

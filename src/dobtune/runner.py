@@ -82,38 +82,66 @@ def execute_point(objects, controller, meta, tune_jobs=1):
     meta : dict
         hash, labels and configuration, copied into the result.
     """
-    from .design import Gains
-    from .evaluation import evaluate
-    from .tune import SolverSettings, tune
-
     t0 = time.perf_counter()
     out = dict(meta)
     out["format"] = RESULT_VERSION
+    try:
+        _execute(objects, controller, meta, tune_jobs, out)
+    except Exception as err:  # noqa: BLE001 - a point that crashes is recorded, the run goes on
+        out.update({"mode": "error", "status": "error", "result": None, "paper": None,
+                    "trajectory": None, "error": f"{type(err).__name__}: {err}"[:2000]})
+    out["seconds"] = time.perf_counter() - t0
+    return _clean(out)
+
+
+def _execute(objects, controller, meta, tune_jobs, out):
+    from .design import Gains
+    from .evaluation import evaluate
+    from .tune import tune
+
     kind = controller["type"]
     if "problem" in objects:
         pb = objects["problem"]
         settings = replace(objects["settings"], jobs=tune_jobs)
         res = tune(pb, settings, extra_starts=[objects.get("initial")] if objects.get("initial") else None)
-        out["mode"] = "tuned"
+        out["mode"] = "robust" if objects.get("evaluate_on") else "tuned"
         out["status"] = res.status
         out["result"] = res.as_dict()
         tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
+        if objects.get("evaluate_on"):
+            out["scenario_evaluations"] = _evaluate_everywhere(pb, res.gains, objects["evaluate_on"],
+                                                              objects.get("weighting"))
         paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
-                         pb.omega, pb.gain_cap)
+                         pb.omega, pb.gain_cap, plant=objects.get("plant"),
+                         weighting=objects.get("weighting"))
         out["paper"] = paper.as_dict()
         out["paper"]["trajectory"] = _trajectory(paper.assessment.trajectory)
     else:
         ev = evaluate(kind, objects["gains"], objects["coordinates"], controller["observer"],
                       objects["vehicle"], objects["road"], objects["options"], controller.get("omega"),
-                      meta["config"]["limits"]["gain_cap"])
+                      meta["config"]["limits"]["gain_cap"], plant=objects.get("plant"),
+                      weighting=objects.get("weighting"))
         out["mode"] = "fixed"
         out["status"] = "simulated" if ev.realizable else "refused"
         out["result"] = ev.as_dict()
         tr = ev.assessment.trajectory
         out["paper"] = None
     out["trajectory"] = _trajectory(tr)
-    out["seconds"] = time.perf_counter() - t0
-    return _clean(out)
+
+
+def _evaluate_everywhere(problem, gains, scenarios, weighting):
+    """A tuned design on every scenario of the study (robust points): name, status, metrics."""
+    from dataclasses import replace as _replace
+
+    from .tune import evaluate_scenarios
+
+    pb = _replace(problem, scenarios=tuple(scenarios))
+    out = []
+    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting)):
+        out.append({"name": sc.name, "vehicle": sc.vehicle.to_mapping(), "road": sc.road.describe(),
+                    "status": "simulated" if ev.realizable else "refused", "reason": ev.assessment.reason,
+                    "metrics": ev.metrics})
+    return out
 
 
 def _git_commit():
@@ -222,6 +250,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
             continue
         seen.add(p.hash)
         doc = None if force else _load_existing(path, p.hash)
+        if doc is not None and doc.get("status") == "error":
+            doc = None  # a point that crashed is retried on the next run
         if doc is not None:
             manifest["points"][index[p.hash]]["status"] = doc["status"]
             bar.update(p.label, doc["status"], skipped=True)

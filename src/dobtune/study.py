@@ -27,7 +27,7 @@ TABLE_FORMATS = ("csv", "markdown", "latex", "json")
 FIGURES = ("responses", "force", "disturbance", "sweep", "pareto")
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
-OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms")
+OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
 
 
 class StudyError(InputError):
@@ -85,16 +85,48 @@ VEHICLE = _map("Quarter-car parameters, SI units", {
     "damping": _num("Ca, N s/m", required=True),
 })
 
-ROAD = _map("Road profile", {
-    "type": _str("road type", default="bump", enum=("bump",)),
-    "height": _num("bump peak height, m", default=0.05),
-    "start": _num("time the bump starts, s", default=0.5, positive=False, minimum=0.0),
-    "duration": _num("bump duration, s", default=0.25),
-})
+ROAD_TYPES = {
+    "bump": {
+        "height": _num("bump peak height, m", default=0.05, positive=False),
+        "start": _num("time the bump starts, s", default=0.5, positive=False, minimum=0.0),
+        "duration": _num("bump duration, s", default=0.25),
+    },
+    "iso8608": {
+        "road_class": _str("ISO 8608 class", default="C", enum=tuple("ABCDEFGH")),
+        "speed": _num("vehicle speed, m/s", default=20.0),
+        "seed": _num("seed of the phases", default=0, integer=True, positive=False, minimum=0),
+        "components": _num("number of sinusoids", default=200, integer=True),
+        "n_min": _num("lowest spatial frequency, cycles/m", default=0.011),
+        "n_max": _num("highest spatial frequency, cycles/m", default=2.83),
+        "fade": _num("fade-in time, s", default=0.5),
+    },
+    "step": {
+        "height": _num("step height, m", default=0.05, positive=False),
+        "start": _num("time the step starts, s", default=0.5, positive=False, minimum=0.0),
+        "rise": _num("rise time (C2 quintic), s", default=0.05),
+    },
+    "sine_sweep": {
+        "amplitude": _num("amplitude, m", default=0.01, positive=False),
+        "f_start": _num("start frequency, Hz", default=0.5),
+        "f_end": _num("end frequency, Hz", default=20.0),
+        "start": _num("start time, s", default=0.0, positive=False, minimum=0.0),
+        "duration": _num("sweep duration, s", default=10.0),
+        "ramp": _num("fraction of the duration ramped in and out", default=0.1),
+    },
+    "csv": {
+        "file": _str("CSV file (header time_s,height_m or distance_m,height_m), relative to the study",
+                     required=True),
+        "speed": _num("speed, m/s (needed for a distance column)", default=None),
+    },
+}
+ROAD = {"kind": "road", "desc": "Road profile: type and its parameters", "default": None}
 
-SCENARIO = _map("A road, a horizon and an output grid", {
+SCENARIO = _map("A road, a horizon and an output grid (and optionally a car variant)", {
     "name": _str("scenario name", required=True, pattern=NAME_RE),
     "road": ROAD,
+    "vehicle": _dict_of("overrides of the study's vehicle for this scenario (e.g. body_mass: 232)",
+                        _num("value"), ("body_mass", "wheel_mass", "spring_stiffness",
+                                        "tire_stiffness", "damping")),
     "t_end": _num("horizon T, s", default=3.0),
     "dt": _num("output grid step, s", default=1e-3),
 })
@@ -107,6 +139,10 @@ GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf
 
 _BOUND = _numlist("[low, high]", 2)
 TUNE = _map("Tune this controller's gains", {
+    "aggregate": _str("tune over several scenarios at once: mean or worst case (max) of the "
+                      "per-scenario objective", default=None, enum=("mean", "max")),
+    "scenarios": _list("names of the scenarios tuned over (default: all); needs aggregate",
+                       _str("scenario name"), default=None),
     "bounds": _dict_of("bounds per gain, [low, high]", _BOUND, GAIN_NAMES),
     "fixed": _dict_of("gains held at a value", _num("value", allow_inf=True), GAIN_NAMES),
     "initial": _dict_of("extra start point (gain values)", _num("value"), GAIN_NAMES),
@@ -167,6 +203,8 @@ STUDY = _map("A dobtune study", {
     "solver": SOLVER,
     "sweep": SWEEP,
     "outputs": OUTPUTS,
+    "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
+                               "(on when the objective uses acc_wk_rms)", False),
 })
 
 
@@ -358,6 +396,16 @@ class _Checker:
             if isinstance(v, str):
                 return v
             return self.mapping(v, VEHICLE, path)
+        if kind == "road":
+            if not isinstance(v, dict):
+                self.add(path, "a mapping with type: " + " | ".join(ROAD_TYPES), _show(v))
+                return None
+            t = v.get("type", "bump")
+            if t not in ROAD_TYPES:
+                self.add(path + ["type"], " | ".join(ROAD_TYPES), _show(t), _suggest(str(t), ROAD_TYPES))
+                return None
+            fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
+            return self.mapping(v, {"kind": "mapping", "fields": fields}, path)
         if kind == "free":
             if not isinstance(v, dict):
                 self.add(path, "a mapping", _show(v))
@@ -384,7 +432,9 @@ class _Checker:
                 self.add(path + [name], f"a value ({f['desc']})", None, f"missing key '{name}'")
             else:
                 d = f.get("default")
-                if f["kind"] == "mapping" and d is None:
+                if f["kind"] == "road":
+                    out[name] = self.check({"type": "bump"}, f, path + [name])
+                elif f["kind"] == "mapping" and d is None:
                     out[name] = self.mapping({}, f, path + [name]) if name not in ("gains", "tune") else None
                 elif f["kind"] == "dict_of" and d is None:
                     out[name] = {}
@@ -521,6 +571,15 @@ def _semantics(doc, chk):
             for g in (tune.get(part) or {}):
                 if g not in used:
                     chk.add(["controllers", i, "tune", part, g], f"a gain {t} uses ({', '.join(used)})", _show(g))
+        if tune.get("scenarios") is not None:
+            if not tune.get("aggregate"):
+                chk.add(["controllers", i, "tune", "scenarios"], "aggregate: mean | max beside it",
+                        "no aggregate")
+            known = [sc.get("name") for sc in (doc.get("scenarios") or []) if isinstance(sc, dict)]
+            for n in tune["scenarios"] or []:
+                if n not in known:
+                    chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
+                            _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
         gains = c.get("gains") or {}
         if t == "backstepping" and (gains.get("lambda") is not None or gains.get("epsilon") is not None):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")
@@ -658,8 +717,15 @@ class Study:
                     chk.problems.append(p.replace(f"{self.source}: ", f"{self.source}: sweep case {k}: ", 1))
                 continue
             doc2["vehicle"] = doc["vehicle"]
-            for scen in doc2["scenarios"]:
-                for ctrl in doc2["controllers"]:
+            for ctrl in doc2["controllers"]:
+                tune = ctrl.get("tune") or {}
+                if tune.get("aggregate"):
+                    # robust tuning: one point over several scenarios, evaluated on all of them
+                    names = tune.get("scenarios") or [sc["name"] for sc in doc2["scenarios"]]
+                    tuned = [sc for sc in doc2["scenarios"] if sc["name"] in names]
+                    points.append(Point(self, k, combo, doc2, tuned[0], ctrl, tuned, doc2["scenarios"]))
+                    continue
+                for scen in doc2["scenarios"]:
                     points.append(Point(self, k, combo, doc2, scen, ctrl))
         if chk.problems:
             raise StudyError(chk.problems)
@@ -684,23 +750,42 @@ def _json_default(v):
 class Point:
     """One run of a study: a sweep combination, a scenario and a controller."""
 
-    def __init__(self, study, case, overrides, doc, scenario, controller):
+    def __init__(self, study, case, overrides, doc, scenario, controller, tuned_over=None,
+                 evaluated_on=None):
         self.study, self.case, self.overrides = study, case, dict(overrides)
         self.doc, self.scenario, self.controller = doc, scenario, controller
+        self.tuned_over = tuned_over          # robust points: the scenarios tuned over
+        self.evaluated_on = evaluated_on      # robust points: every scenario of the study
         self.config = {"vehicle": doc["vehicle"], "scenario": scenario, "controller": controller,
                        "objective": doc["objective"] or {"acc_rms": 1.0}, "limits": doc["limits"],
-                       "solver": doc["solver"]}
+                       "solver": doc["solver"], "comfort_weighting": self.weighting}
+        if tuned_over is not None:
+            self.config["scenario"] = None
+            self.config["scenarios"] = {"tuned_over": tuned_over, "evaluated_on": evaluated_on}
         if controller["type"] == "passive" or controller.get("tune") is None:
             # settings that cannot change a simulated (untuned) point do not enter its hash
             self.config = {k: v for k, v in self.config.items() if k not in ("objective", "solver")}
             self.config["solver"] = {k: doc["solver"][k] for k in ("reltol", "abstol")}
             self.config["limits"] = {"gain_cap": doc["limits"]["gain_cap"],
                                      "travel": doc["limits"]["travel"], "force": doc["limits"]["force"]}
-        self.hash = content_hash(self.config)
+        from . import __version__
+        # the dobtune version is part of the hash: a new release recomputes stored points
+        self.hash = content_hash({"config": self.config, "dobtune": __version__})
+
+    @property
+    def robust(self):
+        return self.tuned_over is not None
+
+    @property
+    def weighting(self):
+        obj = self.doc.get("objective") or {}
+        return "wk" if self.doc.get("comfort_weighting") or obj.get("acc_wk_rms", 0) > 0 else None
 
     @property
     def label(self):
-        parts = [self.controller["name"], self.scenario["name"]]
+        where = (f"[{'+'.join(sc['name'] for sc in self.tuned_over)}]" if self.robust
+                 else self.scenario["name"])
+        parts = [self.controller["name"], where]
         parts += [f"{k}={v}" for k, v in self.overrides.items()]
         return " ".join(parts)
 
@@ -719,14 +804,30 @@ class Point:
         try:
             v = Vehicle.from_mapping(self.doc["vehicle"], source=self.study.source)
             sc = self.scenario
-            road = Bump(**{k: sc["road"][k] for k in ("height", "start", "duration")})
+            road = make_road(sc["road"], self.study.source)
             solver = self.doc["solver"]
             options = SimOptions(t_end=sc["t_end"], dt=sc["dt"], reltol=solver["reltol"],
                                  abstol=solver["abstol"])
+            plant = scenario_vehicle(self.doc["vehicle"], sc, self.study.source)
             c = self.controller
             coords = c["coordinates"] or ("scaled" if c["type"] == "dobc" and c.get("tune") is not None
                                           else "physical")
-            self.objects = {"vehicle": v, "road": road, "options": options, "coordinates": coords}
+            self.objects = {"vehicle": v, "plant": plant, "road": road, "options": options,
+                            "coordinates": coords, "weighting": self.weighting}
+            scen_objs = ()
+            if self.robust:
+                from .tune import Scenario
+                for other in self.evaluated_on:
+                    if (other["t_end"], other["dt"]) != (sc["t_end"], sc["dt"]):
+                        raise InputError(f"scenario '{other['name']}' has another t_end/dt than "
+                                         f"'{sc['name']}'", key="scenarios",
+                                         expected="one horizon and grid for a robust tuning")
+                scen_objs = tuple(Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
+                                           make_road(o["road"], self.study.source))
+                                  for o in self.tuned_over)
+                self.objects["evaluate_on"] = [
+                    Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
+                             make_road(o["road"], self.study.source)) for o in self.evaluated_on]
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]
@@ -737,7 +838,8 @@ class Point:
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
                     limits=Limits(lim["travel"], lim["force"], lim["tire_load"]), weights=weights,
-                    theorem=lim["theorem"], gain_cap=lim["gain_cap"])
+                    theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
+                    aggregate=tune.get("aggregate") or "mean")
                 self.objects["settings"] = SolverSettings(
                     starts=solver["starts"], seed=solver["seed"], max_iter=solver["max_iter"],
                     tol=solver["tol"], constraints=solver["constraints"],
@@ -753,6 +855,41 @@ class Point:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None
         return self.objects
+
+
+def make_road(spec, source):
+    """A Road object from a validated road mapping (file paths relative to the study file)."""
+    from .road import ISO8608, Bump, SineSweep, SmoothStep, read_road_csv
+
+    t = spec.get("type", "bump")
+    kw = {k: v for k, v in spec.items() if k != "type"}
+    if t == "bump":
+        return Bump(**kw)
+    if t == "iso8608":
+        return ISO8608(**kw)
+    if t == "step":
+        return SmoothStep(height=kw["height"], start=kw["start"], rise=kw["rise"])
+    if t == "sine_sweep":
+        return SineSweep(**kw)
+    if t == "csv":
+        path = kw["file"]
+        if not os.path.isabs(path):
+            path = os.path.join(os.path.dirname(os.path.abspath(source)), path)
+        if not os.path.isfile(path):
+            raise InputError("no such file", key="road.file", expected="an existing CSV file", found=repr(kw["file"]))
+        return read_road_csv(path, kw.get("speed"))
+    raise InputError(key="road.type", expected=" | ".join(ROAD_TYPES), found=repr(t))
+
+
+def scenario_vehicle(base, scenario, source):
+    """The study's vehicle with the scenario's overrides (a car variant)."""
+    from .vehicle import Vehicle
+
+    over = scenario.get("vehicle") or {}
+    data = dict(base, **over)
+    if over:
+        data["name"] = f"{base.get('name', 'vehicle')} ({', '.join(f'{k}={v:g}' for k, v in over.items())})"
+    return Vehicle.from_mapping(data, source=source)
 
 
 def json_schema():
@@ -803,6 +940,16 @@ def json_schema():
             out.update({"type": "object", "minProperties": 1})
         elif kind == "vehicle":
             out["anyOf"] = [{"type": "string"}, conv(VEHICLE)]
+        elif kind == "road":
+            out["oneOf"] = []
+            for t, fields in ROAD_TYPES.items():
+                f2 = dict(fields, type={"kind": "string", "desc": "road type", "enum": (t,)})
+                sub = conv({"kind": "mapping", "desc": f"{t} road", "fields": f2})
+                if t == "bump":
+                    sub["required"] = []
+                else:
+                    sub["required"] = ["type"] + sub["required"]
+                out["oneOf"].append(sub)
         elif kind == "free":
             out["type"] = "object"
         if "default" in spec and spec["default"] is not None and kind not in ("mapping",):

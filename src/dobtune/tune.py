@@ -278,6 +278,9 @@ class TuningNLP:
         for sc in scenarios:
             pe = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
                           options=pb.options, weighting=weighting)
+            if not pe.realizable:
+                raise SimulationError(f"the passive car cannot be computed on scenario '{sc.name}': "
+                                      f"{pe.assessment.reason}")
             pm, tr = pe.metrics, pe.assessment.trajectory
             norm = {"acc_rms": pm["acc_rms"], "susp_travel_rms": math.sqrt(tr.integrals["travel"] / T),
                     "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
@@ -452,10 +455,11 @@ class TuningNLP:
         try:
             f0 = float(self.evaluate_fg(w0)[0])
             ne = self._n_epi
-            sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
-                              ubx=np.append(self.ubx, np.inf),
-                              lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
-                              ubg=np.concatenate([self.ubg, np.zeros(ne)]))
+            with _casadi.silenced():
+                sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
+                                  ubx=np.append(self.ubx, np.inf),
+                                  lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
+                                  ubg=np.concatenate([self.ubg, np.zeros(ne)]))
             stats = self.solver.stats()
             w = np.array(sol["x"], dtype=float).ravel()[:-1]
             fval, g = self.evaluate_fg(w)
