@@ -292,3 +292,41 @@ def plot_evaluations(evaluations, directory):
     if est:
         paths += plot_estimates(est, directory)
     return paths
+
+
+def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None, reference=None):
+    """Grouped bars: one group per category (scenario), one bar per series (design).
+
+    Parameters
+    ----------
+    categories : list of str
+    series : dict label -> {category: value}
+    reference : dict category -> value, optional
+        Drawn as black markers (e.g. the passive car).
+    """
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(max(6, 1.4 * len(categories) + 2), 4.2))
+    n = max(len(series), 1)
+    width = 0.8 / n
+    x = np.arange(len(categories))
+    hatches = ["", "//", "..", "xx", "\\\\"]
+    for k, (label, vals) in enumerate(series.items()):
+        ys = [vals.get(c, float("nan")) for c in categories]
+        ax.bar(x - 0.4 + width * (k + 0.5), ys, width, label=label, color=_COLORS[k % len(_COLORS)],
+               hatch=hatches[k % len(hatches)], edgecolor="black", linewidth=0.5)
+    if reference:
+        ys = [reference.get(c, float("nan")) for c in categories]
+        ax.plot(x, ys, "k_", markersize=30, markeredgewidth=2, label="passive")
+    ax.set_xticks(x)
+    ax.set_xticklabels(categories, rotation=20, ha="right")
+    ax.set_ylabel(ylabel)
+    ax.set_xlabel("scenario")
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    if title:
+        ax.set_title(title)
+    if note:
+        fig.text(0.01, 0.005, note, fontsize=6, alpha=0.7)
+    fig.tight_layout()
+    return _save(fig, directory, stem)

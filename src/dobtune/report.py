@@ -442,10 +442,14 @@ def _json_cell(v):
 # Table writers
 # ---------------------------------------------------------------------------------------------
 
-_TITLES = {"gains": "Gains and realizability of every design",
+_TITLES = {"robust": "Robust against nominal tuning: every design on every scenario",
+           "gains": "Gains and realizability of every design",
            "metrics": "Metrics and constraint margins of every design",
            "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)"}
 _EXPLAIN = {
+    "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
+              "of the per-scenario objective) and is evaluated here on every scenario of the study; "
+              "rows 'mean' and 'worst' summarise each design.",
     "gains": "source: fixed = the study's gains, tuned = the tuned design, paper = the published gains "
              "evaluated beside a tuned point; '-' = gain not used; theorem = the theorem's conditions hold.",
     "metrics": "Margins are (limit - value)/limit for suspension travel and force (negative: limit "
@@ -570,13 +574,69 @@ _WRITERS = {"csv": ("csv", write_csv), "markdown": ("md", write_markdown),
             "latex": ("tex", write_latex), "json": ("json", write_json)}
 
 
+def robust_rows(results):
+    """Rows of the robust table: every robust point on every scenario, then mean and worst."""
+    rows = []
+    for p in results.points:
+        evs = p.get("scenario_evaluations")
+        if not evs:
+            continue
+        res = p.get("result") or {}
+        tuned_over = "+".join(s["name"] for s in res.get("scenarios") or []) or "-"
+        obj = (results.study.get("objective") or {"acc_rms": 1.0})
+        term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
+        base = {"case": p.get("case"), "controller": p.get("controller"), "aggregate": res.get("aggregate"),
+                "tuned_over": tuned_over, "point": p.get("hash"), "design_status": p.get("status")}
+        base.update(_gain_values(res.get("gains") or {}))
+        vals = []
+        for e in evs:
+            m = e.get("metrics")
+            ok = p.get("status") == "optimal"
+            shown = m is not None and ok
+            row = dict(base, scenario=e["name"], status=e["status"] if ok else p.get("status"),
+                       reason=e.get("reason"), _shown=shown, **(m or {}))
+            rows.append(row)
+            vals.append(m[term] if shown else float("nan"))
+        finite = [v for v in vals if v == v]
+        for label, agg in (("mean", np.mean), ("worst", np.max)):
+            shown = len(finite) == len(vals) and bool(vals)
+            rows.append(dict(base, scenario=label, status="summary" if shown else "incomplete",
+                             reason=None, _shown=shown, **({term: float(agg(finite))} if shown else {})))
+    return rows
+
+
+def robust_columns(results, rows):
+    """Columns of the robust table."""
+    obj = results.study.get("objective") or {}
+    metrics = (["acc_wk_rms"] if obj.get("acc_wk_rms") else []) + ["acc_rms", "susp_travel_peak",
+                                                                      "force_peak", "tire_load_rms"]
+    cols = [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
+            _col("scenario"), _col("status")]
+    cols += gain_columns()
+    cols += [_col(k, METRIC_UNITS.get(k), _METRIC_LATEX.get(k, latex_escape(k)), numeric=True, metric=True)
+             for k in metrics]
+    return cols
+
+
 def write_tables(results, folder, formats):
     """Write the gains, metrics and comparison tables in ``formats``; returns the paths.
 
-    The comparison table is skipped when the study tunes nothing.
+    The comparison table is skipped when the study tunes nothing; the robust table is written
+    when the study has robust points.
     """
     rows = all_rows(results)
     tables = {"gains": rows, "metrics": rows, "comparison": comparison_rows(rows)}
+    rrows = robust_rows(results)
+    if rrows:
+        cols = robust_columns(results, rrows)
+        paths = []
+        for fmt in formats:
+            ext, writer = _WRITERS[fmt]
+            paths.append(writer(os.path.join(folder, f"robust.{ext}"), "robust", cols, rrows, results))
+        paths += _robust_figure(results, rrows, folder)
+        paths.append(_robust_summary(results, rrows, folder))
+    else:
+        paths = []
     paths = []
     for name, trows in tables.items():
         if not trows:
@@ -586,6 +646,60 @@ def write_tables(results, folder, formats):
             ext, writer = _WRITERS[fmt]
             paths.append(writer(os.path.join(folder, f"{name}.{ext}"), name, cols, trows, results))
     return paths
+
+
+def _robust_summary(results, rows, folder):
+    """robust_summary.md: each design's worst and mean case, and how much each beats the others."""
+    obj = results.study.get("objective") or {}
+    term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
+    summ = {}
+    for r in rows:
+        if r["scenario"] in ("mean", "worst"):
+            key = f"{r['controller']} ({r['aggregate']} over {r['tuned_over']})"
+            summ.setdefault(key, {})[r["scenario"]] = r.get(term) if r["_shown"] else None
+    lines = [f"## Robust tuning summary ({term}, m/s^2)", "", f"From {results.provenance_text()}.", ""]
+    for k, v in summ.items():
+        w, m = v.get("worst"), v.get("mean")
+        lines.append(f"- {k}: worst case {fmt_number(w) if w is not None else 'n/a'}, "
+                     f"mean {fmt_number(m) if m is not None else 'n/a'}")
+    names = [k for k in summ if summ[k].get("worst") is not None]
+    lines.append("")
+    for a in names:
+        for b in names:
+            if a == b:
+                continue
+            wa, wb = summ[a]["worst"], summ[b]["worst"]
+            if wa <= wb:
+                lines.append(f"- worst case of {a} is {100 * (wb - wa) / wb:.1f}% better than that of {b}"
+                             f" ({fmt_number(wa)} against {fmt_number(wb)}).")
+    path = os.path.join(folder, "robust_summary.md")
+    atomic_write(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _robust_figure(results, rows, folder):
+    """Bar chart: the objective metric of every robust design on every scenario."""
+    obj = results.study.get("objective") or {}
+    term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
+    scen = [r["scenario"] for r in rows if r["scenario"] not in ("mean", "worst")]
+    scen = list(dict.fromkeys(scen))
+    series = {}
+    for r in rows:
+        if r["scenario"] in ("mean", "worst"):
+            continue
+        key = f"{r['controller']} ({r['aggregate']} over {r['tuned_over']})"
+        series.setdefault(key, {})[r["scenario"]] = r.get(term) if r["_shown"] else float("nan")
+    passive = {}
+    for p in results.points:
+        if p.get("controller_type") == "passive" and (p.get("result") or {}).get("metrics"):
+            passive[p.get("scenario")] = p["result"]["metrics"].get(term)
+    ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
+              else "body acceleration RMS [m/s$^2$]")
+    from .plots import plot_bars
+
+    return plot_bars(scen, series, ylabel, folder, "robust_scenarios",
+                     title="Every design on every scenario", note=results.provenance_text(),
+                     reference=passive or None)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -718,7 +832,7 @@ def sweep_lines(rows, keys, controllers):
         For :func:`dobtune.plots.plot_sweep`.
     categories : list of str or None
     """
-    from .plots import line_style
+    from .plots import plot_bars, line_style
 
     rows = [r for r in rows if r["source"] in ("fixed", "tuned")]
     xmap, cats = _xvalues([r.get(keys[0]) for r in rows])
