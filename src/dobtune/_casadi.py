@@ -58,16 +58,21 @@ def silenced():
 
     When an integrator fails inside the solver, CasADi writes the failing function's inputs to
     standard output; IPOPT treats the failure as an evaluation error and backs off, so the dump
-    is noise, and on stdout it would corrupt ``--json`` output.
+    is noise (on stdout it would also corrupt ``--json`` output). Both standard output and
+    standard error are silenced at the file-descriptor level; exceptions still propagate.
     """
     sys.stdout.flush()
-    saved = os.dup(1)
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
         yield
     finally:
         sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+        sys.stderr.flush()
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved + [devnull]:
+            os.close(fd)
