@@ -1,9 +1,13 @@
 # Robust tuning on random roads: ISO 8608 class B and C profiles at 20 m/s, body mass -20%, 0,
 # +20% (232, 290, 348 kg), objective the ISO 2631-1 Wk-weighted body acceleration RMS.
 # dobc-nominal is tuned on the nominal car on the class C road only; dobc-mean and dobc-worst
-# over all six scenarios (mean and worst case). Every design is then evaluated on every scenario.
-# The roads keep 40 sinusoids between 0.011 and 1.5 cycles/m (up to 30 Hz at 20 m/s) so that a
-# tuning stays within minutes.
+# over all six scenarios (mean and worst case), each also started from the C-nominal design
+# (warm_start), so neither can end worse than it. Every design is evaluated on every scenario;
+# the per-scenario objective is acc_wk_rms divided by the passive car's on the same scenario.
+# The roads keep 30 sinusoids between 0.011 and 1.2 cycles/m (up to 24 Hz at 20 m/s) and the
+# horizon is 2 s, so that a robust tuning over six scenarios stays within minutes.
+# The force limit is 4 kN, not the bump studies' 2.5 kN: on the class C road the proposed law
+# needs about 2.6 kN even at its least aggressive tuned gains (a tuning at 2.5 kN ends infeasible).
 name: robust_iso_roads
 description: >
   Nominal-tuned against robust-tuned (mean and worst case) proposed law on ISO 8608 class B and C
@@ -11,32 +15,32 @@ description: >
 vehicle: configs/vehicles/paper.yaml
 scenarios:
   - name: B-light
-    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 40, n_max: 1.5}
+    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 30, n_max: 1.2}
     vehicle: {body_mass: 232.0}
-    t_end: 3.0
+    t_end: 2.0
     dt: 0.002
   - name: B-nominal
-    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 40, n_max: 1.5}
-    t_end: 3.0
+    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 30, n_max: 1.2}
+    t_end: 2.0
     dt: 0.002
   - name: B-heavy
-    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 40, n_max: 1.5}
+    road: {type: iso8608, road_class: B, speed: 20.0, seed: 1, components: 30, n_max: 1.2}
     vehicle: {body_mass: 348.0}
-    t_end: 3.0
+    t_end: 2.0
     dt: 0.002
   - name: C-light
-    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 40, n_max: 1.5}
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30, n_max: 1.2}
     vehicle: {body_mass: 232.0}
-    t_end: 3.0
+    t_end: 2.0
     dt: 0.002
   - name: C-nominal
-    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 40, n_max: 1.5}
-    t_end: 3.0
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30, n_max: 1.2}
+    t_end: 2.0
     dt: 0.002
   - name: C-heavy
-    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 40, n_max: 1.5}
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30, n_max: 1.2}
     vehicle: {body_mass: 348.0}
-    t_end: 3.0
+    t_end: 2.0
     dt: 0.002
 controllers:
   - name: passive
@@ -48,13 +52,13 @@ controllers:
   - name: dobc-mean
     type: dobc
     coordinates: scaled
-    tune: {aggregate: mean}
+    tune: {aggregate: mean, warm_start: C-nominal}
   - name: dobc-worst
     type: dobc
     coordinates: scaled
-    tune: {aggregate: max}
+    tune: {aggregate: max, warm_start: C-nominal}
 objective: {acc_wk_rms: 1.0}
-limits: {travel: 0.08, force: 2500}
-solver: {starts: 2, seed: 0, max_iter: 30, reltol: 1.0e-6, abstol: 1.0e-8}
+limits: {travel: 0.08, force: 4000}
+solver: {starts: 1, seed: 0, max_iter: 20, reltol: 1.0e-6, abstol: 1.0e-8}
 outputs:
   figures: [responses, force]

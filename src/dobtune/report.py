@@ -231,8 +231,10 @@ def point_rows(point):
         A fixed point: one row (source ``fixed``). A tuned point: the published gains evaluated
         beside it (source ``paper``), then the tuned design (source ``tuned``).
     """
-    res = point["result"]
-    if point["mode"] != "tuned":
+    res = point.get("result") or {}
+    if point.get("mode") == "error" or not res:
+        return [_row(point, "error", {}, "error", None, point.get("error") or "the point failed", None)]
+    if point["mode"] not in ("tuned", "robust"):
         ok = point["status"] == "simulated"
         return [_row(point, "fixed", res, point["status"], res.get("metrics") if ok else None,
                      None if ok else res.get("reason"), point.get("trajectory") if ok else None)]
@@ -594,14 +596,14 @@ def robust_rows(results):
             ok = p.get("status") == "optimal"
             shown = m is not None and ok
             row = dict(base, scenario=e["name"], status=e["status"] if ok else p.get("status"),
-                       reason=e.get("reason"), _shown=shown, **(m or {}))
+                       reason=e.get("reason"), _shown=shown, objective=e.get("objective"), **(m or {}))
             rows.append(row)
-            vals.append(m[term] if shown else float("nan"))
+            vals.append(e["objective"] if shown and e.get("objective") is not None else float("nan"))
         finite = [v for v in vals if v == v]
         for label, agg in (("mean", np.mean), ("worst", np.max)):
             shown = len(finite) == len(vals) and bool(vals)
             rows.append(dict(base, scenario=label, status="summary" if shown else "incomplete",
-                             reason=None, _shown=shown, **({term: float(agg(finite))} if shown else {})))
+                             reason=None, _shown=shown, **({"objective": float(agg(finite))} if shown else {})))
     return rows
 
 
@@ -613,6 +615,7 @@ def robust_columns(results, rows):
     cols = [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
             _col("scenario"), _col("status")]
     cols += gain_columns()
+    cols += [_col("objective", None, "objective", numeric=True, metric=True)]
     cols += [_col(k, METRIC_UNITS.get(k), _METRIC_LATEX.get(k, latex_escape(k)), numeric=True, metric=True)
              for k in metrics]
     return cols
@@ -650,14 +653,16 @@ def write_tables(results, folder, formats):
 
 def _robust_summary(results, rows, folder):
     """robust_summary.md: each design's worst and mean case, and how much each beats the others."""
-    obj = results.study.get("objective") or {}
-    term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
+    obj = results.study.get("objective") or {"acc_rms": 1.0}
     summ = {}
     for r in rows:
         if r["scenario"] in ("mean", "worst"):
             key = f"{r['controller']} ({r['aggregate']} over {r['tuned_over']})"
-            summ.setdefault(key, {})[r["scenario"]] = r.get(term) if r["_shown"] else None
-    lines = [f"## Robust tuning summary ({term}, m/s^2)", "", f"From {results.provenance_text()}.", ""]
+            summ.setdefault(key, {})[r["scenario"]] = r.get("objective") if r["_shown"] else None
+    terms = " + ".join(f"{w:g}*{t}/{t}(passive)" for t, w in obj.items() if w)
+    lines = ["## Robust tuning summary", "", f"From {results.provenance_text()}.", "",
+             f"Per-scenario objective: {terms} on the same scenario (below 1: better than the passive car).",
+             ""]
     for k, v in summ.items():
         w, m = v.get("worst"), v.get("mean")
         lines.append(f"- {k}: worst case {fmt_number(w) if w is not None else 'n/a'}, "

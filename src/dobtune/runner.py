@@ -25,14 +25,31 @@ from ._casadi import CASADI_VERSION
 from .errors import InputError
 
 RESULT_VERSION = 1
+TMP_PREFIX = ".tmp-"
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def remove_partial_files(*folders):
+    """Delete temporary files an earlier run left when it was killed mid-write."""
+    for folder in folders:
+        if not os.path.isdir(folder):
+            continue
+        for name in os.listdir(folder):
+            if name.startswith(TMP_PREFIX):
+                try:
+                    os.unlink(os.path.join(folder, name))
+                except OSError:
+                    pass
 
 
 def atomic_write(path, text):
     """Write text to path so that a reader sees the old file or the whole new one, never part."""
     d = os.path.dirname(os.path.abspath(path))
     os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.basename(path), dir=d)
+    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=os.path.basename(path), dir=d)
     try:
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would survive the rename
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
@@ -135,12 +152,19 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
 
     from .tune import evaluate_scenarios
 
-    pb = _replace(problem, scenarios=tuple(scenarios))
+    from .evaluation import evaluate
+    from .tune import scenario_objective
+
+    pb = _replace(problem, scenarios=tuple(scenarios), warm_start=None)
     out = []
     for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting)):
+        passive = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
+                           options=pb.options, weighting=weighting)
+        obj = (scenario_objective(pb, ev.assessment.trajectory, passive.assessment.trajectory)
+               if ev.realizable and passive.realizable else None)
         out.append({"name": sc.name, "vehicle": sc.vehicle.to_mapping(), "road": sc.road.describe(),
                     "status": "simulated" if ev.realizable else "refused", "reason": ev.assessment.reason,
-                    "metrics": ev.metrics})
+                    "metrics": ev.metrics, "objective": obj})
     return out
 
 
@@ -225,6 +249,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
     out = results_dir(out_root, study.name)
     pdir = os.path.join(out, "points")
     os.makedirs(pdir, exist_ok=True)
+    remove_partial_files(out, pdir, os.path.join(out, "report"))
     atomic_write(os.path.join(out, "study.resolved.yaml"),
                  yaml.safe_dump(_clean(study.resolved()), sort_keys=False))
     manifest = {
@@ -236,12 +261,14 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         "points": [{"hash": p.hash, "label": p.label, "status": "pending",
                     "file": f"points/{p.hash}.json"} for p in points],
     }
-    index = {p.hash: i for i, p in enumerate(points)}
+    index = {}
+    for i, p in enumerate(points):
+        index.setdefault(p.hash, []).append(i)  # identical points share one file
 
     def save_manifest():
         atomic_write(os.path.join(out, "manifest.json"), json.dumps(manifest, indent=2))
 
-    bar = Progress(len(points), enabled=progress)
+    bar = Progress(len({p.hash for p in points}), enabled=progress)
     todo = []
     seen = set()
     for p in points:
@@ -253,7 +280,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         if doc is not None and doc.get("status") == "error":
             doc = None  # a point that crashed is retried on the next run
         if doc is not None:
-            manifest["points"][index[p.hash]]["status"] = doc["status"]
+            for i in index[p.hash]:
+                manifest["points"][i]["status"] = doc["status"]
             bar.update(p.label, doc["status"], skipped=True)
         else:
             todo.append(p)
@@ -261,7 +289,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
 
     def finish(p, doc):
         atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(doc))
-        manifest["points"][index[p.hash]]["status"] = doc["status"]
+        for i in index[p.hash]:
+            manifest["points"][i]["status"] = doc["status"]
         save_manifest()
         bar.update(p.label, doc["status"])
 
@@ -277,10 +306,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         elif jobs > 1 and len(todo) > 1:
             _run_pool(todo, payload, finish, jobs)
         else:
-            # serial points: the tuning's starts may use the cores instead
-            tj = max(1, min(2, os.cpu_count() or 1))
             for p in todo:
-                finish(p, execute_point(*payload(p), tune_jobs=tj))
+                finish(p, execute_point(*payload(p)))
     except KeyboardInterrupt:
         manifest["status"] = "interrupted"
         manifest["finished"] = _now()
@@ -320,9 +347,8 @@ def _run_dask(todo, payload, finish, scheduler):
     except ImportError:
         raise InputError(key="--scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
                          found="dask.distributed is not installed") from None
-    own = isinstance(scheduler, str)
-    client = Client(scheduler, timeout=20) if own else (
-        scheduler if hasattr(scheduler, "submit") else Client(scheduler))
+    own = isinstance(scheduler, str) or not hasattr(scheduler, "submit")
+    client = Client(scheduler, timeout=20) if own else scheduler
     try:
         futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
         for f in as_completed(list(futs)):

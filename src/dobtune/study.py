@@ -143,6 +143,8 @@ TUNE = _map("Tune this controller's gains", {
                       "per-scenario objective", default=None, enum=("mean", "max")),
     "scenarios": _list("names of the scenarios tuned over (default: all); needs aggregate",
                        _str("scenario name"), default=None),
+    "warm_start": _str("tune on this one scenario first and start the full tuning from that "
+                       "design too (so the result is never worse there)", default=None),
     "bounds": _dict_of("bounds per gain, [low, high]", _BOUND, GAIN_NAMES),
     "fixed": _dict_of("gains held at a value", _num("value", allow_inf=True), GAIN_NAMES),
     "initial": _dict_of("extra start point (gain values)", _num("value"), GAIN_NAMES),
@@ -212,10 +214,24 @@ STUDY = _map("A dobtune study", {
 # Loading with line numbers
 # ---------------------------------------------------------------------------------------------
 
+class _Loader(yaml.SafeLoader):
+    """The safe loader, reading 1e-8 and 1E+12 as numbers (YAML 1.2), not strings (YAML 1.1)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                |\.[0-9_]+(?:[eE][-+][0-9]+)?
+                |[-+]?\.(?:inf|Inf|INF)
+                |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
 def _line_map(text):
     """key path (tuple) -> 1-based line, from the composed node tree."""
     lines = {}
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
+    root = yaml.compose(text, Loader=_Loader)
 
     def walk(node, path):
         lines.setdefault(path, node.start_mark.line + 1)
@@ -258,7 +274,7 @@ def read_study_file(path):
             if isinstance(tok, (yaml.AliasToken, yaml.AnchorToken)):
                 raise StudyError([f"{p}:{tok.start_mark.line + 1}: YAML anchors and aliases (& and *) "
                                   "are not allowed in study files; write the values out"])
-        data = yaml.safe_load(text)
+        data = yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: no Python tags
         lines = _line_map(text)
     except yaml.constructor.ConstructorError as err:
         mark = err.problem_mark
@@ -438,6 +454,8 @@ class _Checker:
                     out[name] = self.mapping({}, f, path + [name]) if name not in ("gains", "tune") else None
                 elif f["kind"] == "dict_of" and d is None:
                     out[name] = {}
+                elif f["kind"] == "list" and d is not None:
+                    out[name] = self.check(copy.deepcopy(d), f, path + [name])  # defaults resolved too
                 else:
                     out[name] = copy.deepcopy(d)
         return out
@@ -571,6 +589,11 @@ def _semantics(doc, chk):
             for g in (tune.get(part) or {}):
                 if g not in used:
                     chk.add(["controllers", i, "tune", part, g], f"a gain {t} uses ({', '.join(used)})", _show(g))
+        theorem = (doc.get("limits") or {}).get("theorem", True)
+        for g, val in (tune.get("fixed") or {}).items():
+            if theorem and g.startswith("eps") and val is not None and math.isinf(val):
+                chk.add(["controllers", i, "tune", "fixed", g], "a finite eps, or limits.theorem: false",
+                        "inf", "eps = inf cannot meet the theorem's conditions lambda_j > n_j*eps_j")
         if tune.get("scenarios") is not None:
             if not tune.get("aggregate"):
                 chk.add(["controllers", i, "tune", "scenarios"], "aggregate: mean | max beside it",
@@ -616,7 +639,7 @@ def parse_override(text):
     if not sep or not key:
         raise StudyError([f"--set: expected KEY=VALUE (e.g. solver.starts=2); found {text!r}"])
     try:
-        v = yaml.safe_load(value)
+        v = yaml.load(value, Loader=_Loader)
     except yaml.YAMLError:
         raise StudyError([f"--set {key}: the value is not valid YAML; found {value!r}"]) from None
     return key, v
@@ -676,6 +699,10 @@ def load_study(path, overrides=()):
         for i, case in enumerate(sweep.get("cases") or []):
             for key in (case or {}):
                 _check_sweep_key(doc, key, chk, ["sweep", "cases", i, key])
+        zipped = sweep.get("zip") or {}
+        lens = {k: len(v) for k, v in zipped.items() if isinstance(v, list)}
+        if len(set(lens.values())) > 1:
+            chk.add(["sweep", "zip"], "lists of equal length", _show(lens))
     if chk.problems:
         raise StudyError(chk.problems)
     study = Study(doc, os.fspath(path))
@@ -839,7 +866,7 @@ class Point:
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
                     limits=Limits(lim["travel"], lim["force"], lim["tire_load"]), weights=weights,
                     theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
-                    aggregate=tune.get("aggregate") or "mean")
+                    aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
                 self.objects["settings"] = SolverSettings(
                     starts=solver["starts"], seed=solver["seed"], max_iter=solver["max_iter"],
                     tol=solver["tol"], constraints=solver["constraints"],

@@ -130,6 +130,7 @@ class TuningProblem:
     gain_cap: float = GAIN_CAP
     scenarios: tuple = ()
     aggregate: str = "mean"
+    warm_start: str | None = None
 
     def __post_init__(self):
         if self.aggregate not in ("mean", "max"):
@@ -137,6 +138,9 @@ class TuningProblem:
         names = [sc.name for sc in self.scenarios]
         if len(set(names)) != len(names):
             raise InputError(key="scenarios", expected="unique scenario names", found=repr(names))
+        if self.warm_start is not None and self.warm_start not in names:
+            raise InputError(key="warm_start", expected="one of the scenarios: " + ", ".join(names),
+                             found=repr(self.warm_start))
         if self.controller not in ("dobc", "backstepping"):
             raise InputError(key="controller", expected="dobc | backstepping", found=repr(self.controller))
         used = gains_used(self.controller)
@@ -419,7 +423,7 @@ class TuningNLP:
 
         def clip(i, v):
             lo, hi = pb.bound(GAIN_NAMES[i])
-            return min(max(v, lo * 1.0001), hi / 1.0001)
+            return min(max(v, lo), hi)
 
         for n in self.free:
             i = GAIN_NAMES.index(n)
@@ -453,7 +457,9 @@ class TuningNLP:
         w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
         try:
-            f0 = float(self.evaluate_fg(w0)[0])
+            f0, g0 = self.evaluate_fg(w0)
+            f0 = float(f0)
+            v0 = self.violation(g0)
             ne = self._n_epi
             with _casadi.silenced():
                 sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
@@ -467,6 +473,11 @@ class TuningNLP:
             viol = self.violation(g)
             status = stats.get("return_status", "unknown")
             iters = int(stats.get("iter_count", 0))
+            if v0 <= 1e-6 and math.isfinite(f0) and (not (viol <= 1e-6) or f0 < fval):
+                # the solver ended worse than where it started (e.g. out of iterations):
+                # keep the better, feasible start design, so a start is never made worse
+                w, fval, viol = w0, f0, v0
+                status += " (start kept)"
         except RuntimeError as err:  # a failure IPOPT could not recover from
             w, fval, viol, iters = w0, math.nan, math.inf, 0
             status = f"error: {str(err).splitlines()[-1][:120]}"
@@ -490,7 +501,7 @@ class StartResult:
 
     @property
     def converged(self):
-        return self.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        return self.status.split(" (")[0] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
     @property
     def feasible(self):
@@ -657,7 +668,14 @@ def tune(problem=None, settings=None, progress=None, extra_starts=None):
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
     nlp = TuningNLP(problem, settings)
-    starts = start_points(nlp, extra_starts)
+    extra = list(extra_starts or [])
+    if problem.warm_start:
+        # tune on the one scenario first (cheap); its design becomes a start of the full problem
+        one = next(sc for sc in problem.scenarios if sc.name == problem.warm_start)
+        pre = tune(replace(problem, scenarios=(one,), warm_start=None), settings)
+        if pre.status == STATUS_OPTIMAL:
+            extra.append({n: v for n, v in zip(GAIN_NAMES, pre.gains.vector()) if n in nlp.free})
+    starts = start_points(nlp, extra)
     results = [None] * len(starts)
     if settings.jobs > 1 and len(starts) > 1:
         import multiprocessing as mp
@@ -684,6 +702,19 @@ def _scenario_objective(problem, metrics, traj, norm):
     rms = dict(metrics)
     rms["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
     return sum(w * rms[t] / norm[t] for t, w in problem.weights if w > 0)
+
+
+def scenario_objective(problem, traj, passive_traj):
+    """The per-scenario objective of ``problem`` for a trajectory, normalised by the passive car's
+    trajectory on the same scenario (as the NLP does); force_rms is normalised by the limit."""
+    from .metrics import compute_metrics
+
+    T = problem.options.t_end
+    m, pm = compute_metrics(traj), compute_metrics(passive_traj)
+    m["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
+    pm["susp_travel_rms"] = math.sqrt(passive_traj.integrals["travel"] / T)
+    pm["force_rms"] = problem.limits.force
+    return sum(w * m[t] / pm[t] for t, w in problem.weights if w > 0)
 
 
 def evaluate_scenarios(problem, gains, weighting=None):

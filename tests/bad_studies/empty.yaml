@@ -1,0 +1,3 @@
+# expect: (file)
+# says: empty
+# Only comments: YAML reads this file as nothing at all.

@@ -1,0 +1,9 @@
+# expect: sweep.grid.limits.travle
+# line: 9
+# says: did you mean 'travel'
+name: bad-sweep-key
+controllers:
+  - {name: passive, type: passive}
+sweep:
+  grid:
+    limits.travle: [0.06, 0.08]
