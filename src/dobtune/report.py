@@ -584,7 +584,10 @@ def robust_rows(results):
         if not evs:
             continue
         res = p.get("result") or {}
-        tuned_over = "+".join(s["name"] for s in res.get("scenarios") or []) or "-"
+        names = [s["name"] for s in res.get("scenarios") or []]
+        n_all = len(p.get("scenario_evaluations") or [])
+        tuned_over = (f"all {n_all} scenarios" if names and len(names) == n_all > 1
+                      else "+".join(names) or "-")
         obj = (results.study.get("objective") or {"acc_rms": 1.0})
         term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
         base = {"case": p.get("case"), "controller": p.get("controller"), "aggregate": res.get("aggregate"),
