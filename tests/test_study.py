@@ -682,7 +682,7 @@ def test_default_scenario_is_resolved(tmp_path):
     assert (p.objects["options"].t_end, p.objects["options"].dt) == (3.0, 1e-3)
     assert st.resolved()["scenarios"] == [{"name": "bump", "road": {"type": "bump", "height": 0.05,
                                                                     "start": 0.5, "duration": 0.25},
-                                           "t_end": 3.0, "dt": 0.001}]
+                                           "vehicle": {}, "t_end": 3.0, "dt": 0.001}]
 
 
 def test_sweep_keys_into_roads_and_car_variants(tmp_path):

@@ -169,7 +169,10 @@ def load_results(directory):
             missing.append(f"{entry.get('label')}: {why}")
             continue
         doc = dict(doc)
-        if layout:
+        if "controller" in entry and "case" in entry:
+            # the manifest says which case, scenario and controller each entry is
+            case, over, scen, ctrl = entry["case"], entry.get("overrides") or {}, entry["scenario"], entry["controller"]
+        elif layout:
             case, over, scen, ctrl = layout[i]
         else:
             case, over, scen, ctrl = doc["case"], doc.get("overrides") or {}, doc["scenario"], doc["controller"]
@@ -643,7 +646,6 @@ def write_tables(results, folder, formats):
         paths.append(_robust_summary(results, rrows, folder))
     else:
         paths = []
-    paths = []
     for name, trows in tables.items():
         if not trows:
             continue

@@ -285,7 +285,7 @@ class SineSweep(Road):
         if i == 0 or i >= n:
             return _zero(t)
         tr = self.ramp * self.duration
-        if i == 1 and n == 4:
+        if i == 1:  # ramp in (with ramp = 0.5 the ramps meet and there is no middle piece)
             return self._chirp(t) * _smoothstep((t - self.start) / tr)
         if i == n - 1:
             return self._chirp(t) * _smoothstep((self.start + self.duration - t) / tr)
@@ -320,7 +320,7 @@ class TableRoad(Road):
         if np.any(np.diff(t) <= 0):
             bad = int(np.nonzero(np.diff(t) <= 0)[0][0])
             raise InputError(source=where, key=f"row {bad + 3}", expected="a strictly increasing abscissa",
-                             found=f"{t[bad + 1]!r} after {t[bad]!r}")
+                             found=f"{float(t[bad + 1]):g} after {float(t[bad]):g}")
 
     @property
     def breakpoints(self):
@@ -367,17 +367,25 @@ def read_road_csv(path, speed=None):
     if head not in (["time_s", "height_m"], ["distance_m", "height_m"]):
         raise InputError(source=p, key="header", expected="time_s,height_m or distance_m,height_m",
                          found=",".join(rows[0]))
-    xs, zs = [], []
+    xs, zs, lines, raw = [], [], [], []
     for k, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
         if len(row) != 2:
             raise InputError(source=p, key=f"row {k}", expected="2 columns", found=f"{len(row)}")
         try:
-            xs.append(float(row[0]))
-            zs.append(float(row[1]))
+            x, z = float(row[0]), float(row[1])
         except ValueError:
             raise InputError(source=p, key=f"row {k}", expected="numbers", found=repr(",".join(row))) from None
+        if not (math.isfinite(x) and math.isfinite(z)):
+            raise InputError(source=p, key=f"row {k}", expected="finite numbers", found=repr(",".join(row)))
+        if xs and x <= xs[-1]:
+            raise InputError(source=p, key=f"row {k}", expected="a strictly increasing abscissa",
+                             found=f"{row[0].strip()} after {raw[-1]}")
+        xs.append(x)
+        zs.append(z)
+        lines.append(k)
+        raw.append(row[0].strip())
     if head[0] == "distance_m":
         if speed is None or not speed > 0:
             raise InputError(source=p, key="speed", expected="a positive speed in m/s for a distance column",

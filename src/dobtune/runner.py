@@ -259,7 +259,9 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         "seeds": sorted({p.doc["solver"]["seed"] for p in points if p.tuned}),
         "started": _now(), "finished": None, "status": "running",
         "points": [{"hash": p.hash, "label": p.label, "status": "pending",
-                    "file": f"points/{p.hash}.json"} for p in points],
+                    "file": f"points/{p.hash}.json", "case": p.case, "overrides": _clean(p.overrides),
+                    "scenario": p.scenario["name"], "controller": p.controller["name"]}
+                   for p in points],
     }
     index = {}
     for i, p in enumerate(points):
@@ -268,7 +270,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
     def save_manifest():
         atomic_write(os.path.join(out, "manifest.json"), json.dumps(manifest, indent=2))
 
-    bar = Progress(len({p.hash for p in points}), enabled=progress)
+    bar = Progress(len(points), enabled=progress)
     todo = []
     seen = set()
     for p in points:
@@ -282,7 +284,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         if doc is not None:
             for i in index[p.hash]:
                 manifest["points"][i]["status"] = doc["status"]
-            bar.update(p.label, doc["status"], skipped=True)
+                bar.update(points[i].label, doc["status"], skipped=True)
         else:
             todo.append(p)
     save_manifest()
@@ -292,7 +294,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         for i in index[p.hash]:
             manifest["points"][i]["status"] = doc["status"]
         save_manifest()
-        bar.update(p.label, doc["status"])
+        for i in index[p.hash]:
+            bar.update(points[i].label, doc["status"])
 
     def payload(p):
         meta = {"hash": p.hash, "study": study.name, "case": p.case, "overrides": _clean(p.overrides),

@@ -949,8 +949,13 @@ def json_schema():
         elif kind == "enumlist":
             out.update({"type": "array", "items": {"type": "string", "enum": list(spec["enum"])}})
         elif kind == "mapping":
+            def prop(f):
+                sub = conv(f)
+                if f.get("default") is None and not f.get("required"):
+                    return {"anyOf": [sub, {"type": "null"}], "description": sub.get("description", "")}
+                return sub
             out.update({"type": "object", "additionalProperties": False,
-                        "properties": {k: conv(f) for k, f in spec["fields"].items()},
+                        "properties": {k: prop(f) for k, f in spec["fields"].items()},
                         "required": [k for k, f in spec["fields"].items() if f.get("required")]})
         elif kind == "list":
             out.update({"type": "array", "items": conv(spec["item"]), "minItems": spec.get("min_items", 0)})

@@ -413,9 +413,10 @@ class TuningNLP:
 
         Clips to the bounds; where lambda_j/omega <= n_j*eps_j, lowers eps_j to half the
         largest value the theorem allows (raising lambda_j only if eps_j is fixed or at its
-        bound); then, while the largest feedback gain exceeds a thousandth of the cap, doubles
-        eps_j (raising lambda_j where the theorem then needs it). This is how the paper's
-        gains become a usable start.
+        bound); then, while the largest feedback gain exceeds a thousandth of the cap, scans a
+        scale of eps_j (lambda_j raised to twice the theorem's need) for the smallest largest
+        gain, halving c when that is not enough. This is how the paper's gains become a usable
+        start.
         """
         th = np.asarray(theta, dtype=float).copy()
         pb, design = self.problem, self.design
@@ -443,13 +444,37 @@ class TuningNLP:
                     th[li] = clip(li, 2 * n * th[ei] * om)
 
         theorem_fix(lower_eps=True)
-        for _ in range(60):
-            if np.max(np.abs(design.gain_matrix(Gains.from_vector(th)))) < pb.gain_cap * 1e-3:
+
+        def kmax(v):
+            return float(np.max(np.abs(design.gain_matrix(Gains.from_vector(v)))))
+
+        # The auxiliary gains behave like (g + lambda/omega)^2/eps: too small an eps and too
+        # large a lambda both inflate them, and the theorem ties lambda to eps. So scan a scale
+        # of eps (lambda raised to twice the theorem's need where required), keep the smallest
+        # largest gain, and halve c when even that is above a thousandth of the cap.
+        for _ in range(12):
+            if kmax(th) < pb.gain_cap * 1e-3:
                 break
-            for i in (6, 7):
-                if GAIN_NAMES[i] in free:
-                    th[i] = clip(i, th[i] * 2)
-            theorem_fix(lower_eps=False)
+            best, best_k = th, kmax(th)
+            for f in np.geomspace(1e-3, 1e3, 31):
+                cand = th.copy()
+                for j, n in enumerate(counts or (1, 1)):
+                    li, ei = 4 + j, 6 + j
+                    if GAIN_NAMES[ei] in free:
+                        cand[ei] = clip(ei, th[ei] * f)
+                    if GAIN_NAMES[li] in free and pb.theorem and counts:
+                        cand[li] = clip(li, max(2 * n * cand[ei] * om, pb.bound(GAIN_NAMES[li])[0]))
+                ok = not (pb.theorem and counts) or all(
+                    cand[4 + j] / om > n * cand[6 + j] * math.exp(2 * THEOREM_MARGIN)
+                    for j, n in enumerate(counts))
+                k = kmax(cand)
+                if ok and k < best_k:
+                    best, best_k = cand, k
+            th = best
+            if best_k >= pb.gain_cap * 1e-3:
+                for i in range(4):
+                    if GAIN_NAMES[i] in free:
+                        th[i] = clip(i, th[i] / 2)
         return th
 
     def solve(self, theta0):
@@ -748,6 +773,11 @@ def _conclude(nlp, results, seconds):
         return r
 
     bad = next((e for e in evs if not e.realizable), None)
+    if bad is not None and not feasible:
+        return result(STATUS_INFEASIBLE, None, {},
+                      "no start found a design within the limits; the least-violating one "
+                      f"(violation {best.violation:.3g} of the limits) cannot even be computed: "
+                      f"{bad.assessment.reason} It is not a tuned design.")
     if bad is not None:
         return result(STATUS_FAILED, None, {}, "the best design does not pass the realizability check: "
                       f"{bad.assessment.reason}")
