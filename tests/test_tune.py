@@ -29,7 +29,7 @@ from dobtune import GAIN_NAMES
 from dobtune.design import Design, Gains
 from dobtune.road import Bump
 from dobtune.simulate import ClosedLoop, SimOptions
-from dobtune.tune import (Limits, SolverSettings, TuningNLP, TuningProblem, latin_hypercube,
+from dobtune.tune import (PROJECTION_CAP, Limits, SolverSettings, TuningNLP, TuningProblem, latin_hypercube,
                           start_points, tune)
 
 TRAVEL_LIMIT, FORCE_LIMIT = 0.08, 2500.0
@@ -403,7 +403,7 @@ def test_different_seed_different_starts(nlps):
 def test_start_points_are_projected_into_the_feasible_set(nlps, paper_car):
     """The default starts (8 + the paper's, seed 0) are what ``TuningNLP.project`` promises:
     inside the bounds, meeting the theorem (checked with the hand omega and n_j = 3, 1) and
-    computable (max|K| <= 1e-3 of the cap); and they are distinct in every gain.
+    computable (max|K| <= PROJECTION_CAP of the cap); and they are distinct in every gain.
 
     (Observed: 7 of the 8 Latin-hypercube starts come out at lambda1 = lambda2 = 9999,
     eps1 = eps2 = 999.9, breaking both theorem conditions and the 1e-3 cap margin: the
@@ -423,7 +423,7 @@ def test_start_points_are_projected_into_the_feasible_set(nlps, paper_car):
             assert lo <= v <= hi, name
         g = Gains.from_vector(th)
         if not all(lam / om > n * eps for lam, n, eps in zip(g.lam, YOUNG_COUNTS, g.eps)) \
-                or np.abs(design.gain_matrix(g)).max() > 1e-3 * nlp.problem.gain_cap:
+                or np.abs(design.gain_matrix(g)).max() > PROJECTION_CAP * nlp.problem.gain_cap:
             bad.append((k, np.round(th, 4).tolist()))
     assert not bad, f"{len(bad)} of {len(pts)} starts outside the set project() promises: {bad}"
     # distinct starts in every coordinate (a space-filling design, not one corner)

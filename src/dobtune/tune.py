@@ -40,6 +40,8 @@ OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "
 BACKOFF = 1e-3
 #: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
 THEOREM_MARGIN = 1e-3
+#: starts are projected until their largest feedback gain is below this fraction of the cap
+PROJECTION_CAP = 1e-2
 #: relative agreement required between the NLP's objective and the independent re-simulation
 VERIFY_RTOL = 1e-4
 
@@ -413,7 +415,7 @@ class TuningNLP:
 
         Clips to the bounds; where lambda_j/omega <= n_j*eps_j, lowers eps_j to half the
         largest value the theorem allows (raising lambda_j only if eps_j is fixed or at its
-        bound); then, while the largest feedback gain exceeds a thousandth of the cap, scans a
+        bound); then, while the largest feedback gain exceeds PROJECTION_CAP (1e-2) of the cap, scans a
         scale of eps_j (lambda_j raised to twice the theorem's need) for the smallest largest
         gain, halving c when that is not enough. This is how the paper's gains become a usable
         start.
@@ -451,9 +453,9 @@ class TuningNLP:
         # The auxiliary gains behave like (g + lambda/omega)^2/eps: too small an eps and too
         # large a lambda both inflate them, and the theorem ties lambda to eps. So scan a scale
         # of eps (lambda raised to twice the theorem's need where required), keep the smallest
-        # largest gain, and halve c when even that is above a thousandth of the cap.
+        # largest gain, and halve c when even that is above PROJECTION_CAP of the cap.
         for _ in range(12):
-            if kmax(th) < pb.gain_cap * 1e-3:
+            if kmax(th) < pb.gain_cap * PROJECTION_CAP:
                 break
             best, best_k = th, kmax(th)
             for f in np.geomspace(1e-3, 1e3, 31):
@@ -471,7 +473,7 @@ class TuningNLP:
                 if ok and k < best_k:
                     best, best_k = cand, k
             th = best
-            if best_k >= pb.gain_cap * 1e-3:
+            if best_k >= pb.gain_cap * PROJECTION_CAP:
                 for i in range(4):
                     if GAIN_NAMES[i] in free:
                         th[i] = clip(i, th[i] / 2)
