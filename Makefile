@@ -26,6 +26,8 @@ test-slow: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_simulate.py
 	$(BIN)/python bench/bench_tune.py
+	$(BIN)/python bench/bench_scenarios.py
+	$(BIN)/python bench/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache
