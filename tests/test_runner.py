@@ -331,8 +331,9 @@ def test_keyboard_interrupt_exits_130_and_resumes(tmp_path, fast, monkeypatch, c
     assert man["status"] == "complete" and [e["status"] for e in man["points"]] == ["simulated"] * 4
 
 
-def test_failed_tuning_exits_5(tmp_path, capsys):
-    """A gain cap no backstepping design on this car can meet: the tuning fails -> exit 5."""
+def test_infeasible_tuning_is_a_result_not_a_failure(tmp_path, capsys):
+    """A gain cap no backstepping design on this car can meet: no feasible design exists, so the
+    point is 'infeasible' (a result of the study, exit 0), never called tuned."""
     study = _write(tmp_path / "fail.yaml", "name: fail\nscenarios: [{name: bump, t_end: 1.0}]\n"
                    "controllers:\n  - {name: passive, type: passive}\n"
                    "  - {name: bt, type: backstepping, tune: {}}\n"
@@ -340,8 +341,10 @@ def test_failed_tuning_exits_5(tmp_path, capsys):
     code = cli.main(["run", study, "--out", str(tmp_path / "out"), "--quiet"])
     capsys.readouterr()
     man = _read(tmp_path / "out" / "fail" / "manifest.json")
-    assert [e["status"] for e in man["points"]] == ["simulated", "failed"]
-    assert code == 5
+    assert [e["status"] for e in man["points"]] == ["simulated", "infeasible"]
+    assert code == 0
+    doc = _read(tmp_path / "out" / "fail" / man["points"][1]["file"])
+    assert doc["result"]["metrics"] is None and "not a tuned design" in doc["result"]["message"]
 
 
 def _flaky(monkeypatch):

@@ -288,8 +288,11 @@ def test_schema_command_prints_json_schema(schema):
         "sweep", "outputs"}
     ctrl = schema["properties"]["controllers"]["items"]
     assert ctrl["properties"]["type"]["enum"] == ["passive", "backstepping", "dobc"]
-    assert ctrl["properties"]["gains"]["properties"]["c"]["minItems"] == 4
-    assert ctrl["properties"]["gains"]["properties"]["c"]["maxItems"] == 4
+    def unwrap(node):  # optional keys are "<schema> or null"
+        return next((a for a in node.get("anyOf", []) if a.get("type") != "null"), node)
+
+    c = unwrap(unwrap(ctrl["properties"]["gains"])["properties"]["c"])
+    assert c["minItems"] == 4 and c["maxItems"] == 4
     lim = schema["properties"]["limits"]["properties"]
     assert lim["travel"]["default"] == 0.08 and lim["force"]["default"] == 2500.0
     # the same object as the library function

@@ -303,7 +303,7 @@ def test_active_force_limit_is_honoured_and_attained(tuned_dobc, exact, passive_
     back-off plus solver tolerance). Tightening a limit cannot lower the optimum here."""
     limit = 1200.0
     assert tuned_dobc.metrics["force_peak"] > limit  # the limit really cuts
-    st = SolverSettings(starts=0, max_iter=80)
+    st = SolverSettings(starts=2, max_iter=80)
     res = tune(TuningProblem(limits=Limits(force=limit)), st)
     assert res.status == "optimal", res.message
     ex = exact("dobc", "scaled", res.gains)
