@@ -440,7 +440,9 @@ class _Checker:
                 self.add(path + [k], "one of " + ", ".join(fields), None,
                          f"unknown key '{k}'" + _did_you_mean(str(k), fields))
         for name, f in fields.items():
-            if name in v and v[name] is None and f.get("default") is None and not f.get("required"):
+            if name in v and v[name] is None and f["kind"] == "mapping" and name not in ("gains", "tune"):
+                out[name] = self.mapping({}, f, path + [name])  # null: the defaults
+            elif name in v and v[name] is None and f.get("default") is None and not f.get("required"):
                 out[name] = None  # an explicit null means "not given"
             elif name in v:
                 out[name] = self.check(v[name], f, path + [name])
@@ -949,13 +951,14 @@ def json_schema():
         elif kind == "enumlist":
             out.update({"type": "array", "items": {"type": "string", "enum": list(spec["enum"])}})
         elif kind == "mapping":
-            def prop(f):
+            def prop(name, f):
                 sub = conv(f)
-                if f.get("default") is None and not f.get("required"):
+                plain_mapping = f["kind"] == "mapping" and name not in ("gains", "tune")
+                if f.get("default") is None and not f.get("required") and not plain_mapping:
                     return {"anyOf": [sub, {"type": "null"}], "description": sub.get("description", "")}
                 return sub
             out.update({"type": "object", "additionalProperties": False,
-                        "properties": {k: prop(f) for k, f in spec["fields"].items()},
+                        "properties": {k: prop(k, f) for k, f in spec["fields"].items()},
                         "required": [k for k, f in spec["fields"].items() if f.get("required")]})
         elif kind == "list":
             out.update({"type": "array", "items": conv(spec["item"]), "minItems": spec.get("min_items", 0)})
