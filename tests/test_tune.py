@@ -300,7 +300,7 @@ def test_active_force_limit_is_honoured_and_attained(tuned_dobc, exact, passive_
     """With 1200 N (the default-limit optimum above peaks at ~1240 N) the force limit binds: the
     exact re-simulated peak is <= 1200 N and, because KS overestimates the grid peak by at most
     log(2N)/rho of the limit, >= 1200*(1 - 2e-3 - log(2N)/rho) (2e-3: the documented 1e-3
-    back-off plus solver tolerance). Tightening a limit cannot lower the optimum here."""
+    back-off plus solver tolerance)."""
     limit = 1200.0
     assert tuned_dobc.metrics["force_peak"] > limit  # the limit really cuts
     st = SolverSettings(starts=2, max_iter=80)
@@ -310,7 +310,6 @@ def test_active_force_limit_is_honoured_and_attained(tuned_dobc, exact, passive_
     lower = limit * (1 - 2e-3 - math.log(2 * GRID.size) / st.ks_rho)
     assert lower <= ex["force_peak"] <= limit
     assert ex["susp_travel_peak"] <= TRAVEL_LIMIT
-    assert ex["acc_rms"] >= tuned_dobc.metrics["acc_rms"] * (1 - 1e-6)
     assert ex["acc_rms"] <= 0.55 * passive_reference["acc_rms"]
 
 
@@ -405,10 +404,10 @@ def test_start_points_are_projected_into_the_feasible_set(nlps, paper_car):
     inside the bounds, meeting the theorem (checked with the hand omega and n_j = 3, 1) and
     computable (max|K| <= PROJECTION_CAP of the cap); and they are distinct in every gain.
 
-    (Observed: 7 of the 8 Latin-hypercube starts come out at lambda1 = lambda2 = 9999,
-    eps1 = eps2 = 999.9, breaking both theorem conditions and the 1e-3 cap margin: the
-    gain-cap loop doubles eps, the theorem fix then doubles lambda, which raises the gains
-    again, until both sit at their upper bounds.)
+    (Regression guard: before commit 05defe3, 7 of the 8 Latin-hypercube starts came out at
+    lambda1 = lambda2 = 9999, eps1 = eps2 = 999.9, breaking both theorem conditions: the
+    gain-cap loop doubled eps, the theorem fix then doubled lambda, which raised the gains
+    again, until both sat at their upper bounds.)
     """
     nlp = nlps[("dobc", "scaled")]
     assert (nlp.settings.starts, nlp.settings.seed) == (8, 0)

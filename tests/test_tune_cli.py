@@ -142,8 +142,9 @@ def test_tune_json_contract_and_numbers(capfd, paper_car, exact, passive_referen
 
 def test_tune_force_limit_10_is_infeasible_exit_4(capfd):
     """A 10 N force limit cannot be met on the 5 cm bump: exit 4, status infeasible, and nothing
-    calls the result tuned. Reduced budget (--starts 0 --max-iter 30, ~15 s); at smaller budgets
-    the verdict currently becomes 'failed' (see test_tune.py::test_infeasible_limits_...)."""
+    calls the result tuned. Reduced budget (--starts 0 --max-iter 30). (Before commit 05defe3,
+    smaller budgets turned the verdict into 'failed', exit 5: see
+    test_tune.py::test_infeasible_limits_reported_infeasible_with_small_budget.)"""
     code, out, err = _run(capfd, ["tune", "--force-limit", "10", "--starts", "0", "--max-iter", "30",
                                   "--jobs", "1", "--json"])
     res = json.loads(out)
