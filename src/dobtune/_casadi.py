@@ -14,8 +14,7 @@ import casadi as ca
 CASADI_VERSION = ca.__version__
 
 
-def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sensitivity=None,
-               extra=None):
+def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sensitivity=None):
     """A CVODES integrator on an output grid (CasADi >= 3.6 signature).
 
     Parameters
@@ -42,8 +41,6 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
         opts.update({"ad_weight": 1.0, "ad_weight_sp": 1.0})
     elif sensitivity == "forward":
         opts.update({"ad_weight": 0.0, "ad_weight_sp": 0.0, "fsens_err_con": False})
-    if extra:
-        opts.update(extra)
     return ca.integrator(name, "cvodes", dae, float(t0), [float(t) for t in tout], opts)
 
 

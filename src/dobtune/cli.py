@@ -261,7 +261,6 @@ def _json_default(v):
 
 def tuning_summary(res):
     """A readable summary of a TuningResult."""
-    pb = res.problem
     lines = [f"status: {res.status} ({res.message})"]
     if res.status != "optimal":
         lines.append("NOT A TUNED DESIGN: the gains below are the least-violating point found.")

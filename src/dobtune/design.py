@@ -137,13 +137,11 @@ class Design:
         y = ca.SX.sym("y", 4)
         dhat = ca.SX.sym("dhat", 2)
         theta = ca.SX.sym("gains", len(GAIN_NAMES))
-        self._symbols = (y, dhat, theta)
         if controller == "passive":
             u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
         else:
             u, aux, counts = self._synthesize(y, dhat, theta)
         self.young_counts = counts
-        self.u_expr = u
         self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
         self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])
         # The plant is linear, so the law is u = K(gains) @ [y; d_hat].

@@ -122,22 +122,6 @@ def _read_study(directory):
     return doc
 
 
-def _layout(study, n):
-    """(case, overrides, scenario, controller) per manifest entry, or None if the counts differ.
-
-    The runner lists points case by case, then scenario, then controller; points with the same
-    hash share one file, so the layout (not the file) says which case an entry belongs to.
-    """
-    combos = expand_sweep(study)
-    scen = [s["name"] for s in study.get("scenarios") or []]
-    ctrl = [c["name"] for c in study.get("controllers") or []]
-    if not scen or not ctrl or len(combos) * len(scen) * len(ctrl) != n:
-        return None
-    per_case = len(scen) * len(ctrl)
-    return [(i // per_case, combos[i // per_case], scen[(i // len(ctrl)) % len(scen)], ctrl[i % len(ctrl)])
-            for i in range(n)]
-
-
 def load_results(directory):
     """Read a study's results folder (no simulation).
 
@@ -153,9 +137,8 @@ def load_results(directory):
     manifest = _read_json(os.path.join(directory, "manifest.json"), "the manifest written by dobtune run")
     study = _read_study(directory)
     entries = manifest.get("points") or []
-    layout = _layout(study, len(entries))
     points, missing, cache = [], [], {}
-    for i, entry in enumerate(entries):
+    for entry in entries:
         path = os.path.join(directory, entry.get("file") or f"points/{entry.get('hash')}.json")
         if path not in cache:
             try:
@@ -169,13 +152,10 @@ def load_results(directory):
             missing.append(f"{entry.get('label')}: {why}")
             continue
         doc = dict(doc)
-        if "controller" in entry and "case" in entry:
-            # the manifest says which case, scenario and controller each entry is
-            case, over, scen, ctrl = entry["case"], entry.get("overrides") or {}, entry["scenario"], entry["controller"]
-        elif layout:
-            case, over, scen, ctrl = layout[i]
-        else:
-            case, over, scen, ctrl = doc["case"], doc.get("overrides") or {}, doc["scenario"], doc["controller"]
+        # the manifest entry says which case, scenario and controller it is (entries that are
+        # the same point share one file); the point file says the same for its first entry
+        src = entry if "controller" in entry and "case" in entry else doc
+        case, over, scen, ctrl = src["case"], src.get("overrides") or {}, src["scenario"], src["controller"]
         doc["_layout"] = {"case": case, "overrides": over, "scenario": scen, "controller": ctrl}
         points.append(doc)
     return StoredResults(directory, manifest, study, points, missing)
@@ -591,8 +571,6 @@ def robust_rows(results):
         n_all = len(p.get("scenario_evaluations") or [])
         tuned_over = (f"all {n_all} scenarios" if names and len(names) == n_all > 1
                       else "+".join(names) or "-")
-        obj = (results.study.get("objective") or {"acc_rms": 1.0})
-        term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
         base = {"case": p.get("case"), "controller": p.get("controller"), "aggregate": res.get("aggregate"),
                 "tuned_over": tuned_over, "point": p.get("hash"), "design_status": p.get("status")}
         base.update(_gain_values(res.get("gains") or {}))
@@ -842,7 +820,7 @@ def sweep_lines(rows, keys, controllers):
         For :func:`dobtune.plots.plot_sweep`.
     categories : list of str or None
     """
-    from .plots import plot_bars, line_style
+    from .plots import line_style
 
     rows = [r for r in rows if r["source"] in ("fixed", "tuned")]
     xmap, cats = _xvalues([r.get(keys[0]) for r in rows])

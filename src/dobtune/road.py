@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import numbers
 from dataclasses import dataclass
 
 import casadi as ca
@@ -82,15 +81,9 @@ class Bump(Road):
     duration: float = 0.25
 
     def __post_init__(self):
-        for k in ("height", "start", "duration"):
-            v = getattr(self, k)
-            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
-                raise InputError(key=f"road.{k}", expected="a finite number", found=repr(v))
-        if self.duration <= 0:
-            raise InputError(key="road.duration", expected="a positive number of seconds",
-                             found=repr(self.duration))
-        if self.start < 0:
-            raise InputError(key="road.start", expected="a time >= 0 s", found=repr(self.start))
+        _finite("height", self.height)
+        _finite("start", self.start, minimum=0.0)
+        _finite("duration", self.duration, positive=True)
 
     @property
     def breakpoints(self):

@@ -20,7 +20,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import PAPER_GAINS, __version__
+from . import __version__
 from ._casadi import CASADI_VERSION
 from .errors import InputError
 

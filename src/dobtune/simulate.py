@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _casadi
 from .errors import InputError, SimulationError
-from .observer import Observer
+from .observer import OBSERVERS, Observer
 from .road import Bump
 from .vehicle import PARAMETER_NAMES, SymbolicCar, car_vector
 
@@ -120,10 +120,9 @@ class ClosedLoop:
         self.design = design
         self.plant = plant if plant is not None else design.vehicle
         self.road = road if road is not None else Bump()
+        if observer not in OBSERVERS:
+            raise InputError(key="observer", expected=" | ".join(OBSERVERS), found=repr(observer))
         self.observer = Observer(design.vehicle, observer) if design.uses_observer else None
-        if not design.uses_observer and observer not in ("nominal", "printed"):
-            Observer(design.vehicle, observer)  # validates the name
-        self.observer_kind = observer
         self.nx_loop = 4 + (2 if self.observer else 0)
         Aw = Bw = Cw = Dw = None
         if weighting == "wk":

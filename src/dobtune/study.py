@@ -825,7 +825,6 @@ class Point:
     def build(self):
         """Objects the core needs; raises StudyError naming the point on a bad value."""
         from .design import Gains
-        from .road import Bump
         from .simulate import SimOptions
         from .tune import Limits, SolverSettings, TuningProblem
         from .vehicle import Vehicle

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace, asdict
@@ -26,7 +25,7 @@ from .evaluation import evaluate
 from .errors import SimulationError
 from .metrics import GAIN_CAP, compute_metrics
 from .road import Bump
-from .simulate import ClosedLoop, SimOptions, SIGNALS
+from .simulate import ClosedLoop, SimOptions
 from .vehicle import Vehicle, car_vector
 
 #: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
@@ -381,7 +380,6 @@ class TuningNLP:
         self.lbx = np.log([pb.bound(n)[0] for n in self.free])
         self.ubx = np.log([pb.bound(n)[1] for n in self.free])
         self.base = base
-        self.f_expr = f
         self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
         self.evaluate_scenarios = ca.Function("f_scenarios", [w], [self.f_scenarios])
         # Epigraph form: minimise s subject to f(w) <= s. IPOPT then never asks for the gradient
@@ -398,7 +396,6 @@ class TuningNLP:
         self.solver = _casadi.ipopt("tune", {"x": ca.vertcat(w, s), "f": s, "g": self._g_all},
                                     {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
                                      "show_eval_warnings": False})
-        self._K = ca.Function("K", [w], [K])
 
     def theta(self, w):
         th = self.base.copy()
@@ -433,19 +430,14 @@ class TuningNLP:
             th[i] = clip(i, th[i])
         counts = design.young_counts or ()
         om = design.coordinates.omega
-        def theorem_fix(lower_eps):
-            if not pb.theorem:
-                return
-            for j, n in enumerate(counts):
-                li, ei = 4 + j, 6 + j
-                if th[li] / om > n * th[ei] * math.exp(2 * THEOREM_MARGIN):
-                    continue
-                if lower_eps and GAIN_NAMES[ei] in free:
-                    th[ei] = clip(ei, th[li] / (om * n) / 2)
-                if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN) and GAIN_NAMES[li] in free:
-                    th[li] = clip(li, 2 * n * th[ei] * om)
-
-        theorem_fix(lower_eps=True)
+        for j, n in enumerate(counts if pb.theorem else ()):
+            li, ei = 4 + j, 6 + j
+            if th[li] / om > n * th[ei] * math.exp(2 * THEOREM_MARGIN):
+                continue
+            if GAIN_NAMES[ei] in free:
+                th[ei] = clip(ei, th[li] / (om * n) / 2)
+            if th[li] / om <= n * th[ei] * math.exp(2 * THEOREM_MARGIN) and GAIN_NAMES[li] in free:
+                th[li] = clip(li, 2 * n * th[ei] * om)
 
         def kmax(v):
             return float(np.max(np.abs(design.gain_matrix(Gains.from_vector(v)))))
@@ -646,7 +638,7 @@ class TuningResult:
                              "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}
 
 
-def _constraint_table(problem, metrics, diagnostics, theorem_ok, design, gains, traj):
+def _constraint_table(problem, metrics, diagnostics, design, gains, traj):
     lim = problem.limits
     out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
            "force_peak": {"value": metrics["force_peak"], "limit": lim.force},
@@ -785,7 +777,7 @@ def _conclude(nlp, results, seconds):
                       f"{bad.assessment.reason}")
     cons, per = {}, []
     for sc, e in zip(scen, evs):
-        c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, thm, nlp.design, gains,
+        c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, nlp.design, gains,
                               e.assessment.trajectory)
         cons.update({(f"{k}[{sc.name}]" if multi and k in ("susp_travel_peak", "force_peak",
                                                             "tire_load_peak") else k): v
@@ -807,7 +799,7 @@ def _conclude(nlp, results, seconds):
         mt = compute_metrics(tight)
         f_checks.append(_scenario_objective(pb, mt, tight, nlp.normaliser_list[k]))
         per[k]["objective"] = f_checks[-1]
-        cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics, thm,
+        cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
                                                           nlp.design, gains, tight))
     f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
     rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
