@@ -17,20 +17,23 @@ at 20 m/s, 30 sinusoids between 0.011 and 1.2 cycles/m, T = 2 s on a 2 ms grid, 
 1e-6, abstol 1e-8):
 
 * 1 scenario: the nominal car (290 kg) on the class C road;
-* 3 scenarios: body mass 0.8, 1.0, 1.2 x on the class C road (one integrator mapped over 3 cars);
-* 9 scenarios: body mass 0.8 .. 1.2 x in 9 steps on the class C road (mapped over 9 cars);
+* 3 scenarios: body mass 0.8, 1.0, 1.2 x on the class C road (one batched integrator, 3 cars);
+* 9 scenarios: body mass 0.8 .. 1.2 x in 9 steps on the class C road (one batched integrator);
 * 9 scenarios: 3 roads (classes B, C, D) x 3 cars (0.8, 1.0, 1.2 x): three integrators, each
-  mapped over 3 cars.
+  batched over 3 cars.
 
 The 1-scenario time is the baseline; the growth factor is time(n) / time(1). Scenarios on one
-road share one integrator (CasADi ``map``), so the cost is expected to grow at most linearly:
+road share one batched integrator (``ClosedLoop.symbolic_batch``: one CVODES run whose state
+stacks every car, with the tolerances divided by sqrt(cars) so each car is as accurate as alone);
+CVODES's per-step overhead and the 8 gain sensitivities are then shared, so the cost grows less
+than linearly:
 the target is 9 scenarios <= 9x one (printed OK, or BELOW TARGET when missed), judged on the
 best wall time. The CPU time of the same calls (time.process_time; CasADi runs in this one
 thread) is printed beside it, since on a busy machine wall times of short calls scatter. As a
-reference for the map itself, the 9 cars of the 9-car case are also timed one at a time (each
-its own 1-scenario problem, their times printed per car since a car variant may need more or
-fewer integrator steps than the nominal one); 'mapped / one at a time' below 1 means the shared,
-mapped integrator saves time over separate problems. Construction times (including the passive
+reference for the batching itself, the 9 cars of the 9-car case are also timed one at a time
+(each its own 1-scenario problem, their times printed per car since a car variant may need more
+or fewer integrator steps than the nominal one); 'batched / one at a time' below 1 means the
+shared, batched integrator saves time over separate problems. Construction times (including the passive
 normaliser of every scenario) are printed for information.
 
 The script never asserts and always exits 0. Run it from the repository root with the package
@@ -138,7 +141,7 @@ def main(argv=None):
     w = np.log(np.array([40.0, 40.0, 40.0, 40.0, 200.0, 200.0, 1.0, 1.0]))
     cases = _cases()
     rows = [(label, _time_case(scen, w, args.repeat)) for label, scen in cases]
-    # reference for the map: the 9 cars of the 9-car case, each as its own 1-scenario problem
+    # reference for the batching: the 9 cars of the 9-car case, each as its own 1-scenario problem
     nine = next(scen for label, scen in cases if label.startswith("9 cars"))
     separate = [_time_case([sc], w, args.repeat) for sc in nine]
     print(f"timed: {rows[0][1]['what']}, best (and median) wall time of {max(1, args.repeat)} calls "
@@ -166,9 +169,9 @@ def main(argv=None):
         else:
             print(f"{label}: {g:.2f}x the 1-scenario wall time for {r['n']} scenarios (CPU {gc:.2f}x; "
                   "for information)")
-    mapped = next(r for label, r in rows if label.startswith("9 cars"))
-    print(f"9 cars mapped / the same 9 cars one at a time: wall {mapped['best'] / sep_wall:.2f}x, "
-          f"CPU {mapped['cpu'] / sep_cpu:.2f}x (below 1: the map saves time)")
+    batched = next(r for label, r in rows if label.startswith("9 cars"))
+    print(f"9 cars batched / the same 9 cars one at a time: wall {batched['best'] / sep_wall:.2f}x, "
+          f"CPU {batched['cpu'] / sep_cpu:.2f}x (below 1: batching saves time)")
     return 0
 
 

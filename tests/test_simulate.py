@@ -244,3 +244,30 @@ def test_model_matches_newton(paper_car):
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
         got_ca = np.array(v.dynamics(ca.DM(yy), uu, ca.DM([rr, rr]))).ravel()
         np.testing.assert_allclose(got_ca, ref, rtol=1e-10, atol=1e-10 * np.abs(ref).max())
+
+
+def test_batched_integrator_equals_separate_simulations(designs, paper_car):
+    """One CVODES run carrying three car variants (robust tuning's batched integrator) gives,
+    per car, what a separate simulation of that car gives: states on the grid and the
+    quadratures to 1e-7 relative at reltol 1e-10 (each side is within ~1e-8 of exact; the
+    separate simulation is checked against the exact LTI solution above)."""
+    from dobtune.vehicle import car_vector
+
+    design = designs[("dobc", "scaled")]
+    gains = CASES["dobc-scaled-eps1"][2]
+    cars = [paper_car.scaled(Mb=f, Ka=k) for f, k in ((0.8, 1.1), (1.0, 1.0), (1.25, 0.9))]
+    options = SimOptions(t_end=1.5, dt=2e-3, **TIGHT)
+    loop = ClosedLoop(design)
+    F = loop.symbolic_batch(options, len(cars))
+    P = np.column_stack([car_vector(c) for c in cars])
+    X, Q = (np.array(v, dtype=float) for v in F(np.zeros((loop.nx, len(cars))), gains.vector(), P))
+    N = options.grid().size
+    assert X.shape == (loop.nx, N * len(cars)) and Q.shape == (len(loop.quad_names), len(cars))
+    for k, car in enumerate(cars):
+        ref = ClosedLoop(design, plant=car).simulate(gains, options)
+        Xk = X[:, k * N:(k + 1) * N]
+        assert np.max(np.abs(Xk - ref.states)) <= 1e-7 * np.max(np.abs(ref.states)), car
+        for i, name in enumerate(loop.quad_names):
+            assert _rel(Q[i, k], ref.integrals[name]) <= 1e-7, (car, name)
+    # the cars really differ, so the check above is not one car compared with itself
+    assert _rel(Q[0, 0], Q[0, 2]) > 1e-2

@@ -180,17 +180,29 @@ class ClosedLoop:
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
         return np.array(self._jac(gains.vector()), dtype=float)
 
-    def segments(self, options, sensitivity=None, fresh=False):
+    def segments(self, options, sensitivity=None, fresh=False, batch=1):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
 
         Returns a list of (integrator, index of grid points it outputs, whether its last output
         time is a grid point). ``fresh`` builds new ones and does not cache them.
+
+        With ``batch`` = K > 1, each integrator carries K copies of the loop (the same gains,
+        K car parameter vectors, states stacked car after car), so CVODES takes one step for
+        all K cars at once. Its error test is a root-mean-square over all K*nx components,
+        which would let one car's local error grow by up to sqrt(K); both tolerances are
+        therefore divided by sqrt(K), so that every car is integrated at least as accurately
+        as alone.
         """
-        key = (options, sensitivity)
+        key = (options, sensitivity, batch)
         if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
         x, th, r, P = self._sym
+        if batch > 1:
+            nP = P.numel()
+            x = ca.SX.sym("x", self.nx * batch)
+            P = ca.SX.sym("cars", nP * batch)
+        tol = math.sqrt(batch)
         t = ca.SX.sym("t")
         segs = []
         for i, a, b in self.road.intervals(0.0, options.t_end):
@@ -198,10 +210,16 @@ class ClosedLoop:
             end_on_grid = bool(np.any(np.abs(grid - b) <= 1e-12))
             idx = list(inside) + ([int(np.argmin(np.abs(grid - b)))] if end_on_grid else [])
             tout = [grid[k] for k in inside] + [b]
-            xdot, quad = self.rhs_family(x, th, P, self.road.piece(i, t))
+            rp = self.road.piece(i, t)
+            if batch > 1:
+                parts = [self.rhs_family(x[k * self.nx:(k + 1) * self.nx], th,
+                                         P[k * nP:(k + 1) * nP], rp) for k in range(batch)]
+                xdot, quad = ca.vertcat(*(e[0] for e in parts)), ca.vertcat(*(e[1] for e in parts))
+            else:
+                xdot, quad = self.rhs_family(x, th, P, rp)
             dae = {"x": x, "p": ca.vertcat(th, P), "t": t, "ode": xdot, "quad": quad}
-            F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol,
-                                   abstol=options.abstol, max_num_steps=options.max_num_steps,
+            F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / tol,
+                                   abstol=options.abstol / tol, max_num_steps=options.max_num_steps,
                                    sensitivity=sensitivity)
             segs.append((F, np.array(idx, dtype=int), end_on_grid))
         if not fresh:
@@ -217,16 +235,37 @@ class ClosedLoop:
         x0 = ca.MX.sym("x0", self.nx)
         th = ca.MX.sym("gains", 8)
         car = ca.MX.sym("car", len(PARAMETER_NAMES)) if family else ca.MX(ca.DM(self.car))
+        X, q = self._chain(self.segments(options, sensitivity), x0, th, car)
+        if family:
+            return ca.Function("closed_loop_family", [x0, th, car], [X, q],
+                               ["x0", "gains", "car"], ["X", "Q"])
+        return ca.Function("closed_loop", [x0, th], [X, q], ["x0", "gains"], ["X", "Q"])
+
+    def symbolic_batch(self, options, ncars, sensitivity=None):
+        """An MX Function (x0 [nx, K], gains, cars [5, K]) -> (X [nx, N*K], Q [nq, K]).
+
+        The same layout as ``symbolic(..., family=True).map(K)``, computed by one batched
+        integrator per road piece (see :meth:`segments`) instead of K separate integrations.
+        """
+        nx, K = self.nx, int(ncars)
+        x0 = ca.MX.sym("x0", nx, K)
+        th = ca.MX.sym("gains", 8)
+        cars = ca.MX.sym("cars", len(PARAMETER_NAMES), K)
+        X, q = self._chain(self.segments(options, sensitivity, batch=K), ca.vec(x0), th, ca.vec(cars))
+        X = ca.horzcat(*(X[k * nx:(k + 1) * nx, :] for k in range(K)))
+        return ca.Function("closed_loop_batch", [x0, th, cars], [X, ca.reshape(q, -1, K)],
+                           ["x0", "gains", "cars"], ["X", "Q"])
+
+    @staticmethod
+    def _chain(segs, x0, th, car):
+        """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
         cols, q, xk = [x0], 0, x0
-        for F, idx, end_on_grid in self.segments(options, sensitivity):
+        for F, idx, end_on_grid in segs:
             res = F(x0=xk, p=ca.vertcat(th, car))
             cols.append(res["xf"][:, : len(idx)])
             xk = res["xf"][:, -1]
             q = q + res["qf"][:, -1]
-        if family:
-            return ca.Function("closed_loop_family", [x0, th, car], [ca.hcat(cols), q],
-                               ["x0", "gains", "car"], ["X", "Q"])
-        return ca.Function("closed_loop", [x0, th], [ca.hcat(cols), q], ["x0", "gains"], ["X", "Q"])
+        return ca.hcat(cols), q
 
     def simulate(self, gains, options=None, x0=None, fresh=False):
         """Integrate from x0 (zero by default) over [0, T].

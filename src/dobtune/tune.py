@@ -309,8 +309,9 @@ class TuningNLP:
             lbg.append(np.full(n, lo))
             ubg.append(np.full(n, hi))
 
-        # Scenarios on the same road share one integrator, mapped over the car variants
-        # (CasADi map), so the cost grows linearly with the number of scenarios.
+        # Scenarios on the same road share one batched integrator that steps all their car
+        # variants at once: CVODES's per-step overhead and the 8 gain sensitivities are shared,
+        # so 9 cars cost well under 9x one (bench/bench_scenarios.py).
         by_road = {}
         for k, sc in enumerate(scenarios):
             by_road.setdefault(sc.road, []).append(k)
@@ -324,11 +325,11 @@ class TuningNLP:
                 self.loops[k] = loop
             # A design so stiff that CVODES needs more than max_steps steps per road piece fails
             # fast; IPOPT treats that as an evaluation error and shortens its step.
-            sim = loop.symbolic(replace(pb.options, max_num_steps=settings.max_steps),
-                                settings.sensitivity, family=True)
+            sim_opts = replace(pb.options, max_num_steps=settings.max_steps)
             m = len(ks)
             cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
-            Fm = sim.map(m) if m > 1 else sim
+            Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
+                  else loop.symbolic(sim_opts, settings.sensitivity, family=True))
             X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
             r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
             sig_fn = loop.signals_family.map(N * m)
