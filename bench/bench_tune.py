@@ -5,14 +5,19 @@ and bump, T = 3 s on a 1 ms grid, reltol 1e-8 / abstol 1e-10, limits 0.08 m and 
 aggregates), all with warm, cached CasADi functions and time.perf_counter (best of N):
 
 (a) one simulation, ``TuningNLP.evaluate_fg`` (f and g), against one objective + gradient
-    evaluation: the Jacobian of [f; g] w.r.t. the 8 log-gains with forward CVODES
-    sensitivities, both as an MX ``casadi.jacobian`` of ``evaluate_fg`` and as the solver's own
-    ``nlp_jac_g`` (what IPOPT calls once per iteration; epigraph form, so it also holds grad f).
-    Target: at most 3x one simulation (``nlp_g``, the solver's own evaluation of g).
-(b) the same in reverse mode (adjoint CVODES): ``evaluate_fg.reverse`` with one seed (grad f
-    alone) and with all 1 + ng seeds at once (the whole Jacobian); and, unless --quick, the
-    cost of building ``TuningNLP(..., SolverSettings(sensitivity='adjoint'))`` and of its
-    Jacobian. Failures (CVODES CV_TOO_MUCH_WORK has been seen) are caught and printed.
+    evaluation: f, g and the Jacobian of [f; g] w.r.t. the 8 log-gains, both as an MX
+    ``casadi.jacobian`` of ``evaluate_fg`` and as the solver's own ``nlp_jac_g`` (what IPOPT
+    calls once per iteration; epigraph form, so it also holds grad f). The Jacobian comes from
+    CVODES integrating the forward sensitivity equations as states
+    (``dobtune.simulate.DifferentiableSimulation``). Target: at most 3x one simulation
+    (``nlp_g``, the solver's own evaluation of g). The NLP's simulation remembers its last
+    evaluation, so these are timed cold (memory cleared before every call) and, as IPOPT calls
+    them, warm: ``nlp_jac_g`` right after ``nlp_g`` at the same point, where the simulation
+    inside ``nlp_jac_g`` is answered from memory and only the sensitivities are integrated.
+(b) reverse mode through the same functions (it uses the same sensitivity Jacobian); and,
+    unless --quick, CasADi's adjoint CVODES: the cost of building
+    ``TuningNLP(..., SolverSettings(sensitivity='adjoint'))`` and of its Jacobian. Failures
+    (CVODES CV_TOO_MUCH_WORK has been seen) are caught and printed.
 (c) central finite differences of [f; g]: 16 extra evaluations, timed as such.
 (d) pointwise (two rows per grid point) against aggregate (one KS row per limit)
     constraints: build time, and wall time per IPOPT iteration of one start (the projected
@@ -89,31 +94,51 @@ def main(argv=None):
     ng = nlp.lbg.size
     print(f"\nTuningNLP build (forward, aggregate): {t_build:.2f} s; {len(nlp.free)} variables, "
           f"{ng} constraint rows {[(n, k) for n, _, k in nlp.groups]}")
-    t_sim, (f0, g0) = best_of(lambda: nlp.evaluate_fg(W_DESIGN), R)
+    # The NLP's simulation remembers its last evaluation (DifferentiableSimulation): every
+    # timing below except the 'warm' one forgets it first, so each is a full computation.
+    def cold(fn):
+        def run():
+            for sim in getattr(nlp, "_sims", ()):
+                sim.forget()
+            return fn()
+        return run
+
+    t_sim, (f0, g0) = best_of(cold(lambda: nlp.evaluate_fg(W_DESIGN)), R)
     W = ca.MX.sym("w", len(nlp.free))
     F, G = nlp.evaluate_fg(W)
     jac_fg = ca.Function("jac_fg", [W], [ca.jacobian(ca.vertcat(F, G), W)])
-    t_jac, J = best_of(lambda: jac_fg(W_DESIGN), R)
+    t_jac, J = best_of(cold(lambda: jac_fg(W_DESIGN)), R)
     x = np.append(W_DESIGN, float(f0))
     nlp_g = nlp.solver.get_function("nlp_g")
     nlp_jac_g = nlp.solver.get_function("nlp_jac_g")
-    t_nlp_g, _ = best_of(lambda: nlp_g(x, []), R)
-    t_nlp_jac, _ = best_of(lambda: nlp_jac_g(x, []), R)
+    t_nlp_g, _ = best_of(cold(lambda: nlp_g(x, [])), R)
+    t_nlp_jac, _ = best_of(cold(lambda: nlp_jac_g(x, [])), R)
+    # what IPOPT does each iteration: g at the accepted point, then the Jacobian there
+    warm = []
+    for _ in range(R + 1):
+        cold(lambda: nlp_g(x, []))()
+        t = time.perf_counter()
+        nlp_jac_g(x, [])
+        warm.append(time.perf_counter() - t)
+    t_nlp_jac_warm = min(warm[1:])
     rows.append(("one simulation: evaluate_fg (f, g)", t_sim, "-", 1.0, None, ""))
     rows.append(("one simulation: solver nlp_g", t_nlp_g, "nlp_g", 1.0, None, ""))
     r = t_jac / t_sim
-    rows.append(("(a) d[f;g]/dw forward, casadi.jacobian", t_jac, "evaluate_fg", r, GRADIENT_TARGET,
+    rows.append(("(a) f, g, d[f;g]/dw: casadi.jacobian", t_jac, "evaluate_fg", r, GRADIENT_TARGET,
                  verdict(r, GRADIENT_TARGET)))
     r = t_nlp_jac / t_nlp_g
-    rows.append(("(a) solver nlp_jac_g (per IPOPT iteration)", t_nlp_jac, "nlp_g", r, GRADIENT_TARGET,
+    rows.append(("(a) f, g, d[f;g]/dw: solver nlp_jac_g", t_nlp_jac, "nlp_g", r, GRADIENT_TARGET,
+                 verdict(r, GRADIENT_TARGET)))
+    r = t_nlp_jac_warm / t_nlp_g
+    rows.append(("(a) nlp_jac_g after nlp_g (per IPOPT it.)", t_nlp_jac_warm, "nlp_g", r, GRADIENT_TARGET,
                  verdict(r, GRADIENT_TARGET)))
 
     # ---------------- (b) reverse mode / adjoint ---------------------------------------------
     rev = nlp.evaluate_fg.reverse(1)
     try:
-        t_rev1, _ = best_of(lambda: rev(W_DESIGN, f0, g0, 1.0, np.zeros(ng)), R)
+        t_rev1, _ = best_of(cold(lambda: rev(W_DESIGN, f0, g0, 1.0, np.zeros(ng))), R)
         r = t_rev1 / t_sim
-        rows.append(("(b) grad f alone, reverse (adjoint CVODES)", t_rev1, "evaluate_fg", r, None, ""))
+        rows.append(("(b) grad f alone, reverse mode", t_rev1, "evaluate_fg", r, None, ""))
     except RuntimeError as err:
         print(f"(b) reverse-mode grad f FAILED: {short(err)}")
     m = 1 + ng
@@ -121,12 +146,11 @@ def main(argv=None):
     seeds_f = ca.DM(np.eye(m)[0:1, :])
     seeds_g = ca.DM(np.eye(m)[1:, :])
     try:
-        t_revm, Jr = best_of(lambda: revm(W_DESIGN, f0, g0, seeds_f, seeds_g), R)
+        t_revm, Jr = best_of(cold(lambda: revm(W_DESIGN, f0, g0, seeds_f, seeds_g)), R)
         Jr = np.array(Jr, dtype=float).T
         err_r = np.max(np.abs(Jr - np.array(J)) / np.maximum(np.abs(np.array(J)).max(axis=1, keepdims=True), 1e-300))
         r = t_revm / t_sim
-        rows.append((f"(b) d[f;g]/dw reverse, {m} adjoint seeds", t_revm, "evaluate_fg", r, GRADIENT_TARGET,
-                     verdict(r, GRADIENT_TARGET)))
+        rows.append((f"(b) d[f;g]/dw reverse mode, {m} seeds", t_revm, "evaluate_fg", r, None, ""))
         print(f"(b) reverse vs forward Jacobian: largest row-relative difference {err_r:.1e}")
     except RuntimeError as err:
         print(f"(b) reverse-mode Jacobian FAILED: {short(err)}")
@@ -178,7 +202,7 @@ def main(argv=None):
             cols.append((np.r_[float(fp), np.array(gp).ravel()] - np.r_[float(fm), np.array(gm).ravel()]) / (2 * h))
         return np.column_stack(cols)
 
-    t_fd, Jfd = best_of(central, max(1, R // 2))
+    t_fd, Jfd = best_of(cold(central), max(1, R // 2))
     r = t_fd / t_sim
     rows.append(("(c) central FD, 16 extra evaluations", t_fd, "evaluate_fg", r, None, ""))
     rows.append(("(c) forward sensitivities / central FD", t_jac, "central FD", t_jac / t_fd, None, ""))

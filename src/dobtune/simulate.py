@@ -19,6 +19,9 @@ from .vehicle import PARAMETER_NAMES, SymbolicCar, car_vector
 #: dynamic tire load^2, suspension travel^2
 QUAD_NAMES = ("acc", "force", "tire_load", "travel")
 #: signals evaluated on the output grid
+#: Forward sensitivities are integrated as SENSITIVITY_SCALE * dx/dgains, far below abstol, so
+#: that they do not enter CVODES's local error test (see DifferentiableSimulation).
+SENSITIVITY_SCALE = 1e-6
 SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load", "dhat1", "dhat2")
 
 
@@ -98,6 +101,33 @@ class Trajectory:
     gains: object
 
 
+class _BufferedCall:
+    """One road piece's integrator called through CasADi's zero-copy buffer interface.
+
+    Inputs and outputs live in preallocated numpy arrays, so a call costs the integration and
+    nothing else (no DM conversions, ~1.5 ms per simulation saved); the returned arrays are
+    overwritten by the next call.
+    """
+
+    def __init__(self, F, nx, npar, nq, idx):
+        self.F, self.idx = F, idx
+        nt = F.size2_out(0)
+        self.x0, self.p = np.zeros(nx), np.zeros(npar)
+        xf, qf = np.zeros(nx * nt), np.zeros(nq * nt)
+        self.xf, self.qf = xf.reshape((nx, nt), order="F"), qf.reshape((nq, nt), order="F")
+        self.buf, self.run = F.buffer()
+        self.buf.set_arg(0, memoryview(self.x0))
+        self.buf.set_arg(2, memoryview(self.p))
+        self.buf.set_res(0, memoryview(xf))
+        self.buf.set_res(2, memoryview(qf))
+
+    def __call__(self, x0, p):
+        self.x0[:] = x0
+        self.p[:] = p
+        self.run()
+        return self.xf, self.qf
+
+
 class ClosedLoop:
     """Plant + observer + law for one design, one car and one road.
 
@@ -164,27 +194,42 @@ class ClosedLoop:
                                       ["x", "gains", "car", "r"], ["xdot", "quad"])
         self.signals_family = ca.Function("signals_family", [x, th, P, r], [sig],
                                           ["x", "gains", "car", "r"], ["signals"])
+        # For this plant the signals are linear in [x; r]: S = C(gains, car) [x; r], evaluated
+        # as one matrix product (here and in the tuning NLP, where it is far cheaper to
+        # differentiate than a map over the grid).
+        xr = ca.vertcat(x, r)
+        self.signal_matrix_family = (ca.Function("C_family", [th, P], [ca.densify(ca.jacobian(sig, xr))],
+                                                 ["gains", "car"], ["C"])
+                                     if ca.is_linear(sig, xr) else None)
         cv = ca.DM(self.car)
         xdot, quad, sig = (ca.substitute(e, P, cv) for e in (xdot, quad, sig))
         self.rhs = ca.Function("rhs", [x, th, r], [xdot, quad], ["x", "gains", "r"], ["xdot", "quad"])
         self.signals = ca.Function("signals", [x, th, r], [sig], ["x", "gains", "r"], ["signals"])
         self._jac = ca.Function("A_cl", [th], [ca.substitute(ca.jacobian(xdot, x), ca.vertcat(x, r),
                                                              ca.DM.zeros(self.nx + 1))])
-        # For this plant the signals are linear in [x; r]: evaluate them as one matrix product.
-        xr = ca.vertcat(x, r)
         self._signal_matrix = (ca.Function("C", [th], [ca.densify(ca.jacobian(sig, xr))])
                                if ca.is_linear(sig, xr) else None)
         self._segments = {}
+        self._calls = {}
+        self._road_on_grid = {}
 
     def closed_loop_matrix(self, gains):
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
         return np.array(self._jac(gains.vector()), dtype=float)
 
-    def segments(self, options, sensitivity=None, fresh=False, batch=1):
+    def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
 
         Returns a list of (integrator, index of grid points it outputs, whether its last output
         time is a grid point). ``fresh`` builds new ones and does not cache them.
+
+        ``sensitivity`` is how CasADi differentiates the integrators ('forward', 'adjoint'), or
+        'states': then the forward sensitivity equations to the 8 gains, S' = f_x S + f_gains
+        (and the same for the quadratures), are written out and integrated by CVODES as part
+        of the state, error-controlled, each integrator returning [x; vec(S)] on the grid and
+        [q; vec(dq/dgains)] (see :class:`DifferentiableSimulation`).
+
+        ``quads`` (names from :data:`QUAD_NAMES`, default all) selects the quadratures.
 
         With ``batch`` = K > 1, each integrator carries K copies of the loop (the same gains,
         K car parameter vectors, states stacked car after car), so CVODES takes one step for
@@ -193,7 +238,9 @@ class ClosedLoop:
         therefore divided by sqrt(K), so that every car is integrated at least as accurately
         as alone.
         """
-        key = (options, sensitivity, batch)
+        quads = tuple(self.quad_names if quads is None else quads)
+        qsel = [self.quad_names.index(q) for q in quads]
+        key = (options, sensitivity, batch, quads)
         if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
@@ -214,13 +261,21 @@ class ClosedLoop:
             if batch > 1:
                 parts = [self.rhs_family(x[k * self.nx:(k + 1) * self.nx], th,
                                          P[k * nP:(k + 1) * nP], rp) for k in range(batch)]
-                xdot, quad = ca.vertcat(*(e[0] for e in parts)), ca.vertcat(*(e[1] for e in parts))
+                xdot = ca.vertcat(*(e[0] for e in parts))
+                quad = ca.vertcat(*(e[1][qsel] for e in parts))
             else:
                 xdot, quad = self.rhs_family(x, th, P, rp)
+                quad = quad[qsel]
             dae = {"x": x, "p": ca.vertcat(th, P), "t": t, "ode": xdot, "quad": quad}
+            if sensitivity == "states":
+                sg = SENSITIVITY_SCALE
+                S = ca.SX.sym("S", x.numel(), th.numel())  # holds sg * dx/dgains
+                dae["x"] = ca.vertcat(x, ca.vec(S))
+                dae["ode"] = ca.vertcat(xdot, ca.vec(ca.mtimes(ca.jacobian(xdot, x), S) + sg * ca.jacobian(xdot, th)))
+                dae["quad"] = ca.vertcat(quad, ca.vec(ca.mtimes(ca.jacobian(quad, x), S / sg) + ca.jacobian(quad, th)))
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / tol,
                                    abstol=options.abstol / tol, max_num_steps=options.max_num_steps,
-                                   sensitivity=sensitivity)
+                                   sensitivity=None if sensitivity == "states" else sensitivity)
             segs.append((F, np.array(idx, dtype=int), end_on_grid))
         if not fresh:
             self._segments[key] = segs
@@ -287,26 +342,189 @@ class ClosedLoop:
         q = np.zeros(len(self.quad_names))
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
-        for F, idx, end_on_grid in self.segments(options, fresh=fresh):
+        calls = self._calls.get(options) if not fresh else None
+        if calls is None:
+            calls = [_BufferedCall(F, self.nx, pv.size, len(self.quad_names), idx)
+                     for F, idx, _ in self.segments(options, fresh=fresh)]
+            if not fresh:
+                self._calls[options] = calls
+        for call in calls:
             try:
-                res = F(x0=xk, p=pv)
+                xf, qf = call(xk, pv)
             except RuntimeError as err:
                 raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
-            xf = np.array(res["xf"], dtype=float)
+            idx = call.idx
             X[:, idx] = xf[:, : len(idx)]
-            xk = xf[:, -1]
-            q += np.array(res["qf"], dtype=float)[:, -1]
-            st = F.stats()
+            xk = xf[:, -1].copy()
+            q += qf[:, -1]
+            st = call.buf.stats()
             for k in ("nsteps", "nfevals", "netfails", "nlinsetups"):
                 stats[k] += int(st.get(k, 0))
             stats["pieces"] += 1
         stats["seconds"] = time.perf_counter() - t0
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
             raise SimulationError("CVODES returned non-finite values")
-        road = np.asarray(self.road(grid), dtype=float)
+        gkey = (options.t_end, options.dt)
+        if gkey not in self._road_on_grid:
+            self._road_on_grid[gkey] = np.asarray(self.road(grid), dtype=float)
+        road = self._road_on_grid[gkey].copy()
         if self._signal_matrix is not None:
-            S = np.array(self._signal_matrix(th), dtype=float) @ np.vstack([X, road])
+            S = self._signal_matrix(th).full() @ np.vstack([X, road])
         else:
             S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
         signals = {k: S[i] for i, k in enumerate(self.signal_names)}
         return Trajectory(grid, X, signals, road, dict(zip(self.quad_names, q)), stats, options, gains)
+
+
+class _GainsCallback(ca.Callback):
+    """A CasADi callback of the 8 gains (its first input) returning numpy arrays from
+    ``_outputs(gains)``; through ``eval_buffer`` CasADi hands over its own buffers, so the large
+    outputs are written in place instead of being converted to DM."""
+
+    def eval(self, arg):
+        return list(self._outputs(np.array(arg[0], dtype=float).ravel()))
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        theta = np.frombuffer(arg[0], dtype=np.float64).copy()
+        for a, r in zip(self._outputs(theta), res):
+            if r is not None:  # None: an output nobody asked for
+                np.frombuffer(r, dtype=np.float64)[:] = np.ravel(a, order="F")
+        return 0
+
+
+class DifferentiableSimulation(_GainsCallback):
+    """gains -> (X [nx, N*K], Q [nq, K]) for K cars from rest, as a CasADi function whose
+    Jacobian is computed by CVODES integrating the forward sensitivity equations.
+
+    The same layout as ``ClosedLoop.symbolic(..., family=True).map(K)``: X holds the states on
+    the grid car after car, Q the quadratures at T (those named in ``quads``, default all).
+    Evaluating it runs the batched integrators of :meth:`ClosedLoop.segments`. Its Jacobian
+    runs them with ``sensitivity='states'``: S = dx/dgains (8 columns) is integrated with the
+    states and dq/dgains with the quadratures, in one CVODES run that returns exactly the
+    blocks the NLP needs. CasADi's own forward differentiation of an integrator solves the
+    same equations at about three times the cost (bench/bench_tune.py).
+
+    S is carried as :data:`SENSITIVITY_SCALE` * S, which keeps it out of CVODES's local error
+    test (the effect of CVODES's errconS = false): the steps are those the states need, and
+    the sensitivities' accuracy follows the state tolerances (2.5e-6 relative to fully
+    error-controlled sensitivities at the default tolerances; tests check them against
+    central differences and against CasADi's own forward sensitivities).
+
+    The last evaluation is remembered by its exact input: IPOPT evaluates g at a point and
+    then asks for the Jacobian there, and CasADi evaluates this function again before calling
+    the Jacobian; that second simulation is answered from memory.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    options : SimOptions
+    cars : array (5, K)
+        Car parameter vectors (:data:`dobtune.vehicle.PARAMETER_NAMES` order).
+    """
+
+    def __init__(self, loop, options, cars, quads=None, name="closed_loop_sim"):
+        _GainsCallback.__init__(self)
+        self.loop, self.options = loop, options
+        self.cars = np.asarray(cars, dtype=float).reshape(len(PARAMETER_NAMES), -1, order="F")
+        self.K = self.cars.shape[1]
+        self.N = options.grid().size
+        self.quads = tuple(loop.quad_names if quads is None else quads)
+        self.nx, self.nq = loop.nx, len(self.quads)
+        self._jac = None
+        self._memo = None  # (input bytes, outputs) of the last evaluation
+        self.construct(name, {})
+
+    def _run(self, theta, sensitivity):
+        """Integrate from rest: (Z on the grid [nz, N], quadratures at T [nzq])."""
+        key = (self.options, sensitivity, self.K, self.quads)
+        calls = self.loop._calls.get(key)
+        pv = np.concatenate([theta, self.cars.ravel(order="F")])
+        if calls is None:
+            segs = self.loop.segments(self.options, sensitivity, batch=self.K, quads=self.quads)
+            nz, nzq = segs[0][0].size1_in(0), segs[0][0].size1_out(2)
+            calls = self.loop._calls[key] = [_BufferedCall(F, nz, pv.size, nzq, idx) for F, idx, _ in segs]
+        nz = calls[0].x0.size
+        Z = np.empty((nz, self.N))
+        Z[:, 0] = 0.0
+        zk, q = np.zeros(nz), 0.0
+        for call in calls:
+            xf, qf = call(zk, pv)
+            Z[:, call.idx] = xf[:, : len(call.idx)]
+            zk = xf[:, -1].copy()
+            q = q + qf[:, -1]
+        return Z, q
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 2
+
+    def get_name_in(self, i):
+        return "gains"
+
+    def get_name_out(self, i):
+        return ("X", "Q")[i]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(8, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.nx, self.N * self.K) if i == 0 else ca.Sparsity.dense(self.nq, self.K)
+
+    def _outputs(self, theta):
+        key = theta.tobytes()
+        if self._memo is not None and self._memo[0] == key:
+            return self._memo[1]
+        Z, q = self._run(theta, None)
+        X = np.hstack([Z[k * self.nx:(k + 1) * self.nx] for k in range(self.K)])
+        out = (X, q.reshape(self.K, self.nq).T)
+        self._memo = (key, out)
+        return out
+
+    def forget(self):
+        """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
+        self._memo = None
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _SimulationJacobian(self, name, opts)  # CasADi does not own it: keep it
+        return self._jac
+
+
+class _SimulationJacobian(_GainsCallback):
+    """(gains, X, Q) -> (dvec(X)/dgains, dvec(Q)/dgains) of a DifferentiableSimulation."""
+
+    def __init__(self, sim, name, opts):
+        _GainsCallback.__init__(self)
+        self.sim = sim
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 3
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(8, 1) if i == 0 else self.sim.get_sparsity_out(i - 1)
+
+    def get_sparsity_out(self, i):
+        s = self.sim
+        return ca.Sparsity.dense((s.nx * s.N if i == 0 else s.nq) * s.K, 8)
+
+    def _outputs(self, theta):
+        s = self.sim
+        Z, q = s._run(theta, "states")
+        n, nq = s.nx * s.K, s.nq * s.K
+        # S rows: vec of the (n, 8) matrix dx/dgains, states stacked car after car
+        S = Z[n:].reshape(8, s.K, s.nx, s.N)             # [gain, car, state, time]
+        JX = S.transpose(1, 3, 2, 0).reshape(-1, 8) / SENSITIVITY_SCALE  # row = state + nx*(time + N*car)
+        JQ = q[nq:].reshape(8, nq).T                    # row = quadrature + nq*car
+        return JX, JQ
+

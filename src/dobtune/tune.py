@@ -25,7 +25,7 @@ from .evaluation import evaluate
 from .errors import SimulationError
 from .metrics import GAIN_CAP, compute_metrics
 from .road import Bump
-from .simulate import ClosedLoop, SimOptions
+from .simulate import ClosedLoop, DifferentiableSimulation, SimOptions
 from .vehicle import Vehicle, car_vector
 
 #: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
@@ -37,6 +37,9 @@ OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "
 #: constraints are tightened by this fraction of the limit so that the solver's own
 #: feasibility tolerance cannot put the re-simulated peak above the limit
 BACKOFF = 1e-3
+#: objective terms and the quadrature each one is the RMS of
+RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
+                  "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
 #: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
 THEOREM_MARGIN = 1e-3
 #: starts are projected until their largest feedback gain is below this fraction of the cap
@@ -316,6 +319,8 @@ class TuningNLP:
         for k, sc in enumerate(scenarios):
             by_road.setdefault(sc.road, []).append(k)
         self.loops = {}
+        self._sims = []
+        used_terms = [t for t, wt in pb.weights if wt > 0]
         f_list = [None] * len(scenarios)
         lim = pb.limits
         multi = len(scenarios) > 1
@@ -328,23 +333,32 @@ class TuningNLP:
             sim_opts = replace(pb.options, max_num_steps=settings.max_steps)
             m = len(ks)
             cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
-            Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
-                  else loop.symbolic(sim_opts, settings.sensitivity, family=True))
-            X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
+            # only the quadratures the objective uses, and the peak-limited signals
+            qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in used_terms)]
+            snames = ["travel", "force"] + (["tire_load"] if lim.tire_load else [])
+            if settings.sensitivity == "forward":
+                # CVODES integrates the sensitivity equations as states (DifferentiableSimulation)
+                Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames)
+                self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
+                X_all, Q_all = Fm(theta)
+            else:
+                Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
+                      else loop.symbolic(sim_opts, settings.sensitivity, family=True))
+                X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
+                Q_all = Q_all[[loop.quad_names.index(q) for q in qnames], :]
             r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
-            sig_fn = loop.signals_family.map(N * m)
-            S_all = sig_fn(X_all, ca.repmat(theta, 1, N * m), _repeat_columns(cars, N),
-                           ca.DM(np.tile(r_grid, (1, m))))
+            Cf = loop.signal_matrix_family
+            rows = [loop.signal_names.index(nm) for nm in snames]
+            if Cf is None:
+                S_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
+                                                      _repeat_columns(cars, N),
+                                                      ca.DM(np.tile(r_grid, (1, m))))[rows, :]
             for j, k in enumerate(ks):
-                S = S_all[:, j * N:(j + 1) * N]
-                Q = Q_all[:, j]
-                sig = {nm: S[i, :] for i, nm in enumerate(loop.signal_names)}
-                qd = dict(zip(loop.quad_names, [Q[i] for i in range(len(loop.quad_names))]))
-                rms = {"acc_rms": ca.sqrt(qd["acc"] / T), "force_rms": ca.sqrt(qd["force"] / T),
-                       "tire_load_rms": ca.sqrt(qd["tire_load"] / T),
-                       "susp_travel_rms": ca.sqrt(qd["travel"] / T)}
-                if weighting:
-                    rms["acc_wk_rms"] = ca.sqrt(qd["acc_wk"] / T)
+                X_j = X_all[:, j * N:(j + 1) * N]
+                S = (ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(X_j, ca.DM(r_grid)))
+                     if Cf is not None else S_all[:, j * N:(j + 1) * N])
+                sig = {nm: S[i, :] for i, nm in enumerate(snames)}
+                rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in used_terms}
                 norm = self.normaliser_list[k]
                 f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
                 tag = f"[{scenarios[k].name}]" if multi else ""
@@ -402,6 +416,12 @@ class TuningNLP:
         th = self.base.copy()
         th[self.index] = np.exp(np.asarray(w, dtype=float).ravel())
         return th
+
+    def within_gain_cap(self, g):
+        """Whether the gain-cap rows of g hold (the design can be integrated faithfully)."""
+        g = np.asarray(g, dtype=float).ravel()
+        _, start, n = next(grp for grp in self.groups if grp[0] == "gain_cap")
+        return bool(np.all(np.abs(g[start:start + n]) <= 1.0))
 
     def violation(self, g):
         """Largest constraint violation, in units of the limits (0 when feasible)."""
@@ -498,6 +518,11 @@ class TuningNLP:
                 # keep the better, feasible start design, so a start is never made worse
                 w, fval, viol = w0, f0, v0
                 status += " (start kept)"
+            elif not self.within_gain_cap(g) and self.within_gain_cap(g0):
+                # an end point the integrator cannot compute faithfully is no result at all;
+                # the (projected, computable) start is the least bad design this run has
+                w, fval, viol = w0, f0, v0
+                status += " (start kept: the end point is beyond the gain cap)"
         except RuntimeError as err:  # a failure IPOPT could not recover from
             w, fval, viol, iters = w0, math.nan, math.inf, 0
             status = f"error: {str(err).splitlines()[-1][:120]}"

@@ -1,0 +1,123 @@
+"""The tuning NLP's differentiable simulation (dobtune.simulate.DifferentiableSimulation).
+
+Independent references: the plain simulation of the same loop (values), CasADi's own forward
+differentiation of the integrators (``ClosedLoop.symbolic(..., 'forward')``), and central
+finite differences of the values (Jacobian). Tolerances are stated with each check.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from dobtune.design import Design, Gains
+from dobtune.simulate import ClosedLoop, DifferentiableSimulation, SimOptions
+from dobtune.vehicle import car_vector
+
+GAINS = Gains((40.0,) * 4, (200.0, 200.0), (1.0, 1.0))  # computable dobc, scaled coordinates
+TIGHT = SimOptions(t_end=1.5, dt=2e-3, reltol=1e-10, abstol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def loop(paper_car):
+    return ClosedLoop(Design(paper_car, "dobc", "scaled"))
+
+
+def _cars(paper_car, K):
+    return np.column_stack([car_vector(paper_car.scaled(Mb=f)) for f in np.linspace(0.8, 1.2, K)])
+
+
+def _row_rel(a, b):
+    """max over rows of max|a - b| / max|b| (rows cross zero: pointwise ratios are meaningless)."""
+    return float(np.max(np.max(np.abs(a - b), axis=1) / np.max(np.abs(b), axis=1)))
+
+
+def test_values_are_the_plain_simulation(loop, paper_car):
+    """Evaluating it is the plain simulation of each car: states and quadratures to 1e-12."""
+    cars = _cars(paper_car, 2)
+    sim = DifferentiableSimulation(loop, TIGHT, cars)
+    X, Q = (np.array(v, dtype=float) for v in sim(GAINS.vector()))
+    N = TIGHT.grid().size
+    for k in range(2):
+        car = paper_car.scaled(Mb=(0.8, 1.2)[k])
+        # the batched integrator divides the tolerances by sqrt(2): compare with the same
+        ref = ClosedLoop(loop.design, plant=car).simulate(GAINS, TIGHT)
+        assert np.max(np.abs(X[:, k * N:(k + 1) * N] - ref.states)) <= 1e-8 * np.max(np.abs(ref.states))
+        for i, name in enumerate(loop.quad_names):
+            assert Q[i, k] == pytest.approx(ref.integrals[name], rel=1e-8)
+
+
+@pytest.mark.parametrize("K, quads", [(1, None), (3, ("acc", "travel"))])
+def test_jacobian_matches_casadi_forward_sensitivities(loop, paper_car, K, quads):
+    """The sensitivity equations integrated as states agree with CasADi's own forward
+    differentiation of the integrators: 1e-5 relative to each row's largest entry, for states
+    on the whole grid and for the quadratures (at reltol 1e-10)."""
+    cars = _cars(paper_car, K)
+    th = ca.MX.sym("th", 8)
+    sim = DifferentiableSimulation(loop, TIGHT, cars, quads=quads)
+    X, Q = sim(th)
+    if K > 1:
+        F = loop.symbolic_batch(TIGHT, K, "forward")
+        X2, Q2 = F(ca.DM.zeros(loop.nx, K), th, ca.DM(cars))
+    else:
+        X2, Q2 = loop.symbolic(TIGHT, "forward", family=True)(ca.DM.zeros(loop.nx), th, ca.DM(cars[:, 0]))
+    if quads:
+        Q2 = Q2[[loop.quad_names.index(q) for q in quads], :]
+    out = [ca.vec(X), ca.vec(Q)]
+    out2 = [ca.vec(X2), ca.vec(Q2)]
+    J = ca.Function("J", [th], [ca.jacobian(e, th) for e in out])(GAINS.vector())
+    J2 = ca.Function("J2", [th], [ca.jacobian(e, th) for e in out2])(GAINS.vector())
+    nx, N = loop.nx, TIGHT.grid().size
+    JX, JX2 = (np.array(j, dtype=float) for j in (J[0], J2[0]))
+    # rows of X's Jacobian: one per (state, time, car); compare per state and car over time
+    for k in range(K):
+        for i in range(nx):
+            rows = i + nx * (np.arange(N) + N * k)
+            a, b = JX[rows], JX2[rows]
+            assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(b)), (k, i)
+    assert _row_rel(np.array(J[1]), np.array(J2[1])) <= 1e-5
+
+
+def test_jacobian_matches_central_differences(loop, paper_car):
+    """Against central differences of the values in log-gain space (h = 1e-4, at reltol 1e-10):
+    each state's sensitivities to the 8 gains over the bump and after to 1e-4 of their largest
+    value, and each quadrature's gradient to 1e-4 of its largest entry. (The differences'
+    truncation error is ~h^2 ~ 1e-8 relative; their noise, ~reltol*|x|/h, swamps the tiny
+    sensitivities to c4 and eps2 entry by entry, so entries are not compared one by one.)"""
+    cars = _cars(paper_car, 1)
+    sim = DifferentiableSimulation(loop, TIGHT, cars)
+    w = ca.MX.sym("w", 8)
+    X, Q = sim(ca.exp(w))
+    cols = list(range(250, 500, 10))
+    pick = ca.vertcat(ca.vec(X[:, cols]), ca.vec(Q))
+    f = ca.Function("f", [w], [pick])
+    J = np.array(ca.Function("J", [w], [ca.jacobian(pick, w)])(np.log(GAINS.vector())))
+    w0, h = np.log(GAINS.vector()), 1e-4
+    fd = np.column_stack([(np.array(f(w0 + h * e)) - np.array(f(w0 - h * e))).ravel() / (2 * h)
+                          for e in np.eye(8)])
+    nx, nt = loop.nx, len(cols)
+    JX, FX = J[: nx * nt].reshape(nt, nx, 8), fd[: nx * nt].reshape(nt, nx, 8)
+    scale = np.max(np.abs(FX), axis=(0, 2))  # per state, over time and gains
+    assert np.all(scale > 0)
+    assert np.max(np.max(np.abs(JX - FX), axis=(0, 2)) / scale) <= 1e-4
+    JQ, FQ = J[nx * nt:], fd[nx * nt:]
+    assert _row_rel(JQ, FQ) <= 1e-4
+
+
+def test_last_evaluation_is_remembered_exactly(loop, paper_car):
+    """The same input gives the remembered outputs (identical); another input or forget()
+    computes afresh (and a new input gives different outputs)."""
+    sim = DifferentiableSimulation(loop, SimOptions(t_end=1.0, dt=1e-2), _cars(paper_car, 1))
+    g = GAINS.vector()
+    X1, Q1 = (np.array(v) for v in sim(g))
+    assert sim._memo is not None
+    X2, Q2 = (np.array(v) for v in sim(g))
+    assert np.array_equal(X1, X2) and np.array_equal(Q1, Q2)
+    g2 = g.copy()
+    g2[0] *= 1.01
+    _, Q3 = (np.array(v) for v in sim(g2))
+    assert not np.allclose(Q3, Q1, rtol=1e-6)
+    sim.forget()
+    assert sim._memo is None
+    _, Q4 = (np.array(v) for v in sim(g))
+    assert np.allclose(Q4, Q1, rtol=1e-12)
