@@ -5,8 +5,9 @@ What it measures
 ----------------
 For each problem below, a :class:`dobtune.tune.TuningNLP` is built (dobc, scaled coordinates,
 all 8 gains free, objective the ISO 2631-1 Wk-weighted body acceleration RMS, aggregate
-'mean', limits 8 cm / 2.5 kN, KS-aggregated peak constraints, forward sensitivities), then the
-function IPOPT calls for first derivatives is timed: the constraint Jacobian of the epigraph
+'mean', limits 8 cm / 2.5 kN, KS-aggregated peak constraints, forward sensitivities integrated
+with the states), then the function IPOPT calls for first derivatives is timed, cold (the
+simulation's memory of its last evaluation cleared): the constraint Jacobian of the epigraph
 NLP (``nlp_jac_g`` of the solver: [g; f - s] and its Jacobian with respect to [w; s]; the
 objective's gradient is its last row), i.e. the Jacobian of [f; g] with respect to the log
 gains w. Each case is called once to warm up, then timed ``--repeat`` times (best and median,
@@ -95,6 +96,8 @@ def _jac_function(nlp):
         jac_g = None
     if jac_g is not None:
         def call(w):
+            for sim in getattr(nlp, "_sims", ()):
+                sim.forget()  # time a full evaluation: the simulation's memory of w is cleared
             jac_g(np.append(w, 1.0), [])  # the epigraph variable s does not change the cost
         return call, "solver nlp_jac_g ([g; f - s] and d/d[w; s])"
     W = ca.MX.sym("w", len(nlp.free))
