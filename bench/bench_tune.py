@@ -4,16 +4,17 @@ What it measures, in one run, on the default problem (dobc in scaled coordinates
 and bump, T = 3 s on a 1 ms grid, reltol 1e-8 / abstol 1e-10, limits 0.08 m and 2500 N, KS
 aggregates), all with warm, cached CasADi functions and time.perf_counter (best of N):
 
-(a) one simulation, ``TuningNLP.evaluate_fg`` (f and g), against one objective + gradient
-    evaluation: f, g and the Jacobian of [f; g] w.r.t. the 8 log-gains, both as an MX
-    ``casadi.jacobian`` of ``evaluate_fg`` and as the solver's own ``nlp_jac_g`` (what IPOPT
-    calls once per iteration; epigraph form, so it also holds grad f). The Jacobian comes from
-    CVODES integrating the forward sensitivity equations as states
-    (``dobtune.simulate.DifferentiableSimulation``). Target: at most 3x one simulation
-    (``nlp_g``, the solver's own evaluation of g). The NLP's simulation remembers its last
-    evaluation, so these are timed cold (memory cleared before every call) and, as IPOPT calls
-    them, warm: ``nlp_jac_g`` right after ``nlp_g`` at the same point, where the simulation
-    inside ``nlp_jac_g`` is answered from memory and only the sensitivities are integrated.
+(a) one simulation, ``TuningNLP.evaluate_fg`` (f, g) and the solver's own ``nlp_g``, against
+    one objective + gradient evaluation: f, g and the Jacobian of [f; g] w.r.t. the 8
+    log-gains. The Jacobian comes from CVODES integrating the forward sensitivity equations as
+    states (``dobtune.simulate.DifferentiableSimulation``); the solver's ``nlp_jac_g`` holds
+    grad f too (epigraph form). The target row, at most 3x one simulation (``nlp_g``), is what
+    a solve pays at a point: ``nlp_g`` then ``nlp_jac_g`` there, with ``eager_jacobian`` on as
+    in ``TuningNLP.solve``, so one integration of states + sensitivities serves both. Shown
+    beside it, without eager Jacobians: ``casadi.jacobian`` of ``evaluate_fg`` and ``nlp_jac_g``
+    from cold (a values-only integration, then the sensitivity integration), and
+    ``nlp_jac_g`` right after ``nlp_g`` at the same point (the values from memory). The
+    simulation's memory of its last evaluation is cleared before every timed call or pair.
 (b) reverse mode through the same functions (it uses the same sensitivity Jacobian); and,
     unless --quick, CasADi's adjoint CVODES: the cost of building
     ``TuningNLP(..., SolverSettings(sensitivity='adjoint'))`` and of its Jacobian. Failures
@@ -113,7 +114,15 @@ def main(argv=None):
     nlp_jac_g = nlp.solver.get_function("nlp_jac_g")
     t_nlp_g, _ = best_of(cold(lambda: nlp_g(x, [])), R)
     t_nlp_jac, _ = best_of(cold(lambda: nlp_jac_g(x, [])), R)
-    # what IPOPT does each iteration: g at the accepted point, then the Jacobian there
+    # what IPOPT does at a point: g, then (at most points) the Jacobian there. During a solve
+    # the simulation integrates the sensitivities with every evaluation (eager_jacobian), so
+    # the pair costs one integration of states + sensitivities; measured cold, as a pair.
+    def pair():
+        nlp_g(x, [])
+        nlp_jac_g(x, [])
+    with nlp._eager_jacobians():
+        t_pair, _ = best_of(cold(pair), R)
+    # without eager Jacobians: nlp_jac_g right after nlp_g (the values from memory)
     warm = []
     for _ in range(R + 1):
         cold(lambda: nlp_g(x, []))()
@@ -123,15 +132,13 @@ def main(argv=None):
     t_nlp_jac_warm = min(warm[1:])
     rows.append(("one simulation: evaluate_fg (f, g)", t_sim, "-", 1.0, None, ""))
     rows.append(("one simulation: solver nlp_g", t_nlp_g, "nlp_g", 1.0, None, ""))
-    r = t_jac / t_sim
-    rows.append(("(a) f, g, d[f;g]/dw: casadi.jacobian", t_jac, "evaluate_fg", r, GRADIENT_TARGET,
+    r = t_pair / t_nlp_g
+    rows.append(("(a) f, g + d[f;g]/dw as in a solve", t_pair, "nlp_g", r, GRADIENT_TARGET,
                  verdict(r, GRADIENT_TARGET)))
-    r = t_nlp_jac / t_nlp_g
-    rows.append(("(a) f, g, d[f;g]/dw: solver nlp_jac_g", t_nlp_jac, "nlp_g", r, GRADIENT_TARGET,
-                 verdict(r, GRADIENT_TARGET)))
-    r = t_nlp_jac_warm / t_nlp_g
-    rows.append(("(a) nlp_jac_g after nlp_g (per IPOPT it.)", t_nlp_jac_warm, "nlp_g", r, GRADIENT_TARGET,
-                 verdict(r, GRADIENT_TARGET)))
+    rows.append(("(a) casadi.jacobian, values then sens.", t_jac, "evaluate_fg", t_jac / t_sim, None, ""))
+    rows.append(("(a) nlp_jac_g, values then sens.", t_nlp_jac, "nlp_g", t_nlp_jac / t_nlp_g, None, ""))
+    rows.append(("(a) nlp_jac_g after nlp_g, not eager", t_nlp_jac_warm, "nlp_g", t_nlp_jac_warm / t_nlp_g,
+                 None, ""))
 
     # ---------------- (b) reverse mode / adjoint ---------------------------------------------
     rev = nlp.evaluate_fg.reverse(1)

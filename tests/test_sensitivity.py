@@ -121,3 +121,30 @@ def test_last_evaluation_is_remembered_exactly(loop, paper_car):
     assert sim._memo is None
     _, Q4 = (np.array(v) for v in sim(g))
     assert np.allclose(Q4, Q1, rtol=1e-12)
+
+
+def test_eager_jacobian_gives_the_same_values_and_jacobian(loop, paper_car):
+    """With ``eager_jacobian`` one integration of states + sensitivities answers both the
+    evaluation and the Jacobian call that follows (no second integration: the Jacobian comes
+    from memory). Its values agree with the values-only integration to 1e-8 of each state's
+    largest value and the quadratures to 1e-8 relative (100x reltol: the error test and
+    Newton iterations see the extra rows, so the steps differ slightly), and its Jacobian is
+    the non-eager one (the same integration) to 1e-12 of each row's largest entry."""
+    cars = _cars(paper_car, 2)
+    th = ca.MX.sym("th", 8)
+    plain = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc", "force"))
+    eager = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc", "force"))
+    eager.eager_jacobian = True
+    fns = [ca.Function("f", [th], [*s(th), *(ca.jacobian(ca.vec(e), th) for e in s(th))])
+           for s in (plain, eager)]
+    runs = []
+    real_run = eager._run
+    eager._run = lambda theta, sens: runs.append(sens) or real_run(theta, sens)
+    a, b = ([np.array(v, dtype=float) for v in F(GAINS.vector())] for F in fns)
+    assert runs == ["states"]  # one integration served the values and the Jacobian
+    X, Xe = a[0], b[0]
+    assert np.max(np.max(np.abs(Xe - X), axis=1) / np.max(np.abs(X), axis=1)) <= 1e-8
+    np.testing.assert_allclose(b[1], a[1], rtol=1e-8)
+    for J, Je in zip(a[2:], b[2:]):
+        keep = np.max(np.abs(J), axis=1) > 0
+        assert _row_rel(Je[keep], J[keep]) <= 1e-12

@@ -111,6 +111,10 @@ class _BufferedCall:
 
     def __init__(self, F, nx, npar, nq, idx):
         self.F, self.idx = F, idx
+        # the grid points a road piece outputs are consecutive: a slice copies without gathering
+        assert np.all(np.diff(idx) == 1), "a road piece's grid points must be consecutive"
+        self.cols = slice(int(idx[0]), int(idx[-1]) + 1) if len(idx) else slice(0, 0)
+        self.n = len(idx)
         nt = F.size2_out(0)
         self.x0, self.p = np.zeros(nx), np.zeros(npar)
         xf, qf = np.zeros(nx * nt), np.zeros(nq * nt)
@@ -353,8 +357,7 @@ class ClosedLoop:
                 xf, qf = call(xk, pv)
             except RuntimeError as err:
                 raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
-            idx = call.idx
-            X[:, idx] = xf[:, : len(idx)]
+            X[:, call.cols] = xf[:, : call.n]
             xk = xf[:, -1].copy()
             q += qf[:, -1]
             st = call.buf.stats()
@@ -415,7 +418,11 @@ class DifferentiableSimulation(_GainsCallback):
 
     The last evaluation is remembered by its exact input: IPOPT evaluates g at a point and
     then asks for the Jacobian there, and CasADi evaluates this function again before calling
-    the Jacobian; that second simulation is answered from memory.
+    the Jacobian; that second simulation is answered from memory. With ``eager_jacobian``
+    set, every evaluation integrates states and sensitivities together and remembers the
+    Jacobian too, so value and Jacobian at a point cost one integration instead of two (IPOPT
+    asks for the Jacobian at 75-95 % of the points where it evaluates g; TuningNLP.solve turns
+    it on for the solver's run only).
 
     Parameters
     ----------
@@ -434,7 +441,8 @@ class DifferentiableSimulation(_GainsCallback):
         self.quads = tuple(loop.quad_names if quads is None else quads)
         self.nx, self.nq = loop.nx, len(self.quads)
         self._jac = None
-        self._memo = None  # (input bytes, outputs) of the last evaluation
+        self._memo = None  # (input bytes, outputs, Jacobian blocks or None) of the last evaluation
+        self.eager_jacobian = False
         self.construct(name, {})
 
     def _run(self, theta, sensitivity):
@@ -452,7 +460,7 @@ class DifferentiableSimulation(_GainsCallback):
         zk, q = np.zeros(nz), 0.0
         for call in calls:
             xf, qf = call(zk, pv)
-            Z[:, call.idx] = xf[:, : len(call.idx)]
+            Z[:, call.cols] = xf[:, : call.n]
             zk = xf[:, -1].copy()
             q = q + qf[:, -1]
         return Z, q
@@ -477,13 +485,40 @@ class DifferentiableSimulation(_GainsCallback):
 
     def _outputs(self, theta):
         key = theta.tobytes()
-        if self._memo is not None and self._memo[0] == key:
-            return self._memo[1]
-        Z, q = self._run(theta, None)
-        X = np.hstack([Z[k * self.nx:(k + 1) * self.nx] for k in range(self.K)])
-        out = (X, q.reshape(self.K, self.nq).T)
-        self._memo = (key, out)
-        return out
+        if self._memo is None or self._memo[0] != key:
+            if self.eager_jacobian:
+                Z, q = self._run(theta, "states")
+                self._memo = (key, self._values(Z, q), self._jacobian_blocks(Z, q))
+            else:
+                self._memo = (key, self._values(*self._run(theta, None)), None)
+        return self._memo[1]
+
+    def jacobian_blocks(self, theta):
+        """(dvec(X)/dgains, dvec(Q)/dgains) at ``theta``, from memory when it was evaluated there
+        with ``eager_jacobian``; otherwise one integration of states and sensitivities."""
+        key = theta.tobytes()
+        if self._memo is not None and self._memo[0] == key and self._memo[2] is not None:
+            return self._memo[2]
+        Z, q = self._run(theta, "states")
+        self._memo = (key, self._values(Z, q), self._jacobian_blocks(Z, q))
+        return self._memo[2]
+
+    def _values(self, Z, q):
+        """(X [nx, N*K], Q [nq, K]) from an integration's rows (states first, car after car)."""
+        nx, K = self.nx, self.K
+        X = np.hstack([Z[k * nx:(k + 1) * nx] for k in range(K)])
+        return X, q[: self.nq * K].reshape(K, self.nq).T
+
+    def _jacobian_blocks(self, Z, q):
+        n, nq, K, N = self.nx * self.K, self.nq * self.K, self.K, self.N
+        # S rows: vec of the (n, 8) matrix sg * dx/dgains, states stacked car after car:
+        # [gain, car, state, time]. JX's row = state + nx*(time + N*car); it is built
+        # column-major ([gain, car, time, state] in memory), CasADi's own layout, so handing it
+        # over is one plain copy.
+        S = Z[n:].reshape(8, K, self.nx, N).transpose(0, 1, 3, 2).reshape(8, -1)
+        S *= 1.0 / SENSITIVITY_SCALE
+        JQ = q[nq:].reshape(8, nq).T                    # row = quadrature + nq*car
+        return S.T, JQ
 
     def forget(self):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
@@ -519,12 +554,5 @@ class _SimulationJacobian(_GainsCallback):
         return ca.Sparsity.dense((s.nx * s.N if i == 0 else s.nq) * s.K, 8)
 
     def _outputs(self, theta):
-        s = self.sim
-        Z, q = s._run(theta, "states")
-        n, nq = s.nx * s.K, s.nq * s.K
-        # S rows: vec of the (n, 8) matrix dx/dgains, states stacked car after car
-        S = Z[n:].reshape(8, s.K, s.nx, s.N)             # [gain, car, state, time]
-        JX = S.transpose(1, 3, 2, 0).reshape(-1, 8) / SENSITIVITY_SCALE  # row = state + nx*(time + N*car)
-        JQ = q[nq:].reshape(8, nq).T                    # row = quadrature + nq*car
-        return JX, JQ
+        return self.sim.jacobian_blocks(theta)
 

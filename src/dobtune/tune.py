@@ -9,6 +9,7 @@ faster than adjoint here: see bench/bench_tune.py).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import numbers
 import time
@@ -492,6 +493,18 @@ class TuningNLP:
                         th[i] = clip(i, th[i] / 2)
         return th
 
+    @contextlib.contextmanager
+    def _eager_jacobians(self):
+        """While IPOPT runs, every simulation also integrates the sensitivities (one CVODES run
+        gives g and its Jacobian: IPOPT asks for the Jacobian at most points it evaluates)."""
+        for sim in self._sims:
+            sim.eager_jacobian = True
+        try:
+            yield
+        finally:
+            for sim in self._sims:
+                sim.eager_jacobian = False
+
     def solve(self, theta0):
         """One IPOPT run from a full gain vector; returns a :class:`StartResult`."""
         w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
@@ -501,7 +514,7 @@ class TuningNLP:
             f0 = float(f0)
             v0 = self.violation(g0)
             ne = self._n_epi
-            with _casadi.silenced():
+            with _casadi.silenced(), self._eager_jacobians():
                 sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
                                   ubx=np.append(self.ubx, np.inf),
                                   lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
