@@ -148,3 +148,37 @@ def test_eager_jacobian_gives_the_same_values_and_jacobian(loop, paper_car):
     for J, Je in zip(a[2:], b[2:]):
         keep = np.max(np.abs(J), axis=1) > 0
         assert _row_rel(Je[keep], J[keep]) <= 1e-12
+
+
+def test_signals_output_and_its_jacobian(loop, paper_car):
+    """With ``signals``, the first output is those signals on the grid: equal to the plain
+    simulation's signals (1e-8 of each signal's largest value, the same tolerance as the
+    states); its Jacobian, C dx/dgains + dC/dgains [x; r] computed in numpy, equals CasADi's
+    differentiation of C(gains, car) [X; r] built from the states output (the same
+    integration, so only the algebra is compared: to 1e-8 of each signal's largest
+    sensitivity, the rounding bound for the force row, whose terms cancel by ~3e6)."""
+    names = ("travel", "force")
+    cars = _cars(paper_car, 2)
+    N = TIGHT.grid().size
+    sim = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc",), signals=names)
+    states = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc",))
+    # X from the same integration as dX/dgains: the force row of C holds gains of 1e9 and its
+    # sensitivities cancel by a factor ~3e6, so the 1e-9 difference between a values-only and
+    # a values + sensitivities integration would show as 1e-5 here
+    states.eager_jacobian = sim.eager_jacobian = True
+    th = ca.MX.sym("th", 8)
+    Y, _ = sim(th)
+    X, _ = states(th)
+    rows = [loop.signal_names.index(n) for n in names]
+    road = ca.DM(np.asarray(loop.road(TIGHT.grid()), dtype=float).reshape(1, -1))
+    Y2 = ca.hcat([ca.mtimes(loop.signal_matrix_family(th, ca.DM(cars[:, k]))[rows, :],
+                            ca.vertcat(X[:, k * N:(k + 1) * N], road)) for k in range(2)])
+    F = ca.Function("F", [th], [Y, ca.jacobian(ca.vec(Y), th), ca.jacobian(ca.vec(Y2), th)])
+    y, J, J2 = (np.array(v, dtype=float) for v in F(GAINS.vector()))
+    for k in range(2):
+        ref = ClosedLoop(loop.design, plant=paper_car.scaled(Mb=(0.8, 1.2)[k])).simulate(GAINS, TIGHT)
+        for i, n in enumerate(names):
+            got = y[i, k * N:(k + 1) * N]
+            assert np.max(np.abs(got - ref.signals[n])) <= 1e-8 * np.max(np.abs(ref.signals[n])), (k, n)
+            r = i + len(names) * (np.arange(N) + N * k)  # rows of vec(Y) for signal i, car k
+            assert np.max(np.abs(J[r] - J2[r])) <= 1e-8 * np.max(np.abs(J2[r])), (k, n)

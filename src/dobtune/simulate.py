@@ -404,6 +404,10 @@ class DifferentiableSimulation(_GainsCallback):
 
     The same layout as ``ClosedLoop.symbolic(..., family=True).map(K)``: X holds the states on
     the grid car after car, Q the quadratures at T (those named in ``quads``, default all).
+    With ``signals`` (names from :data:`SIGNALS`), the first output holds those signals
+    instead of the states, [len(signals), N*K]: for this plant they are C(gains, car) [x; r],
+    computed here with their sensitivities C dx/dgains + dC/dgains [x; r], so the NLP's graph
+    handles 2 rows per grid point instead of nx.
     Evaluating it runs the batched integrators of :meth:`ClosedLoop.segments`. Its Jacobian
     runs them with ``sensitivity='states'``: S = dx/dgains (8 columns) is integrated with the
     states and dq/dgains with the quadratures, in one CVODES run that returns exactly the
@@ -422,7 +426,10 @@ class DifferentiableSimulation(_GainsCallback):
     set, every evaluation integrates states and sensitivities together and remembers the
     Jacobian too, so value and Jacobian at a point cost one integration instead of two (IPOPT
     asks for the Jacobian at 75-95 % of the points where it evaluates g; TuningNLP.solve turns
-    it on for the solver's run only).
+    it on for the solver's run only). ``eager_jacobian`` may also be a predicate of the gains:
+    the NLP speculates only on designs within the gain cap, since far beyond it CVODES can
+    grind through its whole step budget on the augmented system (seconds) where the
+    values-only run fails in milliseconds.
 
     Parameters
     ----------
@@ -430,9 +437,11 @@ class DifferentiableSimulation(_GainsCallback):
     options : SimOptions
     cars : array (5, K)
         Car parameter vectors (:data:`dobtune.vehicle.PARAMETER_NAMES` order).
+    quads : sequence of str, optional
+    signals : sequence of str, optional
     """
 
-    def __init__(self, loop, options, cars, quads=None, name="closed_loop_sim"):
+    def __init__(self, loop, options, cars, quads=None, signals=None, name="closed_loop_sim"):
         _GainsCallback.__init__(self)
         self.loop, self.options = loop, options
         self.cars = np.asarray(cars, dtype=float).reshape(len(PARAMETER_NAMES), -1, order="F")
@@ -440,6 +449,16 @@ class DifferentiableSimulation(_GainsCallback):
         self.N = options.grid().size
         self.quads = tuple(loop.quad_names if quads is None else quads)
         self.nx, self.nq = loop.nx, len(self.quads)
+        self.signals = tuple(signals) if signals else None
+        self.ny = self.nx
+        if self.signals:
+            if loop.signal_matrix_family is None:
+                raise ValueError("signals need outputs linear in [x; r]")
+            x, th, r, P = loop._sym
+            C = loop.signal_matrix_family(th, P)[[loop.signal_names.index(n) for n in self.signals], :]
+            self._C = ca.Function("C_rows", [th, P], [C, ca.jacobian(ca.vec(C), th)])
+            self._road = np.asarray(loop.road(options.grid()), dtype=float).ravel()
+            self.ny = len(self.signals)
         self._jac = None
         self._memo = None  # (input bytes, outputs, Jacobian blocks or None) of the last evaluation
         self.eager_jacobian = False
@@ -481,16 +500,15 @@ class DifferentiableSimulation(_GainsCallback):
         return ca.Sparsity.dense(8, 1)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.nx, self.N * self.K) if i == 0 else ca.Sparsity.dense(self.nq, self.K)
+        return ca.Sparsity.dense(self.ny, self.N * self.K) if i == 0 else ca.Sparsity.dense(self.nq, self.K)
 
     def _outputs(self, theta):
         key = theta.tobytes()
         if self._memo is None or self._memo[0] != key:
-            if self.eager_jacobian:
-                Z, q = self._run(theta, "states")
-                self._memo = (key, self._values(Z, q), self._jacobian_blocks(Z, q))
-            else:
-                self._memo = (key, self._values(*self._run(theta, None)), None)
+            eager = self.eager_jacobian
+            eager = bool(eager(theta) if callable(eager) else eager)
+            Z, q = self._run(theta, "states" if eager else None)
+            self._memo = (key, *self._blocks(theta, Z, q, eager))
         return self._memo[1]
 
     def jacobian_blocks(self, theta):
@@ -499,26 +517,41 @@ class DifferentiableSimulation(_GainsCallback):
         key = theta.tobytes()
         if self._memo is not None and self._memo[0] == key and self._memo[2] is not None:
             return self._memo[2]
-        Z, q = self._run(theta, "states")
-        self._memo = (key, self._values(Z, q), self._jacobian_blocks(Z, q))
+        self._memo = (key, *self._blocks(theta, *self._run(theta, "states"), True))
         return self._memo[2]
 
-    def _values(self, Z, q):
-        """(X [nx, N*K], Q [nq, K]) from an integration's rows (states first, car after car)."""
-        nx, K = self.nx, self.K
-        X = np.hstack([Z[k * nx:(k + 1) * nx] for k in range(K)])
-        return X, q[: self.nq * K].reshape(K, self.nq).T
-
-    def _jacobian_blocks(self, Z, q):
-        n, nq, K, N = self.nx * self.K, self.nq * self.K, self.K, self.N
-        # S rows: vec of the (n, 8) matrix sg * dx/dgains, states stacked car after car:
-        # [gain, car, state, time]. JX's row = state + nx*(time + N*car); it is built
-        # column-major ([gain, car, time, state] in memory), CasADi's own layout, so handing it
-        # over is one plain copy.
-        S = Z[n:].reshape(8, K, self.nx, N).transpose(0, 1, 3, 2).reshape(8, -1)
-        S *= 1.0 / SENSITIVITY_SCALE
+    def _blocks(self, theta, Z, q, jacobian):
+        """(outputs, Jacobian blocks or None) from an integration's rows: states car after car,
+        then (``sensitivity='states'``) vec of the (nx*K, 8) matrix sg * dx/dgains; quadratures
+        car after car, then their gradients."""
+        nx, K, N, nq = self.nx, self.K, self.N, self.nq * self.K
+        n = nx * K
+        Q = q[:nq].reshape(K, self.nq).T
+        S = Z[n:].reshape(8, K, nx, N) if jacobian else None  # [gain, car, state, time]
+        if self.signals:
+            XR = np.empty((K, nx + 1, N))
+            XR[:, :nx] = Z[:n].reshape(K, nx, N)
+            XR[:, nx] = self._road
+            C, dC = zip(*(self._C(theta, self.cars[:, k]) for k in range(K)))
+            C = np.array([np.array(c, dtype=float) for c in C])            # [car, signal, nx+1]
+            Y = np.matmul(C, XR)                                            # [car, signal, time]
+            out = np.ascontiguousarray(Y.transpose(1, 0, 2)).reshape(self.ny, K * N)
+            if jacobian:
+                # dY/dgains = C_x dx/dgains + dC/dgains [x; r]; vec(C) is column-major
+                dC = np.array([np.array(d, dtype=float).reshape(nx + 1, self.ny, 8) for d in dC])
+                S = (np.matmul(C[None, :, :, :nx], S) * (1.0 / SENSITIVITY_SCALE)
+                     + np.matmul(dC.transpose(3, 0, 2, 1), XR[None]))      # [gain, car, signal, time]
+        else:
+            out = np.hstack([Z[k * nx:(k + 1) * nx] for k in range(K)])
+            if jacobian:
+                S = S * (1.0 / SENSITIVITY_SCALE)
+        if not jacobian:
+            return (out, Q), None
+        # JY's row = output + ny*(time + N*car); built column-major ([gain, car, time, output]
+        # in memory), CasADi's own layout, so handing it over is one plain copy
+        JY = S.transpose(0, 1, 3, 2).reshape(8, -1).T
         JQ = q[nq:].reshape(8, nq).T                    # row = quadrature + nq*car
-        return S.T, JQ
+        return (out, Q), (JY, JQ)
 
     def forget(self):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
@@ -533,7 +566,8 @@ class DifferentiableSimulation(_GainsCallback):
 
 
 class _SimulationJacobian(_GainsCallback):
-    """(gains, X, Q) -> (dvec(X)/dgains, dvec(Q)/dgains) of a DifferentiableSimulation."""
+    """(gains, X, Q) -> (dvec(X)/dgains, dvec(Q)/dgains) of a DifferentiableSimulation (X: its
+    first output, states or signals)."""
 
     def __init__(self, sim, name, opts):
         _GainsCallback.__init__(self)
@@ -551,7 +585,7 @@ class _SimulationJacobian(_GainsCallback):
 
     def get_sparsity_out(self, i):
         s = self.sim
-        return ca.Sparsity.dense((s.nx * s.N if i == 0 else s.nq) * s.K, 8)
+        return ca.Sparsity.dense((s.ny * s.N if i == 0 else s.nq) * s.K, 8)
 
     def _outputs(self, theta):
         return self.sim.jacobian_blocks(theta)

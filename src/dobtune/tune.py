@@ -337,9 +337,14 @@ class TuningNLP:
             # only the quadratures the objective uses, and the peak-limited signals
             qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in used_terms)]
             snames = ["travel", "force"] + (["tire_load"] if lim.tire_load else [])
+            Cf = loop.signal_matrix_family  # signals = C(gains, car) [x; r], or None
+            rows = [loop.signal_names.index(nm) for nm in snames]
+            r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
             if settings.sensitivity == "forward":
-                # CVODES integrates the sensitivity equations as states (DifferentiableSimulation)
-                Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames)
+                # CVODES integrates the sensitivity equations as states; the callback returns
+                # the limited signals on the grid (not all states: fewer rows to differentiate)
+                Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames,
+                                              signals=snames if Cf is not None else None)
                 self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
                 X_all, Q_all = Fm(theta)
             else:
@@ -347,17 +352,15 @@ class TuningNLP:
                       else loop.symbolic(sim_opts, settings.sensitivity, family=True))
                 X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
                 Q_all = Q_all[[loop.quad_names.index(q) for q in qnames], :]
-            r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
-            Cf = loop.signal_matrix_family
-            rows = [loop.signal_names.index(nm) for nm in snames]
             if Cf is None:
-                S_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
+                X_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
                                                       _repeat_columns(cars, N),
                                                       ca.DM(np.tile(r_grid, (1, m))))[rows, :]
+            signals_ready = Cf is None or settings.sensitivity == "forward"
             for j, k in enumerate(ks):
-                X_j = X_all[:, j * N:(j + 1) * N]
-                S = (ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(X_j, ca.DM(r_grid)))
-                     if Cf is not None else S_all[:, j * N:(j + 1) * N])
+                S = X_all[:, j * N:(j + 1) * N]
+                if not signals_ready:
+                    S = ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(S, ca.DM(r_grid)))
                 sig = {nm: S[i, :] for i, nm in enumerate(snames)}
                 rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in used_terms}
                 norm = self.normaliser_list[k]
@@ -391,6 +394,8 @@ class TuningNLP:
                     THEOREM_MARGIN, math.inf)
         K = self.design.feedback(theta)
         add("gain_cap", ca.vec(K) / pb.gain_cap, -1.0, 1.0)
+        th8 = ca.SX.sym("gains", 8)
+        self._kmax = ca.Function("kmax", [th8], [ca.mmax(ca.fabs(self.design.feedback(th8)))])
         self.g_expr = ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbx = np.log([pb.bound(n)[0] for n in self.free])
@@ -493,12 +498,17 @@ class TuningNLP:
                         th[i] = clip(i, th[i] / 2)
         return th
 
+    def _computable(self, theta):
+        """Whether the full gain vector ``theta`` is within the gain cap."""
+        return float(self._kmax(theta)) <= self.problem.gain_cap
+
     @contextlib.contextmanager
     def _eager_jacobians(self):
-        """While IPOPT runs, every simulation also integrates the sensitivities (one CVODES run
-        gives g and its Jacobian: IPOPT asks for the Jacobian at most points it evaluates)."""
+        """While IPOPT runs, every simulation of a design within the gain cap also integrates
+        the sensitivities (one CVODES run gives g and its Jacobian: IPOPT asks for the Jacobian
+        at most points it evaluates)."""
         for sim in self._sims:
-            sim.eager_jacobian = True
+            sim.eager_jacobian = self._computable
         try:
             yield
         finally:
