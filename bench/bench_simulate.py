@@ -17,6 +17,10 @@ tolerances, the same output grid (t_eval), the constant Jacobian (jac=A_cl) and 
 breakpoints: it integrates piecewise over [0, 0.5], [0.5, 0.75], [0.75, 3] like dobtune does.
 scipy computes states only (no quadratures, no signals), so the comparison favours scipy.
 
+The integrator alone is then timed layer by layer (bare states with output only at the road
+pieces' ends; the states on the grid; plus the quadratures), each against LSODA: if even the
+bare states are not 10x faster than LSODA, no CVODES simulation through CasADi can be.
+
 Each method is timed as the best (minimum) of several repeats with time.perf_counter. The
 results are checked against each other (suspension travel y3 and body displacement). Targets:
 dobtune at least 10x faster than LSODA and 50x faster than Radau; a missed target is printed as
@@ -160,6 +164,47 @@ def time_dobtune(controller, coordinates, gains, options, repeat):
             "design": t_design, "closed_loop": t_loop, "integrators": t_segments, "warm_up": t_warm}
 
 
+def cvodes_floor(loop, gains, options, repeat):
+    """What the integrator alone costs, layer by layer, on the same loop, road pieces,
+    tolerances and step budget as ``simulate``: best-of-``repeat`` seconds for (a) the bare
+    states, output only at each road piece's end; (b) the states on the output grid; (c) the
+    states on the grid and the quadratures (the integrator calls inside ``simulate``). All are
+    called through CasADi's zero-copy buffers, like ``simulate``."""
+    from dobtune import _casadi
+    from dobtune.simulate import _BufferedCall
+
+    x, th, r, P = loop._sym
+    t = ca.SX.sym("t")
+    grid = options.grid()
+    pv = np.concatenate([gains.vector(), loop.car])
+    out = {}
+    for label, on_grid, quads in (("bare states, piece ends only", False, False),
+                                  ("states on the grid", True, False),
+                                  ("states on the grid + quadratures", True, True)):
+        calls = []
+        for i, a, b in loop.road.intervals(0.0, options.t_end):
+            xdot, quad = loop.rhs_family(x, th, P, loop.road.piece(i, t))
+            dae = {"x": x, "p": ca.vertcat(th, P), "t": t, "ode": xdot}
+            if quads:
+                dae["quad"] = quad
+            inside = [float(g) for g in grid if a + 1e-12 < g < b - 1e-12] if on_grid else []
+            F = _casadi.integrator(f"floor{i}", dae, a, inside + [b], reltol=options.reltol,
+                                   abstol=options.abstol, max_num_steps=options.max_num_steps)
+            nt = len(inside) + 1
+            calls.append(_BufferedCall(F, loop.nx, pv.size, quad.numel() if quads else 0,
+                                       np.arange(1, nt + 1)))
+
+        def run():
+            xk = np.zeros(loop.nx)
+            for c in calls:
+                xf, _ = c(xk, pv)
+                xk = xf[:, -1].copy()
+            return xk
+
+        out[label] = best_of(run, repeat)[0]
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=None, metavar="N",
@@ -233,6 +278,15 @@ def main(argv=None):
         how = "given the exact Jacobian" if with_jac else "same rhs, scipy's own Jacobian"
         print(f"speed-up vs {method} ({how}): {ratio:.1f}x (target >= {target:g}x){flag}")
 
+    # How far down could a CVODES simulation through CasADi go? The integrator alone, layer by
+    # layer: if even the bare states are not 10x faster than LSODA, no simulate can be.
+    lsoda = min((secs for _, secs, key in rows if key and key[0] == "LSODA"), default=None)
+    print()
+    print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers):")
+    for label, secs in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
+        vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
+        print(f"  {label:<36}{secs * 1e3:8.2f} ms{vs}")
+    print()
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
           f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
