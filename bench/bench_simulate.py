@@ -8,7 +8,8 @@ on the paper's bump road, T = 3 s, output grid dt = 1e-3 s (3001 points), reltol
 abstol 1e-10. The integrators are built once and warmed up with one call (ClosedLoop caches
 them per SimOptions), so the timed calls exclude construction; construction is reported
 separately. The dobtune time is the whole ``simulate`` call: integration of the states and the
-four quadratures, the road on the grid and the eight output signals.
+four integrals (as scaled extra states, see ``dobtune.simulate.QUAD_SCALE``), the road on the
+grid and the eight output signals.
 
 It is compared with ``scipy.integrate.solve_ivp`` (methods 'LSODA' and 'Radau') on the same
 closed loop written in numpy, x' = A_cl @ x + b * r(t), where A_cl = loop.closed_loop_matrix(gains)
@@ -18,8 +19,9 @@ breakpoints: it integrates piecewise over [0, 0.5], [0.5, 0.75], [0.75, 3] like 
 scipy computes states only (no quadratures, no signals), so the comparison favours scipy.
 
 The integrator alone is then timed layer by layer (bare states with output only at the road
-pieces' ends; the states on the grid; plus the quadratures), each against LSODA: if even the
-bare states are not 10x faster than LSODA, no CVODES simulation through CasADi can be.
+pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, for scale),
+each against LSODA: if even the bare states are not 10x faster than LSODA, no CVODES
+simulation through CasADi can be.
 
 Each method is timed as the best (minimum) of several repeats with time.perf_counter. The
 results are checked against each other (suspension travel y3 and body displacement). Targets:
@@ -168,8 +170,9 @@ def cvodes_floor(loop, gains, options, repeat):
     """What the integrator alone costs, layer by layer, on the same loop, road pieces,
     tolerances and step budget as ``simulate``: best-of-``repeat`` seconds for (a) the bare
     states, output only at each road piece's end; (b) the states on the output grid; (c) the
-    states on the grid and the quadratures (the integrator calls inside ``simulate``). All are
-    called through CasADi's zero-copy buffers, like ``simulate``."""
+    states on the grid and the four integrals as CVODES quadratures (how ``simulate`` computed
+    them before it carried them as scaled states). All are called through CasADi's zero-copy
+    buffers, like ``simulate``."""
     from dobtune import _casadi
     from dobtune.simulate import _BufferedCall
 
@@ -180,7 +183,7 @@ def cvodes_floor(loop, gains, options, repeat):
     out = {}
     for label, on_grid, quads in (("bare states, piece ends only", False, False),
                                   ("states on the grid", True, False),
-                                  ("states on the grid + quadratures", True, True)):
+                                  ("states on the grid + CVODES quadratures", True, True)):
         calls = []
         for i, a, b in loop.road.intervals(0.0, options.t_end):
             xdot, quad = loop.rhs_family(x, th, P, loop.road.piece(i, t))
@@ -190,15 +193,12 @@ def cvodes_floor(loop, gains, options, repeat):
             inside = [float(g) for g in grid if a + 1e-12 < g < b - 1e-12] if on_grid else []
             F = _casadi.integrator(f"floor{i}", dae, a, inside + [b], reltol=options.reltol,
                                    abstol=options.abstol, max_num_steps=options.max_num_steps)
-            nt = len(inside) + 1
-            calls.append(_BufferedCall(F, loop.nx, pv.size, quad.numel() if quads else 0,
-                                       np.arange(1, nt + 1)))
+            calls.append(_BufferedCall(F, np.arange(1, len(inside) + 2)))
 
         def run():
             xk = np.zeros(loop.nx)
             for c in calls:
-                xf, _ = c(xk, pv)
-                xk = xf[:, -1].copy()
+                xk = c(xk, pv)[:, -1].copy()
             return xk
 
         out[label] = best_of(run, repeat)[0]
@@ -285,7 +285,7 @@ def main(argv=None):
     print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers):")
     for label, secs in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
         vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
-        print(f"  {label:<36}{secs * 1e3:8.2f} ms{vs}")
+        print(f"  {label:<42}{secs * 1e3:8.2f} ms{vs}")
     print()
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "

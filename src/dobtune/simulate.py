@@ -22,6 +22,11 @@ QUAD_NAMES = ("acc", "force", "tire_load", "travel")
 #: Forward sensitivities are integrated as SENSITIVITY_SCALE * dx/dgains, far below abstol, so
 #: that they do not enter CVODES's local error test (see DifferentiableSimulation).
 SENSITIVITY_SCALE = 1e-6
+#: The integrals (quadratures) are integrated as extra states holding QUAD_SCALE * integral:
+#: as states they cost a third of CVODES's quadrature interface (bench/bench_simulate.py), and
+#: scaled this far below abstol / reltol they stay out of the local error test, like CVODES
+#: quadratures without error control (the CasADi default).
+QUAD_SCALE = 1e-12
 SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load", "dhat1", "dhat2")
 
 
@@ -105,31 +110,30 @@ class _BufferedCall:
     """One road piece's integrator called through CasADi's zero-copy buffer interface.
 
     Inputs and outputs live in preallocated numpy arrays, so a call costs the integration and
-    nothing else (no DM conversions, ~1.5 ms per simulation saved); the returned arrays are
-    overwritten by the next call.
+    nothing else (no DM conversions, ~1.5 ms per simulation saved); the returned array (the
+    states on the piece's output times) is overwritten by the next call.
     """
 
-    def __init__(self, F, nx, npar, nq, idx):
+    def __init__(self, F, idx):
         self.F, self.idx = F, idx
-        # the grid points a road piece outputs are consecutive: a slice copies without gathering
         assert np.all(np.diff(idx) == 1), "a road piece's grid points must be consecutive"
+        # the grid points a road piece outputs are consecutive: a slice copies without gathering
         self.cols = slice(int(idx[0]), int(idx[-1]) + 1) if len(idx) else slice(0, 0)
         self.n = len(idx)
-        nt = F.size2_out(0)
-        self.x0, self.p = np.zeros(nx), np.zeros(npar)
-        xf, qf = np.zeros(nx * nt), np.zeros(nq * nt)
-        self.xf, self.qf = xf.reshape((nx, nt), order="F"), qf.reshape((nq, nt), order="F")
+        nz, nt = F.size1_in(0), F.size2_out(0)
+        self.x0, self.p = np.zeros(nz), np.zeros(F.size1_in(2))
+        xf = np.zeros(nz * nt)
+        self.xf = xf.reshape((nz, nt), order="F")
         self.buf, self.run = F.buffer()
         self.buf.set_arg(0, memoryview(self.x0))
         self.buf.set_arg(2, memoryview(self.p))
         self.buf.set_res(0, memoryview(xf))
-        self.buf.set_res(2, memoryview(qf))
 
     def __call__(self, x0, p):
         self.x0[:] = x0
         self.p[:] = p
         self.run()
-        return self.xf, self.qf
+        return self.xf
 
 
 class ClosedLoop:
@@ -227,20 +231,25 @@ class ClosedLoop:
         Returns a list of (integrator, index of grid points it outputs, whether its last output
         time is a grid point). ``fresh`` builds new ones and does not cache them.
 
-        ``sensitivity`` is how CasADi differentiates the integrators ('forward', 'adjoint'), or
-        'states': then the forward sensitivity equations to the 8 gains, S' = f_x S + f_gains
-        (and the same for the quadratures), are written out and integrated by CVODES as part
-        of the state, error-controlled, each integrator returning [x; vec(S)] on the grid and
-        [q; vec(dq/dgains)] (see :class:`DifferentiableSimulation`).
+        Each integrator's state is z = [x; QUAD_SCALE * q]: the loop's states, then the
+        integrals of the quadratures named in ``quads`` (from :data:`QUAD_NAMES`, default all),
+        which start at 0 and run on from piece to piece.
 
-        ``quads`` (names from :data:`QUAD_NAMES`, default all) selects the quadratures.
+        ``sensitivity`` is how CasADi differentiates the integrators ('forward', 'adjoint'), or
+        'states': then the forward sensitivity equations to the 8 gains, S' = f_z S + f_gains,
+        are written out and integrated by CVODES as part of the state, z becoming
+        [z; vec(S)] with S = SENSITIVITY_SCALE * dz/dgains (see :class:`DifferentiableSimulation`).
+
+        CVODES's error test is a root-mean-square over all components; the scaled integrals and
+        sensitivities, far below abstol, would dilute it by sqrt(nz / nx), so both tolerances are
+        divided by that: each state is integrated as accurately as in the bare loop.
 
         With ``batch`` = K > 1, each integrator carries K copies of the loop (the same gains,
         K car parameter vectors, states stacked car after car), so CVODES takes one step for
-        all K cars at once. Its error test is a root-mean-square over all K*nx components,
-        which would let one car's local error grow by up to sqrt(K); both tolerances are
-        therefore divided by sqrt(K), so that every car is integrated at least as accurately
-        as alone.
+        all K cars at once (z = [x_1..x_K; q_1..q_K]). Its error test is a root-mean-square
+        over all components, which would let one car's local error grow by up to sqrt(K): the
+        same division by sqrt(nz / nx) covers it, so that every car is integrated at least as
+        accurately as alone.
         """
         quads = tuple(self.quad_names if quads is None else quads)
         qsel = [self.quad_names.index(q) for q in quads]
@@ -253,7 +262,6 @@ class ClosedLoop:
             nP = P.numel()
             x = ca.SX.sym("x", self.nx * batch)
             P = ca.SX.sym("cars", nP * batch)
-        tol = math.sqrt(batch)
         t = ca.SX.sym("t")
         segs = []
         for i, a, b in self.road.intervals(0.0, options.t_end):
@@ -270,15 +278,17 @@ class ClosedLoop:
             else:
                 xdot, quad = self.rhs_family(x, th, P, rp)
                 quad = quad[qsel]
-            dae = {"x": x, "p": ca.vertcat(th, P), "t": t, "ode": xdot, "quad": quad}
+            q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
+            z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
             if sensitivity == "states":
-                sg = SENSITIVITY_SCALE
-                S = ca.SX.sym("S", x.numel(), th.numel())  # holds sg * dx/dgains
-                dae["x"] = ca.vertcat(x, ca.vec(S))
-                dae["ode"] = ca.vertcat(xdot, ca.vec(ca.mtimes(ca.jacobian(xdot, x), S) + sg * ca.jacobian(xdot, th)))
-                dae["quad"] = ca.vertcat(quad, ca.vec(ca.mtimes(ca.jacobian(quad, x), S / sg) + ca.jacobian(quad, th)))
-            F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / tol,
-                                   abstol=options.abstol / tol, max_num_steps=options.max_num_steps,
+                S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
+                zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
+                                               + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
+                z = ca.vertcat(z, ca.vec(S))
+            dae = {"x": z, "p": ca.vertcat(th, P), "t": t, "ode": zdot}
+            dil = math.sqrt(z.numel() / self.nx)  # see the docstring: error-test dilution
+            F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / dil,
+                                   abstol=options.abstol / dil, max_num_steps=options.max_num_steps,
                                    sensitivity=None if sensitivity == "states" else sensitivity)
             segs.append((F, np.array(idx, dtype=int), end_on_grid))
         if not fresh:
@@ -318,13 +328,13 @@ class ClosedLoop:
     @staticmethod
     def _chain(segs, x0, th, car):
         """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
-        cols, q, xk = [x0], 0, x0
+        n, nz = x0.numel(), segs[0][0].size1_in(0)
+        cols, zk = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n))
         for F, idx, end_on_grid in segs:
-            res = F(x0=xk, p=ca.vertcat(th, car))
-            cols.append(res["xf"][:, : len(idx)])
-            xk = res["xf"][:, -1]
-            q = q + res["qf"][:, -1]
-        return ca.hcat(cols), q
+            zf = F(x0=zk, p=ca.vertcat(th, car))["xf"]
+            cols.append(zf[:n, : len(idx)])
+            zk = zf[:, -1]
+        return ca.hcat(cols), zk[n:] / QUAD_SCALE
 
     def simulate(self, gains, options=None, x0=None, fresh=False):
         """Integrate from x0 (zero by default) over [0, T].
@@ -340,31 +350,32 @@ class ClosedLoop:
         grid = options.grid()
         th = gains.vector()
         pv = np.concatenate([th, self.car])
-        xk = np.zeros(self.nx) if x0 is None else np.asarray(x0, dtype=float)
-        X = np.empty((self.nx, grid.size))
-        X[:, 0] = xk
-        q = np.zeros(len(self.quad_names))
+        nx = self.nx
+        zk = np.zeros(nx + len(self.quad_names))
+        if x0 is not None:
+            zk[:nx] = np.asarray(x0, dtype=float)
+        X = np.empty((nx, grid.size))
+        X[:, 0] = zk[:nx]
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
         calls = self._calls.get(options) if not fresh else None
         if calls is None:
-            calls = [_BufferedCall(F, self.nx, pv.size, len(self.quad_names), idx)
-                     for F, idx, _ in self.segments(options, fresh=fresh)]
+            calls = [_BufferedCall(F, idx) for F, idx, _ in self.segments(options, fresh=fresh)]
             if not fresh:
                 self._calls[options] = calls
         for call in calls:
             try:
-                xf, qf = call(xk, pv)
+                zf = call(zk, pv)
             except RuntimeError as err:
                 raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
-            X[:, call.cols] = xf[:, : call.n]
-            xk = xf[:, -1].copy()
-            q += qf[:, -1]
+            X[:, call.cols] = zf[:nx, : call.n]
+            zk = zf[:, -1].copy()
             st = call.buf.stats()
             for k in ("nsteps", "nfevals", "netfails", "nlinsetups"):
                 stats[k] += int(st.get(k, 0))
             stats["pieces"] += 1
         stats["seconds"] = time.perf_counter() - t0
+        q = zk[nx:] / QUAD_SCALE
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
             raise SimulationError("CVODES returned non-finite values")
         gkey = (options.t_end, options.dt)
@@ -408,17 +419,19 @@ class DifferentiableSimulation(_GainsCallback):
     instead of the states, [len(signals), N*K]: for this plant they are C(gains, car) [x; r],
     computed here with their sensitivities C dx/dgains + dC/dgains [x; r], so the NLP's graph
     handles 2 rows per grid point instead of nx.
+
     Evaluating it runs the batched integrators of :meth:`ClosedLoop.segments`. Its Jacobian
-    runs them with ``sensitivity='states'``: S = dx/dgains (8 columns) is integrated with the
-    states and dq/dgains with the quadratures, in one CVODES run that returns exactly the
-    blocks the NLP needs. CasADi's own forward differentiation of an integrator solves the
-    same equations at about three times the cost (bench/bench_tune.py).
+    runs them with ``sensitivity='states'``: S = d[x; q]/dgains (8 columns; q the integrals)
+    is integrated with the states, in one CVODES run that returns exactly the blocks the NLP
+    needs. CasADi's own forward differentiation of an integrator solves the same equations
+    at about three times the cost (bench/bench_tune.py).
 
     S is carried as :data:`SENSITIVITY_SCALE` * S, which keeps it out of CVODES's local error
-    test (the effect of CVODES's errconS = false): the steps are those the states need, and
-    the sensitivities' accuracy follows the state tolerances (2.5e-6 relative to fully
-    error-controlled sensitivities at the default tolerances; tests check them against
-    central differences and against CasADi's own forward sensitivities).
+    test (the effect of CVODES's errconS = false), and the tolerances are tightened for the
+    error test's dilution (see :meth:`ClosedLoop.segments`): the steps are those the states
+    need (the same as a values-only run), and the sensitivities' accuracy follows the state
+    tolerances (tests check them against central differences and against CasADi's own
+    forward sensitivities).
 
     The last evaluation is remembered by its exact input: IPOPT evaluates g at a point and
     then asks for the Jacobian there, and CasADi evaluates this function again before calling
@@ -465,24 +478,22 @@ class DifferentiableSimulation(_GainsCallback):
         self.construct(name, {})
 
     def _run(self, theta, sensitivity):
-        """Integrate from rest: (Z on the grid [nz, N], quadratures at T [nzq])."""
+        """Integrate from rest: (Z, the integrator's state on the grid [nz, N]; its final value)."""
         key = (self.options, sensitivity, self.K, self.quads)
         calls = self.loop._calls.get(key)
         pv = np.concatenate([theta, self.cars.ravel(order="F")])
         if calls is None:
             segs = self.loop.segments(self.options, sensitivity, batch=self.K, quads=self.quads)
-            nz, nzq = segs[0][0].size1_in(0), segs[0][0].size1_out(2)
-            calls = self.loop._calls[key] = [_BufferedCall(F, nz, pv.size, nzq, idx) for F, idx, _ in segs]
+            calls = self.loop._calls[key] = [_BufferedCall(F, idx) for F, idx, _ in segs]
         nz = calls[0].x0.size
         Z = np.empty((nz, self.N))
         Z[:, 0] = 0.0
-        zk, q = np.zeros(nz), 0.0
+        zk = np.zeros(nz)
         for call in calls:
-            xf, qf = call(zk, pv)
-            Z[:, call.cols] = xf[:, : call.n]
-            zk = xf[:, -1].copy()
-            q = q + qf[:, -1]
-        return Z, q
+            zf = call(zk, pv)
+            Z[:, call.cols] = zf[:, : call.n]
+            zk = zf[:, -1].copy()
+        return Z, zk
 
     def get_n_in(self):
         return 1
@@ -520,14 +531,16 @@ class DifferentiableSimulation(_GainsCallback):
         self._memo = (key, *self._blocks(theta, *self._run(theta, "states"), True))
         return self._memo[2]
 
-    def _blocks(self, theta, Z, q, jacobian):
-        """(outputs, Jacobian blocks or None) from an integration's rows: states car after car,
-        then (``sensitivity='states'``) vec of the (nx*K, 8) matrix sg * dx/dgains; quadratures
-        car after car, then their gradients."""
-        nx, K, N, nq = self.nx, self.K, self.N, self.nq * self.K
-        n = nx * K
-        Q = q[:nq].reshape(K, self.nq).T
-        S = Z[n:].reshape(8, K, nx, N) if jacobian else None  # [gain, car, state, time]
+    def _blocks(self, theta, Z, zT, jacobian):
+        """(outputs, Jacobian blocks or None) from an integration (see :meth:`ClosedLoop.segments`):
+        its state on the grid Z and at T, zT. Rows: states car after car (n), the scaled
+        integrals car after car (nq), then (``sensitivity='states'``) vec of the (n + nq, 8)
+        matrix SENSITIVITY_SCALE * d[x; QUAD_SCALE q]/dgains."""
+        nx, K, N = self.nx, self.K, self.N
+        n, nq = nx * K, self.nq * K
+        nz = n + nq
+        Q = (zT[n:nz] / QUAD_SCALE).reshape(K, self.nq).T
+        S = Z[nz:].reshape(8, nz, N)[:, :n].reshape(8, K, nx, N) if jacobian else None
         if self.signals:
             XR = np.empty((K, nx + 1, N))
             XR[:, :nx] = Z[:n].reshape(K, nx, N)
@@ -550,7 +563,7 @@ class DifferentiableSimulation(_GainsCallback):
         # JY's row = output + ny*(time + N*car); built column-major ([gain, car, time, output]
         # in memory), CasADi's own layout, so handing it over is one plain copy
         JY = S.transpose(0, 1, 3, 2).reshape(8, -1).T
-        JQ = q[nq:].reshape(8, nq).T                    # row = quadrature + nq*car
+        JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
         return (out, Q), (JY, JQ)
 
     def forget(self):
