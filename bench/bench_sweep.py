@@ -6,7 +6,8 @@ The wall time of ``dobtune.runner.run_study`` on an 8-point sweep: the proposed 
 scaled coordinates) tuned for each of 8 body masses, 232..348 kg (-20 % .. +20 % of the
 published 290 kg), on the paper's bump (T = 3 s, 1 ms grid), limits 8 cm / 2.5 kN, with a
 reduced solver budget: ``solver.starts = 1`` (one Latin-hypercube start plus the paper's gains,
-i.e. two IPOPT runs per point) and ``solver.max_iter = 10``. The study is written to a
+i.e. two IPOPT runs per point) and ``solver.max_iter = 40`` (about 1 s of work per point: with
+much less, the pool's fixed costs -- starting processes, importing CasADi -- swamp the work). The study is written to a
 temporary folder and run twice, into two fresh temporary results roots:
 
 * ``jobs=1``: points one after the other in this process. (A lone point's tuning may then run
@@ -32,7 +33,7 @@ the gains over all points (expected 0: the same computation in another process).
 prints the CPU count and the load average, since a busy machine lowers the speed-up.
 
 The script always exits with status 0: it reports, it does not assert. Run it from the
-repository root with the package installed (about 2.5 minutes on 2 cores)::
+repository root with the package installed (about half a minute on 2 cores)::
 
     python bench/bench_sweep.py
 """
@@ -66,7 +67,7 @@ controllers:
     coordinates: scaled
     tune: {{}}
 limits: {{travel: 0.08, force: 2500}}
-solver: {{starts: 1, seed: 0, max_iter: 10}}
+solver: {{starts: 1, seed: 0, max_iter: 40}}
 sweep:
   grid:
     vehicle.body_mass: {MASSES}
@@ -129,7 +130,7 @@ def main():
         study = load_study(path)
         n = len(study.points())
         print(f"study: {n} points, dobc tuned (scaled), body mass {MASSES[0]:g}..{MASSES[-1]:g} kg, "
-              f"T = 3 s, starts = 1 (+ the paper's gains), max_iter = 10")
+              f"T = 3 s, starts = 1 (+ the paper's gains), max_iter = 40")
         times, dirs = {}, {}
         for jobs, what in ((1, "jobs=1"), (2, "jobs=2"), ("1s", "jobs=1, starts in-process")):
             root = os.path.join(tmp, f"jobs{jobs}")
