@@ -154,9 +154,15 @@ def time_dobtune(controller, coordinates, gains, options, repeat):
     t0 = time.perf_counter()
     loop.simulate(gains, options)  # warm-up (first call also allocates CVODES memory)
     t_warm = time.perf_counter() - t0
-    best, traj = best_of(lambda: loop.simulate(gains, options), repeat)
-    # where a warm call spends its time: the integrator calls vs. everything after them
-    cvodes = min(loop.simulate(gains, options).stats["seconds"] for _ in range(repeat))
+    # the best of ``repeat`` calls, and where that call spent its time: the integrator calls
+    # (its stats['seconds']) vs. everything after them
+    best, traj, cvodes = math.inf, None, math.nan
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        tr = loop.simulate(gains, options)
+        dt = time.perf_counter() - t0
+        if dt < best:
+            best, traj, cvodes = dt, tr, tr.stats["seconds"]
     grid = options.grid()
     t_road, road = best_of(lambda: loop.road(grid), repeat)
     t_sig, _ = best_of(lambda: loop.signals.map(grid.size)(traj.states, gains.vector(),

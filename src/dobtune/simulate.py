@@ -233,7 +233,9 @@ class ClosedLoop:
 
         Each integrator's state is z = [x; QUAD_SCALE * q]: the loop's states, then the
         integrals of the quadratures named in ``quads`` (from :data:`QUAD_NAMES`, default all),
-        which start at 0 and run on from piece to piece.
+        which start at 0 and run on from piece to piece. (With ``sensitivity`` 'forward' or
+        'adjoint' the integrals are CVODES quadratures instead, which CasADi differentiates
+        natively.)
 
         ``sensitivity`` is how CasADi differentiates the integrators ('forward', 'adjoint'), or
         'states': then the forward sensitivity equations to the 8 gains, S' = f_z S + f_gains,
@@ -278,14 +280,22 @@ class ClosedLoop:
             else:
                 xdot, quad = self.rhs_family(x, th, P, rp)
                 quad = quad[qsel]
-            q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
-            z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
+            if sensitivity in ("forward", "adjoint"):
+                # CasADi differentiates these itself: its own quadratures (forward and adjoint
+                # sensitivities of quadratures are native to CVODES; as states they made the
+                # adjoint NLP's construction several times slower)
+                z, zdot = x, xdot
+            else:
+                q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
+                z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
             if sensitivity == "states":
                 S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
                 zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
                                                + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
                 z = ca.vertcat(z, ca.vec(S))
             dae = {"x": z, "p": ca.vertcat(th, P), "t": t, "ode": zdot}
+            if sensitivity in ("forward", "adjoint"):
+                dae["quad"] = quad
             dil = math.sqrt(z.numel() / self.nx)  # see the docstring: error-test dilution
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / dil,
                                    abstol=options.abstol / dil, max_num_steps=options.max_num_steps,
@@ -329,12 +339,15 @@ class ClosedLoop:
     def _chain(segs, x0, th, car):
         """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
         n, nz = x0.numel(), segs[0][0].size1_in(0)
-        cols, zk = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n))
+        cols, zk, q = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n)), 0
         for F, idx, end_on_grid in segs:
-            zf = F(x0=zk, p=ca.vertcat(th, car))["xf"]
+            res = F(x0=zk, p=ca.vertcat(th, car))
+            zf = res["xf"]
             cols.append(zf[:n, : len(idx)])
             zk = zf[:, -1]
-        return ca.hcat(cols), zk[n:] / QUAD_SCALE
+            if F.size1_out(2):  # CVODES quadratures (see segments)
+                q = q + res["qf"][:, -1]
+        return ca.hcat(cols), (q if nz == n else zk[n:] / QUAD_SCALE)
 
     def simulate(self, gains, options=None, x0=None, fresh=False):
         """Integrate from x0 (zero by default) over [0, T].
