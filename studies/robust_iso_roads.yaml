@@ -2,10 +2,12 @@
 # +20% (232, 290, 348 kg), objective the ISO 2631-1 Wk-weighted body acceleration RMS.
 # dobc-nominal is tuned on the nominal car on the class C road only; dobc-mean and dobc-worst
 # over all six scenarios (mean and worst case), each also started from the C-nominal design
-# (warm_start), so neither can end worse than it. Every design is evaluated on every scenario;
+# (warm_start), so neither can end worse than it on its own aggregate. Every design is evaluated on every scenario;
 # the per-scenario objective is acc_wk_rms divided by the passive car's on the same scenario.
 # The roads keep 30 sinusoids between 0.011 and 1.2 cycles/m (up to 24 Hz at 20 m/s) and the
-# horizon is 2 s, so that a robust tuning over six scenarios stays within minutes.
+# horizon is 2 s, so that a robust tuning over six scenarios stays within minutes (about 2 min on
+# 2 cores with 4 + 1 starts of 50 iterations; with 1 + 1 starts of 20 the nominal tuning stops in a
+# worse local optimum).
 # The force limit is 4 kN, not the bump studies' 2.5 kN: on the class C road the proposed law
 # needs about 2.6 kN even at its least aggressive tuned gains (a tuning at 2.5 kN ends infeasible).
 name: robust_iso_roads
@@ -59,6 +61,6 @@ controllers:
     tune: {aggregate: max, warm_start: C-nominal}
 objective: {acc_wk_rms: 1.0}
 limits: {travel: 0.08, force: 4000}
-solver: {starts: 1, seed: 0, max_iter: 20, reltol: 1.0e-6, abstol: 1.0e-8}
+solver: {starts: 4, seed: 0, max_iter: 50, reltol: 1.0e-6, abstol: 1.0e-8}
 outputs:
   figures: [responses, force]
