@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 
@@ -175,3 +176,38 @@ def test_module_entry_point_subprocess(tmp_path, passive_reference):
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1 and "foo" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("kind", ["a file", "under a file"])
+def test_unwritable_output_folders_are_bad_input(capsys, tmp_path, kind):
+    """--plot (simulate) and --out (run) that cannot be writable folders: exit 2, one line naming
+    the option and the path, no traceback, nothing written (the file is left as it was)."""
+    f = tmp_path / "afile"
+    f.write_text("keep")
+    target = str(f) if kind == "a file" else str(f / "sub")
+    code, out, err = _run(capsys, ["simulate", "--controller", "passive", "--plot", target])
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and "--plot" in err and target in err and "Traceback" not in err
+    study = os.path.join(os.path.dirname(os.path.dirname(__file__)), "studies", "paper_reproduction.yaml")
+    code, out, err = _run(capsys, ["run", study, "--out", target, "--quiet"])
+    assert code == 2
+    assert err.strip().splitlines()[-1].startswith("dobtune: error: --out") and target in err
+    assert f.read_text() == "keep"
+
+
+def test_unreachable_scheduler_is_bad_input_and_writes_nothing(capsys, tmp_path, monkeypatch):
+    """An address no Dask scheduler answers at: exit 2, one line naming --scheduler, and no
+    results folder (the connection is made before anything is written)."""
+    distributed = pytest.importorskip("distributed")
+
+    def refuse(address, timeout=None):
+        raise OSError(f"Timed out trying to connect to {address} after {timeout} s")
+
+    monkeypatch.setattr(distributed, "Client", refuse)
+    study = os.path.join(os.path.dirname(os.path.dirname(__file__)), "studies", "paper_reproduction.yaml")
+    code, out, err = _run(capsys, ["run", study, "--out", str(tmp_path / "res"), "--quiet",
+                                   "--scheduler", "tcp://127.0.0.1:1"])
+    assert code == 2
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("dobtune: error: --scheduler") and "tcp://127.0.0.1:1" in last
+    assert not (tmp_path / "res" / "paper_reproduction").exists()

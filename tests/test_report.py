@@ -258,7 +258,12 @@ def test_csv_matches_point_files(results):
                 (lim["travel"] - block["metrics"]["susp_travel_peak"]) / lim["travel"], rel=1e-14)
         else:
             assert all(row[column(header, m)] == "" for m in METRICS)
-    assert sources == {"fixed", "paper", "tuned"}
+    # the infeasible tuned point is labelled for what it is, never 'tuned'
+    assert sources == {"fixed", "paper", "tuned", "least-violating"}
+    for row in rows:
+        if row["source"] in ("tuned", "least-violating"):
+            status = points[row["point"]]["status"]
+            assert (row["source"] == "tuned") == (status == "optimal"), (row["source"], status)
     assert len(rows) == sum(1 + (p["mode"] == "tuned") for p in points.values())
     gains = read_csv(os.path.join(d, "report", "gains.csv"))
     for row in gains:
@@ -296,7 +301,9 @@ def test_json_matches_point_files(results):
     tuned = [p for p in points.values() if p["mode"] == "tuned"]
     assert len(comp) == 2 * len(tuned)
     for paper, tuned_row in zip(comp[::2], comp[1::2]):
-        assert (paper["source"], tuned_row["source"]) == ("paper", "tuned")
+        status = points[tuned_row["point"]]["status"]
+        want = {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}[status]
+        assert (paper["source"], tuned_row["source"]) == ("paper", want)
         assert paper["point"] == tuned_row["point"] and paper["type"] == tuned_row["type"]
 
 
@@ -416,7 +423,9 @@ def test_infeasible_failed_and_infinite_eps(copy):
     paths = write_report(copy)
     assert any(p.endswith("sweep_bump.png") for p in paths)
     rows = {(r["point"], r["source"]): r for r in read_json(os.path.join(copy, "report", "metrics.json"))["rows"]}
-    ra, rb = rows[(a["hash"], "tuned")], rows[(b["hash"], "tuned")]
+    # neither is a tuned design, and the source column says so
+    ra, rb = rows[(a["hash"], "least-violating")], rows[(b["hash"], "unverified")]
+    assert (a["hash"], "tuned") not in rows and (b["hash"], "tuned") not in rows
     assert ra["status"] == "infeasible" and ra["acc_rms"] == a["result"]["metrics"]["acc_rms"]
     assert ra["reason"].startswith("no start found")
     assert rb["status"] == "failed" and rb["acc_rms"] is None and "realizability" in rb["reason"]

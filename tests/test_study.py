@@ -742,6 +742,10 @@ def test_set_parsing_and_errors(tmp_path, capsys):
     code = cli.main(["validate", p, "--set", "limits.travle=0.1"])
     err = capsys.readouterr().err
     assert code == 2 and "limits.travle" in err and "did you mean 'travel'" in err
+    assert ": --set: limits.travle" in err  # blamed on the command line, not a line of the file
+    code = cli.main(["validate", p, "--set", "limits.force=-5"])
+    err = capsys.readouterr().err
+    assert code == 2 and ": --set: limits.force" in err and "positive" in err
     code = cli.main(["validate", p, "--set", "controllers.nobody.gains.c=[1,1,1,1]"])
     err = capsys.readouterr().err
     assert code == 2 and "--set controllers.nobody.gains.c" in err and "does not exist" in err

@@ -76,9 +76,12 @@ def _check_contract(res, controller="dobc", coordinates="scaled"):
         assert isinstance(s["iterations"], int) and s["iterations"] >= 0
         assert isinstance(s["seconds"], (int, float)) and s["seconds"] >= 0
     rows = res["comparison"]
+    # a tuned row is 'tuned' only when that tuning ended optimal
+    label = {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}
     assert [(r["label"], r["source"]) for r in rows] == [
-        ("passive", "-"), ("backstepping (physical)", "paper"), ("backstepping (physical)", "tuned"),
-        ("dobc (physical)", "paper"), ("dobc (scaled)", "tuned")]
+        ("passive", "-"), ("backstepping (physical)", "paper"),
+        ("backstepping (physical)", label[rows[2]["status"]]),
+        ("dobc (physical)", "paper"), ("dobc (scaled)", label[rows[4]["status"]])]
     for r in rows:
         assert set(r) >= {"label", "controller", "coordinates", "source", "status", "gains",
                           "metrics", "within_limits", "reason"}
@@ -161,6 +164,9 @@ def test_tune_force_limit_10_is_infeasible_exit_4(capfd):
         assert r["within_limits"] is not True
         assert isinstance(r["reason"], str) and r["reason"]
     assert rows[4]["status"] == "infeasible" and "not a tuned design" in rows[4]["reason"]
+    # and the comparison's source column does not call them tuned either
+    assert [r["source"] for r in (rows[2], rows[4])] == [
+        {"infeasible": "least-violating", "failed": "unverified"}[r["status"]] for r in (rows[2], rows[4])]
 
 
 def test_tuning_summary_does_not_call_an_infeasible_design_tuned():

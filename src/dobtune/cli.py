@@ -124,6 +124,8 @@ def cmd_simulate(args):
                          found=f"--coordinates {args.coordinates}")
     vehicle = load_vehicle(args.vehicle)
     options = _sim_options(args)
+    if args.plot:
+        _writable_folder("--plot", args.plot)
     evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, options=options,
                       omega=args.omega) for n in names]
     if args.plot:
@@ -135,6 +137,17 @@ def cmd_simulate(args):
     else:
         print(simulation_table(evals))
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _writable_folder(option, path):
+    """Create ``path`` if needed; a path that cannot be a writable folder is bad input."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as err:
+        raise InputError(key=option, expected="a folder that can be created and written",
+                         found=f"{path!r} ({err.strerror})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(key=option, expected="a writable folder", found=f"{path!r} (permission denied)")
 
 
 def _gain_text(v):
@@ -306,6 +319,7 @@ def cmd_run(args):
 
     study = load_study(args.file, [_override(x) for x in args.set or []])
     results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
+    _writable_folder("--out", args.out)
     scheduler = args.scheduler
     print(f"running '{study.name}': {len(study.points())} point(s) -> "
           f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
@@ -323,6 +337,7 @@ def cmd_report(args):
     if not os.path.isdir(args.dir) or not os.path.exists(os.path.join(args.dir, "manifest.json")):
         raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
                          found="no manifest.json")
+    _writable_folder("DIR", os.path.join(args.dir, "report"))
     paths = write_report(args.dir)
     print(f"report: {os.path.join(args.dir, 'report')} ({len(paths)} files)")
     return EXIT_OK

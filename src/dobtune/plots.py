@@ -11,12 +11,13 @@ into the colour/linestyle cycle, so one controller keeps its look across the fig
 from __future__ import annotations
 
 import os
-import tempfile
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+
+from ._files import temporary_beside  # noqa: E402
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
@@ -74,7 +75,7 @@ def _save(fig, directory, stem, note=None):
     try:
         for ext in ("png", "pdf"):
             path = os.path.join(directory, f"{stem}.{ext}")
-            fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=f".{ext}", dir=directory)
+            fd, tmp = temporary_beside(path)
             os.close(fd)
             try:
                 fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext,

@@ -180,6 +180,14 @@ def _margins(metrics, limits):
             "force_margin": (limits["force"] - metrics["force_peak"]) / limits["force"]}
 
 
+def _source_label(role, status):
+    """What the 'source' column says: a tuned point that did not end optimal is no tuned design
+    (``least-violating``: the best infeasible design found; ``unverified``: verification failed)."""
+    if role != "tuned" or status == "optimal":
+        return role
+    return {"infeasible": "least-violating", "failed": "unverified"}.get(status, "not tuned")
+
+
 def _row(point, source, result, status, metrics, reason, trajectory):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why."""
     lay = point["_layout"]
@@ -187,7 +195,8 @@ def _row(point, source, result, status, metrics, reason, trajectory):
     diag = result.get("diagnostics") or {}
     row = {"point": point["hash"], "case": lay["case"], **{k: v for k, v in lay["overrides"].items()},
            "scenario": lay["scenario"], "controller": lay["controller"], "type": point["controller_type"],
-           "coordinates": result.get("coordinates"), "source": source, "status": status,
+           "coordinates": result.get("coordinates"), "source": _source_label(source, status),
+           "_role": source, "status": status,
            **_gain_values(result.get("gains")), "theorem": result.get("theorem_conditions"),
            "max_abs_gain": diag.get("max_abs_gain")}
     row.update({k: None for k in METRIC_NAMES})
@@ -245,7 +254,7 @@ def comparison_rows(rows):
     """Pairs (paper, tuned) for every tuned point, with the tuned acc_rms change against paper."""
     out = []
     for paper, tuned in zip(rows, rows[1:]):
-        if paper["source"] == "paper" and tuned["source"] == "tuned" and paper["point"] == tuned["point"]:
+        if paper["_role"] == "paper" and tuned["_role"] == "tuned" and paper["point"] == tuned["point"]:
             a, b = paper["acc_rms"], tuned["acc_rms"]
             change = 100.0 * (b - a) / a if (paper["_shown"] and tuned["_shown"] and a) else None
             out += [dict(paper, acc_change=None), dict(tuned, acc_change=change)]
@@ -435,7 +444,8 @@ _EXPLAIN = {
     "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
               "of the per-scenario objective) and is evaluated here on every scenario of the study; "
               "rows 'mean' and 'worst' summarise each design.",
-    "gains": "source: fixed = the study's gains, tuned = the tuned design, paper = the published gains "
+    "gains": "source: fixed = the study's gains, tuned = the tuned design (least-violating or unverified "
+             "when the tuning did not end optimal: not a tuned design), paper = the published gains "
              "evaluated beside a tuned point; '-' = gain not used; theorem = the theorem's conditions hold.",
     "metrics": "Margins are (limit - value)/limit for suspension travel and force (negative: limit "
                "exceeded). Refused or failed designs show no metrics.",
@@ -721,16 +731,16 @@ def case_runs(rows, controllers):
     left_out : list of str
     """
     runs, left_out = [], []
-    fixed = [r for r in rows if r["source"] == "fixed" and r["_trajectory"]]
+    fixed = [r for r in rows if r["_role"] == "fixed" and r["_trajectory"]]
     extra = len(controllers)
     for r in rows:
         idx = controllers.index(r["controller"]) if r["controller"] in controllers else extra
-        if r["source"] == "paper":
+        if r["_role"] == "paper":
             label = f"{r['type']}, paper gains ({r['coordinates']})"
             if any(_same_design(r, f) for f in fixed):
                 continue  # already drawn as a fixed point of the study
             idx = extra = extra + 1
-        elif r["source"] == "tuned":
+        elif r["_role"] == "tuned":
             label = f"{r['controller']} ({'tuned' if r['status'] == 'optimal' else r['status']})"
         else:
             label = r["controller"]
@@ -822,7 +832,7 @@ def sweep_lines(rows, keys, controllers):
     """
     from .plots import line_style
 
-    rows = [r for r in rows if r["source"] in ("fixed", "tuned")]
+    rows = [r for r in rows if r["_role"] in ("fixed", "tuned")]
     xmap, cats = _xvalues([r.get(keys[0]) for r in rows])
     groups = []
     series = {}
@@ -876,7 +886,7 @@ def write_pareto_figures(results, rows, folder):
     ctrl = [c["name"] for c in results.study.get("controllers") or []]
     paths = []
     for scen in dict.fromkeys(r["scenario"] for r in rows):
-        tuned = [r for r in rows if r["scenario"] == scen and r["source"] == "tuned"
+        tuned = [r for r in rows if r["scenario"] == scen and r["_role"] == "tuned"
                  and r["status"] == "optimal" and r["_shown"]]
         series = []
         for name in dict.fromkeys(r["controller"] for r in tuned):

@@ -14,7 +14,6 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import replace
 
@@ -22,12 +21,11 @@ import numpy as np
 
 from . import __version__
 from ._casadi import CASADI_VERSION
+from ._files import temporary_beside
 from .errors import InputError
 
 RESULT_VERSION = 1
 TMP_PREFIX = ".tmp-"
-_UMASK = os.umask(0)
-os.umask(_UMASK)
 
 
 def remove_partial_files(*folders):
@@ -45,11 +43,8 @@ def remove_partial_files(*folders):
 
 def atomic_write(path, text):
     """Write text to path so that a reader sees the old file or the whole new one, never part."""
-    d = os.path.dirname(os.path.abspath(path))
-    os.makedirs(d, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=TMP_PREFIX, suffix=os.path.basename(path), dir=d)
+    fd, tmp = temporary_beside(path, TMP_PREFIX)
     try:
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp's 0600 would survive the rename
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             fh.write(text)
             fh.flush()
@@ -247,6 +242,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
 
     points = study.points()
     out = results_dir(out_root, study.name)
+    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
     pdir = os.path.join(out, "points")
     os.makedirs(pdir, exist_ok=True)
     remove_partial_files(out, pdir, os.path.join(out, "report"))
@@ -304,8 +300,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         return p.objects, p.controller, meta
 
     try:
-        if scheduler is not None:
-            _run_dask(todo, payload, finish, scheduler)
+        if client is not None:
+            _run_dask(todo, payload, finish, client)
         elif jobs > 1 and len(todo) > 1:
             _run_pool(todo, payload, finish, jobs)
         else:
@@ -316,6 +312,9 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         manifest["finished"] = _now()
         save_manifest()
         raise
+    finally:
+        if own_client:
+            client.close()
     manifest["status"] = "complete"
     manifest["finished"] = _now()
     save_manifest()
@@ -344,18 +343,27 @@ def _run_pool(todo, payload, finish, jobs):
     ex.shutdown(wait=True)
 
 
-def _run_dask(todo, payload, finish, scheduler):
+def _dask_client(scheduler):
+    """(client, whether we own it) for a scheduler address or an existing Client/cluster,
+    connected before anything is written; a missing extra or an unreachable scheduler is bad
+    input (one line, exit 2)."""
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
     except ImportError:
         raise InputError(key="--scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
                          found="dask.distributed is not installed") from None
-    own = isinstance(scheduler, str) or not hasattr(scheduler, "submit")
-    client = Client(scheduler, timeout=20) if own else scheduler
+    if not (isinstance(scheduler, str) or not hasattr(scheduler, "submit")):
+        return scheduler, False
     try:
-        futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
-        for f in as_completed(list(futs)):
-            finish(futs[f], f.result())
-    finally:
-        if own:
-            client.close()
+        return Client(scheduler, timeout=20), True
+    except OSError as err:
+        raise InputError(key="--scheduler", expected="a reachable Dask scheduler",
+                         found=f"{scheduler!r} ({str(err).splitlines()[0][:120]})") from None
+
+
+def _run_dask(todo, payload, finish, client):
+    from distributed import as_completed
+
+    futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
+    for f in as_completed(list(futs)):
+        finish(futs[f], f.result())

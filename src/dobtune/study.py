@@ -298,8 +298,9 @@ def read_study_file(path):
 # ---------------------------------------------------------------------------------------------
 
 class _Checker:
-    def __init__(self, source, lines):
+    def __init__(self, source, lines, overridden=()):
         self.source, self.lines, self.problems = source, lines, []
+        self.overridden = [tuple(k.split(".")) for k in overridden]  # keys set by --set
 
     def line(self, path):
         p = tuple(path)
@@ -313,6 +314,9 @@ class _Checker:
         key = ".".join(str(k) for k in path) or "(top level)"
         ln = self.line(path)
         where = f"{self.source}:{ln}" if ln else f"{self.source}"
+        names = tuple(str(k) for k in path)
+        if any(names[:len(o)] == o for o in self.overridden):
+            where = f"{self.source}: --set"  # the value came from the command line, not the file
         text = f"{where}: {key}: "
         text += message + "; " if message else ""
         text += f"expected {expected}"
@@ -688,7 +692,7 @@ def load_study(path, overrides=()):
     data, lines = read_study_file(path)
     if overrides:
         _apply_overrides(data, overrides, os.fspath(path))
-    chk = _Checker(os.fspath(path), lines)
+    chk = _Checker(os.fspath(path), lines, [k for k, _ in overrides])
     doc = chk.mapping(data, STUDY, [])
     if doc is not None and isinstance(doc.get("vehicle"), str):
         doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk)

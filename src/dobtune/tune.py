@@ -897,8 +897,10 @@ def _row_from_evaluation(problem, ev, source):
 def _row_from_tuning(res):
     pb = res.problem
     ev = res.evaluation
+    # a tuning that did not end optimal gave no tuned design: say what it is instead
+    source = {STATUS_OPTIMAL: "tuned", "infeasible": "least-violating"}.get(res.status, "unverified")
     return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
-                         "tuned", res.status, ev.gains_dict() if ev else None, res.metrics,
+                         source, res.status, ev.gains_dict() if ev else None, res.metrics,
                          _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message)
 
 

@@ -1,0 +1,18 @@
+"""Atomic file writing shared by the runner (JSON, YAML) and the figures (PNG, PDF)."""
+from __future__ import annotations
+
+import os
+import tempfile
+
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+def temporary_beside(path, prefix=".tmp-"):
+    """A new empty temporary file in ``path``'s folder, with the permissions an ordinary new file
+    would get (mkstemp's 0600 would survive the rename onto ``path``): (fd, temporary path)."""
+    d = os.path.dirname(os.path.abspath(path))
+    os.makedirs(d, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=os.path.basename(path), dir=d)
+    os.chmod(tmp, 0o666 & ~_UMASK)
+    return fd, tmp
