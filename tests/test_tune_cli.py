@@ -216,6 +216,8 @@ def test_tune_bad_input_one_line_exit_2(capfd, args):
     assert len(lines) == 1, err
     assert lines[0].startswith("dobtune: error:")
     assert "Traceback" not in err
+    # the message names the option the user typed (the last one given)
+    assert [a for a in args if a.startswith("--")][-1] in lines[0], lines[0]
 
 
 # --------------------------------------------------------------------------------------------

@@ -27,7 +27,8 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = re.compile(r"^-\d|^-\.\d|^-inf")
 
     def error(self, message):
-        raise InputError(f"{self.prog}: {message}")
+        sub = self.prog.split(" ", 1)[1] if " " in self.prog else ""  # 'dobtune tune' -> 'tune'
+        raise InputError(f"{sub}: {message}" if sub else message)
 
 
 def _numbers(text, n, option, allow_inf=False):
@@ -215,6 +216,9 @@ def _parse_bounds(items):
             out[name.strip()] = (float(lo), float(hi))
         except ValueError:
             raise InputError(key=f"--bound {name}", expected="two numbers LOW:HIGH", found=repr(rng)) from None
+        lo_v, hi_v = out[name.strip()]
+        if not 0 < lo_v < hi_v < math.inf:
+            raise InputError(key=f"--bound {name.strip()}", expected="0 < LOW < HIGH < inf", found=repr(rng))
     return tuple(out.items())
 
 
@@ -237,11 +241,20 @@ def cmd_tune(args):
 
     coords = args.coordinates or ("scaled" if args.controller == "dobc" else "physical")
     vehicle = load_vehicle(args.vehicle)
-    problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
-                            options=_sim_options(args), fixed=_parse_fix(args.fix),
-                            bounds=_parse_bounds(args.bound),
-                            limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
-                            theorem=not args.no_theorem, gain_cap=args.gain_cap)
+    try:
+        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
+                                options=_sim_options(args), fixed=_parse_fix(args.fix),
+                                bounds=_parse_bounds(args.bound),
+                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
+                                theorem=not args.no_theorem, gain_cap=args.gain_cap)
+    except InputError as err:
+        # the problem names its fields (fix, bounds); say the options the user typed
+        field, _, rest = str(err.key or "").partition(" ")
+        option = {"fix": "--fix", "bounds": "--bound"}.get(field)
+        if option is None:
+            raise
+        raise InputError(err.detail, source=err.source, key=f"{option} {rest}" if rest else option,
+                         expected=err.expected, found=err.found) from None
     settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                               constraints=args.constraints)
     if not args.json:
