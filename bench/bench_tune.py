@@ -48,6 +48,7 @@ import casadi as ca
 import numpy as np
 
 import dobtune
+from dobtune._casadi import silenced  # CasADi dumps a failing function's inputs to stdout
 from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points, tune
 
 GRADIENT_TARGET = 3.0     # objective + gradient within 3x one simulation
@@ -171,11 +172,14 @@ def main(argv=None):
             Fa, Ga = nlp_a.evaluate_fg(W)
             jac_a = ca.Function("jac_a", [W], [ca.jacobian(ca.vertcat(Fa, Ga), W)])
             xa = np.append(W_DESIGN, float(f0))
-            for label, fn in (("(b) d[f;g]/dw, sensitivity='adjoint'", lambda: jac_a(W_DESIGN)),
+            grad_a = ca.Function("grad_a", [W], [ca.gradient(Fa, W)])
+            for label, fn in (("(b) grad f alone, sensitivity='adjoint'", lambda: grad_a(W_DESIGN)),
+                              ("(b) d[f;g]/dw, sensitivity='adjoint'", lambda: jac_a(W_DESIGN)),
                               ("(b) solver nlp_jac_g, sensitivity='adjoint'",
                                lambda: nlp_a.solver.get_function("nlp_jac_g")(xa, []))):
                 try:
-                    ta, _ = best_of(fn, R)
+                    with silenced():
+                        ta, _ = best_of(fn, R)
                     r = ta / t_sim
                     rows.append((label, ta, "evaluate_fg", r, GRADIENT_TARGET, verdict(r, GRADIENT_TARGET)))
                 except RuntimeError as err:
@@ -183,13 +187,15 @@ def main(argv=None):
             # a stiff design, where adjoint CVODES has been seen to give up
             w_stiff = np.log([100.0, 100.0, 100.0, 100.0, 2000.0, 2000.0, 5.0, 5.0])
             try:
-                jac_a(w_stiff)
+                with silenced():
+                    jac_a(w_stiff)
                 print("(b) sensitivity='adjoint' at the stiff design c=100, lambda=2000, eps=5: ok")
             except RuntimeError as err:
                 print(f"(b) sensitivity='adjoint' at the stiff design c=100, lambda=2000, eps=5 FAILED: "
                       f"{short(err)}")
             try:
-                jac_fg(w_stiff)
+                with silenced():
+                    jac_fg(w_stiff)
                 print("(b) forward at the same stiff design: ok")
             except RuntimeError as err:
                 print(f"(b) forward at the same stiff design FAILED: {short(err)}")
