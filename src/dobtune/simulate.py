@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import numbers
 import time
+from collections import namedtuple
 from dataclasses import dataclass, asdict
 
 import casadi as ca
@@ -104,6 +105,12 @@ class Trajectory:
     stats: dict
     options: SimOptions
     gains: object
+
+
+#: One smooth road piece's integrator: the CasADi Function, the grid points it outputs, whether
+#: its end is a grid point, and (sensitivity='states') the Function giving the extra parameters
+#: it expects after [gains; cars] (None: none).
+Segment = namedtuple("Segment", "F idx end_on_grid coef")
 
 
 class _BufferedCall:
@@ -228,8 +235,9 @@ class ClosedLoop:
     def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
 
-        Returns a list of (integrator, index of grid points it outputs, whether its last output
-        time is a grid point). ``fresh`` builds new ones and does not cache them.
+        Returns a list of :data:`Segment` (integrator, index of grid points it outputs, whether
+        its last output time is a grid point, extra-parameter function). ``fresh`` builds new
+        ones and does not cache them.
 
         Each integrator's state is z = [x; QUAD_SCALE * q]: the loop's states, then the
         integrals of the quadratures named in ``quads`` (from :data:`QUAD_NAMES`, default all),
@@ -293,14 +301,25 @@ class ClosedLoop:
                 zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
                                                + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
                 z = ca.vertcat(z, ca.vec(S))
-            dae = {"x": z, "p": ca.vertcat(th, P), "t": t, "ode": zdot}
+            par = ca.vertcat(th, P)
+            dae = {"x": z, "p": par, "t": t, "ode": zdot}
+            coef = None
+            if sensitivity == "states":
+                # The sensitivity equations are full of gain- and car-only subexpressions (the
+                # entries of df/dx and df/dgains): computed once per integration and passed as
+                # parameters instead of at every right-hand-side and Jacobian evaluation (the
+                # same operations on the same values, so the same results)
+                ode, syms, vals = ca.extract_parametric(zdot, par)
+                if syms:
+                    dae.update(p=ca.vertcat(par, *syms), ode=ode)
+                    coef = ca.Function(f"coef{len(segs)}", [par], [ca.vertcat(*vals)])
             if sensitivity in ("forward", "adjoint"):
                 dae["quad"] = quad
             dil = math.sqrt(z.numel() / self.nx)  # see the docstring: error-test dilution
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / dil,
                                    abstol=options.abstol / dil, max_num_steps=options.max_num_steps,
                                    sensitivity=None if sensitivity == "states" else sensitivity)
-            segs.append((F, np.array(idx, dtype=int), end_on_grid))
+            segs.append(Segment(F, np.array(idx, dtype=int), end_on_grid, coef))
         if not fresh:
             self._segments[key] = segs
         return segs
@@ -340,7 +359,7 @@ class ClosedLoop:
         """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
         n, nz = x0.numel(), segs[0][0].size1_in(0)
         cols, zk, q = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n)), 0
-        for F, idx, end_on_grid in segs:
+        for F, idx, end_on_grid, _ in segs:
             res = F(x0=zk, p=ca.vertcat(th, car))
             zf = res["xf"]
             cols.append(zf[:n, : len(idx)])
@@ -373,7 +392,7 @@ class ClosedLoop:
         t0 = time.perf_counter()
         calls = self._calls.get(options) if not fresh else None
         if calls is None:
-            calls = [_BufferedCall(F, idx) for F, idx, _ in self.segments(options, fresh=fresh)]
+            calls = [_BufferedCall(seg.F, seg.idx) for seg in self.segments(options, fresh=fresh)]
             if not fresh:
                 self._calls[options] = calls
         for call in calls:
@@ -497,13 +516,14 @@ class DifferentiableSimulation(_GainsCallback):
         pv = np.concatenate([theta, self.cars.ravel(order="F")])
         if calls is None:
             segs = self.loop.segments(self.options, sensitivity, batch=self.K, quads=self.quads)
-            calls = self.loop._calls[key] = [_BufferedCall(F, idx) for F, idx, _ in segs]
-        nz = calls[0].x0.size
+            calls = self.loop._calls[key] = [(_BufferedCall(seg.F, seg.idx), seg.coef) for seg in segs]
+        nz = calls[0][0].x0.size
         Z = np.empty((nz, self.N))
         Z[:, 0] = 0.0
         zk = np.zeros(nz)
-        for call in calls:
-            zf = call(zk, pv)
+        for call, coef in calls:
+            p = pv if coef is None else np.concatenate([pv, np.asarray(coef(pv), dtype=float).ravel()])
+            zf = call(zk, p)
             Z[:, call.cols] = zf[:, : call.n]
             zk = zf[:, -1].copy()
         return Z, zk
