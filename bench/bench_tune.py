@@ -14,7 +14,8 @@ aggregates), all with warm, cached CasADi functions and time.perf_counter (best 
     beside it, without eager Jacobians: ``casadi.jacobian`` of ``evaluate_fg`` and ``nlp_jac_g``
     from cold (a values-only integration, then the sensitivity integration), and
     ``nlp_jac_g`` right after ``nlp_g`` at the same point (the values from memory). The
-    simulation's memory of its last evaluation is cleared before every timed call or pair.
+    simulation's memory of its last evaluation is cleared before every timed call or pair;
+    these calls take milliseconds, so each is the best of at least 25 repeats.
 (b) reverse mode through the same functions (it uses the same sensitivity Jacobian); and,
     unless --quick, CasADi's adjoint CVODES: the cost of building
     ``TuningNLP(..., SolverSettings(sensitivity='adjoint'))`` and of its Jacobian. Failures
@@ -83,6 +84,8 @@ def main(argv=None):
                     help="skip building the sensitivity='adjoint' NLP (~100 s) and the jobs=1 tuning")
     args = ap.parse_args(argv)
     R = max(1, args.repeat)
+    # (a) times calls of a few ms on a machine that may be shared: the best of more repeats
+    RA = max(R, 25)
 
     print(f"dobtune {dobtune.__version__}, casadi {ca.__version__}, numpy {np.__version__}, "
           f"python {platform.python_version()}, {os.cpu_count()} cores, "
@@ -105,16 +108,16 @@ def main(argv=None):
             return fn()
         return run
 
-    t_sim, (f0, g0) = best_of(cold(lambda: nlp.evaluate_fg(W_DESIGN)), R)
+    t_sim, (f0, g0) = best_of(cold(lambda: nlp.evaluate_fg(W_DESIGN)), RA)
     W = ca.MX.sym("w", len(nlp.free))
     F, G = nlp.evaluate_fg(W)
     jac_fg = ca.Function("jac_fg", [W], [ca.jacobian(ca.vertcat(F, G), W)])
-    t_jac, J = best_of(cold(lambda: jac_fg(W_DESIGN)), R)
+    t_jac, J = best_of(cold(lambda: jac_fg(W_DESIGN)), RA)
     x = np.append(W_DESIGN, float(f0))
     nlp_g = nlp.solver.get_function("nlp_g")
     nlp_jac_g = nlp.solver.get_function("nlp_jac_g")
-    t_nlp_g, _ = best_of(cold(lambda: nlp_g(x, [])), R)
-    t_nlp_jac, _ = best_of(cold(lambda: nlp_jac_g(x, [])), R)
+    t_nlp_g, _ = best_of(cold(lambda: nlp_g(x, [])), RA)
+    t_nlp_jac, _ = best_of(cold(lambda: nlp_jac_g(x, [])), RA)
     # what IPOPT does at a point: g, then (at most points) the Jacobian there. During a solve
     # the simulation integrates the sensitivities with every evaluation (eager_jacobian), so
     # the pair costs one integration of states + sensitivities; measured cold, as a pair.
@@ -122,10 +125,10 @@ def main(argv=None):
         nlp_g(x, [])
         nlp_jac_g(x, [])
     with nlp._eager_jacobians():
-        t_pair, _ = best_of(cold(pair), R)
+        t_pair, _ = best_of(cold(pair), RA)
     # without eager Jacobians: nlp_jac_g right after nlp_g (the values from memory)
     warm = []
-    for _ in range(R + 1):
+    for _ in range(RA + 1):
         cold(lambda: nlp_g(x, []))()
         t = time.perf_counter()
         nlp_jac_g(x, [])

@@ -182,3 +182,29 @@ def test_signals_output_and_its_jacobian(loop, paper_car):
             assert np.max(np.abs(got - ref.signals[n])) <= 1e-8 * np.max(np.abs(ref.signals[n])), (k, n)
             r = i + len(names) * (np.arange(N) + N * k)  # rows of vec(Y) for signal i, car k
             assert np.max(np.abs(J[r] - J2[r])) <= 1e-8 * np.max(np.abs(J2[r])), (k, n)
+
+
+def test_aggregate_output_and_its_gradient(loop, paper_car):
+    """With ``aggregate``, the first output is KS(v) = logsumexp(rho [v; -v]) / rho of v =
+    signal / scale per signal and car: equal to CasADi's logsumexp of the signals output (1e-12
+    relative: the same integration), and its gradient, contracted over time in numpy, equals
+    CasADi's differentiation of that logsumexp (1e-8 of each row's largest entry, the force
+    row's rounding bound as in the signals test)."""
+    names, rho = ("travel", "force"), 2000.0
+    cars = _cars(paper_car, 2)
+    N = TIGHT.grid().size
+    scales = np.array([[0.08, 0.07], [2500.0, 2000.0]])
+    agg = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc",), signals=names, aggregate=(rho, scales))
+    sig = DifferentiableSimulation(loop, TIGHT, cars, quads=("acc",), signals=names)
+    agg.eager_jacobian = sig.eager_jacobian = True  # values and sensitivities from one integration
+    th = ca.MX.sym("th", 8)
+    K_, _ = agg(th)
+    Y, _ = sig(th)
+    ref = ca.vertcat(*[ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho
+                       for k in range(2) for i in range(2)
+                       for v in [Y[i, k * N:(k + 1) * N] / scales[i, k]]])
+    F = ca.Function("F", [th], [ca.vec(K_), ref, ca.jacobian(ca.vec(K_), th), ca.jacobian(ref, th)])
+    k1, k2, J1, J2 = (np.array(v, dtype=float) for v in F(GAINS.vector()))
+    np.testing.assert_allclose(k1, k2, rtol=1e-12)
+    assert np.all(k1 > 0.05)  # real peaks: 5 % of the scales or more
+    assert _row_rel(J1, J2) <= 1e-8

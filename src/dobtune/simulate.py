@@ -450,7 +450,12 @@ class DifferentiableSimulation(_GainsCallback):
     With ``signals`` (names from :data:`SIGNALS`), the first output holds those signals
     instead of the states, [len(signals), N*K]: for this plant they are C(gains, car) [x; r],
     computed here with their sensitivities C dx/dgains + dC/dgains [x; r], so the NLP's graph
-    handles 2 rows per grid point instead of nx.
+    handles 2 rows per grid point instead of nx. With ``aggregate`` = (rho, scales) as well
+    (scales [len(signals), K]), the first output is instead, per signal and car, the
+    Kreisselmeier-Steinhauser aggregate KS(v) = logsumexp(rho [v; -v]) / rho of v = signal /
+    scale over the grid, [len(signals), K], and its gradient sum_t w_t dv_t/dgains is
+    contracted over time in numpy (w: the softmax weights), so the NLP never handles grid-sized
+    arrays at all.
 
     Evaluating it runs the batched integrators of :meth:`ClosedLoop.segments`. Its Jacobian
     runs them with ``sensitivity='states'``: S = d[x; q]/dgains (8 columns; q the integrals)
@@ -484,9 +489,11 @@ class DifferentiableSimulation(_GainsCallback):
         Car parameter vectors (:data:`dobtune.vehicle.PARAMETER_NAMES` order).
     quads : sequence of str, optional
     signals : sequence of str, optional
+    aggregate : (float, array (len(signals), K)), optional
     """
 
-    def __init__(self, loop, options, cars, quads=None, signals=None, name="closed_loop_sim"):
+    def __init__(self, loop, options, cars, quads=None, signals=None, aggregate=None,
+                 name="closed_loop_sim"):
         _GainsCallback.__init__(self)
         self.loop, self.options = loop, options
         self.cars = np.asarray(cars, dtype=float).reshape(len(PARAMETER_NAMES), -1, order="F")
@@ -504,6 +511,12 @@ class DifferentiableSimulation(_GainsCallback):
             self._C = ca.Function("C_rows", [th, P], [C, ca.jacobian(ca.vec(C), th)])
             self._road = np.asarray(loop.road(options.grid()), dtype=float).ravel()
             self.ny = len(self.signals)
+        self.aggregate = None
+        if aggregate is not None:
+            if not self.signals:
+                raise ValueError("an aggregate needs signals")
+            rho, scales = aggregate
+            self.aggregate = (float(rho), np.asarray(scales, dtype=float).reshape(self.ny, self.K))
         self._jac = None
         self._memo = None  # (input bytes, outputs, Jacobian blocks or None) of the last evaluation
         self.eager_jacobian = False
@@ -544,7 +557,9 @@ class DifferentiableSimulation(_GainsCallback):
         return ca.Sparsity.dense(8, 1)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.ny, self.N * self.K) if i == 0 else ca.Sparsity.dense(self.nq, self.K)
+        if i == 1:
+            return ca.Sparsity.dense(self.nq, self.K)
+        return ca.Sparsity.dense(self.ny, self.K if self.aggregate else self.N * self.K)
 
     def _outputs(self, theta):
         key = theta.tobytes()
@@ -581,6 +596,8 @@ class DifferentiableSimulation(_GainsCallback):
             C, dC = zip(*(self._C(theta, self.cars[:, k]) for k in range(K)))
             C = np.array([np.array(c, dtype=float) for c in C])            # [car, signal, nx+1]
             Y = np.matmul(C, XR)                                            # [car, signal, time]
+            if self.aggregate:
+                return self._aggregate(C, dC, Y, XR, S, Q, zT, jacobian)
             out = np.ascontiguousarray(Y.transpose(1, 0, 2)).reshape(self.ny, K * N)
             if jacobian:
                 # dY/dgains = C_x dx/dgains + dC/dgains [x; r]; vec(C) is column-major
@@ -598,6 +615,32 @@ class DifferentiableSimulation(_GainsCallback):
         JY = S.transpose(0, 1, 3, 2).reshape(8, -1).T
         JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
         return (out, Q), (JY, JQ)
+
+    def _aggregate(self, C, dC, Y, XR, S, Q, zT, jacobian):
+        """KS aggregates of the scaled signals and (``jacobian``) their gradients."""
+        nx, K, ny = self.nx, self.K, self.ny
+        rho, scales = self.aggregate
+        V = Y / scales.T[:, :, None]                              # [car, signal, time]
+        m = np.max(np.abs(V), axis=2, keepdims=True)
+        ep, em = np.exp(rho * (V - m)), np.exp(rho * (-V - m))    # both <= 1: no overflow
+        tot = np.sum(ep + em, axis=2, keepdims=True)
+        ks = (m + np.log(tot) / rho)[:, :, 0]                     # [car, signal]
+        out = (ks.T, Q)
+        if not jacobian:
+            return out, None
+        # dKS/dgains = sum_t w_t dv_t/dgains, w = (e+ - e-)/total; contract over time first:
+        # sum_t w_t (C_x dx_t/dgains + dC/dgains [x_t; r_t]) / scale
+        W = (ep - em) / tot / scales.T[:, :, None]                # [car, signal, time]
+        SW = np.einsum("gknt,kst->gksn", S, W) * (1.0 / SENSITIVITY_SCALE)  # [gain, car, signal, state]
+        XW = np.einsum("knt,kst->ksn", XR, W)                     # [car, signal, nx+1]
+        dC = np.array([np.array(d, dtype=float).reshape(nx + 1, ny, 8) for d in dC])  # [car, j, s, g]
+        J = (np.einsum("ksn,gksn->gks", C[:, :, :nx], SW)
+             + np.einsum("kjsg,ksj->gks", dC, XW))                # [gain, car, signal]
+        n, nq = nx * K, self.nq * K
+        nz = n + nq
+        JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))
+        JY = J.reshape(8, -1).T                                   # row = signal + ny*car
+        return out, (JY, JQ)
 
     def forget(self):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
@@ -631,7 +674,7 @@ class _SimulationJacobian(_GainsCallback):
 
     def get_sparsity_out(self, i):
         s = self.sim
-        return ca.Sparsity.dense((s.ny * s.N if i == 0 else s.nq) * s.K, 8)
+        return ca.Sparsity.dense(s.get_sparsity_out(i).numel(), 8)
 
     def _outputs(self, theta):
         return self.sim.jacobian_blocks(theta)

@@ -340,11 +340,22 @@ class TuningNLP:
             Cf = loop.signal_matrix_family  # signals = C(gains, car) [x; r], or None
             rows = [loop.signal_names.index(nm) for nm in snames]
             r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
+            def limit(nm, k):
+                return {"travel": lim.travel, "force": lim.force,
+                        "tire_load": scenarios[k].vehicle.static_load}[nm]
+
+            # KS aggregates inside the simulation callback (forward, aggregate, linear signals)
+            ks_inside = (settings.sensitivity == "forward" and Cf is not None
+                         and settings.constraints != "pointwise")
             if settings.sensitivity == "forward":
                 # CVODES integrates the sensitivity equations as states; the callback returns
-                # the limited signals on the grid (not all states: fewer rows to differentiate)
+                # the limited signals on the grid (not all states: fewer rows to differentiate),
+                # or directly their KS aggregates
+                agg = ((settings.ks_rho, [[limit(nm, k) for k in ks] for nm in snames])
+                       if ks_inside else None)
                 Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames,
-                                              signals=snames if Cf is not None else None)
+                                              signals=snames if Cf is not None else None,
+                                              aggregate=agg)
                 self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
                 X_all, Q_all = Fm(theta)
             else:
@@ -358,7 +369,7 @@ class TuningNLP:
                                                       ca.DM(np.tile(r_grid, (1, m))))[rows, :]
             signals_ready = Cf is None or settings.sensitivity == "forward"
             for j, k in enumerate(ks):
-                S = X_all[:, j * N:(j + 1) * N]
+                S = X_all[:, j] if ks_inside else X_all[:, j * N:(j + 1) * N]
                 if not signals_ready:
                     S = ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(S, ca.DM(r_grid)))
                 sig = {nm: S[i, :] for i, nm in enumerate(snames)}
@@ -366,10 +377,11 @@ class TuningNLP:
                 norm = self.normaliser_list[k]
                 f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
                 tag = f"[{scenarios[k].name}]" if multi else ""
-                peaks = [("travel", sig["travel"] / lim.travel), ("force", sig["force"] / lim.force)]
-                if lim.tire_load:
-                    peaks.append(("tire_load", sig["tire_load"] / scenarios[k].vehicle.static_load))
-                for name, v in peaks:
+                for name in snames:
+                    if ks_inside:  # the callback's KS aggregate of v (see below)
+                        add(name + tag, sig[name], -math.inf, 1 - BACKOFF)
+                        continue
+                    v = sig[name] / limit(name, k)
                     if settings.constraints == "pointwise":
                         add(name + tag, v.T, -(1 - BACKOFF), 1 - BACKOFF)
                     else:
