@@ -5,11 +5,12 @@
 # (warm_start), so neither can end worse than it on its own aggregate. Every design is evaluated on every scenario;
 # the per-scenario objective is acc_wk_rms divided by the passive car's on the same scenario.
 # The roads keep 30 sinusoids between 0.011 and 1.2 cycles/m (up to 24 Hz at 20 m/s) and the
-# horizon is 2 s, so that a robust tuning over six scenarios stays within minutes (about 2 min on
+# horizon is 2 s, so that a robust tuning over six scenarios stays within minutes (about 1.5 min on
 # 2 cores with 4 + 1 starts of 50 iterations; with 1 + 1 starts of 20 the nominal tuning stops in a
 # worse local optimum).
-# The force limit is 4 kN, not the bump studies' 2.5 kN: on the class C road the proposed law
-# needs about 2.6 kN even at its least aggressive tuned gains (a tuning at 2.5 kN ends infeasible).
+# Limits as in the bump studies: 8 cm and 2.5 kN (the tuned designs peak at about 2.45 kN on the
+# heavy car on the class C road; with the smaller budget of earlier versions the tuning could not
+# find a design under 2.5 kN, and this study used 4 kN).
 name: robust_iso_roads
 description: >
   Nominal-tuned against robust-tuned (mean and worst case) proposed law on ISO 8608 class B and C
@@ -60,7 +61,7 @@ controllers:
     coordinates: scaled
     tune: {aggregate: max, warm_start: C-nominal}
 objective: {acc_wk_rms: 1.0}
-limits: {travel: 0.08, force: 4000}
+limits: {travel: 0.08, force: 2500}
 solver: {starts: 4, seed: 0, max_iter: 50, reltol: 1.0e-6, abstol: 1.0e-8}
 outputs:
   figures: [responses, force]
