@@ -5,14 +5,13 @@ What it measures
 The wall time of ``dobtune.runner.run_study`` on an 8-point sweep: the proposed law (dobc,
 scaled coordinates) tuned for each of 8 body masses, 232..348 kg (-20 % .. +20 % of the
 published 290 kg), on the paper's bump (T = 3 s, 1 ms grid), limits 8 cm / 2.5 kN, with a
-reduced solver budget: ``solver.starts = 1`` (one Latin-hypercube start plus the paper's gains,
-i.e. two IPOPT runs per point) and ``solver.max_iter = 40`` (about 1 s of work per point: with
-much less, the pool's fixed costs -- starting processes, importing CasADi -- swamp the work). The study is written to a
+reduced solver budget: ``solver.starts = 0`` (the paper's gains, projected, as the only start:
+one IPOPT run per point, so a point is serial work whatever the jobs) and ``solver.max_iter =
+80`` (about 1 s of work per point: with much less, the pool's fixed costs -- starting
+processes, building each point's integrators -- swamp the work). The study is written to a
 temporary folder and run twice, into two fresh temporary results roots:
 
-* ``jobs=1``: points one after the other in this process. (A lone point's tuning may then run
-  its two starts in two processes -- runner.py gives serial points ``min(2, cores)`` tuning
-  jobs -- so this is the command's default, not a strictly single-core run.)
+* ``jobs=1``: points one after the other in this process (the command's default).
 * ``jobs=2``: two points at a time in a local process pool (each tuning single-process).
 
 For reference it also times a third run, ``jobs=1`` with each tuning's starts run one after
@@ -67,7 +66,7 @@ controllers:
     coordinates: scaled
     tune: {{}}
 limits: {{travel: 0.08, force: 2500}}
-solver: {{starts: 1, seed: 0, max_iter: 40}}
+solver: {{starts: 0, seed: 0, max_iter: 80}}
 sweep:
   grid:
     vehicle.body_mass: {MASSES}
@@ -130,7 +129,7 @@ def main():
         study = load_study(path)
         n = len(study.points())
         print(f"study: {n} points, dobc tuned (scaled), body mass {MASSES[0]:g}..{MASSES[-1]:g} kg, "
-              f"T = 3 s, starts = 1 (+ the paper's gains), max_iter = 40")
+              f"T = 3 s, starts = 0 (the paper's gains only), max_iter = 80")
         times, dirs = {}, {}
         for jobs, what in ((1, "jobs=1"), (2, "jobs=2"), ("1s", "jobs=1, starts in-process")):
             root = os.path.join(tmp, f"jobs{jobs}")
