@@ -130,7 +130,7 @@ def _time_case(scen, w, repeat):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("--repeat", type=int, default=5, help="timed calls per case (default 5)")
     args = ap.parse_args(argv)
 

@@ -38,6 +38,7 @@ repository root with the package installed (about half a minute on 2 cores)::
 """
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import math
@@ -114,7 +115,8 @@ def _diff(a, b):
     return worst, mismatched + [h for h in b if h not in a]
 
 
-def main():
+def main(argv=None):
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " ")).parse_args(argv)
     from dobtune import __version__
     from dobtune._casadi import CASADI_VERSION
     from dobtune.runner import run_study
