@@ -177,8 +177,9 @@ def cvodes_floor(loop, gains, options, repeat):
     tolerances and step budget as ``simulate``: best-of-``repeat`` seconds for (a) the bare
     states, output only at each road piece's end; (b) the states on the output grid; (c) the
     states on the grid and the four integrals as CVODES quadratures (how ``simulate`` computed
-    them before it carried them as scaled states). All are called through CasADi's zero-copy
-    buffers, like ``simulate``."""
+    them before it carried them as scaled states); (d) the integrators ``simulate`` runs (the
+    integrals as scaled extra states). All are called through CasADi's zero-copy buffers, like
+    ``simulate``."""
     from dobtune import _casadi
     from dobtune.simulate import _BufferedCall
 
@@ -208,6 +209,17 @@ def cvodes_floor(loop, gains, options, repeat):
             return xk
 
         out[label] = best_of(run, repeat)[0]
+    # what simulate itself runs: the integrals as scaled extra states (dobtune.simulate.QUAD_SCALE)
+    calls = [_BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
+    z0 = np.zeros(calls[0].x0.size)
+
+    def run_simulate_integrators():
+        zk = z0
+        for c in calls:
+            zk = c(zk, pv)[:, -1].copy()
+        return zk
+
+    out["states on the grid + integrals as states"] = best_of(run_simulate_integrators, repeat)[0]
     return out
 
 

@@ -144,6 +144,30 @@ def main(argv=None):
     rows.append(("(a) nlp_jac_g after nlp_g, not eager", t_nlp_jac_warm, "nlp_g", t_nlp_jac_warm / t_nlp_g,
                  None, ""))
 
+    # CasADi's own forward differentiation of the integrators (CVODES forward sensitivities,
+    # as the 'forward' integrators of ClosedLoop.segments) against DifferentiableSimulation's
+    # sensitivity equations integrated as states: the Jacobian of states on the grid and the
+    # integrals of one car w.r.t. the 8 gains, both cold
+    from dobtune.simulate import DifferentiableSimulation
+
+    loop, opts = nlp.loop, nlp.problem.options
+    th = ca.MX.sym("th", 8)
+    Xc, Qc = loop.symbolic(opts, "forward", family=True)(ca.DM.zeros(loop.nx), th, ca.DM(loop.car))
+    jac_casadi = ca.Function("jc", [th], [ca.jacobian(ca.vertcat(ca.vec(Xc), Qc), th)])
+    dsim = DifferentiableSimulation(loop, opts, np.asarray(loop.car).reshape(-1, 1))
+    Xd, Qd = dsim(th)
+    jac_states = ca.Function("jd", [th], [ca.jacobian(ca.vertcat(ca.vec(Xd), Qd), th)])
+    th0 = nlp.theta(W_DESIGN)
+
+    def cold_states():
+        dsim.forget()
+        return jac_states(th0)
+
+    t_jc, _ = best_of(lambda: jac_casadi(th0), R)
+    t_jd, _ = best_of(cold_states, R)
+    rows.append(("(a) states + integrals Jacobian, as states", t_jd, "-", 1.0, None, ""))
+    rows.append(("(a) the same, CasADi forward sensitivities", t_jc, "as states", t_jc / t_jd, None, ""))
+
     # ---------------- (b) reverse mode / adjoint ---------------------------------------------
     rev = nlp.evaluate_fg.reverse(1)
     try:
@@ -236,6 +260,11 @@ def main(argv=None):
         start = start_points(n)[-1]
         res = n.solve(start)
         per_iter[mode] = res.seconds / max(res.iterations, 1)
+        if mode == "aggregate":
+            st_ip = n.solver.stats()
+            ng, nj = st_ip.get("n_call_nlp_g", 0), st_ip.get("n_call_nlp_jac_g", 0)
+            print(f"(d) IPOPT asked for the Jacobian at {nj} of the {ng} points where it evaluated g "
+                  f"({100.0 * nj / max(ng, 1):.0f} %): what eager Jacobians bank on")
         print(f"(d) {mode:9s}: build {tb:6.2f} s, {n.lbg.size:5d} rows; one start: {res.iterations} "
               f"iterations in {res.seconds:.2f} s ({res.status}, objective {res.objective:.5g}, "
               f"violation {res.violation:.1e})")

@@ -25,6 +25,13 @@ GAIN_CAP = 1e12
 AGREEMENT_RTOL = 1e-5
 
 
+def tuned_source(status):
+    """What a table's 'source' column calls the result of a tuning with ``status``: only an
+    optimal one is a tuned design (``least-violating``: the best infeasible design found;
+    ``unverified``: verification failed)."""
+    return {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}.get(status, "not tuned")
+
+
 def rms(integral, t_end):
     """sqrt(integral of x^2 over [0, T] / T)."""
     return math.sqrt(max(float(integral), 0.0) / t_end)

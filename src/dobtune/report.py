@@ -28,7 +28,7 @@ import numpy as np
 
 from . import GAIN_NAMES
 from .errors import InputError
-from .metrics import METRIC_NAMES, METRIC_UNITS
+from .metrics import METRIC_NAMES, METRIC_UNITS, tuned_source
 from .runner import atomic_write
 from .study import FIGURES, TABLE_FORMATS, expand_sweep
 
@@ -180,14 +180,6 @@ def _margins(metrics, limits):
             "force_margin": (limits["force"] - metrics["force_peak"]) / limits["force"]}
 
 
-def _source_label(role, status):
-    """What the 'source' column says: a tuned point that did not end optimal is no tuned design
-    (``least-violating``: the best infeasible design found; ``unverified``: verification failed)."""
-    if role != "tuned" or status == "optimal":
-        return role
-    return {"infeasible": "least-violating", "failed": "unverified"}.get(status, "not tuned")
-
-
 def _row(point, source, result, status, metrics, reason, trajectory):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why."""
     lay = point["_layout"]
@@ -195,7 +187,7 @@ def _row(point, source, result, status, metrics, reason, trajectory):
     diag = result.get("diagnostics") or {}
     row = {"point": point["hash"], "case": lay["case"], **{k: v for k, v in lay["overrides"].items()},
            "scenario": lay["scenario"], "controller": lay["controller"], "type": point["controller_type"],
-           "coordinates": result.get("coordinates"), "source": _source_label(source, status),
+           "coordinates": result.get("coordinates"), "source": tuned_source(status) if source == "tuned" else source,
            "_role": source, "status": status,
            **_gain_values(result.get("gains")), "theorem": result.get("theorem_conditions"),
            "max_abs_gain": diag.get("max_abs_gain")}

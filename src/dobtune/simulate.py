@@ -24,7 +24,7 @@ QUAD_NAMES = ("acc", "force", "tire_load", "travel")
 #: that they do not enter CVODES's local error test (see DifferentiableSimulation).
 SENSITIVITY_SCALE = 1e-6
 #: The integrals (quadratures) are integrated as extra states holding QUAD_SCALE * integral:
-#: as states they cost a third of CVODES's quadrature interface (bench/bench_simulate.py), and
+#: as states they cost about a tenth of CVODES's quadrature interface (bench/bench_simulate.py), and
 #: scaled this far below abstol / reltol they stay out of the local error test, like CVODES
 #: quadratures without error control (the CasADi default).
 QUAD_SCALE = 1e-12
@@ -357,14 +357,14 @@ class ClosedLoop:
     @staticmethod
     def _chain(segs, x0, th, car):
         """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
-        n, nz = x0.numel(), segs[0][0].size1_in(0)
+        n, nz = x0.numel(), segs[0].F.size1_in(0)
         cols, zk, q = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n)), 0
-        for F, idx, end_on_grid, _ in segs:
-            res = F(x0=zk, p=ca.vertcat(th, car))
+        for seg in segs:
+            res = seg.F(x0=zk, p=ca.vertcat(th, car))
             zf = res["xf"]
-            cols.append(zf[:n, : len(idx)])
+            cols.append(zf[:n, : len(seg.idx)])
             zk = zf[:, -1]
-            if F.size1_out(2):  # CVODES quadratures (see segments)
+            if seg.F.size1_out(2):  # CVODES quadratures (see segments)
                 q = q + res["qf"][:, -1]
         return ca.hcat(cols), (q if nz == n else zk[n:] / QUAD_SCALE)
 
@@ -461,7 +461,7 @@ class DifferentiableSimulation(_GainsCallback):
     runs them with ``sensitivity='states'``: S = d[x; q]/dgains (8 columns; q the integrals)
     is integrated with the states, in one CVODES run that returns exactly the blocks the NLP
     needs. CasADi's own forward differentiation of an integrator solves the same equations
-    at about three times the cost (bench/bench_tune.py).
+    at about twice the cost (bench/bench_tune.py).
 
     S is carried as :data:`SENSITIVITY_SCALE` * S, which keeps it out of CVODES's local error
     test (the effect of CVODES's errconS = false), and the tolerances are tightened for the
@@ -475,7 +475,8 @@ class DifferentiableSimulation(_GainsCallback):
     the Jacobian; that second simulation is answered from memory. With ``eager_jacobian``
     set, every evaluation integrates states and sensitivities together and remembers the
     Jacobian too, so value and Jacobian at a point cost one integration instead of two (IPOPT
-    asks for the Jacobian at 75-95 % of the points where it evaluates g; TuningNLP.solve turns
+    asks for the Jacobian at most points where it evaluates g, bench/bench_tune.py (d) prints
+    the counts; TuningNLP.solve turns
     it on for the solver's run only). ``eager_jacobian`` may also be a predicate of the gains:
     the NLP speculates only on designs within the gain cap, since far beyond it CVODES can
     grind through its whole step budget on the augmented system (seconds) where the
@@ -588,59 +589,61 @@ class DifferentiableSimulation(_GainsCallback):
         n, nq = nx * K, self.nq * K
         nz = n + nq
         Q = (zT[n:nz] / QUAD_SCALE).reshape(K, self.nq).T
-        S = Z[nz:].reshape(8, nz, N)[:, :n].reshape(8, K, nx, N) if jacobian else None
-        if self.signals:
-            XR = np.empty((K, nx + 1, N))
-            XR[:, :nx] = Z[:n].reshape(K, nx, N)
-            XR[:, nx] = self._road
-            C, dC = zip(*(self._C(theta, self.cars[:, k]) for k in range(K)))
-            C = np.array([np.array(c, dtype=float) for c in C])            # [car, signal, nx+1]
-            Y = np.matmul(C, XR)                                            # [car, signal, time]
-            if self.aggregate:
-                return self._aggregate(C, dC, Y, XR, S, Q, zT, jacobian)
-            out = np.ascontiguousarray(Y.transpose(1, 0, 2)).reshape(self.ny, K * N)
-            if jacobian:
-                # dY/dgains = C_x dx/dgains + dC/dgains [x; r]; vec(C) is column-major
-                dC = np.array([np.array(d, dtype=float).reshape(nx + 1, self.ny, 8) for d in dC])
-                S = (np.matmul(C[None, :, :, :nx], S) * (1.0 / SENSITIVITY_SCALE)
-                     + np.matmul(dC.transpose(3, 0, 2, 1), XR[None]))      # [gain, car, signal, time]
-        else:
+        S = JQ = None
+        if jacobian:
+            S = Z[nz:].reshape(8, nz, N)[:, :n].reshape(8, K, nx, N)            # [gain, car, state, time]
+            JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
+        if not self.signals:
             out = np.hstack([Z[k * nx:(k + 1) * nx] for k in range(K)])
-            if jacobian:
-                S = S * (1.0 / SENSITIVITY_SCALE)
+            if not jacobian:
+                return (out, Q), None
+            return (out, Q), (self._grid_jacobian(S * (1.0 / SENSITIVITY_SCALE)), JQ)
+        XR = np.empty((K, nx + 1, N))
+        XR[:, :nx] = Z[:n].reshape(K, nx, N)
+        XR[:, nx] = self._road
+        C, dC = zip(*(self._C(theta, self.cars[:, k]) for k in range(K)))
+        C = np.array([np.array(c, dtype=float) for c in C])                    # [car, signal, nx+1]
+        # vec(C) is column-major: dC/dgains as [car, column j of C, signal, gain]
+        dC = np.array([np.array(d, dtype=float).reshape(nx + 1, self.ny, 8) for d in dC])
+        Y = np.matmul(C, XR)                                                    # [car, signal, time]
+        if self.aggregate:
+            ks, J = self._aggregate(C, dC, Y, XR, S, jacobian)
+            return (ks, Q), (None if J is None else (J, JQ))
+        out = np.ascontiguousarray(Y.transpose(1, 0, 2)).reshape(self.ny, K * N)
         if not jacobian:
             return (out, Q), None
-        # JY's row = output + ny*(time + N*car); built column-major ([gain, car, time, output]
-        # in memory), CasADi's own layout, so handing it over is one plain copy
-        JY = S.transpose(0, 1, 3, 2).reshape(8, -1).T
-        JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
-        return (out, Q), (JY, JQ)
+        # dY/dgains = C_x dx/dgains + dC/dgains [x; r]
+        dY = (np.matmul(C[None, :, :, :nx], S) * (1.0 / SENSITIVITY_SCALE)
+              + np.matmul(dC.transpose(3, 0, 2, 1), XR[None]))                 # [gain, car, signal, time]
+        return (out, Q), (self._grid_jacobian(dY), JQ)
 
-    def _aggregate(self, C, dC, Y, XR, S, Q, zT, jacobian):
-        """KS aggregates of the scaled signals and (``jacobian``) their gradients."""
-        nx, K, ny = self.nx, self.K, self.ny
+    @staticmethod
+    def _grid_jacobian(D):
+        """[gain, car, row, time] -> the Jacobian of the grid output, row = output row + rows *
+        (time + N*car); built column-major ([gain, car, time, row] in memory), CasADi's own
+        layout, so handing it over is one plain copy."""
+        return D.transpose(0, 1, 3, 2).reshape(8, -1).T
+
+    def _aggregate(self, C, dC, Y, XR, S, jacobian):
+        """KS aggregates of the scaled signals [signal, car] and (``jacobian``, else None) their
+        Jacobian, row = signal + ny*car."""
+        nx = self.nx
         rho, scales = self.aggregate
         V = Y / scales.T[:, :, None]                              # [car, signal, time]
         m = np.max(np.abs(V), axis=2, keepdims=True)
         ep, em = np.exp(rho * (V - m)), np.exp(rho * (-V - m))    # both <= 1: no overflow
         tot = np.sum(ep + em, axis=2, keepdims=True)
         ks = (m + np.log(tot) / rho)[:, :, 0]                     # [car, signal]
-        out = (ks.T, Q)
         if not jacobian:
-            return out, None
+            return ks.T, None
         # dKS/dgains = sum_t w_t dv_t/dgains, w = (e+ - e-)/total; contract over time first:
         # sum_t w_t (C_x dx_t/dgains + dC/dgains [x_t; r_t]) / scale
         W = (ep - em) / tot / scales.T[:, :, None]                # [car, signal, time]
         SW = np.einsum("gknt,kst->gksn", S, W) * (1.0 / SENSITIVITY_SCALE)  # [gain, car, signal, state]
         XW = np.einsum("knt,kst->ksn", XR, W)                     # [car, signal, nx+1]
-        dC = np.array([np.array(d, dtype=float).reshape(nx + 1, ny, 8) for d in dC])  # [car, j, s, g]
         J = (np.einsum("ksn,gksn->gks", C[:, :, :nx], SW)
              + np.einsum("kjsg,ksj->gks", dC, XW))                # [gain, car, signal]
-        n, nq = nx * K, self.nq * K
-        nz = n + nq
-        JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))
-        JY = J.reshape(8, -1).T                                   # row = signal + ny*car
-        return out, (JY, JQ)
+        return ks.T, J.reshape(8, -1).T
 
     def forget(self):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""

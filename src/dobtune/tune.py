@@ -24,7 +24,7 @@ from .design import Design, Gains
 from .errors import InputError
 from .evaluation import evaluate
 from .errors import SimulationError
-from .metrics import GAIN_CAP, compute_metrics
+from .metrics import GAIN_CAP, compute_metrics, tuned_source
 from .road import Bump
 from .simulate import ClosedLoop, DifferentiableSimulation, SimOptions
 from .vehicle import Vehicle, car_vector
@@ -406,8 +406,6 @@ class TuningNLP:
                     THEOREM_MARGIN, math.inf)
         K = self.design.feedback(theta)
         add("gain_cap", ca.vec(K) / pb.gain_cap, -1.0, 1.0)
-        th8 = ca.SX.sym("gains", 8)
-        self._kmax = ca.Function("kmax", [th8], [ca.mmax(ca.fabs(self.design.feedback(th8)))])
         self.g_expr = ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbx = np.log([pb.bound(n)[0] for n in self.free])
@@ -512,7 +510,7 @@ class TuningNLP:
 
     def _computable(self, theta):
         """Whether the full gain vector ``theta`` is within the gain cap."""
-        return float(self._kmax(theta)) <= self.problem.gain_cap
+        return float(np.max(np.abs(np.array(self.design.feedback(theta))))) <= self.problem.gain_cap
 
     @contextlib.contextmanager
     def _eager_jacobians(self):
@@ -909,10 +907,8 @@ def _row_from_evaluation(problem, ev, source):
 def _row_from_tuning(res):
     pb = res.problem
     ev = res.evaluation
-    # a tuning that did not end optimal gave no tuned design: say what it is instead
-    source = {STATUS_OPTIMAL: "tuned", "infeasible": "least-violating"}.get(res.status, "unverified")
     return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
-                         source, res.status, ev.gains_dict() if ev else None, res.metrics,
+                         tuned_source(res.status), res.status, ev.gains_dict() if ev else None, res.metrics,
                          _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message)
 
 
