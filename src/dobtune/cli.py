@@ -1,7 +1,8 @@
 """The `dobtune` command.
 
 Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
-5 a tuned design failed its verification (tune), 130 interrupted.
+5 a tuned design failed its verification (tune), 130 interrupted (SIGINT, Ctrl-C), 143 stopped
+by SIGTERM.
 """
 from __future__ import annotations
 
@@ -327,7 +328,7 @@ def _override(text):
 
 def cmd_run(args):
     from .report import write_report
-    from .runner import results_dir, run_study
+    from .runner import mark_interrupted, results_dir, run_study
     from .study import load_study
 
     study = load_study(args.file, [_override(x) for x in args.set or []])
@@ -338,7 +339,11 @@ def cmd_run(args):
           f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
     manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
                          progress=not args.quiet)
-    paths = write_report(manifest["dir"])
+    try:
+        paths = write_report(manifest["dir"])
+    except KeyboardInterrupt:  # the points are stored; the report is not: the run is not complete
+        mark_interrupted(manifest["dir"], manifest)
+        raise
     print(f"report: {os.path.join(manifest['dir'], 'report')} ({len(paths)} files)")
     bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
     return EXIT_FAILED if bad else EXIT_OK
@@ -441,19 +446,22 @@ def build_parser():
 
 
 def main(argv=None):
+    from . import interrupt
+
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
-        if not getattr(args, "func", None):
-            parser.print_help(sys.stderr)
-            return EXIT_INPUT
-        return args.func(args)
+        with interrupt.handling():
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help(sys.stderr)
+                return EXIT_INPUT
+            return args.func(args)
     except DobtuneError as err:
         print(f"dobtune: error: {err}", file=sys.stderr)
         return EXIT_INPUT
-    except KeyboardInterrupt:
-        print("dobtune: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as err:  # SIGINT or SIGTERM (interrupt.Interrupted): nothing half-done kept
+        print(f"dobtune: interrupted by {interrupt.signal_name(err)}", file=sys.stderr, flush=True)
+        return interrupt.exit_code(err)
     except BrokenPipeError:  # e.g. `dobtune simulate --json | head`
         try:
             sys.stdout = open(os.devnull, "w")

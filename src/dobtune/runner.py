@@ -23,6 +23,7 @@ from . import __version__
 from ._casadi import CASADI_VERSION
 from ._files import temporary_beside
 from .errors import InputError
+from .interrupt import process_pool
 
 RESULT_VERSION = 1
 TMP_PREFIX = ".tmp-"
@@ -264,7 +265,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         index.setdefault(p.hash, []).append(i)  # identical points share one file
 
     def save_manifest():
-        atomic_write(os.path.join(out, "manifest.json"), json.dumps(manifest, indent=2))
+        write_manifest(out, manifest)
 
     bar = Progress(len(points), enabled=progress)
     todo = []
@@ -283,7 +284,6 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
                 bar.update(points[i].label, doc["status"], skipped=True)
         else:
             todo.append(p)
-    save_manifest()
 
     def finish(p, doc):
         atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(doc))
@@ -300,17 +300,16 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         return p.objects, p.controller, meta
 
     try:
+        save_manifest()
         if client is not None:
             _run_dask(todo, payload, finish, client)
         elif jobs > 1 and len(todo) > 1:
-            _run_pool(todo, payload, finish, jobs)
+            _run_pool(todo, payload, finish, jobs, pdir)
         else:
             for p in todo:
                 finish(p, execute_point(*payload(p)))
-    except KeyboardInterrupt:
-        manifest["status"] = "interrupted"
-        manifest["finished"] = _now()
-        save_manifest()
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM (interrupt.Interrupted): the pool is gone already
+        mark_interrupted(out, manifest)
         raise
     finally:
         if own_client:
@@ -322,25 +321,53 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
     return manifest
 
 
-def _run_pool(todo, payload, finish, jobs):
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+def write_manifest(out, manifest):
+    """Write ``out/manifest.json`` atomically (without the in-memory ``dir`` key)."""
+    doc = {k: v for k, v in manifest.items() if k != "dir"}
+    atomic_write(os.path.join(out, "manifest.json"), json.dumps(doc, indent=2))
 
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    ex = ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=ctx)
+
+def mark_interrupted(out, manifest):
+    """Record that a run (or the report after it) was stopped: status 'interrupted', finished now."""
+    manifest["status"] = "interrupted"
+    manifest["finished"] = _now()
+    write_manifest(out, manifest)
+
+
+def _execute_to_file(folder, objects, controller, meta):
+    """In a pool worker: run one point and leave its document in a temporary file of ``folder``;
+    returns the file's path. A result of several 100 kB sent through the pool's pipe could be
+    cut by the SIGTERM that stops the pool, and the parent would then wait forever for its end;
+    a path is one small write."""
+    doc = execute_point(objects, controller, meta)
+    fd, tmp = temporary_beside(os.path.join(folder, f"{meta['hash']}.json"), TMP_PREFIX)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh)
+    return tmp
+
+
+def _take(path):
+    """The document a pool worker left in ``path`` (which is then removed)."""
+    with open(path, encoding="utf-8") as fh:
+        doc = json.load(fh)
+    os.unlink(path)
+    return doc
+
+
+def _run_pool(todo, payload, finish, jobs, folder):
+    from concurrent.futures import FIRST_COMPLETED, wait
+
     try:
-        futs = {ex.submit(execute_point, *payload(p)): p for p in todo}
-        pending = set(futs)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                finish(futs[f], f.result())
+        with process_pool(min(jobs, len(todo))) as ex:
+            futs = {ex.submit(_execute_to_file, folder, *payload(p)): p for p in todo}
+            pending = set(futs)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    finish(futs[f], _take(f.result()))
     except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)
-        for proc in list(getattr(ex, "_processes", {}).values()):
-            proc.terminate()
+        remove_partial_files(folder)  # results never taken; the workers are gone
         raise
-    ex.shutdown(wait=True)
 
 
 def _dask_client(scheduler):
@@ -365,5 +392,10 @@ def _run_dask(todo, payload, finish, client):
     from distributed import as_completed
 
     futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
-    for f in as_completed(list(futs)):
-        finish(futs[f], f.result())
+    try:
+        for f in as_completed(list(futs)):
+            finish(futs[f], f.result())
+    except BaseException:
+        # a point still running on a worker finishes there, but nothing stores its result
+        client.cancel(list(futs), force=True)
+        raise

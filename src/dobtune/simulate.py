@@ -10,7 +10,7 @@ from dataclasses import dataclass, asdict
 import casadi as ca
 import numpy as np
 
-from . import _casadi
+from . import _casadi, interrupt
 from .errors import InputError, SimulationError
 from .observer import OBSERVERS, Observer
 from .road import Bump
@@ -140,6 +140,7 @@ class _BufferedCall:
         self.x0[:] = x0
         self.p[:] = p
         self.run()
+        interrupt.check()  # a signal during CVODES: the states are not a result
         return self.xf
 
 
@@ -399,6 +400,7 @@ class ClosedLoop:
             try:
                 zf = call(zk, pv)
             except RuntimeError as err:
+                interrupt.check()  # an interrupt is no CVODES failure (no refused design)
                 raise SimulationError(f"CVODES failed: {str(err).splitlines()[-1][:200]}") from None
             X[:, call.cols] = zf[:nx, : call.n]
             zk = zf[:, -1].copy()
@@ -428,12 +430,14 @@ class _GainsCallback(ca.Callback):
     outputs are written in place instead of being converted to DM."""
 
     def eval(self, arg):
+        interrupt.check()  # after a signal every evaluation fails, so IPOPT returns at once
         return list(self._outputs(np.array(arg[0], dtype=float).ravel()))
 
     def has_eval_buffer(self):
         return True
 
     def eval_buffer(self, arg, res):
+        interrupt.check()
         theta = np.frombuffer(arg[0], dtype=np.float64).copy()
         for a, r in zip(self._outputs(theta), res):
             if r is not None:  # None: an output nobody asked for

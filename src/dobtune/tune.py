@@ -13,13 +13,12 @@ import contextlib
 import math
 import numbers
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field, replace, asdict
 
 import casadi as ca
 import numpy as np
 
-from . import GAIN_NAMES, PAPER_GAINS, __version__, _casadi
+from . import GAIN_NAMES, PAPER_GAINS, __version__, _casadi, interrupt
 from .design import Design, Gains
 from .errors import InputError
 from .evaluation import evaluate
@@ -539,6 +538,7 @@ class TuningNLP:
                                   ubx=np.append(self.ubx, np.inf),
                                   lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
                                   ubg=np.concatenate([self.ubg, np.zeros(ne)]))
+            interrupt.check()  # IPOPT took a signal for an evaluation error: no result
             stats = self.solver.stats()
             w = np.array(sol["x"], dtype=float).ravel()[:-1]
             fval, g = self.evaluate_fg(w)
@@ -557,6 +557,7 @@ class TuningNLP:
                 w, fval, viol = w0, f0, v0
                 status += " (start kept: the end point is beyond the gain cap)"
         except RuntimeError as err:  # a failure IPOPT could not recover from
+            interrupt.check()  # unless it was a signal
             w, fval, viol, iters = w0, math.nan, math.inf, 0
             status = f"error: {str(err).splitlines()[-1][:120]}"
         return StartResult(status=status, objective=fval, iterations=iters,
@@ -756,9 +757,7 @@ def tune(problem=None, settings=None, progress=None, extra_starts=None):
     starts = start_points(nlp, extra)
     results = [None] * len(starts)
     if settings.jobs > 1 and len(starts) > 1:
-        import multiprocessing as mp
-        ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(settings.jobs, len(starts)), mp_context=ctx) as ex:
+        with interrupt.process_pool(min(settings.jobs, len(starts))) as ex:
             futs = {ex.submit(_solve_in_worker, problem, settings, th, k): k for k, th in enumerate(starts)}
             from concurrent.futures import as_completed
             for done, fut in enumerate(as_completed(futs), 1):
