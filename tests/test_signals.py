@@ -1,0 +1,271 @@
+"""SIGINT and SIGTERM sent to real `dobtune` processes (interrupt.py, runner.py, cli.py).
+
+Each run is stopped at a known moment, found from its progress lines on stderr: during a
+simulation point, during a tuning point (inside IPOPT), during the report. The reference is an
+uninterrupted run of the same study: every point the interrupted run stored, and every point
+of the rerun, must equal it exactly (timing fields aside); the point that was being computed
+when the signal came must not be stored (a swallowed signal would let the run finish it, with
+a different result); exit code 128 + the signal number, one line on stderr; the manifest
+'interrupted', then 'complete' after the rerun; every child process (pool worker) gone, by
+process id. SIGINT goes to the whole process group, as a terminal's Ctrl-C does; SIGTERM only
+to the command, as `kill` does, so the command must end its workers itself.
+"""
+from __future__ import annotations
+
+import glob
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import psutil
+import pytest
+
+from dobtune import interrupt
+from dobtune.runner import run_study
+from dobtune.simulate import SimOptions
+from dobtune.study import load_study
+from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points
+
+# 3 simulation points (about 0.3 s each), then one tuning (IPOPT, 14 iterations, about 1.5 s)
+STUDY = """name: sig
+scenarios:
+  - name: bump
+    t_end: 3.0
+controllers:
+  - {name: passive, type: passive}
+  - name: dobc-a
+    type: dobc
+    coordinates: scaled
+    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [1.0, 1.0]}
+  - name: dobc-b
+    type: dobc
+    coordinates: scaled
+    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [2.0, 2.0]}
+  - {name: bt, type: backstepping, coordinates: physical, tune: {}}
+solver: {starts: 0, max_iter: 40}
+"""
+LABELS = ["passive bump", "dobc-a bump", "dobc-b bump", "bt bump"]
+TIMING_KEYS = {"seconds", "started", "finished"}
+PROGRESS = re.compile(r"\] (\d+)/4 ")
+#: generous: the machine may be shared
+TIMEOUT = 120
+
+
+def _strip(v):
+    if isinstance(v, dict):
+        return {k: _strip(x) for k, x in v.items() if k not in TIMING_KEYS}
+    if isinstance(v, list):
+        return [_strip(x) for x in v]
+    return v
+
+
+def _load(path):
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def _stored(study_dir):
+    """{hash: stored document without timing fields} and {hash: mtime}."""
+    files = glob.glob(os.path.join(study_dir, "points", "*.json"))
+    return ({os.path.basename(f)[:-5]: _strip(_load(f)) for f in files},
+            {os.path.basename(f)[:-5]: os.stat(f).st_mtime_ns for f in files})
+
+
+def _leftovers(folder):
+    return [f for _, _, fs in os.walk(folder) for f in fs if f.startswith(".tmp-")]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    d = tmp_path_factory.mktemp("signals")
+    path = d / "sig.yaml"
+    path.write_text(STUDY, encoding="utf-8")
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def reference(study, tmp_path_factory):
+    """The uninterrupted run: {hash: document}, and the hashes in point order."""
+    out = str(tmp_path_factory.mktemp("reference"))
+    man = run_study(load_study(study), out, progress=False)
+    assert man["status"] == "complete"
+    docs, _ = _stored(os.path.join(out, "sig"))
+    hashes = [p["hash"] for p in man["points"]]
+    assert [p["label"] for p in man["points"]] == LABELS and len(docs) == 4
+    assert docs[hashes[3]]["status"] == "optimal"
+    return docs, hashes
+
+
+def _env():
+    return dict(os.environ, MPLBACKEND="Agg")
+
+
+def _start(args):
+    return subprocess.Popen([sys.executable, "-m", "dobtune", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=_env(), start_new_session=True)
+
+
+def _read_until(proc, predicate):
+    """stderr lines up to and including the first for which ``predicate`` holds."""
+    lines = []
+    deadline = time.monotonic() + TIMEOUT
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        lines.append(line)
+        if predicate(line):
+            return lines
+    proc.kill()
+    pytest.fail(f"the moment never came; stderr so far: {''.join(lines)}")
+
+
+def _children(proc):
+    return [(c.pid, c.create_time()) for c in psutil.Process(proc.pid).children(recursive=True)]
+
+
+def _alive(children):
+    """The recorded children (pid, start time) that still exist (zombies count as gone)."""
+    out = []
+    for pid, created in children:
+        try:
+            p = psutil.Process(pid)
+            if p.create_time() == created and p.status() != psutil.STATUS_ZOMBIE:
+                out.append(pid)
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
+def _send(proc, signum):
+    if signum == signal.SIGINT:
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the terminal signals the whole group
+    else:
+        os.kill(proc.pid, signal.SIGTERM)  # kill: the command alone
+
+
+def _stop(proc, signum):
+    """Send the signal: (children before it, stdout, the rest of stderr, children alive after)."""
+    kids = _children(proc)
+    _send(proc, signum)
+    out, err = proc.communicate(timeout=TIMEOUT)
+    deadline = time.monotonic() + 30
+    while _alive(kids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return kids, out, err, _alive(kids)
+
+
+def _one_line(err, signum):
+    assert "Traceback" not in err, err
+    assert err.splitlines() == [f"dobtune: interrupted by {signal.Signals(signum).name}"], err
+
+
+# moment: how many progress lines to wait for, then how long (s) before the signal
+MOMENTS = {
+    "simulation": (1, 0.0),  # the next simulation point has just started
+    "tuning": (3, 0.4),      # the tuning point is inside IPOPT (it needs about 1.5 s)
+    "report": (4, 0.3),      # every point stored; the figures take several seconds
+}
+# every (jobs, signal) pair at two moments, every moment with both signals and both job counts
+CASES = [("simulation", 1, "SIGINT"), ("simulation", 2, "SIGTERM"),
+         ("tuning", 1, "SIGINT"), ("tuning", 1, "SIGTERM"), ("tuning", 2, "SIGINT"), ("tuning", 2, "SIGTERM"),
+         ("report", 1, "SIGTERM"), ("report", 2, "SIGINT")]
+
+
+@pytest.mark.parametrize("moment,jobs,signame", CASES)
+def test_signal_during_run_then_rerun(study, reference, tmp_path, moment, jobs, signame):
+    signum = signal.Signals[signame]
+    ref, hashes = reference
+    out = str(tmp_path / "out")
+    d = os.path.join(out, "sig")
+    lines_wanted, delay = MOMENTS[moment]
+    proc = _start(["run", study, "--out", out, "--jobs", str(jobs)])
+    seen = _read_until(proc, lambda ln: (m := PROGRESS.search(ln)) and int(m.group(1)) >= lines_wanted)
+    time.sleep(delay)
+    kids, stdout, err, alive = _stop(proc, signum)
+    assert proc.returncode == 128 + signum == (130 if signum == signal.SIGINT else 143)
+    _one_line(err, signum)
+    assert "report:" not in stdout
+    if jobs > 1 and moment != "report":
+        assert len(kids) == jobs, kids  # the pool's workers were there...
+    assert alive == [], f"processes left running: {alive}"  # ...and are gone
+    man = _load(os.path.join(d, "manifest.json"))
+    assert man["status"] == "interrupted" and man["finished"] is not None
+    stored, mtimes = _stored(d)
+    for h, doc in stored.items():
+        assert doc == ref[h], f"{doc['label']}: stored after the signal, differs from the uninterrupted run"
+    assert [e["status"] != "pending" for e in man["points"]] == [h in stored for h in hashes]
+    if moment == "report":
+        assert set(stored) == set(hashes)
+    else:
+        # the tuning point was running (or not yet started) when the signal came: never stored
+        assert hashes[3] not in stored
+    assert len(stored) >= lines_wanted  # a progress line follows the point's file
+    assert _leftovers(d) == []
+
+    again = run_study(load_study(study), out, jobs=jobs, progress=False)
+    assert again["status"] == "complete" and _load(os.path.join(d, "manifest.json"))["status"] == "complete"
+    final, final_mtimes = _stored(d)
+    assert final == ref
+    assert all(final_mtimes[h] == t for h, t in mtimes.items()), "a finished point was recomputed"
+    assert _leftovers(d) == []
+
+
+def test_sigint_during_tune_exits_130_and_prints_nothing(tmp_path):
+    """`dobtune tune` with two worker processes: stopped during the first IPOPT runs."""
+    proc = _start(["tune", "--controller", "backstepping", "--starts", "1", "--max-iter", "40",
+                   "--jobs", "2"])
+    _read_until(proc, lambda ln: ln.startswith("tuning backstepping"))
+    deadline = time.monotonic() + TIMEOUT
+    while len(_children(proc)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    time.sleep(0.3)  # the workers are inside IPOPT (each start takes over a second)
+    kids, stdout, err, alive = _stop(proc, signal.SIGINT)
+    assert proc.returncode == 130
+    _one_line(err, signal.SIGINT)
+    assert stdout == ""
+    assert len(kids) == 2 and alive == []
+
+
+def test_sigint_during_simulate_exits_130_and_writes_no_figure(tmp_path):
+    """`dobtune simulate --plot DIR` creates DIR, then simulates (a 20 s horizon: seconds of
+    CVODES); the signal comes as soon as DIR exists: no figure, no table."""
+    plots = str(tmp_path / "figures")
+    proc = _start(["simulate", "--controller", "dobc", "--coordinates", "scaled", "--epsilon", "1,1",
+                   "--t-end", "20", "--plot", plots])
+    deadline = time.monotonic() + TIMEOUT
+    while not os.path.isdir(plots) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert proc.poll() is None, "the simulation ended before the signal"
+    _, stdout, err, _ = _stop(proc, signal.SIGINT)
+    assert proc.returncode == 130
+    _one_line(err, signal.SIGINT)
+    assert stdout == "" and os.listdir(plots) == []
+
+
+def test_ipopt_does_not_take_a_signal_for_an_evaluation_error():
+    """In this process: a real SIGINT while IPOPT runs raises Interrupted from solve(), instead
+    of being caught by CasADi as a failed evaluation after which IPOPT goes on to another
+    answer. The signal comes a third of the way through an uninterrupted (warm) solve's time."""
+    pb = TuningProblem(controller="backstepping", coordinates="physical", options=SimOptions(t_end=3.0))
+    nlp = TuningNLP(pb, SolverSettings(starts=0, max_iter=40, jobs=1))
+    theta0 = start_points(nlp)[0]
+    nlp.solve(theta0)  # builds the integrators
+    t0 = time.perf_counter()
+    whole = nlp.solve(theta0)
+    assert whole.converged and whole.iterations > 5
+    wait = (time.perf_counter() - t0) / 3
+    timer = threading.Timer(wait, os.kill, (os.getpid(), signal.SIGINT))
+    with interrupt.handling():
+        timer.start()
+        with pytest.raises(interrupt.Interrupted) as err:
+            nlp.solve(theta0)
+    timer.join()
+    assert err.value.signum == signal.SIGINT and err.value.exit_code == 130
+    assert interrupt.received() is None  # handling() leaves nothing behind
+    assert nlp.solve(theta0).objective == whole.objective  # the NLP is still usable
