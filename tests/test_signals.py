@@ -269,3 +269,31 @@ def test_ipopt_does_not_take_a_signal_for_an_evaluation_error():
     assert err.value.signum == signal.SIGINT and err.value.exit_code == 130
     assert interrupt.received() is None  # handling() leaves nothing behind
     assert nlp.solve(theta0).objective == whole.objective  # the NLP is still usable
+
+
+def test_sigint_during_a_dask_run_then_rerun(study, reference, tmp_path):
+    """`dobtune run --scheduler`: the command stops, the cluster (not its child) stays up with
+    nothing of the run left on it, and the rerun on the same cluster completes the study."""
+    distributed = pytest.importorskip("distributed")
+    ref, hashes = reference
+    out = str(tmp_path / "out")
+    d = os.path.join(out, "sig")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster:
+        proc = _start(["run", study, "--out", out, "--scheduler", cluster.scheduler_address])
+        _read_until(proc, lambda ln: bool(PROGRESS.search(ln)))
+        _, stdout, err, _ = _stop(proc, signal.SIGINT)
+        assert proc.returncode == 130
+        _one_line(err, signal.SIGINT)
+        man = _load(os.path.join(d, "manifest.json"))
+        assert man["status"] == "interrupted"
+        stored, _ = _stored(d)
+        assert 1 <= len(stored) < 4 and all(doc == ref[h] for h, doc in stored.items())
+        deadline = time.monotonic() + 30
+        while cluster.scheduler.tasks and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not cluster.scheduler.tasks
+        with distributed.Client(cluster) as client:
+            again = run_study(load_study(study), out, scheduler=client, progress=False)
+    assert again["status"] == "complete"
+    assert _stored(d)[0] == ref and _leftovers(d) == []

@@ -98,6 +98,7 @@ def _worker_init():
 
 def stop_pool(executor):
     """Cancel what has not started, terminate every worker, and wait until each is gone."""
+    # the executor has no public list of its processes; shutdown() drops _processes, so copy first
     procs = list((getattr(executor, "_processes", None) or {}).values())
     executor.shutdown(wait=False, cancel_futures=True)
     for p in procs:
