@@ -103,7 +103,7 @@ def shown(point, source):
         return bool(point["paper"]["realizable"])
     if source == "fixed":
         return point["status"] == "simulated"
-    return point["status"] in ("optimal", "infeasible")
+    return point["status"] in ("optimal", "unconverged", "infeasible")
 
 
 def read_csv(path):
@@ -302,7 +302,8 @@ def test_json_matches_point_files(results):
     assert len(comp) == 2 * len(tuned)
     for paper, tuned_row in zip(comp[::2], comp[1::2]):
         status = points[tuned_row["point"]]["status"]
-        want = {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}[status]
+        want = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
+                "failed": "unverified"}[status]
         assert (paper["source"], tuned_row["source"]) == ("paper", want)
         assert paper["point"] == tuned_row["point"] and paper["type"] == tuned_row["type"]
 
@@ -492,3 +493,42 @@ def test_outputs_selection_and_stale_files(copy):
     assert names == sorted(os.path.basename(p) for p in paths)
     assert {os.path.splitext(n)[1] for n in names} == {".md", ".png", ".pdf"}
     assert all(n.startswith("force_") for n in names if n.endswith(".png"))
+
+
+def _at_bounds_from_box(result):
+    """Free gains within 1e-3 (relative) of their search box, from the box stored with the result."""
+    box = result["settings"]["problem"]["bounds"]
+    g = result["gains"]
+    flat = dict(zip(GAINS, (g["c"] or [None] * 4) + (g["lambda"] or [None] * 2) + (g["epsilon"] or [None] * 2)))
+    out = {}
+    for n, (lo, hi) in box.items():
+        if abs(flat[n] - lo) <= 1e-3 * lo:
+            out[n] = "lower"
+        elif abs(flat[n] - hi) <= 1e-3 * hi:
+            out[n] = "upper"
+    return out
+
+
+def test_gain_tables_list_tuned_gains_at_bounds(results):
+    """gains.json/csv/md and comparison.json carry, for each tuned row, the gains on a bound of
+    the search box stored with the point (recomputed here); paper and fixed rows have none."""
+    d, _ = results
+    points = stored_points(d)
+    for name in ("gains", "comparison"):
+        for row in read_json(os.path.join(d, "report", f"{name}.json"))["rows"]:
+            p = points[row["point"]]
+            if row["source"] in ("fixed", "paper"):
+                assert row["at_bounds"] is None
+            else:
+                assert row["at_bounds"] == _at_bounds_from_box(p["result"]), row
+    tuned = [r for r in read_json(os.path.join(d, "report", "gains.json"))["rows"]
+             if r["source"] not in ("fixed", "paper")]
+    assert tuned
+    csv_rows = read_csv(os.path.join(d, "report", "gains.csv"))
+    col = column(list(csv_rows[0]), "at bounds")
+    by_point = {r["point"]: r for r in csv_rows if r["source"] not in ("fixed", "paper")}
+    for r in tuned:
+        assert json.loads(by_point[r["point"]][col]) == r["at_bounds"]
+    with open(os.path.join(d, "report", "gains.md"), encoding="utf-8") as fh:
+        md = fh.read()
+    assert "at bounds" in md.splitlines()[next(i for i, ln in enumerate(md.splitlines()) if ln.startswith("|"))]

@@ -101,9 +101,9 @@ def calls(monkeypatch):
     seen = []
     real = runner.execute_point
 
-    def counting(objects, controller, meta, tune_jobs=1):
+    def counting(objects, controller, meta, tune_jobs=1, progress=None):
         seen.append(meta["label"])
-        return real(objects, controller, meta, tune_jobs=tune_jobs)
+        return real(objects, controller, meta, tune_jobs=tune_jobs, progress=progress)
 
     monkeypatch.setattr(runner, "execute_point", counting)
     return seen
@@ -286,7 +286,8 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(tmp_path):
     hashes = [e["hash"] for e in man["points"]]
     assert len(hashes) == len(set(hashes)) == n
     assert man["status"] == "complete"
-    assert all(e["status"] in ("simulated", "optimal", "infeasible", "failed") for e in man["points"])
+    assert all(e["status"] in ("simulated", "optimal", "unconverged", "infeasible", "failed")
+               for e in man["points"])
     files = _point_files(d)
     assert sorted(os.path.basename(f)[:-5] for f in files) == sorted(hashes)  # each exactly once
     for f, mtime in kept.items():
@@ -451,7 +452,7 @@ def test_dask_local_cluster_matches_serial(tmp_path):
     a = _metrics_and_gains(tmp_path / "serial" / "dasky")
     b = _metrics_and_gains(tmp_path / "dask" / "dasky")
     _assert_same(a, b)
-    assert {s for s, _, _ in a.values()} <= {"simulated", "optimal", "infeasible", "failed"}
+    assert {s for s, _, _ in a.values()} <= {"simulated", "optimal", "unconverged", "infeasible", "failed"}
 
 
 def test_process_pool_matches_serial(tmp_path, fast):
@@ -523,7 +524,7 @@ def test_manifest_contents(tmp_path):
         assert e["file"] == f"points/{e['hash']}.json"
         assert _read(tmp_path / "out" / "mani" / e["file"])["status"] == e["status"]
     sts = [e["status"] for e in disk["points"]]
-    assert sts[0] == sts[2] == "simulated" and sts[1] in ("optimal", "infeasible", "failed")
+    assert sts[0] == sts[2] == "simulated" and sts[1] in ("optimal", "unconverged", "infeasible", "failed")
 
 
 def test_manifest_with_points_sharing_a_hash(tmp_path, capsys):
@@ -558,3 +559,83 @@ def test_results_folder_cannot_escape_the_root(tmp_path):
     with pytest.raises(InputError):
         run_study(st, str(root), progress=False)
     assert os.listdir(elsewhere) == []
+
+
+# =============================================================================================
+# Progress: ETA without cached points, a line per finished start inside tuned points
+# =============================================================================================
+
+class _FakeClock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_progress_eta_excludes_cached_points():
+    """6 points, 2 cached (read in 1 s), then computed points finishing at 10 s and 30 s after
+    the cache was read: the rate is the computed points' mean time (10 s, then 15 s), times the
+    points left (3, then 2): ETA 30 s, then 30 s. Counting the cached points as done work would
+    give 11/3*3 = 11 s and 31/4*2 = 15.5 s."""
+    import io
+
+    clock, out = _FakeClock(), io.StringIO()
+    bar = runner.Progress(6, stream=out, clock=clock)
+    assert bar.eta() is None  # nothing computed yet
+    clock.t += 0.5
+    bar.update("a", "simulated", skipped=True)
+    clock.t += 0.5
+    bar.update("b", "simulated", skipped=True)
+    assert bar.eta() is None
+    clock.t += 10.0
+    bar.update("c", "optimal")
+    assert bar.eta() == pytest.approx(10.0 / 1 * 3, rel=1e-12)
+    clock.t += 20.0
+    bar.update("d", "optimal")
+    assert bar.eta() == pytest.approx(30.0 / 2 * 2, rel=1e-12)
+    lines = out.getvalue().splitlines()
+    assert [ln.split("ETA ")[1] for ln in lines] == ["? s", "? s", "30 s", "30 s"]
+    assert "elapsed 31 s" in lines[-1]  # elapsed counts everything (cache reading included)
+    clock.t += 15.0
+    bar.update("e", "optimal")
+    bar.update("f", "optimal")
+    assert bar.eta() == 0.0
+
+
+def test_progress_line_per_finished_start_inside_tuned_points(tmp_path, capsys, monkeypatch):
+    """A study with one tuned point run serially with jobs=2: one line per finished start
+    (count = the starts in the point's result; objective and seconds as stored), and the point's
+    tuning gets the 2 processes for its starts (the docs' per-point parallelism)."""
+    import dobtune.tune as tune_mod
+
+    seen = []
+    real = tune_mod.tune
+
+    def spy(problem, settings=None, *a, **kw):
+        seen.append(settings.jobs)
+        return real(problem, settings, *a, **kw)
+
+    monkeypatch.setattr(tune_mod, "tune", spy)
+    text = ("name: starts\nscenarios: [{name: bump, t_end: 1.0}]\ncontrollers:\n"
+            "  - {name: bt, type: backstepping, coordinates: physical, tune: {}}\n"
+            "solver: {starts: 2, max_iter: 3}\noutputs: {figures: []}\n")
+    man = run_study(load_study(_write(tmp_path / "starts.yaml", text)), str(tmp_path / "out"), jobs=2)
+    err = capsys.readouterr().err
+    doc = _read(os.path.join(man["dir"], man["points"][0]["file"]))
+    starts = doc["result"]["starts"]
+    lines = [ln for ln in err.splitlines() if "bt bump: start " in ln]
+    assert len(lines) == len(starts) == 3, err
+    for k, ln in enumerate(lines, 1):
+        assert f"start {k} of 3 done" in ln, ln
+    # each line is one stored start: status, objective (5 digits) and seconds (0.1 s)
+    printed = []
+    for ln in lines:
+        status, rest = ln.split("done: ")[1].split(", objective ")
+        obj, secs = rest.split(", ")
+        printed.append((status, float(obj), float(secs[:-2])))
+    for s in starts:
+        match = [p for p in printed if p[0] == s["status"] and p[1] == pytest.approx(s["objective"], rel=1e-4)
+                 and abs(p[2] - s["seconds"]) <= 0.051]
+        assert match, (s, printed)
+    assert seen == [2]

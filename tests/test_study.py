@@ -397,7 +397,7 @@ def _check_tuned(doc, vehicle, options, travel, force):
     the limits."""
     res = doc["result"]
     kind, coords = doc["controller_type"], res["coordinates"]
-    assert doc["mode"] == "tuned" and doc["status"] in ("optimal", "infeasible", "failed")
+    assert doc["mode"] == "tuned" and doc["status"] in ("optimal", "unconverged", "infeasible", "failed")
     ev = evaluate(kind, _gains_of(res["gains"]), coords, "nominal", vehicle, Bump(), options)
     if res["metrics"] is None:
         # no metrics: only for a tuning that failed because its best design is not computable
@@ -409,7 +409,7 @@ def _check_tuned(doc, vehicle, options, travel, force):
     assert doc["paper"]["realizable"] == paper.realizable
     if paper.realizable:
         _assert_metrics(doc["paper"]["metrics"], paper.metrics, 1e-9, doc["label"] + " paper")
-    if doc["status"] == "optimal":
+    if doc["status"] in ("optimal", "unconverged"):  # verified designs honour the limits
         assert res["metrics"]["susp_travel_peak"] <= travel * (1 + 1e-9)
         assert res["metrics"]["force_peak"] <= force * (1 + 1e-9)
     return ev

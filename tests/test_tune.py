@@ -259,8 +259,9 @@ def test_pointwise_rows_are_the_resimulated_signals(paper_car):
 
 @pytest.fixture(scope="module")
 def tuned_dobc():
-    """Reduced budget: only the paper's-gains start (projected), 50 iterations."""
-    return tune(TuningProblem(), SolverSettings(starts=0, max_iter=50))
+    """Reduced budget: only the paper's-gains start (projected), 80 iterations (it converges in
+    about 60; with 50 it stops short and the result is 'unconverged')."""
+    return tune(TuningProblem(), SolverSettings(starts=0, max_iter=80))
 
 
 def test_tuned_dobc_honours_limits_and_theorem_and_beats_passive(tuned_dobc, paper_car, exact,
@@ -453,3 +454,112 @@ def test_latin_hypercube_one_point_per_stratum(n, seed):
     for d in range(4):
         assert sorted(strata[:, d]) == list(range(n)), (d, strata[:, d])
     np.testing.assert_array_equal(pts, latin_hypercube(n, lows, highs, seed))
+
+
+# --------------------------------------------------------------------------------------------
+# 8. Honest statuses, gains at the bounds of the search box, the time budget
+# --------------------------------------------------------------------------------------------
+
+IPOPT_CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+
+
+@pytest.mark.parametrize("problem,settings", [
+    (TuningProblem(), SolverSettings(starts=1, max_iter=5)),
+    (TuningProblem(controller="backstepping", coordinates="physical"), SolverSettings(starts=0, max_iter=50)),
+], ids=["dobc-5-iterations", "backstepping-50-iterations"])
+def test_status_follows_ipopt_return_status_of_each_start(problem, settings):
+    """Each start's status is IPOPT's own return_status (re-run from the same start on a fresh
+    NLP, read from solver.stats()); the tuning is 'optimal' only if a start IPOPT reports as
+    converged ended (not kept its start: gains != start) at the best feasible objective (to
+    1e-5), otherwise a feasible verified answer is 'unconverged'."""
+    res = tune(problem, settings)
+    fresh = TuningNLP(problem, settings)
+    converged_at = []
+    for s in res.starts:
+        again = fresh.solve(np.array(s.start))
+        raw = fresh.solver.stats()["return_status"]
+        assert s.status.split(" (")[0] == raw, (s.index, s.status, raw)
+        assert again.status == s.status
+        kept = np.array_equal(np.array(s.gains), np.array(s.start))
+        assert s.converged == (raw in IPOPT_CONVERGED and not kept)
+        converged_at.append(raw in IPOPT_CONVERGED and not kept and s.feasible)
+    fmin = min(s.objective for s in res.starts if s.feasible)
+    expect_optimal = any(c and s.objective <= fmin + 1e-5 * max(1.0, abs(fmin))
+                         for c, s in zip(converged_at, res.starts))
+    assert res.status == ("optimal" if expect_optimal else "unconverged"), res.message
+    if settings.max_iter == 5:
+        assert res.status == "unconverged"  # 5 iterations converge nothing here
+    else:
+        assert res.status == "optimal"
+
+
+def test_start_kept_is_not_converged():
+    """A start whose IPOPT run ended worse (the start design kept) did not converge to its
+    reported design, whatever IPOPT said about its own end point."""
+    from dobtune.tune import StartResult
+    args = dict(objective=1.0, iterations=3, seconds=0.1, violation=0.0, gains=[1.0] * 8, start=[1.0] * 8)
+    assert StartResult(status="Solve_Succeeded", **args).converged
+    assert StartResult(status="Solved_To_Acceptable_Level", **args).converged
+    assert not StartResult(status="Solve_Succeeded (start kept)", **args).converged
+    assert not StartResult(status="Maximum_Iterations_Exceeded", **args).converged
+    assert not StartResult(status="Maximum_WallTime_Exceeded", **args).converged
+
+
+def test_at_bounds_against_the_box_given():
+    """A free gain within 1e-3 (relative) of a bound of its box is reported at it; 2e-3 away
+    it is not; fixed gains are never reported (they are not searched)."""
+    from dobtune.tune import at_bounds
+    pb = TuningProblem(bounds=(("lambda1", (100.0, 1000.0)), ("c2", (2.0, 50.0))), fixed=(("eps1", 1.0),))
+    v = dict(zip(GAIN_NAMES, [0.5 * (1 + 9e-4), 2.0 * (1 + 2e-3), 500.0 * (1 - 9e-4), 37.0,
+                              1000.0, 100.0, 1.0, 1e3]))
+    got = at_bounds(pb, v)
+    # the box: c1 [0.5, 500], c2 [2, 50], c3 [0.5, 500], lambda1 [100, 1000], lambda2 [1, 1e4],
+    # eps2 [1e-2, 1e3]; eps1 fixed at 1 (= its value, not a bound)
+    assert got == {"c1": "lower", "c3": "upper", "lambda1": "upper", "eps2": "upper"}
+    assert at_bounds(pb, [v[n] for n in GAIN_NAMES]) == got  # a vector in GAIN_NAMES order
+    v["lambda1"] = 100.0 * (1 + 5e-4)
+    assert at_bounds(pb, v)["lambda1"] == "lower"
+
+
+def test_tuned_result_lists_its_gains_at_bounds(tuned_dobc):
+    """at_bounds in the JSON is the free gains within 1e-3 of the default box, recomputed here
+    from the box; this design's c1..c3 end on their lower bound 0.5."""
+    got = tuned_dobc.as_dict()["at_bounds"]
+    ref = {n: ("lower" if abs(v - lo) <= 1e-3 * lo else "upper")
+           for n, v in zip(GAIN_NAMES, tuned_dobc.gains.vector())
+           for lo, hi in [TuningProblem().bound(n)]
+           if abs(v - lo) <= 1e-3 * lo or abs(v - hi) <= 1e-3 * hi}
+    assert got == ref
+    assert {"c1", "c2", "c3"} <= set(got) and all(got[c] == "lower" for c in ("c1", "c2", "c3"))
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_time_budget_stops_starts_and_ipopt(jobs):
+    """A budget already spent by building the NLP: one start runs (so there is an answer), IPOPT
+    stops at its wall-time limit (its own status Maximum_WallTime_Exceeded), the other starts are
+    not run, and the result is not 'optimal'."""
+    pb = TuningProblem(controller="backstepping", coordinates="physical")
+    res = tune(pb, SolverSettings(starts=3, max_iter=50, jobs=jobs, max_seconds=1e-3))
+    assert len(res.starts) == 1 and res.starts_skipped == 3
+    assert res.starts[0].status.startswith("Maximum_WallTime_Exceeded"), res.starts[0].status
+    assert res.status != "optimal"
+    budget = res.as_dict()["time_budget"]
+    assert budget == {"max_seconds": 1e-3, "starts_run": 1, "starts_skipped": 3, "exceeded": True}
+    assert "3 of 4 starts were not run" in res.message
+
+
+def test_generous_time_budget_changes_nothing():
+    pb = TuningProblem(controller="backstepping", coordinates="physical")
+    st = SolverSettings(starts=0, max_iter=50)
+    free, budget = tune(pb, st), tune(pb, replace(st, max_seconds=1e4))
+    assert budget.status == free.status == "optimal"
+    np.testing.assert_allclose(budget.gains.vector()[:4], free.gains.vector()[:4], rtol=1e-12)
+    assert budget.as_dict()["time_budget"]["exceeded"] is False
+    assert free.as_dict()["time_budget"] is None
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, math.inf, math.nan, True, "10"])
+def test_time_budget_must_be_positive(bad):
+    from dobtune.errors import InputError
+    with pytest.raises(InputError, match="max_seconds"):
+        SolverSettings(max_seconds=bad)

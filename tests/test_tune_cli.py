@@ -58,7 +58,9 @@ def _check_contract(res, controller="dobc", coordinates="scaled"):
     """Fields and types of the `tune --json` object (not values)."""
     assert isinstance(res, dict)
     assert res["controller"] == controller and res["coordinates"] == coordinates
-    assert res["status"] in ("optimal", "infeasible", "failed")
+    assert res["status"] in ("optimal", "unconverged", "infeasible", "failed")
+    assert isinstance(res["at_bounds"], dict)
+    assert set(res["at_bounds"].values()) <= {"lower", "upper"}
     assert isinstance(res["message"], str) and res["message"]
     assert set(res["gains"]) >= {"c", "lambda", "epsilon"}
     assert len(res["gains"]["c"]) == 4
@@ -77,7 +79,8 @@ def _check_contract(res, controller="dobc", coordinates="scaled"):
         assert isinstance(s["seconds"], (int, float)) and s["seconds"] >= 0
     rows = res["comparison"]
     # a tuned row is 'tuned' only when that tuning ended optimal
-    label = {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}
+    label = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
+             "failed": "unverified"}
     assert [(r["label"], r["source"]) for r in rows] == [
         ("passive", "-"), ("backstepping (physical)", "paper"),
         ("backstepping (physical)", label[rows[2]["status"]]),
@@ -103,7 +106,7 @@ def _within(m, travel=0.08, force=2500.0):
 # --------------------------------------------------------------------------------------------
 
 def test_tune_json_contract_and_numbers(capfd, paper_car, exact, passive_reference):
-    code, out, err = _run(capfd, ["tune", "--json", "--starts", "0", "--max-iter", "50", "--jobs", "1"])
+    code, out, err = _run(capfd, ["tune", "--json", "--starts", "0", "--max-iter", "80", "--jobs", "1"])
     res = json.loads(out)  # stdout is exactly one JSON object
     rows = _check_contract(res)
     assert code == 0 and res["status"] == "optimal", res["message"]
@@ -207,6 +210,9 @@ def test_tuning_summary_does_not_call_an_infeasible_design_tuned():
     ["--bound", "c1=a:b"],
     ["--bound", "foo=1:2"],
     ["--constraints", "everywhere"],
+    ["--max-seconds", "0"],
+    ["--max-seconds", "inf"],
+    ["--max-seconds", "soon"],
 ], ids=lambda a: " ".join(a))
 def test_tune_bad_input_one_line_exit_2(capfd, args):
     code, out, err = _run(capfd, ["tune", "--json", *args])
@@ -248,3 +254,56 @@ def test_tune_default_full_budget_acceptance(capfd, paper_car, exact, passive_re
     bt = exact("backstepping", "physical", _gains(rows[2]["gains"]))
     assert rows[2]["status"] == "optimal" and _within(bt)
     assert ex["acc_rms"] < bt["acc_rms"]  # the proposed law, tuned, beats tuned backstepping
+
+
+# --------------------------------------------------------------------------------------------
+# Honest statuses, gains at bounds, a progress line per start
+# --------------------------------------------------------------------------------------------
+
+def test_tune_five_iterations_is_unconverged_exit_6(capfd):
+    """`tune --starts 1 --max-iter 5 --json`: no start converges in 5 iterations (IPOPT says
+    Maximum_Iterations_Exceeded for each), so the verified best design is 'unconverged', exit 6,
+    and the comparison does not call it tuned. stderr has one progress line per start of each
+    tuning: 2 for dobc, 2 for the comparison's backstepping tuning."""
+    code, out, err = _run(capfd, ["tune", "--starts", "1", "--max-iter", "5", "--jobs", "1", "--json"])
+    res = json.loads(out)
+    rows = _check_contract(res)
+    assert all(not s["status"].startswith(("Solve_Succeeded", "Solved_To_Acceptable")) for s in res["starts"])
+    assert res["status"] == "unconverged" and code == 6, res["message"]
+    assert rows[4]["source"] == "unconverged" and rows[4]["at_bounds"] == res["at_bounds"]
+    mine = [ln for ln in err.splitlines() if ln.startswith("[dobc] ")]
+    assert len(mine) == len(res["starts"]) == 2, err
+    for k, ln in enumerate(mine, 1):
+        assert ln.startswith(f"[dobc] {k}/2 done")
+        obj = float(ln.split("objective ")[1].split(",")[0])
+        assert any(s["objective"] == pytest.approx(obj, rel=1e-4) for s in res["starts"]), ln
+    assert len([ln for ln in err.splitlines() if ln.startswith("[comparison] ")]) == 2
+
+
+def test_tune_lists_gains_on_the_bound_given(capfd):
+    """`--fix eps1=1 --bound lambda1=100:1000 --bound lambda2=1:50` with --no-theorem: the JSON's
+    at_bounds is exactly the free gains within 1e-3 (relative) of the box given on the command
+    line (recomputed here from the reported gains), and the text table has the column."""
+    argv = ["tune", "--starts", "0", "--max-iter", "30", "--jobs", "1", "--no-theorem", "--fix", "eps1=1",
+            "--bound", "lambda1=100:1000", "--bound", "lambda2=1:50"]
+    code, out, err = _run(capfd, argv + ["--json"])
+    res = json.loads(out)
+    box = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
+           "lambda1": (100.0, 1000.0), "lambda2": (1.0, 50.0), "eps2": (1e-2, 1e3)}
+    g = dict(zip(["c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2"],
+                 res["gains"]["c"] + res["gains"]["lambda"] + res["gains"]["epsilon"]))
+    ref = {}
+    for n, (lo, hi) in box.items():
+        if abs(g[n] - lo) <= 1e-3 * lo:
+            ref[n] = "lower"
+        elif abs(g[n] - hi) <= 1e-3 * hi:
+            ref[n] = "upper"
+    assert res["at_bounds"] == ref
+    assert "eps1" not in res["at_bounds"]  # fixed, not searched
+    text = cli.comparison_table([cli_row for cli_row in _rows_from_json(res["comparison"])])
+    assert "at bounds" in text.splitlines()[0]
+
+
+def _rows_from_json(rows):
+    from dobtune.tune import ComparisonRow
+    return [ComparisonRow(**r) for r in rows]

@@ -1,7 +1,8 @@
 """The `dobtune` command.
 
 Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
-5 a tuned design failed its verification (tune), 130 interrupted.
+5 a tuned design failed its verification (tune), 6 the best design found is verified but no start
+converged to it (tune: unconverged), 130 interrupted.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from . import __version__
 from .errors import DobtuneError, InputError
 
 EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
+EXIT_UNCONVERGED = 6
 
 
 class _Parser(argparse.ArgumentParser):
@@ -162,15 +164,17 @@ def _gain_text(v):
 def comparison_table(rows):
     """The tuned-versus-paper comparison: one line per design, gains beside the metrics."""
     from .metrics import METRIC_NAMES
+    from .metrics import at_bounds_text
 
     header = ["design", "gains", "status", "c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2",
-              *METRIC_NAMES, "within limits"]
+              *METRIC_NAMES, "within limits", "at bounds"]
     body = []
     for r in rows:
         g = r.gains or {}
         gains = (g.get("c") or [None] * 4) + (g.get("lambda") or [None] * 2) + (g.get("epsilon") or [None] * 2)
         body.append([r.label, r.source, r.status] + [_gain_text(v) for v in gains]
-                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES] + [r.within_limits])
+                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES] + [r.within_limits]
+                    + [at_bounds_text(r.at_bounds) if r.at_bounds is not None else "-"])
     text = format_table(header, body)
     notes = [f"{r.label} [{r.source}] {r.status}: {r.reason}" for r in rows if r.reason]
     return text + ("\n\n" + "\n".join(notes) if notes else "")
@@ -236,8 +240,8 @@ def _count(option, lo):
 
 def cmd_tune(args):
     from .config import load_vehicle
-    from .tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, Limits, SolverSettings, TuningProblem,
-                       comparison)
+    from .tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
+                       TuningProblem, comparison)
 
     coords = args.coordinates or ("scaled" if args.controller == "dobc" else "physical")
     vehicle = load_vehicle(args.vehicle)
@@ -256,7 +260,7 @@ def cmd_tune(args):
         raise InputError(err.detail, source=err.source, key=f"{option} {rest}" if rest else option,
                          expected=err.expected, found=err.found) from None
     settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
-                              constraints=args.constraints)
+                              constraints=args.constraints, max_seconds=args.max_seconds)
     if not args.json:
         print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
@@ -276,6 +280,8 @@ def cmd_tune(args):
         print(comparison_table(rows))
     if main.status == STATUS_OPTIMAL:
         return EXIT_OK
+    if main.status == STATUS_UNCONVERGED:
+        return EXIT_UNCONVERGED
     return EXIT_INFEASIBLE if main.status == STATUS_INFEASIBLE else EXIT_FAILED
 
 
@@ -287,13 +293,20 @@ def _json_default(v):
 
 def tuning_summary(res):
     """A readable summary of a TuningResult."""
+    from .metrics import at_bounds_text
+
     lines = [f"status: {res.status} ({res.message})"]
-    if res.status != "optimal":
+    if res.status == "unconverged":
+        lines.append("NOT AN OPTIMUM: the gains below are within the limits and verified, but no "
+                     "start converged to them.")
+    elif res.status != "optimal":
         lines.append("NOT A TUNED DESIGN: the gains below are the least-violating point found.")
     g = res.evaluation.gains_dict() if res.evaluation else None
     if g:
         parts = [f"{k} = " + ", ".join(_gain_text(v) for v in vals) for k, vals in g.items() if vals]
         lines.append("gains: " + "; ".join(parts))
+        lines.append("at a bound of the search box: " + at_bounds_text(res.at_bounds)
+                     + ("  (the optimum would go further: widen --bound or accept it)" if res.at_bounds else ""))
     if res.constraints:
         lines.append("constraints (re-simulated):")
         for name, c in res.constraints.items():
@@ -407,6 +420,8 @@ def build_parser():
                    help="IPOPT iterations per start (50)")
     t.add_argument("--jobs", type=_count("--jobs", 1), default=min(2, os.cpu_count() or 1),
                    help="parallel processes for the starts (default: min(2, cores))")
+    t.add_argument("--max-seconds", type=_positive("--max-seconds"), default=None, metavar="S",
+                   help="time budget of each tuning: no start begins after it, IPOPT stops at it")
     t.add_argument("--t-end", type=_positive("--t-end"), default=3.0)
     t.add_argument("--dt", type=_positive("--dt"), default=1e-3)
     t.add_argument("--reltol", type=_positive("--reltol"), default=1e-8)

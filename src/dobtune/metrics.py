@@ -28,8 +28,22 @@ AGREEMENT_RTOL = 1e-5
 def tuned_source(status):
     """What a table's 'source' column calls the result of a tuning with ``status``: only an
     optimal one is a tuned design (``least-violating``: the best infeasible design found;
+    ``unconverged``: verified and within the limits, but no start converged to it;
     ``unverified``: verification failed)."""
-    return {"optimal": "tuned", "infeasible": "least-violating", "failed": "unverified"}.get(status, "not tuned")
+    return {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
+            "failed": "unverified"}.get(status, "not tuned")
+
+
+def at_bounds_text(flags):
+    """One table cell for :func:`dobtune.tune.at_bounds`: 'c1 c2 lower; lambda2 upper', or '-' when none."""
+    if not flags:
+        return "-"
+    parts = []
+    for side in ("lower", "upper"):
+        names = [n for n, s in flags.items() if s == side]
+        if names:
+            parts.append(" ".join(names) + " " + side)
+    return "; ".join(parts)
 
 
 def rms(integral, t_end):

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import GAIN_NAMES
 from .errors import InputError
-from .metrics import METRIC_NAMES, METRIC_UNITS, tuned_source
+from .metrics import METRIC_NAMES, METRIC_UNITS, at_bounds_text, tuned_source
 from .runner import atomic_write
 from .study import FIGURES, TABLE_FORMATS, expand_sweep
 
@@ -39,8 +39,8 @@ KEY_UNITS = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg
              "vehicle.tire_stiffness": "N/m", "vehicle.damping": "N s/m"}
 #: limit keys whose sweep makes the objective-versus-travel front meaningful
 PARETO_KEYS = ("limits.travel", "limits.force")
-#: tuning outcomes whose re-simulated design is shown (infeasible: least-violating, flagged)
-SHOWN_TUNED = ("optimal", "infeasible")
+#: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
+SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison)\.(csv|md|tex|json)$"
                     r"|^(responses|force|disturbance|sweep|pareto)_.*\.(png|pdf)$")
 
@@ -190,7 +190,9 @@ def _row(point, source, result, status, metrics, reason, trajectory):
            "coordinates": result.get("coordinates"), "source": tuned_source(status) if source == "tuned" else source,
            "_role": source, "status": status,
            **_gain_values(result.get("gains")), "theorem": result.get("theorem_conditions"),
-           "max_abs_gain": diag.get("max_abs_gain")}
+           "max_abs_gain": diag.get("max_abs_gain"),
+           # tuned rows: {gain: 'lower' | 'upper'} on a bound of the search box ({} none; None n/a)
+           "at_bounds": result.get("at_bounds") if source == "tuned" else None}
     row.update({k: None for k in METRIC_NAMES})
     row.update(metrics or {})
     row.update(_margins(metrics, limits))
@@ -315,8 +317,9 @@ def key_columns(results):
 
 
 def gain_columns():
-    """c1..c4, lambda1, lambda2 (1/s), eps1, eps2."""
-    return [_col(g, "1/s" if g[0] in "cl" else None, _GAIN_LATEX[g], numeric=True) for g in GAIN_NAMES]
+    """c1..c4, lambda1, lambda2 (1/s), eps1, eps2, and which tuned gains are at a search bound."""
+    return ([_col(g, "1/s" if g[0] in "cl" else None, _GAIN_LATEX[g], numeric=True) for g in GAIN_NAMES]
+            + [_col("at_bounds", latex="at bounds", title="at bounds")])
 
 
 def extra_metrics(rows):
@@ -397,7 +400,10 @@ def _display_cell(row, col, fmt, notes):
     """Markdown/LaTeX cell: hidden metrics say the status; the status cell carries the note."""
     if col.metric and not row["_shown"]:
         return row["status"]
-    text = _plain(row.get(col.key), fmt)
+    value = row.get(col.key)
+    if col.key == "at_bounds" and value is not None:
+        value = at_bounds_text(value)
+    text = _plain(value, fmt)
     if col.key == "status" and row.get("reason"):
         k = notes.setdefault(row["reason"], len(notes) + 1)
         text += f"\\textsuperscript{{{k}}}" if fmt == "latex" else f" ({k})"
@@ -436,9 +442,12 @@ _EXPLAIN = {
     "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
               "of the per-scenario objective) and is evaluated here on every scenario of the study; "
               "rows 'mean' and 'worst' summarise each design.",
-    "gains": "source: fixed = the study's gains, tuned = the tuned design (least-violating or unverified "
-             "when the tuning did not end optimal: not a tuned design), paper = the published gains "
-             "evaluated beside a tuned point; '-' = gain not used; theorem = the theorem's conditions hold.",
+    "gains": "source: fixed = the study's gains, tuned = the tuned design (unconverged: within the limits "
+             "and verified but no start converged to it; least-violating or unverified when the tuning "
+             "did not end optimal: not a tuned design), paper = the published gains "
+             "evaluated beside a tuned point; '-' = gain not used; theorem = the theorem's conditions hold; "
+             "at bounds = tuned gains on the lower/upper bound of their search box (the optimum would "
+             "go further: widen the box or accept it).",
     "metrics": "Margins are (limit - value)/limit for suspension travel and force (negative: limit "
                "exceeded). Refused or failed designs show no metrics.",
     "comparison": "Each tuned point: the published gains (paper) and the tuned gains, same metrics; "
@@ -579,7 +588,7 @@ def robust_rows(results):
         vals = []
         for e in evs:
             m = e.get("metrics")
-            ok = p.get("status") == "optimal"
+            ok = p.get("status") in ("optimal", "unconverged")  # verified designs
             shown = m is not None and ok
             row = dict(base, scenario=e["name"], status=e["status"] if ok else p.get("status"),
                        reason=e.get("reason"), _shown=shown, objective=e.get("objective"), **(m or {}))

@@ -82,7 +82,7 @@ def _trajectory(traj):
             "signals": sig}
 
 
-def execute_point(objects, controller, meta, tune_jobs=1):
+def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
     """Run one point (in any process). Returns the result document (a dict).
 
     Parameters
@@ -93,12 +93,16 @@ def execute_point(objects, controller, meta, tune_jobs=1):
         The point's controller block.
     meta : dict
         hash, labels and configuration, copied into the result.
+    tune_jobs : int
+        Processes for a tuned point's starts.
+    progress : callable, optional
+        ``progress(k, n, StartResult)`` after each start of a tuned point.
     """
     t0 = time.perf_counter()
     out = dict(meta)
     out["format"] = RESULT_VERSION
     try:
-        _execute(objects, controller, meta, tune_jobs, out)
+        _execute(objects, controller, meta, tune_jobs, out, progress)
     except Exception as err:  # noqa: BLE001 - a point that crashes is recorded, the run goes on
         out.update({"mode": "error", "status": "error", "result": None, "paper": None,
                     "trajectory": None, "error": f"{type(err).__name__}: {err}"[:2000]})
@@ -106,7 +110,7 @@ def execute_point(objects, controller, meta, tune_jobs=1):
     return _clean(out)
 
 
-def _execute(objects, controller, meta, tune_jobs, out):
+def _execute(objects, controller, meta, tune_jobs, out, progress=None):
     from .design import Gains
     from .evaluation import evaluate
     from .tune import tune
@@ -115,7 +119,8 @@ def _execute(objects, controller, meta, tune_jobs, out):
     if "problem" in objects:
         pb = objects["problem"]
         settings = replace(objects["settings"], jobs=tune_jobs)
-        res = tune(pb, settings, extra_starts=[objects.get("initial")] if objects.get("initial") else None)
+        res = tune(pb, settings, progress,
+                   extra_starts=[objects.get("initial")] if objects.get("initial") else None)
         out["mode"] = "robust" if objects.get("evaluate_on") else "tuned"
         out["status"] = res.status
         out["result"] = res.as_dict()
@@ -178,13 +183,35 @@ def _now():
 
 
 class Progress:
-    """A progress line on stderr: points done of total, the current point, ETA."""
+    """A progress line on stderr: points done of total, the current point, ETA.
 
-    def __init__(self, total, stream=None, enabled=True):
-        self.total, self.done, self.t0 = total, 0, time.perf_counter()
+    The ETA is the mean time of the points computed in this run times the points left: cached
+    points (finished earlier) take no time and are not counted in the rate. ``clock`` (default
+    ``time.perf_counter``) is injectable for tests.
+    """
+
+    def __init__(self, total, stream=None, enabled=True, clock=None):
+        self.clock = clock or time.perf_counter
+        self.total, self.done, self.cached = total, 0, 0
+        self.t0 = self.t_rate = self.clock()  # t_rate: when computing (not reading cache) began
         self.stream = stream or sys.stderr
         self.enabled = enabled
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def eta(self):
+        """Seconds left (None before any point was computed in this run)."""
+        computed = self.done - self.cached
+        if computed <= 0:
+            return None if self.done < self.total else 0.0
+        return (self.clock() - self.t_rate) / computed * (self.total - self.done)
+
+    def start_done(self, label, k, n, result):
+        """A line for a finished start inside a tuned point: start k of n, objective, seconds."""
+        if not self.enabled:
+            return
+        obj = f"{result.objective:.5g}" if math.isfinite(result.objective) else "-"
+        print(f"  {label}: start {k} of {n} done: {result.status}, objective {obj}, "
+              f"{result.seconds:.1f} s", file=self.stream, flush=True)
 
     def _bar(self, width=24):
         frac = self.done / self.total if self.total else 1.0
@@ -193,14 +220,17 @@ class Progress:
 
     def update(self, label, status, skipped=False):
         self.done += 1
+        if skipped:
+            self.cached += 1
+            if self.done == self.cached:  # nothing computed yet: the rate clock starts after it
+                self.t_rate = self.clock()
         if not self.enabled:
             return
-        elapsed = time.perf_counter() - self.t0
-        rate = elapsed / self.done if self.done else 0
-        eta = rate * (self.total - self.done)
+        elapsed = self.clock() - self.t0
+        eta = self.eta()
         what = "cached" if skipped else status
         line = (f"{self._bar()} {self.done}/{self.total} {label}: {what}  "
-                f"elapsed {elapsed:.0f} s, ETA {eta:.0f} s")
+                f"elapsed {elapsed:.0f} s, ETA {'?' if eta is None else f'{eta:.0f}'} s")
         print(line, file=self.stream, flush=True)
 
 
@@ -305,8 +335,10 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         elif jobs > 1 and len(todo) > 1:
             _run_pool(todo, payload, finish, jobs)
         else:
+            # one point at a time: the point's starts use the --jobs processes
             for p in todo:
-                finish(p, execute_point(*payload(p)))
+                finish(p, execute_point(*payload(p), tune_jobs=jobs,
+                                        progress=lambda k, n, r, lab=p.label: bar.start_done(lab, k, n, r)))
     except KeyboardInterrupt:
         manifest["status"] = "interrupted"
         manifest["finished"] = _now()

@@ -178,6 +178,7 @@ SOLVER = _map("Solver settings", {
     "reltol": _num("CVODES relative tolerance", default=1e-8),
     "abstol": _num("CVODES absolute tolerance", default=1e-10),
     "ipopt": {"kind": "free", "desc": "extra IPOPT options (name: value)", "default": {}},
+    "max_seconds": _num("time budget of each tuned point, s (none by default)", default=None),
 })
 
 SWEEP = _map("Sweeps over dotted keys (e.g. limits.travel, vehicle.body_mass)", {
@@ -875,7 +876,8 @@ class Point:
                 self.objects["settings"] = SolverSettings(
                     starts=solver["starts"], seed=solver["seed"], max_iter=solver["max_iter"],
                     tol=solver["tol"], constraints=solver["constraints"],
-                    ipopt=tuple(sorted((solver.get("ipopt") or {}).items())))
+                    ipopt=tuple(sorted((solver.get("ipopt") or {}).items())),
+                    max_seconds=solver.get("max_seconds"))
                 self.objects["initial"] = dict(tune.get("initial") or {})
             else:
                 g = c.get("gains") or {}

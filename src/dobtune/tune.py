@@ -49,6 +49,36 @@ PROJECTION_CAP = 1e-2
 VERIFY_RTOL = 1e-4
 
 STATUS_OPTIMAL, STATUS_INFEASIBLE, STATUS_FAILED = "optimal", "infeasible", "failed"
+#: a verified feasible design that no start converged to (IPOPT ran out of iterations or time)
+STATUS_UNCONVERGED = "unconverged"
+#: IPOPT return statuses that count as a converged start
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: an unconverged best start yields to a converged one whose objective is this close (relative)
+SAME_OPTIMUM_RTOL = 1e-5
+#: a gain within this fraction (relative) of a bound of its search box is reported as at it
+AT_BOUND_RTOL = 1e-3
+
+
+def at_bounds(problem, gains):
+    """The free gains of ``problem`` on a bound of their search box: {name: 'lower' | 'upper'}.
+
+    ``gains`` is a full gain vector (GAIN_NAMES order) or a {name: value} mapping. A gain is at a
+    bound when it is within :data:`AT_BOUND_RTOL` (relative) of it: the optimum would go further
+    if the box let it.
+    """
+    values = gains if isinstance(gains, dict) else dict(zip(GAIN_NAMES, gains))
+    out = {}
+    for name in problem.free:
+        v = values.get(name)
+        if v is None or not math.isfinite(v):
+            continue
+        lo, hi = problem.bound(name)
+        if abs(v - lo) <= AT_BOUND_RTOL * lo:
+            out[name] = "lower"
+        elif abs(v - hi) <= AT_BOUND_RTOL * hi:
+            out[name] = "upper"
+    return out
+
 
 
 def gains_used(controller):
@@ -236,6 +266,9 @@ class SolverSettings:
         designs needing more are treated as evaluation errors, so IPOPT backs off.
     ipopt : tuple of (key, value)
         Extra IPOPT options.
+    max_seconds : float or None
+        Time budget of the whole tuning (all starts), s: no start begins after it is spent, and
+        a running start's IPOPT stops at it (``max_wall_time``); such a start is not converged.
     """
 
     starts: int = 8
@@ -249,8 +282,13 @@ class SolverSettings:
     ks_rho: float = 2000.0
     max_steps: int = 5000
     ipopt: tuple = ()
+    max_seconds: float | None = None
 
     def __post_init__(self):
+        v = self.max_seconds
+        if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
+                              or not math.isfinite(v) or v <= 0):
+            raise InputError(key="max_seconds", expected="a positive number of seconds", found=repr(v))
         for k, lo in (("starts", 0), ("jobs", 1), ("max_iter", 1), ("max_steps", 100)):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, int) or v < lo:
@@ -424,9 +462,17 @@ class TuningNLP:
                  "hessian_approximation": settings.hessian, "acceptable_tol": 1e-4,
                  "acceptable_iter": 5, "mu_strategy": "adaptive", "sb": "yes"}
         ipopt.update(dict(settings.ipopt))
-        self.solver = _casadi.ipopt("tune", {"x": ca.vertcat(w, s), "f": s, "g": self._g_all},
-                                    {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
-                                     "show_eval_warnings": False})
+        self._nlp = {"x": ca.vertcat(w, s), "f": s, "g": self._g_all}
+        self._ipopt_options = ipopt
+        self.solver = self._ipopt()
+
+    def _ipopt(self, max_wall_time=None):
+        """The IPOPT solver; with ``max_wall_time`` (s) one that stops at that much wall time."""
+        ipopt = dict(self._ipopt_options)
+        if max_wall_time is not None:
+            ipopt["max_wall_time"] = float(max_wall_time)
+        return _casadi.ipopt("tune", self._nlp, {"ipopt": ipopt, "print_time": False,
+                                                 "error_on_fail": False, "show_eval_warnings": False})
 
     def theta(self, w):
         th = self.base.copy()
@@ -525,21 +571,26 @@ class TuningNLP:
             for sim in self._sims:
                 sim.eager_jacobian = False
 
-    def solve(self, theta0):
-        """One IPOPT run from a full gain vector; returns a :class:`StartResult`."""
+    def solve(self, theta0, deadline=None):
+        """One IPOPT run from a full gain vector; returns a :class:`StartResult`.
+
+        ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
         w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
+        solver = self.solver
+        if deadline is not None:
+            solver = self._ipopt(max(deadline - time.monotonic(), 1e-3))
         try:
             f0, g0 = self.evaluate_fg(w0)
             f0 = float(f0)
             v0 = self.violation(g0)
             ne = self._n_epi
             with _casadi.silenced(), self._eager_jacobians():
-                sol = self.solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
+                sol = solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
                                   ubx=np.append(self.ubx, np.inf),
                                   lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
                                   ubg=np.concatenate([self.ubg, np.zeros(ne)]))
-            stats = self.solver.stats()
+            stats = solver.stats()
             w = np.array(sol["x"], dtype=float).ravel()[:-1]
             fval, g = self.evaluate_fg(w)
             fval = float(fval)
@@ -579,7 +630,9 @@ class StartResult:
 
     @property
     def converged(self):
-        return self.status.split(" (")[0] in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        """IPOPT reported success or an acceptable level, and its end point is the result (not
+        a start kept because the end point was worse)."""
+        return self.status in CONVERGED_STATUSES
 
     @property
     def feasible(self):
@@ -635,12 +688,16 @@ def start_points(nlp, extra=None):
 _WORKER_NLP = {}
 
 
-def _solve_in_worker(problem, settings, theta0, index):
+def _solve_in_worker(problem, settings, theta0, index, deadline=None):
+    """One start in a worker process; None when the time budget ran out before it began
+    (``deadline`` is a ``time.monotonic()`` value: the clock is system-wide on Linux)."""
+    if deadline is not None and time.monotonic() >= deadline:
+        return None
     key = (problem, settings)
     if key not in _WORKER_NLP:
         _WORKER_NLP.clear()
         _WORKER_NLP[key] = TuningNLP(problem, settings)
-    res = _WORKER_NLP[key].solve(theta0)
+    res = _WORKER_NLP[key].solve(theta0, deadline)
     res.index = index
     return res
 
@@ -651,7 +708,9 @@ class TuningResult:
 
     Attributes
     ----------
-    status : {'optimal', 'infeasible', 'failed'}
+    status : {'optimal', 'unconverged', 'infeasible', 'failed'}
+        optimal: the best start converged (IPOPT success or acceptable level) and passed the
+        verification; unconverged: verified and within the limits, but no start converged to it.
     gains : Gains
     metrics : dict or None
         From the independent re-simulation.
@@ -680,18 +739,34 @@ class TuningResult:
     seconds: float
     theorem_conditions: bool | None = None
     scenario_results: list = field(default_factory=list)
+    starts_skipped: int = 0
+
+    @property
+    def at_bounds(self):
+        """Free gains of the result on a bound of their search box: {name: 'lower' | 'upper'}."""
+        return at_bounds(self.problem, self.gains.vector()) if self.evaluation else {}
+
+    def time_budget(self):
+        """The time budget and what it did, or None without one."""
+        if self.settings.max_seconds is None:
+            return None
+        return {"max_seconds": self.settings.max_seconds, "starts_run": len(self.starts),
+                "starts_skipped": self.starts_skipped,
+                "exceeded": self.starts_skipped > 0 or any("WallTime" in s.status for s in self.starts)}
 
     def as_dict(self):
         pb = self.problem
         return {"controller": pb.controller, "coordinates": pb.coordinates, "status": self.status,
                 "message": self.message,
                 "gains": self.evaluation.gains_dict() if self.evaluation else None,
+                "at_bounds": self.at_bounds,
                 "metrics": self.metrics, "constraints": self.constraints,
                 "theorem_conditions": self.theorem_conditions,
                 "diagnostics": self.evaluation.assessment.diagnostics.as_dict() if self.evaluation else None,
                 "starts": [s.as_dict() for s in self.starts],
                 "scenarios": self.scenario_results,
                 "aggregate": pb.aggregate,
+                "time_budget": self.time_budget(),
                 "seconds": round(self.seconds, 3),
                 "settings": {"problem": pb.describe(), "solver": asdict(self.settings),
                              "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}
@@ -734,7 +809,7 @@ def tune(problem=None, settings=None, progress=None, extra_starts=None):
         Default: dobc in scaled coordinates on the paper's car and bump, 0.08 m and 2500 N.
     settings : SolverSettings, optional
     progress : callable, optional
-        Called as ``progress(k, n, StartResult)`` when each start finishes.
+        Called as ``progress(k, n, StartResult)`` when each start finishes (k-th finished of n).
     extra_starts : list of dict, optional
         More start points, {gain name: value} (others at the paper's values), projected.
 
@@ -745,34 +820,57 @@ def tune(problem=None, settings=None, progress=None, extra_starts=None):
     problem = problem or TuningProblem()
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
+    deadline = None if settings.max_seconds is None else time.monotonic() + settings.max_seconds
     nlp = TuningNLP(problem, settings)
     extra = list(extra_starts or [])
     if problem.warm_start:
         # tune on the one scenario first (cheap); its design becomes a start of the full problem
         one = next(sc for sc in problem.scenarios if sc.name == problem.warm_start)
-        pre = tune(replace(problem, scenarios=(one,), warm_start=None), settings)
+        pre_settings = settings if deadline is None else replace(
+            settings, max_seconds=max(deadline - time.monotonic(), 1e-3))
+        pre = tune(replace(problem, scenarios=(one,), warm_start=None), pre_settings)
         if pre.status == STATUS_OPTIMAL:
             extra.append({n: v for n, v in zip(GAIN_NAMES, pre.gains.vector()) if n in nlp.free})
     starts = start_points(nlp, extra)
     results = [None] * len(starts)
-    if settings.jobs > 1 and len(starts) > 1:
+    n = len(starts)
+    if settings.jobs > 1 and n > 1:
         import multiprocessing as mp
+        from concurrent.futures import as_completed
         ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-        with ProcessPoolExecutor(max_workers=min(settings.jobs, len(starts)), mp_context=ctx) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, th, k): k for k, th in enumerate(starts)}
-            from concurrent.futures import as_completed
-            for done, fut in enumerate(as_completed(futs), 1):
-                k = futs[fut]
-                results[k] = fut.result()
+        with ProcessPoolExecutor(max_workers=min(settings.jobs, n), mp_context=ctx) as ex:
+            futs = {ex.submit(_solve_in_worker, problem, settings, th, k, deadline): k
+                    for k, th in enumerate(starts)}
+            done = 0
+            for fut in as_completed(futs):
+                r = None if fut.cancelled() else fut.result()
+                if deadline is not None and time.monotonic() >= deadline:
+                    for f in futs:  # the budget is spent: starts not begun are not begun
+                        f.cancel()
+                if r is None:
+                    continue
+                results[futs[fut]] = r
+                done += 1
                 if progress:
-                    progress(done, len(starts), results[k])
+                    progress(done, n, r)
     else:
         for k, th in enumerate(starts):
-            results[k] = nlp.solve(th)
+            if k > 0 and deadline is not None and time.monotonic() >= deadline:
+                break  # the budget is spent (the first start always runs, so there is a result)
+            results[k] = nlp.solve(th, deadline)
             results[k].index = k
             if progress:
-                progress(k + 1, len(starts), results[k])
-    return _conclude(nlp, results, time.perf_counter() - t0)
+                progress(k + 1, n, results[k])
+    ran = [r for r in results if r is not None]
+    if not ran:  # every worker found the budget spent: run the first start (stopped at once)
+        ran = [nlp.solve(starts[0], deadline)]
+        ran[0].index = 0
+    res = _conclude(nlp, ran, time.perf_counter() - t0)
+    res.starts_skipped = n - len(ran)
+    if res.starts_skipped:
+        res.message += (f" The time budget of {settings.max_seconds:g} s was spent: "
+                        f"{res.starts_skipped} of {n} starts were not run.")
+    return res
 
 
 def _scenario_objective(problem, metrics, traj, norm):
@@ -810,6 +908,10 @@ def _conclude(nlp, results, seconds):
         # ties (to solver tolerance) go to the earliest start, so reruns pick the same one
         fmin = min(r.objective for r in feasible)
         best = next(r for r in feasible if r.objective <= fmin + 1e-9 * max(1.0, abs(fmin)))
+        if not best.converged:
+            # a start that converged to the same objective (to SAME_OPTIMUM_RTOL) reached it too
+            best = next((r for r in feasible if r.converged and r.objective
+                         <= fmin + SAME_OPTIMUM_RTOL * max(1.0, abs(fmin))), best)
     else:
         cands = [r for r in results if math.isfinite(r.violation)] or results
         best = min(cands, key=lambda r: r.violation)
@@ -869,8 +971,15 @@ def _conclude(nlp, results, seconds):
         return result(STATUS_FAILED, m, cons, "the re-simulated design breaks a limit the solver "
                       "reported as met.", per)
     n_conv = sum(r.converged for r in results)
-    return result(STATUS_OPTIMAL, m, cons, f"best of {len(results)} starts ({n_conv} converged); verified "
-                  f"by a fresh integrator at 100x tighter tolerances (objective agrees to {rel:.1e}).", per)
+    verified = (f"verified by a fresh integrator at 100x tighter tolerances (objective agrees to "
+                f"{rel:.1e})")
+    if not best.converged:
+        # within the limits and verified, but no start converged to it: not an optimum
+        return result(STATUS_UNCONVERGED, m, cons, f"best of {len(results)} starts ({n_conv} converged), "
+                      f"but its start did not converge ({best.status}); {verified}. More iterations "
+                      "(max_iter) or time (max_seconds) may improve it.", per)
+    return result(STATUS_OPTIMAL, m, cons, f"best of {len(results)} starts ({n_conv} converged); "
+                  f"{verified}.", per)
 
 
 @dataclass
@@ -886,6 +995,8 @@ class ComparisonRow:
     metrics: dict | None
     within_limits: bool | None
     reason: str | None = None
+    #: tuned rows: the free gains on a bound of their search box ({name: 'lower' | 'upper'})
+    at_bounds: dict | None = None
 
     def as_dict(self):
         return asdict(self)
@@ -909,7 +1020,8 @@ def _row_from_tuning(res):
     ev = res.evaluation
     return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
                          tuned_source(res.status), res.status, ev.gains_dict() if ev else None, res.metrics,
-                         _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message)
+                         _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message,
+                         res.at_bounds)
 
 
 def comparison(problem, settings=None, progress=None, tuned=None):
