@@ -52,7 +52,7 @@ controllers:
     coordinates: physical
     tune: {}
 limits: {travel: 0.08, force: 2500}
-solver: {starts: 0, max_iter: 10}
+solver: {starts: 0, max_iter: 30}
 sweep:
   grid:
     limits.travel: [0.07, 0.09]

@@ -101,9 +101,9 @@ def calls(monkeypatch):
     seen = []
     real = runner.execute_point
 
-    def counting(objects, controller, meta, tune_jobs=1, progress=None):
+    def counting(objects, controller, meta, **kwargs):
         seen.append(meta["label"])
-        return real(objects, controller, meta, tune_jobs=tune_jobs, progress=progress)
+        return real(objects, controller, meta, **kwargs)
 
     monkeypatch.setattr(runner, "execute_point", counting)
     return seen
@@ -311,11 +311,11 @@ def test_keyboard_interrupt_exits_130_and_resumes(tmp_path, fast, monkeypatch, c
     real = runner.execute_point
     seen = []
 
-    def interrupted(objects, controller, meta, tune_jobs=1):
+    def interrupted(objects, controller, meta, **kwargs):
         if len(seen) == 2:
             raise KeyboardInterrupt
         seen.append(meta["label"])
-        return real(objects, controller, meta, tune_jobs=tune_jobs)
+        return real(objects, controller, meta, **kwargs)
 
     monkeypatch.setattr(runner, "execute_point", interrupted)
     code = cli.main(["run", fast, "--out", out])
@@ -381,9 +381,9 @@ def test_point_that_raises_is_recorded_and_retried(tmp_path, fast, monkeypatch):
     seen = []
     real_ep = runner.execute_point
 
-    def counting(objects, controller, meta, tune_jobs=1):
+    def counting(objects, controller, meta, **kwargs):
         seen.append(meta["label"])
-        return real_ep(objects, controller, meta, tune_jobs=tune_jobs)
+        return real_ep(objects, controller, meta, **kwargs)
 
     monkeypatch.setattr(runner, "execute_point", counting)
     man = run_study(load_study(fast), out, progress=False)
