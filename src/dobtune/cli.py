@@ -109,7 +109,7 @@ def _sim_options(args):
 
 def cmd_simulate(args):
     from .config import load_vehicle
-    from .design import CONTROLLERS, Gains
+    from .design import CONTROLLERS
     from .evaluation import evaluate
 
     names = [n.strip() for n in args.controller.split(",") if n.strip()]
@@ -118,26 +118,108 @@ def cmd_simulate(args):
     for n in names:
         if n not in CONTROLLERS:
             raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
-    gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
-                  _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
-    if args.omega is not None and args.coordinates != "scaled":
-        raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
-                         found=f"--coordinates {args.coordinates}")
+    gains = _gains(args)
     vehicle = load_vehicle(args.vehicle)
     options = _sim_options(args)
+    implementation = load_implementation(args.implementation) if args.implementation else None
     if args.plot:
         _writable_folder("--plot", args.plot)
     evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, options=options,
                       omega=args.omega) for n in names]
+    implemented = None
+    if implementation is not None:
+        from .implementation import assess
+        implemented = [assess(e.loop.design, gains, implementation, options) if e.realizable else None
+                       for e in evals]
     if args.plot:
         from .plots import plot_evaluations
         paths = plot_evaluations(evals, args.plot)
         print(f"figures: {', '.join(paths)}", file=sys.stderr)
     if args.json:
-        print(json.dumps([e.as_dict() for e in evals], indent=2))
+        out = [e.as_dict() for e in evals]
+        for d, r in zip(out, implemented or ()):
+            d["implementation"] = r.as_dict() if r else None
+        print(json.dumps(out, indent=2, default=_json_default))
     else:
         print(simulation_table(evals))
+        if implemented is not None:
+            print(f"\non implementation '{implementation.name}':")
+            print(implemented_table(evals, implemented))
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _gains(args):
+    """The Gains of --c/--lambda/--epsilon, and --omega checked against --coordinates."""
+    from .design import Gains
+
+    gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
+                  _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
+    if args.omega is not None and args.coordinates != "scaled":
+        raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
+                         found=f"--coordinates {args.coordinates}")
+    return gains
+
+
+def load_implementation(spec):
+    """--implementation: a preset name (ideal, typical) or a YAML file holding the block (at the
+    top level or under an ``implementation:`` key)."""
+    from .config import load_yaml
+    from .implementation import PRESETS, Implementation
+
+    if spec in PRESETS:
+        return PRESETS[spec]
+    if not os.path.exists(spec):
+        raise InputError(key="--implementation", expected="a file or one of " + ", ".join(PRESETS),
+                         found=repr(spec))
+    data = load_yaml(spec, "implementation YAML file")
+    if isinstance(data, dict) and set(data) == {"implementation"}:
+        data = data["implementation"]
+    name = os.path.splitext(os.path.basename(spec))[0]
+    return Implementation.from_mapping(data, source=spec, name=name)
+
+
+def _rung_cells(r):
+    """Stability, margins, noise and two metrics of an assessed rung, for a table."""
+    if r is None:
+        return ["refused"] + ["-"] * 9
+    m, mg = r.metrics or {}, r.margins
+    return ["yes" if r.stable else "unstable", r.spectral_radius, mg["crossover"], mg["gain_margin"],
+            mg["phase_margin"], None if mg["delay_margin"] is None else 1e3 * mg["delay_margin"],
+            r.noise_force_rms, m.get("acc_rms"), m.get("force_peak"), m.get("susp_travel_peak")]
+
+
+RUNG_HEADER = ["stable", "spectral radius", "crossover [rad/s]", "gain margin", "phase margin [deg]",
+               "delay margin [ms]", "noise force RMS [N]", "acc_rms [m/s^2]", "force_peak [N]",
+               "susp_travel_peak [m]"]
+
+
+def implemented_table(evals, rungs):
+    """One row per controller: its assessment on one implementation."""
+    return format_table(["controller"] + RUNG_HEADER, [[e.label] + _rung_cells(r) for e, r in zip(evals, rungs)])
+
+
+def cmd_assess(args):
+    from .config import load_vehicle
+    from .evaluation import evaluate
+    from .implementation import assess_ladder
+
+    gains = _gains(args)
+    vehicle = load_vehicle(args.vehicle)
+    options = _sim_options(args)
+    ev = evaluate(args.controller, gains, args.coordinates, "nominal", vehicle, options=options,
+                  omega=args.omega)
+    if not ev.realizable:
+        print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
+        if args.json:
+            print("[]")
+        return EXIT_REFUSED
+    rungs = assess_ladder(ev.loop.design, gains, options)
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rungs], indent=2, default=_json_default))
+    else:
+        print(f"{ev.label} on '{vehicle.name}', paper bump, T = {options.t_end:g} s")
+        print(format_table(["rung"] + RUNG_HEADER, [[r.name] + _rung_cells(r) for r in rungs]))
+    return EXIT_OK
 
 
 def _writable_folder(option, path):
@@ -385,7 +467,25 @@ def build_parser():
     s.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
     s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
     s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    s.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="also run each design through an implementation: ideal, typical or a YAML file")
     s.set_defaults(func=cmd_simulate)
+
+    a = sub.add_parser("assess", help="run one design through the implementation ladder")
+    a.add_argument("--controller", default="dobc", choices=["dobc", "backstepping", "passive"])
+    a.add_argument("--c", default="40,40,40,40", help="c1..c4 in 1/s (default 40s)")
+    a.add_argument("--lambda", dest="lam", default="200,200", help="lambda1,lambda2 in 1/s (default 200s)")
+    a.add_argument("--epsilon", default="0.001,0.001", help="eps1,eps2; inf allowed (default 0.001s)")
+    a.add_argument("--coordinates", default="physical", choices=["physical", "scaled"])
+    a.add_argument("--omega", type=_positive("--omega"), default=None,
+                   help="time scale of scaled coordinates, rad/s")
+    a.add_argument("--t-end", type=_positive("--t-end"), default=3.0, help="horizon T, s (default 3)")
+    a.add_argument("--dt", type=_positive("--dt"), default=1e-3, help="output grid step, s (default 1e-3)")
+    a.add_argument("--reltol", type=_positive("--reltol"), default=1e-8, help=argparse.SUPPRESS)
+    a.add_argument("--abstol", type=_positive("--abstol"), default=1e-10, help=argparse.SUPPRESS)
+    a.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    a.add_argument("--json", action="store_true", help="print a JSON array, one object per rung")
+    a.set_defaults(func=cmd_assess)
 
     t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
     t.add_argument("--controller", default="dobc", choices=["dobc", "backstepping"])

@@ -67,6 +67,10 @@ SENSOR_SIGNALS = {"full": ("body", "wheel", "body_vel", "wheel_vel"),
                   "practical": ("body_acc", "wheel_acc", "deflection")}
 #: performance signals, evaluated on the loop's states (SI units)
 PERF_SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load")
+#: a pole whose real part is above -MARGINAL 1/s (time constant of 11 days) does not count as
+#: stable: such modes are marginal in exact arithmetic (e.g. the body height a loop on relative
+#: sensors cannot observe) and rounding decides their sign
+MARGINAL = 1e-6
 #: steps advanced at once by stacked matrix powers (linear loops without noise)
 BLOCK = 64
 
@@ -603,7 +607,8 @@ class ImplementedLoop:
         return float(np.max(np.linalg.eigvals(self.loop_matrix()).real))
 
     def stable(self):
-        return self.max_real_pole() < 0
+        """Every pole's real part below -:data:`MARGINAL` 1/s (a sampled loop's: log|z|/T)."""
+        return self.max_real_pole() < -MARGINAL
 
     def loop_transfer(self, omega):
         """L(j omega) = -(transfer from the force command back to the controller's command):
@@ -649,7 +654,7 @@ class ImplementedLoop:
             return out
 
         wgc, pms = [], []
-        for k, a, b, _ in roots(np.log(mag)):
+        for k, a, b, _ in roots(np.log(np.maximum(mag, 1e-300))):
             x = _refine(lambda lw: math.log(abs(self.loop_transfer(math.exp(lw))[0])), a, b)
             wk = math.exp(x)
             pm = (math.degrees(np.angle(self.loop_transfer(wk)[0])) + 180.0 + 180.0) % 360.0 - 180.0
