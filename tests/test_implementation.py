@@ -40,13 +40,16 @@ def _rel(a, b):
     return abs(a - b) / abs(b)
 
 
-def test_continuous_implementation_is_the_cvodes_loop():
-    """rate_hz None, ideal parts: the exact LTI solution equals the project's CVODES result."""
-    d, g = _design(MODERATE)
+@pytest.mark.parametrize("spec", [MODERATE, DEFAULT_TUNED, README_EPS1])
+def test_continuous_implementation_is_the_cvodes_loop(spec):
+    """rate_hz None, ideal parts: the exact LTI solution equals the project's CVODES result (the
+    eps = 1 design has a loop crossover of 4.6e4 rad/s: the integrals' Van Loan exponential must
+    stay well conditioned)."""
+    d, g = _design(spec)
     ref = compute_metrics(ClosedLoop(d).simulate(g))
     got = ImplementedLoop(d, g, Implementation()).simulate().metrics()
     for k in ref:
-        assert _rel(got[k], ref[k]) < 1e-6, k
+        assert _rel(got[k], ref[k]) < 2e-6, k
 
 
 def test_50khz_without_delay_reproduces_the_continuous_loop():

@@ -445,6 +445,16 @@ def cmd_schema(args):
     return EXIT_OK
 
 
+def _design_options(p):
+    """The gain and coordinate options shared by simulate and assess."""
+    p.add_argument("--c", default="40,40,40,40", help="c1..c4 in 1/s (default 40s)")
+    p.add_argument("--lambda", dest="lam", default="200,200", help="lambda1,lambda2 in 1/s (default 200s)")
+    p.add_argument("--epsilon", default="0.001,0.001", help="eps1,eps2; inf allowed (default 0.001s)")
+    p.add_argument("--coordinates", default="physical", choices=["physical", "scaled"])
+    p.add_argument("--omega", type=_positive("--omega"), default=None,
+                   help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
+
+
 def build_parser():
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
@@ -453,12 +463,7 @@ def build_parser():
     s = sub.add_parser("simulate", help="simulate controllers on the paper's bump")
     s.add_argument("--controller", default="passive,backstepping,dobc",
                    help="passive | backstepping | dobc, comma-separated (default: all three)")
-    s.add_argument("--c", default="40,40,40,40", help="c1..c4 in 1/s (default 40s)")
-    s.add_argument("--lambda", dest="lam", default="200,200", help="lambda1,lambda2 in 1/s (default 200s)")
-    s.add_argument("--epsilon", default="0.001,0.001", help="eps1,eps2; inf allowed (default 0.001s)")
-    s.add_argument("--coordinates", default="physical", choices=["physical", "scaled"])
-    s.add_argument("--omega", type=_positive("--omega"), default=None,
-                   help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
+    _design_options(s)
     s.add_argument("--observer", default="nominal", choices=["nominal", "printed"])
     s.add_argument("--t-end", type=_positive("--t-end"), default=3.0, help="horizon T, s (default 3)")
     s.add_argument("--dt", type=_positive("--dt"), default=1e-3, help="output grid step, s (default 1e-3)")
@@ -473,12 +478,7 @@ def build_parser():
 
     a = sub.add_parser("assess", help="run one design through the implementation ladder")
     a.add_argument("--controller", default="dobc", choices=["dobc", "backstepping", "passive"])
-    a.add_argument("--c", default="40,40,40,40", help="c1..c4 in 1/s (default 40s)")
-    a.add_argument("--lambda", dest="lam", default="200,200", help="lambda1,lambda2 in 1/s (default 200s)")
-    a.add_argument("--epsilon", default="0.001,0.001", help="eps1,eps2; inf allowed (default 0.001s)")
-    a.add_argument("--coordinates", default="physical", choices=["physical", "scaled"])
-    a.add_argument("--omega", type=_positive("--omega"), default=None,
-                   help="time scale of scaled coordinates, rad/s")
+    _design_options(a)
     a.add_argument("--t-end", type=_positive("--t-end"), default=3.0, help="horizon T, s (default 3)")
     a.add_argument("--dt", type=_positive("--dt"), default=1e-3, help="output grid step, s (default 1e-3)")
     a.add_argument("--reltol", type=_positive("--reltol"), default=1e-8, help=argparse.SUPPRESS)

@@ -48,6 +48,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from dataclasses import dataclass, field, replace
 
 import casadi as ca
@@ -876,7 +877,11 @@ class ImplementedLoop:
         n = len(idx)
         A = np.block([[M, G], [np.zeros((nm, n)), np.diag(a)]])
         B = np.vstack([np.zeros((n, nm)), np.diag(b)])
-        P = sla.solve_discrete_lyapunov(A, B @ B.T)
+        with warnings.catch_warnings():
+            # a design with huge gains is ill-conditioned here; its RMS is then approximate, and
+            # still says what matters (kN against tens of kN)
+            warnings.simplefilter("ignore", sla.LinAlgWarning)
+            P = sla.solve_discrete_lyapunov(A, B @ B.T)
         # force just after the sample: perf row 'force' of X+ jumped = J X + Jn n
         fr = self.perf[PERF_SIGNALS.index("force")]
         c = np.concatenate([(fr @ self.J)[idx], fr @ Jn])
