@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_tune.py
 	$(BIN)/python bench/bench_scenarios.py
 	$(BIN)/python bench/bench_sweep.py
+	$(BIN)/python bench/bench_assess.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -644,18 +644,14 @@ class ImplementedLoop:
             w[-1] = hi * (1 - 1e-9)
         L = self.loop_transfer(w)
         mag = np.abs(L)
-        ph = np.unwrap(np.angle(L))
 
-        def roots(g):
-            out = []
-            for k in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]:
-                a, b = math.log(w[k]), math.log(w[k + 1])
-                fun = lambda x: float(np.interp(x, [a, b], [g[k], g[k + 1]]))  # noqa: E731
-                out.append((k, a, b, fun))
-            return out
+        def brackets(g):
+            """(grid index, log w below, log w above) of each sign change of g on the grid."""
+            return [(k, math.log(w[k]), math.log(w[k + 1]))
+                    for k in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) < 0)[0]]
 
         wgc, pms = [], []
-        for k, a, b, _ in roots(np.log(np.maximum(mag, 1e-300))):
+        for k, a, b in brackets(np.log(np.maximum(mag, 1e-300))):
             x = _refine(lambda lw: math.log(abs(self.loop_transfer(math.exp(lw))[0])), a, b)
             wk = math.exp(x)
             pm = (math.degrees(np.angle(self.loop_transfer(wk)[0])) + 180.0 + 180.0) % 360.0 - 180.0
@@ -663,7 +659,7 @@ class ImplementedLoop:
             pms.append(pm)
         wpc, gms = [], []
         # phase crossovers: phase = -180 (mod 360) <=> Im(L) = 0 with Re(L) < 0
-        for k, a, b, _ in roots(L.imag):
+        for k, a, b in brackets(L.imag):
             if L.real[k] >= 0 and L.real[k + 1] >= 0:
                 continue
             x = _refine(lambda lw: float(self.loop_transfer(math.exp(lw))[0].imag), a, b)
@@ -671,7 +667,6 @@ class ImplementedLoop:
             if Lk.real < 0:
                 wpc.append(math.exp(x))
                 gms.append(1.0 / abs(Lk))
-        del ph
         res = {"crossover": max(wgc) if wgc else None, "gain_crossovers": wgc, "phase_margins": pms,
                "phase_crossovers": wpc, "gain_margins": gms}
         res["phase_margin"] = pms[int(np.argmin(np.abs(pms)))] if pms else None
