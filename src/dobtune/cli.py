@@ -107,10 +107,10 @@ def _sim_options(args):
     return SimOptions(t_end=args.t_end, dt=args.dt, reltol=args.reltol, abstol=args.abstol)
 
 
-def cmd_simulate(args):
+def _designs(args):
+    """(controller names, Gains, Vehicle) from the design options `simulate` and `response` share."""
     from .config import load_vehicle
     from .design import CONTROLLERS, Gains
-    from .evaluation import evaluate
 
     names = [n.strip() for n in args.controller.split(",") if n.strip()]
     if not names:
@@ -123,11 +123,52 @@ def cmd_simulate(args):
     if args.omega is not None and args.coordinates != "scaled":
         raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
                          found=f"--coordinates {args.coordinates}")
-    vehicle = load_vehicle(args.vehicle)
+    return names, gains, load_vehicle(args.vehicle)
+
+
+def parse_road_spec(text):
+    """A validated road mapping from ``TYPE,KEY=VALUE,...`` (e.g. ``iso8608,road_class=C,speed=20``).
+
+    Checked by the study format's road rules (types, keys, defaults filled in); a bad spec
+    raises InputError naming ``--road`` and the key.
+    """
+    from .study import ROAD, _Checker
+
+    parts = [p.strip() for p in str(text).split(",")]
+    spec = {"type": parts[0]}
+    for item in parts[1:]:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(key="--road", expected="TYPE,KEY=VALUE,...", found=repr(item))
+        try:
+            v = int(value)
+        except ValueError:
+            try:
+                v = float(value)
+            except ValueError:
+                v = value.strip()
+        spec[key.strip()] = v
+    chk = _Checker("--road", {})
+    out = chk.check(spec, ROAD, ["road"])
+    if chk.problems:
+        raise InputError(chk.problems[0])
+    return out
+
+
+def cmd_simulate(args):
+    from .evaluation import evaluate
+
+    names, gains, vehicle = _designs(args)
+    road = None
+    if args.road is not None:
+        from .study import make_road
+        road = make_road(parse_road_spec(args.road), os.path.join(os.getcwd(), "--road"))
+    if args.stationary:
+        return _stationary(args, names, gains, vehicle, road)
     options = _sim_options(args)
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, options=options,
+    evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, road=road, options=options,
                       omega=args.omega) for n in names]
     if args.plot:
         from .plots import plot_evaluations
@@ -137,6 +178,97 @@ def cmd_simulate(args):
         print(json.dumps([e.as_dict() for e in evals], indent=2))
     else:
         print(simulation_table(evals))
+    return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _stationary(args, names, gains, vehicle, road):
+    """`simulate --stationary`: exact RMS values on a stationary ISO 8608 road, no integration."""
+    from .frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
+
+    if road is None or road.describe().get("type") != "iso8608":
+        raise InputError(key="--stationary", expected="--road iso8608,... (a stationary random road)",
+                         found=repr(args.road))
+    if args.plot:
+        raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
+                         found=repr(args.plot))
+    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega, road) for n in names]
+    f1, f2 = band_hz(road)
+    out = []
+    for e in evals:
+        d = describe(e)
+        d["metrics"] = stationary_metrics(e, road)
+        d["settings"]["stationary"] = {"method": "integral of |H|^2 times the road PSD over its band",
+                                       "band_hz": [f1, f2]}
+        out.append(d)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        header = ["metric"] + [e.label for e in evals]
+        rows = [[k] + [d["metrics"][k] if d["metrics"] else "refused" for d in out]
+                for k in STATIONARY_METRICS]
+        rows.append(["stable"] + [e.assessment.diagnostics.stable for e in evals])
+        notes = [f"{e.label} refused: {e.assessment.reason}" for e in evals if not e.realizable]
+        print(f"stationary RMS on {road.describe()['road_class']} at {road.speed:g} m/s, "
+              f"band {f1:.4g}-{f2:.4g} Hz (SI units)")
+        print(format_table(header, rows) + ("\n\n" + "\n".join(notes) if notes else ""))
+    return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _frequencies(text):
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v) or v <= 0:
+            raise InputError(key="--freq", expected="positive frequencies in Hz, comma-separated", found=repr(p))
+        out.append(v)
+    if not out:
+        raise InputError(key="--freq", expected="positive frequencies in Hz, comma-separated", found=repr(text))
+    return out
+
+
+def cmd_response(args):
+    from .frequency import judge, transmissibility
+
+    names, gains, vehicle = _designs(args)
+    freq = _frequencies(args.freq)
+    if args.plot:
+        _writable_folder("--plot", args.plot)
+    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega) for n in names]
+    results = [transmissibility(e, freq) for e in evals]
+    if args.plot:
+        from .plots import plot_transmissibility
+        good = [r for r in results if r is not None]
+        passive = None
+        if good and not any(r.controller == "passive" for r in good):
+            passive = transmissibility(judge("passive", gains, vehicle=vehicle), freq)
+        paths = plot_transmissibility(good, args.plot, reference=passive) if good else []
+        print(f"figures: {', '.join(paths)}", file=sys.stderr)
+    if args.json:
+        out = []
+        for e, r in zip(evals, results):
+            if r is not None:
+                out.append(r.as_dict())
+            else:
+                from .frequency import describe
+                out.append(dict(describe(e), frequency_hz=None, magnitude=None))
+        print(json.dumps(out, indent=2))
+    else:
+        for e, r in zip(evals, results):
+            if r is None:
+                print(f"{e.label} refused: {e.assessment.reason}")
+                continue
+            print(f"{r.label}: |H| per metre of road height (wheel hop {r.wheel_hop_hz:.3g} Hz)")
+            header = ["f [Hz]", *r.magnitude]
+            step = max(1, len(r.frequency_hz) // 25) if freq is None else 1
+            rows = [[f, *(r.magnitude[k][i] for k in r.magnitude)]
+                    for i, f in enumerate(r.frequency_hz) if i % step == 0]
+            print(format_table(header, rows))
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
 
 
@@ -385,7 +517,24 @@ def build_parser():
     s.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
     s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
     s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    s.add_argument("--road", default=None, metavar="SPEC",
+                   help="road TYPE,KEY=VALUE,... with the study format's keys, e.g. iso8608,road_class=C,speed=20 "
+                        "(default: the paper's bump)")
+    s.add_argument("--stationary", action="store_true",
+                   help="exact stationary RMS values on the --road (iso8608) from its PSD; no integration")
     s.set_defaults(func=cmd_simulate)
+
+    fq = sub.add_parser("response", help="transmissibility from road height to the outputs")
+    fq.add_argument("--controller", default="passive,backstepping,dobc",
+                    help="passive | backstepping | dobc, comma-separated (default: all three)")
+    for action in s._actions:  # the design options exactly as simulate has them
+        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "observer", "vehicle"):
+            fq._add_action(action)
+    fq.add_argument("--freq", default=None, metavar="F1,F2,...",
+                    help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
+    fq.add_argument("--plot", default=None, metavar="DIR", help="write the figure (PNG and PDF) to DIR")
+    fq.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    fq.set_defaults(func=cmd_response)
 
     t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
     t.add_argument("--controller", default="dobc", choices=["dobc", "backstepping"])

@@ -114,8 +114,15 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
     vehicle = vehicle or Vehicle()
     gains = gains or Gains()
     options = options or SimOptions()
-    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
-    loop = ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)
+    loop = build_loop(controller, coordinates, observer, vehicle, road, omega, plant, weighting)
     a = assess(loop, gains, options, gain_cap=gain_cap)
     return Evaluation(controller, coordinates, observer, gains, design.theorem_conditions(gains), a,
                       loop, options)
+
+
+def build_loop(controller, coordinates, observer, vehicle, road=None, omega=None, plant=None,
+               weighting=None):
+    """The :class:`~dobtune.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
+    :func:`evaluate` simulates and the frequency analysis linearises)."""
+    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
+    return ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)

@@ -127,8 +127,11 @@ def _agree(a, b, rtol):
     return worst <= rtol, worst
 
 
-def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL):
+def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, simulate=True):
     """Judge a design and, when it can be computed faithfully, simulate it.
+
+    With ``simulate`` False only the gain cap and stability are judged (no metrics): what a
+    frequency-domain analysis needs.
 
     A design is refused (``realizable = False``, no metrics) when its largest feedback gain
     exceeds ``gain_cap``, when the closed loop is unstable, when CVODES fails, or when a freshly
@@ -154,6 +157,8 @@ def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL):
                       "d_hat2' = lambda2*g4r*(d2 - d_hat2) with g4r < 0, so the estimate diverges "
                       f"(a pole at {worst:+.4g} rad/s).")
         return Assessment(False, reason, diag, None)
+    if not simulate:
+        return Assessment(True, None, diag, None)
     try:
         traj = loop.simulate(gains, options)
         check = loop.simulate(gains, options.tighter(), fresh=True)

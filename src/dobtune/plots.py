@@ -331,3 +331,45 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
         fig.text(0.01, 0.005, note, fontsize=6, alpha=0.7)
     fig.tight_layout()
     return _save(fig, directory, stem)
+
+
+def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None):
+    """Log-log |H| from road height to body acceleration, Wk-weighted acceleration, suspension
+    travel, tire load and force, the wheel-hop frequency marked.
+
+    Parameters
+    ----------
+    results : list of Transmissibility
+        (:func:`dobtune.frequency.transmissibility`), drawn in order.
+    reference : Transmissibility, optional
+        Drawn first in black (the passive car), when ``results`` does not contain it.
+    """
+    import numpy as np
+
+    panels = [("acc", "body acceleration [m/s$^2$ per m]"),
+              ("acc_wk", "Wk-weighted acceleration [m/s$^2$ per m]"),
+              ("travel", "suspension travel [m per m]"), ("tire_load", "dynamic tire load [N per m]"),
+              ("force", "actuator force [N per m]")]
+    fig, axes = plt.subplots(3, 2, figsize=(10, 10), sharex=True)
+    lines = ([(reference, {"color": "black", "linestyle": "-", "linewidth": 1.2})] if reference else [])
+    lines += [(r, _style(i)) for i, r in enumerate(results)]
+    for ax, (key, ylabel) in zip(axes.flat, panels):
+        for r, style in lines:
+            m = np.asarray(r.magnitude[key], dtype=float)
+            if np.any(m > 0):  # the passive car has no force: nothing to draw on a log axis
+                ax.loglog(r.frequency_hz, np.where(m > 0, m, np.nan), label=r.label, **style)
+        f0 = (reference or results[0]).wheel_hop_hz
+        ax.axvline(f0, color="0.5", linestyle=":", linewidth=1)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0, 0].text(f0, 0.02, f" wheel hop {f0:.2f} Hz", transform=axes[0, 0].get_xaxis_transform(),
+                    fontsize=7, color="0.4")
+    axes[0, 0].legend(loc="best", fontsize=8)
+    axes.flat[-1].axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("frequency f [Hz]")
+    axes[1, 1].set_xlabel("frequency f [Hz]")
+    axes[1, 1].xaxis.set_tick_params(labelbottom=True)
+    fig.suptitle("Transmissibility from road height")
+    fig.tight_layout()
+    return _save(fig, directory, stem, note)
