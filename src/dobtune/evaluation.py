@@ -116,7 +116,7 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
     options = options or SimOptions()
     loop = build_loop(controller, coordinates, observer, vehicle, road, omega, plant, weighting)
     a = assess(loop, gains, options, gain_cap=gain_cap)
-    return Evaluation(controller, coordinates, observer, gains, design.theorem_conditions(gains), a,
+    return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
                       loop, options)
 
 
