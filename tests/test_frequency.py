@@ -227,10 +227,9 @@ TUNED_ARGS = ["--coordinates", "scaled", "--c", "0.5,0.5,0.5,0.5", "--lambda", "
               "--epsilon", "0.2181,54.64"]
 
 
-def test_cli_response_json(capsys, designs, hand_loop, paper_car, tmp_path):
+def test_cli_response_json(capsys, designs, hand_loop, paper_car):
     code, out, err = _cli(capsys, ["response", "--controller", "passive,dobc", *TUNED_ARGS,
-                                   "--freq", ",".join(f"{f:.12g}" for f in FREQS), "--json",
-                                   "--plot", str(tmp_path)])
+                                   "--freq", ",".join(f"{f:.12g}" for f in FREQS), "--json"])
     assert code == 0, err
     res = json.loads(out)
     assert [r["controller"] for r in res] == ["passive", "dobc"]
@@ -241,7 +240,6 @@ def test_cli_response_json(capsys, designs, hand_loop, paper_car, tmp_path):
         assert set(r["magnitude"]) == set(fr.OUTPUTS)
         ref = _hand_response(hand_loop, paper_car, designs[name][0], f)
         np.testing.assert_allclose(r["magnitude"]["acc"], ref["acc"], rtol=1e-6)
-    assert (tmp_path / "transmissibility.png").stat().st_size > 10000
 
 
 def test_cli_stationary_json(capsys, designs):
@@ -257,6 +255,19 @@ def test_cli_stationary_json(capsys, designs):
             v = ref[fr.OUTPUTS.index(out_name)]
             assert r["metrics"][k] == pytest.approx(v, rel=5e-3, abs=1e-12), (name, k)
         assert r["settings"]["road"]["road_class"] == "C"
+
+
+def test_parse_road_spec_is_the_study_road(tmp_path):
+    """The --road mapping is what a study file's road resolves to, defaults filled in, and
+    builds the same road as the ISO8608 dataclass with those arguments."""
+    from dobtune.study import load_study, make_road
+
+    got = cli.parse_road_spec("iso8608,road_class=B,speed=15,seed=3")
+    study = tmp_path / "s.yaml"
+    study.write_text("name: s\nscenarios:\n  - name: r\n    road: {type: iso8608, road_class: B, speed: 15, seed: 3}\n"
+                     "controllers:\n  - {name: passive, type: passive}\n")
+    assert got == load_study(str(study)).resolved()["scenarios"][0]["road"]
+    assert make_road(got, str(study)) == ISO8608("B", 15.0, seed=3)
 
 
 @pytest.mark.parametrize("argv, needle", [

@@ -361,7 +361,7 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
         f0 = (reference or results[0]).wheel_hop_hz
         ax.axvline(f0, color="0.5", linestyle=":", linewidth=1)
         ax.set_ylabel(ylabel)
-        ax.grid(True, which="both", alpha=0.3)
+        ax.grid(True, which="major", alpha=0.3)  # minor log grid lines cost seconds per panel
     axes[0, 0].text(f0, 0.02, f" wheel hop {f0:.2f} Hz", transform=axes[0, 0].get_xaxis_transform(),
                     fontsize=7, color="0.4")
     axes[0, 0].legend(loc="best", fontsize=8)
