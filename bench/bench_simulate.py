@@ -308,7 +308,48 @@ def main(argv=None):
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
           f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
+    print()
+    road_features(rep_d)
     return 0
+
+
+class _UnboundedBump(Bump):
+    """The paper's bump without a step bound (Road.max_step inf on every piece): the integrator
+    as it ran before roads bounded their steps, the baseline of :func:`road_features`."""
+
+    def max_step(self, i):
+        return math.inf
+
+
+def road_features(repeat):
+    """What bounding the step by the road's features costs: the warm simulate of the dobc design
+    on the paper's bump (its bump piece bounded by duration/4), on the same bump without a bound
+    (the baseline), and on a 10 000-knot table sampling the bump (one piece, the step bounded
+    by the 0.3 ms knot spacing). Verification runs (fresh, 100x tighter, half the shortest
+    feature on every piece) are timed for the bump and the table."""
+    from dobtune.metrics import assess
+    from dobtune.road import TableRoad
+
+    design = Design(Vehicle(), "dobc", "scaled")
+    t = np.linspace(0.0, OPTIONS.t_end, 10000)
+    bump = Bump()
+    roads = {"bump, no step bound (before)": _UnboundedBump(), "bump (duration/4 on the bump)": bump,
+             "10 000-knot table of the bump": TableRoad(tuple(t), tuple(bump(t)), "bench")}
+    print("road features (dobc scaled, T = 3 s, 1 ms grid): warm simulate, best of", repeat)
+    base = None
+    for label, road in roads.items():
+        loop = ClosedLoop(design, road=road)
+        loop.simulate(GAINS, OPTIONS)
+        secs, tr = best_of(lambda: loop.simulate(GAINS, OPTIONS), repeat)
+        base = base or secs
+        acc = math.sqrt(tr.integrals["acc"] / OPTIONS.t_end)
+        line = (f"  {label:<34}{secs * 1e3:8.2f} ms  {secs / base:5.2f}x  {tr.stats['nsteps']:6d} steps "
+                f"{tr.stats['pieces']} pieces  acc_rms {acc:.6g}")
+        if not isinstance(road, _UnboundedBump):
+            t0 = time.perf_counter()
+            a = assess(loop, GAINS, OPTIONS)
+            line += f"  assess {time.perf_counter() - t0:.2f} s (check max rel. diff {a.check['max_relative_difference']:.1e})"
+        print(line)
 
 
 if __name__ == "__main__":

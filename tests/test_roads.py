@@ -408,3 +408,103 @@ def test_step_between_coarse_grid_points_is_not_stepped_over(paper_car, hand_loo
     assert m_coarse["acc_rms"] > 0.1  # the step is seen (m/s^2)
     assert m_coarse["acc_rms"] == pytest.approx(m_fine["acc_rms"], rel=1e-6)
     assert m_coarse["acc_rms"] == pytest.approx(ref, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# No road feature is stepped over (issue 9, part 0)
+# ---------------------------------------------------------------------------------------------
+
+#: the issue's road: flat until 1.0 s, then a 2 cm (1 - cos) bump to 1.3 s; T = 3 s
+FLAT_BUMP = Bump(height=0.02, start=1.0, duration=0.3)
+
+
+def _write_table(tmp_path, times, name="flat_bump.csv"):
+    """A CSV sampling FLAT_BUMP at ``times``; heights from the closed form typed here."""
+    t = np.asarray(times, dtype=float)
+    h, s, d = FLAT_BUMP.height, FLAT_BUMP.start, FLAT_BUMP.duration
+    z = np.where((t >= s) & (t < s + d), 0.5 * h * (1 - np.cos(2 * np.pi * (t - s) / d)), 0.0)
+    path = tmp_path / name
+    path.write_text("time_s,height_m\n" + "".join(f"{a:.17g},{b:.17g}\n" for a, b in zip(t, z)))
+    return str(path)
+
+
+def _assert_same_metrics(m, ref, rtol, scale):
+    """Every metric within rtol, relative to the metric or (for zero ones) to ``scale``[unit]."""
+    for k, v in ref.items():
+        assert abs(m[k] - v) <= rtol * max(abs(v), scale.get(k, 0.0)), (k, m[k], v)
+
+
+FLAT_BUMP_SCALES = {"force_peak": 1.0, "force_rms": 1.0}  # N: zero for the passive car
+
+
+@pytest.mark.parametrize("spacing", ["uniform", "mixed"])
+def test_flat_then_bump_csv_road_gives_the_analytic_roads_metrics(tmp_path, paper_car, exact_response,
+                                                                  ref_metrics, hand_loop, spacing):
+    """The flat-then-bump CSV road gives the same metrics as the equivalent analytic road, to 1e-3.
+
+    The table samples the bump every 1 ms ('uniform', 3001 rows over [0, 3] s), or every 1 ms
+    only over [0.9, 1.4] s with 0.1 s rows on the flat stretches ('mixed': three integrator
+    pieces). Its C2 spline interpolant differs from the (1 - cos) bump by ~1e-9 m. References:
+    the analytic Bump through the same code, and the exact response of the hand-typed passive
+    car (expm of the exosystem-augmented loop, conftest). Before the fix the table gave
+    acc_rms = 0 (CVODES stepped from rest across the bump in one step)."""
+    from dobtune.evaluation import evaluate
+
+    if spacing == "uniform":
+        times = np.linspace(0.0, 3.0, 3001)
+    else:
+        times = np.concatenate([np.linspace(0.0, 0.9, 10)[:-1], np.linspace(0.9, 1.4, 501),
+                                np.linspace(1.4, 3.0, 17)[1:]])
+    road = read_road_csv(_write_table(tmp_path, times))
+    if spacing == "mixed":
+        assert road.breakpoints == pytest.approx((0.0, 0.9, 1.4, 3.0))
+        assert [road.max_step(i) for i in range(5)] == pytest.approx([math.inf, 0.1, 1e-3, 0.1, math.inf])
+    options = SimOptions(t_end=3.0)
+    table = evaluate("passive", vehicle=paper_car, road=road, options=options)
+    analytic = evaluate("passive", vehicle=paper_car, road=FLAT_BUMP, options=options)
+    assert table.realizable and analytic.realizable
+    assert table.metrics["acc_rms"] > 0.3  # m/s^2: the bump is seen
+    _assert_same_metrics(table.metrics, analytic.metrics, 1e-3, FLAT_BUMP_SCALES)
+    _, sig, integ = exact_response(hand_loop(paper_car, np.zeros(6)), FLAT_BUMP.height, FLAT_BUMP.start,
+                                   FLAT_BUMP.duration, options.grid(), nodes=16)
+    _assert_same_metrics(table.metrics, ref_metrics(sig, integ, 3.0), 1e-3, FLAT_BUMP_SCALES)
+
+
+def test_verification_run_does_not_share_a_stepped_over_feature(tmp_path, paper_car):
+    """A table road with the old blind spot (no step bound) gives zero response from rest; the
+    verification run bounds its step by half the knot spacing on every piece, sees the bump,
+    and the design is refused instead of being reported as verified."""
+    from dobtune.metrics import assess
+
+    class Blind(TableRoad):
+        def max_step(self, i):
+            return math.inf
+
+    good = read_road_csv(_write_table(tmp_path, np.linspace(0.0, 3.0, 3001)))
+    blind = Blind(good.times, good.heights, good.source, good.sha256)
+    assert blind.shortest_feature == pytest.approx(1e-3)  # from the knots, not from max_step
+    loop = ClosedLoop(Design(paper_car, "passive"), road=blind)
+    traj = loop.simulate(Gains(), SimOptions(t_end=3.0))
+    assert compute_metrics(traj)["acc_rms"] < 1e-6  # stepped over: the blind spot itself
+    a = assess(loop, Gains(), SimOptions(t_end=3.0))
+    assert not a.realizable and "tightened" in a.reason
+    assert a.check["max_step"] == pytest.approx(5e-4)
+
+
+@pytest.mark.parametrize("name", list(ROADS))
+def test_every_road_bounds_the_step_where_it_varies(name):
+    """On every piece where r is not constant the step bound resolves r: r sampled every bound
+    and linearly interpolated stays within a quarter of r's range on the piece of r itself
+    (sampled 200x finer), so no feature fits between two steps. Constant pieces (r the same at
+    64 points inside) may be unbounded."""
+    road = ROADS[name]
+    for i, a, b in road.intervals(0.0, 3.0):
+        if np.ptp(road(np.linspace(a, b, 66)[1:-1])) == 0.0:
+            continue
+        h = road.max_step(i)
+        assert math.isfinite(h) and h > 0, (name, i, h)
+        coarse = np.append(np.arange(a, b, h), b)
+        fine = np.linspace(a, b, 200 * coarse.size)
+        r = road(fine)
+        err = np.max(np.abs(np.interp(fine, coarse, road(coarse)) - r))
+        assert err <= 0.25 * np.ptp(r), (name, i, h, err, np.ptp(r))

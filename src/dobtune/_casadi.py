@@ -6,6 +6,7 @@ CasADi 3.6 moved the integrator's time grid from options into arguments; 3.8 cha
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
 
@@ -14,7 +15,8 @@ import casadi as ca
 CASADI_VERSION = ca.__version__
 
 
-def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sensitivity=None):
+def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sensitivity=None,
+               max_step=math.inf):
     """A CVODES integrator on an output grid (CasADi >= 3.6 signature).
 
     Parameters
@@ -28,6 +30,8 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
         Output times (> t0 or including t0), s.
     reltol, abstol : float
         CVODES tolerances.
+    max_step : float
+        The longest step CVODES may take, s (``max_step_size``; inf: unbounded).
     sensitivity : {'forward', 'adjoint'}, optional
         How the integrator is differentiated: 'forward' (default) lets CasADi propagate
         forward sensitivities; 'adjoint' asks it to prefer reverse mode (backward integration).
@@ -37,6 +41,8 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
             # CVODES warns (t + h = t) when a design the optimiser visits is extremely stiff;
             # failures still raise, and results are checked independently.
             "disable_internal_warnings": True}
+    if math.isfinite(max_step):
+        opts["max_step_size"] = float(max_step)
     if sensitivity == "adjoint":
         opts.update({"ad_weight": 1.0, "ad_weight_sp": 1.0})
     elif sensitivity == "forward":

@@ -16,3 +16,14 @@ def temporary_beside(path, prefix=".tmp-"):
     fd, tmp = tempfile.mkstemp(prefix=prefix, suffix=os.path.basename(path), dir=d)
     os.chmod(tmp, 0o666 & ~_UMASK)
     return fd, tmp
+
+
+def file_sha256(path):
+    """sha256 hex digest of a file's bytes (what a result's cache key records for each input file)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -132,7 +132,8 @@ def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL):
 
     A design is refused (``realizable = False``, no metrics) when its largest feedback gain
     exceeds ``gain_cap``, when the closed loop is unstable, when CVODES fails, or when a freshly
-    built integrator at 100x tighter tolerances disagrees with the result by more than ``rtol``.
+    built integrator at 100x tighter tolerances, its step bounded on every road piece by half the
+    road's shortest feature, disagrees with the result by more than ``rtol``.
     """
     from .simulate import SimOptions
 
@@ -156,13 +157,17 @@ def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL):
         return Assessment(False, reason, diag, None)
     try:
         traj = loop.simulate(gains, options)
-        check = loop.simulate(gains, options.tighter(), fresh=True)
+        # the check must not share the run's blind spots: besides 100x tighter tolerances its
+        # step is bounded on every piece (flat ones too) by half the road's shortest feature
+        check = loop.simulate(gains, options.tighter(), fresh=True,
+                              max_step=loop.road.shortest_feature / 2)
     except SimulationError as err:
         return Assessment(False, f"the integrator could not compute this design: {err}.", diag, None)
     m, m2 = compute_metrics(traj), compute_metrics(check)
     rtol = max(rtol, 1000 * options.reltol)
     ok, worst = _agree(m, m2, rtol)
     info = {"reltol": options.reltol / 100, "abstol": options.abstol / 100,
+            "max_step": loop.road.shortest_feature / 2 if math.isfinite(loop.road.shortest_feature) else None,
             "max_relative_difference": worst, "rtol": rtol}
     if not ok:
         reason = (f"CVODES results change by {worst:.1e} (relative) when the tolerances are tightened "

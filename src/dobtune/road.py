@@ -1,6 +1,8 @@
 """Road profiles: a CasADi expression of time per smooth piece, with the breakpoints between."""
 from __future__ import annotations
 
+import functools
+import hashlib
 import math
 import numbers
 from dataclasses import dataclass
@@ -24,6 +26,23 @@ class Road:
 
     #: times (s) where r or one of its derivatives is not smooth, ascending
     breakpoints: tuple = ()
+
+    def max_step(self, i):
+        """The longest integrator step allowed on piece i, s (``math.inf`` where r is constant).
+
+        Breakpoints alone do not stop CVODES from stepping over a feature inside a piece (from
+        rest on a flat stretch its error estimate is zero and its steps grow without bound, so
+        a bump later in the same piece is never evaluated): every piece where r varies bounds
+        the step by its shortest feature (a quarter of the shortest period or duration of an
+        analytic road, the knot spacing of a table).
+        """
+        return math.inf
+
+    @property
+    def shortest_feature(self):
+        """The smallest :meth:`max_step` over the pieces, s (``math.inf`` for a constant road):
+        the verification run bounds its step by half of this on every piece."""
+        return min((self.max_step(i) for i in range(len(self.breakpoints) + 1)), default=math.inf)
 
     def piece(self, i, t):
         """Expression of r on interval i (0 is before the first breakpoint)."""
@@ -88,6 +107,9 @@ class Bump(Road):
     @property
     def breakpoints(self):
         return (float(self.start), float(self.start + self.duration))
+
+    def max_step(self, i):
+        return self.duration / 4 if i == 1 else math.inf
 
     def piece(self, i, t):
         if i == 1:
@@ -198,6 +220,10 @@ class ISO8608(Road):
     def breakpoints(self):
         return (float(self.fade),)
 
+    def max_step(self, i):
+        # a quarter period of the fastest sinusoid, in the fade-in too
+        return 1.0 / (4 * self.n_max * self.speed)
+
     def _sum(self, t):
         n, a, ph = self.spectrum()
         w = 2 * np.pi * n * self.speed
@@ -228,6 +254,9 @@ class SmoothStep(Road):
     @property
     def breakpoints(self):
         return (float(self.start), float(self.start + self.rise))
+
+    def max_step(self, i):
+        return self.rise / 4 if i == 1 else math.inf
 
     def piece(self, i, t):
         if i == 0:
@@ -267,6 +296,11 @@ class SineSweep(Road):
         a, b = self.start, self.start + self.duration
         return tuple(sorted({float(a), float(a + tr), float(b - tr), float(b)}))
 
+    def max_step(self, i):
+        # a quarter period at the highest frequency, on the ramps too
+        inside = 0 < i < len(self.breakpoints)
+        return 1.0 / (4 * max(self.f_start, self.f_end)) if inside else math.inf
+
     def _chirp(self, t):
         tau = t - self.start
         k = (self.f_end - self.f_start) / self.duration
@@ -289,17 +323,53 @@ class SineSweep(Road):
                 "f_end": self.f_end, "start": self.start, "duration": self.duration, "ramp": self.ramp}
 
 
+#: a table's knot intervals are grouped into integrator pieces of spacings within this ratio
+TABLE_SPACING_RATIO = 2.0
+#: more groups than this and the table is one piece bounded by its smallest spacing (every
+#: piece costs an integrator to build)
+TABLE_MAX_PIECES = 32
+
+
+def _spacing_groups(times):
+    """Knot indices where a table's pieces start and end, and each piece's smallest spacing:
+    ([0, k1, ..., n-1], [h_0, h_1, ...]); consecutive knot intervals whose spacings stay within
+    :data:`TABLE_SPACING_RATIO` of each other share a piece."""
+    d = np.diff(np.asarray(times, dtype=float))
+    cuts, mins = [0], []
+    lo = hi = d[0]
+    for k in range(1, d.size):
+        a, b = min(lo, d[k]), max(hi, d[k])
+        if b > TABLE_SPACING_RATIO * a:
+            cuts.append(k)
+            mins.append(float(lo))
+            lo = hi = d[k]
+        else:
+            lo, hi = a, b
+    cuts.append(d.size)
+    mins.append(float(lo))
+    if len(mins) > TABLE_MAX_PIECES:
+        return [0, d.size], [float(d.min())]
+    return cuts, mins
+
+
 @dataclass(frozen=True)
 class TableRoad(Road):
     """A measured profile: heights at times (s), interpolated by a cubic B-spline (C2).
 
     Outside the table the height is held at its first and last value. Build it from a CSV file
-    with :func:`read_road_csv`.
+    with :func:`read_road_csv`. The integrator's step never exceeds the knot spacing (the
+    shortest feature a table can describe): the knot intervals are grouped into pieces of
+    similar spacing (within :data:`TABLE_SPACING_RATIO`), each bounded by its smallest one, so
+    a flat stretch followed by a bump is never stepped over and a dense table costs no piece
+    per knot.
+
+    ``sha256`` is the digest of the file's bytes it was read from (empty when built in code).
     """
 
     times: tuple = (0.0, 1.0)
     heights: tuple = (0.0, 0.0)
     source: str = ""
+    sha256: str = ""
 
     def __post_init__(self):
         t = np.asarray(self.times, dtype=float)
@@ -315,9 +385,23 @@ class TableRoad(Road):
             raise InputError(source=where, key=f"row {bad + 3}", expected="a strictly increasing abscissa",
                              found=f"{float(t[bad + 1]):g} after {float(t[bad]):g}")
 
+    @functools.cached_property
+    def _groups(self):
+        return _spacing_groups(self.times)
+
     @property
     def breakpoints(self):
-        return (float(self.times[0]), float(self.times[-1]))
+        return tuple(float(self.times[k]) for k in self._groups[0])
+
+    @property
+    def shortest_feature(self):
+        # straight from the knots, not from the pieces' bounds: the verification run must not
+        # share a mistake in the grouping
+        return float(np.min(np.diff(np.asarray(self.times, dtype=float))))
+
+    def max_step(self, i):
+        mins = self._groups[1]
+        return mins[i - 1] if 1 <= i <= len(mins) else math.inf
 
     def _spline(self):
         f = _EVALUATORS.get(("spline", self))
@@ -329,12 +413,12 @@ class TableRoad(Road):
     def piece(self, i, t):
         if i == 0:
             return _zero(t) + float(self.heights[0])
-        if i == 2:
+        if i == len(self.breakpoints):
             return _zero(t) + float(self.heights[-1])
         return self._spline()(t)
 
     def describe(self):
-        return {"type": "csv", "source": self.source, "rows": len(self.times),
+        return {"type": "csv", "source": self.source, "sha256": self.sha256, "rows": len(self.times),
                 "t_start": float(self.times[0]), "t_end": float(self.times[-1])}
 
 
@@ -342,16 +426,19 @@ def read_road_csv(path, speed=None):
     """A :class:`TableRoad` from a CSV file with a header naming the units.
 
     The header must be ``time_s,height_m`` or ``distance_m,height_m``; a distance column
-    needs ``speed`` (m/s) to become time.
+    needs ``speed`` (m/s) to become time. The road records the sha256 of the bytes it read.
     """
     import csv
+    import io
 
     p = str(path)
     try:
-        with open(p, newline="", encoding="utf-8") as fh:
-            rows = list(csv.reader(fh))
+        with open(p, "rb") as fh:
+            data = fh.read()
     except OSError as err:
         raise InputError(f"cannot be read ({err.strerror})", source=p) from None
+    try:
+        rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
     except UnicodeDecodeError:
         raise InputError("not UTF-8 text", source=p, expected="a CSV file") from None
     if not rows:
@@ -384,4 +471,4 @@ def read_road_csv(path, speed=None):
             raise InputError(source=p, key="speed", expected="a positive speed in m/s for a distance column",
                              found=repr(speed))
         xs = [x / speed for x in xs]
-    return TableRoad(tuple(xs), tuple(zs), p)
+    return TableRoad(tuple(xs), tuple(zs), p, hashlib.sha256(data).hexdigest())

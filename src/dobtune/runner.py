@@ -296,7 +296,8 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
     def payload(p):
         meta = {"hash": p.hash, "study": study.name, "case": p.case, "overrides": _clean(p.overrides),
                 "label": p.label, "scenario": p.scenario["name"], "controller": p.controller["name"],
-                "controller_type": p.controller["type"], "config": _clean(p.config)}
+                "controller_type": p.controller["type"], "config": _clean(p.config),
+                "input_files": p.input_files}
         return p.objects, p.controller, meta
 
     try:

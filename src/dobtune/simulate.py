@@ -232,8 +232,12 @@ class ClosedLoop:
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
         return np.array(self._jac(gains.vector()), dtype=float)
 
-    def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None):
+    def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None, max_step=math.inf):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
+
+        On each piece CVODES's step is bounded by the road's :meth:`~dobtune.road.Road.max_step`
+        there and by ``max_step`` (s), so no road feature is stepped over; the step budget
+        grows by the number of steps that bound forces.
 
         Returns a list of :data:`Segment` (integrator, index of grid points it outputs, whether
         its last output time is a grid point, extra-parameter function). ``fresh`` builds new
@@ -263,7 +267,7 @@ class ClosedLoop:
         """
         quads = tuple(self.quad_names if quads is None else quads)
         qsel = [self.quad_names.index(q) for q in quads]
-        key = (options, sensitivity, batch, quads)
+        key = (options, sensitivity, batch, quads, max_step)
         if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
@@ -316,8 +320,10 @@ class ClosedLoop:
             if sensitivity in ("forward", "adjoint"):
                 dae["quad"] = quad
             dil = math.sqrt(z.numel() / self.nx)  # see the docstring: error-test dilution
+            h = min(self.road.max_step(i), max_step)
+            budget = options.max_num_steps + (math.ceil((b - a) / h) if math.isfinite(h) else 0)
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / dil,
-                                   abstol=options.abstol / dil, max_num_steps=options.max_num_steps,
+                                   abstol=options.abstol / dil, max_num_steps=budget, max_step=h,
                                    sensitivity=None if sensitivity == "states" else sensitivity)
             segs.append(Segment(F, np.array(idx, dtype=int), end_on_grid, coef))
         if not fresh:
@@ -368,10 +374,11 @@ class ClosedLoop:
                 q = q + res["qf"][:, -1]
         return ca.hcat(cols), (q if nz == n else zk[n:] / QUAD_SCALE)
 
-    def simulate(self, gains, options=None, x0=None, fresh=False):
+    def simulate(self, gains, options=None, x0=None, fresh=False, max_step=math.inf):
         """Integrate from x0 (zero by default) over [0, T].
 
-        ``fresh`` uses newly built integrators (for independent checks).
+        ``fresh`` uses newly built integrators (for independent checks); ``max_step`` (s)
+        bounds CVODES's step on every piece, beyond the road's own bounds (see :meth:`segments`).
 
         Raises
         ------
@@ -390,11 +397,13 @@ class ClosedLoop:
         X[:, 0] = zk[:nx]
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
-        calls = self._calls.get(options) if not fresh else None
+        ckey = options if max_step == math.inf else (options, max_step)
+        calls = self._calls.get(ckey) if not fresh else None
         if calls is None:
-            calls = [_BufferedCall(seg.F, seg.idx) for seg in self.segments(options, fresh=fresh)]
+            calls = [_BufferedCall(seg.F, seg.idx)
+                     for seg in self.segments(options, fresh=fresh, max_step=max_step)]
             if not fresh:
-                self._calls[options] = calls
+                self._calls[ckey] = calls
         for call in calls:
             try:
                 zf = call(zk, pv)

@@ -494,7 +494,8 @@ def _configs_root(study_path):
     return candidates
 
 
-def _load_vehicle_ref(ref, study_path, chk):
+def _load_vehicle_ref(ref, study_path, chk, found=None):
+    """The vehicle mapping of a file reference; appends (reference, the file's path) to ``found``."""
     from .config import load_yaml
 
     if os.path.isabs(ref):
@@ -513,6 +514,8 @@ def _load_vehicle_ref(ref, study_path, chk):
             sub = _Checker(p, _line_map(open(p, encoding="utf-8").read()))
             out = sub.mapping(data, VEHICLE, [])
             chk.problems.extend(sub.problems)
+            if found is not None:
+                found.append((ref, p))
             return out
     chk.add(["vehicle"], "an existing vehicle file (e.g. configs/vehicles/paper.yaml) or a mapping",
             _show(ref), "no such file")
@@ -694,8 +697,9 @@ def load_study(path, overrides=()):
         _apply_overrides(data, overrides, os.fspath(path))
     chk = _Checker(os.fspath(path), lines, [k for k, _ in overrides])
     doc = chk.mapping(data, STUDY, [])
+    vehicle_file = []
     if doc is not None and isinstance(doc.get("vehicle"), str):
-        doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk)
+        doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk, vehicle_file)
     if doc is not None:
         _semantics(doc, chk)
         sweep = doc.get("sweep") or {}
@@ -711,7 +715,7 @@ def load_study(path, overrides=()):
             chk.add(["sweep", "zip"], "lists of equal length", _show(lens))
     if chk.problems:
         raise StudyError(chk.problems)
-    study = Study(doc, os.fspath(path))
+    study = Study(doc, os.fspath(path), vehicle_file[0] if vehicle_file else None)
     study.points()  # validates every swept value by building each point's objects
     return study
 
@@ -719,10 +723,22 @@ def load_study(path, overrides=()):
 class Study:
     """A validated study: the resolved document and its points."""
 
-    def __init__(self, doc, source):
+    def __init__(self, doc, source, vehicle_file=None):
         self.doc, self.source = doc, source
         self.name = doc["name"]
+        self.vehicle_file = vehicle_file  # (reference as written, path) of the vehicle file; None: inline
+        self.vehicle_ref = vehicle_file[0] if vehicle_file else None
         self._points = None
+        self._digests = {}  # path -> sha256 of its bytes, read once per loaded study
+
+    def file_digest(self, path):
+        """sha256 of an input file's bytes (cached for this loaded study only: a rerun loads
+        the study again and so reads every file again)."""
+        from ._files import file_sha256
+
+        if path not in self._digests:
+            self._digests[path] = file_sha256(path)
+        return self._digests[path]
 
     def resolved(self):
         """The study with every default filled in and the vehicle inlined."""
@@ -801,9 +817,27 @@ class Point:
             self.config["solver"] = {k: doc["solver"][k] for k in ("reltol", "abstol")}
             self.config["limits"] = {"gain_cap": doc["limits"]["gain_cap"],
                                      "travel": doc["limits"]["travel"], "force": doc["limits"]["force"]}
+        self.input_files = self._input_files()
+        roads = {k: v for k, v in self.input_files.items() if k != self.study.vehicle_ref}
+        if roads:
+            # the bytes of every CSV road the point reads, as sha256: editing one recomputes
+            # exactly the points that read it (the vehicle file's content is in the hash already,
+            # as the validated mapping inlined under "vehicle")
+            self.config["files"] = roads
         from . import __version__
         # the dobtune version is part of the hash: a new release recomputes stored points
         self.hash = content_hash({"config": self.config, "dobtune": __version__})
+
+    def _input_files(self):
+        """{path as written in the study: sha256 of the file's bytes} for every file this point
+        reads (the vehicle file, CSV roads), recorded with its result; files that do not exist
+        are left to :meth:`build` to report."""
+        refs = [self.study.vehicle_file] if self.study.vehicle_file is not None else []
+        for sc in self.evaluated_on or [self.scenario]:
+            road = sc.get("road") or {}
+            if road.get("type") == "csv":
+                refs.append((road["file"], road_file(road, self.study.source)))
+        return {ref: self.study.file_digest(p) for ref, p in refs if os.path.isfile(p)}
 
     @property
     def robust(self):
@@ -904,13 +938,17 @@ def make_road(spec, source):
     if t == "sine_sweep":
         return SineSweep(**kw)
     if t == "csv":
-        path = kw["file"]
-        if not os.path.isabs(path):
-            path = os.path.join(os.path.dirname(os.path.abspath(source)), path)
+        path = road_file(spec, source)
         if not os.path.isfile(path):
             raise InputError("no such file", key="road.file", expected="an existing CSV file", found=repr(kw["file"]))
         return read_road_csv(path, kw.get("speed"))
     raise InputError(key="road.type", expected=" | ".join(ROAD_TYPES), found=repr(t))
+
+
+def road_file(spec, source):
+    """The path of a CSV road's file (relative paths are relative to the study file)."""
+    path = spec["file"]
+    return path if os.path.isabs(path) else os.path.join(os.path.dirname(os.path.abspath(source)), path)
 
 
 def scenario_vehicle(base, scenario, source):
