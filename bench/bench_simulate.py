@@ -23,6 +23,10 @@ pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, 
 each against LSODA: if even the bare states are not 10x faster than LSODA, no CVODES
 simulation through CasADi can be.
 
+Last, what bounding the step by the road's features costs (``road_features``): the same design
+on the bump with its bound, on the bump without it (the baseline, the integrator as it ran before
+roads bounded their steps), and on a 10 000-knot table sampling the bump, each with its steps.
+
 Each method is timed as the best (minimum) of several repeats with time.perf_counter. The
 results are checked against each other (suspension travel y3 and body displacement). Targets:
 dobtune at least 10x faster than LSODA and 50x faster than Radau; a missed target is printed as
