@@ -769,7 +769,10 @@ class TuningResult:
                 "aggregate": pb.aggregate,
                 "time_budget": self.time_budget(),
                 "seconds": round(self.seconds, 3),
-                "settings": {"problem": pb.describe(), "solver": asdict(self.settings),
+                # the number of processes never changes the result, so a stored result does not
+                # depend on how it was run (an interrupted and rerun study equals an uninterrupted one)
+                "settings": {"problem": pb.describe(),
+                             "solver": {k: v for k, v in asdict(self.settings).items() if k != "jobs"},
                              "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}
 
 
@@ -953,7 +956,8 @@ def _conclude(nlp, results, seconds):
     f_checks, cons_ok = [], _honoured(cons)
     for k, (sc, e) in enumerate(zip(scen, evs)):
         try:
-            tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True)
+            tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True,
+                                  max_step=e.loop.road.shortest_feature / 2)
         except SimulationError as err:
             return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
         mt = compute_metrics(tight)
