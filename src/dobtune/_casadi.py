@@ -10,6 +10,7 @@ import os
 import sys
 
 import casadi as ca
+import numpy as np
 
 CASADI_VERSION = ca.__version__
 
@@ -73,3 +74,40 @@ def silenced():
         os.dup2(saved[1], 2)
         for fd in saved + [devnull]:
             os.close(fd)
+
+
+def qp_solver(name, plugin, h, a, options=None):
+    """A QP solver through ``casadi.conic`` for the sparsity of Hessian ``h`` and constraint
+    matrix ``a`` (scipy sparse or numpy); ``options`` are conic options of the plugin."""
+    opts = {"error_on_fail": False}
+    if plugin == "hpipm":
+        # CasADi hands HPIPM every bound, an infinite one as +-opts['inf']: with the variables and
+        # rows scaled to order 1 a finite stand-in of 1e3 is never reached, and unlike 1e8 it
+        # lets the complementarity residual converge
+        opts["inf"] = 1e3
+        opts["hpipm"] = {"iter_max": 200, "res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
+                         "res_m_max": 1e-10, "mode": "robust"}
+    elif plugin == "osqp":
+        opts["osqp"] = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "verbose": False}
+    elif plugin == "highs":
+        opts["highs"] = {"output_flag": False}
+    opts.update(options or {})
+    return ca.conic(name, plugin, {"h": _dm(h).sparsity(), "a": _dm(a).sparsity()}, opts)
+
+
+def qp_solve(solver, h, g, a, lbx, ubx, lba, uba):
+    """Solve the QP; returns (x as numpy, success flag)."""
+    with silenced():
+        sol = solver(h=_dm(h), g=g, a=_dm(a), lbx=lbx, ubx=ubx, lba=lba, uba=uba)
+    ok = bool(solver.stats().get("success", False))
+    return np.asarray(sol["x"]).ravel(), ok
+
+
+def _dm(m):
+    """A CasADi DM from a scipy sparse matrix (kept sparse) or a numpy array."""
+    if hasattr(m, "tocsc"):
+        c = m.tocsc()
+        c.sort_indices()
+        nr, nc = c.shape
+        return ca.DM(ca.Sparsity(nr, nc, c.indptr.tolist(), c.indices.tolist()), c.data.tolist())
+    return ca.DM(m)
