@@ -363,6 +363,75 @@ def cmd_schema(args):
     return EXIT_OK
 
 
+def parse_road_spec(text, option="--road"):
+    """The road mapping a study's ``road:`` takes, from one option value.
+
+    ``TYPE[,KEY=VALUE...]``, e.g. ``iso8608,road_class=C,speed=20`` or ``bump,height=0.05``
+    (``csv,file=road.csv`` reads a file relative to the working directory). Values are numbers
+    where they parse as numbers. The mapping is validated by the study schema, so a bad key or
+    value gets the same message as in a study file. Returns a :class:`~dobtune.road.Road`.
+    """
+    from .study import ROAD, StudyError, _Checker, make_road
+
+    parts = [p.strip() for p in str(text).split(",")]
+    if not parts[0]:
+        raise InputError(key=option, expected="TYPE[,KEY=VALUE...], e.g. bump,height=0.05", found=repr(text))
+    spec = {}
+    if "=" not in parts[0]:
+        spec["type"] = parts.pop(0)
+    for item in parts:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(key=option, expected="KEY=VALUE after the road type", found=repr(item))
+        spec[key.strip()] = _scalar(value.strip())
+    checker = _Checker(option, {})
+    road = checker.check(spec, ROAD, ["road"])
+    if checker.problems:
+        raise StudyError(checker.problems)
+    return make_road(road, os.path.join(os.getcwd(), option))
+
+
+def _scalar(text):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def cmd_bound(args):
+    from .bound import BoundInfeasible, BoundLimits, physical_bound
+    from .config import load_vehicle
+
+    road = parse_road_spec(args.road) if args.road else None
+    vehicle = load_vehicle(args.vehicle)
+    limits = BoundLimits(args.travel_limit, args.force_limit, args.tire_load_rms_limit, args.tire_contact)
+    if args.dt > args.t_end / 2:
+        raise InputError(key="--dt", expected=f"at most half of --t-end ({args.t_end / 2:g} s)", found=repr(args.dt))
+    try:
+        out, _ = physical_bound(vehicle, road, limits, t_end=args.t_end, dt=args.dt)
+    except BoundInfeasible as err:
+        print(f"dobtune: {err}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if args.json:
+        print(json.dumps(out, indent=2, default=_json_default))
+        return EXIT_OK
+    p = out["passive"]
+    rows = [["acc_rms [m/s^2]", out["acc_rms"], p["acc_rms"]],
+            ["acc_rms at dt/2 [m/s^2]", out["acc_rms_half_dt"], "-"],
+            ["susp_travel_peak [m]", out["susp_travel_peak"], p["susp_travel_peak"]],
+            ["force_peak [N]", out["force_peak"], 0.0],
+            ["tire_load_rms [N]", out["tire_load_rms"], p["tire_load_rms"]],
+            ["tire_load_min [N]", out["tire_load_min"], p["tire_load_min"]]]
+    print(f"physical limit (full preview) on the {out['road']['type']} road, T = {out['t_end']:g} s, "
+          f"dt = {out['dt']:g} s")
+    print(format_table(["", "bound", "passive"], rows))
+    print(f"converged (dt vs dt/2 within 1%): {_fmt(out['converged'])}; "
+          f"active limits: {', '.join(out['active']) or 'none'}")
+    return EXIT_OK
+
+
 def build_parser():
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
@@ -414,6 +483,22 @@ def build_parser():
     t.add_argument("--vehicle", default=None)
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
+
+    b = sub.add_parser("bound", help="the physical limit: least acc RMS any force achieves (full preview)")
+    b.add_argument("--road", default=None, metavar="SPEC",
+                   help="TYPE[,KEY=VALUE...] as a study's road, e.g. iso8608,road_class=C,speed=20 "
+                   "(default: the paper's bump)")
+    b.add_argument("--travel-limit", type=_positive("--travel-limit"), default=0.08, help="m (0.08)")
+    b.add_argument("--force-limit", type=_positive("--force-limit"), default=2500.0, help="N (2500)")
+    b.add_argument("--tire-load-rms-limit", type=_positive("--tire-load-rms-limit"), default=None,
+                   help="dynamic tire-load RMS limit, N (default none)")
+    b.add_argument("--tire-contact", action="store_true",
+                   help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
+    b.add_argument("--dt", type=_positive("--dt"), default=1e-3, help="knot spacing, s (1e-3)")
+    b.add_argument("--t-end", type=_positive("--t-end"), default=3.0, help="horizon T, s (3)")
+    b.add_argument("--vehicle", default=None)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bound)
 
     v = sub.add_parser("validate", help="check a study file (every error at once)")
     v.add_argument("file")
