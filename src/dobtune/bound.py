@@ -88,7 +88,7 @@ class BoundLimits:
 
 @dataclass
 class Discretisation:
-    """The exact zero-order-in-slope (first-order-hold) discretisation of the quarter car on a grid.
+    """The exact first-order-hold discretisation of the quarter car (inputs linear between knots).
 
     Per interval, with s = [y (4), u, r, du/dt, dr/dt] at the interval's start:
     y_{k+1} = F @ s, integral of acc^2 = s' Wa s, integral of (tire_load/Mb)^2 = s' Wt s.
