@@ -1,7 +1,8 @@
 """The `dobtune` command.
 
 Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
-5 a tuned design failed its verification (tune), 130 interrupted.
+5 a tuned design failed its verification (tune) or a point failed (run), 6 the report is
+incomplete: point files missing or unreadable (report, run), 130 interrupted.
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ import sys
 from . import __version__
 from .errors import DobtuneError, InputError
 
-EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
+EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED, EXIT_INCOMPLETE = 0, 2, 3, 4, 5, 6
 
 
 class _Parser(argparse.ArgumentParser):
@@ -309,14 +310,35 @@ def tuning_summary(res):
     return "\n".join(lines)
 
 
-def cmd_validate(args):
+def _load(args):
     from .study import load_study
 
-    study = load_study(args.file, [_override(x) for x in args.set or []])
+    return load_study(args.file, [_override(x) for x in args.set or []], max_points=args.max_points,
+                      max_samples=args.max_samples)
+
+
+def predicted_work(study):
+    """'N tuning(s) (S IPOPT starts), M simulation(s)': what running ``study`` will compute.
+
+    A fixed point is one simulation; a tuned point is one tuning of ``solver.starts`` + 1
+    starts (the paper's gains), then one simulation of the paper's gains, and for a robust
+    point the tuned design and the passive car on every scenario (the simulations inside a
+    tuning, its verification and the passive normalisation, are not counted).
+    """
+    pts = study.points()
+    tuned = [p for p in pts if p.tuned]
+    starts = sum(p.doc["solver"]["starts"] + 1 for p in tuned)
+    sims = sum(1 for p in pts if not p.tuned)
+    sims += sum(1 + 2 * len(p.evaluated_on or ()) for p in tuned)
+    return f"{len(tuned)} tuning(s) ({starts} IPOPT starts), {sims} simulation(s)"
+
+
+def cmd_validate(args):
+    study = _load(args)
     pts = study.points()
     tuned = sum(p.tuned for p in pts)
     print(f"{args.file}: valid study '{study.name}': {len(pts)} point(s) "
-          f"({tuned} tuned, {len(pts) - tuned} simulated)")
+          f"({tuned} tuned, {len(pts) - tuned} simulated); running it computes {predicted_work(study)}")
     return EXIT_OK
 
 
@@ -325,35 +347,53 @@ def _override(text):
     return parse_override(text)
 
 
-def cmd_run(args):
-    from .report import write_report
-    from .runner import results_dir, run_study
-    from .study import load_study
+def _folders_or_nothing(option, paths):
+    """Each path is a folder or does not exist yet (checked before anything is written)."""
+    for path in paths:
+        if os.path.exists(path) and not os.path.isdir(path):
+            raise InputError(key=option, expected=f"a folder (or nothing) at {path!r}", found="a file")
 
-    study = load_study(args.file, [_override(x) for x in args.set or []])
-    results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
+
+def cmd_run(args):
+    from .runner import results_dir, run_study
+
+    study = _load(args)
+    out = results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
+    _folders_or_nothing("--out", [args.out, out, os.path.join(out, "points"), os.path.join(out, "report")])
     _writable_folder("--out", args.out)
     scheduler = args.scheduler
     print(f"running '{study.name}': {len(study.points())} point(s) -> "
           f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
     manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
                          progress=not args.quiet)
-    paths = write_report(manifest["dir"])
-    print(f"report: {os.path.join(manifest['dir'], 'report')} ({len(paths)} files)")
+    complete = _report(manifest["dir"])
     bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
-    return EXIT_FAILED if bad else EXIT_OK
+    return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
+
+
+def _report(directory):
+    """Write the report of ``directory``; every missing or unreadable point file is named on
+    stderr (one line each). True when every point of the manifest was read."""
+    from .report import ReportProgress, load_results, write_report
+
+    progress = ReportProgress(sys.stderr)
+    results = load_results(directory, progress)
+    for problem in results.unreadable:
+        print(f"dobtune: warning: {problem}", file=sys.stderr)
+    paths = write_report(directory, progress, results)
+    print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
+    if results.unreadable:
+        print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "
+              f"{len(results.manifest['points'])} point file(s) missing or unreadable", file=sys.stderr)
+    return not results.unreadable
 
 
 def cmd_report(args):
-    from .report import write_report
-
     if not os.path.isdir(args.dir) or not os.path.exists(os.path.join(args.dir, "manifest.json")):
         raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
                          found="no manifest.json")
     _writable_folder("DIR", os.path.join(args.dir, "report"))
-    paths = write_report(args.dir)
-    print(f"report: {os.path.join(args.dir, 'report')} ({len(paths)} files)")
-    return EXIT_OK
+    return EXIT_OK if _report(args.dir) else EXIT_INCOMPLETE
 
 
 def cmd_schema(args):
@@ -361,6 +401,15 @@ def cmd_schema(args):
 
     print(json.dumps(json_schema(), indent=2))
     return EXIT_OK
+
+
+def _size_options(parser):
+    from .study import MAX_POINTS, MAX_SAMPLES
+
+    parser.add_argument("--max-points", type=_count("--max-points", 1), default=MAX_POINTS,
+                        help=f"refuse a study with more points ({MAX_POINTS})")
+    parser.add_argument("--max-samples", type=_count("--max-samples", 1), default=MAX_SAMPLES,
+                        help=f"refuse a scenario with more output samples per signal ({MAX_SAMPLES})")
 
 
 def build_parser():
@@ -418,6 +467,7 @@ def build_parser():
     v = sub.add_parser("validate", help="check a study file (every error at once)")
     v.add_argument("file")
     v.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
+    _size_options(v)
     v.set_defaults(func=cmd_validate)
 
     r = sub.add_parser("run", help="run a study file and write its report")
@@ -429,6 +479,7 @@ def build_parser():
     r.add_argument("--force", action="store_true", help="recompute points already finished")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    _size_options(r)
     r.set_defaults(func=cmd_run)
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")

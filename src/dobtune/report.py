@@ -21,6 +21,8 @@ import json
 import math
 import os
 import re
+import sys
+import time
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
@@ -64,6 +66,9 @@ class StoredResults:
         controller name) added.
     missing : list of str
         Manifest entries without a readable, matching point file (label: why).
+    unreadable : list of str
+        The same entries naming their file: ``<path>: <label>: why``, one per missing,
+        corrupt or mismatched point file.
     """
 
     directory: str
@@ -71,6 +76,7 @@ class StoredResults:
     study: dict
     points: list
     missing: list = field(default_factory=list)
+    unreadable: list = field(default_factory=list)
 
     @property
     def provenance(self):
@@ -122,34 +128,42 @@ def _read_study(directory):
     return doc
 
 
-def load_results(directory):
+def load_results(directory, progress=None):
     """Read a study's results folder (no simulation).
 
     Parameters
     ----------
     directory : str
         ``<results root>/<study>``, holding ``manifest.json``.
+    progress : ReportProgress, optional
+        Told after each point file read.
 
     Returns
     -------
     StoredResults
     """
-    manifest = _read_json(os.path.join(directory, "manifest.json"), "the manifest written by dobtune run")
+    mpath = os.path.join(directory, "manifest.json")
+    manifest = _read_json(mpath, "the manifest written by dobtune run")
+    entries = manifest.get("points") if isinstance(manifest, dict) else None
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise InputError(source=mpath, expected="the manifest written by dobtune run (a points list)",
+                         found="another JSON document")
     study = _read_study(directory)
-    entries = manifest.get("points") or []
-    points, missing, cache = [], [], {}
-    for entry in entries:
-        path = os.path.join(directory, entry.get("file") or f"points/{entry.get('hash')}.json")
+    points, missing, unreadable, cache = [], [], [], {}
+    for k, entry in enumerate(entries):
+        if progress is not None:
+            progress("reading point files", k, len(entries))
+        path = os.path.join(directory, str(entry.get("file") or f"points/{entry.get('hash')}.json"))
         if path not in cache:
             try:
                 cache[path] = _read_json(path, "a point result")
             except InputError as err:
                 cache[path] = err
         doc = cache[path]
-        if isinstance(doc, InputError) or doc.get("hash") != entry.get("hash"):
-            why = "no result file (not run yet)" if not os.path.exists(path) else (
-                str(doc) if isinstance(doc, InputError) else "result file of another configuration")
+        why = _point_problem(doc, entry, path)
+        if why:
             missing.append(f"{entry.get('label')}: {why}")
+            unreadable.append(f"{path}: point '{entry.get('label')}': {why}")
             continue
         doc = dict(doc)
         # the manifest entry says which case, scenario and controller it is (entries that are
@@ -158,7 +172,40 @@ def load_results(directory):
         case, over, scen, ctrl = src["case"], src.get("overrides") or {}, src["scenario"], src["controller"]
         doc["_layout"] = {"case": case, "overrides": over, "scenario": scen, "controller": ctrl}
         points.append(doc)
-    return StoredResults(directory, manifest, study, points, missing)
+    return StoredResults(directory, manifest, study, points, missing, unreadable)
+
+
+_POINT_KEYS = ("hash", "status", "mode", "case", "scenario", "controller")
+
+
+def _point_problem(doc, entry, path):
+    """Why a stored point cannot be used for its manifest entry (None: it can)."""
+    if isinstance(doc, InputError):
+        return "no result file (not run yet)" if not os.path.exists(path) else f"unreadable ({doc.found})"
+    if not isinstance(doc, dict) or any(k not in doc for k in _POINT_KEYS):
+        return "corrupt (not a point result: " + ("missing " + ", ".join(
+            k for k in _POINT_KEYS if k not in doc) if isinstance(doc, dict) else type(doc).__name__) + ")"
+    if doc.get("hash") != entry.get("hash"):
+        return "result file of another configuration"
+    return None
+
+
+class ReportProgress:
+    """A progress line on ``stream`` once the report has taken more than a second, then at
+    most one a second: ``report: <stage> k/n, elapsed s``."""
+
+    def __init__(self, stream=None, clock=time.monotonic, after=1.0):
+        self.stream, self.clock, self.after = stream or sys.stderr, clock, after
+        self.start = clock()
+        self.last = None
+
+    def __call__(self, stage, done, total):
+        now = self.clock()
+        if now - self.start < self.after or (self.last is not None and now - self.last < 1.0):
+            return
+        self.last = now
+        print(f"report: {stage} {done}/{total}, elapsed {now - self.start:.0f} s",
+              file=self.stream, flush=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -984,29 +1031,38 @@ def _listed(outputs, key, default):
     return list(default) if value is None else list(value)
 
 
-def write_report(directory):
+def write_report(directory, progress=None, results=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
-    simulated or tuned.
+    simulated or tuned. Missing or unreadable point files are left out and listed in the
+    README (``results.unreadable`` names their files).
 
     Parameters
     ----------
     directory : str
         ``<results root>/<study>``.
+    progress : ReportProgress, optional
+        Told before each stage (reading, tables, figures).
+    results : StoredResults, optional
+        Already read by :func:`load_results` (else read here).
 
     Returns
     -------
     list of str
         The written paths (README.md last).
     """
-    results = load_results(directory)
+    progress = progress or (lambda stage, done, total: None)
+    results = results if results is not None else load_results(directory, progress)
     folder = os.path.join(directory, REPORT_DIR)
     os.makedirs(folder, exist_ok=True)
     outputs = results.study.get("outputs") or {}
     tables = [t for t in _listed(outputs, "tables", TABLE_FORMATS) if t in TABLE_FORMATS]
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
+    progress("writing tables", 0, 2)
     paths = write_tables(results, folder, tables) if results.points else []
+    progress("writing figures", 1, 2)
     paths += write_figures(results, folder, figures) if results.points else []
+    progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
     return paths + [write_readme(results, folder, paths, _skipped(results, tables, figures, paths))]

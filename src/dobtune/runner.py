@@ -356,7 +356,7 @@ def _dask_client(scheduler):
         return scheduler, False
     try:
         return Client(scheduler, timeout=20), True
-    except OSError as err:
+    except (OSError, ValueError) as err:  # unreachable, or not an address
         raise InputError(key="--scheduler", expected="a reachable Dask scheduler",
                          found=f"{scheduler!r} ({str(err).splitlines()[0][:120]})") from None
 

@@ -421,7 +421,7 @@ class _Checker:
                 self.add(path, "a mapping with type: " + " | ".join(ROAD_TYPES), _show(v))
                 return None
             t = v.get("type", "bump")
-            if t not in ROAD_TYPES:
+            if not isinstance(t, str) or t not in ROAD_TYPES:
                 self.add(path + ["type"], " | ".join(ROAD_TYPES), _show(t), _suggest(str(t), ROAD_TYPES))
                 return None
             fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
@@ -614,6 +614,90 @@ def _semantics(doc, chk):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")
 
 
+# ---------------------------------------------------------------------------------------------
+# Size guards: the work a file asks for is counted before any of it is done
+# ---------------------------------------------------------------------------------------------
+
+MAX_POINTS = 1000                    # points of a study (dobtune validate/run --max-points)
+MAX_SAMPLES = 1_000_000              # output samples per signal of a scenario (--max-samples)
+MAX_POINT_FILE_BYTES = 256 * 2 ** 20  # a point file (points/<hash>.json), estimated from above
+# a stored sample is a float printed with 7 significant digits plus ", ": at most 16 characters
+_BYTES_PER_VALUE = 16
+_POINT_FILE_OVERHEAD = 2 ** 20       # gains, metrics, settings, per-scenario evaluations
+
+
+def sweep_size(doc):
+    """The number of sweep combinations, from the lengths of the lists alone (nothing expanded)."""
+    sweep = doc.get("sweep") or {}
+    n = math.prod(len(v) for v in (sweep.get("grid") or {}).values())
+    zipped = sweep.get("zip") or {}
+    if zipped:
+        n *= len(next(iter(zipped.values())))
+    return n * (len(sweep.get("cases") or []) or 1)
+
+
+def count_points(doc):
+    """(points, tuned points) of a validated study document, without expanding its sweep.
+
+    A robust controller (``tune: {aggregate: ...}``) is one point per sweep combination, any
+    other one point per scenario. Exact unless a sweep sets ``tune.aggregate`` (then an upper
+    bound: such a controller is counted once per scenario).
+    """
+    combos = sweep_size(doc)
+    swept = set((doc.get("sweep") or {}).get("grid") or {}) | set((doc.get("sweep") or {}).get("zip") or {})
+    swept |= {k for case in ((doc.get("sweep") or {}).get("cases") or []) for k in case}
+    total = tuned = 0
+    for c in doc["controllers"]:
+        robust = (c.get("tune") or {}).get("aggregate") and f"controllers.{c['name']}.tune.aggregate" not in swept
+        n = 1 if robust else len(doc["scenarios"])
+        total += n
+        tuned += n if c.get("tune") is not None else 0
+    return combos * total, combos * tuned
+
+
+def _check_point_count(doc, chk, max_points):
+    total, _ = count_points(doc)
+    if total > max_points:
+        combos = sweep_size(doc)
+        how = f"{combos} sweep combinations x {total // combos} per combination" if combos > 1 else \
+            "controllers x scenarios"
+        chk.add(["sweep"] if doc.get("sweep") and combos > 1 else ["controllers"],
+                f"at most {max_points} points (the limit; raise it with --max-points N)",
+                f"{total} points ({how})", "too many points")
+
+
+def samples(t_end, dt):
+    """Output samples per signal of a horizon and grid step (a float: never overflows)."""
+    return math.floor(t_end / dt) + 1.0 if math.isfinite(t_end / dt) else math.inf
+
+
+def point_file_bytes(doc, scenario):
+    """An upper estimate of a point file's size for ``scenario``: every stored trajectory
+    (the tuned design and the paper's gains for a tuned point) holds time, road and each signal."""
+    from .simulate import SIGNALS
+
+    n = samples(scenario["t_end"], scenario["dt"])
+    series = len(SIGNALS) + 3  # time, road, the signals, acc_wk
+    trajectories = 2 if any(c.get("tune") is not None for c in doc.get("controllers") or []) else 1
+    return n * series * trajectories * _BYTES_PER_VALUE + _POINT_FILE_OVERHEAD
+
+
+def check_sizes(doc, chk, max_samples=MAX_SAMPLES):
+    """Each scenario's grid within ``max_samples`` and its point files within
+    :data:`MAX_POINT_FILE_BYTES`; problems go to ``chk``."""
+    for i, sc in enumerate(doc.get("scenarios") or []):
+        if not isinstance(sc, dict) or sc.get("t_end") is None or sc.get("dt") is None:
+            continue
+        n = samples(sc["t_end"], sc["dt"])
+        found = f"t_end {sc['t_end']:g} s / dt {sc['dt']:g} s = {n:.4g} samples"
+        if n > max_samples:
+            chk.add(["scenarios", i, "dt"], f"at most {max_samples} output samples per signal "
+                    "(the limit; raise it with --max-samples N)", found, "grid too large")
+        elif point_file_bytes(doc, sc) > MAX_POINT_FILE_BYTES:
+            chk.add(["scenarios", i, "dt"], f"point files of at most {MAX_POINT_FILE_BYTES // 2 ** 20} MB",
+                    f"about {point_file_bytes(doc, sc) / 2 ** 20:.0f} MB ({found})", "point file too large")
+
+
 def expand_sweep(doc, chk=None):
     """The list of override mappings {dotted key: value}, one per sweep combination."""
     sweep = doc.get("sweep") or {}
@@ -676,10 +760,13 @@ def _apply_overrides(data, overrides, source):
 _OVERRIDABLE = ("limits", "solver", "objective", "outputs", "sweep")
 
 
-def load_study(path, overrides=()):
+def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLES):
     """Read, validate and resolve a study file.
 
     ``overrides`` are (dotted key, value) pairs applied before validation (``dobtune run --set``).
+    A study with more than ``max_points`` points (counted from the sweep's lengths, before
+    anything is expanded), a scenario with more than ``max_samples`` output samples, or points
+    whose result file would exceed :data:`MAX_POINT_FILE_BYTES` is refused.
 
     Returns
     -------
@@ -709,9 +796,12 @@ def load_study(path, overrides=()):
         lens = {k: len(v) for k, v in zipped.items() if isinstance(v, list)}
         if len(set(lens.values())) > 1:
             chk.add(["sweep", "zip"], "lists of equal length", _show(lens))
+        check_sizes(doc, chk, max_samples)
+    if not chk.problems:
+        _check_point_count(doc, chk, max_points)
     if chk.problems:
         raise StudyError(chk.problems)
-    study = Study(doc, os.fspath(path))
+    study = Study(doc, os.fspath(path), max_samples)
     study.points()  # validates every swept value by building each point's objects
     return study
 
@@ -719,8 +809,9 @@ def load_study(path, overrides=()):
 class Study:
     """A validated study: the resolved document and its points."""
 
-    def __init__(self, doc, source):
+    def __init__(self, doc, source, max_samples=None):
         self.doc, self.source = doc, source
+        self.max_samples = MAX_SAMPLES if max_samples is None else max_samples
         self.name = doc["name"]
         self._points = None
 
@@ -745,6 +836,8 @@ class Study:
             # re-validate the swept document so a bad swept value is caught before running
             sub = _Checker(self.source, {})
             doc2 = sub.mapping(doc, STUDY, [])
+            if not sub.problems:
+                check_sizes(doc2, sub, self.max_samples)
             if sub.problems:
                 for p in sub.problems:
                     chk.problems.append(p.replace(f"{self.source}: ", f"{self.source}: sweep case {k}: ", 1))
