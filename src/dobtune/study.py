@@ -473,12 +473,12 @@ def _show(v):
 
 
 def _did_you_mean(word, options):
-    m = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.6)
+    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
     return f" (did you mean '{m[0]}'?)" if m else ""
 
 
 def _suggest(word, options):
-    m = difflib.get_close_matches(str(word), list(options), n=1, cutoff=0.6)
+    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
     return f"did you mean '{m[0]}'?" if m else None
 
 
@@ -510,7 +510,8 @@ def _load_vehicle_ref(ref, study_path, chk):
             except InputError as err:
                 chk.add(["vehicle"], "a readable vehicle file", None, str(err))
                 return None
-            sub = _Checker(p, _line_map(open(p, encoding="utf-8").read()))
+            with open(p, encoding="utf-8") as fh:
+                sub = _Checker(p, _line_map(fh.read()))
             out = sub.mapping(data, VEHICLE, [])
             chk.problems.extend(sub.problems)
             return out
