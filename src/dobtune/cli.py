@@ -360,12 +360,19 @@ def cmd_run(args):
     study = _load(args)
     out = results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
     _folders_or_nothing("--out", [args.out, out, os.path.join(out, "points"), os.path.join(out, "report")])
-    _writable_folder("--out", args.out)
-    scheduler = args.scheduler
-    print(f"running '{study.name}': {len(study.points())} point(s) -> "
-          f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
-    manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
-                         progress=not args.quiet)
+    scheduler, own = args.scheduler, False
+    if scheduler is not None:
+        from .runner import _dask_client
+        scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
+    try:
+        _writable_folder("--out", args.out)
+        print(f"running '{study.name}': {len(study.points())} point(s) -> "
+              f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
+        manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
+                             progress=not args.quiet)
+    finally:
+        if own:
+            scheduler.close()
     complete = _report(manifest["dir"])
     bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
     return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
