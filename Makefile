@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/python -m dobtune.demo
+	$(BIN)/python -m dobtune.cli.demo
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q

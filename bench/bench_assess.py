@@ -30,11 +30,11 @@ import casadi as ca
 import numpy as np
 
 from dobtune import _casadi
-from dobtune.design import Design, Gains
-from dobtune.implementation import PRESETS, Implementation, ImplementedLoop
-from dobtune.metrics import compute_metrics
-from dobtune.simulate import ClosedLoop, SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune.model.design import Design, Gains
+from dobtune.analysis.implementation import PRESETS, Implementation, ImplementedLoop
+from dobtune.sim.metrics import compute_metrics
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
 
 GAINS = Gains((10.0,) * 4, (200.0, 200.0), (10.0, 10.0))
 TARGET = 5.0

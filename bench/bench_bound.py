@@ -22,10 +22,10 @@ from __future__ import annotations
 import os
 import time
 
-from dobtune.bound import BoundLimits, solve_bound
-from dobtune.design import Design, Gains
-from dobtune.simulate import ClosedLoop, SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune.analysis.bound import BoundLimits, solve_bound
+from dobtune.model.design import Design, Gains
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
 
 
 def main():

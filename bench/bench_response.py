@@ -4,7 +4,7 @@ What it measures
 ----------------
 For the passive car and the default tuned dobc design (scaled coordinates, c = 0.5s,
 lambda = 33.88, 2829, eps = 0.2181, 54.64) on the ISO 8608 class C road at 20 m/s (the
-time-domain road of ``dobtune.road.ISO8608``, seed 0, 200 sinusoids over 0.011-2.83 cycles/m,
+time-domain road of ``dobtune.model.road.ISO8608``, seed 0, 200 sinusoids over 0.011-2.83 cycles/m,
 faded in over 0.5 s):
 
 - the time of ``frequency.stationary_rms`` (the A, B, C, D Jacobians evaluated and the band
@@ -46,12 +46,12 @@ def main():
 
     import casadi as ca
 
-    from dobtune import frequency as fr
-    from dobtune.design import Gains
-    from dobtune.evaluation import build_loop
-    from dobtune.road import ISO8608
-    from dobtune.simulate import SimOptions
-    from dobtune.vehicle import Vehicle
+    from dobtune.analysis import frequency as fr
+    from dobtune.model.design import Gains
+    from dobtune.sim.evaluation import build_loop
+    from dobtune.model.road import ISO8608
+    from dobtune.sim.simulate import SimOptions
+    from dobtune.model.vehicle import Vehicle
 
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; T = {args.t_end:g} s")
     road = ISO8608("C", 20.0)

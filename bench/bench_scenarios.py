@@ -57,9 +57,9 @@ TARGET = 9.0  # 9 scenarios cost at most 9x one
 
 
 def _problem(scenarios):
-    from dobtune.simulate import SimOptions
+    from dobtune.sim.simulate import SimOptions
     from dobtune.tune import TuningProblem
-    from dobtune.vehicle import Vehicle
+    from dobtune.model.vehicle import Vehicle
 
     opts = SimOptions(t_end=2.0, dt=0.002, reltol=1e-6, abstol=1e-8)
     return TuningProblem(controller="dobc", coordinates="scaled", vehicle=Vehicle(), options=opts,
@@ -67,9 +67,9 @@ def _problem(scenarios):
 
 
 def _cases():
-    from dobtune.road import ISO8608
+    from dobtune.model.road import ISO8608
     from dobtune.tune import Scenario
-    from dobtune.vehicle import Vehicle
+    from dobtune.model.vehicle import Vehicle
 
     car = Vehicle()
 

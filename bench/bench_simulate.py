@@ -8,7 +8,7 @@ on the paper's bump road, T = 3 s, output grid dt = 1e-3 s (3001 points), reltol
 abstol 1e-10. The integrators are built once and warmed up with one call (ClosedLoop caches
 them per SimOptions), so the timed calls exclude construction; construction is reported
 separately. The dobtune time is the whole ``simulate`` call: integration of the states and the
-four integrals (as scaled extra states, see ``dobtune.simulate.QUAD_SCALE``), the road on the
+four integrals (as scaled extra states, see ``dobtune.sim.simulate.QUAD_SCALE``), the road on the
 grid and the eight output signals.
 
 It is compared with ``scipy.integrate.solve_ivp`` (methods 'LSODA' and 'Radau') on the same
@@ -49,10 +49,10 @@ import casadi as ca
 import numpy as np
 
 import dobtune
-from dobtune.design import Design, Gains
-from dobtune.road import Bump
-from dobtune.simulate import ClosedLoop, SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune.model.design import Design, Gains
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
 
 TARGETS = {"LSODA": 10.0, "Radau": 50.0}
 GAINS = Gains(c=(40.0,) * 4, lam=(200.0, 200.0), eps=(1.0, 1.0))
@@ -185,7 +185,7 @@ def cvodes_floor(loop, gains, options, repeat):
     integrals as scaled extra states). All are called through CasADi's zero-copy buffers, like
     ``simulate``."""
     from dobtune import _casadi
-    from dobtune.simulate import _BufferedCall
+    from dobtune.sim.simulate import _BufferedCall
 
     x, th, r, P = loop._sym
     t = ca.SX.sym("t")
@@ -213,7 +213,7 @@ def cvodes_floor(loop, gains, options, repeat):
             return xk
 
         out[label] = best_of(run, repeat)[0]
-    # what simulate itself runs: the integrals as scaled extra states (dobtune.simulate.QUAD_SCALE)
+    # what simulate itself runs: the integrals as scaled extra states (dobtune.sim.simulate.QUAD_SCALE)
     calls = [_BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
     z0 = np.zeros(calls[0].x0.size)
 
@@ -331,8 +331,8 @@ def road_features(repeat):
     (the baseline), and on a 10 000-knot table sampling the bump (one piece, the step bounded
     by the 0.3 ms knot spacing). Verification runs (fresh, 100x tighter, half the shortest
     feature on every piece) are timed for the bump and the table."""
-    from dobtune.metrics import assess
-    from dobtune.road import TableRoad
+    from dobtune.sim.metrics import assess
+    from dobtune.model.road import TableRoad
 
     design = Design(Vehicle(), "dobc", "scaled")
     t = np.linspace(0.0, OPTIONS.t_end, 10000)

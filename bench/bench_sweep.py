@@ -2,7 +2,7 @@
 
 What it measures
 ----------------
-The wall time of ``dobtune.runner.run_study`` on an 8-point sweep: the proposed law (dobc,
+The wall time of ``dobtune.study.runner.run_study`` on an 8-point sweep: the proposed law (dobc,
 scaled coordinates) tuned for each of 8 body masses, 232..348 kg (-20 % .. +20 % of the
 published 290 kg), on the paper's bump (T = 3 s, 1 ms grid), limits 8 cm / 2.5 kN, with a
 reduced solver budget: ``solver.starts = 0`` (the paper's gains, projected, as the only start:
@@ -119,7 +119,7 @@ def main(argv=None):
     argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " ")).parse_args(argv)
     from dobtune import __version__
     from dobtune._casadi import CASADI_VERSION
-    from dobtune.runner import run_study
+    from dobtune.study.runner import run_study
     from dobtune.study import load_study
 
     print(f"dobtune {__version__}, casadi {CASADI_VERSION}, python {platform.python_version()}, "

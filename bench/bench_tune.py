@@ -7,7 +7,7 @@ aggregates), all with warm, cached CasADi functions and time.perf_counter (best 
 (a) one simulation, ``TuningNLP.evaluate_fg`` (f, g) and the solver's own ``nlp_g``, against
     one objective + gradient evaluation: f, g and the Jacobian of [f; g] w.r.t. the 8
     log-gains. The Jacobian comes from CVODES integrating the forward sensitivity equations as
-    states (``dobtune.simulate.DifferentiableSimulation``); the solver's ``nlp_jac_g`` holds
+    states (``dobtune.sim.simulate.DifferentiableSimulation``); the solver's ``nlp_jac_g`` holds
     grad f too (epigraph form). The target row, at most 3x one simulation (``nlp_g``), is what
     a solve pays at a point: ``nlp_g`` then ``nlp_jac_g`` there, with ``eager_jacobian`` on as
     in ``TuningNLP.solve``, so one integration of states + sensitivities serves both. Shown
@@ -148,7 +148,7 @@ def main(argv=None):
     # as the 'forward' integrators of ClosedLoop.segments) against DifferentiableSimulation's
     # sensitivity equations integrated as states: the Jacobian of states on the grid and the
     # integrals of one car w.r.t. the 8 gains, both cold
-    from dobtune.simulate import DifferentiableSimulation
+    from dobtune.sim.simulate import DifferentiableSimulation
 
     loop, opts = nlp.loop, nlp.problem.options
     th = ca.MX.sym("th", 8)

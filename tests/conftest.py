@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from dobtune.design import Design
-from dobtune.vehicle import Vehicle
+from dobtune.model.design import Design
+from dobtune.model.vehicle import Vehicle
 
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
 REPO_ROOT = os.path.dirname(TESTS_DIR)

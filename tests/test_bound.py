@@ -14,13 +14,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dobtune import cli
-from dobtune.bound import BoundLimits, Discretisation, physical_bound, solve_bound
-from dobtune.design import Gains
-from dobtune.evaluation import evaluate
-from dobtune.road import ISO8608, Bump
-from dobtune.simulate import SimOptions
+from dobtune.analysis.bound import BoundLimits, Discretisation, physical_bound, solve_bound
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.model.road import ISO8608, Bump
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import _Checker, ROAD, make_road
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 CAR = Vehicle()
 DT = 5e-3  # coarse knots keep the QPs small; the CLI default is 1e-3

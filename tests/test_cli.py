@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from dobtune import cli
-from dobtune.config import default_vehicle_path, load_vehicle
-from dobtune.design import Design, Gains
-from dobtune.vehicle import Vehicle
+from dobtune.study.config import default_vehicle_path, load_vehicle
+from dobtune.model.design import Design, Gains
+from dobtune.model.vehicle import Vehicle
 
 METRICS = {"acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms"}

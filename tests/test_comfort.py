@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from dobtune.comfort import wk_filter, wk_magnitude
-from dobtune.design import Design, Gains
+from dobtune.model.comfort import wk_filter, wk_magnitude
+from dobtune.model.design import Design, Gains
 from dobtune.errors import InputError
-from dobtune.metrics import compute_metrics
-from dobtune.road import SineSweep
-from dobtune.simulate import ClosedLoop, SimOptions
+from dobtune.sim.metrics import compute_metrics
+from dobtune.model.road import SineSweep
+from dobtune.sim.simulate import ClosedLoop, SimOptions
 
 #: ISO 2631-1 Table 3, Wk by band number k (exact centre 10^(k/10) Hz): nominal Hz, value
 WK_TABLE = {-3: (0.5, 0.418), 0: (1.0, 0.482), 3: (2.0, 0.531), 6: (4.0, 0.967), 7: (5.0, 1.039),

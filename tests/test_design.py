@@ -15,9 +15,9 @@ import math
 import numpy as np
 import pytest
 
-from dobtune.design import Coordinates, Design, Gains
+from dobtune.model.design import Coordinates, Design, Gains
 from dobtune.errors import InputError
-from dobtune.simulate import ClosedLoop
+from dobtune.sim.simulate import ClosedLoop
 
 INF = float("inf")
 

@@ -16,12 +16,12 @@ import os
 import numpy as np
 import pytest
 
-from dobtune.evaluation import evaluate
-from dobtune.road import read_road_csv
-from dobtune.runner import run_study
-from dobtune.simulate import SimOptions
+from dobtune.sim.evaluation import evaluate
+from dobtune.model.road import read_road_csv
+from dobtune.study.runner import run_study
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 STUDY = """name: files
 vehicle: {vehicle}

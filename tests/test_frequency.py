@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
-from dobtune import cli, frequency as fr
-from dobtune.design import Gains
-from dobtune.evaluation import build_loop
-from dobtune.road import ISO8608
-from dobtune.simulate import SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune import cli
+from dobtune.analysis import frequency as fr
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import build_loop
+from dobtune.model.road import ISO8608
+from dobtune.sim.simulate import SimOptions
+from dobtune.model.vehicle import Vehicle
 
 TUNED = Gains((0.5, 0.5, 0.5, 0.5), (33.88, 2829.0), (0.2181, 54.64))
 FREQS = np.geomspace(0.2, 80.0, 20)

@@ -141,7 +141,7 @@ def test_report_names_missing_and_corrupt_point_files(tmp_path, capfd):
 
 def test_run_ends_incomplete_when_its_report_is(tmp_path, capfd, monkeypatch):
     f, d, (a, _) = _two_points(tmp_path, capfd)
-    from dobtune import runner
+    from dobtune.study import runner
     real = runner.run_study
 
     def run_then_corrupt(*args, **kwargs):

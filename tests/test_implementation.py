@@ -13,15 +13,15 @@ import pytest
 
 from dobtune import _casadi
 from dobtune.cli import main
-from dobtune.design import Design, Gains
+from dobtune.model.design import Design, Gains
 from dobtune.errors import InputError
-from dobtune.implementation import (Actuator, Implementation, ImplementedLoop, PRESETS, Sensors,
+from dobtune.analysis.implementation import (Actuator, Implementation, ImplementedLoop, PRESETS, Sensors,
                                     ladder, noise_levels)
-from dobtune.metrics import compute_metrics
-from dobtune.observer import Observer
-from dobtune.road import Bump
-from dobtune.simulate import ClosedLoop, SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune.sim.metrics import compute_metrics
+from dobtune.model.observer import Observer
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
 
 CAR = Vehicle()
 MODERATE = ("dobc", "scaled", Gains((10.0,) * 4, (200.0, 200.0), (10.0, 10.0)))

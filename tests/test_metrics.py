@@ -11,9 +11,9 @@ import re
 import numpy as np
 import pytest
 
-from dobtune.design import Gains
-from dobtune.evaluation import evaluate
-from dobtune.metrics import METRIC_NAMES
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.sim.metrics import METRIC_NAMES
 
 _NUMBER = re.compile(r"[-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?")
 

@@ -15,9 +15,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dobtune import cli
-from dobtune.design import Gains
-from dobtune.observer import Observer
-from dobtune.simulate import ClosedLoop
+from dobtune.model.design import Gains
+from dobtune.model.observer import Observer
+from dobtune.sim.simulate import ClosedLoop
 
 
 def _plant(v):

@@ -21,7 +21,7 @@ import pytest
 import yaml
 
 from dobtune.report import write_report
-from dobtune.runner import run_study
+from dobtune.study.runner import run_study
 from dobtune.study import load_study
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
@@ -360,16 +360,16 @@ def test_pareto_only_for_limit_sweeps_with_tuned_designs(results):
 
 
 def test_write_report_does_not_simulate(copy, monkeypatch):
-    import dobtune.evaluation
-    import dobtune.simulate
+    import dobtune.sim.evaluation
+    import dobtune.sim.simulate
     import dobtune.tune
 
     def boom(*args, **kwargs):
         raise AssertionError("the report must not simulate")
 
-    monkeypatch.setattr(dobtune.simulate.ClosedLoop, "simulate", boom)
-    monkeypatch.setattr(dobtune.simulate.ClosedLoop, "symbolic", boom)
-    monkeypatch.setattr(dobtune.evaluation, "evaluate", boom)
+    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "simulate", boom)
+    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "symbolic", boom)
+    monkeypatch.setattr(dobtune.sim.evaluation, "evaluate", boom)
     monkeypatch.setattr(dobtune.tune, "tune", boom)
     _set_outputs(copy, ["csv", "markdown", "latex", "json"], ["responses", "pareto"])
     paths = write_report(copy)

@@ -26,11 +26,11 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import welch
 
-from dobtune.design import Design, Gains
+from dobtune.model.design import Design, Gains
 from dobtune.errors import InputError
-from dobtune.metrics import compute_metrics
-from dobtune.road import ISO8608, Bump, SineSweep, SmoothStep, TableRoad, read_road_csv
-from dobtune.simulate import ClosedLoop, SimOptions
+from dobtune.sim.metrics import compute_metrics
+from dobtune.model.road import ISO8608, Bump, SineSweep, SmoothStep, TableRoad, read_road_csv
+from dobtune.sim.simulate import ClosedLoop, SimOptions
 
 #: ISO 8608 Gd(n0), m^3, typed from the standard (class A, then x4 per class)
 GD0 = {"A": 16e-6, "B": 64e-6, "C": 256e-6, "D": 1024e-6, "E": 4096e-6, "F": 16384e-6,
@@ -69,7 +69,7 @@ def _assert_c2_at(road, t0, scale, h=2e-4, rtol=1e-4):
 _SUBPROCESS = textwrap.dedent("""
     import hashlib, sys
     import numpy as np
-    from dobtune.road import ISO8608
+    from dobtune.model.road import ISO8608
     road = ISO8608(road_class="C", speed=20.0, seed=7, components=200)
     t = np.linspace(0.0, 5.0, 5001)
     n, a, ph = road.spectrum()
@@ -448,7 +448,7 @@ def test_flat_then_bump_csv_road_gives_the_analytic_roads_metrics(tmp_path, pape
     the analytic Bump through the same code, and the exact response of the hand-typed passive
     car (expm of the exosystem-augmented loop, conftest). Before the fix the table gave
     acc_rms = 0 (CVODES stepped from rest across the bump in one step)."""
-    from dobtune.evaluation import evaluate
+    from dobtune.sim.evaluation import evaluate
 
     if spacing == "uniform":
         times = np.linspace(0.0, 3.0, 3001)
@@ -474,7 +474,7 @@ def test_verification_run_does_not_share_a_stepped_over_feature(tmp_path, paper_
     """A table road with the old blind spot (no step bound) gives zero response from rest; the
     verification run bounds its step by half the knot spacing on every piece, sees the bump,
     and the design is refused instead of being reported as verified."""
-    from dobtune.metrics import assess
+    from dobtune.sim.metrics import assess
 
     class Blind(TableRoad):
         def max_step(self, i):

@@ -20,15 +20,15 @@ import pytest
 import yaml
 
 from dobtune import GAIN_NAMES
-from dobtune.design import Gains
-from dobtune.evaluation import evaluate
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
 from dobtune.report import write_report
-from dobtune.road import ISO8608, Bump, SmoothStep
-from dobtune.runner import run_study
-from dobtune.simulate import SimOptions
+from dobtune.model.road import ISO8608, Bump, SmoothStep
+from dobtune.study.runner import run_study
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.tune import Scenario, SolverSettings, TuningNLP, TuningProblem
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
 STUDY = os.path.join(os.path.dirname(TESTS_DIR), "studies", "robust_iso_roads.yaml")

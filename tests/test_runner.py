@@ -20,14 +20,15 @@ import time
 import numpy as np
 import pytest
 
-from dobtune import __version__, cli, runner
-from dobtune.design import Gains
+from dobtune import __version__, cli
+from dobtune.study import runner
+from dobtune.model.design import Gains
 from dobtune.errors import InputError, SimulationError
-from dobtune.evaluation import evaluate
-from dobtune.runner import results_dir, run_study
-from dobtune.simulate import SimOptions
+from dobtune.sim.evaluation import evaluate
+from dobtune.study.runner import results_dir, run_study
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")

@@ -1,4 +1,4 @@
-"""The tuning NLP's differentiable simulation (dobtune.simulate.DifferentiableSimulation).
+"""The tuning NLP's differentiable simulation (dobtune.sim.simulate.DifferentiableSimulation).
 
 Independent references: the plain simulation of the same loop (values), CasADi's own forward
 differentiation of the integrators (``ClosedLoop.symbolic(..., 'forward')``), and central
@@ -10,9 +10,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from dobtune.design import Design, Gains
-from dobtune.simulate import ClosedLoop, DifferentiableSimulation, SimOptions
-from dobtune.vehicle import car_vector
+from dobtune.model.design import Design, Gains
+from dobtune.sim.simulate import ClosedLoop, DifferentiableSimulation, SimOptions
+from dobtune.model.vehicle import car_vector
 
 GAINS = Gains((40.0,) * 4, (200.0, 200.0), (1.0, 1.0))  # computable dobc, scaled coordinates
 TIGHT = SimOptions(t_end=1.5, dt=2e-3, reltol=1e-10, abstol=1e-12)

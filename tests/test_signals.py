@@ -26,8 +26,8 @@ import psutil
 import pytest
 
 from dobtune import interrupt
-from dobtune.runner import run_study
-from dobtune.simulate import SimOptions
+from dobtune.study.runner import run_study
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points
 

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
-from dobtune.design import Gains
-from dobtune.metrics import METRIC_NAMES, compute_metrics
-from dobtune.road import Bump
-from dobtune.simulate import ClosedLoop, SimOptions
+from dobtune.model.design import Gains
+from dobtune.sim.metrics import METRIC_NAMES, compute_metrics
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
 
 TIGHT = dict(reltol=1e-10, abstol=1e-12)
 H, S, D = 0.05, 0.5, 0.25  # the paper's bump
@@ -251,7 +251,7 @@ def test_batched_integrator_equals_separate_simulations(designs, paper_car):
     per car, what a separate simulation of that car gives: states on the grid and the
     quadratures to 1e-7 relative at reltol 1e-10 (each side is within ~1e-8 of exact; the
     separate simulation is checked against the exact LTI solution above)."""
-    from dobtune.vehicle import car_vector
+    from dobtune.model.vehicle import car_vector
 
     design = designs[("dobc", "scaled")]
     gains = CASES["dobc-scaled-eps1"][2]

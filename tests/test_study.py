@@ -5,7 +5,7 @@ format.
 References are independent of the code under test where it matters: numbers of points and
 combinations are computed here with itertools, expected key paths and lines are written by
 hand in the corpus headers, metrics of study points are compared with direct calls of
-``dobtune.evaluation.evaluate`` (same settings, so rel 1e-9: the same computation done twice)
+``dobtune.sim.evaluation.evaluate`` (same settings, so rel 1e-9: the same computation done twice)
 and the passive car also with the exact LTI reference of conftest.py (rel 1e-6).
 """
 from __future__ import annotations
@@ -26,12 +26,12 @@ import pytest
 import yaml
 
 from dobtune import cli
-from dobtune.design import Gains
-from dobtune.evaluation import evaluate
-from dobtune.road import Bump
-from dobtune.simulate import SimOptions
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import STUDY, StudyError, expand_sweep, json_schema, load_study
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(TESTS_DIR)
@@ -478,7 +478,7 @@ REDUCED = [("solver.starts", 0), ("solver.max_iter", 5), ("scenarios.bump.t_end"
 def test_sweep_limits_runs(tmp_path):
     """9 limit pairs x 2 tuned laws, horizon cut to 1 s (the bump ends at 0.75 s). Run through
     run_study (the report, tested elsewhere, is left out to keep the time down)."""
-    from dobtune.runner import run_study
+    from dobtune.study.runner import run_study
     st = load_study(os.path.join(STUDIES, "sweep_limits.yaml"), overrides=REDUCED)
     man = run_study(st, str(tmp_path), progress=False)
     assert man["status"] == "complete"
@@ -497,7 +497,7 @@ def test_sweep_limits_runs(tmp_path):
 
 def test_sweep_vehicle_runs(tmp_path):
     """Five body masses x (passive, fixed dobc, tuned dobc), horizon cut to 1 s."""
-    from dobtune.runner import run_study
+    from dobtune.study.runner import run_study
     st = load_study(os.path.join(STUDIES, "sweep_vehicle.yaml"), overrides=REDUCED)
     man = run_study(st, str(tmp_path), progress=False)
     assert man["status"] == "complete"
@@ -529,8 +529,8 @@ def test_robust_iso_roads_runs(tmp_path):
     """The robust study on ISO 8608 roads and three car variants, cut to 1 s and one IPOPT
     iteration: passive on each variant, and every robust design re-simulated on every scenario,
     agree with direct evaluate() calls (Wk comfort weighting on: the objective is acc_wk_rms)."""
-    from dobtune.road import ISO8608
-    from dobtune.runner import run_study
+    from dobtune.model.road import ISO8608
+    from dobtune.study.runner import run_study
     path = os.path.join(STUDIES, "robust_iso_roads.yaml")
     with open(path, encoding="utf-8") as fh:
         raw = yaml.safe_load(fh)
@@ -800,7 +800,7 @@ def test_point_hash_depends_on_what_matters(tmp_path):
 
 def test_resolved_study_reloads_to_the_same_study(tmp_path):
     """study.resolved.yaml as written by run is itself a valid study with the same hashes."""
-    from dobtune.runner import _clean
+    from dobtune.study.runner import _clean
     st = load_study(os.path.join(STUDIES, "sweep_vehicle.yaml"))
     p = tmp_path / "resolved.yaml"
     p.write_text(yaml.safe_dump(_clean(st.resolved()), sort_keys=False))

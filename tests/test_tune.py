@@ -26,9 +26,9 @@ import numpy as np
 import pytest
 
 from dobtune import GAIN_NAMES
-from dobtune.design import Design, Gains
-from dobtune.road import Bump
-from dobtune.simulate import ClosedLoop, SimOptions
+from dobtune.model.design import Design, Gains
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
 from dobtune.tune import (PROJECTION_CAP, Limits, SolverSettings, TuningNLP, TuningProblem, latin_hypercube,
                           start_points, tune)
 

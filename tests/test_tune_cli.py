@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from dobtune import cli
-from dobtune.design import Design, Gains
+from dobtune.model.design import Design, Gains
 
 METRICS = {"acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms"}

@@ -4,6 +4,11 @@ from __future__ import annotations
 import os
 import tempfile
 
+#: the installed package's folder, its shipped data, and the source checkout it may sit in
+PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
+DATA_DIR = os.path.join(PACKAGE_DIR, "data")
+CHECKOUT_DIR = os.path.normpath(os.path.join(PACKAGE_DIR, "..", ".."))
+
 _UMASK = os.umask(0)
 os.umask(_UMASK)
 

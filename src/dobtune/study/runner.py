@@ -19,11 +19,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import __version__
-from ._casadi import CASADI_VERSION
-from ._files import temporary_beside
-from .errors import InputError
-from .interrupt import process_pool
+from dobtune import __version__
+from dobtune._casadi import CASADI_VERSION
+from dobtune._files import PACKAGE_DIR, temporary_beside
+from dobtune.errors import InputError
+from dobtune.interrupt import process_pool
 
 RESULT_VERSION = 1
 TMP_PREFIX = ".tmp-"
@@ -112,9 +112,9 @@ def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
 
 
 def _execute(objects, controller, meta, tune_jobs, out, progress=None):
-    from .design import Gains
-    from .evaluation import evaluate
-    from .tune import tune
+    from dobtune.model.design import Gains
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.tune import tune
 
     kind = controller["type"]
     if "problem" in objects:
@@ -151,10 +151,10 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
     """A tuned design on every scenario of the study (robust points): name, status, metrics."""
     from dataclasses import replace as _replace
 
-    from .tune import evaluate_scenarios
+    from dobtune.tune import evaluate_scenarios
 
-    from .evaluation import evaluate
-    from .tune import scenario_objective
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.tune import scenario_objective
 
     pb = _replace(problem, scenarios=tuple(scenarios), warm_start=None)
     out = []
@@ -171,8 +171,7 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
 
 def _git_commit():
     try:
-        here = os.path.dirname(os.path.abspath(__file__))
-        r = subprocess.run(["git", "-C", here, "rev-parse", "HEAD"], capture_output=True, text=True,
+        r = subprocess.run(["git", "-C", PACKAGE_DIR, "rev-parse", "HEAD"], capture_output=True, text=True,
                            timeout=5)
         return r.stdout.strip() or None if r.returncode == 0 else None
     except (OSError, subprocess.SubprocessError):

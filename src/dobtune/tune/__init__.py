@@ -18,15 +18,15 @@ from dataclasses import dataclass, field, replace, asdict
 import casadi as ca
 import numpy as np
 
-from . import GAIN_NAMES, PAPER_GAINS, __version__, _casadi, interrupt
-from .design import Design, Gains
-from .errors import InputError
-from .evaluation import evaluate
-from .errors import SimulationError
-from .metrics import GAIN_CAP, compute_metrics, tuned_source
-from .road import Bump
-from .simulate import ClosedLoop, DifferentiableSimulation, SimOptions
-from .vehicle import Vehicle, car_vector
+from dobtune import GAIN_NAMES, PAPER_GAINS, __version__, _casadi, interrupt
+from dobtune.model.design import Design, Gains
+from dobtune.errors import InputError
+from dobtune.sim.evaluation import evaluate
+from dobtune.errors import SimulationError
+from dobtune.sim.metrics import GAIN_CAP, compute_metrics, tuned_source
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, DifferentiableSimulation, SimOptions
+from dobtune.model.vehicle import Vehicle, car_vector
 
 #: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
 DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
@@ -885,7 +885,7 @@ def _scenario_objective(problem, metrics, traj, norm):
 def scenario_objective(problem, traj, passive_traj):
     """The per-scenario objective of ``problem`` for a trajectory, normalised by the passive car's
     trajectory on the same scenario (as the NLP does); force_rms is normalised by the limit."""
-    from .metrics import compute_metrics
+    from dobtune.sim.metrics import compute_metrics
 
     T = problem.options.t_end
     m, pm = compute_metrics(traj), compute_metrics(passive_traj)

@@ -55,11 +55,11 @@ import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import InputError, SimulationError
-from .metrics import METRIC_NAMES, rms
-from .road import Bump
-from .simulate import SimOptions
-from .vehicle import _KEYS as _CAR_KEYS
+from dobtune.errors import InputError, SimulationError
+from dobtune.sim.metrics import METRIC_NAMES, rms
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import SimOptions
+from dobtune.model.vehicle import _KEYS as _CAR_KEYS
 
 SENSOR_SETS = ("full", "practical")
 OBSERVER_FORCES = ("commanded", "measured")
@@ -921,7 +921,7 @@ class ImplementedRun:
     states: np.ndarray
 
     def metrics(self):
-        """:data:`dobtune.metrics.METRIC_NAMES`: RMS from the exact integrals, peaks on the output grid."""
+        """:data:`dobtune.sim.metrics.METRIC_NAMES`: RMS from the exact integrals, peaks on the output grid."""
         s, q, T = self.signals, self.integrals, self.t_end
         peak = lambda a: float(np.max(np.abs(a)))  # noqa: E731
         out = {"acc_rms": rms(q["acc"], T), "acc_peak": peak(s["acc"]), "body_travel_peak": peak(s["body"]),
@@ -994,7 +994,7 @@ def noise_levels(vehicle, fraction=0.01, road=None):
     """``fraction`` of the passive car's peaks of the full sensor set's signals (body and wheel
     positions and velocities) on the bump: design-independent noise RMS levels,
     ((signal, rms, None), ...)."""
-    from .design import Design, Gains
+    from dobtune.model.design import Design, Gains
     loop = ImplementedLoop(Design(vehicle, "passive"), Gains(), Implementation(), road)
     run = loop.simulate()
     # passive: no force, and these signals do not depend on the road

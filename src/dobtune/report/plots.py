@@ -17,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from ._files import temporary_beside  # noqa: E402
+from dobtune._files import temporary_beside  # noqa: E402
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
@@ -340,7 +340,7 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
     Parameters
     ----------
     results : list of Transmissibility
-        (:func:`dobtune.frequency.transmissibility`), drawn in order.
+        (:func:`dobtune.analysis.frequency.transmissibility`), drawn in order.
     reference : Transmissibility, optional
         Drawn first in black (the passive car), when ``results`` does not contain it.
     """

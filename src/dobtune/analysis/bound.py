@@ -32,10 +32,10 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
-from . import _casadi
-from .errors import DobtuneError, InputError
-from .road import Bump
-from .vehicle import Vehicle
+from dobtune import _casadi
+from dobtune.errors import DobtuneError, InputError
+from dobtune.model.road import Bump
+from dobtune.model.vehicle import Vehicle
 
 #: names of the limits, as ``active`` lists them
 LIMIT_NAMES = ("travel_limit", "force_limit", "tire_load_rms_limit", "tire_contact")

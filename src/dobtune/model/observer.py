@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .errors import InputError
+from dobtune.errors import InputError
 
 OBSERVERS = ("nominal", "printed")
 _ROWS = (1, 3)  # 0-based rows of y2 and y4

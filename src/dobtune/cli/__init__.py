@@ -15,8 +15,8 @@ import os
 import re
 import sys
 
-from . import __version__
-from .errors import DobtuneError, InputError
+from dobtune import __version__
+from dobtune.errors import DobtuneError, InputError
 
 EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
 EXIT_UNCONVERGED, EXIT_INCOMPLETE = 6, 7
@@ -89,7 +89,7 @@ def format_table(header, rows):
 
 def simulation_table(evaluations):
     """One column per controller: metrics, then diagnostics; refusals listed below."""
-    from .metrics import METRIC_NAMES, METRIC_UNITS
+    from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS
 
     header = ["metric"] + [e.label for e in evaluations]
     rows = []
@@ -107,14 +107,14 @@ def simulation_table(evaluations):
 
 
 def _sim_options(args):
-    from .simulate import SimOptions
+    from dobtune.sim.simulate import SimOptions
     return SimOptions(t_end=args.t_end, dt=args.dt, reltol=args.reltol, abstol=args.abstol)
 
 
 def _designs(args):
     """(controller names, Gains, Vehicle) from the design options `simulate` and `response` share."""
-    from .config import load_vehicle
-    from .design import CONTROLLERS
+    from dobtune.study.config import load_vehicle
+    from dobtune.model.design import CONTROLLERS
 
     names = [n.strip() for n in args.controller.split(",") if n.strip()]
     if not names:
@@ -127,7 +127,7 @@ def _designs(args):
 
 
 def cmd_simulate(args):
-    from .evaluation import evaluate
+    from dobtune.sim.evaluation import evaluate
 
     names, gains, vehicle = _designs(args)
     road = None
@@ -143,11 +143,11 @@ def cmd_simulate(args):
                       omega=args.omega) for n in names]
     implemented = None
     if implementation is not None:
-        from .implementation import assess
+        from dobtune.analysis.implementation import assess
         implemented = [assess(e.loop.design, gains, implementation, options) if e.realizable else None
                        for e in evals]
     if args.plot:
-        from .plots import plot_evaluations
+        from dobtune.report.plots import plot_evaluations
         paths = plot_evaluations(evals, args.plot)
         print(f"figures: {', '.join(paths)}", file=sys.stderr)
     if args.json:
@@ -165,7 +165,7 @@ def cmd_simulate(args):
 
 def _gains(args):
     """The Gains of --c/--lambda/--epsilon, and --omega checked against --coordinates."""
-    from .design import Gains
+    from dobtune.model.design import Gains
 
     gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
                   _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
@@ -178,8 +178,8 @@ def _gains(args):
 def load_implementation(spec):
     """--implementation: a preset name (ideal, typical) or a YAML file holding the block (at the
     top level or under an ``implementation:`` key)."""
-    from .config import load_yaml
-    from .implementation import PRESETS, Implementation
+    from dobtune.study.config import load_yaml
+    from dobtune.analysis.implementation import PRESETS, Implementation
 
     if spec in PRESETS:
         return PRESETS[spec]
@@ -214,9 +214,9 @@ def implemented_table(evals, rungs):
 
 
 def cmd_assess(args):
-    from .config import load_vehicle
-    from .evaluation import evaluate
-    from .implementation import assess_ladder
+    from dobtune.study.config import load_vehicle
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.analysis.implementation import assess_ladder
 
     gains = _gains(args)
     vehicle = load_vehicle(args.vehicle)
@@ -239,7 +239,7 @@ def cmd_assess(args):
 
 def _stationary(args, names, gains, vehicle, road):
     """`simulate --stationary`: exact RMS values on a stationary ISO 8608 road, no integration."""
-    from .frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
+    from dobtune.analysis.frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
 
     if road is None or road.describe().get("type") != "iso8608":
         raise InputError(key="--stationary", expected="--road iso8608,... (a stationary random road)",
@@ -289,7 +289,7 @@ def _frequencies(text):
 
 
 def cmd_response(args):
-    from .frequency import judge, transmissibility
+    from dobtune.analysis.frequency import judge, transmissibility
 
     names, gains, vehicle = _designs(args)
     freq = _frequencies(args.freq)
@@ -298,7 +298,7 @@ def cmd_response(args):
     evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega) for n in names]
     results = [transmissibility(e, freq) for e in evals]
     if args.plot:
-        from .plots import plot_transmissibility
+        from dobtune.report.plots import plot_transmissibility
         good = [r for r in results if r is not None]
         passive = None
         if good and not any(r.controller == "passive" for r in good):
@@ -311,7 +311,7 @@ def cmd_response(args):
             if r is not None:
                 out.append(r.as_dict())
             else:
-                from .frequency import describe
+                from dobtune.analysis.frequency import describe
                 out.append(dict(describe(e), frequency_hz=None, magnitude=None))
         print(json.dumps(out, indent=2))
     else:
@@ -349,8 +349,8 @@ def _gain_text(v):
 
 def comparison_table(rows):
     """The tuned-versus-paper comparison: one line per design, gains beside the metrics."""
-    from .metrics import METRIC_NAMES
-    from .metrics import at_bounds_text
+    from dobtune.sim.metrics import METRIC_NAMES
+    from dobtune.sim.metrics import at_bounds_text
 
     header = ["design", "gains", "status", "c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2",
               *METRIC_NAMES, "within limits", "at bounds"]
@@ -376,7 +376,7 @@ def _progress(label):
 
 
 def _parse_fix(items):
-    from . import GAIN_NAMES
+    from dobtune import GAIN_NAMES
 
     out = {}
     for item in items or []:
@@ -394,7 +394,7 @@ def _parse_fix(items):
 
 
 def _parse_bounds(items):
-    from . import GAIN_NAMES
+    from dobtune import GAIN_NAMES
 
     out = {}
     for item in items or []:
@@ -425,8 +425,8 @@ def _count(option, lo):
 
 
 def cmd_tune(args):
-    from .config import load_vehicle
-    from .tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
+    from dobtune.study.config import load_vehicle
+    from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
     coords = args.coordinates or ("scaled" if args.controller == "dobc" else "physical")
@@ -452,7 +452,7 @@ def cmd_tune(args):
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
               f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
-    from .tune import tune
+    from dobtune.tune import tune
     main = tune(problem, settings, _progress(problem.controller))
     rows, tuned = comparison(problem, settings, _progress("comparison"), {problem.controller: main})
     if args.json:
@@ -479,7 +479,7 @@ def _json_default(v):
 
 def tuning_summary(res):
     """A readable summary of a TuningResult."""
-    from .metrics import at_bounds_text
+    from dobtune.sim.metrics import at_bounds_text
 
     lines = [f"status: {res.status} ({res.message})"]
     if res.status == "unconverged":
@@ -509,7 +509,7 @@ def tuning_summary(res):
 
 
 def _load(args):
-    from .study import load_study
+    from dobtune.study import load_study
 
     return load_study(args.file, [_override(x) for x in args.set or []], max_points=args.max_points,
                       max_samples=args.max_samples)
@@ -541,7 +541,7 @@ def cmd_validate(args):
 
 
 def _override(text):
-    from .study import parse_override
+    from dobtune.study import parse_override
     return parse_override(text)
 
 
@@ -553,14 +553,14 @@ def _folders_or_nothing(option, paths):
 
 
 def cmd_run(args):
-    from .runner import mark_interrupted, results_dir, run_study
+    from dobtune.study.runner import mark_interrupted, results_dir, run_study
 
     study = _load(args)
     out = results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
     _folders_or_nothing("--out", [args.out, out, os.path.join(out, "points"), os.path.join(out, "report")])
     scheduler, own = args.scheduler, False
     if scheduler is not None:
-        from .runner import _dask_client
+        from dobtune.study.runner import _dask_client
         scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
     try:
         _writable_folder("--out", args.out)
@@ -583,7 +583,7 @@ def cmd_run(args):
 def _report(directory):
     """Write the report of ``directory``; every missing or unreadable point file is named on
     stderr (one line each). True when every point of the manifest was read."""
-    from .report import ReportProgress, load_results, write_report
+    from dobtune.report import ReportProgress, load_results, write_report
 
     progress = ReportProgress(sys.stderr)
     results = load_results(directory, progress)
@@ -606,7 +606,7 @@ def cmd_report(args):
 
 
 def cmd_schema(args):
-    from .study import json_schema
+    from dobtune.study import json_schema
 
     print(json.dumps(json_schema(), indent=2))
     return EXIT_OK
@@ -621,7 +621,7 @@ def parse_road_spec(text, option="--road"):
     value gets the same message as in a study file. Returns the validated mapping (defaults
     filled in); :func:`road_from_spec` builds the road.
     """
-    from .study import ROAD, StudyError, _Checker
+    from dobtune.study import ROAD, StudyError, _Checker
 
     parts = [p.strip() for p in str(text).split(",")]
     if not parts[0]:
@@ -642,8 +642,8 @@ def parse_road_spec(text, option="--road"):
 
 
 def road_from_spec(text, option="--road"):
-    """The :class:`~dobtune.road.Road` of one ``--road`` value (see :func:`parse_road_spec`)."""
-    from .study import make_road
+    """The :class:`~dobtune.model.road.Road` of one ``--road`` value (see :func:`parse_road_spec`)."""
+    from dobtune.study import make_road
 
     return make_road(parse_road_spec(text, option), os.path.join(os.getcwd(), option))
 
@@ -658,8 +658,8 @@ def _scalar(text):
 
 
 def cmd_bound(args):
-    from .bound import BoundInfeasible, BoundLimits, physical_bound
-    from .config import load_vehicle
+    from dobtune.analysis.bound import BoundInfeasible, BoundLimits, physical_bound
+    from dobtune.study.config import load_vehicle
 
     road = road_from_spec(args.road) if args.road else None
     vehicle = load_vehicle(args.vehicle)
@@ -698,7 +698,7 @@ def _design_options(p):
     p.add_argument("--omega", type=_positive("--omega"), default=None,
                    help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
 def _size_options(parser):
-    from .study import MAX_POINTS, MAX_SAMPLES
+    from dobtune.study import MAX_POINTS, MAX_SAMPLES
 
     parser.add_argument("--max-points", type=_count("--max-points", 1), default=MAX_POINTS,
                         help=f"refuse a study with more points ({MAX_POINTS})")
@@ -829,7 +829,7 @@ def build_parser():
 
 
 def main(argv=None):
-    from . import interrupt
+    from dobtune import interrupt
 
     parser = build_parser()
     try:

@@ -5,10 +5,10 @@ import os
 
 import yaml
 
-from .errors import InputError
-from .vehicle import Vehicle
+from dobtune._files import CHECKOUT_DIR, DATA_DIR
+from dobtune.errors import InputError
+from dobtune.model.vehicle import Vehicle
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def load_yaml(path, what="YAML file"):
@@ -40,8 +40,8 @@ def load_yaml(path, what="YAML file"):
 
 def default_vehicle_path():
     """configs/vehicles/paper.yaml of the checkout, or the packaged copy."""
-    repo = os.path.normpath(os.path.join(_HERE, "..", "..", "configs", "vehicles", "paper.yaml"))
-    return repo if os.path.exists(repo) else os.path.join(_HERE, "data", "paper.yaml")
+    repo = os.path.join(CHECKOUT_DIR, "configs", "vehicles", "paper.yaml")
+    return repo if os.path.exists(repo) else os.path.join(DATA_DIR, "paper.yaml")
 
 
 def load_vehicle(path=None):

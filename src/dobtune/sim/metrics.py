@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import SimulationError
+from dobtune.errors import SimulationError
 
 #: metric names (SI units): m/s^2, m/s^2, m, m, m, N, N, N
 METRIC_NAMES = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak",
@@ -52,7 +52,7 @@ def rms(integral, t_end):
 
 
 def compute_metrics(traj):
-    """The :data:`METRIC_NAMES` of a :class:`~dobtune.simulate.Trajectory`: RMS from quadratures,
+    """The :data:`METRIC_NAMES` of a :class:`~dobtune.sim.simulate.Trajectory`: RMS from quadratures,
     peaks as the largest absolute value on the output grid."""
     T = traj.options.t_end
     s, q = traj.signals, traj.integrals
@@ -152,7 +152,7 @@ def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, si
     built integrator at 100x tighter tolerances, its step bounded on every road piece by half the
     road's shortest feature, disagrees with the result by more than ``rtol``.
     """
-    from .simulate import SimOptions
+    from dobtune.sim.simulate import SimOptions
 
     options = options or SimOptions()
     diag = diagnose(loop, gains, gain_cap)

@@ -10,11 +10,11 @@ from dataclasses import dataclass, asdict
 import casadi as ca
 import numpy as np
 
-from . import _casadi, interrupt
-from .errors import InputError, SimulationError
-from .observer import OBSERVERS, Observer
-from .road import Bump
-from .vehicle import PARAMETER_NAMES, SymbolicCar, car_vector
+from dobtune import _casadi, interrupt
+from dobtune.errors import InputError, SimulationError
+from dobtune.model.observer import OBSERVERS, Observer
+from dobtune.model.road import Bump
+from dobtune.model.vehicle import PARAMETER_NAMES, SymbolicCar, car_vector
 
 #: integrands of the quadratures, in this order: body acceleration^2, force^2,
 #: dynamic tire load^2, suspension travel^2
@@ -172,7 +172,7 @@ class ClosedLoop:
         self.nx_loop = 4 + (2 if self.observer else 0)
         Aw = Bw = Cw = Dw = None
         if weighting == "wk":
-            from .comfort import wk_filter
+            from dobtune.model.comfort import wk_filter
             Aw, Bw, Cw, Dw = wk_filter()
         self.nx = self.nx_loop + (Aw.shape[0] if Aw is not None else 0)
         x = ca.SX.sym("x", self.nx)
@@ -236,7 +236,7 @@ class ClosedLoop:
     def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None, max_step=math.inf):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
 
-        On each piece CVODES's step is bounded by the road's :meth:`~dobtune.road.Road.max_step`
+        On each piece CVODES's step is bounded by the road's :meth:`~dobtune.model.road.Road.max_step`
         there and by ``max_step`` (s), so no road feature is stepped over; the step budget
         grows by the number of steps that bound forces.
 
@@ -500,7 +500,7 @@ class DifferentiableSimulation(_GainsCallback):
     loop : ClosedLoop
     options : SimOptions
     cars : array (5, K)
-        Car parameter vectors (:data:`dobtune.vehicle.PARAMETER_NAMES` order).
+        Car parameter vectors (:data:`dobtune.model.vehicle.PARAMETER_NAMES` order).
     quads : sequence of str, optional
     signals : sequence of str, optional
     aggregate : (float, array (len(signals), K)), optional

@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import GAIN_NAMES, PAPER_GAINS
-from .errors import InputError
+from dobtune import GAIN_NAMES, PAPER_GAINS
+from dobtune.errors import InputError
 
 CONTROLLERS = ("passive", "backstepping", "dobc")
 COORDINATES = ("physical", "scaled")

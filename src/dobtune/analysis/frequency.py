@@ -6,12 +6,12 @@ time-invariant, so from road height r to the outputs
     x' = A x + B r,   y = C x + D r,   H(s) = C (sI - A)^-1 B + D,
 
 with A, B, C, D the CasADi Jacobians, at zero, of the right-hand side and the signal
-expressions that :class:`~dobtune.simulate.ClosedLoop` integrates (nothing typed again here).
+expressions that :class:`~dobtune.sim.simulate.ClosedLoop` integrates (nothing typed again here).
 
 Stationary random road: the road's one-sided displacement PSD in spatial frequency n (cycles/m)
 is Gd(n); at speed v the temporal PSD is Gd(f/v)/v (m^2/Hz), and the variance of an output is
 the integral of |H(j 2 pi f)|^2 Gd(f/v)/v over the road's band, f from n_min*v to n_max*v, the
-band of the time-domain road of :class:`~dobtune.road.ISO8608` (so the two agree; its fade-in
+band of the time-domain road of :class:`~dobtune.model.road.ISO8608` (so the two agree; its fade-in
 only affects the start of a time-domain run). The integral is composite Gauss-Legendre in
 log f. For waviness 2 and an unlimited band the road velocity is white (one-sided PSD
 4 pi^2 Gd(n0) n0^2 v) and :func:`lyapunov_rms` gives the variance exactly.
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import InputError
-from .road import ISO8608_GD0, ISO8608_N0
+from dobtune.errors import InputError
+from dobtune.model.road import ISO8608_GD0, ISO8608_N0
 
 #: transmissibility outputs (signal names of ClosedLoop), per metre of road height:
 #: body acceleration (m/s^2/m), Wk-weighted acceleration (m/s^2/m), suspension travel (m/m),
@@ -146,18 +146,18 @@ def transmissibility(evaluation, frequency_hz=None):
 
 def judge(controller="dobc", gains=None, coordinates="physical", observer="nominal", vehicle=None,
           omega=None, road=None, plant=None):
-    """A design judged without simulating it: an :class:`~dobtune.evaluation.Evaluation` whose
+    """A design judged without simulating it: an :class:`~dobtune.sim.evaluation.Evaluation` whose
     metrics are None and whose loop carries the Wk filter.
 
-    The loop is built as `simulate` builds it (:func:`dobtune.evaluation.build_loop`); the design
+    The loop is built as `simulate` builds it (:func:`dobtune.sim.evaluation.build_loop`); the design
     is refused when its largest gain exceeds the cap or the loop is unstable (no stationary
     response exists), with the reason `simulate` gives.
     """
-    from .design import Gains
-    from .evaluation import Evaluation, build_loop
-    from .metrics import assess
-    from .simulate import SimOptions
-    from .vehicle import Vehicle
+    from dobtune.model.design import Gains
+    from dobtune.sim.evaluation import Evaluation, build_loop
+    from dobtune.sim.metrics import assess
+    from dobtune.sim.simulate import SimOptions
+    from dobtune.model.vehicle import Vehicle
 
     gains = gains or Gains()
     loop = build_loop(controller, coordinates, observer, vehicle or Vehicle(), road, omega, plant, "wk")

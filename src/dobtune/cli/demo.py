@@ -2,7 +2,7 @@
 import os
 import sys
 
-from .cli import main as cli_main
+from dobtune.cli import main as cli_main
 
 STUDY = os.path.join("studies", "paper_reproduction.yaml")
 

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .errors import InputError
+from dobtune.errors import InputError
 
 #: compiled r(t) per road (roads are immutable and hashable)
 _EVALUATORS = {}

@@ -19,8 +19,9 @@ import re
 
 import yaml
 
-from . import GAIN_NAMES
-from .errors import InputError
+from dobtune import GAIN_NAMES
+from dobtune._files import CHECKOUT_DIR, DATA_DIR
+from dobtune.errors import InputError
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
@@ -491,19 +492,19 @@ def _configs_root(study_path):
     """Where ``vehicle: configs/...`` paths are looked up: beside the study's folder first."""
     here = os.path.dirname(os.path.abspath(study_path))
     candidates = [os.path.dirname(here), here, os.getcwd(),
-                  os.path.normpath(os.path.join(os.path.dirname(__file__), "..", ".."))]
+                  CHECKOUT_DIR]
     return candidates
 
 
 def _load_vehicle_ref(ref, study_path, chk, found=None):
     """The vehicle mapping of a file reference; appends (reference, the file's path) to ``found``."""
-    from .config import load_yaml
+    from dobtune.study.config import load_yaml
 
     if os.path.isabs(ref):
         paths = [ref]
     else:
         paths = [os.path.join(root, ref) for root in _configs_root(study_path)]
-        pkg = os.path.join(os.path.dirname(__file__), "data", os.path.basename(ref))
+        pkg = os.path.join(DATA_DIR, os.path.basename(ref))
         paths.append(pkg)
     for p in paths:
         if os.path.isfile(p):
@@ -679,7 +680,7 @@ def samples(t_end, dt):
 def point_file_bytes(doc, scenario):
     """An upper estimate of a point file's size for ``scenario``: every stored trajectory
     (the tuned design and the paper's gains for a tuned point) holds time, road and each signal."""
-    from .simulate import SIGNALS
+    from dobtune.sim.simulate import SIGNALS
 
     n = samples(scenario["t_end"], scenario["dt"])
     series = len(SIGNALS) + 3  # time, road, the signals, acc_wk
@@ -827,7 +828,7 @@ class Study:
     def file_digest(self, path):
         """sha256 of an input file's bytes (cached for this loaded study only: a rerun loads
         the study again and so reads every file again)."""
-        from ._files import file_sha256
+        from dobtune._files import file_sha256
 
         if path not in self._digests:
             self._digests[path] = file_sha256(path)
@@ -919,7 +920,7 @@ class Point:
             # exactly the points that read it (the vehicle file's content is in the hash already,
             # as the validated mapping inlined under "vehicle")
             self.config["files"] = roads
-        from . import __version__
+        from dobtune import __version__
         # the dobtune version is part of the hash: a new release recomputes stored points
         self.hash = content_hash({"config": self.config, "dobtune": __version__})
 
@@ -957,10 +958,10 @@ class Point:
 
     def build(self):
         """Objects the core needs; raises StudyError naming the point on a bad value."""
-        from .design import Gains
-        from .simulate import SimOptions
-        from .tune import Limits, SolverSettings, TuningProblem
-        from .vehicle import Vehicle
+        from dobtune.model.design import Gains
+        from dobtune.sim.simulate import SimOptions
+        from dobtune.tune import Limits, SolverSettings, TuningProblem
+        from dobtune.model.vehicle import Vehicle
 
         try:
             v = Vehicle.from_mapping(self.doc["vehicle"], source=self.study.source)
@@ -977,7 +978,7 @@ class Point:
                             "coordinates": coords, "weighting": self.weighting}
             scen_objs = ()
             if self.robust:
-                from .tune import Scenario
+                from dobtune.tune import Scenario
                 for other in self.evaluated_on:
                     if (other["t_end"], other["dt"]) != (sc["t_end"], sc["dt"]):
                         raise InputError(f"scenario '{other['name']}' has another t_end/dt than "
@@ -1009,7 +1010,7 @@ class Point:
                 self.objects["initial"] = dict(tune.get("initial") or {})
             else:
                 g = c.get("gains") or {}
-                from . import PAPER_GAINS
+                from dobtune import PAPER_GAINS
                 self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
                                               tuple(g.get("lambda") or PAPER_GAINS[4:6]),
                                               tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
@@ -1021,7 +1022,7 @@ class Point:
 
 def make_road(spec, source):
     """A Road object from a validated road mapping (file paths relative to the study file)."""
-    from .road import ISO8608, Bump, SineSweep, SmoothStep, read_road_csv
+    from dobtune.model.road import ISO8608, Bump, SineSweep, SmoothStep, read_road_csv
 
     t = spec.get("type", "bump")
     kw = {k: v for k, v in spec.items() if k != "type"}
@@ -1049,7 +1050,7 @@ def road_file(spec, source):
 
 def scenario_vehicle(base, scenario, source):
     """The study's vehicle with the scenario's overrides (a car variant)."""
-    from .vehicle import Vehicle
+    from dobtune.model.vehicle import Vehicle
 
     over = scenario.get("vehicle") or {}
     data = dict(base, **over)

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields, replace
 import casadi as ca
 import numpy as np
 
-from .errors import InputError
+from dobtune.errors import InputError
 
 GRAVITY = 9.80665  # m/s^2
 

@@ -1,7 +1,7 @@
 """Tables and figures from a study's stored results; never simulates or tunes anything.
 
 :func:`write_report` reads ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json`` (as
-written by :mod:`dobtune.runner`) and writes ``<results>/report/``:
+written by :mod:`dobtune.study.runner`) and writes ``<results>/report/``:
 
 - ``gains``, ``metrics`` and ``comparison`` tables, each in the formats of the study's
   ``outputs.tables`` (csv, markdown, latex, json);
@@ -28,11 +28,11 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from . import GAIN_NAMES
-from .errors import InputError
-from .metrics import METRIC_NAMES, METRIC_UNITS, at_bounds_text, tuned_source
-from .runner import atomic_write
-from .study import FIGURES, TABLE_FORMATS, expand_sweep
+from dobtune import GAIN_NAMES
+from dobtune.errors import InputError
+from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS, at_bounds_text, tuned_source
+from dobtune.study.runner import atomic_write
+from dobtune.study import FIGURES, TABLE_FORMATS, expand_sweep
 
 REPORT_DIR = "report"
 #: units of the sweep keys users commonly sweep (others are shown without a unit)
@@ -741,7 +741,7 @@ def _robust_figure(results, rows, folder):
             passive[p.get("scenario")] = p["result"]["metrics"].get(term)
     ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
               else "body acceleration RMS [m/s$^2$]")
-    from .plots import plot_bars
+    from dobtune.report.plots import plot_bars
 
     return plot_bars(scen, series, ylabel, folder, "robust_scenarios",
                      title="Every design on every scenario", note=results.provenance_text(),
@@ -815,7 +815,7 @@ def _case_title(kind, case, scenario, overrides):
 
 def write_time_figures(results, rows, folder, kinds):
     """responses / force / disturbance figures for every (case, scenario) with drawable runs."""
-    from . import plots
+    from dobtune.report import plots
 
     ctrl = [c["name"] for c in results.study.get("controllers") or []]
     overrides = {p["_layout"]["case"]: p["_layout"]["overrides"] for p in results.points}
@@ -875,10 +875,10 @@ def sweep_lines(rows, keys, controllers):
     Returns
     -------
     lines : list of dict
-        For :func:`dobtune.plots.plot_sweep`.
+        For :func:`dobtune.report.plots.plot_sweep`.
     categories : list of str or None
     """
-    from .plots import line_style
+    from dobtune.report.plots import line_style
 
     rows = [r for r in rows if r["_role"] in ("fixed", "tuned")]
     xmap, cats = _xvalues([r.get(keys[0]) for r in rows])
@@ -904,7 +904,7 @@ def sweep_lines(rows, keys, controllers):
 
 def write_sweep_figures(results, rows, folder):
     """Objective and margins against the swept keys, one figure per scenario (sweeps only)."""
-    from . import plots
+    from dobtune.report import plots
 
     keys = results.sweep_keys
     if not keys or len({r["case"] for r in rows}) < 2:
@@ -926,7 +926,7 @@ def write_sweep_figures(results, rows, folder):
 
 def write_pareto_figures(results, rows, folder):
     """acc_rms against peak suspension travel of the tuned designs (sweeps over limits only)."""
-    from . import plots
+    from dobtune.report import plots
 
     keys = results.sweep_keys
     if not keys or not set(keys) <= set(PARETO_KEYS):

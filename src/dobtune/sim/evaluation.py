@@ -3,13 +3,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from . import __version__
-from ._casadi import CASADI_VERSION
-from .design import Design, Gains
-from .metrics import GAIN_CAP, assess
-from .road import Bump
-from .simulate import ClosedLoop, SimOptions
-from .vehicle import Vehicle
+from dobtune import __version__
+from dobtune._casadi import CASADI_VERSION
+from dobtune.model.design import Design, Gains
+from dobtune.sim.metrics import GAIN_CAP, assess
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
 
 
 @dataclass
@@ -122,7 +122,7 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
 
 def build_loop(controller, coordinates, observer, vehicle, road=None, omega=None, plant=None,
                weighting=None):
-    """The :class:`~dobtune.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
+    """The :class:`~dobtune.sim.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
     :func:`evaluate` simulates and the frequency analysis linearises)."""
     design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
     return ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)
