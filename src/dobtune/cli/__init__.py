@@ -425,11 +425,12 @@ def _count(option, lo):
 
 
 def cmd_tune(args):
+    from dobtune.model.design import CONTROLLERS
     from dobtune.study.config import load_vehicle
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
-    coords = args.coordinates or ("scaled" if args.controller == "dobc" else "physical")
+    coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     try:
         problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
@@ -707,6 +708,8 @@ def _size_options(parser):
 
 
 def build_parser():
+    from dobtune.model.design import CONTROLLERS, TUNABLE
+
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
     p.add_argument("--version", action="version", version=f"dobtune {__version__}")
@@ -733,7 +736,7 @@ def build_parser():
     s.set_defaults(func=cmd_simulate)
 
     a = sub.add_parser("assess", help="run one design through the implementation ladder")
-    a.add_argument("--controller", default="dobc", choices=["dobc", "backstepping", "passive"])
+    a.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
     _design_options(a)
     a.add_argument("--t-end", type=_positive("--t-end"), default=3.0, help="horizon T, s (default 3)")
     a.add_argument("--dt", type=_positive("--dt"), default=1e-3, help="output grid step, s (default 1e-3)")
@@ -756,7 +759,7 @@ def build_parser():
     fq.set_defaults(func=cmd_response)
 
     t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
-    t.add_argument("--controller", default="dobc", choices=["dobc", "backstepping"])
+    t.add_argument("--controller", default="dobc", choices=list(TUNABLE))
     t.add_argument("--coordinates", default=None, choices=["scaled", "physical"],
                    help="default: scaled for dobc, physical for backstepping")
     t.add_argument("--travel-limit", type=_positive("--travel-limit"), default=0.08, help="m (0.08)")

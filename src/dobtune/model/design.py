@@ -25,7 +25,50 @@ import numpy as np
 from dobtune import GAIN_NAMES, PAPER_GAINS
 from dobtune.errors import InputError
 
-CONTROLLERS = ("passive", "backstepping", "dobc")
+
+
+@dataclass(frozen=True)
+class ControllerFamily:
+    """A controller family of the registry: what it is called, which gains it uses, and where its
+    law is derived by default.
+
+    Attributes
+    ----------
+    name : str
+        The name users write (``--controller``, ``type:`` in studies).
+    gains : tuple of str
+        The gains (of :data:`dobtune.GAIN_NAMES`) the law depends on; the others are ignored.
+    tunable : bool
+        Whether ``dobtune tune`` / ``tune:`` in a study can tune it.
+    tuned_coordinates, fixed_coordinates : str
+        Default design coordinates when the gains are tuned and when they are given.
+    doc : str
+        One line for help texts.
+    """
+
+    name: str
+    gains: tuple
+    tunable: bool
+    tuned_coordinates: str
+    fixed_coordinates: str
+    doc: str
+
+    def default_coordinates(self, tuned):
+        """The design coordinates used when none are given."""
+        return self.tuned_coordinates if tuned else self.fixed_coordinates
+
+
+#: The controller registry: every family the tool knows, by name. Adding a family is one module
+#: (its law) and one entry here (see docs/architecture.md).
+CONTROLLERS = {
+    "passive": ControllerFamily("passive", (), False, "physical", "physical", "u = 0: the passive car"),
+    "backstepping": ControllerFamily("backstepping", GAIN_NAMES[:4], True, "physical", "physical",
+                                     "the conventional backstepping-like law, paper eq. (33)"),
+    "dobc": ControllerFamily("dobc", GAIN_NAMES, True, "scaled", "physical",
+                             "the proposed disturbance-observer-based law, paper eq. (23)"),
+}
+#: names of the families that can be tuned
+TUNABLE = tuple(n for n, f in CONTROLLERS.items() if f.tunable)
 COORDINATES = ("physical", "scaled")
 
 

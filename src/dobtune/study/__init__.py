@@ -22,6 +22,7 @@ import yaml
 from dobtune import GAIN_NAMES
 from dobtune._files import CHECKOUT_DIR, DATA_DIR
 from dobtune.errors import InputError
+from dobtune.model.design import CONTROLLERS
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
@@ -153,7 +154,7 @@ TUNE = _map("Tune this controller's gains", {
 
 CONTROLLER = _map("A controller to simulate or tune", {
     "name": _str("label", required=True, pattern=NAME_RE),
-    "type": _str("controller", required=True, enum=("passive", "backstepping", "dobc")),
+    "type": _str("controller", required=True, enum=tuple(CONTROLLERS)),
     "coordinates": _str("design coordinates", default=None, enum=("physical", "scaled")),
     "observer": _str("observer form", default="nominal", enum=("nominal", "printed")),
     "omega": _num("time scale of scaled coordinates, rad/s", default=None),
@@ -972,8 +973,7 @@ class Point:
                                  abstol=solver["abstol"])
             plant = scenario_vehicle(self.doc["vehicle"], sc, self.study.source)
             c = self.controller
-            coords = c["coordinates"] or ("scaled" if c["type"] == "dobc" and c.get("tune") is not None
-                                          else "physical")
+            coords = c["coordinates"] or CONTROLLERS[c["type"]].default_coordinates(c.get("tune") is not None)
             self.objects = {"vehicle": v, "plant": plant, "road": road, "options": options,
                             "coordinates": coords, "weighting": self.weighting}
             scen_objs = ()

@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune import GAIN_NAMES, PAPER_GAINS, __version__, _casadi, interrupt
-from dobtune.model.design import Design, Gains
+from dobtune.model.design import CONTROLLERS, TUNABLE, Design, Gains
 from dobtune.errors import InputError
 from dobtune.sim.evaluation import evaluate
 from dobtune.errors import SimulationError
@@ -82,7 +82,7 @@ def at_bounds(problem, gains):
 
 def gains_used(controller):
     """Names of the gains a controller depends on."""
-    return {"passive": (), "backstepping": GAIN_NAMES[:4], "dobc": GAIN_NAMES}[controller]
+    return CONTROLLERS[controller].gains
 
 
 @dataclass(frozen=True)
@@ -175,8 +175,8 @@ class TuningProblem:
         if self.warm_start is not None and self.warm_start not in names:
             raise InputError(key="warm_start", expected="one of the scenarios: " + ", ".join(names),
                              found=repr(self.warm_start))
-        if self.controller not in ("dobc", "backstepping"):
-            raise InputError(key="controller", expected="dobc | backstepping", found=repr(self.controller))
+        if self.controller not in TUNABLE:
+            raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
         used = gains_used(self.controller)
         for name, value in self.fixed:
             if name not in GAIN_NAMES:
