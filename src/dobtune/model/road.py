@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune.errors import InputError
+from dobtune.fields import param
 
 #: compiled r(t) per road (roads are immutable and hashable)
 _EVALUATORS = {}
@@ -95,9 +96,9 @@ class Bump(Road):
         Time the bump lasts, s.
     """
 
-    height: float = 0.05
-    start: float = 0.5
-    duration: float = 0.25
+    height: float = param(0.05, unit="m", doc="bump peak height")
+    start: float = param(0.5, unit="s", doc="time the bump starts")
+    duration: float = param(0.25, unit="s", doc="bump duration")
 
     def __post_init__(self):
         _finite("height", self.height)
@@ -172,13 +173,13 @@ class ISO8608(Road):
         Fade-in time, s.
     """
 
-    road_class: str = "C"
-    speed: float = 20.0
-    seed: int = 0
-    components: int = 200
-    n_min: float = 0.011
-    n_max: float = 2.83
-    fade: float = 0.5
+    road_class: str = param("C", doc="ISO 8608 class", choices=tuple("ABCDEFGH"))
+    speed: float = param(20.0, unit="m/s", doc="vehicle speed")
+    seed: int = param(0, doc="seed of the phases")
+    components: int = param(200, doc="number of sinusoids")
+    n_min: float = param(0.011, unit="cycles/m", doc="lowest spatial frequency")
+    n_max: float = param(2.83, unit="cycles/m", doc="highest spatial frequency")
+    fade: float = param(0.5, unit="s", doc="fade-in time")
 
     def __post_init__(self):
         if self.road_class not in ISO8608_GD0:
@@ -242,9 +243,9 @@ class ISO8608(Road):
 class SmoothStep(Road):
     """A step of ``height`` m rising over ``rise`` s from ``start`` s with a C2 quintic."""
 
-    height: float = 0.05
-    start: float = 0.5
-    rise: float = 0.05
+    height: float = param(0.05, unit="m", doc="step height")
+    start: float = param(0.5, unit="s", doc="time the step starts")
+    rise: float = param(0.05, unit="s", doc="rise time (C2 quintic)")
 
     def __post_init__(self):
         _finite("height", self.height)
@@ -274,12 +275,12 @@ class SineSweep(Road):
     """A linear chirp of amplitude ``amplitude`` m from f_start to f_end Hz over ``duration`` s,
     from ``start`` s, with C2 amplitude ramps over the first and last ``ramp`` fraction."""
 
-    amplitude: float = 0.01
-    f_start: float = 0.5
-    f_end: float = 20.0
-    start: float = 0.0
-    duration: float = 10.0
-    ramp: float = 0.1
+    amplitude: float = param(0.01, unit="m", doc="amplitude")
+    f_start: float = param(0.5, unit="Hz", doc="start frequency")
+    f_end: float = param(20.0, unit="Hz", doc="end frequency")
+    start: float = param(0.0, unit="s", doc="start time")
+    duration: float = param(10.0, unit="s", doc="sweep duration")
+    ramp: float = param(0.1, doc="fraction of the duration ramped in and out")
 
     def __post_init__(self):
         _finite("amplitude", self.amplitude)
@@ -366,10 +367,10 @@ class TableRoad(Road):
     ``sha256`` is the digest of the file's bytes it was read from (empty when built in code).
     """
 
-    times: tuple = (0.0, 1.0)
-    heights: tuple = (0.0, 0.0)
-    source: str = ""
-    sha256: str = ""
+    times: tuple = param((0.0, 1.0), unit="s", doc="abscissa of the knots, strictly increasing")
+    heights: tuple = param((0.0, 0.0), unit="m", doc="road height at each knot")
+    source: str = param("", doc="file the table was read from")
+    sha256: str = param("", doc="sha256 of the file's bytes")
 
     def __post_init__(self):
         t = np.asarray(self.times, dtype=float)
@@ -472,3 +473,22 @@ def read_road_csv(path, speed=None):
                              found=repr(speed))
         xs = [x / speed for x in xs]
     return TableRoad(tuple(xs), tuple(zs), p, hashlib.sha256(data).hexdigest())
+
+
+#: the road types by the name a study file and ``--road`` use (``describe()["type"]``): adding a
+#: road type is one class in this module and one line here
+ROADS = {
+    "bump": Bump,
+    "iso8608": ISO8608,
+    "step": SmoothStep,
+    "sine_sweep": SineSweep,
+    "csv": TableRoad,
+}
+
+
+def road_type(road):
+    """The registry name of ``road`` (its class's key in :data:`ROADS`)."""
+    for name, cls in ROADS.items():
+        if type(road) is cls:
+            return name
+    raise KeyError(f"{type(road).__name__} is not in dobtune.model.road.ROADS")

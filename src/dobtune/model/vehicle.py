@@ -9,17 +9,21 @@ import casadi as ca
 import numpy as np
 
 from dobtune.errors import InputError
+from dobtune.fields import param, spec
 
 GRAVITY = 9.80665  # m/s^2
 
-# file key -> (attribute, unit)
-_KEYS = {
-    "body_mass": ("Mb", "kg"),
-    "wheel_mass": ("Mus", "kg"),
-    "spring_stiffness": ("Ka", "N/m"),
-    "tire_stiffness": ("Kt", "N/m"),
-    "damping": ("Ca", "N s/m"),
+#: file key (study files, ``--json``) -> attribute of :class:`Vehicle`; units and descriptions
+#: are the attributes' field metadata (``dobtune.fields.spec(Vehicle, "Mb")``)
+FILE_KEYS = {
+    "body_mass": "Mb",
+    "wheel_mass": "Mus",
+    "spring_stiffness": "Ka",
+    "tire_stiffness": "Kt",
+    "damping": "Ca",
 }
+#: the label :meth:`Vehicle.from_mapping` gives a car read from a file without a ``name``
+FILE_NAME = "vehicle"
 
 
 @dataclass(frozen=True)
@@ -38,12 +42,12 @@ class Vehicle:
         A label for tables.
     """
 
-    Mb: float = 290.0
-    Mus: float = 59.0
-    Ka: float = 16812.0
-    Kt: float = 190000.0
-    Ca: float = 1000.0
-    name: str = "paper"
+    Mb: float = param(290.0, unit="kg", doc="Mb")
+    Mus: float = param(59.0, unit="kg", doc="Mus")
+    Ka: float = param(16812.0, unit="N/m", doc="Ka")
+    Kt: float = param(190000.0, unit="N/m", doc="Kt")
+    Ca: float = param(1000.0, unit="N s/m", doc="Ca")
+    name: str = param("paper", doc="label for tables")
 
     def __post_init__(self):
         for f in fields(self):
@@ -76,7 +80,7 @@ class Vehicle:
                 raise InputError(source=source, key=k, expected=f"a positive number in {unit}",
                                  found=repr(v))
             kw[attr] = float(v)
-        name = data.get("name", "vehicle")
+        name = data.get("name", FILE_NAME)
         if not isinstance(name, str):
             raise InputError(source=source, key="name", expected="a string", found=repr(name))
         return cls(name=name, **kw)
@@ -164,6 +168,10 @@ class Vehicle:
         acc = (-self.Ka * y[2] - self.Ca * y[3] + u) / self.Mb
         return {"body": xs, "wheel": xw, "travel": y[2], "acc": acc,
                 "tire_load": self.Kt * (xw - r)}
+
+
+# file key -> (attribute, unit), derived from the two above
+_KEYS = {k: (a, spec(Vehicle, a).unit) for k, a in FILE_KEYS.items()}
 
 
 PARAMETER_NAMES = ("Mb", "Mus", "Ka", "Kt", "Ca")
