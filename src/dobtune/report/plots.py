@@ -1,4 +1,4 @@
-"""Figures from computed results only (matplotlib Agg): the paper's Figs. 2-4, sweeps, fronts.
+"""Figures from computed results only (the backend is the caller's: the CLI chooses Agg): the paper's Figs. 2-4, sweeps, fronts.
 
 Every function here consumes data (trajectories, or plain arrays the report extracted from
 stored results) and draws; none computes or simulates. The simulate CLI and the demo call
@@ -12,12 +12,9 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+import matplotlib.pyplot as plt
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-
-from dobtune._files import temporary_beside  # noqa: E402
+from dobtune._files import temporary_beside
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]

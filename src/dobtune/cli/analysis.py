@@ -1,0 +1,127 @@
+"""`dobtune assess`, `response` and `bound`: the implementation ladder, transmissibility and the
+physical limit of one car."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, _designs, _gains, _json_default,
+                                 _writable_folder, core_names, road_from_spec, sim_options)
+from dobtune.cli.tables import RUNG_HEADER, _fmt, _rung_cells, format_table
+from dobtune.errors import InputError
+
+
+def cmd_assess(args):
+    from dobtune.study.config import load_vehicle
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.analysis.implementation import assess_ladder
+
+    gains = _gains(args)
+    vehicle = load_vehicle(args.vehicle)
+    options = sim_options(args)
+    ev = evaluate(args.controller, gains, args.coordinates, "nominal", vehicle, options=options,
+                  omega=args.omega)
+    if not ev.realizable:
+        print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
+        if args.json:
+            print("[]")
+        return EXIT_REFUSED
+    rungs = assess_ladder(ev.loop.design, gains, options)
+    if args.json:
+        print(json.dumps([r.as_dict() for r in rungs], indent=2, default=_json_default))
+    else:
+        print(f"{ev.label} on '{vehicle.name}', paper bump, T = {options.t_end:g} s")
+        print(format_table(["rung"] + RUNG_HEADER, [[r.name] + _rung_cells(r) for r in rungs]))
+    return EXIT_OK
+
+
+def _frequencies(text):
+    if text is None:
+        return None
+    parts = [p.strip() for p in str(text).split(",") if p.strip()]
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            v = math.nan
+        if not math.isfinite(v) or v <= 0:
+            raise InputError(key="--freq", expected="positive frequencies in Hz, comma-separated", found=repr(p))
+        out.append(v)
+    if not out:
+        raise InputError(key="--freq", expected="positive frequencies in Hz, comma-separated", found=repr(text))
+    return out
+
+
+def cmd_response(args):
+    from dobtune.analysis.frequency import judge, transmissibility
+
+    names, gains, vehicle = _designs(args)
+    freq = _frequencies(args.freq)
+    if args.plot:
+        _writable_folder("--plot", args.plot)
+    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega) for n in names]
+    results = [transmissibility(e, freq) for e in evals]
+    if args.plot:
+        from dobtune.report.plots import plot_transmissibility
+        good = [r for r in results if r is not None]
+        passive = None
+        if good and not any(r.controller == "passive" for r in good):
+            passive = transmissibility(judge("passive", gains, vehicle=vehicle), freq)
+        paths = plot_transmissibility(good, args.plot, reference=passive) if good else []
+        print(f"figures: {', '.join(paths)}", file=sys.stderr)
+    if args.json:
+        out = []
+        for e, r in zip(evals, results):
+            if r is not None:
+                out.append(r.as_dict())
+            else:
+                from dobtune.analysis.frequency import describe
+                out.append(dict(describe(e), frequency_hz=None, magnitude=None))
+        print(json.dumps(out, indent=2))
+    else:
+        for e, r in zip(evals, results):
+            if r is None:
+                print(f"{e.label} refused: {e.assessment.reason}")
+                continue
+            print(f"{r.label}: |H| per metre of road height (wheel hop {r.wheel_hop_hz:.3g} Hz)")
+            header = ["f [Hz]", *r.magnitude]
+            step = max(1, len(r.frequency_hz) // 25) if freq is None else 1
+            rows = [[f, *(r.magnitude[k][i] for k in r.magnitude)]
+                    for i, f in enumerate(r.frequency_hz) if i % step == 0]
+            print(format_table(header, rows))
+    return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def cmd_bound(args):
+    from dobtune.analysis.bound import BoundInfeasible, BoundLimits, physical_bound
+    from dobtune.study.config import load_vehicle
+
+    road = road_from_spec(args.road) if args.road else None
+    vehicle = load_vehicle(args.vehicle)
+    with core_names():
+        limits = BoundLimits(args.travel_limit, args.force_limit, args.tire_load_rms_limit, args.tire_contact)
+    if args.dt > args.t_end / 2:
+        raise InputError(key="--dt", expected=f"at most half of --t-end ({args.t_end / 2:g} s)", found=repr(args.dt))
+    try:
+        out, _ = physical_bound(vehicle, road, limits, t_end=args.t_end, dt=args.dt)
+    except BoundInfeasible as err:
+        print(f"dobtune: {err}", file=sys.stderr)
+        return EXIT_INFEASIBLE
+    if args.json:
+        print(json.dumps(out, indent=2, default=_json_default))
+        return EXIT_OK
+    p = out["passive"]
+    rows = [["acc_rms [m/s^2]", out["acc_rms"], p["acc_rms"]],
+            ["acc_rms at dt/2 [m/s^2]", out["acc_rms_half_dt"], "-"],
+            ["susp_travel_peak [m]", out["susp_travel_peak"], p["susp_travel_peak"]],
+            ["force_peak [N]", out["force_peak"], 0.0],
+            ["tire_load_rms [N]", out["tire_load_rms"], p["tire_load_rms"]],
+            ["tire_load_min [N]", out["tire_load_min"], p["tire_load_min"]]]
+    print(f"physical limit (full preview) on the {out['road']['type']} road, T = {out['t_end']:g} s, "
+          f"dt = {out['dt']:g} s")
+    print(format_table(["", "bound", "passive"], rows))
+    print(f"converged (dt vs dt/2 within 1%): {_fmt(out['converged'])}; "
+          f"active limits: {', '.join(out['active']) or 'none'}")
+    return EXIT_OK

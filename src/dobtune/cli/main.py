@@ -1,0 +1,184 @@
+"""The `dobtune` parser and entry point: one subcommand per job, each run by a ``cmd_*`` function."""
+from __future__ import annotations
+
+import inspect
+import os
+import sys
+
+from dobtune import __version__
+from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
+from dobtune.cli.options import (EXIT_INPUT, _count, _design_options, _Parser, _positive, _size_options,
+                                 add_sim_options, from_field)
+from dobtune.cli.simulate import cmd_simulate
+from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
+from dobtune.cli.tune import cmd_tune
+from dobtune.errors import DobtuneError
+
+
+def build_parser():
+    """The `dobtune` argument parser; defaults, choices and help of the options that set a core
+    setting come from its dataclass field (:func:`~dobtune.cli.options.from_field`)."""
+    from dobtune.analysis.bound import BoundLimits, physical_bound
+    from dobtune.model.design import CONTROLLERS, COORDINATES, TUNABLE
+    from dobtune.model.observer import OBSERVERS
+    from dobtune.tune import Limits, SolverSettings, TuningProblem
+
+    p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
+                "control of an active quarter-car suspension.")
+    p.add_argument("--version", action="version", version=f"dobtune {__version__}")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+    every = ",".join(CONTROLLERS)
+    s = sub.add_parser("simulate", help="simulate controllers on the paper's bump")
+    s.add_argument("--controller", default=every,
+                   help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+    _design_options(s)
+    s.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
+    add_sim_options(s)
+    s.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
+    s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    s.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="also run each design through an implementation: ideal, typical or a YAML file")
+    s.add_argument("--road", default=None, metavar="SPEC",
+                   help="road TYPE,KEY=VALUE,... with the study format's keys, e.g. iso8608,road_class=C,speed=20 "
+                        "(default: the paper's bump)")
+    s.add_argument("--stationary", action="store_true",
+                   help="exact stationary RMS values on the --road (iso8608) from its PSD; no integration")
+    s.set_defaults(func=cmd_simulate)
+
+    a = sub.add_parser("assess", help="run one design through the implementation ladder")
+    a.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
+    _design_options(a)
+    add_sim_options(a, tolerances=False)
+    a.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    a.add_argument("--json", action="store_true", help="print a JSON array, one object per rung")
+    a.set_defaults(func=cmd_assess)
+
+    fq = sub.add_parser("response", help="transmissibility from road height to the outputs")
+    fq.add_argument("--controller", default=every,
+                    help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+    for action in s._actions:  # the design options exactly as simulate has them
+        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "observer", "vehicle"):
+            fq._add_action(action)
+    fq.add_argument("--freq", default=None, metavar="F1,F2,...",
+                    help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
+    fq.add_argument("--plot", default=None, metavar="DIR", help="write the figure (PNG and PDF) to DIR")
+    fq.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    fq.set_defaults(func=cmd_response)
+
+    t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
+    t.add_argument("--controller", **from_field(TuningProblem, "controller", choices=list(TUNABLE)))
+    t.add_argument("--coordinates", default=None, choices=sorted(COORDINATES, reverse=True),
+                   help="default: scaled for dobc, physical for backstepping")
+    t.add_argument("--travel-limit", **from_field(Limits, "travel", "m ({default:g})",
+                                                  type=_positive("--travel-limit")))
+    t.add_argument("--force-limit", **from_field(Limits, "force", "N ({default:g})",
+                                                 type=_positive("--force-limit")))
+    t.add_argument("--tire-load-limit", action="store_true",
+                   help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
+    t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
+                                            type=_count("--starts", 0)))
+    t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))
+    t.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a gain at a value")
+    t.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH", help="bounds of a gain")
+    t.add_argument("--no-theorem", action="store_true", help="do not impose lambda_j > n_j*eps_j")
+    t.add_argument("--gain-cap", **from_field(TuningProblem, "gain_cap", "largest |feedback gain| allowed ({default:g})",
+                                              type=_positive("--gain-cap")))
+    t.add_argument("--constraints", **from_field(SolverSettings, "constraints", choices=["aggregate", "pointwise"]))
+    t.add_argument("--max-iter", **from_field(SolverSettings, "max_iter", "IPOPT iterations per start ({default})",
+                                              type=_count("--max-iter", 1)))
+    t.add_argument("--jobs", type=_count("--jobs", 1), default=min(2, os.cpu_count() or 1),
+                   help="parallel processes for the starts (default: min(2, cores))")
+    t.add_argument("--max-seconds", metavar="S", **from_field(
+        SolverSettings, "max_seconds", "time budget of each tuning: no start begins after it, IPOPT stops at it",
+        type=_positive("--max-seconds")))
+    add_sim_options(t)
+    t.add_argument("--vehicle", default=None)
+    t.add_argument("--json", action="store_true")
+    t.set_defaults(func=cmd_tune)
+
+    bound = inspect.signature(physical_bound).parameters
+    b = sub.add_parser("bound", help="the physical limit: least acc RMS any force achieves (full preview)")
+    b.add_argument("--road", default=None, metavar="SPEC",
+                   help="TYPE[,KEY=VALUE...] as a study's road, e.g. iso8608,road_class=C,speed=20 "
+                   "(default: the paper's bump)")
+    b.add_argument("--travel-limit", **from_field(BoundLimits, "travel", "m ({default:g})",
+                                                  type=_positive("--travel-limit")))
+    b.add_argument("--force-limit", **from_field(BoundLimits, "force", "N ({default:g})",
+                                                 type=_positive("--force-limit")))
+    b.add_argument("--tire-load-rms-limit", **from_field(BoundLimits, "tire_load_rms",
+                                                         "dynamic tire-load RMS limit, N (default none)",
+                                                         type=_positive("--tire-load-rms-limit")))
+    b.add_argument("--tire-contact", action="store_true",
+                   help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
+    b.add_argument("--dt", type=_positive("--dt"), default=bound["dt"].default,
+                   help=f"knot spacing, s ({bound['dt'].default:g})")
+    b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
+                   help=f"horizon T, s ({bound['t_end'].default:g})")
+    b.add_argument("--vehicle", default=None)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bound)
+
+    v = sub.add_parser("validate", help="check a study file (every error at once)")
+    v.add_argument("file")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
+    _size_options(v)
+    v.set_defaults(func=cmd_validate)
+
+    r = sub.add_parser("run", help="run a study file and write its report")
+    r.add_argument("file")
+    r.add_argument("--out", default="results", help="results root (default results/)")
+    r.add_argument("--jobs", type=_count("--jobs", 1), default=1, help="local worker processes (1)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (needs dobtune[dask])")
+    r.add_argument("--force", action="store_true", help="recompute points already finished")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    _size_options(r)
+    r.set_defaults(func=cmd_run)
+
+    rp = sub.add_parser("report", help="tables and figures from a study's stored results")
+    rp.add_argument("dir")
+    rp.set_defaults(func=cmd_report)
+
+    sc = sub.add_parser("schema", help="print the study format as JSON Schema")
+    sc.set_defaults(func=cmd_schema)
+    return p
+
+
+def _select_backend():
+    """matplotlib draws to files (Agg) unless MPLBACKEND chooses: the one place the backend is
+    chosen (the environment, so worker processes draw the same way), and matplotlib is not
+    imported until a command draws."""
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def main(argv=None):
+    """Run one `dobtune` command; returns its exit code (see :mod:`dobtune.cli`)."""
+    from dobtune import interrupt
+
+    _select_backend()
+    parser = build_parser()
+    try:
+        with interrupt.handling():
+            args = parser.parse_args(argv)
+            if not getattr(args, "func", None):
+                parser.print_help(sys.stderr)
+                return EXIT_INPUT
+            return args.func(args)
+    except DobtuneError as err:
+        print(f"dobtune: error: {err}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt as err:  # SIGINT or SIGTERM (interrupt.Interrupted): nothing half-done kept
+        print(f"dobtune: interrupted by {interrupt.signal_name(err)}", file=sys.stderr, flush=True)
+        return interrupt.exit_code(err)
+    except BrokenPipeError:  # e.g. `dobtune simulate --json | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

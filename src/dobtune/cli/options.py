@@ -1,0 +1,298 @@
+"""What the commands share: exit codes, the argument parser, value converters, option groups whose
+defaults and help come from the core's dataclass fields, and the one table of core field names
+to option names."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import math
+import os
+import re
+
+from dobtune import fields
+from dobtune.errors import InputError
+
+EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
+EXIT_UNCONVERGED, EXIT_INCOMPLETE = 6, 7
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a usage error in one line, exit 2."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # '-1,200' is a (bad) value, not an option: let the converters say what is wrong with it
+        self._negative_number_matcher = re.compile(r"^-\d|^-\.\d|^-inf")
+
+    def error(self, message):
+        sub = self.prog.split(" ", 1)[1] if " " in self.prog else ""  # 'dobtune tune' -> 'tune'
+        raise InputError(f"{sub}: {message}" if sub else message)
+
+
+def _numbers(text, n, option, allow_inf=False):
+    parts = [p.strip() for p in str(text).split(",")]
+    if len(parts) != n:
+        raise InputError(key=option, expected=f"{n} comma-separated numbers", found=repr(text))
+    out = []
+    for p in parts:
+        try:
+            v = float(p)
+        except ValueError:
+            raise InputError(key=option, expected="numbers" + (" or inf" if allow_inf else ""),
+                             found=repr(p)) from None
+        if math.isnan(v) or v <= 0 or (math.isinf(v) and not allow_inf):
+            what = "positive numbers or inf" if allow_inf else "positive finite numbers"
+            raise InputError(key=option, expected=what, found=repr(p))
+        out.append(v)
+    return tuple(out)
+
+
+def _positive(option):
+    def conv(text):
+        try:
+            v = float(text)
+        except ValueError:
+            v = None
+        if v is None or not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"expected a positive number; found {text!r}")
+        return v
+    return conv
+
+
+def _count(option, lo):
+    def conv(text):
+        try:
+            v = int(text)
+        except ValueError:
+            v = None
+        if v is None or v < lo:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {lo}; found {text!r}")
+        return v
+    return conv
+
+
+def _scalar(text):
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _writable_folder(option, path):
+    """Create ``path`` if needed; a path that cannot be a writable folder is bad input."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as err:
+        raise InputError(key=option, expected="a folder that can be created and written",
+                         found=f"{path!r} ({err.strerror})") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise InputError(key=option, expected="a writable folder", found=f"{path!r} (permission denied)")
+
+
+def _folders_or_nothing(option, paths):
+    """Each path is a folder or does not exist yet (checked before anything is written)."""
+    for path in paths:
+        if os.path.exists(path) and not os.path.isdir(path):
+            raise InputError(key=option, expected=f"a folder (or nothing) at {path!r}", found="a file")
+
+
+def _json_default(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return str(v)
+
+
+#: core field (the key of a core InputError) -> the option that sets it; the one place a core
+#: name becomes a CLI name, so the core's errors never name options and the CLI's always do
+OPTION_NAMES = {
+    "t_end": "--t-end", "dt": "--dt", "reltol": "--reltol", "abstol": "--abstol",
+    "controller": "--controller", "coordinates": "--coordinates", "omega": "--omega",
+    "observer": "--observer", "vehicle": "--vehicle", "road": "--road",
+    "c": "--c", "lambda": "--lambda", "epsilon": "--epsilon",
+    "travel": "--travel-limit", "force": "--force-limit", "tire_load": "--tire-load-limit",
+    "tire_load_rms": "--tire-load-rms-limit", "tire_contact": "--tire-contact",
+    "fix": "--fix", "bounds": "--bound", "theorem": "--no-theorem", "gain_cap": "--gain-cap",
+    "starts": "--starts", "seed": "--seed", "jobs": "--jobs", "max_iter": "--max-iter",
+    "max_seconds": "--max-seconds", "constraints": "--constraints",
+}
+
+
+@contextlib.contextmanager
+def core_names():
+    """Inside: a core InputError about a field set from an option (no source, key a field of
+    :data:`OPTION_NAMES`, e.g. ``fix c9``) is raised again naming the option (``--fix c9``)."""
+    try:
+        yield
+    except InputError as err:
+        field, _, rest = str(err.key or "").partition(" ")
+        option = OPTION_NAMES.get(field)
+        if err.source is not None or option is None:
+            raise
+        raise InputError(err.detail, key=f"{option} {rest}" if rest else option,
+                         expected=err.expected, found=err.found) from None
+
+
+def field_default(cls, name):
+    """The default of field ``name`` of dataclass ``cls`` (the one place it is written)."""
+    for f in dataclasses.fields(cls):
+        if f.name == name:
+            if f.default is not dataclasses.MISSING:
+                return f.default
+            if f.default_factory is not dataclasses.MISSING:
+                return f.default_factory()
+            break
+    raise KeyError(f"{cls.__name__}.{name} has no default")
+
+
+def from_field(cls, name, help=None, **kwargs):
+    """argparse keywords of an option that sets field ``name`` of ``cls``: its default, its
+    choices and its help from the field's metadata (:mod:`dobtune.fields`); ``help`` (formatted
+    with ``default``) where the field has none yet, ``argparse.SUPPRESS`` to hide the option."""
+    try:
+        spec = fields.spec(cls, name)
+    except KeyError:
+        spec = None
+    value = spec.default if spec is not None else field_default(cls, name)
+    out = {"default": value}
+    if spec is not None and spec.choices and "type" not in kwargs:
+        out["choices"] = list(spec.choices)
+    if help is argparse.SUPPRESS:
+        out["help"] = help
+    elif spec is not None:
+        out["help"] = spec.help()
+    elif help is not None:
+        out["help"] = help.format(default=value)
+    out.update(kwargs)
+    return out
+
+
+def add_sim_options(parser, tolerances=True):
+    """--t-end, --dt, --reltol, --abstol: a :class:`~dobtune.sim.simulate.SimOptions`
+    (``tolerances=False`` hides the tolerances from the help)."""
+    from dobtune.sim.simulate import SimOptions
+
+    hidden = None if tolerances else argparse.SUPPRESS
+    for name, text in (("t_end", "horizon T, s (default {default:g})"),
+                       ("dt", "output grid step, s (default {default:g})"),
+                       ("reltol", hidden or "CVODES reltol ({default:g})"),
+                       ("abstol", hidden or "CVODES abstol ({default:g})")):
+        option = OPTION_NAMES[name]
+        parser.add_argument(option, **from_field(SimOptions, name, text, type=_positive(option)))
+
+
+def sim_options(args):
+    """The :class:`~dobtune.sim.simulate.SimOptions` of :func:`add_sim_options`."""
+    from dobtune.sim.simulate import SimOptions
+
+    with core_names():
+        return SimOptions(t_end=args.t_end, dt=args.dt, reltol=args.reltol, abstol=args.abstol)
+
+
+def _gains(args):
+    """The Gains of --c/--lambda/--epsilon, and --omega checked against --coordinates."""
+    from dobtune.model.design import Gains
+
+    gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
+                  _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
+    if args.omega is not None and args.coordinates != "scaled":
+        raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
+                         found=f"--coordinates {args.coordinates}")
+    return gains
+
+
+def _designs(args):
+    """(controller names, Gains, Vehicle) from the design options `simulate` and `response` share."""
+    from dobtune.study.config import load_vehicle
+    from dobtune.model.design import CONTROLLERS
+
+    names = [n.strip() for n in args.controller.split(",") if n.strip()]
+    if not names:
+        raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(args.controller))
+    for n in names:
+        if n not in CONTROLLERS:
+            raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
+    gains = _gains(args)
+    return names, gains, load_vehicle(args.vehicle)
+
+
+def load_implementation(spec):
+    """--implementation: a preset name (ideal, typical) or a YAML file holding the block (at the
+    top level or under an ``implementation:`` key)."""
+    from dobtune.study.config import load_yaml
+    from dobtune.analysis.implementation import PRESETS, Implementation
+
+    if spec in PRESETS:
+        return PRESETS[spec]
+    if not os.path.exists(spec):
+        raise InputError(key="--implementation", expected="a file or one of " + ", ".join(PRESETS),
+                         found=repr(spec))
+    data = load_yaml(spec, "implementation YAML file")
+    if isinstance(data, dict) and set(data) == {"implementation"}:
+        data = data["implementation"]
+    name = os.path.splitext(os.path.basename(spec))[0]
+    return Implementation.from_mapping(data, source=spec, name=name)
+
+
+def parse_road_spec(text, option="--road"):
+    """The road mapping a study's ``road:`` takes, from one option value.
+
+    ``TYPE[,KEY=VALUE...]``, e.g. ``iso8608,road_class=C,speed=20`` or ``bump,height=0.05``
+    (``csv,file=road.csv`` reads a file relative to the working directory). Values are numbers
+    where they parse as numbers. The mapping is validated by the study schema, so a bad key or
+    value gets the same message as in a study file. Returns the validated mapping (defaults
+    filled in); :func:`road_from_spec` builds the road.
+    """
+    from dobtune.study import ROAD, StudyError, _Checker
+
+    parts = [p.strip() for p in str(text).split(",")]
+    if not parts[0]:
+        raise InputError(key=option, expected="TYPE[,KEY=VALUE...], e.g. bump,height=0.05", found=repr(text))
+    spec = {}
+    if "=" not in parts[0]:
+        spec["type"] = parts.pop(0)
+    for item in parts:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(key=option, expected="KEY=VALUE after the road type", found=repr(item))
+        spec[key.strip()] = _scalar(value.strip())
+    checker = _Checker(option, {})
+    road = checker.check(spec, ROAD, ["road"])
+    if checker.problems:
+        raise StudyError(checker.problems)
+    return road
+
+
+def road_from_spec(text, option="--road"):
+    """The :class:`~dobtune.model.road.Road` of one ``--road`` value (see :func:`parse_road_spec`)."""
+    from dobtune.study import make_road
+
+    return make_road(parse_road_spec(text, option), os.path.join(os.getcwd(), option))
+
+
+def _design_options(p):
+    """The gain and coordinate options shared by simulate and assess (defaults: the paper's gains)."""
+    from dobtune import PAPER_GAINS
+    from dobtune.model.design import COORDINATES
+
+    def text(values):
+        return ",".join(f"{v:g}" for v in values)
+
+    c, lam, eps = PAPER_GAINS[:4], PAPER_GAINS[4:6], PAPER_GAINS[6:8]
+    p.add_argument("--c", default=text(c), help=f"c1..c4 in 1/s (default {c[0]:g}s)")
+    p.add_argument("--lambda", dest="lam", default=text(lam), help=f"lambda1,lambda2 in 1/s (default {lam[0]:g}s)")
+    p.add_argument("--epsilon", default=text(eps), help=f"eps1,eps2; inf allowed (default {eps[0]:g}s)")
+    p.add_argument("--coordinates", default=COORDINATES[0], choices=list(COORDINATES))
+    p.add_argument("--omega", type=_positive("--omega"), default=None,
+                   help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
+
+
+def _size_options(parser):
+    from dobtune.study import MAX_POINTS, MAX_SAMPLES
+
+    parser.add_argument("--max-points", type=_count("--max-points", 1), default=MAX_POINTS,
+                        help=f"refuse a study with more points ({MAX_POINTS})")
+    parser.add_argument("--max-samples", type=_count("--max-samples", 1), default=MAX_SAMPLES,
+                        help=f"refuse a scenario with more output samples per signal ({MAX_SAMPLES})")

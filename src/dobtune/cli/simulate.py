@@ -1,0 +1,80 @@
+"""`dobtune simulate`: controllers on a road, in time (CVODES) or stationary (from the road's PSD)."""
+from __future__ import annotations
+
+import json
+import sys
+
+from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder,
+                                 load_implementation, road_from_spec, sim_options)
+from dobtune.cli.tables import format_table, implemented_table, simulation_table
+from dobtune.errors import InputError
+
+
+def cmd_simulate(args):
+    from dobtune.sim.evaluation import evaluate
+
+    names, gains, vehicle = _designs(args)
+    road = None
+    if args.road is not None:
+        road = road_from_spec(args.road)
+    if args.stationary:
+        return _stationary(args, names, gains, vehicle, road)
+    options = sim_options(args)
+    implementation = load_implementation(args.implementation) if args.implementation else None
+    if args.plot:
+        _writable_folder("--plot", args.plot)
+    evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, road=road, options=options,
+                      omega=args.omega) for n in names]
+    implemented = None
+    if implementation is not None:
+        from dobtune.analysis.implementation import assess
+        implemented = [assess(e.loop.design, gains, implementation, options) if e.realizable else None
+                       for e in evals]
+    if args.plot:
+        from dobtune.report.plots import plot_evaluations
+        paths = plot_evaluations(evals, args.plot)
+        print(f"figures: {', '.join(paths)}", file=sys.stderr)
+    if args.json:
+        out = [e.as_dict() for e in evals]
+        for d, r in zip(out, implemented or ()):
+            d["implementation"] = r.as_dict() if r else None
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(simulation_table(evals))
+        if implemented is not None:
+            print(f"\non implementation '{implementation.name}':")
+            print(implemented_table(evals, implemented))
+    return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
+
+
+def _stationary(args, names, gains, vehicle, road):
+    """`simulate --stationary`: exact RMS values on a stationary ISO 8608 road, no integration."""
+    from dobtune.analysis.frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
+
+    if road is None or road.describe().get("type") != "iso8608":
+        raise InputError(key="--stationary", expected="--road iso8608,... (a stationary random road)",
+                         found=repr(args.road))
+    if args.plot:
+        raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
+                         found=repr(args.plot))
+    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega, road) for n in names]
+    f1, f2 = band_hz(road)
+    out = []
+    for e in evals:
+        d = describe(e)
+        d["metrics"] = stationary_metrics(e, road)
+        d["settings"]["stationary"] = {"method": "integral of |H|^2 times the road PSD over its band",
+                                       "band_hz": [f1, f2]}
+        out.append(d)
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        header = ["metric"] + [e.label for e in evals]
+        rows = [[k] + [d["metrics"][k] if d["metrics"] else "refused" for d in out]
+                for k in STATIONARY_METRICS]
+        rows.append(["stable"] + [e.assessment.diagnostics.stable for e in evals])
+        notes = [f"{e.label} refused: {e.assessment.reason}" for e in evals if not e.realizable]
+        print(f"stationary RMS on {road.describe()['road_class']} at {road.speed:g} m/s, "
+              f"band {f1:.4g}-{f2:.4g} Hz (SI units)")
+        print(format_table(header, rows) + ("\n\n" + "\n".join(notes) if notes else ""))
+    return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED

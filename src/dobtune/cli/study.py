@@ -1,0 +1,107 @@
+"""`dobtune validate`, `run`, `report` and `schema`: study files, their runs and their reports."""
+from __future__ import annotations
+
+import json
+import os
+import sys
+
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing,
+                                 _writable_folder)
+from dobtune.errors import InputError
+
+
+def _load(args):
+    from dobtune.study import load_study
+
+    return load_study(args.file, [_override(x) for x in args.set or []], max_points=args.max_points,
+                      max_samples=args.max_samples)
+
+
+def predicted_work(study):
+    """'N tuning(s) (S IPOPT starts), M simulation(s)': what running ``study`` will compute.
+
+    A fixed point is one simulation; a tuned point is one tuning of ``solver.starts`` + 1
+    starts (the paper's gains), then one simulation of the paper's gains, and for a robust
+    point the tuned design and the passive car on every scenario (the simulations inside a
+    tuning, its verification and the passive normalisation, are not counted).
+    """
+    pts = study.points()
+    tuned = [p for p in pts if p.tuned]
+    starts = sum(p.doc["solver"]["starts"] + 1 for p in tuned)
+    sims = sum(1 for p in pts if not p.tuned)
+    sims += sum(1 + 2 * len(p.evaluated_on or ()) for p in tuned)
+    return f"{len(tuned)} tuning(s) ({starts} IPOPT starts), {sims} simulation(s)"
+
+
+def cmd_validate(args):
+    study = _load(args)
+    pts = study.points()
+    tuned = sum(p.tuned for p in pts)
+    print(f"{args.file}: valid study '{study.name}': {len(pts)} point(s) "
+          f"({tuned} tuned, {len(pts) - tuned} simulated); running it computes {predicted_work(study)}")
+    return EXIT_OK
+
+
+def _override(text):
+    from dobtune.study import parse_override
+    return parse_override(text)
+
+
+def cmd_run(args):
+    from dobtune.study.runner import mark_interrupted, results_dir, run_study
+
+    study = _load(args)
+    out = results_dir(args.out, study.name)  # refuse a name that escapes the root before writing
+    _folders_or_nothing("--out", [args.out, out, os.path.join(out, "points"), os.path.join(out, "report")])
+    scheduler, own = args.scheduler, False
+    if scheduler is not None:
+        from dobtune.study.runner import _dask_client
+        scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
+    try:
+        _writable_folder("--out", args.out)
+        print(f"running '{study.name}': {len(study.points())} point(s) -> "
+              f"{os.path.join(args.out, study.name)}", file=sys.stderr, flush=True)
+        manifest = run_study(study, args.out, jobs=args.jobs, scheduler=scheduler, force=args.force,
+                             progress=not args.quiet)
+    finally:
+        if own:
+            scheduler.close()
+    try:
+        complete = _report(manifest["dir"])
+    except KeyboardInterrupt:  # the points are stored; the report is not: the run is not complete
+        mark_interrupted(manifest["dir"], manifest)
+        raise
+    bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
+    return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
+
+
+def _report(directory):
+    """Write the report of ``directory``; every missing or unreadable point file is named on
+    stderr (one line each). True when every point of the manifest was read."""
+    from dobtune.report import ReportProgress, load_results, write_report
+
+    progress = ReportProgress(sys.stderr)
+    results = load_results(directory, progress)
+    for problem in results.unreadable:
+        print(f"dobtune: warning: {problem}", file=sys.stderr)
+    paths = write_report(directory, progress, results)
+    print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
+    if results.unreadable:
+        print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "
+              f"{len(results.manifest['points'])} point file(s) missing or unreadable", file=sys.stderr)
+    return not results.unreadable
+
+
+def cmd_report(args):
+    if not os.path.isdir(args.dir) or not os.path.exists(os.path.join(args.dir, "manifest.json")):
+        raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
+                         found="no manifest.json")
+    _writable_folder("DIR", os.path.join(args.dir, "report"))
+    return EXIT_OK if _report(args.dir) else EXIT_INCOMPLETE
+
+
+def cmd_schema(args):
+    from dobtune.study import json_schema
+
+    print(json.dumps(json_schema(), indent=2))
+    return EXIT_OK

@@ -1,0 +1,97 @@
+"""`dobtune tune`: tune one controller's gains, then compare it with the paper's under the same limits."""
+from __future__ import annotations
+
+import json
+import math
+import sys
+
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
+                                 core_names, sim_options)
+from dobtune.cli.tables import comparison_table, tuning_summary
+from dobtune.errors import InputError
+
+
+def _progress(label):
+    def report(k, n, r):
+        obj = f"{r.objective:.5g}" if math.isfinite(r.objective) else "-"
+        which = "paper's gains" if r.index == n - 1 else f"start {r.index + 1}"
+        print(f"[{label}] {k}/{n} done ({which}): {r.status}, objective {obj}, "
+              f"{r.iterations} iterations, {r.seconds:.1f} s", file=sys.stderr, flush=True)
+    return report
+
+
+def _parse_fix(items):
+    from dobtune import GAIN_NAMES
+
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or name not in GAIN_NAMES:
+            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(GAIN_NAMES),
+                             found=repr(item))
+        try:
+            v = float(value)
+        except ValueError:
+            raise InputError(key=f"--fix {name}", expected="a number", found=repr(value)) from None
+        out[name] = v
+    return tuple(out.items())
+
+
+def _parse_bounds(items):
+    from dobtune import GAIN_NAMES
+
+    out = {}
+    for item in items or []:
+        name, sep, rng = item.partition("=")
+        lo, sep2, hi = rng.partition(":")
+        if not sep or not sep2 or name.strip() not in GAIN_NAMES:
+            raise InputError(key="--bound", expected="NAME=LOW:HIGH", found=repr(item))
+        try:
+            out[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise InputError(key=f"--bound {name}", expected="two numbers LOW:HIGH", found=repr(rng)) from None
+        lo_v, hi_v = out[name.strip()]
+        if not 0 < lo_v < hi_v < math.inf:
+            raise InputError(key=f"--bound {name.strip()}", expected="0 < LOW < HIGH < inf", found=repr(rng))
+    return tuple(out.items())
+
+
+def cmd_tune(args):
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.study.config import load_vehicle
+    from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
+                       TuningProblem, comparison)
+
+    coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
+    vehicle = load_vehicle(args.vehicle)
+    with core_names():  # the problem names its fields (fix, bounds); say the options the user typed
+        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
+                                options=sim_options(args), fixed=_parse_fix(args.fix),
+                                bounds=_parse_bounds(args.bound),
+                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
+                                theorem=not args.no_theorem, gain_cap=args.gain_cap)
+        settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
+                                  constraints=args.constraints, max_seconds=args.max_seconds)
+    if not args.json:
+        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
+              f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
+              f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
+              f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
+    from dobtune.tune import tune
+    main = tune(problem, settings, _progress(problem.controller))
+    rows, tuned = comparison(problem, settings, _progress("comparison"), {problem.controller: main})
+    if args.json:
+        out = main.as_dict()
+        out["comparison"] = [r.as_dict() for r in rows]
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(tuning_summary(main))
+        print()
+        print("comparison under the same limits:")
+        print(comparison_table(rows))
+    if main.status == STATUS_OPTIMAL:
+        return EXIT_OK
+    if main.status == STATUS_UNCONVERGED:
+        return EXIT_UNCONVERGED
+    return EXIT_INFEASIBLE if main.status == STATUS_INFEASIBLE else EXIT_FAILED
