@@ -1,6 +1,6 @@
 """The `dobtune` command: argparse, text tables and exit codes over the library's layers.
 
-May import every layer (base, model, sim, analysis, tune, study, report); nothing imports it.
+May import: every layer (base, model, sim, analysis, tune, study, report); nothing imports it.
 
 Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
 5 a tuned design failed its verification (tune) or a point failed (run), 6 the best design

@@ -1,10 +1,12 @@
 """Road profiles: a CasADi expression of time per smooth piece, with the breakpoints between."""
 from __future__ import annotations
 
+import collections
 import functools
 import hashlib
 import math
 import numbers
+import threading
 from dataclasses import dataclass
 
 import casadi as ca
@@ -13,8 +15,26 @@ import numpy as np
 from dobtune.errors import InputError
 from dobtune.fields import param
 
-#: compiled r(t) per road (roads are immutable and hashable)
-_EVALUATORS = {}
+#: compiled r(t) per road (roads are immutable and hashable), the most recently used first out
+#: last: at most :data:`_EVALUATORS_MAX`, so a long sweep over roads cannot grow it without bound
+_EVALUATORS = collections.OrderedDict()
+_EVALUATORS_MAX = 64
+_EVALUATORS_LOCK = threading.Lock()
+
+
+def _evaluator(key, make):
+    """The cached CasADi function of ``key``, built by ``make()`` on a miss (bounded LRU)."""
+    with _EVALUATORS_LOCK:
+        f = _EVALUATORS.get(key)
+        if f is not None:
+            _EVALUATORS.move_to_end(key)
+            return f
+    f = make()
+    with _EVALUATORS_LOCK:
+        _EVALUATORS[key] = f
+        while len(_EVALUATORS) > _EVALUATORS_MAX:
+            _EVALUATORS.popitem(last=False)
+    return f
 
 
 class Road:
@@ -67,10 +87,11 @@ class Road:
 
     def __call__(self, t):
         """Evaluate r at numeric times (float or array), m."""
-        f = _EVALUATORS.get(self)
-        if f is None:
+        def make():
             ts = ca.SX.sym("t")
-            f = _EVALUATORS[self] = ca.Function("r", [ts], [self.expression(ts)])
+            return ca.Function("r", [ts], [self.expression(ts)])
+
+        f = _evaluator(self, make)
         t = np.asarray(t, dtype=float)
         return np.array(f.map(max(t.size, 1))(t.reshape(1, -1))).reshape(t.shape)
 
@@ -405,11 +426,8 @@ class TableRoad(Road):
         return mins[i - 1] if 1 <= i <= len(mins) else math.inf
 
     def _spline(self):
-        f = _EVALUATORS.get(("spline", self))
-        if f is None:
-            f = _EVALUATORS[("spline", self)] = ca.interpolant(
-                "road", "bspline", [list(map(float, self.times))], list(map(float, self.heights)))
-        return f
+        return _evaluator(("spline", self), lambda: ca.interpolant(
+            "road", "bspline", [list(map(float, self.times))], list(map(float, self.heights))))
 
     def piece(self, i, t):
         if i == 0:
