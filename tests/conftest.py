@@ -1,6 +1,6 @@
 """Shared fixtures and independent references for the dobtune test suite.
 
-Everything here is derived by hand from DESIGN.md sections 1-4 (plant coefficients, the
+Everything here is derived by hand from docs/design.md sections 1-4 (plant coefficients, the
 nominal observer, the bump, the physical outputs) and from linear-system theory (exact LTI
 solution by matrix exponential with an exosystem for the bump; Gauss-Legendre quadrature over
 that exact solution for the RMS integrals). The only input taken from the code under test is the
@@ -25,11 +25,11 @@ PAPER_YAML = os.path.join(REPO_ROOT, "configs", "vehicles", "paper.yaml")
 
 
 # --------------------------------------------------------------------------------------------
-# Hand-typed plant (DESIGN section 1)
+# Hand-typed plant (docs/design.md section 1)
 # --------------------------------------------------------------------------------------------
 
 def plant_coefficients(Mb, Mus, Ka, Kt, Ca):
-    """b1..b5, g4, g4r typed from DESIGN section 1 (not from vehicle.py)."""
+    """b1..b5, g4, g4r typed from docs/design.md section 1 (not from vehicle.py)."""
     g4 = 1.0 / Mb + 1.0 / Mus
     b1 = -Kt / (Mb + Mus)
     b2 = Kt * Mb / (Mb + Mus)
@@ -55,7 +55,7 @@ def plant_matrices(v):
 class HandLoop:
     """The closed loop x' = A x + b r, assembled by hand, with output rows over x.
 
-    x = y (passive, backstepping) or x = [y; p] with the nominal observer of DESIGN 2.1:
+    x = y (passive, backstepping) or x = [y; p] with the nominal observer of docs/design.md 2.1:
     d_hat_j = p_j + l_j*y_(2j), p_j' = -l_j*(f_(2j) + g_(2j)*u + g_jr*d_hat_j), l_j = lambda_j/g_jr.
     The law is u = K @ [y; d_hat] (K is the 1x6 row of the design; d_hat = 0 without observer).
     """
@@ -202,7 +202,7 @@ def exact_bump_response(loop, height, start, duration, grid, nodes=8, max_step=1
 
 
 def reference_metrics(signals, integrals, t_end):
-    """The eight metrics from the exact response (definitions of DESIGN 6 / the issue)."""
+    """The eight metrics from the exact response (definitions of docs/design.md 6 / the issue)."""
     peak = lambda a: float(np.max(np.abs(a)))  # noqa: E731
     return {
         "acc_rms": math.sqrt(integrals["acc"] / t_end),
@@ -231,7 +231,7 @@ def A_z(c, ch, omega):
 
 @pytest.fixture(scope="session")
 def paper_car():
-    """The published car, typed from DESIGN section 1 (not read from the package defaults)."""
+    """The published car, typed from docs/design.md section 1 (not read from the package defaults)."""
     return Vehicle(Mb=290.0, Mus=59.0, Ka=16812.0, Kt=190000.0, Ca=1000.0, name="paper")
 
 
@@ -252,7 +252,7 @@ def designs(paper_car):
 
 @pytest.fixture(scope="session")
 def coefficients(paper_car):
-    """b1..b5, g4, g4r of the published car, typed from DESIGN section 1."""
+    """b1..b5, g4, g4r of the published car, typed from docs/design.md section 1."""
     v = paper_car
     return plant_coefficients(v.Mb, v.Mus, v.Ka, v.Kt, v.Ca)
 

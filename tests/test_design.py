@@ -1,12 +1,12 @@
 """The synthesis recursion (design.py) against closed forms and spectral references.
 
 References:
-* the corrected closed form of the paper's eq. (33) (DESIGN 2.5), typed below by hand;
+* the corrected closed form of the paper's eq. (33) (docs/design.md 2.5), typed below by hand;
 * the first two auxiliary gains of the dobc recursion, derived by hand in physical coordinates;
 * the closed-loop spectrum: for this recursion the poles are eig(A_z)*omega U {-lambda1, -lambda2}
   (nominal observer) or U {-lambda1*Kt, -lambda2*g4r} (printed observer), because the loop is
   block triangular in (z1, z2, M, P, d_hat) coordinates;
-* the scaled design model from DESIGN section 4.
+* the scaled design model from docs/design.md section 4.
 """
 from __future__ import annotations
 
@@ -45,7 +45,7 @@ def _assert_spectrum(ref, got):
 
 
 def _closed_form_33(k, c, y):
-    """The corrected eq. (33) (DESIGN 2.5), physical coordinates, typed by hand."""
+    """The corrected eq. (33) (docs/design.md 2.5), physical coordinates, typed by hand."""
     c1, c2, c3, c4 = c
     y1, y2, y3, y4 = y
     g4, b1, b2, b3, b4, b5 = k["g4"], k["b1"], k["b2"], k["b3"], k["b4"], k["b5"]
@@ -150,7 +150,7 @@ def test_scaled_design_model(paper_car):
     assert co.omega == pytest.approx(omega, rel=1e-14)
     np.testing.assert_allclose(co.E[:, 0], [0, 1, 0, 0], atol=1e-14)
     np.testing.assert_allclose(co.E[:, 1], [0, 0, 0, -1], atol=1e-14)
-    # DESIGN 4: dY2/dtau = -(Mus/Mb)*Y1 + Y3 + d1 (= -0.203*Y1 + Y3 + d1 for the paper car)
+    # docs/design.md 4: dY2/dtau = -(Mus/Mb)*Y1 + Y3 + d1 (= -0.203*Y1 + Y3 + d1 for the paper car)
     assert co.A[1, 0] == pytest.approx(-v.Mus / v.Mb, rel=1e-13)
     assert co.A[1, 0] == pytest.approx(-0.203, abs=5e-4)
     np.testing.assert_allclose(co.A[1], [-v.Mus / v.Mb, 0, 1, 0], rtol=1e-13, atol=1e-14)

@@ -1,6 +1,6 @@
 """Metrics and the realizability verdict (metrics.py, evaluation.py).
 
-References: DESIGN 2.6 (the paper's dobc gains compound to c_hat = 9.025e12, ~7e38, ~4e116 and
+References: docs/design.md 2.6 (the paper's dobc gains compound to c_hat = 9.025e12, ~7e38, ~4e116 and
 closed-loop gains above 1e160), the hand closed form of the second auxiliary gain, and the exact
 LTI response / spectrum of a computable scaled design.
 """
@@ -29,7 +29,7 @@ def test_paper_dobc_physical_refused(paper_dobc_physical):
     assert ev.realizable is False and a.realizable is False
     assert ev.metrics is None and a.metrics is None
     gmax = a.diagnostics.max_abs_gain
-    assert gmax > 1e160  # DESIGN 2.6
+    assert gmax > 1e160  # docs/design.md 2.6
     reason = a.reason
     assert isinstance(reason, str) and reason.count("\n") == 0
     # the reason states the gain magnitude (to the 3 digits a reader needs) ...
@@ -43,7 +43,7 @@ def test_paper_dobc_physical_refused(paper_dobc_physical):
 
 def test_paper_dobc_physical_aux_gains(paper_car, paper_dobc_physical):
     """c_hat(z2) = Kt^2/(4*0.001) = 9.025e12 exactly; c_hat(M) = (gamma2*Kt + Kt*lambda1)^2/(4 eps1)
-    with gamma2 = c1 + c2 + c_hat(z2) (~7e38, DESIGN 2.6); c_hat(P) ~ 4e116 (DESIGN 2.6)."""
+    with gamma2 = c1 + c2 + c_hat(z2) (~7e38, docs/design.md 2.6); c_hat(P) ~ 4e116 (docs/design.md 2.6)."""
     d = paper_dobc_physical.loop.design
     aux = np.array(d.aux(Gains().vector())).ravel()
     Kt = paper_car.Kt

@@ -1,4 +1,4 @@
-"""Disturbance observers (observer.py): the error dynamics of DESIGN 2.1, derived by hand.
+"""Disturbance observers (observer.py): the error dynamics of docs/design.md 2.1, derived by hand.
 
 Nominal observer: d_hat_j = p_j + l_j*y_(2j), p_j' = -l_j*(f + g*u + g_jr*d_hat_j), l_j = lambda_j/g_jr
   => d_hat_j' = l_j*(y_(2j)' - f - g*u - g_jr*d_hat_j) = l_j*g_jr*(d_j - d_hat_j) = lambda_j*(d_j - d_hat_j).
@@ -21,7 +21,7 @@ from dobtune.sim.simulate import ClosedLoop
 
 
 def _plant(v):
-    """Hand-typed eq. (5) (DESIGN section 1)."""
+    """Hand-typed eq. (5) (docs/design.md section 1)."""
     g4 = 1 / v.Mb + 1 / v.Mus
     b1, b2 = -v.Kt / (v.Mb + v.Mus), v.Kt * v.Mb / (v.Mb + v.Mus)
     b3 = v.Kt / (v.Mus * (v.Mb + v.Mus))

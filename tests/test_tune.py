@@ -7,7 +7,7 @@ Independent references used here (never numbers copied from the code under test)
   Gauss-Legendre quadrature for the RMS integrals) for every re-simulated metric of a tuned
   design, plus a fresh ``ClosedLoop`` integrated at tighter tolerances;
 * omega = sqrt(Kt*Mb/(Mus*(Mb+Mus))) and the Young's-inequality counts n = (3, 1) typed from
-  DESIGN.md sections 3-4 for the theorem's conditions lambda_j/omega > n_j*eps_j;
+  docs/design.md sections 3-4 for the theorem's conditions lambda_j/omega > n_j*eps_j;
 * the passive car's exact acc_rms (conftest ``passive_reference``) for the improvement claim;
 * the bounds of the Kreisselmeier-Steinhauser function, max|v| <= KS(v) <= max|v| + log(2N)/rho;
 * Latin-hypercube stratification counted directly in log space.
@@ -33,15 +33,15 @@ from dobtune.tune import (PROJECTION_CAP, Limits, SolverSettings, TuningNLP, Tun
                           start_points, tune)
 
 TRAVEL_LIMIT, FORCE_LIMIT = 0.08, 2500.0
-#: Young's-inequality counts of this plant's recursion (DESIGN 3: lambda1 > 3*eps1, lambda2 > eps2)
+#: Young's-inequality counts of this plant's recursion (docs/design.md 3: lambda1 > 3*eps1, lambda2 > eps2)
 YOUNG_COUNTS = (3, 1)
-#: the paper's bump (DESIGN 1): height 0.05 m peak-to-peak (0.025*(1 - cos)), 0.5 s to 0.75 s
+#: the paper's bump (docs/design.md 1): height 0.05 m peak-to-peak (0.025*(1 - cos)), 0.5 s to 0.75 s
 BUMP = dict(height=0.05, start=0.5, duration=0.25)
 GRID = np.linspace(0.0, 3.0, 3001)  # T = 3 s, dt = 1e-3 s (the default SimOptions)
 
 
 def _omega(car):
-    """DESIGN 4, typed by hand."""
+    """docs/design.md 4, typed by hand."""
     return math.sqrt(car.Kt * car.Mb / (car.Mus * (car.Mb + car.Mus)))
 
 
@@ -273,7 +273,7 @@ def test_tuned_dobc_honours_limits_and_theorem_and_beats_passive(tuned_dobc, pap
     for name, v in zip(GAIN_NAMES, g.vector()):
         lo, hi = TuningProblem().bound(name)
         assert lo <= v <= hi, name
-    # theorem: lambda_j/omega > n_j*eps_j, omega and n_j typed from DESIGN
+    # theorem: lambda_j/omega > n_j*eps_j, omega and n_j typed from docs/design.md
     om = _omega(paper_car)
     for lam, n, eps in zip(g.lam, YOUNG_COUNTS, g.eps):
         assert lam / om > n * eps

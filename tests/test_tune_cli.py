@@ -2,7 +2,7 @@
 
 Numbers in the JSON are checked against independent references: the exact LTI response of the
 reported gains (conftest: matrix exponential of the hand-assembled loop), the passive car's exact
-metrics, and omega / n_j typed from DESIGN.md for the theorem's conditions. The default-suite
+metrics, and omega / n_j typed from docs/design.md for the theorem's conditions. The default-suite
 runs use reduced budgets (--starts 0: only the paper's-gains start; fewer iterations); the
 full default run is the slow acceptance test.
 

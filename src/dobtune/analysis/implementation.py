@@ -12,7 +12,7 @@ The model (every part optional; the defaults are the ideal loop)
   the observer run at ``rate_hz``, the force command is held between samples (zero-order hold)
   and reaches the actuator ``delay_samples`` samples after the measurement it was computed from
   (0: at once).
-* **Observer.** Always the measurable form of DESIGN 2.1: d_hat_j = p_j + l_j*y_(2j),
+* **Observer.** Always the measurable form of docs/design.md 2.1: d_hat_j = p_j + l_j*y_(2j),
   p_j' = -lambda_j*p_j - l_j*(f_(2j)(y) + g_(2j)*u_obs + lambda_j*y_(2j)) driven by the
   reconstructed states and the force it believes applied (``observer_force``: ``commanded``, the
   command being held, or ``measured``, the actuator force sensor). In a sampled controller p is

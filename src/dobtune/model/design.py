@@ -1,4 +1,4 @@
-"""Controllers from one synthesis recursion (DESIGN section 3), by CasADi automatic differentiation.
+"""Controllers from one synthesis recursion (docs/design.md section 3), by CasADi automatic differentiation.
 
 Nothing here types eqs. (20)-(23) or (33) of the paper: every law is the recursion
 
@@ -119,7 +119,7 @@ class Gains:
 
 
 class Coordinates:
-    """Where a law is derived: state y = S^-1 * Y, time t = tau/omega (DESIGN section 4).
+    """Where a law is derived: state y = S^-1 * Y, time t = tau/omega (docs/design.md section 4).
 
     ``physical``: S = I, omega = 1 (SI units as printed in the paper).
     ``scaled``: omega = sqrt(Kt*Mb/(Mus*(Mb+Mus))) unless given, and

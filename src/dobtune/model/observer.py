@@ -20,7 +20,7 @@ class Observer:
     vehicle : Vehicle
         The car the observer is designed for (nominal parameters).
     kind : {'nominal', 'printed'}
-        ``nominal``: the standard observer of DESIGN 2.1, gain l_j = lambda_j/g_jr,
+        ``nominal``: the standard observer of docs/design.md 2.1, gain l_j = lambda_j/g_jr,
         d_hat_j = p_j + l_j*y_(2j), p_j' = -l_j*(f_(2j) + g_(2j)*u + g_jr*d_hat_j), so that
         d_hat_j' = lambda_j*(d_j - d_hat_j) (paper eq. 9).
         ``printed``: paper eq. (8) as printed, d_hat_j = lambda_j*(y_(2j) - p_j),

@@ -157,7 +157,7 @@ class Vehicle:
                           + self.g4r * d[1])
 
     def outputs(self, y, u, r):
-        """Physical outputs, exact in y (DESIGN section 1), as a dict of CasADi expressions.
+        """Physical outputs, exact in y (docs/design.md section 1), as a dict of CasADi expressions.
 
         Keys: ``body`` xs and ``wheel`` xw (m), ``travel`` xs - xw (m), ``acc`` body
         acceleration (m/s^2, includes u), ``tire_load`` dynamic tire load Kt*(xw - r) (N).

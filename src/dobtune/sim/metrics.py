@@ -1,4 +1,4 @@
-"""Metrics over [0, T] and the numerical-realizability verdict of DESIGN section 5."""
+"""Metrics over [0, T] and the numerical-realizability verdict of docs/design.md section 5."""
 from __future__ import annotations
 
 import math
