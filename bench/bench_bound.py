@@ -16,9 +16,12 @@ own QP). The script prints the ratios; it asserts nothing and always exits 0.
 Run from the repository root::
 
     python bench/bench_bound.py
+
+``--smoke`` runs every code path in seconds (coarse knots, one repeat) and measures nothing.
 """
 from __future__ import annotations
 
+import argparse
 import os
 import time
 
@@ -28,17 +31,25 @@ from dobtune.sim.simulate import ClosedLoop, SimOptions
 from dobtune.model.vehicle import Vehicle
 
 
-def main():
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--dt", type=float, default=1e-3, help="knot spacing of the bound, s (1e-3)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed simulations for the baseline (5)")
+    ap.add_argument("--smoke", action="store_true",
+                    help="a seconds-long run of every code path (dt = 0.03 s, 1 repeat): no measurement")
+    args = ap.parse_args(argv)
+    if args.smoke:
+        args.dt, args.repeat = 0.03, 1
     car = Vehicle()
     loop = ClosedLoop(Design(car, "passive", "physical"))
     opts = SimOptions()
     loop.simulate(Gains(), opts)  # build and warm the integrators
-    best = min(_timed(lambda: loop.simulate(Gains(), opts)) for _ in range(5))
-    print(f"load average {os.getloadavg()[0]:.2f}; one passive simulation (best of 5): {best * 1e3:.1f} ms")
+    best = min(_timed(lambda: loop.simulate(Gains(), opts)) for _ in range(args.repeat))
+    print(f"load average {os.getloadavg()[0]:.2f}; one passive simulation (best of {args.repeat}): {best * 1e3:.1f} ms")
     for label, lim in [("default limits", BoundLimits()),
                        ("tire-load RMS <= 400 N", BoundLimits(tire_load_rms=400.0))]:
         t0 = time.perf_counter()
-        res = solve_bound(car, limits=lim, dt=1e-3)
+        res = solve_bound(car, limits=lim, dt=args.dt)
         sec = time.perf_counter() - t0
         print(f"bound, {label}: {sec:.2f} s ({res.qp_solves} QP solves), acc_rms {res.acc_rms:.4g} m/s^2; "
               f"{sec / best:.0f}x one simulation")
