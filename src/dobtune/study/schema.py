@@ -1,0 +1,273 @@
+"""The study schema: one description (the DSL below) drives validation, defaults, the JSON
+Schema and the docs; :func:`json_schema` converts it."""
+from __future__ import annotations
+
+import re
+
+from dobtune import GAIN_NAMES
+from dobtune.errors import InputError
+from dobtune.model.design import CONTROLLERS
+
+NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
+TABLE_FORMATS = ("csv", "markdown", "latex", "json")
+FIGURES = ("responses", "force", "disturbance", "sweep", "pareto")
+METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
+           "force_peak", "force_rms", "tire_load_rms")
+OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
+
+
+class StudyError(InputError):
+    """One or more problems in a study file; ``problems`` lists them, one line each."""
+
+    def __init__(self, problems):
+        self.problems = list(problems)
+        super().__init__("\n".join(self.problems))
+
+    def _format(self):
+        return "\n".join(getattr(self, "problems", []) or [self.detail or "invalid study"])
+
+
+# ---------------------------------------------------------------------------------------------
+# The schema: one description drives validation, defaults, the JSON Schema and the docs.
+# ---------------------------------------------------------------------------------------------
+
+def _num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False):
+    return {"kind": "integer" if integer else "number", "desc": desc, "default": default,
+            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required}
+
+
+def _str(desc, default=None, enum=None, required=False, pattern=None):
+    return {"kind": "string", "desc": desc, "default": default, "enum": enum, "required": required,
+            "pattern": pattern}
+
+
+def _bool(desc, default):
+    return {"kind": "bool", "desc": desc, "default": default}
+
+
+def _map(desc, fields, required=False, default=None):
+    return {"kind": "mapping", "desc": desc, "fields": fields, "required": required, "default": default}
+
+
+def _list(desc, item, required=False, default=None, min_items=0):
+    return {"kind": "list", "desc": desc, "item": item, "required": required, "default": default,
+            "min_items": min_items}
+
+
+def _numlist(desc, n, allow_inf=False):
+    return {"kind": "numlist", "desc": desc, "n": n, "allow_inf": allow_inf}
+
+
+def _dict_of(desc, value, keys):
+    return {"kind": "dict_of", "desc": desc, "value": value, "keys": keys}
+
+
+VEHICLE = _map("Quarter-car parameters, SI units", {
+    "name": _str("label for tables", default="vehicle"),
+    "body_mass": _num("Mb, kg", required=True),
+    "wheel_mass": _num("Mus, kg", required=True),
+    "spring_stiffness": _num("Ka, N/m", required=True),
+    "tire_stiffness": _num("Kt, N/m", required=True),
+    "damping": _num("Ca, N s/m", required=True),
+})
+
+ROAD_TYPES = {
+    "bump": {
+        "height": _num("bump peak height, m", default=0.05, positive=False),
+        "start": _num("time the bump starts, s", default=0.5, positive=False, minimum=0.0),
+        "duration": _num("bump duration, s", default=0.25),
+    },
+    "iso8608": {
+        "road_class": _str("ISO 8608 class", default="C", enum=tuple("ABCDEFGH")),
+        "speed": _num("vehicle speed, m/s", default=20.0),
+        "seed": _num("seed of the phases", default=0, integer=True, positive=False, minimum=0),
+        "components": _num("number of sinusoids", default=200, integer=True),
+        "n_min": _num("lowest spatial frequency, cycles/m", default=0.011),
+        "n_max": _num("highest spatial frequency, cycles/m", default=2.83),
+        "fade": _num("fade-in time, s", default=0.5),
+    },
+    "step": {
+        "height": _num("step height, m", default=0.05, positive=False),
+        "start": _num("time the step starts, s", default=0.5, positive=False, minimum=0.0),
+        "rise": _num("rise time (C2 quintic), s", default=0.05),
+    },
+    "sine_sweep": {
+        "amplitude": _num("amplitude, m", default=0.01, positive=False),
+        "f_start": _num("start frequency, Hz", default=0.5),
+        "f_end": _num("end frequency, Hz", default=20.0),
+        "start": _num("start time, s", default=0.0, positive=False, minimum=0.0),
+        "duration": _num("sweep duration, s", default=10.0),
+        "ramp": _num("fraction of the duration ramped in and out", default=0.1),
+    },
+    "csv": {
+        "file": _str("CSV file (header time_s,height_m or distance_m,height_m), relative to the study",
+                     required=True),
+        "speed": _num("speed, m/s (needed for a distance column)", default=None),
+    },
+}
+ROAD = {"kind": "road", "desc": "Road profile: type and its parameters", "default": None}
+
+SCENARIO = _map("A road, a horizon and an output grid (and optionally a car variant)", {
+    "name": _str("scenario name", required=True, pattern=NAME_RE),
+    "road": ROAD,
+    "vehicle": _dict_of("overrides of the study's vehicle for this scenario (e.g. body_mass: 232)",
+                        _num("value"), ("body_mass", "wheel_mass", "spring_stiffness",
+                                        "tire_stiffness", "damping")),
+    "t_end": _num("horizon T, s", default=3.0),
+    "dt": _num("output grid step, s", default=1e-3),
+})
+
+GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf)", {
+    "c": _numlist("c1..c4", 4),
+    "lambda": _numlist("lambda1, lambda2", 2),
+    "epsilon": _numlist("eps1, eps2 (inf allowed)", 2, allow_inf=True),
+})
+
+_BOUND = _numlist("[low, high]", 2)
+TUNE = _map("Tune this controller's gains", {
+    "aggregate": _str("tune over several scenarios at once: mean or worst case (max) of the "
+                      "per-scenario objective", default=None, enum=("mean", "max")),
+    "scenarios": _list("names of the scenarios tuned over (default: all); needs aggregate",
+                       _str("scenario name"), default=None),
+    "warm_start": _str("tune on this one scenario first and start the full tuning from that "
+                       "design too (so the result is never worse there)", default=None),
+    "bounds": _dict_of("bounds per gain, [low, high]", _BOUND, GAIN_NAMES),
+    "fixed": _dict_of("gains held at a value", _num("value", allow_inf=True), GAIN_NAMES),
+    "initial": _dict_of("extra start point (gain values)", _num("value"), GAIN_NAMES),
+})
+
+CONTROLLER = _map("A controller to simulate or tune", {
+    "name": _str("label", required=True, pattern=NAME_RE),
+    "type": _str("controller", required=True, enum=tuple(CONTROLLERS)),
+    "coordinates": _str("design coordinates", default=None, enum=("physical", "scaled")),
+    "observer": _str("observer form", default="nominal", enum=("nominal", "printed")),
+    "omega": _num("time scale of scaled coordinates, rad/s", default=None),
+    "gains": GAINS,
+    "tune": TUNE,
+})
+
+LIMITS = _map("Limits and admissibility", {
+    "travel": _num("|suspension travel| limit, m", default=0.08),
+    "force": _num("|u| limit, N", default=2500.0),
+    "tire_load": _bool("|dynamic tire load| <= static load", False),
+    "theorem": _bool("impose lambda_j > n_j*eps_j", True),
+    "gain_cap": _num("largest |feedback gain| allowed", default=1e12),
+})
+
+SOLVER = _map("Solver settings", {
+    "starts": _num("space-filling starts (plus the paper's gains)", default=8, integer=True,
+                   positive=False, minimum=0),
+    "seed": _num("seed of the start design", default=0, integer=True, positive=False, minimum=0),
+    "max_iter": _num("IPOPT iterations per start", default=50, integer=True),
+    "tol": _num("IPOPT tolerance", default=1e-6),
+    "constraints": _str("peak constraints", default="aggregate", enum=("aggregate", "pointwise")),
+    "reltol": _num("CVODES relative tolerance", default=1e-8),
+    "abstol": _num("CVODES absolute tolerance", default=1e-10),
+    "ipopt": {"kind": "free", "desc": "extra IPOPT options (name: value)", "default": {}},
+    "max_seconds": _num("time budget of each tuned point, s (none by default)", default=None),
+})
+
+SWEEP = _map("Sweeps over dotted keys (e.g. limits.travel, vehicle.body_mass)", {
+    "grid": _dict_of("cartesian product over these keys", {"kind": "values"}, None),
+    "zip": _dict_of("paired lists (equal lengths)", {"kind": "values"}, None),
+    "cases": _list("explicit overrides, one mapping of dotted keys per case", {"kind": "overrides"}),
+})
+
+OUTPUTS = _map("What the report writes", {
+    "tables": {"kind": "enumlist", "desc": "table formats", "enum": TABLE_FORMATS,
+               "default": list(TABLE_FORMATS)},
+    "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
+})
+
+STUDY = _map("A dobtune study", {
+    "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
+    "description": _str("free text", default=""),
+    "vehicle": {"kind": "vehicle", "desc": "a file under configs/ (path) or an inline mapping",
+                "default": "configs/vehicles/paper.yaml"},
+    "scenarios": _list("scenarios", SCENARIO, default=[{"name": "bump"}], min_items=1),
+    "controllers": _list("controllers", CONTROLLER, required=True, min_items=1),
+    "objective": _dict_of("weights of the objective terms", _num("weight", positive=False, minimum=0.0),
+                          OBJECTIVE_TERMS),
+    "limits": LIMITS,
+    "solver": SOLVER,
+    "sweep": SWEEP,
+    "outputs": OUTPUTS,
+    "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
+                               "(on when the objective uses acc_wk_rms)", False),
+})
+
+
+def json_schema():
+    """The study format as JSON Schema (draft 2020-12), for editor completion."""
+
+    def conv(spec):
+        kind = spec["kind"]
+        out = {"description": spec.get("desc", "")}
+        if kind in ("number", "integer"):
+            out["type"] = kind
+            if spec.get("allow_inf"):
+                out = {"description": out["description"],
+                       "anyOf": [{"type": "number"}, {"type": "string", "enum": ["inf", ".inf"]}]}
+            elif spec.get("positive"):
+                out["exclusiveMinimum"] = 0
+            if spec.get("minimum") is not None:
+                out["minimum"] = spec["minimum"]
+        elif kind == "string":
+            out["type"] = "string"
+            if spec.get("enum"):
+                out["enum"] = list(spec["enum"])
+            if spec.get("pattern") is not None:
+                out["pattern"] = spec["pattern"].pattern
+        elif kind == "bool":
+            out["type"] = "boolean"
+        elif kind == "numlist":
+            item = {"type": "number"} if not spec.get("allow_inf") else {
+                "anyOf": [{"type": "number"}, {"type": "string", "enum": ["inf", ".inf"]}]}
+            out.update({"type": "array", "items": item, "minItems": spec["n"], "maxItems": spec["n"]})
+        elif kind == "enumlist":
+            out.update({"type": "array", "items": {"type": "string", "enum": list(spec["enum"])}})
+        elif kind == "mapping":
+            def prop(name, f):
+                sub = conv(f)
+                plain_mapping = f["kind"] == "mapping" and name not in ("gains", "tune")
+                if f.get("default") is None and not f.get("required") and not plain_mapping:
+                    return {"anyOf": [sub, {"type": "null"}], "description": sub.get("description", "")}
+                return sub
+            out.update({"type": "object", "additionalProperties": False,
+                        "properties": {k: prop(k, f) for k, f in spec["fields"].items()},
+                        "required": [k for k, f in spec["fields"].items() if f.get("required")]})
+        elif kind == "list":
+            out.update({"type": "array", "items": conv(spec["item"]), "minItems": spec.get("min_items", 0)})
+        elif kind == "dict_of":
+            out["type"] = "object"
+            if spec["keys"]:
+                out["properties"] = {k: conv(spec["value"]) for k in spec["keys"]}
+                out["additionalProperties"] = False
+            else:
+                out["additionalProperties"] = conv(spec["value"])
+        elif kind == "values":
+            out.update({"type": "array", "minItems": 1})
+        elif kind == "overrides":
+            out.update({"type": "object", "minProperties": 1})
+        elif kind == "vehicle":
+            out["anyOf"] = [{"type": "string"}, conv(VEHICLE)]
+        elif kind == "road":
+            out["oneOf"] = []
+            for t, fields in ROAD_TYPES.items():
+                f2 = dict(fields, type={"kind": "string", "desc": "road type", "enum": (t,)})
+                sub = conv({"kind": "mapping", "desc": f"{t} road", "fields": f2})
+                if t == "bump":
+                    sub["required"] = []
+                else:
+                    sub["required"] = ["type"] + sub["required"]
+                out["oneOf"].append(sub)
+        elif kind == "free":
+            out["type"] = "object"
+        if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
+            out["default"] = spec["default"]
+        return out
+
+    schema = conv(STUDY)
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "dobtune study"
+    return schema

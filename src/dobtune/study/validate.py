@@ -1,0 +1,256 @@
+"""Validation of a study document against the schema: the :class:`_Checker` (one step per node
+kind), did-you-mean suggestions, and the cross-field checks (:func:`_semantics`)."""
+from __future__ import annotations
+
+import copy
+import difflib
+import json
+import math
+import numbers
+
+from dobtune import GAIN_NAMES
+from dobtune.study.schema import ROAD_TYPES, VEHICLE, _str
+
+class _Checker:
+    def __init__(self, source, lines, overridden=()):
+        self.source, self.lines, self.problems = source, lines, []
+        self.overridden = [tuple(k.split(".")) for k in overridden]  # keys set by --set
+
+    def line(self, path):
+        p = tuple(path)
+        while p:
+            if p in self.lines:
+                return self.lines[p]
+            p = p[:-1]
+        return self.lines.get((), None)
+
+    def add(self, path, expected, found, message=None):
+        key = ".".join(str(k) for k in path) or "(top level)"
+        ln = self.line(path)
+        where = f"{self.source}:{ln}" if ln else f"{self.source}"
+        names = tuple(str(k) for k in path)
+        if any(names[:len(o)] == o for o in self.overridden):
+            where = f"{self.source}: --set"  # the value came from the command line, not the file
+        text = f"{where}: {key}: "
+        text += message + "; " if message else ""
+        text += f"expected {expected}"
+        if found is not None:
+            text += f"; found {found}"
+        self.problems.append(text)
+
+    # -- leaf checks -------------------------------------------------------------------------
+    def number(self, v, spec, path):
+        integer = spec["kind"] == "integer"
+        ok_type = isinstance(v, numbers.Real) and not isinstance(v, bool)
+        if isinstance(v, str) and spec.get("allow_inf") and v.strip().lower() in ("inf", ".inf", "infinity"):
+            return math.inf
+        if not ok_type or (integer and not float(v).is_integer()):
+            self.add(path, "an integer" if integer else "a number", _show(v))
+            return None
+        v = int(v) if integer else float(v)
+        if math.isnan(v) or (math.isinf(v) and not spec.get("allow_inf")):
+            self.add(path, "a finite number", _show(v))
+            return None
+        if spec.get("positive") and v <= 0:
+            self.add(path, "a positive number" + (" or inf" if spec.get("allow_inf") else ""), _show(v))
+            return None
+        if spec.get("minimum") is not None and v < spec["minimum"]:
+            self.add(path, f"a number >= {spec['minimum']}", _show(v))
+            return None
+        return v
+
+    def check(self, v, spec, path):
+        """The validated value of ``v`` against the schema node ``spec`` (None after a problem)."""
+        return getattr(self, _STEPS[spec["kind"]])(v, spec, path)
+
+    # -- one step per node kind (the schema DSL's kinds, see dobtune.study.schema) ----------------
+    def string(self, v, spec, path):
+        if not isinstance(v, str):
+            self.add(path, "a string", _show(v))
+            return None
+        if spec.get("enum") and v not in spec["enum"]:
+            self.add(path, " | ".join(spec["enum"]), _show(v), _suggest(v, spec["enum"]))
+            return None
+        if spec.get("pattern") is not None and not spec["pattern"].match(v):
+            self.add(path, "a name of letters, digits, '_', '.', '-' (no '/', no leading '.')", _show(v))
+            return None
+        return v
+
+    def boolean(self, v, spec, path):
+        if not isinstance(v, bool):
+            self.add(path, "true or false", _show(v))
+            return None
+        return v
+
+    def numlist(self, v, spec, path):
+        if not isinstance(v, list) or len(v) != spec["n"]:
+            self.add(path, f"a list of {spec['n']} numbers", _show(v))
+            return None
+        item = {"kind": "number", "positive": True, "allow_inf": spec.get("allow_inf")}
+        out = [self.number(x, item, path + [i]) for i, x in enumerate(v)]
+        return None if any(x is None for x in out) else out
+
+    def enumlist(self, v, spec, path):
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            self.add(path, "a list of " + " | ".join(spec["enum"]), _show(v))
+            return None
+        bad = [x for x in v if x not in spec["enum"]]
+        for x in bad:
+            self.add(path, " | ".join(spec["enum"]), _show(x), _suggest(x, spec["enum"]))
+        return None if bad else list(v)
+
+    def items(self, v, spec, path):
+        if not isinstance(v, list):
+            self.add(path, "a list", _show(v))
+            return None
+        if len(v) < spec.get("min_items", 0):
+            self.add(path, f"at least {spec['min_items']} item(s)", "an empty list")
+            return None
+        return [self.check(x, spec["item"], path + [i]) for i, x in enumerate(v)]
+
+    def dict_of(self, v, spec, path):
+        if not isinstance(v, dict):
+            self.add(path, "a mapping", _show(v))
+            return None
+        out = {}
+        for k, x in v.items():
+            if spec["keys"] is not None and k not in spec["keys"]:
+                self.add(path + [k], "one of " + ", ".join(spec["keys"]), _show(k),
+                         f"unknown key '{k}'" + _did_you_mean(k, spec["keys"]))
+                continue
+            out[k] = self.check(x, spec["value"], path + [k])
+        return out
+
+    def values(self, v, spec, path):
+        if not isinstance(v, list) or not v:
+            self.add(path, "a non-empty list of values", _show(v))
+            return None
+        return v
+
+    def overrides(self, v, spec, path):
+        if not isinstance(v, dict) or not v:
+            self.add(path, "a mapping of dotted keys to values", _show(v))
+            return None
+        return v
+
+    def vehicle(self, v, spec, path):
+        if isinstance(v, str):
+            return v
+        return self.mapping(v, VEHICLE, path)
+
+    def road(self, v, spec, path):
+        if not isinstance(v, dict):
+            self.add(path, "a mapping with type: " + " | ".join(ROAD_TYPES), _show(v))
+            return None
+        t = v.get("type", "bump")
+        if not isinstance(t, str) or t not in ROAD_TYPES:
+            self.add(path + ["type"], " | ".join(ROAD_TYPES), _show(t), _suggest(str(t), ROAD_TYPES))
+            return None
+        fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
+        return self.mapping(v, {"kind": "mapping", "fields": fields}, path)
+
+    def free(self, v, spec, path):
+        if not isinstance(v, dict):
+            self.add(path, "a mapping", _show(v))
+            return None
+        return v
+
+    def mapping(self, v, spec, path):
+        if not isinstance(v, dict):
+            self.add(path, "a mapping", _show(v))
+            return None
+        fields = spec["fields"]
+        out = {}
+        for k in v:
+            if k not in fields:
+                self.add(path + [k], "one of " + ", ".join(fields), None,
+                         f"unknown key '{k}'" + _did_you_mean(str(k), fields))
+        for name, f in fields.items():
+            if name in v and v[name] is None and f["kind"] == "mapping" and name not in ("gains", "tune"):
+                out[name] = self.mapping({}, f, path + [name])  # null: the defaults
+            elif name in v and v[name] is None and f.get("default") is None and not f.get("required"):
+                out[name] = None  # an explicit null means "not given"
+            elif name in v:
+                out[name] = self.check(v[name], f, path + [name])
+            elif f.get("required"):
+                self.add(path + [name], f"a value ({f['desc']})", None, f"missing key '{name}'")
+            else:
+                d = f.get("default")
+                if f["kind"] == "road":
+                    out[name] = self.check({"type": "bump"}, f, path + [name])
+                elif f["kind"] == "mapping" and d is None:
+                    out[name] = self.mapping({}, f, path + [name]) if name not in ("gains", "tune") else None
+                elif f["kind"] == "dict_of" and d is None:
+                    out[name] = {}
+                elif f["kind"] == "list" and d is not None:
+                    out[name] = self.check(copy.deepcopy(d), f, path + [name])  # defaults resolved too
+                else:
+                    out[name] = copy.deepcopy(d)
+        return out
+
+
+# the step (a _Checker method) that validates each kind of schema node
+_STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
+          "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
+          "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
+          "road": "road", "free": "free"}
+
+
+def _show(v):
+    text = repr(v) if not isinstance(v, (dict, list)) else json.dumps(v, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _did_you_mean(word, options):
+    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
+    return f" (did you mean '{m[0]}'?)" if m else ""
+
+
+def _suggest(word, options):
+    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
+    return f"did you mean '{m[0]}'?" if m else None
+
+
+def _semantics(doc, chk):
+    """Checks across fields: unique names, gains vs controller type, bounds low < high."""
+    for group in ("scenarios", "controllers"):
+        names = [x.get("name") for x in (doc.get(group) or []) if isinstance(x, dict)]
+        for n in {n for n in names if names.count(n) > 1 and n is not None}:
+            chk.add([group], "unique names", _show(n), f"duplicate name '{n}'")
+    for i, c in enumerate(doc.get("controllers") or []):
+        if not isinstance(c, dict) or c.get("type") is None:
+            continue
+        t = c["type"]
+        if c.get("gains") is not None and c.get("tune") is not None:
+            chk.add(["controllers", i], "either gains: or tune:, not both", "both")
+        if t == "passive" and c.get("tune") is not None:
+            chk.add(["controllers", i, "tune"], "no tune: block for a passive car", "tune:")
+        if c.get("omega") is not None and c.get("coordinates") != "scaled":
+            chk.add(["controllers", i, "omega"], "coordinates: scaled (omega is its time scale)",
+                    _show(c.get("coordinates") or "physical"))
+        tune = c.get("tune") or {}
+        for g, b in (tune.get("bounds") or {}).items():
+            if b is not None and not b[0] < b[1]:
+                chk.add(["controllers", i, "tune", "bounds", g], "low < high", _show(b))
+        used = {"passive": (), "backstepping": GAIN_NAMES[:4], "dobc": GAIN_NAMES}[t]
+        for part in ("bounds", "fixed", "initial"):
+            for g in (tune.get(part) or {}):
+                if g not in used:
+                    chk.add(["controllers", i, "tune", part, g], f"a gain {t} uses ({', '.join(used)})", _show(g))
+        theorem = (doc.get("limits") or {}).get("theorem", True)
+        for g, val in (tune.get("fixed") or {}).items():
+            if theorem and g.startswith("eps") and val is not None and math.isinf(val):
+                chk.add(["controllers", i, "tune", "fixed", g], "a finite eps, or limits.theorem: false",
+                        "inf", "eps = inf cannot meet the theorem's conditions lambda_j > n_j*eps_j")
+        if tune.get("scenarios") is not None:
+            if not tune.get("aggregate"):
+                chk.add(["controllers", i, "tune", "scenarios"], "aggregate: mean | max beside it",
+                        "no aggregate")
+            known = [sc.get("name") for sc in (doc.get("scenarios") or []) if isinstance(sc, dict)]
+            for n in tune["scenarios"] or []:
+                if n not in known:
+                    chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
+                            _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
+        gains = c.get("gains") or {}
+        if t == "backstepping" and (gains.get("lambda") is not None or gains.get("epsilon") is not None):
+            chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")
