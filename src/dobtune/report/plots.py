@@ -1,4 +1,4 @@
-"""Figures from computed results only (matplotlib Agg): the paper's Figs. 2-4, sweeps, fronts.
+"""Figures from computed results only: the paper's Figs. 2-4, sweeps, fronts.
 
 Every function here consumes data (trajectories, or plain arrays the report extracted from
 stored results) and draws; none computes or simulates. The simulate CLI and the demo call
@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import os
 
-import matplotlib
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from dobtune._files import temporary_beside
 
-from dobtune._files import temporary_beside  # noqa: E402
+# Figures are matplotlib.figure.Figure objects saved through their own canvas (Agg for PNG, the
+# PDF backend for PDF): no pyplot, no global figure state and no backend choice at import.
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
 _COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
@@ -87,8 +88,14 @@ def _save(fig, directory, stem, note=None):
                 raise
             paths.append(path)
     finally:
-        plt.close(fig)
+        fig.clear()
     return paths
+
+
+def _subplots(*grid, figsize=None, **kw):
+    """(figure, axes) as ``pyplot.subplots`` gives them, without pyplot's global state."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*grid, **kw)
 
 
 def plot_responses(runs, directory, stem="responses", title="Bump response", note=None):
@@ -108,7 +115,7 @@ def plot_responses(runs, directory, stem="responses", title="Bump response", not
     list of str
         The written paths.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    fig, axes = _subplots(2, 2, figsize=(10, 7), sharex=True)
     panels = [("acc", "body acceleration $\\ddot x_s$ [m/s$^2$]"), ("body", "body travel $x_s$ [m]"),
               ("travel", "suspension travel $x_s - x_w$ [m]"), ("wheel", "wheel travel $x_w$ [m]")]
     for ax, (key, ylabel) in zip(axes.flat, panels):
@@ -141,7 +148,7 @@ def plot_estimates(runs, directory, stem="disturbance", title="Disturbance and i
     list of str
     """
     runs = _runs(runs)
-    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, axes = _subplots(2, 1, figsize=(8, 6), sharex=True)
     for j, ax in zip((1, 2), axes):
         if runs:
             tr0 = runs[0][1]
@@ -171,7 +178,7 @@ def plot_force(runs, directory, stem="force", title="Actuator force", note=None)
     -------
     list of str
     """
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = _subplots(figsize=(8, 4))
     for label, tr, k in _runs(runs):
         ax.plot(tr.time, tr.signals["force"], label=label, **_style(k))
     ax.set_xlabel("time t [s]")
@@ -205,7 +212,7 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
     -------
     list of str
     """
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), squeeze=False)
+    fig, axes = _subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), squeeze=False)
     flagged = False
     for ax, (key, ylabel, ref) in zip(axes[0], panels):
         for ln in lines:
@@ -224,7 +231,7 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
             ax.set_xticklabels(categories, rotation=30, ha="right", fontsize=7)
     handles, labels = axes[0][0].get_legend_handles_labels()
     if flagged:
-        handles.append(plt.Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
+        handles.append(Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
         labels.append("infeasible (limits not met)")
     fig.suptitle(title)
     fig.tight_layout()
@@ -264,7 +271,7 @@ def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=Non
     -------
     list of str
     """
-    fig, ax = plt.subplots(figsize=(7, 5))
+    fig, ax = _subplots(figsize=(7, 5))
     for s in series:
         st = line_style(s["color"])
         front = pareto_front(s["x"], s["y"])
@@ -307,7 +314,7 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     """
     import numpy as np
 
-    fig, ax = plt.subplots(figsize=(max(6, 1.4 * len(categories) + 2), 4.2))
+    fig, ax = _subplots(figsize=(max(6, 1.4 * len(categories) + 2), 4.2))
     n = max(len(series), 1)
     width = 0.8 / n
     x = np.arange(len(categories))
@@ -350,7 +357,7 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
               ("acc_wk", "Wk-weighted acceleration [m/s$^2$ per m]"),
               ("travel", "suspension travel [m per m]"), ("tire_load", "dynamic tire load [N per m]"),
               ("force", "actuator force [N per m]")]
-    fig, axes = plt.subplots(3, 2, figsize=(10, 10), sharex=True)
+    fig, axes = _subplots(3, 2, figsize=(10, 10), sharex=True)
     lines = ([(reference, {"color": "black", "linestyle": "-", "linewidth": 1.2})] if reference else [])
     lines += [(r, _style(i)) for i, r in enumerate(results)]
     for ax, (key, ylabel) in zip(axes.flat, panels):

@@ -24,8 +24,9 @@ from dobtune._casadi import CASADI_VERSION
 from dobtune._files import PACKAGE_DIR, temporary_beside
 from dobtune.errors import InputError
 from dobtune.interrupt import process_pool
+from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
 
-RESULT_VERSION = 1
+RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
 TMP_PREFIX = ".tmp-"
 
 
@@ -59,32 +60,8 @@ def atomic_write(path, text):
         raise
 
 
-def _clean(v):
-    """JSON-safe copy: non-finite floats become strings, numpy scalars become Python."""
-    if isinstance(v, dict):
-        return {str(k): _clean(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_clean(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _clean(v.tolist())
-    if isinstance(v, (np.floating, float)):
-        f = float(v)
-        return f if math.isfinite(f) else ("inf" if f > 0 else "-inf" if f < 0 else "nan")
-    if isinstance(v, np.integer):
-        return int(v)
-    return v
-
-
-def _trajectory(traj):
-    if traj is None:
-        return None
-    sig = {k: [float(f"{x:.7g}") for x in v] for k, v in traj.signals.items()}
-    return {"time": [float(f"{x:.7g}") for x in traj.time], "road": [float(f"{x:.7g}") for x in traj.road],
-            "signals": sig}
-
-
 def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
-    """Run one point (in any process). Returns the result document (a dict).
+    """Run one point (in any process). Returns its :class:`~dobtune.study.records.PointResult`.
 
     Parameters
     ----------
@@ -93,58 +70,58 @@ def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
     controller : dict
         The point's controller block.
     meta : dict
-        hash, labels and configuration, copied into the result.
+        ``PointSpec.to_dict()`` of the point (hash, labels and configuration).
     tune_jobs : int
         Processes for a tuned point's starts.
     progress : callable, optional
         ``progress(k, n, StartResult)`` after each start of a tuned point.
     """
     t0 = time.perf_counter()
-    out = dict(meta)
-    out["format"] = RESULT_VERSION
     try:
-        _execute(objects, controller, meta, tune_jobs, out, progress)
+        res = _execute(objects, controller, meta, tune_jobs, progress)
     except Exception as err:  # noqa: BLE001 - a point that crashes is recorded, the run goes on
-        out.update({"mode": "error", "status": "error", "result": None, "paper": None,
-                    "trajectory": None, "error": f"{type(err).__name__}: {err}"[:2000]})
-    out["seconds"] = time.perf_counter() - t0
-    return _clean(out)
+        res = PointResult.failed(PointSpec.from_dict(meta), f"{type(err).__name__}: {err}"[:2000])
+    res.seconds = time.perf_counter() - t0
+    return res
 
 
-def _execute(objects, controller, meta, tune_jobs, out, progress=None):
+def _execute(objects, controller, meta, tune_jobs, progress=None):
     from dobtune.model.design import Gains
     from dobtune.sim.evaluation import evaluate
     from dobtune.tune import tune
 
+    spec = PointSpec.from_dict(meta)
     kind = controller["type"]
-    if "problem" in objects:
-        pb = objects["problem"]
-        settings = replace(objects["settings"], jobs=tune_jobs)
-        res = tune(pb, settings, progress,
-                   extra_starts=[objects.get("initial")] if objects.get("initial") else None)
-        out["mode"] = "robust" if objects.get("evaluate_on") else "tuned"
-        out["status"] = res.status
-        out["result"] = res.as_dict()
-        tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
-        if objects.get("evaluate_on"):
-            out["scenario_evaluations"] = _evaluate_everywhere(pb, res.gains, objects["evaluate_on"],
-                                                              objects.get("weighting"))
-        paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
-                         pb.omega, pb.gain_cap, plant=objects.get("plant"),
-                         weighting=objects.get("weighting"))
-        out["paper"] = paper.as_dict()
-        out["paper"]["trajectory"] = _trajectory(paper.assessment.trajectory)
-    else:
+    if "problem" not in objects:
         ev = evaluate(kind, objects["gains"], objects["coordinates"], controller["observer"],
                       objects["vehicle"], objects["road"], objects["options"], controller.get("omega"),
-                      meta["config"]["limits"]["gain_cap"], plant=objects.get("plant"),
+                      spec.config["limits"]["gain_cap"], plant=objects.get("plant"),
                       weighting=objects.get("weighting"))
-        out["mode"] = "fixed"
-        out["status"] = "simulated" if ev.realizable else "refused"
-        out["result"] = ev.as_dict()
-        tr = ev.assessment.trajectory
-        out["paper"] = None
-    out["trajectory"] = _trajectory(tr)
+        return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
+                           result=_clean(ev.as_dict()),
+                           trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory))
+    pb = objects["problem"]
+    settings = replace(objects["settings"], jobs=tune_jobs)
+    res = tune(pb, settings, progress,
+               extra_starts=[objects.get("initial")] if objects.get("initial") else None)
+    tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
+    robust = bool(objects.get("evaluate_on"))
+    everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
+                  if robust else None)
+    paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
+                     pb.omega, pb.gain_cap, plant=objects.get("plant"),
+                     weighting=objects.get("weighting"))
+    paper_doc = paper.as_dict()
+    paper_doc["trajectory"] = _trajectory(paper.assessment.trajectory)
+    return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,
+                       result=_clean(res.as_dict()), paper=_clean(paper_doc),
+                       trajectory=TrajectoryRecord.from_trajectory(tr),
+                       scenario_evaluations=None if everywhere is None else _clean(everywhere))
+
+
+def _trajectory(traj):
+    rec = TrajectoryRecord.from_trajectory(traj)
+    return None if rec is None else rec.to_dict()
 
 
 def _evaluate_everywhere(problem, gains, scenarios, weighting):
@@ -244,11 +221,12 @@ def results_dir(out_root, study_name):
 
 
 def _load_existing(path, h):
+    """The stored result of point ``h`` (None if absent, unreadable or another point's)."""
     try:
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
-        return doc if doc.get("hash") == h else None
-    except (OSError, ValueError):
+        return PointResult.from_dict(doc) if doc.get("hash") == h else None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
 
 
@@ -304,30 +282,26 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         if p.hash in seen:
             continue
         seen.add(p.hash)
-        doc = None if force else _load_existing(path, p.hash)
-        if doc is not None and doc.get("status") == "error":
-            doc = None  # a point that crashed is retried on the next run
-        if doc is not None:
+        stored = None if force else _load_existing(path, p.hash)
+        if stored is not None and stored.status == "error":
+            stored = None  # a point that crashed is retried on the next run
+        if stored is not None:
             for i in index[p.hash]:
-                manifest["points"][i]["status"] = doc["status"]
-                bar.update(points[i].label, doc["status"], skipped=True)
+                manifest["points"][i]["status"] = stored.status
+                bar.update(points[i].label, stored.status, skipped=True)
         else:
             todo.append(p)
 
-    def finish(p, doc):
-        atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(doc))
+    def finish(p, res):
+        atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(res.to_dict()))
         for i in index[p.hash]:
-            manifest["points"][i]["status"] = doc["status"]
+            manifest["points"][i]["status"] = res.status
         save_manifest()
         for i in index[p.hash]:
-            bar.update(points[i].label, doc["status"])
+            bar.update(points[i].label, res.status)
 
     def payload(p):
-        meta = {"hash": p.hash, "study": study.name, "case": p.case, "overrides": _clean(p.overrides),
-                "label": p.label, "scenario": p.scenario["name"], "controller": p.controller["name"],
-                "controller_type": p.controller["type"], "config": _clean(p.config),
-                "input_files": p.input_files}
-        return p.objects, p.controller, meta
+        return p.objects, p.controller, PointSpec.from_point(p, study.name).to_dict()
 
     try:
         save_manifest()
@@ -371,19 +345,19 @@ def _execute_to_file(folder, objects, controller, meta):
     returns the file's path. A result of several 100 kB sent through the pool's pipe could be
     cut by the SIGTERM that stops the pool, and the parent would then wait forever for its end;
     a path is one small write."""
-    doc = execute_point(objects, controller, meta)
+    res = execute_point(objects, controller, meta)
     fd, tmp = temporary_beside(os.path.join(folder, f"{meta['hash']}.json"), TMP_PREFIX)
     with os.fdopen(fd, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh)
+        json.dump(res.to_dict(), fh)
     return tmp
 
 
 def _take(path):
-    """The document a pool worker left in ``path`` (which is then removed)."""
+    """The result a pool worker left in ``path`` (which is then removed)."""
     with open(path, encoding="utf-8") as fh:
         doc = json.load(fh)
     os.unlink(path)
-    return doc
+    return PointResult.from_dict(doc)
 
 
 def _run_pool(todo, payload, finish, jobs, folder):

@@ -59,9 +59,12 @@ def first_difference(doc, stored_parts):
     differing = sorted(p for p in set(now) | set(stored_parts) if now.get(p) != stored_parts.get(p))
     if not differing:
         return None
-    first = differing[0]
-    deeper = [p for p in differing if p.startswith(first + ".")]
-    return deeper[0] if deeper else first
+    where = differing[0]
+    while True:  # down to the deepest stored level that still differs
+        below = [p for p in differing if p.startswith(where + ".") and "." not in p[len(where) + 1:]]
+        if not below:
+            return where
+        where = below[0]
 
 
 def summary(doc):
