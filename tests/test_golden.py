@@ -14,6 +14,7 @@ import os
 import pytest
 
 from dobtune.study import load_study
+from dobtune.study.records import PointResult
 from dobtune.study.runner import run_study
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -33,6 +34,8 @@ def _compare(study_name, tmp_path, jobs=2):
     assert sorted(docs) == sorted(stored), f"{study_name}: point hashes differ from the golden set"
     problems = []
     for h, doc in sorted(docs.items()):
+        # the typed record is the file: reading and writing it back changes nothing, key order included
+        assert list(PointResult.from_dict(doc).to_dict().items()) == list(doc.items()), h
         ref = stored[h]
         if regen.digest(doc) != ref["sha256"]:
             where = regen.first_difference(doc, ref["parts"])

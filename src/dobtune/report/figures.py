@@ -27,8 +27,8 @@ def _robust_figure(results, rows, folder):
         series.setdefault(key, {})[r["scenario"]] = r.get(term) if r["_shown"] else float("nan")
     passive = {}
     for p in results.points:
-        if p.get("controller_type") == "passive" and (p.get("result") or {}).get("metrics"):
-            passive[p.get("scenario")] = p["result"]["metrics"].get(term)
+        if p.spec.controller_type == "passive" and (p.result or {}).get("metrics"):
+            passive[p.spec.scenario] = p.result["metrics"].get(term)
     ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
               else "body acceleration RMS [m/s$^2$]")
     from dobtune.report.plots import plot_bars
@@ -42,10 +42,11 @@ def _robust_figure(results, rows, folder):
 # Figures
 # ---------------------------------------------------------------------------------------------
 
-def _trace(doc):
-    """A stored trajectory as an object the plotting functions accept."""
-    return SimpleNamespace(time=np.asarray(doc["time"], float), road=np.asarray(doc["road"], float),
-                           signals={k: np.asarray(v, float) for k, v in doc["signals"].items()})
+def _trace(rec):
+    """A stored trajectory (:class:`~dobtune.study.records.TrajectoryRecord`) as arrays, as the
+    plotting functions take them."""
+    return SimpleNamespace(time=np.asarray(rec.time, float), road=np.asarray(rec.road, float),
+                           signals={k: np.asarray(v, float) for k, v in rec.signals.items()})
 
 
 def _same_design(a, b):
@@ -108,7 +109,7 @@ def write_time_figures(results, rows, folder, kinds):
     from dobtune.report import plots
 
     ctrl = [c["name"] for c in results.study.get("controllers") or []]
-    overrides = {p["_layout"]["case"]: p["_layout"]["overrides"] for p in results.points}
+    overrides = {p.case: p.overrides for p in results.points}
     paths = []
     for (case, scen), group in _groups(rows).items():
         runs, left_out = case_runs(group, ctrl)

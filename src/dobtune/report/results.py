@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 from dobtune.errors import InputError
 from dobtune.study import expand_sweep
+from dobtune.study.records import PointResult
 
 REPORT_DIR = "report"
 #: units of the sweep keys users commonly sweep (others are shown without a unit)
@@ -39,9 +40,8 @@ class StoredResults:
     manifest : dict
     study : dict
         The resolved study (``study.resolved.yaml``).
-    points : list of dict
-        Point documents in manifest order, each with ``_layout`` (case, overrides, scenario,
-        controller name) added.
+    points : list of StoredPoint
+        The stored points in manifest order, each with its manifest layout.
     missing : list of str
         Manifest entries without a readable, matching point file (label: why).
     unreadable : list of str
@@ -77,6 +77,39 @@ class StoredResults:
         for combo in expand_sweep(self.study):
             keys += [k for k in combo if k not in keys]
         return keys
+
+
+@dataclass(frozen=True)
+class StoredPoint:
+    """A stored point (:class:`~dobtune.study.records.PointResult`) where the manifest lays it out:
+    sweep case, its overrides, scenario and controller name (points that are the same
+    configuration share one file and appear once per manifest entry)."""
+
+    record: PointResult
+    case: int
+    overrides: dict
+    scenario: str
+    controller: str
+
+    @property
+    def spec(self):
+        return self.record.spec
+
+    @property
+    def hash(self):
+        return self.record.spec.hash
+
+    @property
+    def status(self):
+        return self.record.status
+
+    @property
+    def mode(self):
+        return self.record.mode
+
+    @property
+    def result(self):
+        return self.record.result
 
 
 def _read_json(path, what):
@@ -143,13 +176,12 @@ def load_results(directory, progress=None):
             missing.append(f"{entry.get('label')}: {why}")
             unreadable.append(f"{path}: point '{entry.get('label')}': {why}")
             continue
-        doc = dict(doc)
         # the manifest entry says which case, scenario and controller it is (entries that are
         # the same point share one file); the point file says the same for its first entry
         src = entry if "controller" in entry and "case" in entry else doc
-        case, over, scen, ctrl = src["case"], src.get("overrides") or {}, src["scenario"], src["controller"]
-        doc["_layout"] = {"case": case, "overrides": over, "scenario": scen, "controller": ctrl}
-        points.append(doc)
+        points.append(StoredPoint(PointResult.from_dict(doc), case=src["case"],
+                                  overrides=src.get("overrides") or {}, scenario=src["scenario"],
+                                  controller=src["controller"]))
     return StoredResults(directory, manifest, study, points, missing, unreadable)
 
 

@@ -29,11 +29,10 @@ def _margins(metrics, limits):
 
 def _row(point, source, result, status, metrics, reason, trajectory):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why."""
-    lay = point["_layout"]
-    limits = (point.get("config") or {}).get("limits")
+    limits = (point.spec.config or {}).get("limits")
     diag = result.get("diagnostics") or {}
-    row = {"point": point["hash"], "case": lay["case"], **{k: v for k, v in lay["overrides"].items()},
-           "scenario": lay["scenario"], "controller": lay["controller"], "type": point["controller_type"],
+    row = {"point": point.hash, "case": point.case, **{k: v for k, v in point.overrides.items()},
+           "scenario": point.scenario, "controller": point.controller, "type": point.spec.controller_type,
            "coordinates": result.get("coordinates"), "source": tuned_source(status) if source == "tuned" else source,
            "_role": source, "status": status,
            **_gain_values(result.get("gains")), "theorem": result.get("theorem_conditions"),
@@ -55,8 +54,7 @@ def point_rows(point):
 
     Parameters
     ----------
-    point : dict
-        A point document (runner format) with ``_layout``.
+    point : dobtune.report.results.StoredPoint
 
     Returns
     -------
@@ -64,25 +62,25 @@ def point_rows(point):
         A fixed point: one row (source ``fixed``). A tuned point: the published gains evaluated
         beside it (source ``paper``), then the tuned design (source ``tuned``).
     """
-    res = point.get("result") or {}
-    if point.get("mode") == "error" or not res:
-        return [_row(point, "error", {}, "error", None, point.get("error") or "the point failed", None)]
-    if point["mode"] not in ("tuned", "robust"):
-        ok = point["status"] == "simulated"
-        return [_row(point, "fixed", res, point["status"], res.get("metrics") if ok else None,
-                     None if ok else res.get("reason"), point.get("trajectory") if ok else None)]
+    rec = point.record
+    res = rec.result or {}
+    if rec.mode == "error" or not res:
+        return [_row(point, "error", {}, "error", None, rec.error or "the point failed", None)]
+    if rec.mode not in ("tuned", "robust"):
+        ok = rec.status == "simulated"
+        return [_row(point, "fixed", res, rec.status, res.get("metrics") if ok else None,
+                     None if ok else res.get("reason"), rec.trajectory if ok else None)]
     rows = []
-    paper = point.get("paper")
+    paper = rec.paper
     if paper:
         ok = bool(paper.get("realizable"))
         rows.append(_row(point, "paper", paper, "simulated" if ok else "refused",
                          paper.get("metrics") if ok else None, None if ok else paper.get("reason"),
-                         paper.get("trajectory") if ok else None))
-    status = point["status"]
-    shown = status in SHOWN_TUNED and res.get("metrics") is not None
-    rows.append(_row(point, "tuned", res, status, res.get("metrics") if shown else None,
-                     None if status == "optimal" else res.get("message"),
-                     point.get("trajectory") if shown else None))
+                         rec.paper_trajectory if ok else None))
+    shown = rec.status in SHOWN_TUNED and res.get("metrics") is not None
+    rows.append(_row(point, "tuned", res, rec.status, res.get("metrics") if shown else None,
+                     None if rec.status == "optimal" else res.get("message"),
+                     rec.trajectory if shown else None))
     return rows
 
 
@@ -109,23 +107,23 @@ def robust_rows(results):
     """Rows of the robust table: every robust point on every scenario, then mean and worst."""
     rows = []
     for p in results.points:
-        evs = p.get("scenario_evaluations")
+        evs = p.record.scenario_evaluations
         if not evs:
             continue
-        res = p.get("result") or {}
+        res = p.result or {}
         names = [s["name"] for s in res.get("scenarios") or []]
-        n_all = len(p.get("scenario_evaluations") or [])
+        n_all = len(evs)
         tuned_over = (f"all {n_all} scenarios" if names and len(names) == n_all > 1
                       else "+".join(names) or "-")
-        base = {"case": p.get("case"), "controller": p.get("controller"), "aggregate": res.get("aggregate"),
-                "tuned_over": tuned_over, "point": p.get("hash"), "design_status": p.get("status")}
+        base = {"case": p.spec.case, "controller": p.spec.controller, "aggregate": res.get("aggregate"),
+                "tuned_over": tuned_over, "point": p.hash, "design_status": p.status}
         base.update(_gain_values(res.get("gains") or {}))
         vals = []
         for e in evs:
             m = e.get("metrics")
-            ok = p.get("status") in ("optimal", "unconverged")  # verified designs
+            ok = p.status in ("optimal", "unconverged")  # verified designs
             shown = m is not None and ok
-            row = dict(base, scenario=e["name"], status=e["status"] if ok else p.get("status"),
+            row = dict(base, scenario=e["name"], status=e["status"] if ok else p.status,
                        reason=e.get("reason"), _shown=shown, objective=e.get("objective"), **(m or {}))
             rows.append(row)
             vals.append(e["objective"] if shown and e.get("objective") is not None else float("nan"))

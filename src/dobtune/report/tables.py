@@ -70,7 +70,7 @@ def key_columns(results):
     if keys:
         cols.append(_col("case", numeric=True))
     for k in keys:
-        values = [p["_layout"]["overrides"].get(k) for p in results.points]
+        values = [p.overrides.get(k) for p in results.points]
         num = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
         cols.append(_col(k, KEY_UNITS.get(k), numeric=num))
     cols += [_col(k) for k in ("scenario", "controller", "type", "coordinates", "source", "status")]

@@ -41,7 +41,7 @@ def write_readme(results, folder, paths, skipped):
     """A short README.md listing the report's files."""
     counts = {}
     for p in results.points:
-        counts[p["status"]] = counts.get(p["status"], 0) + 1
+        counts[p.status] = counts.get(p.status, 0) + 1
     lines = [f"# Report: {results.provenance['study']}", "",
              f"From {results.provenance_text()}, git commit {results.provenance['git_commit']}; "
              f"run {results.provenance['run_status']}, finished {results.provenance['run_finished']}.",

@@ -92,7 +92,8 @@ class PointSpec:
 
     @classmethod
     def from_dict(cls, d):
-        return cls(**{f.name: d[f.name] for f in fields(cls)})
+        """The spec of a stored document (keys a damaged file lacks read as None; ``hash`` is required)."""
+        return cls(**{f.name: d[f.name] if f.name == "hash" else d.get(f.name) for f in fields(cls)})
 
 
 _OPTIONAL = ("scenario_evaluations", "error")  # stored only when present
@@ -151,7 +152,8 @@ class PointResult:
     @classmethod
     def from_dict(cls, d):
         known = {f.name for f in fields(PointSpec)} | {f.name for f in fields(cls)}
-        return cls(spec=PointSpec.from_dict(d), mode=d["mode"], status=d["status"], result=d.get("result"),
+        return cls(spec=PointSpec.from_dict(d), mode=d.get("mode"), status=d.get("status"),
+                   result=d.get("result"),
                    paper=d.get("paper"), trajectory=TrajectoryRecord.from_dict(d.get("trajectory")),
                    scenario_evaluations=d.get("scenario_evaluations"), error=d.get("error"),
                    seconds=d.get("seconds"), format=d.get("format", FORMAT),
