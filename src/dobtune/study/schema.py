@@ -2,11 +2,15 @@
 Schema and the docs; :func:`json_schema` converts it."""
 from __future__ import annotations
 
+import dataclasses
 import re
 
 from dobtune import GAIN_NAMES
 from dobtune.errors import InputError
+from dobtune.model import road as _road
 from dobtune.model.design import CONTROLLERS
+from dobtune.sim.simulate import SimOptions
+from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
@@ -41,6 +45,30 @@ def _str(desc, default=None, enum=None, required=False, pattern=None):
             "pattern": pattern}
 
 
+def _field(cls, name, desc, kind="number", **checks):
+    """The schema node of setting ``name`` of dataclass ``cls``: its default comes from the field
+    (one source), its description from the field's metadata (``dobtune.fields.param``) when
+    declared, else ``desc``. ``kind``: number | integer | string | bool; ``checks``: _num/_str's."""
+    f = next(x for x in dataclasses.fields(cls) if x.name == name)
+    default = f.default if f.default is not dataclasses.MISSING else None
+    meta = f.metadata.get("dobtune") or {}
+    if meta.get("doc"):
+        desc = meta["doc"] + (f", {meta['unit']}" if meta.get("unit") else "")
+    if kind == "bool":
+        return _bool(desc, default)
+    if kind == "string":
+        return _str(desc, default=default, **checks)
+    return _num(desc, default=default, integer=kind == "integer", **checks)
+
+
+def _road_fields(cls, nodes):
+    """A road type's fields, in the dataclass's order: ``nodes`` {field: (desc, kind, checks)}."""
+    def node(name, desc, kind="number", checks=None):
+        return _field(cls, name, desc, kind, **(checks or {}))
+
+    return {f.name: node(f.name, *nodes[f.name]) for f in dataclasses.fields(cls) if f.name in nodes}
+
+
 def _bool(desc, default):
     return {"kind": "bool", "desc": desc, "default": default}
 
@@ -71,39 +99,32 @@ VEHICLE = _map("Quarter-car parameters, SI units", {
     "damping": _num("Ca, N s/m", required=True),
 })
 
-ROAD_TYPES = {
-    "bump": {
-        "height": _num("bump peak height, m", default=0.05, positive=False),
-        "start": _num("time the bump starts, s", default=0.5, positive=False, minimum=0.0),
-        "duration": _num("bump duration, s", default=0.25),
-    },
-    "iso8608": {
-        "road_class": _str("ISO 8608 class", default="C", enum=tuple("ABCDEFGH")),
-        "speed": _num("vehicle speed, m/s", default=20.0),
-        "seed": _num("seed of the phases", default=0, integer=True, positive=False, minimum=0),
-        "components": _num("number of sinusoids", default=200, integer=True),
-        "n_min": _num("lowest spatial frequency, cycles/m", default=0.011),
-        "n_max": _num("highest spatial frequency, cycles/m", default=2.83),
-        "fade": _num("fade-in time, s", default=0.5),
-    },
-    "step": {
-        "height": _num("step height, m", default=0.05, positive=False),
-        "start": _num("time the step starts, s", default=0.5, positive=False, minimum=0.0),
-        "rise": _num("rise time (C2 quintic), s", default=0.05),
-    },
-    "sine_sweep": {
-        "amplitude": _num("amplitude, m", default=0.01, positive=False),
-        "f_start": _num("start frequency, Hz", default=0.5),
-        "f_end": _num("end frequency, Hz", default=20.0),
-        "start": _num("start time, s", default=0.0, positive=False, minimum=0.0),
-        "duration": _num("sweep duration, s", default=10.0),
-        "ramp": _num("fraction of the duration ramped in and out", default=0.1),
-    },
-    "csv": {
+# the road dataclass of each road type (dobtune.model.road.ROADS once it is declared there)
+ROAD_CLASSES = getattr(_road, "ROADS", None) or {"bump": _road.Bump, "iso8608": _road.ISO8608,
+                                                 "step": _road.SmoothStep, "sine_sweep": _road.SineSweep}
+_ANY = {"positive": False}          # any finite number
+_TIME = {"positive": False, "minimum": 0.0}
+# per field of a road dataclass: (description unless the field declares one, kind, checks)
+_ROAD_NODES = {
+    "bump": {"height": ("bump peak height, m", "number", _ANY), "start": ("time the bump starts, s", "number", _TIME),
+             "duration": ("bump duration, s",)},
+    "iso8608": {"road_class": ("ISO 8608 class", "string", {"enum": tuple("ABCDEFGH")}),
+                "speed": ("vehicle speed, m/s",),
+                "seed": ("seed of the phases", "integer", {"positive": False, "minimum": 0}),
+                "components": ("number of sinusoids", "integer"),
+                "n_min": ("lowest spatial frequency, cycles/m",), "n_max": ("highest spatial frequency, cycles/m",),
+                "fade": ("fade-in time, s",)},
+    "step": {"height": ("step height, m", "number", _ANY), "start": ("time the step starts, s", "number", _TIME),
+             "rise": ("rise time (C2 quintic), s",)},
+    "sine_sweep": {"amplitude": ("amplitude, m", "number", _ANY), "f_start": ("start frequency, Hz",),
+                   "f_end": ("end frequency, Hz",), "start": ("start time, s", "number", _TIME),
+                   "duration": ("sweep duration, s",), "ramp": ("fraction of the duration ramped in and out",)},
+}
+ROAD_TYPES = {t: _road_fields(ROAD_CLASSES[t], nodes) for t, nodes in _ROAD_NODES.items()}
+ROAD_TYPES["csv"] = {
         "file": _str("CSV file (header time_s,height_m or distance_m,height_m), relative to the study",
                      required=True),
         "speed": _num("speed, m/s (needed for a distance column)", default=None),
-    },
 }
 ROAD = {"kind": "road", "desc": "Road profile: type and its parameters", "default": None}
 
@@ -113,8 +134,8 @@ SCENARIO = _map("A road, a horizon and an output grid (and optionally a car vari
     "vehicle": _dict_of("overrides of the study's vehicle for this scenario (e.g. body_mass: 232)",
                         _num("value"), ("body_mass", "wheel_mass", "spring_stiffness",
                                         "tire_stiffness", "damping")),
-    "t_end": _num("horizon T, s", default=3.0),
-    "dt": _num("output grid step, s", default=1e-3),
+    "t_end": _field(SimOptions, "t_end", "horizon T, s"),
+    "dt": _field(SimOptions, "dt", "output grid step, s"),
 })
 
 GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf)", {
@@ -147,24 +168,25 @@ CONTROLLER = _map("A controller to simulate or tune", {
 })
 
 LIMITS = _map("Limits and admissibility", {
-    "travel": _num("|suspension travel| limit, m", default=0.08),
-    "force": _num("|u| limit, N", default=2500.0),
-    "tire_load": _bool("|dynamic tire load| <= static load", False),
-    "theorem": _bool("impose lambda_j > n_j*eps_j", True),
-    "gain_cap": _num("largest |feedback gain| allowed", default=1e12),
+    "travel": _field(Limits, "travel", "|suspension travel| limit, m"),
+    "force": _field(Limits, "force", "|u| limit, N"),
+    "tire_load": _field(Limits, "tire_load", "|dynamic tire load| <= static load", "bool"),
+    "theorem": _field(TuningProblem, "theorem", "impose lambda_j > n_j*eps_j", "bool"),
+    "gain_cap": _field(TuningProblem, "gain_cap", "largest |feedback gain| allowed"),
 })
 
 SOLVER = _map("Solver settings", {
-    "starts": _num("space-filling starts (plus the paper's gains)", default=8, integer=True,
-                   positive=False, minimum=0),
-    "seed": _num("seed of the start design", default=0, integer=True, positive=False, minimum=0),
-    "max_iter": _num("IPOPT iterations per start", default=50, integer=True),
-    "tol": _num("IPOPT tolerance", default=1e-6),
-    "constraints": _str("peak constraints", default="aggregate", enum=("aggregate", "pointwise")),
-    "reltol": _num("CVODES relative tolerance", default=1e-8),
-    "abstol": _num("CVODES absolute tolerance", default=1e-10),
+    "starts": _field(SolverSettings, "starts", "space-filling starts (plus the paper's gains)", "integer",
+                     positive=False, minimum=0),
+    "seed": _field(SolverSettings, "seed", "seed of the start design", "integer", positive=False, minimum=0),
+    "max_iter": _field(SolverSettings, "max_iter", "IPOPT iterations per start", "integer"),
+    "tol": _field(SolverSettings, "tol", "IPOPT tolerance"),
+    "constraints": _field(SolverSettings, "constraints", "peak constraints", "string",
+                          enum=("aggregate", "pointwise")),
+    "reltol": _field(SimOptions, "reltol", "CVODES relative tolerance"),
+    "abstol": _field(SimOptions, "abstol", "CVODES absolute tolerance"),
     "ipopt": {"kind": "free", "desc": "extra IPOPT options (name: value)", "default": {}},
-    "max_seconds": _num("time budget of each tuned point, s (none by default)", default=None),
+    "max_seconds": _field(SolverSettings, "max_seconds", "time budget of each tuned point, s (none by default)"),
 })
 
 SWEEP = _map("Sweeps over dotted keys (e.g. limits.travel, vehicle.body_mass)", {
