@@ -13,6 +13,8 @@ import sys
 import casadi as ca
 import numpy as np
 
+from dobtune import interrupt as _interrupt
+
 CASADI_VERSION = ca.__version__
 
 
@@ -49,6 +51,12 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
     elif sensitivity == "forward":
         opts.update({"ad_weight": 0.0, "ad_weight_sp": 0.0, "fsens_err_con": False})
     return ca.integrator(name, "cvodes", dae, float(t0), [float(t) for t in tout], opts)
+
+
+def buffered(F):
+    """CasADi's zero-copy buffer interface of Function ``F``: (buffer, run); the buffer's
+    ``set_arg``/``set_res`` take memoryviews of preallocated arrays and ``stats()``."""
+    return F.buffer()
 
 
 def ipopt(name, nlp, options):
@@ -117,3 +125,24 @@ def _dm(m):
         nr, nc = c.shape
         return ca.DM(ca.Sparsity(nr, nc, c.indptr.tolist(), c.indices.tolist()), c.data.tolist())
     return ca.DM(m)
+
+
+class GainsCallback(ca.Callback):
+    """A CasADi callback of the 8 gains (its first input) returning numpy arrays from
+    ``_outputs(gains)``; through ``eval_buffer`` CasADi hands over its own buffers, so the large
+    outputs are written in place instead of being converted to DM."""
+
+    def eval(self, arg):
+        _interrupt.check()  # after a signal every evaluation fails, so IPOPT returns at once
+        return list(self._outputs(np.array(arg[0], dtype=float).ravel()))
+
+    def has_eval_buffer(self):
+        return True
+
+    def eval_buffer(self, arg, res):
+        _interrupt.check()
+        theta = np.frombuffer(arg[0], dtype=np.float64).copy()
+        for a, r in zip(self._outputs(theta), res):
+            if r is not None:  # None: an output nobody asked for
+                np.frombuffer(r, dtype=np.float64)[:] = np.ravel(a, order="F")
+        return 0

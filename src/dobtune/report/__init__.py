@@ -30,6 +30,7 @@ import numpy as np
 
 from dobtune import GAIN_NAMES
 from dobtune.errors import InputError
+from dobtune.sim.metrics import METRIC_LATEX as _METRIC_LATEX
 from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS, at_bounds_text, tuned_source
 from dobtune.study.runner import atomic_write
 from dobtune.study import FIGURES, TABLE_FORMATS, expand_sweep
@@ -337,10 +338,6 @@ _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg"
                 "N s/m": "N\\,s/m", "%": "\\%"}
 _GAIN_LATEX = {"c1": "$c_1$", "c2": "$c_2$", "c3": "$c_3$", "c4": "$c_4$", "lambda1": "$\\lambda_1$",
                "lambda2": "$\\lambda_2$", "eps1": "$\\varepsilon_1$", "eps2": "$\\varepsilon_2$"}
-_METRIC_LATEX = {"acc_rms": "$\\ddot x_s$ RMS", "acc_peak": "$|\\ddot x_s|_{\\max}$",
-                 "body_travel_peak": "$|x_s|_{\\max}$", "susp_travel_peak": "$|x_s - x_w|_{\\max}$",
-                 "wheel_travel_peak": "$|x_w|_{\\max}$", "force_peak": "$|u|_{\\max}$",
-                 "force_rms": "$u$ RMS", "tire_load_rms": "tire load RMS"}
 
 
 def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None):

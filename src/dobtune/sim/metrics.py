@@ -8,12 +8,37 @@ import numpy as np
 
 from dobtune.errors import SimulationError
 
-#: metric names (SI units): m/s^2, m/s^2, m, m, m, N, N, N
-METRIC_NAMES = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak",
-                "wheel_travel_peak", "force_peak", "force_rms", "tire_load_rms")
-METRIC_UNITS = {"acc_wk_rms": "m/s^2", "acc_rms": "m/s^2", "acc_peak": "m/s^2", "body_travel_peak": "m",
-                "susp_travel_peak": "m", "wheel_travel_peak": "m", "force_peak": "N",
-                "force_rms": "N", "tire_load_rms": "N"}
+
+
+@dataclass(frozen=True)
+class Metric:
+    """One metric of a trajectory: its name, SI unit, LaTeX label (None: the escaped name) and
+    what it measures; ``always``: computed for every trajectory (else only with its weighting)."""
+
+    name: str
+    unit: str
+    latex: str | None
+    doc: str
+    always: bool = True
+
+
+#: the metric registry: adding a metric is one line here and one line in :func:`compute_metrics`
+METRICS = {m.name: m for m in (
+    Metric("acc_rms", "m/s^2", "$\\ddot x_s$ RMS", "body acceleration RMS"),
+    Metric("acc_peak", "m/s^2", "$|\\ddot x_s|_{\\max}$", "largest |body acceleration| on the grid"),
+    Metric("body_travel_peak", "m", "$|x_s|_{\\max}$", "largest |body displacement| on the grid"),
+    Metric("susp_travel_peak", "m", "$|x_s - x_w|_{\\max}$", "largest |suspension travel| on the grid"),
+    Metric("wheel_travel_peak", "m", "$|x_w|_{\\max}$", "largest |wheel displacement| on the grid"),
+    Metric("force_peak", "N", "$|u|_{\\max}$", "largest |actuator force| on the grid"),
+    Metric("force_rms", "N", "$u$ RMS", "actuator force RMS"),
+    Metric("tire_load_rms", "N", "tire load RMS", "dynamic tire load RMS"),
+    Metric("acc_wk_rms", "m/s^2", None, "ISO 2631-1 Wk-weighted body acceleration RMS", always=False),
+)}
+#: the metrics every trajectory has, in table order
+METRIC_NAMES = tuple(n for n, m in METRICS.items() if m.always)
+METRIC_UNITS = {n: m.unit for n, m in METRICS.items()}
+#: LaTeX labels of the metrics that have one
+METRIC_LATEX = {n: m.latex for n, m in METRICS.items() if m.latex is not None}
 
 #: default cap on the largest absolute feedback gain of u(y, d_hat). Above it the rounding of
 #: u = K @ [y; d_hat] in double precision is no longer small against the integrator tolerance:

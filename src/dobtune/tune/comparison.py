@@ -1,0 +1,92 @@
+"""The tuned-versus-paper comparison under the same limits (what `dobtune tune` prints).
+
+Imports the base, model and sim layers and the other tune modules.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, asdict
+
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.sim.metrics import tuned_source
+from dobtune.tune.problem import TuningProblem
+from dobtune.tune.results import STATUS_OPTIMAL
+from dobtune.tune.settings import SolverSettings
+
+
+@dataclass
+class ComparisonRow:
+    """One line of the tuned-versus-paper comparison."""
+
+    label: str
+    controller: str
+    coordinates: str
+    source: str
+    status: str
+    gains: dict | None
+    metrics: dict | None
+    within_limits: bool | None
+    reason: str | None = None
+    #: tuned rows: the free gains on a bound of their search box ({name: 'lower' | 'upper'})
+    at_bounds: dict | None = None
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def _within(problem, metrics):
+    if metrics is None:
+        return None
+    lim = problem.limits
+    return bool(metrics["susp_travel_peak"] <= lim.travel and metrics["force_peak"] <= lim.force)
+
+
+def _row_from_evaluation(problem, ev, source):
+    return ComparisonRow(ev.label, ev.controller, ev.coordinates, source,
+                         "simulated" if ev.realizable else "refused", ev.gains_dict(), ev.metrics,
+                         _within(problem, ev.metrics), ev.assessment.reason)
+
+
+def _row_from_tuning(res):
+    pb = res.problem
+    ev = res.evaluation
+    return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
+                         tuned_source(res.status), res.status, ev.gains_dict() if ev else None, res.metrics,
+                         _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message,
+                         res.at_bounds)
+
+
+def comparison(problem, settings=None, progress=None, tuned=None):
+    """The comparison users need (passive; backstepping paper and tuned; dobc paper and tuned).
+
+    Both controllers are tuned under the limits of ``problem``: the conventional law on c only
+    in physical coordinates, the proposed law as ``problem`` says (or scaled coordinates when
+    ``problem`` is a backstepping problem). ``tuned`` maps controller -> TuningResult already
+    computed. Returns (rows, {controller: TuningResult}).
+    """
+    from dobtune import tune as package  # tune() looked up where tests and callers patch it
+
+    settings = settings or SolverSettings()
+    tuned = dict(tuned or {})
+    common = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
+                  limits=problem.limits, weights=problem.weights, gain_cap=problem.gain_cap)
+    if "backstepping" not in tuned:
+        pb = problem if problem.controller == "backstepping" else TuningProblem(
+            controller="backstepping", coordinates="physical", **common)
+        tuned["backstepping"] = package.tune(pb, settings, progress=progress)
+    if "dobc" not in tuned:
+        pb = problem if problem.controller == "dobc" else TuningProblem(
+            controller="dobc", coordinates="scaled", observer=problem.observer,
+            theorem=problem.theorem, **common)
+        tuned["dobc"] = package.tune(pb, settings, progress=progress)
+    paper = Gains()
+    kw = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
+              gain_cap=problem.gain_cap)
+    rows = [
+        _row_from_evaluation(problem, evaluate("passive", paper, **kw), "-"),
+        _row_from_evaluation(problem, evaluate("backstepping", paper, "physical", **kw), "paper"),
+        _row_from_tuning(tuned["backstepping"]),
+        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", problem.observer, **kw), "paper"),
+        _row_from_tuning(tuned["dobc"]),
+    ]
+    return rows, tuned

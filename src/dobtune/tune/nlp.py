@@ -1,0 +1,337 @@
+"""The NLP of a tuning problem: log-gain variables, simulation, objective, constraints, IPOPT.
+
+Imports the base, model and sim layers and tune.problem / tune.settings / tune.results.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import replace
+
+import casadi as ca
+import numpy as np
+
+from dobtune import GAIN_NAMES, _casadi, interrupt
+from dobtune.errors import SimulationError
+from dobtune.model.design import Design
+from dobtune.model.vehicle import car_vector
+from dobtune.sim.evaluation import evaluate
+from dobtune.sim.simulate import ClosedLoop, DifferentiableSimulation
+from dobtune.tune.problem import THEOREM_MARGIN
+from dobtune.tune.results import StartResult
+from dobtune.tune.settings import SolverSettings
+from dobtune.tune.starts import project
+
+#: constraints are tightened by this fraction of the limit so that the solver's own
+#: feasibility tolerance cannot put the re-simulated peak above the limit
+BACKOFF = 1e-3
+#: objective terms and the quadrature each one is the RMS of
+RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
+                  "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
+
+
+class TuningNLP:
+    """The NLP of a :class:`TuningProblem`, built once: CasADi functions and an IPOPT solver.
+
+    The constructor runs the steps in order: :meth:`_normalisers` (the passive car per
+    scenario), :meth:`_variables` (log-gains -> gains), :meth:`_simulate_scenarios` (the
+    simulations, objective terms and peak-limit rows), :meth:`_theorem_rows`,
+    :meth:`_gain_cap_rows`, then :meth:`_build_solver` (epigraph form and IPOPT).
+    """
+
+    def __init__(self, problem, settings=None):
+        settings = settings or SolverSettings()
+        self.problem, self.settings = problem, settings
+        pb = problem
+        self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
+                             pb.omega if pb.coordinates == "scaled" else None)
+        self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
+        self.free = pb.free
+        self.index = [GAIN_NAMES.index(n) for n in self.free]
+        self.base = pb.base_vector()
+        scenarios = pb.scenario_list()
+        self.scenario_names = [sc.name for sc in scenarios]
+        self._g, self._lbg, self._ubg, self.groups = [], [], [], []
+        self.normaliser_list = self._normalisers(scenarios)
+        self.normalisers = self.normaliser_list[0]
+        w, theta = self._variables()
+        f_list = self._simulate_scenarios(scenarios, theta)
+        self.loop = self.loops[0]
+        self.f_scenarios = ca.vertcat(*f_list)
+        f = ca.sum1(self.f_scenarios) / len(f_list) if pb.aggregate == "mean" else None
+        if f is None:
+            # worst case: f is only used for reporting; the NLP sees f_s <= s for every s
+            f = ca.mmax(self.f_scenarios)
+        self._theorem_rows(theta)
+        self._gain_cap_rows(theta)
+        self._build_solver(w, f, len(f_list))
+
+    def _add(self, name, expr, lo, hi):
+        """Append constraint rows ``name``: lo <= vec(expr) <= hi."""
+        n = expr.numel()
+        self.groups.append((name, sum(e.numel() for e in self._g), n))
+        self._g.append(ca.vec(expr))
+        self._lbg.append(np.full(n, lo))
+        self._ubg.append(np.full(n, hi))
+
+    def _normalisers(self, scenarios):
+        """Per-scenario normalisers of the objective terms: the passive car on the same road and
+        variant (force_rms: the force limit)."""
+        pb, weighting = self.problem, self.weighting
+        T = pb.options.t_end
+        out = []
+        for sc in scenarios:
+            pe = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
+                          options=pb.options, weighting=weighting)
+            if not pe.realizable:
+                raise SimulationError(f"the passive car cannot be computed on scenario '{sc.name}': "
+                                      f"{pe.assessment.reason}")
+            pm, tr = pe.metrics, pe.assessment.trajectory
+            norm = {"acc_rms": pm["acc_rms"], "susp_travel_rms": math.sqrt(tr.integrals["travel"] / T),
+                    "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
+            if weighting:
+                norm["acc_wk_rms"] = pm["acc_wk_rms"]
+            out.append(norm)
+        return out
+
+    def _variables(self):
+        """The decision variables w (log of the free gains) and the full gain vector theta(w)."""
+        w = ca.MX.sym("w", len(self.free))
+        theta = [ca.MX(float(b)) for b in self.base]
+        for k, i in enumerate(self.index):
+            theta[i] = ca.exp(w[k])
+        return w, ca.vertcat(*theta)
+
+    def _simulate_scenarios(self, scenarios, theta):
+        """Simulations of every scenario, their peak-limit rows; returns the per-scenario objectives.
+
+        Scenarios on the same road share one batched integrator that steps all their car
+        variants at once: CVODES's per-step overhead and the 8 gain sensitivities are shared,
+        so 9 cars cost well under 9x one (bench/bench_scenarios.py).
+        """
+        by_road = {}
+        for k, sc in enumerate(scenarios):
+            by_road.setdefault(sc.road, []).append(k)
+        self.loops = {}
+        self._sims = []
+        f_list = [None] * len(scenarios)
+        for road_obj, ks in by_road.items():
+            self._simulate_road(road_obj, ks, scenarios, theta, f_list)
+        return f_list
+
+    def _simulate_road(self, road_obj, ks, scenarios, theta, f_list):
+        """The scenarios ``ks`` on one road: one (batched) simulation, objective terms into
+        ``f_list``, peak-limit rows."""
+        pb, settings, weighting = self.problem, self.settings, self.weighting
+        T = pb.options.t_end
+        grid = pb.options.grid()
+        N = grid.size
+        used_terms = [t for t, wt in pb.weights if wt > 0]
+        lim = pb.limits
+        multi = len(scenarios) > 1
+        loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=weighting)
+        for k in ks:
+            self.loops[k] = loop
+        # A design so stiff that CVODES needs more than max_steps steps per road piece fails
+        # fast; IPOPT treats that as an evaluation error and shortens its step.
+        sim_opts = replace(pb.options, max_num_steps=settings.max_steps)
+        m = len(ks)
+        cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
+        # only the quadratures the objective uses, and the peak-limited signals
+        qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in used_terms)]
+        snames = ["travel", "force"] + (["tire_load"] if lim.tire_load else [])
+        Cf = loop.signal_matrix_family  # signals = C(gains, car) [x; r], or None
+        rows = [loop.signal_names.index(nm) for nm in snames]
+        r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
+
+        def limit(nm, k):
+            return {"travel": lim.travel, "force": lim.force,
+                    "tire_load": scenarios[k].vehicle.static_load}[nm]
+
+        # KS aggregates inside the simulation callback (forward, aggregate, linear signals)
+        ks_inside = (settings.sensitivity == "forward" and Cf is not None
+                     and settings.constraints != "pointwise")
+        if settings.sensitivity == "forward":
+            # CVODES integrates the sensitivity equations as states; the callback returns
+            # the limited signals on the grid (not all states: fewer rows to differentiate),
+            # or directly their KS aggregates
+            agg = ((settings.ks_rho, [[limit(nm, k) for k in ks] for nm in snames])
+                   if ks_inside else None)
+            Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames,
+                                          signals=snames if Cf is not None else None,
+                                          aggregate=agg)
+            self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
+            X_all, Q_all = Fm(theta)
+        else:
+            Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
+                  else loop.symbolic(sim_opts, settings.sensitivity, family=True))
+            X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
+            Q_all = Q_all[[loop.quad_names.index(q) for q in qnames], :]
+        if Cf is None:
+            X_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
+                                                  _repeat_columns(cars, N),
+                                                  ca.DM(np.tile(r_grid, (1, m))))[rows, :]
+        signals_ready = Cf is None or settings.sensitivity == "forward"
+        for j, k in enumerate(ks):
+            S = X_all[:, j] if ks_inside else X_all[:, j * N:(j + 1) * N]
+            if not signals_ready:
+                S = ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(S, ca.DM(r_grid)))
+            sig = {nm: S[i, :] for i, nm in enumerate(snames)}
+            rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in used_terms}
+            norm = self.normaliser_list[k]
+            f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
+            tag = f"[{scenarios[k].name}]" if multi else ""
+            for name in snames:
+                if ks_inside:  # the callback's KS aggregate of v (see below)
+                    self._add(name + tag, sig[name], -math.inf, 1 - BACKOFF)
+                    continue
+                self._peak_rows(name + tag, sig[name] / limit(name, k))
+
+    def _peak_rows(self, name, v):
+        """Rows keeping |v| <= 1 - BACKOFF on the grid (v: a signal over its limit)."""
+        if self.settings.constraints == "pointwise":
+            self._add(name, v.T, -(1 - BACKOFF), 1 - BACKOFF)
+            return
+        # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by at most
+        # log(2N)/rho), so KS <= 1 bounds the peak on the grid: an aggregate that provably
+        # bounds the maximum, with 1 row instead of N.
+        rho = self.settings.ks_rho
+        self._add(name, ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho, -math.inf, 1 - BACKOFF)
+
+    def _theorem_rows(self, theta):
+        """The theorem's conditions lambda_j/omega > n_j*eps_j, linear in the log-gains."""
+        if not (self.problem.theorem and self.design.young_counts):
+            return
+        om = self.design.coordinates.omega
+        logs = ca.log(theta)
+        for j, n in enumerate(self.design.young_counts):
+            # log(lambda_j/omega) - log(n_j*eps_j) > 0, linear in the log-gains
+            self._add(f"theorem{j + 1}", logs[4 + j] - math.log(om) - math.log(n) - logs[6 + j],
+                      THEOREM_MARGIN, math.inf)
+
+    def _gain_cap_rows(self, theta):
+        """|K| <= gain_cap for every feedback gain (so every design stays computable)."""
+        K = self.design.feedback(theta)
+        self._add("gain_cap", ca.vec(K) / self.problem.gain_cap, -1.0, 1.0)
+
+    def _build_solver(self, w, f, n_scenarios):
+        """The constraint vector, the bounds of w, the evaluation functions and IPOPT."""
+        pb, settings = self.problem, self.settings
+        self.g_expr = ca.vertcat(*self._g)
+        self.lbg, self.ubg = np.concatenate(self._lbg), np.concatenate(self._ubg)
+        self.lbx = np.log([pb.bound(n)[0] for n in self.free])
+        self.ubx = np.log([pb.bound(n)[1] for n in self.free])
+        self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
+        self.evaluate_scenarios = ca.Function("f_scenarios", [w], [self.f_scenarios])
+        # Epigraph form: minimise s subject to f(w) <= s. IPOPT then never asks for the gradient
+        # of f alone (reverse mode, i.e. adjoint CVODES, which fails on the stiff designs);
+        # f's gradient is a row of the constraint Jacobian, built in one forward pass.
+        s = ca.MX.sym("s")
+        epi = f - s if pb.aggregate == "mean" or n_scenarios == 1 else self.f_scenarios - s
+        self._n_epi = epi.numel()
+        self._g_all = ca.densify(ca.vertcat(self.g_expr, epi))
+        ipopt = {"max_iter": settings.max_iter, "tol": settings.tol, "print_level": 0,
+                 "hessian_approximation": settings.hessian, "acceptable_tol": 1e-4,
+                 "acceptable_iter": 5, "mu_strategy": "adaptive", "sb": "yes"}
+        ipopt.update(dict(settings.ipopt))
+        self._nlp = {"x": ca.vertcat(w, s), "f": s, "g": self._g_all}
+        self._ipopt_options = ipopt
+        self.solver = self._ipopt()
+
+    def _ipopt(self, max_wall_time=None):
+        """The IPOPT solver; with ``max_wall_time`` (s) one that stops at that much wall time."""
+        ipopt = dict(self._ipopt_options)
+        if max_wall_time is not None:
+            ipopt["max_wall_time"] = float(max_wall_time)
+        return _casadi.ipopt("tune", self._nlp, {"ipopt": ipopt, "print_time": False,
+                                                 "error_on_fail": False, "show_eval_warnings": False})
+
+    def theta(self, w):
+        th = self.base.copy()
+        th[self.index] = np.exp(np.asarray(w, dtype=float).ravel())
+        return th
+
+    def within_gain_cap(self, g):
+        """Whether the gain-cap rows of g hold (the design can be integrated faithfully)."""
+        g = np.asarray(g, dtype=float).ravel()
+        _, start, n = next(grp for grp in self.groups if grp[0] == "gain_cap")
+        return bool(np.all(np.abs(g[start:start + n]) <= 1.0))
+
+    def violation(self, g):
+        """Largest constraint violation, in units of the limits (0 when feasible)."""
+        g = np.asarray(g, dtype=float).ravel()
+        return float(max(np.max(self.lbg - g, initial=0.0), np.max(g - self.ubg, initial=0.0)))
+
+    def project(self, theta):
+        """A start inside the bounds, meeting the theorem's conditions and the gain cap (see
+        :func:`dobtune.tune.starts.project`)."""
+        return project(self, theta)
+
+    def _computable(self, theta):
+        """Whether the full gain vector ``theta`` is within the gain cap."""
+        return float(np.max(np.abs(np.array(self.design.feedback(theta))))) <= self.problem.gain_cap
+
+    @contextlib.contextmanager
+    def _eager_jacobians(self):
+        """While IPOPT runs, every simulation of a design within the gain cap also integrates
+        the sensitivities (one CVODES run gives g and its Jacobian: IPOPT asks for the Jacobian
+        at most points it evaluates)."""
+        for sim in self._sims:
+            sim.eager_jacobian = self._computable
+        try:
+            yield
+        finally:
+            for sim in self._sims:
+                sim.eager_jacobian = False
+
+    def solve(self, theta0, deadline=None):
+        """One IPOPT run from a full gain vector; returns a :class:`StartResult`.
+
+        ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
+        w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
+        t0 = time.perf_counter()
+        solver = self.solver
+        if deadline is not None:
+            solver = self._ipopt(max(deadline - time.monotonic(), 1e-3))
+        try:
+            f0, g0 = self.evaluate_fg(w0)
+            f0 = float(f0)
+            v0 = self.violation(g0)
+            ne = self._n_epi
+            with _casadi.silenced(), self._eager_jacobians():
+                sol = solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
+                                  ubx=np.append(self.ubx, np.inf),
+                                  lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
+                                  ubg=np.concatenate([self.ubg, np.zeros(ne)]))
+            interrupt.check()  # IPOPT took a signal for an evaluation error: no result
+            stats = solver.stats()
+            w = np.array(sol["x"], dtype=float).ravel()[:-1]
+            fval, g = self.evaluate_fg(w)
+            fval = float(fval)
+            viol = self.violation(g)
+            status = stats.get("return_status", "unknown")
+            iters = int(stats.get("iter_count", 0))
+            if v0 <= 1e-6 and math.isfinite(f0) and (not (viol <= 1e-6) or f0 < fval):
+                # the solver ended worse than where it started (e.g. out of iterations):
+                # keep the better, feasible start design, so a start is never made worse
+                w, fval, viol = w0, f0, v0
+                status += " (start kept)"
+            elif not self.within_gain_cap(g) and self.within_gain_cap(g0):
+                # an end point the integrator cannot compute faithfully is no result at all;
+                # the (projected, computable) start is the least bad design this run has
+                w, fval, viol = w0, f0, v0
+                status += " (start kept: the end point is beyond the gain cap)"
+        except RuntimeError as err:  # a failure IPOPT could not recover from
+            interrupt.check()  # unless it was a signal
+            w, fval, viol, iters = w0, math.nan, math.inf, 0
+            status = f"error: {str(err).splitlines()[-1][:120]}"
+        return StartResult(status=status, objective=fval, iterations=iters,
+                           seconds=time.perf_counter() - t0, violation=viol,
+                           gains=self.theta(w).tolist(), start=list(map(float, theta0)))
+
+
+def _repeat_columns(M, n):
+    """Each column of M repeated n times, side by side (k columns -> k*n)."""
+    M = ca.DM(M)
+    return ca.horzcat(*[ca.repmat(M[:, j], 1, n) for j in range(M.size2())])

@@ -1,0 +1,207 @@
+"""What is tuned: the problem (controller, car, road, limits, objective), apart from how it is solved.
+
+Imports the base, model and sim layers only.
+"""
+from __future__ import annotations
+
+import math
+import numbers
+from dataclasses import dataclass, field, asdict
+
+import numpy as np
+
+from dobtune import GAIN_NAMES, PAPER_GAINS
+from dobtune.errors import InputError
+from dobtune.fields import param
+from dobtune.model.design import CONTROLLERS, TUNABLE
+from dobtune.model.road import Bump
+from dobtune.model.vehicle import Vehicle
+from dobtune.sim.metrics import GAIN_CAP
+from dobtune.sim.simulate import SimOptions
+
+#: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
+DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
+                  "lambda1": (1.0, 1e4), "lambda2": (1.0, 1e4),
+                  "eps1": (1e-2, 1e3), "eps2": (1e-2, 1e3)}
+#: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
+THEOREM_MARGIN = 1e-3
+#: terms of a weighted objective and what each is normalised by
+OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
+
+
+def gains_used(controller):
+    """Names of the gains a controller depends on."""
+    return CONTROLLERS[controller].gains
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits over the whole horizon.
+
+    Attributes
+    ----------
+    travel : float
+        |suspension travel| bound, m (default 0.08).
+    force : float
+        |u| bound, N (default 2500).
+    tire_load : bool
+        Also bound |dynamic tire load| by the static load (Mb+Mus)*g.
+    """
+
+    travel: float = param(0.08, unit="m", doc="|suspension travel| bound over the horizon")
+    force: float = param(2500.0, unit="N", doc="|u| bound over the horizon")
+    tire_load: bool = param(False, doc="also bound |dynamic tire load| by the static load (Mb+Mus)*g")
+
+    def __post_init__(self):
+        for k in ("travel", "force"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
+                raise InputError(key=f"{k}-limit", expected="a positive number", found=repr(v))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One case of a robust tuning: the car that is driven (the design stays nominal) and a road."""
+
+    name: str
+    vehicle: Vehicle
+    road: object
+
+    def describe(self):
+        return {"name": self.name, "vehicle": self.vehicle.to_mapping(), "road": self.road.describe()}
+
+
+@dataclass(frozen=True)
+class TuningProblem:
+    """What is tuned, against what, under which limits. Solver settings live elsewhere.
+
+    Attributes
+    ----------
+    controller : {'dobc', 'backstepping'}
+    coordinates : {'scaled', 'physical'}
+    vehicle : Vehicle
+    road : Road
+    options : SimOptions
+    observer : {'nominal', 'printed'}
+    omega : float or None
+    fixed : tuple of (name, value)
+        Gains held at a value (not tuned).
+    bounds : tuple of (name, (low, high))
+        Overrides of :data:`DEFAULT_BOUNDS`.
+    limits : Limits
+    weights : tuple of (term, weight)
+        Objective: sum of weight * (term / normaliser), normalisers the passive car's value
+        (force_rms: the force limit). Default: acc_rms alone.
+    theorem : bool
+        Impose lambda_j > n_j*eps_j (scaled: lambda_j/omega).
+    gain_cap : float
+        Every design must keep max |K| below this (so it stays computable).
+    """
+
+    controller: str = param("dobc", choices=TUNABLE, doc="the controller family tuned")
+    coordinates: str = param("scaled", choices=("scaled", "physical"), doc="coordinates the law is derived in")
+    vehicle: Vehicle = field(default_factory=Vehicle)
+    road: object = field(default_factory=Bump)
+    options: SimOptions = field(default_factory=SimOptions)
+    observer: str = param("nominal", choices=("nominal", "printed"), doc="observer form (dobc only)")
+    omega: float | None = param(None, unit="rad/s", doc="time scale of scaled coordinates (None: the car's)")
+    fixed: tuple = param((), doc="gains held at a value, (name, value) pairs")
+    bounds: tuple = param((), doc="overrides of the default search box, (name, (low, high)) pairs")
+    limits: Limits = field(default_factory=Limits)
+    weights: tuple = param((("acc_rms", 1.0),), doc="objective: (term, weight) pairs, each term normalised "
+                                                      "by the passive car's value (force_rms: the force limit)")
+    theorem: bool = param(True, doc="impose the theorem's conditions lambda_j > n_j*eps_j (scaled: lambda_j/omega)")
+    gain_cap: float = param(GAIN_CAP, doc="every design keeps its largest feedback gain max |K| below this")
+    scenarios: tuple = ()
+    aggregate: str = param("mean", choices=("mean", "max"), doc="how a robust objective combines the scenarios")
+    warm_start: str | None = param(None, doc="scenario tuned alone first, its design a start of the full problem")
+
+    def __post_init__(self):
+        if self.aggregate not in ("mean", "max"):
+            raise InputError(key="aggregate", expected="mean | max", found=repr(self.aggregate))
+        names = [sc.name for sc in self.scenarios]
+        if len(set(names)) != len(names):
+            raise InputError(key="scenarios", expected="unique scenario names", found=repr(names))
+        if self.warm_start is not None and self.warm_start not in names:
+            raise InputError(key="warm_start", expected="one of the scenarios: " + ", ".join(names),
+                             found=repr(self.warm_start))
+        if self.controller not in TUNABLE:
+            raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
+        used = gains_used(self.controller)
+        for name, value in self.fixed:
+            if name not in GAIN_NAMES:
+                raise InputError(key="fix", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if name not in used:
+                raise InputError(f"{self.controller} does not use {name}", key="fix")
+            if not (isinstance(value, numbers.Real) and value > 0) or math.isnan(value) \
+                    or (math.isinf(value) and not name.startswith("eps")):
+                raise InputError(key=f"fix {name}", expected="a positive number"
+                                 + (" or inf" if name.startswith("eps") else ""), found=repr(value))
+            if math.isinf(value) and self.theorem:
+                raise InputError(f"{name}=inf cannot meet the theorem's conditions "
+                                 "lambda_j > n_j*eps_j; add --no-theorem", key=f"fix {name}")
+        for name, (lo, hi) in self.bounds:
+            if name not in GAIN_NAMES:
+                raise InputError(key="bounds", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if not (0 < lo < hi < math.inf):
+                raise InputError(key=f"bounds {name}", expected="0 < low < high < inf",
+                                 found=f"[{lo}, {hi}]")
+        for term, w in self.weights:
+            if term not in OBJECTIVE_TERMS:
+                raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
+            if not (isinstance(w, numbers.Real) and w >= 0 and math.isfinite(w)):
+                raise InputError(key=f"objective {term}", expected="a weight >= 0", found=repr(w))
+        if not any(w > 0 for _, w in self.weights):
+            raise InputError(key="objective", expected="at least one positive weight", found="none")
+        if not self.free:
+            raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
+
+    def scenario_list(self):
+        """The scenarios tuned over; without any, the single (vehicle, road) of the problem."""
+        return list(self.scenarios) or [Scenario("nominal", self.vehicle, self.road)]
+
+    @property
+    def free(self):
+        fixed = dict(self.fixed)
+        return tuple(n for n in gains_used(self.controller) if n not in fixed)
+
+    def bound(self, name):
+        return dict(self.bounds).get(name, DEFAULT_BOUNDS[name])
+
+    def base_vector(self):
+        """The full gain vector with fixed values (free ones at the paper's value)."""
+        v = dict(zip(GAIN_NAMES, PAPER_GAINS))
+        if self.controller == "backstepping":
+            v.update({"lambda1": 1.0, "lambda2": 1.0, "eps1": math.inf, "eps2": math.inf})
+        v.update(dict(self.fixed))
+        return np.array([v[n] for n in GAIN_NAMES], dtype=float)
+
+    def describe(self):
+        return {"controller": self.controller, "coordinates": self.coordinates,
+                "observer": self.observer, "omega": self.omega,
+                "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
+                "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
+                "bounds": {n: list(self.bound(n)) for n in self.free},
+                "limits": asdict(self.limits), "objective": dict(self.weights),
+                "theorem": self.theorem, "gain_cap": self.gain_cap,
+                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate}
+
+
+def _scenario_objective(problem, metrics, traj, norm):
+    T = problem.options.t_end
+    rms = dict(metrics)
+    rms["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
+    return sum(w * rms[t] / norm[t] for t, w in problem.weights if w > 0)
+
+
+def scenario_objective(problem, traj, passive_traj):
+    """The per-scenario objective of ``problem`` for a trajectory, normalised by the passive car's
+    trajectory on the same scenario (as the NLP does); force_rms is normalised by the limit."""
+    from dobtune.sim.metrics import compute_metrics
+
+    T = problem.options.t_end
+    m, pm = compute_metrics(traj), compute_metrics(passive_traj)
+    m["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
+    pm["susp_travel_rms"] = math.sqrt(passive_traj.integrals["travel"] / T)
+    pm["force_rms"] = problem.limits.force
+    return sum(w * m[t] / pm[t] for t, w in problem.weights if w > 0)

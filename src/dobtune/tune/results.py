@@ -1,0 +1,146 @@
+"""What a tuning returns: one start's run, the verified result, its status.
+
+Imports the base, model and sim layers and tune.problem / tune.settings.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, asdict
+
+from dobtune import GAIN_NAMES, __version__, _casadi
+from dobtune.model.design import Gains
+from dobtune.tune.problem import TuningProblem
+from dobtune.tune.settings import SolverSettings
+
+STATUS_OPTIMAL, STATUS_INFEASIBLE, STATUS_FAILED = "optimal", "infeasible", "failed"
+#: a verified feasible design that no start converged to (IPOPT ran out of iterations or time)
+STATUS_UNCONVERGED = "unconverged"
+#: IPOPT return statuses that count as a converged start
+CONVERGED_STATUSES = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: a gain within this fraction (relative) of a bound of its search box is reported as at it
+AT_BOUND_RTOL = 1e-3
+
+
+def at_bounds(problem, gains):
+    """The free gains of ``problem`` on a bound of their search box: {name: 'lower' | 'upper'}.
+
+    ``gains`` is a full gain vector (GAIN_NAMES order) or a {name: value} mapping. A gain is at a
+    bound when it is within :data:`AT_BOUND_RTOL` (relative) of it: the optimum would go further
+    if the box let it.
+    """
+    values = gains if isinstance(gains, dict) else dict(zip(GAIN_NAMES, gains))
+    out = {}
+    for name in problem.free:
+        v = values.get(name)
+        if v is None or not math.isfinite(v):
+            continue
+        lo, hi = problem.bound(name)
+        if abs(v - lo) <= AT_BOUND_RTOL * lo:
+            out[name] = "lower"
+        elif abs(v - hi) <= AT_BOUND_RTOL * hi:
+            out[name] = "upper"
+    return out
+
+
+@dataclass
+class StartResult:
+    """One multi-start run."""
+
+    status: str
+    objective: float
+    iterations: int
+    seconds: float
+    violation: float
+    gains: list
+    start: list
+    index: int = -1
+
+    @property
+    def converged(self):
+        """IPOPT reported success or an acceptable level, and its end point is the result (not
+        a start kept because the end point was worse)."""
+        return self.status in CONVERGED_STATUSES
+
+    @property
+    def feasible(self):
+        return math.isfinite(self.violation) and self.violation <= 1e-6 and math.isfinite(self.objective)
+
+    def as_dict(self):
+        f = self.objective if math.isfinite(self.objective) else None
+        return {"index": self.index, "status": self.status, "objective": f, "iterations": self.iterations,
+                "seconds": round(self.seconds, 3),
+                "violation": self.violation if math.isfinite(self.violation) else None,
+                "gains": dict(zip(GAIN_NAMES, self.gains))}
+
+
+@dataclass
+class TuningResult:
+    """A tuned design, verified, with the settings that produced it.
+
+    Attributes
+    ----------
+    status : {'optimal', 'unconverged', 'infeasible', 'failed'}
+        optimal: the best start converged (IPOPT success or acceptable level) and passed the
+        verification; unconverged: verified and within the limits, but no start converged to it.
+    gains : Gains
+    metrics : dict or None
+        From the independent re-simulation.
+    constraints : dict
+        name -> {'value', 'limit'} from the re-simulation.
+    starts : list of StartResult
+    best : StartResult or None
+    evaluation : Evaluation
+        The independent re-simulation (fresh integrator; its own tighter check inside).
+    message : str
+    problem : TuningProblem
+    settings : SolverSettings
+    seconds : float
+    """
+
+    status: str
+    gains: Gains
+    metrics: dict | None
+    constraints: dict
+    starts: list
+    best: object
+    evaluation: object
+    message: str
+    problem: TuningProblem
+    settings: SolverSettings
+    seconds: float
+    theorem_conditions: bool | None = None
+    scenario_results: list = field(default_factory=list)
+    starts_skipped: int = 0
+
+    @property
+    def at_bounds(self):
+        """Free gains of the result on a bound of their search box: {name: 'lower' | 'upper'}."""
+        return at_bounds(self.problem, self.gains.vector()) if self.evaluation else {}
+
+    def time_budget(self):
+        """The time budget and what it did, or None without one."""
+        if self.settings.max_seconds is None:
+            return None
+        return {"max_seconds": self.settings.max_seconds, "starts_run": len(self.starts),
+                "starts_skipped": self.starts_skipped,
+                "exceeded": self.starts_skipped > 0 or any("WallTime" in s.status for s in self.starts)}
+
+    def as_dict(self):
+        pb = self.problem
+        return {"controller": pb.controller, "coordinates": pb.coordinates, "status": self.status,
+                "message": self.message,
+                "gains": self.evaluation.gains_dict() if self.evaluation else None,
+                "at_bounds": self.at_bounds,
+                "metrics": self.metrics, "constraints": self.constraints,
+                "theorem_conditions": self.theorem_conditions,
+                "diagnostics": self.evaluation.assessment.diagnostics.as_dict() if self.evaluation else None,
+                "starts": [s.as_dict() for s in self.starts],
+                "scenarios": self.scenario_results,
+                "aggregate": pb.aggregate,
+                "time_budget": self.time_budget(),
+                "seconds": round(self.seconds, 3),
+                # the number of processes never changes the result, so a stored result does not
+                # depend on how it was run (an interrupted and rerun study equals an uninterrupted one)
+                "settings": {"problem": pb.describe(),
+                             "solver": {k: v for k, v in asdict(self.settings).items() if k != "jobs"},
+                             "dobtune": __version__, "casadi": _casadi.CASADI_VERSION}}

@@ -1,0 +1,103 @@
+"""tune(): multi-start IPOPT over a process pool within a time budget, then verification.
+
+Imports the base, model and sim layers and the other tune modules.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+from dobtune import GAIN_NAMES, interrupt
+from dobtune.tune.nlp import TuningNLP
+from dobtune.tune.problem import TuningProblem
+from dobtune.tune.results import STATUS_OPTIMAL
+from dobtune.tune.settings import SolverSettings
+from dobtune.tune.starts import start_points
+from dobtune.tune.verify import _conclude
+
+_WORKER_NLP = {}
+
+
+def _solve_in_worker(problem, settings, theta0, index, deadline=None):
+    """One start in a worker process; None when the time budget ran out before it began
+    (``deadline`` is a ``time.monotonic()`` value: the clock is system-wide on Linux)."""
+    if deadline is not None and time.monotonic() >= deadline:
+        return None
+    key = (problem, settings)
+    if key not in _WORKER_NLP:
+        _WORKER_NLP.clear()
+        _WORKER_NLP[key] = TuningNLP(problem, settings)
+    res = _WORKER_NLP[key].solve(theta0, deadline)
+    res.index = index
+    return res
+
+
+def tune(problem=None, settings=None, progress=None, extra_starts=None):
+    """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
+
+    Parameters
+    ----------
+    problem : TuningProblem, optional
+        Default: dobc in scaled coordinates on the paper's car and bump, 0.08 m and 2500 N.
+    settings : SolverSettings, optional
+    progress : callable, optional
+        Called as ``progress(k, n, StartResult)`` when each start finishes (k-th finished of n).
+    extra_starts : list of dict, optional
+        More start points, {gain name: value} (others at the paper's values), projected.
+
+    Returns
+    -------
+    TuningResult
+    """
+    problem = problem or TuningProblem()
+    settings = settings or SolverSettings()
+    t0 = time.perf_counter()
+    deadline = None if settings.max_seconds is None else time.monotonic() + settings.max_seconds
+    nlp = TuningNLP(problem, settings)
+    extra = list(extra_starts or [])
+    if problem.warm_start:
+        # tune on the one scenario first (cheap); its design becomes a start of the full problem
+        one = next(sc for sc in problem.scenarios if sc.name == problem.warm_start)
+        pre_settings = settings if deadline is None else replace(
+            settings, max_seconds=max(deadline - time.monotonic(), 1e-3))
+        pre = tune(replace(problem, scenarios=(one,), warm_start=None), pre_settings)
+        if pre.status == STATUS_OPTIMAL:
+            extra.append({n: v for n, v in zip(GAIN_NAMES, pre.gains.vector()) if n in nlp.free})
+    starts = start_points(nlp, extra)
+    results = [None] * len(starts)
+    n = len(starts)
+    if settings.jobs > 1 and n > 1:
+        from concurrent.futures import as_completed
+        with interrupt.process_pool(min(settings.jobs, n)) as ex:
+            futs = {ex.submit(_solve_in_worker, problem, settings, th, k, deadline): k
+                    for k, th in enumerate(starts)}
+            done = 0
+            for fut in as_completed(futs):
+                r = None if fut.cancelled() else fut.result()
+                if deadline is not None and time.monotonic() >= deadline:
+                    for f in futs:  # the budget is spent: starts not begun are not begun
+                        f.cancel()
+                if r is None:
+                    continue
+                results[futs[fut]] = r
+                done += 1
+                if progress:
+                    progress(done, n, r)
+    else:
+        for k, th in enumerate(starts):
+            if k > 0 and deadline is not None and time.monotonic() >= deadline:
+                break  # the budget is spent (the first start always runs, so there is a result)
+            results[k] = nlp.solve(th, deadline)
+            results[k].index = k
+            if progress:
+                progress(k + 1, n, results[k])
+    ran = [r for r in results if r is not None]
+    if not ran:  # every worker found the budget spent: run the first start (stopped at once)
+        ran = [nlp.solve(starts[0], deadline)]
+        ran[0].index = 0
+    res = _conclude(nlp, ran, time.perf_counter() - t0)
+    res.starts_skipped = n - len(ran)
+    if res.starts_skipped:
+        res.message += (f" The time budget of {settings.max_seconds:g} s was spent: "
+                        f"{res.starts_skipped} of {n} starts were not run.")
+    return res

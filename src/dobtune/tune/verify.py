@@ -1,0 +1,140 @@
+"""Verification of a tuning's best start: fresh re-simulations, the constraint table, the status.
+
+Imports the base, model and sim layers and the other tune modules.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dobtune.errors import SimulationError
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.sim.metrics import compute_metrics
+from dobtune.tune.problem import _scenario_objective
+from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
+                                  TuningResult)
+
+#: relative agreement required between the NLP's objective and the independent re-simulation
+VERIFY_RTOL = 1e-4
+#: an unconverged best start yields to a converged one whose objective is this close (relative)
+SAME_OPTIMUM_RTOL = 1e-5
+
+
+def _constraint_table(problem, metrics, diagnostics, design, gains, traj):
+    lim = problem.limits
+    out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
+           "force_peak": {"value": metrics["force_peak"], "limit": lim.force},
+           "max_abs_gain": {"value": diagnostics.max_abs_gain, "limit": problem.gain_cap}}
+    if lim.tire_load:
+        out["tire_load_peak"] = {"value": float(np.max(np.abs(traj.signals["tire_load"]))),
+                                  "limit": problem.vehicle.static_load}
+    if problem.theorem and design.young_counts:
+        om = design.coordinates.omega
+        for j, n in enumerate(design.young_counts):
+            out[f"theorem{j + 1}"] = {"value": gains.lam[j] / om, "limit": n * gains.eps[j],
+                                      "sense": ">"}
+    return out
+
+
+def _honoured(constraints):
+    for c in constraints.values():
+        if c["value"] is None:
+            return False
+        if c.get("sense") == ">":
+            if not c["value"] > c["limit"]:
+                return False
+        elif c["value"] > c["limit"]:
+            return False
+    return True
+
+
+def evaluate_scenarios(problem, gains, weighting=None):
+    """The design on every scenario of ``problem`` (fresh closed loops): a list of Evaluation."""
+    pb = problem
+    return [evaluate(pb.controller, gains, pb.coordinates, pb.observer, pb.vehicle, sc.road, pb.options,
+                     pb.omega, pb.gain_cap, plant=sc.vehicle, weighting=weighting)
+            for sc in pb.scenario_list()]
+
+
+def _conclude(nlp, results, seconds):
+    pb, st = nlp.problem, nlp.settings
+    feasible = [r for r in results if r.feasible]
+    if feasible:
+        # ties (to solver tolerance) go to the earliest start, so reruns pick the same one
+        fmin = min(r.objective for r in feasible)
+        best = next(r for r in feasible if r.objective <= fmin + 1e-9 * max(1.0, abs(fmin)))
+        if not best.converged:
+            # a start that converged to the same objective (to SAME_OPTIMUM_RTOL) reached it too
+            best = next((r for r in feasible if r.converged and r.objective
+                         <= fmin + SAME_OPTIMUM_RTOL * max(1.0, abs(fmin))), best)
+    else:
+        cands = [r for r in results if math.isfinite(r.violation)] or results
+        best = min(cands, key=lambda r: r.violation)
+    gains = Gains.from_vector(best.gains)
+    scen = pb.scenario_list()
+    multi = len(scen) > 1
+    evs = evaluate_scenarios(pb, gains, nlp.weighting)
+    ev = evs[0]
+    thm = ev.theorem_conditions
+
+    def result(status, metrics, cons, message, per=None):
+        r = TuningResult(status, gains, metrics, cons, results, best, ev, message, pb, st, seconds, thm)
+        r.scenario_results = per or []
+        return r
+
+    bad = next((e for e in evs if not e.realizable), None)
+    if bad is not None and not feasible:
+        return result(STATUS_INFEASIBLE, None, {},
+                      "no start found a design within the limits; the least-violating one "
+                      f"(violation {best.violation:.3g} of the limits) cannot even be computed: "
+                      f"{bad.assessment.reason} It is not a tuned design.")
+    if bad is not None:
+        return result(STATUS_FAILED, None, {}, "the best design does not pass the realizability check: "
+                      f"{bad.assessment.reason}")
+    cons, per = {}, []
+    for sc, e in zip(scen, evs):
+        c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, nlp.design, gains,
+                              e.assessment.trajectory)
+        cons.update({(f"{k}[{sc.name}]" if multi and k in ("susp_travel_peak", "force_peak",
+                                                            "tire_load_peak") else k): v
+                     for k, v in c.items()})
+        per.append({"name": sc.name, "metrics": e.metrics, "vehicle": sc.vehicle.to_mapping(),
+                    "road": sc.road.describe()})
+    m = ev.metrics
+    if not feasible:
+        return result(STATUS_INFEASIBLE, m, cons,
+                      "no start found a design within the limits; the least-violating one is "
+                      f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.", per)
+    # Independent verification: freshly built integrators at 100x tighter tolerances.
+    f_checks, cons_ok = [], _honoured(cons)
+    for k, (sc, e) in enumerate(zip(scen, evs)):
+        try:
+            tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True,
+                                  max_step=e.loop.road.shortest_feature / 2)
+        except SimulationError as err:
+            return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
+        mt = compute_metrics(tight)
+        f_checks.append(_scenario_objective(pb, mt, tight, nlp.normaliser_list[k]))
+        per[k]["objective"] = f_checks[-1]
+        cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
+                                                          nlp.design, gains, tight))
+    f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
+    rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
+    if rel > VERIFY_RTOL:
+        return result(STATUS_FAILED, m, cons, f"the re-simulated objective differs from the solver's by "
+                      f"{rel:.1e} (relative), more than {VERIFY_RTOL:.0e}.", per)
+    if not cons_ok:
+        return result(STATUS_FAILED, m, cons, "the re-simulated design breaks a limit the solver "
+                      "reported as met.", per)
+    n_conv = sum(r.converged for r in results)
+    verified = (f"verified by a fresh integrator at 100x tighter tolerances (objective agrees to "
+                f"{rel:.1e})")
+    if not best.converged:
+        # within the limits and verified, but no start converged to it: not an optimum
+        return result(STATUS_UNCONVERGED, m, cons, f"best of {len(results)} starts ({n_conv} converged), "
+                      f"but its start did not converge ({best.status}); {verified}. More iterations "
+                      "(max_iter) or time (max_seconds) may improve it.", per)
+    return result(STATUS_OPTIMAL, m, cons, f"best of {len(results)} starts ({n_conv} converged); "
+                  f"{verified}.", per)
