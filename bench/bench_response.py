@@ -59,7 +59,7 @@ def main():
              "tire_load_rms": "tire_load", "force_rms": "force"}
     tuned = Gains((0.5,) * 4, (33.88, 2829.0), (0.2181, 54.64))
     for name, gains, coords in (("passive", Gains(), "physical"), ("dobc", tuned, "scaled")):
-        loop = build_loop(name, coords, "nominal", Vehicle(), road, weighting="wk")
+        loop = build_loop(name, coords, "nominal", Vehicle(), road=road, weighting="wk")
         st = fr.stationary_rms(fr.LinearModel.of(loop, gains), road)
         t_st = best(lambda: fr.stationary_rms(fr.LinearModel.of(loop, gains), road), args.repeat)
         F = fr.stationary_function(loop, road)

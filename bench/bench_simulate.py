@@ -187,7 +187,7 @@ def cvodes_floor(loop, gains, options, repeat):
     from dobtune import _casadi
     from dobtune.sim.simulate import _BufferedCall
 
-    x, th, r, P = loop._sym
+    x, th, r, P = loop.symbols
     t = ca.SX.sym("t")
     grid = options.grid()
     pv = np.concatenate([gains.vector(), loop.car])

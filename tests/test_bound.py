@@ -71,7 +71,7 @@ def test_passive_discretisation_matches_cvodes():
     """u = 0 on the exact discretisation agrees with the project's CVODES passive simulation of the
     bump, which uses the true road instead of its interpolant on the knots: the difference is the
     interpolation's O(dt^2) (4e-5 relative at 1e-3 s, a quarter of it at 5e-4 s)."""
-    ref = evaluate("passive", Gains(), "physical", "nominal", CAR, options=SimOptions(dt=5e-4)).metrics
+    ref = evaluate("passive", Gains(), "physical", observer="nominal", vehicle=CAR, options=SimOptions(dt=5e-4)).metrics
     errors = []
     for n in (3000, 6000):
         t = np.linspace(0.0, 3.0, n + 1)

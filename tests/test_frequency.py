@@ -183,7 +183,7 @@ def test_simulated_road_response_is_steady_state_of_transmissibility(designs, pa
     transient (t >= 5 s) every output equals the sum of the sinusoids through H to 0.5% of its
     RMS, and the mean square over [5, 10] s agrees to 0.5%."""
     e, m = designs[name]
-    loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, ROAD, weighting="wk")
+    loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, road=ROAD, weighting="wk")
     tr = loop.simulate(e.gains, SimOptions(t_end=10.0, dt=2e-3))
     keep = tr.time >= 5.0
     ref = _steady_sum(m, ROAD, tr.time[keep])
@@ -206,7 +206,7 @@ def test_stationary_against_60s_simulation(designs, paper_car):
     +10.6%); it is held to 15%."""
     for name in ("passive", "dobc"):
         e, m = designs[name]
-        loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, ROAD, weighting="wk")
+        loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, road=ROAD, weighting="wk")
         tr = loop.simulate(e.gains, SimOptions(t_end=60.0, dt=1e-3))
         st = fr.stationary_rms(m, ROAD)
         for k, q in QUADS.items():

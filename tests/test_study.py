@@ -398,14 +398,15 @@ def _check_tuned(doc, vehicle, options, travel, force):
     res = doc["result"]
     kind, coords = doc["controller_type"], res["coordinates"]
     assert doc["mode"] == "tuned" and doc["status"] in ("optimal", "unconverged", "infeasible", "failed")
-    ev = evaluate(kind, _gains_of(res["gains"]), coords, "nominal", vehicle, Bump(), options)
+    ev = evaluate(kind, _gains_of(res["gains"]), coords, observer="nominal", vehicle=vehicle, road=Bump(),
+                  options=options)
     if res["metrics"] is None:
         # no metrics: only for a tuning that failed because its best design is not computable
         assert doc["status"] == "failed" and not ev.realizable, doc["label"]
         assert doc["trajectory"] is None
     else:
         _assert_metrics(res["metrics"], ev.metrics, 1e-9, doc["label"])
-    paper = evaluate(kind, Gains(), coords, "nominal", vehicle, Bump(), options)
+    paper = evaluate(kind, Gains(), coords, observer="nominal", vehicle=vehicle, road=Bump(), options=options)
     assert doc["paper"]["realizable"] == paper.realizable
     if paper.realizable:
         _assert_metrics(doc["paper"]["metrics"], paper.metrics, 1e-9, doc["label"] + " paper")
@@ -557,7 +558,8 @@ def test_robust_iso_roads_runs(tmp_path):
     for d in docs:
         if d["controller"] == "passive":
             road, car = scen[d["scenario"]]
-            ref = evaluate("passive", None, "physical", "nominal", Vehicle(), road, opts, plant=car,
+            ref = evaluate("passive", None, "physical", observer="nominal", vehicle=Vehicle(), road=road, options=opts,
+                           plant=car,
                            weighting="wk")
             assert "acc_wk_rms" in ref.metrics
             _assert_metrics(d["result"]["metrics"], ref.metrics, 1e-9, d["label"])
@@ -568,7 +570,8 @@ def test_robust_iso_roads_runs(tmp_path):
         for e in d["scenario_evaluations"]:
             road, car = scen[e["name"]]
             assert e["vehicle"]["body_mass"] == car.Mb
-            ref = evaluate("dobc", gains, "scaled", "nominal", Vehicle(), road, opts, plant=car, weighting="wk")
+            ref = evaluate("dobc", gains, "scaled", observer="nominal", vehicle=Vehicle(), road=road, options=opts,
+                           plant=car, weighting="wk")
             assert e["status"] == ("simulated" if ref.realizable else "refused")
             if ref.realizable:
                 _assert_metrics(e["metrics"], ref.metrics, 1e-9, f"{d['label']} on {e['name']}")

@@ -160,7 +160,8 @@ def judge(controller="dobc", gains=None, coordinates="physical", observer="nomin
     from dobtune.model.vehicle import Vehicle
 
     gains = gains or Gains()
-    loop = build_loop(controller, coordinates, observer, vehicle or Vehicle(), road, omega, plant, "wk")
+    loop = build_loop(controller, coordinates, observer, vehicle or Vehicle(), road=road, omega=omega, plant=plant,
+                      weighting="wk")
     a = assess(loop, gains, simulate=False)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains),
                       a, loop, SimOptions())

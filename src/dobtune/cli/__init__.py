@@ -139,7 +139,7 @@ def cmd_simulate(args):
     implementation = load_implementation(args.implementation) if args.implementation else None
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, road=road, options=options,
+    evals = [evaluate(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, road=road, options=options,
                       omega=args.omega) for n in names]
     implemented = None
     if implementation is not None:
@@ -221,7 +221,7 @@ def cmd_assess(args):
     gains = _gains(args)
     vehicle = load_vehicle(args.vehicle)
     options = _sim_options(args)
-    ev = evaluate(args.controller, gains, args.coordinates, "nominal", vehicle, options=options,
+    ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
                   omega=args.omega)
     if not ev.realizable:
         print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
@@ -454,8 +454,8 @@ def cmd_tune(args):
               f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
     from dobtune.tune import tune
-    main = tune(problem, settings, _progress(problem.controller))
-    rows, tuned = comparison(problem, settings, _progress("comparison"), {problem.controller: main})
+    main = tune(problem, settings, progress=_progress(problem.controller))
+    rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
     if args.json:
         out = main.as_dict()
         out["comparison"] = [r.as_dict() for r in rows]

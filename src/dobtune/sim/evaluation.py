@@ -81,7 +81,7 @@ class Evaluation:
         }
 
 
-def evaluate(controller="dobc", gains=None, coordinates="physical", observer="nominal",
+def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer="nominal",
              vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP, plant=None,
              weighting=None):
     """Derive a controller, judge whether it can be computed, and simulate it if so.
@@ -114,13 +114,14 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", observer="no
     vehicle = vehicle or Vehicle()
     gains = gains or Gains()
     options = options or SimOptions()
-    loop = build_loop(controller, coordinates, observer, vehicle, road, omega, plant, weighting)
+    loop = build_loop(controller, coordinates, observer, vehicle, road=road, omega=omega, plant=plant,
+                      weighting=weighting)
     a = assess(loop, gains, options, gain_cap=gain_cap)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
                       loop, options)
 
 
-def build_loop(controller, coordinates, observer, vehicle, road=None, omega=None, plant=None,
+def build_loop(controller, coordinates, observer, vehicle, *, road=None, omega=None, plant=None,
                weighting=None):
     """The :class:`~dobtune.sim.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
     :func:`evaluate` simulates and the frequency analysis linearises)."""

@@ -120,7 +120,7 @@ def _execute(objects, controller, meta, tune_jobs, out, progress=None):
     if "problem" in objects:
         pb = objects["problem"]
         settings = replace(objects["settings"], jobs=tune_jobs)
-        res = tune(pb, settings, progress,
+        res = tune(pb, settings, progress=progress,
                    extra_starts=[objects.get("initial")] if objects.get("initial") else None)
         out["mode"] = "robust" if objects.get("evaluate_on") else "tuned"
         out["status"] = res.status
@@ -129,15 +129,16 @@ def _execute(objects, controller, meta, tune_jobs, out, progress=None):
         if objects.get("evaluate_on"):
             out["scenario_evaluations"] = _evaluate_everywhere(pb, res.gains, objects["evaluate_on"],
                                                               objects.get("weighting"))
-        paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
-                         pb.omega, pb.gain_cap, plant=objects.get("plant"),
+        paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
+                         options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
                          weighting=objects.get("weighting"))
         out["paper"] = paper.as_dict()
         out["paper"]["trajectory"] = _trajectory(paper.assessment.trajectory)
     else:
-        ev = evaluate(kind, objects["gains"], objects["coordinates"], controller["observer"],
-                      objects["vehicle"], objects["road"], objects["options"], controller.get("omega"),
-                      meta["config"]["limits"]["gain_cap"], plant=objects.get("plant"),
+        ev = evaluate(kind, objects["gains"], objects["coordinates"], observer=controller["observer"],
+                      vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
+                      omega=controller.get("omega"), gain_cap=meta["config"]["limits"]["gain_cap"],
+                      plant=objects.get("plant"),
                       weighting=objects.get("weighting"))
         out["mode"] = "fixed"
         out["status"] = "simulated" if ev.realizable else "refused"
@@ -158,7 +159,7 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
 
     pb = _replace(problem, scenarios=tuple(scenarios), warm_start=None)
     out = []
-    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting)):
+    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting=weighting)):
         passive = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
                            options=pb.options, weighting=weighting)
         obj = (scenario_objective(pb, ev.assessment.trajectory, passive.assessment.trajectory)

@@ -56,7 +56,7 @@ def _row_from_tuning(res):
                          res.at_bounds)
 
 
-def comparison(problem, settings=None, progress=None, tuned=None):
+def comparison(problem, settings=None, *, progress=None, tuned=None):
     """The comparison users need (passive; backstepping paper and tuned; dobc paper and tuned).
 
     Both controllers are tuned under the limits of ``problem``: the conventional law on c only
@@ -86,7 +86,7 @@ def comparison(problem, settings=None, progress=None, tuned=None):
         _row_from_evaluation(problem, evaluate("passive", paper, **kw), "-"),
         _row_from_evaluation(problem, evaluate("backstepping", paper, "physical", **kw), "paper"),
         _row_from_tuning(tuned["backstepping"]),
-        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", problem.observer, **kw), "paper"),
+        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", observer=problem.observer, **kw), "paper"),
         _row_from_tuning(tuned["dobc"]),
     ]
     return rows, tuned

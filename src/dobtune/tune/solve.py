@@ -32,7 +32,7 @@ def _solve_in_worker(problem, settings, theta0, index, deadline=None):
     return res
 
 
-def tune(problem=None, settings=None, progress=None, extra_starts=None):
+def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
 
     Parameters

@@ -50,11 +50,12 @@ def _honoured(constraints):
     return True
 
 
-def evaluate_scenarios(problem, gains, weighting=None):
+def evaluate_scenarios(problem, gains, *, weighting=None):
     """The design on every scenario of ``problem`` (fresh closed loops): a list of Evaluation."""
     pb = problem
-    return [evaluate(pb.controller, gains, pb.coordinates, pb.observer, pb.vehicle, sc.road, pb.options,
-                     pb.omega, pb.gain_cap, plant=sc.vehicle, weighting=weighting)
+    return [evaluate(pb.controller, gains, pb.coordinates, observer=pb.observer, vehicle=pb.vehicle,
+                     road=sc.road, options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap,
+                     plant=sc.vehicle, weighting=weighting)
             for sc in pb.scenario_list()]
 
 
@@ -75,7 +76,7 @@ def _conclude(nlp, results, seconds):
     gains = Gains.from_vector(best.gains)
     scen = pb.scenario_list()
     multi = len(scen) > 1
-    evs = evaluate_scenarios(pb, gains, nlp.weighting)
+    evs = evaluate_scenarios(pb, gains, weighting=nlp.weighting)
     ev = evs[0]
     thm = ev.theorem_conditions
 
