@@ -78,7 +78,7 @@ class BoundLimits:
             if v is None:
                 continue
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
-                raise InputError(key=f"{k.replace('_', '-')}-limit", expected="a positive number",
+                raise InputError(key=k, expected="a positive number",
                                  found=repr(v))
 
     def as_dict(self):

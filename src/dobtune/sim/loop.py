@@ -106,11 +106,23 @@ class ClosedLoop:
             raise InputError(key="observer", expected=" | ".join(OBSERVERS), found=repr(observer))
         self.observer = Observer(design.vehicle, observer) if design.uses_observer else None
         self.nx_loop = 4 + (2 if self.observer else 0)
-        Aw = Bw = Cw = Dw = None
+        wk = None
         if weighting == "wk":
             from dobtune.model.comfort import wk_filter
-            Aw, Bw, Cw, Dw = wk_filter()
-        self.nx = self.nx_loop + (Aw.shape[0] if Aw is not None else 0)
+            wk = wk_filter()
+        self.nx = self.nx_loop + (wk[0].shape[0] if wk is not None else 0)
+        xdot, quads, sigs = self._loop_expressions()
+        self.quad_names, self.signal_names = list(QUAD_NAMES), list(SIGNALS)
+        if wk is not None:
+            xdot = self._append_weighting(wk, xdot, quads, sigs)
+        self._build_functions(xdot, ca.vertcat(*quads), ca.vertcat(*sigs))
+        self._segments = {}
+        self._calls = {}
+        self._road_on_grid = {}
+
+    def _loop_expressions(self):
+        """Symbols (kept as :attr:`symbols`) and the loop's expressions: (xdot, the quadratures'
+        integrands in :data:`QUAD_NAMES` order, the signals in :data:`SIGNALS` order)."""
         x = ca.SX.sym("x", self.nx)
         th = ca.SX.sym("gains", 8)
         r = ca.SX.sym("r")
@@ -120,7 +132,7 @@ class ClosedLoop:
             dhat = self.observer.estimate(y, p, th[4:6])
         else:
             dhat = ca.SX.zeros(2)
-        u = design.law(y, dhat, th)
+        u = self.design.law(y, dhat, th)
         # The plant's parameters are symbols of the integrator, so one integrator serves every
         # car variant (robust tuning maps it over them); the design and observer stay nominal.
         P = ca.SX.sym("car", len(PARAMETER_NAMES))
@@ -128,20 +140,30 @@ class ClosedLoop:
         ydot = car.dynamics(y, u, ca.vertcat(r, r))
         xdot = ca.vertcat(ydot, self.observer.dynamics(y, p, u, th[4:6])) if self.observer else ydot
         out = car.outputs(y, u, r)
-        quads = [out["acc"] ** 2, u ** 2, out["tire_load"] ** 2, out["travel"] ** 2]
-        sigs = [out["acc"], u, out["body"], out["wheel"], out["travel"], out["tire_load"], dhat[0], dhat[1]]
-        self.quad_names, self.signal_names = list(QUAD_NAMES), list(SIGNALS)
-        if Aw is not None:
-            xw = x[self.nx_loop:]
-            xdot = ca.vertcat(xdot, ca.mtimes(ca.DM(Aw), xw) + ca.DM(Bw) * out["acc"])
-            acc_wk = ca.mtimes(ca.DM(Cw), xw) + float(Dw[0, 0]) * out["acc"]
-            quads.append(acc_wk ** 2)
-            sigs.append(acc_wk)
-            self.quad_names.append("acc_wk")
-            self.signal_names.append("acc_wk")
-        quad, sig = ca.vertcat(*quads), ca.vertcat(*sigs)
         #: the symbols the loop's expressions are written in: states, gains, road, car parameters
         self.symbols = (x, th, r, P)
+        quads = [out["acc"] ** 2, u ** 2, out["tire_load"] ** 2, out["travel"] ** 2]
+        sigs = [out["acc"], u, out["body"], out["wheel"], out["travel"], out["tire_load"], dhat[0], dhat[1]]
+        return xdot, quads, sigs
+
+    def _append_weighting(self, wk, xdot, quads, sigs):
+        """The ISO 2631-1 Wk filter of body acceleration as extra states; appends acc_wk to the
+        quadratures and signals; returns the extended xdot."""
+        Aw, Bw, Cw, Dw = wk
+        acc = sigs[0]  # body acceleration (SIGNALS order)
+        xw = self.symbols[0][self.nx_loop:]
+        xdot = ca.vertcat(xdot, ca.mtimes(ca.DM(Aw), xw) + ca.DM(Bw) * acc)
+        acc_wk = ca.mtimes(ca.DM(Cw), xw) + float(Dw[0, 0]) * acc
+        quads.append(acc_wk ** 2)
+        sigs.append(acc_wk)
+        self.quad_names.append("acc_wk")
+        self.signal_names.append("acc_wk")
+        return xdot
+
+    def _build_functions(self, xdot, quad, sig):
+        """The CasADi functions of the loop: right-hand side and signals, for any car (family)
+        and for the driven car, the signal matrix C and the closed-loop matrix A_cl."""
+        x, th, r, P = self.symbols
         self.car = car_vector(self.plant)
         self.rhs_family = ca.Function("rhs_family", [x, th, P, r], [xdot, quad],
                                       ["x", "gains", "car", "r"], ["xdot", "quad"])
@@ -162,9 +184,6 @@ class ClosedLoop:
                                                              ca.DM.zeros(self.nx + 1))])
         self._signal_matrix = (ca.Function("C", [th], [ca.densify(ca.jacobian(sig, xr))])
                                if ca.is_linear(sig, xr) else None)
-        self._segments = {}
-        self._calls = {}
-        self._road_on_grid = {}
 
     def cached_calls(self, key, build):
         """The buffered integrator calls cached under ``key``, made by ``build()`` the first time

@@ -120,8 +120,14 @@ class DifferentiableSimulation(_casadi.GainsCallback):
     def get_name_in(self, i):
         return "gains"
 
+    @property
+    def output(self):
+        """What the first output holds: 'states' (X [nx, N*K]), 'signals' (Y [len(signals), N*K])
+        or 'aggregates' (KS [len(signals), K]); the second is always Q [nq, K]."""
+        return "aggregates" if self.aggregate else "signals" if self.signals else "states"
+
     def get_name_out(self, i):
-        return ("X", "Q")[i]
+        return ({"states": "X", "signals": "Y", "aggregates": "KS"}[self.output], "Q")[i]
 
     def get_sparsity_in(self, i):
         return ca.Sparsity.dense(8, 1)

@@ -40,7 +40,7 @@ class SimOptions:
         for k in ("t_end", "dt", "reltol", "abstol"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
-                raise InputError(key=k.replace("_", "-"), expected="a positive number", found=repr(v))
+                raise InputError(key=k, expected="a positive number", found=repr(v))
         if self.dt > self.t_end:
             raise InputError(key="dt", expected=f"at most t_end = {self.t_end}", found=repr(self.dt))
 

@@ -56,7 +56,7 @@ class Limits:
         for k in ("travel", "force"):
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
-                raise InputError(key=f"{k}-limit", expected="a positive number", found=repr(v))
+                raise InputError(key=k, expected="a positive number", found=repr(v))
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ class TuningProblem:
                                  + (" or inf" if name.startswith("eps") else ""), found=repr(value))
             if math.isinf(value) and self.theorem:
                 raise InputError(f"{name}=inf cannot meet the theorem's conditions "
-                                 "lambda_j > n_j*eps_j; add --no-theorem", key=f"fix {name}")
+                                 "lambda_j > n_j*eps_j; turn the theorem off", key=f"fix {name}")
         for name, (lo, hi) in self.bounds:
             if name not in GAIN_NAMES:
                 raise InputError(key="bounds", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))

@@ -15,6 +15,7 @@ from dobtune.tune.settings import SolverSettings
 from dobtune.tune.starts import start_points
 from dobtune.tune.verify import _conclude
 
+#: the one TuningNLP a worker process keeps (for the problem it last solved): bounded to one entry
 _WORKER_NLP = {}
 
 
