@@ -414,7 +414,7 @@ def _describe(lim):
     return ", ".join(parts) or "none"
 
 
-def solve_bound(vehicle=None, road=None, limits=None, t_end=3.0, dt=1e-3, solver="hpipm"):
+def solve_bound(vehicle=None, road=None, limits=None, *, t_end=3.0, dt=1e-3, solver="hpipm"):
     """The bound at one knot spacing (see :func:`physical_bound`)."""
     vehicle = vehicle or Vehicle()
     road = road if road is not None else Bump()
@@ -469,7 +469,7 @@ def solve_bound(vehicle=None, road=None, limits=None, t_end=3.0, dt=1e-3, solver
                        time.perf_counter() - t0, u, prob.time, prob.r, prob.passive)
 
 
-def physical_bound(vehicle=None, road=None, limits=None, t_end=3.0, dt=1e-3, solver="hpipm"):
+def physical_bound(vehicle=None, road=None, limits=None, *, t_end=3.0, dt=1e-3, solver="hpipm"):
     """The least body-acceleration RMS over [0, T] any force history achieves within ``limits``,
     knowing the whole road in advance; solved at ``dt`` and ``dt/2``.
 
@@ -490,8 +490,8 @@ def physical_bound(vehicle=None, road=None, limits=None, t_end=3.0, dt=1e-3, sol
     vehicle = vehicle or Vehicle()
     road = road if road is not None else Bump()
     limits = limits or BoundLimits()
-    full = solve_bound(vehicle, road, limits, t_end, dt, solver)
-    half = solve_bound(vehicle, road, limits, t_end, full.dt / 2, solver)
+    full = solve_bound(vehicle, road, limits, t_end=t_end, dt=dt, solver=solver)
+    half = solve_bound(vehicle, road, limits, t_end=t_end, dt=full.dt / 2, solver=solver)
     passive = full.passive
     diff = abs(full.acc_rms - half.acc_rms)
     out = {"acc_rms": full.acc_rms, "acc_rms_half_dt": half.acc_rms, "dt": full.dt,

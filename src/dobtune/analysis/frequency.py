@@ -144,7 +144,7 @@ def transmissibility(evaluation, frequency_hz=None):
                             wheel_hop_hz(evaluation.loop.plant))
 
 
-def judge(controller="dobc", gains=None, coordinates="physical", observer="nominal", vehicle=None,
+def judge(controller="dobc", gains=None, coordinates="physical", *, observer="nominal", vehicle=None,
           omega=None, road=None, plant=None):
     """A design judged without simulating it: an :class:`~dobtune.sim.evaluation.Evaluation` whose
     metrics are None and whose loop carries the Wk filter.

@@ -978,7 +978,7 @@ class Rung:
                 "implementation": self.implementation.as_dict()}
 
 
-def assess(design, gains, implementation, options=None, road=None):
+def assess(design, gains, implementation, options=None, *, road=None):
     """Stability, margins, noise-driven force RMS and (when stable) the bump metrics of a design
     run through ``implementation``: a :class:`Rung`."""
     loop = ImplementedLoop(design, gains, implementation, road)
@@ -1025,7 +1025,7 @@ def ladder(vehicle, road=None):
     return rungs
 
 
-def assess_ladder(design, gains, options=None, road=None, rungs=None):
+def assess_ladder(design, gains, options=None, *, road=None, rungs=None):
     """:func:`assess` on every rung of :func:`ladder` (or ``rungs``): a list of :class:`Rung`."""
     rungs = rungs if rungs is not None else ladder(design.vehicle, road)
-    return [assess(design, gains, impl, options, road) for impl in rungs]
+    return [assess(design, gains, impl, options, road=road) for impl in rungs]

@@ -247,7 +247,8 @@ def _stationary(args, names, gains, vehicle, road):
     if args.plot:
         raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
                          found=repr(args.plot))
-    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega, road) for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
+             for n in names]
     f1, f2 = band_hz(road)
     out = []
     for e in evals:
@@ -295,7 +296,8 @@ def cmd_response(args):
     freq = _frequencies(args.freq)
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega) for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega)
+             for n in names]
     results = [transmissibility(e, freq) for e in evals]
     if args.plot:
         from dobtune.report.plots import plot_transmissibility

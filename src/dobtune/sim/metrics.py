@@ -166,7 +166,7 @@ def _agree(a, b, rtol):
     return worst <= rtol, worst
 
 
-def assess(loop, gains, options=None, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, simulate=True):
+def assess(loop, gains, options=None, *, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, simulate=True):
     """Judge a design and, when it can be computed faithfully, simulate it.
 
     With ``simulate`` False only the gain cap and stability are judged (no metrics): what a

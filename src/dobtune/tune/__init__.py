@@ -1,13 +1,6 @@
 """Gain tuning: problem, method settings, NLP, starts, solve, verification, results, comparison.
 
 May import the base, model, sim and analysis layers; never study, report or cli.
-
-Decision variables are the natural logarithms of the free gains. The objective is body
-acceleration RMS (or a weighted sum of normalised RMS values) from the CVODES quadratures; the
-travel and force limits are enforced at every point of the output grid, the same grid the
-reported peaks are taken on, so a tuned design's re-simulated peaks honour them directly.
-Gradients come from CasADi differentiating through CVODES (forward sensitivities, measured
-faster than adjoint here: see bench/bench_tune.py).
 """
 from __future__ import annotations
 
