@@ -20,7 +20,7 @@ def cmd_assess(args):
     gains = _gains(args)
     vehicle = load_vehicle(args.vehicle)
     options = sim_options(args)
-    ev = evaluate(args.controller, gains, args.coordinates, "nominal", vehicle, options=options,
+    ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
                   omega=args.omega)
     if not ev.realizable:
         print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
@@ -61,7 +61,8 @@ def cmd_response(args):
     freq = _frequencies(args.freq)
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega) for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega)
+             for n in names]
     results = [transmissibility(e, freq) for e in evals]
     if args.plot:
         from dobtune.report.plots import plot_transmissibility

@@ -23,7 +23,7 @@ def cmd_simulate(args):
     implementation = load_implementation(args.implementation) if args.implementation else None
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [evaluate(n, gains, args.coordinates, args.observer, vehicle, road=road, options=options,
+    evals = [evaluate(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, road=road, options=options,
                       omega=args.omega) for n in names]
     implemented = None
     if implementation is not None:
@@ -57,7 +57,8 @@ def _stationary(args, names, gains, vehicle, road):
     if args.plot:
         raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
                          found=repr(args.plot))
-    evals = [judge(n, gains, args.coordinates, args.observer, vehicle, args.omega, road) for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
+             for n in names]
     f1, f2 = band_hz(road)
     out = []
     for e in evals:

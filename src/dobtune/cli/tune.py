@@ -79,8 +79,8 @@ def cmd_tune(args):
               f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
     from dobtune.tune import tune
-    main = tune(problem, settings, _progress(problem.controller))
-    rows, tuned = comparison(problem, settings, _progress("comparison"), {problem.controller: main})
+    main = tune(problem, settings, progress=_progress(problem.controller))
+    rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
     if args.json:
         out = main.as_dict()
         out["comparison"] = [r.as_dict() for r in rows]

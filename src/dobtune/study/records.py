@@ -33,17 +33,12 @@ def _clean(v):
     return v
 
 
-def _g7(values):
-    return [float(f"{x:.7g}") for x in values]
-
-
 @dataclass(frozen=True)
 class TrajectoryRecord:
     """A stored trajectory: time (s), road height (m) and named signals, 7 significant digits.
 
-    ``from_trajectory`` takes a :class:`dobtune.sim.simulate.Trajectory` (anything with ``time``,
-    ``road`` and a ``signals`` mapping); once ``Trajectory.to_dict`` exists in dobtune.sim with the
-    same keys and rounding, ``from_trajectory`` becomes ``from_dict(traj.to_dict())``.
+    ``from_trajectory`` takes a :class:`dobtune.sim.trajectory.Trajectory`; its stored form is
+    the trajectory's own :meth:`~dobtune.sim.trajectory.Trajectory.to_dict`.
     """
 
     time: list
@@ -54,7 +49,7 @@ class TrajectoryRecord:
     def from_trajectory(cls, traj):
         if traj is None:
             return None
-        return cls(_g7(traj.time), _g7(traj.road), {k: _g7(v) for k, v in traj.signals.items()})
+        return cls.from_dict(traj.to_dict())
 
     def to_dict(self):
         return {"time": self.time, "road": self.road, "signals": self.signals}

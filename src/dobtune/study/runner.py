@@ -93,23 +93,24 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
     spec = PointSpec.from_dict(meta)
     kind = controller["type"]
     if "problem" not in objects:
-        ev = evaluate(kind, objects["gains"], objects["coordinates"], controller["observer"],
-                      objects["vehicle"], objects["road"], objects["options"], controller.get("omega"),
-                      spec.config["limits"]["gain_cap"], plant=objects.get("plant"),
+        ev = evaluate(kind, objects["gains"], objects["coordinates"], observer=controller["observer"],
+                      vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
+                      omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
+                      plant=objects.get("plant"),
                       weighting=objects.get("weighting"))
         return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
                            result=_clean(ev.as_dict()),
                            trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory))
     pb = objects["problem"]
     settings = replace(objects["settings"], jobs=tune_jobs)
-    res = tune(pb, settings, progress,
+    res = tune(pb, settings, progress=progress,
                extra_starts=[objects.get("initial")] if objects.get("initial") else None)
     tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
     robust = bool(objects.get("evaluate_on"))
     everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
                   if robust else None)
-    paper = evaluate(kind, Gains(), pb.coordinates, pb.observer, pb.vehicle, pb.road, pb.options,
-                     pb.omega, pb.gain_cap, plant=objects.get("plant"),
+    paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
+                     options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
                      weighting=objects.get("weighting"))
     paper_doc = paper.as_dict()
     paper_doc["trajectory"] = _trajectory(paper.assessment.trajectory)
@@ -135,7 +136,7 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
 
     pb = _replace(problem, scenarios=tuple(scenarios), warm_start=None)
     out = []
-    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting)):
+    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting=weighting)):
         passive = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
                            options=pb.options, weighting=weighting)
         obj = (scenario_objective(pb, ev.assessment.trajectory, passive.assessment.trajectory)
