@@ -1,5 +1,7 @@
-"""report/: tables and figures from a study's stored results (results, rows, tables, figures, plots,
-write); never simulates or tunes. May import every layer before it; matplotlib only in plots."""
+"""The report layer: tables and figures from a study's stored results (results, rows, tables, figures, plots, write); it never simulates or tunes.
+
+May import: every layer before it (base to study); matplotlib only in plots.py; never cli or argparse.
+"""
 from __future__ import annotations
 
 from dobtune.report.figures import write_figures

@@ -1,5 +1,7 @@
-"""study/: study files (schema, loader, validation, sweeps, points), the runner and the point records.
-May import base, model, sim, analysis and tune (and yaml); never report or cli."""
+"""The study layer: study files (schema, loader, validation, sweeps, points), the runner and the point records.
+
+May import: base, model, sim, analysis and tune, and yaml; never report or cli (nor matplotlib, argparse).
+"""
 from __future__ import annotations
 
 from dobtune.study.loader import load_study, parse_override, read_study_file

@@ -1,6 +1,6 @@
-"""Gain tuning: problem, method settings, NLP, starts, solve, verification, results, comparison.
+"""The tuning layer: the problem, method settings, the NLP, starts, solve, verification, results and the comparison.
 
-May import the base, model, sim and analysis layers; never study, report or cli.
+May import: the base, model, sim and analysis layers; never study, report or cli (nor yaml, matplotlib, argparse).
 """
 from __future__ import annotations
 
