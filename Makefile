@@ -29,6 +29,8 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_scenarios.py
 	$(BIN)/python bench/bench_sweep.py
 	$(BIN)/python bench/bench_assess.py
+	$(BIN)/python bench/bench_bound.py
+	$(BIN)/python bench/bench_response.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache
