@@ -185,7 +185,7 @@ def cvodes_floor(loop, gains, options, repeat):
     integrals as scaled extra states). All are called through CasADi's zero-copy buffers, like
     ``simulate``."""
     from dobtune import _casadi
-    from dobtune.sim.simulate import _BufferedCall
+    from dobtune.sim.loop import BufferedCall
 
     x, th, r, P = loop.symbols
     t = ca.SX.sym("t")
@@ -204,7 +204,7 @@ def cvodes_floor(loop, gains, options, repeat):
             inside = [float(g) for g in grid if a + 1e-12 < g < b - 1e-12] if on_grid else []
             F = _casadi.integrator(f"floor{i}", dae, a, inside + [b], reltol=options.reltol,
                                    abstol=options.abstol, max_num_steps=options.max_num_steps)
-            calls.append(_BufferedCall(F, np.arange(1, len(inside) + 2)))
+            calls.append(BufferedCall(F, np.arange(1, len(inside) + 2)))
 
         def run():
             xk = np.zeros(loop.nx)
@@ -214,7 +214,7 @@ def cvodes_floor(loop, gains, options, repeat):
 
         out[label] = best_of(run, repeat)[0]
     # what simulate itself runs: the integrals as scaled extra states (dobtune.sim.simulate.QUAD_SCALE)
-    calls = [_BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
+    calls = [BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
     z0 = np.zeros(calls[0].x0.size)
 
     def run_simulate_integrators():

@@ -2,9 +2,11 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -165,3 +167,23 @@ def test_report_progress_after_one_second_then_once_a_second():
         prog("stage", 1, 2)
     # the fake clock: 1.1 (first past 1 s), 2.1 (1 s later), 3.2; not 0.2, 0.9, 1.5, 2.05
     assert [ln.split("elapsed ")[1] for ln in buf.getvalue().splitlines()] == ["1 s", "2 s", "3 s"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["simulate", "--controller", "passive", "--t-end", "100", "--dt", "1e-5"],
+    ["tune", "--t-end", "100", "--dt", "1e-5"],
+    ["assess", "--t-end", "100", "--dt", "1e-5"],
+    ["bound", "--t-end", "3", "--dt", "2e-6"],
+])
+def test_cli_grid_guard_before_work(argv, capsys):
+    """The CLI refuses the grids a study file may not ask for (issue 9: t_end 100, dt 1e-5), with
+    one line and exit 2, before building anything: the count in the message is t_end/dt + 1."""
+    t0 = time.perf_counter()
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--dt" in err[0] and "1000000" in err[0]
+    t_end, dt = float(argv[argv.index("--t-end") + 1]), float(argv[argv.index("--dt") + 1])
+    if argv[0] == "bound":
+        dt /= 2
+    assert f"{math.floor(t_end / dt) + 1:.4g} samples" in err[0]
+    assert time.perf_counter() - t0 < 30  # against hangs only: nothing was simulated

@@ -297,3 +297,21 @@ def test_sigint_during_a_dask_run_then_rerun(study, reference, tmp_path):
             again = run_study(load_study(study), out, scheduler=client, progress=False)
     assert again["status"] == "complete"
     assert _stored(d)[0] == ref and _leftovers(d) == []
+
+
+def test_an_error_raised_after_a_signal_is_the_interrupt():
+    """Code interrupted inside C (CasADi re-raising from a callback, a SystemError from a C
+    function the handler interrupted) raises something else than Interrupted; after a real signal,
+    handling() turns whatever escapes into the interrupt (exit 143 here), never an error result."""
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.handling():
+            try:
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(5)  # the handler raises here
+            except interrupt.Interrupted:
+                pass
+            raise RuntimeError("rhs failed: KeyboardInterrupt")
+    assert info.value.exit_code == 143
+    with pytest.raises(RuntimeError):  # without a signal an error stays the error
+        with interrupt.handling():
+            raise RuntimeError("a real failure")

@@ -82,6 +82,12 @@ def handling():
         signal.signal(s, _handler)
     try:
         yield
+    except Exception:
+        # After a signal, whatever the interrupted code raised (CasADi re-raising from a callback,
+        # a SystemError from C code the handler interrupted) is the interrupt, not a result.
+        if _received is not None:
+            raise Interrupted(_received) from None
+        raise
     finally:
         for s, h in previous.items():
             signal.signal(s, h)

@@ -7,7 +7,7 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, _designs, _gains, _json_default,
-                                 _writable_folder, core_names, road_from_spec, sim_options)
+                                 _writable_folder, check_grid, core_names, road_from_spec, sim_options)
 from dobtune.cli.tables import RUNG_HEADER, _fmt, _rung_cells, format_table
 from dobtune.errors import InputError
 
@@ -105,6 +105,7 @@ def cmd_bound(args):
         limits = BoundLimits(args.travel_limit, args.force_limit, args.tire_load_rms_limit, args.tire_contact)
     if args.dt > args.t_end / 2:
         raise InputError(key="--dt", expected=f"at most half of --t-end ({args.t_end / 2:g} s)", found=repr(args.dt))
+    check_grid(args.t_end, args.dt / 2)  # the bound also solves on the halved grid
     try:
         out, _ = physical_bound(vehicle, road, limits, t_end=args.t_end, dt=args.dt)
     except BoundInfeasible as err:

@@ -183,10 +183,22 @@ def add_sim_options(parser, tolerances=True):
         parser.add_argument(option, **from_field(SimOptions, name, text, type=_positive(option)))
 
 
+def check_grid(t_end, dt):
+    """Refuse a horizon and step with more output samples than a study may ask for (the study
+    files' guard, :data:`dobtune.study.sweeps.MAX_SAMPLES`), before any work."""
+    from dobtune.study.sweeps import MAX_SAMPLES, samples
+
+    n = samples(t_end, dt)
+    if n > MAX_SAMPLES:
+        raise InputError(key="--dt", expected=f"at most {MAX_SAMPLES} output samples per signal "
+                         "(--t-end/--dt + 1; a larger --dt or a shorter --t-end)", found=f"{n:.4g} samples")
+
+
 def sim_options(args):
     """The :class:`~dobtune.sim.simulate.SimOptions` of :func:`add_sim_options`."""
     from dobtune.sim.simulate import SimOptions
 
+    check_grid(args.t_end, args.dt)
     with core_names():
         return SimOptions(t_end=args.t_end, dt=args.dt, reltol=args.reltol, abstol=args.abstol)
 
