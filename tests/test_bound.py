@@ -14,13 +14,13 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from dobtune import cli
-from dobtune.bound import BoundLimits, Discretisation, physical_bound, solve_bound
-from dobtune.design import Gains
-from dobtune.evaluation import evaluate
-from dobtune.road import ISO8608, Bump
-from dobtune.simulate import SimOptions
+from dobtune.analysis.bound import BoundLimits, Discretisation, physical_bound, solve_bound
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import evaluate
+from dobtune.model.road import ISO8608, Bump
+from dobtune.sim.simulate import SimOptions
 from dobtune.study import _Checker, ROAD, make_road
-from dobtune.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle
 
 CAR = Vehicle()
 DT = 5e-3  # coarse knots keep the QPs small; the CLI default is 1e-3
@@ -71,7 +71,7 @@ def test_passive_discretisation_matches_cvodes():
     """u = 0 on the exact discretisation agrees with the project's CVODES passive simulation of the
     bump, which uses the true road instead of its interpolant on the knots: the difference is the
     interpolation's O(dt^2) (4e-5 relative at 1e-3 s, a quarter of it at 5e-4 s)."""
-    ref = evaluate("passive", Gains(), "physical", "nominal", CAR, options=SimOptions(dt=5e-4)).metrics
+    ref = evaluate("passive", Gains(), "physical", observer="nominal", vehicle=CAR, options=SimOptions(dt=5e-4)).metrics
     errors = []
     for n in (3000, 6000):
         t = np.linspace(0.0, 3.0, n + 1)

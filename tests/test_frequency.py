@@ -1,6 +1,6 @@
 """Frequency response and stationary ISO 8608 metrics (frequency.py, `dobtune response`,
 `simulate --stationary`) against independent references: the closed loop typed by hand from
-DESIGN section 1 (conftest.HandLoop) evaluated as C (sI - A)^-1 B + D, the
+docs/design.md section 1 (conftest.HandLoop) evaluated as C (sI - A)^-1 B + D, the
 passive car's invariant point Kt/Mb at sqrt(Kt/Mus), the ISO 2631-1 Wk weighting typed as a
 complex product, a Lyapunov equation (scipy) for the white road velocity, the road's own sum of
 sinusoids, CVODES simulations and central finite differences."""
@@ -13,12 +13,13 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
-from dobtune import cli, frequency as fr
-from dobtune.design import Gains
-from dobtune.evaluation import build_loop
-from dobtune.road import ISO8608
-from dobtune.simulate import SimOptions
-from dobtune.vehicle import Vehicle
+from dobtune import cli
+from dobtune.analysis import frequency as fr
+from dobtune.model.design import Gains
+from dobtune.sim.evaluation import build_loop
+from dobtune.model.road import ISO8608
+from dobtune.sim.simulate import SimOptions
+from dobtune.model.vehicle import Vehicle
 
 TUNED = Gains((0.5, 0.5, 0.5, 0.5), (33.88, 2829.0), (0.2181, 54.64))
 FREQS = np.geomspace(0.2, 80.0, 20)
@@ -182,7 +183,7 @@ def test_simulated_road_response_is_steady_state_of_transmissibility(designs, pa
     transient (t >= 5 s) every output equals the sum of the sinusoids through H to 0.5% of its
     RMS, and the mean square over [5, 10] s agrees to 0.5%."""
     e, m = designs[name]
-    loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, ROAD, weighting="wk")
+    loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, road=ROAD, weighting="wk")
     tr = loop.simulate(e.gains, SimOptions(t_end=10.0, dt=2e-3))
     keep = tr.time >= 5.0
     ref = _steady_sum(m, ROAD, tr.time[keep])
@@ -205,7 +206,7 @@ def test_stationary_against_60s_simulation(designs, paper_car):
     +10.6%); it is held to 15%."""
     for name in ("passive", "dobc"):
         e, m = designs[name]
-        loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, ROAD, weighting="wk")
+        loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, road=ROAD, weighting="wk")
         tr = loop.simulate(e.gains, SimOptions(t_end=60.0, dt=1e-3))
         st = fr.stationary_rms(m, ROAD)
         for k, q in QUADS.items():

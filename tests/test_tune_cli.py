@@ -2,7 +2,7 @@
 
 Numbers in the JSON are checked against independent references: the exact LTI response of the
 reported gains (conftest: matrix exponential of the hand-assembled loop), the passive car's exact
-metrics, and omega / n_j typed from DESIGN.md for the theorem's conditions. The default-suite
+metrics, and omega / n_j typed from docs/design.md for the theorem's conditions. The default-suite
 runs use reduced budgets (--starts 0: only the paper's-gains start; fewer iterations); the
 full default run is the slow acceptance test.
 
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from dobtune import cli
-from dobtune.design import Design, Gains
+from dobtune.model.design import Design, Gains
 
 METRICS = {"acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms"}

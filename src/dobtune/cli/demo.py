@@ -1,0 +1,24 @@
+"""`make demo`: run studies/paper_reproduction.yaml and show where its report is."""
+import os
+import sys
+
+from dobtune.cli import main as cli_main
+
+STUDY = os.path.join("studies", "paper_reproduction.yaml")
+
+
+def main(argv=None):
+    args = list(argv if argv is not None else sys.argv[1:])
+    code = cli_main(["run", STUDY, *args])
+    table = os.path.join("results", "paper_reproduction", "report", "comparison.md")
+    if code == 0 and os.path.exists(table):
+        print()
+        with open(table, encoding="utf-8") as fh:
+            print(fh.read())
+        print(f"full report (tables in CSV, Markdown, LaTeX, JSON; figures in PNG and PDF): "
+              f"{os.path.dirname(table)}/")
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""One design on one car and road: derive, judge, simulate. What the CLI and the runner call."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from dobtune import __version__
+from dobtune._casadi import CASADI_VERSION
+from dobtune.model.design import Design, Gains
+from dobtune.sim.metrics import GAIN_CAP, assess
+from dobtune.model.road import Bump
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+from dobtune.model.vehicle import Vehicle
+
+
+@dataclass
+class Evaluation:
+    """A judged design and the settings that produced it.
+
+    Attributes
+    ----------
+    controller, coordinates, observer : str
+    gains : Gains
+    theorem_conditions : bool or None
+    assessment : Assessment
+    loop : ClosedLoop
+    options : SimOptions
+    """
+
+    controller: str
+    coordinates: str
+    observer: str
+    gains: Gains
+    theorem_conditions: bool | None
+    assessment: object
+    loop: object
+    options: SimOptions
+
+    @property
+    def realizable(self):
+        return self.assessment.realizable
+
+    @property
+    def metrics(self):
+        return self.assessment.metrics
+
+    @property
+    def label(self):
+        if self.controller == "passive":
+            return "passive"
+        return f"{self.controller} ({self.coordinates})"
+
+    def gains_dict(self):
+        """Gains the controller uses; None for those it does not (passive uses none, backstepping only c)."""
+        g = self.gains.as_dict()
+        if self.controller == "passive":
+            return {"c": None, "lambda": None, "epsilon": None}
+        if self.controller == "backstepping":
+            return {"c": g["c"], "lambda": None, "epsilon": None}
+        return {k: [v if v != float("inf") else "inf" for v in vals] for k, vals in g.items()}
+
+    def as_dict(self):
+        """The `dobtune simulate --json` object (a contract: extend, never rename)."""
+        a = self.assessment
+        d = self.loop.design
+        return {
+            "controller": self.controller,
+            "coordinates": self.coordinates,
+            "observer": self.observer if d.uses_observer else None,
+            "gains": self.gains_dict(),
+            "theorem_conditions": self.theorem_conditions,
+            "young_counts": list(d.young_counts) if d.young_counts else None,
+            "omega": d.coordinates.omega,
+            "realizable": bool(a.realizable),
+            "reason": a.reason,
+            "diagnostics": a.diagnostics.as_dict(),
+            "metrics": a.metrics,
+            "check": a.check,
+            "settings": {"simulation": self.options.as_dict(), "road": self.loop.road.describe(),
+                         "vehicle": self.loop.plant.to_mapping(), "integrator": "cvodes",
+                         "dobtune": __version__, "casadi": CASADI_VERSION},
+        }
+
+
+def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer="nominal",
+             vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP, plant=None,
+             weighting=None):
+    """Derive a controller, judge whether it can be computed, and simulate it if so.
+
+    Parameters
+    ----------
+    controller : {'passive', 'backstepping', 'dobc'}
+    gains : Gains, optional
+        Defaults to the paper's (c_i = 40, lambda_j = 200, eps_j = 0.001).
+    coordinates : {'physical', 'scaled'}
+    observer : {'nominal', 'printed'}
+    vehicle : Vehicle, optional
+        Defaults to the published car.
+    road : Road, optional
+        Defaults to the paper's bump.
+    options : SimOptions, optional
+    omega : float, optional
+        Time scale of scaled coordinates, rad/s.
+    gain_cap : float
+        Refuse designs whose largest feedback gain exceeds this.
+    plant : Vehicle, optional
+        The car that is driven, when it differs from the one the law is designed for.
+    weighting : {None, 'wk'}
+        Append the ISO 2631-1 Wk filter and report ``acc_wk_rms``.
+
+    Returns
+    -------
+    Evaluation
+    """
+    vehicle = vehicle or Vehicle()
+    gains = gains or Gains()
+    options = options or SimOptions()
+    loop = build_loop(controller, coordinates, observer, vehicle, road=road, omega=omega, plant=plant,
+                      weighting=weighting)
+    a = assess(loop, gains, options, gain_cap=gain_cap)
+    return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
+                      loop, options)
+
+
+def build_loop(controller, coordinates, observer, vehicle, *, road=None, omega=None, plant=None,
+               weighting=None):
+    """The :class:`~dobtune.sim.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
+    :func:`evaluate` simulates and the frequency analysis linearises)."""
+    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
+    return ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)

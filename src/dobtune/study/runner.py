@@ -1,0 +1,408 @@
+"""Executing a study's points: serially, in a local process pool, or on a Dask cluster.
+
+Each finished point is written at once, atomically (temporary file, fsync, rename), as
+``points/<hash>.json`` where the hash is that of the point's resolved configuration. A rerun
+skips points whose file exists with the same hash, so an interrupted run loses no finished
+point and leaves no partial file.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from dobtune import __version__
+from dobtune._casadi import CASADI_VERSION
+from dobtune._files import PACKAGE_DIR, temporary_beside
+from dobtune.errors import InputError
+from dobtune.interrupt import process_pool
+from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
+
+RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
+TMP_PREFIX = ".tmp-"
+
+
+def remove_partial_files(*folders):
+    """Delete temporary files an earlier run left when it was killed mid-write."""
+    for folder in folders:
+        if not os.path.isdir(folder):
+            continue
+        for name in os.listdir(folder):
+            if name.startswith(TMP_PREFIX):
+                try:
+                    os.unlink(os.path.join(folder, name))
+                except OSError:
+                    pass
+
+
+def atomic_write(path, text):
+    """Write text to path so that a reader sees the old file or the whole new one, never part."""
+    fd, tmp = temporary_beside(path, TMP_PREFIX)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
+    """Run one point (in any process). Returns its :class:`~dobtune.study.records.PointResult`.
+
+    Parameters
+    ----------
+    objects : dict
+        From :meth:`dobtune.study.Point.build` (picklable dataclasses).
+    controller : dict
+        The point's controller block.
+    meta : dict
+        ``PointSpec.to_dict()`` of the point (hash, labels and configuration).
+    tune_jobs : int
+        Processes for a tuned point's starts.
+    progress : callable, optional
+        ``progress(k, n, StartResult)`` after each start of a tuned point.
+    """
+    t0 = time.perf_counter()
+    try:
+        res = _execute(objects, controller, meta, tune_jobs, progress)
+    except Exception as err:  # noqa: BLE001 - a point that crashes is recorded, the run goes on
+        res = PointResult.failed(PointSpec.from_dict(meta), f"{type(err).__name__}: {err}"[:2000])
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
+def _execute(objects, controller, meta, tune_jobs, progress=None):
+    from dobtune.model.design import Gains
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.tune import tune
+
+    spec = PointSpec.from_dict(meta)
+    kind = controller["type"]
+    if "problem" not in objects:
+        ev = evaluate(kind, objects["gains"], objects["coordinates"], observer=controller["observer"],
+                      vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
+                      omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
+                      plant=objects.get("plant"),
+                      weighting=objects.get("weighting"))
+        return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
+                           result=_clean(ev.as_dict()),
+                           trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory))
+    pb = objects["problem"]
+    settings = replace(objects["settings"], jobs=tune_jobs)
+    res = tune(pb, settings, progress=progress,
+               extra_starts=[objects.get("initial")] if objects.get("initial") else None)
+    tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
+    robust = bool(objects.get("evaluate_on"))
+    everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
+                  if robust else None)
+    paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
+                     options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
+                     weighting=objects.get("weighting"))
+    paper_doc = paper.as_dict()
+    paper_doc["trajectory"] = _trajectory(paper.assessment.trajectory)
+    return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,
+                       result=_clean(res.as_dict()), paper=_clean(paper_doc),
+                       trajectory=TrajectoryRecord.from_trajectory(tr),
+                       scenario_evaluations=None if everywhere is None else _clean(everywhere))
+
+
+def _trajectory(traj):
+    rec = TrajectoryRecord.from_trajectory(traj)
+    return None if rec is None else rec.to_dict()
+
+
+def _evaluate_everywhere(problem, gains, scenarios, weighting):
+    """A tuned design on every scenario of the study (robust points): name, status, metrics."""
+    from dataclasses import replace as _replace
+
+    from dobtune.tune import evaluate_scenarios
+
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.tune import scenario_objective
+
+    pb = _replace(problem, scenarios=tuple(scenarios), warm_start=None)
+    out = []
+    for sc, ev in zip(scenarios, evaluate_scenarios(pb, gains, weighting=weighting)):
+        passive = evaluate("passive", vehicle=pb.vehicle, plant=sc.vehicle, road=sc.road,
+                           options=pb.options, weighting=weighting)
+        obj = (scenario_objective(pb, ev.assessment.trajectory, passive.assessment.trajectory)
+               if ev.realizable and passive.realizable else None)
+        out.append({"name": sc.name, "vehicle": sc.vehicle.to_mapping(), "road": sc.road.describe(),
+                    "status": "simulated" if ev.realizable else "refused", "reason": ev.assessment.reason,
+                    "metrics": ev.metrics, "objective": obj})
+    return out
+
+
+def _git_commit():
+    try:
+        r = subprocess.run(["git", "-C", PACKAGE_DIR, "rev-parse", "HEAD"], capture_output=True, text=True,
+                           timeout=5)
+        return r.stdout.strip() or None if r.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _now():
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+class Progress:
+    """A progress line on stderr: points done of total, the current point, ETA.
+
+    The ETA is the mean time of the points computed in this run times the points left: cached
+    points (finished earlier) take no time and are not counted in the rate. ``clock`` (default
+    ``time.perf_counter``) is injectable for tests.
+    """
+
+    def __init__(self, total, stream=None, enabled=True, clock=None):
+        self.clock = clock or time.perf_counter
+        self.total, self.done, self.cached = total, 0, 0
+        self.t0 = self.t_rate = self.clock()  # t_rate: when computing (not reading cache) began
+        self.stream = stream or sys.stderr
+        self.enabled = enabled
+        self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+
+    def eta(self):
+        """Seconds left (None before any point was computed in this run)."""
+        computed = self.done - self.cached
+        if computed <= 0:
+            return None if self.done < self.total else 0.0
+        return (self.clock() - self.t_rate) / computed * (self.total - self.done)
+
+    def start_done(self, label, k, n, result):
+        """A line for a finished start inside a tuned point: start k of n, objective, seconds."""
+        if not self.enabled:
+            return
+        obj = f"{result.objective:.5g}" if math.isfinite(result.objective) else "-"
+        print(f"  {label}: start {k} of {n} done: {result.status}, objective {obj}, "
+              f"{result.seconds:.1f} s", file=self.stream, flush=True)
+
+    def _bar(self, width=24):
+        frac = self.done / self.total if self.total else 1.0
+        n = int(round(frac * width))
+        return "[" + "#" * n + "-" * (width - n) + "]"
+
+    def update(self, label, status, skipped=False):
+        self.done += 1
+        if skipped:
+            self.cached += 1
+            if self.done == self.cached:  # nothing computed yet: the rate clock starts after it
+                self.t_rate = self.clock()
+        if not self.enabled:
+            return
+        elapsed = self.clock() - self.t0
+        eta = self.eta()
+        what = "cached" if skipped else status
+        line = (f"{self._bar()} {self.done}/{self.total} {label}: {what}  "
+                f"elapsed {elapsed:.0f} s, ETA {'?' if eta is None else f'{eta:.0f}'} s")
+        print(line, file=self.stream, flush=True)
+
+
+def results_dir(out_root, study_name):
+    """results/<study>, refusing anything that would land outside the results root."""
+    root = os.path.realpath(out_root)
+    target = os.path.realpath(os.path.join(root, study_name))
+    if os.path.dirname(target) != root:
+        raise InputError(key="name", expected="a plain folder name", found=repr(study_name))
+    return target
+
+
+def _load_existing(path, h):
+    """The stored result of point ``h`` (None if absent, unreadable or another point's)."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+        return PointResult.from_dict(doc) if doc.get("hash") == h else None
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+
+
+def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, progress=True):
+    """Run every point of ``study``; returns the manifest (dict).
+
+    Parameters
+    ----------
+    study : Study
+    out_root : str
+        Results root; the study writes to ``out_root/<study name>/``.
+    jobs : int
+        Local worker processes (ignored with ``scheduler``).
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``), or a
+        ``distributed.Client`` / ``LocalCluster`` object.
+    force : bool
+        Recompute points already finished.
+    """
+    import yaml
+
+    points = study.points()
+    out = results_dir(out_root, study.name)
+    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
+    pdir = os.path.join(out, "points")
+    os.makedirs(pdir, exist_ok=True)
+    remove_partial_files(out, pdir, os.path.join(out, "report"))
+    atomic_write(os.path.join(out, "study.resolved.yaml"),
+                 yaml.safe_dump(_clean(study.resolved()), sort_keys=False))
+    manifest = {
+        "study": study.name, "source": os.path.abspath(study.source), "study_hash": study.hash(),
+        "dobtune": __version__, "casadi": CASADI_VERSION, "numpy": np.__version__,
+        "python": platform.python_version(), "git_commit": _git_commit(),
+        "seeds": sorted({p.doc["solver"]["seed"] for p in points if p.tuned}),
+        "started": _now(), "finished": None, "status": "running",
+        "points": [{"hash": p.hash, "label": p.label, "status": "pending",
+                    "file": f"points/{p.hash}.json", "case": p.case, "overrides": _clean(p.overrides),
+                    "scenario": p.scenario["name"], "controller": p.controller["name"]}
+                   for p in points],
+    }
+    index = {}
+    for i, p in enumerate(points):
+        index.setdefault(p.hash, []).append(i)  # identical points share one file
+
+    def save_manifest():
+        write_manifest(out, manifest)
+
+    bar = Progress(len(points), enabled=progress)
+    todo = []
+    seen = set()
+    for p in points:
+        path = os.path.join(pdir, f"{p.hash}.json")
+        if p.hash in seen:
+            continue
+        seen.add(p.hash)
+        stored = None if force else _load_existing(path, p.hash)
+        if stored is not None and stored.status == "error":
+            stored = None  # a point that crashed is retried on the next run
+        if stored is not None:
+            for i in index[p.hash]:
+                manifest["points"][i]["status"] = stored.status
+                bar.update(points[i].label, stored.status, skipped=True)
+        else:
+            todo.append(p)
+
+    def finish(p, res):
+        atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(res.to_dict()))
+        for i in index[p.hash]:
+            manifest["points"][i]["status"] = res.status
+        save_manifest()
+        for i in index[p.hash]:
+            bar.update(points[i].label, res.status)
+
+    def payload(p):
+        return p.objects, p.controller, PointSpec.from_point(p, study.name).to_dict()
+
+    try:
+        save_manifest()
+        if client is not None:
+            _run_dask(todo, payload, finish, client)
+        elif jobs > 1 and len(todo) > 1:
+            _run_pool(todo, payload, finish, jobs, pdir)
+        else:
+            # one point at a time: the point's starts use the --jobs processes
+            for p in todo:
+                finish(p, execute_point(*payload(p), tune_jobs=jobs,
+                                        progress=lambda k, n, r, lab=p.label: bar.start_done(lab, k, n, r)))
+    except KeyboardInterrupt:  # Ctrl-C, SIGTERM (interrupt.Interrupted): the pool is gone already
+        mark_interrupted(out, manifest)
+        raise
+    finally:
+        if own_client:
+            client.close()
+    manifest["status"] = "complete"
+    manifest["finished"] = _now()
+    save_manifest()
+    manifest["dir"] = out
+    return manifest
+
+
+def write_manifest(out, manifest):
+    """Write ``out/manifest.json`` atomically (without the in-memory ``dir`` key)."""
+    doc = {k: v for k, v in manifest.items() if k != "dir"}
+    atomic_write(os.path.join(out, "manifest.json"), json.dumps(doc, indent=2))
+
+
+def mark_interrupted(out, manifest):
+    """Record that a run (or the report after it) was stopped: status 'interrupted', finished now."""
+    manifest["status"] = "interrupted"
+    manifest["finished"] = _now()
+    write_manifest(out, manifest)
+
+
+def _execute_to_file(folder, objects, controller, meta):
+    """In a pool worker: run one point and leave its document in a temporary file of ``folder``;
+    returns the file's path. A result of several 100 kB sent through the pool's pipe could be
+    cut by the SIGTERM that stops the pool, and the parent would then wait forever for its end;
+    a path is one small write."""
+    res = execute_point(objects, controller, meta)
+    fd, tmp = temporary_beside(os.path.join(folder, f"{meta['hash']}.json"), TMP_PREFIX)
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        json.dump(res.to_dict(), fh)
+    return tmp
+
+
+def _take(path):
+    """The result a pool worker left in ``path`` (which is then removed)."""
+    with open(path, encoding="utf-8") as fh:
+        doc = json.load(fh)
+    os.unlink(path)
+    return PointResult.from_dict(doc)
+
+
+def _run_pool(todo, payload, finish, jobs, folder):
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    try:
+        with process_pool(min(jobs, len(todo))) as ex:
+            futs = {ex.submit(_execute_to_file, folder, *payload(p)): p for p in todo}
+            pending = set(futs)
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    finish(futs[f], _take(f.result()))
+    except BaseException:
+        remove_partial_files(folder)  # results never taken; the workers are gone
+        raise
+
+
+def _dask_client(scheduler):
+    """(client, whether we own it) for a scheduler address or an existing Client/cluster,
+    connected before anything is written; a missing extra or an unreachable scheduler is bad
+    input (one line, exit 2)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError(key="--scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
+                         found="dask.distributed is not installed") from None
+    if not (isinstance(scheduler, str) or not hasattr(scheduler, "submit")):
+        return scheduler, False
+    try:
+        return Client(scheduler, timeout=20), True
+    except (OSError, ValueError) as err:  # unreachable, or not an address
+        raise InputError(key="--scheduler", expected="a reachable Dask scheduler",
+                         found=f"{scheduler!r} ({str(err).splitlines()[0][:120]})") from None
+
+
+def _run_dask(todo, payload, finish, client):
+    from distributed import as_completed
+
+    futs = {client.submit(execute_point, *payload(p), pure=False): p for p in todo}
+    try:
+        for f in as_completed(list(futs)):
+            finish(futs[f], f.result())
+    except BaseException:
+        # a point still running on a worker finishes there, but nothing stores its result
+        client.cancel(list(futs), force=True)
+        raise
