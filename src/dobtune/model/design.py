@@ -44,6 +44,14 @@ class ControllerFamily:
         Default design coordinates when the gains are tuned and when they are given.
     doc : str
         One line for help texts.
+    uses_observer : bool
+        Whether the law is fed the disturbance estimates d_hat (the loop then carries the observer).
+    synthesize : callable or None
+        ``synthesize(design, y, d_hat, gains) -> (u, aux[3], young_counts)``: the law as CasADi
+        expressions (None: u = 0, the passive car).
+    unused : tuple of (name, value)
+        Values given to the gains the law ignores (they enter no expression; they keep the gain
+        vector computable, e.g. eps = inf, no Young's term).
     """
 
     name: str
@@ -52,6 +60,15 @@ class ControllerFamily:
     tuned_coordinates: str
     fixed_coordinates: str
     doc: str
+    uses_observer: bool = False
+    synthesize: object = None
+    unused: tuple = ()
+
+    def gain_groups(self):
+        """{'c' | 'lambda' | 'epsilon': whether the law uses that group of gains}."""
+        return {"c": any(g.startswith("c") for g in self.gains),
+                "lambda": any(g.startswith("lambda") for g in self.gains),
+                "epsilon": any(g.startswith("eps") for g in self.gains)}
 
     def default_coordinates(self, tuned):
         """The design coordinates used when none are given."""
@@ -60,12 +77,20 @@ class ControllerFamily:
 
 #: The controller registry: every family the tool knows, by name. Adding a family is one module
 #: (its law) and one entry here (see docs/architecture.md).
+def _recursion(design, y, dhat, theta):
+    return design._synthesize(y, dhat, theta)
+
+
 CONTROLLERS = {
     "passive": ControllerFamily("passive", (), False, "physical", "physical", "u = 0: the passive car"),
     "backstepping": ControllerFamily("backstepping", GAIN_NAMES[:4], True, "physical", "physical",
-                                     "the conventional backstepping-like law, paper eq. (33)"),
+                                     "the conventional backstepping-like law, paper eq. (33)",
+                                     synthesize=_recursion,
+                                     unused=(("lambda1", 1.0), ("lambda2", 1.0),
+                                             ("eps1", math.inf), ("eps2", math.inf))),
     "dobc": ControllerFamily("dobc", GAIN_NAMES, True, "scaled", "physical",
-                             "the proposed disturbance-observer-based law, paper eq. (23)"),
+                             "the proposed disturbance-observer-based law, paper eq. (23)",
+                             uses_observer=True, synthesize=_recursion),
 }
 #: names of the families that can be tuned
 TUNABLE = tuple(n for n, f in CONTROLLERS.items() if f.tunable)
@@ -176,14 +201,15 @@ class Design:
             raise InputError(key="controller", expected=" | ".join(CONTROLLERS), found=repr(controller))
         self.vehicle, self.controller = vehicle, controller
         self.coordinates = Coordinates(vehicle, coordinates, omega)
-        self.uses_observer = controller == "dobc"
+        family = CONTROLLERS[controller]
+        self.uses_observer = family.uses_observer
         y = ca.SX.sym("y", 4)
         dhat = ca.SX.sym("dhat", 2)
         theta = ca.SX.sym("gains", len(GAIN_NAMES))
-        if controller == "passive":
+        if family.synthesize is None:
             u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
         else:
-            u, aux, counts = self._synthesize(y, dhat, theta)
+            u, aux, counts = family.synthesize(self, y, dhat, theta)
         self.young_counts = counts
         self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
         self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])

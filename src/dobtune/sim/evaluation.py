@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 from dobtune import __version__
 from dobtune._casadi import CASADI_VERSION
-from dobtune.model.design import Design, Gains
+from dobtune.model.design import CONTROLLERS, Design, Gains
 from dobtune.sim.metrics import GAIN_CAP, assess
 from dobtune.model.road import Bump
 from dobtune.sim.simulate import ClosedLoop, SimOptions
@@ -45,18 +45,15 @@ class Evaluation:
 
     @property
     def label(self):
-        if self.controller == "passive":
-            return "passive"
+        if not CONTROLLERS[self.controller].gains:  # no gains, no design coordinates
+            return self.controller
         return f"{self.controller} ({self.coordinates})"
 
     def gains_dict(self):
         """Gains the controller uses; None for those it does not (passive uses none, backstepping only c)."""
-        g = self.gains.as_dict()
-        if self.controller == "passive":
-            return {"c": None, "lambda": None, "epsilon": None}
-        if self.controller == "backstepping":
-            return {"c": g["c"], "lambda": None, "epsilon": None}
-        return {k: [v if v != float("inf") else "inf" for v in vals] for k, vals in g.items()}
+        used = CONTROLLERS[self.controller].gain_groups()
+        return {k: [v if v != float("inf") else "inf" for v in vals] if used[k] else None
+                for k, vals in self.gains.as_dict().items()}
 
     def as_dict(self):
         """The `dobtune simulate --json` object (a contract: extend, never rename)."""

@@ -8,7 +8,7 @@ import json
 import math
 import numbers
 
-from dobtune import GAIN_NAMES
+from dobtune.model.design import CONTROLLERS
 from dobtune.study.schema import ROAD_TYPES, VEHICLE, _str
 
 class _Checker:
@@ -232,7 +232,7 @@ def _semantics(doc, chk):
         for g, b in (tune.get("bounds") or {}).items():
             if b is not None and not b[0] < b[1]:
                 chk.add(["controllers", i, "tune", "bounds", g], "low < high", _show(b))
-        used = {"passive": (), "backstepping": GAIN_NAMES[:4], "dobc": GAIN_NAMES}[t]
+        used = CONTROLLERS[t].gains if t in CONTROLLERS else ()
         for part in ("bounds", "fixed", "initial"):
             for g in (tune.get(part) or {}):
                 if g not in used:
@@ -252,5 +252,6 @@ def _semantics(doc, chk):
                     chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
                             _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
         gains = c.get("gains") or {}
-        if t == "backstepping" and (gains.get("lambda") is not None or gains.get("epsilon") is not None):
+        groups = CONTROLLERS[t].gain_groups() if t in CONTROLLERS else {}
+        if groups.get("c") and any(gains.get(k) is not None and not groups[k] for k in ("lambda", "epsilon")):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")

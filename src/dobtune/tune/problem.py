@@ -171,8 +171,7 @@ class TuningProblem:
     def base_vector(self):
         """The full gain vector with fixed values (free ones at the paper's value)."""
         v = dict(zip(GAIN_NAMES, PAPER_GAINS))
-        if self.controller == "backstepping":
-            v.update({"lambda1": 1.0, "lambda2": 1.0, "eps1": math.inf, "eps2": math.inf})
+        v.update(dict(CONTROLLERS[self.controller].unused))
         v.update(dict(self.fixed))
         return np.array([v[n] for n in GAIN_NAMES], dtype=float)
 
