@@ -100,8 +100,27 @@ class Road:
         raise NotImplementedError
 
 
+class _OneEvent(Road):
+    """A road flat but for one event on [start, start + span]: the event is one integrator piece,
+    its step bounded by a quarter of the span."""
+
+    _span_field = None  # the name of the field holding the event's length, s
+
+    def _check(self):
+        _finite("height", self.height)
+        _finite("start", self.start, minimum=0.0)
+        _finite(self._span_field, getattr(self, self._span_field), positive=True)
+
+    @property
+    def breakpoints(self):
+        return (float(self.start), float(self.start + getattr(self, self._span_field)))
+
+    def max_step(self, i):
+        return getattr(self, self._span_field) / 4 if i == 1 else math.inf
+
+
 @dataclass(frozen=True)
-class Bump(Road):
+class Bump(_OneEvent):
     """The paper's isolated bump: r = h/2*(1 - cos(2*pi*(t - start)/duration)) on [start, start+duration).
 
     With the defaults (h = 0.05 m, start 0.5 s, duration 0.25 s) this is the paper's
@@ -120,18 +139,10 @@ class Bump(Road):
     height: float = param(0.05, unit="m", doc="bump peak height")
     start: float = param(0.5, unit="s", doc="time the bump starts")
     duration: float = param(0.25, unit="s", doc="bump duration")
+    _span_field = "duration"
 
     def __post_init__(self):
-        _finite("height", self.height)
-        _finite("start", self.start, minimum=0.0)
-        _finite("duration", self.duration, positive=True)
-
-    @property
-    def breakpoints(self):
-        return (float(self.start), float(self.start + self.duration))
-
-    def max_step(self, i):
-        return self.duration / 4 if i == 1 else math.inf
+        self._check()
 
     def piece(self, i, t):
         if i == 1:
@@ -261,24 +272,16 @@ class ISO8608(Road):
 
 
 @dataclass(frozen=True)
-class SmoothStep(Road):
+class SmoothStep(_OneEvent):
     """A step of ``height`` m rising over ``rise`` s from ``start`` s with a C2 quintic."""
 
     height: float = param(0.05, unit="m", doc="step height")
     start: float = param(0.5, unit="s", doc="time the step starts")
     rise: float = param(0.05, unit="s", doc="rise time (C2 quintic)")
+    _span_field = "rise"
 
     def __post_init__(self):
-        _finite("height", self.height)
-        _finite("start", self.start, minimum=0.0)
-        _finite("rise", self.rise, positive=True)
-
-    @property
-    def breakpoints(self):
-        return (float(self.start), float(self.start + self.rise))
-
-    def max_step(self, i):
-        return self.rise / 4 if i == 1 else math.inf
+        self._check()
 
     def piece(self, i, t):
         if i == 0:
