@@ -208,3 +208,28 @@ def test_aggregate_output_and_its_gradient(loop, paper_car):
     np.testing.assert_allclose(k1, k2, rtol=1e-12)
     assert np.all(k1 > 0.05)  # real peaks: 5 % of the scales or more
     assert _row_rel(J1, J2) <= 1e-8
+
+
+def test_one_meaning_per_output(loop, paper_car):
+    """The three simulations each return one thing: states, signals or aggregates; each equals
+    what the general callback gives for the same request, bit for bit."""
+    from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
+
+    cars = _cars(paper_car, 1)
+    opts = SimOptions(t_end=1.0, dt=1e-2)
+    theta = np.array(GAINS.vector(), dtype=float)
+    names = ("travel", "force")
+    scales = np.ones((2, 1))
+    pairs = [(StateSimulation(loop, opts, cars, quads=("acc",)),
+              DifferentiableSimulation(loop, opts, cars, quads=("acc",)), "X"),
+             (SignalSimulation(loop, opts, cars, names, quads=("acc",)),
+              DifferentiableSimulation(loop, opts, cars, quads=("acc",), signals=names), "Y"),
+             (AggregateSimulation(loop, opts, cars, names, 50.0, scales, quads=("acc",)),
+              DifferentiableSimulation(loop, opts, cars, quads=("acc",), signals=names,
+                                       aggregate=(50.0, scales)), "KS")]
+    for new, old, first in pairs:
+        assert new.name_out(0) == first
+        for a, b in zip(new(theta), old(theta)):
+            assert np.array_equal(np.array(a), np.array(b))
+    with pytest.raises(ValueError):
+        SignalSimulation(loop, opts, cars, ())

@@ -15,6 +15,10 @@ class DifferentiableSimulation(_casadi.GainsCallback):
     """gains -> (X [nx, N*K], Q [nq, K]) for K cars from rest, as a CasADi function whose
     Jacobian is computed by CVODES integrating the forward sensitivity equations.
 
+    Build one of its three kinds, each with one meaning per output: :class:`StateSimulation`
+    (states), :class:`SignalSimulation` (named signals) and :class:`AggregateSimulation` (their KS
+    aggregates); the options below are what those pass on.
+
     The same layout as ``ClosedLoop.symbolic(..., family=True).map(K)``: X holds the states on
     the grid car after car, Q the quadratures at T (those named in ``quads``, default all).
     With ``signals`` (names from :data:`SIGNALS`), the first output holds those signals
@@ -256,3 +260,37 @@ class _SimulationJacobian(_casadi.GainsCallback):
 
     def _outputs(self, theta):
         return self.sim.jacobian_blocks(theta)
+
+
+class StateSimulation(DifferentiableSimulation):
+    """gains -> (X [nx, N*K]: the closed loop's states on the grid, car after car; Q [nq, K]).
+
+    One meaning per output: what :class:`DifferentiableSimulation` returns without ``signals``.
+    """
+
+    def __init__(self, loop, options, cars, *, quads=None, name="closed_loop_sim"):
+        super().__init__(loop, options, cars, quads=quads, name=name)
+
+
+class SignalSimulation(DifferentiableSimulation):
+    """gains -> (Y [len(signals), N*K]: the named signals on the grid, car after car; Q [nq, K]).
+
+    The signals must be linear in [x; r] (the closed loop's ``signal_matrix_family``).
+    """
+
+    def __init__(self, loop, options, cars, signals, *, quads=None, name="closed_loop_sim"):
+        if not signals:
+            raise ValueError("a SignalSimulation needs at least one signal")
+        super().__init__(loop, options, cars, quads=quads, signals=signals, name=name)
+
+
+class AggregateSimulation(DifferentiableSimulation):
+    """gains -> (KS [len(signals), K]: the Kreisselmeier-Steinhauser aggregate over the grid of
+    each signal / scale, per car; Q [nq, K]). ``scales`` is [len(signals), K]; ``rho`` the KS
+    sharpness (the aggregate bounds the grid maximum from above within log(2N)/rho)."""
+
+    def __init__(self, loop, options, cars, signals, rho, scales, *, quads=None, name="closed_loop_sim"):
+        if not signals:
+            raise ValueError("an AggregateSimulation needs at least one signal")
+        super().__init__(loop, options, cars, quads=quads, signals=signals, aggregate=(rho, scales),
+                         name=name)

@@ -24,7 +24,8 @@ from dobtune.errors import SimulationError
 from dobtune.model.design import Design
 from dobtune.model.vehicle import car_vector
 from dobtune.sim.evaluation import evaluate
-from dobtune.sim.simulate import ClosedLoop, DifferentiableSimulation
+from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
+from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.problem import THEOREM_MARGIN
 from dobtune.tune.results import StartResult
 from dobtune.tune.settings import SolverSettings
@@ -165,9 +166,13 @@ class TuningNLP:
             # or directly their KS aggregates
             agg = ((settings.ks_rho, [[limit(nm, k) for k in ks] for nm in snames])
                    if ks_inside else None)
-            Fm = DifferentiableSimulation(loop, sim_opts, np.array(cars), quads=qnames,
-                                          signals=snames if Cf is not None else None,
-                                          aggregate=agg)
+            cars_array = np.array(cars)
+            if agg is not None:
+                Fm = AggregateSimulation(loop, sim_opts, cars_array, snames, *agg, quads=qnames)
+            elif Cf is not None and snames:
+                Fm = SignalSimulation(loop, sim_opts, cars_array, snames, quads=qnames)
+            else:
+                Fm = StateSimulation(loop, sim_opts, cars_array, quads=qnames)
             self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
             X_all, Q_all = Fm(theta)
         else:
