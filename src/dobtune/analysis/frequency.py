@@ -183,7 +183,7 @@ def describe(evaluation):
 
 def _iso(road):
     if not (hasattr(road, "psd") and hasattr(road, "speed") and hasattr(road, "n_min")):
-        raise InputError(key="--road", expected="an iso8608 road for stationary metrics",
+        raise InputError(key="road", expected="an iso8608 road for stationary metrics",
                          found=repr(road.describe().get("type")))
     return road
 

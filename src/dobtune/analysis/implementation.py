@@ -296,7 +296,7 @@ PRESETS = {
 def preset(name):
     """A named implementation (:data:`PRESETS`)."""
     if name not in PRESETS:
-        raise InputError(key="--implementation", expected="a file or one of " + ", ".join(PRESETS),
+        raise InputError(key="implementation", expected="a file or one of " + ", ".join(PRESETS),
                          found=repr(name))
     return PRESETS[name]
 

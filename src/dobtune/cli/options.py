@@ -117,6 +117,7 @@ OPTION_NAMES = {
     "fix": "--fix", "bounds": "--bound", "theorem": "--no-theorem", "gain_cap": "--gain-cap",
     "starts": "--starts", "seed": "--seed", "jobs": "--jobs", "max_iter": "--max-iter",
     "max_seconds": "--max-seconds", "constraints": "--constraints",
+    "implementation": "--implementation", "scheduler": "--scheduler",
 }
 
 

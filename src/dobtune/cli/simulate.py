@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder,
+from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder, core_names,
                                  load_implementation, road_from_spec, sim_options)
 from dobtune.cli.tables import format_table, implemented_table, simulation_table
 from dobtune.errors import InputError
@@ -59,7 +59,8 @@ def _stationary(args, names, gains, vehicle, road):
                          found=repr(args.plot))
     evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
              for n in names]
-    f1, f2 = band_hz(road)
+    with core_names():
+        f1, f2 = band_hz(road)
     out = []
     for e in evals:
         d = describe(e)

@@ -5,7 +5,7 @@ import json
 import os
 import sys
 
-from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing,
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing, core_names,
                                  _writable_folder)
 from dobtune.errors import InputError
 
@@ -56,7 +56,8 @@ def cmd_run(args):
     scheduler, own = args.scheduler, False
     if scheduler is not None:
         from dobtune.study.runner import _dask_client
-        scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
+        with core_names():
+            scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
     try:
         _writable_folder("--out", args.out)
         print(f"running '{study.name}': {len(study.points())} point(s) -> "

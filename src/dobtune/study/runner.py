@@ -384,14 +384,14 @@ def _dask_client(scheduler):
     try:
         from distributed import Client
     except ImportError:
-        raise InputError(key="--scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
+        raise InputError(key="scheduler", expected="the optional extra: pip install 'dobtune[dask]'",
                          found="dask.distributed is not installed") from None
     if not (isinstance(scheduler, str) or not hasattr(scheduler, "submit")):
         return scheduler, False
     try:
         return Client(scheduler, timeout=20), True
     except (OSError, ValueError) as err:  # unreachable, or not an address
-        raise InputError(key="--scheduler", expected="a reachable Dask scheduler",
+        raise InputError(key="scheduler", expected="a reachable Dask scheduler",
                          found=f"{scheduler!r} ({str(err).splitlines()[0][:120]})") from None
 
 
