@@ -28,11 +28,11 @@ from dobtune.sim.evaluation import evaluate
 from dobtune.study.runner import results_dir, run_study
 from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
+from dobtune.study.records import without_timing
 from dobtune.model.vehicle import Vehicle
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
-TIMING_KEYS = {"seconds", "started", "finished"}
 
 # 4 fast fixed-gain points: 2 body masses x (passive, computable dobc), 1 s horizon
 FAST = """name: fast
@@ -73,14 +73,6 @@ def _write(path, text):
     path.write_text(text, encoding="utf-8")
     return str(path)
 
-
-def _strip(v):
-    """A result document without timing fields (compute time, timestamps)."""
-    if isinstance(v, dict):
-        return {k: _strip(x) for k, x in v.items() if k not in TIMING_KEYS}
-    if isinstance(v, list):
-        return [_strip(x) for x in v]
-    return v
 
 
 def _read(path):
@@ -162,14 +154,14 @@ def test_rerun_skips_finished_points(tmp_path, fast, calls, capsys):
 def test_force_recomputes_everything(tmp_path, fast, calls, capsys):
     out = str(tmp_path / "out")
     run_study(load_study(fast), out, progress=False)
-    first = {f: _strip(_read(f)) for f in _point_files(os.path.join(out, "fast"))}
+    first = {f: without_timing(_read(f)) for f in _point_files(os.path.join(out, "fast"))}
     capsys.readouterr()
     code = cli.main(["run", fast, "--out", out, "--force", "--quiet"])
     err = capsys.readouterr().err
     assert code == 0
     assert len(calls) == 8
     assert not any("/4 " in ln for ln in err.splitlines())  # --quiet: no progress lines
-    assert {f: _strip(_read(f)) for f in _point_files(os.path.join(out, "fast"))} == first
+    assert {f: without_timing(_read(f)) for f in _point_files(os.path.join(out, "fast"))} == first
 
 
 def test_changed_value_reruns_only_the_points_it_affects(tmp_path, fast, calls):
@@ -206,12 +198,12 @@ def test_corrupt_point_file_is_recomputed(tmp_path, fast, calls):
     st = load_study(fast)
     run_study(st, out, progress=False)
     victim = os.path.join(out, "fast", "points", f"{st.points()[1].hash}.json")
-    good = _strip(_read(victim))
+    good = without_timing(_read(victim))
     with open(victim, "r+b") as fh:
         fh.truncate(100)  # as a disk-full or a foreign copy could leave it
     run_study(load_study(fast), out, progress=False)
     assert calls[4:] == [st.points()[1].label]
-    assert _strip(_read(victim)) == good
+    assert without_timing(_read(victim)) == good
 
 
 def test_leftover_temporary_files_are_cleaned(tmp_path, fast):
@@ -295,8 +287,8 @@ def test_sigkill_then_rerun_gives_the_uninterrupted_results(tmp_path):
         assert os.stat(f).st_mtime_ns == mtime, "a finished point was recomputed"
     # results equal those of the uninterrupted run, timing aside
     for h in hashes:
-        a = _strip(_read(os.path.join(d, "points", f"{h}.json")))
-        b = _strip(_read(os.path.join(dref, "points", f"{h}.json")))
+        a = without_timing(_read(os.path.join(d, "points", f"{h}.json")))
+        b = without_timing(_read(os.path.join(dref, "points", f"{h}.json")))
         assert a == b, h
     # no partial files left, whether or not the kill landed inside a write
     assert _tmp_files(d) == [], f"left after the rerun: {_tmp_files(d)} (after the kill: {killed_tmp})"
@@ -460,8 +452,8 @@ def test_process_pool_matches_serial(tmp_path, fast):
     run_study(load_study(fast), str(tmp_path / "serial"), progress=False)
     man = run_study(load_study(fast), str(tmp_path / "pool"), jobs=2, progress=False)
     assert man["status"] == "complete"
-    a = {os.path.basename(f): _strip(_read(f)) for f in _point_files(tmp_path / "serial" / "fast")}
-    b = {os.path.basename(f): _strip(_read(f)) for f in _point_files(tmp_path / "pool" / "fast")}
+    a = {os.path.basename(f): without_timing(_read(f)) for f in _point_files(tmp_path / "serial" / "fast")}
+    b = {os.path.basename(f): without_timing(_read(f)) for f in _point_files(tmp_path / "pool" / "fast")}
     assert a == b
 
 

@@ -29,6 +29,7 @@ from dobtune import interrupt
 from dobtune.study.runner import run_study
 from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
+from dobtune.study.records import without_timing
 from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points
 
 # 3 simulation points (about 0.3 s each), then one tuning (IPOPT, 14 iterations, about 1.5 s)
@@ -50,18 +51,10 @@ controllers:
 solver: {starts: 0, max_iter: 40}
 """
 LABELS = ["passive bump", "dobc-a bump", "dobc-b bump", "bt bump"]
-TIMING_KEYS = {"seconds", "started", "finished"}
 PROGRESS = re.compile(r"\] (\d+)/4 ")
 #: generous: the machine may be shared
 TIMEOUT = 120
 
-
-def _strip(v):
-    if isinstance(v, dict):
-        return {k: _strip(x) for k, x in v.items() if k not in TIMING_KEYS}
-    if isinstance(v, list):
-        return [_strip(x) for x in v]
-    return v
 
 
 def _load(path):
@@ -72,7 +65,7 @@ def _load(path):
 def _stored(study_dir):
     """{hash: stored document without timing fields} and {hash: mtime}."""
     files = glob.glob(os.path.join(study_dir, "points", "*.json"))
-    return ({os.path.basename(f)[:-5]: _strip(_load(f)) for f in files},
+    return ({os.path.basename(f)[:-5]: without_timing(_load(f)) for f in files},
             {os.path.basename(f)[:-5]: os.stat(f).st_mtime_ns for f in files})
 
 

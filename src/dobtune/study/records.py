@@ -15,6 +15,18 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 FORMAT = 1  # version of the stored point file; a change of its keys or meanings raises it
+#: the keys of a stored document that hold wall-clock time (compute seconds, timestamps), at any depth
+TIMING_KEYS = frozenset({"seconds", "started", "finished"})
+
+
+def without_timing(doc):
+    """``doc`` (a stored point or manifest mapping) without its :data:`TIMING_KEYS` at any depth:
+    what two runs of the same point must agree on exactly."""
+    if isinstance(doc, dict):
+        return {k: without_timing(v) for k, v in doc.items() if k not in TIMING_KEYS}
+    if isinstance(doc, list):
+        return [without_timing(v) for v in doc]
+    return doc
 
 
 def _clean(v):

@@ -17,18 +17,12 @@ import json
 import os
 import sys
 
+from dobtune.study.records import TIMING_KEYS, without_timing
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 STUDIES = ("paper_reproduction", "sweep_limits", "sweep_vehicle", "robust_iso_roads")
-VOLATILE = frozenset({"seconds", "started", "finished"})  # wall-clock keys, at any depth
-
-
-def strip(doc):
-    """``doc`` without the wall-clock keys (:data:`VOLATILE`) at any depth."""
-    if isinstance(doc, dict):
-        return {k: strip(v) for k, v in doc.items() if k not in VOLATILE}
-    if isinstance(doc, list):
-        return [strip(v) for v in doc]
-    return doc
+VOLATILE = TIMING_KEYS  # wall-clock keys, at any depth
+strip = without_timing
 
 
 def canonical(doc):
