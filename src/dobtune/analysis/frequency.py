@@ -145,7 +145,7 @@ def transmissibility(evaluation, frequency_hz=None):
 
 
 def judge(controller="dobc", gains=None, coordinates="physical", *, observer="nominal", vehicle=None,
-          omega=None, road=None, plant=None):
+          omega=None, road=None, plant=None, levelling=None):
     """A design judged without simulating it: an :class:`~dobtune.sim.evaluation.Evaluation` whose
     metrics are None and whose loop carries the Wk filter.
 
@@ -161,7 +161,7 @@ def judge(controller="dobc", gains=None, coordinates="physical", *, observer="no
 
     gains = gains or Gains()
     loop = build_loop(controller, coordinates, observer, vehicle or Vehicle(), road=road, omega=omega, plant=plant,
-                      weighting="wk")
+                      weighting="wk", levelling=levelling)
     a = assess(loop, gains, simulate=False)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains),
                       a, loop, SimOptions())

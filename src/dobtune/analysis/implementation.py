@@ -427,10 +427,13 @@ class ImplementedLoop:
             dhat, pdot = ca.vertcat(*dhat), ca.vertcat(*pdot)
         else:
             dhat, pdot = ca.SX.zeros(2), ca.SX(0, 1)
+        # the law's own states (levelling: r_lp' = (d_hat1 - r_lp)/tau), discretised with the rest
+        xl = ca.SX.sym("r_lp", design.nc)
+        xldot = design.controller_dynamics(dhat, xl) if design.nc else ca.SX(0, 1)
         K = design.feedback(th)
-        u = ca.mtimes(K, ca.vertcat(yhat, dhat))
-        w = ca.vertcat(p, xe)
-        wdot = ca.vertcat(pdot, xedot)
+        u = ca.mtimes(K, ca.vertcat(yhat, dhat, xl))
+        w = ca.vertcat(p, xe, xl)
+        wdot = ca.vertcat(pdot, xedot, xldot)
         mats = [ca.densify(ca.jacobian(wdot, w)), ca.densify(ca.jacobian(wdot, m)),
                 ca.densify(ca.jacobian(wdot, uo)), ca.densify(ca.jacobian(u, w)),
                 ca.densify(ca.jacobian(u, m))]
@@ -453,7 +456,12 @@ class ImplementedLoop:
                 p_next = a * p + (1 - a) / lam * v
             else:
                 p_next = ca.SX(0, 1)
-            wn = ca.vertcat(p_next, xe_next)
+            if design.nc:  # exact for d_hat1 held over the sample
+                al = math.exp(-T / design.levelling)
+                xl_next = al * xl + (1 - al) * dhat[0]
+            else:
+                xl_next = ca.SX(0, 1)
+            wn = ca.vertcat(p_next, xe_next, xl_next)
             dm = [ca.densify(ca.jacobian(wn, w)), ca.densify(ca.jacobian(wn, m)),
                   ca.densify(ca.jacobian(wn, uo))]
             #: gains -> (Ad, Bmd, bod) of the sampled controller

@@ -7,7 +7,8 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, _designs, _gains, _json_default,
-                                 _writable_folder, check_grid, core_names, road_from_spec, sim_options)
+                                 _writable_folder, check_grid, core_names, levelling_for, road_from_spec,
+                                 sim_options)
 from dobtune.cli.tables import RUNG_HEADER, _fmt, _rung_cells, format_table
 from dobtune.errors import InputError
 
@@ -20,8 +21,9 @@ def cmd_assess(args):
     gains = _gains(args)
     vehicle = load_vehicle(args.vehicle)
     options = sim_options(args)
-    ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
-                  omega=args.omega)
+    with core_names():
+        ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
+                      omega=args.omega, levelling=args.levelling)
     if not ev.realizable:
         print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
         if args.json:
@@ -61,8 +63,8 @@ def cmd_response(args):
     freq = _frequencies(args.freq)
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega)
-             for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega,
+                   levelling=levelling_for(n, args.levelling)) for n in names]
     results = [transmissibility(e, freq) for e in evals]
     if args.plot:
         from dobtune.report.plots import plot_transmissibility

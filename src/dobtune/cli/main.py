@@ -7,8 +7,8 @@ import sys
 
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
-from dobtune.cli.options import (EXIT_INPUT, _count, _design_options, _Parser, _positive, _size_options,
-                                 add_sim_options, from_field)
+from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _levelling, _Parser,
+                                 _positive, _size_options, add_sim_options, from_field)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
 from dobtune.cli.tune import cmd_tune
@@ -58,7 +58,7 @@ def build_parser():
     fq.add_argument("--controller", default=every,
                     help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
     for action in s._actions:  # the design options exactly as simulate has them
-        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "observer", "vehicle"):
+        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "levelling", "observer", "vehicle"):
             fq._add_action(action)
     fq.add_argument("--freq", default=None, metavar="F1,F2,...",
                     help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
@@ -82,6 +82,7 @@ def build_parser():
     t.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a gain at a value")
     t.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH", help="bounds of a gain")
     t.add_argument("--no-theorem", action="store_true", help="do not impose lambda_j > n_j*eps_j")
+    t.add_argument("--levelling", type=_levelling, default=None, metavar="TAU", help=LEVELLING_HELP)
     t.add_argument("--gain-cap", **from_field(TuningProblem, "gain_cap", "largest |feedback gain| allowed ({default:g})",
                                               type=_positive("--gain-cap")))
     t.add_argument("--constraints", **from_field(SolverSettings, "constraints", choices=["aggregate", "pointwise"]))

@@ -60,6 +60,25 @@ def _positive(option):
     return conv
 
 
+def _levelling(text):
+    """--levelling: a time constant in s, or ``off``."""
+    if str(text).strip().lower() == "off":
+        return None
+    return _positive("--levelling")(text)
+
+
+LEVELLING_HELP = ("levelling time constant TAU, s, or off (default): the law regulates y1 to its static value "
+                  "on a low-passed road estimate, keeping the suspension near static on a step or grade (dobc)")
+
+
+def levelling_for(name, levelling):
+    """The levelling of controller ``name`` under ``--levelling``: it applies to the laws with the
+    disturbance observer (the others are simulated as they are)."""
+    from dobtune.model.design import CONTROLLERS
+
+    return levelling if CONTROLLERS[name].uses_observer else None
+
+
 def _count(option, lo):
     def conv(text):
         try:
@@ -117,7 +136,7 @@ OPTION_NAMES = {
     "fix": "--fix", "bounds": "--bound", "theorem": "--no-theorem", "gain_cap": "--gain-cap",
     "starts": "--starts", "seed": "--seed", "jobs": "--jobs", "max_iter": "--max-iter",
     "max_seconds": "--max-seconds", "constraints": "--constraints",
-    "implementation": "--implementation", "scheduler": "--scheduler",
+    "implementation": "--implementation", "scheduler": "--scheduler", "levelling": "--levelling",
 }
 
 
@@ -227,6 +246,9 @@ def _designs(args):
     for n in names:
         if n not in CONTROLLERS:
             raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
+    if getattr(args, "levelling", None) is not None and not any(CONTROLLERS[n].uses_observer for n in names):
+        raise InputError(key="--levelling", expected="a controller with the disturbance observer (dobc) "
+                         "in --controller", found=repr(args.controller))
     gains = _gains(args)
     return names, gains, load_vehicle(args.vehicle)
 
@@ -300,6 +322,7 @@ def _design_options(p):
     p.add_argument("--coordinates", default=COORDINATES[0], choices=list(COORDINATES))
     p.add_argument("--omega", type=_positive("--omega"), default=None,
                    help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
+    p.add_argument("--levelling", type=_levelling, default=None, metavar="TAU", help=LEVELLING_HELP)
 
 
 def _size_options(parser):

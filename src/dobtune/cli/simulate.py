@@ -5,7 +5,7 @@ import json
 import sys
 
 from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder, core_names,
-                                 load_implementation, road_from_spec, sim_options)
+                                 levelling_for, load_implementation, road_from_spec, sim_options)
 from dobtune.cli.tables import format_table, implemented_table, simulation_table
 from dobtune.errors import InputError
 
@@ -24,7 +24,7 @@ def cmd_simulate(args):
     if args.plot:
         _writable_folder("--plot", args.plot)
     evals = [evaluate(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, road=road, options=options,
-                      omega=args.omega) for n in names]
+                      omega=args.omega, levelling=levelling_for(n, args.levelling)) for n in names]
     implemented = None
     if implementation is not None:
         from dobtune.analysis.implementation import assess
@@ -57,8 +57,8 @@ def _stationary(args, names, gains, vehicle, road):
     if args.plot:
         raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
                          found=repr(args.plot))
-    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
-             for n in names]
+    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road,
+                   levelling=levelling_for(n, args.levelling)) for n in names]
     with core_names():
         f1, f2 = band_hz(road)
     out = []

@@ -70,7 +70,7 @@ def cmd_tune(args):
                                 options=sim_options(args), fixed=_parse_fix(args.fix),
                                 bounds=_parse_bounds(args.bound),
                                 limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
-                                theorem=not args.no_theorem, gain_cap=args.gain_cap)
+                                theorem=not args.no_theorem, gain_cap=args.gain_cap, levelling=args.levelling)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
     if not args.json:

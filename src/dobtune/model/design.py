@@ -143,6 +143,19 @@ class Gains:
         return {"c": list(self.c), "lambda": list(self.lam), "epsilon": list(self.eps)}
 
 
+def check_levelling(levelling, controller):
+    """The levelling time constant (s) as a float, or None; InputError naming ``levelling``."""
+    if levelling is None:
+        return None
+    if isinstance(levelling, bool) or not isinstance(levelling, numbers.Real) or not math.isfinite(levelling) \
+            or levelling <= 0:
+        raise InputError(key="levelling", expected="a positive time constant in s (or off)", found=repr(levelling))
+    if not CONTROLLERS[controller].uses_observer:
+        raise InputError(key="levelling", expected="a controller with the disturbance observer (dobc): "
+                         "levelling low-passes its road estimate d_hat1", found=f"controller {controller!r}")
+    return float(levelling)
+
+
 class Coordinates:
     """Where a law is derived: state y = S^-1 * Y, time t = tau/omega (docs/design.md section 4).
 
@@ -190,32 +203,53 @@ class Design:
     young_counts : tuple of int or None
         n_j, how many Young's inequalities the recursion spends on channel j; the theorem's
         conditions are lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j).
+    levelling : float or None
+        Time constant tau, s, of the levelling filter (docs/design.md section 7), or None (off).
+    nc : int
+        Number of controller states the loop carries for the law (1 with levelling: r_lp, m).
     law : casadi.Function
         (y[4], d_hat[2], gains[8]) -> u, N; y in physical units, gains as in :class:`Gains`.
+        With levelling: (y[4], d_hat[2], gains[8], r_lp[1]) -> u.
+    controller_dynamics : casadi.Function or None
+        With levelling: (d_hat[2], r_lp[1]) -> r_lp' = (d_hat1 - r_lp)/tau, m/s.
     aux : casadi.Function
         gains[8] -> auxiliary gains [c_hat(z2), c_hat(M), c_hat(P)] in design coordinates.
     """
 
-    def __init__(self, vehicle, controller="dobc", coordinates="physical", omega=None):
+    def __init__(self, vehicle, controller="dobc", coordinates="physical", omega=None, levelling=None):
         if controller not in CONTROLLERS:
             raise InputError(key="controller", expected=" | ".join(CONTROLLERS), found=repr(controller))
         self.vehicle, self.controller = vehicle, controller
         self.coordinates = Coordinates(vehicle, coordinates, omega)
         family = CONTROLLERS[controller]
         self.uses_observer = family.uses_observer
+        self.levelling = check_levelling(levelling, controller)
+        self.nc = 0 if self.levelling is None else 1
         y = ca.SX.sym("y", 4)
         dhat = ca.SX.sym("dhat", 2)
         theta = ca.SX.sym("gains", len(GAIN_NAMES))
+        #: the law's own states (r_lp with levelling), read by _synthesize
+        self._xc = xc = ca.SX.sym("r_lp", self.nc)
         if family.synthesize is None:
             u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
         else:
             u, aux, counts = family.synthesize(self, y, dhat, theta)
         self.young_counts = counts
-        self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
         self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])
-        # The plant is linear, so the law is u = K(gains) @ [y; d_hat].
-        self.feedback = ca.Function("feedback", [theta], [ca.jacobian(u, ca.vertcat(y, dhat))],
+        if self.nc:
+            self.law = ca.Function("law", [y, dhat, theta, xc], [u], ["y", "dhat", "gains", "r_lp"], ["u"])
+            self.controller_dynamics = ca.Function("levelling", [dhat, xc], [(dhat[0] - xc) / self.levelling],
+                                                   ["dhat", "r_lp"], ["r_lp_dot"])
+        else:
+            self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
+            self.controller_dynamics = None
+        # The plant is linear, so the law is u = K(gains) @ [y; d_hat] (with levelling [y; d_hat; r_lp]).
+        self.feedback = ca.Function("feedback", [theta], [ca.jacobian(u, ca.vertcat(y, dhat, xc))],
                                     ["gains"], ["K"])
+
+    def force(self, y, dhat, theta, xc=None):
+        """The law's force u(y, d_hat, gains[, r_lp]), whatever the design's controller states."""
+        return self.law(y, dhat, theta, xc) if self.nc else self.law(y, dhat, theta)
 
     def _synthesize(self, y, dhat, theta):
         co = self.coordinates
@@ -231,6 +265,16 @@ class Design:
         A, B, E = (ca.DM(m) for m in (co.A, co.B, co.E))
         xdot = ca.mtimes(A, X) + B * u + ca.mtimes(E, dh)
         counts = [0, 0]
+        z1, Xy = X[0], X
+        if self.nc:
+            # Levelling (docs/design.md section 7): the recursion runs on the augmented state
+            # [X; r_lp], r_lp a low-passed road estimate with known dynamics (it is driven by
+            # d_hat1, not by d), and regulates y1 to its static value on the road r_lp.
+            r_lp = self._xc[0]
+            X = ca.vertcat(X, r_lp)
+            xdot = ca.vertcat(xdot, (dh[0] - r_lp) / (self.levelling * w))
+            E = ca.vertcat(E, ca.DM.zeros(1, 2))
+            z1 = z1 - float(co.S[0, 0]) * (self.vehicle.Mb + self.vehicle.Mus) * r_lp
 
         def L(z):
             return ca.jtimes(z, X, xdot)
@@ -247,7 +291,6 @@ class Design:
                 total = total + k**2 * inv4eps[j]
             return total
 
-        z1 = X[0]
         z2 = c[0] * z1 + L(z1)
         ch2 = c_hat(z2)
         M = z1 + (c[1] + ch2) * z2 + L(z2)
@@ -260,7 +303,7 @@ class Design:
         if ca.depends_on(b, u):
             raise RuntimeError("the recursion's last step is not affine in u")
         U = -a / b
-        u_phys = ca.substitute(U, X, ca.mtimes(ca.DM(co.S), y))
+        u_phys = ca.substitute(U, Xy, ca.mtimes(ca.DM(co.S), y))
         aux = ca.vertcat(ch2, ch3, ch4) if obs else ca.SX.zeros(3)
         return u_phys, aux, (tuple(counts) if obs else None)
 
@@ -272,5 +315,5 @@ class Design:
         return all(lam / w > n * eps for lam, n, eps in zip(gains.lam, self.young_counts, gains.eps))
 
     def gain_matrix(self, gains):
-        """K with u = K @ [y; d_hat], numpy (1, 6)."""
-        return np.array(self.feedback(gains.vector()), dtype=float).reshape(1, 6)
+        """K with u = K @ [y; d_hat] (with levelling [y; d_hat; r_lp]), numpy (1, 6 + nc)."""
+        return np.array(self.feedback(gains.vector()), dtype=float).reshape(1, 6 + self.nc)

@@ -47,7 +47,8 @@ class Evaluation:
     def label(self):
         if not CONTROLLERS[self.controller].gains:  # no gains, no design coordinates
             return self.controller
-        return f"{self.controller} ({self.coordinates})"
+        tau = self.loop.design.levelling
+        return f"{self.controller} ({self.coordinates}" + (f", levelling {tau:g} s)" if tau is not None else ")")
 
     def gains_dict(self):
         """Gains the controller uses; None for those it does not (passive uses none, backstepping only c)."""
@@ -67,6 +68,7 @@ class Evaluation:
             "theorem_conditions": self.theorem_conditions,
             "young_counts": list(d.young_counts) if d.young_counts else None,
             "omega": d.coordinates.omega,
+            **({"levelling": d.levelling} if d.levelling is not None else {}),
             "realizable": bool(a.realizable),
             "reason": a.reason,
             "diagnostics": a.diagnostics.as_dict(),
@@ -80,7 +82,7 @@ class Evaluation:
 
 def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer="nominal",
              vehicle=None, road=None, options=None, omega=None, gain_cap=GAIN_CAP, plant=None,
-             weighting=None):
+             weighting=None, levelling=None):
     """Derive a controller, judge whether it can be computed, and simulate it if so.
 
     Parameters
@@ -103,6 +105,8 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer=
         The car that is driven, when it differs from the one the law is designed for.
     weighting : {None, 'wk'}
         Append the ISO 2631-1 Wk filter and report ``acc_wk_rms``.
+    levelling : float, optional
+        Time constant of the levelling law, s (docs/design.md section 7); None: off.
 
     Returns
     -------
@@ -112,15 +116,16 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer=
     gains = gains or Gains()
     options = options or SimOptions()
     loop = build_loop(controller, coordinates, observer, vehicle, road=road, omega=omega, plant=plant,
-                      weighting=weighting)
+                      weighting=weighting, levelling=levelling)
     a = assess(loop, gains, options, gain_cap=gain_cap)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
                       loop, options)
 
 
 def build_loop(controller, coordinates, observer, vehicle, *, road=None, omega=None, plant=None,
-               weighting=None):
+               weighting=None, levelling=None):
     """The :class:`~dobtune.sim.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
-    :func:`evaluate` simulates and the frequency analysis linearises)."""
-    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
+    :func:`evaluate` simulates and the frequency analysis linearises); ``levelling`` (s) or None."""
+    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None,
+                    levelling=levelling)
     return ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)

@@ -105,7 +105,8 @@ class ClosedLoop:
         if observer not in OBSERVERS:
             raise InputError(key="observer", expected=" | ".join(OBSERVERS), found=repr(observer))
         self.observer = Observer(design.vehicle, observer) if design.uses_observer else None
-        self.nx_loop = 4 + (2 if self.observer else 0)
+        # states: y[4], the observer's p[2], the law's own states (levelling: r_lp), then Wk's
+        self.nx_loop = 4 + (2 if self.observer else 0) + design.nc
         wk = None
         if weighting == "wk":
             from dobtune.model.comfort import wk_filter
@@ -132,13 +133,16 @@ class ClosedLoop:
             dhat = self.observer.estimate(y, p, th[4:6])
         else:
             dhat = ca.SX.zeros(2)
-        u = self.design.law(y, dhat, th)
+        xc = x[4 + (2 if self.observer else 0):self.nx_loop]
+        u = self.design.force(y, dhat, th, xc)
         # The plant's parameters are symbols of the integrator, so one integrator serves every
         # car variant (robust tuning maps it over them); the design and observer stay nominal.
         P = ca.SX.sym("car", len(PARAMETER_NAMES))
         car = SymbolicCar(P)
         ydot = car.dynamics(y, u, ca.vertcat(r, r))
         xdot = ca.vertcat(ydot, self.observer.dynamics(y, p, u, th[4:6])) if self.observer else ydot
+        if self.design.nc:
+            xdot = ca.vertcat(xdot, self.design.controller_dynamics(dhat, xc))
         out = car.outputs(y, u, r)
         #: the symbols the loop's expressions are written in: states, gains, road, car parameters
         self.symbols = (x, th, r, P)

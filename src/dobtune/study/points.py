@@ -99,6 +99,9 @@ class Point:
     def __init__(self, study, case, overrides, doc, scenario, controller, tuned_over=None,
                  evaluated_on=None):
         self.study, self.case, self.overrides = study, case, dict(overrides)
+        if "levelling" in controller and controller["levelling"] is None:
+            # levelling off is the law as it always was: same controller mapping, same hash
+            controller = {k: v for k, v in controller.items() if k != "levelling"}
         self.doc, self.scenario, self.controller = doc, scenario, controller
         self.tuned_over = tuned_over          # robust points: the scenarios tuned over
         self.evaluated_on = evaluated_on      # robust points: every scenario of the study
@@ -196,7 +199,7 @@ class Point:
                 weights = tuple((self.doc["objective"] or {"acc_rms": 1.0}).items())
                 self.objects["problem"] = TuningProblem(
                     controller=c["type"], coordinates=coords, vehicle=v, road=road, options=options,
-                    observer=c["observer"], omega=c.get("omega"),
+                    observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
                     limits=Limits(lim["travel"], lim["force"], lim["tire_load"]), weights=weights,

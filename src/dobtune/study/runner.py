@@ -97,7 +97,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
                       omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
                       plant=objects.get("plant"),
-                      weighting=objects.get("weighting"))
+                      weighting=objects.get("weighting"), levelling=controller.get("levelling"))
         return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
                            result=_clean(ev.as_dict()),
                            trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory))
@@ -111,7 +111,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                   if robust else None)
     paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
                      options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
-                     weighting=objects.get("weighting"))
+                     weighting=objects.get("weighting"), levelling=pb.levelling)
     paper_doc = paper.as_dict()
     paper_doc["trajectory"] = _trajectory(paper.assessment.trajectory)
     return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,

@@ -163,6 +163,8 @@ CONTROLLER = _map("A controller to simulate or tune", {
     "coordinates": _str("design coordinates", default=None, enum=("physical", "scaled")),
     "observer": _str("observer form", default="nominal", enum=("nominal", "printed")),
     "omega": _num("time scale of scaled coordinates, rad/s", default=None),
+    "levelling": _num("levelling time constant of the law, s (dobc; default off): regulate y1 to its "
+                      "static value on a low-passed road estimate (docs/design.md section 7)", default=None),
     "gains": GAINS,
     "tune": TUNE,
 })

@@ -228,6 +228,9 @@ def _semantics(doc, chk):
         if c.get("omega") is not None and c.get("coordinates") != "scaled":
             chk.add(["controllers", i, "omega"], "coordinates: scaled (omega is its time scale)",
                     _show(c.get("coordinates") or "physical"))
+        if c.get("levelling") is not None and t in CONTROLLERS and not CONTROLLERS[t].uses_observer:
+            chk.add(["controllers", i, "levelling"], "a controller with the disturbance observer (dobc)",
+                    _show(t))
         tune = c.get("tune") or {}
         for g, b in (tune.get("bounds") or {}).items():
             if b is not None and not b[0] < b[1]:

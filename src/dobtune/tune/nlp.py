@@ -53,7 +53,7 @@ class TuningNLP:
         self.problem, self.settings = problem, settings
         pb = problem
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
-                             pb.omega if pb.coordinates == "scaled" else None)
+                             pb.omega if pb.coordinates == "scaled" else None, levelling=pb.levelling)
         self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
         self.free = pb.free
         self.index = [GAIN_NAMES.index(n) for n in self.free]

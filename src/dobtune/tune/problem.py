@@ -84,6 +84,8 @@ class TuningProblem:
     options : SimOptions
     observer : {'nominal', 'printed'}
     omega : float or None
+    levelling : float or None
+        Time constant of the levelling law, s (docs/design.md section 7); None: off.
     fixed : tuple of (name, value)
         Gains held at a value (not tuned).
     bounds : tuple of (name, (low, high))
@@ -105,6 +107,7 @@ class TuningProblem:
     options: SimOptions = field(default_factory=SimOptions)
     observer: str = param("nominal", choices=("nominal", "printed"), doc="observer form (dobc only)")
     omega: float | None = param(None, unit="rad/s", doc="time scale of scaled coordinates (None: the car's)")
+    levelling: float | None = param(None, unit="s", doc="levelling time constant of the law (None: off)")
     fixed: tuple = param((), doc="gains held at a value, (name, value) pairs")
     bounds: tuple = param((), doc="overrides of the default search box, (name, (low, high)) pairs")
     limits: Limits = field(default_factory=Limits)
@@ -127,6 +130,8 @@ class TuningProblem:
                              found=repr(self.warm_start))
         if self.controller not in TUNABLE:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
+        from dobtune.model.design import check_levelling
+        object.__setattr__(self, "levelling", check_levelling(self.levelling, self.controller))
         used = gains_used(self.controller)
         for name, value in self.fixed:
             if name not in GAIN_NAMES:
@@ -178,6 +183,7 @@ class TuningProblem:
     def describe(self):
         return {"controller": self.controller, "coordinates": self.coordinates,
                 "observer": self.observer, "omega": self.omega,
+                **({"levelling": self.levelling} if self.levelling is not None else {}),
                 "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
                 "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
                 "bounds": {n: list(self.bound(n)) for n in self.free},

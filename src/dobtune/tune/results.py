@@ -127,7 +127,8 @@ class TuningResult:
 
     def as_dict(self):
         pb = self.problem
-        return {"controller": pb.controller, "coordinates": pb.coordinates, "status": self.status,
+        return {"controller": pb.controller, "coordinates": pb.coordinates,
+                **({"levelling": pb.levelling} if pb.levelling is not None else {}), "status": self.status,
                 "message": self.message,
                 "gains": self.evaluation.gains_dict() if self.evaluation else None,
                 "at_bounds": self.at_bounds,

@@ -55,7 +55,7 @@ def evaluate_scenarios(problem, gains, *, weighting=None):
     pb = problem
     return [evaluate(pb.controller, gains, pb.coordinates, observer=pb.observer, vehicle=pb.vehicle,
                      road=sc.road, options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap,
-                     plant=sc.vehicle, weighting=weighting)
+                     plant=sc.vehicle, weighting=weighting, levelling=pb.levelling)
             for sc in pb.scenario_list()]
 
 
