@@ -251,3 +251,24 @@ def test_tuning_problem_levelling(paper_car):
     assert pb.describe()["levelling"] == 0.5 and "levelling" not in TuningProblem().describe()
     with pytest.raises(InputError, match="levelling"):
         TuningProblem(controller="backstepping", coordinates="physical", levelling=0.5)
+
+
+def test_tuning_gradient_through_levelled_loop(paper_car):
+    """What `tune --levelling` differentiates: the quadratures' gradient in log-gains through the
+    levelled loop on the step, against central differences of the values (h = 1e-4, reltol 1e-10;
+    to 1e-4 of each row's largest entry, as tests/test_sensitivity.py)."""
+    import casadi as ca
+    from dobtune.model.vehicle import car_vector
+    from dobtune.sim.simulate import DifferentiableSimulation
+
+    opts = SimOptions(t_end=1.5, dt=2e-3, reltol=1e-10, abstol=1e-12)
+    loop = ClosedLoop(Design(paper_car, "dobc", "scaled", levelling=0.5), road=STEP)
+    sim = DifferentiableSimulation(loop, opts, car_vector(paper_car).reshape(-1, 1))
+    w = ca.MX.sym("w", 8)
+    _, Q = sim(ca.exp(w))
+    f = ca.Function("f", [w], [ca.vec(Q)])
+    w0, h = np.log(MODERATE.vector()), 1e-4
+    J = np.array(ca.Function("J", [w], [ca.jacobian(ca.vec(Q), w)])(w0))
+    fd = np.column_stack([(np.array(f(w0 + h * e)) - np.array(f(w0 - h * e))).ravel() / (2 * h) for e in np.eye(8)])
+    assert np.all(np.max(np.abs(fd), axis=1) > 0)
+    assert np.max(np.max(np.abs(J - fd), axis=1) / np.max(np.abs(fd), axis=1)) <= 1e-4
