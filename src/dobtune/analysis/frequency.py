@@ -64,7 +64,7 @@ def linear_model_function(loop):
     """
     x = ca.SX.sym("x", loop.nx)
     r = ca.SX.sym("r")
-    th = ca.SX.sym("gains", 8)
+    th = ca.SX.sym("gains", loop.design.n_gains)
     xdot = loop.rhs(x, th, r)[0]
     sig = loop.signals(x, th, r)[_output_rows(loop)]
     zero = ca.DM.zeros(loop.nx + 1)
@@ -88,7 +88,7 @@ class LinearModel:
         f = getattr(loop, "_linear_model", None)
         if f is None:
             f = loop._linear_model = linear_model_function(loop)
-        A, B, C, D = (np.array(m, dtype=float) for m in f(gains.vector()))
+        A, B, C, D = (np.array(m, dtype=float) for m in f(loop.design.loop_vector(gains)))
         return cls(A, B, C, D)
 
     def response(self, f_hz):
@@ -153,7 +153,7 @@ def judge(controller="dobc", gains=None, coordinates="physical", *, observer="no
     is refused when its largest gain exceeds the cap or the loop is unstable (no stationary
     response exists), with the reason `simulate` gives.
     """
-    from dobtune.model.design import Gains
+    from dobtune.model.design import FamilyGains, Gains
     from dobtune.sim.evaluation import Evaluation, build_loop
     from dobtune.sim.metrics import assess
     from dobtune.sim.simulate import SimOptions
@@ -161,7 +161,7 @@ def judge(controller="dobc", gains=None, coordinates="physical", *, observer="no
 
     gains = gains or Gains()
     loop = build_loop(controller, coordinates, observer, vehicle or Vehicle(), road=road, omega=omega, plant=plant,
-                      weighting="wk")
+                      weighting="wk", parametrised=isinstance(gains, FamilyGains))
     a = assess(loop, gains, simulate=False)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains),
                       a, loop, SimOptions())
@@ -251,7 +251,7 @@ def stationary_function(loop, road, panels=PANELS, nodes=NODES):
     X = ca.solve(M, ca.vertcat(B, ca.MX.zeros(n, 1)))
     hr, hi = ca.mtimes(C, X[:n]) + D, ca.mtimes(C, X[n:])
     node = ca.Function("node", [A, B, C, D, om], [hr ** 2 + hi ** 2])
-    th = ca.MX.sym("gains", 8)
+    th = ca.MX.sym("gains", loop.design.n_gains)
     lm = getattr(loop, "_linear_model", None) or linear_model_function(loop)
     loop._linear_model = lm
     Am, Bm, Cm, Dm = lm(th)

@@ -395,7 +395,7 @@ class ImplementedLoop:
         design, impl = self.design, self.impl
         vd = design.vehicle  # the controller knows the design car only
         nm = len(self.msig)
-        th = ca.SX.sym("gains", 8)
+        th = ca.SX.sym("gains", design.n_gains)
         m = ca.SX.sym("m", nm)
         uo = ca.SX.sym("u_obs")
         if impl.sensors.set == "full":
@@ -416,7 +416,7 @@ class ImplementedLoop:
         obs = design.uses_observer
         p = ca.SX.sym("p", 2 if obs else 0)
         A, B, E = vd.matrices()
-        lam = th[4:6]
+        lam = th[4:6] if obs else None  # the observer's bandwidths (dobc's 8 gains)
         if obs:
             dhat, pdot = [], []
             for j, row in enumerate((1, 3)):
@@ -466,7 +466,7 @@ class ImplementedLoop:
         Ac, Bc, Ec = P[:, :nxc], P[:, nxc], P[:, nxc + 1]
         Mx, Mu, Mr = M[:, :nxc], M[:, nxc], M[:, nxc + 1]
         Yx, Yu, Yr = Y[:, :nxc], Y[:, nxc], Y[:, nxc + 1]
-        th = self.gains.vector()
+        th = self.design.loop_vector(self.gains)
         Aw, Bm, bo, Cw, Dw = (np.array(v, dtype=float) for v in self.controller(th))
         Aw, Bm, bo = Aw.reshape(nw, nw), Bm.reshape(nw, nm), bo.reshape(nw)
         Cw, Dw = Cw.reshape(nw), Dw.reshape(nm)

@@ -17,7 +17,7 @@ def cmd_assess(args):
     from dobtune.sim.evaluation import evaluate
     from dobtune.analysis.implementation import assess_ladder
 
-    gains = _gains(args)
+    gains = _gains(args, [args.controller])[args.controller]
     vehicle = load_vehicle(args.vehicle)
     options = sim_options(args)
     ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
@@ -61,7 +61,7 @@ def cmd_response(args):
     freq = _frequencies(args.freq)
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega)
+    evals = [judge(n, gains[n], args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega)
              for n in names]
     results = [transmissibility(e, freq) for e in evals]
     if args.plot:
@@ -69,7 +69,7 @@ def cmd_response(args):
         good = [r for r in results if r is not None]
         passive = None
         if good and not any(r.controller == "passive" for r in good):
-            passive = transmissibility(judge("passive", gains, vehicle=vehicle), freq)
+            passive = transmissibility(judge("passive", None, vehicle=vehicle), freq)
         paths = plot_transmissibility(good, args.plot, reference=passive) if good else []
         print(f"figures: {', '.join(paths)}", file=sys.stderr)
     if args.json:

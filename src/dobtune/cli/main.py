@@ -27,10 +27,10 @@ def build_parser():
                 "control of an active quarter-car suspension.")
     p.add_argument("--version", action="version", version=f"dobtune {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
-    every = ",".join(CONTROLLERS)
+    every = ",".join(("passive", "backstepping", "dobc"))  # the default: the car and the paper's two laws
     s = sub.add_parser("simulate", help="simulate controllers on the paper's bump")
     s.add_argument("--controller", default=every,
-                   help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+                   help=" | ".join(CONTROLLERS) + ", comma-separated (default: " + every + ")")
     _design_options(s)
     s.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
     add_sim_options(s)
@@ -56,9 +56,9 @@ def build_parser():
 
     fq = sub.add_parser("response", help="transmissibility from road height to the outputs")
     fq.add_argument("--controller", default=every,
-                    help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+                    help=" | ".join(CONTROLLERS) + ", comma-separated (default: " + every + ")")
     for action in s._actions:  # the design options exactly as simulate has them
-        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "observer", "vehicle"):
+        if action.dest in ("c", "lam", "epsilon", "gain", "coordinates", "omega", "observer", "vehicle"):
             fq._add_action(action)
     fq.add_argument("--freq", default=None, metavar="F1,F2,...",
                     help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
@@ -69,7 +69,7 @@ def build_parser():
     t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
     t.add_argument("--controller", **from_field(TuningProblem, "controller", choices=list(TUNABLE)))
     t.add_argument("--coordinates", default=None, choices=sorted(COORDINATES, reverse=True),
-                   help="default: scaled for dobc, physical for backstepping")
+                   help="default: scaled for dobc, physical for backstepping (the recursion's laws only)")
     t.add_argument("--travel-limit", **from_field(Limits, "travel", "m ({default:g})",
                                                   type=_positive("--travel-limit")))
     t.add_argument("--force-limit", **from_field(Limits, "force", "N ({default:g})",

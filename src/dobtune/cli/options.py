@@ -204,20 +204,53 @@ def sim_options(args):
         return SimOptions(t_end=args.t_end, dt=args.dt, reltol=args.reltol, abstol=args.abstol)
 
 
-def _gains(args):
-    """The Gains of --c/--lambda/--epsilon, and --omega checked against --coordinates."""
-    from dobtune.model.design import Gains
+def _gains(args, names):
+    """{controller: its gains} from --c/--lambda/--epsilon (the recursion's :class:`Gains`) and
+    --gain NAME=VALUE (the other families' :class:`FamilyGains`); --omega checked against
+    --coordinates. An option no named controller uses is an error."""
+    from dobtune import PAPER_GAINS
+    from dobtune.model.design import CONTROLLERS, Gains
 
-    gains = Gains(_numbers(args.c, 4, "--c"), _numbers(args.lam, 2, "--lambda"),
-                  _numbers(args.epsilon, 2, "--epsilon", allow_inf=True))
+    families = [CONTROLLERS[n] for n in names]
+    recursion = [f for f in families if f.recursion]
+    given = [o for o, v in (("--c", args.c), ("--lambda", args.lam), ("--epsilon", args.epsilon)) if v is not None]
+    if given and not recursion:
+        raise InputError(f"{', '.join(names)} take no {given[0]} (c, lambda and epsilon are the "
+                         "recursion's gains)", key=given[0],
+                         expected="--gain NAME=VALUE with the family's gain names", found=given[0])
+    paper = Gains(_numbers(args.c, 4, "--c") if args.c is not None else PAPER_GAINS[:4],
+                  _numbers(args.lam, 2, "--lambda") if args.lam is not None else PAPER_GAINS[4:6],
+                  _numbers(args.epsilon, 2, "--epsilon", allow_inf=True) if args.epsilon is not None
+                  else PAPER_GAINS[6:8])
     if args.omega is not None and args.coordinates != "scaled":
         raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
                          found=f"--coordinates {args.coordinates}")
-    return gains
+    values = {}
+    for item in getattr(args, "gain", None) or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        known = sorted({g for f in families if not f.recursion for g in f.names})
+        if not sep or name not in known:
+            raise InputError(key="--gain", expected="NAME=VALUE with NAME one of "
+                             + (", ".join(known) or f"no name ({', '.join(names)} take --c/--lambda/--epsilon)"),
+                             found=repr(item))
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise InputError(key=f"--gain {name}", expected="a number", found=repr(value)) from None
+    out = {}
+    for n, f in zip(names, families):
+        if f.recursion:
+            out[n] = paper
+        else:
+            mine = {k: v for k, v in values.items() if k in f.names}
+            out[n] = f.gains_from_mapping(mine, key="--gain") if mine or n != "passive" else None
+    return out
 
 
 def _designs(args):
-    """(controller names, Gains, Vehicle) from the design options `simulate` and `response` share."""
+    """(controller names, {name: gains}, Vehicle) from the design options `simulate` and
+    `response` share."""
     from dobtune.study.config import load_vehicle
     from dobtune.model.design import CONTROLLERS
 
@@ -227,7 +260,7 @@ def _designs(args):
     for n in names:
         if n not in CONTROLLERS:
             raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
-    gains = _gains(args)
+    gains = _gains(args, names)
     return names, gains, load_vehicle(args.vehicle)
 
 
@@ -290,13 +323,14 @@ def _design_options(p):
     from dobtune import PAPER_GAINS
     from dobtune.model.design import COORDINATES
 
-    def text(values):
-        return ",".join(f"{v:g}" for v in values)
-
     c, lam, eps = PAPER_GAINS[:4], PAPER_GAINS[4:6], PAPER_GAINS[6:8]
-    p.add_argument("--c", default=text(c), help=f"c1..c4 in 1/s (default {c[0]:g}s)")
-    p.add_argument("--lambda", dest="lam", default=text(lam), help=f"lambda1,lambda2 in 1/s (default {lam[0]:g}s)")
-    p.add_argument("--epsilon", default=text(eps), help=f"eps1,eps2; inf allowed (default {eps[0]:g}s)")
+    p.add_argument("--c", default=None, help=f"c1..c4 in 1/s (default {c[0]:g}s)")
+    p.add_argument("--lambda", dest="lam", default=None, help=f"lambda1,lambda2 in 1/s (default {lam[0]:g}s)")
+    p.add_argument("--epsilon", default=None, help=f"eps1,eps2; inf allowed (default {eps[0]:g}s)")
+    p.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                   help="a gain of a baseline family (passive: spring_stiffness, damping; skyhook: c_sky; "
+                        "skyhook-groundhook: c_sky, c_gnd; statefb: k_body, k_body_rate, k_wheel, k_wheel_rate; "
+                        "lqr: q_acc, q_travel, q_tire); repeatable; the others at their defaults")
     p.add_argument("--coordinates", default=COORDINATES[0], choices=list(COORDINATES))
     p.add_argument("--omega", type=_positive("--omega"), default=None,
                    help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")

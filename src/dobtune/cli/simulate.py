@@ -23,12 +23,12 @@ def cmd_simulate(args):
     implementation = load_implementation(args.implementation) if args.implementation else None
     if args.plot:
         _writable_folder("--plot", args.plot)
-    evals = [evaluate(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, road=road, options=options,
+    evals = [evaluate(n, gains[n], args.coordinates, observer=args.observer, vehicle=vehicle, road=road, options=options,
                       omega=args.omega) for n in names]
     implemented = None
     if implementation is not None:
         from dobtune.analysis.implementation import assess
-        implemented = [assess(e.loop.design, gains, implementation, options) if e.realizable else None
+        implemented = [assess(e.loop.design, e.gains, implementation, options) if e.realizable else None
                        for e in evals]
     if args.plot:
         from dobtune.report.plots import plot_evaluations
@@ -57,7 +57,7 @@ def _stationary(args, names, gains, vehicle, road):
     if args.plot:
         raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
                          found=repr(args.plot))
-    evals = [judge(n, gains, args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
+    evals = [judge(n, gains[n], args.coordinates, observer=args.observer, vehicle=vehicle, omega=args.omega, road=road)
              for n in names]
     with core_names():
         f1, f2 = band_hz(road)

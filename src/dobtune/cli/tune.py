@@ -20,15 +20,16 @@ def _progress(label):
     return report
 
 
-def _parse_fix(items):
+def _parse_fix(items, names=None):
     from dobtune import GAIN_NAMES
 
+    names = names or GAIN_NAMES
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         name = name.strip()
-        if not sep or name not in GAIN_NAMES:
-            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(GAIN_NAMES),
+        if not sep or name not in names:
+            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(names),
                              found=repr(item))
         try:
             v = float(value)
@@ -38,22 +39,26 @@ def _parse_fix(items):
     return tuple(out.items())
 
 
-def _parse_bounds(items):
+def _parse_bounds(items, family=None):
     from dobtune import GAIN_NAMES
 
+    names = family.names if family is not None else GAIN_NAMES
     out = {}
     for item in items or []:
         name, sep, rng = item.partition("=")
         lo, sep2, hi = rng.partition(":")
-        if not sep or not sep2 or name.strip() not in GAIN_NAMES:
-            raise InputError(key="--bound", expected="NAME=LOW:HIGH", found=repr(item))
+        if not sep or not sep2 or name.strip() not in names:
+            raise InputError(key="--bound", expected="NAME=LOW:HIGH with NAME one of " + ", ".join(names),
+                             found=repr(item))
         try:
             out[name.strip()] = (float(lo), float(hi))
         except ValueError:
             raise InputError(key=f"--bound {name}", expected="two numbers LOW:HIGH", found=repr(rng)) from None
         lo_v, hi_v = out[name.strip()]
-        if not 0 < lo_v < hi_v < math.inf:
-            raise InputError(key=f"--bound {name.strip()}", expected="0 < LOW < HIGH < inf", found=repr(rng))
+        log = family.parameter(name.strip()).log if family is not None else True
+        if not (0 < lo_v < hi_v < math.inf if log else -math.inf < lo_v < hi_v < math.inf):
+            raise InputError(key=f"--bound {name.strip()}",
+                             expected="0 < LOW < HIGH < inf" if log else "LOW < HIGH, finite", found=repr(rng))
     return tuple(out.items())
 
 
@@ -63,12 +68,20 @@ def cmd_tune(args):
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
-    coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
+    family = CONTROLLERS[args.controller]
+    if not family.recursion and args.coordinates is not None:
+        raise InputError(f"{args.controller} is not derived in design coordinates", key="--coordinates",
+                         expected="no --coordinates with --controller " + args.controller,
+                         found=f"--coordinates {args.coordinates}")
+    if not family.recursion and args.no_theorem:
+        raise InputError(f"{args.controller} has no theorem conditions", key="--no-theorem",
+                         expected="--no-theorem with --controller dobc only", found="--no-theorem")
+    coords = args.coordinates or family.default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     with core_names():  # the problem names its fields (fix, bounds); say the options the user typed
         problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
-                                options=sim_options(args), fixed=_parse_fix(args.fix),
-                                bounds=_parse_bounds(args.bound),
+                                options=sim_options(args), fixed=_parse_fix(args.fix, family.names),
+                                bounds=_parse_bounds(args.bound, family),
                                 limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
                                 theorem=not args.no_theorem, gain_cap=args.gain_cap)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,

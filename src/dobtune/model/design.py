@@ -28,16 +28,74 @@ from dobtune.errors import InputError
 
 
 @dataclass(frozen=True)
+class Parameter:
+    """One parameter (gain) of a controller family, as its registry entry declares it.
+
+    Attributes
+    ----------
+    name : str
+        The name users write (``--gain NAME=VALUE``, ``--fix``, ``--bound``, study ``gains:``,
+        ``tune: fixed/bounds/initial``), JSON keys and table columns.
+    unit : str or None
+    default : float or callable
+        Its value when none is given; a callable of the design's :class:`Vehicle` where it
+        depends on the car (the passive car's spring and damper).
+    bounds : (float, float) or callable
+        The default search box of a tuning (a callable of the Vehicle where it depends on it).
+    doc : str
+    log : bool
+        Tuned as log(value), so positive (``bounds`` must be positive); False: tuned linearly
+        (value / its largest bound magnitude), either sign.
+    allow_inf : bool
+        Whether ``inf`` is a value (eps_j: no Young's term).
+    """
+
+    name: str
+    unit: object
+    default: object
+    bounds: object
+    doc: str
+    log: bool = True
+    allow_inf: bool = False
+
+    def default_value(self, vehicle):
+        return float(self.default(vehicle) if callable(self.default) else self.default)
+
+    def default_bounds(self, vehicle):
+        lo, hi = self.bounds(vehicle) if callable(self.bounds) else self.bounds
+        return float(lo), float(hi)
+
+    def check_value(self, value, key):
+        """``value`` as a float, or InputError naming ``key``."""
+        bad = isinstance(value, bool) or not isinstance(value, numbers.Real) or math.isnan(value)
+        if not bad and math.isinf(value):
+            bad = not self.allow_inf
+        if not bad and self.log:
+            bad = value <= 0
+        if bad:
+            what = ("a positive number" if self.log else "a finite number") + (" or inf" if self.allow_inf else "")
+            raise InputError(key=key, expected=what, found=repr(value))
+        return float(value)
+
+    def check_bounds(self, lo, hi, key):
+        """Refuse a search box the tuning cannot use (log parameters: 0 < low)."""
+        ok = (0 < lo < hi < math.inf) if self.log else (-math.inf < lo < hi < math.inf)
+        if not ok:
+            raise InputError(key=key, expected="0 < low < high < inf" if self.log else "low < high, finite",
+                             found=f"[{lo}, {hi}]")
+
+
+@dataclass(frozen=True)
 class ControllerFamily:
-    """A controller family of the registry: what it is called, which gains it uses, and where its
-    law is derived by default.
+    """A controller family of the registry: what it is called, its parameters, and where its law
+    is derived by default.
 
     Attributes
     ----------
     name : str
         The name users write (``--controller``, ``type:`` in studies).
     gains : tuple of str
-        The gains (of :data:`dobtune.GAIN_NAMES`) the law depends on; the others are ignored.
+        The parameters the law depends on (tuned, fixed and shown); the others are ignored.
     tunable : bool
         Whether ``dobtune tune`` / ``tune:`` in a study can tune it.
     tuned_coordinates, fixed_coordinates : str
@@ -47,11 +105,21 @@ class ControllerFamily:
     uses_observer : bool
         Whether the law is fed the disturbance estimates d_hat (the loop then carries the observer).
     synthesize : callable or None
-        ``synthesize(design, y, d_hat, gains) -> (u, aux[3], young_counts)``: the law as CasADi
-        expressions (None: u = 0, the passive car).
+        ``synthesize(design, y, d_hat, p) -> (u, aux[3], young_counts)``: the law as CasADi
+        expressions of the loop parameters p (None: u = 0).
     unused : tuple of (name, value)
         Values given to the gains the law ignores (they enter no expression; they keep the gain
         vector computable, e.g. eps = inf, no Young's term).
+    parameters : tuple of Parameter
+        The family's parameter vector, in order (names, units, defaults, bounds, descriptions).
+    to_loop : callable or None
+        ``to_loop(design) -> casadi.Function`` from the parameter vector to the vector the law
+        and the loop take (the LQR: Riccati weights -> state-feedback gains); None: the same.
+    loop_size : int or None
+        The length of that loop vector (None: ``len(parameters)``).
+    recursion : bool
+        Whether the law is the paper's recursion (design coordinates, c/lambda/epsilon gains,
+        the :class:`Gains` type and the ``c``/``lambda``/``epsilon`` JSON fields).
     """
 
     name: str
@@ -63,9 +131,32 @@ class ControllerFamily:
     uses_observer: bool = False
     synthesize: object = None
     unused: tuple = ()
+    parameters: tuple = ()
+    to_loop: object = None
+    loop_size: object = None
+    recursion: bool = False
+    #: without gains the law is u = 0 as an expression (the passive car exactly as it always was:
+    #: the same integrator, bit for bit); :class:`Design` ``parametrised=True`` gives the law
+    zero_without_gains: bool = False
+
+    @property
+    def names(self):
+        """The parameter names, in vector order."""
+        return tuple(p.name for p in self.parameters)
+
+    def parameter(self, name):
+        return self.parameters[self.names.index(name)]
+
+    def defaults(self, vehicle):
+        """{name: default value} for ``vehicle`` (the used gains; the others at their unused value)."""
+        out = {p.name: p.default_value(vehicle) for p in self.parameters}
+        out.update(dict(self.unused))
+        return out
 
     def gain_groups(self):
-        """{'c' | 'lambda' | 'epsilon': whether the law uses that group of gains}."""
+        """{'c' | 'lambda' | 'epsilon': whether the law uses that group of gains} (recursion only)."""
+        if not self.recursion:
+            return {"c": False, "lambda": False, "epsilon": False}
         return {"c": any(g.startswith("c") for g in self.gains),
                 "lambda": any(g.startswith("lambda") for g in self.gains),
                 "epsilon": any(g.startswith("eps") for g in self.gains)}
@@ -74,27 +165,78 @@ class ControllerFamily:
         """The design coordinates used when none are given."""
         return self.tuned_coordinates if tuned else self.fixed_coordinates
 
+    def gains_from_vector(self, v):
+        """The gains object of a full parameter vector: :class:`Gains` for the recursion,
+        :class:`FamilyGains` otherwise."""
+        if self.recursion:
+            return Gains.from_vector(v)
+        return FamilyGains(self.name, tuple(zip(self.names, (float(x) for x in np.ravel(v)))))
 
-#: The controller registry: every family the tool knows, by name. Adding a family is one module
-#: (its law) and one entry here (see docs/architecture.md).
+    def gains_from_mapping(self, values, key="gains"):
+        """:class:`FamilyGains` from {name: value} (a baseline family; unknown names refused)."""
+        out = []
+        for name, value in (values or {}).items():
+            if name not in self.names:
+                raise InputError(f"{self.name} has no gain {name}", key=key,
+                                 expected="one of " + ", ".join(self.names), found=repr(name))
+            out.append((name, self.parameter(name).check_value(value, f"{key} {name}")))
+        return FamilyGains(self.name, tuple(out))
+
+
+#: c1..c4, lambda1, lambda2, eps1, eps2: the recursion's parameters (paper defaults, default search box)
+RECURSION_PARAMETERS = tuple(
+    Parameter(n, None if n.startswith("eps") else "1/s", v,
+              (1e-2, 1e3) if n.startswith("eps") else (1.0, 1e4) if n.startswith("lambda") else (0.5, 500.0),
+              {"c": "recursion gain", "l": "observer bandwidth", "e": "Young's-inequality weight"}[n[0]],
+              allow_inf=n.startswith("eps"))
+    for n, v in zip(GAIN_NAMES, PAPER_GAINS))
+
+
 def _recursion(design, y, dhat, theta):
     return design._synthesize(y, dhat, theta)
 
 
-CONTROLLERS = {
-    "passive": ControllerFamily("passive", (), False, "physical", "physical", "u = 0: the passive car"),
-    "backstepping": ControllerFamily("backstepping", GAIN_NAMES[:4], True, "physical", "physical",
-                                     "the conventional backstepping-like law, paper eq. (33)",
-                                     synthesize=_recursion,
-                                     unused=(("lambda1", 1.0), ("lambda2", 1.0),
-                                             ("eps1", math.inf), ("eps2", math.inf))),
-    "dobc": ControllerFamily("dobc", GAIN_NAMES, True, "scaled", "physical",
-                             "the proposed disturbance-observer-based law, paper eq. (23)",
-                             uses_observer=True, synthesize=_recursion),
-}
+def _registry():
+    from dobtune.model import baselines as b
+
+    recursion = dict(parameters=RECURSION_PARAMETERS, synthesize=_recursion, recursion=True)
+    families = [
+        ControllerFamily("passive", b.PASSIVE_NAMES, True, "physical", "physical",
+                         "the passive car: u = 0 without gains; tuned, a spring and damper "
+                         "(u = -(Ka'-Ka)*travel - (Ca'-Ca)*travel')",
+                         synthesize=b.passive, parameters=b.PASSIVE, zero_without_gains=True),
+        ControllerFamily("backstepping", GAIN_NAMES[:4], True, "physical", "physical",
+                         "the conventional backstepping-like law, paper eq. (33)",
+                         unused=(("lambda1", 1.0), ("lambda2", 1.0), ("eps1", math.inf), ("eps2", math.inf)),
+                         **recursion),
+        ControllerFamily("dobc", GAIN_NAMES, True, "scaled", "physical",
+                         "the proposed disturbance-observer-based law, paper eq. (23)",
+                         uses_observer=True, **recursion),
+    ]
+    families += b.FAMILIES
+    return {f.name: f for f in families}
+
+
+#: The controller registry: every family the tool knows, by name. Adding a family is one module
+#: (its law) and one entry here (see docs/architecture.md).
+CONTROLLERS = _registry()
 #: names of the families that can be tuned
 TUNABLE = tuple(n for n, f in CONTROLLERS.items() if f.tunable)
 COORDINATES = ("physical", "scaled")
+#: every parameter name of every family (what study files may name)
+PARAMETER_NAMES = tuple(dict.fromkeys(n for f in CONTROLLERS.values() for n in f.names))
+
+
+@dataclass(frozen=True)
+class FamilyGains:
+    """Named parameter values of a family outside the recursion (the baselines): those given;
+    :meth:`Design.vector` fills the others with the family's defaults for the design's car."""
+
+    controller: str
+    values: tuple = ()
+
+    def as_dict(self):
+        return dict(self.values)
 
 
 @dataclass(frozen=True)
@@ -182,40 +324,99 @@ class Design:
     Attributes
     ----------
     controller : str
-        'passive', 'backstepping' or 'dobc'.
+        A family of :data:`CONTROLLERS`.
     coordinates : Coordinates
         Where the law was derived.
     uses_observer : bool
         Whether u depends on d_hat (dobc only).
+    parametrised : bool
+        For a family with ``zero_without_gains`` (passive): derive its law in the gains (tuned,
+        or gains given) instead of u = 0.
     young_counts : tuple of int or None
         n_j, how many Young's inequalities the recursion spends on channel j; the theorem's
         conditions are lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j).
     law : casadi.Function
-        (y[4], d_hat[2], gains[8]) -> u, N; y in physical units, gains as in :class:`Gains`.
+        (y[4], d_hat[2], gains[n_gains]) -> u, N; y in physical units, gains the loop vector
+        (:meth:`loop_vector`; for the recursion the 8 gains as in :class:`Gains`).
     aux : casadi.Function
-        gains[8] -> auxiliary gains [c_hat(z2), c_hat(M), c_hat(P)] in design coordinates.
+        gains[n_gains] -> auxiliary gains [c_hat(z2), c_hat(M), c_hat(P)] in design coordinates.
     """
 
-    def __init__(self, vehicle, controller="dobc", coordinates="physical", omega=None):
+    def __init__(self, vehicle, controller="dobc", coordinates="physical", omega=None, parametrised=False):
         if controller not in CONTROLLERS:
             raise InputError(key="controller", expected=" | ".join(CONTROLLERS), found=repr(controller))
         self.vehicle, self.controller = vehicle, controller
         self.coordinates = Coordinates(vehicle, coordinates, omega)
-        family = CONTROLLERS[controller]
+        family = self.family = CONTROLLERS[controller]
         self.uses_observer = family.uses_observer
+        #: length of the parameter vector and of the vector the law and the loop take
+        self.n_params = len(family.parameters)
+        self.n_gains = family.loop_size or self.n_params
         y = ca.SX.sym("y", 4)
         dhat = ca.SX.sym("dhat", 2)
-        theta = ca.SX.sym("gains", len(GAIN_NAMES))
-        if family.synthesize is None:
+        theta = ca.SX.sym("gains", self.n_gains)
+        if family.synthesize is None or (family.zero_without_gains and not parametrised):
             u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
         else:
             u, aux, counts = family.synthesize(self, y, dhat, theta)
         self.young_counts = counts
+        self.parametrised = bool(parametrised) or not family.zero_without_gains
         self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
         self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])
         # The plant is linear, so the law is u = K(gains) @ [y; d_hat].
         self.feedback = ca.Function("feedback", [theta], [ca.jacobian(u, ca.vertcat(y, dhat))],
                                     ["gains"], ["K"])
+        #: parameter vector -> loop vector (identity but for families with ``to_loop``), MX
+        self.to_loop = family.to_loop(self) if family.to_loop is not None else None
+
+    def vector(self, gains=None):
+        """The family's full parameter vector (numpy) of a gains object.
+
+        Recursion families take :class:`Gains` (None: the paper's). The other families take
+        :class:`FamilyGains` of their own, whose missing values are the family's defaults for
+        the design's car; None or a :class:`Gains` (whose c/lambda/epsilon they do not use, as
+        the passive car never did) gives the defaults (the passive car: u = 0).
+        """
+        family = self.family
+        if family.recursion:
+            if isinstance(gains, FamilyGains):
+                raise InputError(f"{self.controller} takes c, lambda and epsilon, not "
+                                 + ", ".join(gains.as_dict()), key="gains")
+            return (gains or Gains()).vector()
+        values = family.defaults(self.vehicle)
+        if isinstance(gains, FamilyGains) and gains.values and not self.parametrised:
+            raise ValueError(f"a {self.controller} design built without gains (u = 0) cannot take "
+                             "gains: build it with parametrised=True")
+        if isinstance(gains, FamilyGains):
+            if gains.controller != self.controller:
+                raise InputError(key="gains", expected=f"gains of {self.controller}",
+                                 found=f"gains of {gains.controller}")
+            values.update(gains.as_dict())
+        return np.array([values[n] for n in family.names], dtype=float)
+
+    def loop_vector(self, gains=None):
+        """The vector the law and the closed loop take (numpy): :meth:`vector`, mapped by the
+        family's ``to_loop`` where it has one."""
+        v = self.vector(gains)
+        if self.to_loop is None:
+            return v
+        return np.array(self.to_loop(v), dtype=float).ravel()
+
+    def loop_parameters(self, theta):
+        """The loop vector as a CasADi expression of the parameter vector ``theta``."""
+        return theta if self.to_loop is None else self.to_loop(theta)
+
+    def gains_dict(self, gains):
+        """The JSON ``gains`` object: c/lambda/epsilon (None where unused) and, for the families
+        outside the recursion, their parameters by name."""
+        used = self.family.gain_groups()
+        base = Gains().as_dict() if not isinstance(gains, Gains) else gains.as_dict()
+        out = {k: [v if v != float("inf") else "inf" for v in vals] if used[k] else None
+               for k, vals in base.items()}
+        if not self.family.recursion and (isinstance(gains, FamilyGains) or self.controller != "passive"):
+            # the untuned passive car (no gains given) keeps its three null fields only
+            out.update(zip(self.family.names, map(float, self.vector(gains))))
+        return out
 
     def _synthesize(self, y, dhat, theta):
         co = self.coordinates
@@ -266,11 +467,11 @@ class Design:
 
     def theorem_conditions(self, gains):
         """Whether lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j); None without observer."""
-        if self.young_counts is None:
+        if self.young_counts is None or not isinstance(gains, Gains):
             return None
         w = self.coordinates.omega
         return all(lam / w > n * eps for lam, n, eps in zip(gains.lam, self.young_counts, gains.eps))
 
     def gain_matrix(self, gains):
         """K with u = K @ [y; d_hat], numpy (1, 6)."""
-        return np.array(self.feedback(gains.vector()), dtype=float).reshape(1, 6)
+        return np.array(self.feedback(self.loop_vector(gains)), dtype=float).reshape(1, 6)

@@ -13,10 +13,13 @@ from dobtune.sim.metrics import METRIC_NAMES, tuned_source
 # ---------------------------------------------------------------------------------------------
 
 def _gain_values(gains):
-    """The 8 gains as a flat dict; None where the controller does not use a gain."""
+    """The 8 gains as a flat dict (None where the controller does not use a gain), then a
+    baseline family's gains by name."""
     g = gains or {}
     vals = (g.get("c") or [None] * 4) + (g.get("lambda") or [None] * 2) + (g.get("epsilon") or [None] * 2)
-    return dict(zip(GAIN_NAMES, vals))
+    out = dict(zip(GAIN_NAMES, vals))
+    out.update({k: v for k, v in g.items() if k not in ("c", "lambda", "epsilon")})
+    return out
 
 
 def _margins(metrics, limits):

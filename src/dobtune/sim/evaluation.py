@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 from dobtune import __version__
 from dobtune._casadi import CASADI_VERSION
-from dobtune.model.design import CONTROLLERS, Design, Gains
+from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
 from dobtune.sim.metrics import GAIN_CAP, assess
 from dobtune.model.road import Bump
 from dobtune.sim.simulate import ClosedLoop, SimOptions
@@ -45,15 +45,15 @@ class Evaluation:
 
     @property
     def label(self):
-        if not CONTROLLERS[self.controller].gains:  # no gains, no design coordinates
+        if not CONTROLLERS[self.controller].recursion:  # not derived in design coordinates
             return self.controller
         return f"{self.controller} ({self.coordinates})"
 
     def gains_dict(self):
-        """Gains the controller uses; None for those it does not (passive uses none, backstepping only c)."""
-        used = CONTROLLERS[self.controller].gain_groups()
-        return {k: [v if v != float("inf") else "inf" for v in vals] if used[k] else None
-                for k, vals in self.gains.as_dict().items()}
+        """Gains the controller uses: c/lambda/epsilon, None for those it does not (backstepping
+        uses only c, the other families none), and the parameters of a family outside the
+        recursion by name (see :meth:`~dobtune.model.design.Design.gains_dict`)."""
+        return self.loop.design.gains_dict(self.gains)
 
     def as_dict(self):
         """The `dobtune simulate --json` object (a contract: extend, never rename)."""
@@ -85,9 +85,12 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer=
 
     Parameters
     ----------
-    controller : {'passive', 'backstepping', 'dobc'}
-    gains : Gains, optional
-        Defaults to the paper's (c_i = 40, lambda_j = 200, eps_j = 0.001).
+    controller : str
+        A family of :data:`~dobtune.model.design.CONTROLLERS`.
+    gains : Gains or FamilyGains, optional
+        Defaults to the paper's (c_i = 40, lambda_j = 200, eps_j = 0.001); a family outside
+        the recursion takes its :class:`~dobtune.model.design.FamilyGains` (missing values:
+        its defaults; a :class:`Gains` is not its own and gives its defaults).
     coordinates : {'physical', 'scaled'}
     observer : {'nominal', 'printed'}
     vehicle : Vehicle, optional
@@ -112,15 +115,17 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer=
     gains = gains or Gains()
     options = options or SimOptions()
     loop = build_loop(controller, coordinates, observer, vehicle, road=road, omega=omega, plant=plant,
-                      weighting=weighting)
+                      weighting=weighting, parametrised=isinstance(gains, FamilyGains))
     a = assess(loop, gains, options, gain_cap=gain_cap)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
                       loop, options)
 
 
 def build_loop(controller, coordinates, observer, vehicle, *, road=None, omega=None, plant=None,
-               weighting=None):
+               weighting=None, parametrised=False):
     """The :class:`~dobtune.sim.simulate.ClosedLoop` of a controller derived for ``vehicle`` (what
-    :func:`evaluate` simulates and the frequency analysis linearises)."""
-    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None)
+    :func:`evaluate` simulates and the frequency analysis linearises); ``parametrised``: see
+    :class:`~dobtune.model.design.Design`."""
+    design = Design(vehicle, controller, coordinates, omega if coordinates == "scaled" else None,
+                    parametrised=parametrised)
     return ClosedLoop(design, plant=plant, observer=observer, road=road or Bump(), weighting=weighting)

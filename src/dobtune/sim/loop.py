@@ -124,7 +124,7 @@ class ClosedLoop:
         """Symbols (kept as :attr:`symbols`) and the loop's expressions: (xdot, the quadratures'
         integrands in :data:`QUAD_NAMES` order, the signals in :data:`SIGNALS` order)."""
         x = ca.SX.sym("x", self.nx)
-        th = ca.SX.sym("gains", 8)
+        th = ca.SX.sym("gains", self.design.n_gains)
         r = ca.SX.sym("r")
         y = x[:4]
         if self.observer:
@@ -195,7 +195,7 @@ class ClosedLoop:
 
     def closed_loop_matrix(self, gains):
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
-        return np.array(self._jac(gains.vector()), dtype=float)
+        return np.array(self._jac(self.design.loop_vector(gains)), dtype=float)
 
     def segments(self, options, sensitivity=None, fresh=False, batch=1, quads=None, max_step=math.inf):
         """Integrators, one per smooth road piece, built once per (grid, tolerances); cached.
@@ -302,7 +302,7 @@ class ClosedLoop:
         (x0, gains, car), so the same function can be mapped over car variants.
         """
         x0 = ca.MX.sym("x0", self.nx)
-        th = ca.MX.sym("gains", 8)
+        th = ca.MX.sym("gains", self.design.n_gains)
         car = ca.MX.sym("car", len(PARAMETER_NAMES)) if family else ca.MX(ca.DM(self.car))
         X, q = self._chain(self.segments(options, sensitivity), x0, th, car)
         if family:
@@ -318,7 +318,7 @@ class ClosedLoop:
         """
         nx, K = self.nx, int(ncars)
         x0 = ca.MX.sym("x0", nx, K)
-        th = ca.MX.sym("gains", 8)
+        th = ca.MX.sym("gains", self.design.n_gains)
         cars = ca.MX.sym("cars", len(PARAMETER_NAMES), K)
         X, q = self._chain(self.segments(options, sensitivity, batch=K), ca.vec(x0), th, ca.vec(cars))
         X = ca.horzcat(*(X[k * nx:(k + 1) * nx, :] for k in range(K)))
@@ -352,7 +352,7 @@ class ClosedLoop:
         """
         options = options or SimOptions()
         grid = options.grid()
-        th = gains.vector()
+        th = self.design.loop_vector(gains)
         pv = np.concatenate([th, self.car])
         nx = self.nx
         zk = np.zeros(nx + len(self.quad_names))

@@ -32,7 +32,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
     arrays at all.
 
     Evaluating it runs the batched integrators of :meth:`ClosedLoop.segments`. Its Jacobian
-    runs them with ``sensitivity='states'``: S = d[x; q]/dgains (8 columns; q the integrals)
+    runs them with ``sensitivity='states'``: S = d[x; q]/dgains (one column per gain; q the integrals)
     is integrated with the states, in one CVODES run that returns exactly the blocks the NLP
     needs. CasADi's own forward differentiation of an integrator solves the same equations
     at about twice the cost (bench/bench_tune.py).
@@ -71,6 +71,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
                  name="closed_loop_sim"):
         _casadi.GainsCallback.__init__(self)
         self.loop, self.options = loop, options
+        self.ng = loop.design.n_gains  # the loop vector's length (8 for the recursion)
         self.cars = np.asarray(cars, dtype=float).reshape(len(PARAMETER_NAMES), -1, order="F")
         self.K = self.cars.shape[1]
         self.N = options.grid().size
@@ -134,7 +135,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         return ({"states": "X", "signals": "Y", "aggregates": "KS"}[self.output], "Q")[i]
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(8, 1)
+        return ca.Sparsity.dense(self.ng, 1)
 
     def get_sparsity_out(self, i):
         if i == 1:
@@ -170,8 +171,8 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         Q = (zT[n:nz] / QUAD_SCALE).reshape(K, self.nq).T
         S = JQ = None
         if jacobian:
-            S = Z[nz:].reshape(8, nz, N)[:, :n].reshape(8, K, nx, N)            # [gain, car, state, time]
-            JQ = zT[nz:].reshape(8, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
+            S = Z[nz:].reshape(self.ng, nz, N)[:, :n].reshape(self.ng, K, nx, N)            # [gain, car, state, time]
+            JQ = zT[nz:].reshape(self.ng, nz)[:, n:].T * (1.0 / (SENSITIVITY_SCALE * QUAD_SCALE))  # row = quad + nq*car
         if not self.signals:
             out = np.hstack([Z[k * nx:(k + 1) * nx] for k in range(K)])
             if not jacobian:
@@ -183,7 +184,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         C, dC = zip(*(self._C(theta, self.cars[:, k]) for k in range(K)))
         C = np.array([np.array(c, dtype=float) for c in C])                    # [car, signal, nx+1]
         # vec(C) is column-major: dC/dgains as [car, column j of C, signal, gain]
-        dC = np.array([np.array(d, dtype=float).reshape(nx + 1, self.ny, 8) for d in dC])
+        dC = np.array([np.array(d, dtype=float).reshape(nx + 1, self.ny, self.ng) for d in dC])
         Y = np.matmul(C, XR)                                                    # [car, signal, time]
         if self.aggregate:
             ks, J = self._aggregate(C, dC, Y, XR, S, jacobian)
@@ -201,7 +202,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         """[gain, car, row, time] -> the Jacobian of the grid output, row = output row + rows *
         (time + N*car); built column-major ([gain, car, time, row] in memory), CasADi's own
         layout, so handing it over is one plain copy."""
-        return D.transpose(0, 1, 3, 2).reshape(8, -1).T
+        return D.transpose(0, 1, 3, 2).reshape(self.ng, -1).T
 
     def _aggregate(self, C, dC, Y, XR, S, jacobian):
         """KS aggregates of the scaled signals [signal, car] and (``jacobian``, else None) their
@@ -222,7 +223,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         XW = np.einsum("knt,kst->ksn", XR, W)                     # [car, signal, nx+1]
         J = (np.einsum("ksn,gksn->gks", C[:, :, :nx], SW)
              + np.einsum("kjsg,ksj->gks", dC, XW))                # [gain, car, signal]
-        return ks.T, J.reshape(8, -1).T
+        return ks.T, J.reshape(self.ng, -1).T
 
     def forget(self):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
@@ -252,11 +253,11 @@ class _SimulationJacobian(_casadi.GainsCallback):
         return 2
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(8, 1) if i == 0 else self.sim.get_sparsity_out(i - 1)
+        return ca.Sparsity.dense(self.sim.ng, 1) if i == 0 else self.sim.get_sparsity_out(i - 1)
 
     def get_sparsity_out(self, i):
         s = self.sim
-        return ca.Sparsity.dense(s.get_sparsity_out(i).numel(), 8)
+        return ca.Sparsity.dense(s.get_sparsity_out(i).numel(), s.ng)
 
     def _outputs(self, theta):
         return self.sim.jacobian_blocks(theta)

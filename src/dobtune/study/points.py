@@ -211,9 +211,14 @@ class Point:
             else:
                 g = c.get("gains") or {}
                 from dobtune import PAPER_GAINS
-                self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
-                                              tuple(g.get("lambda") or PAPER_GAINS[4:6]),
-                                              tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
+                family = CONTROLLERS[c["type"]]
+                if not family.recursion:
+                    given = {k: v for k, v in g.items() if k in family.names and v is not None}
+                    self.objects["gains"] = family.gains_from_mapping(given) if given else None
+                else:
+                    self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
+                                                  tuple(g.get("lambda") or PAPER_GAINS[4:6]),
+                                                  tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
         except InputError as err:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None

@@ -8,7 +8,7 @@ import re
 from dobtune import GAIN_NAMES
 from dobtune.errors import InputError
 from dobtune.model import road as _road
-from dobtune.model.design import CONTROLLERS
+from dobtune.model.design import CONTROLLERS, PARAMETER_NAMES
 from dobtune.sim.simulate import SimOptions
 from dobtune.tune import Limits, SolverSettings, TuningProblem
 
@@ -138,10 +138,14 @@ SCENARIO = _map("A road, a horizon and an output grid (and optionally a car vari
     "dt": _field(SimOptions, "dt", "output grid step, s"),
 })
 
-GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf)", {
+GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf; a baseline "
+             "family's gains by name)", {
     "c": _numlist("c1..c4", 4),
     "lambda": _numlist("lambda1, lambda2", 2),
     "epsilon": _numlist("eps1, eps2 (inf allowed)", 2, allow_inf=True),
+    **{p.name: _num(f"{p.doc} ({', '.join(f.name for f in CONTROLLERS.values() if p.name in f.names)})"
+                    + (f", {p.unit}" if p.unit else ""), default=None, positive=p.log)
+       for p in {q.name: q for f in CONTROLLERS.values() if not f.recursion for q in f.parameters}.values()},
 })
 
 _BOUND = _numlist("[low, high]", 2)
@@ -152,9 +156,10 @@ TUNE = _map("Tune this controller's gains", {
                        _str("scenario name"), default=None),
     "warm_start": _str("tune on this one scenario first and start the full tuning from that "
                        "design too (so the result is never worse there)", default=None),
-    "bounds": _dict_of("bounds per gain, [low, high]", _BOUND, GAIN_NAMES),
-    "fixed": _dict_of("gains held at a value", _num("value", allow_inf=True), GAIN_NAMES),
-    "initial": _dict_of("extra start point (gain values)", _num("value"), GAIN_NAMES),
+    "bounds": _dict_of("bounds per gain, [low, high]", _BOUND, PARAMETER_NAMES),
+    "fixed": _dict_of("gains held at a value (the family checks the sign)",
+                      _num("value", allow_inf=True, positive=False), PARAMETER_NAMES),
+    "initial": _dict_of("extra start point (gain values)", _num("value", positive=False), PARAMETER_NAMES),
 })
 
 CONTROLLER = _map("A controller to simulate or tune", {

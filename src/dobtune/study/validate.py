@@ -223,8 +223,6 @@ def _semantics(doc, chk):
         t = c["type"]
         if c.get("gains") is not None and c.get("tune") is not None:
             chk.add(["controllers", i], "either gains: or tune:, not both", "both")
-        if t == "passive" and c.get("tune") is not None:
-            chk.add(["controllers", i, "tune"], "no tune: block for a passive car", "tune:")
         if c.get("omega") is not None and c.get("coordinates") != "scaled":
             chk.add(["controllers", i, "omega"], "coordinates: scaled (omega is its time scale)",
                     _show(c.get("coordinates") or "physical"))
@@ -252,6 +250,13 @@ def _semantics(doc, chk):
                     chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
                             _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
         gains = c.get("gains") or {}
+        fam = CONTROLLERS.get(t)
+        for k, val in gains.items():
+            if val is None or fam is None:
+                continue
+            own = fam.names if not fam.recursion else ("c", "lambda", "epsilon")
+            if k not in own:
+                chk.add(["controllers", i, "gains", k], f"a gain {t} takes ({', '.join(own)})", _show(k))
         groups = CONTROLLERS[t].gain_groups() if t in CONTROLLERS else {}
         if groups.get("c") and any(gains.get(k) is not None and not groups[k] for k in ("lambda", "epsilon")):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")

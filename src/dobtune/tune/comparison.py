@@ -50,7 +50,8 @@ def _row_from_evaluation(problem, ev, source):
 def _row_from_tuning(res):
     pb = res.problem
     ev = res.evaluation
-    return ComparisonRow(f"{pb.controller} ({pb.coordinates})", pb.controller, pb.coordinates,
+    label = f"{pb.controller} ({pb.coordinates})" if pb.family.recursion else pb.controller
+    return ComparisonRow(label, pb.controller, pb.coordinates,
                          tuned_source(res.status), res.status, ev.gains_dict() if ev else None, res.metrics,
                          _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message,
                          res.at_bounds)
@@ -58,6 +59,9 @@ def _row_from_tuning(res):
 
 def comparison(problem, settings=None, *, progress=None, tuned=None):
     """The comparison users need (passive; backstepping paper and tuned; dobc paper and tuned).
+
+    For a family outside the recursion (the baselines): passive, the family at its defaults and
+    tuned (see :func:`_baseline_comparison`).
 
     Both controllers are tuned under the limits of ``problem``: the conventional law on c only
     in physical coordinates, the proposed law as ``problem`` says (or scaled coordinates when
@@ -68,6 +72,8 @@ def comparison(problem, settings=None, *, progress=None, tuned=None):
 
     settings = settings or SolverSettings()
     tuned = dict(tuned or {})
+    if not problem.family.recursion:
+        return _baseline_comparison(problem, settings, tuned, progress, package)
     common = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
                   limits=problem.limits, weights=problem.weights, gain_cap=problem.gain_cap)
     if "backstepping" not in tuned:
@@ -89,4 +95,20 @@ def comparison(problem, settings=None, *, progress=None, tuned=None):
         _row_from_evaluation(problem, evaluate("dobc", paper, "physical", observer=problem.observer, **kw), "paper"),
         _row_from_tuning(tuned["dobc"]),
     ]
+    return rows, tuned
+
+
+def _baseline_comparison(problem, settings, tuned, progress, package):
+    """A baseline family's comparison: the passive car, the family at its default gains
+    (source ``default``) and tuned, under the same limits (the paper's laws are tuned by their own
+    ``dobtune tune --controller backstepping|dobc``)."""
+    name = problem.controller
+    if name not in tuned:
+        tuned[name] = package.tune(problem, settings, progress=progress)
+    kw = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
+              gain_cap=problem.gain_cap)
+    rows = [_row_from_evaluation(problem, evaluate("passive", None, **kw), "-")]
+    if name != "passive":
+        rows.append(_row_from_evaluation(problem, evaluate(name, None, **kw), "default"))
+    rows.append(_row_from_tuning(tuned[name]))
     return rows, tuned

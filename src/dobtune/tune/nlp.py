@@ -19,7 +19,7 @@ from dataclasses import replace
 import casadi as ca
 import numpy as np
 
-from dobtune import GAIN_NAMES, _casadi, interrupt
+from dobtune import _casadi, interrupt
 from dobtune.errors import SimulationError
 from dobtune.model.design import Design
 from dobtune.model.vehicle import car_vector
@@ -53,10 +53,15 @@ class TuningNLP:
         self.problem, self.settings = problem, settings
         pb = problem
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
-                             pb.omega if pb.coordinates == "scaled" else None)
+                             pb.omega if pb.coordinates == "scaled" else None, parametrised=True)
         self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
         self.free = pb.free
-        self.index = [GAIN_NAMES.index(n) for n in self.free]
+        names = pb.family.names
+        self.index = [names.index(n) for n in self.free]
+        # log-parameters are tuned as log(value), the others (signed) as value / scale
+        self.log_mask = np.array([pb.family.parameter(n).log for n in self.free], dtype=bool)
+        self.scale = np.array([1.0 if lg else max(abs(b) for b in pb.bound(n))
+                               for n, lg in zip(self.free, self.log_mask)])
         self.base = pb.base_vector()
         scenarios = pb.scenario_list()
         self.scenario_names = [sc.name for sc in scenarios]
@@ -64,7 +69,9 @@ class TuningNLP:
         self.normaliser_list = self._normalisers(scenarios)
         self.normalisers = self.normaliser_list[0]
         w, theta = self._variables()
-        f_list = self._simulate_scenarios(scenarios, theta)
+        #: the vector the loop takes (the LQR: Riccati weights -> feedback gains)
+        self.theta_loop = self.design.loop_parameters(theta)
+        f_list = self._simulate_scenarios(scenarios, self.theta_loop)
         self.loop = self.loops[0]
         self.f_scenarios = ca.vertcat(*f_list)
         f = ca.sum1(self.f_scenarios) / len(f_list) if pb.aggregate == "mean" else None
@@ -72,7 +79,7 @@ class TuningNLP:
             # worst case: f is only used for reporting; the NLP sees f_s <= s for every s
             f = ca.mmax(self.f_scenarios)
         self._theorem_rows(theta)
-        self._gain_cap_rows(theta)
+        self._gain_cap_rows(self.theta_loop)
         self._build_solver(w, f, len(f_list))
 
     def _add(self, name, expr, lo, hi):
@@ -104,12 +111,23 @@ class TuningNLP:
         return out
 
     def _variables(self):
-        """The decision variables w (log of the free gains) and the full gain vector theta(w)."""
+        """The decision variables w (log of the free gains; value / scale for the signed
+        parameters of a family) and the full gain vector theta(w)."""
         w = ca.MX.sym("w", len(self.free))
         theta = [ca.MX(float(b)) for b in self.base]
         for k, i in enumerate(self.index):
-            theta[i] = ca.exp(w[k])
+            theta[i] = ca.exp(w[k]) if self.log_mask[k] else w[k] * float(self.scale[k])
         return w, ca.vertcat(*theta)
+
+    def to_w(self, values):
+        """Decision variables of the free gains' values."""
+        v = np.asarray(values, dtype=float).ravel()
+        return np.where(self.log_mask, np.log(np.where(self.log_mask, v, 1.0)), v / self.scale)
+
+    def from_w(self, w):
+        """The free gains' values of decision variables w."""
+        w = np.asarray(w, dtype=float).ravel()
+        return np.where(self.log_mask, np.exp(np.where(self.log_mask, w, 0.0)), w * self.scale)
 
     def _simulate_scenarios(self, scenarios, theta):
         """Simulations of every scenario, their peak-limit rows; returns the per-scenario objectives.
@@ -232,8 +250,8 @@ class TuningNLP:
         pb, settings = self.problem, self.settings
         self.g_expr = ca.vertcat(*self._g)
         self.lbg, self.ubg = np.concatenate(self._lbg), np.concatenate(self._ubg)
-        self.lbx = np.log([pb.bound(n)[0] for n in self.free])
-        self.ubx = np.log([pb.bound(n)[1] for n in self.free])
+        self.lbx = self.to_w([pb.bound(n)[0] for n in self.free])
+        self.ubx = self.to_w([pb.bound(n)[1] for n in self.free])
         self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
         self.evaluate_scenarios = ca.Function("f_scenarios", [w], [self.f_scenarios])
         # Epigraph form: minimise s subject to f(w) <= s. IPOPT then never asks for the gradient
@@ -261,7 +279,7 @@ class TuningNLP:
 
     def theta(self, w):
         th = self.base.copy()
-        th[self.index] = np.exp(np.asarray(w, dtype=float).ravel())
+        th[self.index] = self.from_w(w)
         return th
 
     def within_gain_cap(self, g):
@@ -281,7 +299,7 @@ class TuningNLP:
         return project(self, theta)
 
     def _computable(self, theta):
-        """Whether the full gain vector ``theta`` is within the gain cap."""
+        """Whether the loop vector ``theta`` (what the simulations take) is within the gain cap."""
         return float(np.max(np.abs(np.array(self.design.feedback(theta))))) <= self.problem.gain_cap
 
     @contextlib.contextmanager
@@ -301,7 +319,7 @@ class TuningNLP:
         """One IPOPT run from a full gain vector; returns a :class:`StartResult`.
 
         ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
-        w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
+        w0 = self.to_w(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
         solver = self.solver
         if deadline is not None:
@@ -340,7 +358,8 @@ class TuningNLP:
             status = f"error: {str(err).splitlines()[-1][:120]}"
         return StartResult(status=status, objective=fval, iterations=iters,
                            seconds=time.perf_counter() - t0, violation=viol,
-                           gains=self.theta(w).tolist(), start=list(map(float, theta0)))
+                           gains=self.theta(w).tolist(), start=list(map(float, theta0)),
+                           names=self.problem.family.names)
 
 
 def _repeat_columns(M, n):

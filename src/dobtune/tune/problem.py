@@ -10,19 +10,17 @@ from dataclasses import dataclass, field, asdict
 
 import numpy as np
 
-from dobtune import GAIN_NAMES, PAPER_GAINS
 from dobtune.errors import InputError
 from dobtune.fields import param
-from dobtune.model.design import CONTROLLERS, TUNABLE
+from dobtune.model.design import CONTROLLERS, RECURSION_PARAMETERS, TUNABLE
 from dobtune.model.road import Bump
 from dobtune.model.vehicle import Vehicle
 from dobtune.sim.metrics import GAIN_CAP
 from dobtune.sim.simulate import SimOptions
 
-#: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
-DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
-                  "lambda1": (1.0, 1e4), "lambda2": (1.0, 1e4),
-                  "eps1": (1e-2, 1e3), "eps2": (1e-2, 1e3)}
+#: default bounds of each gain of the recursion (c_i and lambda_j in 1/s, eps_j dimensionless); every
+#: family's own are in its registry entry (:class:`~dobtune.model.design.Parameter`)
+DEFAULT_BOUNDS = {p.name: p.bounds for p in RECURSION_PARAMETERS}
 #: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
 THEOREM_MARGIN = 1e-3
 #: terms of a weighted objective and what each is normalised by
@@ -77,7 +75,8 @@ class TuningProblem:
 
     Attributes
     ----------
-    controller : {'dobc', 'backstepping'}
+    controller : str
+        A tunable family of :data:`~dobtune.model.design.CONTROLLERS`.
     coordinates : {'scaled', 'physical'}
     vehicle : Vehicle
     road : Road
@@ -127,25 +126,21 @@ class TuningProblem:
                              found=repr(self.warm_start))
         if self.controller not in TUNABLE:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
+        family = CONTROLLERS[self.controller]
         used = gains_used(self.controller)
         for name, value in self.fixed:
-            if name not in GAIN_NAMES:
-                raise InputError(key="fix", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if name not in family.names:
+                raise InputError(key="fix", expected="one of " + ", ".join(family.names), found=repr(name))
             if name not in used:
                 raise InputError(f"{self.controller} does not use {name}", key="fix")
-            if not (isinstance(value, numbers.Real) and value > 0) or math.isnan(value) \
-                    or (math.isinf(value) and not name.startswith("eps")):
-                raise InputError(key=f"fix {name}", expected="a positive number"
-                                 + (" or inf" if name.startswith("eps") else ""), found=repr(value))
+            family.parameter(name).check_value(value, f"fix {name}")
             if math.isinf(value) and self.theorem:
                 raise InputError(f"{name}=inf cannot meet the theorem's conditions "
                                  "lambda_j > n_j*eps_j; turn the theorem off", key=f"fix {name}")
         for name, (lo, hi) in self.bounds:
-            if name not in GAIN_NAMES:
-                raise InputError(key="bounds", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
-            if not (0 < lo < hi < math.inf):
-                raise InputError(key=f"bounds {name}", expected="0 < low < high < inf",
-                                 found=f"[{lo}, {hi}]")
+            if name not in family.names:
+                raise InputError(key="bounds", expected="one of " + ", ".join(family.names), found=repr(name))
+            family.parameter(name).check_bounds(lo, hi, f"bounds {name}")
         for term, w in self.weights:
             if term not in OBJECTIVE_TERMS:
                 raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
@@ -165,15 +160,28 @@ class TuningProblem:
         fixed = dict(self.fixed)
         return tuple(n for n in gains_used(self.controller) if n not in fixed)
 
+    @property
+    def family(self):
+        """The :class:`~dobtune.model.design.ControllerFamily` tuned."""
+        return CONTROLLERS[self.controller]
+
     def bound(self, name):
-        return dict(self.bounds).get(name, DEFAULT_BOUNDS[name])
+        """The search box of a parameter: the override, else the family's default for the car."""
+        given = dict(self.bounds).get(name)
+        return given if given is not None else self.family.parameter(name).default_bounds(self.vehicle)
+
+    def defaults(self):
+        """The family's full parameter vector at its defaults for the car (the recursion: the
+        paper's gains), unused gains at their unused value."""
+        v = self.family.defaults(self.vehicle)
+        return np.array([v[n] for n in self.family.names], dtype=float)
 
     def base_vector(self):
-        """The full gain vector with fixed values (free ones at the paper's value)."""
-        v = dict(zip(GAIN_NAMES, PAPER_GAINS))
-        v.update(dict(CONTROLLERS[self.controller].unused))
+        """The full gain vector with fixed values (free ones at their default: the paper's value
+        for the recursion)."""
+        v = dict(zip(self.family.names, self.defaults()))
         v.update(dict(self.fixed))
-        return np.array([v[n] for n in GAIN_NAMES], dtype=float)
+        return np.array([v[n] for n in self.family.names], dtype=float)
 
     def describe(self):
         return {"controller": self.controller, "coordinates": self.coordinates,

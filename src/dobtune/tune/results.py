@@ -28,16 +28,17 @@ def at_bounds(problem, gains):
     bound when it is within :data:`AT_BOUND_RTOL` (relative) of it: the optimum would go further
     if the box let it.
     """
-    values = gains if isinstance(gains, dict) else dict(zip(GAIN_NAMES, gains))
+    values = gains if isinstance(gains, dict) else dict(zip(problem.family.names, gains))
     out = {}
     for name in problem.free:
         v = values.get(name)
         if v is None or not math.isfinite(v):
             continue
         lo, hi = problem.bound(name)
-        if abs(v - lo) <= AT_BOUND_RTOL * lo:
+        width = max(abs(lo), abs(hi))  # a signed box or one ending at 0: relative to its size
+        if abs(v - lo) <= AT_BOUND_RTOL * (abs(lo) or width):
             out[name] = "lower"
-        elif abs(v - hi) <= AT_BOUND_RTOL * hi:
+        elif abs(v - hi) <= AT_BOUND_RTOL * (abs(hi) or width):
             out[name] = "upper"
     return out
 
@@ -54,6 +55,8 @@ class StartResult:
     gains: list
     start: list
     index: int = -1
+    #: the names of the gain vector's entries (the family's parameters)
+    names: tuple = GAIN_NAMES
 
     @property
     def converged(self):
@@ -70,7 +73,7 @@ class StartResult:
         return {"index": self.index, "status": self.status, "objective": f, "iterations": self.iterations,
                 "seconds": round(self.seconds, 3),
                 "violation": self.violation if math.isfinite(self.violation) else None,
-                "gains": dict(zip(GAIN_NAMES, self.gains))}
+                "gains": dict(zip(self.names, self.gains))}
 
 
 @dataclass
@@ -82,7 +85,7 @@ class TuningResult:
     status : {'optimal', 'unconverged', 'infeasible', 'failed'}
         optimal: the best start converged (IPOPT success or acceptable level) and passed the
         verification; unconverged: verified and within the limits, but no start converged to it.
-    gains : Gains
+    gains : Gains or FamilyGains
     metrics : dict or None
         From the independent re-simulation.
     constraints : dict
@@ -115,7 +118,9 @@ class TuningResult:
     @property
     def at_bounds(self):
         """Free gains of the result on a bound of their search box: {name: 'lower' | 'upper'}."""
-        return at_bounds(self.problem, self.gains.vector()) if self.evaluation else {}
+        if not self.evaluation:
+            return {}
+        return at_bounds(self.problem, self.evaluation.loop.design.vector(self.gains))
 
     def time_budget(self):
         """The time budget and what it did, or None without one."""

@@ -63,7 +63,7 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
             settings, max_seconds=max(deadline - time.monotonic(), 1e-3))
         pre = tune(replace(problem, scenarios=(one,), warm_start=None), pre_settings)
         if pre.status == STATUS_OPTIMAL:
-            extra.append({n: v for n, v in zip(GAIN_NAMES, pre.gains.vector()) if n in nlp.free})
+            extra.append({n: v for n, v in zip(problem.family.names, nlp.design.vector(pre.gains)) if n in nlp.free})
     starts = start_points(nlp, extra)
     results = [None] * len(starts)
     n = len(starts)

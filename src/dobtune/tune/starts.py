@@ -8,43 +8,47 @@ import math
 
 import numpy as np
 
-from dobtune import GAIN_NAMES, PAPER_GAINS
-from dobtune.model.design import Gains
 from dobtune.tune.problem import THEOREM_MARGIN
 
 #: starts are projected until their largest feedback gain is below this fraction of the cap
 PROJECTION_CAP = 1e-2
 
 
-def latin_hypercube(n, lows, highs, seed):
-    """n points of a seeded Latin hypercube in log space between the bounds."""
+def latin_hypercube(n, lows, highs, seed, log=None):
+    """n points of a seeded Latin hypercube between the bounds, in log space (linear where
+    ``log`` is False: a family's signed parameters)."""
     rng = np.random.default_rng(seed)
     d = len(lows)
     u = (np.argsort(rng.random((d, n)), axis=1).T + rng.random((n, d))) / max(n, 1)
-    lo, hi = np.log(lows), np.log(highs)
-    return np.exp(lo + u * (hi - lo))
+    lows, highs = np.asarray(lows, dtype=float), np.asarray(highs, dtype=float)
+    log = np.ones(d, dtype=bool) if log is None else np.asarray(log, dtype=bool)
+    lo = np.where(log, np.log(np.where(log, lows, 1.0)), lows)
+    hi = np.where(log, np.log(np.where(log, highs, 1.0)), highs)
+    x = lo + u * (hi - lo)
+    return np.where(log, np.exp(np.where(log, x, 0.0)), x)
 
 
 def start_points(nlp, extra=None):
-    """Projected Latin-hypercube starts, any ``extra`` starts ({gain: value}), then the paper's
-    gains projected (always last)."""
+    """Projected Latin-hypercube starts, any ``extra`` starts ({gain: value}), then the family's
+    defaults (the recursion: the paper's gains) projected (always last)."""
     pb, st = nlp.problem, nlp.settings
+    names = pb.family.names
     lows = np.array([pb.bound(n)[0] for n in nlp.free])
     highs = np.array([pb.bound(n)[1] for n in nlp.free])
+    defaults = pb.defaults()
     pts = []
-    for row in latin_hypercube(st.starts, lows, highs, st.seed):
+    for row in latin_hypercube(st.starts, lows, highs, st.seed, getattr(nlp, "log_mask", None)):
         th = nlp.base.copy()
         th[nlp.index] = row
         pts.append(nlp.project(th))
     for ex in extra or ():
         th = nlp.base.copy()
-        th[nlp.index] = np.array(PAPER_GAINS, dtype=float)[nlp.index]
+        th[nlp.index] = defaults[nlp.index]
         for name, value in ex.items():
-            th[GAIN_NAMES.index(name)] = float(value)
+            th[names.index(name)] = float(value)
         pts.append(nlp.project(th))
-    paper = np.array(PAPER_GAINS, dtype=float)
     th = nlp.base.copy()
-    th[nlp.index] = paper[nlp.index]
+    th[nlp.index] = defaults[nlp.index]
     pts.append(nlp.project(th))
     return pts
 
@@ -62,6 +66,7 @@ def project(nlp, theta):
     th = np.asarray(theta, dtype=float).copy()
     pb, design = nlp.problem, nlp.design
     free = set(nlp.free)
+    GAIN_NAMES = pb.family.names
 
     def clip(i, v):
         lo, hi = pb.bound(GAIN_NAMES[i])
@@ -70,6 +75,8 @@ def project(nlp, theta):
     for n in nlp.free:
         i = GAIN_NAMES.index(n)
         th[i] = clip(i, th[i])
+    if not pb.family.recursion:
+        return th  # no theorem, and the default boxes keep the gains far below the cap
     counts = design.young_counts or ()
     om = design.coordinates.omega
     for j, n in enumerate(counts if pb.theorem else ()):
@@ -82,7 +89,7 @@ def project(nlp, theta):
             th[li] = clip(li, 2 * n * th[ei] * om)
 
     def kmax(v):
-        return float(np.max(np.abs(design.gain_matrix(Gains.from_vector(v)))))
+        return float(np.max(np.abs(np.array(design.feedback(v), dtype=float))))
 
     # The auxiliary gains behave like (g + lambda/omega)^2/eps: too small an eps and too
     # large a lambda both inflate them, and the theorem ties lambda to eps. So scan a scale

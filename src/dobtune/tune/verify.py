@@ -9,7 +9,6 @@ import math
 import numpy as np
 
 from dobtune.errors import SimulationError
-from dobtune.model.design import Gains
 from dobtune.sim.evaluation import evaluate
 from dobtune.sim.metrics import compute_metrics
 from dobtune.tune.problem import _scenario_objective
@@ -73,7 +72,7 @@ def _conclude(nlp, results, seconds):
     else:
         cands = [r for r in results if math.isfinite(r.violation)] or results
         best = min(cands, key=lambda r: r.violation)
-    gains = Gains.from_vector(best.gains)
+    gains = pb.family.gains_from_vector(best.gains)
     scen = pb.scenario_list()
     multi = len(scen) > 1
     evs = evaluate_scenarios(pb, gains, weighting=nlp.weighting)

@@ -1,0 +1,181 @@
+"""The baseline controller families (passive tuned, skyhook, skyhook-groundhook, statefb, lqr)
+against independent references: hand-written closed-loop matrices, the passive car with other
+Ka, Ca simulated as a plant, scipy's CARE, central differences of the NLP, and the CLI."""
+import json
+import os
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import scipy.linalg as sl
+
+from dobtune.model.baselines import lqr_weights
+from dobtune.model.design import CONTROLLERS, Design, FamilyGains
+from dobtune.model.vehicle import Vehicle
+from dobtune.sim.evaluation import evaluate
+from dobtune.sim.simulate import ClosedLoop, SimOptions
+
+CAR = Vehicle()
+SHORT = SimOptions(t_end=1.5)
+
+
+def _hand_matrix(v, K):
+    """4x4 A - B*K in x = [xs, xs', xw, xw'] from Newton's law, u = -K x (numpy)."""
+    Mb, Mus, Ka, Kt, Ca = v.Mb, v.Mus, v.Ka, v.Kt, v.Ca
+    A = np.array([[0, 1, 0, 0], [-Ka / Mb, -Ca / Mb, Ka / Mb, Ca / Mb], [0, 0, 0, 1],
+                  [Ka / Mus, Ca / Mus, -(Ka + Kt) / Mus, -Ca / Mus]], dtype=float)
+    B = np.array([[0], [1 / Mb], [0], [-1 / Mus]])
+    return A - B @ np.atleast_2d(K)
+
+
+def _eig(M):
+    return np.sort_complex(np.linalg.eigvals(M))
+
+
+@pytest.mark.parametrize("name, gains, K", [
+    ("skyhook", {"c_sky": 3000.0}, [0, 3000.0, 0, 0]),
+    ("skyhook-groundhook", {"c_sky": 2500.0, "c_gnd": 800.0}, [0, 2500.0, 0, 800.0]),
+    ("statefb", {"k_body": 5000.0, "k_body_rate": 2000.0, "k_wheel": -3000.0, "k_wheel_rate": -400.0},
+     [5000.0, 2000.0, -3000.0, -400.0]),
+])
+def test_law_eigenvalues_match_hand_written_closed_loop(name, gains, K):
+    g = FamilyGains(name, tuple(gains.items()))
+    loop = ClosedLoop(Design(CAR, name))
+    got = _eig(loop.closed_loop_matrix(g))
+    want = _eig(_hand_matrix(CAR, np.array(K)))
+    assert np.allclose(got, want, rtol=1e-9, atol=1e-9)
+
+
+def test_tuned_passive_equals_passive_car_with_other_spring_and_damper():
+    g = FamilyGains("passive", (("spring_stiffness", 13000.0), ("damping", 1700.0)))
+    ev = evaluate("passive", g, options=SHORT, road=None)
+    ref = evaluate("passive", None, vehicle=replace(CAR, Ka=13000.0, Ca=1700.0), options=SHORT)
+    for k in ("acc_rms", "susp_travel_peak", "tire_load_rms", "acc_peak"):
+        assert ev.metrics[k] == pytest.approx(ref.metrics[k], rel=1e-9), k
+    assert ref.metrics["force_rms"] == 0.0
+    # the force is the spring/damper difference: its RMS is that of -(dKa*travel + dCa*travel')
+    assert ev.metrics["force_rms"] > 0
+
+
+def test_untuned_passive_is_zero_force():
+    ev = evaluate("passive", None, options=SHORT)
+    assert ev.metrics["force_rms"] == 0.0
+    assert ev.gains_dict() == {"c": None, "lambda": None, "epsilon": None}
+
+
+@pytest.mark.parametrize("q", [(1.0, 1.0, 1.0), (10.0, 0.01, 100.0), (1e-3, 1e3, 1e-2), (1e3, 1e-3, 1e-3)])
+def test_lqr_gain_matches_scipy_care(q):
+    A, B, Q, R, N = lqr_weights(CAR, np.array(q))
+    P = sl.solve_continuous_are(A, B, Q, R, s=N)
+    K = np.linalg.solve(R, B.T @ P + N.T).ravel()
+    got = Design(CAR, "lqr").loop_vector(FamilyGains("lqr", tuple(zip(("q_acc", "q_travel", "q_tire"), q))))
+    assert np.allclose(got, K, rtol=1e-8, atol=1e-8 * np.max(np.abs(K)))
+
+
+def test_lqr_gain_matches_python_control_if_installed():
+    control = pytest.importorskip("control")
+    q = (5.0, 0.1, 2.0)
+    A, B, Q, R, N = lqr_weights(CAR, np.array(q))
+    K, _, _ = control.lqr(A, B, Q, R, N)
+    got = Design(CAR, "lqr").loop_vector(FamilyGains("lqr", tuple(zip(("q_acc", "q_travel", "q_tire"), q))))
+    assert np.allclose(got, np.ravel(K), rtol=1e-8)
+
+
+def test_lqr_gain_derivative_matches_central_differences():
+    import casadi as ca
+    d = Design(CAR, "lqr")
+    q = ca.MX.sym("q", 3)
+    J = ca.Function("J", [q], [ca.jacobian(d.loop_parameters(q), q)])
+    q0 = np.array([2.0, 0.5, 3.0])
+    got = np.array(J(q0))
+    for i in range(3):
+        h = 1e-5 * q0[i]
+        e = np.zeros(3)
+        e[i] = h
+        fd = (d.to_loop(q0 + e).full() - d.to_loop(q0 - e).full()).ravel() / (2 * h)
+        assert np.allclose(got[:, i], fd, rtol=1e-5, atol=1e-6 * np.max(np.abs(fd)))
+
+
+@pytest.mark.parametrize("name, point", [
+    ("skyhook", [3000.0]),
+    ("passive", [14000.0, 1500.0]),
+    ("statefb", [2000.0, 1500.0, -1000.0, 300.0]),
+    ("lqr", [30.0, 0.1, 0.5]),
+])
+def test_nlp_gradient_matches_central_differences(name, point):
+    from dobtune.tune import SolverSettings, TuningProblem
+    from dobtune.tune.nlp import TuningNLP
+    import casadi as ca
+
+    pb = TuningProblem(controller=name, coordinates="physical", options=SimOptions(t_end=1.0, dt=0.005))
+    nlp = TuningNLP(pb, SolverSettings(starts=0, jobs=1))
+    w = nlp.to_w(np.array(point))
+    wsym = ca.MX.sym("w", len(w))
+    # the objective's gradient as IPOPT gets it: a row of the epigraph constraint Jacobian
+    f_of_w = nlp.evaluate_fg
+    grad = ca.Function("grad", [wsym], [ca.jacobian(f_of_w(wsym)[0], wsym)])
+    got = np.array(grad(w)).ravel()
+    for i in range(len(w)):
+        h = 1e-4 * max(1.0, abs(w[i]))
+        e = np.zeros(len(w))
+        e[i] = h
+        fd = (float(f_of_w(w + e)[0]) - float(f_of_w(w - e)[0])) / (2 * h)
+        assert got[i] == pytest.approx(fd, rel=2e-4, abs=1e-7), (name, i)
+
+
+def test_registry_entries_are_complete():
+    for name, fam in CONTROLLERS.items():
+        assert len(fam.names) == len(set(fam.names))
+        for p in fam.parameters:
+            lo, hi = p.default_bounds(CAR)
+            assert lo < hi
+            if p.log:
+                assert lo > 0
+        assert set(fam.gains) <= set(fam.names)
+    lo, _ = CONTROLLERS["passive"].parameter("spring_stiffness").default_bounds(CAR)
+    assert lo == pytest.approx(CAR.Mb * (2 * np.pi) ** 2, rel=1e-12)  # 1 Hz body frequency
+
+
+def _cli(*args):
+    env = dict(os.environ, MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "dobtune", *args], capture_output=True, text=True, env=env,
+                          timeout=600)
+
+
+@pytest.mark.parametrize("name, extra", [
+    ("skyhook", []),
+    ("passive", []),
+    ("statefb", ["--fix", "k_body=0", "--fix", "k_wheel=0"]),
+    ("lqr", []),
+])
+def test_cli_tune_baseline_is_optimal_and_no_worse_than_its_start(name, extra):
+    r = _cli("tune", "--controller", name, "--starts", "0", "--jobs", "1", "--t-end", "1.5",
+             "--max-iter", "80", "--json", *extra)
+    assert r.returncode == 0, r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert out["status"] == "optimal"
+    fam = CONTROLLERS[name]
+    assert set(fam.names) <= set(out["gains"])
+    start = out["starts"][-1]
+    assert out["starts"][-1]["objective"] <= start["objective"] + 1e-12
+    # the start (the family's defaults) evaluated: the tuned objective is no worse
+    default_row = next((r for r in out["comparison"] if r["source"] in ("default", "-")
+                        and r["controller"] == name), None)
+    passive = out["comparison"][0]
+    assert passive["controller"] == "passive"
+    base = default_row or passive
+    assert out["metrics"]["acc_rms"] <= base["metrics"]["acc_rms"] * (1 + 1e-9)
+
+
+def test_cli_refuses_options_a_baseline_does_not_use():
+    for args, key in ((["simulate", "--controller", "skyhook", "--c", "1,2,3,4"], "--c"),
+                      (["simulate", "--controller", "skyhook", "--gain", "k_body=1"], "--gain"),
+                      (["tune", "--controller", "skyhook", "--fix", "lambda1=3"], "--fix"),
+                      (["tune", "--controller", "lqr", "--no-theorem"], "--no-theorem"),
+                      (["tune", "--controller", "statefb", "--bound", "k_body=3:1"], "--bound")):
+        r = _cli(*args)
+        assert r.returncode == 2, (args, r.stderr)
+        assert r.stderr.startswith("dobtune: error: " + key), r.stderr
+        assert "Traceback" not in r.stderr
