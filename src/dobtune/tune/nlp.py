@@ -2,7 +2,8 @@
 
 Imports the base, model and sim layers and tune.problem / tune.settings / tune.results.
 
-Decision variables are the natural logarithms of the free gains. The objective is body
+Decision variables are the natural logarithms of the free gains (a family's signed parameters,
+statefb's and the passive car's: value / the largest magnitude of its box). The objective is body
 acceleration RMS (or a weighted sum of normalised RMS values) from the CVODES quadratures; the
 travel and force limits are enforced at every point of the output grid, the same grid the
 reported peaks are taken on, so a tuned design's re-simulated peaks honour them directly.
