@@ -213,15 +213,15 @@ def _gains(args, names):
 
     families = [CONTROLLERS[n] for n in names]
     recursion = [f for f in families if f.recursion]
-    given = [o for o, v in (("--c", args.c), ("--lambda", args.lam), ("--epsilon", args.epsilon)) if v is not None]
-    if given and not recursion:
-        raise InputError(f"{', '.join(names)} take no {given[0]} (c, lambda and epsilon are the "
-                         "recursion's gains)", key=given[0],
-                         expected="--gain NAME=VALUE with the family's gain names", found=given[0])
     paper = Gains(_numbers(args.c, 4, "--c") if args.c is not None else PAPER_GAINS[:4],
                   _numbers(args.lam, 2, "--lambda") if args.lam is not None else PAPER_GAINS[4:6],
                   _numbers(args.epsilon, 2, "--epsilon", allow_inf=True) if args.epsilon is not None
                   else PAPER_GAINS[6:8])
+    given = [o for o, v in (("--c", args.c), ("--lambda", args.lam), ("--epsilon", args.epsilon)) if v is not None]
+    if given and not recursion and any(n != "passive" for n in names):  # passive ignores them, as always
+        raise InputError(f"{', '.join(names)} take no {given[0]} (c, lambda and epsilon are the "
+                         "recursion's gains)", key=given[0],
+                         expected="--gain NAME=VALUE with the family's gain names", found=given[0])
     if args.omega is not None and args.coordinates != "scaled":
         raise InputError(key="--omega", expected="--coordinates scaled (omega is its time scale)",
                          found=f"--coordinates {args.coordinates}")
