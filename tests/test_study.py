@@ -287,7 +287,8 @@ def test_schema_command_prints_json_schema(schema):
         "name", "description", "vehicle", "scenarios", "controllers", "objective", "limits", "solver",
         "sweep", "outputs"}
     ctrl = schema["properties"]["controllers"]["items"]
-    assert ctrl["properties"]["type"]["enum"] == ["passive", "backstepping", "dobc"]
+    from dobtune.model.design import CONTROLLERS
+    assert ctrl["properties"]["type"]["enum"] == list(CONTROLLERS)
     def unwrap(node):  # optional keys are "<schema> or null"
         return next((a for a in node.get("anyOf", []) if a.get("type") != "null"), node)
 

@@ -142,7 +142,9 @@ def _lqr_to_loop(design):
     return ca.Function("lqr_gains", [q], [Ks.T], ["weights"], ["K"])
 
 
-def _family_registry():
+def family_registry():
+    """(the passive car's parameters, the baseline families): called by the registry of
+    :mod:`dobtune.model.design` (which this module's families are instances of)."""
     from dobtune.model.design import ControllerFamily, Parameter
 
     def spring_floor(v):  # the stiffness of a 1 Hz body frequency on Mb
@@ -181,6 +183,3 @@ def _family_registry():
                "acceleration, travel and tire deflection", to_loop=_lqr_to_loop, loop_size=4),
     ]
 
-
-PASSIVE, FAMILIES = _family_registry()
-PASSIVE_NAMES = tuple(p.name for p in PASSIVE)

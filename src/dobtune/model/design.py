@@ -199,12 +199,13 @@ def _recursion(design, y, dhat, theta):
 def _registry():
     from dobtune.model import baselines as b
 
+    passive, baselines = b.family_registry()
     recursion = dict(parameters=RECURSION_PARAMETERS, synthesize=_recursion, recursion=True)
     families = [
-        ControllerFamily("passive", b.PASSIVE_NAMES, True, "physical", "physical",
+        ControllerFamily("passive", tuple(p.name for p in passive), True, "physical", "physical",
                          "the passive car: u = 0 without gains; tuned, a spring and damper "
                          "(u = -(Ka'-Ka)*travel - (Ca'-Ca)*travel')",
-                         synthesize=b.passive, parameters=b.PASSIVE, zero_without_gains=True),
+                         synthesize=b.passive, parameters=passive, zero_without_gains=True),
         ControllerFamily("backstepping", GAIN_NAMES[:4], True, "physical", "physical",
                          "the conventional backstepping-like law, paper eq. (33)",
                          unused=(("lambda1", 1.0), ("lambda2", 1.0), ("eps1", math.inf), ("eps2", math.inf)),
@@ -213,7 +214,7 @@ def _registry():
                          "the proposed disturbance-observer-based law, paper eq. (23)",
                          uses_observer=True, **recursion),
     ]
-    families += b.FAMILIES
+    families += baselines
     return {f.name: f for f in families}
 
 
