@@ -21,7 +21,7 @@ def build_parser():
     from dobtune.analysis.bound import BoundLimits, physical_bound
     from dobtune.model.design import CONTROLLERS, COORDINATES, TUNABLE
     from dobtune.model.observer import OBSERVERS
-    from dobtune.tune import Limits, SolverSettings, TuningProblem
+    from dobtune.tune import OBJECTIVE_TERMS, REST_TOLERANCE, Limits, SolverSettings, TuningProblem
 
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
@@ -76,6 +76,23 @@ def build_parser():
                                                  type=_positive("--force-limit")))
     t.add_argument("--tire-load-limit", action="store_true",
                    help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
+    t.add_argument("--tire-load-rms-limit", metavar="N", type=_positive("--tire-load-rms-limit"), default=None,
+                   help="requirement: dynamic tire-load RMS <= N on every scenario (default none)")
+    t.add_argument("--tire-contact", action="store_true",
+                   help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
+    t.add_argument("--decay-rate", metavar="SIGMA", type=_positive("--decay-rate"), default=None,
+                   help="requirement: every closed-loop pole has real part <= -SIGMA, 1/s (default none)")
+    t.add_argument("--rest-at-end", metavar="TOL", nargs="?", const=REST_TOLERANCE, default=None,
+                   type=_positive("--rest-at-end"),
+                   help="requirement: at T, (xs - r, xw - r, xs', xw') each within TOL of the passive car's "
+                        f"peak (TOL default {REST_TOLERANCE:g})")
+    t.add_argument("--road", default=None, metavar="SPEC",
+                   help="road TYPE,KEY=VALUE,... with the study format's keys, e.g. iso8608,road_class=C,speed=20 "
+                        "(default: the paper's bump)")
+    t.add_argument("--stationary", action="store_true",
+                   help="objective and tire-load RMS limit from the exact stationary RMS on the --road (iso8608)")
+    t.add_argument("--objective", action="append", metavar="TERM=WEIGHT",
+                   help="objective term and weight (repeatable; default acc_rms=1): " + " | ".join(OBJECTIVE_TERMS))
     t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
                                             type=_count("--starts", 0)))
     t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))

@@ -114,6 +114,8 @@ OPTION_NAMES = {
     "c": "--c", "lambda": "--lambda", "epsilon": "--epsilon",
     "travel": "--travel-limit", "force": "--force-limit", "tire_load": "--tire-load-limit",
     "tire_load_rms": "--tire-load-rms-limit", "tire_contact": "--tire-contact",
+    "decay_rate": "--decay-rate", "rest_at_end": "--rest-at-end", "stationary": "--stationary",
+    "objective": "--objective",
     "fix": "--fix", "bounds": "--bound", "theorem": "--no-theorem", "gain_cap": "--gain-cap",
     "starts": "--starts", "seed": "--seed", "jobs": "--jobs", "max_iter": "--max-iter",
     "max_seconds": "--max-seconds", "constraints": "--constraints",

@@ -6,7 +6,7 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 core_names, sim_options)
+                                 core_names, road_from_spec, sim_options)
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
 
@@ -57,32 +57,55 @@ def _parse_bounds(items):
     return tuple(out.items())
 
 
+def _parse_objective(items):
+    """--objective TERM=WEIGHT (repeatable) -> weights; default acc_rms alone."""
+    if not items:
+        return (("acc_rms", 1.0),)
+    out = {}
+    for item in items:
+        term, sep, value = item.partition("=")
+        try:
+            out[term.strip()] = float(value) if sep else 1.0
+        except ValueError:
+            raise InputError(key=f"--objective {term.strip()}", expected="a number", found=repr(value)) from None
+    return tuple(out.items())
+
+
 def cmd_tune(args):
     from dobtune.model.design import CONTROLLERS
+    from dobtune.model.road import Bump
     from dobtune.study.config import load_vehicle
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
     coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
+    road = road_from_spec(args.road) if args.road else Bump()
     with core_names():  # the problem names its fields (fix, bounds); say the options the user typed
-        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
+        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle, road=road,
                                 options=sim_options(args), fixed=_parse_fix(args.fix),
                                 bounds=_parse_bounds(args.bound),
-                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
+                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit,
+                                              tire_load_rms=args.tire_load_rms_limit,
+                                              tire_contact=args.tire_contact, decay_rate=args.decay_rate,
+                                              rest_at_end=args.rest_at_end),
+                                weights=_parse_objective(args.objective), stationary=args.stationary,
                                 theorem=not args.no_theorem, gain_cap=args.gain_cap)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
     if not args.json:
-        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
+        reqs = "".join(f", {k} {v}" for k, v in problem.limits.requirements().items())
+        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', "
+              f"{road.describe()['type']} road{' (stationary objective)' if problem.stationary else ''}, "
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
-              f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
+              f"{problem.limits.force:g} N{reqs}; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
     from dobtune.tune import tune
     main = tune(problem, settings, progress=_progress(problem.controller))
     rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
     if args.json:
         out = main.as_dict()
+        out["requirements"] = main.requirements  # achieved values, imposed or not
         out["comparison"] = [r.as_dict() for r in rows]
         print(json.dumps(out, indent=2, default=_json_default))
     else:

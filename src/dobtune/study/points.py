@@ -13,6 +13,10 @@ from dobtune.model.design import CONTROLLERS
 from dobtune.study.schema import ROAD_TYPES, STUDY, StudyError
 from dobtune.study.sweeps import MAX_SAMPLES, _set_path, check_sizes, expand_sweep
 from dobtune.study.validate import _Checker
+from dobtune.tune import REQUIREMENTS
+
+#: limits keys that are off by default: left out of a point's hash while off
+OPTIONAL_LIMITS = (*REQUIREMENTS, "stationary")
 
 class Study:
     """A validated study: the resolved document and its points."""
@@ -102,8 +106,10 @@ class Point:
         self.doc, self.scenario, self.controller = doc, scenario, controller
         self.tuned_over = tuned_over          # robust points: the scenarios tuned over
         self.evaluated_on = evaluated_on      # robust points: every scenario of the study
+        # requirements that are off do not enter the hash (a study without them hashes as before)
+        limits = {k: v for k, v in doc["limits"].items() if k not in OPTIONAL_LIMITS or v not in (None, False)}
         self.config = {"vehicle": doc["vehicle"], "scenario": scenario, "controller": controller,
-                       "objective": doc["objective"] or {"acc_rms": 1.0}, "limits": doc["limits"],
+                       "objective": doc["objective"] or {"acc_rms": 1.0}, "limits": limits,
                        "solver": doc["solver"], "comfort_weighting": self.weighting}
         if tuned_over is not None:
             self.config["scenario"] = None
@@ -199,7 +205,10 @@ class Point:
                     observer=c["observer"], omega=c.get("omega"),
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
-                    limits=Limits(lim["travel"], lim["force"], lim["tire_load"]), weights=weights,
+                    limits=Limits(lim["travel"], lim["force"], lim["tire_load"],
+                                  **{k: lim.get(k) or (False if k == "tire_contact" else None)
+                                     for k in REQUIREMENTS}),
+                    stationary=bool(lim.get("stationary")), weights=weights,
                     theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
                     aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
                 self.objects["settings"] = SolverSettings(

@@ -171,6 +171,11 @@ LIMITS = _map("Limits and admissibility", {
     "travel": _field(Limits, "travel", "|suspension travel| limit, m"),
     "force": _field(Limits, "force", "|u| limit, N"),
     "tire_load": _field(Limits, "tire_load", "|dynamic tire load| <= static load", "bool"),
+    "tire_load_rms": _field(Limits, "tire_load_rms", "dynamic tire-load RMS limit, N"),
+    "tire_contact": _field(Limits, "tire_contact", "dynamic tire load >= -(Mb+Mus)*g", "bool"),
+    "decay_rate": _field(Limits, "decay_rate", "closed-loop decay rate, 1/s"),
+    "rest_at_end": _field(Limits, "rest_at_end", "end-state tolerance (fraction of the passive peak)"),
+    "stationary": _field(TuningProblem, "stationary", "stationary objective on iso8608 roads", "bool"),
     "theorem": _field(TuningProblem, "theorem", "impose lambda_j > n_j*eps_j", "bool"),
     "gain_cap": _field(TuningProblem, "gain_cap", "largest |feedback gain| allowed"),
 })

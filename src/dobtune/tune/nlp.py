@@ -27,6 +27,7 @@ from dobtune.sim.evaluation import evaluate
 from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.problem import THEOREM_MARGIN
+from dobtune.tune.requirements import decay_function, end_map, end_scales
 from dobtune.tune.results import StartResult
 from dobtune.tune.settings import SolverSettings
 from dobtune.tune.starts import project
@@ -34,6 +35,9 @@ from dobtune.tune.starts import project
 #: constraints are tightened by this fraction of the limit so that the solver's own
 #: feasibility tolerance cannot put the re-simulated peak above the limit
 BACKOFF = 1e-3
+#: the decay-rate rows measure the poles in units of this fraction of sigma (Routh's conditions do
+#: not depend on it): a row's feasibility tolerance (1e-6) is then far below the BACKOFF margin
+DECAY_SCALE = 1e-2
 #: objective terms and the quadrature each one is the RMS of
 RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
                   "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
@@ -61,6 +65,7 @@ class TuningNLP:
         scenarios = pb.scenario_list()
         self.scenario_names = [sc.name for sc in scenarios]
         self._g, self._lbg, self._ubg, self.groups = [], [], [], []
+        self._stationary_fns = []
         self.normaliser_list = self._normalisers(scenarios)
         self.normalisers = self.normaliser_list[0]
         w, theta = self._variables()
@@ -100,6 +105,10 @@ class TuningNLP:
                     "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
             if weighting:
                 norm["acc_wk_rms"] = pm["acc_wk_rms"]
+            if pb.stationary:
+                norm.update(passive_stationary(pb, sc))
+            # the passive car's peaks that scale the end state (rest at the end)
+            norm["_end_scales"] = end_scales(tr, sc.vehicle)
             out.append(norm)
         return out
 
@@ -138,6 +147,11 @@ class TuningNLP:
         used_terms = [t for t, wt in pb.weights if wt > 0]
         lim = pb.limits
         multi = len(scenarios) > 1
+        # RMS values from the simulation: the objective's terms and the tire-load RMS limit,
+        # unless they are the stationary values (from the road's PSD, no simulation)
+        rms_terms = [] if pb.stationary else list(used_terms)
+        if lim.tire_load_rms is not None and not pb.stationary and "tire_load_rms" not in rms_terms:
+            rms_terms.append("tire_load_rms")
         loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=weighting)
         for k in ks:
             self.loops[k] = loop
@@ -146,20 +160,30 @@ class TuningNLP:
         sim_opts = replace(pb.options, max_num_steps=settings.max_steps)
         m = len(ks)
         cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
-        # only the quadratures the objective uses, and the peak-limited signals
-        qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in used_terms)]
-        snames = ["travel", "force"] + (["tire_load"] if lim.tire_load else [])
+        # only the quadratures the objective (and the tire-load RMS limit) use, and the
+        # peak-limited signals
+        qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in rms_terms)]
+        # peak limits: (row name, signal, sense); tire contact is the lower side of tire_load
+        # alone (implied by the two-sided tire_load limit when that is on)
+        peaks = [("travel", "travel", 0), ("force", "force", 0)]
+        peaks += [("tire_load", "tire_load", 0)] if lim.tire_load else []
+        peaks += [("tire_contact", "tire_load", -1)] if lim.tire_contact and not lim.tire_load else []
+        snames = list(dict.fromkeys(sig for _, sig, _ in peaks))
         Cf = loop.signal_matrix_family  # signals = C(gains, car) [x; r], or None
         rows = [loop.signal_names.index(nm) for nm in snames]
         r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
+        # rest at the end needs the state at T: the simulation returns the states
+        need_states = lim.rest_at_end is not None
 
         def limit(nm, k):
             return {"travel": lim.travel, "force": lim.force,
                     "tire_load": scenarios[k].vehicle.static_load}[nm]
 
-        # KS aggregates inside the simulation callback (forward, aggregate, linear signals)
+        # KS aggregates inside the simulation callback (forward, aggregate, linear signals,
+        # two-sided peak limits only)
         ks_inside = (settings.sensitivity == "forward" and Cf is not None
-                     and settings.constraints != "pointwise")
+                     and settings.constraints != "pointwise" and not need_states
+                     and all(sense == 0 for _, _, sense in peaks))
         if settings.sensitivity == "forward":
             # CVODES integrates the sensitivity equations as states; the callback returns
             # the limited signals on the grid (not all states: fewer rows to differentiate),
@@ -169,7 +193,7 @@ class TuningNLP:
             cars_array = np.array(cars)
             if agg is not None:
                 Fm = AggregateSimulation(loop, sim_opts, cars_array, snames, *agg, quads=qnames)
-            elif Cf is not None and snames:
+            elif Cf is not None and snames and not need_states:
                 Fm = SignalSimulation(loop, sim_opts, cars_array, snames, quads=qnames)
             else:
                 Fm = StateSimulation(loop, sim_opts, cars_array, quads=qnames)
@@ -180,36 +204,73 @@ class TuningNLP:
                   else loop.symbolic(sim_opts, settings.sensitivity, family=True))
             X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
             Q_all = Q_all[[loop.quad_names.index(q) for q in qnames], :]
+        X_states = X_all if need_states else None
         if Cf is None:
             X_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
                                                   _repeat_columns(cars, N),
                                                   ca.DM(np.tile(r_grid, (1, m))))[rows, :]
-        signals_ready = Cf is None or settings.sensitivity == "forward"
+        signals_ready = Cf is None or (settings.sensitivity == "forward" and not need_states)
         for j, k in enumerate(ks):
             S = X_all[:, j] if ks_inside else X_all[:, j * N:(j + 1) * N]
             if not signals_ready:
                 S = ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(S, ca.DM(r_grid)))
             sig = {nm: S[i, :] for i, nm in enumerate(snames)}
-            rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in used_terms}
+            rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in rms_terms}
+            if pb.stationary:
+                rms.update(self._stationary_rms(scenarios[k], theta))
             norm = self.normaliser_list[k]
             f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
             tag = f"[{scenarios[k].name}]" if multi else ""
-            for name in snames:
+            for name, signal, sense in peaks:
                 if ks_inside:  # the callback's KS aggregate of v (see below)
-                    self._add(name + tag, sig[name], -math.inf, 1 - BACKOFF)
+                    self._add(name + tag, sig[signal], -math.inf, 1 - BACKOFF)
                     continue
-                self._peak_rows(name + tag, sig[name] / limit(name, k))
+                v = sig[signal] / limit(signal, k)
+                self._peak_rows(name + tag, v if sense == 0 else sense * v, two_sided=sense == 0)
+            self._requirement_rows(loop, tag, scenarios[k], theta, cars[:, j], rms,
+                                   None if X_states is None else X_states[:4, j * N + N - 1],
+                                   float(r_grid[0, -1]), norm)
 
-    def _peak_rows(self, name, v):
-        """Rows keeping |v| <= 1 - BACKOFF on the grid (v: a signal over its limit)."""
+    def _stationary_rms(self, scenario, theta):
+        """{metric: stationary RMS} of the design on the scenario's ISO road (CasADi, exact gradients)."""
+        from dobtune.analysis.frequency import STATIONARY_METRICS, stationary_function
+
+        pb = self.problem
+        loop = ClosedLoop(self.design, plant=scenario.vehicle, observer=pb.observer, road=scenario.road,
+                          weighting="wk")
+        fn = stationary_function(loop, scenario.road)
+        self._stationary_fns.append(fn)
+        out = fn(theta)
+        return {t: out[i] for i, t in enumerate(STATIONARY_METRICS)}
+
+    def _requirement_rows(self, loop, tag, scenario, theta, car, rms, y_end, r_end, norm):
+        """Rows of the active requirements of one scenario: tire-load RMS, decay rate, rest at T."""
+        lim = self.problem.limits
+        if lim.tire_load_rms is not None:
+            self._add("tire_load_rms" + tag, rms["tire_load_rms"] / lim.tire_load_rms, -math.inf, 1 - BACKOFF)
+        if lim.decay_rate is not None:
+            # the shift is tightened by BACKOFF so the verified poles are strictly left of -sigma
+            f = decay_function(loop, lim.decay_rate * (1 + BACKOFF), DECAY_SCALE * lim.decay_rate)
+            self._add("decay_rate" + tag, f(theta, car), 0.0, math.inf)
+        if lim.rest_at_end is not None:
+            v = scenario.vehicle
+            E = ca.DM(np.array(end_map(v.Mb, v.Mus), dtype=float))
+            e = ca.mtimes(E, y_end) - ca.DM([r_end, r_end, 0.0, 0.0])
+            tol = lim.rest_at_end * (1 - BACKOFF)
+            self._add("rest_at_end" + tag, e / ca.DM(norm["_end_scales"]), -tol, tol)
+
+    def _peak_rows(self, name, v, two_sided=True):
+        """Rows keeping |v| <= 1 - BACKOFF on the grid (v: a signal over its limit); one-sided,
+        v <= 1 - BACKOFF."""
         if self.settings.constraints == "pointwise":
-            self._add(name, v.T, -(1 - BACKOFF), 1 - BACKOFF)
+            self._add(name, v.T, -(1 - BACKOFF) if two_sided else -math.inf, 1 - BACKOFF)
             return
         # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by at most
         # log(2N)/rho), so KS <= 1 bounds the peak on the grid: an aggregate that provably
         # bounds the maximum, with 1 row instead of N.
         rho = self.settings.ks_rho
-        self._add(name, ca.logsumexp(rho * ca.vertcat(v.T, -v.T)) / rho, -math.inf, 1 - BACKOFF)
+        both = ca.vertcat(v.T, -v.T) if two_sided else v.T
+        self._add(name, ca.logsumexp(rho * both) / rho, -math.inf, 1 - BACKOFF)
 
     def _theorem_rows(self, theta):
         """The theorem's conditions lambda_j/omega > n_j*eps_j, linear in the log-gains."""
@@ -341,6 +402,20 @@ class TuningNLP:
         return StartResult(status=status, objective=fval, iterations=iters,
                            seconds=time.perf_counter() - t0, violation=viol,
                            gains=self.theta(w).tolist(), start=list(map(float, theta0)))
+
+
+def passive_stationary(problem, scenario):
+    """The passive car's stationary RMS values on the scenario's ISO road: the normalisers of a
+    stationary objective (force_rms: the force limit, as in the time domain)."""
+    from dobtune.analysis.frequency import judge, stationary_metrics
+
+    e = judge("passive", vehicle=problem.vehicle, plant=scenario.vehicle, road=scenario.road)
+    out = stationary_metrics(e, scenario.road)
+    if out is None:
+        raise SimulationError(f"the passive car has no stationary response on scenario '{scenario.name}': "
+                              f"{e.assessment.reason}")
+    out["force_rms"] = problem.limits.force
+    return out
 
 
 def _repeat_columns(M, n):

@@ -46,17 +46,58 @@ class Limits:
         |u| bound, N (default 2500).
     tire_load : bool
         Also bound |dynamic tire load| by the static load (Mb+Mus)*g.
+    tire_load_rms : float or None
+        Requirement: RMS of the dynamic tire load Kt*(xw - r) over the horizon <= this, N, on
+        every scenario (stationary problems: the stationary RMS). None: off.
+    tire_contact : bool
+        Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
+        the one-sided form of ``tire_load``).
+    decay_rate : float or None
+        Requirement: every pole of the closed loop (plant and observer) has real part <= -this,
+        1/s. None: off.
+    rest_at_end : float or None
+        Requirement: at T the car is at rest on the road, every component of
+        (xs - r, xw - r, xs', xw') within this fraction of the passive car's peak of the same
+        component on the same scenario (see :func:`dobtune.tune.requirements.end_state`). None: off.
     """
 
     travel: float = param(0.08, unit="m", doc="|suspension travel| bound over the horizon")
     force: float = param(2500.0, unit="N", doc="|u| bound over the horizon")
     tire_load: bool = param(False, doc="also bound |dynamic tire load| by the static load (Mb+Mus)*g")
+    tire_load_rms: float | None = param(None, unit="N", doc="dynamic tire-load RMS limit on every scenario "
+                                                           "(none by default)")
+    tire_contact: bool = param(False, doc="keep the dynamic tire load >= -(Mb+Mus)*g: the tire never lifts off")
+    decay_rate: float | None = param(None, unit="1/s", doc="closed-loop decay rate: every pole's real part "
+                                                          "<= -decay_rate (none by default)")
+    rest_at_end: float | None = param(None, doc="at T every component of (xs - r, xw - r, xs', xw') within this "
+                                                "fraction of the passive car's peak (none by default)")
 
     def __post_init__(self):
-        for k in ("travel", "force"):
+        for k in ("travel", "force", "tire_load_rms", "decay_rate", "rest_at_end"):
             v = getattr(self, k)
+            if v is None and k not in ("travel", "force"):
+                continue
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 raise InputError(key=k, expected="a positive number", found=repr(v))
+        for k in ("tire_load", "tire_contact"):
+            if not isinstance(getattr(self, k), bool):
+                raise InputError(key=k, expected="true or false", found=repr(getattr(self, k)))
+
+    def requirements(self):
+        """The active requirements (the limits beyond travel and force): {name: value}."""
+        return {k: v for k, v in asdict(self).items() if k in REQUIREMENTS and v not in (None, False)}
+
+    def describe(self):
+        """The limits as a mapping; the requirements only when active (so a problem without any
+        is described exactly as before they existed)."""
+        d = asdict(self)
+        return {k: v for k, v in d.items() if k not in REQUIREMENTS or v not in (None, False)}
+
+
+#: the default tolerance of rest at the end (``--rest-at-end`` without a value): 5% of the passive peak
+REST_TOLERANCE = 0.05
+#: the road-holding and settling requirements of :class:`Limits` (each off by default)
+REQUIREMENTS = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end")
 
 
 @dataclass(frozen=True)
@@ -115,6 +156,8 @@ class TuningProblem:
     scenarios: tuple = ()
     aggregate: str = param("mean", choices=("mean", "max"), doc="how a robust objective combines the scenarios")
     warm_start: str | None = param(None, doc="scenario tuned alone first, its design a start of the full problem")
+    stationary: bool = param(False, doc="the objective's RMS terms (and the tire-load RMS limit) are the exact "
+                                        "stationary values on the road's PSD (iso8608 roads only)")
 
     def __post_init__(self):
         if self.aggregate not in ("mean", "max"):
@@ -155,6 +198,11 @@ class TuningProblem:
             raise InputError(key="objective", expected="at least one positive weight", found="none")
         if not self.free:
             raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
+        if self.stationary:
+            for sc in self.scenario_list():
+                if sc.road.describe().get("type") != "iso8608":
+                    raise InputError(key="stationary", expected="iso8608 roads on every scenario",
+                                     found=repr(sc.road.describe().get("type")))
 
     def scenario_list(self):
         """The scenarios tuned over; without any, the single (vehicle, road) of the problem."""
@@ -181,9 +229,10 @@ class TuningProblem:
                 "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
                 "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
                 "bounds": {n: list(self.bound(n)) for n in self.free},
-                "limits": asdict(self.limits), "objective": dict(self.weights),
+                "limits": self.limits.describe(), "objective": dict(self.weights),
                 "theorem": self.theorem, "gain_cap": self.gain_cap,
-                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate}
+                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate,
+                **({"stationary": True} if self.stationary else {})}
 
 
 def _scenario_objective(problem, metrics, traj, norm):

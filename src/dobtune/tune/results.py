@@ -111,6 +111,8 @@ class TuningResult:
     theorem_conditions: bool | None = None
     scenario_results: list = field(default_factory=list)
     starts_skipped: int = 0
+    #: the achieved requirement values (dobtune.tune.verify.achieved), None without a design
+    requirements: dict | None = None
 
     @property
     def at_bounds(self):
@@ -138,6 +140,9 @@ class TuningResult:
                 "scenarios": self.scenario_results,
                 "aggregate": pb.aggregate,
                 "time_budget": self.time_budget(),
+                # a result of a problem without requirements is stored exactly as before them
+                **({"requirements": self.requirements}
+                   if pb.limits.requirements() or pb.stationary else {}),
                 "seconds": round(self.seconds, 3),
                 # the number of processes never changes the result, so a stored result does not
                 # depend on how it was run (an interrupted and rerun study equals an uninterrupted one)

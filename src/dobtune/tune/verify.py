@@ -12,7 +12,9 @@ from dobtune.errors import SimulationError
 from dobtune.model.design import Gains
 from dobtune.sim.evaluation import evaluate
 from dobtune.sim.metrics import compute_metrics
+from dobtune.model.vehicle import car_vector
 from dobtune.tune.problem import _scenario_objective
+from dobtune.tune.requirements import decay_rate, end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
                                   TuningResult)
 
@@ -22,7 +24,29 @@ VERIFY_RTOL = 1e-4
 SAME_OPTIMUM_RTOL = 1e-5
 
 
-def _constraint_table(problem, metrics, diagnostics, design, gains, traj):
+def achieved(problem, loop, gains, scenario, traj, norm):
+    """The requirements' values of a design on one scenario (whether or not they are imposed):
+    decay_rate (1/s, numpy eigenvalues of the loop), tire_load_rms (N; stationary problems: the
+    stationary value from the road's PSD), tire_load_min (N, on the grid), contact_margin (the
+    fraction of the static load left at the least tire load; < 0: the tire lifts off) and
+    end_state (see :func:`dobtune.tune.requirements.end_state`)."""
+    static = scenario.vehicle.static_load
+    tl_min = float(np.min(traj.signals["tire_load"]))
+    if problem.stationary:
+        tl_rms = _stationary_values(problem, loop, gains, scenario)["tire_load_rms"]
+    else:
+        tl_rms = compute_metrics(traj)["tire_load_rms"]
+    return {"decay_rate": decay_rate(loop, gains.vector(), car_vector(scenario.vehicle)),
+            "tire_load_rms": tl_rms, "tire_load_min": tl_min, "contact_margin": (tl_min + static) / static,
+            "end_state": end_state(traj, scenario.vehicle, norm["_end_scales"])}
+
+
+#: constraint-table entries that are per scenario in a robust tuning (named name[scenario])
+PER_SCENARIO = ("susp_travel_peak", "force_peak", "tire_load_peak", "tire_load_rms", "tire_load_min",
+                "decay_rate", "end_state")
+
+
+def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values=None):
     lim = problem.limits
     out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
            "force_peak": {"value": metrics["force_peak"], "limit": lim.force},
@@ -30,6 +54,16 @@ def _constraint_table(problem, metrics, diagnostics, design, gains, traj):
     if lim.tire_load:
         out["tire_load_peak"] = {"value": float(np.max(np.abs(traj.signals["tire_load"]))),
                                   "limit": problem.vehicle.static_load}
+    if values is not None:  # the requirements, each when it is imposed
+        if lim.tire_load_rms is not None:
+            out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": lim.tire_load_rms}
+        if lim.tire_contact:
+            out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
+                                    "sense": ">"}
+        if lim.decay_rate is not None:
+            out["decay_rate"] = {"value": values["decay_rate"], "limit": lim.decay_rate, "sense": ">"}
+        if lim.rest_at_end is not None:
+            out["end_state"] = {"value": values["end_state"], "limit": lim.rest_at_end}
     if problem.theorem and design.young_counts:
         om = design.coordinates.omega
         for j, n in enumerate(design.young_counts):
@@ -48,6 +82,35 @@ def _honoured(constraints):
         elif c["value"] > c["limit"]:
             return False
     return True
+
+
+def _requirement_values(reqs, scen):
+    """The achieved requirement values of the design: one scenario's, or per scenario and worst."""
+    if not reqs:
+        return None
+    clean = [{k: v for k, v in r.items() if k != "static_load"} for r in reqs]
+    if len(clean) == 1:
+        return clean[0]
+    worst = {k: (min if k in ("decay_rate", "tire_load_min", "contact_margin") else max)(r[k] for r in clean)
+             for k in clean[0]}
+    return dict(worst, scenarios={sc.name: r for sc, r in zip(scen, clean)})
+
+
+def _stationary_values(problem, loop, gains, scenario):
+    """numpy's stationary RMS values of the design on the scenario's ISO road (an independent
+    check of the NLP's CasADi quadrature)."""
+    from dobtune.analysis.frequency import LinearModel, stationary_rms
+    from dobtune.sim.simulate import ClosedLoop
+
+    wk = ClosedLoop(loop.design, plant=scenario.vehicle, observer=problem.observer, road=scenario.road,
+                    weighting="wk")
+    return stationary_rms(LinearModel.of(wk, gains), scenario.road)
+
+
+def stationary_objective(problem, loop, gains, scenario, norm):
+    """The per-scenario stationary objective (force_rms normalised by the force limit)."""
+    m = _stationary_values(problem, loop, gains, scenario)
+    return sum(w * m[t] / norm[t] for t, w in problem.weights if w > 0)
 
 
 def evaluate_scenarios(problem, gains, *, weighting=None):
@@ -83,7 +146,10 @@ def _conclude(nlp, results, seconds):
     def result(status, metrics, cons, message, per=None):
         r = TuningResult(status, gains, metrics, cons, results, best, ev, message, pb, st, seconds, thm)
         r.scenario_results = per or []
+        r.requirements = _requirement_values(reqs, scen)
         return r
+
+    reqs = []
 
     bad = next((e for e in evs if not e.realizable), None)
     if bad is not None and not feasible:
@@ -94,13 +160,13 @@ def _conclude(nlp, results, seconds):
     if bad is not None:
         return result(STATUS_FAILED, None, {}, "the best design does not pass the realizability check: "
                       f"{bad.assessment.reason}")
-    cons, per = {}, []
-    for sc, e in zip(scen, evs):
+    cons, per, reqs = {}, [], []
+    for k, (sc, e) in enumerate(zip(scen, evs)):
+        reqs.append(dict(achieved(pb, e.loop, gains, sc, e.assessment.trajectory, nlp.normaliser_list[k]),
+                         static_load=sc.vehicle.static_load))
         c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, nlp.design, gains,
-                              e.assessment.trajectory)
-        cons.update({(f"{k}[{sc.name}]" if multi and k in ("susp_travel_peak", "force_peak",
-                                                            "tire_load_peak") else k): v
-                     for k, v in c.items()})
+                              e.assessment.trajectory, reqs[-1])
+        cons.update({(f"{k}[{sc.name}]" if multi and k in PER_SCENARIO else k): v for k, v in c.items()})
         per.append({"name": sc.name, "metrics": e.metrics, "vehicle": sc.vehicle.to_mapping(),
                     "road": sc.road.describe()})
     m = ev.metrics
@@ -117,10 +183,15 @@ def _conclude(nlp, results, seconds):
         except SimulationError as err:
             return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
         mt = compute_metrics(tight)
-        f_checks.append(_scenario_objective(pb, mt, tight, nlp.normaliser_list[k]))
+        norm = nlp.normaliser_list[k]
+        if pb.stationary:  # numpy's own stationary RMS (not the NLP's CasADi function)
+            f_checks.append(stationary_objective(pb, e.loop, gains, sc, norm))
+        else:
+            f_checks.append(_scenario_objective(pb, mt, tight, norm))
         per[k]["objective"] = f_checks[-1]
+        tight_values = dict(achieved(pb, e.loop, gains, sc, tight, norm), static_load=sc.vehicle.static_load)
         cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
-                                                          nlp.design, gains, tight))
+                                                          nlp.design, gains, tight, tight_values))
     f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
     rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
     if rel > VERIFY_RTOL:
