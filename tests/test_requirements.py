@@ -231,3 +231,18 @@ def test_stationary_needs_iso_roads():
 
     with pytest.raises(InputError, match="stationary"):
         TuningProblem(stationary=True)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--decay-rate", "-1"], "--decay-rate"),
+    (["--road", "iso8608,road_class=Q"], "--road"),
+    (["--stationary"], "--stationary: expected iso8608 roads"),
+    (["--objective", "acc_rms=x"], "--objective acc_rms: expected a number"),
+])
+def test_tune_cli_bad_requirements_one_line(capsys, argv, needle):
+    """Bad requirement options: one `dobtune: error:` line naming the option, exit 2, nothing tuned."""
+    from dobtune.cli import main
+
+    assert main(["tune", "--controller", "backstepping", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dobtune: error:") and needle in err[0]

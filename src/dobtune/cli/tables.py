@@ -117,5 +117,8 @@ def tuning_summary(res):
                          f"{'' if ok else '   VIOLATED'}")
     if res.metrics:
         lines.append("metrics: " + ", ".join(f"{k} {v:.4g}" for k, v in res.metrics.items()))
+    if res.metrics and res.requirements:
+        lines.append("requirements (achieved): " + ", ".join(
+            f"{k} {v:.4g}" for k, v in res.requirements.items() if isinstance(v, float)))
     lines.append(f"{len(res.starts)} starts in {res.seconds:.1f} s")
     return "\n".join(lines)
