@@ -202,7 +202,7 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         """[gain, car, row, time] -> the Jacobian of the grid output, row = output row + rows *
         (time + N*car); built column-major ([gain, car, time, row] in memory), CasADi's own
         layout, so handing it over is one plain copy."""
-        return D.transpose(0, 1, 3, 2).reshape(self.ng, -1).T
+        return D.transpose(0, 1, 3, 2).reshape(D.shape[0], -1).T
 
     def _aggregate(self, C, dC, Y, XR, S, jacobian):
         """KS aggregates of the scaled signals [signal, car] and (``jacobian``, else None) their
