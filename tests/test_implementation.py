@@ -226,12 +226,13 @@ def test_ladder_moderate_design():
     assert ImplementedLoop(d, g, noise).simulate().metrics()["force_peak"] > 2500.0
 
 
-def test_practical_sensors_leave_a_pole_at_the_origin():
-    """With accelerometers and deflection only, the dobc loop has a pole at 0 (the body height is
-    unobservable and the disturbance observer explains it as road height): its eigenvector holds
-    the wheel at rest, the body raised, the spring's force Ka*y3 supplied by the controller."""
+def test_practical_sensors_leave_a_pole_at_the_origin_when_y1_leaks_to_zero():
+    """With accelerometers and deflection only and y1's leak pulling it to zero (anchor 'zero'),
+    the dobc loop has a pole at 0 (the body height is unobservable and the disturbance observer
+    explains it as road height): its eigenvector holds the wheel at rest, the body raised, the
+    spring's force Ka*y3 supplied by the controller."""
     d, g = _design(MODERATE)
-    loop = ImplementedLoop(d, g, Implementation(sensors=Sensors(set="practical")))
+    loop = ImplementedLoop(d, g, Implementation(sensors=Sensors(set="practical", anchor="zero")))
     lam, V = np.linalg.eig(loop.loop_matrix())
     i = int(np.argmin(np.abs(lam)))
     assert abs(lam[i]) < 1e-6
@@ -239,6 +240,23 @@ def test_practical_sensors_leave_a_pole_at_the_origin():
     xw = (v[0] - CAR.Mb * v[2]) / (CAR.Mb + CAR.Mus)
     assert abs(xw) < 1e-9 * abs(v[0]) and abs(v[1]) < 1e-9 and abs(v[3]) < 1e-9
     assert not loop.stable()
+
+
+def test_road_anchor_removes_the_pole_at_the_origin():
+    """Anchoring y1's leak to the road-relative y1 the accelerometers imply (the default): the mode
+    above now has zero tire load and a raised body, which y1_road = -(m/Kt)*(Mb*a_b + Mus*a_w) +
+    Mb*y3 sees; every pole is then left of -0.1 1/s. Reference: the mode's tire load is exactly
+    zero, so y1_road equals the true y1 = Mb*y3 there (checked on the eigenvector above)."""
+    d, g = _design(MODERATE)
+    loop = ImplementedLoop(d, g, Implementation(sensors=Sensors(set="practical")))
+    assert loop.stable() and loop.max_real_pole() < -0.1
+    zero = ImplementedLoop(d, g, Implementation(sensors=Sensors(set="practical", anchor="zero")))
+    lam, V = np.linalg.eig(zero.loop_matrix())
+    v = np.real(V[:, int(np.argmin(np.abs(lam)))])
+    # measurements of the mode (accelerations 0, deflection v[2]): y1_road = Mb*y3 = true y1
+    m = zero._M[:, :4] @ v[:4]
+    y1_road = -(CAR.Mb + CAR.Mus) / CAR.Kt * (CAR.Mb * m[0] + CAR.Mus * m[1]) + CAR.Mb * m[2]
+    assert abs(y1_road - v[0]) < 1e-9 * abs(v[0])
 
 
 def test_saturation_bounds_the_force():

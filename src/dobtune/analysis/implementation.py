@@ -63,6 +63,9 @@ from dobtune.model.vehicle import _KEYS as _CAR_KEYS
 
 SENSOR_SETS = ("full", "practical")
 OBSERVER_FORCES = ("commanded", "measured")
+#: what the leak of the reconstructed y1 pulls it toward (practical set): ``road``, the
+#: road-relative y1 the accelerometers imply through the tire load, or ``zero``
+ANCHORS = ("road", "zero")
 #: measured signals of each sensor set (a 'force' sensor is added when the observer is fed it)
 SENSOR_SIGNALS = {"full": ("body", "wheel", "body_vel", "wheel_vel"),
                   "practical": ("body_acc", "wheel_acc", "deflection")}
@@ -151,8 +154,12 @@ class Sensors:
     quantization: tuple = ()
     leak_rad_s: float = 1.0
     filter_hz: float = 20.0
+    anchor: str = "road"
 
     def __post_init__(self):
+        if self.anchor not in ANCHORS:
+            raise InputError(key="implementation.sensors.anchor", expected=" | ".join(ANCHORS),
+                             found=repr(self.anchor))
         if self.set not in SENSOR_SETS:
             raise InputError(key="implementation.sensors.set", expected=" | ".join(SENSOR_SETS),
                              found=repr(self.set))
@@ -248,7 +255,7 @@ class Implementation:
             a = mapping(d.get("actuator"), "implementation.actuator",
                         ("bandwidth_hz", "rate_limit", "saturation", "observer_force"))
             s = mapping(d.get("sensors"), "implementation.sensors",
-                        ("set", "noise", "seed", "quantization", "leak_rad_s", "filter_hz"))
+                        ("set", "noise", "seed", "quantization", "leak_rad_s", "filter_hz", "anchor"))
             noise = []
             for sig, spec in mapping(s.get("noise"), "implementation.sensors.noise", list(s.get("noise") or ())).items():
                 spec = mapping(spec, f"implementation.sensors.noise.{sig}", ("rms", "band_hz"))
@@ -276,7 +283,7 @@ class Implementation:
                              "saturation": a.saturation, "observer_force": a.observer_force},
                 "sensors": {"set": s.set, "noise": {k: {"rms": r, "band_hz": b} for k, r, b in s.noise},
                             "seed": s.seed, "quantization": dict(s.quantization),
-                            "leak_rad_s": s.leak_rad_s, "filter_hz": s.filter_hz},
+                            "leak_rad_s": s.leak_rad_s, "filter_hz": s.filter_hz, "anchor": s.anchor},
                 "plant": dict(self.plant)}
 
 
@@ -336,6 +343,9 @@ class ImplementedLoop:
     implementation : Implementation
     road : Bump, optional
         The road (default the paper's bump; only bumps are supported).
+    plant : Vehicle, optional
+        The car the law runs on before the implementation's ``plant`` factors (default the
+        design car): a robust tuning's actual car.
 
     Attributes
     ----------
@@ -345,14 +355,14 @@ class ImplementedLoop:
         Sample period, s.
     """
 
-    def __init__(self, design, gains, implementation=None, road=None):
+    def __init__(self, design, gains, implementation=None, road=None, plant=None):
         self.design, self.gains = design, gains
         self.impl = impl = implementation or Implementation()
         self.road = road if road is not None else Bump()
         if not isinstance(self.road, Bump):
             raise InputError(key="road", expected="a bump (the implementation model handles bumps exactly)",
                              found=type(self.road).__name__)
-        self.plant = impl.car(design.vehicle)
+        self.plant = impl.car(design.vehicle if plant is None else plant)
         self.sampled = impl.rate_hz is not None
         self.T = 1.0 / impl.rate_hz if self.sampled else None
         self.msig = impl.measured_signals()
@@ -410,7 +420,11 @@ class ImplementedLoop:
             wl, wf = s.leak_rad_s, 2 * math.pi * s.filter_hz
             k1, k2 = math.sqrt(2.0) * wf, wf ** 2
             e = dfl - xe[2]
-            xedot = ca.vertcat(xe[1] - wl * xe[0], vd.Mb * ab + vd.Mus * aw - wl * xe[1],
+            y1dd = vd.Mb * ab + vd.Mus * aw                 # = y1'' = -Kt*(xw - r)
+            # the road-relative y1 = (Mb+Mus)*(xw - r) + Mb*y3, algebraic in the measurements
+            y1_road = -(vd.Mb + vd.Mus) / vd.Kt * y1dd + vd.Mb * dfl
+            anchor = y1_road if s.anchor == "road" else 0.0
+            xedot = ca.vertcat(xe[1] + wl * (anchor - xe[0]), y1dd - wl * xe[1],
                                xe[3] + k1 * e, ab - aw + k2 * e)
             yhat = xe
         obs = design.uses_observer
@@ -533,46 +547,69 @@ class ImplementedLoop:
         self.perf = np.hstack([pf, np.zeros((len(PERF_SIGNALS), nw + D))])
         MX = np.zeros((nm, n))                                # m at the sample (force: the held one)
         MX[:, ix], MX[:, ih], MX[:, ie] = Mx, Mu, np.outer(Mr, rvec)
-        UX = np.zeros(n)
-        UX[iw] = Cw
-        Um = Dw
-        # jump: X+ = SX X + Sm m + Su u
-        SX = np.eye(n)
-        Sm = np.zeros((n, nm))
-        Su = np.zeros(n)
-        SX[ih, ih] = 0.0
+        # jump: X+ = SX X + Sm m + Su u; the gain-free skeleton here, the controller's matrices
+        # placed by :meth:`jump_parts` (numpy here, CasADi in dobtune.tune.sampled)
+        SX0 = np.eye(n)
+        Su0 = np.zeros(n)
+        SX0[ih, ih] = 0.0
         hsrc = np.zeros(n)  # h_new = hsrc X + hu u
         if D == 0:
             hu = 1.0
         else:
             hu = 0.0
             hsrc[nz + nw + D - 1] = 1.0
-        SX[ih] += hsrc
-        Su[ih] = hu
+        SX0[ih] += hsrc
+        Su0[ih] = hu
         if D:
-            SX[ib, ib] = 0.0
-            Su[nz + nw] = 1.0
+            SX0[ib, ib] = 0.0
+            Su0[nz + nw] = 1.0
             for k in range(1, D):
-                SX[nz + nw + k, nz + nw + k - 1] = 1.0
-        SX[iw, iw] = Ad
-        Sm[iw] = Bmd
-        if measured:
-            Sm[iw] += np.outer(bod, np.eye(nm)[fi])
-        else:
-            SX[iw] += np.outer(bod, hsrc)
-            Su[iw] += bod * hu
+                SX0[nz + nw + k, nz + nw + k - 1] = 1.0
+        SX0[iw, iw] = 0.0
+        Pw = np.zeros((n, nw))
+        Pw[iw, :] = np.eye(nw)
+        self._skeleton = {"SX0": SX0, "Su0": Su0[:, None], "hsrc": hsrc[None, :], "hu": hu, "Pw": Pw,
+                          "MX": MX, "measured": fi}
+        SX, Sm, Su, UX, Um = self.jump_parts(Ad, Bmd, bod[:, None], Cw[None, :], Dw[None, :])
+        Su, UX, Um = Su.ravel(), UX.ravel(), Um.ravel()
         self.n, self.nz, self.ie, self.ih = n, nz, ie, ih
         self.MX, self.UX, self.Um, self.SX, self.Sm, self.Su = MX, UX, Um, SX, Sm, Su
         self.Phi = self._flow(self.T)
         # linear loop: X_{k+1} = Phi (SX + Sm MX + Su (UX + Um MX)) X
         U = UX + Um @ MX
-        self.J = SX + Sm @ MX + np.outer(Su, U)
+        self.J = self.jump_matrix((SX, Sm, Su[:, None], UX[None, :], Um[None, :]))
         self.M_cl = self.Phi @ self.J
         loop = [i for i in range(n) if not (nxc + 1 <= i < nxc + 4)]
         self.loop_index = loop
         A0 = self.Phi @ (SX + Sm @ MX)
         B0 = self.Phi @ Su
         self.open_loop = (A0[np.ix_(loop, loop)], B0[loop], U[loop], 0.0)
+
+    def jump_parts(self, Ad, Bmd, bod, Cw, Dw, mtimes=np.matmul):
+        """The sample update X+ = SX X + Sm m + Su u, u = UX X + Um m, from the sampled
+        controller's matrices (Ad [nw, nw], Bmd [nw, nm], bod [nw, 1], Cw [1, nw], Dw [1, nm]):
+        (SX, Sm, Su [n, 1], UX [1, n], Um [1, nm]). Numbers or CasADi expressions alike
+        (``mtimes``: the matrix product of either)."""
+        sk = self._skeleton
+        Pw = sk["Pw"]
+        SX = sk["SX0"] + mtimes(mtimes(Pw, Ad), Pw.T)
+        Sm = mtimes(Pw, Bmd)
+        Su = sk["Su0"]
+        fi = sk["measured"]
+        if fi is not None:  # the observer is fed the measured force, a column of m
+            e = np.zeros((1, Sm.shape[1]))
+            e[0, fi] = 1.0
+            Sm = Sm + mtimes(mtimes(Pw, bod), e)
+        else:               # ... or the command it sends: the held one, or the new u
+            SX = SX + mtimes(mtimes(Pw, bod), sk["hsrc"])
+            Su = Su + mtimes(Pw, bod) * sk["hu"]
+        return SX, Sm, Su, mtimes(Cw, Pw.T), Dw
+
+    def jump_matrix(self, parts, mtimes=np.matmul):
+        """J of the linear loop's update X+ = J X (before the flow), from :meth:`jump_parts`."""
+        SX, Sm, Su, UX, Um = parts
+        MX = self._skeleton["MX"]
+        return SX + mtimes(Sm, MX) + mtimes(Su, UX + mtimes(Um, MX))
 
     def _flow(self, tau):
         """The state transition over tau s without a jump (sampled: z flows, w and buf hold)."""
@@ -846,6 +883,20 @@ class ImplementedLoop:
             out[:, self.msig.index(name)] = r * e
         return out
 
+    def noise_filters(self):
+        """(a, b) per measured signal: the noise used at a sample is n+ = a n + b e, e white of unit
+        variance (a = 0, b = RMS for white noise), so its stationary RMS is the signal's."""
+        nm = len(self.msig)
+        a, b = np.zeros(nm), np.zeros(nm)
+        for name, r, band in self.impl.sensors.noise:
+            i = self.msig.index(name)
+            if band is not None and band < 0.5 / self.T:
+                a[i] = math.exp(-2 * math.pi * band * self.T)
+                b[i] = r * math.sqrt(1 - a[i] ** 2)
+            else:
+                b[i] = r
+        return a, b
+
     def noise_force_rms(self):
         """Steady-state RMS of the applied force driven by the sensor noise alone (road flat),
         from the discrete Lyapunov equation of the linear loop with the noise filters; None
@@ -859,15 +910,7 @@ class ImplementedLoop:
         Gm = self.Phi @ (self.Sm + np.outer(self.Su, self.Um))
         G = Gm[idx]
         Jn = (self.Sm + np.outer(self.Su, self.Um))
-        a = np.zeros(nm)
-        b = np.zeros(nm)
-        for name, r, band in s.noise:
-            i = self.msig.index(name)
-            if band is not None and band < 0.5 / self.T:
-                a[i] = math.exp(-2 * math.pi * band * self.T)
-                b[i] = r * math.sqrt(1 - a[i] ** 2)
-            else:
-                b[i] = r
+        a, b = self.noise_filters()
         # xi = [X; n]: X+ = M X + G n, n+ = a n + b e   (n: the noise used at the next sample)
         n = len(idx)
         A = np.block([[M, G], [np.zeros((nm, n)), np.diag(a)]])

@@ -11,7 +11,7 @@ from dobtune.cli.options import (EXIT_INPUT, _count, _design_options, _Parser, _
                                  add_sim_options, from_field)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
-from dobtune.cli.tune import cmd_tune
+from dobtune.cli.tune import _fraction, cmd_tune
 from dobtune.errors import DobtuneError
 
 
@@ -92,6 +92,18 @@ def build_parser():
     t.add_argument("--max-seconds", metavar="S", **from_field(
         SolverSettings, "max_seconds", "time budget of each tuning: no start begins after it, IPOPT stops at it",
         type=_positive("--max-seconds")))
+    t.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="tune through an implementation (sampled loop inside the NLP): typical or a YAML file")
+    t.add_argument("--mass-range", type=_fraction, default=0.2, metavar="R",
+                   help="with --implementation: robust over body mass (1-R, 1, 1+R) x the design car's (0.2)")
+    t.add_argument("--aggregate", choices=["mean", "max"], default="mean",
+                   help="with --implementation: objective over the cars, mean or worst case (mean)")
+    t.add_argument("--crossover-max", type=_positive("--crossover-max"), default=None, metavar="RAD_S",
+                   help="with --implementation: loop crossover at the force input at most RAD_S")
+    t.add_argument("--delay-margin-min", type=_positive("--delay-margin-min"), default=None, metavar="S",
+                   help="with --implementation: delay margin at the force input at least S")
+    t.add_argument("--noise-force-rms-max", type=_positive("--noise-force-rms-max"), default=None, metavar="N",
+                   help="with --implementation: noise-driven force RMS at most N")
     add_sim_options(t)
     t.add_argument("--vehicle", default=None)
     t.add_argument("--json", action="store_true")

@@ -20,6 +20,18 @@ def _progress(label):
     return report
 
 
+def _fraction(text):
+    """--mass-range: a number in [0, 1)."""
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        v = None
+    if v is None or not 0 <= v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1); found {text!r}")
+    return v
+
+
 def _parse_fix(items):
     from dobtune import GAIN_NAMES
 
@@ -73,6 +85,13 @@ def cmd_tune(args):
                                 theorem=not args.no_theorem, gain_cap=args.gain_cap)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
+    if args.implementation:
+        from dobtune.cli.tune_implemented import run_implemented
+        return run_implemented(args, problem, settings)
+    extra = [o for o in ("crossover_max", "delay_margin_min", "noise_force_rms_max") if getattr(args, o)]
+    if extra:
+        raise InputError(key="--" + extra[0].replace("_", "-"), expected="--implementation with it",
+                         found="no --implementation")
     if not args.json:
         print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "

@@ -19,21 +19,22 @@ from dobtune.tune.verify import _conclude
 _WORKER_NLP = {}
 
 
-def _solve_in_worker(problem, settings, theta0, index, deadline=None):
+def _solve_in_worker(problem, settings, theta0, index, deadline=None, nlp_factory=TuningNLP):
     """One start in a worker process; None when the time budget ran out before it began
     (``deadline`` is a ``time.monotonic()`` value: the clock is system-wide on Linux)."""
     if deadline is not None and time.monotonic() >= deadline:
         return None
-    key = (problem, settings)
+    key = (nlp_factory, problem, settings)
     if key not in _WORKER_NLP:
         _WORKER_NLP.clear()
-        _WORKER_NLP[key] = TuningNLP(problem, settings)
+        _WORKER_NLP[key] = nlp_factory(problem, settings)
     res = _WORKER_NLP[key].solve(theta0, deadline)
     res.index = index
     return res
 
 
-def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
+def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_factory=TuningNLP,
+         conclude=_conclude):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
 
     Parameters
@@ -45,6 +46,12 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
         Called as ``progress(k, n, StartResult)`` when each start finishes (k-th finished of n).
     extra_starts : list of dict, optional
         More start points, {gain name: value} (others at the paper's values), projected.
+    nlp_factory : callable, optional
+        ``nlp_factory(problem, settings)`` builds the NLP (default :class:`TuningNLP`; hashable,
+        it keys the worker's cached NLP).
+    conclude : callable, optional
+        ``conclude(nlp, start_results, seconds)`` verifies the best start (default the
+        CVODES verification, returning a :class:`TuningResult`).
 
     Returns
     -------
@@ -54,7 +61,7 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
     settings = settings or SolverSettings()
     t0 = time.perf_counter()
     deadline = None if settings.max_seconds is None else time.monotonic() + settings.max_seconds
-    nlp = TuningNLP(problem, settings)
+    nlp = nlp_factory(problem, settings)
     extra = list(extra_starts or [])
     if problem.warm_start:
         # tune on the one scenario first (cheap); its design becomes a start of the full problem
@@ -70,7 +77,7 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
     if settings.jobs > 1 and n > 1:
         from concurrent.futures import as_completed
         with interrupt.process_pool(min(settings.jobs, n)) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, th, k, deadline): k
+            futs = {ex.submit(_solve_in_worker, problem, settings, th, k, deadline, nlp_factory): k
                     for k, th in enumerate(starts)}
             done = 0
             for fut in as_completed(futs):
@@ -96,7 +103,9 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None):
     if not ran:  # every worker found the budget spent: run the first start (stopped at once)
         ran = [nlp.solve(starts[0], deadline)]
         ran[0].index = 0
-    res = _conclude(nlp, ran, time.perf_counter() - t0)
+    res = conclude(nlp, ran, time.perf_counter() - t0)
+    if conclude is not _conclude:
+        return res
     res.starts_skipped = n - len(ran)
     if res.starts_skipped:
         res.message += (f" The time budget of {settings.max_seconds:g} s was spent: "

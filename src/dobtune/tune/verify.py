@@ -59,8 +59,8 @@ def evaluate_scenarios(problem, gains, *, weighting=None):
             for sc in pb.scenario_list()]
 
 
-def _conclude(nlp, results, seconds):
-    pb, st = nlp.problem, nlp.settings
+def best_start(results):
+    """The best start of a multi-start and the feasible ones: (StartResult, list)."""
     feasible = [r for r in results if r.feasible]
     if feasible:
         # ties (to solver tolerance) go to the earliest start, so reruns pick the same one
@@ -73,6 +73,12 @@ def _conclude(nlp, results, seconds):
     else:
         cands = [r for r in results if math.isfinite(r.violation)] or results
         best = min(cands, key=lambda r: r.violation)
+    return best, feasible
+
+
+def _conclude(nlp, results, seconds):
+    pb, st = nlp.problem, nlp.settings
+    best, feasible = best_start(results)
     gains = Gains.from_vector(best.gains)
     scen = pb.scenario_list()
     multi = len(scen) > 1

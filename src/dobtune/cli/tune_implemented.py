@@ -1,0 +1,73 @@
+"""`dobtune tune --implementation NAME|FILE`: tune through the sampled loop of an implementation."""
+from __future__ import annotations
+
+import json
+import sys
+
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
+                                 load_implementation)
+from dobtune.cli.tables import format_table as table
+from dobtune.errors import InputError
+
+
+def _fmt(v, spec=".4g"):
+    return "-" if v is None else format(v, spec)
+
+
+def run_implemented(args, problem, settings):
+    from dobtune.tune.results import STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
+    from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+    from dataclasses import replace
+
+    impl = load_implementation(args.implementation)
+    try:
+        spec = ImplementedTuning(impl, mass_range=args.mass_range, crossover_max=args.crossover_max,
+                                 delay_margin_min=args.delay_margin_min,
+                                 noise_force_rms_max=args.noise_force_rms_max)
+    except InputError as err:
+        key = "--implementation" if err.key.startswith("implementation") else "--" + err.key.replace("_", "-")
+        raise InputError(err.detail, key=key, expected=err.expected, found=err.found) from None
+    problem = replace(problem, aggregate=args.aggregate)
+    if not args.json:
+        print(f"tuning {problem.controller} in {problem.coordinates} coordinates through implementation "
+              f"'{impl.name}' ({impl.rate_hz:g} Hz, {impl.delay_samples} sample(s) of delay), body mass "
+              f"x {', '.join(f'{f:g}' for f in spec.factors())} ({args.aggregate}); {settings.starts} + 1 "
+              f"starts", file=sys.stderr, flush=True)
+    from dobtune.cli.tune import _progress
+    out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
+    if args.json:
+        print(json.dumps(out, indent=2, default=_json_default))
+    else:
+        print(summary(out))
+    if out["status"] == STATUS_OPTIMAL:
+        return EXIT_OK
+    if out["status"] == STATUS_UNCONVERGED:
+        return EXIT_UNCONVERGED
+    return EXIT_INFEASIBLE if out["status"] == STATUS_INFEASIBLE else EXIT_FAILED
+
+
+def summary(out):
+    """The text form of a tuning through an implementation."""
+    g = out["gains"]
+    lines = [f"{out['controller']} ({out['coordinates']}) through '{out['implementation']}': {out['status']}: "
+             f"{out['message']}",
+             "gains: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in (
+                 [(f"c{i + 1}", c) for i, c in enumerate(g["c"] or [])]
+                 + [(f"lambda{i + 1}", c) for i, c in enumerate(g["lambda"] or [])]
+                 + [(f"eps{i + 1}", c) for i, c in enumerate(g["epsilon"] or [])])),
+             f"acc_rms on '{out['implementation']}' (design car): {_fmt(out['acc_rms'])} m/s^2; ideal loop "
+             f"{_fmt(out['acc_rms_ideal'])}; passive {_fmt(out['acc_rms_passive'])}", ""]
+    rows = [[r["name"], "yes" if r["stable"] else "NO", _fmt(r["spectral_radius"], ".6f"),
+             _fmt((r["metrics"] or {}).get("acc_rms")), _fmt((r["metrics"] or {}).get("susp_travel_peak")),
+             _fmt((r["metrics"] or {}).get("force_peak")), _fmt((r["margins"] or {}).get("crossover")),
+             _fmt((r["margins"] or {}).get("phase_deg"), ".3g"), _fmt(r["noise_force_rms"])]
+            for r in out["scenarios"]]
+    lines.append(table(["car", "stable", "rho", "acc_rms", "susp_travel_peak", "force_peak", "crossover",
+                        "PM deg", "noise F"], rows))
+    if out["ladder"]:
+        lines.append("")
+        lines.append(table(["rung", "stable", "rho", "acc_rms", "crossover"],
+                           [[r["name"], "yes" if r["stable"] else "NO", _fmt(r["spectral_radius"], ".6f"),
+                             _fmt((r["metrics"] or {}).get("acc_rms")), _fmt(r["crossover"])]
+                            for r in out["ladder"]]))
+    return "\n".join(lines)
