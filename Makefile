@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_scenarios.py
 	$(BIN)/python bench/bench_sweep.py
 	$(BIN)/python bench/bench_assess.py
+	$(BIN)/python bench/bench_implementation.py
 	$(BIN)/python bench/bench_bound.py
 	$(BIN)/python bench/bench_response.py
 

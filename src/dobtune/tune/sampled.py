@@ -40,7 +40,7 @@ Optional constraints (each at every scenario):
   L/(1+L) (e^{-j w theta} - 1)) cannot vanish for theta <= tau): sufficient, conservative;
 * noise-driven force RMS at most ``noise_force_rms_max`` N: the discrete Lyapunov equation of the
   loop with the noise filters (as :meth:`ImplementedLoop.noise_force_rms`), solved as one linear
-  system, differentiable.
+  by doubling over the certificate's horizon, differentiable.
 """
 from __future__ import annotations
 
@@ -219,9 +219,12 @@ class SampledSimulation:
         A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
         Bq = np.zeros((n + nm, n + nm))
         Bq[n:, n:] = np.diag(b ** 2)
-        nn = n + nm
-        # vec(P) = (I - A (x) A)^-1 vec(B B')
-        P = ca.reshape(ca.solve(ca.DM.eye(nn * nn) - ca.kron(A, A), ca.DM(Bq.reshape(-1, order="F"))), nn, nn)
+        # P = sum_k A^k Q A'^k by doubling (P <- P + A P A', A <- A^2): 2**DOUBLINGS terms, as
+        # long as the certificate's horizon
+        P = ca.DM(Bq)
+        for _ in range(DOUBLINGS):
+            P = P + ca.mtimes(ca.mtimes(A, P), A.T)
+            A = ca.mtimes(A, A)
         fr = ca.DM(L.perf[PERF_SIGNALS.index("force")][None, :])
         c = ca.horzcat(ca.mtimes(fr, J)[:, idx], ca.mtimes(fr, Gn))
         return ca.sqrt(ca.fmax(ca.bilin(P, c.T, c.T), 0.0))

@@ -1,0 +1,81 @@
+"""Benchmark: tuning through the `typical` implementation against the ideal tuning.
+
+What it measures
+----------------
+(a) One objective + constraints + Jacobian evaluation of the NLP through `typical` (3 cars:
+body mass -20/0/+20 %, sampled loop as CasADi expressions, dobtune.tune.sampled) against one of
+the ideal NLP (one car, CVODES with forward sensitivities, dobtune.tune.nlp), both dobc in
+scaled coordinates at the moderate design (c = 10, lambda = 200, eps = 10); construction of each
+NLP timed apart.
+(b) One single-start tuning of each (``--max-iter`` IPOPT iterations, default 20), phase one of
+the implemented tuning included.
+The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
+
+Each figure of (a) is the best of ``--repeat`` runs (default 3). The script always exits 0.
+
+    python bench/bench_implementation.py [--repeat N] [--max-iter N]
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from dobtune.analysis.implementation import PRESETS
+from dobtune.tune import SolverSettings, TuningProblem, tune
+from dobtune.tune.nlp import TuningNLP
+from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+
+MODERATE = np.array([10.0] * 4 + [200.0, 200.0, 10.0, 10.0])
+
+
+def best_of(fn, repeat):
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--max-iter", type=int, default=20)
+    args = ap.parse_args()
+    problem = TuningProblem()
+    settings = SolverSettings(starts=0, max_iter=args.max_iter, jobs=1)
+    spec = ImplementedTuning(PRESETS["typical"])
+    t = time.perf_counter()
+    ideal = TuningNLP(problem, settings)
+    t_ideal_build = time.perf_counter() - t
+    t = time.perf_counter()
+    sampled = spec(spec.robust_problem(problem), settings)
+    t_sampled_build = time.perf_counter() - t
+
+    def jac(nlp):
+        w = np.log(MODERATE[nlp.index])
+        return lambda: nlp.solver.get_function("nlp_jac_g")(np.append(w, 1.0), [])
+
+    t_ideal = best_of(jac(ideal), args.repeat)
+    t_sampled = best_of(jac(sampled), args.repeat)
+    print("(a) one evaluation of g and its Jacobian (dobc scaled, moderate design)")
+    print(f"    ideal NLP (1 car, CVODES sensitivities): {t_ideal * 1e3:8.1f} ms  (build {t_ideal_build:.2f} s)")
+    print(f"    typical NLP (3 cars, sampled loop):      {t_sampled * 1e3:8.1f} ms  (build {t_sampled_build:.2f} s)")
+    print(f"    ratio typical / ideal: {t_sampled / t_ideal:.2f}")
+    t = time.perf_counter()
+    r_ideal = tune(problem, settings)
+    t_ti = time.perf_counter() - t
+    t = time.perf_counter()
+    r_samp = tune_implemented(problem, settings, spec)
+    t_ts = time.perf_counter() - t
+    print(f"(b) one start, at most {args.max_iter} IPOPT iterations")
+    print(f"    ideal tuning:   {t_ti:7.2f} s, status {r_ideal.status}, objective {r_ideal.best.objective:.4g}")
+    print(f"    typical tuning: {t_ts:7.2f} s, status {r_samp['status']}, objective {r_samp['objective']:.4g}")
+    print(f"    ratio typical / ideal: {t_ts / t_ti:.2f}")
+
+
+if __name__ == "__main__":
+    main()
