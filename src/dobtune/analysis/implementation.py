@@ -1021,10 +1021,10 @@ class Rung:
                 "implementation": self.implementation.as_dict()}
 
 
-def assess(design, gains, implementation, options=None, *, road=None):
+def assess(design, gains, implementation, options=None, *, road=None, plant=None):
     """Stability, margins, noise-driven force RMS and (when stable) the bump metrics of a design
-    run through ``implementation``: a :class:`Rung`."""
-    loop = ImplementedLoop(design, gains, implementation, road)
+    run through ``implementation`` (on ``plant``, default the design car): a :class:`Rung`."""
+    loop = ImplementedLoop(design, gains, implementation, road, plant=plant)
     stable = loop.stable()
     metrics = None
     if stable:

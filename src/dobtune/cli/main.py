@@ -146,6 +146,9 @@ def build_parser():
     r.add_argument("--force", action="store_true", help="recompute points already finished")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="run every design through this implementation (typical, ideal or a YAML file; "
+                        "replaces the study's implementation: block); tuned points tune through it")
     _size_options(r)
     r.set_defaults(func=cmd_run)
 

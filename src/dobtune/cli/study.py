@@ -13,8 +13,12 @@ from dobtune.errors import InputError
 def _load(args):
     from dobtune.study import load_study
 
+    impl = getattr(args, "implementation", None)
+    if impl is not None:
+        from dobtune.cli.options import load_implementation
+        impl = load_implementation(impl)
     return load_study(args.file, [_override(x) for x in args.set or []], max_points=args.max_points,
-                      max_samples=args.max_samples)
+                      max_samples=args.max_samples, implementation=impl)
 
 
 def predicted_work(study):

@@ -27,7 +27,20 @@ def _margins(metrics, limits):
             "force_margin": (limits["force"] - metrics["force_peak"]) / limits["force"]}
 
 
-def _row(point, source, result, status, metrics, reason, trajectory):
+#: the columns a study with an implementation adds: its verdict, spectral radius and acc RMS
+IMPLEMENTATION_KEYS = ("implemented", "implemented_spectral_radius", "implemented_acc_rms")
+
+
+def implementation_cells(implemented):
+    """The :data:`IMPLEMENTATION_KEYS` cells of a design run through the study's implementation
+    (``implemented``: the stored :func:`dobtune.study.runner._implemented` dict; None: no
+    implementation, the cells stay empty)."""
+    d = implemented or {}
+    return {"implemented": d.get("status"), "implemented_spectral_radius": d.get("spectral_radius"),
+            "implemented_acc_rms": (d.get("metrics") or {}).get("acc_rms")}
+
+
+def _row(point, source, result, status, metrics, reason, trajectory, implemented=None):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why."""
     limits = (point.spec.config or {}).get("limits")
     diag = result.get("diagnostics") or {}
@@ -42,6 +55,7 @@ def _row(point, source, result, status, metrics, reason, trajectory):
     row.update({k: None for k in METRIC_NAMES})
     row.update(metrics or {})
     row.update(_margins(metrics, limits))
+    row.update(implementation_cells(implemented))
     row["reason"] = reason
     row["_shown"] = metrics is not None
     row["_metric_keys"] = tuple(metrics or ())
@@ -69,18 +83,18 @@ def point_rows(point):
     if rec.mode not in ("tuned", "robust"):
         ok = rec.status == "simulated"
         return [_row(point, "fixed", res, rec.status, res.get("metrics") if ok else None,
-                     None if ok else res.get("reason"), rec.trajectory if ok else None)]
+                     None if ok else res.get("reason"), rec.trajectory if ok else None, rec.implementation)]
     rows = []
     paper = rec.paper
     if paper:
         ok = bool(paper.get("realizable"))
         rows.append(_row(point, "paper", paper, "simulated" if ok else "refused",
                          paper.get("metrics") if ok else None, None if ok else paper.get("reason"),
-                         rec.paper_trajectory if ok else None))
+                         rec.paper_trajectory if ok else None, paper.get("implementation")))
     shown = rec.status in SHOWN_TUNED and res.get("metrics") is not None
     rows.append(_row(point, "tuned", res, rec.status, res.get("metrics") if shown else None,
                      None if rec.status == "optimal" else res.get("message"),
-                     rec.trajectory if shown else None))
+                     rec.trajectory if shown else None, rec.implementation))
     return rows
 
 

@@ -98,6 +98,18 @@ def metric_columns(extra=()):
     return cols
 
 
+def implementation_columns(rows):
+    """The implementation's verdict, spectral radius and acc RMS, when a row has them (a study
+    with an ``implementation:`` block); none otherwise, so other tables are unchanged."""
+    if not any(r.get("implemented") for r in rows):
+        return []
+    return [_col("implemented", title="implemented"),
+            _col("implemented_spectral_radius", latex="implemented $\\rho$", numeric=True,
+                 title="implemented rho"),
+            _col("implemented_acc_rms", "m/s^2", latex="implemented $\\ddot x_s$ RMS", numeric=True,
+                 title="implemented acc_rms")]
+
+
 def table_columns(results, name, rows=()):
     """The columns of table ``name`` (gains, metrics or comparison) for ``rows``."""
     keys = key_columns(results)
@@ -106,7 +118,7 @@ def table_columns(results, name, rows=()):
     if name == "gains":
         return keys + gain_columns() + diag
     if name == "metrics":
-        return keys + metric_columns(extra)
+        return keys + metric_columns(extra) + implementation_columns(rows)
     change = _col("acc_change", "%", latex="$\\ddot x_s$ RMS vs paper", numeric=True, metric=True,
                   title="acc_rms vs paper")
     return keys + gain_columns() + metric_columns(extra) + [change]

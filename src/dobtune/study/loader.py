@@ -177,10 +177,12 @@ def _apply_overrides(data, overrides, source):
 _OVERRIDABLE = ("limits", "solver", "objective", "outputs", "sweep")
 
 
-def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLES):
+def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLES, implementation=None):
     """Read, validate and resolve a study file.
 
     ``overrides`` are (dotted key, value) pairs applied before validation (``dobtune run --set``).
+    ``implementation`` (an :class:`~dobtune.analysis.implementation.Implementation`) replaces the
+    study's ``implementation:`` block (``dobtune run --implementation``).
     A study with more than ``max_points`` points (counted from the sweep's lengths, before
     anything is expanded), a scenario with more than ``max_samples`` output samples, or points
     whose result file would exceed :data:`MAX_POINT_FILE_BYTES` is refused.
@@ -198,6 +200,8 @@ def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLE
         _apply_overrides(data, overrides, os.fspath(path))
     chk = _Checker(os.fspath(path), lines, [k for k, _ in overrides])
     doc = chk.mapping(data, STUDY, [])
+    if doc is not None and implementation is not None:
+        doc["implementation"] = implementation.as_dict()
     vehicle_file = []
     if doc is not None and isinstance(doc.get("vehicle"), str):
         doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk, vehicle_file)

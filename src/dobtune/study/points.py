@@ -114,6 +114,9 @@ class Point:
             self.config["solver"] = {k: doc["solver"][k] for k in ("reltol", "abstol")}
             self.config["limits"] = {"gain_cap": doc["limits"]["gain_cap"],
                                      "travel": doc["limits"]["travel"], "force": doc["limits"]["force"]}
+        if doc.get("implementation") is not None:
+            # only when given: a point without one keeps its hash (and its stored file)
+            self.config["implementation"] = doc["implementation"]
         self.input_files = self._input_files()
         roads = {k: v for k, v in self.input_files.items() if k != self.study.vehicle_ref}
         if roads:
@@ -176,6 +179,10 @@ class Point:
             coords = c["coordinates"] or CONTROLLERS[c["type"]].default_coordinates(c.get("tune") is not None)
             self.objects = {"vehicle": v, "plant": plant, "road": road, "options": options,
                             "coordinates": coords, "weighting": self.weighting}
+            if self.doc.get("implementation") is not None:
+                from dobtune.analysis.implementation import Implementation
+                self.objects["implementation"] = Implementation.from_mapping(
+                    self.doc["implementation"], source=self.study.source)
             scen_objs = ()
             if self.robust:
                 from dobtune.tune import Scenario
@@ -190,6 +197,15 @@ class Point:
                 self.objects["evaluate_on"] = [
                     Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
                              make_road(o["road"], self.study.source)) for o in self.evaluated_on]
+            if self.tuned and "implementation" in self.objects:
+                from dobtune.model.road import Bump
+                if self.robust:
+                    raise InputError(key="implementation", expected="no tune.aggregate beside it (tuning "
+                                     "through an implementation is robust over body mass -20%..+20% itself)",
+                                     found="tune.aggregate")
+                if not isinstance(road, Bump):
+                    raise InputError(key="implementation", expected="a bump road for a tuned point (the "
+                                     "sampled loop is exact for bumps only)", found=f"road type {sc['road'].get('type')}")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]

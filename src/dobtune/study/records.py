@@ -103,7 +103,7 @@ class PointSpec:
         return cls(**{f.name: d[f.name] if f.name == "hash" else d.get(f.name) for f in fields(cls)})
 
 
-_OPTIONAL = ("scenario_evaluations", "error")  # stored only when present
+_OPTIONAL = ("scenario_evaluations", "implementation", "error")  # stored only when present
 
 
 @dataclass
@@ -114,7 +114,9 @@ class PointResult:
     tuning status (tuned and robust points) or error. ``result``: the evaluation (fixed) or the
     tuning result (``TuneResult.as_dict()``); ``paper``: the paper's gains evaluated on the same
     problem (tuned points), with its trajectory; ``scenario_evaluations``: a robust design on
-    every scenario; ``seconds``: wall time of the point.
+    every scenario; ``implementation``: the design (fixed) or the tuned design run through the
+    study's implementation (:func:`dobtune.analysis.implementation.assess`: verdict, spectral
+    radius, margins, metrics), only when the study has one; ``seconds``: wall time of the point.
     """
 
     spec: PointSpec
@@ -124,6 +126,7 @@ class PointResult:
     paper: dict | None = None
     trajectory: TrajectoryRecord | None = None
     scenario_evaluations: list | None = None
+    implementation: dict | None = None
     error: str | None = None
     seconds: float | None = None
     format: int = FORMAT
@@ -148,6 +151,8 @@ class PointResult:
         out.update(mode=self.mode, status=self.status, result=self.result)
         if self.scenario_evaluations is not None:
             out["scenario_evaluations"] = self.scenario_evaluations
+        if self.implementation is not None:
+            out["implementation"] = self.implementation
         out["paper"] = self.paper
         out["trajectory"] = None if self.trajectory is None else self.trajectory.to_dict()
         if self.error is not None:
@@ -162,6 +167,7 @@ class PointResult:
         return cls(spec=PointSpec.from_dict(d), mode=d.get("mode"), status=d.get("status"),
                    result=d.get("result"),
                    paper=d.get("paper"), trajectory=TrajectoryRecord.from_dict(d.get("trajectory")),
-                   scenario_evaluations=d.get("scenario_evaluations"), error=d.get("error"),
+                   scenario_evaluations=d.get("scenario_evaluations"),
+                   implementation=d.get("implementation"), error=d.get("error"),
                    seconds=d.get("seconds"), format=d.get("format", FORMAT),
                    extra={k: v for k, v in d.items() if k not in known})

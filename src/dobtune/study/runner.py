@@ -86,12 +86,12 @@ def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
 
 
 def _execute(objects, controller, meta, tune_jobs, progress=None):
-    from dobtune.model.design import Gains
     from dobtune.sim.evaluation import evaluate
     from dobtune.tune import tune
 
     spec = PointSpec.from_dict(meta)
     kind = controller["type"]
+    impl = objects.get("implementation")
     if "problem" not in objects:
         ev = evaluate(kind, objects["gains"], objects["coordinates"], observer=controller["observer"],
                       vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
@@ -100,24 +100,70 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       weighting=objects.get("weighting"))
         return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
                            result=_clean(ev.as_dict()),
-                           trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory))
+                           trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory),
+                           implementation=None if impl is None else _implemented(objects, controller,
+                                                                                 objects["gains"]))
     pb = objects["problem"]
     settings = replace(objects["settings"], jobs=tune_jobs)
+    if impl is not None:
+        return _tune_implemented(spec, objects, controller, pb, settings, progress)
     res = tune(pb, settings, progress=progress,
                extra_starts=[objects.get("initial")] if objects.get("initial") else None)
     tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
     robust = bool(objects.get("evaluate_on"))
     everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
                   if robust else None)
+    return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,
+                       result=_clean(res.as_dict()), paper=_clean(_paper(kind, pb, objects)),
+                       trajectory=TrajectoryRecord.from_trajectory(tr),
+                       scenario_evaluations=None if everywhere is None else _clean(everywhere))
+
+
+def _implemented(objects, controller, gains, coordinates=None):
+    """``gains`` run through the point's implementation on its car (the scenario's vehicle):
+    :meth:`Rung.as_dict` with ``status`` stable | unstable, or ``status`` unsupported (not a
+    bump road: the implementation model handles bumps only)."""
+    from dobtune.analysis.implementation import assess
+    from dobtune.model.design import Design
+    from dobtune.model.road import Bump
+
+    impl, road = objects["implementation"], objects["road"]
+    if not isinstance(road, Bump):
+        return {"name": impl.name, "status": "unsupported",
+                "reason": f"the implementation model handles bump roads only (this one: {road.describe()['type']})"}
+    design = Design(objects["vehicle"], controller["type"], coordinates or objects["coordinates"],
+                    controller.get("omega"))
+    rung = assess(design, gains, impl, objects["options"], road=road, plant=objects.get("plant"))
+    return _clean(dict(rung.as_dict(), status="stable" if rung.stable else "unstable"))
+
+
+def _tune_implemented(spec, objects, controller, pb, settings, progress):
+    """A tuned point of a study with an implementation: tuned through it (the sampled-loop NLP,
+    robust over body mass +-20%, :func:`dobtune.tune.sampled.tune_implemented`); the paper's
+    gains and the tuned design are each run through the implementation beside their ideal
+    figures."""
+    from dobtune.model.design import Gains
+    from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+
+    out = tune_implemented(pb, settings, ImplementedTuning(objects["implementation"]), progress=progress)
+    paper_doc = _paper(controller["type"], pb, objects)
+    paper_doc["implementation"] = _implemented(objects, controller, Gains(), pb.coordinates)
+    tuned = _implemented(objects, controller, Gains.from_vector(out["gain_vector"]), pb.coordinates)
+    return PointResult(spec, mode="tuned", status=out["status"], result=_clean(out), paper=_clean(paper_doc),
+                       implementation=tuned)
+
+
+def _paper(kind, pb, objects):
+    """The paper's gains evaluated on a tuned point's problem, with the trajectory (a dict)."""
+    from dobtune.model.design import Gains
+    from dobtune.sim.evaluation import evaluate
+
     paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
                      options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
                      weighting=objects.get("weighting"))
-    paper_doc = paper.as_dict()
-    paper_doc["trajectory"] = _trajectory(paper.assessment.trajectory)
-    return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,
-                       result=_clean(res.as_dict()), paper=_clean(paper_doc),
-                       trajectory=TrajectoryRecord.from_trajectory(tr),
-                       scenario_evaluations=None if everywhere is None else _clean(everywhere))
+    doc = paper.as_dict()
+    doc["trajectory"] = _trajectory(paper.assessment.trajectory)
+    return doc
 
 
 def _trajectory(traj):

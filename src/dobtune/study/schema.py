@@ -201,6 +201,12 @@ OUTPUTS = _map("What the report writes", {
     "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
 })
 
+IMPLEMENTATION = {"kind": "implementation", "default": None,
+                  "desc": "run every design through this implementation too (sampling, delay, actuator, "
+                          "sensors, noise, actual car; docs/study-format.md): a preset name (typical, ideal) "
+                          "or the block's keys inline; fixed designs are assessed on it, tuned points tune "
+                          "through it"}
+
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
     "description": _str("free text", default=""),
@@ -216,6 +222,7 @@ STUDY = _map("A dobtune study", {
     "outputs": OUTPUTS,
     "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
                                "(on when the objective uses acc_wk_rms)", False),
+    "implementation": IMPLEMENTATION,
 })
 
 
@@ -285,6 +292,8 @@ def json_schema():
                 out["oneOf"].append(sub)
         elif kind == "free":
             out["type"] = "object"
+        elif kind == "implementation":
+            out["anyOf"] = [{"type": "string"}, {"type": "object"}]
         if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
             out["default"] = spec["default"]
         return out

@@ -149,6 +149,25 @@ class _Checker:
         fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
         return self.mapping(v, {"kind": "mapping", "fields": fields}, path)
 
+    def implementation(self, v, spec, path):
+        """A preset name or an inline block: its resolved mapping (every default filled in, so
+        the point hash sees the values, not the spelling)."""
+        from dobtune.analysis.implementation import PRESETS, Implementation
+        from dobtune.errors import InputError
+
+        if isinstance(v, str):
+            if v not in PRESETS:
+                self.add(path, "a preset (" + " | ".join(PRESETS) + ") or a mapping", _show(v),
+                         _suggest(v, PRESETS))
+                return None
+            return PRESETS[v].as_dict()
+        try:
+            return Implementation.from_mapping(v, name="implementation").as_dict()
+        except InputError as err:
+            key = (err.key or "implementation").split(".")[1:]
+            self.add(path + key, err.expected or "a valid implementation block", err.found, err.detail)
+            return None
+
     def free(self, v, spec, path):
         if not isinstance(v, dict):
             self.add(path, "a mapping", _show(v))
@@ -193,7 +212,7 @@ class _Checker:
 _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
           "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
           "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
-          "road": "road", "free": "free"}
+          "road": "road", "free": "free", "implementation": "implementation"}
 
 
 def _show(v):

@@ -485,13 +485,14 @@ def conclude(nlp, results, seconds):
     nominal = rows[len(rows) // 2]
     steps = _typical_rungs(nlp.design, gains, spec, pb) if all_stable else []
     return {"controller": pb.controller, "coordinates": pb.coordinates, "status": status, "message": msg,
-            "gains": ideal.gains_dict(), "objective": best.objective, "objective_check": f_check,
+            "gains": ideal.gains_dict(), "gain_vector": [float(v) for v in best.gains],
+            "objective": best.objective, "objective_check": f_check,
             "aggregate": pb.aggregate, "implementation": spec.implementation.name,
             "tuning": spec.as_dict(),
             "acc_rms": nominal["metrics"]["acc_rms"] if nominal["metrics"] else None,
             "acc_rms_passive": passive,
             "acc_rms_ideal": ideal.metrics["acc_rms"] if ideal.metrics else None,
-            "ideal_metrics": ideal.metrics, "scenarios": rows, "ladder": [r.as_dict() for r in steps],
+            "ideal_metrics": ideal.metrics, "metrics": ideal.metrics, "scenarios": rows, "ladder": [r.as_dict() for r in steps],
             "constraints": {name: float(v) for name, v in zip(
                 [g[0] for g in nlp.groups], _group_values(nlp, best))},
             "starts": [s.as_dict() for s in results], "seconds": round(seconds, 3)}
