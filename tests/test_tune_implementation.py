@@ -135,3 +135,46 @@ def test_noise_force_rms_and_loop_gain_equal_the_numpy_loop():
     assert abs(float(rms) / loop.noise_force_rms() - 1) < 2e-4
     ref = loop.loop_transfer(w)
     assert np.max(np.abs(np.array(re).ravel() + 1j * np.array(im).ravel() - ref)) < 1e-9 * np.max(np.abs(ref))
+
+
+def _gelfand_radius(M, doublings=16):
+    """||M^K||_2^(1/K) for K = 2**doublings by renormalised squaring: the spectral radius by
+    matrix powers (Gelfand's formula), independent of an eigenvalue solver; its excess over rho
+    is C^(1/K) for the transient constant C, below 1e-3 relative here."""
+    log_norm, A = 0.0, M.copy()
+    for _ in range(doublings):
+        s = np.linalg.norm(A, 2)
+        A = (A / s) @ (A / s)
+        log_norm = 2 * (log_norm + np.log(s))
+    return float(np.exp((log_norm + np.log(np.linalg.norm(A, 2))) / 2 ** doublings))
+
+
+@pytest.mark.slow
+def test_tune_implementation_typical_status_and_reason_match_the_eigenvalues(capsys):
+    """`tune --implementation typical` (a short run: the paper's start only): the status is what
+    the returned design's loops say, and the spectral radius the message states for each car
+    (body mass -20%, 0, +20%) is the one matrix powers give (1e-3 relative)."""
+    import json
+
+    from dobtune import cli
+
+    code = cli.main(["tune", "--implementation", "typical", "--starts", "0", "--max-iter", "30", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    design = Design(CAR, "dobc", out["coordinates"])
+    gains = Gains.from_vector(out["gain_vector"])
+    radii = []
+    for row in out["scenarios"]:
+        loop = ImplementedLoop(design, gains, TYPICAL, plant=CAR.scaled(Mb=row["body_mass"] / CAR.Mb))
+        rho = _gelfand_radius(loop.loop_matrix())
+        radii.append(rho)
+        assert abs(rho / row["spectral_radius"] - 1) < 1e-3, row["name"]
+        assert row["stable"] == (row["spectral_radius"] < 1.0)
+    assert [r["name"] for r in out["scenarios"]] == ["body mass -20%", "body mass +0%", "body mass +20%"]
+    if out["status"] == "optimal":
+        assert code == 0 and max(radii) < 1.0
+        assert out["acc_rms"] <= 0.5 * out["acc_rms_passive"]
+    else:
+        assert code == 4 and out["status"] == "infeasible"
+        for row in out["scenarios"]:
+            verdict = "stable" if row["stable"] else "unstable"
+            assert f"{row['name']}: spectral radius {row['spectral_radius']:.6g} ({verdict})" in out["message"]

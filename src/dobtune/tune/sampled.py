@@ -53,7 +53,7 @@ import numpy as np
 from dobtune import _casadi
 from dobtune.analysis.implementation import PERF_SIGNALS, ImplementedLoop, _van_loan, assess, ladder
 from dobtune.errors import InputError
-from dobtune.model.design import Design, Gains
+from dobtune.model.design import Gains
 from dobtune.tune.nlp import BACKOFF, TuningNLP
 from dobtune.tune.problem import Scenario
 from dobtune.tune.results import STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
@@ -461,12 +461,15 @@ def conclude(nlp, results, seconds):
     honoured = all_stable and all(r["metrics_linear"]["susp_travel_peak"] <= lim.travel
                                   and r["metrics_linear"]["force_peak"] <= lim.force for r in rows)
     if not feasible:
+        viol = (f"violation {best.violation:.3g}" if math.isfinite(best.violation)
+                else "its simulation overflows: violation not computable")
         status, msg = STATUS_INFEASIBLE, (f"no start found a design within the limits and stable on "
-                                          f"every car; the least-violating one is shown (violation "
-                                          f"{best.violation:.3g}); it is not a tuned design.")
+                                          f"every car; the least-violating one is shown ({viol}); it is "
+                                          f"not a tuned design. Its sampled loop by the eigenvalues: "
+                                          f"{stability_summary(rows)}.")
     elif not all_stable:
-        status, msg = STATUS_FAILED, "the best design is unstable on a car by the eigenvalues, " \
-                                     "though its certificate said stable."
+        status, msg = STATUS_FAILED, (f"the best design is unstable on a car by the eigenvalues, though its "
+                                      f"certificate said stable: {stability_summary(rows)}.")
     elif rel > VERIFY_RTOL:
         status, msg = STATUS_FAILED, (f"the numpy re-simulation's objective differs from the solver's by "
                                       f"{rel:.1e} (relative), more than {VERIFY_RTOL:.0e}.")
@@ -487,7 +490,7 @@ def conclude(nlp, results, seconds):
     return {"controller": pb.controller, "coordinates": pb.coordinates, "status": status, "message": msg,
             "gains": ideal.gains_dict(), "gain_vector": [float(v) for v in best.gains],
             "objective": best.objective, "objective_check": f_check,
-            "aggregate": pb.aggregate, "implementation": spec.implementation.name,
+            "aggregate": pb.aggregate, "theorem": pb.theorem, "implementation": spec.implementation.name,
             "tuning": spec.as_dict(),
             "acc_rms": nominal["metrics"]["acc_rms"] if nominal["metrics"] else None,
             "acc_rms_passive": passive,
@@ -496,6 +499,12 @@ def conclude(nlp, results, seconds):
             "constraints": {name: float(v) for name, v in zip(
                 [g[0] for g in nlp.groups], _group_values(nlp, best))},
             "starts": [s.as_dict() for s in results], "seconds": round(seconds, 3)}
+
+
+def stability_summary(rows):
+    """'body mass -20%: spectral radius 1.2 (unstable); ...' for the verified rows of :func:`conclude`."""
+    return "; ".join(f"{r['name']}: spectral radius {r['spectral_radius']:.6g} "
+                     f"({'stable' if r['stable'] else 'unstable'})" for r in rows)
 
 
 def _group_values(nlp, best):
