@@ -144,7 +144,7 @@ GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf
     "lambda": _numlist("lambda1, lambda2", 2),
     "epsilon": _numlist("eps1, eps2 (inf allowed)", 2, allow_inf=True),
     **{p.name: _num(f"{p.doc} ({', '.join(f.name for f in CONTROLLERS.values() if p.name in f.names)})"
-                    + (f", {p.unit}" if p.unit else ""), default=None, positive=p.log)
+                    + (f", {p.unit}" if p.unit else ""), default=None, positive=p.log) | {"omit": True}
        for p in {q.name: q for f in CONTROLLERS.values() if not f.recursion for q in f.parameters}.values()},
 })
 

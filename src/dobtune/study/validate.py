@@ -193,6 +193,8 @@ class _Checker:
                 out[name] = self.check(v[name], f, path + [name])
             elif f.get("required"):
                 self.add(path + [name], f"a value ({f['desc']})", None, f"missing key '{name}'")
+            elif f.get("omit"):
+                continue  # not given: left out (a study without it validates, and hashes, as before)
             else:
                 d = f.get("default")
                 if f["kind"] == "road":
