@@ -72,21 +72,22 @@ def test_rest_rows_against_resimulation(nlp):
     np.testing.assert_allclose(_rows(nlp, "rest_at_end", g), ref / scales, rtol=2e-3, atol=1e-6)
 
 
+@pytest.mark.parametrize("form", rq.DECAY_FORMS)
 @pytest.mark.parametrize("factor, feasible", [(0.999, True), (1.001, False)])
-def test_decay_rows_against_eigenvalues(nlp, factor, feasible):
-    """The Routh rows are all >= 0 exactly when numpy's poles are all left of -sigma: at 0.999x
-    and 1.001x the numpy decay rate."""
+def test_decay_rows_against_eigenvalues(nlp, factor, feasible, form):
+    """The decay rows are all >= 0 exactly when numpy's poles are all left of -sigma: at 0.999x
+    and 1.001x the numpy decay rate, for both formulations."""
     loop = nlp.loops[0]
     car = car_vector(nlp.problem.vehicle)
     A = np.array(rq.loop_matrix_function(loop)(THETA, car), dtype=float)
     rate = -np.max(np.linalg.eigvals(A).real)
-    rows = np.array(rq.decay_function(loop, factor * rate, 1e-2 * rate)(THETA, car)).ravel()
+    rows = np.array(rq.decay_function(loop, factor * rate, 1e-2 * rate, form=form)(THETA, car)).ravel()
     assert bool(np.all(rows >= 0)) is feasible
 
 
 def test_decay_rate_of_a_companion_matrix():
-    """Routh on a known polynomial: (s+1)(s+2)(s^2+2s+5) (poles -1, -2, -1+-2j): the rows change
-    sign at sigma = 1 and the characteristic polynomial is exact."""
+    """Routh and Lienard-Chipart on a known polynomial: (s+1)(s+2)(s^2+2s+5) (poles -1, -2, -1+-2j):
+    the rows change sign at sigma = 1 and the characteristic polynomial is exact."""
     import casadi as ca
 
     coeffs = np.polymul(np.polymul([1, 1], [1, 2]), [1, 2, 5])
@@ -96,8 +97,26 @@ def test_decay_rate_of_a_companion_matrix():
     got = [float(c) for c in rq.characteristic_polynomial(ca.DM(C))]
     np.testing.assert_allclose(got, coeffs, rtol=1e-12)
     for sigma, ok in ((0.99, True), (1.01, False)):
-        col = rq.routh_column([float(c) for c in rq.characteristic_polynomial(ca.DM(C + sigma * np.eye(4)))])
-        assert all(c > 0 for c in col) is ok
+        a = [float(c) for c in rq.characteristic_polynomial(ca.DM(C + sigma * np.eye(4)))]
+        assert all(c > 0 for c in rq.routh_column(a)) is ok
+        assert all(float(c) > 0 for c in rq.hurwitz_rows(a)) is ok
+
+
+@pytest.mark.parametrize("n", [4, 6])
+def test_hurwitz_determinant_against_orlando(n):
+    """Delta_{n-1} of a monic polynomial against Orlando's formula, (-1)^(n(n-1)/2) times the product
+    of the pairwise sums of its roots, and the coefficients against numpy.poly, at random roots
+    (complex pairs and real ones), 1e-10 relative."""
+    rng = np.random.default_rng(n)
+    pairs = rng.uniform(-3, 1, n // 2 - 1) + 1j * rng.uniform(0.5, 4, n // 2 - 1)
+    roots = np.concatenate([pairs, pairs.conj(), rng.uniform(-3, 1, 2)])
+    a = list(np.real(np.poly(roots)))
+    rows = [float(r) for r in rq.hurwitz_rows(a)]
+    np.testing.assert_allclose(rows[:n], a[1:], rtol=1e-14)
+    i, j = np.triu_indices(n, 1)
+    orlando = (-1) ** (n * (n - 1) // 2) * np.real(np.prod(roots[i] + roots[j]))
+    assert rows[n] == pytest.approx(orlando, rel=1e-10)
+    assert len(rows) == n + (n - 1) // 2
 
 
 def test_requirement_gradients_central_differences(nlp):
@@ -126,12 +145,9 @@ def test_tuning_under_decay_rate_verified_by_eigenvalues():
     sigma = 145.0  # the unconstrained optimum on this bump is ~143 1/s
     pb = TuningProblem(controller="backstepping", coordinates="physical", options=OPTIONS,
                        limits=Limits(decay_rate=sigma))
-    # a start that meets the requirement (poles near -c_i, all faster than sigma): the optimum
-    # clusters several poles at -sigma, where the Routh rows degenerate, and IPOPT reaches it far
-    # more surely from inside than from the paper's gains
-    res = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=40),
-               extra_starts=[{"c1": 300.0, "c2": 320.0, "c3": 340.0, "c4": 360.0}])
-    assert res.status in ("optimal", "unconverged"), res.message
+    # from the paper's gains: the optimum puts all four poles at -(1 + DECAY_MARGIN) sigma
+    res = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=100))
+    assert res.status == "optimal", res.message
     A = np.array(rq.loop_matrix_function(res.evaluation.loop)(res.gains.vector(), car_vector(pb.vehicle)))
     poles = np.linalg.eigvals(A)
     assert np.max(poles.real) <= -sigma

@@ -35,9 +35,15 @@ from dobtune.tune.starts import project
 #: constraints are tightened by this fraction of the limit so that the solver's own
 #: feasibility tolerance cannot put the re-simulated peak above the limit
 BACKOFF = 1e-3
-#: the decay-rate rows measure the poles in units of this fraction of sigma (Routh's conditions do
-#: not depend on it): a row's feasibility tolerance (1e-6) is then far below the BACKOFF margin
+#: the decay-rate rows measure the poles in units of this fraction of sigma (the Lienard-Chipart
+#: conditions do not depend on it; 1e-3 measured worse: rows too large, IPOPT ran out of iterations)
 DECAY_SCALE = 1e-2
+#: the decay-rate rows require poles left of -(1 + DECAY_MARGIN) sigma: at the usual optimum several
+#: poles meet at the shift, where a row's tolerance moves them by about its k-th root (k poles):
+#: with BACKOFF (0.1%) IPOPT's solutions had poles 0.3-0.4% right of the shift at sigma = 150-250
+DECAY_MARGIN = 1e-2
+#: the decay-rate formulation (dobtune.tune.requirements.DECAY_FORMS; bench/bench_decay.py compares)
+DECAY_FORM = "lienard"
 #: objective terms and the quadrature each one is the RMS of
 RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
                   "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
@@ -249,8 +255,9 @@ class TuningNLP:
         if lim.tire_load_rms is not None:
             self._add("tire_load_rms" + tag, rms["tire_load_rms"] / lim.tire_load_rms, -math.inf, 1 - BACKOFF)
         if lim.decay_rate is not None:
-            # the shift is tightened by BACKOFF so the verified poles are strictly left of -sigma
-            f = decay_function(loop, lim.decay_rate * (1 + BACKOFF), DECAY_SCALE * lim.decay_rate)
+            # the shift is tightened by DECAY_MARGIN so the verified poles are left of -sigma
+            f = decay_function(loop, lim.decay_rate * (1 + DECAY_MARGIN), DECAY_SCALE * lim.decay_rate,
+                               form=DECAY_FORM)
             self._add("decay_rate" + tag, f(theta, car), 0.0, math.inf)
         if lim.rest_at_end is not None:
             v = scenario.vehicle

@@ -4,15 +4,14 @@ linearisation (never from a family's gains), so that they hold unchanged for eve
 Imports the base, model and sim layers.
 
 - decay rate sigma: every pole of the closed loop (plant and observer; not the Wk filter, which
-  the loop drives but which never feeds back) has real part <= -sigma. In the NLP: the Routh
-  array's first column of det(sI - (A + sigma I)), A the Jacobian of the loop's right-hand side,
-  all positive (Routh-Hurwitz: A + sigma I is Hurwitz). The characteristic polynomial comes from
-  the Faddeev-LeVerrier recursion, both in CasADi, so the rows are exact smooth functions of the
-  gains and the car. The entries are ratios of Hurwitz determinants Delta_k/Delta_{k-1}, whose
-  range is wide for stiff designs: the rows are asinh(entry), which keeps the sign and compresses
-  the range (asinh(x) ~ sign(x) log(2|x|)). Near the stability boundary only the last two
-  entries change sign (a real pole: the constant coefficient; a complex pair: Delta_{n-1}), and
-  both are smooth there. Checked afterwards with numpy eigenvalues (:func:`decay_rate`).
+  the loop drives but which never feeds back) has real part <= -sigma. In the NLP: the
+  Lienard-Chipart conditions on det(sI - (A + sigma I)), A the Jacobian of the loop's right-hand
+  side: every coefficient and the Hurwitz determinants Delta_{n-1}, Delta_{n-3}, ... positive
+  (A + sigma I is Hurwitz). The characteristic polynomial comes from the Faddeev-LeVerrier
+  recursion, both in CasADi, so the rows are exact polynomials in the entries of A. Their range
+  is wide for stiff designs: the rows are asinh(value), which keeps the sign and compresses the
+  range (asinh(x) ~ sign(x) log(2|x|)). Checked afterwards with numpy eigenvalues
+  (:func:`decay_rate`).
 - rest at the end: :func:`end_components` at T against the passive car's peaks.
 - tire-load RMS and tire contact are signals of the loop (tire_load) and their limits rows of
   the NLP (dobtune.tune.nlp).
@@ -68,20 +67,45 @@ def loop_matrix_function(loop):
     return loop._loop_matrix
 
 
-def decay_function(loop, sigma, scale=None):
-    """CasADi Function (gains[8], car[5]) -> rows, all >= 0 when every pole of the loop has real
-    part <= -sigma: asinh of the Routh column (without its leading 1) of det(zI - (A + sigma I)/scale).
+def hurwitz_rows(a):
+    """Lienard-Chipart rows of a[0] s^n + ... + a[n] (a[0] > 0): the coefficients a[1..n] and the
+    Hurwitz determinants Delta_{n-1}, Delta_{n-3}, ... (down to Delta_2 or Delta_3; Delta_1 = a[1]);
+    all positive exactly when every root has a negative real part. Polynomials in the
+    coefficients: no division, so no 0/0 where several roots meet."""
+    n = len(a) - 1
+    H = ca.SX(n - 1, n - 1)
+    for i in range(n - 1):
+        for j in range(n - 1):
+            k = 2 * (j + 1) - (i + 1)  # the Hurwitz matrix: H[i, j] = a[2j - i] (1-based)
+            if 0 <= k <= n:
+                H[i, j] = a[k]
+    return list(a[1:]) + [ca.det(H[:k, :k]) for k in range(n - 1, 1, -2)]
 
-    ``scale`` (1/s, default sigma) divides the matrix; Routh's conditions are unchanged by it.
-    With scale = sigma the roots are the poles' distances past -sigma in units of sigma: the last
-    entry (the constant coefficient, the product of the roots) then grows with the other poles'
-    distances instead of shrinking with them, so a pole near -sigma is seen at full size.
+
+#: the decay-rate formulations: Lienard-Chipart (the NLP's) and the Routh column (bench/bench_decay.py)
+DECAY_FORMS = ("lienard", "routh")
+
+
+def decay_function(loop, sigma, scale=None, form="lienard"):
+    """CasADi Function (gains[8], car[5]) -> rows, all >= 0 when every pole of the loop has real
+    part <= -sigma: asinh of the Lienard-Chipart rows (:func:`hurwitz_rows`; ``form='routh'``: the
+    Routh column without its leading 1, :func:`routh_column`) of det(zI - (A + sigma I)/scale).
+
+    ``scale`` (1/s, default sigma) divides the matrix; the conditions are unchanged by it. The
+    optimum typically puts several poles at -sigma (backstepping: all four, whose sum is fixed
+    by the gains' sum): the shifted polynomial's roots then meet on the imaginary axis, where the
+    Routh entries Delta_k/Delta_{k-1} are 0/0 and IPOPT stalls, while the Lienard-Chipart rows stay
+    polynomials (bench/bench_decay.py: optimal at sigma = 150, 200, 250 where Routh ran out of
+    iterations or ended infeasible).
     """
+    if form not in DECAY_FORMS:
+        raise ValueError(f"form: expected one of {DECAY_FORMS}, found {form!r}")
     scale = sigma if scale is None else scale
     n = loop.nx_loop
     A = ca.SX.sym("A", n, n)
-    col = routh_column(characteristic_polynomial((A + sigma * ca.SX.eye(n)) / scale))
-    rows = ca.Function("routh", [A], [ca.asinh(ca.vertcat(*col[1:]))])
+    a = characteristic_polynomial((A + sigma * ca.SX.eye(n)) / scale)
+    col = hurwitz_rows(a) if form == "lienard" else routh_column(a)[1:]
+    rows = ca.Function("decay_rows", [A], [ca.asinh(ca.vertcat(*col))])
     th, car = ca.MX.sym("gains", 8), ca.MX.sym("car", 5)
     return ca.Function("decay_rows", [th, car], [rows(loop_matrix_function(loop)(th, car))],
                        ["gains", "car"], ["rows"])
