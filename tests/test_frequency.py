@@ -197,25 +197,54 @@ def test_simulated_road_response_is_steady_state_of_transmissibility(designs, pa
         assert math.sqrt(np.mean(y ** 2)) == pytest.approx(rms, rel=5e-3), k
 
 
+def _record_rms(model, road, t_end):
+    """RMS over [0, t_end] of the steady-state response to the road's own sinusoids, per output of
+    fr.OUTPUTS, in closed form: with y = sum_i A_i cos(w_i t + psi_i) (A_i = a_i |H_i|, psi_i =
+    phi_i + arg H_i), mean y^2 = 1/2 sum_ij A_i A_j [C(w_i - w_j, psi_i - psi_j) + C(w_i + w_j,
+    psi_i + psi_j)], C(W, c) = (1/T) int_0^T cos(W t + c) dt. The cross terms i != j vanish only
+    for neighbours further apart than ~1/T Hz; the stationary value is their phase average."""
+    n, a, ph = road.spectrum()
+    w = 2 * np.pi * n * road.speed
+    H = model.response(n * road.speed)
+    out = []
+    for h in H:
+        A, psi = a * np.abs(h), ph + np.angle(h)
+        total = 0.0
+        for W, c in ((w[:, None] - w[None], psi[:, None] - psi[None]), (w[:, None] + w[None], psi[:, None] + psi[None])):
+            safe = np.where(W == 0, 1.0, W)
+            C = np.where(W == 0, np.cos(c), (np.sin(W * t_end + c) - np.sin(c)) / (safe * t_end))
+            total += 0.5 * np.sum(np.outer(A, A) * C)
+        out.append(math.sqrt(max(total, 0.0)))
+    return dict(zip(fr.OUTPUTS, out))
+
+
 @pytest.mark.slow
 def test_stationary_against_60s_simulation(designs, paper_car):
-    """60 s on the ISO C road at 20 m/s: the time-domain RMS within 3% of the stationary value.
-    dobc suspension travel has H(0) != 0 (the law holds y1 = 0, so the body follows -Mus/Mb of
-    the road): it is dominated by the lowest road components, of which 60 s hold ~13 cycles
-    with neighbours 0.006 Hz apart, so its finite-record RMS scatters by about 10% (seed 0:
-    +10.6%); it is held to 15%."""
-    for name in ("passive", "dobc"):
+    """The time-domain RMS against the stationary value within 3%: passive over 60 s, dobc over
+    300 s. dobc suspension travel has H(0) != 0 (the law holds y1 = 0, so the body follows -Mus/Mb
+    of the road): it is dominated by the road's lowest components, 0.006 Hz apart at 0.22 Hz, which
+    60 s cannot resolve, so a 60 s record of one realisation scatters about the stationary value
+    (seed 0: +10.7%, std 5.5% over seeds 0-99; 300 s: +1.8%). Every simulation is also held to 1% of
+    the closed-form RMS of its own finite record (_record_rms: the start transient and fade-in
+    are the rest), which shows the 60 s dobc travel excess is the record, not the model."""
+    for name, t_ends in (("passive", (60.0,)), ("dobc", (60.0, 300.0))):
         e, m = designs[name]
         loop = build_loop(e.controller, e.coordinates, "nominal", paper_car, road=ROAD, weighting="wk")
-        tr = loop.simulate(e.gains, SimOptions(t_end=60.0, dt=1e-3))
         st = fr.stationary_rms(m, ROAD)
-        for k, q in QUADS.items():
-            td = math.sqrt(tr.integrals[q] / 60.0)
-            if st[k] == 0:
-                assert td == pytest.approx(0.0, abs=1e-9)
-                continue
-            tol = 0.15 if (name, k) == ("dobc", "susp_travel_rms") else 0.03
-            assert td == pytest.approx(st[k], rel=tol), (name, k)
+        for t_end in t_ends:
+            # the integrals are CVODES states (independent of the output grid): a coarse grid
+            tr = loop.simulate(e.gains, SimOptions(t_end=t_end, dt=1e-2))
+            rec = _record_rms(m, ROAD, t_end)
+            for k, q in QUADS.items():
+                td = math.sqrt(tr.integrals[q] / t_end)
+                if st[k] == 0:
+                    assert td == pytest.approx(0.0, abs=1e-9)
+                    continue
+                assert td == pytest.approx(rec[q], rel=0.01), (name, t_end, k)
+                if (name, k, t_end) == ("dobc", "susp_travel_rms", 60.0):
+                    assert abs(rec[q] / st[k] - 1) > 0.03  # the record's own scatter, as above
+                    continue
+                assert td == pytest.approx(st[k], rel=0.03), (name, t_end, k)
 
 
 def _cli(capsys, argv):
