@@ -102,6 +102,24 @@ def test_decay_rate_of_a_companion_matrix():
         assert all(float(c) > 0 for c in rq.hurwitz_rows(a)) is ok
 
 
+def test_characteristic_polynomial_of_a_stiff_loop():
+    """A stiff dobc loop (entries of A up to 1.6e8, poles -52 to -709 1/s): every coefficient of
+    det(sI - (A + 50 I)/0.5) against numpy.poly of numpy's eigenvalues (1e-9) and the constant one
+    against numpy's LU determinant (1e-11); Faddeev-LeVerrier had it 1.6% off here."""
+    from dobtune.model.design import Design
+    from dobtune.model.vehicle import Vehicle
+    from dobtune.sim.simulate import ClosedLoop
+
+    loop = ClosedLoop(Design(Vehicle(), "dobc", "scaled"))
+    theta = [40.0, 40.0, 40.0, 40.0, 195.834, 65.278, 0.631, 0.631]
+    A = np.array(rq.loop_matrix_function(loop)(theta, car_vector(Vehicle())), dtype=float)
+    assert np.abs(A).max() > 1e8
+    M = (A + 50.0 * np.eye(6)) / 0.5
+    got = np.array([float(c) for c in rq.characteristic_polynomial(M)])
+    np.testing.assert_allclose(got[:-1], np.real(np.poly(np.linalg.eigvals(M)))[:-1], rtol=1e-9)
+    assert got[-1] == pytest.approx(np.linalg.det(M), rel=1e-11)  # (-1)^6 det(M)
+
+
 @pytest.mark.parametrize("n", [4, 6])
 def test_hurwitz_determinant_against_orlando(n):
     """Delta_{n-1} of a monic polynomial against Orlando's formula, (-1)^(n(n-1)/2) times the product

@@ -7,8 +7,8 @@ Imports the base, model and sim layers.
   the loop drives but which never feeds back) has real part <= -sigma. In the NLP: the
   Lienard-Chipart conditions on det(sI - (A + sigma I)), A the Jacobian of the loop's right-hand
   side: every coefficient and the Hurwitz determinants Delta_{n-1}, Delta_{n-3}, ... positive
-  (A + sigma I is Hurwitz). The characteristic polynomial comes from the Faddeev-LeVerrier
-  recursion, both in CasADi, so the rows are exact polynomials in the entries of A. Their range
+  (A + sigma I is Hurwitz). The characteristic polynomial comes from sums of principal minors,
+  both in CasADi, so the rows are exact polynomials in the entries of A. Their range
   is wide for stiff designs: the rows are asinh(value), which keeps the sign and compresses the
   range (asinh(x) ~ sign(x) log(2|x|)). Checked afterwards with numpy eigenvalues
   (:func:`decay_rate`).
@@ -18,6 +18,8 @@ Imports the base, model and sim layers.
 """
 from __future__ import annotations
 
+from itertools import combinations
+
 import casadi as ca
 import numpy as np
 
@@ -26,16 +28,17 @@ END_COMPONENTS = ("body_minus_road", "wheel_minus_road", "body_velocity", "wheel
 
 
 def characteristic_polynomial(M):
-    """Coefficients [1, c1, ..., cn] of det(sI - M) = s^n + c1 s^(n-1) + ... + cn (Faddeev-LeVerrier),
-    for a CasADi (SX/MX) or numpy square matrix."""
+    """Coefficients [1, c1, ..., cn] of det(sI - M) = s^n + c1 s^(n-1) + ... + cn, for a CasADi
+    (SX/MX/DM) or numpy square matrix: c_k = (-1)^k times the sum of the k x k principal minors.
+
+    Not the Faddeev-LeVerrier recursion (traces of powers, Newton's identities): for the loop's
+    widely spread poles (-34 to -2800 1/s, dobc) it loses the small coefficients (the constant one
+    1.6% off at the paper's dobc gains), while the minors stay within 1e-13 of numpy's LU.
+    """
+    M = ca.DM(M) if isinstance(M, np.ndarray) else M
     n = M.shape[0]
-    eye = ca.DM.eye(n)
-    c = [1.0]
-    Mk = ca.DM.zeros(n, n)
-    for k in range(1, n + 1):
-        Mk = ca.mtimes(M, Mk) + c[-1] * eye
-        c.append(-ca.trace(ca.mtimes(M, Mk)) / k)
-    return c
+    return [1.0] + [(-1) ** k * sum(ca.det(M[list(S), list(S)]) for S in combinations(range(n), k))
+                    for k in range(1, n + 1)]
 
 
 def routh_column(a):
