@@ -157,11 +157,12 @@ def test_requirement_gradients_central_differences(nlp):
         np.testing.assert_allclose(Jn[start:start + n], fd, rtol=1e-4, atol=1e-5 * scale, err_msg=name)
 
 
-def test_tuning_under_decay_rate_verified_by_eigenvalues():
-    """A tuning under a decay rate the free optimum violates: its verified design has every pole
-    (numpy) with real part <= -sigma, and the reported decay rate is numpy's."""
-    sigma = 145.0  # the unconstrained optimum on this bump is ~143 1/s
-    pb = TuningProblem(controller="backstepping", coordinates="physical", options=OPTIONS,
+@pytest.mark.parametrize("t_end, sigma", [(1.0, 145.0), (1.5, 200.0)])
+def test_tuning_under_decay_rate_verified_by_eigenvalues(t_end, sigma):
+    """A tuning under a decay rate the free optimum violates (~143 1/s, all four poles together):
+    its verified design has every pole (numpy) with real part <= -sigma, and the reported decay
+    rate is numpy's. At T = 1.5 s, sigma = 200 the Routh rows ended infeasible."""
+    pb = TuningProblem(controller="backstepping", coordinates="physical", options=SimOptions(t_end=t_end),
                        limits=Limits(decay_rate=sigma))
     # from the paper's gains: the optimum puts all four poles at -(1 + DECAY_MARGIN) sigma
     res = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=100))
