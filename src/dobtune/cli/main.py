@@ -11,7 +11,7 @@ from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_opt
                                  _positive, _size_options, add_sim_options, from_field)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
-from dobtune.cli.tune import cmd_tune
+from dobtune.cli.tune import _fraction, cmd_tune
 from dobtune.errors import DobtuneError
 
 
@@ -21,16 +21,16 @@ def build_parser():
     from dobtune.analysis.bound import BoundLimits, physical_bound
     from dobtune.model.design import CONTROLLERS, COORDINATES, TUNABLE
     from dobtune.model.observer import OBSERVERS
-    from dobtune.tune import Limits, SolverSettings, TuningProblem
+    from dobtune.tune import OBJECTIVE_TERMS, REST_TOLERANCE, Limits, SolverSettings, TuningProblem
 
     p = _Parser(prog="dobtune", description="Tune disturbance-observer-based backstepping-like "
                 "control of an active quarter-car suspension.")
     p.add_argument("--version", action="version", version=f"dobtune {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
-    every = ",".join(CONTROLLERS)
+    every = ",".join(("passive", "backstepping", "dobc"))  # the default: the car and the paper's two laws
     s = sub.add_parser("simulate", help="simulate controllers on the paper's bump")
     s.add_argument("--controller", default=every,
-                   help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+                   help=" | ".join(CONTROLLERS) + ", comma-separated (default: " + every + ")")
     _design_options(s)
     s.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
     add_sim_options(s)
@@ -56,9 +56,10 @@ def build_parser():
 
     fq = sub.add_parser("response", help="transmissibility from road height to the outputs")
     fq.add_argument("--controller", default=every,
-                    help=" | ".join(CONTROLLERS) + ", comma-separated (default: all three)")
+                    help=" | ".join(CONTROLLERS) + ", comma-separated (default: " + every + ")")
     for action in s._actions:  # the design options exactly as simulate has them
-        if action.dest in ("c", "lam", "epsilon", "coordinates", "omega", "levelling", "observer", "vehicle"):
+        if action.dest in ("c", "lam", "epsilon", "gain", "coordinates", "omega", "levelling", "observer",
+                           "vehicle"):
             fq._add_action(action)
     fq.add_argument("--freq", default=None, metavar="F1,F2,...",
                     help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
@@ -69,13 +70,30 @@ def build_parser():
     t = sub.add_parser("tune", help="tune the gains (IPOPT through CVODES sensitivities)")
     t.add_argument("--controller", **from_field(TuningProblem, "controller", choices=list(TUNABLE)))
     t.add_argument("--coordinates", default=None, choices=sorted(COORDINATES, reverse=True),
-                   help="default: scaled for dobc, physical for backstepping")
+                   help="default: scaled for dobc, physical for backstepping (the recursion's laws only)")
     t.add_argument("--travel-limit", **from_field(Limits, "travel", "m ({default:g})",
                                                   type=_positive("--travel-limit")))
     t.add_argument("--force-limit", **from_field(Limits, "force", "N ({default:g})",
                                                  type=_positive("--force-limit")))
     t.add_argument("--tire-load-limit", action="store_true",
                    help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
+    t.add_argument("--tire-load-rms-limit", metavar="N", type=_positive("--tire-load-rms-limit"), default=None,
+                   help="requirement: dynamic tire-load RMS <= N on every scenario (default none)")
+    t.add_argument("--tire-contact", action="store_true",
+                   help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
+    t.add_argument("--decay-rate", metavar="SIGMA", type=_positive("--decay-rate"), default=None,
+                   help="requirement: every closed-loop pole has real part <= -SIGMA, 1/s (default none)")
+    t.add_argument("--rest-at-end", metavar="TOL", nargs="?", const=REST_TOLERANCE, default=None,
+                   type=_positive("--rest-at-end"),
+                   help="requirement: at T, (xs - r, xw - r, xs', xw') each within TOL of the passive car's "
+                        f"peak (TOL default {REST_TOLERANCE:g})")
+    t.add_argument("--road", default=None, metavar="SPEC",
+                   help="road TYPE,KEY=VALUE,... with the study format's keys, e.g. iso8608,road_class=C,speed=20 "
+                        "(default: the paper's bump)")
+    t.add_argument("--stationary", action="store_true",
+                   help="objective and tire-load RMS limit from the exact stationary RMS on the --road (iso8608)")
+    t.add_argument("--objective", action="append", metavar="TERM=WEIGHT",
+                   help="objective term and weight (repeatable; default acc_rms=1): " + " | ".join(OBJECTIVE_TERMS))
     t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
                                             type=_count("--starts", 0)))
     t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))
@@ -93,6 +111,18 @@ def build_parser():
     t.add_argument("--max-seconds", metavar="S", **from_field(
         SolverSettings, "max_seconds", "time budget of each tuning: no start begins after it, IPOPT stops at it",
         type=_positive("--max-seconds")))
+    t.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="tune through an implementation (sampled loop inside the NLP): typical or a YAML file")
+    t.add_argument("--mass-range", type=_fraction, default=0.2, metavar="R",
+                   help="with --implementation: robust over body mass (1-R, 1, 1+R) x the design car's (0.2)")
+    t.add_argument("--aggregate", choices=["mean", "max"], default="mean",
+                   help="with --implementation: objective over the cars, mean or worst case (mean)")
+    t.add_argument("--crossover-max", type=_positive("--crossover-max"), default=None, metavar="RAD_S",
+                   help="with --implementation: loop crossover at the force input at most RAD_S")
+    t.add_argument("--delay-margin-min", type=_positive("--delay-margin-min"), default=None, metavar="S",
+                   help="with --implementation: delay margin at the force input at least S")
+    t.add_argument("--noise-force-rms-max", type=_positive("--noise-force-rms-max"), default=None, metavar="N",
+                   help="with --implementation: noise-driven force RMS at most N")
     add_sim_options(t)
     t.add_argument("--vehicle", default=None)
     t.add_argument("--json", action="store_true")
@@ -135,6 +165,9 @@ def build_parser():
     r.add_argument("--force", action="store_true", help="recompute points already finished")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a value (e.g. solver.starts=2)")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="run every design through this implementation (typical, ideal or a YAML file; "
+                        "replaces the study's implementation: block); tuned points tune through it")
     _size_options(r)
     r.set_defaults(func=cmd_run)
 

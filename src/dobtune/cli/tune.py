@@ -6,7 +6,7 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 core_names, sim_options)
+                                 core_names, road_from_spec, sim_options)
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
 
@@ -20,15 +20,28 @@ def _progress(label):
     return report
 
 
-def _parse_fix(items):
+def _fraction(text):
+    """--mass-range: a number in [0, 1)."""
+    import argparse
+    try:
+        v = float(text)
+    except ValueError:
+        v = None
+    if v is None or not 0 <= v < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1); found {text!r}")
+    return v
+
+
+def _parse_fix(items, names=None):
     from dobtune import GAIN_NAMES
 
+    names = names or GAIN_NAMES
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
         name = name.strip()
-        if not sep or name not in GAIN_NAMES:
-            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(GAIN_NAMES),
+        if not sep or name not in names:
+            raise InputError(key="--fix", expected="NAME=VALUE with NAME one of " + ", ".join(names),
                              found=repr(item))
         try:
             v = float(value)
@@ -38,51 +51,93 @@ def _parse_fix(items):
     return tuple(out.items())
 
 
-def _parse_bounds(items):
+def _parse_bounds(items, family=None):
     from dobtune import GAIN_NAMES
 
+    names = family.names if family is not None else GAIN_NAMES
     out = {}
     for item in items or []:
         name, sep, rng = item.partition("=")
         lo, sep2, hi = rng.partition(":")
-        if not sep or not sep2 or name.strip() not in GAIN_NAMES:
-            raise InputError(key="--bound", expected="NAME=LOW:HIGH", found=repr(item))
+        if not sep or not sep2 or name.strip() not in names:
+            raise InputError(key="--bound", expected="NAME=LOW:HIGH with NAME one of " + ", ".join(names),
+                             found=repr(item))
         try:
             out[name.strip()] = (float(lo), float(hi))
         except ValueError:
             raise InputError(key=f"--bound {name}", expected="two numbers LOW:HIGH", found=repr(rng)) from None
         lo_v, hi_v = out[name.strip()]
-        if not 0 < lo_v < hi_v < math.inf:
-            raise InputError(key=f"--bound {name.strip()}", expected="0 < LOW < HIGH < inf", found=repr(rng))
+        log = family.parameter(name.strip()).log if family is not None else True
+        if not (0 < lo_v < hi_v < math.inf if log else -math.inf < lo_v < hi_v < math.inf):
+            raise InputError(key=f"--bound {name.strip()}",
+                             expected="0 < LOW < HIGH < inf" if log else "LOW < HIGH, finite", found=repr(rng))
+    return tuple(out.items())
+
+
+def _parse_objective(items):
+    """--objective TERM=WEIGHT (repeatable) -> weights; default acc_rms alone."""
+    if not items:
+        return (("acc_rms", 1.0),)
+    out = {}
+    for item in items:
+        term, sep, value = item.partition("=")
+        try:
+            out[term.strip()] = float(value) if sep else 1.0
+        except ValueError:
+            raise InputError(key=f"--objective {term.strip()}", expected="a number", found=repr(value)) from None
     return tuple(out.items())
 
 
 def cmd_tune(args):
     from dobtune.model.design import CONTROLLERS
+    from dobtune.model.road import Bump
     from dobtune.study.config import load_vehicle
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
-    coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
+    family = CONTROLLERS[args.controller]
+    if not family.recursion and args.coordinates is not None:
+        raise InputError(f"{args.controller} is not derived in design coordinates", key="--coordinates",
+                         expected="no --coordinates with --controller " + args.controller,
+                         found=f"--coordinates {args.coordinates}")
+    if not family.recursion and args.no_theorem:
+        raise InputError(f"{args.controller} has no theorem conditions", key="--no-theorem",
+                         expected="--no-theorem with --controller dobc only", found="--no-theorem")
+    coords = args.coordinates or family.default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
+    road = road_from_spec(args.road) if args.road else Bump()
     with core_names():  # the problem names its fields (fix, bounds); say the options the user typed
-        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle,
-                                options=sim_options(args), fixed=_parse_fix(args.fix),
-                                bounds=_parse_bounds(args.bound),
-                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
+        problem = TuningProblem(controller=args.controller, coordinates=coords, vehicle=vehicle, road=road,
+                                options=sim_options(args), fixed=_parse_fix(args.fix, family.names),
+                                bounds=_parse_bounds(args.bound, family),
+                                limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit,
+                                              tire_load_rms=args.tire_load_rms_limit,
+                                              tire_contact=args.tire_contact, decay_rate=args.decay_rate,
+                                              rest_at_end=args.rest_at_end),
+                                weights=_parse_objective(args.objective), stationary=args.stationary,
                                 theorem=not args.no_theorem, gain_cap=args.gain_cap, levelling=args.levelling)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
+    if args.implementation:
+        from dobtune.cli.tune_implemented import run_implemented
+        return run_implemented(args, problem, settings)
+    extra = [o for o in ("crossover_max", "delay_margin_min", "noise_force_rms_max") if getattr(args, o)]
+    if extra:
+        raise InputError(key="--" + extra[0].replace("_", "-"), expected="--implementation with it",
+                         found="no --implementation")
     if not args.json:
-        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', bump road, "
+        reqs = "".join(f", {k} {v}" for k, v in problem.limits.requirements().items())
+        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', "
+              f"{road.describe()['type']} road{' (stationary objective)' if problem.stationary else ''}, "
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
-              f"{problem.limits.force:g} N; {settings.starts} + 1 starts, seed {settings.seed}, "
+              f"{problem.limits.force:g} N{reqs}; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
     from dobtune.tune import tune
     main = tune(problem, settings, progress=_progress(problem.controller))
     rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
     if args.json:
         out = main.as_dict()
+        out["requirements"] = main.requirements  # achieved values, imposed or not
         out["comparison"] = [r.as_dict() for r in rows]
         print(json.dumps(out, indent=2, default=_json_default))
     else:

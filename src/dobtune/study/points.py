@@ -13,6 +13,10 @@ from dobtune.model.design import CONTROLLERS
 from dobtune.study.schema import ROAD_TYPES, STUDY, StudyError
 from dobtune.study.sweeps import MAX_SAMPLES, _set_path, check_sizes, expand_sweep
 from dobtune.study.validate import _Checker
+from dobtune.tune import REQUIREMENTS
+
+#: limits keys that are off by default: left out of a point's hash while off
+OPTIONAL_LIMITS = (*REQUIREMENTS, "stationary")
 
 class Study:
     """A validated study: the resolved document and its points."""
@@ -105,8 +109,10 @@ class Point:
         self.doc, self.scenario, self.controller = doc, scenario, controller
         self.tuned_over = tuned_over          # robust points: the scenarios tuned over
         self.evaluated_on = evaluated_on      # robust points: every scenario of the study
+        # requirements that are off do not enter the hash (a study without them hashes as before)
+        limits = {k: v for k, v in doc["limits"].items() if k not in OPTIONAL_LIMITS or v not in (None, False)}
         self.config = {"vehicle": doc["vehicle"], "scenario": scenario, "controller": controller,
-                       "objective": doc["objective"] or {"acc_rms": 1.0}, "limits": doc["limits"],
+                       "objective": doc["objective"] or {"acc_rms": 1.0}, "limits": limits,
                        "solver": doc["solver"], "comfort_weighting": self.weighting}
         if tuned_over is not None:
             self.config["scenario"] = None
@@ -117,6 +123,9 @@ class Point:
             self.config["solver"] = {k: doc["solver"][k] for k in ("reltol", "abstol")}
             self.config["limits"] = {"gain_cap": doc["limits"]["gain_cap"],
                                      "travel": doc["limits"]["travel"], "force": doc["limits"]["force"]}
+        if doc.get("implementation") is not None:
+            # only when given: a point without one keeps its hash (and its stored file)
+            self.config["implementation"] = doc["implementation"]
         self.input_files = self._input_files()
         roads = {k: v for k, v in self.input_files.items() if k != self.study.vehicle_ref}
         if roads:
@@ -179,6 +188,10 @@ class Point:
             coords = c["coordinates"] or CONTROLLERS[c["type"]].default_coordinates(c.get("tune") is not None)
             self.objects = {"vehicle": v, "plant": plant, "road": road, "options": options,
                             "coordinates": coords, "weighting": self.weighting}
+            if self.doc.get("implementation") is not None:
+                from dobtune.analysis.implementation import Implementation
+                self.objects["implementation"] = Implementation.from_mapping(
+                    self.doc["implementation"], source=self.study.source)
             scen_objs = ()
             if self.robust:
                 from dobtune.tune import Scenario
@@ -193,6 +206,15 @@ class Point:
                 self.objects["evaluate_on"] = [
                     Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
                              make_road(o["road"], self.study.source)) for o in self.evaluated_on]
+            if self.tuned and "implementation" in self.objects:
+                from dobtune.model.road import Bump
+                if self.robust:
+                    raise InputError(key="implementation", expected="no tune.aggregate beside it (tuning "
+                                     "through an implementation is robust over body mass -20%..+20% itself)",
+                                     found="tune.aggregate")
+                if not isinstance(road, Bump):
+                    raise InputError(key="implementation", expected="a bump road for a tuned point (the "
+                                     "sampled loop is exact for bumps only)", found=f"road type {sc['road'].get('type')}")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]
@@ -202,7 +224,10 @@ class Point:
                     observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
-                    limits=Limits(lim["travel"], lim["force"], lim["tire_load"]), weights=weights,
+                    limits=Limits(lim["travel"], lim["force"], lim["tire_load"],
+                                  **{k: lim.get(k) or (False if k == "tire_contact" else None)
+                                     for k in REQUIREMENTS}),
+                    stationary=bool(lim.get("stationary")), weights=weights,
                     theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
                     aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
                 self.objects["settings"] = SolverSettings(
@@ -214,9 +239,14 @@ class Point:
             else:
                 g = c.get("gains") or {}
                 from dobtune import PAPER_GAINS
-                self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
-                                              tuple(g.get("lambda") or PAPER_GAINS[4:6]),
-                                              tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
+                family = CONTROLLERS[c["type"]]
+                if not family.recursion:
+                    given = {k: v for k, v in g.items() if k in family.names and v is not None}
+                    self.objects["gains"] = family.gains_from_mapping(given) if given else None
+                else:
+                    self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
+                                                  tuple(g.get("lambda") or PAPER_GAINS[4:6]),
+                                                  tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
         except InputError as err:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None

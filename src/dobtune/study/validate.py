@@ -149,6 +149,25 @@ class _Checker:
         fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
         return self.mapping(v, {"kind": "mapping", "fields": fields}, path)
 
+    def implementation(self, v, spec, path):
+        """A preset name or an inline block: its resolved mapping (every default filled in, so
+        the point hash sees the values, not the spelling)."""
+        from dobtune.analysis.implementation import PRESETS, Implementation
+        from dobtune.errors import InputError
+
+        if isinstance(v, str):
+            if v not in PRESETS:
+                self.add(path, "a preset (" + " | ".join(PRESETS) + ") or a mapping", _show(v),
+                         _suggest(v, PRESETS))
+                return None
+            return PRESETS[v].as_dict()
+        try:
+            return Implementation.from_mapping(v, name="implementation").as_dict()
+        except InputError as err:
+            key = (err.key or "implementation").split(".")[1:]
+            self.add(path + key, err.expected or "a valid implementation block", err.found, err.detail)
+            return None
+
     def free(self, v, spec, path):
         if not isinstance(v, dict):
             self.add(path, "a mapping", _show(v))
@@ -174,6 +193,8 @@ class _Checker:
                 out[name] = self.check(v[name], f, path + [name])
             elif f.get("required"):
                 self.add(path + [name], f"a value ({f['desc']})", None, f"missing key '{name}'")
+            elif f.get("omit"):
+                continue  # not given: left out (a study without it validates, and hashes, as before)
             else:
                 d = f.get("default")
                 if f["kind"] == "road":
@@ -193,7 +214,7 @@ class _Checker:
 _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
           "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
           "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
-          "road": "road", "free": "free"}
+          "road": "road", "free": "free", "implementation": "implementation"}
 
 
 def _show(v):
@@ -223,8 +244,6 @@ def _semantics(doc, chk):
         t = c["type"]
         if c.get("gains") is not None and c.get("tune") is not None:
             chk.add(["controllers", i], "either gains: or tune:, not both", "both")
-        if t == "passive" and c.get("tune") is not None:
-            chk.add(["controllers", i, "tune"], "no tune: block for a passive car", "tune:")
         if c.get("omega") is not None and c.get("coordinates") != "scaled":
             chk.add(["controllers", i, "omega"], "coordinates: scaled (omega is its time scale)",
                     _show(c.get("coordinates") or "physical"))
@@ -255,6 +274,13 @@ def _semantics(doc, chk):
                     chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
                             _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
         gains = c.get("gains") or {}
+        fam = CONTROLLERS.get(t)
+        for k, val in gains.items():
+            if val is None or fam is None:
+                continue
+            own = fam.names if not fam.recursion else ("c", "lambda", "epsilon")
+            if k not in own:
+                chk.add(["controllers", i, "gains", k], f"a gain {t} takes ({', '.join(own)})", _show(k))
         groups = CONTROLLERS[t].gain_groups() if t in CONTROLLERS else {}
         if groups.get("c") and any(gains.get(k) is not None and not groups[k] for k in ("lambda", "epsilon")):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")

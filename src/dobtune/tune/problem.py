@@ -10,19 +10,17 @@ from dataclasses import dataclass, field, asdict
 
 import numpy as np
 
-from dobtune import GAIN_NAMES, PAPER_GAINS
 from dobtune.errors import InputError
 from dobtune.fields import param
-from dobtune.model.design import CONTROLLERS, TUNABLE
+from dobtune.model.design import CONTROLLERS, RECURSION_PARAMETERS, TUNABLE, check_levelling
 from dobtune.model.road import Bump
 from dobtune.model.vehicle import Vehicle
 from dobtune.sim.metrics import GAIN_CAP
 from dobtune.sim.simulate import SimOptions
 
-#: default bounds of each gain (c_i and lambda_j in 1/s, eps_j dimensionless)
-DEFAULT_BOUNDS = {"c1": (0.5, 500.0), "c2": (0.5, 500.0), "c3": (0.5, 500.0), "c4": (0.5, 500.0),
-                  "lambda1": (1.0, 1e4), "lambda2": (1.0, 1e4),
-                  "eps1": (1e-2, 1e3), "eps2": (1e-2, 1e3)}
+#: default bounds of each gain of the recursion (c_i and lambda_j in 1/s, eps_j dimensionless); every
+#: family's own are in its registry entry (:class:`~dobtune.model.design.Parameter`)
+DEFAULT_BOUNDS = {p.name: p.bounds for p in RECURSION_PARAMETERS}
 #: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
 THEOREM_MARGIN = 1e-3
 #: terms of a weighted objective and what each is normalised by
@@ -46,17 +44,58 @@ class Limits:
         |u| bound, N (default 2500).
     tire_load : bool
         Also bound |dynamic tire load| by the static load (Mb+Mus)*g.
+    tire_load_rms : float or None
+        Requirement: RMS of the dynamic tire load Kt*(xw - r) over the horizon <= this, N, on
+        every scenario (stationary problems: the stationary RMS). None: off.
+    tire_contact : bool
+        Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
+        the one-sided form of ``tire_load``).
+    decay_rate : float or None
+        Requirement: every pole of the closed loop (plant and observer) has real part <= -this,
+        1/s. None: off.
+    rest_at_end : float or None
+        Requirement: at T the car is at rest on the road, every component of
+        (xs - r, xw - r, xs', xw') within this fraction of the passive car's peak of the same
+        component on the same scenario (see :func:`dobtune.tune.requirements.end_state`). None: off.
     """
 
     travel: float = param(0.08, unit="m", doc="|suspension travel| bound over the horizon")
     force: float = param(2500.0, unit="N", doc="|u| bound over the horizon")
     tire_load: bool = param(False, doc="also bound |dynamic tire load| by the static load (Mb+Mus)*g")
+    tire_load_rms: float | None = param(None, unit="N", doc="dynamic tire-load RMS limit on every scenario "
+                                                           "(none by default)")
+    tire_contact: bool = param(False, doc="keep the dynamic tire load >= -(Mb+Mus)*g: the tire never lifts off")
+    decay_rate: float | None = param(None, unit="1/s", doc="closed-loop decay rate: every pole's real part "
+                                                          "<= -decay_rate (none by default)")
+    rest_at_end: float | None = param(None, doc="at T every component of (xs - r, xw - r, xs', xw') within this "
+                                                "fraction of the passive car's peak (none by default)")
 
     def __post_init__(self):
-        for k in ("travel", "force"):
+        for k in ("travel", "force", "tire_load_rms", "decay_rate", "rest_at_end"):
             v = getattr(self, k)
+            if v is None and k not in ("travel", "force"):
+                continue
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 raise InputError(key=k, expected="a positive number", found=repr(v))
+        for k in ("tire_load", "tire_contact"):
+            if not isinstance(getattr(self, k), bool):
+                raise InputError(key=k, expected="true or false", found=repr(getattr(self, k)))
+
+    def requirements(self):
+        """The active requirements (the limits beyond travel and force): {name: value}."""
+        return {k: v for k, v in asdict(self).items() if k in REQUIREMENTS and v not in (None, False)}
+
+    def describe(self):
+        """The limits as a mapping; the requirements only when active (so a problem without any
+        is described exactly as before they existed)."""
+        d = asdict(self)
+        return {k: v for k, v in d.items() if k not in REQUIREMENTS or v not in (None, False)}
+
+
+#: the default tolerance of rest at the end (``--rest-at-end`` without a value): 5% of the passive peak
+REST_TOLERANCE = 0.05
+#: the road-holding and settling requirements of :class:`Limits` (each off by default)
+REQUIREMENTS = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end")
 
 
 @dataclass(frozen=True)
@@ -77,7 +116,8 @@ class TuningProblem:
 
     Attributes
     ----------
-    controller : {'dobc', 'backstepping'}
+    controller : str
+        A tunable family of :data:`~dobtune.model.design.CONTROLLERS`.
     coordinates : {'scaled', 'physical'}
     vehicle : Vehicle
     road : Road
@@ -118,6 +158,8 @@ class TuningProblem:
     scenarios: tuple = ()
     aggregate: str = param("mean", choices=("mean", "max"), doc="how a robust objective combines the scenarios")
     warm_start: str | None = param(None, doc="scenario tuned alone first, its design a start of the full problem")
+    stationary: bool = param(False, doc="the objective's RMS terms (and the tire-load RMS limit) are the exact "
+                                        "stationary values on the road's PSD (iso8608 roads only)")
 
     def __post_init__(self):
         if self.aggregate not in ("mean", "max"):
@@ -130,27 +172,22 @@ class TuningProblem:
                              found=repr(self.warm_start))
         if self.controller not in TUNABLE:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
-        from dobtune.model.design import check_levelling
         object.__setattr__(self, "levelling", check_levelling(self.levelling, self.controller))
+        family = CONTROLLERS[self.controller]
         used = gains_used(self.controller)
         for name, value in self.fixed:
-            if name not in GAIN_NAMES:
-                raise InputError(key="fix", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
+            if name not in family.names:
+                raise InputError(key="fix", expected="one of " + ", ".join(family.names), found=repr(name))
             if name not in used:
                 raise InputError(f"{self.controller} does not use {name}", key="fix")
-            if not (isinstance(value, numbers.Real) and value > 0) or math.isnan(value) \
-                    or (math.isinf(value) and not name.startswith("eps")):
-                raise InputError(key=f"fix {name}", expected="a positive number"
-                                 + (" or inf" if name.startswith("eps") else ""), found=repr(value))
+            family.parameter(name).check_value(value, f"fix {name}")
             if math.isinf(value) and self.theorem:
                 raise InputError(f"{name}=inf cannot meet the theorem's conditions "
                                  "lambda_j > n_j*eps_j; turn the theorem off", key=f"fix {name}")
         for name, (lo, hi) in self.bounds:
-            if name not in GAIN_NAMES:
-                raise InputError(key="bounds", expected="one of " + ", ".join(GAIN_NAMES), found=repr(name))
-            if not (0 < lo < hi < math.inf):
-                raise InputError(key=f"bounds {name}", expected="0 < low < high < inf",
-                                 found=f"[{lo}, {hi}]")
+            if name not in family.names:
+                raise InputError(key="bounds", expected="one of " + ", ".join(family.names), found=repr(name))
+            family.parameter(name).check_bounds(lo, hi, f"bounds {name}")
         for term, w in self.weights:
             if term not in OBJECTIVE_TERMS:
                 raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
@@ -160,6 +197,11 @@ class TuningProblem:
             raise InputError(key="objective", expected="at least one positive weight", found="none")
         if not self.free:
             raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
+        if self.stationary:
+            for sc in self.scenario_list():
+                if sc.road.describe().get("type") != "iso8608":
+                    raise InputError(key="stationary", expected="iso8608 roads on every scenario",
+                                     found=repr(sc.road.describe().get("type")))
 
     def scenario_list(self):
         """The scenarios tuned over; without any, the single (vehicle, road) of the problem."""
@@ -170,15 +212,28 @@ class TuningProblem:
         fixed = dict(self.fixed)
         return tuple(n for n in gains_used(self.controller) if n not in fixed)
 
+    @property
+    def family(self):
+        """The :class:`~dobtune.model.design.ControllerFamily` tuned."""
+        return CONTROLLERS[self.controller]
+
     def bound(self, name):
-        return dict(self.bounds).get(name, DEFAULT_BOUNDS[name])
+        """The search box of a parameter: the override, else the family's default for the car."""
+        given = dict(self.bounds).get(name)
+        return given if given is not None else self.family.parameter(name).default_bounds(self.vehicle)
+
+    def defaults(self):
+        """The family's full parameter vector at its defaults for the car (the recursion: the
+        paper's gains), unused gains at their unused value."""
+        v = self.family.defaults(self.vehicle)
+        return np.array([v[n] for n in self.family.names], dtype=float)
 
     def base_vector(self):
-        """The full gain vector with fixed values (free ones at the paper's value)."""
-        v = dict(zip(GAIN_NAMES, PAPER_GAINS))
-        v.update(dict(CONTROLLERS[self.controller].unused))
+        """The full gain vector with fixed values (free ones at their default: the paper's value
+        for the recursion)."""
+        v = dict(zip(self.family.names, self.defaults()))
         v.update(dict(self.fixed))
-        return np.array([v[n] for n in GAIN_NAMES], dtype=float)
+        return np.array([v[n] for n in self.family.names], dtype=float)
 
     def describe(self):
         return {"controller": self.controller, "coordinates": self.coordinates,
@@ -187,9 +242,10 @@ class TuningProblem:
                 "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
                 "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
                 "bounds": {n: list(self.bound(n)) for n in self.free},
-                "limits": asdict(self.limits), "objective": dict(self.weights),
+                "limits": self.limits.describe(), "objective": dict(self.weights),
                 "theorem": self.theorem, "gain_cap": self.gain_cap,
-                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate}
+                "scenarios": [sc.describe() for sc in self.scenarios], "aggregate": self.aggregate,
+                **({"stationary": True} if self.stationary else {})}
 
 
 def _scenario_objective(problem, metrics, traj, norm):
