@@ -272,3 +272,80 @@ def test_tuning_gradient_through_levelled_loop(paper_car):
     fd = np.column_stack([(np.array(f(w0 + h * e)) - np.array(f(w0 - h * e))).ravel() / (2 * h) for e in np.eye(8)])
     assert np.all(np.max(np.abs(fd), axis=1) > 0)
     assert np.max(np.max(np.abs(J - fd), axis=1) / np.max(np.abs(fd), axis=1)) <= 1e-4
+
+
+@pytest.mark.parametrize("gains,tau", [(MODERATE, 2.0), (TUNED, 0.5)], ids=["moderate-2s", "tuned-0.5s"])
+def test_decay_rate_requirement_sees_the_levelling_pole(paper_car, az_matrix, gains, tau):
+    """What the decay-rate requirement reads (tune/requirements.py): the levelled loop's 7 states,
+    its decay rate -max Re of the closed-form spectrum eig(A_z)*omega U {-lambda} U {-1/tau}
+    (1e-8), and Lienard-Chipart rows all >= 0 at 0.98 of that rate, not all at 1.02."""
+    from dobtune.model.vehicle import car_vector
+    from dobtune.tune.requirements import decay_function, decay_rate, loop_matrix_function
+
+    d = Design(paper_car, "dobc", "scaled", levelling=tau)
+    w = d.coordinates.omega
+    ch = np.array(d.aux(gains.vector())).ravel()
+    ref = np.concatenate([np.linalg.eigvals(az_matrix(gains.c, ch, w)) * w, -np.array(gains.lam), [-1.0 / tau]])
+    sigma = -np.max(ref.real)
+    loop = ClosedLoop(d)
+    car = car_vector(paper_car)
+    th = d.loop_vector(gains)
+    assert np.array(loop_matrix_function(loop)(th, car)).shape == (7, 7)
+    assert decay_rate(loop, th, car) == pytest.approx(sigma, rel=1e-8)
+    assert np.all(np.array(decay_function(loop, 0.98 * sigma)(th, car)) >= 0)
+    assert np.any(np.array(decay_function(loop, 1.02 * sigma)(th, car)) < 0)
+
+
+def test_decay_rate_beyond_the_levelling_pole_refused(paper_car, capsys):
+    """-1/tau is a pole whatever the gains: a decay rate the NLP's rows (1% margin) cannot reach
+    with it is refused before tuning, naming --decay-rate on the CLI."""
+    from dobtune.tune import Limits, TuningProblem
+
+    assert TuningProblem(levelling=0.5, limits=Limits(decay_rate=1.9)).limits.decay_rate == 1.9
+    for sigma in (1.99, 2.0, 5.0):
+        with pytest.raises(InputError, match="decay_rate.*levelling 0.5 s"):
+            TuningProblem(levelling=0.5, limits=Limits(decay_rate=sigma))
+    assert main(["tune", "--levelling", "0.5", "--decay-rate", "2", "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dobtune: error: ") and "--decay-rate" in err[0]
+
+
+def test_sampled_tuning_carries_levelling(paper_car):
+    """The sampled-loop NLP's CasADi bump simulation of a levelled design (r_lp among the
+    controller states) against the numpy ImplementedLoop's exact one (1e-9), on the typical
+    implementation's linear parts (practical sensors: w = [p; xe; r_lp], 7 states) and the full
+    sensor set at 1 kHz (w = [p; r_lp])."""
+    from dataclasses import replace
+
+    import casadi as ca
+    from dobtune.analysis.implementation import PRESETS, Implementation, ImplementedLoop
+    from dobtune.tune.sampled import SampledSimulation
+
+    typical = PRESETS["typical"]
+    linear = replace(typical, actuator=replace(typical.actuator, saturation=None),
+                     sensors=replace(typical.sensors, noise=()))
+    names = ("acc", "force", "tire_load", "travel")
+    for impl in (linear, Implementation(rate_hz=1000.0)):
+        loop = ImplementedLoop(Design(paper_car, "dobc", "scaled", levelling=0.5), MODERATE, impl)
+        assert loop.nw == (7 if impl is linear else 3)
+        th = ca.MX.sym("th", 8)
+        out = SampledSimulation(loop).simulate(th, 1.5, 1e-3)
+        got = ca.Function("f", [th], [out["integrals"][k] for k in names])(MODERATE.vector())
+        run = loop.simulate(SimOptions(t_end=1.5))
+        for k, name in enumerate(names):
+            assert abs(float(got[k]) / run.integrals[name] - 1) < 1e-9, name
+
+
+def test_sampled_tuning_refuses_a_levelling_slower_than_its_certificate(paper_car, capsys):
+    """r_lp's pole bounds the sampled loop's decay rate by 1/tau: a tau at or above
+    1/decay_min cannot be certified, refused before tuning (--levelling on the CLI)."""
+    from dobtune.analysis.implementation import PRESETS
+    from dobtune.tune import SolverSettings, TuningProblem
+    from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+
+    spec = ImplementedTuning(PRESETS["typical"])
+    with pytest.raises(InputError, match="levelling"):
+        tune_implemented(TuningProblem(levelling=1 / spec.decay_min), SolverSettings(starts=0), spec)
+    assert main(["tune", "--implementation", "typical", "--levelling", "20", "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dobtune: error: --levelling")

@@ -5,7 +5,7 @@ import json
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 load_implementation)
+                                 core_names, load_implementation)
 from dobtune.cli.tables import format_table as table
 from dobtune.errors import InputError
 
@@ -34,7 +34,8 @@ def run_implemented(args, problem, settings):
               f"x {', '.join(f'{f:g}' for f in spec.factors())} ({args.aggregate}); {settings.starts} + 1 "
               f"starts", file=sys.stderr, flush=True)
     from dobtune.cli.tune import _progress
-    out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
+    with core_names():  # a refused levelling names --levelling
+        out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
     if args.json:
         print(json.dumps(out, indent=2, default=_json_default))
     else:
@@ -49,7 +50,8 @@ def run_implemented(args, problem, settings):
 def summary(out):
     """The text form of a tuning through an implementation."""
     g = out["gains"]
-    lines = [f"{out['controller']} ({out['coordinates']}) through '{out['implementation']}': {out['status']}: "
+    lev = f", levelling {out['levelling']:g} s" if out.get("levelling") is not None else ""
+    lines = [f"{out['controller']} ({out['coordinates']}{lev}) through '{out['implementation']}': {out['status']}: "
              f"{out['message']}",
              "gains: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in (
                  [(f"c{i + 1}", c) for i, c in enumerate(g["c"] or [])]

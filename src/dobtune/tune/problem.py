@@ -173,6 +173,16 @@ class TuningProblem:
         if self.controller not in TUNABLE:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
         object.__setattr__(self, "levelling", check_levelling(self.levelling, self.controller))
+        if self.levelling is not None and self.limits.decay_rate is not None:
+            from dobtune.tune.nlp import DECAY_MARGIN
+
+            # r_lp' = (d_hat1 - r_lp)/tau is driven by the observer's error alone: -1/tau is a pole
+            # of the levelled loop whatever the gains (docs/design.md section 7)
+            if self.limits.decay_rate * (1 + DECAY_MARGIN) >= 1 / self.levelling:
+                raise InputError("the levelling filter's pole -1/tau is a pole of the loop whatever the gains",
+                                 key="decay_rate", expected=f"a decay rate below 1/tau/(1 + {DECAY_MARGIN:g}) = "
+                                 f"{1 / self.levelling / (1 + DECAY_MARGIN):.4g} 1/s (levelling {self.levelling:g} s)",
+                                 found=repr(self.limits.decay_rate))
         family = CONTROLLERS[self.controller]
         used = gains_used(self.controller)
         for name, value in self.fixed:

@@ -483,11 +483,12 @@ def conclude(nlp, results, seconds):
                                        f"converged); verified on fresh numpy loops (objective agrees to "
                                        f"{rel:.1e}; every car stable by the eigenvalues).")
     ideal = evaluate(pb.controller, gains, pb.coordinates, observer=pb.observer, vehicle=pb.vehicle,
-                     road=pb.road, options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap)
+                     road=pb.road, options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, levelling=pb.levelling)
     passive = nlp.normaliser_list[len(rows) // 2]["acc_rms"]
     nominal = rows[len(rows) // 2]
     steps = _typical_rungs(nlp.design, gains, spec, pb) if all_stable else []
-    return {"controller": pb.controller, "coordinates": pb.coordinates, "status": status, "message": msg,
+    return {"controller": pb.controller, "coordinates": pb.coordinates,
+            **({"levelling": pb.levelling} if pb.levelling is not None else {}), "status": status, "message": msg,
             "gains": ideal.gains_dict(), "gain_vector": [float(v) for v in best.gains],
             "objective": best.objective, "objective_check": f_check,
             "aggregate": pb.aggregate, "theorem": pb.theorem, "implementation": spec.implementation.name,
@@ -532,5 +533,11 @@ def tune_implemented(problem, settings, spec, *, progress=None):
     :func:`conclude`."""
     from dobtune.tune.solve import tune
 
+    if problem.levelling is not None and 1 / problem.levelling <= spec.decay_min:
+        # r_lp's pole exp(-T/tau) is a pole of the sampled loop whatever the gains
+        raise InputError("the levelling filter's pole is a pole of the sampled loop whatever the gains, so its "
+                         f"decay rate 1/tau cannot reach the certified {spec.decay_min:g} 1/s", key="levelling",
+                         expected=f"a time constant below 1/decay_min = {1 / spec.decay_min:g} s",
+                         found=repr(problem.levelling))
     return tune(spec.robust_problem(problem), settings, progress=progress, nlp_factory=spec,
                 conclude=conclude)
