@@ -85,6 +85,24 @@ def test_decay_rows_against_eigenvalues(nlp, factor, feasible, form):
     assert bool(np.all(rows >= 0)) is feasible
 
 
+@pytest.mark.parametrize("family", ["passive", "skyhook", "skyhook-groundhook", "statefb", "lqr"])
+def test_decay_rows_of_a_baseline_against_eigenvalues(family):
+    """Families whose loop vector is not 8 long (1..4 gains): the decay rows take it, all >= 0 at
+    0.999x and not at 1.001x the decay rate of numpy's poles of the loop's closed_loop_matrix."""
+    from dobtune.model.design import Design
+    from dobtune.model.vehicle import Vehicle
+    from dobtune.sim.simulate import ClosedLoop
+
+    car = Vehicle()
+    loop = ClosedLoop(Design(car, family, "physical", parametrised=True))
+    theta = loop.design.loop_vector()
+    rate = -np.max(np.linalg.eigvals(loop.closed_loop_matrix(None)).real)
+    assert rate > 0
+    for factor, ok in ((0.999, True), (1.001, False)):
+        rows = np.array(rq.decay_function(loop, factor * rate)(theta, car_vector(car))).ravel()
+        assert bool(np.all(rows >= 0)) is ok
+
+
 def test_decay_rate_of_a_companion_matrix():
     """Routh and Lienard-Chipart on a known polynomial: (s+1)(s+2)(s^2+2s+5) (poles -1, -2, -1+-2j):
     the rows change sign at sigma = 1 and the characteristic polynomial is exact."""

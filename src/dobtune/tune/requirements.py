@@ -57,8 +57,8 @@ def routh_column(a):
 
 
 def loop_matrix_function(loop):
-    """CasADi Function (gains[8], car[5]) -> A of the plant and observer states (the loop's poles),
-    the Jacobian of ``loop.rhs_family`` at zero (the loop is linear for this plant)."""
+    """CasADi Function (gains[n_gains], car[5]) -> A of the plant, observer and law states (the
+    loop's poles), the Jacobian of ``loop.rhs_family`` at zero (the loop is linear for this plant)."""
     cached = getattr(loop, "_loop_matrix", None)
     if cached is not None:
         return cached
@@ -90,7 +90,7 @@ DECAY_FORMS = ("lienard", "routh")
 
 
 def decay_function(loop, sigma, scale=None, form="lienard"):
-    """CasADi Function (gains[8], car[5]) -> rows, all >= 0 when every pole of the loop has real
+    """CasADi Function (gains[n_gains], car[5]) -> rows, all >= 0 when every pole of the loop has real
     part <= -sigma: asinh of the Lienard-Chipart rows (:func:`hurwitz_rows`; ``form='routh'``: the
     Routh column without its leading 1, :func:`routh_column`) of det(zI - (A + sigma I)/scale).
 
@@ -109,7 +109,7 @@ def decay_function(loop, sigma, scale=None, form="lienard"):
     a = characteristic_polynomial((A + sigma * ca.SX.eye(n)) / scale)
     col = hurwitz_rows(a) if form == "lienard" else routh_column(a)[1:]
     rows = ca.Function("decay_rows", [A], [ca.asinh(ca.vertcat(*col))])
-    th, car = ca.MX.sym("gains", 8), ca.MX.sym("car", 5)
+    th, car = ca.MX.sym("gains", loop.design.n_gains), ca.MX.sym("car", 5)
     return ca.Function("decay_rows", [th, car], [rows(loop_matrix_function(loop)(th, car))],
                        ["gains", "car"], ["rows"])
 
