@@ -127,7 +127,8 @@ def cmd_tune(args):
                          found="no --implementation")
     if not args.json:
         reqs = "".join(f", {k} {v}" for k, v in problem.limits.requirements().items())
-        print(f"tuning {problem.controller} in {coords} coordinates on '{vehicle.name}', "
+        lev = f" (levelling {problem.levelling:g} s)" if problem.levelling is not None else ""
+        print(f"tuning {problem.controller}{lev} in {coords} coordinates on '{vehicle.name}', "
               f"{road.describe()['type']} road{' (stationary objective)' if problem.stationary else ''}, "
               f"T = {problem.options.t_end:g} s; limits {problem.limits.travel:g} m, "
               f"{problem.limits.force:g} N{reqs}; {settings.starts} + 1 starts, seed {settings.seed}, "

@@ -51,8 +51,8 @@ class Limits:
         Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
         the one-sided form of ``tire_load``).
     decay_rate : float or None
-        Requirement: every pole of the closed loop (plant and observer) has real part <= -this,
-        1/s. None: off.
+        Requirement: every pole of the closed loop (plant, observer and the law's own states:
+        levelling's r_lp, a pole at -1/tau whatever the gains) has real part <= -this, 1/s. None: off.
     rest_at_end : float or None
         Requirement: at T the car is at rest on the road, every component of
         (xs - r, xw - r, xs', xw') within this fraction of the passive car's peak of the same
