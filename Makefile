@@ -31,6 +31,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_assess.py
 	$(BIN)/python bench/bench_bound.py
 	$(BIN)/python bench/bench_response.py
+	$(BIN)/python bench/bench_report.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

@@ -20,6 +20,7 @@ from conftest import REPO_ROOT
 QUICK = {
     "bench_bound.py": ["--smoke"],
     "bench_assess.py": ["--repeat", "1"],
+    "bench_report.py": ["--quick", "--studies", "paper", "--repeat", "1"],
     "bench_response.py": ["--t-end", "2", "--repeat", "1"],
     "bench_simulate.py": ["--repeat", "1"],
 }

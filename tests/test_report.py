@@ -107,9 +107,9 @@ def shown(point, source):
 
 
 def read_csv(path):
+    """A report CSV read plainly (it has no comment lines: provenance is in NAME.csv.json)."""
     with open(path, newline="") as fh:
-        lines = [ln for ln in fh if not ln.startswith("#")]
-    return list(csv.DictReader(lines))
+        return list(csv.DictReader(fh))
 
 
 def read_json(path):
@@ -133,23 +133,35 @@ def _unescaped(ch, text):
 
 
 def check_booktabs(text):
-    """Assert ``text`` is a booktabs table; return (number of columns, body rows)."""
+    """Assert ``text`` is booktabs tables (one float per part of a split or transposed table);
+    return (number of distinct columns over the parts, body rows of the first part)."""
     code = "\n".join(ln for ln in text.splitlines() if not ln.lstrip().startswith("%"))
-    for part in ("\\begin{table}", "\\caption{", "\\label{", "\\end{table}"):
-        assert part in code, part
-    m = re.search(r"\\begin\{tabular\}\{([lrc]+)\}(.*?)\\end\{tabular\}", code, re.S)
-    assert m, "no tabular with a plain l/r/c column spec"
-    ncol, inner = len(m.group(1)), m.group(2)
-    for rule in ("\\toprule", "\\midrule", "\\bottomrule"):
-        assert inner.count(rule) == 1, rule
-    i_top, i_mid, i_bot = (inner.index(r) for r in ("\\toprule", "\\midrule", "\\bottomrule"))
-    assert i_top < i_mid < i_bot
-    rows = [ln.strip() for ln in inner[i_top + len("\\toprule"):i_bot].splitlines()
-            if ln.strip() and ln.strip() != "\\midrule"]
-    assert len(rows) >= 2  # header and at least one row
-    for r in rows:
-        assert r.endswith("\\\\"), r
-        assert len(_unescaped("&", r)) == ncol - 1, r
+    floats = re.findall(r"\\begin\{(table\*?)\}(.*?)\\end\{\1\}", code, re.S)
+    assert floats, "no table float"
+    marks = ["% transposed" in m for m in re.findall(r"\\begin\{table\*?\}(.*?)\\end\{table", text, re.S)]
+    assert len(marks) == len(floats)
+    heads, first = set(), None
+    for (_, inner), transposed in zip(floats, marks):
+        for part in ("\\caption{", "\\label{"):
+            assert part in inner, part
+        assert "\\resizebox" not in inner and "\\scalebox" not in inner  # never shrunk
+        m = re.search(r"\\begin\{tabular\}\{([lrc]+)\}(.*?)\\end\{tabular\}", inner, re.S)
+        assert m, "no tabular with a plain l/r/c column spec"
+        ncol, body = len(m.group(1)), m.group(2)
+        for rule in ("\\toprule", "\\midrule", "\\bottomrule"):
+            assert body.count(rule) == 1, rule
+        i_top, i_mid, i_bot = (body.index(r) for r in ("\\toprule", "\\midrule", "\\bottomrule"))
+        assert i_top < i_mid < i_bot
+        rows = [ln.strip() for ln in body[i_top + len("\\toprule"):i_bot].splitlines()
+                if ln.strip() and ln.strip() != "\\midrule"]
+        assert len(rows) >= 2  # header and at least one row
+        for r in rows:
+            assert r.endswith("\\\\"), r
+            assert len(_unescaped("&", r)) == ncol - 1, r
+        # the columns of the table: the header cells, or the first cells of a transposed one's rows
+        heads |= ({r.split("&")[0].strip() for r in rows[1:]} if transposed
+                  else {c.strip() for c in re.split(r"(?<!\\)&", rows[0][:-2])})
+        first = rows[1:] if first is None else first
     depth = 0
     for k, ch in enumerate(code):
         if k and code[k - 1] == "\\":
@@ -164,7 +176,7 @@ def check_booktabs(text):
     # a '%' ending a line (after '{' or '}') only suppresses the line break
     no_eol = re.sub(r"%$", "", outside, flags=re.M)
     assert not _unescaped("%", no_eol) and not _unescaped("#", no_eol), "unescaped % or #"
-    return ncol, rows[1:]
+    return len(heads), first
 
 
 def md_cells(line):

@@ -80,4 +80,4 @@ def test_metric_registry_names_every_computed_metric():
     assert tuple(plain.metrics) == METRIC_NAMES
     assert set(wk.metrics) == set(METRICS) == set(METRIC_UNITS)
     assert set(compute_metrics(wk.assessment.trajectory)) - set(METRIC_NAMES) == {"acc_wk_rms"}
-    assert set(METRIC_LATEX) == set(METRIC_NAMES)
+    assert set(METRIC_LATEX) == set(METRICS)  # every metric has its LaTeX header

@@ -139,6 +139,14 @@ def build_parser():
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")
     rp.add_argument("dir")
+    rp.add_argument("--columns", action="append", metavar="TABLE=COLUMN,...",
+                    help="the columns of a table (gains, metrics, comparison, robust), in order, "
+                    "e.g. metrics=controller,source,acc_rms (repeatable; default: the study's "
+                    "report.tables.columns, else all)")
+    rp.add_argument("--digits", type=_count("--digits", 1), default=None,
+                    help="significant digits in Markdown and LaTeX (default: report.tables.digits, 4)")
+    rp.add_argument("--designs", default=None, metavar="NAME,...",
+                    help="only the rows of these controllers (default: report.tables.designs, else all)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

@@ -76,16 +76,44 @@ def cmd_run(args):
     return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
 
 
-def _report(directory):
+def _table_options(args, results):
+    """The report's table settings: the study's ``report.tables`` with ``--columns``,
+    ``--digits`` and ``--designs`` on top (each checked, one line per mistake)."""
+    from dobtune.report import TableSettings
+    from dobtune.study.schema import REPORT_TABLE_NAMES
+
+    settings = TableSettings.from_study(results.study, os.path.join(results.directory, "study.resolved.yaml"))
+    columns = {}
+    for text in getattr(args, "columns", None) or []:
+        table, eq, names = text.partition("=")
+        cols = [c.strip() for c in names.split(",") if c.strip()]
+        if not eq or table.strip() not in REPORT_TABLE_NAMES or not cols:
+            raise InputError(key="--columns", expected="TABLE=COLUMN,... with TABLE one of "
+                             + ", ".join(REPORT_TABLE_NAMES), found=repr(text))
+        columns[table.strip()] = cols
+    designs = None
+    if getattr(args, "designs", None) is not None:
+        designs = [d.strip() for d in args.designs.split(",") if d.strip()]
+        known = [c.get("name") for c in results.study.get("controllers") or []]
+        bad = [d for d in designs if d not in known]
+        if bad or not designs:
+            raise InputError(key="--designs", expected="controller names of the study (" + ", ".join(known) + ")",
+                             found=repr(bad[0] if bad else args.designs))
+    return settings.override(columns=columns, digits=getattr(args, "digits", None), designs=designs,
+                             source="--columns")
+
+
+def _report(directory, args=None):
     """Write the report of ``directory``; every missing or unreadable point file is named on
     stderr (one line each). True when every point of the manifest was read."""
     from dobtune.report import ReportProgress, load_results, write_report
 
     progress = ReportProgress(sys.stderr)
     results = load_results(directory, progress)
+    settings = _table_options(args, results)  # a bad option: before any file is written
     for problem in results.unreadable:
         print(f"dobtune: warning: {problem}", file=sys.stderr)
-    paths = write_report(directory, progress, results)
+    paths = write_report(directory, progress, results, settings)
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "
@@ -98,7 +126,7 @@ def cmd_report(args):
         raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
                          found="no manifest.json")
     _writable_folder("DIR", os.path.join(args.dir, "report"))
-    return EXIT_OK if _report(args.dir) else EXIT_INCOMPLETE
+    return EXIT_OK if _report(args.dir, args) else EXIT_INCOMPLETE
 
 
 def cmd_schema(args):

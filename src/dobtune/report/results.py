@@ -2,10 +2,12 @@
 checks: :class:`StoredResults`, :func:`load_results`, and the report's progress lines."""
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -22,7 +24,7 @@ KEY_UNITS = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg
 PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
-_STALE = re.compile(r"^(gains|metrics|comparison)\.(csv|md|tex|json)$"
+_STALE = re.compile(r"^(gains|metrics|comparison)\.(csv|md|tex|json|csv\.json)$"
                     r"|^(responses|force|disturbance|sweep|pareto)_.*\.(png|pdf)$")
 
 
@@ -202,17 +204,38 @@ def _point_problem(doc, entry, path):
 
 class ReportProgress:
     """A progress line on ``stream`` once the report has taken more than a second, then at
-    most one a second: ``report: <stage> k/n, elapsed s``."""
+    most one a second: ``report: <stage> k/n, elapsed s`` (``report: <stage>, elapsed s`` every
+    few seconds from :meth:`during`, while one long step runs)."""
 
     def __init__(self, stream=None, clock=time.monotonic, after=1.0):
         self.stream, self.clock, self.after = stream or sys.stderr, clock, after
         self.start = clock()
         self.last = None
+        self._lock = threading.Lock()
 
-    def __call__(self, stage, done, total):
-        now = self.clock()
-        if now - self.start < self.after or (self.last is not None and now - self.last < 1.0):
-            return
-        self.last = now
-        print(f"report: {stage} {done}/{total}, elapsed {now - self.start:.0f} s",
-              file=self.stream, flush=True)
+    def __call__(self, stage, done=None, total=None, every=1.0):
+        with self._lock:
+            now = self.clock()
+            if now - self.start < self.after or (self.last is not None and now - self.last < every):
+                return
+            self.last = now
+            count = f" {done}/{total}" if done is not None else ""
+            print(f"report: {stage}{count}, elapsed {now - self.start:.0f} s", file=self.stream, flush=True)
+
+    @contextlib.contextmanager
+    def during(self, stage, every=5.0, poll=0.2):
+        """While the block runs, a line for ``stage`` once the report has taken more than a
+        second and then every ``every`` seconds."""
+        stop = threading.Event()
+
+        def beat():
+            while not stop.wait(poll):
+                self(stage, every=every)
+
+        thread = threading.Thread(target=beat, name="report-progress", daemon=True)
+        thread.start()
+        try:
+            yield
+        finally:
+            stop.set()
+            thread.join()

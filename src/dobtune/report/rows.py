@@ -31,19 +31,23 @@ def _row(point, source, result, status, metrics, reason, trajectory):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why."""
     limits = (point.spec.config or {}).get("limits")
     diag = result.get("diagnostics") or {}
+    gains = _gain_values(result.get("gains"))
+    margins = _margins(metrics, limits)
     row = {"point": point.hash, "case": point.case, **{k: v for k, v in point.overrides.items()},
            "scenario": point.scenario, "controller": point.controller, "type": point.spec.controller_type,
            "coordinates": result.get("coordinates"), "source": tuned_source(status) if source == "tuned" else source,
            "_role": source, "status": status,
-           **_gain_values(result.get("gains")), "theorem": result.get("theorem_conditions"),
+           **gains, "theorem": result.get("theorem_conditions"),
            "max_abs_gain": diag.get("max_abs_gain"),
            # tuned rows: {gain: 'lower' | 'upper'} on a bound of the search box ({} none; None n/a)
            "at_bounds": result.get("at_bounds") if source == "tuned" else None}
     row.update({k: None for k in METRIC_NAMES})
     row.update(metrics or {})
-    row.update(_margins(metrics, limits))
+    row.update(margins)
     row["reason"] = reason
     row["_shown"] = metrics is not None
+    # which keys are gains, metrics and margins: the tables take their columns from these
+    row["_gain_keys"], row["_margin_keys"] = tuple(gains), tuple(margins)
     row["_metric_keys"] = tuple(metrics or ())
     row["_trajectory"] = trajectory
     return row
@@ -117,14 +121,16 @@ def robust_rows(results):
                       else "+".join(names) or "-")
         base = {"case": p.spec.case, "controller": p.spec.controller, "aggregate": res.get("aggregate"),
                 "tuned_over": tuned_over, "point": p.hash, "design_status": p.status}
-        base.update(_gain_values(res.get("gains") or {}))
+        gains = _gain_values(res.get("gains") or {})
+        base.update(gains, _gain_keys=tuple(gains))
         vals = []
         for e in evs:
             m = e.get("metrics")
             ok = p.status in ("optimal", "unconverged")  # verified designs
             shown = m is not None and ok
             row = dict(base, scenario=e["name"], status=e["status"] if ok else p.status,
-                       reason=e.get("reason"), _shown=shown, objective=e.get("objective"), **(m or {}))
+                       reason=e.get("reason"), _shown=shown, objective=e.get("objective"),
+                       _metric_keys=tuple(m or ()), **(m or {}))
             rows.append(row)
             vals.append(e["objective"] if shown and e.get("objective") is not None else float("nan"))
         finite = [v for v in vals if v == v]

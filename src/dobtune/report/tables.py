@@ -1,22 +1,26 @@
-"""Tables of the report: columns and cell formatting, and the CSV, Markdown, LaTeX and JSON
-writers (gains, metrics, comparison and the robust tables)."""
+"""Tables of the report: columns and cell formatting, the study's choice of columns, designs
+and digits (:class:`TableSettings`), and the CSV, Markdown, LaTeX and JSON writers (gains,
+metrics, comparison and the robust tables). Every format of a table holds the same rows and
+columns; the LaTeX layout (split or transposed to fit) is :mod:`dobtune.report.latex`."""
 from __future__ import annotations
 
 import csv
+import difflib
 import io
 import json
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 from dobtune import GAIN_NAMES
-from dobtune.report.figures import _robust_figure
+from dobtune.errors import InputError
+from dobtune.report import latex as _latex
 from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
-from dobtune.sim.metrics import METRIC_LATEX as _METRIC_LATEX
-from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS, at_bounds_text
+from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.study.runner import atomic_write
+from dobtune.study.schema import REPORT_TABLE_NAMES
 
 # Columns and cell formatting
 # ---------------------------------------------------------------------------------------------
@@ -32,7 +36,7 @@ class Column:
     title : str
         Plain header (CSV, Markdown), units in brackets.
     latex : str
-        LaTeX header.
+        LaTeX header without the unit (see :meth:`latex_cell`).
     unit : str or None
     numeric : bool
         Right-aligned, numbers formatted to 4 significant digits.
@@ -47,17 +51,61 @@ class Column:
     numeric: bool = False
     metric: bool = False
 
+    def latex_cell(self, stacked=True):
+        """The LaTeX header: symbol and unit, stacked on two lines or on one."""
+        unit = latex_unit(self.unit)
+        if stacked:
+            return _latex.stack(self.latex, unit)
+        return f"{self.latex} {unit}".strip()
+
 
 _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg", "N/m": "N/m",
                 "N s/m": "N\\,s/m", "%": "\\%"}
-_GAIN_LATEX = {"c1": "$c_1$", "c2": "$c_2$", "c3": "$c_3$", "c4": "$c_4$", "lambda1": "$\\lambda_1$",
-               "lambda2": "$\\lambda_2$", "eps1": "$\\varepsilon_1$", "eps2": "$\\varepsilon_2$"}
+#: LaTeX headers of the columns that are neither metrics (METRIC_LATEX) nor gains (math_symbol)
+_HEADER_LATEX = {"travel_margin": "travel margin", "force_margin": "force margin",
+                 "max_abs_gain": "$\\max|K|$", "at_bounds": "at bounds", "theorem": "theorem",
+                 "acc_change": "$\\ddot x_s$ RMS vs paper", "tuned_over": "tuned over",
+                 "objective": "objective"}
+_GREEK = {"lambda": "\\lambda", "lam": "\\lambda", "eps": "\\varepsilon", "epsilon": "\\varepsilon",
+          "omega": "\\omega", "alpha": "\\alpha", "beta": "\\beta", "gamma": "\\gamma",
+          "delta": "\\delta", "zeta": "\\zeta", "eta": "\\eta", "theta": "\\theta", "kappa": "\\kappa",
+          "mu": "\\mu", "nu": "\\nu", "rho": "\\rho", "sigma": "\\sigma", "tau": "\\tau", "phi": "\\phi"}
+
+
+def math_symbol(name):
+    """The math-mode symbol of a gain name: ``c1`` -> ``$c_1$``, ``lambda2`` -> ``$\\lambda_2$``,
+    ``eps1`` -> ``$\\varepsilon_1$``, ``k_p`` -> ``$k_\\mathrm{p}$``; other names escaped text."""
+    m = re.fullmatch(r"([A-Za-z]+?)_?(\d+|[A-Za-z]+)?", name)
+    base, index = (m.group(1), m.group(2)) if m else (None, None)
+    if m and index and base.isalpha() and not (base + index).lower() in _GREEK:
+        sym = _GREEK.get(base.lower()) or (base if len(base) == 1 else f"\\mathit{{{base}}}")
+        sub = (index if len(index) == 1 else f"{{{index}}}") if index.isdigit() else f"\\mathrm{{{index}}}"
+        return f"${sym}_{sub}$"
+    if name.lower() in _GREEK:
+        return f"${_GREEK[name.lower()]}$"
+    return latex_escape(name)
+
+
+def latex_header(key, gain=False):
+    """The one LaTeX header of a column key, without its unit: metrics from
+    :data:`dobtune.sim.metrics.METRIC_LATEX`, gains as math symbols, the rest from a short map
+    (else the escaped key)."""
+    if key in METRIC_LATEX:
+        return METRIC_LATEX[key]
+    if gain:
+        return math_symbol(key)
+    return _HEADER_LATEX.get(key) or latex_escape(key)
 
 
 def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None):
     title = (title or key) + (f" [{unit}]" if unit else "")
-    tex = (latex or latex_escape(key)) + (f" [{_LATEX_UNITS.get(unit, latex_escape(unit))}]" if unit else "")
+    tex = latex or latex_header(key)
     return Column(key, title, tex, unit, numeric, metric)
+
+
+def latex_unit(unit):
+    """``[unit]`` in LaTeX ('' without a unit)."""
+    return f"[{_LATEX_UNITS.get(unit, latex_escape(unit))}]" if unit else ""
 
 
 def key_columns(results):
@@ -74,51 +122,67 @@ def key_columns(results):
     return cols
 
 
-def gain_columns():
-    """c1..c4, lambda1, lambda2 (1/s), eps1, eps2, and which tuned gains are at a search bound."""
-    return ([_col(g, "1/s" if g[0] in "cl" else None, _GAIN_LATEX[g], numeric=True) for g in GAIN_NAMES]
-            + [_col("at_bounds", latex="at bounds", title="at bounds")])
+def gain_names(rows=()):
+    """The gain keys of ``rows`` in order (the paper's eight first; others, e.g. of another
+    controller family, as the rows declare them), then nothing else."""
+    names = list(GAIN_NAMES)
+    for r in rows:
+        names += [k for k in (r.get("_gain_keys") or ()) if k not in names]
+    return names
+
+
+def gain_columns(rows=()):
+    """The gains (c and lambda in 1/s), and which tuned gains are at a search bound."""
+    return ([_col(g, "1/s" if g[0] in "cl" and g in GAIN_NAMES else None, math_symbol(g), numeric=True)
+             for g in gain_names(rows)]
+            + [_col("at_bounds", title="at bounds")])
 
 
 def extra_metrics(rows):
     """Metric names stored beside the eight standard ones (e.g. a weighted RMS), in order."""
-    known = set(METRIC_NAMES) | {"travel_margin", "force_margin"}
+    known = set(METRIC_NAMES) | set(margin_names(rows))
     out = []
     for r in rows:
         out += [k for k in (r.get("_metric_keys") or ()) if k not in known and k not in out]
     return out
 
 
-def metric_columns(extra=()):
-    """The eight metrics, any ``extra`` stored metrics, and the two constraint margins."""
-    cols = [_col(k, METRIC_UNITS.get(k), _METRIC_LATEX.get(k), numeric=True, metric=True)
+def margin_names(rows=()):
+    """The constraint margins of ``rows`` (travel and force, then any the rows declare)."""
+    names = ["travel_margin", "force_margin"]
+    for r in rows:
+        names += [k for k in (r.get("_margin_keys") or ()) if k not in names]
+    return names
+
+
+def metric_columns(extra=(), rows=()):
+    """The eight metrics, any ``extra`` stored metrics, and the constraint margins."""
+    cols = [_col(k, METRIC_UNITS.get(k), numeric=True, metric=True)
             for k in tuple(METRIC_NAMES) + tuple(extra)]
-    cols.append(_col("travel_margin", latex="travel margin", numeric=True, metric=True))
-    cols.append(_col("force_margin", latex="force margin", numeric=True, metric=True))
+    cols += [_col(k, numeric=True, metric=True) for k in margin_names(rows)]
     return cols
 
 
 def table_columns(results, name, rows=()):
-    """The columns of table ``name`` (gains, metrics or comparison) for ``rows``."""
+    """Every column of table ``name`` (gains, metrics or comparison) for ``rows``."""
     keys = key_columns(results)
     extra = extra_metrics(rows)
-    diag = [_col("theorem", latex="theorem"), _col("max_abs_gain", latex="$\\max|K|$", numeric=True)]
+    diag = [_col("theorem"), _col("max_abs_gain", numeric=True)]
     if name == "gains":
-        return keys + gain_columns() + diag
+        return keys + gain_columns(rows) + diag
     if name == "metrics":
-        return keys + metric_columns(extra)
-    change = _col("acc_change", "%", latex="$\\ddot x_s$ RMS vs paper", numeric=True, metric=True,
-                  title="acc_rms vs paper")
-    return keys + gain_columns() + metric_columns(extra) + [change]
+        return keys + metric_columns(extra, rows)
+    change = _col("acc_change", "%", numeric=True, metric=True, title="acc_rms vs paper")
+    return keys + gain_columns(rows) + metric_columns(extra, rows) + [change]
 
 
 def _is_inf(v):
     return v == "inf" or (isinstance(v, float) and math.isinf(v) and v > 0)
 
 
-def fmt_number(v):
-    """4 significant digits (plain text)."""
-    return f"{v:.4g}"
+def fmt_number(v, digits=4):
+    """``digits`` significant digits (plain text)."""
+    return f"{v:.{digits}g}"
 
 
 def latex_escape(text):
@@ -130,16 +194,16 @@ def latex_escape(text):
     return out.replace("--", "-{}-")
 
 
-def latex_number(v):
-    """4 significant digits; exponents as ``\\times 10^{n}``, negatives in math mode."""
-    s = fmt_number(v)
+def latex_number(v, digits=4):
+    """``digits`` significant digits; exponents as ``\\times 10^{n}``, negatives in math mode."""
+    s = fmt_number(v, digits)
     if "e" in s:
         mant, exp = s.split("e")
         return f"${mant}\\times10^{{{int(exp)}}}$"
     return f"${s}$" if s.startswith("-") else s
 
 
-def _plain(v, fmt):
+def _plain(v, fmt, digits=4):
     """A cell value in format ``fmt`` (markdown or latex), no notes."""
     if v is None:
         return "-"
@@ -148,20 +212,20 @@ def _plain(v, fmt):
     if _is_inf(v):
         return "$\\infty$" if fmt == "latex" else "inf"
     if isinstance(v, float):
-        return latex_number(v) if fmt == "latex" else fmt_number(v)
+        return latex_number(v, digits) if fmt == "latex" else fmt_number(v, digits)
     if isinstance(v, (list, dict)):
         v = json.dumps(v)
     return latex_escape(v) if fmt == "latex" else str(v).replace("|", "\\|")
 
 
-def _display_cell(row, col, fmt, notes):
+def _display_cell(row, col, fmt, notes, digits=4):
     """Markdown/LaTeX cell: hidden metrics say the status; the status cell carries the note."""
     if col.metric and not row["_shown"]:
         return row["status"]
     value = row.get(col.key)
     if col.key == "at_bounds" and value is not None:
         value = at_bounds_text(value)
-    text = _plain(value, fmt)
+    text = _plain(value, fmt, digits)
     if col.key == "status" and row.get("reason"):
         k = notes.setdefault(row["reason"], len(notes) + 1)
         text += f"\\textsuperscript{{{k}}}" if fmt == "latex" else f" ({k})"
@@ -189,6 +253,95 @@ def _json_cell(v):
 
 
 # ---------------------------------------------------------------------------------------------
+# The study's choice: columns, designs, digits, LaTeX layout (report.tables)
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TableSettings:
+    """What the tables show (the study's ``report.tables`` block, or ``dobtune report``'s options).
+
+    Attributes
+    ----------
+    columns : dict
+        {table: [column key, ...]}: the columns of that table in that order (absent: all).
+    digits : int
+        Significant digits in Markdown and LaTeX (CSV and JSON keep full precision).
+    designs : tuple of str or None
+        Controller names whose rows are shown (None: all).
+    width, layout, font : str
+        LaTeX: the width to fit (auto | column | page), the layout of a table too wide for it
+        (auto | split | transpose) and the font size (normalsize | small | footnotesize).
+    """
+
+    columns: dict = field(default_factory=dict)
+    digits: int = 4
+    designs: tuple | None = None
+    width: str = "auto"
+    layout: str = "auto"
+    font: str = "normalsize"
+    #: where each table's column choice came from (named by the error of an unknown column)
+    sources: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_study(cls, study, source="study.resolved.yaml"):
+        """The settings of a resolved study (its ``report.tables`` block; absent: the defaults)."""
+        block = ((study or {}).get("report") or {}).get("tables") or {}
+        latex = block.get("latex") or {}
+        designs = block.get("designs")
+        columns = {k: list(v) for k, v in (block.get("columns") or {}).items() if v is not None}
+        return cls(columns=columns, sources={k: (source, f"report.tables.columns.{k}") for k in columns},
+                   digits=block.get("digits") or 4, designs=None if designs is None else tuple(designs),
+                   width=latex.get("width") or "auto", layout=latex.get("layout") or "auto",
+                   font=latex.get("font") or "normalsize")
+
+    def override(self, columns=None, digits=None, designs=None, source="--columns"):
+        """These settings with the command line's choices (None: unchanged); ``source`` names
+        the option of ``columns``."""
+        cols = dict(self.columns, **(columns or {}))
+        sources = dict(self.sources, **{k: (source, None) for k in columns or {}})
+        return replace(self, columns=cols, sources=sources, digits=self.digits if digits is None else digits,
+                       designs=self.designs if designs is None else tuple(designs))
+
+
+def _select(name, columns, rows, settings):
+    """The columns and rows of table ``name`` that ``settings`` shows. An unknown column name is
+    an :class:`~dobtune.errors.InputError` naming its source (file and key, or option) and the
+    table's columns."""
+    if settings.designs is not None:
+        rows = [r for r in rows if r.get("controller") in settings.designs]
+    wanted = settings.columns.get(name)
+    if not wanted:
+        return columns, rows
+    by_key = {c.key: c for c in columns}
+    for k in wanted:
+        if k not in by_key:
+            close = difflib.get_close_matches(str(k), list(by_key), n=1)
+            source, key = settings.sources.get(name, ("report.tables", f"columns.{name}"))
+            raise InputError(f"unknown column '{k}' of the {name} table"
+                             + (f" (did you mean '{close[0]}'?)" if close else ""), source=source, key=key,
+                             expected="one of " + ", ".join(by_key), found=repr(k))
+    return [by_key[k] for k in wanted], rows
+
+
+#: columns that name a design: repeated in every part of a split LaTeX table
+_LABEL_KEYS = ("scenario", "controller", "source")
+
+
+def label_columns(columns, rows, sweep_keys=()):
+    """Indices of the columns that say which design a row is: the swept keys (else the case),
+    scenario and source where they vary, and the controller."""
+    keys = [c.key for c in columns]
+    swept = [k for k in sweep_keys if k in keys]
+    cand = swept or ["case"]
+    out = []
+    for i, c in enumerate(columns):
+        if c.key == "controller" or ((c.key in cand or c.key in _LABEL_KEYS)
+                                     and len({json.dumps(r.get(c.key), default=str) for r in rows}) > 1):
+            out.append(i)
+    return out or [0]
+
+
+# ---------------------------------------------------------------------------------------------
 # Table writers
 # ---------------------------------------------------------------------------------------------
 
@@ -196,6 +349,7 @@ _TITLES = {"robust": "Robust against nominal tuning: every design on every scena
            "gains": "Gains and realizability of every design",
            "metrics": "Metrics and constraint margins of every design",
            "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)"}
+
 _EXPLAIN = {
     "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
               "of the per-scenario objective) and is evaluated here on every scenario of the study; "
@@ -213,20 +367,22 @@ _EXPLAIN = {
 }
 
 
-def markdown_table(columns, rows):
+def markdown_table(columns, rows, digits=4):
     """A GitHub pipe table and its notes (reasons), as text.
 
     Parameters
     ----------
     columns : list of Column
     rows : list of dict
+    digits : int
+        Significant digits of the numbers.
 
     Returns
     -------
     str
     """
     notes = {}
-    body = [[_display_cell(r, c, "markdown", notes) for c in columns] for r in rows]
+    body = [[_display_cell(r, c, "markdown", notes, digits) for c in columns] for r in rows]
     head = [c.title for c in columns]
     widths = [max([len(h), 4] + [len(b[i]) for b in body]) for i, h in enumerate(head)]
 
@@ -242,88 +398,116 @@ def markdown_table(columns, rows):
     return "\n".join(lines)
 
 
-def write_markdown(path, name, columns, rows, results):
+@dataclass
+class Table:
+    """One table of the report as every format writes it: its name, shown columns and rows."""
+
+    name: str
+    columns: list
+    rows: list
+    results: object
+    settings: TableSettings
+
+    @property
+    def title(self):
+        return _TITLES[self.name]
+
+
+def write_markdown(path, table):
     """Write a Markdown table with a heading and a provenance line."""
-    text = (f"## {_TITLES[name]}\n\n"
-            f"From {results.provenance_text()}; {len(results.points)} stored points.\n"
-            f"{_EXPLAIN[name]}\n\n" + markdown_table(columns, rows) + "\n")
+    text = (f"## {table.title}\n\n"
+            f"From {table.results.provenance_text()}; {len(table.results.points)} stored points.\n"
+            f"{_EXPLAIN[table.name]}\n\n"
+            + markdown_table(table.columns, table.rows, table.settings.digits) + "\n")
     atomic_write(path, text)
     return path
 
 
-def latex_table(columns, rows, caption, label):
-    """A booktabs table (table environment, caption, label) with the reasons as a table note.
+def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=None, title="Table"):
+    """Booktabs tables (one float each) holding ``rows``, fitted to the settings' width by
+    splitting or transposing (never shrunk), with the reasons as table notes.
 
-    Needs ``\\usepackage{booktabs}`` and ``\\usepackage{graphicx}`` (the tabular is shrunk to
-    the line width when wider).
+    Needs ``\\usepackage{booktabs}`` only.
+
+    Parameters
+    ----------
+    labels : list of int, optional
+        The columns that name a design (repeated in every part); default :func:`label_columns`.
 
     Returns
     -------
     str
     """
     notes = {}
-    body = [[_display_cell(r, c, "latex", notes) for c in columns] for r in rows]
-    spec = "".join("r" if c.numeric else "l" for c in columns)
-    lines = ["\\begin{table}[htbp]", "\\centering", f"\\caption{{{caption}}}", f"\\label{{{label}}}",
-             "\\resizebox{\\ifdim\\width>\\linewidth\\linewidth\\else\\width\\fi}{!}{%",
-             f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
-             " & ".join(c.latex for c in columns) + " \\\\", "\\midrule"]
-    lines += [" & ".join(b) + " \\\\" for b in body]
-    lines += ["\\bottomrule", "\\end{tabular}%", "}"]
-    if notes:
-        lines += ["\\par\\smallskip", "{\\footnotesize"]
-        lines += [f"\\textsuperscript{{{k}}}~{latex_escape(text)}\\par" for text, k in notes.items()]
-        lines.append("}")
-    lines.append("\\end{table}")
-    return "\n".join(lines)
+    body = [[_display_cell(r, c, "latex", notes, settings.digits) for c in columns] for r in rows]
+    grid = _latex.Grid([c.latex_cell() for c in columns], body, [c.numeric for c in columns],
+                       label_columns(columns, rows) if labels is None else labels)
+    parts, env = _latex.choose_layout(grid, [c.latex_cell(stacked=False) for c in columns],
+                                      settings.width, settings.layout, settings.font)
+    return _latex.render(parts, env, caption, label, {latex_escape(t): k for t, k in notes.items()},
+                         settings.font, latex_escape(title))
 
 
 def _latex_label(results, name):
     return "tab:" + re.sub(r"[^A-Za-z0-9]+", "-", f"{results.provenance['study']}-{name}")
 
 
-def write_latex(path, name, columns, rows, results):
-    """Write a LaTeX booktabs table, provenance in comments and in the caption."""
+def write_latex(path, table):
+    """Write LaTeX booktabs tables, provenance in comments and in the caption."""
+    results, name = table.results, table.name
     p = results.provenance
-    caption = (f"{latex_escape(_TITLES[name])}. {latex_escape(_EXPLAIN[name])} "
+    caption = (f"{latex_escape(table.title)}. {latex_escape(_EXPLAIN[name])} "
                f"Study {latex_escape(p['study'])} (study hash {latex_escape(p['study_hash'])}), "
                f"dobtune {latex_escape(p['dobtune'])}, CasADi {latex_escape(p['casadi'])}.")
-    head = [f"% {_TITLES[name]}", f"% {results.provenance_text()}",
+    head = [f"% {table.title}", f"% {results.provenance_text()}",
             f"% git commit {p['git_commit']}; written by dobtune report from stored results",
-            "% needs \\usepackage{booktabs} and \\usepackage{graphicx}"]
-    atomic_write(path, "\n".join(head) + "\n" + latex_table(columns, rows, caption,
-                                                             _latex_label(results, name)) + "\n")
+            "% needs \\usepackage{booktabs}; wide tables are split or transposed, never shrunk"]
+    labels = label_columns(table.columns, table.rows, results.sweep_keys)
+    atomic_write(path, "\n".join(head) + "\n" + latex_table(table.columns, table.rows, caption,
+                                                             _latex_label(results, name), table.settings,
+                                                             labels, table.title) + "\n")
     return path
 
 
-def write_csv(path, name, columns, rows, results):
-    """Write CSV (csv module): '#' provenance lines, a header, full-precision numbers, reasons."""
+def _provenance(table, fmt_columns):
+    """Title, provenance, columns and units of a table (the JSON table and the CSV sidecar)."""
+    return {"table": table.name, "title": table.title, **table.results.provenance,
+            "columns": fmt_columns, "units": {c.key: c.unit for c in table.columns if c.unit}}
+
+
+def write_csv(path, table):
+    """Write plain CSV (csv module; a header line, full-precision numbers, reasons) and its
+    provenance beside it in ``NAME.csv.json`` (the CSV has nothing but the table); returns
+    both paths."""
     buf = io.StringIO()
-    buf.write(f"# {_TITLES[name]}\n# {results.provenance_text()}\n")
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow([c.title for c in columns] + ["reason", "point"])
-    for r in rows:
-        cells = ["" if (c.metric and not r["_shown"]) else _csv_cell(r.get(c.key)) for c in columns]
+    header = [c.title for c in table.columns] + ["reason", "point"]
+    w.writerow(header)
+    for r in table.rows:
+        cells = ["" if (c.metric and not r["_shown"]) else _csv_cell(r.get(c.key)) for c in table.columns]
         w.writerow(cells + [r.get("reason") or "", r["point"]])
     atomic_write(path, buf.getvalue())
-    return path
+    side = dict(_provenance(table, [c.key for c in table.columns] + ["reason", "point"]),
+                file=os.path.basename(path), header=header, rows=len(table.rows))
+    atomic_write(path + ".json", json.dumps(side, indent=1, allow_nan=False) + "\n")
+    return [path, path + ".json"]
 
 
-def write_json(path, name, columns, rows, results):
+def write_json(path, table):
     """Write JSON: provenance, columns and units, and ``rows`` (full precision, null = not shown)."""
     out_rows = []
-    for r in rows:
-        obj = {c.key: (None if (c.metric and not r["_shown"]) else _json_cell(r.get(c.key))) for c in columns}
+    for r in table.rows:
+        obj = {c.key: (None if (c.metric and not r["_shown"]) else _json_cell(r.get(c.key)))
+               for c in table.columns}
         obj["reason"] = r.get("reason")
         obj["point"] = r["point"]
         out_rows.append(obj)
-    doc = {"table": name, "title": _TITLES[name], **results.provenance,
-           "columns": [c.key for c in columns] + ["reason", "point"],
-           "units": {c.key: c.unit for c in columns if c.unit}, "rows": out_rows}
+    doc = dict(_provenance(table, [c.key for c in table.columns] + ["reason", "point"]), rows=out_rows)
     atomic_write(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return path
 
 
+#: format -> (file extension, writer); CSV also writes NAME.csv.json
 _WRITERS = {"csv": ("csv", write_csv), "markdown": ("md", write_markdown),
             "latex": ("tex", write_latex), "json": ("json", write_json)}
 
@@ -335,43 +519,61 @@ def robust_columns(results, rows):
                                                                       "force_peak", "tire_load_rms"]
     cols = [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
             _col("scenario"), _col("status")]
-    cols += gain_columns()
-    cols += [_col("objective", None, "objective", numeric=True, metric=True)]
-    cols += [_col(k, METRIC_UNITS.get(k), _METRIC_LATEX.get(k, latex_escape(k)), numeric=True, metric=True)
-             for k in metrics]
+    cols += gain_columns(rows)
+    cols += [_col("objective", numeric=True, metric=True)]
+    cols += [_col(k, METRIC_UNITS.get(k), numeric=True, metric=True) for k in metrics]
     return cols
 
 
-def write_tables(results, folder, formats):
-    """Write the gains, metrics and comparison tables in ``formats``; returns the paths.
+def report_tables(results, settings=None):
+    """The tables of the report (gains, metrics, comparison; robust when the study has robust
+    points), each with the columns and rows ``settings`` shows; tables without rows are left out.
 
-    The comparison table is skipped when the study tunes nothing; the robust table is written
-    when the study has robust points.
+    Parameters
+    ----------
+    results : StoredResults
+    settings : TableSettings, optional
+        Default: the study's ``report.tables`` block.
+
+    Returns
+    -------
+    list of Table
     """
+    settings = settings or TableSettings.from_study(
+        results.study, os.path.join(results.directory, "study.resolved.yaml"))
     rows = all_rows(results)
-    tables = {"gains": rows, "metrics": rows, "comparison": comparison_rows(rows)}
     rrows = robust_rows(results)
-    if rrows:
-        cols = robust_columns(results, rrows)
-        paths = []
+    cands = [("robust", robust_columns(results, rrows) if rrows else [], rrows),
+             ("gains", None, rows), ("metrics", None, rows), ("comparison", None, comparison_rows(rows))]
+    out = []
+    for name, cols, trows in cands:
+        if cols is None:
+            cols = table_columns(results, name, trows)
+        cols, trows = _select(name, cols, trows, settings)
+        if trows:
+            out.append(Table(name, cols, trows, results, settings))
+    return out
+
+
+def write_tables(results, folder, formats, settings=None, tables=None):
+    """Write the report's tables (:func:`report_tables`) in ``formats``; returns the paths.
+
+    The comparison table is skipped when the study tunes nothing; the robust table and
+    ``robust_summary.md`` are written when the study has robust points.
+    """
+    tables = report_tables(results, settings) if tables is None else tables
+    paths = []
+    for t in tables:
         for fmt in formats:
             ext, writer = _WRITERS[fmt]
-            paths.append(writer(os.path.join(folder, f"robust.{ext}"), "robust", cols, rrows, results))
-        paths += _robust_figure(results, rrows, folder)
-        paths.append(_robust_summary(results, rrows, folder))
-    else:
-        paths = []
-    for name, trows in tables.items():
-        if not trows:
-            continue
-        cols = table_columns(results, name, trows)
-        for fmt in formats:
-            ext, writer = _WRITERS[fmt]
-            paths.append(writer(os.path.join(folder, f"{name}.{ext}"), name, cols, trows, results))
+            written = writer(os.path.join(folder, f"{t.name}.{ext}"), t)
+            paths += written if isinstance(written, list) else [written]
+        if t.name == "robust":
+            paths.append(_robust_summary(results, t.rows, folder, t.settings.digits))
     return paths
 
 
-def _robust_summary(results, rows, folder):
+def _robust_summary(results, rows, folder, digits=4):
     """robust_summary.md: each design's worst and mean case, and how much each beats the others."""
     obj = results.study.get("objective") or {"acc_rms": 1.0}
     summ = {}
@@ -385,8 +587,8 @@ def _robust_summary(results, rows, folder):
              ""]
     for k, v in summ.items():
         w, m = v.get("worst"), v.get("mean")
-        lines.append(f"- {k}: worst case {fmt_number(w) if w is not None else 'n/a'}, "
-                     f"mean {fmt_number(m) if m is not None else 'n/a'}")
+        lines.append(f"- {k}: worst case {fmt_number(w, digits) if w is not None else 'n/a'}, "
+                     f"mean {fmt_number(m, digits) if m is not None else 'n/a'}")
     names = [k for k in summ if summ[k].get("worst") is not None]
     lines.append("")
     for a in names:
@@ -396,7 +598,7 @@ def _robust_summary(results, rows, folder):
             wa, wb = summ[a]["worst"], summ[b]["worst"]
             if wa <= wb:
                 lines.append(f"- worst case of {a} is {100 * (wb - wa) / wb:.1f}% better than that of {b}"
-                             f" ({fmt_number(wa)} against {fmt_number(wb)}).")
+                             f" ({fmt_number(wa, digits)} against {fmt_number(wb, digits)}).")
     path = os.path.join(folder, "robust_summary.md")
     atomic_write(path, "\n".join(lines) + "\n")
     return path

@@ -2,18 +2,24 @@
 the stored results and never simulating or tuning anything."""
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import json
 import os
 
-from dobtune.report.figures import write_figures
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
-from dobtune.report.tables import write_tables
+from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
 from dobtune.study.runner import atomic_write
 
 # README and entry point
 # ---------------------------------------------------------------------------------------------
 
-_DESCRIBE = [("gains_", "gains, source, status, theorem conditions and max |gain| of every design"),
+_DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
+             ("metrics.csv_", "provenance, columns and units of metrics.csv"),
+             ("comparison.csv_", "provenance, columns and units of comparison.csv"),
+             ("robust.csv_", "provenance, columns and units of robust.csv"),
+             ("gains_", "gains, source, status, theorem conditions and max |gain| of every design"),
              ("metrics_", "the eight metrics and the travel/force margins of every design"),
              ("comparison_", "each tuned design beside the published gains of the same controller"),
              ("responses_", "body acceleration, body, suspension and wheel travel (paper Fig. 2)"),
@@ -49,8 +55,9 @@ def write_readme(results, folder, paths, skipped):
              + ", ".join(f"{n} {s}" for s, n in counts.items()) + "); nothing was re-simulated.", ""]
     if results.missing:
         lines += ["Not in this report (no stored result):", ""] + [f"- {m}" for m in results.missing] + [""]
-    lines += ["CSV files start with '#' provenance lines (pandas: `read_csv(path, comment='#')`).",
-              "LaTeX tables need `\\usepackage{booktabs}` and `\\usepackage{graphicx}`.", "",
+    lines += ["CSV files hold the table only (header line, then rows: `pandas.read_csv(path)`); "
+              "their provenance is beside them in `NAME.csv.json`.",
+              "LaTeX tables need `\\usepackage{booktabs}`; wide tables are split or transposed, never shrunk.", "",
               "| file | formats | contents |", "| --- | --- | --- |"]
     lines += _file_lines(paths)
     if skipped:
@@ -88,7 +95,66 @@ def _listed(outputs, key, default):
     return list(default) if value is None else list(value)
 
 
-def write_report(directory, progress=None, results=None):
+#: the figure inputs' record, in the study folder (beside report/, never listed in it)
+FIGURE_CACHE = ".report-figures.json"
+#: the modules whose code draws the figures: a change to any of them redraws every figure
+_FIGURE_CODE = ("figures", "plots", "rows", "results")
+
+
+def _figure_key(results, kinds):
+    """A digest of everything the figures are drawn from: the figure kinds and settings, the
+    bytes of every point file, the drawing code and the versions of dobtune and Matplotlib."""
+    from importlib import metadata
+
+    import dobtune
+
+    h = hashlib.sha256()
+    settings = {"kinds": list(kinds), "figures": (results.study.get("report") or {}).get("figures"),
+                "dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")}
+    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
+    h.update(json.dumps([{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")}
+                         for e in results.manifest.get("points") or []], default=str).encode())
+    files = [os.path.join(results.directory, str(e.get("file") or f"points/{e.get('hash')}.json"))
+             for e in results.manifest.get("points") or []]
+    here = os.path.dirname(os.path.abspath(__file__))
+    files += [os.path.join(here, f"{m}.py") for m in _FIGURE_CODE]  # read, not imported (matplotlib)
+    for path in dict.fromkeys(files):
+        try:
+            with open(path, "rb") as fh:
+                h.update(hashlib.sha256(fh.read()).digest())
+        except OSError:
+            h.update(b"missing " + path.encode())
+    return h.hexdigest()
+
+
+def _figures(results, folder, kinds, progress):
+    """The figures of the report (:func:`dobtune.report.figures.write_figures`, and the robust
+    bars when the study has robust points). When the report folder already holds the figures
+    drawn from the same inputs (:func:`_figure_key`), they are kept instead of redrawn."""
+    during = getattr(progress, "during", None)
+    with during("drawing figures") if during else contextlib.nullcontext():
+        cache = os.path.join(results.directory, FIGURE_CACHE)
+        key = _figure_key(results, kinds)
+        try:
+            with open(cache, encoding="utf-8") as fh:
+                old = json.load(fh)
+            kept = [os.path.join(folder, n) for n in old["files"]]
+            if old.get("key") == key and all(os.path.isfile(p) for p in kept):
+                return kept
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        from dobtune.report.figures import _robust_figure, write_figures
+        from dobtune.report.rows import robust_rows
+
+        paths = write_figures(results, folder, kinds)
+        rrows = robust_rows(results)
+        if rrows:
+            paths += _robust_figure(results, rrows, folder)
+        atomic_write(cache, json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
+    return paths
+
+
+def write_report(directory, progress=None, results=None, settings=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -103,6 +169,8 @@ def write_report(directory, progress=None, results=None):
         Told before each stage (reading, tables, figures).
     results : StoredResults, optional
         Already read by :func:`load_results` (else read here).
+    settings : dobtune.report.tables.TableSettings, optional
+        Columns, designs and digits of the tables (default: the study's ``report.tables``).
 
     Returns
     -------
@@ -114,12 +182,13 @@ def write_report(directory, progress=None, results=None):
     folder = os.path.join(directory, REPORT_DIR)
     os.makedirs(folder, exist_ok=True)
     outputs = results.study.get("outputs") or {}
-    tables = [t for t in _listed(outputs, "tables", TABLE_FORMATS) if t in TABLE_FORMATS]
+    formats = [t for t in _listed(outputs, "tables", TABLE_FORMATS) if t in TABLE_FORMATS]
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
-    paths = write_tables(results, folder, tables) if results.points else []
+    chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
+    paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
     progress("writing figures", 1, 2)
-    paths += write_figures(results, folder, figures) if results.points else []
+    paths += _figures(results, folder, figures, progress) if results.points else []
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
-    return paths + [write_readme(results, folder, paths, _skipped(results, tables, figures, paths))]
+    return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths))]

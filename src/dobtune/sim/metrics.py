@@ -32,7 +32,7 @@ METRICS = {m.name: m for m in (
     Metric("force_peak", "N", "$|u|_{\\max}$", "largest |actuator force| on the grid"),
     Metric("force_rms", "N", "$u$ RMS", "actuator force RMS"),
     Metric("tire_load_rms", "N", "tire load RMS", "dynamic tire load RMS"),
-    Metric("acc_wk_rms", "m/s^2", None, "ISO 2631-1 Wk-weighted body acceleration RMS", always=False),
+    Metric("acc_wk_rms", "m/s^2", "$a_\\mathrm{w}$ RMS", "ISO 2631-1 Wk-weighted body acceleration RMS", always=False),
 )}
 #: the metrics every trajectory has, in table order
 METRIC_NAMES = tuple(n for n, m in METRICS.items() if m.always)

@@ -201,6 +201,33 @@ OUTPUTS = _map("What the report writes", {
     "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
 })
 
+#: the report's tables (``report.tables.columns`` has one key per table)
+REPORT_TABLE_NAMES = ("gains", "metrics", "comparison", "robust")
+LATEX_FONTS = ("normalsize", "small", "footnotesize")
+
+REPORT_TABLES = _map("Which columns, designs and digits the report's tables show, and their LaTeX layout", {
+    "columns": _dict_of("the columns of a table, in order (names as in its JSON file; absent: all)",
+                        _list("column names", _str("column name")), REPORT_TABLE_NAMES),
+    "digits": _num("significant digits of the numbers in Markdown and LaTeX (CSV and JSON keep "
+                   "full precision)", default=4, integer=True, minimum=1),
+    "designs": _list("the controllers whose rows the tables show (absent: all)", _str("controller name"),
+                     default=None),
+    "latex": _map("LaTeX layout (booktabs, never shrunk)", {
+        "width": _str("the width a table must fit: column (\\columnwidth), page (\\textwidth, table*), "
+                      "or auto (column when it fits, else page)", default="auto",
+                      enum=("auto", "column", "page")),
+        "layout": _str("a table wider than its width: split (several tables, each repeating the "
+                       "design's name), transpose (designs as columns, split if still too wide) or "
+                       "auto (whichever needs fewer tables)", default="auto",
+                       enum=("auto", "split", "transpose")),
+        "font": _str("font size of the tables: normalsize (10 pt in a 10 pt class, sub- and "
+                     "superscripts 7 pt), small (9 pt) or footnotesize (8 pt; their scripts are 6 pt)",
+                     default="normalsize", enum=LATEX_FONTS),
+    }),
+})
+
+REPORT = _map("What the report shows (tables; figures)", {"tables": REPORT_TABLES})
+
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
     "description": _str("free text", default=""),
@@ -214,6 +241,7 @@ STUDY = _map("A dobtune study", {
     "solver": SOLVER,
     "sweep": SWEEP,
     "outputs": OUTPUTS,
+    "report": REPORT,
     "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
                                "(on when the objective uses acc_wk_rms)", False),
 })

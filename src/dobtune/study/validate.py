@@ -255,3 +255,15 @@ def _semantics(doc, chk):
         groups = CONTROLLERS[t].gain_groups() if t in CONTROLLERS else {}
         if groups.get("c") and any(gains.get(k) is not None and not groups[k] for k in ("lambda", "epsilon")):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")
+    _report_semantics(doc, chk)
+
+
+def _report_semantics(doc, chk):
+    """report.tables.designs names controllers of the study (its columns depend on the stored
+    rows and are checked by the report)."""
+    known = [c.get("name") for c in (doc.get("controllers") or []) if isinstance(c, dict)]
+    designs = (((doc.get("report") or {}).get("tables") or {}).get("designs")) or []
+    for k, n in enumerate(designs):
+        if n is not None and n not in known:
+            chk.add(["report", "tables", "designs", k], "names of the study's controllers", _show(n),
+                    f"unknown controller '{n}'" + _did_you_mean(str(n), known))

@@ -1,0 +1,286 @@
+"""LaTeX tables that fit a column or a page at a readable size, never shrunk: estimated widths
+of cells (Computer Modern metrics), a split layout (several tables, each repeating the design's
+name columns) and a transposed one (designs as columns), and their booktabs text.
+
+The width rule: a column is as wide as its widest cell (header lines included) at the table's
+font size, plus ``2 * TABCOLSEP``; a table fits when the sum over its columns is at most the
+target width (:data:`WIDTHS`). Estimates use the widths of Computer Modern Roman at 10 pt
+(:data:`_CM10`), scaled to the font size with the design-size correction of the smaller CM
+fonts, and rounded up by :data:`SAFETY`.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+
+#: target widths, pt: \columnwidth and \textwidth of a two-column 10 pt article on A4 paper
+#: (the narrower of A4 and letter: 221.5 pt and 453 pt)
+WIDTHS = {"column": 221.0, "page": 452.0}
+#: the table font sizes a report may use, in a 10 pt class (pt); nothing smaller is emitted
+FONT_PT = {"normalsize": 10.0, "small": 9.0, "footnotesize": 8.0}
+#: pt on either side of a cell (set inside each table, LaTeX's default is 6 pt)
+TABCOLSEP = 4.0
+#: the estimate is rounded up by this factor (kerning, rounding of the metrics)
+SAFETY = 1.08
+#: body rows of one table: at most this height (pt) of rows, a column and a caption below a page
+_ROWS_HEIGHT = 300.0
+_ROW_PT = {"normalsize": 12.0, "small": 11.0, "footnotesize": 9.5}
+
+# widths of cmr10 glyphs in pt (the TFM widths, rounded to 0.01 pt)
+_CM10 = dict(zip("abcdefghijklmnopqrstuvwxyz",
+                 (5.0, 5.56, 4.44, 5.56, 4.44, 3.06, 5.0, 5.56, 2.78, 3.06, 5.28, 2.78, 8.33, 5.56,
+                  5.0, 5.56, 5.28, 3.92, 3.94, 3.89, 5.56, 5.28, 7.22, 5.28, 5.28, 4.44)))
+_CM10.update(zip("ABCDEFGHIJKLMNOPQRSTUVWXYZ",
+                 (7.5, 7.08, 7.22, 7.64, 6.81, 6.53, 7.85, 7.5, 3.61, 5.14, 7.78, 6.25, 9.17, 7.5,
+                  7.78, 6.81, 7.78, 7.36, 5.56, 7.22, 7.5, 7.5, 10.28, 7.5, 7.5, 6.11)))
+_CM10.update({d: 5.0 for d in "0123456789"})
+_CM10.update({".": 2.78, ",": 2.78, ":": 2.78, ";": 2.78, "-": 3.33, "+": 7.78, "=": 7.78,
+              "(": 3.89, ")": 3.89, "[": 2.78, "]": 2.78, "/": 5.0, " ": 3.33, "'": 2.78,
+              "|": 2.78, "*": 5.0, "!": 2.78, "?": 4.72, "<": 7.78, ">": 7.78})
+_DEFAULT_GLYPH = 7.5  # anything else: as wide as a capital
+# width at 10 pt of the commands the report writes
+_COMMANDS = {"_": 5.0, "%": 8.33, "&": 7.78, "#": 8.33, "$": 5.0, "{": 5.0, "}": 5.0, ",": 1.67,
+             "textbackslash": 5.0, "textasciitilde": 5.0, "textasciicircum": 5.0, "textless": 7.78,
+             "textgreater": 7.78, "textbar": 2.78, "times": 7.78, "infty": 10.0, "lambda": 5.83,
+             "varepsilon": 4.66, "epsilon": 4.06, "omega": 6.22, "alpha": 6.4, "beta": 5.66,
+             "gamma": 5.18, "delta": 4.44, "zeta": 4.38, "eta": 4.97, "theta": 4.69, "kappa": 5.76,
+             "mu": 6.03, "nu": 4.85, "xi": 4.38, "pi": 5.7, "rho": 5.17, "sigma": 5.71, "tau": 4.37,
+             "phi": 5.96, "chi": 6.26, "psi": 6.51, "max": 17.22, "min": 13.89, "cdot": 2.78,
+             "quad": 10.0, "ldots": 13.33}
+_BINARY = ("times", "cdot", "pm")  # math binary operators: 2 x 2.22 pt of space around them
+_OPERATORS = ("max", "min")  # math operators: a thin space (1.67 pt) after them
+_ACCENTS = ("ddot", "dot", "hat", "bar", "tilde", "vec")
+_TEXT_GROUPS = ("mathrm", "text", "mathit", "textrm", "textit", "mathbf")
+
+
+def _size_factor(pt):
+    """Glyph width at ``pt`` relative to cmr10 scaled: the smaller CM fonts are wider per pt
+    (cmr8 digits 4.25 pt, cmr7 4.05 pt, cmr6 3.5 pt against 5 pt in cmr10)."""
+    return pt / 10.0 * {10: 1.0, 9: 1.028, 8: 1.0625, 7: 1.157, 6: 1.167, 5: 1.2}.get(round(pt), 1.2)
+
+
+def _script_pt(pt):
+    """The math script size of a text size (LaTeX's 10 pt class: 10->7, 9->6, 8->6, 7->5, 6->5)."""
+    return {10: 7.0, 9: 6.0, 8: 6.0, 7: 5.0}.get(round(pt), 5.0)
+
+
+def _group(text, i):
+    """(content, next index) of the braced group or single token starting at ``text[i]``."""
+    if i < len(text) and text[i] == "{":
+        depth, j = 0, i
+        while j < len(text):
+            if text[j] == "\\":
+                j += 2
+                continue
+            depth += text[j] == "{"
+            depth -= text[j] == "}"
+            if depth == 0:
+                return text[i + 1:j], j + 1
+            j += 1
+        return text[i + 1:], len(text)
+    if i < len(text) and text[i] == "\\":
+        m = re.match(r"\\([A-Za-z]+|.)", text[i:])
+        return m.group(0), i + len(m.group(0))
+    return text[i:i + 1], i + 1
+
+
+def _width10(text, pt, math=False):
+    """Width in pt of LaTeX ``text`` set at ``pt`` (one line)."""
+    w, i, f = 0.0, 0, _size_factor(pt)
+    while i < len(text):
+        ch = text[i]
+        if ch == "$":
+            math = not math
+            i += 1
+        elif ch == "\\":
+            m = re.match(r"\\([A-Za-z]+|.)", text[i:])
+            name = m.group(1)
+            i += len(m.group(0))
+            if name in ("textsuperscript",):
+                arg, i = _group(text, i)
+                w += _width10(arg, _script_pt(pt), math)
+            elif name in _TEXT_GROUPS:
+                arg, i = _group(text, i)
+                w += _width10(arg, pt, False)
+            elif name in _ACCENTS:
+                arg, i = _group(text, i)
+                w += _width10(arg, pt, math)
+            elif name == "shortstack":
+                if i < len(text) and text[i] == "[":
+                    i = text.index("]", i) + 1
+                arg, i = _group(text, i)
+                w += max(_width10(line, pt, math) for line in re.split(r"\\\\(?:\\relax ?)?", arg))
+            else:
+                space = 4.44 if name in _BINARY else 1.67 if name in _OPERATORS else 0.0
+                w += (_COMMANDS.get(name, _DEFAULT_GLYPH) + (space if math else 0.0)) * f
+        elif ch in "^_" and math:
+            arg, i = _group(text, i + 1)
+            w += _width10(arg, _script_pt(pt), True)
+        elif ch in "{}":
+            i += 1
+        elif math and ch == " ":
+            i += 1
+        elif math and ch in "-+=":
+            w += (7.78 + 2 * 2.22) * f  # binary operator with its spaces
+            i += 1
+        else:
+            base = _CM10.get(ch, _DEFAULT_GLYPH)
+            italic = (1.1 if ch.isupper() else 1.05) if math and ch.isalpha() else 1.0  # cmmi vs cmr
+            w += base * italic * f
+            i += 1
+    return w
+
+
+def text_width(tex, font="normalsize"):
+    """Estimated width in pt of the LaTeX cell ``tex`` at table font ``font`` (the widest line of
+    a ``\\shortstack``), rounded up by :data:`SAFETY`."""
+    return SAFETY * _width10(tex, FONT_PT[font])
+
+
+def column_width(cells, font="normalsize"):
+    """The width rule for one column: its widest cell plus 2 * TABCOLSEP."""
+    return max(text_width(c, font) for c in cells) + 2 * TABCOLSEP
+
+
+def stack(*lines):
+    """A cell of several centred lines (no package needed); one line stays as it is."""
+    lines = [x for x in lines if x]
+    if len(lines) <= 1:
+        return lines[0] if lines else ""
+    return "\\shortstack{" + "\\\\\\relax ".join(lines) + "}"  # \\relax: '[' after it is no option
+
+
+# ---------------------------------------------------------------------------------------------
+# Layouts
+# ---------------------------------------------------------------------------------------------
+
+@dataclass
+class Part:
+    """One tabular of a table: column spec, header cells, body rows, estimated width (pt);
+    ``transposed``: designs as columns (the first column names the field)."""
+
+    spec: str
+    head: list
+    body: list
+    width: float = 0.0
+    widths: list = field(default_factory=list)
+    transposed: bool = False
+
+
+@dataclass
+class Grid:
+    """A table before layout: header cells, body cells (rows of strings), which columns are
+    numbers (right-aligned) and which name the design (repeated in every part)."""
+
+    head: list
+    body: list
+    numeric: list
+    labels: list
+    transposed: bool = False
+
+
+def _pack(widths, fixed, limit):
+    """Greedy groups of column indices (in order) whose widths plus ``fixed`` fit ``limit``;
+    a column too wide on its own gets a group of its own."""
+    groups, cur, used = [], [], fixed
+    for k, w in widths:
+        if cur and used + w > limit:
+            groups.append(cur)
+            cur, used = [], fixed
+        cur.append(k)
+        used += w
+    if cur:
+        groups.append(cur)
+    return groups
+
+
+def _chunks(rows, font):
+    n = max(1, int(_ROWS_HEIGHT // _ROW_PT[font]))
+    return [rows[i:i + n] for i in range(0, len(rows), n)] or [rows]
+
+
+def split_layout(grid, limit, font):
+    """Parts of ``grid`` at most ``limit`` pt wide: the label columns and as many of the other
+    columns as fit, in their order; long tables also split by rows."""
+    cols = list(range(len(grid.head)))
+    wid = [column_width([grid.head[k]] + [r[k] for r in grid.body], font) for k in cols]
+    labels = [k for k in cols if k in grid.labels]
+    fixed = sum(wid[k] for k in labels)
+    others = [(k, wid[k]) for k in cols if k not in labels]
+    groups = _pack(others, fixed, limit) if others else [[]]
+    parts = []
+    for g in groups:
+        ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
+        for rows in _chunks(grid.body, font):
+            parts.append(Part("".join("r" if grid.numeric[k] else "l" for k in ks),
+                              [grid.head[k] for k in ks], [[r[k] for k in ks] for r in rows],
+                              sum(wid[k] for k in ks), [wid[k] for k in ks], grid.transposed))
+    return parts
+
+
+def transpose(grid, heads_inline):
+    """The grid with designs as columns: the first column names the field (``heads_inline``: the
+    one-line header of each non-label column), each design's column is headed by its label
+    cells stacked."""
+    fields = [k for k in range(len(grid.head)) if k not in grid.labels]
+    head = [stack(*[heads_inline[k] for k in grid.labels])] + [stack(*[r[k] for k in grid.labels])
+                                                                for r in grid.body]
+    body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
+    return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True)
+
+
+def transposed_layout(grid, heads_inline, limit, font):
+    """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups)."""
+    return split_layout(transpose(grid, heads_inline), limit, font)
+
+
+def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normalsize"):
+    """(parts, environment) for ``grid``: the layout that fits ``width`` (column, page or auto:
+    column when one table fits it, else page) in the fewest tables (``layout`` auto), or the
+    layout asked for. The environment is ``table`` at column width, ``table*`` at page width
+    (also for ``width`` column when no part can fit a column: the name columns are too wide)."""
+    def fit(limit):
+        cands = []
+        if layout in ("auto", "split"):
+            cands.append(split_layout(grid, limit, font))
+        if layout in ("auto", "transpose") and grid.labels:
+            cands.append(transposed_layout(grid, heads_inline, limit, font))
+        return min(cands, key=len)  # ties: the first, the split (conventional) layout
+
+    if width in ("auto", "column"):
+        parts = fit(WIDTHS["column"])
+        fits = all(p.width <= WIDTHS["column"] for p in parts)
+        if (width == "column" and fits) or (len(parts) == 1 and fits):
+            return parts, "table"
+    return fit(WIDTHS["page"]), "table*"  # also when the design's name alone overfills a column
+
+
+# ---------------------------------------------------------------------------------------------
+# booktabs text
+# ---------------------------------------------------------------------------------------------
+
+def render(parts, env, caption, label, notes, font="normalsize", title="Table"):
+    """The booktabs text of ``parts`` (one float each): the caption and label on the first, a
+    short caption ``(continued, part k of n)`` on the others; each part ends with the notes
+    whose marker it shows. ``notes``: {text: number}, ``text`` already escaped."""
+    out = []
+    n = len(parts)
+    for k, p in enumerate(parts, 1):
+        cap = caption if k == 1 else f"{title} (continued, part {k} of {n})."
+        if k == 1 and n > 1:
+            cap += f" In {n} parts."
+        lines = [f"\\begin{{{env}}}[htbp]", "\\centering", f"\\{font}",
+                 f"\\setlength{{\\tabcolsep}}{{{TABCOLSEP:g}pt}}", f"\\caption{{{cap}}}",
+                 f"\\label{{{label}{'' if k == 1 else f'-part{k}'}}}",
+                 *(["% transposed: one column per design"] if p.transposed else []),
+                 f"\\begin{{tabular}}{{{p.spec}}}", "\\toprule", " & ".join(p.head) + " \\\\", "\\midrule"]
+        lines += [" & ".join(r) + " \\\\" for r in p.body]
+        lines += ["\\bottomrule", "\\end{tabular}"]
+        text = "\n".join(p.head + [c for r in p.body for c in r])
+        shown = [(t, m) for t, m in notes.items() if f"\\textsuperscript{{{m}}}" in text]
+        if shown:
+            lines += ["\\par\\smallskip\\raggedright"]
+            lines += [f"\\textsuperscript{{{m}}}~{t}\\par" for t, m in shown]
+        lines.append(f"\\end{{{env}}}")
+        out.append("\n".join(lines))
+    return "\n".join(out)

@@ -1,0 +1,555 @@
+"""The report's tables: the report.tables block and the options of `dobtune report`, LaTeX that
+fits a column or a page (the width rule against Computer Modern's metrics, and pdflatex where
+installed), plain CSV, and the same rows in every format.
+
+References: the TFM widths of cmr10/cmr8/cmmi10/cmr7 (typed in below from the fonts' metrics);
+pdflatex's own measurement of every cell (``\\settowidth``) and its log (no overfull box) when it
+is installed; the numbers parsed back from each format against the JSON table (full precision)
+to the stated digits; csv.reader (and pandas when installed) against the JSON rows.
+"""
+from __future__ import annotations
+
+import csv
+import glob
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+import yaml
+
+from conftest import REPO_ROOT
+from dobtune import cli
+from dobtune.report import (TableSettings, latex_header, math_symbol, report_tables, write_report)
+from dobtune.report import latex as L
+from dobtune.report.results import ReportProgress, load_results
+from dobtune.report.tables import Column, gain_columns, latex_table, metric_columns
+from dobtune.study import load_study
+from dobtune.study.runner import run_study
+from test_report import TINY
+
+TABLES = ("gains", "metrics", "comparison", "robust")
+PDFLATEX = shutil.which("pdflatex")
+#: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
+DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
+
+
+# --------------------------------------------------------------------------------------------
+# Reports to look at: the tiny study and the paper study (smallest budget, no figures)
+# --------------------------------------------------------------------------------------------
+
+def _run(path, root, overrides=()):
+    study = load_study(str(path), overrides=[("outputs.figures", [])] + list(overrides))
+    manifest = run_study(study, str(root), progress=False)
+    write_report(manifest["dir"])
+    return manifest["dir"]
+
+
+@pytest.fixture(scope="module")
+def reports(tmp_path_factory):
+    """{name: study folder} of the tiny study and the shipped paper study (reduced budget)."""
+    root = tmp_path_factory.mktemp("tables")
+    (root / "tiny.yaml").write_text(TINY.replace("max_iter: 30", "max_iter: 5"))
+    out = {"tiny": _run(root / "tiny.yaml", root / "results")}
+    out["paper_reproduction"] = _run(os.path.join(REPO_ROOT, "studies", "paper_reproduction.yaml"),
+                                     root / "results", [("solver.starts", 0), ("solver.max_iter", 2),
+                                                        ("scenarios.bump.t_end", 1.0)])
+    return out
+
+
+@pytest.fixture
+def tiny_copy(reports, tmp_path):
+    dst = tmp_path / "tiny"
+    shutil.copytree(reports["tiny"], dst)
+    return str(dst)
+
+
+def _tex_files(reports):
+    return sorted(f for d in reports.values() for f in glob.glob(os.path.join(d, "report", "*.tex")))
+
+
+def _json(path):
+    with open(path, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def _set_study(directory, edit):
+    path = os.path.join(directory, "study.resolved.yaml")
+    with open(path, encoding="utf-8") as fh:
+        doc = yaml.safe_load(fh)
+    edit(doc)
+    with open(path, "w", encoding="utf-8") as fh:
+        yaml.safe_dump(doc, fh)
+
+
+# --------------------------------------------------------------------------------------------
+# Parsing the LaTeX back (independent of the writer)
+# --------------------------------------------------------------------------------------------
+
+def floats(text, marks=None):
+    """[(environment, font command, spec, header cells, body rows)] of every float in ``text``;
+    ``marks`` (a list) gets, per float, whether it is transposed (designs as columns)."""
+    out, transposed = [], marks if marks is not None else []
+    for m in re.finditer(r"\\begin\{(table\*?)\}(.*?)\\end\{\1\}", text, re.S):
+        env, inner = m.group(1), m.group(2)
+        font = re.findall(r"^\\(normalsize|small|footnotesize|scriptsize|tiny)\s*$", inner, re.M)
+        t = re.search(r"\\begin\{tabular\}\{([lrc]+)\}(.*?)\\end\{tabular\}", inner, re.S)
+        assert t, "a float without a tabular"
+        lines = [ln.strip() for ln in t.group(2).splitlines()]
+        rows = [re.split(r"(?<!\\)&", ln[:-2]) for ln in lines if ln.endswith("\\\\")]
+        rows = [[c.strip() for c in r] for r in rows]
+        assert all(len(r) == len(t.group(1)) for r in rows)
+        out.append((env, font, t.group(1), rows[0], rows[1:]))
+        transposed.append("% transposed" in inner)
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The width rule (pure Python)
+# --------------------------------------------------------------------------------------------
+
+# TFM widths, pt: cmr10 digits 5.0, 'a' 5.0, 'm' 8.333; cmr8 digits 4.25; cmmi10 'c' 4.327;
+# cmr7 digits 4.05; cmmi10 lambda 5.833
+@pytest.mark.parametrize("tex, font, exact", [
+    ("0123456789", "normalsize", 50.0),
+    ("0123456789", "footnotesize", 42.5),
+    ("mama", "normalsize", 26.67),
+    ("$c_1$", "normalsize", 4.327 + 4.05),
+    ("$\\lambda_2$", "normalsize", 5.833 + 4.05),
+    ("\\shortstack{0123\\\\\\relax 01234567}", "normalsize", 40.0),  # the widest line
+])
+def test_width_estimate_against_font_metrics(tex, font, exact):
+    est = L.text_width(tex, font)
+    assert exact <= est <= 1.2 * exact, (tex, est, exact)
+
+
+def _fits(text):
+    """Assert every tabular of ``text`` fits its float's width by the rule: each column as wide
+    as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
+    assert "\\resizebox" not in text and "\\scalebox" not in text
+    fl = floats(text)
+    assert fl
+    for env, font, spec, head, body in fl:
+        assert font and font[0] in ("normalsize", "small", "footnotesize"), font
+        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * L.TABCOLSEP
+                    for col in zip(head, *body))
+        limit = L.WIDTHS["column"] if env == "table" else L.WIDTHS["page"]
+        assert total <= limit, (env, total, limit)
+    return fl
+
+
+def test_every_report_tabular_fits_its_width(reports):
+    for f in _tex_files(reports):
+        with open(f, encoding="utf-8") as fh:
+            _fits(fh.read())
+
+
+def _wide_rows(n_rows=7, n_gains=14):
+    rows = []
+    for i in range(n_rows):
+        r = {"controller": f"controller-number-{i}", "source": "least-violating", "_shown": True,
+             "status": "optimal", "point": f"p{i}", "reason": None}
+        r.update({f"k{j}": (-1.234567e-166 * (j + 1)) ** (1 if i % 2 else 1) for j in range(n_gains)})
+        rows.append(r)
+    cols = [Column("controller", "controller", "controller"), Column("source", "source", "source")]
+    cols += [Column(f"k{j}", f"k{j}", math_symbol(f"k{j}"), "1/s", numeric=True) for j in range(n_gains)]
+    return cols, rows
+
+
+@pytest.mark.parametrize("layout", ["split", "transpose", "auto"])
+@pytest.mark.parametrize("width", ["column", "page", "auto"])
+def test_wide_table_is_split_never_shrunk(layout, width):
+    """14 columns of -1.235e-166 against 7 long design names: several tables, each fitting, the
+    design's name in every one, every value once; transposed: every design a column once."""
+    cols, rows = _wide_rows()
+    settings = TableSettings(width=width, layout=layout, font="normalsize")
+    text = latex_table(cols, rows, "Wide.", "tab:wide", settings, labels=[0, 1])
+    fl = _fits(text)
+    assert len(fl) > 1
+    envs = {env for env, *_ in fl}
+    assert len(envs) == 1 and (width != "page" or envs == {"table*"})
+    seen = []
+    marks = []
+    floats(text, marks)
+    for (env, font, spec, head, body), tr in zip(fl, marks):
+        if tr:  # transposed: designs as columns, headed by their stacked names
+            assert layout != "split"
+            for k, h in enumerate(head[1:], 1):
+                name = re.search(r"controller-number-\d", h).group(0)
+                seen += [(name, b[0]) for b in body]
+        else:
+            assert layout != "transpose" and head[:2] == ["controller", "source"]
+            seen += [(b[0], h) for b in body for h in head[2:]]
+    assert len(seen) == len(set(seen)) == len(rows) * (len(cols) - 2)  # every value once
+
+
+def test_headers_from_one_map():
+    assert math_symbol("c1") == "$c_1$"
+    assert math_symbol("lambda2") == "$\\lambda_2$"
+    assert math_symbol("eps1") == "$\\varepsilon_1$"
+    assert math_symbol("k_p") == "$k_\\mathrm{p}$"
+    assert math_symbol("kp12") == "$\\mathit{kp}_{12}$"
+    assert latex_header("acc_wk_rms") == "$a_\\mathrm{w}$ RMS"
+    wk = [c for c in metric_columns(["acc_wk_rms"]) if c.key == "acc_wk_rms"][0]
+    assert wk.latex_cell(stacked=False) == "$a_\\mathrm{w}$ RMS [m/s$^2$]"
+    assert wk.title == "acc_wk_rms [m/s^2]"
+
+
+def test_columns_come_from_the_rows():
+    """Gains and margins the rows declare (another controller family, another requirement) get
+    columns with math headers, no change to the layout code."""
+    rows = [{"_gain_keys": ("c1", "k_p", "tau1"), "_margin_keys": ("travel_margin", "tire_load_margin")}]
+    gains = [c.key for c in gain_columns(rows)]
+    assert gains[:8] == ["c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2"]
+    assert gains[8:] == ["k_p", "tau1", "at_bounds"]
+    heads = {c.key: c.latex for c in gain_columns(rows)}
+    assert heads["k_p"] == "$k_\\mathrm{p}$" and heads["tau1"] == "$\\tau_1$"
+    margins = [c.key for c in metric_columns(rows=rows)][-3:]
+    assert margins == ["travel_margin", "force_margin", "tire_load_margin"]
+
+
+# --------------------------------------------------------------------------------------------
+# pdflatex: every .tex compiles, no overfull box, no font below 7 pt, the estimate is an upper bound
+# --------------------------------------------------------------------------------------------
+
+def _pdflatex(folder, body):
+    doc = ("\\pdfobjcompresslevel=0\n\\documentclass[twocolumn,a4paper,10pt]{article}\n"
+           "\\usepackage{booktabs}\n\\begin{document}\n" + body + "\n\\end{document}\n")
+    (folder / "doc.tex").write_text(doc, encoding="utf-8")
+    out = subprocess.run([PDFLATEX, "-interaction=nonstopmode", "-halt-on-error", "doc.tex"], cwd=folder,
+                         capture_output=True, text=True, timeout=300)
+    log = (folder / "doc.log").read_text(encoding="latin-1")
+    assert out.returncode == 0, log[-3000:]
+    pdf = folder / "doc.pdf"
+    return log, pdf.read_bytes() if pdf.exists() else b""
+
+
+@pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
+def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
+    """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
+    LaTeX's own width of each table is within its float's width, and every font in the PDF is
+    a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
+    superscripts 7 pt)."""
+    files = _tex_files(reports)
+    body = ["\\newlength\\tw"]
+    for k, f in enumerate(files):
+        text = open(f, encoding="utf-8").read()
+        body.append(f"\\input{{{f}}}\\clearpage")
+        for j, (env, font, spec, head, rows) in enumerate(floats(text)):
+            tab = "\n".join(["\\begin{tabular}{" + spec + "}"] + [" & ".join(r) + " \\\\" for r in [head] + rows]
+                            + ["\\end{tabular}"])
+            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{L.TABCOLSEP}pt}}{tab}}}"
+                        f"\\typeout{{WIDTH {k} {j} {env} \\the\\tw}}")
+    log, pdf = _pdflatex(tmp_path, "\n".join(body))
+    assert "Overfull" not in log and "Float too large" not in log
+    widths = re.findall(r"WIDTH (\d+) (\d+) (table\*?) ([\d.]+)pt", log)
+    assert len(widths) == sum(len(floats(open(f).read())) for f in files)
+    for k, j, env, w in widths:
+        assert float(w) <= DOC_WIDTHS[env], (files[int(k)], j, w)
+    fonts = set(re.findall(rb"/BaseFont\s*/[A-Z]{6}\+([A-Za-z]+?)(\d+)", pdf))
+    assert fonts
+    assert all(int(size) >= 7 for _, size in fonts), fonts
+
+
+@pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
+def test_width_estimate_is_an_upper_bound_of_latex(reports, tmp_path):
+    """Every cell of every report table, measured by pdflatex at its font size: the estimate is
+    at least LaTeX's width and at most 40% (+3 pt) above it."""
+    cells = set()
+    for f in _tex_files(reports):
+        for env, font, spec, head, rows in floats(open(f, encoding="utf-8").read()):
+            cells |= {(font[0], c) for c in head + [x for r in rows for x in r] if c}
+    cells = sorted(cells)
+    body = ["\\newlength\\tw"] + [f"\\settowidth{{\\tw}}{{\\{font} {c}}}\\typeout{{CELL {i} \\the\\tw}}"
+                                  for i, (font, c) in enumerate(cells)]
+    log, _ = _pdflatex(tmp_path, "\n".join(body))
+    got = {int(i): float(w) for i, w in re.findall(r"CELL (\d+) ([\d.]+)pt", log)}
+    assert len(got) == len(cells)
+    for i, (font, c) in enumerate(cells):
+        est = L.text_width(c, font)
+        assert got[i] <= est <= 1.4 * got[i] + 3.0, (c, font, est, got[i])
+
+
+# --------------------------------------------------------------------------------------------
+# CSV: plain, provenance beside it; the same rows in every format
+# --------------------------------------------------------------------------------------------
+
+def _csv_value(cell, value):
+    """A CSV cell against the JSON table's value: exact for numbers (full precision)."""
+    if value is None:
+        return cell == ""
+    if isinstance(value, bool):
+        return cell == ("true" if value else "false")
+    if value == "inf":
+        return cell == "inf"
+    if isinstance(value, (int, float)):
+        return float(cell) == float(value)
+    if isinstance(value, (dict, list)):
+        return json.loads(cell) == value
+    return cell == str(value)
+
+
+def _report_tables(reports):
+    for d in reports.values():
+        for name in TABLES:
+            path = os.path.join(d, "report", f"{name}.json")
+            if os.path.exists(path):
+                yield d, name, _json(path)
+
+
+def test_csv_loads_plainly_into_the_json_rows(reports):
+    manifest_keys = ("study", "study_hash", "dobtune", "casadi", "git_commit")
+    n = 0
+    for d, name, doc in _report_tables(reports):
+        path = os.path.join(d, "report", f"{name}.csv")
+        with open(path, newline="", encoding="utf-8") as fh:
+            text = fh.read()
+        assert not any(ln.startswith("#") for ln in text.splitlines())
+        with open(path, newline="", encoding="utf-8") as fh:
+            header, *rows = list(csv.reader(fh))
+        side = _json(path + ".json")
+        manifest = _json(os.path.join(d, "manifest.json"))
+        assert {k: side[k] for k in manifest_keys} == {k: manifest[k] for k in manifest_keys}
+        assert side["columns"] == doc["columns"] and side["header"] == header and side["rows"] == len(rows)
+        assert len(header) == len(doc["columns"])
+        assert len(rows) == len(doc["rows"])
+        for row, want in zip(rows, doc["rows"]):
+            for cell, key in zip(row, doc["columns"]):
+                assert _csv_value(cell, want[key]), (name, key, cell, want[key])
+        try:
+            import pandas
+        except ImportError:
+            pandas = None
+        if pandas is not None:
+            frame = pandas.read_csv(path)
+            assert list(frame.columns) == header and len(frame) == len(doc["rows"])
+        n += 1
+    assert n >= 6
+
+
+def _close(text, value, digits):
+    """A Markdown/LaTeX number cell is the JSON value to ``digits`` significant digits."""
+    t = text.replace("$", "").replace("\\times10^", "e").replace("{", "").replace("}", "")
+    got = float(t)
+    return math.isclose(got, value, rel_tol=0.51 * 10 ** (1 - digits), abs_tol=1e-300)
+
+
+def _md_table(path):
+    lines = [ln for ln in open(path, encoding="utf-8").read().splitlines() if ln.startswith("|")]
+    cells = [[c.strip() for c in re.split(r"(?<!\\)\|", ln.strip())[1:-1]] for ln in lines]
+    return cells[0], cells[2:]
+
+
+def _latex_grid(path, keys):
+    """The LaTeX table reassembled: {row number: {column header: cell}} over every part (split or
+    transposed), matching rows by their order."""
+    grid = {}
+    offset = {}
+    marks = []
+    for (env, font, spec, head, body), tr in zip(floats(open(path, encoding="utf-8").read(), marks), marks):
+        if tr:  # transposed: columns are rows
+            start = offset.get("t", 0)
+            for j in range(1, len(head)):
+                grid.setdefault(start + j - 1, {}).update({b[0]: b[j] for b in body}, _design=head[j])
+            offset["t"] = start + len(head) - 1
+        else:
+            key = tuple(head)
+            start = offset.get(key, 0)
+            for i, b in enumerate(body):
+                grid.setdefault(start + i, {}).update(dict(zip(head, b)))
+            offset[key] = start + len(body)
+    return grid
+
+
+def test_same_rows_in_every_format(reports):
+    """JSON (full precision) is the reference: Markdown and LaTeX show the same rows in the same
+    order, the same columns and the same numbers to 4 significant digits; hidden metrics say
+    the status."""
+    from dobtune.report import latex_escape
+
+    for d, name, doc in _report_tables(reports):
+        cols = [c for c in doc["columns"] if c not in ("reason", "point")]
+        header, md_rows = _md_table(os.path.join(d, "report", f"{name}.md"))
+        assert len(header) == len(cols) and len(md_rows) == len(doc["rows"])
+        grid = _latex_grid(os.path.join(d, "report", f"{name}.tex"), cols)
+        assert sorted(grid) == list(range(len(doc["rows"])))
+        for k, want in enumerate(doc["rows"]):
+            for j, key in enumerate(cols):
+                v, md = want[key], md_rows[k][j]
+                if isinstance(v, (int, float)) and not isinstance(v, bool):
+                    assert _close(md, v, 4), (name, key, md, v)
+                elif v is None:
+                    assert md == "-" or md.startswith(want["status"]), (name, key, md)
+                elif isinstance(v, str):
+                    assert md.startswith(v.replace("|", "\\|")), (name, key, md, v)
+            tex = grid[k]
+            if "_design" not in tex:
+                assert len(tex) == len(cols), (name, k, list(tex))
+            assert any(latex_escape(want["controller"]) in c for c in tex.values())
+            cells = [c for k2, c in tex.items() if k2 != "_design"]
+            cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
+            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?", c)]
+            for v in (want[c] for c in cols):
+                if isinstance(v, float) and v != 0:
+                    assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
+
+
+# --------------------------------------------------------------------------------------------
+# The report: block and the options of `dobtune report`
+# --------------------------------------------------------------------------------------------
+
+def test_report_block_chooses_columns_designs_and_digits(tiny_copy):
+    def edit(doc):
+        doc["report"] = {"tables": {"columns": {"metrics": ["controller", "source", "acc_rms"]},
+                                    "digits": 3, "designs": ["passive", "bs_tuned"]}}
+    _set_study(tiny_copy, edit)
+    write_report(tiny_copy)
+    doc = _json(os.path.join(tiny_copy, "report", "metrics.json"))
+    assert doc["columns"] == ["controller", "source", "acc_rms", "reason", "point"]
+    assert {r["controller"] for r in doc["rows"]} == {"passive", "bs_tuned"}
+    header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
+    assert header == ["controller", "source", "acc_rms [m/s^2]"]
+    for r, want in zip(rows, doc["rows"]):
+        if want["acc_rms"] is not None:
+            assert _close(r[2], want["acc_rms"], 3)
+            assert len(re.sub(r"[^0-9]", "", r[2]).lstrip("0")) <= 3
+    gains = _json(os.path.join(tiny_copy, "report", "gains.json"))
+    assert "c1" in gains["columns"] and {r["controller"] for r in gains["rows"]} == {"passive", "bs_tuned"}
+    fl = floats(open(os.path.join(tiny_copy, "report", "metrics.tex")).read())
+    assert len(fl) == 1 and fl[0][0] == "table"  # three columns fit a column
+
+
+def _cli(capsys, *argv):
+    code = cli.main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_report_options(tiny_copy, capsys):
+    code, out, err = _cli(capsys, "report", tiny_copy, "--columns", "metrics=controller,acc_rms",
+                          "--columns", "gains=controller,c1", "--digits", "2", "--designs", "passive,dobc-scaled")
+    assert code == 0, err
+    doc = _json(os.path.join(tiny_copy, "report", "metrics.json"))
+    assert doc["columns"] == ["controller", "acc_rms", "reason", "point"]
+    assert {r["controller"] for r in doc["rows"]} == {"passive", "dobc-scaled"}
+    header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
+    for r, want in zip(rows, doc["rows"]):
+        assert _close(r[1], want["acc_rms"], 2)
+    assert _json(os.path.join(tiny_copy, "report", "gains.json"))["columns"][:2] == ["controller", "c1"]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--columns", "metrics=controller,acc_rmss"], ["--columns", "unknown column 'acc_rmss'", "did you mean 'acc_rms'"]),
+    (["--columns", "metric=controller"], ["--columns", "TABLE=COLUMN", "'metric=controller'"]),
+    (["--columns", "metrics"], ["--columns", "TABLE=COLUMN"]),
+    (["--designs", "pasive"], ["--designs", "controller names", "'pasive'"]),
+    (["--digits", "0"], ["--digits", "whole number >= 1"]),
+])
+def test_bad_report_options_one_line_exit_2(tiny_copy, capsys, argv, words):
+    before = {f: os.path.getmtime(f) for f in glob.glob(os.path.join(tiny_copy, "report", "*"))}
+    code, out, err = _cli(capsys, "report", tiny_copy, *argv)
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("dobtune: error: ") and "Traceback" not in err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    after = {f: os.path.getmtime(f) for f in glob.glob(os.path.join(tiny_copy, "report", "*"))}
+    assert after == before  # nothing written
+
+
+def test_unknown_column_in_the_study_names_file_and_key(tiny_copy, capsys):
+    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"columns": {"gains": ["controler"]}}}))
+    code, out, err = _cli(capsys, "report", tiny_copy)
+    assert code == 2
+    line = err.strip()
+    assert "study.resolved.yaml: report.tables.columns.gains: unknown column 'controler'" in line
+    assert "did you mean 'controller'" in line and "\n" not in line
+
+
+def test_report_block_is_validated(tmp_path, capsys):
+    p = tmp_path / "s.yaml"
+    p.write_text("name: s\ncontrollers:\n  - {name: passive, type: passive}\nreport:\n  tables:\n"
+                 "    designs: [pasive]\n    digits: 0\n    latex: {width: colum, font: tiny}\n"
+                 "    columns: {metric: [a]}\n    colums: {}\n")
+    code, out, err = _cli(capsys, "validate", str(p))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 6, lines
+    for key in ("report.tables.designs.0", "report.tables.digits", "report.tables.latex.width",
+                "report.tables.latex.font", "report.tables.columns.metric", "report.tables.colums"):
+        assert sum(key + ":" in ln for ln in lines) == 1, key
+
+
+# --------------------------------------------------------------------------------------------
+# Progress and kept figures
+# --------------------------------------------------------------------------------------------
+
+def test_progress_line_during_a_long_step():
+    import io
+    import time
+
+    now = [0.0]
+    buf = io.StringIO()
+    prog = ReportProgress(buf, clock=lambda: now[0])
+    with prog.during("drawing figures", every=5.0, poll=0.005):
+        time.sleep(0.05)
+        assert buf.getvalue() == ""  # under a second: nothing
+        now[0] = 1.5
+        deadline = time.monotonic() + 5
+        while "drawing figures" not in buf.getvalue() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        now[0] = 3.0
+        time.sleep(0.05)
+    assert buf.getvalue() == "report: drawing figures, elapsed 2 s\n"  # then not before 5 s more
+
+
+def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
+    import dobtune.report.figures as figures
+
+    _set_study(tiny_copy, lambda d: d.update(outputs={"tables": ["json"], "figures": ["force"]}))
+    first = write_report(tiny_copy)
+    drawn = [p for p in first if p.endswith(".png")]
+    assert drawn
+    calls = []
+    real = figures.write_figures
+    monkeypatch.setattr(figures, "write_figures", lambda *a, **k: calls.append(1) or real(*a, **k))
+    assert write_report(tiny_copy) == first and calls == []  # same inputs: kept
+    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": 3}}))
+    assert write_report(tiny_copy) == first and calls == []  # a table setting: figures kept
+    os.unlink(drawn[0])
+    assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: redrawn
+    point = glob.glob(os.path.join(tiny_copy, "points", "*.json"))[0]
+    doc = _json(point)
+    doc["seconds"] = (doc.get("seconds") or 0) + 1.0
+    with open(point, "w") as fh:
+        json.dump(doc, fh)
+    write_report(tiny_copy)
+    assert len(calls) == 2  # a point file changed: redrawn
+
+
+# --------------------------------------------------------------------------------------------
+# The other shipped studies (reduced budget): slow
+# --------------------------------------------------------------------------------------------
+
+@pytest.mark.slow
+def test_every_shipped_study_report_fits_loads_and_compiles(tmp_path):
+    """sweep_limits, sweep_vehicle and robust_iso_roads (1 start of 1-5 iterations, 1 s horizons):
+    every tabular fits by the width rule, every CSV loads into its JSON rows, the formats agree,
+    and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
+    out = {}
+    for name in ("sweep_limits", "sweep_vehicle", "robust_iso_roads"):
+        path = os.path.join(REPO_ROOT, "studies", f"{name}.yaml")
+        with open(path, encoding="utf-8") as fh:
+            raw = yaml.safe_load(fh)
+        horizons = [(f"scenarios.{sc['name']}.t_end", 1.0) for sc in raw.get("scenarios") or [{"name": "bump"}]]
+        out[name] = _run(path, tmp_path / "results", [("solver.starts", 0), ("solver.max_iter", 1)] + horizons)
+    assert os.path.exists(os.path.join(out["robust_iso_roads"], "report", "robust.tex"))
+    test_every_report_tabular_fits_its_width(out)
+    test_csv_loads_plainly_into_the_json_rows(out)
+    test_same_rows_in_every_format(out)
+    if PDFLATEX is not None:
+        (tmp_path / "tex").mkdir()
+        test_report_tables_compile_without_overfull_boxes(out, tmp_path / "tex")
