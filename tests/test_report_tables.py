@@ -469,6 +469,18 @@ def test_unknown_column_in_the_study_names_file_and_key(tiny_copy, capsys):
     assert "did you mean 'controller'" in line and "\n" not in line
 
 
+def test_edited_report_block_is_checked_again(tiny_copy, capsys):
+    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": "many", "layot": "split"}}))
+    code, out, err = _cli(capsys, "report", tiny_copy)
+    assert code == 2 and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 2
+    assert lines[0].startswith("dobtune: error: ")
+    assert sum("study.resolved.yaml: report.tables.digits: expected an integer; found 'many'" in ln
+               for ln in lines) == 1
+    assert sum("study.resolved.yaml: report.tables.layot: unknown key 'layot'" in ln for ln in lines) == 1
+
+
 def test_report_block_is_validated(tmp_path, capsys):
     p = tmp_path / "s.yaml"
     p.write_text("name: s\ncontrollers:\n  - {name: passive, type: passive}\nreport:\n  tables:\n"

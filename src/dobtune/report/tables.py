@@ -20,7 +20,7 @@ from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.study.runner import atomic_write
-from dobtune.study.schema import REPORT_TABLE_NAMES
+from dobtune.study.schema import REPORT_TABLE_NAMES, REPORT_TABLES
 
 # Columns and cell formatting
 # ---------------------------------------------------------------------------------------------
@@ -284,8 +284,15 @@ class TableSettings:
 
     @classmethod
     def from_study(cls, study, source="study.resolved.yaml"):
-        """The settings of a resolved study (its ``report.tables`` block; absent: the defaults)."""
-        block = ((study or {}).get("report") or {}).get("tables") or {}
+        """The settings of a resolved study (its ``report.tables`` block; absent: the defaults),
+        checked against the schema again (the file may have been edited since the run)."""
+        from dobtune.study import StudyError, _Checker
+
+        raw = ((study or {}).get("report") or {}).get("tables") or {}
+        chk = _Checker(source, {})
+        block = chk.mapping(raw, REPORT_TABLES, ["report", "tables"])
+        if chk.problems:
+            raise StudyError(chk.problems)
         latex = block.get("latex") or {}
         designs = block.get("designs")
         columns = {k: list(v) for k, v in (block.get("columns") or {}).items() if v is not None}
