@@ -15,9 +15,10 @@ fresh temporary results root:
   of the report that is the report's own work besides Matplotlib.
 
 Each time is the wall time of a fresh process (time.perf_counter around subprocess.run),
-imports included, best of ``--repeat`` for the reports. It prints the times, the ratios to
-``run`` and the target (``report`` of the paper study under 3 s: BELOW TARGET otherwise), and
-the load average (a busy machine stretches every time alike). The script exits 0: it reports,
+imports included, best of ``--repeat`` for the reports, with the CPU time the process used
+(user + system, from getrusage: on a busy machine the wall time stretches, the CPU time much
+less). It prints the times, the ratios to ``run`` and the target (``report`` of the paper study
+under 3 s wall: BELOW TARGET otherwise), and the load average. The script exits 0: it reports,
 it does not assert. ``--quick`` cuts the solver budget and horizons (for the smoke test); the
 full budget takes a few minutes on 2 cores (the robust study dominates)::
 
@@ -27,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -39,14 +41,17 @@ TARGET = 3.0  # s, the paper study's report
 
 
 def _cli(*args):
+    """(wall s, CPU s of the child: user + system) of one `dobtune` command."""
     env = dict(os.environ, MPLBACKEND="Agg")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "dobtune", *args], capture_output=True, text=True, env=env,
                          cwd=REPO)
     dt = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if out.returncode not in (0, 5, 7):
         print(f"  dobtune {' '.join(args)} exited {out.returncode}: {out.stderr.strip()[-500:]}")
-    return dt
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
 
 
 def _tables_only(directory):
@@ -69,20 +74,21 @@ def bench(key, quick, repeat):
             args += ["--set", s]
         t_run = _cli(*args)
         d = os.path.join(root, name)
-        t_rep = min(_cli("report", d) for _ in range(repeat))
+        t_rep = min((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
         t_redraw = []
         for _ in range(repeat):
             cache = os.path.join(d, ".report-figures.json")
             if os.path.exists(cache):
                 os.unlink(cache)
             t_redraw.append(_cli("report", d))
+        t_redraw = min(t_redraw, key=lambda t: t[0])
         t_tab = min(_tables_only(d) for _ in range(repeat))
-    print(f"{name}{' (--quick budget)' if quick else ''}:")
-    print(f"  run                  {t_run:7.2f} s")
-    print(f"  report               {t_rep:7.2f} s   {t_rep / t_run:6.3f} x run"
-          + (f"   target < {TARGET:g} s: {'ok' if t_rep < TARGET else 'BELOW TARGET'}" if key == "paper" else ""))
-    print(f"  report, redraw       {min(t_redraw):7.2f} s   {min(t_redraw) / t_run:6.3f} x run")
-    print(f"  tables (in process)  {t_tab:7.2f} s   {t_tab / t_run:6.3f} x run")
+    print(f"{name}{' (--quick budget)' if quick else ''}:            wall        CPU   wall/run")
+    print(f"  run                  {t_run[0]:7.2f} s  {t_run[1]:7.2f} s")
+    print(f"  report               {t_rep[0]:7.2f} s  {t_rep[1]:7.2f} s   {t_rep[0] / t_run[0]:6.3f}"
+          + (f"   target < {TARGET:g} s: {'ok' if t_rep[0] < TARGET else 'BELOW TARGET'}" if key == "paper" else ""))
+    print(f"  report, redraw       {t_redraw[0]:7.2f} s  {t_redraw[1]:7.2f} s   {t_redraw[0] / t_run[0]:6.3f}")
+    print(f"  tables (in process)  {t_tab:7.2f} s             {t_tab / t_run[0]:6.3f}")
 
 
 def main(argv=None):
@@ -91,7 +97,9 @@ def main(argv=None):
     ap.add_argument("--studies", default="paper,robust", help="paper, robust or both (default)")
     ap.add_argument("--repeat", type=int, default=2, help="reports timed N times, best kept (2)")
     args = ap.parse_args(argv)
-    print(f"bench_report: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}")
+    print(f"bench_report: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}"
+          + ("; PYTHONDONTWRITEBYTECODE is set: every command compiles its modules again"
+             if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
     for key in [k.strip() for k in args.studies.split(",") if k.strip()]:
         bench(key, args.quick, max(1, args.repeat))
     return 0

@@ -177,26 +177,46 @@ class Grid:
     numeric: list
     labels: list
     transposed: bool = False
+    #: pt of table notes each body row brings (split layout), or each column (transposed)
+    notes_pt: list = None
+    col_notes_pt: list = None
 
 
-def _pack(widths, fixed, limit):
-    """Greedy groups of column indices (in order) whose widths plus ``fixed`` fit ``limit``;
-    a column too wide on its own gets a group of its own."""
-    groups, cur, used = [], [], fixed
+def _pack(widths, fixed, limit, heights=None, hfixed=0.0):
+    """Greedy groups of column indices (in order) whose widths plus ``fixed`` fit ``limit``
+    (and whose ``heights`` plus ``hfixed`` fit the height of a float's rows, when given); a
+    column too wide on its own gets a group of its own."""
+    groups, cur, used, tall = [], [], fixed, hfixed
     for k, w in widths:
-        if cur and used + w > limit:
+        h = heights[k] if heights else 0.0
+        if cur and (used + w > limit or tall + h > _ROWS_HEIGHT):
             groups.append(cur)
-            cur, used = [], fixed
+            cur, used, tall = [], fixed, hfixed
         cur.append(k)
         used += w
+        tall += h
     if cur:
         groups.append(cur)
     return groups
 
 
-def _chunks(rows, font):
-    n = max(1, int(_ROWS_HEIGHT // _ROW_PT[font]))
-    return [rows[i:i + n] for i in range(0, len(rows), n)] or [rows]
+def _chunks(rows, font, notes_pt=None):
+    """Runs of rows whose height (and that of the notes they bring) fits one float."""
+    out, cur, tall = [], [], 0.0
+    for i, r in enumerate(rows):
+        h = _ROW_PT[font] + (notes_pt[i] if notes_pt else 0.0)
+        if cur and tall + h > _ROWS_HEIGHT:
+            out.append(cur)
+            cur, tall = [], 0.0
+        cur.append(r)
+        tall += h
+    return out + [cur] if cur or not out else out
+
+
+def notes_height(texts, font="normalsize"):
+    """pt that notes of these (escaped) texts take below a table, lines of a column's width."""
+    lines = sum(-(-text_width(t, font) // (WIDTHS["column"] - 10.0)) for t in texts)
+    return lines * _ROW_PT[font]
 
 
 def split_layout(grid, limit, font):
@@ -207,11 +227,14 @@ def split_layout(grid, limit, font):
     labels = [k for k in cols if k in grid.labels]
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
-    groups = _pack(others, fixed, limit) if others else [[]]
+    heights, hfixed = None, 0.0
+    if grid.col_notes_pt:  # transposed: a design's notes go with its column
+        heights, hfixed = grid.col_notes_pt, len(grid.body) * _ROW_PT[font]
+    groups = _pack(others, fixed, limit, heights, hfixed) if others else [[]]
     parts = []
     for g in groups:
         ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
-        for rows in _chunks(grid.body, font):
+        for rows in _chunks(grid.body, font, grid.notes_pt):
             parts.append(Part("".join("r" if grid.numeric[k] else "l" for k in ks),
                               [grid.head[k] for k in ks], [[r[k] for k in ks] for r in rows],
                               sum(wid[k] for k in ks), [wid[k] for k in ks], grid.transposed))
@@ -226,7 +249,8 @@ def transpose(grid, heads_inline):
     head = [stack(*[heads_inline[k] for k in grid.labels])] + [stack(*[r[k] for k in grid.labels])
                                                                 for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
-    return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True)
+    return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
+                col_notes_pt=[0.0] + list(grid.notes_pt or [0.0] * len(grid.body)))
 
 
 def transposed_layout(grid, heads_inline, limit, font):

@@ -445,10 +445,13 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     -------
     str
     """
-    notes = {}
-    body = [[_display_cell(r, c, "latex", notes, settings.digits) for c in columns] for r in rows]
+    notes, body, tall = {}, [], []
+    for r in rows:
+        before = len(notes)
+        body.append([_display_cell(r, c, "latex", notes, settings.digits) for c in columns])
+        tall.append(_latex.notes_height([latex_escape(t) for t in list(notes)[before:]], settings.font))
     grid = _latex.Grid([c.latex_cell() for c in columns], body, [c.numeric for c in columns],
-                       label_columns(columns, rows) if labels is None else labels)
+                       label_columns(columns, rows) if labels is None else labels, notes_pt=tall)
     parts, env = _latex.choose_layout(grid, [c.latex_cell(stacked=False) for c in columns],
                                       settings.width, settings.layout, settings.font)
     return _latex.render(parts, env, caption, label, {latex_escape(t): k for t, k in notes.items()},
