@@ -1,0 +1,109 @@
+"""Benchmark: `dobtune report` of the paper and robust studies, as a ratio to the `run` of the
+same study, in the same process tree and on the same machine.
+
+What it measures
+----------------
+For each study (``studies/paper_reproduction.yaml``, ``studies/robust_iso_roads.yaml``), in a
+fresh temporary results root:
+
+* ``run``: ``dobtune run STUDY --quiet`` (the points, then the report with its figures);
+* ``report``: ``dobtune report DIR`` right after it, the figures' inputs unchanged (they are
+  kept: only the tables, the README and the check of the figures' inputs are written);
+* ``report, redraw``: ``dobtune report DIR`` after deleting the figures' record
+  (``.report-figures.json``): every figure drawn again;
+* ``tables``: the tables alone, in this process (``load_results`` + ``write_tables``), the part
+  of the report that is the report's own work besides Matplotlib.
+
+Each time is the wall time of a fresh process (time.perf_counter around subprocess.run),
+imports included, best of ``--repeat`` for the reports, with the CPU time the process used
+(user + system, from getrusage: on a busy machine the wall time stretches, the CPU time much
+less). It prints the times, the ratios to ``run`` and the target (``report`` of the paper study
+under 3 s wall: BELOW TARGET otherwise), and the load average. The script exits 0: it reports,
+it does not assert. ``--quick`` cuts the solver budget and horizons (for the smoke test); the
+full budget takes a few minutes on 2 cores (the robust study dominates)::
+
+    python bench/bench_report.py [--quick] [--studies paper,robust] [--repeat N]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STUDIES = {"paper": ("paper_reproduction", ["bump"]),
+           "robust": ("robust_iso_roads", ["B-light", "B-nominal", "B-heavy", "C-light", "C-nominal", "C-heavy"])}
+TARGET = 3.0  # s, the paper study's report
+
+
+def _cli(*args):
+    """(wall s, CPU s of the child: user + system) of one `dobtune` command."""
+    env = dict(os.environ, MPLBACKEND="Agg")
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-m", "dobtune", *args], capture_output=True, text=True, env=env,
+                         cwd=REPO)
+    dt = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if out.returncode not in (0, 5, 7):
+        print(f"  dobtune {' '.join(args)} exited {out.returncode}: {out.stderr.strip()[-500:]}")
+    return dt, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def _tables_only(directory):
+    from dobtune.report import load_results, write_tables
+
+    t0 = time.perf_counter()
+    results = load_results(directory)
+    write_tables(results, os.path.join(directory, "report"), ["csv", "markdown", "latex", "json"])
+    return time.perf_counter() - t0
+
+
+def bench(key, quick, repeat):
+    name, scenarios = STUDIES[key]
+    sets = []
+    if quick:
+        sets = ["solver.starts=0", "solver.max_iter=1"] + [f"scenarios.{s}.t_end=1.0" for s in scenarios]
+    with tempfile.TemporaryDirectory() as root:
+        args = ["run", os.path.join(REPO, "studies", f"{name}.yaml"), "--out", root, "--quiet"]
+        for s in sets:
+            args += ["--set", s]
+        t_run = _cli(*args)
+        d = os.path.join(root, name)
+        t_rep = min((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
+        t_redraw = []
+        for _ in range(repeat):
+            cache = os.path.join(d, ".report-figures.json")
+            if os.path.exists(cache):
+                os.unlink(cache)
+            t_redraw.append(_cli("report", d))
+        t_redraw = min(t_redraw, key=lambda t: t[0])
+        t_tab = min(_tables_only(d) for _ in range(repeat))
+    print(f"{name}{' (--quick budget)' if quick else ''}:            wall        CPU   wall/run")
+    print(f"  run                  {t_run[0]:7.2f} s  {t_run[1]:7.2f} s")
+    print(f"  report               {t_rep[0]:7.2f} s  {t_rep[1]:7.2f} s   {t_rep[0] / t_run[0]:6.3f}"
+          + (f"   target < {TARGET:g} s: {'ok' if t_rep[0] < TARGET else 'BELOW TARGET'}" if key == "paper" else ""))
+    print(f"  report, redraw       {t_redraw[0]:7.2f} s  {t_redraw[1]:7.2f} s   {t_redraw[0] / t_run[0]:6.3f}")
+    print(f"  tables (in process)  {t_tab:7.2f} s             {t_tab / t_run[0]:6.3f}")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="smallest solver budget and 1 s horizons")
+    ap.add_argument("--studies", default="paper,robust", help="paper, robust or both (default)")
+    ap.add_argument("--repeat", type=int, default=2, help="reports timed N times, best kept (2)")
+    args = ap.parse_args(argv)
+    print(f"bench_report: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}"
+          + ("; PYTHONDONTWRITEBYTECODE is set: every command compiles its modules again"
+             if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
+    for key in [k.strip() for k in args.studies.split(",") if k.strip()]:
+        bench(key, args.quick, max(1, args.repeat))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
