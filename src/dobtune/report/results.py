@@ -22,7 +22,8 @@ KEY_UNITS = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg
 PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
-_STALE = re.compile(r"^(gains|metrics|comparison)\.(csv|md|tex|json)$"
+_STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json)$"
+                    r"|^response_.*\.(png|pdf|json|csv)$"
                     r"|^(responses|force|disturbance|sweep|pareto)_.*\.(png|pdf)$")
 
 

@@ -195,7 +195,9 @@ def _json_cell(v):
 _TITLES = {"robust": "Robust against nominal tuning: every design on every scenario",
            "gains": "Gains and realizability of every design",
            "metrics": "Metrics and constraint margins of every design",
-           "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)"}
+           "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)",
+           "bound": "Every tuned design beside the physical limit under the same limits",
+           "stationary": "Every design on the study's random roads: exact stationary RMS values"}
 _EXPLAIN = {
     "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
               "of the per-scenario objective) and is evaluated here on every scenario of the study; "
@@ -210,6 +212,14 @@ _EXPLAIN = {
                "exceeded). Refused or failed designs show no metrics.",
     "comparison": "Each tuned point: the published gains (paper) and the tuned gains, same metrics; "
                   "acc_rms vs paper = relative change of the body acceleration RMS.",
+    "bound": "bound = the least body-acceleration RMS any force history achieves with the same car, road, "
+             "horizon and limits, knowing the whole road (a convex QP; piecewise-linear force on the "
+             "scenario's grid dt; acc_rms at dt/2 shows its discretisation error, converged: the two agree "
+             "within 1%). ratio to bound = acc_rms / bound; active = limits met within 0.1%. "
+             "limits.tire_load enters the bound as tire contact (a relaxation: still a lower bound).",
+    "stationary": "Each design (whatever scenario it was tuned on) on each iso8608 road of the study and "
+                  "that scenario's car: RMS values from the road's PSD through the transmissibility "
+                  "(seed-free, no simulation); / passive = ratio to the passive car on the same road.",
 }
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+from dobtune.report.benchmark import write_benchmark
 from dobtune.report.figures import write_figures
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import write_tables
@@ -20,7 +21,10 @@ _DESCRIBE = [("gains_", "gains, source, status, theorem conditions and max |gain
              ("disturbance_", "road disturbance and observer estimates (paper Fig. 3)"),
              ("force_", "actuator force (paper Fig. 4)"),
              ("sweep_", "objective and constraint margins against the swept keys"),
-             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked")]
+             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked"),
+             ("bound_", "each tuned design beside the physical limit under the same limits"),
+             ("stationary_", "every design's exact stationary RMS values on the study's random roads"),
+             ("response_", "transmissibility from road height of every design on the scenario's car")]
 
 
 def _describe(name):
@@ -120,6 +124,8 @@ def write_report(directory, progress=None, results=None):
     paths = write_tables(results, folder, tables) if results.points else []
     progress("writing figures", 1, 2)
     paths += write_figures(results, folder, figures) if results.points else []
+    bench, notes = write_benchmark(results, folder, tables, figures) if results.points else ([], [])
+    paths += bench
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
-    return paths + [write_readme(results, folder, paths, _skipped(results, tables, figures, paths))]
+    return paths + [write_readme(results, folder, paths, _skipped(results, tables, figures, paths) + notes)]

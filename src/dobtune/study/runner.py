@@ -24,6 +24,7 @@ from dobtune._casadi import CASADI_VERSION
 from dobtune._files import PACKAGE_DIR, temporary_beside
 from dobtune.errors import InputError
 from dobtune.interrupt import process_pool
+from dobtune.study.bounds import run_bounds
 from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
 
 RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
@@ -315,6 +316,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
             for p in todo:
                 finish(p, execute_point(*payload(p), tune_jobs=jobs,
                                         progress=lambda k, n, r, lab=p.label: bar.start_done(lab, k, n, r)))
+        run_bounds(study, out, manifest, save_manifest, force=force, progress=progress)
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM (interrupt.Interrupted): the pool is gone already
         mark_interrupted(out, manifest)
         raise

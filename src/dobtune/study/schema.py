@@ -14,7 +14,7 @@ from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
-FIGURES = ("responses", "force", "disturbance", "sweep", "pareto")
+FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "response")
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
 OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
@@ -201,6 +201,12 @@ OUTPUTS = _map("What the report writes", {
     "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
 })
 
+ANALYSIS = _map("Analyses run beside the points (dobtune.study.bounds) and shown in the report", {
+    "bound": _bool("compute the physical limit for the limits of every tuned point and show each "
+                   "tuned design beside it", True),
+    "bound_random_roads": _bool("also on iso8608 roads (the bound of the seeded realisation)", False),
+})
+
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
     "description": _str("free text", default=""),
@@ -214,6 +220,7 @@ STUDY = _map("A dobtune study", {
     "solver": SOLVER,
     "sweep": SWEEP,
     "outputs": OUTPUTS,
+    "analysis": ANALYSIS,
     "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
                                "(on when the objective uses acc_wk_rms)", False),
 })

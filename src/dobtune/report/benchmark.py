@@ -1,0 +1,355 @@
+"""The benchmark parts of a report: every tuned design beside the physical limit under the same
+limits (table ``bound``), and the transmissibility of every design of each scenario's car
+(figure and data ``response_<scenario>``).
+
+Both read stored results only: the bounds that `dobtune run` stored in ``bounds/``
+(:mod:`dobtune.study.bounds`) and the stored gains, whose transmissibility is linear algebra on
+the closed loop's CasADi A, B, C, D (:func:`dobtune.analysis.frequency.transmissibility`):
+nothing is simulated or tuned.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+
+from dobtune import PAPER_GAINS
+from dobtune.analysis.bound import ACTIVE_RTOL
+from dobtune.report.results import SHOWN_TUNED
+from dobtune.report.rows import point_rows
+from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
+from dobtune.study.records import _clean
+from dobtune.study.runner import atomic_write
+
+#: the bound table's value columns (key, unit, LaTeX header)
+BOUND_COLUMNS = (("limits", None, "limits", "limits"), ("acc_rms", "m/s^2", "$\\ddot x_s$ RMS", None),
+                 ("ratio_to_bound", None, "ratio to bound", "ratio to bound"),
+                 ("acc_rms_half_dt", "m/s^2", "$\\ddot x_s$ RMS at $dt/2$", "acc_rms at dt/2"),
+                 ("force_peak", "N", "$|u|_{\\max}$", None), ("susp_travel_peak", "m", "travel peak", None),
+                 ("tire_load_rms", "N", "tire load RMS", None), ("active", None, "active limits", "active limits"),
+                 ("bound_converged", None, "bound converged", "bound converged"))
+
+# ---------------------------------------------------------------------------------------------
+# The bound table
+# ---------------------------------------------------------------------------------------------
+
+def _active(metrics, limits):
+    """Names of the bound limits a design meets within :data:`ACTIVE_RTOL`."""
+    lim = bound_limits(limits)
+    out = []
+    for name, key, metric in (("travel_limit", "travel", "susp_travel_peak"), ("force_limit", "force", "force_peak"),
+                              ("tire_load_rms_limit", "tire_load_rms", "tire_load_rms")):
+        v = metrics.get(metric)
+        if lim[key] is not None and isinstance(v, (int, float)) and v >= lim[key] * (1 - ACTIVE_RTOL):
+            out.append(name)
+    return out
+
+
+def _names(active):
+    return ", ".join(active) or "none"
+
+
+def bound_groups(results):
+    """The stored bounds of a report's tuned points: ordered {hash: (bound document or None, [points])}.
+
+    Empty when the study's ``analysis.bound`` is off; points without a bound (robust, or on an
+    iso8608 road without ``analysis.bound_random_roads``) are not in any group.
+    """
+    settings = analysis_settings(results.study)
+    groups = {}
+    if not settings["bound"]:
+        return groups
+    for p in results.points:
+        if p.mode != "tuned":
+            continue
+        cfg = bound_config(p.spec.config, settings["bound_random_roads"])
+        if cfg is None:
+            continue
+        h = bound_hash(cfg)
+        if h not in groups:
+            groups[h] = (read_bound(results.directory, h), [])
+        if p not in groups[h][1]:
+            groups[h][1].append(p)
+    return groups
+
+
+def bound_rows(results):
+    """Rows of the bound table: per bound, each tuned design under its limits, then the bound."""
+    rows = []
+    for h, (doc, points) in bound_groups(results).items():
+        res = (doc or {}).get("result") or {}
+        bound = res.get("acc_rms")
+        label = (doc or {}).get("label") or "-"
+        limits_text = label.split(": ", 1)[-1]
+        for p in points:
+            row = dict(next(r for r in point_rows(p) if r["_role"] == "tuned"))
+            m = {k: row.get(k) for k in ("acc_rms", "force_peak", "susp_travel_peak", "tire_load_rms")}
+            shown = row["_shown"] and p.status in SHOWN_TUNED
+            ratio = None
+            if shown and isinstance(bound, (int, float)) and isinstance(m["acc_rms"], (int, float)):
+                ratio = m["acc_rms"] / bound if bound > 0 else math.inf
+            row.update(m, limits=limits_text, ratio_to_bound=ratio, acc_rms_half_dt=None,
+                       active=_names(_active(m, (p.spec.config or {}).get("limits"))) if shown else None,
+                       bound_converged=None, bound=h, _shown=shown)
+            rows.append(row)
+        first = points[0]
+        status = (doc or {}).get("status") or "missing"
+        shown = status == "optimal"
+        row = {"point": h, "case": first.case, **first.overrides,
+               "scenario": "+".join(dict.fromkeys(p.scenario for p in points)), "controller": "bound",
+               "type": "bound", "coordinates": None, "source": "bound", "_role": "bound", "status": status,
+               "limits": limits_text, "acc_rms": bound, "ratio_to_bound": 1.0 if shown else None,
+               "acc_rms_half_dt": res.get("acc_rms_half_dt"), "force_peak": res.get("force_peak"),
+               "susp_travel_peak": res.get("susp_travel_peak"), "tire_load_rms": res.get("tire_load_rms"),
+               "active": _names(res.get("active")) if shown else None, "bound_converged": res.get("converged"), "bound": h,
+               "reason": None if shown else ((doc or {}).get("error") or "no stored bound: run the study again"),
+               "_shown": shown, "_metric_keys": ()}
+        rows.append(row)
+    return rows
+
+
+def write_bound_tables(results, folder, formats):
+    """The bound table in ``formats``; [] without bounds."""
+    return _write_table(results, folder, formats, "bound", bound_rows(results), BOUND_COLUMNS)
+
+
+# ---------------------------------------------------------------------------------------------
+# Transmissibility of the stored designs
+# ---------------------------------------------------------------------------------------------
+
+def stored_gains(result):
+    """The :class:`~dobtune.model.design.Gains` of a stored design (its ``gains`` block; groups the
+    controller does not use, stored as None, take the published values)."""
+    from dobtune.model.design import Gains
+
+    g = result.get("gains") or {}
+
+    def vals(key, default):
+        v = g.get(key)
+        return tuple(float(x) for x in v) if v else tuple(default)
+
+    return Gains(vals("c", PAPER_GAINS[:4]), vals("lambda", PAPER_GAINS[4:6]), vals("epsilon", PAPER_GAINS[6:8]))
+
+
+def _design(point):
+    """(label, stored result block) of a point's shown design, or None."""
+    rec = point.record
+    res = rec.result or {}
+    if rec.mode == "fixed" and rec.status == "simulated":
+        return point.controller, res
+    if rec.mode == "tuned" and rec.status in SHOWN_TUNED and res.get("gains"):
+        return f"{point.controller} (tuned)", res
+    return None
+
+
+def design_transmissibility(point, result, frequency_hz=None):
+    """The :class:`~dobtune.analysis.frequency.Transmissibility` of a stored design on its
+    scenario's car (None when the design is refused)."""
+    from dobtune.analysis.frequency import transmissibility
+    from dobtune.study.points import scenario_vehicle
+
+    cfg = point.spec.config
+    plant = scenario_vehicle(cfg["vehicle"], cfg["scenario"], None) if cfg["scenario"].get("vehicle") else None
+    return transmissibility(_judged(point, result, plant), frequency_hz)
+
+
+def response_groups(results):
+    """Shown designs by car: ordered {(scenario, car mapping as JSON): [(point, label, result)]}."""
+    groups = {}
+    for p in results.points:
+        d = _design(p)
+        cfg = p.spec.config or {}
+        if d is None or not cfg.get("scenario"):
+            continue
+        car = dict(cfg["vehicle"], **(cfg["scenario"].get("vehicle") or {}))
+        key = (p.scenario, json.dumps(car, sort_keys=True))
+        entry = (p, d[0], d[1])
+        if all(q.hash != p.hash for q, _, _ in groups.get(key, [])):
+            groups.setdefault(key, []).append(entry)
+    return groups
+
+
+def _label(point, label, results):
+    over = ", ".join(f"{k}={v}" for k, v in point.overrides.items())
+    return f"{label} [{over}]" if over else label
+
+
+def write_responses(results, folder, formats=("json", "csv"), draw=True):
+    """response_<scenario>.{png,pdf,json,csv}: |H| from road height of every shown design of each
+    scenario's car, the passive car beside: the data in the table ``formats`` json and csv, the
+    figure when ``draw``; returns (paths, notes)."""
+    from dobtune.analysis.frequency import judge, transmissibility
+    from dobtune.model.vehicle import Vehicle
+
+    data = [f for f in ("json", "csv") if f in formats]
+    if not data and not draw:
+        return [], []
+    groups = response_groups(results)
+    per_scenario = {}
+    for scen, _ in groups:
+        per_scenario[scen] = per_scenario.get(scen, 0) + 1
+    paths, notes, seen = [], [], {}
+    for (scen, car), entries in groups.items():
+        k = seen[scen] = seen.get(scen, -1) + 1
+        stem = f"response_{scen}" + (f"_car{k}" if per_scenario[scen] > 1 else "")
+        curves, refused = [], []
+        for p, label, res in entries:
+            tr = design_transmissibility(p, res)
+            if tr is None:
+                refused.append(label)
+                continue
+            tr.label = _label(p, label, results)
+            curves.append((p, tr))
+        if refused:
+            notes.append(f"{stem}: not drawn (refused on the car): {', '.join(refused)}")
+        if not curves:
+            continue
+        reference = None
+        if not any(tr.controller == "passive" for _, tr in curves):
+            cfg = curves[0][0].spec.config
+            car_map = json.loads(car)
+            reference = transmissibility(judge("passive", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
+                                               plant=Vehicle.from_mapping(car_map)))
+            reference.label = "passive"
+        paths += _write_response_data(results, folder, stem, scen, json.loads(car), curves, reference, data)
+        if draw:
+            from dobtune.report.plots import plot_transmissibility
+            paths += plot_transmissibility([tr for _, tr in curves], folder, stem=stem, reference=reference,
+                                           note=results.provenance_text() + f"; stored gains on scenario {scen}'s car")
+    return paths, notes
+
+
+def _write_response_data(results, folder, stem, scen, car, curves, reference, formats):
+    entries = ([(None, reference)] if reference is not None else []) + curves
+    first = entries[0][1]
+    doc = {"scenario": scen, "vehicle": car, **results.provenance, "frequency_hz": list(first.frequency_hz),
+           "wheel_hop_hz": first.wheel_hop_hz, "units": first.as_dict()["units"],
+           "designs": [{"label": tr.label, "point": p.hash if p is not None else None,
+                        "controller": tr.controller, "gains": tr.evaluation.get("gains"),
+                        "magnitude": {k: list(v) for k, v in tr.magnitude.items()}} for p, tr in entries]}
+    paths = []
+    if "json" in formats:
+        paths.append(os.path.join(folder, f"{stem}.json"))
+        atomic_write(paths[-1], json.dumps(_clean(doc), indent=1, allow_nan=False) + "\n")
+    if "csv" not in formats:
+        return paths
+    buf = io.StringIO()
+    buf.write(f"# Transmissibility from road height, scenario {scen}'s car\n# {results.provenance_text()}\n")
+    w = csv.writer(buf, lineterminator="\n")
+    outputs = list(first.magnitude)
+    w.writerow(["design", "point", "frequency [Hz]"] + [f"{k} [{first.as_dict()['units'][k]}]" for k in outputs])
+    for p, tr in entries:
+        for i, f in enumerate(tr.frequency_hz):
+            w.writerow([tr.label, p.hash if p is not None else "", repr(float(f))]
+                       + [repr(float(tr.magnitude[k][i])) for k in outputs])
+    paths.append(os.path.join(folder, f"{stem}.csv"))
+    atomic_write(paths[-1], buf.getvalue())
+    return paths
+
+
+# ---------------------------------------------------------------------------------------------
+# Stationary RMS of every design on the study's random roads
+# ---------------------------------------------------------------------------------------------
+
+#: the stationary table's value columns (key, unit, LaTeX header, plain title)
+STATIONARY_COLUMNS = (("road", None, "road", "road"),
+                      ("acc_wk_rms", "m/s^2", "$W_k$ RMS", None),
+                      ("acc_wk_vs_passive", None, "$W_k$ RMS / passive", "acc_wk_rms / passive"),
+                      ("acc_rms", "m/s^2", "$\\ddot x_s$ RMS", None),
+                      ("acc_vs_passive", None, "RMS / passive", "acc_rms / passive"),
+                      ("susp_travel_rms", "m", "travel RMS", None), ("tire_load_rms", "N", "tire load RMS", None),
+                      ("force_rms", "N", "force RMS", None))
+
+
+def _judged(point, result, plant):
+    """A stored design judged (no simulation) on ``plant``."""
+    from dobtune.analysis.frequency import judge
+    from dobtune.model.vehicle import Vehicle
+
+    cfg = point.spec.config
+    ctrl = cfg["controller"]
+    return judge(ctrl["type"], stored_gains(result), result.get("coordinates") or "physical",
+                 observer=ctrl.get("observer") or "nominal", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
+                 omega=ctrl.get("omega"), plant=plant)
+
+
+def stationary_rows(results):
+    """Every shown design (fixed, tuned, robust) on every iso8608 road of the study, its exact
+    stationary RMS values from the road's PSD (:func:`~dobtune.analysis.frequency.stationary_metrics`),
+    and the passive car on the same road and car first; [] when the study has no random road."""
+    from dobtune.analysis.frequency import judge, stationary_metrics
+    from dobtune.model.vehicle import Vehicle
+    from dobtune.study.points import make_road, scenario_vehicle
+
+    study = results.study
+    roads = [sc for sc in study.get("scenarios") or [] if (sc.get("road") or {}).get("type") == "iso8608"]
+    designs = []
+    for p in results.points:
+        d = _design(p)
+        rec = p.record
+        if d is None and rec.mode == "robust" and rec.status in SHOWN_TUNED and (rec.result or {}).get("gains"):
+            d = (f"{p.controller} (tuned)", rec.result)
+        if d is not None and all(q.hash != p.hash for q, _, _ in designs):
+            designs.append((p, d[0], d[1]))
+    rows = []
+    if not roads or not designs:
+        return rows
+    base = study["vehicle"] if isinstance(study.get("vehicle"), dict) else designs[0][0].spec.config["vehicle"]
+    for sc in roads:
+        road = make_road(sc["road"], results.directory)
+        plant = scenario_vehicle(base, sc, None)
+        passive = stationary_metrics(judge("passive", vehicle=Vehicle.from_mapping(base), plant=plant), road)
+        common = {"road": sc["name"], "type": None, "coordinates": None, "reason": None, "_metric_keys": ()}
+        rows.append(dict(common, point=None, case=None, scenario="-", controller="passive (reference)",
+                         type="passive", source="reference", status="stationary", _shown=True,
+                         acc_vs_passive=1.0, acc_wk_vs_passive=1.0, **passive))
+        for p, label, res in designs:
+            m = stationary_metrics(_judged(p, res, plant), road)
+            row = dict(common, point=p.hash, case=p.case, **p.overrides, scenario=p.scenario, controller=p.controller,
+                       type=p.spec.controller_type, coordinates=res.get("coordinates"),
+                       source="fixed" if p.mode == "fixed" else p.mode, status="stationary" if m else "refused",
+                       _shown=m is not None, reason=None if m else "unstable or over the gain cap on this car")
+            if m:
+                row.update(m, acc_vs_passive=m["acc_rms"] / passive["acc_rms"],
+                           acc_wk_vs_passive=m["acc_wk_rms"] / passive["acc_wk_rms"])
+            rows.append(row)
+    return rows
+
+
+def _write_table(results, folder, formats, name, rows, spec):
+    """Table ``name`` in ``formats`` (the report's table writers): key columns, then ``spec``."""
+    from dobtune.report.tables import _WRITERS, _col, key_columns
+
+    if not rows:
+        return []
+    cols = key_columns(results) + [_col(k, unit, tex, numeric=unit is not None or k.startswith("ratio") or "_vs_" in k,
+                                        metric=k not in ("limits", "road"), title=title)
+                                   for k, unit, tex, title in spec]
+    paths = []
+    for fmt in formats:
+        ext, writer = _WRITERS[fmt]
+        paths.append(writer(os.path.join(folder, f"{name}.{ext}"), name, cols, rows, results))
+    return paths
+
+
+def write_benchmark(results, folder, formats, figures=("response",)):
+    """The bound and stationary tables in the table ``formats``, the transmissibility data (json,
+    csv) and figure (when ``figures`` has ``response``); returns (paths, notes for the README)."""
+    paths = write_bound_tables(results, folder, formats)
+    paths += _write_table(results, folder, formats, "stationary", stationary_rows(results), STATIONARY_COLUMNS)
+    notes = []
+    settings = analysis_settings(results.study)
+    if settings["bound"] and not settings["bound_random_roads"]:
+        iso = sorted({p.scenario for p in results.points if p.mode == "tuned"
+                      and ((p.spec.config or {}).get("scenario") or {}).get("road", {}).get("type") == "iso8608"})
+        if iso:
+            notes.append("bound on " + ", ".join(iso) + " (iso8608 roads; analysis.bound_random_roads gives "
+                         "the bound of the seeded realisation)")
+    rpaths, rnotes = write_responses(results, folder, formats, "response" in figures)
+    return paths + rpaths, notes + rnotes
+
+
+__all__ = ["BOUND_DIR", "bound_groups", "bound_rows", "design_transmissibility", "stationary_rows",
+           "stored_gains", "write_benchmark", "write_bound_tables", "write_responses"]

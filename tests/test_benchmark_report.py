@@ -1,0 +1,257 @@
+"""The physical limit and the transmissibility in study runs and reports (study/bounds.py,
+report/benchmark.py), against independent references: `physical_bound` called directly for the
+same car, road and limits; the bound's own lower-bound property against every tuned design; the
+stored bound files (reused on a rerun, recomputed when a limit changes); `transmissibility` of
+the stored gains, and the closed loop typed by hand from docs/design.md section 1
+(conftest.HandLoop) as C (sI - A)^-1 B + D."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from dobtune import cli
+from dobtune.analysis import frequency as fr
+from dobtune.analysis.bound import BoundLimits, physical_bound
+from dobtune.model.design import Gains
+from dobtune.model.road import Bump
+from dobtune.model.vehicle import Vehicle
+from dobtune.report import write_report
+from dobtune.study import load_study
+from dobtune.study import bounds as study_bounds
+from dobtune.study.runner import run_study
+
+CAR = {"name": "paper", "body_mass": 290.0, "wheel_mass": 59.0, "spring_stiffness": 16812.0,
+       "tire_stiffness": 190000.0, "damping": 1000.0}
+# short horizon and a coarse grid: each bound (dt and dt/2) solves in well under a second
+STUDY = """
+name: bench_tiny
+vehicle: {name: paper, body_mass: 290.0, wheel_mass: 59.0, spring_stiffness: 16812.0,
+          tire_stiffness: 190000.0, damping: 1000.0}
+scenarios:
+  - name: bump
+    road: {type: bump, height: 0.05, start: 0.2, duration: 0.25}
+    t_end: 1.0
+    dt: 0.01
+  - name: rough
+    road: {type: iso8608, road_class: C, speed: 20.0, components: 20}
+    t_end: 1.0
+    dt: 0.01
+controllers:
+  - {name: passive, type: passive}
+  - {name: dobc-paper, type: dobc, coordinates: physical}
+  - {name: bs_tuned, type: backstepping, coordinates: physical, tune: {}}
+limits: {travel: 0.08, force: 2500, tire_load: true}
+solver: {starts: 0, max_iter: 30}
+%s
+"""
+
+
+def _run(tmp_path, extra="", name="s.yaml", out="results"):
+    path = tmp_path / name
+    path.write_text(STUDY % extra)
+    manifest = run_study(load_study(str(path)), str(tmp_path / out), progress=False)
+    return manifest, write_report(manifest["dir"])
+
+
+# figures take tens of seconds on a loaded machine: drawn in the slow test only
+TABLES = "outputs: {tables: [csv, json], figures: []}\n"
+
+
+def _rerun(run, tmp_path, extra):
+    """The module's stored results copied and run again with ``extra`` in the study (the
+    analysis block is not part of a point's hash: the points are reused)."""
+    shutil.copytree(run[1]["dir"], tmp_path / "results" / "bench_tiny")
+    return _run(tmp_path, extra)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("bench")
+    manifest, paths = _run(root, TABLES)
+    return root, manifest, paths
+
+
+@pytest.mark.slow
+def test_response_figure_is_drawn(tmp_path):
+    manifest, paths = _run(tmp_path, "analysis: {bound: false}\noutputs: {tables: [markdown], figures: [response]}")
+    names = {os.path.basename(p) for p in paths}
+    assert {"response_bump.png", "response_bump.pdf", "response_rough.png"} <= names
+    assert not any(n.endswith((".json", ".csv")) for n in names)  # the data follow the table formats
+    assert os.path.getsize(os.path.join(manifest["dir"], "report", "response_bump.png")) > 20_000
+
+
+def _json_table(paths, stem):
+    path = next(p for p in paths if os.path.basename(p) == f"{stem}.json")
+    with open(path) as fh:
+        return json.load(fh)
+
+
+def _points(directory):
+    out = {}
+    for name in os.listdir(os.path.join(directory, "points")):
+        with open(os.path.join(directory, "points", name)) as fh:
+            doc = json.load(fh)
+        out[doc["hash"]] = doc
+    return out
+
+
+def test_bound_row_equals_physical_bound_called_directly(run):
+    _, manifest, paths = run
+    rows = _json_table(paths, "bound")["rows"]
+    bound = [r for r in rows if r["controller"] == "bound"]
+    assert len(bound) == 1  # one (scenario, limits): the iso8608 scenario has none by default
+    ref, _ = physical_bound(Vehicle.from_mapping(CAR), Bump(height=0.05, start=0.2, duration=0.25),
+                            BoundLimits(travel=0.08, force=2500.0, tire_contact=True), t_end=1.0, dt=0.01)
+    b = bound[0]
+    for key in ("acc_rms", "acc_rms_half_dt", "force_peak", "susp_travel_peak", "tire_load_rms"):
+        assert b[key] == pytest.approx(ref[key], rel=1e-9), key
+    assert b["bound_converged"] == ref["converged"]
+    assert b["active"] == (", ".join(ref["active"]) or "none")
+    assert b["scenario"] == "bump" and b["status"] == "optimal"
+    assert [e["status"] for e in manifest["bounds"]] == ["optimal"]
+
+
+def test_every_tuned_design_is_at_or_above_the_bound(run):
+    root, manifest, paths = run
+    rows = _json_table(paths, "bound")["rows"]
+    bound = next(r for r in rows if r["controller"] == "bound")
+    designs = [r for r in rows if r["controller"] != "bound"]
+    stored = _points(manifest["dir"])
+    tuned_on_bump = [h for h, d in stored.items() if d["mode"] == "tuned" and d["scenario"] == "bump"]
+    assert sorted(r["point"] for r in designs) == sorted(tuned_on_bump)
+    floor = min(bound["acc_rms"], bound["acc_rms_half_dt"])  # the bound less its discretisation error
+    for r in designs:
+        metrics = stored[r["point"]]["result"]["metrics"]
+        assert r["acc_rms"] == metrics["acc_rms"]
+        assert r["force_peak"] == metrics["force_peak"] and r["tire_load_rms"] == metrics["tire_load_rms"]
+        assert r["acc_rms"] >= floor
+        assert r["ratio_to_bound"] == pytest.approx(r["acc_rms"] / bound["acc_rms"], rel=1e-12)
+    readme = open(paths[-1]).read()
+    assert "bound on rough" in readme and "bound.csv" in readme
+
+
+def test_bound_is_reused_on_a_rerun_and_recomputed_when_a_limit_changes(run, tmp_path, monkeypatch):
+    root, manifest, _ = run
+    shutil.copytree(manifest["dir"], tmp_path / "results" / "bench_tiny")
+    (tmp_path / "s.yaml").write_text(STUDY % "")
+    before = sorted(os.listdir(tmp_path / "results" / "bench_tiny" / "bounds"))
+    calls = []
+    real = study_bounds.compute_bound
+
+    def counting(config, source):
+        calls.append(config["limits"])
+        return real(config, source)
+
+    monkeypatch.setattr(study_bounds, "compute_bound", counting)
+    again = run_study(load_study(str(tmp_path / "s.yaml")), str(tmp_path / "results"), progress=False)
+    assert calls == []
+    assert [e["hash"] for e in again["bounds"]] == [os.path.splitext(f)[0] for f in before]
+    # the same study with another force limit (only its tuned bump point, to keep the test short)
+    bump = {"name": "bump", "t_end": 1.0, "dt": 0.01,
+            "road": {"type": "bump", "height": 0.05, "start": 0.2, "duration": 0.25}}
+    tuned = {"name": "bs_tuned", "type": "backstepping", "coordinates": "physical", "tune": {}}
+    changed = load_study(str(tmp_path / "s.yaml"), overrides=[("limits.force", 2000.0), ("scenarios", [bump]),
+                                                              ("controllers", [tuned])])
+    third = run_study(changed, str(tmp_path / "results"), progress=False)
+    assert calls == [{"travel": 0.08, "force": 2000.0, "tire_load_rms": None, "tire_contact": True}]
+    after = sorted(os.listdir(tmp_path / "results" / "bench_tiny" / "bounds"))
+    assert len(after) == 2 and set(before) < set(after)
+    assert third["bounds"][0]["hash"] != again["bounds"][0]["hash"]
+
+
+def _hand_magnitude(hand_loop, car, evaluation, f, key):
+    e = evaluation
+    K = e.loop.design.gain_matrix(e.gains) if e.controller != "passive" else np.zeros(6)
+    h = hand_loop(car, K, lam=e.gains.lam, observer=e.controller == "dobc")
+    row, rc = h.outputs[key]
+    return np.abs([row @ np.linalg.solve(2j * np.pi * fi * np.eye(h.n) - h.A, h.b) + rc for fi in f])
+
+
+def test_response_data_is_the_transmissibility_of_the_stored_gains(run, hand_loop):
+    _, manifest, paths = run
+    stored = _points(manifest["dir"])
+    car = Vehicle.from_mapping(CAR)
+    for scen in ("bump", "rough"):
+        doc = _json_table(paths, f"response_{scen}")
+        f = np.array(doc["frequency_hz"])
+        assert doc["wheel_hop_hz"] == pytest.approx(np.sqrt(190000.0 / 59.0) / (2 * np.pi), rel=1e-12)
+        designs = {d["point"]: d for d in doc["designs"]}
+        expect = {h for h, d in stored.items() if d["scenario"] == scen and d["status"] in ("simulated", "optimal")}
+        assert set(designs) == expect
+        for h, d in designs.items():
+            point = stored[h]
+            e = fr.judge(point["controller_type"], _gains(point["result"]["gains"]), point["result"]["coordinates"], vehicle=car)
+            ref = fr.transmissibility(e, f)
+            for k in fr.OUTPUTS:
+                np.testing.assert_allclose(d["magnitude"][k], ref.magnitude[k], rtol=1e-12, atol=0, err_msg=k)
+            hand = _hand_magnitude(hand_loop, car, e, f, "acc")
+            np.testing.assert_allclose(d["magnitude"]["acc"], hand, rtol=1e-6)
+    # the CSV holds the same numbers
+    path = next(p for p in paths if os.path.basename(p) == "response_bump.csv")
+    with open(path) as fh:
+        rows = list(csv.reader(ln for ln in fh if not ln.startswith("#")))
+    doc = _json_table(paths, "response_bump")
+    first = doc["designs"][0]
+    body = [r for r in rows[1:] if r[1] == first["point"]]
+    assert [float(r[3]) for r in body] == first["magnitude"]["acc"]
+
+
+def test_switch_off_gives_no_bound_and_no_response_data(run, tmp_path):
+    manifest, paths = _rerun(run, tmp_path, "analysis: {bound: false}\noutputs: {tables: [markdown], figures: []}")
+    names = {os.path.basename(p) for p in paths}
+    assert not any(n.startswith(("bound", "response_")) for n in names)
+    assert "bounds" not in manifest
+    # the earlier run's bound is still stored, but the report shows none
+    assert os.listdir(os.path.join(manifest["dir"], "bounds"))
+
+
+def test_random_road_bound_on_request_and_bad_switch(run, tmp_path, capsys):
+    manifest, paths = _rerun(run, tmp_path, "analysis: {bound_random_roads: true}\n" + TABLES)
+    rows = _json_table(paths, "bound")["rows"]
+    assert sorted(r["scenario"] for r in rows if r["controller"] == "bound") == ["bump", "rough"]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(STUDY % "analysis: {bound: maybe}")
+    assert cli.main(["validate", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "analysis.bound" in err and "maybe" in err
+
+
+def test_stationary_table_is_the_psd_rms_of_the_stored_gains_on_the_random_road(run):
+    """Every design (bump-tuned too) on the iso8608 road: frequency.stationary_rms of the stored
+    gains (itself held against a 60 s simulation in test_frequency), passive first."""
+    from dobtune.model.road import ISO8608
+
+    _, manifest, paths = run
+    rows = _json_table(paths, "stationary")["rows"]
+    stored = _points(manifest["dir"])
+    car = Vehicle.from_mapping(CAR)
+    road = ISO8608("C", 20.0, components=20)
+    passive = fr.stationary_rms(fr.LinearModel.of(*_loop_gains(fr.judge("passive", vehicle=car))), road)
+    assert rows[0]["controller"] == "passive (reference)" and rows[0]["road"] == "rough"
+    for k, v in passive.items():
+        assert rows[0][k] == pytest.approx(v, rel=1e-12)
+    shown = {h for h, d in stored.items() if d["status"] in ("simulated", "optimal")}
+    assert {r["point"] for r in rows[1:]} == shown  # the bump designs are on the random road too
+    for r in rows[1:]:
+        point = stored[r["point"]]
+        e = fr.judge(point["controller_type"], _gains(point["result"]["gains"]), point["result"]["coordinates"],
+                     vehicle=car)
+        ref = fr.stationary_rms(fr.LinearModel.of(*_loop_gains(e)), road)
+        for k, v in ref.items():
+            assert r[k] == pytest.approx(v, rel=1e-12), k
+        assert r["acc_wk_vs_passive"] == pytest.approx(ref["acc_wk_rms"] / passive["acc_wk_rms"], rel=1e-12)
+
+
+def _loop_gains(e):
+    return e.loop, e.gains
+
+
+def _gains(g):
+    return Gains(tuple(g["c"]) if g["c"] else Gains().c,
+                 tuple(g["lambda"]) if g.get("lambda") else Gains().lam,
+                 tuple(float(x) for x in g["epsilon"]) if g.get("epsilon") else Gains().eps)
