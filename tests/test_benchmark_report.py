@@ -44,6 +44,7 @@ scenarios:
 controllers:
   - {name: passive, type: passive}
   - {name: dobc-paper, type: dobc, coordinates: physical}
+  - {name: sky, type: skyhook, gains: {c_sky: 2000.0}}
   - {name: bs_tuned, type: backstepping, coordinates: physical, tune: {}}
 limits: {travel: 0.08, force: 2500, tire_load: true}
 solver: {starts: 0, max_iter: 30}
@@ -185,12 +186,22 @@ def test_response_data_is_the_transmissibility_of_the_stored_gains(run, hand_loo
         assert set(designs) == expect
         for h, d in designs.items():
             point = stored[h]
-            e = fr.judge(point["controller_type"], _gains(point["result"]["gains"]), point["result"]["coordinates"], vehicle=car)
+            e = _judge(point, car)
             ref = fr.transmissibility(e, f)
             for k in fr.OUTPUTS:
                 np.testing.assert_allclose(d["magnitude"][k], ref.magnitude[k], rtol=1e-12, atol=0, err_msg=k)
-            hand = _hand_magnitude(hand_loop, car, e, f, "acc")
-            np.testing.assert_allclose(d["magnitude"]["acc"], hand, rtol=1e-6)
+            if point["controller_type"] != "skyhook":  # hand-typed: the paper's laws and passive
+                hand = _hand_magnitude(hand_loop, car, e, f, "acc")
+                np.testing.assert_allclose(d["magnitude"]["acc"], hand, rtol=1e-6)
+            else:  # u = -c_sky xs': body acceleration typed from the two mass equations
+                w = 2j * np.pi * f
+                Mb, Mus, Ka, Ca, Kt, c = 290.0, 59.0, 16812.0, 1000.0, 190000.0, 2000.0
+                # the force acts on the body and, reversed, on the wheel:
+                # [Mb s^2 + (Ca + c) s + Ka, -(Ca s + Ka); -((Ca + c) s + Ka), Mus s^2 + Ca s + Ka + Kt] [xs; xw] = [0; Kt r]
+                a11, a12 = Mb * w**2 + (Ca + c) * w + Ka, -(Ca * w + Ka)
+                a21, a22 = -((Ca + c) * w + Ka), Mus * w**2 + Ca * w + Ka + Kt
+                xs = -a12 * Kt / (a11 * a22 - a12 * a21)
+                np.testing.assert_allclose(d["magnitude"]["acc"], np.abs(w**2 * xs), rtol=1e-6)
     # the CSV holds the same numbers
     path = next(p for p in paths if os.path.basename(p) == "response_bump.csv")
     with open(path) as fh:
@@ -239,19 +250,30 @@ def test_stationary_table_is_the_psd_rms_of_the_stored_gains_on_the_random_road(
     assert {r["point"] for r in rows[1:]} == shown  # the bump designs are on the random road too
     for r in rows[1:]:
         point = stored[r["point"]]
-        e = fr.judge(point["controller_type"], _gains(point["result"]["gains"]), point["result"]["coordinates"],
-                     vehicle=car)
+        e = _judge(point, car)
         ref = fr.stationary_rms(fr.LinearModel.of(*_loop_gains(e)), road)
         for k, v in ref.items():
             assert r[k] == pytest.approx(v, rel=1e-12), k
         assert r["acc_wk_vs_passive"] == pytest.approx(ref["acc_wk_rms"] / passive["acc_wk_rms"], rel=1e-12)
 
 
+def _judge(point, car):
+    """A stored design judged directly from its point file (no report code)."""
+    kind = point["controller_type"]
+    return fr.judge(kind, _gains(point["result"]["gains"], kind), point["result"]["coordinates"] or "physical",
+                    vehicle=car)
+
+
 def _loop_gains(e):
     return e.loop, e.gains
 
 
-def _gains(g):
+def _gains(g, controller=None):
+    from dobtune.model.design import CONTROLLERS
+
+    family = CONTROLLERS.get(controller)
+    if family is not None and not family.recursion and any(k in g for k in family.names):
+        return family.gains_from_mapping({k: g[k] for k in family.names if k in g})
     return Gains(tuple(g["c"]) if g["c"] else Gains().c,
                  tuple(g["lambda"]) if g.get("lambda") else Gains().lam,
                  tuple(float(x) for x in g["epsilon"]) if g.get("epsilon") else Gains().eps)

@@ -119,12 +119,19 @@ def write_bound_tables(results, folder, formats):
 # Transmissibility of the stored designs
 # ---------------------------------------------------------------------------------------------
 
-def stored_gains(result):
-    """The :class:`~dobtune.model.design.Gains` of a stored design (its ``gains`` block; groups the
-    controller does not use, stored as None, take the published values)."""
-    from dobtune.model.design import Gains
+def stored_gains(result, controller):
+    """The gains of a stored design (its ``gains`` block): a baseline family's
+    :class:`~dobtune.model.design.FamilyGains` from its named values; else the recursion's
+    :class:`~dobtune.model.design.Gains` (groups the controller does not use, stored as None,
+    take the published values)."""
+    from dobtune.model.design import CONTROLLERS, Gains
 
     g = result.get("gains") or {}
+    family = CONTROLLERS[controller]
+    if not family.recursion:
+        named = {k: float(v) for k, v in g.items() if k in family.names and v is not None}
+        if named:
+            return family.gains_from_mapping(named)
 
     def vals(key, default):
         v = g.get(key)
@@ -270,7 +277,7 @@ def _judged(point, result, plant):
 
     cfg = point.spec.config
     ctrl = cfg["controller"]
-    return judge(ctrl["type"], stored_gains(result), result.get("coordinates") or "physical",
+    return judge(ctrl["type"], stored_gains(result, ctrl["type"]), result.get("coordinates") or "physical",
                  observer=ctrl.get("observer") or "nominal", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
                  omega=ctrl.get("omega"), plant=plant)
 

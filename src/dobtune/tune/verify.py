@@ -35,7 +35,7 @@ def achieved(problem, loop, gains, scenario, traj, norm):
         tl_rms = _stationary_values(problem, loop, gains, scenario)["tire_load_rms"]
     else:
         tl_rms = compute_metrics(traj)["tire_load_rms"]
-    return {"decay_rate": decay_rate(loop, gains.vector(), car_vector(scenario.vehicle)),
+    return {"decay_rate": decay_rate(loop, loop.design.loop_vector(gains), car_vector(scenario.vehicle)),
             "tire_load_rms": tl_rms, "tire_load_min": tl_min, "contact_margin": (tl_min + static) / static,
             "end_state": end_state(traj, scenario.vehicle, norm["_end_scales"])}
 
