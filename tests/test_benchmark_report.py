@@ -277,3 +277,19 @@ def _gains(g, controller=None):
     return Gains(tuple(g["c"]) if g["c"] else Gains().c,
                  tuple(g["lambda"]) if g.get("lambda") else Gains().lam,
                  tuple(float(x) for x in g["epsilon"]) if g.get("epsilon") else Gains().eps)
+
+
+def test_a_tuned_passive_car_hashes_its_limits_and_solver(tmp_path):
+    """passive is tunable (spring and damper): its tuned points depend on the limits, objective
+    and solver like any tuned point (an untuned passive car still does not)."""
+    path = tmp_path / "p.yaml"
+    path.write_text(STUDY % "")
+    points = {}
+    for rms in (None, 500.0):
+        st = load_study(str(path), overrides=[("limits.tire_load_rms", rms),
+                                              ("controllers", [{"name": "p", "type": "passive", "tune": {}},
+                                                               {"name": "q", "type": "passive"}])])
+        points[rms] = {p.controller["name"]: p for p in st.points() if p.scenario["name"] == "bump"}
+    assert points[None]["p"].hash != points[500.0]["p"].hash
+    assert points[500.0]["p"].config["limits"]["tire_load_rms"] == 500.0
+    assert points[None]["q"].hash == points[500.0]["q"].hash

@@ -114,7 +114,7 @@ class Point:
         if tuned_over is not None:
             self.config["scenario"] = None
             self.config["scenarios"] = {"tuned_over": tuned_over, "evaluated_on": evaluated_on}
-        if controller["type"] == "passive" or controller.get("tune") is None:
+        if controller.get("tune") is None:
             # settings that cannot change a simulated (untuned) point do not enter its hash
             self.config = {k: v for k, v in self.config.items() if k not in ("objective", "solver")}
             self.config["solver"] = {k: doc["solver"][k] for k in ("reltol", "abstol")}
