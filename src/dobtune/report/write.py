@@ -7,6 +7,7 @@ import hashlib
 import json
 import os
 
+from dobtune.report.benchmark import write_benchmark
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -26,7 +27,10 @@ _DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
              ("disturbance_", "road disturbance and observer estimates (paper Fig. 3)"),
              ("force_", "actuator force (paper Fig. 4)"),
              ("sweep_", "objective and constraint margins against the swept keys"),
-             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked")]
+             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked"),
+             ("bound_", "each tuned design beside the physical limit under the same limits"),
+             ("stationary_", "every design's exact stationary RMS values on the study's random roads"),
+             ("response_", "transmissibility from road height of every design on the scenario's car")]
 
 
 def _describe(name):
@@ -189,6 +193,8 @@ def write_report(directory, progress=None, results=None, settings=None):
     paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
     progress("writing figures", 1, 2)
     paths += _figures(results, folder, figures, progress) if results.points else []
+    bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
+    paths += bench
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
-    return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths))]
+    return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths) + notes)]
