@@ -7,7 +7,7 @@ import sys
 
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
-from dobtune.cli.options import (EXIT_INPUT, _count, _design_options, _Parser, _positive, _size_options,
+from dobtune.cli.options import (EXIT_INPUT, _count, _design_options, _figure_options, _Parser, _positive, _size_options,
                                  add_sim_options, from_field)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
@@ -139,6 +139,7 @@ def build_parser():
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")
     rp.add_argument("dir")
+    _figure_options(rp)
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

@@ -309,3 +309,44 @@ def _size_options(parser):
                         help=f"refuse a study with more points ({MAX_POINTS})")
     parser.add_argument("--max-samples", type=_count("--max-samples", 1), default=MAX_SAMPLES,
                         help=f"refuse a scenario with more output samples per signal ({MAX_SAMPLES})")
+
+
+def _window(text):
+    """--window: auto, or T0,T1 in seconds (0 <= T0 < T1)."""
+    if text == "auto":
+        return text
+    try:
+        t0, t1 = (float(x) for x in text.split(","))
+    except ValueError:
+        t0 = t1 = None
+    if t0 is None or not (math.isfinite(t0) and math.isfinite(t1) and 0 <= t0 < t1):
+        raise argparse.ArgumentTypeError(f"expected auto or T0,T1 (s, 0 <= T0 < T1); found {text!r}")
+    return [t0, t1]
+
+
+def _formats(text):
+    """--formats: a comma-separated list of the figure formats."""
+    from dobtune.study.schema import FIGURE_FORMATS
+
+    out = [x.strip() for x in text.split(",")]
+    if not out or any(x not in FIGURE_FORMATS for x in out):
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {', '.join(FIGURE_FORMATS)}; "
+                                         f"found {text!r}")
+    return out
+
+
+def _figure_options(parser):
+    """Options of `dobtune report` over the study's report.figures (none given: the study's)."""
+    parser.add_argument("--figure-size", choices=("one", "two"), default=None,
+                        help="figure width: one column (3.5 in) or two (7.2 in)")
+    parser.add_argument("--window", type=_window, default=None, metavar="auto|T0,T1",
+                        help="time axis of the time histories (auto: follows the road's events)")
+    parser.add_argument("--formats", type=_formats, default=None, metavar="png,pdf,svg",
+                        help="figure file formats")
+    parser.add_argument("--footer", action=argparse.BooleanOptionalAction, default=None,
+                        help="print the provenance line under each figure")
+
+
+def figure_overrides(args):
+    """report.figures keys given on the command line (for FigureSettings.of)."""
+    return {"size": args.figure_size, "window": args.window, "formats": args.formats, "footer": args.footer}

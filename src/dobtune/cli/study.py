@@ -6,7 +6,7 @@ import os
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing, core_names,
-                                 _writable_folder)
+                                 _writable_folder, figure_overrides)
 from dobtune.errors import InputError
 
 
@@ -76,16 +76,17 @@ def cmd_run(args):
     return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
 
 
-def _report(directory):
+def _report(directory, figures=None):
     """Write the report of ``directory``; every missing or unreadable point file is named on
-    stderr (one line each). True when every point of the manifest was read."""
+    stderr (one line each). True when every point of the manifest was read. ``figures``:
+    report.figures keys over the study's (:func:`dobtune.cli.options.figure_overrides`)."""
     from dobtune.report import ReportProgress, load_results, write_report
 
     progress = ReportProgress(sys.stderr)
     results = load_results(directory, progress)
     for problem in results.unreadable:
         print(f"dobtune: warning: {problem}", file=sys.stderr)
-    paths = write_report(directory, progress, results)
+    paths = write_report(directory, progress, results, figures=figures)
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "
@@ -98,7 +99,7 @@ def cmd_report(args):
         raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
                          found="no manifest.json")
     _writable_folder("DIR", os.path.join(args.dir, "report"))
-    return EXIT_OK if _report(args.dir) else EXIT_INCOMPLETE
+    return EXIT_OK if _report(args.dir, figure_overrides(args)) else EXIT_INCOMPLETE
 
 
 def cmd_schema(args):

@@ -10,7 +10,10 @@ into the colour/linestyle cycle, so one controller keeps its look across the fig
 """
 from __future__ import annotations
 
+import functools
 import os
+import textwrap
+from dataclasses import dataclass
 
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -18,11 +21,45 @@ from matplotlib.lines import Line2D
 from dobtune._files import temporary_beside
 
 # Figures are matplotlib.figure.Figure objects saved through their own canvas (Agg for PNG, the
-# PDF backend for PDF): no pyplot, no global figure state and no backend choice at import.
+# PDF backend for PDF): no pyplot, no global figure state and no backend choice at import. Every
+# figure is built and saved inside :func:`journal_rc` (a local rc context), so the journal
+# settings (TrueType fonts in the PDF, font sizes) never leak into the caller's matplotlib.
 
 _STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
-_COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"]
+# Okabe-Ito colours (distinct for colour-blind readers and in grey), black kept for the passive car
+_COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442"]
 _MARKERS = ["o", "s", "^", "D", "v", "P"]
+#: figure widths, inches: one column and two columns of a two-column journal page
+WIDTHS = {"one": 3.5, "two": 7.2}
+#: the formats a figure can be written in
+FORMATS = ("png", "pdf", "svg")
+_RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "svg.fonttype": "none", "font.size": 8,
+       "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
+       "legend.fontsize": 7, "figure.titlesize": 9, "lines.linewidth": 1.2, "axes.linewidth": 0.6,
+       "grid.linewidth": 0.4, "xtick.major.width": 0.6, "ytick.major.width": 0.6, "savefig.dpi": 300}
+
+
+@dataclass(frozen=True)
+class Look:
+    """How a figure is laid out and written: ``size`` one | two (column widths, :data:`WIDTHS`),
+    ``formats`` (of :data:`FORMATS`) and whether the provenance ``footer`` is printed (it is always
+    stored in the files' metadata)."""
+
+    size: str = "two"
+    formats: tuple = ("png", "pdf")
+    footer: bool = False
+
+    @property
+    def width(self):
+        return WIDTHS[self.size]
+
+
+def journal_rc():
+    """The rc context every figure is built and saved in: TrueType (Type 42) fonts embedded in
+    PDF and PostScript, text kept as text in SVG, font sizes readable at a column's width."""
+    import matplotlib
+
+    return matplotlib.rc_context(_RC)
 
 
 def _style(i):
@@ -44,15 +81,48 @@ def line_style(color, dash=None):
     """
     d = color if dash is None else dash
     return {"color": _COLORS[color % len(_COLORS)], "linestyle": _STYLES[d % len(_STYLES)],
-            "marker": _MARKERS[d % len(_MARKERS)], "linewidth": 1.4, "markersize": 5}
+            "marker": _MARKERS[d % len(_MARKERS)], "linewidth": 1.2, "markersize": 4}
+
+
+def style_map(designs, reference=()):
+    """One look per design, fixed for every figure of a report.
+
+    Parameters
+    ----------
+    designs : list of hashable
+        The report's designs in order (each gets the next colour, line style and marker).
+    reference : collection
+        Designs drawn in black, solid (e.g. the passive car).
+
+    Returns
+    -------
+    dict
+        design -> ``Axes.plot`` keywords (``color``, ``linestyle``, ``marker``, ``linewidth``).
+    """
+    out, k = {}, 0
+    for d in dict.fromkeys(designs):
+        if d in reference:
+            out[d] = {"color": "black", "linestyle": "-", "marker": "P", "linewidth": 1.0}
+        else:
+            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": _STYLES[k % len(_STYLES)],
+                      "marker": _MARKERS[k % len(_MARKERS)], "linewidth": 1.2}
+            k += 1
+    return out
+
+
+def _line(style):
+    """``style`` (a style index or ``Axes.plot`` keywords) as keywords for a time trace."""
+    st = _style(style) if isinstance(style, int) else dict(style)
+    st.pop("marker", None)
+    return st
 
 
 def _runs(runs):
-    """Normalise runs to (label, trajectory, style index)."""
+    """Normalise runs to (label, trajectory, style keywords)."""
     out = []
     for i, run in enumerate(runs):
         label, tr = run[0], run[1]
-        out.append((label, tr, run[2] if len(run) > 2 else i))
+        out.append((label, tr, _line(run[2] if len(run) > 2 else i)))
     return out
 
 
@@ -61,25 +131,37 @@ def _metadata(note, ext):
         return None
     if ext == "png":
         return {"Title": note.split("\n")[0], "Description": note, "Software": "dobtune"}
+    if ext == "svg":
+        return {"Title": note.split("\n")[0], "Description": note}
     return {"Title": note.split("\n")[0], "Subject": note, "Creator": "dobtune"}
 
 
-def _save(fig, directory, stem, note=None):
-    """Write ``stem.png`` and ``stem.pdf`` atomically (temporary name in the folder, rename).
+def _save(fig, directory, stem, note=None, look=None, remark=None):
+    """Write ``stem.<format>`` for each of the look's formats atomically (temporary name in the
+    folder, rename); must be called inside :func:`journal_rc`.
 
-    ``note`` (provenance) is printed under the axes and stored in the files' metadata.
+    ``note`` (provenance) is stored in the files' metadata and printed under the axes when the
+    look has a footer; ``remark`` (e.g. designs left out, and why) is always printed.
     """
+    look = look or Look(footer=True)
     os.makedirs(directory, exist_ok=True)
-    if note:
-        fig.text(0.01, -0.01, note, fontsize=6.5, color="0.35", ha="left", va="top")
+    # wrapped to the figure's width (6 pt text, about 0.5 em a character)
+    chars = max(40, int(fig.get_figwidth() * 72 / 3.1))
+    text = "\n".join(textwrap.fill(line, chars) for t in (remark, note if look.footer else None) if t
+                     for line in t.split("\n"))
+    if text:  # under the figure (and its legend row), a few points below
+        from matplotlib.transforms import ScaledTranslation
+
+        fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top",
+                 transform=fig.transFigure + ScaledTranslation(0, -6 / 72, fig.dpi_scale_trans))
     paths = []
     try:
-        for ext in ("png", "pdf"):
+        for ext in look.formats:
             path = os.path.join(directory, f"{stem}.{ext}")
             fd, tmp = temporary_beside(path)
             os.close(fd)
             try:
-                fig.savefig(tmp, dpi=150, bbox_inches="tight", format=ext,
+                fig.savefig(tmp, bbox_inches="tight", pad_inches=0.02, format=ext,
                             metadata=_metadata(note, ext))
                 os.replace(tmp, path)
             except BaseException:
@@ -92,151 +174,237 @@ def _save(fig, directory, stem, note=None):
     return paths
 
 
-def _subplots(*grid, figsize=None, **kw):
+def _subplots(*grid, figsize=None, layout=None, **kw):
     """(figure, axes) as ``pyplot.subplots`` gives them, without pyplot's global state."""
-    fig = Figure(figsize=figsize)
+    fig = Figure(figsize=figsize, layout=layout)
     return fig, fig.subplots(*grid, **kw)
 
 
-def plot_responses(runs, directory, stem="responses", title="Bump response", note=None):
-    """Fig. 2: body acceleration, body travel, suspension travel, wheel travel (2x2).
+def _grid(n, look, max_cols, row_height, **kw):
+    """(figure, axes) of ``n`` panels at the look's width: stacked in one column, else up to
+    ``max_cols`` a row; ``row_height`` (one column, more columns) in inches, plus a legend row."""
+    ncol = 1 if look.size == "one" or n == 1 else min(n, max_cols)
+    nrow = -(-n // ncol)
+    height = row_height[0 if ncol == 1 else 1] * nrow + 0.5
+    fig, axes = _subplots(nrow, ncol, figsize=(look.width, height), layout="constrained", squeeze=False, **kw)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    return fig, axes
+
+
+def _legend_entries(axes):
+    """{label: handle} over the axes, each label once, in drawing order."""
+    labels = {}
+    for ax in axes:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            labels.setdefault(lab, h)
+    return labels
+
+
+def _legend_row(fig, handles, labels, width):
+    """The legend in a row of its own under the panels (never over the data), in as many
+    columns as fit the figure's width (entries estimated at 0.55 em a character, 7 pt)."""
+    entry = max([len(lab) for lab in labels] or [1]) * 0.55 * 7 / 72 + 0.55  # inches
+    ncol = max(1, min(len(labels), int(width / entry)))
+    return fig.legend(handles, labels, loc="outside lower center", ncol=ncol, frameon=False,
+                      handlelength=2.6, columnspacing=1.2)
+
+
+def _limit_lines(ax, values, unit):
+    """Dashed grey lines at +-value for each limit value (symmetric limits on |signal|)."""
+    for v in values:
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * v, color="0.35", linestyle=(0, (4, 2)), linewidth=0.8, zorder=1.5,
+                       label=f"limit $\\pm${v:g} {unit}")
+
+
+def _windowed(tr, window):
+    """Index slice of ``tr.time`` covering ``window`` (one sample either side), or all."""
+    import numpy as np
+
+    if window is None:
+        return slice(None)
+    t = np.asarray(tr.time)
+    i0 = max(int(np.searchsorted(t, window[0], side="right")) - 1, 0)
+    i1 = min(int(np.searchsorted(t, window[1], side="left")) + 1, len(t))
+    return slice(i0, i1)
+
+
+#: time-history panels: key -> (y label, unit of its limit, short y label for one column)
+TIME_PANELS = {
+    "road": ("road $r$ [m]", "m", "$r$ [m]"),
+    "acc": ("body acc. $\\ddot x_s$ [m/s$^2$]", "m/s$^2$", "$\\ddot x_s$ [m/s$^2$]"),
+    "acc_wk": ("$W_k$-weighted acc. [m/s$^2$]", "m/s$^2$", "$a_\\mathrm{w}$ [m/s$^2$]"),
+    "body": ("body travel $x_s$ [m]", "m", "$x_s$ [m]"),
+    "travel": ("susp. travel $x_s - x_w$ [m]", "m", "$x_s - x_w$ [m]"),
+    "wheel": ("wheel travel $x_w$ [m]", "m", "$x_w$ [m]"),
+    "tire_load": ("dyn. tire load [N]", "N", "$F_t$ [N]"),
+    "force": ("control force $u$ [N]", "N", "$u$ [N]"),
+    "err1": ("$d_1 - \\hat d_1$ [m]", "m", "$d_1 - \\hat d_1$ [m]"),
+    "err2": ("$d_2 - \\hat d_2$ [m]", "m", "$d_2 - \\hat d_2$ [m]"),
+}
+
+
+def _title(fig, title, width):
+    """The figure title, wrapped to the figure's width (9 pt, about 0.55 em a character)."""
+    if title:
+        fig.suptitle(textwrap.fill(title, max(30, int(width * 72 / (9 * 0.55)))))
+
+
+def _signal(tr, key):
+    """A drawable time trace: a stored signal, the road, or an observer estimation error d_j - d_hat_j
+    (d1 = d2 = r, DESIGN.md section 1)."""
+    import numpy as np
+
+    if key == "road":
+        return np.asarray(tr.road)
+    if key in ("err1", "err2"):
+        return np.asarray(tr.road) - np.asarray(tr.signals[f"dhat{key[-1]}"])
+    return np.asarray(tr.signals[key])
+
+
+def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, window=None,
+              limits=None, remark=None):
+    """Time histories: one panel per key of ``panels`` (:data:`TIME_PANELS`), one line per run,
+    the legend in a row of its own, limit lines where given.
 
     Parameters
     ----------
-    runs : list of (label, Trajectory) or (label, Trajectory, style index)
-    directory : str
-        Written as ``stem.png`` and ``stem.pdf``.
-    title : str
+    runs : list of (label, Trajectory) or (label, Trajectory, style)
+        ``style``: an index into the colour/line style cycle, or ``Axes.plot`` keywords (from
+        :func:`style_map`).
+    panels : list of str
+    directory, stem : str
+        Written as ``stem.<format>`` for each format of ``look``.
+    title : str, optional
     note : str, optional
-        Provenance text printed under the figure and stored in its metadata.
+        Provenance, stored in the metadata (and printed when ``look.footer``).
+    look : Look, optional
+    window : (t0, t1), optional
+        The time axis range, s (default: the whole horizon).
+    limits : dict, optional
+        panel key -> list of limit values drawn at +-value.
+    remark : str, optional
+        A note line always printed under the figure (e.g. which design is not drawn and why).
 
     Returns
     -------
     list of str
         The written paths.
     """
-    fig, axes = _subplots(2, 2, figsize=(10, 7), sharex=True)
-    panels = [("acc", "body acceleration $\\ddot x_s$ [m/s$^2$]"), ("body", "body travel $x_s$ [m]"),
-              ("travel", "suspension travel $x_s - x_w$ [m]"), ("wheel", "wheel travel $x_w$ [m]")]
-    for ax, (key, ylabel) in zip(axes.flat, panels):
-        for label, tr, k in _runs(runs):
-            ax.plot(tr.time, tr.signals[key], label=label, **_style(k))
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
-        ax.set_xlabel("time t [s]")
-    axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, directory, stem, note)
-
-
-def plot_estimates(runs, directory, stem="disturbance", title="Disturbance and its estimates", note=None):
-    """Fig. 3: road disturbance d1 = d2 = r and the estimates of the observer-based designs.
-
-    One panel per channel (d_hat1 above, d_hat2 below), the road drawn in both.
-
-    Parameters
-    ----------
-    runs : list of (label, Trajectory) or (label, Trajectory, style index)
-        Observer-based designs only (their ``dhat1`` and ``dhat2`` signals are drawn).
-    directory, stem, title, note
-        As in :func:`plot_responses`.
-
-    Returns
-    -------
-    list of str
-    """
+    look = look or Look(footer=True)
     runs = _runs(runs)
-    fig, axes = _subplots(2, 1, figsize=(8, 6), sharex=True)
-    for j, ax in zip((1, 2), axes):
-        if runs:
-            tr0 = runs[0][1]
-            ax.plot(tr0.time, tr0.road, color="black", linewidth=2.4, alpha=0.35,
-                    label=f"road $d_{j} = r$")
-        for label, tr, k in runs:
-            ax.plot(tr.time, tr.signals[f"dhat{j}"], label=f"$\\hat d_{j}$, {label}", **_style(k))
-        ax.set_ylabel(f"$d_{j}$ and $\\hat d_{j}$ [m]")
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-    axes[-1].set_xlabel("time t [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, directory, stem, note)
+    limits = limits or {}
+    with journal_rc():
+        fig, axes = _grid(len(panels), look, 2, (1.15, 1.55), sharex=True)
+        ncol = axes.shape[1]
+        for ax, key in zip(axes.flat, panels):
+            for label, tr, st in runs:
+                sl = _windowed(tr, window)
+                ax.plot(tr.time[sl], _signal(tr, key)[sl], label=label, **st)
+            if limits.get(key):
+                _limit_lines(ax, limits[key], TIME_PANELS[key][1])
+            ax.set_ylabel(TIME_PANELS[key][2 if ncol == 1 else 0])
+            ax.grid(True, alpha=0.3)
+            if window is not None:
+                ax.set_xlim(*window)
+        fig.align_ylabels(axes[:, 0])
+        for ax in axes[-1]:
+            ax.set_xlabel("time $t$ [s]")
+        if ncol == 2 and len(panels) % 2:
+            axes[-2, 1].set_xlabel("time $t$ [s]")
+            axes[-2, 1].xaxis.set_tick_params(labelbottom=True)
+        labels = _legend_entries(axes.flat[:len(panels)])
+        _legend_row(fig, list(labels.values()), list(labels), look.width)
+        _title(fig, title, look.width)
+        return _save(fig, directory, stem, note, look, remark)
 
 
-def plot_force(runs, directory, stem="force", title="Actuator force", note=None):
-    """Fig. 4: the actuator force u of each controller.
+def plot_responses(runs, directory, stem="responses", title="Bump response", note=None, **kw):
+    """Fig. 2: body acceleration, body travel, suspension travel, wheel travel (keywords as
+    :func:`plot_time`, ``panels`` to choose others)."""
+    panels = kw.pop("panels", None) or ["acc", "body", "travel", "wheel"]
+    return plot_time(runs, panels, directory, stem, title, note, **kw)
 
-    Parameters
-    ----------
-    runs : list of (label, Trajectory) or (label, Trajectory, style index)
-    directory, stem, title, note
-        As in :func:`plot_responses`.
 
-    Returns
-    -------
-    list of str
-    """
-    fig, ax = _subplots(figsize=(8, 4))
-    for label, tr, k in _runs(runs):
-        ax.plot(tr.time, tr.signals["force"], label=label, **_style(k))
-    ax.set_xlabel("time t [s]")
-    ax.set_ylabel("control force u [N]")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, directory, stem, note)
+def plot_estimates(runs, directory, stem="disturbance", title="Observer estimation errors", note=None, **kw):
+    """Fig. 3, as estimation errors: d_j - d_hat_j of the observer-based designs (d1 = d2 = r),
+    one panel per channel (keywords as :func:`plot_time`)."""
+    return plot_time(runs, ["err1", "err2"], directory, stem, title, note, **kw)
+
+
+def plot_force(runs, directory, stem="force", title="Actuator force", note=None, **kw):
+    """Fig. 4: the actuator force u of each controller (keywords as :func:`plot_time`)."""
+    return plot_time(runs, ["force"], directory, stem, title, note, **kw)
 
 
 def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", note=None,
-               categories=None):
-    """Quantities against a swept value: one panel per quantity, one line per series.
+               categories=None, look=None, ticks=None, remark=None):
+    """Quantities against a swept value: one panel per quantity, one line per series, ticks at
+    the swept values, the legend in a row of its own.
 
     Parameters
     ----------
     lines : list of dict
         Each with ``label``, ``x`` (sequence), ``y`` ({panel key: sequence, NaN for gaps}),
-        ``style`` (``Axes.plot`` keywords, e.g. from :func:`line_style`) and optionally
-        ``flag`` (sequence of bool: points drawn with a red cross, e.g. infeasible designs).
+        ``style`` (``Axes.plot`` keywords, e.g. from :func:`style_map`) and optionally
+        ``flag`` (sequence of bool: points drawn with a red cross, e.g. infeasible designs) and
+        ``constant`` (collection of panel keys where the series is one value for every x: drawn
+        as a horizontal reference line without markers) and ``panels`` (the panel keys it is
+        drawn in; default all).
     panels : list of (key, ylabel, reference)
         ``reference`` is a y value drawn as a dashed horizontal line (e.g. 0 for margins), or None.
     xlabel : str
     categories : list of str, optional
         Tick labels when x holds category indices.
-    directory, stem, title, note
-        As in :func:`plot_responses`.
+    ticks : sequence of float, optional
+        The swept values (ticks are put there; default: every x of the lines).
+    directory, stem, title, note, look, remark
+        As in :func:`plot_time`.
 
     Returns
     -------
     list of str
     """
-    fig, axes = _subplots(1, len(panels), figsize=(4.6 * len(panels), 4.2), squeeze=False)
-    flagged = False
-    for ax, (key, ylabel, ref) in zip(axes[0], panels):
-        for ln in lines:
-            ax.plot(ln["x"], ln["y"][key], label=ln["label"], **ln["style"])
-            for x, y, f in zip(ln["x"], ln["y"][key], ln.get("flag") or ()):
-                if f and y == y:
-                    ax.plot([x], [y], "x", color="red", markersize=9, mew=2)
-                    flagged = True
-        if ref is not None:
-            ax.axhline(ref, color="black", linewidth=0.8, linestyle="--", alpha=0.6)
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        if categories:
-            ax.set_xticks(range(len(categories)))
-            ax.set_xticklabels(categories, rotation=30, ha="right", fontsize=7)
-    handles, labels = axes[0][0].get_legend_handles_labels()
-    if flagged:
-        handles.append(Line2D([], [], marker="x", color="red", linestyle="none", mew=2))
-        labels.append("infeasible (limits not met)")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8, frameon=False)
-    return _save(fig, directory, stem, note)
+    look = look or Look(footer=True)
+    with journal_rc():
+        n = len(panels)
+        fig, axes = _grid(n, look, 3, (1.6, 2.1))
+        flagged = False
+        xs = sorted({x for ln in lines for x in ln["x"]}) if ticks is None else list(ticks)
+        for ax, (key, ylabel, ref) in zip(axes.flat, panels):
+            for ln in lines:
+                if key not in ln.get("panels", (key,)):
+                    continue
+                if key in (ln.get("constant") or ()):
+                    st = {k: v for k, v in ln["style"].items() if k not in ("marker", "markersize")}
+                    y0 = next((y for y in ln["y"][key] if y == y), None)
+                    if y0 is not None:
+                        ax.axhline(y0, label=ln["label"], **dict(st, linewidth=0.9))
+                    continue
+                ax.plot(ln["x"], ln["y"][key], label=ln["label"], **dict(ln["style"], markersize=4))
+                for x, y, f in zip(ln["x"], ln["y"][key], ln.get("flag") or ()):
+                    if f and y == y:
+                        ax.plot([x], [y], "x", color="red", markersize=7, mew=1.5, zorder=4)
+                        flagged = True
+            if ref is not None:
+                ax.axhline(ref, color="0.35", linewidth=0.7, linestyle=(0, (4, 2)))
+            ax.set_xlabel(xlabel)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, alpha=0.3)
+            if categories:
+                ax.set_xticks(range(len(categories)))
+                ax.set_xticklabels(categories, rotation=30, ha="right")
+            else:
+                ax.set_xticks(xs)
+                ax.set_xticklabels([f"{x:g}" for x in xs])
+        labels = _legend_entries(axes.flat[:n])
+        if flagged:
+            labels["infeasible (limits not met)"] = Line2D([], [], marker="x", color="red",
+                                                           linestyle="none", mew=1.5)
+        _legend_row(fig, list(labels.values()), list(labels), look.width)
+        _title(fig, title, look.width)
+        return _save(fig, directory, stem, note, look, remark)
 
 
 def pareto_front(x, y):
@@ -254,41 +422,140 @@ def pareto_front(x, y):
     return [not any((a <= xi and b <= yi) and (a < xi or b < yi) for a, b in pts) for xi, yi in pts]
 
 
+_OFFSETS = [(4, 4), (4, -4), (-4, 4), (-4, -4), (6, 0), (-6, 0), (0, 7), (0, -7),
+            (10, 10), (10, -10), (-10, 10), (-10, -10), (14, 0), (-14, 0), (0, 14), (0, -14),
+            (18, 18), (18, -18), (-18, 18), (-18, -18), (24, 0), (-24, 0), (0, 22), (0, -22)]
+
+
+def place_labels(ax, points, texts, renderer, fontsize=6):
+    """Annotate each point with its text, trying offsets until the label overlaps no earlier
+    label and no marker (display coordinates); the last candidate is kept when none is free.
+
+    Parameters
+    ----------
+    ax : Axes
+    points : list of (x, y)
+        Data coordinates.
+    texts : list of str
+    renderer
+        The figure canvas's renderer (text extents).
+
+    Returns
+    -------
+    list of Annotation
+    """
+    from matplotlib.transforms import Bbox
+
+    disp = ax.transData.transform(points) if points else []
+    markers = [Bbox.from_bounds(x - 3, y - 3, 6, 6) for x, y in disp]
+    frame = ax.get_window_extent(renderer)
+    placed, out = [], []
+    for (x, y), text in zip(points, texts):
+        best = None
+        for ox, oy in _OFFSETS:
+            ann = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
+                              ha="left" if ox >= 0 else "right", va="bottom" if oy >= 0 else "top",
+                              arrowprops=(dict(arrowstyle="-", color="0.5", linewidth=0.4)
+                                          if abs(ox) + abs(oy) > 12 else None))
+            box = ann.get_window_extent(renderer)
+            inside = frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1)
+            if inside and not any(box.overlaps(b) for b in placed + markers):
+                best = ann
+                break
+            ann.remove()
+        if best is None:  # crowded: the first offset, even if it overlaps
+            ox, oy = _OFFSETS[0]
+            best = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points",
+                               fontsize=fontsize, ha="left", va="bottom")
+        placed.append(best.get_window_extent(renderer))
+        out.append(best)
+    return out
+
+
 def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=None,
                 xlabel="peak suspension travel $|x_s - x_w|_{\\max}$ [m]",
-                ylabel="body acceleration RMS [m/s$^2$]"):
+                ylabel="body acceleration RMS [m/s$^2$]", look=None, remark=None):
     """Objective against a constraint value, the non-dominated front of each series marked.
 
     Parameters
     ----------
     series : list of dict
-        Each with ``label``, ``x``, ``y`` (sequences) and ``color`` (int index).
-    directory, stem, title, note
-        As in :func:`plot_responses`.
+        Each with ``label``, ``x``, ``y`` (sequences) and ``style`` (``Axes.plot`` keywords).
+    directory, stem, title, note, look, remark
+        As in :func:`plot_time`.
     xlabel, ylabel : str
 
     Returns
     -------
     list of str
     """
-    fig, ax = _subplots(figsize=(7, 5))
-    for s in series:
-        st = line_style(s["color"])
-        front = pareto_front(s["x"], s["y"])
-        fx = sorted((x, y) for x, y, f in zip(s["x"], s["y"], front) if f)
-        dom = [(x, y) for x, y, f in zip(s["x"], s["y"], front) if not f]
-        ax.plot([p[0] for p in fx], [p[1] for p in fx], label=f"{s['label']}: non-dominated", **st)
-        if dom:
-            ax.plot([p[0] for p in dom], [p[1] for p in dom], linestyle="none", marker=st["marker"],
-                    markerfacecolor="none", markeredgecolor=st["color"], markersize=6,
-                    label=f"{s['label']}: dominated")
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, directory, stem, note)
+    look = look or Look(footer=True)
+    with journal_rc():
+        fig, ax = _subplots(figsize=(look.width, 0.75 * look.width if look.size == "one" else 3.6),
+                            layout="constrained")
+        for s in series:
+            st = dict(s["style"], markersize=4)
+            front = pareto_front(s["x"], s["y"])
+            fx = sorted((x, y) for x, y, f in zip(s["x"], s["y"], front) if f)
+            dom = [(x, y) for x, y, f in zip(s["x"], s["y"], front) if not f]
+            ax.plot([p[0] for p in fx], [p[1] for p in fx], label=f"{s['label']}: non-dominated", **st)
+            if dom:
+                ax.plot([p[0] for p in dom], [p[1] for p in dom], linestyle="none", marker=st["marker"],
+                        markerfacecolor="none", markeredgecolor=st["color"], markersize=5,
+                        label=f"{s['label']}: dominated")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+        _legend_row(fig, *ax.get_legend_handles_labels(), look.width)
+        _title(fig, title, look.width)
+        return _save(fig, directory, stem, note, look, remark)
+
+
+def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None, note=None,
+                  look=None, remark=None):
+    """The comfort / road-holding / travel trade-off: the objective (body acceleration) against
+    each of ``panels``, one marker per design, each labelled.
+
+    Parameters
+    ----------
+    points : list of dict
+        Each with ``label`` (the point's text), ``y`` (float), ``x`` ({panel key: float}) and
+        ``style`` (``Axes.plot`` keywords: colour and marker of its design), ``design`` (legend
+        entry of that style).
+    panels : list of (key, xlabel)
+    ylabel : str
+    directory, stem, title, note, look, remark
+        As in :func:`plot_time`.
+
+    Returns
+    -------
+    list of str
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    look = look or Look(footer=True)
+    with journal_rc():
+        fig, axes = _grid(len(panels), look, len(panels), (2.4, 2.9), sharey=True)
+        canvas = FigureCanvasAgg(fig)
+        legend = {}
+        for ax, (key, xlabel) in zip(axes.flat, panels):
+            for p in points:
+                st = {k: v for k, v in p["style"].items() if k in ("color", "marker")}
+                h, = ax.plot([p["x"][key]], [p["y"]], linestyle="none", markersize=5, **st)
+                legend.setdefault(p["design"], h)
+            ax.set_xlabel(xlabel)
+            ax.grid(True, alpha=0.3)
+            ax.margins(0.18)
+        axes.flat[0].set_ylabel(ylabel)
+        _legend_row(fig, list(legend.values()), list(legend), look.width)
+        _title(fig, title, look.width)
+        canvas.draw()  # layout fixed before the labels are placed in display coordinates
+        renderer = canvas.get_renderer()
+        for ax, (key, _) in zip(axes.flat, panels):
+            place_labels(ax, [(p["x"][key], p["y"]) for p in points], [p["label"] for p in points],
+                         renderer)
+        fig.set_layout_engine("none")  # keep the layout the labels were placed in
+        return _save(fig, directory, stem, note, look, remark)
 
 
 def plot_evaluations(evaluations, directory):
@@ -302,7 +569,18 @@ def plot_evaluations(evaluations, directory):
     return paths
 
 
-def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None, reference=None):
+def _in_journal_rc(func):
+    """Run a plotting function inside :func:`journal_rc`."""
+    @functools.wraps(func)
+    def wrapped(*args, **kwargs):
+        with journal_rc():
+            return func(*args, **kwargs)
+    return wrapped
+
+
+@_in_journal_rc
+def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None, reference=None,
+              colors=None):
     """Grouped bars: one group per category (scenario), one bar per series (design).
 
     Parameters
@@ -311,6 +589,8 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     series : dict label -> {category: value}
     reference : dict category -> value, optional
         Drawn as black markers (e.g. the passive car).
+    colors : dict label -> colour, optional
+        The report's colour of each series' design (default: the colour cycle).
     """
     import numpy as np
 
@@ -321,7 +601,8 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     hatches = ["", "//", "..", "xx", "\\\\"]
     for k, (label, vals) in enumerate(series.items()):
         ys = [vals.get(c, float("nan")) for c in categories]
-        ax.bar(x - 0.4 + width * (k + 0.5), ys, width, label=label, color=_COLORS[k % len(_COLORS)],
+        ax.bar(x - 0.4 + width * (k + 0.5), ys, width, label=label,
+               color=(colors or {}).get(label, _COLORS[k % len(_COLORS)]),
                hatch=hatches[k % len(hatches)], edgecolor="black", linewidth=0.5)
     if reference:
         ys = [reference.get(c, float("nan")) for c in categories]
@@ -340,6 +621,7 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     return _save(fig, directory, stem)
 
 
+@_in_journal_rc
 def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None):
     """Log-log |H| from road height to body acceleration, Wk-weighted acceleration, suspension
     travel, tire load and force, the wheel-hop frequency marked.

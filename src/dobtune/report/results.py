@@ -23,7 +23,7 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison)\.(csv|md|tex|json)$"
-                    r"|^(responses|force|disturbance|sweep|pareto)_.*\.(png|pdf)$")
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from dobtune.report.figures import write_figures
+from dobtune.report.figures import FigureSettings, write_figures
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -17,10 +17,11 @@ _DESCRIBE = [("gains_", "gains, source, status, theorem conditions and max |gain
              ("metrics_", "the eight metrics and the travel/force margins of every design"),
              ("comparison_", "each tuned design beside the published gains of the same controller"),
              ("responses_", "body acceleration, body, suspension and wheel travel (paper Fig. 2)"),
-             ("disturbance_", "road disturbance and observer estimates (paper Fig. 3)"),
+             ("disturbance_", "observer estimation errors d - d_hat (paper Fig. 3)"),
              ("force_", "actuator force (paper Fig. 4)"),
              ("sweep_", "objective and constraint margins against the swept keys"),
-             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked")]
+             ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked"),
+             ("tradeoff_", "comfort against suspension travel and tire load, every design labelled")]
 
 
 def _describe(name):
@@ -88,7 +89,7 @@ def _listed(outputs, key, default):
     return list(default) if value is None else list(value)
 
 
-def write_report(directory, progress=None, results=None):
+def write_report(directory, progress=None, results=None, figures=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -103,6 +104,8 @@ def write_report(directory, progress=None, results=None):
         Told before each stage (reading, tables, figures).
     results : StoredResults, optional
         Already read by :func:`load_results` (else read here).
+    figures : dict, optional
+        ``report.figures`` keys over the study's (None values: the study's).
 
     Returns
     -------
@@ -115,11 +118,12 @@ def write_report(directory, progress=None, results=None):
     os.makedirs(folder, exist_ok=True)
     outputs = results.study.get("outputs") or {}
     tables = [t for t in _listed(outputs, "tables", TABLE_FORMATS) if t in TABLE_FORMATS]
+    settings = FigureSettings.of(results.study, **(figures or {}))
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
     paths = write_tables(results, folder, tables) if results.points else []
     progress("writing figures", 1, 2)
-    paths += write_figures(results, folder, figures) if results.points else []
+    paths += write_figures(results, folder, figures, settings) if results.points else []
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
     return paths + [write_readme(results, folder, paths, _skipped(results, tables, figures, paths))]

@@ -174,7 +174,7 @@ def _apply_overrides(data, overrides, source):
         raise StudyError(problems)
 
 
-_OVERRIDABLE = ("limits", "solver", "objective", "outputs", "sweep")
+_OVERRIDABLE = ("limits", "solver", "objective", "outputs", "sweep", "report")
 
 
 def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLES):

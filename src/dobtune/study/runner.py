@@ -126,7 +126,8 @@ def _trajectory(traj):
 
 
 def _evaluate_everywhere(problem, gains, scenarios, weighting):
-    """A tuned design on every scenario of the study (robust points): name, status, metrics."""
+    """A tuned design on every scenario of the study (robust points): name, status, metrics and
+    its trajectory there (None where refused), so the report draws every design on every scenario."""
     from dataclasses import replace as _replace
 
     from dobtune.tune import evaluate_scenarios
@@ -143,7 +144,8 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
                if ev.realizable and passive.realizable else None)
         out.append({"name": sc.name, "vehicle": sc.vehicle.to_mapping(), "road": sc.road.describe(),
                     "status": "simulated" if ev.realizable else "refused", "reason": ev.assessment.reason,
-                    "metrics": ev.metrics, "objective": obj})
+                    "metrics": ev.metrics, "objective": obj,
+                    "trajectory": _trajectory(ev.assessment.trajectory) if ev.realizable else None})
     return out
 
 

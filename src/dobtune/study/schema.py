@@ -14,7 +14,10 @@ from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
-FIGURES = ("responses", "force", "disturbance", "sweep", "pareto")
+FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "tradeoff")
+#: time traces the responses figure can draw (report.figures.traces)
+FIGURE_TRACES = ("road", "acc", "acc_wk", "body", "travel", "wheel", "tire_load")
+FIGURE_FORMATS = ("png", "pdf", "svg")
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
 OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
@@ -201,6 +204,20 @@ OUTPUTS = _map("What the report writes", {
     "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
 })
 
+REPORT_FIGURES = _map("How the report draws its figures", {
+    "window": {"kind": "window", "desc": "time axis of the time histories: auto (from the road's first "
+               "event, less a margin, to when the responses settle) or [t0, t1] in s", "default": "auto"},
+    "traces": {"kind": "enumlist", "desc": "panels of the responses figure", "enum": FIGURE_TRACES,
+               "default": ["acc", "body", "travel", "wheel"]},
+    "footer": _bool("print the provenance line under each figure (it is always in the files' metadata)",
+                    False),
+    "size": _str("figure width: one column (3.5 in) or two columns (7.2 in)", default="two",
+                 enum=("one", "two")),
+    "formats": {"kind": "enumlist", "desc": "file formats of each figure", "enum": FIGURE_FORMATS,
+                "default": ["png", "pdf"]},
+})
+REPORT = _map("How the report presents the results", {"figures": REPORT_FIGURES})
+
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
     "description": _str("free text", default=""),
@@ -214,6 +231,7 @@ STUDY = _map("A dobtune study", {
     "solver": SOLVER,
     "sweep": SWEEP,
     "outputs": OUTPUTS,
+    "report": REPORT,
     "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
                                "(on when the objective uses acc_wk_rms)", False),
 })
@@ -285,6 +303,10 @@ def json_schema():
                 out["oneOf"].append(sub)
         elif kind == "free":
             out["type"] = "object"
+        elif kind == "window":
+            out["anyOf"] = [{"type": "string", "enum": ["auto"]},
+                            {"type": "array", "items": {"type": "number", "minimum": 0},
+                             "minItems": 2, "maxItems": 2}]
         if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
             out["default"] = spec["default"]
         return out

@@ -116,12 +116,16 @@ def samples(t_end, dt):
 
 def point_file_bytes(doc, scenario):
     """An upper estimate of a point file's size for ``scenario``: every stored trajectory
-    (the tuned design and the paper's gains for a tuned point) holds time, road and each signal."""
+    (the tuned design and the paper's gains for a tuned point, and a robust design on each
+    scenario of the study) holds time, road and each signal."""
     from dobtune.sim.simulate import SIGNALS
 
     n = samples(scenario["t_end"], scenario["dt"])
     series = len(SIGNALS) + 3  # time, road, the signals, acc_wk
-    trajectories = 2 if any(c.get("tune") is not None for c in doc.get("controllers") or []) else 1
+    tunes = [c.get("tune") for c in doc.get("controllers") or [] if c.get("tune") is not None]
+    trajectories = 2 if tunes else 1
+    if any(t.get("aggregate") for t in tunes):
+        trajectories += len(doc.get("scenarios") or [])
     return n * series * trajectories * _BYTES_PER_VALUE + _POINT_FILE_OVERHEAD
 
 

@@ -149,6 +149,16 @@ class _Checker:
         fields = dict(ROAD_TYPES[t], type=_str("road type", default="bump"))
         return self.mapping(v, {"kind": "mapping", "fields": fields}, path)
 
+    def window(self, v, spec, path):
+        if v == "auto":
+            return v
+        if (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        and math.isfinite(x) for x in v)
+                and 0 <= v[0] < v[1]):
+            return [float(x) for x in v]
+        self.add(path, "auto or [t0, t1] (s, 0 <= t0 < t1)", _show(v))
+        return None
+
     def free(self, v, spec, path):
         if not isinstance(v, dict):
             self.add(path, "a mapping", _show(v))
@@ -193,7 +203,7 @@ class _Checker:
 _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
           "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
           "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
-          "road": "road", "free": "free"}
+          "road": "road", "free": "free", "window": "window"}
 
 
 def _show(v):
