@@ -556,10 +556,15 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
                             + f": {e.why or 'no metrics'}")
         if not points:
             continue
+        status = []
         for p in points:  # the case's values; the design's name when it is one point for every case
             by_case = keys and p["cases"] != cases[p["style_key"]]
-            p["label"] = " / ".join(p["labels"]) + p["status"] if by_case else p["name"]
-        remark = "not drawn: " + "; ".join(left) if left else None
+            p["label"] = " / ".join(p["labels"]) if by_case else p["design"]
+            if p["status"]:
+                status.append(f"{p['design']} ({p['label']}){p['status']}" if by_case else p["name"])
+        notes = (["not drawn: " + "; ".join(left)] if left else []) + (
+            ["not optimal: " + "; ".join(status)] if status else [])
+        remark = "\n".join(notes) or None
         paths += plots.plot_tradeoff(points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
                                      title=f"Comfort, suspension travel and tire load: scenario {scen}"
                                      + (f" (points labelled with {', '.join(keys)})" if keys else ""),

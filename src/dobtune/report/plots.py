@@ -304,7 +304,7 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
                 ax.plot(tr.time[sl], _signal(tr, key)[sl], label=label, **st)
             if limits.get(key):
                 _limit_lines(ax, limits[key], TIME_PANELS[key][1])
-            ax.set_ylabel(TIME_PANELS[key][2 if ncol == 1 else 0])
+            ax.set_ylabel(TIME_PANELS[key][2 if look.size == "one" else 0])
             ax.grid(True, alpha=0.3)
             if window is not None:
                 ax.set_xlim(*window)
@@ -422,9 +422,9 @@ def pareto_front(x, y):
     return [not any((a <= xi and b <= yi) and (a < xi or b < yi) for a, b in pts) for xi, yi in pts]
 
 
-_OFFSETS = [(4, 4), (4, -4), (-4, 4), (-4, -4), (6, 0), (-6, 0), (0, 7), (0, -7),
-            (10, 10), (10, -10), (-10, 10), (-10, -10), (14, 0), (-14, 0), (0, 14), (0, -14),
-            (18, 18), (18, -18), (-18, 18), (-18, -18), (24, 0), (-24, 0), (0, 22), (0, -22)]
+# label offsets from a point, points: nearest first, in eight directions at growing distances
+_OFFSETS = [(round(r * dx), round(r * dy)) for r in (4, 8, 13, 19, 26, 34, 43, 53, 64)
+            for dx, dy in ((1, 1), (1, -1), (-1, 1), (-1, -1), (1.4, 0), (-1.4, 0), (0, 1.4), (0, -1.4))]
 
 
 def place_labels(ax, points, texts, renderer, fontsize=6):
@@ -451,22 +451,28 @@ def place_labels(ax, points, texts, renderer, fontsize=6):
     frame = ax.get_window_extent(renderer)
     placed, out = [], []
     for (x, y), text in zip(points, texts):
-        best = None
+        best, least = None, None
         for ox, oy in _OFFSETS:
             ann = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
-                              ha="left" if ox >= 0 else "right", va="bottom" if oy >= 0 else "top",
+                              ha="left" if ox > 0 else "right" if ox < 0 else "center",
+                              va="bottom" if oy > 0 else "top" if oy < 0 else "center",
                               arrowprops=(dict(arrowstyle="-", color="0.5", linewidth=0.4)
                                           if abs(ox) + abs(oy) > 12 else None))
             box = ann.get_window_extent(renderer)
             inside = frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1)
-            if inside and not any(box.overlaps(b) for b in placed + markers):
+            hits = sum(box.overlaps(b) for b in placed + markers) + (0 if inside else 1)
+            if hits == 0:
                 best = ann
                 break
             ann.remove()
-        if best is None:  # crowded: the first offset, even if it overlaps
-            ox, oy = _OFFSETS[0]
-            best = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points",
-                               fontsize=fontsize, ha="left", va="bottom")
+            if least is None or hits < least[0]:
+                least = (hits, ox, oy)
+        if best is None:  # crowded: the candidate with the fewest overlaps
+            _, ox, oy = least
+            best = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
+                               ha="left" if ox > 0 else "right" if ox < 0 else "center",
+                               va="bottom" if oy > 0 else "top" if oy < 0 else "center",
+                               arrowprops=dict(arrowstyle="-", color="0.5", linewidth=0.4))
         placed.append(best.get_window_extent(renderer))
         out.append(best)
     return out
@@ -545,7 +551,7 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
                 legend.setdefault(p["design"], h)
             ax.set_xlabel(xlabel)
             ax.grid(True, alpha=0.3)
-            ax.margins(0.18)
+            ax.margins(0.25)
         axes.flat[0].set_ylabel(ylabel)
         _legend_row(fig, list(legend.values()), list(legend), look.width)
         _title(fig, title, look.width)
