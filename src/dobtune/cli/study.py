@@ -6,7 +6,7 @@ import os
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing, core_names,
-                                 _writable_folder)
+                                 _writable_folder, figure_overrides)
 from dobtune.errors import InputError
 
 
@@ -109,7 +109,8 @@ def _table_options(args, results):
 
 def _report(directory, args=None):
     """Write the report of ``directory``; every missing or unreadable point file is named on
-    stderr (one line each). True when every point of the manifest was read."""
+    stderr (one line each). True when every point of the manifest was read. ``figures``:
+    report.figures keys over the study's (:func:`dobtune.cli.options.figure_overrides`)."""
     from dobtune.report import ReportProgress, load_results, write_report
 
     progress = ReportProgress(sys.stderr)
@@ -117,7 +118,8 @@ def _report(directory, args=None):
     settings = _table_options(args, results)  # a bad option: before any file is written
     for problem in results.unreadable:
         print(f"dobtune: warning: {problem}", file=sys.stderr)
-    paths = write_report(directory, progress, results, settings)
+    paths = write_report(directory, progress, results, settings,
+                         figures=figure_overrides(args) if args is not None else None)
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "

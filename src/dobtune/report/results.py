@@ -25,8 +25,8 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
-                    r"|^response_.*\.(png|pdf|json|csv)$"
-                    r"|^(responses|force|disturbance|sweep|pareto)_.*\.(png|pdf)$")
+                    r"|^response_.*\.(png|pdf|svg|json|csv)$"
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$")
 
 
 # ---------------------------------------------------------------------------------------------

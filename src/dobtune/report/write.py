@@ -8,6 +8,7 @@ import json
 import os
 
 from dobtune.report.benchmark import write_benchmark
+from dobtune.report.figures import FigureSettings, write_figures
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -24,13 +25,15 @@ _DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
              ("metrics_", "the eight metrics and the travel/force margins of every design"),
              ("comparison_", "each tuned design beside the published gains of the same controller"),
              ("responses_", "body acceleration, body, suspension and wheel travel (paper Fig. 2)"),
-             ("disturbance_", "road disturbance and observer estimates (paper Fig. 3)"),
+             ("disturbance_", "observer estimation errors d - d_hat (paper Fig. 3)"),
              ("force_", "actuator force (paper Fig. 4)"),
              ("sweep_", "objective and constraint margins against the swept keys"),
              ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked"),
              ("bound_", "each tuned design beside the physical limit under the same limits"),
              ("stationary_", "every design's exact stationary RMS values on the study's random roads"),
-             ("response_", "transmissibility from road height of every design on the scenario's car")]
+             ("response_", "transmissibility from road height of every design on the scenario's car"),
+
+             ("tradeoff_", "comfort against suspension travel and tire load, every design labelled")]
 
 
 def _describe(name):
@@ -105,7 +108,7 @@ FIGURE_CACHE = ".report-figures.json"
 _FIGURE_CODE = ("figures", "plots", "rows", "results")
 
 
-def _figure_key(results, kinds):
+def _figure_key(results, kinds, figure_settings=None):
     """A digest of everything the figures are drawn from: the figure kinds and settings, the
     bytes of every point file, the drawing code and the versions of dobtune and Matplotlib."""
     from importlib import metadata
@@ -114,6 +117,7 @@ def _figure_key(results, kinds):
 
     h = hashlib.sha256()
     settings = {"kinds": list(kinds), "figures": (results.study.get("report") or {}).get("figures"),
+                "drawn_with": repr(figure_settings),
                 "dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")}
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     h.update(json.dumps([{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")}
@@ -131,14 +135,14 @@ def _figure_key(results, kinds):
     return h.hexdigest()
 
 
-def _figures(results, folder, kinds, progress):
+def _figures(results, folder, kinds, progress, figure_settings=None):
     """The figures of the report (:func:`dobtune.report.figures.write_figures`, and the robust
     bars when the study has robust points). When the report folder already holds the figures
     drawn from the same inputs (:func:`_figure_key`), they are kept instead of redrawn."""
     during = getattr(progress, "during", None)
     with during("drawing figures") if during else contextlib.nullcontext():
         cache = os.path.join(results.directory, FIGURE_CACHE)
-        key = _figure_key(results, kinds)
+        key = _figure_key(results, kinds, figure_settings)
         try:
             with open(cache, encoding="utf-8") as fh:
                 old = json.load(fh)
@@ -150,7 +154,7 @@ def _figures(results, folder, kinds, progress):
         from dobtune.report.figures import _robust_figure, write_figures
         from dobtune.report.rows import robust_rows
 
-        paths = write_figures(results, folder, kinds)
+        paths = write_figures(results, folder, kinds, figure_settings)
         rrows = robust_rows(results)
         if rrows:
             paths += _robust_figure(results, rrows, folder)
@@ -158,7 +162,7 @@ def _figures(results, folder, kinds, progress):
     return paths
 
 
-def write_report(directory, progress=None, results=None, settings=None):
+def write_report(directory, progress=None, results=None, settings=None, figures=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -175,6 +179,8 @@ def write_report(directory, progress=None, results=None, settings=None):
         Already read by :func:`load_results` (else read here).
     settings : dobtune.report.tables.TableSettings, optional
         Columns, designs and digits of the tables (default: the study's ``report.tables``).
+    figures : dict, optional
+        ``report.figures`` keys over the study's (None values: the study's).
 
     Returns
     -------
@@ -187,12 +193,13 @@ def write_report(directory, progress=None, results=None, settings=None):
     os.makedirs(folder, exist_ok=True)
     outputs = results.study.get("outputs") or {}
     formats = [t for t in _listed(outputs, "tables", TABLE_FORMATS) if t in TABLE_FORMATS]
+    figure_settings = FigureSettings.of(results.study, **(figures or {}))
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
     paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
     progress("writing figures", 1, 2)
-    paths += _figures(results, folder, figures, progress) if results.points else []
+    paths += _figures(results, folder, figures, progress, figure_settings) if results.points else []
     bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
     paths += bench
     progress("writing figures", 2, 2)
