@@ -243,16 +243,21 @@ def _write_response_data(results, folder, stem, scen, car, curves, reference, fo
     if "csv" not in formats:
         return paths
     buf = io.StringIO()
-    buf.write(f"# Transmissibility from road height, scenario {scen}'s car\n# {results.provenance_text()}\n")
     w = csv.writer(buf, lineterminator="\n")
     outputs = list(first.magnitude)
-    w.writerow(["design", "point", "frequency [Hz]"] + [f"{k} [{first.as_dict()['units'][k]}]" for k in outputs])
+    header = ["design", "point", "frequency [Hz]"] + [f"{k} [{first.as_dict()['units'][k]}]" for k in outputs]
+    w.writerow(header)
     for p, tr in entries:
         for i, f in enumerate(tr.frequency_hz):
             w.writerow([tr.label, p.hash if p is not None else "", repr(float(f))]
                        + [repr(float(tr.magnitude[k][i])) for k in outputs])
     paths.append(os.path.join(folder, f"{stem}.csv"))
     atomic_write(paths[-1], buf.getvalue())
+    # the CSV holds nothing but the table (any reader loads it plainly): provenance beside it
+    side = {"title": f"Transmissibility from road height, scenario {scen}'s car", **results.provenance,
+            "file": os.path.basename(paths[-1]), "header": header, "units": first.as_dict()["units"]}
+    paths.append(paths[-1] + ".json")
+    atomic_write(paths[-1], json.dumps(_clean(side), indent=1, allow_nan=False) + "\n")
     return paths
 
 
@@ -325,19 +330,25 @@ def stationary_rows(results):
     return rows
 
 
-def _write_table(results, folder, formats, name, rows, spec):
+def _write_table(results, folder, formats, name, rows, spec, settings=None):
     """Table ``name`` in ``formats`` (the report's table writers): key columns, then ``spec``."""
-    from dobtune.report.tables import _WRITERS, _col, key_columns
+    from dobtune.report.tables import _WRITERS, Table, TableSettings, _col, key_columns
 
     if not rows:
         return []
     cols = key_columns(results) + [_col(k, unit, tex, numeric=unit is not None or k.startswith("ratio") or "_vs_" in k,
                                         metric=k not in ("limits", "road"), title=title)
                                    for k, unit, tex, title in spec]
+    settings = settings or TableSettings.from_study(results.study,
+                                                    os.path.join(results.directory, "study.resolved.yaml"))
+    if settings.designs is not None:
+        rows = [r for r in rows if r.get("controller") in settings.designs or r.get("_role") == "bound"]
+    table = Table(name, cols, rows, results, settings)
     paths = []
     for fmt in formats:
         ext, writer = _WRITERS[fmt]
-        paths.append(writer(os.path.join(folder, f"{name}.{ext}"), name, cols, rows, results))
+        written = writer(os.path.join(folder, f"{name}.{ext}"), table)
+        paths += written if isinstance(written, list) else [written]
     return paths
 
 
