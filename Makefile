@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_implementation.py
 	$(BIN)/python bench/bench_bound.py
 	$(BIN)/python bench/bench_response.py
+	$(BIN)/python bench/bench_report.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache

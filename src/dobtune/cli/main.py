@@ -7,8 +7,8 @@ import sys
 
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
-from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _levelling, _Parser,
-                                 _positive, _size_options, add_sim_options, from_field)
+from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _figure_options, _levelling,
+                                 _Parser, _positive, _size_options, add_sim_options, from_field)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
 from dobtune.cli.tune import _fraction, cmd_tune
@@ -173,6 +173,15 @@ def build_parser():
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")
     rp.add_argument("dir")
+    rp.add_argument("--columns", action="append", metavar="TABLE=COLUMN,...",
+                    help="the columns of a table (gains, metrics, comparison, robust), in order, "
+                    "e.g. metrics=controller,source,acc_rms (repeatable; default: the study's "
+                    "report.tables.columns, else all)")
+    rp.add_argument("--digits", type=_count("--digits", 1), default=None,
+                    help="significant digits in Markdown and LaTeX (default: report.tables.digits, 4)")
+    rp.add_argument("--designs", default=None, metavar="NAME,...",
+                    help="only the rows of these controllers (default: report.tables.designs, else all)")
+    _figure_options(rp)
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

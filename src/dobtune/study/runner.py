@@ -24,6 +24,7 @@ from dobtune._casadi import CASADI_VERSION
 from dobtune._files import PACKAGE_DIR, temporary_beside
 from dobtune.errors import InputError
 from dobtune.interrupt import process_pool
+from dobtune.study.bounds import run_bounds
 from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
 
 RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
@@ -172,7 +173,8 @@ def _trajectory(traj):
 
 
 def _evaluate_everywhere(problem, gains, scenarios, weighting):
-    """A tuned design on every scenario of the study (robust points): name, status, metrics."""
+    """A tuned design on every scenario of the study (robust points): name, status, metrics and
+    its trajectory there (None where refused), so the report draws every design on every scenario."""
     from dataclasses import replace as _replace
 
     from dobtune.tune import evaluate_scenarios
@@ -189,7 +191,8 @@ def _evaluate_everywhere(problem, gains, scenarios, weighting):
                if ev.realizable and passive.realizable else None)
         out.append({"name": sc.name, "vehicle": sc.vehicle.to_mapping(), "road": sc.road.describe(),
                     "status": "simulated" if ev.realizable else "refused", "reason": ev.assessment.reason,
-                    "metrics": ev.metrics, "objective": obj})
+                    "metrics": ev.metrics, "objective": obj,
+                    "trajectory": _trajectory(ev.assessment.trajectory) if ev.realizable else None})
     return out
 
 
@@ -361,6 +364,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
             for p in todo:
                 finish(p, execute_point(*payload(p), tune_jobs=jobs,
                                         progress=lambda k, n, r, lab=p.label: bar.start_done(lab, k, n, r)))
+        run_bounds(study, out, manifest, save_manifest, force=force, progress=progress)
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM (interrupt.Interrupted): the pool is gone already
         mark_interrupted(out, manifest)
         raise

@@ -14,7 +14,10 @@ from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
-FIGURES = ("responses", "force", "disturbance", "sweep", "pareto")
+FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "response", "tradeoff")
+#: time traces the responses figure can draw (report.figures.traces)
+FIGURE_TRACES = ("road", "acc", "acc_wk", "body", "travel", "wheel", "tire_load")
+FIGURE_FORMATS = ("png", "pdf", "svg")
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
 OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
@@ -219,6 +222,53 @@ IMPLEMENTATION = {"kind": "implementation", "default": None,
                           "or the block's keys inline; fixed designs are assessed on it, tuned points tune "
                           "through it"}
 
+#: the report's tables (``report.tables.columns`` has one key per table)
+REPORT_TABLE_NAMES = ("gains", "metrics", "comparison", "robust")
+LATEX_FONTS = ("normalsize", "small", "footnotesize")
+
+REPORT_TABLES = _map("Which columns, designs and digits the report's tables show, and their LaTeX layout", {
+    "columns": _dict_of("the columns of a table, in order (names as in its JSON file; absent: all)",
+                        _list("column names", _str("column name")), REPORT_TABLE_NAMES),
+    "digits": _num("significant digits of the numbers in Markdown and LaTeX (CSV and JSON keep "
+                   "full precision)", default=4, integer=True, minimum=1),
+    "designs": _list("the controllers whose rows the tables show (absent: all)", _str("controller name"),
+                     default=None),
+    "latex": _map("LaTeX layout (booktabs, never shrunk)", {
+        "width": _str("the width a table must fit: column (\\columnwidth), page (\\textwidth, table*), "
+                      "or auto (column when it fits, else page)", default="auto",
+                      enum=("auto", "column", "page")),
+        "layout": _str("a table wider than its width: split (several tables, each repeating the "
+                       "design's name), transpose (designs as columns, split if still too wide) or "
+                       "auto (whichever needs fewer tables)", default="auto",
+                       enum=("auto", "split", "transpose")),
+        "font": _str("font size of the tables: normalsize (10 pt in a 10 pt class, sub- and "
+                     "superscripts 7 pt), small (9 pt) or footnotesize (8 pt; their scripts are 6 pt)",
+                     default="normalsize", enum=LATEX_FONTS),
+    }),
+})
+
+
+ANALYSIS = _map("Analyses run beside the points (dobtune.study.bounds) and shown in the report", {
+    "bound": _bool("compute the physical limit for the limits of every tuned point and show each "
+                   "tuned design beside it", True),
+    "bound_random_roads": _bool("also on iso8608 roads (the bound of the seeded realisation)", False),
+})
+
+REPORT_FIGURES = _map("How the report draws its figures", {
+    "window": {"kind": "window", "desc": "time axis of the time histories: auto (from the road's first "
+               "event, less a margin, to when the responses settle) or [t0, t1] in s", "default": "auto"},
+    "traces": {"kind": "enumlist", "desc": "panels of the responses figure", "enum": FIGURE_TRACES,
+               "default": ["acc", "body", "travel", "wheel"]},
+    "footer": _bool("print the provenance line under each figure (it is always in the files' metadata)",
+                    False),
+    "size": _str("figure width: one column (3.5 in) or two columns (7.2 in)", default="two",
+                 enum=("one", "two")),
+    "formats": {"kind": "enumlist", "desc": "file formats of each figure", "enum": FIGURE_FORMATS,
+                "default": ["png", "pdf"]},
+})
+REPORT = _map("What the report shows: its tables and figures", {"tables": REPORT_TABLES,
+                                                                  "figures": REPORT_FIGURES})
+
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),
     "description": _str("free text", default=""),
@@ -232,6 +282,8 @@ STUDY = _map("A dobtune study", {
     "solver": SOLVER,
     "sweep": SWEEP,
     "outputs": OUTPUTS,
+    "report": REPORT,
+    "analysis": ANALYSIS,
     "comfort_weighting": _bool("append the ISO 2631-1 Wk filter and report acc_wk_rms "
                                "(on when the objective uses acc_wk_rms)", False),
     "implementation": IMPLEMENTATION,
@@ -306,6 +358,10 @@ def json_schema():
             out["type"] = "object"
         elif kind == "implementation":
             out["anyOf"] = [{"type": "string"}, {"type": "object"}]
+        elif kind == "window":
+            out["anyOf"] = [{"type": "string", "enum": ["auto"]},
+                            {"type": "array", "items": {"type": "number", "minimum": 0},
+                             "minItems": 2, "maxItems": 2}]
         if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
             out["default"] = spec["default"]
         return out

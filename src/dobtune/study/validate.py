@@ -168,6 +168,16 @@ class _Checker:
             self.add(path + key, err.expected or "a valid implementation block", err.found, err.detail)
             return None
 
+    def window(self, v, spec, path):
+        if v == "auto":
+            return v
+        if (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                        and math.isfinite(x) for x in v)
+                and 0 <= v[0] < v[1]):
+            return [float(x) for x in v]
+        self.add(path, "auto or [t0, t1] (s, 0 <= t0 < t1)", _show(v))
+        return None
+
     def free(self, v, spec, path):
         if not isinstance(v, dict):
             self.add(path, "a mapping", _show(v))
@@ -214,7 +224,7 @@ class _Checker:
 _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
           "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
           "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
-          "road": "road", "free": "free", "implementation": "implementation"}
+          "road": "road", "free": "free", "implementation": "implementation", "window": "window"}
 
 
 def _show(v):
@@ -284,3 +294,15 @@ def _semantics(doc, chk):
         groups = CONTROLLERS[t].gain_groups() if t in CONTROLLERS else {}
         if groups.get("c") and any(gains.get(k) is not None and not groups[k] for k in ("lambda", "epsilon")):
             chk.add(["controllers", i, "gains"], "only c for backstepping", "lambda/epsilon")
+    _report_semantics(doc, chk)
+
+
+def _report_semantics(doc, chk):
+    """report.tables.designs names controllers of the study (its columns depend on the stored
+    rows and are checked by the report)."""
+    known = [c.get("name") for c in (doc.get("controllers") or []) if isinstance(c, dict)]
+    designs = (((doc.get("report") or {}).get("tables") or {}).get("designs")) or []
+    for k, n in enumerate(designs):
+        if n is not None and n not in known:
+            chk.add(["report", "tables", "designs", k], "names of the study's controllers", _show(n),
+                    f"unknown controller '{n}'" + _did_you_mean(str(n), known))
