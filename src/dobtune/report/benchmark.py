@@ -284,7 +284,7 @@ def _judged(point, result, plant):
     ctrl = cfg["controller"]
     return judge(ctrl["type"], stored_gains(result, ctrl["type"]), result.get("coordinates") or "physical",
                  observer=ctrl.get("observer") or "nominal", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
-                 omega=ctrl.get("omega"), plant=plant)
+                 omega=ctrl.get("omega"), plant=plant, levelling=ctrl.get("levelling"))
 
 
 def stationary_rows(results):

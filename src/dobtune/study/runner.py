@@ -98,7 +98,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       vehicle=objects["vehicle"], road=objects["road"], options=objects["options"],
                       omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
                       plant=objects.get("plant"),
-                      weighting=objects.get("weighting"))
+                      weighting=objects.get("weighting"), levelling=controller.get("levelling"))
         return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
                            result=_clean(ev.as_dict()),
                            trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory),
@@ -133,7 +133,7 @@ def _implemented(objects, controller, gains, coordinates=None):
         return {"name": impl.name, "status": "unsupported",
                 "reason": f"the implementation model handles bump roads only (this one: {road.describe()['type']})"}
     design = Design(objects["vehicle"], controller["type"], coordinates or objects["coordinates"],
-                    controller.get("omega"))
+                    controller.get("omega"), levelling=controller.get("levelling"))
     rung = assess(design, gains, impl, objects["options"], road=road, plant=objects.get("plant"))
     return _clean(dict(rung.as_dict(), status="stable" if rung.stable else "unstable"))
 
@@ -161,7 +161,7 @@ def _paper(kind, pb, objects):
 
     paper = evaluate(kind, Gains(), pb.coordinates, observer=pb.observer, vehicle=pb.vehicle, road=pb.road,
                      options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
-                     weighting=objects.get("weighting"))
+                     weighting=objects.get("weighting"), levelling=pb.levelling)
     doc = paper.as_dict()
     doc["trajectory"] = _trajectory(paper.assessment.trajectory)
     return doc

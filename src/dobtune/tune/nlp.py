@@ -64,7 +64,8 @@ class TuningNLP:
         self.problem, self.settings = problem, settings
         pb = problem
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
-                             pb.omega if pb.coordinates == "scaled" else None, parametrised=True)
+                             pb.omega if pb.coordinates == "scaled" else None, parametrised=True,
+                             levelling=pb.levelling)
         self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
         self.free = pb.free
         names = pb.family.names

@@ -12,7 +12,7 @@ import numpy as np
 
 from dobtune.errors import InputError
 from dobtune.fields import param
-from dobtune.model.design import CONTROLLERS, RECURSION_PARAMETERS, TUNABLE
+from dobtune.model.design import CONTROLLERS, RECURSION_PARAMETERS, TUNABLE, check_levelling
 from dobtune.model.road import Bump
 from dobtune.model.vehicle import Vehicle
 from dobtune.sim.metrics import GAIN_CAP
@@ -51,8 +51,8 @@ class Limits:
         Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
         the one-sided form of ``tire_load``).
     decay_rate : float or None
-        Requirement: every pole of the closed loop (plant and observer) has real part <= -this,
-        1/s. None: off.
+        Requirement: every pole of the closed loop (plant, observer and the law's own states:
+        levelling's r_lp, a pole at -1/tau whatever the gains) has real part <= -this, 1/s. None: off.
     rest_at_end : float or None
         Requirement: at T the car is at rest on the road, every component of
         (xs - r, xw - r, xs', xw') within this fraction of the passive car's peak of the same
@@ -124,6 +124,8 @@ class TuningProblem:
     options : SimOptions
     observer : {'nominal', 'printed'}
     omega : float or None
+    levelling : float or None
+        Time constant of the levelling law, s (docs/design.md section 7); None: off.
     fixed : tuple of (name, value)
         Gains held at a value (not tuned).
     bounds : tuple of (name, (low, high))
@@ -145,6 +147,7 @@ class TuningProblem:
     options: SimOptions = field(default_factory=SimOptions)
     observer: str = param("nominal", choices=("nominal", "printed"), doc="observer form (dobc only)")
     omega: float | None = param(None, unit="rad/s", doc="time scale of scaled coordinates (None: the car's)")
+    levelling: float | None = param(None, unit="s", doc="levelling time constant of the law (None: off)")
     fixed: tuple = param((), doc="gains held at a value, (name, value) pairs")
     bounds: tuple = param((), doc="overrides of the default search box, (name, (low, high)) pairs")
     limits: Limits = field(default_factory=Limits)
@@ -169,6 +172,17 @@ class TuningProblem:
                              found=repr(self.warm_start))
         if self.controller not in TUNABLE:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
+        object.__setattr__(self, "levelling", check_levelling(self.levelling, self.controller))
+        if self.levelling is not None and self.limits.decay_rate is not None:
+            from dobtune.tune.nlp import DECAY_MARGIN
+
+            # r_lp' = (d_hat1 - r_lp)/tau is driven by the observer's error alone: -1/tau is a pole
+            # of the levelled loop whatever the gains (docs/design.md section 7)
+            if self.limits.decay_rate * (1 + DECAY_MARGIN) >= 1 / self.levelling:
+                raise InputError("the levelling filter's pole -1/tau is a pole of the loop whatever the gains",
+                                 key="decay_rate", expected=f"a decay rate below 1/tau/(1 + {DECAY_MARGIN:g}) = "
+                                 f"{1 / self.levelling / (1 + DECAY_MARGIN):.4g} 1/s (levelling {self.levelling:g} s)",
+                                 found=repr(self.limits.decay_rate))
         family = CONTROLLERS[self.controller]
         used = gains_used(self.controller)
         for name, value in self.fixed:
@@ -234,6 +248,7 @@ class TuningProblem:
     def describe(self):
         return {"controller": self.controller, "coordinates": self.coordinates,
                 "observer": self.observer, "omega": self.omega,
+                **({"levelling": self.levelling} if self.levelling is not None else {}),
                 "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
                 "simulation": self.options.as_dict(), "fixed": dict(self.fixed),
                 "bounds": {n: list(self.bound(n)) for n in self.free},
