@@ -116,8 +116,11 @@ def _figure_key(results, kinds, figure_settings=None):
     import dobtune
 
     h = hashlib.sha256()
-    settings = {"kinds": list(kinds), "figures": (results.study.get("report") or {}).get("figures"),
-                "drawn_with": repr(figure_settings),
+    # the figure settings as drawn (the study's report.figures with the command line's choices on
+    # top, defaults filled in): how they were spelled does not matter
+    drawn = (repr(figure_settings) if figure_settings is not None
+             else (results.study.get("report") or {}).get("figures"))
+    settings = {"kinds": list(kinds), "figures": drawn,
                 "dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")}
     h.update(json.dumps(settings, sort_keys=True, default=str).encode())
     h.update(json.dumps([{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")}
