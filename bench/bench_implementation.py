@@ -56,8 +56,14 @@ def main():
     t_sampled_build = time.perf_counter() - t
 
     def jac(nlp):
-        w = np.log(MODERATE[nlp.index])
-        return lambda: nlp.solver.get_function("nlp_jac_g")(np.append(w, 1.0), [])
+        # a new point each call: the ideal NLP's CVODES callback caches the last point's
+        # Jacobian, and a repeat at the same point would time the cache (measured: 0.3 ms)
+        w, calls = np.log(MODERATE[nlp.index]), [0]
+
+        def once():
+            calls[0] += 1
+            nlp.solver.get_function("nlp_jac_g")(np.append(w + 1e-6 * calls[0], 1.0), [])
+        return once
 
     t_ideal = best_of(jac(ideal), args.repeat)
     t_sampled = best_of(jac(sampled), args.repeat)

@@ -20,12 +20,12 @@ from conftest import REPO_ROOT
 QUICK = {
     "bench_bound.py": ["--smoke"],
     "bench_assess.py": ["--repeat", "1"],
-    "bench_implementation.py": ["--repeat", "1", "--max-iter", "2"],
     "bench_response.py": ["--t-end", "2", "--repeat", "1"],
     "bench_simulate.py": ["--repeat", "1"],
 }
 #: scripts that take tens of seconds at their smallest (several tunings or nine scenarios)
 SLOW = {
+    "bench_implementation.py": ["--repeat", "1", "--max-iter", "2"],  # builds two NLPs, phase one
     "bench_scenarios.py": ["--repeat", "1"],
     "bench_tune.py": ["--quick", "--repeat", "1"],
     "bench_sweep.py": [],

@@ -30,6 +30,13 @@ decay_min 1/s). It is smooth (a Frobenius norm of a polynomial in the loop matri
 K grows; K = 2^16 samples by repeated squaring, renormalised at each squaring. The verification
 computes the eigenvalues with numpy.
 
+Solving. A start not certified stable on every car first runs a phase one (minimise the worst
+certificate under the theorem's conditions and the gain cap); a start it cannot certify ends
+there (its violation is the certificate's, so the least-violating start is the least unstable).
+From a certified start the NLP runs in a trust region in the log-gains
+(:meth:`SampledNLP._trust_region`): unconfined, IPOPT's quasi-Newton steps leave the thin set of
+stable designs and do not come back.
+
 Optional constraints (each at every scenario):
 
 * loop crossover at most ``crossover_max`` rad/s: |L(e^{j w T})| <= 1 on a log grid of w from
@@ -45,6 +52,7 @@ Optional constraints (each at every scenario):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -56,7 +64,7 @@ from dobtune.errors import InputError
 from dobtune.model.design import Gains
 from dobtune.tune.nlp import BACKOFF, TuningNLP
 from dobtune.tune.problem import Scenario
-from dobtune.tune.results import STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
+from dobtune.tune.results import StartResult, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
 
 #: samples advanced at once by stacked powers of the transition matrix
 BLOCK = 64
@@ -66,6 +74,13 @@ DOUBLINGS = 16
 N_FREQ = 80
 #: relative agreement required between the NLP's objective and the numpy re-simulation
 VERIFY_RTOL = 1e-6
+#: trust region of the main solve (SampledNLP._trust_region): initial and smallest half-width
+#: of the box in the log-gains, and the most IPOPT rounds
+TRUST_RADIUS = 0.5
+TRUST_RADIUS_MIN = 1.0 / 32
+TRUST_ROUNDS = 12
+#: ... and at most this many times the settings' max_iter IPOPT iterations over all rounds
+TRUST_ITER_BUDGET = 4
 
 
 def _casadi_ipopt(name, nlp, ipopt):
@@ -361,17 +376,79 @@ class SampledNLP(TuningNLP):
         w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
         d0 = np.asarray(self._decay_fn(w0), dtype=float).ravel()
         start = np.asarray(theta0, dtype=float)
+        t0 = time.perf_counter()
+        iters = 0
         if not np.all(d0 <= -1.0):
             lbg, ubg = self._stab_bounds
             with _silenced():
                 sol = self._stabiliser(x0=np.append(w0, max(float(np.max(d0)), -2.0) + 1e-3),
                                        lbx=np.append(self.lbx, -2.0), ubx=np.append(self.ubx, np.inf),
                                        lbg=lbg, ubg=ubg)
+            iters = int(self._stabiliser.stats().get("iter_count", 0))
             w1 = np.array(sol["x"], dtype=float).ravel()[:-1]
             theta0 = self.theta(w1)
-        res = super().solve(theta0, deadline)
+            d1 = np.asarray(self._decay_fn(w1), dtype=float).ravel()
+            if not np.all(d1 <= -1.0):
+                # not certified stable on every car: the bump simulation of the NLP overflows
+                # there, so IPOPT cannot start; the violation is the certificate's (units of
+                # decay_min), so the least-violating start is the least unstable one
+                worst = float(np.max(d1)) if np.all(np.isfinite(d1)) else math.inf
+                return StartResult(status=f"not stabilised by phase one (worst certificate "
+                                          f"{worst * self.spec.decay_min:.3g} 1/s)",
+                                   objective=math.nan, iterations=iters, seconds=time.perf_counter() - t0,
+                                   violation=worst + 1.0, gains=list(map(float, theta0)),
+                                   start=list(map(float, start)))
+        f1, g1 = self.evaluate_fg(np.log(np.asarray(theta0, dtype=float)[self.index]))
+        if self.violation(g1) <= 1e-6 and math.isfinite(float(f1)):
+            res = self._trust_region(theta0, deadline)
+        else:
+            res = super().solve(theta0, deadline)
+        res.iterations += iters
         res.start = list(map(float, start))
         return res
+
+    def _trust_region(self, theta0, deadline):
+        """IPOPT from a feasible (certified stable) design, confined to a box of half-width r in
+        the log-gains around it, repeated from each improved design (r halved when a round
+        does not improve). Unconfined, IPOPT's quasi-Newton steps leave the thin region of
+        stable designs in one step (a factor e^4 in a gain) and do not come back: measured
+        from a stable soft design, the constraint violation went from 0 to 6e3 in 2
+        iterations and the run ended at its start. Each round keeps feasibility (a round that
+        ends worse keeps its start, :meth:`TuningNLP.solve`), so the result is never worse
+        than the start; it has converged when a round converges strictly inside its box (a
+        local optimum of the whole problem). Each round runs at most ``max_iter`` iterations;
+        the rounds stop after :data:`TRUST_ROUNDS` rounds or :data:`TRUST_ITER_BUDGET` x
+        ``max_iter`` iterations in all, or at the deadline."""
+        lbx, ubx = self.lbx, self.ubx
+        theta, r, best, iters, t0 = np.asarray(theta0, dtype=float), TRUST_RADIUS, None, 0, time.perf_counter()
+        converged = False
+        try:
+            for _ in range(TRUST_ROUNDS):
+                w = np.log(theta[self.index])
+                self.lbx, self.ubx = np.maximum(lbx, w - r), np.minimum(ubx, w + r)
+                res = super().solve(theta, deadline)
+                iters += res.iterations
+                w1 = np.log(np.asarray(res.gains)[self.index])
+                on_face = np.any((w1 <= self.lbx + 1e-6) & (self.lbx > lbx)) or \
+                    np.any((w1 >= self.ubx - 1e-6) & (self.ubx < ubx))
+                if best is None or (res.feasible and res.objective < best.objective):
+                    best, theta = res, np.asarray(res.gains, dtype=float)
+                if res.converged and not on_face:
+                    converged = best is res
+                    break
+                if not res.feasible or "start kept" in res.status:
+                    r /= 2
+                    if r < TRUST_RADIUS_MIN:
+                        break
+                if (deadline is not None and time.monotonic() >= deadline) or \
+                        iters >= TRUST_ITER_BUDGET * self.settings.max_iter:
+                    break
+        finally:
+            self.lbx, self.ubx = lbx, ubx
+        best.iterations, best.seconds = iters, time.perf_counter() - t0
+        if not converged and best.converged:
+            best.status = f"{best.status} (on the trust-region box: rounds spent)"
+        return best
 
     def _simulate_scenarios(self, scenarios, theta):
         pb, spec, settings = self.problem, self.spec, self.settings
