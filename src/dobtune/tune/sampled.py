@@ -81,6 +81,8 @@ TRUST_RADIUS_MIN = 1.0 / 32
 TRUST_ROUNDS = 12
 #: ... and at most this many times the settings' max_iter IPOPT iterations over all rounds
 TRUST_ITER_BUDGET = 4
+#: IPOPT iterations of one phase-one round (SampledNLP._stabilise)
+STABILISER_ITER = 50
 
 
 def _casadi_ipopt(name, nlp, ipopt):
@@ -361,7 +363,7 @@ class SampledNLP(TuningNLP):
         g = ca.vertcat(ca.vertcat(*self._decay) / self.spec.decay_min - s, *keep)
         n = len(self._decay)
         self._stab_bounds = (np.concatenate([np.full(n, -np.inf)] + lb), np.concatenate([np.zeros(n)] + ub))
-        opts = dict(self._ipopt_options, max_iter=200)
+        opts = dict(self._ipopt_options, max_iter=STABILISER_ITER)
         self._stabiliser = _casadi_ipopt("stabilise", {"x": ca.vertcat(w, s), "f": s, "g": g}, opts)
         self._decay_fn = ca.Function("decay", [w], [ca.vertcat(*self._decay) / self.spec.decay_min])
 
@@ -379,15 +381,8 @@ class SampledNLP(TuningNLP):
         t0 = time.perf_counter()
         iters = 0
         if not np.all(d0 <= -1.0):
-            lbg, ubg = self._stab_bounds
-            with _silenced():
-                sol = self._stabiliser(x0=np.append(w0, max(float(np.max(d0)), -2.0) + 1e-3),
-                                       lbx=np.append(self.lbx, -2.0), ubx=np.append(self.ubx, np.inf),
-                                       lbg=lbg, ubg=ubg)
-            iters = int(self._stabiliser.stats().get("iter_count", 0))
-            w1 = np.array(sol["x"], dtype=float).ravel()[:-1]
+            w1, d1, iters = self._stabilise(w0, d0)
             theta0 = self.theta(w1)
-            d1 = np.asarray(self._decay_fn(w1), dtype=float).ravel()
             if not np.all(d1 <= -1.0):
                 # not certified stable on every car: the bump simulation of the NLP overflows
                 # there, so IPOPT cannot start; the violation is the certificate's (units of
@@ -406,6 +401,35 @@ class SampledNLP(TuningNLP):
         res.iterations += iters
         res.start = list(map(float, start))
         return res
+
+    def _stabilise(self, w0, d0):
+        """Phase one in the same trust region as the main solve: rounds of at most
+        :data:`STABILISER_ITER` iterations in a box of half-width r around the least unstable
+        design so far (r halved when a round does not lower the worst certificate), until every
+        car is certified or :data:`TRUST_ROUNDS` rounds. Returns (w, certificates, iterations)."""
+        lbg, ubg = self._stab_bounds
+        w, d, iters, r = w0, d0, 0, TRUST_RADIUS
+
+        def worst(v):
+            return float(np.max(v)) if np.all(np.isfinite(v)) else math.inf
+        for _ in range(TRUST_ROUNDS):
+            lo, hi = np.maximum(self.lbx, w - r), np.minimum(self.ubx, w + r)
+            s0 = max(worst(d), -2.0) + 1e-3 if math.isfinite(worst(d)) else 1e6
+            with _silenced():
+                sol = self._stabiliser(x0=np.append(w, s0), lbx=np.append(lo, -2.0), ubx=np.append(hi, np.inf),
+                                       lbg=lbg, ubg=ubg)
+            iters += int(self._stabiliser.stats().get("iter_count", 0))
+            w1 = np.array(sol["x"], dtype=float).ravel()[:-1]
+            d1 = np.asarray(self._decay_fn(w1), dtype=float).ravel()
+            if worst(d1) < worst(d):
+                w, d = w1, d1
+            else:
+                r /= 2
+                if r < TRUST_RADIUS_MIN:
+                    break
+            if worst(d) <= -1.0:
+                break
+        return w, d, iters
 
     def _trust_region(self, theta0, deadline):
         """IPOPT from a feasible (certified stable) design, confined to a box of half-width r in
