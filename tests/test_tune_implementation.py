@@ -79,6 +79,17 @@ def test_bump_split_inside_a_sample():
         assert abs(float(got[k]) / run.integrals[name] - 1) < 1e-9, name
 
 
+def _assert_central_differences(f, w0, h=1e-5):
+    """f(w) -> (value, gradient): each component of the gradient against the central difference
+    of step h, to 1e-5 relative (1e-7 of the largest component absolute)."""
+    grad = np.array(f(w0)[1]).ravel()
+    for i in range(len(w0)):
+        e = np.zeros(len(w0))
+        e[i] = h
+        fd = (float(f(w0 + e)[0]) - float(f(w0 - e)[0])) / (2 * h)
+        assert abs(grad[i] - fd) <= 1e-5 * abs(fd) + 1e-7 * np.max(np.abs(grad)), i
+
+
 def test_gradient_against_central_differences():
     """d acc-integral / d log(gain) by CasADi against central differences (step 1e-5 in log)."""
     loop = _loop(TYPICAL_LINEAR, 1.0, STIFF)
@@ -87,13 +98,7 @@ def test_gradient_against_central_differences():
     val = ca.substitute(out["integrals"]["acc"], th, ca.exp(w))
     f = ca.Function("f", [w], [val, ca.jacobian(val, w)])
     w0 = np.log(STIFF.vector())
-    grad = np.array(f(w0)[1]).ravel()
-    h = 1e-5
-    for i in range(8):
-        e = np.zeros(8)
-        e[i] = h
-        fd = (float(f(w0 + e)[0]) - float(f(w0 - e)[0])) / (2 * h)
-        assert abs(grad[i] - fd) <= 1e-5 * abs(fd) + 1e-7 * np.max(np.abs(grad)), i
+    _assert_central_differences(f, w0)
 
 
 @pytest.mark.parametrize("gains,mass", [(MODERATE, 1.0), (STIFF, 1.0), (STIFF, 0.8), (STIFF, 1.2),
@@ -178,3 +183,78 @@ def test_tune_implementation_typical_status_and_reason_match_the_eigenvalues(cap
         for row in out["scenarios"]:
             verdict = "stable" if row["stable"] else "unstable"
             assert f"{row['name']}: spectral radius {row['spectral_radius']:.6g} ({verdict})" in out["message"]
+
+
+#: typical without its saturation: the linear loop, with the sensor noise
+TYPICAL_NOISY = replace(TYPICAL, actuator=replace(TYPICAL.actuator, saturation=None))
+
+
+def test_noise_acc_mean_square_equals_the_numpy_loop_and_its_gradient_central_differences():
+    """The NLP's stationary noise-driven acc mean square (doubling series) against the numpy
+    loop's (Kronecker-form Lyapunov solve, Van Loan weight), 1e-8 relative; its gradient in the
+    log-gains against central differences (step 1e-5)."""
+    loop = _loop(TYPICAL_NOISY, 1.0, STIFF)
+    sim = SampledSimulation(loop)
+    w = ca.MX.sym("w", 8)
+    val = sim.noise_mean_square(ca.exp(w), "acc")
+    f = ca.Function("f", [w], [val, ca.jacobian(val, w)])
+    w0 = np.log(STIFF.vector())
+    got = f(w0)[0]
+    assert abs(float(got) / loop.noise_mean_square("acc") - 1) < 1e-8
+    _assert_central_differences(f, w0)
+
+
+def test_noise_acc_mean_square_against_seed_averaged_noisy_runs():
+    """The expected acc integral of the noisy linear loop is the noise-free run's plus the
+    noise's mean square times the horizon. Reference: 16 seeds of the numpy run with the noise
+    drawn, their mean of (integral - noise-free integral) / t_end. The expectation from rest
+    (covariance recursion from zero loop state) must lie within 3 standard errors of it; the
+    stationary figure (the NLP's) within 3 standard errors plus its measured transient excess
+    over the expectation from rest, which is positive and below 3% here."""
+    opts = SimOptions(t_end=3.0)
+    quiet = _loop(TYPICAL_LINEAR, 1.0, STIFF).simulate(opts).integrals["acc"]
+    vals = []
+    for seed in range(16):
+        impl = replace(TYPICAL_NOISY, sensors=replace(TYPICAL_NOISY.sensors, seed=seed))
+        vals.append((_loop(impl, 1.0, STIFF).simulate(opts).integrals["acc"] - quiet) / opts.t_end)
+    mean, se = np.mean(vals), np.std(vals, ddof=1) / np.sqrt(len(vals))
+    loop = _loop(TYPICAL_NOISY, 1.0, STIFF)
+    from_rest = loop.noise_mean_square("acc", samples=int(round(opts.t_end / loop.T)))
+    stationary = loop.noise_mean_square("acc")
+    assert abs(from_rest - mean) <= 3 * se
+    assert 0 < stationary - from_rest < 0.03 * from_rest
+    assert abs(stationary - mean) <= 3 * se + (stationary - from_rest)
+
+
+@pytest.mark.parametrize("flags,implementation,imposed", [
+    ([], True, False), (["--theorem"], True, True), (["--no-theorem"], True, False),
+    ([], False, True), (["--no-theorem"], False, False), (["--theorem"], False, True)])
+def test_theorem_conditions_default_off_under_implementation(monkeypatch, flags, implementation, imposed):
+    """The problem `tune` builds: the theorem's conditions on by default, off by default with
+    --implementation (they prove the ideal loop stable, not the sampled one), --theorem and
+    --no-theorem override either way."""
+    import dobtune.cli.tune_implemented as ti
+    import dobtune.tune as tune_pkg
+    from dobtune import cli
+
+    seen = {}
+
+    def capture(*args, **kwargs):
+        problem = next(a for a in args if hasattr(a, "theorem"))
+        seen["theorem"] = problem.theorem
+        raise KeyboardInterrupt  # stop before any work; the CLI maps it to 130
+
+    monkeypatch.setattr(ti, "run_implemented", capture)
+    monkeypatch.setattr(tune_pkg, "tune", capture)
+    argv = ["tune"] + flags + (["--implementation", "typical"] if implementation else [])
+    assert cli.main(argv) == 130
+    assert seen["theorem"] is imposed
+
+
+def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
+    from dobtune import cli
+
+    code = cli.main(["tune", "--implementation", "typical", "--theorem", "--no-theorem"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert err[0].startswith("dobtune: error:") and "--theorem" in err[0] and "both" in err[0]

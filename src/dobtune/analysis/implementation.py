@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import math
 import numbers
-import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -897,33 +896,75 @@ class ImplementedLoop:
                 b[i] = r
         return a, b
 
+    def noise_system(self):
+        """The linear loop driven by the sensor noise alone (road flat), as matrices: the state
+        xi = [X (road states removed); n] (n: the noise used at the next sample) with
+        xi+ = A xi + B e, e white of unit variance, and the jumped state J X + Jn n = Cxi xi:
+        (A, B, Cxi); None without noise or with a continuous controller."""
+        if not (self.sampled and self.impl.sensors.noise):
+            return None
+        nm, idx = len(self.msig), self.loop_index
+        Jn = self.Sm + np.outer(self.Su, self.Um)
+        a, b = self.noise_filters()
+        n = len(idx)
+        A = np.block([[self.M_cl[np.ix_(idx, idx)], (self.Phi @ Jn)[idx]], [np.zeros((nm, n)), np.diag(a)]])
+        B = np.vstack([np.zeros((n, nm)), np.diag(b)])
+        return A, B, np.hstack([self.J[:, idx], Jn])
+
+    def noise_covariance(self, samples=None):
+        """Covariance of xi (:meth:`noise_system`): stationary (``samples`` None: the discrete
+        Lyapunov equation P = A P A' + B B', solved as one dense linear system in Kronecker form,
+        exact where scipy's solver is ill-conditioned for stiff designs), or the list of the
+        first ``samples`` covariances of the run from rest (P_0: loop state zero, noise at its
+        stationary variance, as :meth:`simulate` draws it). None without noise or when the loop
+        is unstable (stationary)."""
+        sys = self.noise_system()
+        if sys is None:
+            return None
+        A, B, _ = sys
+        Q = B @ B.T
+        nn, nl = A.shape[0], len(self.loop_index)
+        if samples is not None:
+            P = np.zeros((nn, nn))
+            P[nl:, nl:] = np.diag(self.noise_filters()[1] ** 2 / (1 - self.noise_filters()[0] ** 2))
+            out = []
+            for _ in range(samples):
+                out.append(P)
+                P = A @ P @ A.T + Q
+            return out
+        if not self.stable():
+            return None
+        return np.linalg.solve(np.eye(nn * nn) - np.kron(A, A), Q.reshape(-1)).reshape(nn, nn)
+
+    def noise_mean_square(self, signal, samples=None):
+        """Mean square of a :data:`PERF_SIGNALS` signal driven by the sensor noise alone, averaged
+        over continuous time (between samples too: the Van Loan weight of the flow, as the bump's
+        integrals): stationary (``samples`` None), or the expectation over the first ``samples``
+        samples of a run from rest (:meth:`noise_covariance`). For a linear loop the expected
+        integral of the squared signal over a noisy run is the noise-free run's plus this times
+        the horizon (the cross term has zero mean). None as :meth:`noise_covariance`."""
+        P = self.noise_covariance(samples)
+        if P is None:
+            return None
+        _, _, C = self.noise_system()
+        c = self.perf_flow[PERF_SIGNALS.index(signal)]
+        Cz = C[:self.nz]
+        W = Cz.T @ _van_loan(self.F, np.outer(c, c), self.T) @ Cz
+        if samples is None:
+            return float(np.sum(W * P)) / self.T
+        return float(sum(np.sum(W * Pk) for Pk in P)) / (samples * self.T)
+
     def noise_force_rms(self):
         """Steady-state RMS of the applied force driven by the sensor noise alone (road flat),
-        from the discrete Lyapunov equation of the linear loop with the noise filters; None
+        just after each sample, from the stationary covariance (:meth:`noise_covariance`); None
         without noise or when the loop is unstable."""
-        s = self.impl.sensors
-        if not (self.sampled and s.noise) or not self.stable():
+        P = self.noise_covariance()
+        if P is None:
             return None
-        nm = len(self.msig)
-        idx = self.loop_index
-        M = self.M_cl[np.ix_(idx, idx)]
-        Gm = self.Phi @ (self.Sm + np.outer(self.Su, self.Um))
-        G = Gm[idx]
-        Jn = (self.Sm + np.outer(self.Su, self.Um))
-        a, b = self.noise_filters()
-        # xi = [X; n]: X+ = M X + G n, n+ = a n + b e   (n: the noise used at the next sample)
-        n = len(idx)
-        A = np.block([[M, G], [np.zeros((nm, n)), np.diag(a)]])
-        B = np.vstack([np.zeros((n, nm)), np.diag(b)])
-        with warnings.catch_warnings():
-            # a design with huge gains is ill-conditioned here; its RMS is then approximate, and
-            # still says what matters (kN against tens of kN)
-            warnings.simplefilter("ignore", sla.LinAlgWarning)
-            P = sla.solve_discrete_lyapunov(A, B @ B.T)
-        # force just after the sample: perf row 'force' of X+ jumped = J X + Jn n
-        fr = self.perf[PERF_SIGNALS.index("force")]
-        c = np.concatenate([(fr @ self.J)[idx], fr @ Jn])
-        # the stationary n has variance b^2/(1-a^2) = r^2, as the simulated one
+        _, _, C = self.noise_system()
+        # force just after the sample: perf row 'force' of the jumped state; the stationary n
+        # has variance b^2/(1-a^2) = r^2, as the simulated one
+        c = self.perf[PERF_SIGNALS.index("force")] @ C
         return float(math.sqrt(max(c @ P @ c, 0.0)))
 
 

@@ -81,7 +81,13 @@ def build_parser():
     t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))
     t.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a gain at a value")
     t.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH", help="bounds of a gain")
-    t.add_argument("--no-theorem", action="store_true", help="do not impose lambda_j > n_j*eps_j")
+    t.add_argument("--no-theorem", action="store_true",
+                   help="do not impose lambda_j > n_j*eps_j (the default with --implementation)")
+    t.add_argument("--theorem", action="store_true",
+                   help="impose the theorem's conditions lambda_j > n_j*eps_j: the default without "
+                        "--implementation; with it they are off unless this is given, because they prove "
+                        "stability of the ideal continuous loop only, while --implementation imposes the "
+                        "sampled loop's stability directly (certificate rows, verified by its eigenvalues)")
     t.add_argument("--gain-cap", **from_field(TuningProblem, "gain_cap", "largest |feedback gain| allowed ({default:g})",
                                               type=_positive("--gain-cap")))
     t.add_argument("--constraints", **from_field(SolverSettings, "constraints", choices=["aggregate", "pointwise"]))

@@ -69,12 +69,21 @@ def _parse_bounds(items):
     return tuple(out.items())
 
 
+def theorem_imposed(args):
+    """Whether the theorem's conditions are constraints: --theorem, else on without
+    --implementation (they prove the ideal loop stable) and off with it (the sampled loop's
+    stability is imposed directly; the conditions prove nothing about it)."""
+    return bool(args.theorem or not (args.no_theorem or args.implementation))
+
+
 def cmd_tune(args):
     from dobtune.model.design import CONTROLLERS
     from dobtune.study.config import load_vehicle
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
+    if args.theorem and args.no_theorem:
+        raise InputError(key="--theorem", expected="either --theorem or --no-theorem", found="both")
     coords = args.coordinates or CONTROLLERS[args.controller].default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     with core_names():  # the problem names its fields (fix, bounds); say the options the user typed
@@ -82,7 +91,7 @@ def cmd_tune(args):
                                 options=sim_options(args), fixed=_parse_fix(args.fix),
                                 bounds=_parse_bounds(args.bound),
                                 limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit),
-                                theorem=not args.no_theorem, gain_cap=args.gain_cap)
+                                theorem=theorem_imposed(args), gain_cap=args.gain_cap)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
     if args.implementation:

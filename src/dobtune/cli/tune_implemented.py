@@ -64,8 +64,10 @@ def summary(out):
             for r in out["scenarios"]]
     lines.append(table(["car", "stable", "rho", "acc_rms", "susp_travel_peak", "force_peak", "crossover",
                         "PM deg", "noise F"], rows))
+    lines.append(f"theorem's conditions: {'imposed (--theorem)' if out.get('theorem') else 'not imposed'}; "
+                 f"{out['theorem_note']}")
     if out["status"] == "infeasible" and out.get("theorem"):
-        lines.append("note: the theorem's conditions (lambda_j/omega > n_j*eps_j, imposed unless --no-theorem) "
+        lines.append("note: the theorem's conditions (lambda_j/omega > n_j*eps_j, imposed by --theorem) "
                      "tie small observer bandwidths to small eps_j, i.e. to large gains and a fast loop; the "
                      "README section 'Which designs can run on a car' measures how fast, against what the "
                      "implementation tolerates.")

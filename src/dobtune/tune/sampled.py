@@ -19,8 +19,12 @@ sample (a Kreisselmeier-Steinhauser aggregate, as the ideal tuning's), so with t
 below the saturation the command never saturates on the bump and the loop stays linear; a first-
 order actuator's force is a positive average of past commands, so it stays below the limit too.
 The verification re-simulates the design with the saturation (and the noise) in place.
-Noise does not enter the bump simulation of the NLP (its effect on the force is the optional
-steady-state constraint below); the verification's metrics include it.
+Noise does not enter the bump simulation of the NLP; it enters the objective as the stationary
+noise-driven acc mean square (the loop linear, the expected integral of acc^2 over a noisy run is
+the noise-free bump's plus the noise's, the cross term having zero mean), from the discrete
+Lyapunov equation of the loop with the noise filters and the Van Loan weight of acc between
+samples (:meth:`SampledSimulation.noise_mean_square`), and its effect on the force is the optional
+steady-state constraint below; the verification's metrics are of a run with the noise drawn.
 
 Stability of every scenario's sampled loop is a constraint of the NLP. The spectral radius is
 not smooth; its surrogate here is Gelfand's bound: for any K, rho(M) <= ||M^K||_F^(1/K)
@@ -31,8 +35,9 @@ K grows; K = 2^16 samples by repeated squaring, renormalised at each squaring. T
 computes the eigenvalues with numpy.
 
 Solving. A start not certified stable on every car first runs a phase one (minimise the worst
-certificate under the theorem's conditions and the gain cap); a start it cannot certify ends
-there (its violation is the certificate's, so the least-violating start is the least unstable).
+certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot
+certify ends there (its violation is the certificate's, so the least-violating start is the
+least unstable). The theorem's conditions are off by default here (:data:`THEOREM_NOTE`).
 From a certified start the NLP runs in a trust region in the log-gains
 (:meth:`SampledNLP._trust_region`): unconfined, IPOPT's quasi-Newton steps leave the thin set of
 stable designs and do not come back.
@@ -70,6 +75,12 @@ from dobtune.tune.results import StartResult, STATUS_FAILED, STATUS_INFEASIBLE, 
 BLOCK = 64
 #: the stability certificate's horizon: K = 2**DOUBLINGS samples
 DOUBLINGS = 16
+#: terms 2**NOISE_DOUBLINGS of the stationary noise covariance's series (SampledSimulation.noise_covariance)
+NOISE_DOUBLINGS = 20
+#: why the theorem's conditions are off by default when tuning through an implementation
+THEOREM_NOTE = ("the conditions lambda_j/omega > n_j*eps_j prove stability of the ideal continuous loop "
+                "only; here the sampled loop's stability on every car is a constraint (certificate rows) "
+                "verified by its eigenvalues, so they are off unless --theorem imposes them")
 #: frequencies of the crossover and delay-margin grids
 N_FREQ = 80
 #: relative agreement required between the NLP's objective and the numpy re-simulation
@@ -102,6 +113,7 @@ class SampledSimulation:
             raise InputError(key="implementation.rate_hz", expected="a sampled controller for tuning "
                              "through the implementation", found="null")
         self.loop = loop
+        self._noise_memo = {}
         th = ca.SX.sym("gains", 8)
         Ad, Bmd, bod = loop.controller_sampled(th)
         _, _, _, Cw, Dw = loop.controller(th)
@@ -218,13 +230,19 @@ class SampledSimulation:
             im.append(-ca.mtimes(C, x[n:]))
         return ca.vertcat(*re), ca.vertcat(*im)
 
-    def noise_force_rms(self, theta):
-        """Steady-state RMS of the applied force driven by the sensor noise (the loop stable),
-        as :meth:`ImplementedLoop.noise_force_rms`; None without noise."""
+    def noise_covariance(self, theta):
+        """(P, C): the stationary covariance P of xi = [X (road states removed); n] of the loop
+        driven by the sensor noise alone and the jumped state J X + Jn n = C xi, as
+        :meth:`ImplementedLoop.noise_system` and :meth:`ImplementedLoop.noise_covariance`;
+        None without noise. P = sum_k A^k Q A'^k by doubling (P <- P + A P A', A <- A^2),
+        2**NOISE_DOUBLINGS terms: the truncation is below rho^(2 K), e^-200 at the certified
+        decay rate 0.1 1/s and 1 kHz. Memoised per ``theta`` expression."""
         L = self.loop
-        s = L.impl.sensors
-        if not s.noise:
+        if not L.impl.sensors.noise:
             return None
+        key = id(theta)
+        if key in self._noise_memo and self._noise_memo[key][0] is theta:
+            return self._noise_memo[key][1]
         J, _, _, _, Gn = self.matrices(theta)
         Phi = ca.DM(L.Phi)
         idx = L.loop_index
@@ -236,15 +254,36 @@ class SampledSimulation:
         A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
         Bq = np.zeros((n + nm, n + nm))
         Bq[n:, n:] = np.diag(b ** 2)
-        # P = sum_k A^k Q A'^k by doubling (P <- P + A P A', A <- A^2): 2**DOUBLINGS terms, as
-        # long as the certificate's horizon
         P = ca.DM(Bq)
-        for _ in range(DOUBLINGS):
+        for _ in range(NOISE_DOUBLINGS):
             P = P + ca.mtimes(ca.mtimes(A, P), A.T)
             A = ca.mtimes(A, A)
-        fr = ca.DM(L.perf[PERF_SIGNALS.index("force")][None, :])
-        c = ca.horzcat(ca.mtimes(fr, J)[:, idx], ca.mtimes(fr, Gn))
+        out = (P, ca.horzcat(J[:, idx], Gn))
+        self._noise_memo[key] = (theta, out)
+        return out
+
+    def noise_force_rms(self, theta):
+        """Steady-state RMS of the applied force driven by the sensor noise (the loop stable),
+        as :meth:`ImplementedLoop.noise_force_rms`; None without noise."""
+        cov = self.noise_covariance(theta)
+        if cov is None:
+            return None
+        P, C = cov
+        c = ca.mtimes(ca.DM(self.loop.perf[PERF_SIGNALS.index("force")][None, :]), C)
         return ca.sqrt(ca.fmax(ca.bilin(P, c.T, c.T), 0.0))
+
+    def noise_mean_square(self, theta, signal):
+        """Stationary mean square of a signal driven by the sensor noise, averaged between samples
+        too (Van Loan weight), as :meth:`ImplementedLoop.noise_mean_square`; None without noise."""
+        cov = self.noise_covariance(theta)
+        if cov is None:
+            return None
+        P, C = cov
+        L = self.loop
+        c = L.perf_flow[PERF_SIGNALS.index(signal)]
+        Cz = C[:L.nz, :]
+        W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(_van_loan(L.F, np.outer(c, c), L.T))), Cz)
+        return ca.sum1(ca.sum2(W * P)) / L.T
 
 
 def _powers(M, X, count):
@@ -298,6 +337,12 @@ class ImplementedTuning:
         Smallest delay margin at the force input, s.
     noise_force_rms_max : float or None
         Largest noise-driven force RMS, N (the implementation's noise).
+    noise_in_objective : bool
+        The objective is the acc RMS of the noisy run, sqrt(bump integral / t_end + the
+        stationary noise-driven acc mean square) (default True; no effect without noise), or
+        the noise-free bump's (False). The stationary term slightly overstates a run that
+        starts from rest (the loop's transient from zero state): measured 1.6% on the noise
+        term of a loop with spectral radius 0.9995 over 3 s, within the seed spread of 20 runs.
     """
 
     implementation: object
@@ -306,6 +351,7 @@ class ImplementedTuning:
     crossover_max: float | None = None
     delay_margin_min: float | None = None
     noise_force_rms_max: float | None = None
+    noise_in_objective: bool = True
 
     def __post_init__(self):
         if self.implementation.rate_hz is None:
@@ -337,7 +383,8 @@ class ImplementedTuning:
     def as_dict(self):
         return {"implementation": self.implementation.as_dict(), "mass_range": self.mass_range,
                 "decay_min": self.decay_min, "crossover_max": self.crossover_max,
-                "delay_margin_min": self.delay_margin_min, "noise_force_rms_max": self.noise_force_rms_max}
+                "delay_margin_min": self.delay_margin_min, "noise_force_rms_max": self.noise_force_rms_max,
+                "noise_in_objective": self.noise_in_objective}
 
 
 class SampledNLP(TuningNLP):
@@ -489,7 +536,11 @@ class SampledNLP(TuningNLP):
             self.sampled.append(sim)
             out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
             T = out["t_end"]
-            f_list.append(ca.sqrt(out["integrals"]["acc"] / T) / self.normaliser_list[k]["acc_rms"])
+            ms = out["integrals"]["acc"] / T
+            if spec.noise_in_objective:
+                noise = sim.noise_mean_square(theta, "acc")
+                ms = ms if noise is None else ms + noise
+            f_list.append(ca.sqrt(ms) / self.normaliser_list[k]["acc_rms"])
             tag = f"[{sc.name}]" if multi else ""
             for name, v in (("travel", out["signals"]["travel"] / lim.travel),
                             ("command", out["command"] / lim.force)):
@@ -529,12 +580,15 @@ class SampledNLP(TuningNLP):
             row = {"name": sc.name, "body_mass": sc.vehicle.Mb, "stable": stable,
                    "spectral_radius": loop.spectral_radius(), "max_real_pole": loop.max_real_pole(),
                    "objective": None, "metrics": None, "metrics_linear": None, "command_peak": None,
-                   "margins": None, "noise_force_rms": None}
+                   "margins": None, "noise_force_rms": None, "noise_acc_rms": None}
             if stable:
                 lrun = ImplementedLoop(self.design, gains, lin, sc.road, plant=sc.vehicle).simulate(pb.options)
                 lm = lrun.metrics()
                 row["metrics_linear"] = lm
-                row["objective"] = lm["acc_rms"] / self.normaliser_list[k]["acc_rms"]
+                ms = loop.noise_mean_square("acc")
+                row["noise_acc_rms"] = None if ms is None else math.sqrt(ms)
+                ms = lm["acc_rms"] ** 2 + (ms if spec.noise_in_objective and ms is not None else 0.0)
+                row["objective"] = math.sqrt(ms) / self.normaliser_list[k]["acc_rms"]
                 row["metrics"] = loop.simulate(pb.options).metrics()
                 mg = loop.margins()
                 row["margins"] = {"crossover": mg["crossover"], "gain": mg["gain_margin"],
@@ -591,7 +645,8 @@ def conclude(nlp, results, seconds):
     return {"controller": pb.controller, "coordinates": pb.coordinates, "status": status, "message": msg,
             "gains": ideal.gains_dict(), "gain_vector": [float(v) for v in best.gains],
             "objective": best.objective, "objective_check": f_check,
-            "aggregate": pb.aggregate, "theorem": pb.theorem, "implementation": spec.implementation.name,
+            "aggregate": pb.aggregate, "theorem": pb.theorem, "theorem_note": THEOREM_NOTE,
+            "implementation": spec.implementation.name,
             "tuning": spec.as_dict(),
             "acc_rms": nominal["metrics"]["acc_rms"] if nominal["metrics"] else None,
             "acc_rms_passive": passive,
