@@ -175,9 +175,12 @@ def test_tune_implementation_typical_status_and_reason_match_the_eigenvalues(cap
         assert abs(rho / row["spectral_radius"] - 1) < 1e-3, row["name"]
         assert row["stable"] == (row["spectral_radius"] < 1.0)
     assert [r["name"] for r in out["scenarios"]] == ["body mass -20%", "body mass +0%", "body mass +20%"]
-    if out["status"] == "optimal":
-        assert code == 0 and max(radii) < 1.0
-        assert out["acc_rms"] <= 0.5 * out["acc_rms_passive"]
+    assert out["theorem"] is False  # off by default under --implementation
+    if out["status"] in ("optimal", "unconverged"):
+        # both verified: every car stable by the eigenvalues
+        assert code == {"optimal": 0, "unconverged": 6}[out["status"]] and max(radii) < 1.0
+        if out["status"] == "optimal":
+            assert out["acc_rms"] <= 0.5 * out["acc_rms_passive"]
     else:
         assert code == 4 and out["status"] == "infeasible"
         for row in out["scenarios"]:
