@@ -74,6 +74,8 @@ PERF_SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load")
 #: stable: such modes are marginal in exact arithmetic (e.g. the body height a loop on relative
 #: sensors cannot observe) and rounding decides their sign
 MARGINAL = 1e-6
+#: largest noise-loop order whose stationary covariance is solved in Kronecker form (nn^2 unknowns)
+KRONECKER_MAX = 60
 #: steps advanced at once by stacked matrix powers (linear loops without noise)
 BLOCK = 64
 
@@ -925,8 +927,9 @@ class ImplementedLoop:
         Q = B @ B.T
         nn, nl = A.shape[0], len(self.loop_index)
         if samples is not None:
+            a, b = self.noise_filters()
             P = np.zeros((nn, nn))
-            P[nl:, nl:] = np.diag(self.noise_filters()[1] ** 2 / (1 - self.noise_filters()[0] ** 2))
+            P[nl:, nl:] = np.diag(b ** 2 / (1 - a ** 2))
             out = []
             for _ in range(samples):
                 out.append(P)
@@ -934,6 +937,8 @@ class ImplementedLoop:
             return out
         if not self.stable():
             return None
+        if nn > KRONECKER_MAX:  # the dense system has nn^2 unknowns: scipy's solver beyond this
+            return sla.solve_discrete_lyapunov(A, Q)
         return np.linalg.solve(np.eye(nn * nn) - np.kron(A, A), Q.reshape(-1)).reshape(nn, nn)
 
     def noise_mean_square(self, signal, samples=None):
