@@ -7,6 +7,9 @@ body mass -20/0/+20 %, sampled loop as CasADi expressions, dobtune.tune.sampled)
 the ideal NLP (one car, CVODES with forward sensitivities, dobtune.tune.nlp), both dobc in
 scaled coordinates at the moderate design (c = 10, lambda = 200, eps = 10); construction of each
 NLP timed apart.
+(c) The evaluation of (a) of the `typical` NLP (the noise-driven acc in the objective, the
+default; in epigraph form the objective terms are rows of g) against one without it
+(``noise_in_objective=False``).
 (b) One single-start tuning of each (``--max-iter`` IPOPT iterations, default 20), phase one of
 the implemented tuning included.
 The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
@@ -71,6 +74,16 @@ def main():
     print(f"    ideal NLP (1 car, CVODES sensitivities): {t_ideal * 1e3:8.1f} ms  (build {t_ideal_build:.2f} s)")
     print(f"    typical NLP (3 cars, sampled loop):      {t_sampled * 1e3:8.1f} ms  (build {t_sampled_build:.2f} s)")
     print(f"    ratio typical / ideal: {t_sampled / t_ideal:.2f}")
+    quiet = ImplementedTuning(PRESETS["typical"], noise_in_objective=False)
+    t = time.perf_counter()
+    sampled_quiet = quiet(quiet.robust_problem(problem), settings)
+    t_quiet_build = time.perf_counter() - t
+    t_noisy_f = best_of(jac(sampled), args.repeat)  # again, back to back with the one without
+    t_quiet_f = best_of(jac(sampled_quiet), args.repeat)
+    print("(c) the same evaluation of the typical NLP without the noise-driven acc in the objective")
+    print(f"    bump only:          {t_quiet_f * 1e3:8.1f} ms  (build {t_quiet_build:.2f} s)")
+    print(f"    bump + noise term:  {t_noisy_f * 1e3:8.1f} ms  (build {t_sampled_build:.2f} s)")
+    print(f"    ratio with / without: {t_noisy_f / t_quiet_f:.2f}")
     t = time.perf_counter()
     r_ideal = tune(problem, settings)
     t_ti = time.perf_counter() - t
