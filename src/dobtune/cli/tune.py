@@ -88,6 +88,13 @@ def _parse_objective(items):
     return tuple(out.items())
 
 
+def theorem_imposed(args):
+    """Whether the theorem's conditions are constraints: --theorem, else on without
+    --implementation (they prove the ideal loop stable) and off with it (the sampled loop's
+    stability is imposed directly; the conditions prove nothing about it)."""
+    return bool(args.theorem or not (args.no_theorem or args.implementation))
+
+
 def cmd_tune(args):
     from dobtune.model.design import CONTROLLERS
     from dobtune.model.road import Bump
@@ -95,14 +102,17 @@ def cmd_tune(args):
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
+    if args.theorem and args.no_theorem:
+        raise InputError(key="--theorem", expected="either --theorem or --no-theorem", found="both")
     family = CONTROLLERS[args.controller]
     if not family.recursion and args.coordinates is not None:
         raise InputError(f"{args.controller} is not derived in design coordinates", key="--coordinates",
                          expected="no --coordinates with --controller " + args.controller,
                          found=f"--coordinates {args.coordinates}")
-    if not family.recursion and args.no_theorem:
-        raise InputError(f"{args.controller} has no theorem conditions", key="--no-theorem",
-                         expected="--no-theorem with --controller dobc only", found="--no-theorem")
+    if not family.recursion and (args.no_theorem or args.theorem):
+        flag = "--no-theorem" if args.no_theorem else "--theorem"
+        raise InputError(f"{args.controller} has no theorem conditions", key=flag,
+                         expected=f"{flag} with --controller dobc only", found=flag)
     coords = args.coordinates or family.default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     road = road_from_spec(args.road) if args.road else Bump()
@@ -115,7 +125,7 @@ def cmd_tune(args):
                                               tire_contact=args.tire_contact, decay_rate=args.decay_rate,
                                               rest_at_end=args.rest_at_end),
                                 weights=_parse_objective(args.objective), stationary=args.stationary,
-                                theorem=not args.no_theorem, gain_cap=args.gain_cap, levelling=args.levelling)
+                                theorem=theorem_imposed(args), gain_cap=args.gain_cap, levelling=args.levelling)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
     if args.implementation:

@@ -14,11 +14,31 @@ def _fmt(v, spec=".4g"):
     return "-" if v is None else format(v, spec)
 
 
+def _refuse_unsupported(args, problem):
+    """The sampled-loop tuning tunes the acc RMS on the bump under the travel and force limits:
+    what it does not impose is refused (one line, exit 2), never silently ignored."""
+    from dobtune.model.road import Bump
+
+    given = [("--" + k.replace("_", "-") + ("-limit" if k == "tire_load_rms" else ""))
+             for k in problem.limits.requirements()]
+    if problem.stationary:
+        given.append("--stationary")
+    if not isinstance(problem.road, Bump):
+        given.append("--road")
+    if any(t != "acc_rms" for t, w in problem.weights if w > 0):
+        given.append("--objective")
+    if given:
+        raise InputError(f"{given[0]} is not imposed by the tuning through an implementation (it tunes "
+                         "the acc RMS on the bump under the travel and force limits)", key=given[0],
+                         expected=f"{given[0]} without --implementation", found=f"{given[0]} with --implementation")
+
+
 def run_implemented(args, problem, settings):
     from dobtune.tune.results import STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
     from dobtune.tune.sampled import ImplementedTuning, tune_implemented
     from dataclasses import replace
 
+    _refuse_unsupported(args, problem)
     impl = load_implementation(args.implementation)
     try:
         spec = ImplementedTuning(impl, mass_range=args.mass_range, crossover_max=args.crossover_max,
@@ -66,8 +86,10 @@ def summary(out):
             for r in out["scenarios"]]
     lines.append(table(["car", "stable", "rho", "acc_rms", "susp_travel_peak", "force_peak", "crossover",
                         "PM deg", "noise F"], rows))
+    lines.append(f"theorem's conditions: {'imposed (--theorem)' if out.get('theorem') else 'not imposed'}; "
+                 f"{out['theorem_note']}")
     if out["status"] == "infeasible" and out.get("theorem"):
-        lines.append("note: the theorem's conditions (lambda_j/omega > n_j*eps_j, imposed unless --no-theorem) "
+        lines.append("note: the theorem's conditions (lambda_j/omega > n_j*eps_j, imposed by --theorem) "
                      "tie small observer bandwidths to small eps_j, i.e. to large gains and a fast loop; the "
                      "README section 'Which designs can run on a car' measures how fast, against what the "
                      "implementation tolerates.")

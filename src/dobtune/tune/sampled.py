@@ -19,8 +19,12 @@ sample (a Kreisselmeier-Steinhauser aggregate, as the ideal tuning's), so with t
 below the saturation the command never saturates on the bump and the loop stays linear; a first-
 order actuator's force is a positive average of past commands, so it stays below the limit too.
 The verification re-simulates the design with the saturation (and the noise) in place.
-Noise does not enter the bump simulation of the NLP (its effect on the force is the optional
-steady-state constraint below); the verification's metrics include it.
+Noise does not enter the bump simulation of the NLP; it enters the objective as the stationary
+noise-driven acc mean square (the loop linear, the expected integral of acc^2 over a noisy run is
+the noise-free bump's plus the noise's, the cross term having zero mean), from the discrete
+Lyapunov equation of the loop with the noise filters and the Van Loan weight of acc between
+samples (:meth:`SampledSimulation.noise_mean_square`), and its effect on the force is the optional
+steady-state constraint below; the verification's metrics are of a run with the noise drawn.
 
 Stability of every scenario's sampled loop is a constraint of the NLP. The spectral radius is
 not smooth; its surrogate here is Gelfand's bound: for any K, rho(M) <= ||M^K||_F^(1/K)
@@ -29,6 +33,14 @@ every pole of the sampled loop inside |z| <= exp(-decay_min T) (a decay rate of 
 decay_min 1/s). It is smooth (a Frobenius norm of a polynomial in the loop matrix), and tight as
 K grows; K = 2^16 samples by repeated squaring, renormalised at each squaring. The verification
 computes the eigenvalues with numpy.
+
+Solving. A start not certified stable on every car first runs a phase one (minimise the worst
+certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot
+certify ends there (its violation is the certificate's, so the least-violating start is the
+least unstable). The theorem's conditions are off by default here (:data:`THEOREM_NOTE`).
+From a certified start the NLP runs in a trust region in the log-gains
+(:meth:`SampledNLP._trust_region`): unconfined, IPOPT's quasi-Newton steps leave the thin set of
+stable designs and do not come back.
 
 Optional constraints (each at every scenario):
 
@@ -45,6 +57,7 @@ Optional constraints (each at every scenario):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import casadi as ca
@@ -56,16 +69,31 @@ from dobtune.errors import InputError
 from dobtune.model.design import Gains
 from dobtune.tune.nlp import BACKOFF, TuningNLP
 from dobtune.tune.problem import Scenario
-from dobtune.tune.results import STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
+from dobtune.tune.results import StartResult, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
 
 #: samples advanced at once by stacked powers of the transition matrix
 BLOCK = 64
 #: the stability certificate's horizon: K = 2**DOUBLINGS samples
 DOUBLINGS = 16
+#: terms 2**NOISE_DOUBLINGS of the stationary noise covariance's series (SampledSimulation.noise_covariance)
+NOISE_DOUBLINGS = 20
+#: why the theorem's conditions are off by default when tuning through an implementation
+THEOREM_NOTE = ("the conditions lambda_j/omega > n_j*eps_j prove stability of the ideal continuous loop "
+                "only; here the sampled loop's stability on every car is a constraint (certificate rows) "
+                "verified by its eigenvalues, so they are off unless --theorem imposes them")
 #: frequencies of the crossover and delay-margin grids
 N_FREQ = 80
 #: relative agreement required between the NLP's objective and the numpy re-simulation
 VERIFY_RTOL = 1e-6
+#: trust region of the main solve (SampledNLP._trust_region): initial and smallest half-width
+#: of the box in the log-gains, and the most IPOPT rounds
+TRUST_RADIUS = 0.5
+TRUST_RADIUS_MIN = 1.0 / 32
+TRUST_ROUNDS = 12
+#: ... and at most this many times the settings' max_iter IPOPT iterations over all rounds
+TRUST_ITER_BUDGET = 4
+#: IPOPT iterations of one phase-one round (SampledNLP._stabilise)
+STABILISER_ITER = 50
 
 
 def _casadi_ipopt(name, nlp, ipopt):
@@ -85,6 +113,7 @@ class SampledSimulation:
             raise InputError(key="implementation.rate_hz", expected="a sampled controller for tuning "
                              "through the implementation", found="null")
         self.loop = loop
+        self._noise_memo = {}
         th = ca.SX.sym("gains", 8)
         Ad, Bmd, bod = loop.controller_sampled(th)
         _, _, _, Cw, Dw = loop.controller(th)
@@ -201,13 +230,19 @@ class SampledSimulation:
             im.append(-ca.mtimes(C, x[n:]))
         return ca.vertcat(*re), ca.vertcat(*im)
 
-    def noise_force_rms(self, theta):
-        """Steady-state RMS of the applied force driven by the sensor noise (the loop stable),
-        as :meth:`ImplementedLoop.noise_force_rms`; None without noise."""
+    def noise_covariance(self, theta):
+        """(P, C): the stationary covariance P of xi = [X (road states removed); n] of the loop
+        driven by the sensor noise alone and the jumped state J X + Jn n = C xi, as
+        :meth:`ImplementedLoop.noise_system` and :meth:`ImplementedLoop.noise_covariance`;
+        None without noise. P = sum_k A^k Q A'^k by doubling (P <- P + A P A', A <- A^2),
+        2**NOISE_DOUBLINGS terms: the truncation is below rho^(2 K), e^-200 at the certified
+        decay rate 0.1 1/s and 1 kHz. Memoised per ``theta`` expression."""
         L = self.loop
-        s = L.impl.sensors
-        if not s.noise:
+        if not L.impl.sensors.noise:
             return None
+        key = id(theta)
+        if key in self._noise_memo and self._noise_memo[key][0] is theta:
+            return self._noise_memo[key][1]
         J, _, _, _, Gn = self.matrices(theta)
         Phi = ca.DM(L.Phi)
         idx = L.loop_index
@@ -219,15 +254,36 @@ class SampledSimulation:
         A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
         Bq = np.zeros((n + nm, n + nm))
         Bq[n:, n:] = np.diag(b ** 2)
-        # P = sum_k A^k Q A'^k by doubling (P <- P + A P A', A <- A^2): 2**DOUBLINGS terms, as
-        # long as the certificate's horizon
         P = ca.DM(Bq)
-        for _ in range(DOUBLINGS):
+        for _ in range(NOISE_DOUBLINGS):
             P = P + ca.mtimes(ca.mtimes(A, P), A.T)
             A = ca.mtimes(A, A)
-        fr = ca.DM(L.perf[PERF_SIGNALS.index("force")][None, :])
-        c = ca.horzcat(ca.mtimes(fr, J)[:, idx], ca.mtimes(fr, Gn))
+        out = (P, ca.horzcat(J[:, idx], Gn))
+        self._noise_memo[key] = (theta, out)
+        return out
+
+    def noise_force_rms(self, theta):
+        """Steady-state RMS of the applied force driven by the sensor noise (the loop stable),
+        as :meth:`ImplementedLoop.noise_force_rms`; None without noise."""
+        cov = self.noise_covariance(theta)
+        if cov is None:
+            return None
+        P, C = cov
+        c = ca.mtimes(ca.DM(self.loop.perf[PERF_SIGNALS.index("force")][None, :]), C)
         return ca.sqrt(ca.fmax(ca.bilin(P, c.T, c.T), 0.0))
+
+    def noise_mean_square(self, theta, signal):
+        """Stationary mean square of a signal driven by the sensor noise, averaged between samples
+        too (Van Loan weight), as :meth:`ImplementedLoop.noise_mean_square`; None without noise."""
+        cov = self.noise_covariance(theta)
+        if cov is None:
+            return None
+        P, C = cov
+        L = self.loop
+        c = L.perf_flow[PERF_SIGNALS.index(signal)]
+        Cz = C[:L.nz, :]
+        W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(_van_loan(L.F, np.outer(c, c), L.T))), Cz)
+        return ca.sum1(ca.sum2(W * P)) / L.T
 
 
 def _powers(M, X, count):
@@ -281,6 +337,12 @@ class ImplementedTuning:
         Smallest delay margin at the force input, s.
     noise_force_rms_max : float or None
         Largest noise-driven force RMS, N (the implementation's noise).
+    noise_in_objective : bool
+        The objective is the acc RMS of the noisy run, sqrt(bump integral / t_end + the
+        stationary noise-driven acc mean square) (default True; no effect without noise), or
+        the noise-free bump's (False). The stationary term slightly overstates a run that
+        starts from rest (the loop's transient from zero state): measured 1.6% on the noise
+        term of a loop with spectral radius 0.9995 over 3 s, within the seed spread of 20 runs.
     """
 
     implementation: object
@@ -289,6 +351,7 @@ class ImplementedTuning:
     crossover_max: float | None = None
     delay_margin_min: float | None = None
     noise_force_rms_max: float | None = None
+    noise_in_objective: bool = True
 
     def __post_init__(self):
         if self.implementation.rate_hz is None:
@@ -320,7 +383,8 @@ class ImplementedTuning:
     def as_dict(self):
         return {"implementation": self.implementation.as_dict(), "mass_range": self.mass_range,
                 "decay_min": self.decay_min, "crossover_max": self.crossover_max,
-                "delay_margin_min": self.delay_margin_min, "noise_force_rms_max": self.noise_force_rms_max}
+                "delay_margin_min": self.delay_margin_min, "noise_force_rms_max": self.noise_force_rms_max,
+                "noise_in_objective": self.noise_in_objective}
 
 
 class SampledNLP(TuningNLP):
@@ -346,7 +410,7 @@ class SampledNLP(TuningNLP):
         g = ca.vertcat(ca.vertcat(*self._decay) / self.spec.decay_min - s, *keep)
         n = len(self._decay)
         self._stab_bounds = (np.concatenate([np.full(n, -np.inf)] + lb), np.concatenate([np.zeros(n)] + ub))
-        opts = dict(self._ipopt_options, max_iter=200)
+        opts = dict(self._ipopt_options, max_iter=STABILISER_ITER)
         self._stabiliser = _casadi_ipopt("stabilise", {"x": ca.vertcat(w, s), "f": s, "g": g}, opts)
         self._decay_fn = ca.Function("decay", [w], [ca.vertcat(*self._decay) / self.spec.decay_min])
 
@@ -361,17 +425,101 @@ class SampledNLP(TuningNLP):
         w0 = np.log(np.asarray(theta0, dtype=float)[self.index])
         d0 = np.asarray(self._decay_fn(w0), dtype=float).ravel()
         start = np.asarray(theta0, dtype=float)
+        t0 = time.perf_counter()
+        iters = 0
         if not np.all(d0 <= -1.0):
-            lbg, ubg = self._stab_bounds
-            with _silenced():
-                sol = self._stabiliser(x0=np.append(w0, max(float(np.max(d0)), -2.0) + 1e-3),
-                                       lbx=np.append(self.lbx, -2.0), ubx=np.append(self.ubx, np.inf),
-                                       lbg=lbg, ubg=ubg)
-            w1 = np.array(sol["x"], dtype=float).ravel()[:-1]
+            w1, d1, iters = self._stabilise(w0, d0)
             theta0 = self.theta(w1)
-        res = super().solve(theta0, deadline)
+            if not np.all(d1 <= -1.0):
+                # not certified stable on every car: the bump simulation of the NLP overflows
+                # there, so IPOPT cannot start; the violation is the certificate's (units of
+                # decay_min), so the least-violating start is the least unstable one
+                worst = float(np.max(d1)) if np.all(np.isfinite(d1)) else math.inf
+                return StartResult(status=f"not stabilised by phase one (worst certificate "
+                                          f"{worst * self.spec.decay_min:.3g} 1/s)",
+                                   objective=math.nan, iterations=iters, seconds=time.perf_counter() - t0,
+                                   violation=worst + 1.0, gains=list(map(float, theta0)),
+                                   start=list(map(float, start)))
+        f1, g1 = self.evaluate_fg(np.log(np.asarray(theta0, dtype=float)[self.index]))
+        if self.violation(g1) <= 1e-6 and math.isfinite(float(f1)):
+            res = self._trust_region(theta0, deadline)
+        else:
+            res = super().solve(theta0, deadline)
+        res.iterations += iters
         res.start = list(map(float, start))
         return res
+
+    def _stabilise(self, w0, d0):
+        """Phase one in the same trust region as the main solve: rounds of at most
+        :data:`STABILISER_ITER` iterations in a box of half-width r around the least unstable
+        design so far (r halved when a round does not lower the worst certificate), until every
+        car is certified or :data:`TRUST_ROUNDS` rounds. Returns (w, certificates, iterations)."""
+        lbg, ubg = self._stab_bounds
+        w, d, iters, r = w0, d0, 0, TRUST_RADIUS
+
+        def worst(v):
+            return float(np.max(v)) if np.all(np.isfinite(v)) else math.inf
+        for _ in range(TRUST_ROUNDS):
+            lo, hi = np.maximum(self.lbx, w - r), np.minimum(self.ubx, w + r)
+            s0 = max(worst(d), -2.0) + 1e-3 if math.isfinite(worst(d)) else 1e6
+            with _silenced():
+                sol = self._stabiliser(x0=np.append(w, s0), lbx=np.append(lo, -2.0), ubx=np.append(hi, np.inf),
+                                       lbg=lbg, ubg=ubg)
+            iters += int(self._stabiliser.stats().get("iter_count", 0))
+            w1 = np.array(sol["x"], dtype=float).ravel()[:-1]
+            d1 = np.asarray(self._decay_fn(w1), dtype=float).ravel()
+            if worst(d1) < worst(d):
+                w, d = w1, d1
+            else:
+                r /= 2
+                if r < TRUST_RADIUS_MIN:
+                    break
+            if worst(d) <= -1.0:
+                break
+        return w, d, iters
+
+    def _trust_region(self, theta0, deadline):
+        """IPOPT from a feasible (certified stable) design, confined to a box of half-width r in
+        the log-gains around it, repeated from each improved design (r halved when a round
+        does not improve). Unconfined, IPOPT's quasi-Newton steps leave the thin region of
+        stable designs in one step (a factor e^4 in a gain) and do not come back: measured
+        from a stable soft design, the constraint violation went from 0 to 6e3 in 2
+        iterations and the run ended at its start. Each round keeps feasibility (a round that
+        ends worse keeps its start, :meth:`TuningNLP.solve`), so the result is never worse
+        than the start; it has converged when a round converges strictly inside its box (a
+        local optimum of the whole problem). Each round runs at most ``max_iter`` iterations;
+        the rounds stop after :data:`TRUST_ROUNDS` rounds or :data:`TRUST_ITER_BUDGET` x
+        ``max_iter`` iterations in all, or at the deadline."""
+        lbx, ubx = self.lbx, self.ubx
+        theta, r, best, iters, t0 = np.asarray(theta0, dtype=float), TRUST_RADIUS, None, 0, time.perf_counter()
+        converged = False
+        try:
+            for _ in range(TRUST_ROUNDS):
+                w = np.log(theta[self.index])
+                self.lbx, self.ubx = np.maximum(lbx, w - r), np.minimum(ubx, w + r)
+                res = super().solve(theta, deadline)
+                iters += res.iterations
+                w1 = np.log(np.asarray(res.gains)[self.index])
+                on_face = np.any((w1 <= self.lbx + 1e-6) & (self.lbx > lbx)) or \
+                    np.any((w1 >= self.ubx - 1e-6) & (self.ubx < ubx))
+                if best is None or (res.feasible and res.objective < best.objective):
+                    best, theta = res, np.asarray(res.gains, dtype=float)
+                if res.converged and not on_face:
+                    converged = best is res
+                    break
+                if not res.feasible or "start kept" in res.status:
+                    r /= 2
+                    if r < TRUST_RADIUS_MIN:
+                        break
+                if (deadline is not None and time.monotonic() >= deadline) or \
+                        iters >= TRUST_ITER_BUDGET * self.settings.max_iter:
+                    break
+        finally:
+            self.lbx, self.ubx = lbx, ubx
+        best.iterations, best.seconds = iters, time.perf_counter() - t0
+        if not converged and best.converged:
+            best.status = f"{best.status} (on the trust-region box: rounds spent)"
+        return best
 
     def _simulate_scenarios(self, scenarios, theta):
         pb, spec, settings = self.problem, self.spec, self.settings
@@ -388,7 +536,11 @@ class SampledNLP(TuningNLP):
             self.sampled.append(sim)
             out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
             T = out["t_end"]
-            f_list.append(ca.sqrt(out["integrals"]["acc"] / T) / self.normaliser_list[k]["acc_rms"])
+            ms = out["integrals"]["acc"] / T
+            if spec.noise_in_objective:
+                noise = sim.noise_mean_square(theta, "acc")
+                ms = ms if noise is None else ms + noise
+            f_list.append(ca.sqrt(ms) / self.normaliser_list[k]["acc_rms"])
             tag = f"[{sc.name}]" if multi else ""
             for name, v in (("travel", out["signals"]["travel"] / lim.travel),
                             ("command", out["command"] / lim.force)):
@@ -428,12 +580,15 @@ class SampledNLP(TuningNLP):
             row = {"name": sc.name, "body_mass": sc.vehicle.Mb, "stable": stable,
                    "spectral_radius": loop.spectral_radius(), "max_real_pole": loop.max_real_pole(),
                    "objective": None, "metrics": None, "metrics_linear": None, "command_peak": None,
-                   "margins": None, "noise_force_rms": None}
+                   "margins": None, "noise_force_rms": None, "noise_acc_rms": None}
             if stable:
                 lrun = ImplementedLoop(self.design, gains, lin, sc.road, plant=sc.vehicle).simulate(pb.options)
                 lm = lrun.metrics()
                 row["metrics_linear"] = lm
-                row["objective"] = lm["acc_rms"] / self.normaliser_list[k]["acc_rms"]
+                ms = loop.noise_mean_square("acc")
+                row["noise_acc_rms"] = None if ms is None else math.sqrt(ms)
+                ms = lm["acc_rms"] ** 2 + (ms if spec.noise_in_objective and ms is not None else 0.0)
+                row["objective"] = math.sqrt(ms) / self.normaliser_list[k]["acc_rms"]
                 row["metrics"] = loop.simulate(pb.options).metrics()
                 mg = loop.margins()
                 row["margins"] = {"crossover": mg["crossover"], "gain": mg["gain_margin"],
@@ -491,7 +646,8 @@ def conclude(nlp, results, seconds):
             **({"levelling": pb.levelling} if pb.levelling is not None else {}), "status": status, "message": msg,
             "gains": ideal.gains_dict(), "gain_vector": [float(v) for v in best.gains],
             "objective": best.objective, "objective_check": f_check,
-            "aggregate": pb.aggregate, "theorem": pb.theorem, "implementation": spec.implementation.name,
+            "aggregate": pb.aggregate, "theorem": pb.theorem, "theorem_note": THEOREM_NOTE,
+            "implementation": spec.implementation.name,
             "tuning": spec.as_dict(),
             "acc_rms": nominal["metrics"]["acc_rms"] if nominal["metrics"] else None,
             "acc_rms_passive": passive,
