@@ -71,19 +71,37 @@ def _gain_text(v):
     return f"{v:.4g}"
 
 
+def _requirement_columns(rows):
+    """(title, key) of the comparison's requirement columns (:func:`dobtune.tune.verify.requirement_cells`
+    of every row's imposed requirements, the tire-load RMS itself in its metric column); none
+    when no requirement is imposed."""
+    from dobtune.sim.metrics import METRIC_NAMES
+    from dobtune.tune.verify import requirement_cells, requirement_unit
+
+    keys = []
+    for r in rows:
+        keys += [k for k in requirement_cells(r.requirements, METRIC_NAMES) if k not in keys]
+    return [(k + (f" [{requirement_unit(k)}]" if requirement_unit(k) else ""), k) for k in keys]
+
+
 def comparison_table(rows):
     """The tuned-versus-paper comparison: one line per design, gains beside the metrics."""
     from dobtune.sim.metrics import METRIC_NAMES
     from dobtune.sim.metrics import at_bounds_text
+    from dobtune.tune.verify import requirement_cells
 
+    reqs = _requirement_columns(rows)
     header = ["design", "gains", "status", "c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2",
-              *METRIC_NAMES, "within limits", "at bounds"]
+              *METRIC_NAMES, *[title for title, _ in reqs], "within limits", "at bounds"]
     body = []
     for r in rows:
         g = r.gains or {}
         gains = (g.get("c") or [None] * 4) + (g.get("lambda") or [None] * 2) + (g.get("epsilon") or [None] * 2)
         body.append([r.label, r.source, r.status] + [_gain_text(v) for v in gains]
-                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES] + [r.within_limits]
+                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES]
+                    + [cells.get(k, "-") for cells in [requirement_cells(r.requirements, METRIC_NAMES)]
+                       for _, k in reqs]
+                    + [r.within_limits]
                     + [at_bounds_text(r.at_bounds) if r.at_bounds is not None else "-"])
     text = format_table(header, body)
     notes = [f"{r.label} [{r.source}] {r.status}: {r.reason}" for r in rows if r.reason]
@@ -112,7 +130,7 @@ def tuning_summary(res):
             sense = c.get("sense", "<=")
             v, lim = c["value"], c["limit"]
             ok = (v > lim) if sense == ">" else (v <= lim)
-            margin = (v - lim) / lim if sense == ">" else (lim - v) / lim
+            margin = ((v - lim) if sense == ">" else (lim - v)) / abs(lim)  # tire_load_min's limit is < 0
             lines.append(f"  {name:18s} {v:.5g} {sense} {lim:.5g}   margin {100 * margin:+.1f}%"
                          f"{'' if ok else '   VIOLATED'}")
     if res.metrics:

@@ -15,10 +15,9 @@ import json
 import math
 import os
 
-from dobtune import PAPER_GAINS
 from dobtune.analysis.bound import ACTIVE_RTOL
 from dobtune.report.results import SHOWN_TUNED
-from dobtune.report.rows import point_rows
+from dobtune.report.rows import judged_design, point_rows, stored_gains
 from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
 from dobtune.study.records import _clean
 from dobtune.study.runner import atomic_write
@@ -119,27 +118,6 @@ def write_bound_tables(results, folder, formats):
 # Transmissibility of the stored designs
 # ---------------------------------------------------------------------------------------------
 
-def stored_gains(result, controller):
-    """The gains of a stored design (its ``gains`` block): a baseline family's
-    :class:`~dobtune.model.design.FamilyGains` from its named values; else the recursion's
-    :class:`~dobtune.model.design.Gains` (groups the controller does not use, stored as None,
-    take the published values)."""
-    from dobtune.model.design import CONTROLLERS, Gains
-
-    g = result.get("gains") or {}
-    family = CONTROLLERS[controller]
-    if not family.recursion:
-        named = {k: float(v) for k, v in g.items() if k in family.names and v is not None}
-        if named:
-            return family.gains_from_mapping(named)
-
-    def vals(key, default):
-        v = g.get(key)
-        return tuple(float(x) for x in v) if v else tuple(default)
-
-    return Gains(vals("c", PAPER_GAINS[:4]), vals("lambda", PAPER_GAINS[4:6]), vals("epsilon", PAPER_GAINS[6:8]))
-
-
 def _design(point):
     """(label, stored result block) of a point's shown design, or None."""
     rec = point.record
@@ -159,7 +137,7 @@ def design_transmissibility(point, result, frequency_hz=None):
 
     cfg = point.spec.config
     plant = scenario_vehicle(cfg["vehicle"], cfg["scenario"], None) if cfg["scenario"].get("vehicle") else None
-    return transmissibility(_judged(point, result, plant), frequency_hz)
+    return transmissibility(judged_design(point, result, plant), frequency_hz)
 
 
 def response_groups(results):
@@ -275,18 +253,6 @@ STATIONARY_COLUMNS = (("road", None, "road", "road"),
                       ("force_rms", "N", "force RMS", None))
 
 
-def _judged(point, result, plant):
-    """A stored design judged (no simulation) on ``plant``."""
-    from dobtune.analysis.frequency import judge
-    from dobtune.model.vehicle import Vehicle
-
-    cfg = point.spec.config
-    ctrl = cfg["controller"]
-    return judge(ctrl["type"], stored_gains(result, ctrl["type"]), result.get("coordinates") or "physical",
-                 observer=ctrl.get("observer") or "nominal", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
-                 omega=ctrl.get("omega"), plant=plant)
-
-
 def stationary_rows(results):
     """Every shown design (fixed, tuned, robust) on every iso8608 road of the study, its exact
     stationary RMS values from the road's PSD (:func:`~dobtune.analysis.frequency.stationary_metrics`),
@@ -318,7 +284,7 @@ def stationary_rows(results):
                          type="passive", source="reference", status="stationary", _shown=True,
                          acc_vs_passive=1.0, acc_wk_vs_passive=1.0, **passive))
         for p, label, res in designs:
-            m = stationary_metrics(_judged(p, res, plant), road)
+            m = stationary_metrics(judged_design(p, res, plant), road)
             row = dict(common, point=p.hash, case=p.case, **p.overrides, scenario=p.scenario, controller=p.controller,
                        type=p.spec.controller_type, coordinates=res.get("coordinates"),
                        source="fixed" if p.mode == "fixed" else p.mode, status="stationary" if m else "refused",

@@ -21,6 +21,7 @@ from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.study.runner import atomic_write
 from dobtune.study.schema import REPORT_TABLE_NAMES, REPORT_TABLES
+from dobtune.tune.verify import requirement_unit
 
 # Columns and cell formatting
 # ---------------------------------------------------------------------------------------------
@@ -157,7 +158,7 @@ def margin_names(rows=()):
 
 def metric_columns(extra=(), rows=()):
     """The eight metrics, any ``extra`` stored metrics, and the constraint margins."""
-    cols = [_col(k, METRIC_UNITS.get(k), numeric=True, metric=True)
+    cols = [_col(k, METRIC_UNITS.get(k) or requirement_unit(k), numeric=True, metric=True)
             for k in tuple(METRIC_NAMES) + tuple(extra)]
     cols += [_col(k, numeric=True, metric=True) for k in margin_names(rows)]
     return cols

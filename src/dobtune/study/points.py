@@ -170,7 +170,7 @@ class Point:
         """Objects the core needs; raises StudyError naming the point on a bad value."""
         from dobtune.model.design import Gains
         from dobtune.sim.simulate import SimOptions
-        from dobtune.tune import Limits, SolverSettings, TuningProblem
+        from dobtune.tune import SolverSettings, TuningProblem
         from dobtune.model.vehicle import Vehicle
 
         try:
@@ -221,9 +221,7 @@ class Point:
                     observer=c["observer"], omega=c.get("omega"),
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
-                    limits=Limits(lim["travel"], lim["force"], lim["tire_load"],
-                                  **{k: lim.get(k) or (False if k == "tire_contact" else None)
-                                     for k in REQUIREMENTS}),
+                    limits=limits_of(lim),
                     stationary=bool(lim.get("stationary")), weights=weights,
                     theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
                     aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
@@ -248,6 +246,14 @@ class Point:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None
         return self.objects
+
+
+def limits_of(lim):
+    """The :class:`dobtune.tune.Limits` of a validated ``limits`` mapping (requirements absent: off)."""
+    from dobtune.tune import Limits
+
+    return Limits(lim["travel"], lim["force"], lim["tire_load"],
+                  **{k: lim.get(k) or (False if k == "tire_contact" else None) for k in REQUIREMENTS})
 
 
 def make_road(spec, source):

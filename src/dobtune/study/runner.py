@@ -163,8 +163,24 @@ def _paper(kind, pb, objects):
                      options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, plant=objects.get("plant"),
                      weighting=objects.get("weighting"))
     doc = paper.as_dict()
+    if paper.realizable and pb.limits.requirements():
+        # the paper's gains judged under the point's requirements (absent without any)
+        doc["requirements"] = _fixed_values(objects, pb, paper)
     doc["trajectory"] = _trajectory(paper.assessment.trajectory)
     return doc
+
+
+def _fixed_values(objects, pb, ev):
+    """The achieved requirement values (dobtune.tune.verify.achieved) of the paper's gains ``ev``
+    on a tuned point's car and road, rest at the end against the passive car there."""
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.tune import Scenario
+    from dobtune.tune.verify import design_values
+
+    passive = evaluate("passive", vehicle=pb.vehicle, plant=objects.get("plant"), road=pb.road,
+                       options=pb.options, weighting=objects.get("weighting"))
+    scenario = Scenario(pb.scenario_list()[0].name, objects.get("plant") or pb.vehicle, pb.road)
+    return design_values(pb, ev, scenario, passive.assessment.trajectory)
 
 
 def _trajectory(traj):

@@ -12,6 +12,7 @@ from dobtune.sim.metrics import tuned_source
 from dobtune.tune.problem import TuningProblem
 from dobtune.tune.results import STATUS_OPTIMAL
 from dobtune.tune.settings import SolverSettings
+from dobtune.tune.verify import honoured, design_requirements, requirement_entries
 
 
 @dataclass
@@ -29,32 +30,52 @@ class ComparisonRow:
     reason: str | None = None
     #: tuned rows: the free gains on a bound of their search box ({name: 'lower' | 'upper'})
     at_bounds: dict | None = None
+    #: the imposed requirements judged on this design ({name: {'value', 'limit'[, 'sense']}},
+    #: dobtune.tune.verify.requirement_entries); None when none is imposed
+    requirements: dict | None = None
 
     def as_dict(self):
-        return asdict(self)
+        d = asdict(self)
+        if d["requirements"] is None:  # no requirement: the row as it always was
+            del d["requirements"]
+        return d
 
 
-def _within(problem, metrics):
+def _within(problem, metrics, requirements=None):
+    """Within the travel and force limits and every imposed requirement (None without metrics)."""
     if metrics is None:
         return None
     lim = problem.limits
-    return bool(metrics["susp_travel_peak"] <= lim.travel and metrics["force_peak"] <= lim.force)
+    return bool(metrics["susp_travel_peak"] <= lim.travel and metrics["force_peak"] <= lim.force
+                and honoured(requirements or {}))
 
 
-def _row_from_evaluation(problem, ev, source):
+def _row_from_evaluation(problem, ev, source, passive_traj):
+    reqs = design_requirements(problem, ev, passive_traj)
     return ComparisonRow(ev.label, ev.controller, ev.coordinates, source,
                          "simulated" if ev.realizable else "refused", ev.gains_dict(), ev.metrics,
-                         _within(problem, ev.metrics), ev.assessment.reason)
+                         _within(problem, ev.metrics, reqs), ev.assessment.reason, requirements=reqs)
+
+
+def _tuned_requirements(res):
+    """The imposed requirements of a tuning's design, from its achieved values (the worst
+    scenario's in a robust tuning)."""
+    pb = res.problem
+    if not pb.limits.requirements() or not res.requirements or res.metrics is None:
+        return None
+    static = min(sc.vehicle.static_load for sc in pb.scenario_list())
+    return requirement_entries(pb.limits, dict(res.requirements, static_load=static))
 
 
 def _row_from_tuning(res):
     pb = res.problem
     ev = res.evaluation
     label = f"{pb.controller} ({pb.coordinates})" if pb.family.recursion else pb.controller
+    reqs = _tuned_requirements(res)
     return ComparisonRow(label, pb.controller, pb.coordinates,
                          tuned_source(res.status), res.status, ev.gains_dict() if ev else None, res.metrics,
-                         _within(pb, res.metrics), None if res.status == STATUS_OPTIMAL else res.message,
-                         res.at_bounds)
+                         _within(pb, res.metrics, reqs), None if res.status == STATUS_OPTIMAL else res.message,
+                         res.at_bounds, reqs)
 
 
 def comparison(problem, settings=None, *, progress=None, tuned=None):
@@ -88,11 +109,14 @@ def comparison(problem, settings=None, *, progress=None, tuned=None):
     paper = Gains()
     kw = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
               gain_cap=problem.gain_cap)
+    passive = evaluate("passive", paper, **kw)
+    ptraj = passive.assessment.trajectory
     rows = [
-        _row_from_evaluation(problem, evaluate("passive", paper, **kw), "-"),
-        _row_from_evaluation(problem, evaluate("backstepping", paper, "physical", **kw), "paper"),
+        _row_from_evaluation(problem, passive, "-", ptraj),
+        _row_from_evaluation(problem, evaluate("backstepping", paper, "physical", **kw), "paper", ptraj),
         _row_from_tuning(tuned["backstepping"]),
-        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", observer=problem.observer, **kw), "paper"),
+        _row_from_evaluation(problem, evaluate("dobc", paper, "physical", observer=problem.observer, **kw),
+                             "paper", ptraj),
         _row_from_tuning(tuned["dobc"]),
     ]
     return rows, tuned
@@ -107,8 +131,10 @@ def _baseline_comparison(problem, settings, tuned, progress, package):
         tuned[name] = package.tune(problem, settings, progress=progress)
     kw = dict(vehicle=problem.vehicle, road=problem.road, options=problem.options,
               gain_cap=problem.gain_cap)
-    rows = [_row_from_evaluation(problem, evaluate("passive", None, **kw), "-")]
+    passive = evaluate("passive", None, **kw)
+    ptraj = passive.assessment.trajectory
+    rows = [_row_from_evaluation(problem, passive, "-", ptraj)]
     if name != "passive":
-        rows.append(_row_from_evaluation(problem, evaluate(name, None, **kw), "default"))
+        rows.append(_row_from_evaluation(problem, evaluate(name, None, **kw), "default", ptraj))
     rows.append(_row_from_tuning(tuned[name]))
     return rows, tuned

@@ -5,6 +5,7 @@ Imports the base, model and sim layers and the other tune modules.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -13,7 +14,7 @@ from dobtune.sim.evaluation import evaluate
 from dobtune.sim.metrics import compute_metrics
 from dobtune.model.vehicle import car_vector
 from dobtune.tune.problem import _scenario_objective
-from dobtune.tune.requirements import decay_rate, end_state
+from dobtune.tune.requirements import decay_rate, end_scales, end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
                                   TuningResult)
 
@@ -45,6 +46,75 @@ PER_SCENARIO = ("susp_travel_peak", "force_peak", "tire_load_peak", "tire_load_r
                 "decay_rate", "end_state")
 
 
+def requirement_entries(limits, values):
+    """The imposed requirements of ``limits`` as constraint-table entries {name: {'value', 'limit'
+    [, 'sense': '>']}}, from achieved ``values`` (:func:`achieved` with ``static_load``); {} when
+    none is imposed."""
+    out = {}
+    if limits.tire_load_rms is not None:
+        out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": limits.tire_load_rms}
+    if limits.tire_contact:
+        out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
+                                "sense": ">"}
+    if limits.decay_rate is not None:
+        out["decay_rate"] = {"value": values["decay_rate"], "limit": limits.decay_rate, "sense": ">"}
+    if limits.rest_at_end is not None:
+        out["end_state"] = {"value": values["end_state"], "limit": limits.rest_at_end}
+    return out
+
+
+@dataclass(frozen=True)
+class Judging:
+    """What judging a fixed design's requirements needs besides the design (a TuningProblem has
+    both): the stationary tire-load RMS or the simulated one, and the observer of that loop."""
+
+    stationary: bool = False
+    observer: object = None
+
+
+#: units of the requirement entries (:func:`requirement_entries`) and of their table cells
+REQUIREMENT_UNITS = {"tire_load_rms": "N", "tire_load_min": "N", "decay_rate": "1/s", "end_state": None}
+
+
+def requirement_unit(key):
+    """The unit of a requirement cell (``<name>``, ``<name>_limit``; margins have none), or None."""
+    return REQUIREMENT_UNITS.get(key[:-len("_limit")] if key.endswith("_limit") else key)
+
+
+def requirement_cells(entries, metric_names=()):
+    """The table cells of requirement entries (:func:`requirement_entries`), in order: per entry
+    ``<name>`` (the achieved value; left out when ``metric_names`` holds it, a metric column shows
+    it), ``<name>_limit`` and ``<name>_margin``, the fraction of the limit left (> 0: met)."""
+    out = {}
+    for name, e in (entries or {}).items():
+        v, lim = e["value"], e["limit"]
+        if name not in metric_names:
+            out[name] = v
+        out[name + "_limit"] = lim
+        out[name + "_margin"] = (v - lim if e.get("sense") == ">" else lim - v) / abs(lim)
+    return out
+
+
+def design_values(judging, evaluation, scenario, passive_traj):
+    """:func:`achieved` of a simulated fixed design (the paper's gains, a family's defaults, a
+    study's fixed point) on ``scenario``: rest at the end against the passive car's peaks
+    ``passive_traj`` on the same scenario. ``judging``: a TuningProblem, or anything with its
+    ``stationary`` and ``observer``."""
+    norm = {"_end_scales": end_scales(passive_traj, scenario.vehicle)}
+    return achieved(judging, evaluation.loop, evaluation.gains, scenario, evaluation.assessment.trajectory, norm)
+
+
+def design_requirements(problem, evaluation, passive_traj):
+    """A design's imposed requirements on ``problem``'s first scenario, judged as a tuning judges
+    them (:func:`requirement_entries` of :func:`design_values`): fixed designs beside tuned ones.
+    None when no requirement is imposed or the design was refused."""
+    if not problem.limits.requirements() or not evaluation.realizable:
+        return None
+    sc = problem.scenario_list()[0]
+    values = design_values(problem, evaluation, sc, passive_traj)
+    return requirement_entries(problem.limits, dict(values, static_load=sc.vehicle.static_load))
+
+
 def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values=None):
     lim = problem.limits
     out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
@@ -54,15 +124,7 @@ def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values
         out["tire_load_peak"] = {"value": float(np.max(np.abs(traj.signals["tire_load"]))),
                                   "limit": problem.vehicle.static_load}
     if values is not None:  # the requirements, each when it is imposed
-        if lim.tire_load_rms is not None:
-            out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": lim.tire_load_rms}
-        if lim.tire_contact:
-            out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
-                                    "sense": ">"}
-        if lim.decay_rate is not None:
-            out["decay_rate"] = {"value": values["decay_rate"], "limit": lim.decay_rate, "sense": ">"}
-        if lim.rest_at_end is not None:
-            out["end_state"] = {"value": values["end_state"], "limit": lim.rest_at_end}
+        out.update(requirement_entries(lim, values))
     if problem.theorem and design.young_counts:
         om = design.coordinates.omega
         for j, n in enumerate(design.young_counts):
@@ -71,7 +133,8 @@ def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values
     return out
 
 
-def _honoured(constraints):
+def honoured(constraints):
+    """Every entry of a constraint table ({name: {'value', 'limit'[, 'sense']}}) met."""
     for c in constraints.values():
         if c["value"] is None:
             return False
@@ -180,7 +243,7 @@ def _conclude(nlp, results, seconds):
                       "no start found a design within the limits; the least-violating one is "
                       f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.", per)
     # Independent verification: freshly built integrators at 100x tighter tolerances.
-    f_checks, cons_ok = [], _honoured(cons)
+    f_checks, cons_ok = [], honoured(cons)
     for k, (sc, e) in enumerate(zip(scen, evs)):
         try:
             tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True,
@@ -195,7 +258,7 @@ def _conclude(nlp, results, seconds):
             f_checks.append(_scenario_objective(pb, mt, tight, norm))
         per[k]["objective"] = f_checks[-1]
         tight_values = dict(achieved(pb, e.loop, gains, sc, tight, norm), static_load=sc.vehicle.static_load)
-        cons_ok = cons_ok and _honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
+        cons_ok = cons_ok and honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
                                                           nlp.design, gains, tight, tight_values))
     f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
     rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
