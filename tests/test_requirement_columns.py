@@ -113,7 +113,7 @@ limits: {{travel: 0.08, force: 2500, tire_load_rms: {limit}, tire_contact: true}
 solver: {{starts: 0, seed: 0, max_iter: 60}}
 analysis: {{bound: false}}
 outputs:
-  tables: [csv, json]
+  tables: [json, markdown]
   figures: []
 """
 
@@ -138,6 +138,7 @@ def test_study_report_tire_load_rms_limit_for_every_design(tmp_path, capfd, pape
     assert {"tire_load_rms_limit", "tire_load_rms_margin", "tire_load_min", "tire_load_min_limit"} <= set(
         table["columns"])
     assert "decay_rate" not in table["columns"] and "end_state" not in table["columns"]  # not imposed
+    assert "<name>_limit = its limit" in (folder / "report" / "metrics.md").read_text(encoding="utf-8")
     points = {}
     for name in os.listdir(folder / "points"):
         with open(folder / "points" / name, encoding="utf-8") as fh:

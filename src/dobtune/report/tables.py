@@ -396,6 +396,11 @@ _EXPLAIN = {
                   "(seed-free, no simulation); / passive = ratio to the passive car on the same road.",
 }
 
+#: the sentence the tables with requirement columns add (limits.tire_load_rms, tire_contact, ...)
+_REQUIREMENTS_EXPLAINED = ("Requirements (each design judged under the study's limits): <name> = the "
+                           "achieved value, <name>_limit = its limit, <name>_margin = the fraction of the "
+                           "limit left (negative: not met); tire_load_min_limit = -(Mb+Mus)*g (tire contact).")
+
 
 def markdown_table(columns, rows, digits=4):
     """A GitHub pipe table and its notes (reasons), as text.
@@ -442,12 +447,19 @@ class Table:
     def title(self):
         return _TITLES[self.name]
 
+    @property
+    def explanation(self):
+        """What the table's columns mean (and its requirement columns, when it has any)."""
+        if self.name in ("metrics", "comparison") and any(c.key.endswith("_limit") for c in self.columns):
+            return f"{_EXPLAIN[self.name]} {_REQUIREMENTS_EXPLAINED}"
+        return _EXPLAIN[self.name]
+
 
 def write_markdown(path, table):
     """Write a Markdown table with a heading and a provenance line."""
     text = (f"## {table.title}\n\n"
             f"From {table.results.provenance_text()}; {len(table.results.points)} stored points.\n"
-            f"{_EXPLAIN[table.name]}\n\n"
+            f"{table.explanation}\n\n"
             + markdown_table(table.columns, table.rows, table.settings.digits) + "\n")
     atomic_write(path, text)
     return path
@@ -489,7 +501,7 @@ def write_latex(path, table):
     """Write LaTeX booktabs tables, provenance in comments and in the caption."""
     results, name = table.results, table.name
     p = results.provenance
-    caption = (f"{latex_escape(table.title)}. {latex_escape(_EXPLAIN[name])} "
+    caption = (f"{latex_escape(table.title)}. {latex_escape(table.explanation)} "
                f"Study {latex_escape(p['study'])} (study hash {latex_escape(p['study_hash'])}), "
                f"dobtune {latex_escape(p['dobtune'])}, CasADi {latex_escape(p['casadi'])}.")
     head = [f"% {table.title}", f"% {results.provenance_text()}",
