@@ -63,7 +63,7 @@ def _tuned_requirements(res):
     pb = res.problem
     if not pb.limits.requirements() or not res.requirements or res.metrics is None:
         return None
-    static = min(sc.vehicle.static_load for sc in pb.scenario_list())
+    static = min(sc.vehicle.static_load for sc in pb.scenario_list())  # the strictest contact limit
     return requirement_entries(pb.limits, dict(res.requirements, static_load=static))
 
 
