@@ -173,3 +173,24 @@ def test_study_report_tire_load_rms_limit_for_every_design(tmp_path, capfd, pape
         assert fixed_paper[k] == pytest.approx(tuned_paper[k], rel=1e-12), k
     assert tuned["tire_load_rms"] <= limit and tuned["tire_load_rms_margin"] >= 0
     assert rows[0]["tire_load_rms_margin"] < 0 and fixed_paper["tire_load_rms_margin"] < 0  # both above 300 N
+
+
+def test_requirement_cells_margins_by_hand():
+    """Margins typed by hand: the fraction of the limit left, > 0 when met, for upper limits,
+    lower limits and the negative limit of tire contact (-static load)."""
+    from dobtune.tune import Limits
+    from dobtune.tune.verify import requirement_cells, requirement_entries
+
+    lim = Limits(tire_load_rms=300.0, tire_contact=True, decay_rate=20.0, rest_at_end=0.05)
+    values = {"tire_load_rms": 330.0, "tire_load_min": -1000.0, "decay_rate": 25.0, "end_state": 0.01,
+              "contact_margin": 0.75, "static_load": 4000.0}
+    cells = requirement_cells(requirement_entries(lim, values), METRIC_NAMES)
+    assert list(cells) == ["tire_load_rms_limit", "tire_load_rms_margin", "tire_load_min", "tire_load_min_limit",
+                           "tire_load_min_margin", "decay_rate", "decay_rate_limit", "decay_rate_margin",
+                           "end_state", "end_state_limit", "end_state_margin"]
+    assert cells["tire_load_rms_margin"] == pytest.approx(-0.1, rel=1e-12)       # (300 - 330)/300
+    assert cells["tire_load_min_limit"] == -4000.0
+    assert cells["tire_load_min_margin"] == pytest.approx(0.75, rel=1e-12)       # (-1000 + 4000)/4000
+    assert cells["decay_rate_margin"] == pytest.approx(0.25, rel=1e-12)          # (25 - 20)/20
+    assert cells["end_state_margin"] == pytest.approx(0.8, rel=1e-12)            # (0.05 - 0.01)/0.05
+    assert requirement_entries(Limits(), values) == {}
