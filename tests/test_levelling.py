@@ -357,7 +357,7 @@ def test_report_judges_a_stored_levelled_design(paper_car):
     loop checks above), not the law without levelling."""
     from types import SimpleNamespace
 
-    from dobtune.report.benchmark import _judged
+    from dobtune.report.rows import judged_design as _judged
     from dobtune.sim.evaluation import evaluate
 
     result = evaluate("dobc", MODERATE, "scaled", vehicle=paper_car, levelling=0.5,
