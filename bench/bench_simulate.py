@@ -86,14 +86,14 @@ def linear_model(loop, gains):
     """(A_cl, b) with x' = A_cl x + b r, from the loop's own CasADi right-hand side."""
     A = loop.closed_loop_matrix(gains)
     x = ca.SX.sym("x", loop.nx)
-    th = ca.SX.sym("gains", 8)
+    th = ca.SX.sym("gains", loop.design.n_gains)
     r = ca.SX.sym("r")
     xdot = loop.rhs(x, th, r)[0]
     drdx = ca.Function("b", [x, th, r], [ca.jacobian(xdot, r)])
-    b = np.array(drdx(np.zeros(loop.nx), gains.vector(), 0.0), dtype=float).ravel()
+    b = np.array(drdx(np.zeros(loop.nx), loop.design.loop_vector(gains), 0.0), dtype=float).ravel()
     # affine in r: check against a finite difference at a nonzero state
     x1 = np.linspace(0.1, 0.6, loop.nx)
-    f = lambda rv: np.array(loop.rhs(x1, gains.vector(), rv)[0], dtype=float).ravel()
+    f = lambda rv: np.array(loop.rhs(x1, loop.design.loop_vector(gains), rv)[0], dtype=float).ravel()
     if not np.allclose(f(0.01), A @ x1 + b * 0.01, rtol=1e-10, atol=1e-8 * np.abs(A @ x1).max()):
         print("WARNING: the casadi rhs is not A_cl x + b r; the scipy comparison is not like for like")
     return A, b
@@ -169,7 +169,7 @@ def time_dobtune(controller, coordinates, gains, options, repeat):
             best, traj, cvodes = dt, tr, tr.stats["seconds"]
     grid = options.grid()
     t_road, road = best_of(lambda: loop.road(grid), repeat)
-    t_sig, _ = best_of(lambda: loop.signals.map(grid.size)(traj.states, gains.vector(),
+    t_sig, _ = best_of(lambda: loop.signals.map(grid.size)(traj.states, loop.design.loop_vector(gains),
                                                            road.reshape(1, -1)), repeat)
     return {"loop": loop, "traj": traj, "seconds": best, "cvodes": cvodes, "road": t_road,
             "signals": t_sig,
@@ -190,7 +190,7 @@ def cvodes_floor(loop, gains, options, repeat):
     x, th, r, P = loop.symbols
     t = ca.SX.sym("t")
     grid = options.grid()
-    pv = np.concatenate([gains.vector(), loop.car])
+    pv = np.concatenate([loop.design.loop_vector(gains), loop.car])
     out = {}
     for label, on_grid, quads in (("bare states, piece ends only", False, False),
                                   ("states on the grid", True, False),

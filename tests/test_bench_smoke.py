@@ -27,6 +27,7 @@ QUICK = {
 #: scripts that take tens of seconds at their smallest (several tunings or nine scenarios)
 SLOW = {
     "bench_implementation.py": ["--repeat", "1", "--max-iter", "2"],  # builds two NLPs, phase one
+    "bench_decay.py": ["--controllers", "backstepping", "--sigmas", "150"],  # two tunings
     "bench_scenarios.py": ["--repeat", "1"],
     "bench_tune.py": ["--quick", "--repeat", "1"],
     "bench_sweep.py": [],
