@@ -112,6 +112,13 @@ def cmd_bound(args):
         out, _ = physical_bound(vehicle, road, limits, t_end=args.t_end, dt=args.dt)
     except BoundInfeasible as err:
         print(f"dobtune: {err}", file=sys.stderr)
+        if args.json:  # scripts still get an object: no bound exists under these limits
+            print(json.dumps({"status": "infeasible", "reason": str(err), "acc_rms": None, "dt": args.dt,
+                              "t_end": args.t_end, "converged": None, "active": None,
+                              "limits": {"travel": limits.travel, "force": limits.force,
+                                         "tire_load_rms": limits.tire_load_rms,
+                                         "tire_contact": limits.tire_contact}}, indent=2,
+                             default=_json_default))
         return EXIT_INFEASIBLE
     if args.json:
         print(json.dumps(out, indent=2, default=_json_default))
