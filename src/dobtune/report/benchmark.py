@@ -125,7 +125,8 @@ def _design(point):
     if rec.mode == "fixed" and rec.status == "simulated":
         return point.controller, res
     if rec.mode == "tuned" and rec.status in SHOWN_TUNED and res.get("gains"):
-        return f"{point.controller} (tuned)", res
+        # the study's controller name, as in every figure; the status only when not optimal
+        return point.controller + ("" if rec.status == "optimal" else f" ({rec.status})"), res
     return None
 
 
@@ -157,7 +158,7 @@ def response_groups(results):
 
 
 def _label(point, label, results):
-    over = ", ".join(f"{k}={v}" for k, v in point.overrides.items())
+    over = ", ".join(f"{k}={'none' if v is None else v}" for k, v in point.overrides.items())
     return f"{label} [{over}]" if over else label
 
 
@@ -201,8 +202,13 @@ def write_responses(results, folder, formats=("json", "csv"), draw=True):
         paths += _write_response_data(results, folder, stem, scen, json.loads(car), curves, reference, data)
         if draw:
             from dobtune.report.plots import plot_transmissibility
+            from dobtune.report.figures import FigureSettings
+            from dobtune.report.plots import Look
+
+            fs = FigureSettings.of(results.study)  # footer off by default, as in every figure
             paths += plot_transmissibility([tr for _, tr in curves], folder, stem=stem, reference=reference,
-                                           note=results.provenance_text() + f"; stored gains on scenario {scen}'s car")
+                                           note=results.provenance_text() + f"; stored gains on scenario {scen}'s car",
+                                           look=Look(footer=fs.footer, formats=tuple(f for f in fs.formats)))
     return paths, notes
 
 

@@ -628,7 +628,7 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
 
 
 @_in_journal_rc
-def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None):
+def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None, look=None):
     """Log-log |H| from road height to body acceleration, Wk-weighted acceleration, suspension
     travel, tire load and force, the wheel-hop frequency marked.
 
@@ -659,12 +659,14 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
         ax.grid(True, which="major", alpha=0.3)  # minor log grid lines cost seconds per panel
     axes[0, 0].text(f0, 0.02, f" wheel hop {f0:.2f} Hz", transform=axes[0, 0].get_xaxis_transform(),
                     fontsize=7, color="0.4")
-    axes[0, 0].legend(loc="best", fontsize=8)
+    # the legend in the sixth panel of its own, never over the data
+    handles, labels = axes[0, 0].get_legend_handles_labels()
     axes.flat[-1].axis("off")
+    axes.flat[-1].legend(handles, labels, loc="center", fontsize=8, frameon=False)
     for ax in axes[-1]:
         ax.set_xlabel("frequency f [Hz]")
     axes[1, 1].set_xlabel("frequency f [Hz]")
     axes[1, 1].xaxis.set_tick_params(labelbottom=True)
     fig.suptitle("Transmissibility from road height")
     fig.tight_layout()
-    return _save(fig, directory, stem, note)
+    return _save(fig, directory, stem, note, look=look)
