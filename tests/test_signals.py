@@ -22,6 +22,7 @@ import sys
 import threading
 import time
 
+import numpy as np
 import psutil
 import pytest
 
@@ -308,3 +309,117 @@ def test_an_error_raised_after_a_signal_is_the_interrupt():
     with pytest.raises(RuntimeError):  # without a signal an error stays the error
         with interrupt.handling():
             raise RuntimeError("a real failure")
+
+
+def _take_a_signal(signum=signal.SIGTERM):
+    """A real signal to this process, taken by the real handler (inside handling()) and swallowed
+    here, as CasADi's C++ layer does when its own check runs the handler (it then raises its own
+    error, or carries on)."""
+    try:
+        os.kill(os.getpid(), signum)
+        time.sleep(5)  # the handler raises here
+    except interrupt.Interrupted:
+        pass
+    assert interrupt.received() == signum
+
+
+def test_an_error_at_a_tuning_start_after_a_signal_stops_the_run(study, reference, tmp_path, monkeypatch):
+    """The race behind the rare tuning-1-SIGTERM exit 5: a signal that lands in CasADi's C++
+    while a tuning point builds its NLP (IPOPT's nlpsol here) comes back as a RuntimeError
+    outside any solver call's check, and the point's catch-all stored it as a failed point
+    ('error'); the run went on and exited 5. Injected at that exact place: the run stops as
+    interrupted (143), the simulation points before it are stored as the uninterrupted run's,
+    the tuning point is not."""
+    from dobtune import _casadi
+
+    ref, hashes = reference
+
+    def ipopt_taking_a_signal(*args, **kwargs):
+        _take_a_signal()
+        raise RuntimeError("Error in Function::Function for 'tune' [IpoptInterface]: KeyboardInterruptException")
+
+    monkeypatch.setattr(_casadi, "ipopt", ipopt_taking_a_signal)
+    out = str(tmp_path / "out")
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.handling():
+            run_study(load_study(study), out, progress=False)
+    assert info.value.exit_code == 143
+    d = os.path.join(out, "sig")
+    man = _load(os.path.join(d, "manifest.json"))
+    assert man["status"] == "interrupted"
+    assert [e["status"] for e in man["points"]] == ["simulated"] * 3 + ["pending"]
+    stored, _ = _stored(d)
+    assert set(stored) == set(hashes[:3]) and all(stored[h] == ref[h] for h in stored)
+    def ipopt_failing(*args, **kwargs):
+        raise RuntimeError("a real failure")
+
+    # without a signal the same error stays the point's failure (recorded, the run goes on)
+    monkeypatch.setattr(_casadi, "ipopt", ipopt_failing)
+    from dobtune.study.records import PointSpec
+    from dobtune.study.runner import execute_point
+
+    p = next(p for p in load_study(study).points() if p.tuned)
+    res = execute_point(p.objects, p.controller, PointSpec.from_point(p, "sig").to_dict())
+    assert res.status == "error" and "a real failure" in res.error
+
+
+def test_a_point_that_took_a_signal_without_raising_is_not_a_result(study, monkeypatch):
+    """A signal whose exception never surfaces (CasADi clears it after its own check ran the
+    handler; an exception in a __del__ is only printed) still stops the point when it returns:
+    its result was computed after the signal and is never handed back to be stored."""
+    from dobtune.sim import evaluation
+    from dobtune.study.records import PointSpec
+    from dobtune.study.runner import execute_point
+
+    real = evaluation.evaluate
+
+    def evaluate_taking_a_signal(*args, **kwargs):
+        _take_a_signal()
+        return real(*args, **kwargs)
+
+    p = next(p for p in load_study(study).points() if not p.tuned)
+    meta = PointSpec.from_point(p, "sig").to_dict()
+    monkeypatch.setattr(evaluation, "evaluate", evaluate_taking_a_signal)
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.handling():
+            execute_point(p.objects, p.controller, meta)
+    assert info.value.signum == signal.SIGTERM
+
+
+def test_casadis_own_keyboard_interrupt_after_a_sigterm_is_the_sigterm():
+    """CasADi may raise a plain KeyboardInterrupt when its check ran the handler: after a
+    SIGTERM the command still ends as SIGTERM (143), not as a Ctrl-C (130)."""
+    with pytest.raises(interrupt.Interrupted) as info:
+        with interrupt.handling():
+            _take_a_signal(signal.SIGTERM)
+            raise KeyboardInterrupt
+    assert info.value.exit_code == 143
+    with pytest.raises(KeyboardInterrupt) as info:  # without a signal it stays what it was
+        with interrupt.handling():
+            raise KeyboardInterrupt
+    assert not isinstance(info.value, interrupt.Interrupted)
+
+
+def test_what_cvodes_prints_after_a_signal_does_not_reach_stderr(capfd):
+    """A real SIGINT while CVODES integrates (a stiff oscillator, seconds of work): CasADi's
+    right-hand side takes the signal and CVODES prints "rhs failed: KeyboardInterrupt" to file
+    descriptor 2 as it unwinds. From the signal until handling() ends, descriptor 2 is the null
+    device: the command's one line is all the terminal sees; after handling() it is restored."""
+    import casadi as ca
+
+    from dobtune import _casadi
+
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
+    F = _casadi.integrator("osc", {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * x[0])}, 0.0,
+                           np.linspace(0.01, 50.0, 5000), reltol=1e-12, abstol=1e-12, max_num_steps=10**8)
+    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
+    t0 = time.perf_counter()
+    with pytest.raises(interrupt.Interrupted):
+        with interrupt.handling():
+            timer.start()
+            F(x0=[1.0, 0.0], p=1e4)
+    timer.join()
+    assert time.perf_counter() - t0 < 5.0  # the integration (seconds) was stopped by the signal
+    os.write(2, b"after\n")
+    err = capfd.readouterr().err
+    assert err == "after\n", err

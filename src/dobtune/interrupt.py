@@ -8,6 +8,13 @@ returns: after every integrator and nlpsol call and on entry to every simulation
 ``Interrupted`` subclasses ``KeyboardInterrupt`` (a ``BaseException``): no ``except
 Exception`` can take it for an evaluation error or a failed point.
 
+Whatever the interrupted code does next is not a result: :func:`handling` turns any error
+(and CasADi's own plain ``KeyboardInterrupt``) raised after the signal into the interrupt, and
+code that records errors as results (a study's point, a bound) calls :func:`check` first. From
+the signal on, file descriptor 2 goes to the null device until :func:`handling` ends: the C++
+layers print their own failure as they unwind ("rhs failed: KeyboardInterrupt" when CVODES's
+right-hand side took the signal), and the command's one line comes after.
+
 Worker processes of local pools ignore SIGINT (a terminal's Ctrl-C reaches the whole process
 group; the parent decides) and die on SIGTERM, which the parent sends them on any interrupt
 (:func:`process_pool`), then waits for them.
@@ -15,7 +22,9 @@ group; the parent decides) and die on SIGTERM, which the parent sends them on an
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 
 #: the signals handled, and the exit code of a command they stop (128 + signal number)
@@ -24,6 +33,8 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 WORKER_GRACE = 5.0
 
 _received = None  # the first signal received while handling() is active, or None
+_stderr = None  # while handling() is active: a duplicate of the file descriptor 2 it began with
+_muted = None  # after a signal: (the sys.stderr replaced, the null device replacing it)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -65,26 +76,68 @@ def _handler(signum, frame):
     first = _received is None
     if first:
         _received = signum
+        _mute_stderr()
         raise Interrupted(signum)
     # a second signal only records: it must not break the cleanup the first one started
+
+
+def _mute_stderr():
+    """Send standard error to the null device, both ``sys.stderr`` (CasADi prints through it)
+    and file descriptor 2 (C code, and whoever kept the old ``sys.stderr``); restored by
+    :func:`handling`."""
+    global _muted
+    if _stderr is None or _muted is not None:
+        return
+    with contextlib.suppress(Exception):  # e.g. a reentrant flush: the handler ran inside a write
+        sys.stderr.flush()
+    with contextlib.suppress(OSError):
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
+        os.close(devnull)
+    with contextlib.suppress(OSError):
+        _muted = (sys.stderr, open(os.devnull, "w", encoding="utf-8"))
+        sys.stderr = _muted[1]
+
+
+def _unmute_stderr(saved):
+    global _muted
+    with contextlib.suppress(Exception):
+        sys.stderr.flush()
+    if _muted is not None:
+        previous, null = _muted
+        _muted = None
+        if sys.stderr is null:
+            sys.stderr = previous
+        null.close()
+    with contextlib.suppress(OSError):
+        os.dup2(saved, 2)
+    with contextlib.suppress(OSError):
+        os.close(saved)
 
 
 @contextlib.contextmanager
 def handling():
     """Install the handlers for the block (main thread only), then restore the previous ones."""
-    global _received
+    global _received, _stderr
     if threading.current_thread() is not threading.main_thread():
         yield
         return
     previous = {s: signal.getsignal(s) for s in SIGNALS}
     _received = None
+    try:
+        _stderr = os.dup(2)
+    except OSError:  # no standard error to protect
+        _stderr = None
     for s in SIGNALS:
         signal.signal(s, _handler)
     try:
         yield
-    except Exception:
+    except Interrupted:
+        raise
+    except (Exception, KeyboardInterrupt):
         # After a signal, whatever the interrupted code raised (CasADi re-raising from a callback,
-        # a SystemError from C code the handler interrupted) is the interrupt, not a result.
+        # a SystemError from C code the handler interrupted, CasADi's own KeyboardInterrupt, which
+        # would make a SIGTERM look like a Ctrl-C) is the interrupt, not a result.
         if _received is not None:
             raise Interrupted(_received) from None
         raise
@@ -92,6 +145,9 @@ def handling():
         for s, h in previous.items():
             signal.signal(s, h)
         _received = None
+        saved, _stderr = _stderr, None
+        if saved is not None:
+            _unmute_stderr(saved)
 
 
 def _worker_init():

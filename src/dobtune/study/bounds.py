@@ -24,6 +24,7 @@ import json
 import os
 import time
 
+from dobtune import interrupt
 from dobtune.study.records import _clean
 
 BOUND_DIR = "bounds"
@@ -130,6 +131,7 @@ def compute_bound(config, source):
     except BoundInfeasible as err:
         doc.update(status="infeasible", result=None, error=str(err))
     except Exception as err:  # noqa: BLE001 - a bound that fails is recorded, the run goes on
+        interrupt.check()  # unless a signal came: then the error is the interrupt
         doc.update(status="error", result=None, error=f"{type(err).__name__}: {err}"[:2000])
     doc["seconds"] = time.perf_counter() - t0
     return doc

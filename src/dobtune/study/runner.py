@@ -19,7 +19,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dobtune import __version__
+from dobtune import __version__, interrupt
 from dobtune._casadi import CASADI_VERSION
 from dobtune._files import PACKAGE_DIR, temporary_beside
 from dobtune.errors import InputError
@@ -81,7 +81,11 @@ def execute_point(objects, controller, meta, tune_jobs=1, progress=None):
     try:
         res = _execute(objects, controller, meta, tune_jobs, progress)
     except Exception as err:  # noqa: BLE001 - a point that crashes is recorded, the run goes on
+        interrupt.check()  # unless a signal came: then the error is the interrupt, never a result
         res = PointResult.failed(PointSpec.from_dict(meta), f"{type(err).__name__}: {err}"[:2000])
+    # a signal the computation swallowed (CasADi clears the error when its own check runs the
+    # handler; an exception in a __del__ is only printed) leaves a result that is not a result
+    interrupt.check()
     res.seconds = time.perf_counter() - t0
     return res
 
