@@ -423,3 +423,24 @@ def test_what_cvodes_prints_after_a_signal_does_not_reach_stderr(capfd):
     os.write(2, b"after\n")
     err = capfd.readouterr().err
     assert err == "after\n", err
+
+
+def test_a_child_forked_while_handling_is_a_worker_from_the_start():
+    """A pool worker is forked with the parent's handlers; until its initializer runs, a
+    SIGTERM (the parent's stop_pool) or a Ctrl-C would raise Interrupted in multiprocessing's
+    bootstrap. Forked inside handling(), the child has the workers' handlers at once: SIGINT
+    ignored, SIGTERM the default (it dies of it, by the kernel's account: -SIGTERM)."""
+    before = signal.getsignal(signal.SIGTERM)
+    with interrupt.handling():
+        pid = os.fork()
+        if pid == 0:  # the child: report the handlers, then take a real SIGTERM
+            ok = (signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+                  and signal.getsignal(signal.SIGTERM) is signal.SIG_DFL and interrupt.received() is None)
+            if ok:
+                os.kill(os.getpid(), signal.SIGINT)  # ignored
+                os.kill(os.getpid(), signal.SIGTERM)  # ends the process
+                time.sleep(5)
+            os._exit(3)
+        _, status = os.waitpid(pid, 0)
+    assert os.WIFSIGNALED(status) and os.WTERMSIG(status) == signal.SIGTERM, status
+    assert signal.getsignal(signal.SIGTERM) == before  # the parent's own are back outside handling()

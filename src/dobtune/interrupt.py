@@ -152,10 +152,23 @@ def handling():
 
 def _worker_init():
     """In a pool worker: Ctrl-C is the parent's business; SIGTERM (from the parent) ends it."""
-    global _received
-    _received = None
+    global _received, _stderr, _muted
+    _received, _stderr, _muted = None, None, None
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _after_fork_in_child():
+    """A child forked while :func:`handling` is active is a worker from its first instruction:
+    with the parent's handler, a signal before the pool's initializer ran would raise
+    Interrupted inside multiprocessing's bootstrap (a traceback, a broken pool)."""
+    if signal.getsignal(signal.SIGTERM) is _handler:
+        with contextlib.suppress(ValueError, OSError):
+            _worker_init()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 def stop_pool(executor):
