@@ -11,6 +11,7 @@ fresh temporary results root:
   kept: only the tables, the README and the check of the figures' inputs are written);
 * ``report, redraw``: ``dobtune report DIR`` after deleting the figures' record
   (``.report-figures.json``): every figure drawn again;
+* ``redraw, --jobs 2``: the same, drawing the figures in two processes;
 * ``tables``: the tables alone, in this process (``load_results`` + ``write_tables``), the part
   of the report that is the report's own work besides Matplotlib.
 
@@ -19,10 +20,16 @@ imports included, best of ``--repeat`` for the reports, with the CPU time the pr
 (user + system, from getrusage: on a busy machine the wall time stretches, the CPU time much
 less). It prints the times, the ratios to ``run`` and the target (``report`` of the paper study
 under 3 s wall: BELOW TARGET otherwise), and the load average. The script exits 0: it reports,
-it does not assert. ``--quick`` cuts the solver budget and horizons (for the smoke test); the
-full budget takes a few minutes on 2 cores (the robust study dominates)::
+it does not assert.
 
-    python bench/bench_report.py [--quick] [--studies paper,robust] [--repeat N]
+Budgets: the paper study runs with its own solver budget; the robust study, by default, with a
+reduced one (:data:`REDUCED`: one start, 10 IPOPT iterations; the same scenarios, horizons and
+time steps, so the report draws as many samples as after a full run), said in its heading, and
+its ``wall/run`` is a ratio to that shorter run. ``--full`` runs both with their own budgets
+(minutes on 2 cores, the robust study dominates); ``--quick`` cuts every budget and horizon
+(for the smoke test)::
+
+    python bench/bench_report.py [--quick | --full] [--studies paper,robust] [--repeat N]
 """
 from __future__ import annotations
 
@@ -38,6 +45,8 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STUDIES = {"paper": ("paper_reproduction", ["bump"]),
            "robust": ("robust_iso_roads", ["B-light", "B-nominal", "B-heavy", "C-light", "C-nominal", "C-heavy"])}
 TARGET = 3.0  # s, the paper study's report
+#: the robust study's reduced solver budget (without --full): the report's inputs keep their size
+REDUCED = {"robust": ["solver.starts=1", "solver.max_iter=10"]}
 
 
 def _cli(*args):
@@ -63,11 +72,24 @@ def _tables_only(directory):
     return time.perf_counter() - t0
 
 
-def bench(key, quick, repeat):
+def _redrawn(directory, repeat, *options):
+    """Best (wall, CPU) of ``repeat`` reports of ``directory`` with every figure drawn again."""
+    out = []
+    for _ in range(repeat):
+        cache = os.path.join(directory, ".report-figures.json")
+        if os.path.exists(cache):
+            os.unlink(cache)
+        out.append(_cli("report", directory, *options))
+    return min(out, key=lambda t: t[0])
+
+
+def bench(key, quick, repeat, full=False):
     name, scenarios = STUDIES[key]
-    sets = []
+    sets = [] if full else list(REDUCED.get(key, []))
+    budget = " (reduced solver budget: " + ", ".join(sets) + ")" if sets else ""
     if quick:
         sets = ["solver.starts=0", "solver.max_iter=1"] + [f"scenarios.{s}.t_end=1.0" for s in scenarios]
+        budget = " (--quick budget)"
     with tempfile.TemporaryDirectory() as root:
         args = ["run", os.path.join(REPO, "studies", f"{name}.yaml"), "--out", root, "--quiet"]
         for s in sets:
@@ -75,25 +97,30 @@ def bench(key, quick, repeat):
         t_run = _cli(*args)
         d = os.path.join(root, name)
         t_rep = min((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
-        t_redraw = []
-        for _ in range(repeat):
-            cache = os.path.join(d, ".report-figures.json")
-            if os.path.exists(cache):
-                os.unlink(cache)
-            t_redraw.append(_cli("report", d))
-        t_redraw = min(t_redraw, key=lambda t: t[0])
+        t_redraw = _redrawn(d, repeat)
+        t_jobs = _redrawn(d, repeat, "--jobs", "2")
         t_tab = min(_tables_only(d) for _ in range(repeat))
-    print(f"{name}{' (--quick budget)' if quick else ''}:            wall        CPU   wall/run")
+    print(f"{name}{budget}:")
+    print("                          wall        CPU   wall/run   CPU/run")
+
+    def line(what, t, target=False):
+        tail = ""
+        if target:  # wall, and CPU (what an idle machine's wall approaches on one core)
+            tail = (f"   target < {TARGET:g} s: wall {'ok' if t[0] < TARGET else 'BELOW TARGET'}, "
+                    f"CPU {'ok' if t[1] < TARGET else 'BELOW TARGET'}")
+        print(f"  {what:<20} {t[0]:7.2f} s  {t[1]:7.2f} s   {t[0] / t_run[0]:6.3f}    {t[1] / t_run[1]:6.3f}" + tail)
+
     print(f"  run                  {t_run[0]:7.2f} s  {t_run[1]:7.2f} s")
-    print(f"  report               {t_rep[0]:7.2f} s  {t_rep[1]:7.2f} s   {t_rep[0] / t_run[0]:6.3f}"
-          + (f"   target < {TARGET:g} s: {'ok' if t_rep[0] < TARGET else 'BELOW TARGET'}" if key == "paper" else ""))
-    print(f"  report, redraw       {t_redraw[0]:7.2f} s  {t_redraw[1]:7.2f} s   {t_redraw[0] / t_run[0]:6.3f}")
+    line("report", t_rep, key == "paper")
+    line("report, redraw", t_redraw, key == "paper")
+    line("redraw, --jobs 2", t_jobs)
     print(f"  tables (in process)  {t_tab:7.2f} s             {t_tab / t_run[0]:6.3f}")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smallest solver budget and 1 s horizons")
+    ap.add_argument("--full", action="store_true", help="every study with its own solver budget")
     ap.add_argument("--studies", default="paper,robust", help="paper, robust or both (default)")
     ap.add_argument("--repeat", type=int, default=2, help="reports timed N times, best kept (2)")
     args = ap.parse_args(argv)
@@ -101,7 +128,7 @@ def main(argv=None):
           + ("; PYTHONDONTWRITEBYTECODE is set: every command compiles its modules again"
              if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
     for key in [k.strip() for k in args.studies.split(",") if k.strip()]:
-        bench(key, args.quick, max(1, args.repeat))
+        bench(key, args.quick, max(1, args.repeat), args.full)
     return 0
 
 

@@ -29,10 +29,9 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
-import scipy.sparse as sp
 
-from dobtune import _casadi
+# scipy and CasADi are imported where they are used: the CLI's parser reads this module's
+# BoundLimits and physical_bound's signature, and must not pay for them
 from dobtune.errors import DobtuneError, InputError
 from dobtune.model.road import Bump
 from dobtune.model.vehicle import Vehicle
@@ -116,6 +115,8 @@ class Discretisation:
         c_acc[[2, 3, 4]] = [-v.Ka / v.Mb, -v.Ca / v.Mb, 1.0 / v.Mb]
         c_tire = np.zeros(8)  # tire_load / Mb, so both integrands are in (m/s^2)^2
         c_tire[[0, 2, 5]] = [v.Kt / m / v.Mb, -v.Kt * v.Mb / m / v.Mb, -v.Kt / v.Mb]
+        import scipy.linalg
+
         F = scipy.linalg.expm(M * dt)[:4]
         return cls(v, float(dt), F, _gramian(M, c_acc, dt), _gramian(M, c_tire, dt), c_acc, c_tire)
 
@@ -166,6 +167,8 @@ def _gramian(M, c, dt):
     big[:n, :n] = -M.T
     big[:n, n:] = np.outer(c, c)
     big[n:, n:] = M
+    import scipy.linalg
+
     X = scipy.linalg.expm(big * dt)
     W = X[n:, n:].T @ X[:n, n:]
     return 0.5 * (W + W.T)
@@ -347,6 +350,8 @@ class BoundProblem:
         self.u_last = col + 4
         nz_total = col + 5
         self.hpipm_structure = {"N": len(self.starts), "nx": nx_list, "nu": nu_list, "ng": ng_list}
+        import scipy.sparse as sp
+
         self.A = sp.csc_matrix((vals, (rows, cols)), shape=(row, nz_total))
         self.lba, self.uba = np.array(lba, dtype=float), np.array(uba, dtype=float)
         lbx = np.full(nz_total, -math.inf)
@@ -373,6 +378,8 @@ class BoundProblem:
             uba.append(b)
 
     def _hessian(self, w):
+        import scipy.sparse as sp
+
         blocks = []
         for Ha, Ht in zip(self._blocks_a, self._blocks_t):
             blk = Ha + w * Ht
@@ -388,6 +395,8 @@ class BoundProblem:
 
     def solve(self, w=0.0):
         """Solve min integral(acc^2) + w*integral((tire_load/Mb)^2); returns the knot force, N."""
+        from dobtune import _casadi
+
         H = self._hessian(w)
         if self._solver is None:
             opts = self.hpipm_structure if self.solver_name == "hpipm" else {}
@@ -469,6 +478,12 @@ def solve_bound(vehicle=None, road=None, limits=None, *, t_end=3.0, dt=1e-3, sol
                        time.perf_counter() - t0, u, prob.time, prob.r, prob.passive)
 
 
+def _casadi_version():
+    from dobtune import _casadi
+
+    return _casadi.CASADI_VERSION
+
+
 def physical_bound(vehicle=None, road=None, limits=None, *, t_end=3.0, dt=1e-3, solver="hpipm"):
     """The least body-acceleration RMS over [0, T] any force history achieves within ``limits``,
     knowing the whole road in advance; solved at ``dt`` and ``dt/2``.
@@ -505,7 +520,7 @@ def physical_bound(vehicle=None, road=None, limits=None, *, t_end=3.0, dt=1e-3, 
                 "limits": limits.as_dict(), "road": road.describe(), "vehicle": vehicle.name,
                 "passive": {k: passive[k] for k in ("acc_rms", "tire_load_rms", "susp_travel_peak",
                                                     "tire_load_min")},
-                "solver": solver, "casadi": _casadi.CASADI_VERSION,
+                "solver": solver, "casadi": _casadi_version(),
                 "limits_at": "knots", "inputs": "piecewise-linear force and road between knots",
                 "qp_solves": full.qp_solves + half.qp_solves,
                 "seconds": full.seconds + half.seconds})

@@ -307,14 +307,40 @@ def _case_title(kind, case, scenario, overrides):
     return f"{what}: scenario {scenario}" + (f", case {case} ({over})" if over else "")
 
 
-def write_time_figures(results, groups, folder, kinds, settings, styles):
-    """responses / force / disturbance figures for every (case, scenario) with drawable designs."""
+def draw(jobs, workers=1):
+    """Run drawing jobs ``(function, args, kwargs, cost)`` (each function returns a list of
+    written paths) and return their paths in job order.
+
+    With ``workers`` > 1 and more than one job, the jobs run in that many forked processes
+    (each figure is independent of the others: same inputs, its own files), the costliest
+    first (``cost``: e.g. the number of panels); else one after the other in this process.
+    Forking copies the imported matplotlib, so a worker starts in milliseconds; where there is
+    no fork (Windows, macOS by default), the jobs run here."""
+    import multiprocessing
+
+    workers = min(int(workers or 1), len(jobs))
+    if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return [p for func, args, kwargs, _ in jobs for p in func(*args, **kwargs)]
+    from concurrent.futures import ProcessPoolExecutor
+
+    out = [None] * len(jobs)
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+        futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2])
+                   for i in sorted(range(len(jobs)), key=lambda i: -jobs[i][3])}
+        for i, fut in futures.items():
+            out[i] = fut.result()
+    return [p for paths in out for p in paths]
+
+
+def write_time_figures(results, groups, folder, kinds, settings, styles, jobs=1):
+    """responses / force / disturbance figures for every (case, scenario) with drawable designs
+    (drawn by :func:`draw` in ``jobs`` processes)."""
     from dobtune.report import plots
 
     overrides = {p.case: p.overrides for p in results.points}
     note = results.provenance_text() + "; stored trajectories"
     look = settings.look
-    paths = []
+    todo = []
     for (case, scen), group in groups.items():
         runs = [(e.label, _trace(e.trajectory), styles[e.key], e.type) for e in group if not e.why]
         if not runs:
@@ -340,9 +366,10 @@ def write_time_figures(results, groups, folder, kinds, settings, styles):
             remark = ("not drawn: " + "; ".join(notes)) if notes else None
             title = _case_title(kind, case, scen, overrides.get(case, {}))
             kw = {"panels": panels} if kind == "responses" else {}
-            paths += func(data, folder, stem=f"{kind}_{stem}", title=title, note=note, look=look,
-                          window=window, limits=limits, remark=remark, **kw)
-    return paths
+            todo.append((func, (data, folder), dict(stem=f"{kind}_{stem}", title=title, note=note, look=look,
+                                                    window=window, limits=limits, remark=remark, **kw),
+                         {"responses": len(panels), "disturbance": 2}.get(kind, 1)))
+    return draw(todo, jobs)
 
 
 def _axis_label(key):
@@ -572,7 +599,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
     return paths
 
 
-def write_figures(results, folder, kinds, settings=None):
+def write_figures(results, folder, kinds, settings=None, jobs=1):
     """Every figure of ``kinds`` that makes sense for the study; returns the paths.
 
     Parameters
@@ -583,12 +610,14 @@ def write_figures(results, folder, kinds, settings=None):
         Of :data:`dobtune.study.FIGURES`.
     settings : FigureSettings, optional
         Default: the study's ``report.figures`` (:meth:`FigureSettings.of`).
+    jobs : int
+        Processes drawing the time histories (:func:`draw`; default 1: this one).
     """
     settings = settings or FigureSettings.of(results.study)
     rows = all_rows(results)
     styles = design_styles(rows)
     groups = design_entries(results)
-    paths = write_time_figures(results, groups, folder, kinds, settings, styles)
+    paths = write_time_figures(results, groups, folder, kinds, settings, styles, jobs)
     if "sweep" in kinds:
         paths += write_sweep_figures(results, rows, folder, settings, styles)
     if "pareto" in kinds:

@@ -10,6 +10,7 @@ into the colour/linestyle cycle, so one controller keeps its look across the fig
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import textwrap
@@ -136,6 +137,70 @@ def _metadata(note, ext):
     return {"Title": note.split("\n")[0], "Subject": note, "Creator": "dobtune"}
 
 
+#: OpenType layout tables of a font file, useless in a PDF (it places every glyph itself)
+LAYOUT_TABLES = ("GSUB", "GPOS", "GDEF")
+
+
+@contextlib.contextmanager
+def _lean_fonts():
+    """While a PDF is written: the fonts matplotlib embeds (TrueType, subset by fontTools) are
+    subset without their OpenType layout tables (:data:`LAYOUT_TABLES`).
+
+    The PDF positions every glyph by itself, so no reader consults them, and subsetting them is
+    most of the cost of embedding DejaVu Sans (about 0.36 s of CPU a font without this, 0.11 s
+    with it). The glyphs, metrics and character maps embedded are unchanged. The hook is
+    ``fontTools.subset.load_font`` (what matplotlib's subsetter reads the font file with),
+    restored on exit; without it (another fontTools), the fonts are embedded as they are."""
+    try:
+        from fontTools import subset
+    except ImportError:
+        yield
+        return
+    load = getattr(subset, "load_font", None)
+    if load is None:
+        yield
+        return
+
+    def lean(*args, **kwargs):
+        font = load(*args, **kwargs)
+        for tag in LAYOUT_TABLES:
+            if tag in font:
+                del font[tag]
+        return font
+
+    subset.load_font = lean
+    try:
+        yield
+    finally:
+        subset.load_font = load
+
+
+PAD = 0.02  # inches of white round the drawn area of a saved figure
+
+
+def _fixed_layout(fig):
+    """Lay the figure out once for every format it is saved in: run its layout engine
+    (constrained layout) with a renderer that draws nothing, freeze the result (no layout
+    engine from here on) and return the drawn area padded by :data:`PAD`, in inches.
+
+    ``savefig(bbox_inches="tight")`` would run the layout twice per format (once to find the
+    tight box, once to draw), measuring every text each time; the box found here is the same
+    up to the renderers' text metrics (Agg's and the PDF backend's agree to a fraction of a
+    point at these sizes)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    import matplotlib
+
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
+    dpi = matplotlib.rcParams["savefig.dpi"]
+    if dpi != "figure":  # laid out at the PNG's resolution: its text measurements are reused
+        fig.set_dpi(dpi)
+    fig.draw_without_rendering()
+    fig.set_layout_engine("none")
+    return fig.get_tightbbox(fig.canvas.get_renderer()).padded(PAD)
+
+
 def _save(fig, directory, stem, note=None, look=None, remark=None):
     """Write ``stem.<format>`` for each of the look's formats atomically (temporary name in the
     folder, rename); must be called inside :func:`journal_rc`.
@@ -156,13 +221,14 @@ def _save(fig, directory, stem, note=None, look=None, remark=None):
                  transform=fig.transFigure + ScaledTranslation(0, -6 / 72, fig.dpi_scale_trans))
     paths = []
     try:
+        bbox = _fixed_layout(fig)
         for ext in look.formats:
             path = os.path.join(directory, f"{stem}.{ext}")
             fd, tmp = temporary_beside(path)
             os.close(fd)
             try:
-                fig.savefig(tmp, bbox_inches="tight", pad_inches=0.02, format=ext,
-                            metadata=_metadata(note, ext))
+                with _lean_fonts() if ext == "pdf" else contextlib.nullcontext():
+                    fig.savefig(tmp, bbox_inches=bbox, format=ext, metadata=_metadata(note, ext))
                 os.replace(tmp, path)
             except BaseException:
                 if os.path.exists(tmp):

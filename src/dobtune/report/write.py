@@ -135,7 +135,7 @@ def _figure_key(results, kinds, figure_settings=None):
     return h.hexdigest()
 
 
-def _figures(results, folder, kinds, progress, figure_settings=None):
+def _figures(results, folder, kinds, progress, figure_settings=None, jobs=1):
     """The figures of the report (:func:`dobtune.report.figures.write_figures`, and the robust
     bars when the study has robust points). When the report folder already holds the figures
     drawn from the same inputs (:func:`_figure_key`), they are kept instead of redrawn."""
@@ -154,7 +154,7 @@ def _figures(results, folder, kinds, progress, figure_settings=None):
         from dobtune.report.figures import _robust_figure, write_figures
         from dobtune.report.rows import robust_rows
 
-        paths = write_figures(results, folder, kinds, figure_settings)
+        paths = write_figures(results, folder, kinds, figure_settings, jobs)
         rrows = robust_rows(results)
         if rrows:
             paths += _robust_figure(results, rrows, folder)
@@ -162,7 +162,7 @@ def _figures(results, folder, kinds, progress, figure_settings=None):
     return paths
 
 
-def write_report(directory, progress=None, results=None, settings=None, figures=None):
+def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=1):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -181,6 +181,8 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         Columns, designs and digits of the tables (default: the study's ``report.tables``).
     figures : dict, optional
         ``report.figures`` keys over the study's (None values: the study's).
+    jobs : int
+        Processes drawing the figures (default 1; :func:`dobtune.report.figures.draw`).
 
     Returns
     -------
@@ -199,7 +201,7 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
     paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
     progress("writing figures", 1, 2)
-    paths += _figures(results, folder, figures, progress, figure_settings) if results.points else []
+    paths += _figures(results, folder, figures, progress, figure_settings, jobs) if results.points else []
     bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
     paths += bench
     progress("writing figures", 2, 2)

@@ -1,0 +1,145 @@
+"""What makes the report fast, checked against what it replaces.
+
+* The figures are laid out once for all their formats (:func:`dobtune.report.plots._fixed_layout`):
+  reference, the same figure saved by matplotlib with ``bbox_inches="tight"`` (its size in
+  pixels, within 3 px at 300 dpi).
+* The PDF fonts are subset without their OpenType layout tables
+  (:func:`dobtune.report.plots._lean_fonts`): reference, the same PDF written with matplotlib's
+  own embedding (poppler's ``pdffonts`` and ``pdftotext`` read the same fonts and the same text;
+  skipped where poppler is not installed); the hook is gone afterwards.
+* The commands that need no numerics import no scipy (``dobtune --help``, ``validate``):
+  reference, ``sys.modules`` of a fresh interpreter.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from types import SimpleNamespace
+
+import matplotlib
+import numpy as np
+import pytest
+
+from dobtune.report import plots
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _runs():
+    t = np.linspace(0.0, 3.0, 3001)
+    road = np.where((t > 0.5) & (t < 0.75), 0.025 * (1 - np.cos(8 * np.pi * (t - 0.5))), 0.0)
+    out = []
+    for k, gain in enumerate((1.0, 0.6)):
+        sig = {"acc": gain * np.gradient(np.gradient(road, t), t), "body": gain * road,
+               "travel": (gain - 1) * road, "wheel": 0.9 * road, "force": 1e3 * gain * road,
+               "dhat1": 0.9 * road, "dhat2": 0.8 * road}
+        out.append((f"design {k}", SimpleNamespace(time=t, road=road, signals=sig), k))
+    return out
+
+
+def _png_size(path):
+    import matplotlib.image as mpimg
+
+    return mpimg.imread(path).shape[:2]
+
+
+def test_one_layout_gives_the_tight_box_matplotlib_finds(tmp_path, monkeypatch):
+    # reference: the same figure saved by the same saver with bbox_inches="tight" (matplotlib
+    # lays it out again for the format and finds the box itself)
+    kw = dict(title="Responses: scenario bump", window=(0.4, 2.0), limits={"travel": [0.08]},
+              remark="not drawn: design 2: refused (gains out of range)",
+              look=plots.Look(formats=("png",)))
+    fixed = plots.plot_responses(_runs(), str(tmp_path / "fixed"), **kw)
+    monkeypatch.setattr(plots, "_fixed_layout", lambda fig: "tight")
+    with matplotlib.rc_context({"savefig.pad_inches": plots.PAD}):
+        tight = plots.plot_responses(_runs(), str(tmp_path / "tight"), **kw)
+    (h0, w0), (h1, w1) = _png_size(fixed[0]), _png_size(tight[0])
+    assert abs(h0 - h1) <= 3 and abs(w0 - w1) <= 3, ((h0, w0), (h1, w1))
+    assert h0 > 600 and w0 > 2000  # a two-column figure at 300 dpi, four panels
+
+
+def _pdffonts(path):
+    out = subprocess.run(["pdffonts", path], capture_output=True, text=True, check=True).stdout
+    rows = [ln.split() for ln in out.splitlines()[2:] if ln.strip()]
+    # name without the subset tag (random per file), type, encoding, emb, sub, uni
+    return sorted((re.sub(r"^[A-Z]{6}\+", "", r[0]), *r[1:-2]) for r in rows)
+
+
+@pytest.mark.skipif(not (shutil.which("pdffonts") and shutil.which("pdftotext")), reason="poppler not installed")
+def test_pdf_fonts_without_layout_tables_read_as_matplotlibs_own(tmp_path, monkeypatch):
+    from fontTools import subset
+
+    load = subset.load_font
+    lean = plots.plot_estimates(_runs(), str(tmp_path / "lean"), look=plots.Look(formats=("pdf",)))
+    assert subset.load_font is load  # the hook is removed after the save
+    monkeypatch.setattr(plots, "_lean_fonts", __import__("contextlib").nullcontext)
+    full = plots.plot_estimates(_runs(), str(tmp_path / "full"), look=plots.Look(formats=("pdf",)))
+    fonts = _pdffonts(lean[0])
+    assert fonts == _pdffonts(full[0])
+    assert fonts and all(f[1:4] == ("CID", "TrueType", "Identity-H") and f[4] == "yes" for f in fonts), fonts
+    text = [subprocess.run(["pdftotext", "-raw", p, "-"], capture_output=True, text=True, check=True).stdout
+            for p in (lean[0], full[0])]
+    assert text[0] == text[1] and "Observer estimation errors" in text[0]
+    assert os.path.getsize(lean[0]) < os.path.getsize(full[0])  # the layout tables are not in it
+
+
+def test_lean_fonts_drop_only_the_layout_tables():
+    # reference: the font file read by fontTools directly
+    from fontTools import subset
+    from matplotlib import font_manager
+
+    path = font_manager.findfont("DejaVu Sans")
+    plain = subset.load_font(path, subset.Options())
+    with plots._lean_fonts():
+        lean = subset.load_font(path, subset.Options())
+    assert set(plain.keys()) - set(lean.keys()) == set(plots.LAYOUT_TABLES) & set(plain.keys())
+    assert lean.getGlyphOrder() == plain.getGlyphOrder()
+    assert lean.getBestCmap() == plain.getBestCmap()
+
+
+def _modules_after(args):
+    code = ("import sys\n"
+            "from dobtune.cli.main import main\n"
+            "try:\n"
+            f"    main({args!r})\n"
+            "except SystemExit:\n"
+            "    pass\n"
+            "print(sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules))\n")
+    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
+                         cwd=REPO_ROOT)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip().splitlines()[-1]
+
+
+@pytest.mark.parametrize("args", [["--help"], ["validate", "studies/paper_reproduction.yaml"]])
+def test_commands_without_numerics_import_no_scipy_or_matplotlib(args):
+    assert _modules_after(args) == "[]"
+
+
+def test_matplotlib_rc_is_left_as_it_was(tmp_path):
+    # the saver sets the figure's dpi and swaps fontTools' loader only inside its own context
+    before = dict(matplotlib.rcParams)
+    plots.plot_force(_runs(), str(tmp_path), look=plots.Look(formats=("png", "pdf")))
+    assert dict(matplotlib.rcParams) == before
+
+
+def test_figures_drawn_in_two_processes_are_the_ones_drawn_in_one(tmp_path):
+    # reference: the same jobs run one after the other in this process (PNG bytes: Agg is
+    # deterministic and the PNG carries no time stamp)
+    from dobtune.report.figures import draw
+
+    look = plots.Look(formats=("png",))
+    out = {}
+    for workers in (1, 2):
+        folder = str(tmp_path / f"w{workers}")
+        jobs = [(plots.plot_force, (_runs(), folder), {"look": look, "stem": "force"}, 1),
+                (plots.plot_estimates, (_runs(), folder), {"look": look, "stem": "disturbance"}, 2),
+                (plots.plot_responses, (_runs(), folder), {"look": look, "stem": "responses"}, 4)]
+        paths = draw(jobs, workers)
+        assert [os.path.basename(p) for p in paths] == ["force.png", "disturbance.png", "responses.png"]
+        out[workers] = [open(p, "rb").read() for p in paths]
+    assert out[1] == out[2]
