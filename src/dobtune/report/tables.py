@@ -20,7 +20,7 @@ from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.study.runner import atomic_write
-from dobtune.study.schema import REPORT_TABLE_NAMES, REPORT_TABLES
+from dobtune.study.schema import REPORT_TABLES
 from dobtune.tune.verify import requirement_unit
 
 # Columns and cell formatting

@@ -8,7 +8,7 @@ import json
 import os
 
 from dobtune.report.benchmark import write_benchmark
-from dobtune.report.figures import FigureSettings, write_figures
+from dobtune.report.figures import FigureSettings
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
