@@ -179,3 +179,20 @@ def test_cli_refuses_options_a_baseline_does_not_use():
         assert r.returncode == 2, (args, r.stderr)
         assert r.stderr.startswith("dobtune: error: " + key), r.stderr
         assert "Traceback" not in r.stderr
+
+
+def test_cli_tune_baseline_text_summary_names_its_gains():
+    """The text summary (no --json) of a baseline tuning prints the family's gains by name, with
+    the values the JSON of the same run holds (a scalar gain is not a list)."""
+    args = ("tune", "--controller", "skyhook-groundhook", "--starts", "0", "--jobs", "1", "--t-end", "1.0",
+            "--max-iter", "10")
+    text, js = _cli(*args), _cli(*args, "--json")
+    assert text.returncode == js.returncode and text.returncode in (0, 6), text.stderr[-2000:]
+    assert "Traceback" not in text.stderr
+    g = json.loads(js.stdout)["gains"]
+    line = next(l for l in text.stdout.splitlines() if l.startswith("gains: "))
+    shown = dict(p.split(" = ") for p in line[len("gains: "):].split("; "))
+    assert set(shown) == {"c_sky", "c_gnd"}
+    for k in shown:
+        assert float(shown[k]) == pytest.approx(g[k], rel=1e-3)  # 4 significant digits shown
+    assert "(default gains)" in text.stderr and "paper's gains" not in text.stderr

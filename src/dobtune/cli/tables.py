@@ -120,7 +120,9 @@ def tuning_summary(res):
         lines.append("NOT A TUNED DESIGN: the gains below are the least-violating point found.")
     g = res.evaluation.gains_dict() if res.evaluation else None
     if g:
-        parts = [f"{k} = " + ", ".join(_gain_text(v) for v in vals) for k, vals in g.items() if vals]
+        # c/lambda/epsilon are lists (None where the family has none); a baseline's gains are numbers
+        parts = [f"{k} = " + (", ".join(_gain_text(v) for v in vals) if isinstance(vals, (list, tuple))
+                              else _gain_text(vals)) for k, vals in g.items() if vals is not None and vals != []]
         lines.append("gains: " + "; ".join(parts))
         lines.append("at a bound of the search box: " + at_bounds_text(res.at_bounds)
                      + ("  (the optimum would go further: widen --bound or accept it)" if res.at_bounds else ""))

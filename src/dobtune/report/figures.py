@@ -84,6 +84,11 @@ def design_name(row):
     """The one name of a design in every figure: the study's controller name, or the published
     gains of its type."""
     if row["_role"] == "paper":
+        from dobtune.model.design import CONTROLLERS
+
+        family = CONTROLLERS.get(row["type"])
+        if family is not None and not family.recursion:  # a baseline has no published gains
+            return f"{row['type']}, default gains"
         return f"{row['type']}, published gains ({row.get('coordinates')})"
     return row["controller"]
 
