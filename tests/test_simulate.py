@@ -59,10 +59,10 @@ def test_hand_assembled_loop_matches_code(designs, hand_loop, case):
     loop, hl, gains = _setup(designs, hand_loop, case)
     A = loop.closed_loop_matrix(gains)
     np.testing.assert_allclose(A, hl.A, rtol=1e-12, atol=1e-12 * np.abs(hl.A).max())
-    x, th, r = ca.SX.sym("x", loop.nx), ca.SX.sym("th", 8), ca.SX.sym("r")
+    x, th, r = ca.SX.sym("x", loop.nx), ca.SX.sym("th", loop.design.n_gains), ca.SX.sym("r")
     xdot, _ = loop.rhs(x, th, r)
     b = np.array(ca.Function("b", [x, th, r], [ca.jacobian(xdot, r)])(np.zeros(loop.nx),
-                                                                      gains.vector(), 0.0)).ravel()
+                                                                      loop.design.loop_vector(gains), 0.0)).ravel()
     np.testing.assert_allclose(b, hl.b, rtol=1e-14, atol=0)
 
 
