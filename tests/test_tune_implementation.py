@@ -261,3 +261,23 @@ def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert err[0].startswith("dobtune: error:") and "--theorem" in err[0] and "both" in err[0]
+
+
+@pytest.mark.parametrize("extra, option", [
+    (["--decay-rate", "5"], "--decay-rate"),
+    (["--tire-load-rms-limit", "300"], "--tire-load-rms-limit"),
+    (["--tire-contact"], "--tire-contact"),
+    (["--road", "iso8608,road_class=C,speed=20", "--stationary"], "--stationary"),
+    (["--objective", "acc_wk_rms=1"], "--objective"),
+])
+def test_tune_through_implementation_refuses_what_it_does_not_impose(extra, option):
+    """Options the sampled-loop tuning does not impose are refused before any tuning: one
+    `dobtune: error:` line naming the option, exit 2, nothing on stdout."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "dobtune", "tune", "--implementation", "typical", *extra, "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and r.stdout == ""
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"dobtune: error: {option}:")

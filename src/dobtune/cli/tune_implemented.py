@@ -17,16 +17,14 @@ def _fmt(v, spec=".4g"):
 def _refuse_unsupported(args, problem):
     """The sampled-loop tuning tunes the acc RMS on the bump under the travel and force limits:
     what it does not impose is refused (one line, exit 2), never silently ignored."""
+    from dobtune.cli.options import OPTION_NAMES
     from dobtune.model.road import Bump
 
-    given = [("--" + k.replace("_", "-") + ("-limit" if k == "tire_load_rms" else ""))
-             for k in problem.limits.requirements()]
-    if problem.stationary:
-        given.append("--stationary")
-    if not isinstance(problem.road, Bump):
-        given.append("--road")
-    if any(t != "acc_rms" for t, w in problem.weights if w > 0):
-        given.append("--objective")
+    fields = list(problem.limits.requirements())
+    fields += ["stationary"] if problem.stationary else []
+    fields += ["road"] if not isinstance(problem.road, Bump) else []
+    fields += ["objective"] if any(t != "acc_rms" for t, w in problem.weights if w > 0) else []
+    given = [OPTION_NAMES[f] for f in fields]  # the one field -> option table
     if given:
         raise InputError(f"{given[0]} is not imposed by the tuning through an implementation (it tunes "
                          "the acc RMS on the bump under the travel and force limits)", key=given[0],
