@@ -235,6 +235,7 @@ def _popen(study, out, cwd):
                             start_new_session=True)
 
 
+@pytest.mark.slow  # kills and reruns a 9-point study with tunings (about 1-2 min)
 def test_sigkill_then_rerun_gives_the_uninterrupted_results(tmp_path):
     study = _write(tmp_path / "kill.yaml", KILL)
     n = len(load_study(study).points())

@@ -165,10 +165,14 @@ MOMENTS = {
     "tuning": (3, 0.4),      # the tuning point is inside IPOPT (it needs about 1.5 s)
     "report": (4, 0.3),      # every point stored; the figures take several seconds
 }
-# every (jobs, signal) pair at two moments, every moment with both signals and both job counts
-CASES = [("simulation", 1, "SIGINT"), ("simulation", 2, "SIGTERM"),
-         ("tuning", 1, "SIGINT"), ("tuning", 1, "SIGTERM"), ("tuning", 2, "SIGINT"), ("tuning", 2, "SIGTERM"),
-         ("report", 1, "SIGTERM"), ("report", 2, "SIGINT")]
+# every (jobs, signal) pair at two moments, every moment with both signals and both job counts;
+# the default suite sends one signal at each moment (each case runs a study twice, 10-30 s), the
+# other combinations run with `make test-slow`
+_SLOW = pytest.mark.slow
+CASES = [("simulation", 1, "SIGINT"), pytest.param("simulation", 2, "SIGTERM", marks=_SLOW),
+         pytest.param("tuning", 1, "SIGINT", marks=_SLOW), pytest.param("tuning", 1, "SIGTERM", marks=_SLOW),
+         ("tuning", 2, "SIGINT"), pytest.param("tuning", 2, "SIGTERM", marks=_SLOW),
+         ("report", 1, "SIGTERM"), pytest.param("report", 2, "SIGINT", marks=_SLOW)]
 
 
 @pytest.mark.parametrize("moment,jobs,signame", CASES)
@@ -265,6 +269,7 @@ def test_ipopt_does_not_take_a_signal_for_an_evaluation_error():
     assert nlp.solve(theta0).objective == whole.objective  # the NLP is still usable
 
 
+@pytest.mark.slow  # a Dask cluster starts in the test (about 20-50 s)
 def test_sigint_during_a_dask_run_then_rerun(study, reference, tmp_path):
     """`dobtune run --scheduler`: the command stops, the cluster (not its child) stays up with
     nothing of the run left on it, and the rerun on the same cluster completes the study."""
