@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench install clean
+.PHONY: demo test test-slow bench install compile clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -14,13 +14,18 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-demo: $(STAMP)
+# byte-compiled once here: the CLI and every test subprocess then skip compiling dobtune's modules
+# (PYTHONDONTWRITEBYTECODE, set on some machines, stops Python from caching them itself)
+compile: $(STAMP)
+	$(BIN)/python -m compileall -q src
+
+demo: $(STAMP) compile
 	$(BIN)/python -m dobtune.cli.demo
 
-test: $(STAMP)
+test: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
-test-slow: $(STAMP)
+test-slow: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m slow
 
 bench: $(STAMP)
