@@ -82,14 +82,33 @@ def _describe(fig):
             ok = np.isfinite(x) & np.isfinite(y)
             pts = ln.get_transform().transform(np.column_stack([x[ok], y[ok]])) if ok.any() else np.zeros((0, 2))
             lines.append({"label": ln.get_label(), "x": x, "y": y, "display": pts, "color": ln.get_color(),
-                          "linestyle": ln.get_linestyle(),
+                          "linestyle": ln.get_linestyle(), "marker": ln.get_marker(),
+                          "markersize": ln.get_markersize(),
                           "horizontal": ln.get_transform() is not ax.transData and len(y) == 2 and y[0] == y[1]})
+        ticklabels = [t.get_window_extent(r) for t in ax.get_xticklabels() + ax.get_yticklabels()
+                      if t.get_visible() and t.get_text()]
         axes.append({"ylabel": ax.get_ylabel(), "xlabel": ax.get_xlabel(), "xlim": ax.get_xlim(),
                      "xticks": list(ax.get_xticks()), "lines": lines,
-                     "labels": [(t.get_text(), t.get_window_extent(r)) for t in ax.texts]})
+                     "labels": [(t.get_text(), t.get_window_extent(r)) for t in ax.texts],
+                     # where each label points: its xy in display coordinates
+                     "pointing": [_xy_display(ax, t) for t in ax.texts],
+                     "box": ax.get_window_extent(r), "tight": ax.get_tightbbox(r),
+                     "ylabel_box": ax.yaxis.label.get_window_extent(r) if ax.get_ylabel() else None,
+                     "ticklabels": ticklabels})
     legends = [(lg.get_window_extent(r), [t.get_text() for t in lg.get_texts()]) for lg in fig.legends]
-    return {"axes": axes, "legends": legends, "texts": [t.get_text() for t in fig.texts],
+    notes = [(t.get_text(), t.get_window_extent(r)) for t in fig.texts if t.get_gid() == plots.NOTE_GID]
+    return {"axes": axes, "legends": legends, "texts": [t.get_text() for t in fig.texts], "notes": notes,
+            "size": (fig.bbox.width, fig.bbox.height), "dpi": fig.dpi,
             "title": fig._suptitle.get_text() if fig._suptitle else ""}
+
+
+def _xy_display(ax, ann):
+    """The point an annotation labels, display coordinates (its ``xy`` through its ``xycoords``)."""
+    coords = getattr(ann, "xycoords", None)
+    if coords is None:
+        return None
+    transform = ax.transData if coords == "data" else coords
+    return tuple(transform.transform(ann.xy))
 
 
 class Drawn(dict):
@@ -98,7 +117,7 @@ class Drawn(dict):
     def patch(self, monkeypatch):
         real = plots._save
 
-        def save(fig, directory, stem, note=None, look=None, remark=None):
+        def save(fig, directory, stem, note=None, look=None, remark=None, **kw):
             # described when the saver is done with it (note lines added, layout final), before
             # it is cleared
             clear = fig.clear
@@ -108,7 +127,7 @@ class Drawn(dict):
                 return clear(*a, **k)
 
             fig.clear = describe_then_clear
-            return real(fig, directory, stem, note, look, remark)
+            return real(fig, directory, stem, note, look, remark, **kw)
 
         monkeypatch.setattr(plots, "_save", save)
         return self
@@ -329,6 +348,136 @@ def test_tradeoff_places_and_labels_every_design(small, figs):
                 assert not a.overlaps(b), (a, b)
     # the fixed design is one point for every case, labelled by its name
     assert "dobc-scaled" in [t for t, _ in travel["labels"]]
+
+
+# --------------------------------------------------------------------------------------------
+# Layout, read back from the renderer's boxes (window extents after layout)
+# --------------------------------------------------------------------------------------------
+
+def test_ylabels_stay_off_the_neighbouring_panels(figs):
+    # reference: the window extents of each y label against the frames, tick labels and y
+    # labels of every other panel of its figure (the sweep's three panels in a row included)
+    assert any(len(info["axes"]) >= 3 for stem, info in figs.items() if stem.startswith("sweep"))
+    for stem, info in figs.items():
+        width, height = info["size"]
+        for i, a in enumerate(info["axes"]):
+            if a["ylabel_box"] is None:
+                continue
+            lab = a["ylabel_box"]
+            assert lab.x0 >= 0 and lab.y0 >= 0 and lab.y1 <= height, (stem, a["ylabel"], lab)
+            assert not lab.overlaps(a["box"]), (stem, a["ylabel"])
+            for j, b in enumerate(info["axes"]):
+                if i == j:
+                    continue
+                others = [b["box"]] + b["ticklabels"] + ([b["ylabel_box"]] if b["ylabel_box"] is not None else [])
+                assert not any(lab.overlaps(o) for o in others), (stem, a["ylabel"], b["ylabel"])
+            # nor the legend row or the note
+            assert not any(lab.overlaps(box) for box, _ in info["legends"]), stem
+            assert not any(lab.overlaps(box) for _, box in info["notes"]), stem
+
+
+def test_note_lines_clear_of_the_legend_and_the_panels(figs):
+    # reference: the window extents of the note, the legend and every panel's decorations
+    noted = [stem for stem, info in figs.items() if info["notes"]]
+    assert {s.split("_")[0] for s in noted} >= {"responses", "sweep", "tradeoff"}, noted
+    for stem in noted:
+        info = figs[stem]
+        width, height = info["size"]
+        (legend, _), = info["legends"]
+        for text, box in info["notes"]:
+            assert not box.overlaps(legend), (stem, text)
+            assert box.y1 <= legend.y0, stem  # under the legend row
+            assert not any(box.overlaps(a["tight"]) for a in info["axes"]), stem
+            assert box.x0 >= 0 and box.x1 <= width and box.y0 >= 0, (stem, box, width)  # not cut off
+        # the legend row under the panels, inside the figure
+        assert all(legend.y1 <= a["tight"].y0 for a in info["axes"]), stem
+        assert legend.x0 >= 0 and legend.x1 <= width, stem
+
+
+def _markers(ax):
+    return [ln for ln in ax["lines"] if len(ln["x"]) == 1 and ln["marker"] not in ("None", "", None)]
+
+
+def _check_visible_and_labelled(info):
+    """Every trade-off marker at least a marker's width from every other (none hidden), each
+    pointed at by exactly one label; returns the labels' texts per panel."""
+    px = info["dpi"] / 72.0
+    texts = []
+    for ax in info["axes"]:
+        marks = _markers(ax)
+        centres = [m["display"][0] for m in marks]
+        for i, a in enumerate(centres):
+            for k, b in enumerate(centres[i + 1:]):
+                size = max(marks[i]["markersize"], marks[i + 1 + k]["markersize"]) * px
+                assert np.hypot(*(a - b)) >= size - 0.5, (marks[i]["label"], a, b)
+        pointing = [np.asarray(p) for p in ax["pointing"]]
+        assert len(pointing) == len(marks)
+        mine = []
+        for c in centres:
+            hits = [j for j, p in enumerate(pointing) if np.hypot(*(p - c)) < 0.5]
+            assert len(hits) == 1, (c, pointing)
+            mine.append(ax["labels"][hits[0]][0])
+        assert all(mine)
+        texts.append(mine)
+    return texts
+
+
+def test_tradeoff_every_design_visible_and_labelled(small, figs):
+    # reference: the point files (one marker per design and distinct result), the display
+    # positions of the drawn markers and the points their labels point at
+    info = figs["tradeoff_bump"]
+    points = _read_points(small)
+    ok = {(p["controller"], p["result"]["metrics"]["susp_travel_peak"], p["result"]["metrics"]["acc_rms"])
+          for p in points.values() if p["status"] != "refused" and p["result"]["metrics"]}
+    texts = _check_visible_and_labelled(info)
+    assert all(len(t) >= len(ok) for t in texts) and len({len(t) for t in texts}) == 1
+
+
+def test_coinciding_tradeoff_designs_are_drawn_apart_and_each_labelled(drawn, tmp_path):
+    # three designs at exactly the same values, two more a hair apart: reference, the display
+    # positions read back (each marker a marker's width from the others, its label on it) and
+    # the values given (every marker within a few points of its own value)
+    styles = plots.style_map(["a", "b", "c", "d", "e", "f"])
+    same = {"x": {"travel": 0.05, "tire": 300.0}, "y": 0.6}
+    pts = [dict(same, label=k, design=k, style=styles[k]) for k in "abc"]
+    pts += [{"label": "d", "design": "d", "style": styles["d"], "x": {"travel": 0.0500001, "tire": 300.0},
+             "y": 0.6000001},
+            {"label": "e", "design": "e", "style": styles["e"], "x": {"travel": 0.08, "tire": 100.0}, "y": 1.2},
+            {"label": "f", "design": "f", "style": styles["f"], "x": {"travel": 0.03, "tire": 500.0}, "y": 0.3}]
+    with matplotlib.rc_context():
+        plots.plot_tradeoff(pts, [("travel", "travel [m]"), ("tire", "tire load [N]")], "acc [m/s$^2$]",
+                            str(tmp_path), title="t", look=plots.Look(formats=("png",)))
+    info = drawn["tradeoff"]
+    texts = _check_visible_and_labelled(info)
+    assert all(sorted(t) == list("abcdef") for t in texts)
+    px = info["dpi"] / 72.0
+    for ax in info["axes"]:
+        for m in _markers(ax):
+            # the marker is near the point it stands for (a ring of a few points round it)
+            key = "travel" if "travel" in ax["xlabel"] else "tire"
+            p = next(q for q in pts if q["style"]["color"] == m["color"])
+            assert m["x"][0] == p["x"][key] and m["y"][0] == p["y"]
+    assert any("side by side" in t for t, _ in info["notes"])
+
+
+def test_side_by_side_puts_coinciding_points_apart():
+    # closed forms: two points at one place go to +-apart/2 along x; three to the corners of an
+    # equilateral triangle of side apart; a distant point stays
+    sh = plots.side_by_side([(10.0, 10.0), (10.0, 10.0), (100.0, 0.0)], apart=6.0)
+    assert sh[0] == pytest.approx((3.0, 0.0)) and sh[1] == pytest.approx((-3.0, 0.0)) and sh[2] == (0.0, 0.0)
+    three = plots.side_by_side([(0.0, 0.0)] * 3, apart=6.0)
+    d = [np.hypot(three[i][0] - three[j][0], three[i][1] - three[j][1]) for i, j in ((0, 1), (1, 2), (0, 2))]
+    assert d == pytest.approx([6.0] * 3)
+    assert np.mean([s[0] for s in three]) == pytest.approx(0.0, abs=1e-12)
+    # near, not equal: still apart by at least `apart`, and the cluster's centre kept
+    pts = [(0.0, 0.0), (1.0, 0.5), (2.0, 0.0), (40.0, 40.0)]
+    sh = plots.side_by_side(pts, apart=6.0)
+    moved = [(x + dx, y + dy) for (x, y), (dx, dy) in zip(pts, sh)]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            assert np.hypot(moved[i][0] - moved[j][0], moved[i][1] - moved[j][1]) >= 6.0 - 1e-9
+    assert np.mean([m[0] for m in moved[:3]]) == pytest.approx(1.0)
+    assert sh[3] == (0.0, 0.0)
 
 
 # --------------------------------------------------------------------------------------------

@@ -47,18 +47,19 @@ def _png_size(path):
 
 
 def test_one_layout_gives_the_tight_box_matplotlib_finds(tmp_path, monkeypatch):
-    # reference: the same figure saved by the same saver with bbox_inches="tight" (matplotlib
-    # lays it out again for the format and finds the box itself)
+    # reference: the same figure, laid out the same way, saved by the same saver with
+    # bbox_inches="tight" (matplotlib draws it and finds the box of what is drawn itself): the
+    # figure the layout sizes is that box, so nothing is cut off and no white is left over
     kw = dict(title="Responses: scenario bump", window=(0.4, 2.0), limits={"travel": [0.08]},
               remark="not drawn: design 2: refused (gains out of range)",
               look=plots.Look(formats=("png",)))
     fixed = plots.plot_responses(_runs(), str(tmp_path / "fixed"), **kw)
-    monkeypatch.setattr(plots, "_fixed_layout", lambda fig: "tight")
+    monkeypatch.setattr(plots, "_fixed_layout", lambda fig: (plots._arrange(fig), "tight")[1])
     with matplotlib.rc_context({"savefig.pad_inches": plots.PAD}):
         tight = plots.plot_responses(_runs(), str(tmp_path / "tight"), **kw)
     (h0, w0), (h1, w1) = _png_size(fixed[0]), _png_size(tight[0])
     assert abs(h0 - h1) <= 3 and abs(w0 - w1) <= 3, ((h0, w0), (h1, w1))
-    assert h0 > 600 and w0 > 2000  # a two-column figure at 300 dpi, four panels
+    assert h0 > 600 and w0 == round(plots.WIDTHS["two"] * 300)  # two columns at 300 dpi, four panels
 
 
 def _pdffonts(path):

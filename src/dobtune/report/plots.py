@@ -175,18 +175,14 @@ def _lean_fonts():
         subset.load_font = load
 
 
-PAD = 0.02  # inches of white round the drawn area of a saved figure
+PAD = 0.02   # inches of white round the drawn area of a saved figure
+GAP = 0.07   # inches between the decorations of neighbouring panels, the title, legend and note
+NOTE_GID = "dobtune-note"  # the note line(s) under a figure
 
 
-def _fixed_layout(fig):
-    """Lay the figure out once for every format it is saved in: run its layout engine
-    (constrained layout) with a renderer that draws nothing, freeze the result (no layout
-    engine from here on) and return the drawn area padded by :data:`PAD`, in inches.
-
-    ``savefig(bbox_inches="tight")`` would run the layout twice per format (once to find the
-    tight box, once to draw), measuring every text each time; the box found here is the same
-    up to the renderers' text metrics (Agg's and the PDF backend's agree to a fraction of a
-    point at these sizes)."""
+def _canvas(fig):
+    """The figure's Agg canvas at the PNG's resolution (its text measurements are reused when
+    the PNG is drawn) and its renderer."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     import matplotlib
@@ -194,41 +190,251 @@ def _fixed_layout(fig):
     if not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
     dpi = matplotlib.rcParams["savefig.dpi"]
-    if dpi != "figure":  # laid out at the PNG's resolution: its text measurements are reused
+    if dpi != "figure" and fig.dpi != dpi:
         fig.set_dpi(dpi)
+    return fig.canvas.get_renderer()
+
+
+def _freeze_ticks(ax):
+    """Keep the ticks the locators chose at the axes' present size (FixedLocator), so that the
+    tick labels measured for the layout are the ones drawn, whatever size the layout gives."""
+    from matplotlib.ticker import FixedLocator, NullLocator
+
+    for axis in (ax.xaxis, ax.yaxis):
+        if isinstance(axis.get_major_locator(), (FixedLocator, NullLocator)):
+            continue
+        lo, hi = sorted(axis.get_view_interval())
+        tol = 1e-9 * max(abs(lo), abs(hi), 1e-300)
+        axis.set_major_locator(FixedLocator([v for v in axis.get_majorticklocs() if lo - tol <= v <= hi + tol]))
+
+
+def _math_spans(text):
+    """Character ranges of ``text`` inside $...$ (never split there)."""
+    spans, start = [], None
+    for i, ch in enumerate(text):
+        if ch == "$" and (i == 0 or text[i - 1] != "\\"):
+            if start is None:
+                start = i
+            else:
+                spans.append((start, i))
+                start = None
+    return spans
+
+
+def _two_lines(text):
+    """``text`` broken at the space nearest its middle outside math (and outside parentheses
+    where there is one), or None."""
+    spans = _math_spans(text)
+    depth = [text[:i].count("(") - text[:i].count(")") for i in range(len(text))]
+    cuts = [i for i, ch in enumerate(text) if ch == " " and not any(a < i < b for a, b in spans)]
+    cuts = [i for i in cuts if depth[i] == 0] or cuts  # not inside parentheses when it can
+    if not cuts:
+        return None
+    i = min(cuts, key=lambda i: abs(i - len(text) / 2))
+    return text[:i] + "\n" + text[i + 1:]
+
+
+def _fit_ylabel(ax, renderer, height):
+    """A y label longer than the axes' ``height`` (pixels) is set on two lines (True then)."""
+    label = ax.yaxis.label
+    text = label.get_text()
+    if text and "\n" not in text and label.get_window_extent(renderer).height > height:
+        two = _two_lines(text)
+        if two:
+            label.set_text(two)
+            return True
+    return False
+
+
+def _rewrap(text, renderer, width):
+    """Wrap ``text`` (a note, from lines joined by newlines) to fewer characters a line until it
+    is at most ``width`` pixels wide."""
+    lines = text.get_text().split("\n")
+    for _ in range(5):
+        have = text.get_window_extent(renderer).width
+        if have <= width:
+            return
+        chars = max(20, int(max(len(ln) for ln in lines) * width / have * 0.97))
+        lines = [w for ln in lines for w in textwrap.wrap(ln, chars)]
+        text.set_text("\n".join(lines))
+
+
+def _overhangs(ax, renderer):
+    """How far the axes' decorations (ticks, tick labels, axis labels) reach out of its box
+    on each side: (left, right, bottom, top), pixels."""
+    box, tight = ax.get_window_extent(renderer), ax.get_tightbbox(renderer)
+    return (max(box.x0 - tight.x0, 0.0), max(tight.x1 - box.x1, 0.0),
+            max(box.y0 - tight.y0, 0.0), max(tight.y1 - box.y1, 0.0))
+
+
+def _lines(artist):
+    return artist.get_text().count("\n") + 1 if artist is not None else 0
+
+
+def _arrange(fig):
+    """Lay out a figure of panels (:func:`_grid`) in one measuring pass: the panels at the
+    figure's width in a grid whose margins and gaps are the decorations' measured reach plus
+    :data:`GAP`, the title above, the legend row and the note under them.
+
+    No layout engine runs. The figure's size is fixed first (its rows, and the title, legend
+    and note lines estimated from their font sizes), so one Agg renderer at the PNG's
+    resolution measures everything once and draws the PNG with those measurements cached; the
+    ticks are frozen at a provisional size close to the final one (:func:`_freeze_ticks`) so
+    the tick labels measured are the ones drawn; the panels' height takes up what the
+    measured decorations leave. Constrained layout measures everything on each of its passes
+    and draws the figure once more; the saved file here is the whole figure (no tight box to
+    find per format)."""
+    import matplotlib
+
+    row_h, (nrow, ncol) = fig._dobtune_grid
+    axes = [ax for ax in fig.axes if ax.get_visible()]
+    cell = {ax: (ax.get_subplotspec().rowspan.start, ax.get_subplotspec().colspan.start) for ax in axes}
+    title = fig._suptitle if fig._suptitle is not None and fig._suptitle.get_text() else None
+    legend = fig.legends[0] if fig.legends else None
+    notes = [t for t in fig.texts if t.get_gid() == NOTE_GID]
+    width = fig.get_figwidth()
+    # the size: rows, then the text lines above and under them (1.25 x their font size)
+    extra = 2 * PAD + GAP * ((title is not None) + (legend is not None) + len(notes))
+    extra += _lines(title) * 1.25 * title.get_fontsize() / 72 if title is not None else 0.0
+    if legend is not None:
+        rows = -(-len(legend.get_texts()) // max(getattr(legend, "_ncols", 1), 1))
+        extra += rows * 1.8 * legend.prop.get_size() / 72
+    extra += sum(_lines(t) * 1.25 * t.get_fontsize() / 72 for t in notes)
+    height = row_h * nrow + extra
+    fig.set_size_inches(width, height, forward=False)
+    renderer = _canvas(fig)
+    dpi = fig.dpi
+
+    def place(left, right, bottom, top, head, axes_h):
+        """Positions from per-column (left, right) and per-row (bottom, top) reach, inches;
+        returns the bottom of the panels' decorations, inches from the top."""
+        w = (width - 2 * PAD - sum(left) - sum(right) - (ncol - 1) * GAP) / ncol
+        xs = [PAD + sum(left[:c + 1]) + sum(right[:c]) + c * (w + GAP) for c in range(ncol)]
+        y, tops = head, []
+        for r in range(nrow):
+            y += top[r]
+            tops.append(y)
+            y += axes_h + bottom[r] + (GAP if r < nrow - 1 else 0.0)
+        for ax in axes:
+            r, c = cell[ax]
+            ax.set_position([xs[c] / width, 1.0 - (tops[r] + axes_h) / height, w / width, axes_h / height])
+        return y
+
+    # provisional: typical reach (the ticks are chosen, then frozen, at about the final size)
+    guess = (height - extra - 0.4 - 0.1 * (nrow - 1)) / nrow
+    place([0.55] * ncol, [0.1] * ncol, [0.05] * (nrow - 1) + [0.35], [0.05] * nrow, PAD, guess)
+    for ax in axes:
+        _freeze_ticks(ax)
+    reach = {ax: [v / dpi for v in _overhangs(ax, renderer)] for ax in axes}
+
+    def most(i, j, k):
+        return [max([reach[a][i] for a in axes if cell[a][j] == n] or [0.0]) for n in range(k)]
+
+    if legend is not None:  # as many columns as fit the width
+        while getattr(legend, "_ncols", 1) > 1 and legend.get_window_extent(renderer).width / dpi > width - 2 * PAD:
+            legend.set_ncols(legend._ncols - 1)
+    for t in notes:  # wrapped again where the estimate of its characters' width was short
+        _rewrap(t, renderer, (width - 2 * PAD) * dpi)
+    ext = {a: a.get_window_extent(renderer).height / dpi for a in [title, legend] + notes if a is not None}
+    head = PAD + (ext[title] + GAP if title else 0.0)
+    foot = sum(GAP + ext[a] for a in [legend] + notes if a is not None) + PAD
+    for again in (True, False):
+        left, right, bottom, top = most(0, 1, ncol), most(1, 1, ncol), most(2, 0, nrow), most(3, 0, nrow)
+        axes_h = (height - head - foot - sum(top) - sum(bottom) - (nrow - 1) * GAP) / nrow
+        # a y label longer than its panel is set on two lines, and its axes measured again
+        longer = [ax for ax in axes if again and _fit_ylabel(ax, renderer, axes_h * dpi)]
+        reach.update({ax: [v / dpi for v in _overhangs(ax, renderer)] for ax in longer})
+        if not longer:
+            break
+    if axes_h < 0.5 * row_h:  # far more text than estimated: a taller figure
+        axes_h = 0.5 * row_h
+        height = head + foot + sum(top) + sum(bottom) + (nrow - 1) * GAP + nrow * axes_h
+        fig.set_size_inches(width, height, forward=False)
+    y = place(left, right, bottom, top, head, axes_h)
+    if title:
+        title.set_y(1.0 - PAD / height)
+        title.set_verticalalignment("top")
+    if legend is not None:
+        y += GAP
+        legend.set_loc("upper center")
+        legend.set_bbox_to_anchor((0.5, 1.0 - y / height), transform=fig.transFigure)
+        y += ext[legend]
+    for t in notes:
+        y += GAP
+        t.set_transform(fig.transFigure)
+        t.set_position((PAD / width, 1.0 - y / height))
+        t.set_verticalalignment("top")
+        y += ext[t]
+    fig._dobtune_laid_out = True
+    return renderer
+
+
+def _fixed_layout(fig):
+    """Lay the figure out once for every format it is saved in and return the box to save
+    (inches).
+
+    A figure of panels (:func:`_grid`) is laid out by :func:`_arrange` and saved whole. Any
+    other figure is laid out by its own engine (or ``tight_layout``) with a renderer that draws
+    nothing, the result frozen (no layout engine from here on), and saved in its drawn area
+    padded by :data:`PAD`: ``savefig(bbox_inches="tight")`` would run the layout twice per
+    format (once to find the tight box, once to draw), measuring every text each time."""
+    from matplotlib.transforms import Bbox
+
+    if getattr(fig, "_dobtune_grid", None) is not None:
+        if not getattr(fig, "_dobtune_laid_out", False):
+            _arrange(fig)
+        return Bbox.from_bounds(0.0, 0.0, *fig.get_size_inches())
+    renderer = _canvas(fig)
     fig.draw_without_rendering()
     fig.set_layout_engine("none")
-    return fig.get_tightbbox(fig.canvas.get_renderer()).padded(PAD)
+    return fig.get_tightbbox(renderer).padded(PAD)
 
 
-def _save(fig, directory, stem, note=None, look=None, remark=None):
+def _note(fig, note, look, remark):
+    """The note line(s) under the figure: ``remark`` always, the provenance ``note`` when the
+    look has a footer; wrapped to the figure's width (6 pt text, about 0.5 em a character)."""
+    chars = max(40, int(fig.get_figwidth() * 72 / 3.1))
+    text = "\n".join(textwrap.fill(line, chars) for t in (remark, note if look.footer else None) if t
+                     for line in t.split("\n"))
+    if text and not any(t.get_gid() == NOTE_GID for t in fig.texts):
+        if getattr(fig, "_dobtune_grid", None) is not None:  # placed by _arrange
+            fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top", gid=NOTE_GID)
+        else:  # under the figure (and its legend row), a few points below
+            from matplotlib.transforms import ScaledTranslation
+
+            fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top", gid=NOTE_GID,
+                     transform=fig.transFigure + ScaledTranslation(0, -6 / 72, fig.dpi_scale_trans))
+
+
+#: zlib level of the PNGs (1: a few times faster to write than Pillow's 6, files about 1.3x larger)
+PNG_COMPRESSION = 1
+
+
+def _save(fig, directory, stem, note=None, look=None, remark=None, place=None):
     """Write ``stem.<format>`` for each of the look's formats atomically (temporary name in the
     folder, rename); must be called inside :func:`journal_rc`.
 
     ``note`` (provenance) is stored in the files' metadata and printed under the axes when the
     look has a footer; ``remark`` (e.g. designs left out, and why) is always printed.
+    ``place(renderer)``, when given, runs once the layout is final, before the first format is
+    drawn (e.g. labels placed in display coordinates).
     """
     look = look or Look(footer=True)
     os.makedirs(directory, exist_ok=True)
-    # wrapped to the figure's width (6 pt text, about 0.5 em a character)
-    chars = max(40, int(fig.get_figwidth() * 72 / 3.1))
-    text = "\n".join(textwrap.fill(line, chars) for t in (remark, note if look.footer else None) if t
-                     for line in t.split("\n"))
-    if text:  # under the figure (and its legend row), a few points below
-        from matplotlib.transforms import ScaledTranslation
-
-        fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top",
-                 transform=fig.transFigure + ScaledTranslation(0, -6 / 72, fig.dpi_scale_trans))
+    _note(fig, note, look, remark)
     paths = []
     try:
         bbox = _fixed_layout(fig)
+        if place is not None:
+            place(fig.canvas.get_renderer())
         for ext in look.formats:
             path = os.path.join(directory, f"{stem}.{ext}")
             fd, tmp = temporary_beside(path)
             os.close(fd)
             try:
+                kw = {"pil_kwargs": {"compress_level": PNG_COMPRESSION}} if ext == "png" else {}
                 with _lean_fonts() if ext == "pdf" else contextlib.nullcontext():
-                    fig.savefig(tmp, bbox_inches=bbox, format=ext, metadata=_metadata(note, ext))
+                    fig.savefig(tmp, bbox_inches=bbox, format=ext, metadata=_metadata(note, ext), **kw)
                 os.replace(tmp, path)
             except BaseException:
                 if os.path.exists(tmp):
@@ -248,11 +454,13 @@ def _subplots(*grid, figsize=None, layout=None, **kw):
 
 def _grid(n, look, max_cols, row_height, **kw):
     """(figure, axes) of ``n`` panels at the look's width: stacked in one column, else up to
-    ``max_cols`` a row; ``row_height`` (one column, more columns) in inches, plus a legend row."""
+    ``max_cols`` a row; ``row_height`` (one column, more columns): inches a row of panels takes
+    with its tick labels and axis labels. Laid out when saved (:func:`_arrange`)."""
     ncol = 1 if look.size == "one" or n == 1 else min(n, max_cols)
     nrow = -(-n // ncol)
-    height = row_height[0 if ncol == 1 else 1] * nrow + 0.5
-    fig, axes = _subplots(nrow, ncol, figsize=(look.width, height), layout="constrained", squeeze=False, **kw)
+    rh = row_height[0 if ncol == 1 else 1]
+    fig, axes = _subplots(nrow, ncol, figsize=(look.width, rh * nrow + 0.5), squeeze=False, **kw)
+    fig._dobtune_grid = (rh, (nrow, ncol))
     for ax in axes.flat[n:]:
         ax.set_visible(False)
     return fig, axes
@@ -272,8 +480,8 @@ def _legend_row(fig, handles, labels, width):
     columns as fit the figure's width (entries estimated at 0.55 em a character, 7 pt)."""
     entry = max([len(lab) for lab in labels] or [1]) * 0.55 * 7 / 72 + 0.55  # inches
     ncol = max(1, min(len(labels), int(width / entry)))
-    return fig.legend(handles, labels, loc="outside lower center", ncol=ncol, frameon=False,
-                      handlelength=2.6, columnspacing=1.2)
+    return fig.legend(handles, labels, loc="upper center", ncol=ncol, frameon=False,
+                      handlelength=2.6, columnspacing=1.2, borderaxespad=0.0)
 
 
 def _limit_lines(ax, values, unit):
@@ -493,7 +701,64 @@ _OFFSETS = [(round(r * dx), round(r * dy)) for r in (4, 8, 13, 19, 26, 34, 43, 5
             for dx, dy in ((1, 1), (1, -1), (-1, 1), (-1, -1), (1.4, 0), (-1.4, 0), (0, 1.4), (0, -1.4))]
 
 
-def place_labels(ax, points, texts, renderer, fontsize=6):
+#: marker size of the trade-off figure, points
+MARKER = 5.0
+
+
+def side_by_side(points, apart=MARKER + 1.0):
+    """Offsets that draw apart markers which would hide each other.
+
+    Points closer than ``apart`` to another (transitively: a cluster) are moved onto a ring
+    round the cluster's centre whose neighbours are ``apart`` from each other, in the order of
+    their angle from the centre (index order for points at one place); every other point stays.
+
+    Parameters
+    ----------
+    points : list of (x, y)
+        Positions in points (1/72 in).
+    apart : float
+        Least distance between marker centres, points.
+
+    Returns
+    -------
+    list of (dx, dy)
+        Offset of each point, points.
+    """
+    import math
+
+    n = len(points)
+    root = list(range(n))
+
+    def find(i):
+        while root[i] != i:
+            root[i] = root[root[i]]
+            i = root[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if math.dist(points[i], points[j]) < apart:
+                root[find(i)] = find(j)
+    clusters = {}
+    for i in range(n):
+        clusters.setdefault(find(i), []).append(i)
+    out = [(0.0, 0.0)] * n
+    for members in clusters.values():
+        k = len(members)
+        if k < 2:
+            continue
+        cx = sum(points[i][0] for i in members) / k
+        cy = sum(points[i][1] for i in members) / k
+        members.sort(key=lambda i: (round(math.atan2(points[i][1] - cy, points[i][0] - cx), 9)
+                                    if math.dist(points[i], (cx, cy)) > 1e-9 else -10.0, i))
+        r = apart / (2.0 * math.sin(math.pi / k))
+        for m, i in enumerate(members):
+            a = 2.0 * math.pi * m / k
+            out[i] = (cx + r * math.cos(a) - points[i][0], cy + r * math.sin(a) - points[i][1])
+    return out
+
+
+def place_labels(ax, points, texts, renderer, fontsize=6, shifts=None):
     """Annotate each point with its text, trying offsets until the label overlaps no earlier
     label and no marker (display coordinates); the last candidate is kept when none is free.
 
@@ -505,25 +770,37 @@ def place_labels(ax, points, texts, renderer, fontsize=6):
     texts : list of str
     renderer
         The figure canvas's renderer (text extents).
+    shifts : list of (dx, dy), optional
+        Where each marker is drawn from its point, points (:func:`side_by_side`): the label
+        points at the marker.
 
     Returns
     -------
     list of Annotation
     """
-    from matplotlib.transforms import Bbox
+    from matplotlib.transforms import Bbox, offset_copy
 
-    disp = ax.transData.transform(points) if points else []
-    markers = [Bbox.from_bounds(x - 3, y - 3, 6, 6) for x, y in disp]
+    shifts = shifts or [(0.0, 0.0)] * len(points)
+    scale = ax.figure.dpi / 72.0
+    disp = [(x + dx * scale, y + dy * scale)
+            for (x, y), (dx, dy) in zip(ax.transData.transform(points) if points else [], shifts)]
+    half = MARKER / 2 * scale + 0.5
+    markers = [Bbox.from_bounds(x - half, y - half, 2 * half, 2 * half) for x, y in disp]
     frame = ax.get_window_extent(renderer)
     placed, out = [], []
-    for (x, y), text in zip(points, texts):
+
+    def label(text, xy, shift, ox, oy, arrow):
+        coords = offset_copy(ax.transData, fig=ax.figure, x=shift[0], y=shift[1], units="points") \
+            if shift != (0.0, 0.0) else "data"
+        return ax.annotate(text, xy, xycoords=coords, xytext=(ox, oy), textcoords="offset points",
+                           fontsize=fontsize, ha="left" if ox > 0 else "right" if ox < 0 else "center",
+                           va="bottom" if oy > 0 else "top" if oy < 0 else "center",
+                           arrowprops=dict(arrowstyle="-", color="0.5", linewidth=0.4) if arrow else None)
+
+    for (x, y), text, shift in zip(points, texts, shifts):
         best, least = None, None
         for ox, oy in _OFFSETS:
-            ann = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
-                              ha="left" if ox > 0 else "right" if ox < 0 else "center",
-                              va="bottom" if oy > 0 else "top" if oy < 0 else "center",
-                              arrowprops=(dict(arrowstyle="-", color="0.5", linewidth=0.4)
-                                          if abs(ox) + abs(oy) > 12 else None))
+            ann = label(text, (x, y), shift, ox, oy, abs(ox) + abs(oy) > 12)
             box = ann.get_window_extent(renderer)
             inside = frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1)
             hits = sum(box.overlaps(b) for b in placed + markers) + (0 if inside else 1)
@@ -535,10 +812,7 @@ def place_labels(ax, points, texts, renderer, fontsize=6):
                 least = (hits, ox, oy)
         if best is None:  # crowded: the candidate with the fewest overlaps
             _, ox, oy = least
-            best = ax.annotate(text, (x, y), xytext=(ox, oy), textcoords="offset points", fontsize=fontsize,
-                               ha="left" if ox > 0 else "right" if ox < 0 else "center",
-                               va="bottom" if oy > 0 else "top" if oy < 0 else "center",
-                               arrowprops=dict(arrowstyle="-", color="0.5", linewidth=0.4))
+            best = label(text, (x, y), shift, ox, oy, True)
         placed.append(best.get_window_extent(renderer))
         out.append(best)
     return out
@@ -563,8 +837,9 @@ def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=Non
     """
     look = look or Look(footer=True)
     with journal_rc():
-        fig, ax = _subplots(figsize=(look.width, 0.75 * look.width if look.size == "one" else 3.6),
-                            layout="constrained")
+        h = 2.3 if look.size == "one" else 3.1
+        fig, axes = _grid(1, look, 1, (h, h))
+        ax = axes[0, 0]
         for s in series:
             st = dict(s["style"], markersize=4)
             front = pareto_front(s["x"], s["y"])
@@ -588,6 +863,10 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
     """The comfort / road-holding / travel trade-off: the objective (body acceleration) against
     each of ``panels``, one marker per design, each labelled.
 
+    Markers closer than a marker's width to each other (e.g. designs with the same results)
+    are drawn side by side round their common place (:func:`side_by_side`), each with its own
+    label pointing at it; the note under the figure says so.
+
     Parameters
     ----------
     points : list of dict
@@ -603,31 +882,49 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
     -------
     list of str
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.transforms import offset_copy
 
     look = look or Look(footer=True)
     with journal_rc():
         fig, axes = _grid(len(panels), look, len(panels), (2.4, 2.9), sharey=True)
-        canvas = FigureCanvasAgg(fig)
-        legend = {}
+        legend, drawn, moved = {}, [], False
         for ax, (key, xlabel) in zip(axes.flat, panels):
+            marks = []
             for p in points:
                 st = {k: v for k, v in p["style"].items() if k in ("color", "marker")}
-                h, = ax.plot([p["x"][key]], [p["y"]], linestyle="none", markersize=5, **st)
+                h, = ax.plot([p["x"][key]], [p["y"]], linestyle="none", markersize=MARKER, **st)
                 legend.setdefault(p["design"], h)
+                marks.append(h)
             ax.set_xlabel(xlabel)
             ax.grid(True, alpha=0.3)
             ax.margins(0.25)
+            drawn.append((ax, key, marks))
         axes.flat[0].set_ylabel(ylabel)
         _legend_row(fig, list(legend.values()), list(legend), look.width)
         _title(fig, title, look.width)
-        canvas.draw()  # layout fixed before the labels are placed in display coordinates
-        renderer = canvas.get_renderer()
-        for ax, (key, _) in zip(axes.flat, panels):
-            place_labels(ax, [(p["x"][key], p["y"]) for p in points], [p["label"] for p in points],
-                         renderer)
-        fig.set_layout_engine("none")  # keep the layout the labels were placed in
-        return _save(fig, directory, stem, note, look, remark)
+        # markers that would hide each other, found in axes fractions (the limits are the data's)
+        # at the panels' approximate size, drawn apart by offsets in points (any resolution)
+        shifts = []
+        for ax, key, marks in drawn:
+            ax.get_xlim(), ax.get_ylim()  # the limits autoscaled now (transLimits reads them)
+            frac = ax.transLimits.transform([(p["x"][key], p["y"]) for p in points])
+            size = (0.8 * look.width / len(panels), 2.0)  # inches, about a panel
+            sh = side_by_side([(fx * size[0] * 72, fy * size[1] * 72) for fx, fy in frac])
+            for h, (dx, dy) in zip(marks, sh):
+                if dx or dy:
+                    h.set_transform(offset_copy(ax.transData, fig=fig, x=dx, y=dy, units="points"))
+                    moved = True
+            shifts.append(sh)
+        if moved:
+            remark = "\n".join(filter(None, [remark, "markers at (nearly) the same values are drawn side "
+                                               "by side round them, each labelled"]))
+
+        def place(renderer):  # once the layout is final: labels in display coordinates
+            for (ax, key, _), sh in zip(drawn, shifts):
+                place_labels(ax, [(p["x"][key], p["y"]) for p in points], [p["label"] for p in points],
+                             renderer, shifts=sh)
+
+        return _save(fig, directory, stem, note, look, remark, place=place)
 
 
 def plot_evaluations(evaluations, directory):
