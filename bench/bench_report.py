@@ -10,17 +10,20 @@ fresh temporary results root:
 * ``report``: ``dobtune report DIR`` right after it, the figures' inputs unchanged (they are
   kept: only the tables, the README and the check of the figures' inputs are written);
 * ``report, redraw``: ``dobtune report DIR`` after deleting the figures' record
-  (``.report-figures.json``): every figure drawn again;
-* ``redraw, --jobs 2``: the same, drawing the figures in two processes;
+  (``.report-figures.json``): every figure drawn again, in as many processes as the machine
+  has cores (at most 4: the command's default);
+* ``redraw, --jobs 1``: the same, drawing every figure in the one process (what a single idle
+  core does; its CPU time is the work the figures are);
 * ``tables``: the tables alone, in this process (``load_results`` + ``write_tables``), the part
   of the report that is the report's own work besides Matplotlib.
 
 Each time is the wall time of a fresh process (time.perf_counter around subprocess.run),
 imports included, best of ``--repeat`` for the reports, with the CPU time the process used
 (user + system, from getrusage: on a busy machine the wall time stretches, the CPU time much
-less). It prints the times, the ratios to ``run`` and the target (``report`` of the paper study
-under 3 s wall: BELOW TARGET otherwise), and the load average. The script exits 0: it reports,
-it does not assert.
+less). It prints the times, the ratios to ``run`` and the target (the first report of the paper
+study, figures drawn, under 3 s wall: BELOW TARGET otherwise; the CPU column says what an idle
+core would take), and the load average before and after. The script exits 0: it reports, it
+does not assert.
 
 Budgets: the paper study runs with its own solver budget; the robust study, by default, with a
 reduced one (:data:`REDUCED`: one start, 10 IPOPT iterations; the same scenarios, horizons and
@@ -98,7 +101,7 @@ def bench(key, quick, repeat, full=False):
         d = os.path.join(root, name)
         t_rep = min((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
         t_redraw = _redrawn(d, repeat)
-        t_jobs = _redrawn(d, repeat, "--jobs", "2")
+        t_jobs = _redrawn(d, repeat, "--jobs", "1")
         t_tab = min(_tables_only(d) for _ in range(repeat))
     print(f"{name}{budget}:")
     print("                          wall        CPU   wall/run   CPU/run")
@@ -113,7 +116,7 @@ def bench(key, quick, repeat, full=False):
     print(f"  run                  {t_run[0]:7.2f} s  {t_run[1]:7.2f} s")
     line("report", t_rep, key == "paper")
     line("report, redraw", t_redraw, key == "paper")
-    line("redraw, --jobs 2", t_jobs)
+    line("redraw, --jobs 1", t_jobs, key == "paper")
     print(f"  tables (in process)  {t_tab:7.2f} s             {t_tab / t_run[0]:6.3f}")
 
 
@@ -129,6 +132,7 @@ def main(argv=None):
              if os.environ.get("PYTHONDONTWRITEBYTECODE") else ""))
     for key in [k.strip() for k in args.studies.split(",") if k.strip()]:
         bench(key, args.quick, max(1, args.repeat), args.full)
+    print(f"load average at the end: {os.getloadavg()[0]:.1f}")
     return 0
 
 

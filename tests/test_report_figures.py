@@ -118,16 +118,10 @@ class Drawn(dict):
         real = plots._save
 
         def save(fig, directory, stem, note=None, look=None, remark=None, **kw):
-            # described when the saver is done with it (note lines added, layout final), before
-            # it is cleared
-            clear = fig.clear
-
-            def describe_then_clear(*a, **k):
-                self[stem] = _describe(fig)
-                return clear(*a, **k)
-
-            fig.clear = describe_then_clear
-            return real(fig, directory, stem, note, look, remark, **kw)
+            # described when the saver is done with it (note lines added, layout final)
+            paths = real(fig, directory, stem, note, look, remark, **kw)
+            self[stem] = _describe(fig)
+            return paths
 
         monkeypatch.setattr(plots, "_save", save)
         return self

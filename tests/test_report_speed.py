@@ -1,14 +1,19 @@
 """What makes the report fast, checked against what it replaces.
 
-* The figures are laid out once for all their formats (:func:`dobtune.report.plots._fixed_layout`):
-  reference, the same figure saved by matplotlib with ``bbox_inches="tight"`` (its size in
-  pixels, within 3 px at 300 dpi).
-* The PDF fonts are subset without their OpenType layout tables
-  (:func:`dobtune.report.plots._lean_fonts`): reference, the same PDF written with matplotlib's
-  own embedding (poppler's ``pdffonts`` and ``pdftotext`` read the same fonts and the same text;
-  skipped where poppler is not installed); the hook is gone afterwards.
+* The figures of panels are laid out in one measuring pass (:func:`dobtune.report.plots._arrange`):
+  reference, the same laid-out figure saved by matplotlib with ``bbox_inches="tight"`` (its size
+  in pixels, within 3 px at 300 dpi): the figure is the box of what is drawn.
+* The PNG is the canvas's pixels written by :func:`dobtune.report.plots._write_png`: reference,
+  matplotlib's own PNG of the same figure, both decoded by Pillow (pixels, resolution, text).
+* The PDF fonts are subset without their layout tables, and a subset of the same glyphs is
+  made once a process (:func:`dobtune.report.plots._lean_fonts`): reference, the same PDF
+  written with matplotlib's own embedding (poppler's ``pdffonts`` and ``pdftotext`` read the
+  same fonts and the same text; skipped where poppler is not installed); the hooks are gone
+  afterwards.
 * The commands that need no numerics import no scipy (``dobtune --help``, ``validate``):
   reference, ``sys.modules`` of a fresh interpreter.
+* ``report`` draws in as many processes as there are cores (at most 4) unless told:
+  reference, ``os.sched_getaffinity``.
 """
 from __future__ import annotations
 
@@ -85,6 +90,73 @@ def test_pdf_fonts_without_layout_tables_read_as_matplotlibs_own(tmp_path, monke
             for p in (lean[0], full[0])]
     assert text[0] == text[1] and "Observer estimation errors" in text[0]
     assert os.path.getsize(lean[0]) < os.path.getsize(full[0])  # the layout tables are not in it
+
+
+@pytest.mark.skipif(not (shutil.which("pdffonts") and shutil.which("pdftotext")), reason="poppler not installed")
+def test_a_subset_of_the_same_glyphs_is_made_once(tmp_path, monkeypatch):
+    # reference: the calls reaching matplotlib's subsetter, and the second PDF read by poppler
+    # against the same figure embedded by matplotlib alone
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    if not hasattr(pdf_ps, "SubsetResults"):
+        pytest.skip("another matplotlib: no shared subsets")
+    calls = []
+    real = pdf_ps.get_glyphs_subset
+
+    def counted(fontfile, glyphs):
+        calls.append((str(fontfile), frozenset(glyphs)))
+        return real(fontfile, glyphs)
+
+    monkeypatch.setattr(pdf_ps, "get_glyphs_subset", counted)
+    monkeypatch.setattr(plots, "_SUBSETS", {})
+    look = plots.Look(formats=("pdf",))
+    first = plots.plot_force(_runs(), str(tmp_path / "a"), look=look)
+    n = len(calls)
+    second = plots.plot_force(_runs(), str(tmp_path / "b"), look=look)
+    assert n >= 1 and len(calls) == n  # the same glyphs: no second subset
+    assert pdf_ps.get_glyphs_subset is counted  # the hook is removed after the save
+    monkeypatch.setattr(plots, "_lean_fonts", __import__("contextlib").nullcontext)
+    own = plots.plot_force(_runs(), str(tmp_path / "own"), look=look)
+    assert _pdffonts(second[0]) == _pdffonts(own[0]) == _pdffonts(first[0])
+    text = [subprocess.run(["pdftotext", "-raw", p, "-"], capture_output=True, text=True, check=True).stdout
+            for p in (second[0], own[0])]
+    assert text[0] == text[1] and "Actuator force" in text[0]
+
+
+def test_png_is_matplotlibs_png_of_the_same_figure(tmp_path):
+    # reference: matplotlib's own PNG (Pillow's encoder) of the same laid-out figure; both
+    # decoded by Pillow
+    from PIL import Image
+
+    look = plots.Look(formats=("png",))
+    with plots.journal_rc():
+        fig, axes = plots._grid(2, look, 2, (1.15, 1.55), sharex=True)
+        for ax, (k, sig) in zip(axes.flat, (("acc", "$\\ddot x_s$ [m/s$^2$]"), ("body", "body [m]"))):
+            for label, tr, _ in _runs():
+                ax.plot(tr.time, tr.signals[k], label=label)
+            ax.set_ylabel(sig)
+        plots._legend_row(fig, *axes[0, 0].get_legend_handles_labels(), look.width)
+        note = "provenance: a test, \u2212 non-Latin-1 text"
+        (ours,) = plots._save(fig, str(tmp_path), "ours", note=note, look=look, remark="a remark")
+        ref = str(tmp_path / "ref.png")
+        fig.savefig(ref, format="png", metadata=plots._metadata(note, "png"))
+    a, b = Image.open(ours), Image.open(ref)
+    assert a.size == b.size == (round(plots.WIDTHS["two"] * 300), b.size[1])
+    assert np.array_equal(np.asarray(a.convert("RGBA")), np.asarray(b.convert("RGBA")))
+    assert a.info["dpi"] == pytest.approx(b.info["dpi"], abs=0.01)
+    assert {k: a.text[k] for k in ("Title", "Description", "Software")} == \
+        {k: b.text[k] for k in ("Title", "Description", "Software")}
+    assert a.text["Description"] == note
+
+
+def test_report_draws_on_every_core_by_default(monkeypatch):
+    from dobtune.report import write
+
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    assert write.figure_jobs() == max(1, min(cores, write.MAX_FIGURE_JOBS))
+    assert write.figure_jobs(1) == 1 and write.figure_jobs(3) == 3
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert write.figure_jobs() == 1
 
 
 def test_lean_fonts_drop_only_the_layout_tables():

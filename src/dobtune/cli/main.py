@@ -188,9 +188,9 @@ def build_parser():
     rp.add_argument("--designs", default=None, metavar="NAME,...",
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)
-    rp.add_argument("--jobs", type=_count("--jobs", 1), default=1,
-                    help="processes drawing the figures (1; 2 draws the time histories of a report "
-                    "two at a time on 2 idle cores)")
+    rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
+                    help="processes drawing the time histories (default: the cores this process may "
+                    "use, at most 4; 1 draws them in this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

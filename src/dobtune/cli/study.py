@@ -120,7 +120,7 @@ def _report(directory, args=None):
         print(f"dobtune: warning: {problem}", file=sys.stderr)
     paths = write_report(directory, progress, results, settings,
                          figures=figure_overrides(args) if args is not None else None,
-                         jobs=getattr(args, "jobs", None) or 1)
+                         jobs=getattr(args, "jobs", None))
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "

@@ -137,20 +137,43 @@ def _metadata(note, ext):
     return {"Title": note.split("\n")[0], "Subject": note, "Creator": "dobtune"}
 
 
-#: OpenType layout tables of a font file, useless in a PDF (it places every glyph itself)
-LAYOUT_TABLES = ("GSUB", "GPOS", "GDEF")
+#: layout tables of a font file (OpenType's and the old TrueType kerning), useless in a PDF: it
+#: places every glyph itself (matplotlib kerns from the font file it measures with)
+LAYOUT_TABLES = ("GSUB", "GPOS", "GDEF", "kern")
+#: subsets made in this process (:func:`_lean_fonts`): (font file, face, glyphs) -> (font file
+#: bytes, glyph index map)
+_SUBSETS = {}
+
+
+class _Subset:
+    """A subset made earlier (:data:`_SUBSETS`), as matplotlib's PDF backend reads one."""
+
+    def __init__(self, data, glyph_index_map):
+        self.font, self.glyph_index_map = self, glyph_index_map
+        self._data = data
+
+    def save(self, fh, reorderTables=False):  # what _backend_pdf_ps.font_as_file calls
+        fh.write(self._data)
+
+    @contextlib.contextmanager
+    def cm(self):
+        yield self
 
 
 @contextlib.contextmanager
 def _lean_fonts():
     """While a PDF is written: the fonts matplotlib embeds (TrueType, subset by fontTools) are
-    subset without their OpenType layout tables (:data:`LAYOUT_TABLES`).
+    subset without their layout tables (:data:`LAYOUT_TABLES`), and a subset of the same glyphs
+    of a font made earlier in this process (the figures of a sweep's cases use the same
+    characters) is used again.
 
-    The PDF positions every glyph by itself, so no reader consults them, and subsetting them is
-    most of the cost of embedding DejaVu Sans (about 0.36 s of CPU a font without this, 0.11 s
-    with it). The glyphs, metrics and character maps embedded are unchanged. The hook is
-    ``fontTools.subset.load_font`` (what matplotlib's subsetter reads the font file with),
-    restored on exit; without it (another fontTools), the fonts are embedded as they are."""
+    The PDF positions every glyph by itself, so no reader consults the layout tables, and
+    subsetting them is most of the cost of embedding DejaVu Sans (about 0.36 s of CPU a font
+    without this, 0.11 s with it). The glyphs, metrics and character maps embedded are
+    unchanged. The hooks are ``fontTools.subset.load_font`` (what matplotlib's subsetter reads
+    the font file with) and matplotlib's ``get_glyphs_subset`` (where its subset is made),
+    restored on exit; without them (another fontTools or matplotlib) the fonts are embedded as
+    they are."""
     try:
         from fontTools import subset
     except ImportError:
@@ -160,6 +183,11 @@ def _lean_fonts():
     if load is None:
         yield
         return
+    try:
+        from matplotlib.backends import _backend_pdf_ps as pdf_ps
+    except ImportError:
+        pdf_ps = None
+    make = getattr(pdf_ps, "get_glyphs_subset", None) if hasattr(pdf_ps, "SubsetResults") else None
 
     def lean(*args, **kwargs):
         font = load(*args, **kwargs)
@@ -168,11 +196,25 @@ def _lean_fonts():
                 del font[tag]
         return font
 
+    def shared(fontfile, glyphs):
+        gids = frozenset(glyphs)
+        key = (str(fontfile), getattr(fontfile, "face_index", 0), gids)
+        if key not in _SUBSETS:
+            if len(_SUBSETS) >= 64:  # a bound on the memory kept (a subset is some 10 kB)
+                _SUBSETS.clear()
+            with make(fontfile, gids) as res:
+                _SUBSETS[key] = (pdf_ps.font_as_file(res.font).getvalue(), dict(res.glyph_index_map))
+        return _Subset(*_SUBSETS[key]).cm()
+
     subset.load_font = lean
+    if make is not None:
+        pdf_ps.get_glyphs_subset = shared
     try:
         yield
     finally:
         subset.load_font = load
+        if make is not None:
+            pdf_ps.get_glyphs_subset = make
 
 
 PAD = 0.02   # inches of white round the drawn area of a saved figure
@@ -406,8 +448,38 @@ def _note(fig, note, look, remark):
                      transform=fig.transFigure + ScaledTranslation(0, -6 / 72, fig.dpi_scale_trans))
 
 
-#: zlib level of the PNGs (1: a few times faster to write than Pillow's 6, files about 1.3x larger)
-PNG_COMPRESSION = 1
+#: zlib level of the PNGs written by :func:`_write_png` (unfiltered rows: a few times faster to
+#: write than Pillow's adaptive filters at its level 6, files about 1.2 times larger)
+PNG_COMPRESSION = 3
+
+
+def _write_png(path, rgba, dpi, metadata=None):
+    """Write an RGBA image (h x w x 4 uint8) as a PNG: rows unfiltered, zlib at
+    :data:`PNG_COMPRESSION`, the resolution (pHYs) and ``metadata`` as text chunks (tEXt, iTXt
+    where the text is not Latin-1), as matplotlib's own PNG would carry them."""
+    import struct
+    import zlib
+
+    import numpy as np
+
+    h, w = rgba.shape[:2]
+    raw = np.zeros((h, w * 4 + 1), np.uint8)  # filter byte 0 (none) before every row
+    raw[:, 1:] = np.ascontiguousarray(rgba).reshape(h, w * 4)
+
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF)
+
+    ppm = round(dpi / 0.0254)  # pixels a metre
+    out = [b"\x89PNG\r\n\x1a\n", chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),
+           chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1))]
+    for key, value in (metadata or {}).items():
+        try:
+            out.append(chunk(b"tEXt", key.encode("latin-1") + b"\0" + value.encode("latin-1")))
+        except UnicodeEncodeError:
+            out.append(chunk(b"iTXt", key.encode("latin-1") + b"\0\0\0\0\0" + value.encode("utf-8")))
+    out += [chunk(b"IDAT", zlib.compress(raw.tobytes(), PNG_COMPRESSION)), chunk(b"IEND", b"")]
+    with open(path, "wb") as fh:
+        fh.write(b"".join(out))
 
 
 def _save(fig, directory, stem, note=None, look=None, remark=None, place=None):
@@ -422,27 +494,36 @@ def _save(fig, directory, stem, note=None, look=None, remark=None, place=None):
     look = look or Look(footer=True)
     os.makedirs(directory, exist_ok=True)
     _note(fig, note, look, remark)
+    import matplotlib
+
     paths = []
-    try:
-        bbox = _fixed_layout(fig)
-        if place is not None:
-            place(fig.canvas.get_renderer())
-        for ext in look.formats:
-            path = os.path.join(directory, f"{stem}.{ext}")
-            fd, tmp = temporary_beside(path)
-            os.close(fd)
-            try:
-                kw = {"pil_kwargs": {"compress_level": PNG_COMPRESSION}} if ext == "png" else {}
+    bbox = _fixed_layout(fig)
+    # the whole figure at the PNG's resolution, nothing to crop: the PNG is the canvas's pixels
+    whole = (getattr(fig, "_dobtune_grid", None) is not None and not isinstance(bbox, str)
+             and matplotlib.rcParams["savefig.dpi"] in (fig.dpi, "figure")
+             and tuple(bbox.bounds) == (0.0, 0.0, *fig.get_size_inches()))
+    if place is not None:
+        place(fig.canvas.get_renderer())
+    for ext in look.formats:
+        path = os.path.join(directory, f"{stem}.{ext}")
+        fd, tmp = temporary_beside(path)
+        os.close(fd)
+        try:
+            if ext == "png" and whole:  # the Agg canvas the layout measured with draws it
+                import numpy as np
+
+                fig.canvas.draw()
+                _write_png(tmp, np.asarray(fig.canvas.buffer_rgba()), fig.dpi, _metadata(note, ext)
+                           or {"Software": f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"})
+            else:
                 with _lean_fonts() if ext == "pdf" else contextlib.nullcontext():
-                    fig.savefig(tmp, bbox_inches=bbox, format=ext, metadata=_metadata(note, ext), **kw)
-                os.replace(tmp, path)
-            except BaseException:
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-                raise
-            paths.append(path)
-    finally:
-        fig.clear()
+                    fig.savefig(tmp, bbox_inches=bbox, format=ext, metadata=_metadata(note, ext))
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        paths.append(path)
     return paths
 
 

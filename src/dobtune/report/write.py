@@ -165,7 +165,23 @@ def _figures(results, folder, kinds, progress, figure_settings=None, jobs=1):
     return paths
 
 
-def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=1):
+#: most processes a report draws its figures in by default (:func:`figure_jobs`)
+MAX_FIGURE_JOBS = 4
+
+
+def figure_jobs(jobs=None):
+    """Processes to draw a report's figures in: ``jobs``, or by default (None) the cores this
+    process may run on, at most :data:`MAX_FIGURE_JOBS` (one on a single core)."""
+    if jobs is not None:
+        return max(1, int(jobs))
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return max(1, min(cores, MAX_FIGURE_JOBS))
+
+
+def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -184,8 +200,9 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         Columns, designs and digits of the tables (default: the study's ``report.tables``).
     figures : dict, optional
         ``report.figures`` keys over the study's (None values: the study's).
-    jobs : int
-        Processes drawing the figures (default 1; :func:`dobtune.report.figures.draw`).
+    jobs : int, optional
+        Processes drawing the figures (:func:`dobtune.report.figures.draw`); default
+        :func:`figure_jobs` (the cores available, at most :data:`MAX_FIGURE_JOBS`).
 
     Returns
     -------
@@ -204,7 +221,7 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
     paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
     progress("writing figures", 1, 2)
-    paths += _figures(results, folder, figures, progress, figure_settings, jobs) if results.points else []
+    paths += _figures(results, folder, figures, progress, figure_settings, figure_jobs(jobs)) if results.points else []
     bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
     paths += bench
     progress("writing figures", 2, 2)
