@@ -2,6 +2,7 @@
 bars); the drawing itself is :mod:`dobtune.report.plots`."""
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import re
@@ -312,34 +313,52 @@ def _case_title(kind, case, scenario, overrides):
     return f"{what}: scenario {scenario}" + (f", case {case} ({over})" if over else "")
 
 
-def draw(jobs, workers=1):
-    """Run drawing jobs ``(function, args, kwargs, cost)`` (each function returns a list of
-    written paths) and return their paths in job order.
-
-    With ``workers`` > 1 and more than one job, the jobs run in that many forked processes
-    (each figure is independent of the others: same inputs, its own files), the costliest
-    first (``cost``: e.g. the number of panels); else one after the other in this process.
-    Forking copies the imported matplotlib, so a worker starts in milliseconds; where there is
-    no fork (Windows, macOS by default), the jobs run here."""
+@contextlib.contextmanager
+def figure_pool(workers):
+    """A pool of ``workers`` forked processes to draw figures in (:func:`submit`), or None with
+    fewer than two workers or where there is no fork (Windows, macOS by default): the figures
+    are then drawn in this process. Forking copies the imported matplotlib, so a worker starts
+    in milliseconds; every worker is forked at the first job submitted."""
     import multiprocessing
 
-    workers = min(int(workers or 1), len(jobs))
-    if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        return [p for func, args, kwargs, _ in jobs for p in func(*args, **kwargs)]
+    if int(workers or 1) < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        yield None
+        return
     from concurrent.futures import ProcessPoolExecutor
 
-    out = [None] * len(jobs)
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
-        futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2])
-                   for i in sorted(range(len(jobs)), key=lambda i: -jobs[i][3])}
-        for i, fut in futures.items():
-            out[i] = fut.result()
-    return [p for paths in out for p in paths]
+    with ProcessPoolExecutor(int(workers), mp_context=multiprocessing.get_context("fork")) as pool:
+        yield pool
 
 
-def write_time_figures(results, groups, folder, kinds, settings, styles, jobs=1):
-    """responses / force / disturbance figures for every (case, scenario) with drawable designs
-    (drawn by :func:`draw` in ``jobs`` processes)."""
+def submit(jobs, pool=None):
+    """Start drawing jobs ``(function, args, kwargs, cost)`` (each function returns a list of
+    written paths): in ``pool`` (:func:`figure_pool`), the costliest first (``cost``: e.g. the
+    number of panels), else here and now. Each figure is independent of the others (same
+    inputs, its own files).
+
+    Returns
+    -------
+    callable
+        Waits for the jobs and returns their paths in job order (the caller may work meanwhile).
+    """
+    if pool is None:
+        out = [p for func, args, kwargs, _ in jobs for p in func(*args, **kwargs)]
+        return lambda: out
+    futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2])
+               for i in sorted(range(len(jobs)), key=lambda i: -jobs[i][3])}
+    return lambda: [p for i in range(len(jobs)) for p in futures[i].result()]
+
+
+def draw(jobs, workers=1):
+    """Draw jobs (as :func:`submit` takes them) in ``workers`` processes (:func:`figure_pool`;
+    never more than there are jobs) and return their paths in job order."""
+    with figure_pool(min(int(workers or 1), len(jobs))) as pool:
+        return submit(jobs, pool)()
+
+
+def write_time_figures(results, groups, folder, kinds, settings, styles, pool=None):
+    """responses / force / disturbance figures for every (case, scenario) with drawable designs,
+    started by :func:`submit` in ``pool``; returns the function that waits for their paths."""
     from dobtune.report import plots
 
     overrides = {p.case: p.overrides for p in results.points}
@@ -374,7 +393,7 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, jobs=1)
             todo.append((func, (data, folder), dict(stem=f"{kind}_{stem}", title=title, note=note, look=look,
                                                     window=window, limits=limits, remark=remark, **kw),
                          {"responses": len(panels), "disturbance": 2}.get(kind, 1)))
-    return draw(todo, jobs)
+    return submit(todo, pool)
 
 
 def _axis_label(key):
@@ -604,7 +623,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
     return paths
 
 
-def write_figures(results, folder, kinds, settings=None, jobs=1):
+def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None):
     """Every figure of ``kinds`` that makes sense for the study; returns the paths.
 
     Parameters
@@ -616,17 +635,30 @@ def write_figures(results, folder, kinds, settings=None, jobs=1):
     settings : FigureSettings, optional
         Default: the study's ``report.figures`` (:meth:`FigureSettings.of`).
     jobs : int
-        Processes drawing the time histories (:func:`draw`; default 1: this one).
+        Processes drawing the time histories (:func:`draw`; default 1: this one), when no
+        ``pool`` is given.
+    pool : optional
+        A :func:`figure_pool` the time histories are drawn in; then the function that waits
+        for every path is returned instead of the paths (the sweep, Pareto and trade-off
+        figures are drawn here meanwhile), so that the caller can work while they are drawn.
     """
+    if pool is not None:
+        return _write_figures(results, folder, kinds, settings, pool)
+    with figure_pool(jobs) as own:
+        return _write_figures(results, folder, kinds, settings, own)()
+
+
+def _write_figures(results, folder, kinds, settings, pool):
     settings = settings or FigureSettings.of(results.study)
     rows = all_rows(results)
     styles = design_styles(rows)
     groups = design_entries(results)
-    paths = write_time_figures(results, groups, folder, kinds, settings, styles, jobs)
+    pending = write_time_figures(results, groups, folder, kinds, settings, styles, pool)
+    paths = []
     if "sweep" in kinds:
         paths += write_sweep_figures(results, rows, folder, settings, styles)
     if "pareto" in kinds:
         paths += write_pareto_figures(results, rows, folder, settings, styles)
     if "tradeoff" in kinds:
         paths += write_tradeoff_figures(results, groups, folder, settings, styles)
-    return paths
+    return lambda: pending() + paths

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 import os
 import textwrap
 from dataclasses import dataclass
@@ -289,16 +290,16 @@ def _fit_ylabel(ax, renderer, height):
 
 
 def _rewrap(text, renderer, width):
-    """Wrap ``text`` (a note, from lines joined by newlines) to fewer characters a line until it
-    is at most ``width`` pixels wide."""
-    lines = text.get_text().split("\n")
+    """Fill a note's paragraphs (:func:`_note`) to fewer characters a line until the note is at
+    most ``width`` pixels wide."""
+    paragraphs = getattr(text, "_dobtune_paragraphs", None) or text.get_text().split("\n")
     for _ in range(5):
         have = text.get_window_extent(renderer).width
         if have <= width:
             return
-        chars = max(20, int(max(len(ln) for ln in lines) * width / have * 0.97))
-        lines = [w for ln in lines for w in textwrap.wrap(ln, chars)]
-        text.set_text("\n".join(lines))
+        longest = max(len(ln) for ln in text.get_text().split("\n"))
+        chars = max(20, int(longest * width / have * 0.97))
+        text.set_text("\n".join(textwrap.fill(p, chars) for p in paragraphs))
 
 
 def _overhangs(ax, renderer):
@@ -435,12 +436,13 @@ def _fixed_layout(fig):
 def _note(fig, note, look, remark):
     """The note line(s) under the figure: ``remark`` always, the provenance ``note`` when the
     look has a footer; wrapped to the figure's width (6 pt text, about 0.5 em a character)."""
-    chars = max(40, int(fig.get_figwidth() * 72 / 3.1))
-    text = "\n".join(textwrap.fill(line, chars) for t in (remark, note if look.footer else None) if t
-                     for line in t.split("\n"))
+    chars = max(40, int(fig.get_figwidth() * 72 / 3.3))
+    paragraphs = [line for t in (remark, note if look.footer else None) if t for line in t.split("\n")]
+    text = "\n".join(textwrap.fill(line, chars) for line in paragraphs)
     if text and not any(t.get_gid() == NOTE_GID for t in fig.texts):
-        if getattr(fig, "_dobtune_grid", None) is not None:  # placed by _arrange
-            fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top", gid=NOTE_GID)
+        if getattr(fig, "_dobtune_grid", None) is not None:  # placed (and wrapped again) by _arrange
+            t = fig.text(0.0, 0.0, text, fontsize=6, color="0.3", ha="left", va="top", gid=NOTE_GID)
+            t._dobtune_paragraphs = paragraphs
         else:  # under the figure (and its legend row), a few points below
             from matplotlib.transforms import ScaledTranslation
 
@@ -570,7 +572,7 @@ def _limit_lines(ax, values, unit):
     for v in values:
         for sign in (1.0, -1.0):
             ax.axhline(sign * v, color="0.35", linestyle=(0, (4, 2)), linewidth=0.8, zorder=1.5,
-                       label=f"limit $\\pm${v:g} {unit}")
+                       label=f"limit \u00b1{v:g} {unit}")
 
 
 def _windowed(tr, window):
@@ -777,16 +779,17 @@ def pareto_front(x, y):
     return [not any((a <= xi and b <= yi) and (a < xi or b < yi) for a, b in pts) for xi, yi in pts]
 
 
-# label offsets from a point, points: nearest first, in eight directions at growing distances
-_OFFSETS = [(round(r * dx), round(r * dy)) for r in (4, 8, 13, 19, 26, 34, 43, 53, 64)
-            for dx, dy in ((1, 1), (1, -1), (-1, 1), (-1, -1), (1.4, 0), (-1.4, 0), (0, 1.4), (0, -1.4))]
+# label offsets from a point, points: nearest first, in sixteen directions at growing distances
+_OFFSETS = [(round(r * math.cos(math.radians(a)), 1), round(r * math.sin(math.radians(a)), 1))
+            for r in (5, 9, 14, 20, 27, 35, 44, 54, 65, 77, 90, 104, 119)
+            for a in (45, -45, 135, -135, 0, 180, 90, -90, 22.5, -22.5, 157.5, -157.5, 67.5, -67.5, 112.5, -112.5)]
 
 
 #: marker size of the trade-off figure, points
 MARKER = 5.0
 
 
-def side_by_side(points, apart=MARKER + 1.0):
+def side_by_side(points, apart=MARKER + 2.5):
     """Offsets that draw apart markers which would hide each other.
 
     Points closer than ``apart`` to another (transitively: a cluster) are moved onto a ring
@@ -805,8 +808,6 @@ def side_by_side(points, apart=MARKER + 1.0):
     list of (dx, dy)
         Offset of each point, points.
     """
-    import math
-
     n = len(points)
     root = list(range(n))
 
@@ -839,9 +840,17 @@ def side_by_side(points, apart=MARKER + 1.0):
     return out
 
 
+def _align(o):
+    """Text alignment away from its point for an offset component ``o``: start, end or centre."""
+    return "start" if o > 1e-9 else "end" if o < -1e-9 else "center"
+
+
 def place_labels(ax, points, texts, renderer, fontsize=6, shifts=None):
-    """Annotate each point with its text, trying offsets until the label overlaps no earlier
-    label and no marker (display coordinates); the last candidate is kept when none is free.
+    """Annotate each point with its text at the nearest offset (:data:`_OFFSETS`, a leader line
+    beyond 12 points) where the label overlaps no earlier label and no marker and stays inside
+    the axes (display coordinates); where none is free, the offset with the fewest overlaps.
+
+    Each label is measured once; the candidate boxes follow from its size and alignment.
 
     Parameters
     ----------
@@ -869,33 +878,38 @@ def place_labels(ax, points, texts, renderer, fontsize=6, shifts=None):
     markers = [Bbox.from_bounds(x - half, y - half, 2 * half, 2 * half) for x, y in disp]
     frame = ax.get_window_extent(renderer)
     placed, out = [], []
+    ha = {"start": "left", "end": "right", "center": "center"}
+    va = {"start": "bottom", "end": "top", "center": "center"}
 
-    def label(text, xy, shift, ox, oy, arrow):
+    def label(text, xy, shift, ox, oy):
         coords = offset_copy(ax.transData, fig=ax.figure, x=shift[0], y=shift[1], units="points") \
             if shift != (0.0, 0.0) else "data"
         return ax.annotate(text, xy, xycoords=coords, xytext=(ox, oy), textcoords="offset points",
-                           fontsize=fontsize, ha="left" if ox > 0 else "right" if ox < 0 else "center",
-                           va="bottom" if oy > 0 else "top" if oy < 0 else "center",
-                           arrowprops=dict(arrowstyle="-", color="0.5", linewidth=0.4) if arrow else None)
+                           fontsize=fontsize, ha=ha[_align(ox)], va=va[_align(oy)],
+                           arrowprops=dict(arrowstyle="-", color="0.5", linewidth=0.4)
+                           if abs(ox) + abs(oy) > 12 else None)
 
-    for (x, y), text, shift in zip(points, texts, shifts):
-        best, least = None, None
+    for (x, y), text, shift, (px, py) in zip(points, texts, shifts, disp):
+        probe = label(text, (x, y), shift, 1.0, 1.0)
+        size = probe.get_window_extent(renderer)
+        probe.remove()
+        w, h = size.width, size.height
+        best = None
         for ox, oy in _OFFSETS:
-            ann = label(text, (x, y), shift, ox, oy, abs(ox) + abs(oy) > 12)
-            box = ann.get_window_extent(renderer)
-            inside = frame.contains(box.x0, box.y0) and frame.contains(box.x1, box.y1)
+            ax0 = px + ox * scale
+            ay0 = py + oy * scale
+            x0 = {"start": ax0, "end": ax0 - w, "center": ax0 - w / 2}[_align(ox)]
+            y0 = {"start": ay0, "end": ay0 - h, "center": ay0 - h / 2}[_align(oy)]
+            box = Bbox.from_bounds(x0, y0, w, h)
+            inside = frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1
             hits = sum(box.overlaps(b) for b in placed + markers) + (0 if inside else 1)
+            if best is None or hits < best[0]:
+                best = (hits, ox, oy, box)
             if hits == 0:
-                best = ann
                 break
-            ann.remove()
-            if least is None or hits < least[0]:
-                least = (hits, ox, oy)
-        if best is None:  # crowded: the candidate with the fewest overlaps
-            _, ox, oy = least
-            best = label(text, (x, y), shift, ox, oy, True)
-        placed.append(best.get_window_extent(renderer))
-        out.append(best)
+        _, ox, oy, box = best
+        placed.append(box)
+        out.append(label(text, (x, y), shift, ox, oy))
     return out
 
 

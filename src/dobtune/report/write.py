@@ -8,7 +8,7 @@ import json
 import os
 
 from dobtune.report.benchmark import write_benchmark
-from dobtune.report.figures import FigureSettings
+from dobtune.report.figures import FigureSettings, figure_pool
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -138,31 +138,39 @@ def _figure_key(results, kinds, figure_settings=None):
     return h.hexdigest()
 
 
-def _figures(results, folder, kinds, progress, figure_settings=None, jobs=1):
-    """The figures of the report (:func:`dobtune.report.figures.write_figures`, and the robust
-    bars when the study has robust points). When the report folder already holds the figures
-    drawn from the same inputs (:func:`_figure_key`), they are kept instead of redrawn."""
-    during = getattr(progress, "during", None)
-    with during("drawing figures") if during else contextlib.nullcontext():
-        cache = os.path.join(results.directory, FIGURE_CACHE)
-        key = _figure_key(results, kinds, figure_settings)
-        try:
-            with open(cache, encoding="utf-8") as fh:
-                old = json.load(fh)
-            kept = [os.path.join(folder, n) for n in old["files"]]
-            if old.get("key") == key and all(os.path.isfile(p) for p in kept):
-                return kept
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
-        from dobtune.report.figures import _robust_figure, write_figures
-        from dobtune.report.rows import robust_rows
+def _figures(results, folder, kinds, figure_settings=None, pool=None):
+    """Start the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
+    robust bars when the study has robust points) and return the function that waits for their
+    paths. When the report folder already holds the figures drawn from the same inputs
+    (:func:`_figure_key`), they are kept instead of redrawn. The time histories are drawn in
+    ``pool`` (:func:`dobtune.report.figures.figure_pool`) while the caller writes the tables."""
+    cache = os.path.join(results.directory, FIGURE_CACHE)
+    key = _figure_key(results, kinds, figure_settings)
+    try:
+        with open(cache, encoding="utf-8") as fh:
+            old = json.load(fh)
+        kept = [os.path.join(folder, n) for n in old["files"]]
+        if old.get("key") == key and all(os.path.isfile(p) for p in kept):
+            return lambda: kept
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    from dobtune.report.figures import _robust_figure, write_figures
+    from dobtune.report.rows import robust_rows
 
-        paths = write_figures(results, folder, kinds, figure_settings, jobs)
-        rrows = robust_rows(results)
-        if rrows:
-            paths += _robust_figure(results, rrows, folder)
+    if pool is None:
+        drawn = write_figures(results, folder, kinds, figure_settings)
+        pending = lambda: drawn  # noqa: E731
+    else:
+        pending = write_figures(results, folder, kinds, figure_settings, pool=pool)
+    rrows = robust_rows(results)
+    extra = _robust_figure(results, rrows, folder) if rrows else []
+
+    def done():
+        paths = pending() + extra
         atomic_write(cache, json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
-    return paths
+        return paths
+
+    return done
 
 
 #: most processes a report draws its figures in by default (:func:`figure_jobs`)
@@ -219,11 +227,17 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
-    paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
-    progress("writing figures", 1, 2)
-    paths += _figures(results, folder, figures, progress, figure_settings, figure_jobs(jobs)) if results.points else []
-    bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
-    paths += bench
+    during = getattr(progress, "during", None)
+    # the figures are drawn (in forked processes where there are cores) while the tables are
+    # written; the pool's workers are forked when the first figure is submitted, before the
+    # tables' work starts
+    with figure_pool(figure_jobs(jobs)) as pool, \
+            (during("writing tables and figures") if during else contextlib.nullcontext()):
+        pending = _figures(results, folder, figures, figure_settings, pool) if results.points else list
+        paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
+        progress("writing figures", 1, 2)
+        bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
+        paths += pending() + bench
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
     return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths) + notes)]
