@@ -193,6 +193,37 @@ def test_commands_without_numerics_import_no_scipy_or_matplotlib(args):
     assert _modules_after(args) == "[]"
 
 
+TINY = """
+name: tiny
+vehicle: configs/vehicles/paper.yaml
+scenarios:
+  - name: bump
+    road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
+    t_end: 1.0
+    dt: 0.01
+controllers:
+  - {name: passive, type: passive}
+  - {name: bs, type: backstepping, coordinates: physical, gains: {c: [40, 40, 40, 40]}}
+outputs:
+  tables: [csv]
+  figures: [force]
+"""
+
+
+def test_a_report_whose_figures_are_kept_imports_no_matplotlib(tmp_path):
+    # reference: sys.modules of a fresh interpreter, after a report that draws (matplotlib is
+    # imported) and after the next one, whose figures' inputs did not change (kept: not imported)
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.replace("configs/", os.path.join(REPO_ROOT, "configs", "")))
+    directory = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)["dir"]
+    assert not os.path.exists(os.path.join(directory, ".report-figures.json"))  # no report yet
+    assert _modules_after(["report", directory]) == "['matplotlib']"
+    assert _modules_after(["report", directory]) == "[]"
+
+
 def test_matplotlib_rc_is_left_as_it_was(tmp_path):
     # the saver sets the figure's dpi and swaps fontTools' loader only inside its own context
     before = dict(matplotlib.rcParams)

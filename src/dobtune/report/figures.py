@@ -344,6 +344,15 @@ def submit(jobs, pool=None):
     if pool is None:
         out = [p for func, args, kwargs, _ in jobs for p in func(*args, **kwargs)]
         return lambda: out
+    if jobs and not getattr(pool, "_dobtune_warm", False):
+        # what every worker's first figure would do, done once before the workers are forked
+        # (at the first job): the PDF backend (and fontTools) imported, mathtext's grammar
+        # built (about 0.3 s of CPU a worker)
+        import matplotlib.backends.backend_pdf  # noqa: F401
+        from matplotlib.mathtext import MathTextParser
+
+        MathTextParser("path").parse("$x$", 72)
+        pool._dobtune_warm = True
     futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2])
                for i in sorted(range(len(jobs)), key=lambda i: -jobs[i][3])}
     return lambda: [p for i in range(len(jobs)) for p in futures[i].result()]
