@@ -81,7 +81,8 @@ def _describe(fig):
             y = np.asarray(ln.get_ydata(), float)
             ok = np.isfinite(x) & np.isfinite(y)
             pts = ln.get_transform().transform(np.column_stack([x[ok], y[ok]])) if ok.any() else np.zeros((0, 2))
-            lines.append({"label": ln.get_label(), "x": x, "y": y, "display": pts, "color": ln.get_color(),
+            at = ax.transData.transform(np.column_stack([x[ok], y[ok]])) if ok.any() else np.zeros((0, 2))
+            lines.append({"label": ln.get_label(), "x": x, "y": y, "display": pts, "at": at, "color": ln.get_color(),
                           "linestyle": ln.get_linestyle(), "marker": ln.get_marker(),
                           "markersize": ln.get_markersize(),
                           "horizontal": ln.get_transform() is not ax.transData and len(y) == 2 and y[0] == y[1]})
@@ -451,6 +452,7 @@ def test_coinciding_tradeoff_designs_are_drawn_apart_and_each_labelled(drawn, tm
             key = "travel" if "travel" in ax["xlabel"] else "tire"
             p = next(q for q in pts if q["style"]["color"] == m["color"])
             assert m["x"][0] == p["x"][key] and m["y"][0] == p["y"]
+            assert np.hypot(*(m["display"][0] - m["at"][0])) <= 12 * px  # drawn within 12 pt of it
     assert any("side by side" in t for t, _ in info["notes"])
 
 

@@ -327,8 +327,6 @@ def _arrange(fig):
     measured decorations leave. Constrained layout measures everything on each of its passes
     and draws the figure once more; the saved file here is the whole figure (no tight box to
     find per format)."""
-    import matplotlib
-
     row_h, (nrow, ncol) = fig._dobtune_grid
     axes = [ax for ax in fig.axes if ax.get_visible()]
     cell = {ax: (ax.get_subplotspec().rowspan.start, ax.get_subplotspec().colspan.start) for ax in axes}
