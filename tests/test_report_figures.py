@@ -426,6 +426,15 @@ def test_tradeoff_every_design_visible_and_labelled(small, figs):
           for p in points.values() if p["status"] != "refused" and p["result"]["metrics"]}
     texts = _check_visible_and_labelled(info)
     assert all(len(t) >= len(ok) for t in texts) and len({len(t) for t in texts}) == 1
+    # a design refused in every case is named once in the note, not once a case
+    cases = {e["case"] for e in _manifest(small)["points"]}
+    by_name = {}
+    for e in _manifest(small)["points"]:
+        by_name.setdefault(e["controller"], set()).add((e["case"], points[e["hash"]]["status"]))
+    refused = [n for n, st in by_name.items() if {s for _, s in st} == {"refused"} and {c for c, _ in st} == cases]
+    assert refused == ["dobc-paper"]
+    note = " ".join(t for t, _ in info["notes"]).replace("\n", " ")
+    assert note.count("dobc-paper: refused") == 1 and "dobc-paper: refused (every case)" in note
 
 
 def test_coinciding_tradeoff_designs_are_drawn_apart_and_each_labelled(drawn, tmp_path):

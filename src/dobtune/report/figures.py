@@ -581,6 +581,20 @@ def _short(overrides):
                      else f"{k.split('.')[-1]}={v}" for k, v in overrides.items())
 
 
+def _grouped(items, all_cases):
+    """Note text of ``(design, why, case, case values)`` items, one entry a design and reason:
+    'design: why' (in every case), else 'design: why (values; values)'."""
+    groups = {}
+    for name, why, case, values in items:
+        groups.setdefault((name, why), {})[case] = values
+    out = []
+    for (name, why), by_case in groups.items():
+        values = [v for _, v in sorted(by_case.items()) if v]
+        every = set(by_case) == all_cases and len(all_cases) > 1
+        out.append(f"{name}: {why}" + (" (every case)" if every else f" ({'; '.join(values)})" if values else ""))
+    return "; ".join(out)
+
+
 def write_tradeoff_figures(results, groups, folder, settings, styles):
     """Comfort against suspension travel and tire load over every design of the study (every
     case), one figure per scenario, each point labelled."""
@@ -612,8 +626,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
                              "style_key": e.key}
                 points.append(at[where])
             else:
-                left.append(f"{e.label}" + (f" ({_short(e.overrides)})" if keys and e.overrides else "")
-                            + f": {e.why or 'no metrics'}")
+                left.append((e.label, e.why or "no metrics", e.case, _short(e.overrides) if keys else ""))
         if not points:
             continue
         status = []
@@ -621,9 +634,11 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
             by_case = keys and p["cases"] != cases[p["style_key"]]
             p["label"] = " / ".join(p["labels"]) if by_case else p["design"]
             if p["status"]:
-                status.append(f"{p['design']} ({p['label']}){p['status']}" if by_case else p["name"])
-        notes = (["not drawn: " + "; ".join(left)] if left else []) + (
-            ["not optimal: " + "; ".join(status)] if status else [])
+                status.append((p["design"], p["status"].strip(" ()"), min(p["cases"]),
+                               p["label"] if by_case else ""))
+        all_cases = {e.case for e in entries}
+        notes = (["not drawn: " + _grouped(left, all_cases)] if left else []) + (
+            ["not optimal: " + _grouped(status, all_cases)] if status else [])
         remark = "\n".join(notes) or None
         paths += plots.plot_tradeoff(points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
                                      title=f"Comfort, suspension travel and tire load: scenario {scen}"
