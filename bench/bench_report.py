@@ -10,8 +10,8 @@ fresh temporary results root:
 * ``report``: ``dobtune report DIR`` right after it, the figures' inputs unchanged (they are
   kept: only the tables, the README and the check of the figures' inputs are written);
 * ``report, redraw``: ``dobtune report DIR`` after deleting the figures' record
-  (``.report-figures.json``): every figure drawn again, in as many processes as the machine
-  has cores (at most 4: the command's default);
+  (``.report-figures.json``): every figure drawn again, in as many processes as there are
+  idle cores (the cores less the load average, at most 4: the command's default);
 * ``redraw, --jobs 1``: the same, drawing every figure in the one process (what a single idle
   core does; its CPU time is the work the figures are);
 * ``tables``: the tables alone, in this process (``load_results`` + ``write_tables``), the part

@@ -12,8 +12,8 @@
   afterwards.
 * The commands that need no numerics import no scipy (``dobtune --help``, ``validate``):
   reference, ``sys.modules`` of a fresh interpreter.
-* ``report`` draws in as many processes as there are cores (at most 4) unless told:
-  reference, ``os.sched_getaffinity``.
+* ``report`` draws in as many processes as there are idle cores (at most 4) unless told:
+  reference, ``os.sched_getaffinity`` less ``os.getloadavg``.
 """
 from __future__ import annotations
 
@@ -149,14 +149,20 @@ def test_png_is_matplotlibs_png_of_the_same_figure(tmp_path):
     assert a.text["Description"] == note
 
 
-def test_report_draws_on_every_core_by_default(monkeypatch):
+def test_report_draws_on_every_idle_core_by_default(monkeypatch):
+    # reference: the cores of os.sched_getaffinity less os.getloadavg's 1-minute load
     from dobtune.report import write
 
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    assert write.figure_jobs() == max(1, min(cores, write.MAX_FIGURE_JOBS))
-    assert write.figure_jobs(1) == 1 and write.figure_jobs(3) == 3
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3, 4, 5}, raising=False)
+    for load, expected in ((0.0, 4), (0.3, 4), (2.6, 3), (4.4, 2), (5.7, 1), (12.0, 1)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert write.figure_jobs() == min(expected, write.MAX_FIGURE_JOBS), load
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert write.figure_jobs() == 2
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert write.figure_jobs() == 1
+    assert write.figure_jobs(1) == 1 and write.figure_jobs(3) == 3  # told: as told
 
 
 def test_lean_fonts_drop_only_the_layout_tables():

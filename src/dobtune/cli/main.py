@@ -189,8 +189,8 @@ def build_parser():
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)
     rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
-                    help="processes drawing the time histories (default: the cores this process may "
-                    "use, at most 4; 1 draws them in this process)")
+                    help="processes drawing the time histories (default: the idle cores, the cores "
+                    "less the load average, at most 4; 1 draws them in this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

@@ -178,15 +178,23 @@ MAX_FIGURE_JOBS = 4
 
 
 def figure_jobs(jobs=None):
-    """Processes to draw a report's figures in: ``jobs``, or by default (None) the cores this
-    process may run on, at most :data:`MAX_FIGURE_JOBS` (one on a single core)."""
+    """Processes to draw a report's figures in: ``jobs``, or by default (None) the idle cores
+    of those this process may run on (the cores less the 1-minute load average, rounded), at
+    least one and at most :data:`MAX_FIGURE_JOBS`.
+
+    Each process pays its own start-up (about 0.5 s of CPU for its first figure), which only
+    pays off on a core nobody else is using: on a busy machine the figures are drawn here."""
     if jobs is not None:
         return max(1, int(jobs))
     try:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         cores = os.cpu_count() or 1
-    return max(1, min(cores, MAX_FIGURE_JOBS))
+    try:
+        idle = int(cores - os.getloadavg()[0] + 0.5)
+    except (AttributeError, OSError):
+        idle = cores
+    return max(1, min(cores, idle, MAX_FIGURE_JOBS))
 
 
 def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=None):
@@ -210,7 +218,7 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         ``report.figures`` keys over the study's (None values: the study's).
     jobs : int, optional
         Processes drawing the figures (:func:`dobtune.report.figures.draw`); default
-        :func:`figure_jobs` (the cores available, at most :data:`MAX_FIGURE_JOBS`).
+        :func:`figure_jobs` (the idle cores, at most :data:`MAX_FIGURE_JOBS`).
 
     Returns
     -------
