@@ -1,14 +1,19 @@
 """What makes the report fast, checked against what it replaces.
 
-* The figures are laid out once for all their formats (:func:`dobtune.report.plots._fixed_layout`):
-  reference, the same figure saved by matplotlib with ``bbox_inches="tight"`` (its size in
-  pixels, within 3 px at 300 dpi).
-* The PDF fonts are subset without their OpenType layout tables
-  (:func:`dobtune.report.plots._lean_fonts`): reference, the same PDF written with matplotlib's
-  own embedding (poppler's ``pdffonts`` and ``pdftotext`` read the same fonts and the same text;
-  skipped where poppler is not installed); the hook is gone afterwards.
+* The figures of panels are laid out in one measuring pass (:func:`dobtune.report.plots._arrange`):
+  reference, the same laid-out figure saved by matplotlib with ``bbox_inches="tight"`` (its size
+  in pixels, within 3 px at 300 dpi): the figure is the box of what is drawn.
+* The PNG is the canvas's pixels written by :func:`dobtune.report.plots._write_png`: reference,
+  matplotlib's own PNG of the same figure, both decoded by Pillow (pixels, resolution, text).
+* The PDF fonts are subset without their layout tables, and a subset of the same glyphs is
+  made once a process (:func:`dobtune.report.plots._lean_fonts`): reference, the same PDF
+  written with matplotlib's own embedding (poppler's ``pdffonts`` and ``pdftotext`` read the
+  same fonts and the same text; skipped where poppler is not installed); the hooks are gone
+  afterwards.
 * The commands that need no numerics import no scipy (``dobtune --help``, ``validate``):
   reference, ``sys.modules`` of a fresh interpreter.
+* ``report`` draws in as many processes as there are idle cores (at most 4) unless told:
+  reference, ``os.sched_getaffinity`` less ``os.getloadavg``.
 """
 from __future__ import annotations
 
@@ -47,18 +52,19 @@ def _png_size(path):
 
 
 def test_one_layout_gives_the_tight_box_matplotlib_finds(tmp_path, monkeypatch):
-    # reference: the same figure saved by the same saver with bbox_inches="tight" (matplotlib
-    # lays it out again for the format and finds the box itself)
+    # reference: the same figure, laid out the same way, saved by the same saver with
+    # bbox_inches="tight" (matplotlib draws it and finds the box of what is drawn itself): the
+    # figure the layout sizes is that box, so nothing is cut off and no white is left over
     kw = dict(title="Responses: scenario bump", window=(0.4, 2.0), limits={"travel": [0.08]},
               remark="not drawn: design 2: refused (gains out of range)",
               look=plots.Look(formats=("png",)))
     fixed = plots.plot_responses(_runs(), str(tmp_path / "fixed"), **kw)
-    monkeypatch.setattr(plots, "_fixed_layout", lambda fig: "tight")
+    monkeypatch.setattr(plots, "_fixed_layout", lambda fig: (plots._arrange(fig), "tight")[1])
     with matplotlib.rc_context({"savefig.pad_inches": plots.PAD}):
         tight = plots.plot_responses(_runs(), str(tmp_path / "tight"), **kw)
     (h0, w0), (h1, w1) = _png_size(fixed[0]), _png_size(tight[0])
     assert abs(h0 - h1) <= 3 and abs(w0 - w1) <= 3, ((h0, w0), (h1, w1))
-    assert h0 > 600 and w0 > 2000  # a two-column figure at 300 dpi, four panels
+    assert h0 > 600 and w0 == round(plots.WIDTHS["two"] * 300)  # two columns at 300 dpi, four panels
 
 
 def _pdffonts(path):
@@ -84,6 +90,79 @@ def test_pdf_fonts_without_layout_tables_read_as_matplotlibs_own(tmp_path, monke
             for p in (lean[0], full[0])]
     assert text[0] == text[1] and "Observer estimation errors" in text[0]
     assert os.path.getsize(lean[0]) < os.path.getsize(full[0])  # the layout tables are not in it
+
+
+@pytest.mark.skipif(not (shutil.which("pdffonts") and shutil.which("pdftotext")), reason="poppler not installed")
+def test_a_subset_of_the_same_glyphs_is_made_once(tmp_path, monkeypatch):
+    # reference: the calls reaching matplotlib's subsetter, and the second PDF read by poppler
+    # against the same figure embedded by matplotlib alone
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    if not hasattr(pdf_ps, "SubsetResults"):
+        pytest.skip("another matplotlib: no shared subsets")
+    calls = []
+    real = pdf_ps.get_glyphs_subset
+
+    def counted(fontfile, glyphs):
+        calls.append((str(fontfile), frozenset(glyphs)))
+        return real(fontfile, glyphs)
+
+    monkeypatch.setattr(pdf_ps, "get_glyphs_subset", counted)
+    monkeypatch.setattr(plots, "_SUBSETS", {})
+    look = plots.Look(formats=("pdf",))
+    first = plots.plot_force(_runs(), str(tmp_path / "a"), look=look)
+    n = len(calls)
+    second = plots.plot_force(_runs(), str(tmp_path / "b"), look=look)
+    assert n >= 1 and len(calls) == n  # the same glyphs: no second subset
+    assert pdf_ps.get_glyphs_subset is counted  # the hook is removed after the save
+    monkeypatch.setattr(plots, "_lean_fonts", __import__("contextlib").nullcontext)
+    own = plots.plot_force(_runs(), str(tmp_path / "own"), look=look)
+    assert _pdffonts(second[0]) == _pdffonts(own[0]) == _pdffonts(first[0])
+    text = [subprocess.run(["pdftotext", "-raw", p, "-"], capture_output=True, text=True, check=True).stdout
+            for p in (second[0], own[0])]
+    assert text[0] == text[1] and "Actuator force" in text[0]
+
+
+def test_png_is_matplotlibs_png_of_the_same_figure(tmp_path):
+    # reference: matplotlib's own PNG (Pillow's encoder) of the same laid-out figure; both
+    # decoded by Pillow
+    from PIL import Image
+
+    look = plots.Look(formats=("png",))
+    with plots.journal_rc():
+        fig, axes = plots._grid(2, look, 2, (1.15, 1.55), sharex=True)
+        for ax, (k, sig) in zip(axes.flat, (("acc", "$\\ddot x_s$ [m/s$^2$]"), ("body", "body [m]"))):
+            for label, tr, _ in _runs():
+                ax.plot(tr.time, tr.signals[k], label=label)
+            ax.set_ylabel(sig)
+        plots._legend_row(fig, *axes[0, 0].get_legend_handles_labels(), look.width)
+        note = "provenance: a test, \u2212 non-Latin-1 text"
+        (ours,) = plots._save(fig, str(tmp_path), "ours", note=note, look=look, remark="a remark")
+        ref = str(tmp_path / "ref.png")
+        fig.savefig(ref, format="png", metadata=plots._metadata(note, "png"))
+    a, b = Image.open(ours), Image.open(ref)
+    assert a.size == b.size == (round(plots.WIDTHS["two"] * 300), b.size[1])
+    assert np.array_equal(np.asarray(a.convert("RGBA")), np.asarray(b.convert("RGBA")))
+    assert a.info["dpi"] == pytest.approx(b.info["dpi"], abs=0.01)
+    assert {k: a.text[k] for k in ("Title", "Description", "Software")} == \
+        {k: b.text[k] for k in ("Title", "Description", "Software")}
+    assert a.text["Description"] == note
+
+
+def test_report_draws_on_every_idle_core_by_default(monkeypatch):
+    # reference: the cores of os.sched_getaffinity less os.getloadavg's 1-minute load
+    from dobtune.report import write
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3, 4, 5}, raising=False)
+    for load, expected in ((0.0, 4), (0.3, 4), (2.6, 3), (4.4, 2), (5.7, 1), (12.0, 1)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+        assert write.figure_jobs() == min(expected, write.MAX_FIGURE_JOBS), load
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    assert write.figure_jobs() == 2
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
+    assert write.figure_jobs() == 1
+    assert write.figure_jobs(1) == 1 and write.figure_jobs(3) == 3  # told: as told
 
 
 def test_lean_fonts_drop_only_the_layout_tables():
@@ -118,6 +197,37 @@ def _modules_after(args):
 @pytest.mark.parametrize("args", [["--help"], ["validate", "studies/paper_reproduction.yaml"]])
 def test_commands_without_numerics_import_no_scipy_or_matplotlib(args):
     assert _modules_after(args) == "[]"
+
+
+TINY = """
+name: tiny
+vehicle: configs/vehicles/paper.yaml
+scenarios:
+  - name: bump
+    road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
+    t_end: 1.0
+    dt: 0.01
+controllers:
+  - {name: passive, type: passive}
+  - {name: bs, type: backstepping, coordinates: physical, gains: {c: [40, 40, 40, 40]}}
+outputs:
+  tables: [csv]
+  figures: [force]
+"""
+
+
+def test_a_report_whose_figures_are_kept_imports_no_matplotlib(tmp_path):
+    # reference: sys.modules of a fresh interpreter, after a report that draws (matplotlib is
+    # imported) and after the next one, whose figures' inputs did not change (kept: not imported)
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.replace("configs/", os.path.join(REPO_ROOT, "configs", "")))
+    directory = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)["dir"]
+    assert not os.path.exists(os.path.join(directory, ".report-figures.json"))  # no report yet
+    assert _modules_after(["report", directory]) == "['matplotlib']"
+    assert _modules_after(["report", directory]) == "[]"
 
 
 def test_matplotlib_rc_is_left_as_it_was(tmp_path):
