@@ -1083,10 +1083,10 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     return _save(fig, directory, stem)
 
 
-@_in_journal_rc
 def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None, look=None):
     """Log-log |H| from road height to body acceleration, Wk-weighted acceleration, suspension
-    travel, tire load and force, the wheel-hop frequency marked.
+    travel, tire load and force, the wheel-hop frequency marked; panels at the look's width, the
+    legend in a row of its own under them (never over the data), laid out in one pass.
 
     Parameters
     ----------
@@ -1096,33 +1096,39 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
         Drawn first in black (the passive car), when ``results`` does not contain it.
     """
     import numpy as np
+    from matplotlib.ticker import NullLocator
 
-    panels = [("acc", "body acceleration [m/s$^2$ per m]"),
-              ("acc_wk", "Wk-weighted acceleration [m/s$^2$ per m]"),
-              ("travel", "suspension travel [m per m]"), ("tire_load", "dynamic tire load [N per m]"),
-              ("force", "actuator force [N per m]")]
-    fig, axes = _subplots(3, 2, figsize=(10, 10), sharex=True)
+    look = look or Look(footer=True)
+    panels = [("acc", "body acceleration [m/s$^2$/m]"),
+              ("acc_wk", "Wk-weighted acc. [m/s$^2$/m]"),
+              ("travel", "suspension travel [m/m]"), ("tire_load", "dynamic tire load [N/m]"),
+              ("force", "actuator force [N/m]")]
     lines = ([(reference, {"color": "black", "linestyle": "-", "linewidth": 1.2})] if reference else [])
     lines += [(r, _style(i)) for i, r in enumerate(results)]
-    for ax, (key, ylabel) in zip(axes.flat, panels):
-        for r, style in lines:
-            m = np.asarray(r.magnitude[key], dtype=float)
-            if np.any(m > 0):  # the passive car has no force: nothing to draw on a log axis
-                ax.loglog(r.frequency_hz, np.where(m > 0, m, np.nan), label=r.label, **style)
-        f0 = (reference or results[0]).wheel_hop_hz
-        ax.axvline(f0, color="0.5", linestyle=":", linewidth=1)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, which="major", alpha=0.3)  # minor log grid lines cost seconds per panel
-    axes[0, 0].text(f0, 0.02, f" wheel hop {f0:.2f} Hz", transform=axes[0, 0].get_xaxis_transform(),
-                    fontsize=7, color="0.4")
-    # the legend in the sixth panel of its own, never over the data
-    handles, labels = axes[0, 0].get_legend_handles_labels()
-    axes.flat[-1].axis("off")
-    axes.flat[-1].legend(handles, labels, loc="center", fontsize=8, frameon=False)
-    for ax in axes[-1]:
-        ax.set_xlabel("frequency f [Hz]")
-    axes[1, 1].set_xlabel("frequency f [Hz]")
-    axes[1, 1].xaxis.set_tick_params(labelbottom=True)
-    fig.suptitle("Transmissibility from road height")
-    fig.tight_layout()
-    return _save(fig, directory, stem, note, look=look)
+    f0 = (reference or results[0]).wheel_hop_hz
+    with journal_rc():
+        fig, axes = _grid(len(panels), look, 2, (1.3, 1.6), sharex=True)
+        for ax, (key, ylabel) in zip(axes.flat, panels):
+            for r, style in lines:
+                m = np.asarray(r.magnitude[key], dtype=float)
+                if np.any(m > 0):  # the passive car has no force: nothing to draw on a log axis
+                    ax.loglog(r.frequency_hz, np.where(m > 0, m, np.nan), label=r.label, **style)
+            ax.axvline(f0, color="0.5", linestyle=":", linewidth=1)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, which="major", alpha=0.3)
+            # no minor ticks: eight a decade on both log axes of five panels were most of the
+            # figure's drawing time (each a line and a label, laid out for every format)
+            ax.xaxis.set_minor_locator(NullLocator())
+            ax.yaxis.set_minor_locator(NullLocator())
+        axes[0, 0].text(f0, 0.03, f" wheel hop {f0:.2f} Hz", transform=axes[0, 0].get_xaxis_transform(),
+                        fontsize=6, color="0.4")
+        fig.align_ylabels(axes[:, 0])
+        for ax in axes[-1]:
+            ax.set_xlabel("frequency $f$ [Hz]")
+        if axes.shape[1] == 2:  # five panels: the last row's empty cell leaves the one above bare
+            axes[-2, 1].set_xlabel("frequency $f$ [Hz]")
+            axes[-2, 1].xaxis.set_tick_params(labelbottom=True)
+        labels = _legend_entries(axes.flat[:len(panels)])
+        _legend_row(fig, list(labels.values()), list(labels), look.width)
+        _title(fig, "Transmissibility from road height", look.width)
+        return _save(fig, directory, stem, note, look)
