@@ -73,8 +73,69 @@ def _rerun(run, tmp_path, extra):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     root = tmp_path_factory.mktemp("bench")
-    manifest, paths = _run(root, TABLES)
+    manifest, paths = _run(root, "outputs: {tables: [csv, json, latex, markdown], figures: []}\n")
     return root, manifest, paths
+
+
+def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
+    """The bound and stationary tables and the requirement columns (tire contact) as every
+    table: each tabular fits its width with no one-design part, every header is a label,
+    every CSV loads into its JSON rows, the formats agree (a limits key's legend included),
+    and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
+    import test_report_tables as T
+
+    _, manifest, _ = run
+    # the study's limits judge its fixed designs: a tire-load RMS limit added to the stored study
+    # gives the requirement columns without tuning again
+    folder = tmp_path / "bench_tiny"
+    shutil.copytree(manifest["dir"], folder)
+    T._set_study(str(folder), lambda doc: doc["limits"].update(tire_load_rms=500.0))
+    paths = write_report(str(folder))
+    reports = {"bench": str(folder)}
+    names = {os.path.basename(p) for p in paths}
+    assert {"bound.tex", "stationary.tex", "metrics.tex"} <= names
+    assert {"tire_load_rms_limit", "tire_load_rms_margin"} <= set(_json_table(paths, "metrics")["columns"])
+    T.check_fits(reports)
+    assert T.check_headers(reports) > 40
+    assert T.check_csv(reports) == 5  # gains, metrics, comparison, bound, stationary
+    T.check_same_rows(reports)
+    if T.PDFLATEX is not None:
+        (tmp_path / "tex").mkdir()
+        T.check_compiles(reports, tmp_path / "tex")
+
+
+#: the cells that name a design (design_fields), besides the point (no sweep: no case column)
+_NAME = ("scenario", "controller", "type", "coordinates", "source")
+
+
+def test_one_design_is_named_alike_in_every_table(run):
+    """Every design (a point's tuned or fixed design, or the published gains beside it) has the
+    same name cells in every table that shows it; the stationary table names the same set of
+    designs as the gains table's shown ones, the bound table the same as its tuned ones on the
+    bump (the references aside); the names say what the point files say."""
+    _, manifest, paths = run
+    stored = _points(manifest["dir"])
+    names, sets = {}, {}
+    for table in ("gains", "metrics", "comparison", "bound", "stationary"):
+        sets[table] = set()
+        for r in _json_table(paths, table)["rows"]:
+            if r["source"] in ("bound", "reference"):
+                continue
+            key = (r["point"], r["source"] == "paper")
+            names.setdefault(key, set()).add(tuple(r[k] for k in _NAME))
+            sets[table].add((key, tuple(r[k] for k in _NAME)))
+    assert all(len(v) == 1 for v in names.values()), {k: v for k, v in names.items() if len(v) > 1}
+    designs = {x for x in sets["gains"] if not x[0][1]}
+    shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal")}
+    assert sets["stationary"] == shown and shown
+    assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
+                             and stored[x[0][0]]["scenario"] == "bump"}
+    assert sets["metrics"] == sets["gains"] and sets["comparison"] <= sets["gains"]
+    tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating"}
+    for (h, paper), ((scen, ctrl, kind, coords, source),) in names.items():
+        d = stored[h]
+        assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
+        assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else tuned_source[d["status"]])
 
 
 @pytest.mark.slow

@@ -31,7 +31,7 @@ from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from test_report import TINY
 
-TABLES = ("gains", "metrics", "comparison", "robust")
+TABLES = ("gains", "metrics", "comparison", "robust", "bound", "stationary")
 PDFLATEX = shutil.which("pdflatex")
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
@@ -141,10 +141,22 @@ def _fits(text):
     return fl
 
 
-def test_every_report_tabular_fits_its_width(reports):
+def check_fits(reports):
+    """Every tabular of every report in ``reports`` fits its float by the width rule, and no
+    float of a table of several designs shows only one (a body row, or a transposed column)."""
     for f in _tex_files(reports):
         with open(f, encoding="utf-8") as fh:
-            _fits(fh.read())
+            text = fh.read()
+        _fits(text)
+        designs = len(_json(f[:-len(".tex")] + ".json")["rows"])
+        marks = []
+        for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
+            shown = len(head) - 1 if tr else len(body)
+            assert designs < 2 or shown >= 2, (f, shown, designs)
+
+
+def test_every_report_tabular_fits_its_width(reports):
+    check_fits(reports)
 
 
 def _wide_rows(n_rows=7, n_gains=14):
@@ -212,6 +224,87 @@ def test_columns_come_from_the_rows():
 
 
 # --------------------------------------------------------------------------------------------
+# Headers: labels with units, never a raw key
+# --------------------------------------------------------------------------------------------
+
+#: a raw key outside math: an escaped underscore, or a dotted path (a letter on both sides)
+_RAW = re.compile(r"\\_|[A-Za-z]\.[A-Za-z]")
+
+
+def latex_headers(text):
+    """Every header cell of every float in ``text``: a split part's header row; a transposed
+    part's first header (the names of the label fields) and its first column (the fields)."""
+    out, marks = [], []
+    for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
+        out += [head[0]] + [b[0] for b in body] if tr else head
+    return out
+
+
+def raw_headers(headers):
+    """The headers that show a raw key (math, a symbol's subscripts, is left out)."""
+    return [h for h in headers if _RAW.search(re.sub(r"\$[^$]*\$", "", h))]
+
+
+def check_headers(reports):
+    """Every header of every table of every report in ``reports`` is a label: no escaped
+    underscore or dotted key outside math; returns how many were read."""
+    headers = [h for f in _tex_files(reports) for h in latex_headers(open(f, encoding="utf-8").read())]
+    assert headers and raw_headers(headers) == []
+    return len(headers)
+
+
+def test_raw_header_detector():
+    """The detector itself, on the raw headers of the review and on proper ones."""
+    assert raw_headers(["limits.tire\\_load\\_rms", "acc\\_wk\\_rms", "vehicle.body_mass"]) == \
+        ["limits.tire\\_load\\_rms", "acc\\_wk\\_rms", "vehicle.body_mass"]
+    assert raw_headers(["$\\ddot x_s$ RMS [m/s$^2$]", "$k_\\mathrm{body\\,rate}$", "0.08", "ratio to bound"]) == []
+
+
+def test_every_report_header_is_a_label(reports):
+    assert check_headers(reports) > 50
+
+
+def _shipped_sweep_keys():
+    keys = []
+    for path in sorted(glob.glob(os.path.join(REPO_ROOT, "studies", "*.yaml"))):
+        with open(path, encoding="utf-8") as fh:
+            keys += list(((yaml.safe_load(fh).get("sweep") or {}).get("grid") or {}))
+    return keys
+
+
+def test_every_gain_requirement_and_swept_key_header():
+    """Headers of every column the shipped studies can produce, against the registries they
+    come from: every parameter of every controller family (math mode, the family's unit),
+    every requirement cell (the unit of dobtune.tune.verify) and every key a shipped study
+    sweeps (its unit), none raw."""
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.report.tables import _LATEX_UNITS, _col, key_unit
+    from dobtune.tune.verify import REQUIREMENT_UNITS
+
+    def unit_tex(unit):
+        return f"[{_LATEX_UNITS[unit]}]" if unit else None
+
+    params = {p.name: p.unit for f in CONTROLLERS.values() for p in f.parameters or ()}
+    assert {"c_sky", "k_body_rate", "q_acc", "spring_stiffness"} <= set(params)
+    cols = gain_columns([{"_gain_keys": tuple(params)}])
+    for c in cols[:-1]:
+        head = c.latex_cell(stacked=False)
+        assert head.startswith("$") and not raw_headers([head]), head
+        assert c.unit == params[c.key] and (params[c.key] is None or head.endswith(unit_tex(params[c.key]))), head
+    for name, unit in REQUIREMENT_UNITS.items():
+        for key, u in ((name, unit), (name + "_limit", unit), (name + "_margin", None)):
+            head = [c for c in metric_columns([key]) if c.key == key][0].latex_cell(stacked=False)
+            assert not raw_headers([head]) and (u is None or head.endswith(unit_tex(u))), head
+    swept = _shipped_sweep_keys()
+    assert {"limits.travel", "limits.force", "vehicle.body_mass", "limits.tire_load_rms"} <= set(swept)
+    want = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg", "limits.tire_load_rms": "N"}
+    for k in swept:
+        c = _col(k, key_unit(k))
+        head = c.latex_cell(stacked=False)
+        assert not raw_headers([head]) and head.endswith(unit_tex(want[k])), head
+
+
+# --------------------------------------------------------------------------------------------
 # pdflatex: every .tex compiles, no overfull box, no font below 7 pt, the estimate is an upper bound
 # --------------------------------------------------------------------------------------------
 
@@ -229,6 +322,10 @@ def _pdflatex(folder, body):
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
+    check_compiles(reports, tmp_path)
+
+
+def check_compiles(reports, tmp_path):
     """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
     LaTeX's own width of each table is within its float's width, and every font in the PDF is
     a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
@@ -301,6 +398,12 @@ def _report_tables(reports):
 
 
 def test_csv_loads_plainly_into_the_json_rows(reports):
+    assert check_csv(reports) >= 6
+
+
+def check_csv(reports):
+    """Every CSV of ``reports`` read by csv.reader (and pandas) holds its JSON table's rows;
+    returns how many tables were read."""
     manifest_keys = ("study", "study_hash", "dobtune", "casadi", "git_commit")
     n = 0
     for d, name, doc in _report_tables(reports):
@@ -327,7 +430,7 @@ def test_csv_loads_plainly_into_the_json_rows(reports):
             frame = pandas.read_csv(path)
             assert list(frame.columns) == header and len(frame) == len(doc["rows"])
         n += 1
-    assert n >= 6
+    return n
 
 
 def _close(text, value, digits):
@@ -365,9 +468,14 @@ def _latex_grid(path, keys):
 
 
 def test_same_rows_in_every_format(reports):
+    check_same_rows(reports)
+
+
+def check_same_rows(reports):
     """JSON (full precision) is the reference: Markdown and LaTeX show the same rows in the same
     order, the same columns and the same numbers to 4 significant digits; hidden metrics say
-    the status."""
+    the status; a keyed LaTeX cell (L1, ...) is in the legend under its table with the JSON's
+    text."""
     from dobtune.report import latex_escape
 
     for d, name, doc in _report_tables(reports):
@@ -375,6 +483,8 @@ def test_same_rows_in_every_format(reports):
         header, md_rows = _md_table(os.path.join(d, "report", f"{name}.md"))
         assert len(header) == len(cols) and len(md_rows) == len(doc["rows"])
         grid = _latex_grid(os.path.join(d, "report", f"{name}.tex"), cols)
+        with open(os.path.join(d, "report", f"{name}.tex"), encoding="utf-8") as fh:
+            tex_text = fh.read()
         assert sorted(grid) == list(range(len(doc["rows"])))
         for k, want in enumerate(doc["rows"]):
             for j, key in enumerate(cols):
@@ -395,6 +505,10 @@ def test_same_rows_in_every_format(reports):
             for v in (want[c] for c in cols):
                 if isinstance(v, float) and v != 0:
                     assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
+            keyed = [c for c in cells if re.fullmatch(r"L\d+", c)]
+            assert len(keyed) == (1 if want.get("limits") else 0), (name, k, keyed)
+            for c in keyed:  # the legend under the table gives the JSON's text
+                assert f"\n{c}: {latex_escape(want['limits'])}\\par" in tex_text, (name, c, want["limits"])
 
 
 # --------------------------------------------------------------------------------------------

@@ -17,18 +17,19 @@ import os
 
 from dobtune.analysis.bound import ACTIVE_RTOL
 from dobtune.report.results import SHOWN_TUNED
-from dobtune.report.rows import judged_design, point_rows, stored_gains
+from dobtune.report.rows import design_fields, judged_design, point_rows, stored_gains
 from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
 from dobtune.study.records import _clean
 from dobtune.study.runner import atomic_write
 
-#: the bound table's value columns (key, unit, LaTeX header)
-BOUND_COLUMNS = (("limits", None, "limits", "limits"), ("acc_rms", "m/s^2", "$\\ddot x_s$ RMS", None),
+#: the bound table's value columns (key, unit, LaTeX header, plain title; None: the column's
+#: own, :func:`dobtune.report.tables.latex_header`, as in every table)
+BOUND_COLUMNS = (("limits", None, None, None), ("acc_rms", "m/s^2", None, None),
                  ("ratio_to_bound", None, "ratio to bound", "ratio to bound"),
-                 ("acc_rms_half_dt", "m/s^2", "$\\ddot x_s$ RMS at $dt/2$", "acc_rms at dt/2"),
-                 ("force_peak", "N", "$|u|_{\\max}$", None), ("susp_travel_peak", "m", "travel peak", None),
-                 ("tire_load_rms", "N", "tire load RMS", None), ("active", None, "active limits", "active limits"),
-                 ("bound_converged", None, "bound converged", "bound converged"))
+                 ("acc_rms_half_dt", "m/s^2", "$\\ddot x_s$ RMS\nat $dt/2$", "acc_rms at dt/2"),
+                 ("force_peak", "N", None, None), ("susp_travel_peak", "m", None, None),
+                 ("tire_load_rms", "N", None, None), ("active", None, "active\nlimits", "active limits"),
+                 ("bound_converged", None, "bound\nconverged", "bound converged"))
 
 # ---------------------------------------------------------------------------------------------
 # The bound table
@@ -249,14 +250,14 @@ def _write_response_data(results, folder, stem, scen, car, curves, reference, fo
 # Stationary RMS of every design on the study's random roads
 # ---------------------------------------------------------------------------------------------
 
-#: the stationary table's value columns (key, unit, LaTeX header, plain title)
-STATIONARY_COLUMNS = (("road", None, "road", "road"),
-                      ("acc_wk_rms", "m/s^2", "$W_k$ RMS", None),
-                      ("acc_wk_vs_passive", None, "$W_k$ RMS / passive", "acc_wk_rms / passive"),
-                      ("acc_rms", "m/s^2", "$\\ddot x_s$ RMS", None),
-                      ("acc_vs_passive", None, "RMS / passive", "acc_rms / passive"),
-                      ("susp_travel_rms", "m", "travel RMS", None), ("tire_load_rms", "N", "tire load RMS", None),
-                      ("force_rms", "N", "force RMS", None))
+#: the stationary table's value columns (key, unit, LaTeX header, plain title; None as above)
+STATIONARY_COLUMNS = (("road", None, None, None),
+                      ("acc_wk_rms", "m/s^2", None, None),
+                      ("acc_wk_vs_passive", None, "$a_\\mathrm{w}$ RMS\n/ passive", "acc_wk_rms / passive"),
+                      ("acc_rms", "m/s^2", None, None),
+                      ("acc_vs_passive", None, "$\\ddot x_s$ RMS\n/ passive", "acc_rms / passive"),
+                      ("susp_travel_rms", "m", "$x_s - x_w$ RMS", None), ("tire_load_rms", "N", None, None),
+                      ("force_rms", "N", None, None))
 
 
 def stationary_rows(results):
@@ -287,13 +288,14 @@ def stationary_rows(results):
         passive = stationary_metrics(judge("passive", vehicle=Vehicle.from_mapping(base), plant=plant), road)
         common = {"road": sc["name"], "type": None, "coordinates": None, "reason": None, "_metric_keys": ()}
         rows.append(dict(common, point=None, case=None, scenario="-", controller="passive (reference)",
-                         type="passive", source="reference", status="stationary", _shown=True,
+                         type="passive", source="reference", _role="reference", status="stationary", _shown=True,
                          acc_vs_passive=1.0, acc_wk_vs_passive=1.0, **passive))
         for p, label, res in designs:
             m = stationary_metrics(judged_design(p, res, plant), road)
-            row = dict(common, point=p.hash, case=p.case, **p.overrides, scenario=p.scenario, controller=p.controller,
-                       type=p.spec.controller_type, coordinates=res.get("coordinates"),
-                       source="fixed" if p.mode == "fixed" else p.mode, status="stationary" if m else "refused",
+            # named as in every table (a robust point like a tuned one)
+            row = dict(common, **design_fields(p, "fixed" if p.mode == "fixed" else "tuned", p.status,
+                                               res.get("coordinates")),
+                       status="stationary" if m else "refused",
                        _shown=m is not None, reason=None if m else "unstable or over the gain cap on this car")
             if m:
                 row.update(m, acc_vs_passive=m["acc_rms"] / passive["acc_rms"],
@@ -309,12 +311,13 @@ def _write_table(results, folder, formats, name, rows, spec, settings=None):
     if not rows:
         return []
     cols = key_columns(results) + [_col(k, unit, tex, numeric=unit is not None or k.startswith("ratio") or "_vs_" in k,
-                                        metric=k not in ("limits", "road"), title=title)
+                                        metric=k not in ("limits", "road"), title=title,
+                                        keyed="L" if k == "limits" else "")
                                    for k, unit, tex, title in spec]
     settings = settings or TableSettings.from_study(results.study,
                                                     os.path.join(results.directory, "study.resolved.yaml"))
     if settings.designs is not None:
-        rows = [r for r in rows if r.get("controller") in settings.designs or r.get("_role") == "bound"]
+        rows = [r for r in rows if r.get("controller") in settings.designs or r.get("_role") in ("bound", "reference")]
     table = Table(name, cols, rows, results, settings)
     paths = []
     for fmt in formats:

@@ -150,6 +150,42 @@ def stack(*lines):
     return "\\shortstack{" + "\\\\\\relax ".join(lines) + "}"  # \\relax: '[' after it is no option
 
 
+def _words(line):
+    """The words of a LaTeX line: split at spaces outside math and braces."""
+    out, cur, math, depth, i = [], "", False, 0, 0
+    while i < len(line):
+        ch = line[i]
+        if ch == "\\":
+            cur += line[i:i + 2]
+            i += 2
+            continue
+        math ^= ch == "$"
+        depth += (ch == "{") - (ch == "}")
+        if ch == " " and not math and depth == 0:
+            out += [cur] if cur else []
+            cur = ""
+        else:
+            cur += ch
+        i += 1
+    return out + ([cur] if cur else [])
+
+
+def wrap(lines, target, font="normalsize"):
+    """``lines`` of a header wrapped at spaces to lines of at most ``target`` pt where the words
+    allow (a longer word keeps a line of its own); the given breaks stay."""
+    out = []
+    for line in lines:
+        cur = ""
+        for w in _words(line):
+            joined = f"{cur} {w}" if cur else w
+            if cur and text_width(joined, font) > target:
+                out.append(cur)
+                joined = w
+            cur = joined
+        out.append(cur)
+    return [x for x in out if x]
+
+
 # ---------------------------------------------------------------------------------------------
 # Layouts
 # ---------------------------------------------------------------------------------------------
@@ -178,44 +214,71 @@ class Grid:
     labels: list
     transposed: bool = False
     #: pt of table notes each body row brings (split layout), or each column (transposed)
-    notes_pt: list = None
-    col_notes_pt: list = None
+    #: per body row, the (escaped) texts of the notes it brings (split layout), or per column
+    #: (transposed)
+    notes: list = None
+    col_notes: list = None
+    #: the column whose cells carry the notes' markers (None: any)
+    notes_col: int = None
+    #: the texts below every float of the table (the legend of keyed cells)
+    foot: list = field(default_factory=list)
+
+
+def _greedy(sizes, cap, fits=None):
+    """Contiguous groups of ``sizes`` (in order) each summing to at most ``cap`` (and passing
+    ``fits(group)``, when given); an item too large on its own gets a group of its own."""
+    groups, cur, used = [], [], 0.0
+    for k, w in enumerate(sizes):
+        if cur and (used + w > cap or (fits is not None and not fits(cur + [k]))):
+            groups.append(cur)
+            cur, used = [], 0.0
+        cur.append(k)
+        used += w
+    return groups + [cur] if cur else groups
+
+
+def _balanced(sizes, cap, fits=None):
+    """As few groups as :func:`_greedy` packs into ``cap``, as even as possible: the smallest
+    cap that still gives that many (so no last group of one item beside full ones)."""
+    if not sizes:
+        return []
+    n = len(_greedy(sizes, cap, fits))
+    lo, hi = max(max(sizes), sum(sizes) / n), cap
+    if lo >= hi:
+        return _greedy(sizes, cap, fits)
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if len(_greedy(sizes, mid, fits)) <= n:
+            hi = mid
+        else:
+            lo = mid
+    return _greedy(sizes, hi, fits)
 
 
 def _pack(widths, fixed, limit, heights=None, hfixed=0.0):
-    """Greedy groups of column indices (in order) whose widths plus ``fixed`` fit ``limit``
-    (and whose ``heights`` plus ``hfixed`` fit the height of a float's rows, when given); a
-    column too wide on its own gets a group of its own."""
-    groups, cur, used, tall = [], [], fixed, hfixed
-    for k, w in widths:
-        h = heights[k] if heights else 0.0
-        if cur and (used + w > limit or tall + h > _ROWS_HEIGHT):
-            groups.append(cur)
-            cur, used, tall = [], fixed, hfixed
-        cur.append(k)
-        used += w
-        tall += h
-    if cur:
-        groups.append(cur)
-    return groups
+    """Groups of column indices (in order, as even as possible) whose widths plus ``fixed``
+    fit ``limit`` (and whose ``heights`` plus ``hfixed`` fit the height of a float's rows,
+    when given); a column too wide on its own gets a group of its own."""
+    keys = [k for k, _ in widths]
+    fits = None
+    if heights:
+        def fits(group):
+            return hfixed + sum(heights[keys[i]] for i in group) <= _ROWS_HEIGHT
+    groups = _balanced([w for _, w in widths], limit - fixed, fits)
+    return [[keys[i] for i in g] for g in groups]
 
 
-def _chunks(rows, font, notes_pt=None):
-    """Runs of rows whose height (and that of the notes they bring) fits one float."""
-    out, cur, tall = [], [], 0.0
-    for i, r in enumerate(rows):
-        h = _ROW_PT[font] + (notes_pt[i] if notes_pt else 0.0)
-        if cur and tall + h > _ROWS_HEIGHT:
-            out.append(cur)
-            cur, tall = [], 0.0
-        cur.append(r)
-        tall += h
-    return out + [cur] if cur or not out else out
+def _chunks(rows, font, notes_pt=None, foot_pt=0.0):
+    """Runs of rows (as even as possible) whose height, that of the notes they bring
+    (``notes_pt``, pt per row) and ``foot_pt`` below the table fit one float."""
+    heights = [_ROW_PT[font] + (notes_pt[i] if notes_pt else 0.0) for i in range(len(rows))]
+    groups = _balanced(heights, max(_ROWS_HEIGHT - foot_pt, _ROW_PT[font]))
+    return [[rows[i] for i in g] for g in groups] or [[]]
 
 
-def notes_height(texts, font="normalsize"):
-    """pt that notes of these (escaped) texts take below a table, lines of a column's width."""
-    lines = sum(-(-text_width(t, font) // (WIDTHS["column"] - 10.0)) for t in texts)
+def notes_height(texts, font="normalsize", width=WIDTHS["column"]):
+    """pt that notes of these (escaped) texts take below a table ``width`` pt wide."""
+    lines = sum(-(-text_width(t, font) // (width - 10.0)) for t in texts)
     return lines * _ROW_PT[font]
 
 
@@ -227,14 +290,20 @@ def split_layout(grid, limit, font):
     labels = [k for k in cols if k in grid.labels]
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
+    foot = notes_height(grid.foot, font, limit)
+    notes_pt = [notes_height(t, font, limit) for t in grid.notes] if grid.notes else None
+    chunks = _chunks(grid.body, font, notes_pt, foot)
+    bare = _chunks(grid.body, font, None, foot) if grid.notes_col is not None else chunks
     heights, hfixed = None, 0.0
-    if grid.col_notes_pt:  # transposed: a design's notes go with its column
-        heights, hfixed = grid.col_notes_pt, len(grid.body) * _ROW_PT[font]
+    if grid.col_notes:  # transposed: a design's notes go with its column, below its fields
+        heights = [notes_height(t, font, limit) for t in grid.col_notes]
+        hfixed = foot + max(len(c) for c in chunks) * _ROW_PT[font]
     groups = _pack(others, fixed, limit, heights, hfixed) if others else [[]]
     parts = []
     for g in groups:
         ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
-        for rows in _chunks(grid.body, font, grid.notes_pt):
+        # the notes go below the parts that show the column whose cells carry their markers
+        for rows in (bare if grid.notes_col is not None and grid.notes_col not in ks else chunks):
             parts.append(Part("".join("r" if grid.numeric[k] else "l" for k in ks),
                               [grid.head[k] for k in ks], [[r[k] for k in ks] for r in rows],
                               sum(wid[k] for k in ks), [wid[k] for k in ks], grid.transposed))
@@ -250,7 +319,7 @@ def transpose(grid, heads_inline):
                                                                 for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
-                col_notes_pt=[0.0] + list(grid.notes_pt or [0.0] * len(grid.body)))
+                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot)
 
 
 def transposed_layout(grid, heads_inline, limit, font):
@@ -269,7 +338,15 @@ def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normals
             cands.append(split_layout(grid, limit, font))
         if layout in ("auto", "transpose") and grid.labels:
             cands.append(transposed_layout(grid, heads_inline, limit, font))
-        return min(cands, key=len)  # ties: the first, the split (conventional) layout
+        # no part with a single design while another layout has none; then the fewest parts
+        # (ties: the first, the split (conventional) layout)
+        return min(cands, key=lambda parts: (lonely(parts), len(parts)))
+
+    def lonely(parts):
+        """Whether a part shows one design of several (a row, or a transposed column)."""
+        if len(grid.body) < 2:
+            return False
+        return any((len(p.head) - 1 if p.transposed else len(p.body)) < 2 for p in parts)
 
     if width in ("auto", "column"):
         parts = fit(WIDTHS["column"])
@@ -283,10 +360,11 @@ def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normals
 # booktabs text
 # ---------------------------------------------------------------------------------------------
 
-def render(parts, env, caption, label, notes, font="normalsize", title="Table"):
+def render(parts, env, caption, label, notes, font="normalsize", title="Table", legend=()):
     """The booktabs text of ``parts`` (one float each): the caption and label on the first, a
-    short caption ``(continued, part k of n)`` on the others; each part ends with the notes
-    whose marker it shows. ``notes``: {text: number}, ``text`` already escaped."""
+    short caption ``(continued, part k of n)`` on the others; each part ends with the legend
+    of the keys it shows, then the notes whose marker it shows. ``notes``: {text: number},
+    ``text`` already escaped; ``legend``: [(key, text)] of keyed cells, LaTeX."""
     out = []
     n = len(parts)
     for k, p in enumerate(parts, 1):
@@ -301,9 +379,12 @@ def render(parts, env, caption, label, notes, font="normalsize", title="Table"):
         lines += [" & ".join(r) + " \\\\" for r in p.body]
         lines += ["\\bottomrule", "\\end{tabular}"]
         text = "\n".join(p.head + [c for r in p.body for c in r])
+        cells = set(p.head) | {c for r in p.body for c in r}
+        keys = [(k, t) for k, t in legend if k in cells]
         shown = [(t, m) for t, m in notes.items() if f"\\textsuperscript{{{m}}}" in text]
-        if shown:
+        if keys or shown:
             lines += ["\\par\\smallskip\\raggedright"]
+            lines += [f"{k}: {t}\\par" for k, t in keys]
             lines += [f"\\textsuperscript{{{m}}}~{t}\\par" for t, m in shown]
         lines.append(f"\\end{{{env}}}")
         out.append("\n".join(lines))

@@ -44,6 +44,17 @@ def implementation_cells(implemented):
             "implemented_acc_rms": (d.get("metrics") or {}).get("acc_rms")}
 
 
+def design_fields(point, role, status, coordinates=None):
+    """The cells that name a design, alike in every table (gains, metrics, comparison, bound,
+    stationary): its point, case and the case's overrides, scenario, controller, type,
+    ``coordinates`` and source: ``fixed``, ``paper`` (the published gains beside a tuned
+    point) or, for ``role`` ``tuned`` (a tuned or robust point), what the tuning's ``status``
+    makes of it (:func:`~dobtune.sim.metrics.tuned_source`); ``_role`` keeps ``role``."""
+    return {"point": point.hash, "case": point.case, **point.overrides, "scenario": point.scenario,
+            "controller": point.controller, "type": point.spec.controller_type, "coordinates": coordinates,
+            "source": tuned_source(status) if role == "tuned" else role, "_role": role}
+
+
 def _row(point, source, result, status, metrics, reason, trajectory, implemented=None, requirements=None):
     """One flat table row; ``metrics`` None hides them (refused, failed), ``reason`` says why;
     ``requirements``: the imposed requirements judged on the design
@@ -55,10 +66,7 @@ def _row(point, source, result, status, metrics, reason, trajectory, implemented
     req = requirement_cells(requirements, METRIC_NAMES) if metrics is not None else {}
     margins.update({k: v for k, v in req.items() if k.endswith("_margin")})
     req = {k: v for k, v in req.items() if not k.endswith("_margin")}
-    row = {"point": point.hash, "case": point.case, **{k: v for k, v in point.overrides.items()},
-           "scenario": point.scenario, "controller": point.controller, "type": point.spec.controller_type,
-           "coordinates": result.get("coordinates"), "source": tuned_source(status) if source == "tuned" else source,
-           "_role": source, "status": status,
+    row = {**design_fields(point, source, status, result.get("coordinates")), "status": status,
            **gains, "theorem": result.get("theorem_conditions"),
            "max_abs_gain": diag.get("max_abs_gain"),
            # tuned rows: {gain: 'lower' | 'upper'} on a bound of the search box ({} none; None n/a)
@@ -186,7 +194,8 @@ def _plant(point):
     from dobtune.study.points import scenario_vehicle
 
     cfg = point.spec.config
-    return scenario_vehicle(cfg["vehicle"], cfg["scenario"], None) if cfg["scenario"].get("vehicle") \
+    scenario = cfg.get("scenario") or {}  # a robust point has none of its own: the study's car
+    return scenario_vehicle(cfg["vehicle"], scenario, None) if scenario.get("vehicle") \
         else Vehicle.from_mapping(cfg["vehicle"])
 
 

@@ -37,12 +37,15 @@ class Column:
     title : str
         Plain header (CSV, Markdown), units in brackets.
     latex : str
-        LaTeX header without the unit (see :meth:`latex_cell`).
+        LaTeX header without the unit (see :meth:`latex_cell`); a newline breaks it into lines.
     unit : str or None
     numeric : bool
         Right-aligned, numbers formatted to 4 significant digits.
     metric : bool
         Hidden ('refused', 'failed') for rows whose metrics are not shown.
+    keyed : str
+        A long text column: LaTeX shows a short key per distinct text (``keyed`` and a number,
+        e.g. L1) with a legend under the table; the other formats show the text ('': no key).
     """
 
     key: str
@@ -51,13 +54,18 @@ class Column:
     unit: str | None = None
     numeric: bool = False
     metric: bool = False
+    keyed: str = ""
 
     def latex_cell(self, stacked=True):
-        """The LaTeX header: symbol and unit, stacked on two lines or on one."""
+        """The LaTeX header: symbol and unit, stacked (the lines of :attr:`latex`, split at
+        newlines, then the unit) or on one line."""
+        lines = self.latex_lines()
+        return _latex.stack(*lines) if stacked else " ".join(lines)
+
+    def latex_lines(self):
+        """The lines of the LaTeX header: those of :attr:`latex`, then the unit (if any)."""
         unit = latex_unit(self.unit)
-        if stacked:
-            return _latex.stack(self.latex, unit)
-        return f"{self.latex} {unit}".strip()
+        return self.latex.split("\n") + ([unit] if unit else [])
 
 
 _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg", "N/m": "N/m",
@@ -66,16 +74,29 @@ _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg"
 _HEADER_LATEX = {"travel_margin": "travel margin", "force_margin": "force margin",
                  "max_abs_gain": "$\\max|K|$", "at_bounds": "at bounds", "theorem": "theorem",
                  "acc_change": "$\\ddot x_s$ RMS vs paper", "tuned_over": "tuned over",
-                 "objective": "objective"}
+                 "objective": "objective", "tire_load_min": "min tire load", "end_state": "end state",
+                 "decay_rate": "decay rate", "travel": "travel", "force": "force"}
 _GREEK = {"lambda": "\\lambda", "lam": "\\lambda", "eps": "\\varepsilon", "epsilon": "\\varepsilon",
           "omega": "\\omega", "alpha": "\\alpha", "beta": "\\beta", "gamma": "\\gamma",
           "delta": "\\delta", "zeta": "\\zeta", "eta": "\\eta", "theta": "\\theta", "kappa": "\\kappa",
           "mu": "\\mu", "nu": "\\nu", "rho": "\\rho", "sigma": "\\sigma", "tau": "\\tau", "phi": "\\phi"}
 
 
+#: LaTeX symbols of the baseline families' parameters (the paper's Ka, Ca for the passive car)
+_GAIN_LATEX = {"spring_stiffness": "$K_\\mathrm{a}$", "damping": "$C_\\mathrm{a}$"}
+#: the car's file keys -> their symbols in the paper (eq. 1)
+_VEHICLE_LATEX = {"body_mass": "$M_\\mathrm{b}$", "wheel_mass": "$M_\\mathrm{us}$",
+                  "spring_stiffness": "$K_\\mathrm{a}$", "tire_stiffness": "$K_\\mathrm{t}$",
+                  "damping": "$C_\\mathrm{a}$"}
+
+
 def math_symbol(name):
     """The math-mode symbol of a gain name: ``c1`` -> ``$c_1$``, ``lambda2`` -> ``$\\lambda_2$``,
-    ``eps1`` -> ``$\\varepsilon_1$``, ``k_p`` -> ``$k_\\mathrm{p}$``; other names escaped text."""
+    ``eps1`` -> ``$\\varepsilon_1$``, ``k_p`` -> ``$k_\\mathrm{p}$``, ``k_body_rate`` ->
+    ``$k_\\mathrm{body\\,rate}$``; a name that is no symbol (none of its parts a letter or
+    a Greek name) as words."""
+    if name in _GAIN_LATEX:
+        return _GAIN_LATEX[name]
     m = re.fullmatch(r"([A-Za-z]+?)_?(\d+|[A-Za-z]+)?", name)
     base, index = (m.group(1), m.group(2)) if m else (None, None)
     if m and index and base.isalpha() and not (base + index).lower() in _GREEK:
@@ -84,29 +105,82 @@ def math_symbol(name):
         return f"${sym}_{sub}$"
     if name.lower() in _GREEK:
         return f"${_GREEK[name.lower()]}$"
-    return latex_escape(name)
+    parts = name.split("_")
+    if len(parts) > 2 and all(re.fullmatch(r"[A-Za-z]+", x) for x in parts) and (
+            len(parts[0]) == 1 or parts[0].lower() in _GREEK):  # k_body_rate: k with a worded index
+        sym = _GREEK.get(parts[0].lower(), parts[0])
+        return "$" + sym + "_\\mathrm{" + "\\,".join(parts[1:]) + "}$"
+    return words(name)
+
+
+def words(key):
+    """A key as a header in words: its last dotted part, underscores as spaces (escaped)."""
+    return latex_escape(str(key).rsplit(".", 1)[-1].replace("_", " "))
+
+
+#: the suffixes of requirement cells (:func:`dobtune.tune.verify.requirement_cells`)
+_SUFFIXES = ("_limit", "_margin")
 
 
 def latex_header(key, gain=False):
     """The one LaTeX header of a column key, without its unit: metrics from
-    :data:`dobtune.sim.metrics.METRIC_LATEX`, gains as math symbols, the rest from a short map
-    (else the escaped key)."""
+    :data:`dobtune.sim.metrics.METRIC_LATEX`, gains as math symbols, a swept key by what it
+    sets (:func:`sweep_key_latex`), a requirement's limit and margin as its name and the word,
+    the rest from a short map (else the key in words: never a raw key)."""
     if key in METRIC_LATEX:
         return METRIC_LATEX[key]
     if gain:
         return math_symbol(key)
-    return _HEADER_LATEX.get(key) or latex_escape(key)
+    if key in _HEADER_LATEX:
+        return _HEADER_LATEX[key]
+    if "." in key:
+        return sweep_key_latex(key)
+    for suffix in _SUFFIXES:
+        if key.endswith(suffix) and len(key) > len(suffix):
+            return f"{latex_header(key[:-len(suffix)])}\n{suffix[1:]}"
+    return words(key)
 
 
-def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None):
+def sweep_key_latex(key):
+    """The header of a swept dotted key: ``limits.travel`` -> travel limit, ``vehicle.body_mass``
+    -> $M_\\mathrm{b}$ (the paper's symbol), anything else its last part in words."""
+    group, _, name = key.partition(".")
+    if group == "vehicle" and name in _VEHICLE_LATEX:
+        return _VEHICLE_LATEX[name]
+    if group == "limits":
+        return f"{latex_header(name)}\nlimit"
+    return words(key)
+
+
+def gain_unit(name):
+    """The unit a controller family declares for gain ``name`` (its registry entry), or None."""
+    from dobtune.model.design import CONTROLLERS
+
+    for family in CONTROLLERS.values():
+        for p in family.parameters or ():
+            if p.name == name:
+                return p.unit
+    return None
+
+
+def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None, keyed=""):
     title = (title or key) + (f" [{unit}]" if unit else "")
     tex = latex or latex_header(key)
-    return Column(key, title, tex, unit, numeric, metric)
+    return Column(key, title, tex, unit, numeric, metric, keyed)
 
 
 def latex_unit(unit):
     """``[unit]`` in LaTeX ('' without a unit)."""
     return f"[{_LATEX_UNITS.get(unit, latex_escape(unit))}]" if unit else ""
+
+
+def key_unit(key):
+    """The unit of a swept dotted key (:data:`~dobtune.report.results.KEY_UNITS`, else a limit's
+    requirement or metric unit), or None."""
+    if key in KEY_UNITS:
+        return KEY_UNITS[key]
+    group, _, name = key.partition(".")
+    return (requirement_unit(name) or METRIC_UNITS.get(name)) if group == "limits" else None
 
 
 def key_columns(results):
@@ -118,7 +192,7 @@ def key_columns(results):
     for k in keys:
         values = [p.overrides.get(k) for p in results.points]
         num = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        cols.append(_col(k, KEY_UNITS.get(k), numeric=num))
+        cols.append(_col(k, key_unit(k), numeric=num))
     cols += [_col(k) for k in ("scenario", "controller", "type", "coordinates", "source", "status")]
     return cols
 
@@ -133,8 +207,9 @@ def gain_names(rows=()):
 
 
 def gain_columns(rows=()):
-    """The gains (c and lambda in 1/s), and which tuned gains are at a search bound."""
-    return ([_col(g, "1/s" if g[0] in "cl" and g in GAIN_NAMES else None, math_symbol(g), numeric=True)
+    """The gains (in the units their family declares), and which tuned gains are at a search
+    bound."""
+    return ([_col(g, gain_unit(g), math_symbol(g), numeric=True)
              for g in gain_names(rows)]
             + [_col("at_bounds", title="at bounds")])
 
@@ -240,9 +315,17 @@ def _display_cell(row, col, fmt, notes, digits=4):
         value = at_bounds_text(value)
     text = _plain(value, fmt, digits)
     if col.key == "status" and row.get("reason"):
-        k = notes.setdefault(row["reason"], len(notes) + 1)
+        k = notes.setdefault(short_reason(row["reason"]) if fmt == "latex" else row["reason"], len(notes) + 1)
         text += f"\\textsuperscript{{{k}}}" if fmt == "latex" else f" ({k})"
     return text
+
+
+def short_reason(reason):
+    """A LaTeX table note: the reason's first clause (up to its first '; '), which designs
+    that failed alike share (their numbers, e.g. how closely a verification agreed, come
+    after); the CSV, JSON and Markdown tables hold the whole reason."""
+    head = str(reason).split("; ", 1)[0].rstrip(". ")
+    return head + "."
 
 
 def _csv_cell(v):
@@ -343,21 +426,28 @@ def _select(name, columns, rows, settings):
     return [by_key[k] for k in wanted], rows
 
 
-#: columns that name a design: repeated in every part of a split LaTeX table
-_LABEL_KEYS = ("scenario", "controller", "source")
+#: LaTeX header lines are wrapped to their column's cells, but not below this width (pt)
+_HEAD_MIN_PT = 30.0
 
 
 def label_columns(columns, rows, sweep_keys=()):
-    """Indices of the columns that say which design a row is: the swept keys (else the case),
-    scenario and source where they vary, and the controller."""
+    """Indices of the columns that say which design a row is (repeated in every part of a split
+    LaTeX table): the swept keys (else the case) and the scenario where they vary, the
+    controller, and the source only where the others leave two rows with the same name (a
+    tuned point's paper and tuned rows)."""
     keys = [c.key for c in columns]
-    swept = [k for k in sweep_keys if k in keys]
-    cand = swept or ["case"]
-    out = []
-    for i, c in enumerate(columns):
-        if c.key == "controller" or ((c.key in cand or c.key in _LABEL_KEYS)
-                                     and len({json.dumps(r.get(c.key), default=str) for r in rows}) > 1):
-            out.append(i)
+    swept = [k for k in sweep_keys if k in keys] or ["case"]
+
+    def varies(key):
+        return len({json.dumps(r.get(key), default=str) for r in rows}) > 1
+
+    def unique(names):
+        return len({json.dumps([r.get(k) for k in names], default=str) for r in rows}) == len(rows)
+
+    names = [k for k in swept + ["scenario"] if k in keys and varies(k)] + ["controller"]
+    if "source" in keys and varies("source") and not unique(names):
+        names.append("source")
+    out = [i for i, c in enumerate(columns) if c.key in names]
     return out or [0]
 
 
@@ -484,13 +574,37 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     for r in rows:
         before = len(notes)
         body.append([_display_cell(r, c, "latex", notes, settings.digits) for c in columns])
-        tall.append(_latex.notes_height([latex_escape(t) for t in list(notes)[before:]], settings.font))
-    grid = _latex.Grid([c.latex_cell() for c in columns], body, [c.numeric for c in columns],
-                       label_columns(columns, rows) if labels is None else labels, notes_pt=tall)
+        tall.append([latex_escape(t) for t in list(notes)[before:]])
+    legend = _key_cells(columns, body)
+    # headers wrapped at spaces to about their column's cells (a word or a symbol per line at most)
+    head = [_latex.stack(*_latex.wrap(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
+                                                          + [_HEAD_MIN_PT]), settings.font))
+            for j, c in enumerate(columns)]
+    grid = _latex.Grid(head, body, [c.numeric for c in columns],
+                       label_columns(columns, rows) if labels is None else labels, notes=tall,
+                       notes_col=next((j for j, c in enumerate(columns) if c.key == "status"), None),
+                       foot=[f"{k}: {t}" for k, t in legend])
     parts, env = _latex.choose_layout(grid, [c.latex_cell(stacked=False) for c in columns],
                                       settings.width, settings.layout, settings.font)
     return _latex.render(parts, env, caption, label, {latex_escape(t): k for t, k in notes.items()},
-                         settings.font, latex_escape(title))
+                         settings.font, latex_escape(title), legend)
+
+
+def _key_cells(columns, body):
+    """Replace the cells of keyed columns (:attr:`Column.keyed`) in ``body`` by their keys, in
+    place; returns the legend [(key, cell text)], keys numbered in order of appearance."""
+    legend = []
+    for j, c in enumerate(columns):
+        if not c.keyed:
+            continue
+        keys = {}
+        for b in body:
+            if b[j] != "-":
+                if b[j] not in keys:
+                    keys[b[j]] = f"{c.keyed}{len(keys) + 1}"
+                    legend.append((keys[b[j]], b[j]))
+                b[j] = keys[b[j]]
+    return legend
 
 
 def _latex_label(results, name):
@@ -501,7 +615,10 @@ def write_latex(path, table):
     """Write LaTeX booktabs tables, provenance in comments and in the caption."""
     results, name = table.results, table.name
     p = results.provenance
+    cut = any(r.get("reason") and short_reason(r["reason"]) != r["reason"] for r in table.rows)
     caption = (f"{latex_escape(table.title)}. {latex_escape(table.explanation)} "
+               + ("Notes: the first clause of each reason (the table's other formats hold it whole). " if cut else "")
+               +
                f"Study {latex_escape(p['study'])} (study hash {latex_escape(p['study_hash'])}), "
                f"dobtune {latex_escape(p['dobtune'])}, CasADi {latex_escape(p['casadi'])}.")
     head = [f"% {table.title}", f"% {results.provenance_text()}",
