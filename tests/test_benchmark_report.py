@@ -109,33 +109,47 @@ _NAME = ("scenario", "controller", "type", "coordinates", "source")
 
 
 def test_one_design_is_named_alike_in_every_table(run):
+    _, manifest, _ = run
+    sets, stored = check_design_names(manifest["dir"])
+    designs = {x for x in sets["gains"] if not x[0][1]}
+    assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
+                             and stored[x[0][0]]["scenario"] == "bump"} and sets["bound"]
+
+
+def check_design_names(directory):
     """Every design (a point's tuned or fixed design, or the published gains beside it) has the
-    same name cells in every table that shows it; the stationary table names the same set of
-    designs as the gains table's shown ones, the bound table the same as its tuned ones on the
-    bump (the references aside); the names say what the point files say."""
-    _, manifest, paths = run
-    stored = _points(manifest["dir"])
+    same name cells in every table of the report in ``directory`` that shows it; the stationary
+    table names the same set of designs as the gains table's shown ones, the bound table some
+    of its tuned ones (the references aside); the names say what the point files say (the
+    source: the tuning's outcome, independently typed here). Returns ({table: {(key, name)}},
+    {hash: point file})."""
+    stored = _points(directory)
     names, sets = {}, {}
     for table in ("gains", "metrics", "comparison", "bound", "stationary"):
+        path = os.path.join(directory, "report", f"{table}.json")
         sets[table] = set()
-        for r in _json_table(paths, table)["rows"]:
+        for r in (json.load(open(path)) if os.path.exists(path) else {"rows": []})["rows"]:
             if r["source"] in ("bound", "reference"):
                 continue
             key = (r["point"], r["source"] == "paper")
-            names.setdefault(key, set()).add(tuple(r[k] for k in _NAME))
-            sets[table].add((key, tuple(r[k] for k in _NAME)))
+            name = tuple(r.get(k) for k in _NAME)
+            names.setdefault(key, set()).add(name)
+            sets[table].add((key, name))
     assert all(len(v) == 1 for v in names.values()), {k: v for k, v in names.items() if len(v) > 1}
     designs = {x for x in sets["gains"] if not x[0][1]}
-    shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal")}
-    assert sets["stationary"] == shown and shown
-    assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
-                             and stored[x[0][0]]["scenario"] == "bump"}
+    shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal", "unconverged", "infeasible")}
+    if sets["stationary"]:
+        assert sets["stationary"] == shown
+    assert sets["bound"] <= {x for x in designs if stored[x[0][0]]["mode"] == "tuned"}
     assert sets["metrics"] == sets["gains"] and sets["comparison"] <= sets["gains"]
-    tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating"}
+    tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
+                    "failed": "unverified"}
     for (h, paper), ((scen, ctrl, kind, coords, source),) in names.items():
         d = stored[h]
         assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
-        assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else tuned_source[d["status"]])
+        assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
+                          tuned_source.get(d["status"], "not tuned"))
+    return sets, stored
 
 
 @pytest.mark.slow

@@ -26,7 +26,7 @@ from dobtune import cli
 from dobtune.report import (TableSettings, latex_header, math_symbol, report_tables, write_report)
 from dobtune.report import latex as L
 from dobtune.report.results import ReportProgress, load_results
-from dobtune.report.tables import Column, gain_columns, latex_table, metric_columns
+from dobtune.report.tables import Column, gain_columns, latex_table, markdown_table, metric_columns
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from test_report import TINY
@@ -196,6 +196,39 @@ def test_wide_table_is_split_never_shrunk(layout, width):
             assert layout != "transpose" and head[:2] == ["controller", "source"]
             seen += [(b[0], h) for b in body for h in head[2:]]
     assert len(seen) == len(set(seen)) == len(rows) * (len(cols) - 2)  # every value once
+
+
+@pytest.mark.parametrize("layout", ["split", "transpose"])
+def test_no_part_holds_a_single_design(layout):
+    """A table one row longer than a float holds (split), or with more fields than a float's
+    height (transposed), is cut into even parts: never one design alone beside full parts.
+    The reference: 300 pt of rows at 12 pt a row (normalsize) hold 25 rows."""
+    n_rows = int(L._ROWS_HEIGHT // L._ROW_PT["normalsize"]) + 1
+    cols, rows = _wide_rows(n_rows=n_rows if layout == "split" else 6, n_gains=1 if layout == "split" else 30)
+    text = latex_table(cols, rows, "Long.", "tab:long", TableSettings(width="page", layout=layout), labels=[0])
+    marks = []
+    fl = floats(text, marks)
+    shown = [len(head) - 1 if tr else len(body) for (env, font, spec, head, body), tr in zip(fl, marks)]
+    assert len(fl) >= 2 and min(shown) >= 2, shown
+    if layout == "split":
+        assert sorted(shown) == [n_rows // 2, n_rows - n_rows // 2]  # 13 + 13, not 25 + 1
+    else:  # 30 fields: two runs of fields, each part with every design of its group
+        assert all(tr for tr in marks) and sum(shown) == 2 * len(rows)
+
+
+def test_limits_key_and_legend():
+    """A keyed column shows L1, L2 in order of first appearance, each text once in the legend
+    under every part that shows its key; the other formats keep the text."""
+    cols = [Column("controller", "controller", "controller"),
+            Column("limits", "limits", "limits", keyed="L"), Column("x", "x", "$x$", "m", numeric=True)]
+    long = ["travel 0.08 m, force 2500 N", "travel 0.08 m, force 2500 N, tire-load RMS 500 N"]
+    rows = [{"controller": f"c{i}", "limits": long[i % 2], "x": 0.5 + i, "_shown": True, "status": "optimal",
+             "point": f"p{i}", "reason": None} for i in range(4)]
+    text = latex_table(cols, rows, "Keyed.", "tab:keyed", TableSettings(width="column"))
+    (env, font, spec, head, body), = floats(text)
+    assert env == "table" and [b[1] for b in body] == ["L1", "L2", "L1", "L2"]
+    assert text.count(f"L1: {long[0]}\\par") == 1 and text.count(f"L2: {long[1]}\\par") == 1
+    assert long[0] in markdown_table(cols, rows)
 
 
 def test_headers_from_one_map():
@@ -453,11 +486,14 @@ def _latex_grid(path, keys):
     offset = {}
     marks = []
     for (env, font, spec, head, body), tr in zip(floats(open(path, encoding="utf-8").read(), marks), marks):
-        if tr:  # transposed: columns are rows
-            start = offset.get("t", 0)
+        if tr:  # transposed: columns are rows (the parts of one group of designs share a header)
+            key = ("t",) + tuple(head)
+            if key not in offset:
+                offset[key] = offset.get("t", 0)
+                offset["t"] = offset[key] + len(head) - 1
+            start = offset[key]
             for j in range(1, len(head)):
                 grid.setdefault(start + j - 1, {}).update({b[0]: b[j] for b in body}, _design=head[j])
-            offset["t"] = start + len(head) - 1
         else:
             key = tuple(head)
             start = offset.get(key, 0)
@@ -662,20 +698,37 @@ def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
 
 @pytest.mark.slow
 def test_every_shipped_study_report_fits_loads_and_compiles(tmp_path):
-    """sweep_limits, sweep_vehicle and robust_iso_roads (1 start of 1-5 iterations, 1 s horizons):
-    every tabular fits by the width rule, every CSV loads into its JSON rows, the formats agree,
-    and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
+    """Every shipped study but the paper's (in the default suite), at 1 start of 1 iteration and
+    1 s horizons (the benchmark's also at a 10 ms grid, its bump early and its road of 10
+    sinusoids): every tabular fits by the width rule with no one-design part, every header is
+    a label, every CSV loads into its JSON rows, the formats agree, every design is named alike
+    in every table, and (pdflatex installed) every .tex compiles without an overfull box or a
+    font below 7 pt."""
+    from test_benchmark_report import check_design_names
+
     out = {}
-    for name in ("sweep_limits", "sweep_vehicle", "robust_iso_roads"):
+    names = sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(REPO_ROOT, "studies", "*.yaml")))
+    assert {"benchmark", "sweep_limits", "sweep_vehicle", "robust_iso_roads"} <= set(names)
+    for name in names:
+        if name == "paper_reproduction":
+            continue
         path = os.path.join(REPO_ROOT, "studies", f"{name}.yaml")
         with open(path, encoding="utf-8") as fh:
             raw = yaml.safe_load(fh)
-        horizons = [(f"scenarios.{sc['name']}.t_end", 1.0) for sc in raw.get("scenarios") or [{"name": "bump"}]]
+        scen = raw.get("scenarios") or [{"name": "bump"}]
+        horizons = [(f"scenarios.{sc['name']}.t_end", 1.0) for sc in scen]
+        if name == "benchmark":
+            horizons += [(f"scenarios.{sc['name']}.dt", 0.01) for sc in scen]
+            horizons += [("scenarios.bump.road.start", 0.1), ("scenarios.iso-C.road.components", 10)]
         out[name] = _run(path, tmp_path / "results", [("solver.starts", 0), ("solver.max_iter", 1)] + horizons)
     assert os.path.exists(os.path.join(out["robust_iso_roads"], "report", "robust.tex"))
-    test_every_report_tabular_fits_its_width(out)
-    test_csv_loads_plainly_into_the_json_rows(out)
-    test_same_rows_in_every_format(out)
+    assert {"bound.tex", "stationary.tex", "robust.tex"} <= set(os.listdir(os.path.join(out["benchmark"], "report")))
+    check_fits(out)
+    check_headers(out)
+    assert check_csv(out) >= 15
+    check_same_rows(out)
+    for folder in out.values():
+        check_design_names(folder)
     if PDFLATEX is not None:
         (tmp_path / "tex").mkdir()
-        test_report_tables_compile_without_overfull_boxes(out, tmp_path / "tex")
+        check_compiles(out, tmp_path / "tex")

@@ -186,6 +186,15 @@ def wrap(lines, target, font="normalsize"):
     return [x for x in out if x]
 
 
+def wrap_to(lines, cells, font="normalsize", most=4):
+    """A header's ``lines`` wrapped (:func:`wrap`) to its column's ``cells`` width (pt), widened
+    (if need be) until it takes at most ``most`` lines or as many as it is given."""
+    target, longest = cells, text_width(" ".join(lines), font)
+    while len(wrap(lines, target, font)) > max(most, len(lines)) and target < longest:
+        target += 4.0
+    return wrap(lines, target, font)
+
+
 # ---------------------------------------------------------------------------------------------
 # Layouts
 # ---------------------------------------------------------------------------------------------

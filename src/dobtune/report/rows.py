@@ -303,7 +303,7 @@ def robust_rows(results):
         n_all = len(evs)
         tuned_over = (f"all {n_all} scenarios" if names and len(names) == n_all > 1
                       else "+".join(names) or "-")
-        base = {"case": p.spec.case, "controller": p.spec.controller, "aggregate": res.get("aggregate"),
+        base = {"case": p.case, **p.overrides, "controller": p.spec.controller, "aggregate": res.get("aggregate"),
                 "tuned_over": tuned_over, "point": p.hash, "design_status": p.status}
         gains = _gain_values(res.get("gains") or {})
         base.update(gains, _gain_keys=tuple(gains))

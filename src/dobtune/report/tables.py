@@ -306,6 +306,11 @@ def _plain(v, fmt, digits=4):
     return latex_escape(v) if fmt == "latex" else str(v).replace("|", "\\|")
 
 
+#: the bound table's active limits (dobtune.analysis.bound) in the words of the LaTeX table
+_ACTIVE_WORDS = {"travel_limit": "travel", "force_limit": "force", "tire_load_rms_limit": "tire load RMS",
+                 "tire_contact": "tire contact"}
+
+
 def _display_cell(row, col, fmt, notes, digits=4):
     """Markdown/LaTeX cell: hidden metrics say the status; the status cell carries the note."""
     if col.metric and not row["_shown"]:
@@ -313,6 +318,8 @@ def _display_cell(row, col, fmt, notes, digits=4):
     value = row.get(col.key)
     if col.key == "at_bounds" and value is not None:
         value = at_bounds_text(value)
+    if col.key == "active" and fmt == "latex" and isinstance(value, str):  # under 'active limits'
+        value = ", ".join(_ACTIVE_WORDS.get(n, n) for n in value.split(", "))
     text = _plain(value, fmt, digits)
     if col.key == "status" and row.get("reason"):
         k = notes.setdefault(short_reason(row["reason"]) if fmt == "latex" else row["reason"], len(notes) + 1)
@@ -576,9 +583,8 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
         body.append([_display_cell(r, c, "latex", notes, settings.digits) for c in columns])
         tall.append([latex_escape(t) for t in list(notes)[before:]])
     legend = _key_cells(columns, body)
-    # headers wrapped at spaces to about their column's cells (a word or a symbol per line at most)
-    head = [_latex.stack(*_latex.wrap(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
-                                                          + [_HEAD_MIN_PT]), settings.font))
+    head = [_latex.stack(*_latex.wrap_to(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
+                                                             + [_HEAD_MIN_PT]), settings.font))
             for j, c in enumerate(columns)]
     grid = _latex.Grid(head, body, [c.numeric for c in columns],
                        label_columns(columns, rows) if labels is None else labels, notes=tall,
@@ -679,8 +685,9 @@ def robust_columns(results, rows):
     obj = results.study.get("objective") or {}
     metrics = (["acc_wk_rms"] if obj.get("acc_wk_rms") else []) + ["acc_rms", "susp_travel_peak",
                                                                       "force_peak", "tire_load_rms"]
-    cols = [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
-            _col("scenario"), _col("status")]
+    swept = [c for c in key_columns(results) if c.key == "case" or c.key in results.sweep_keys]
+    cols = swept + [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
+                    _col("scenario"), _col("status")]
     cols += gain_columns(rows)
     cols += [_col("objective", numeric=True, metric=True)]
     cols += [_col(k, METRIC_UNITS.get(k), numeric=True, metric=True) for k in metrics]
