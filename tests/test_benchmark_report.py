@@ -104,6 +104,30 @@ def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
         T.check_compiles(reports, tmp_path / "tex")
 
 
+def test_every_response_csv_loads_plainly_into_its_json(run):
+    """response_<scenario>.csv (the transmissibility data): no comment lines, csv.reader gives
+    the sidecar's header and, per design of the JSON in its order, one row per frequency with
+    the JSON's numbers exactly (full precision)."""
+    _, manifest, paths = run
+    stems = sorted(os.path.basename(p)[:-4] for p in paths if os.path.basename(p).startswith("response_")
+                   and p.endswith(".csv"))
+    assert stems == ["response_bump", "response_rough"]
+    for stem in stems:
+        folder = os.path.join(manifest["dir"], "report")
+        with open(os.path.join(folder, f"{stem}.csv"), newline="", encoding="utf-8") as fh:
+            text = fh.read()
+        assert not any(ln.startswith("#") for ln in text.splitlines())
+        header, *rows = list(csv.reader(text.splitlines()))
+        with open(os.path.join(folder, f"{stem}.csv.json"), encoding="utf-8") as fh:
+            assert json.load(fh)["header"] == header
+        doc = _json_table(paths, stem)
+        outputs = list(doc["designs"][0]["magnitude"])
+        want = [[d["label"], d["point"] or "", f] + [d["magnitude"][k][i] for k in outputs]
+                for d in doc["designs"] for i, f in enumerate(doc["frequency_hz"])]
+        got = [r[:2] + [float(x) for x in r[2:]] for r in rows]
+        assert len(header) == 3 + len(outputs) and got == want
+
+
 #: the cells that name a design (design_fields), besides the point (no sweep: no case column)
 _NAME = ("scenario", "controller", "type", "coordinates", "source")
 

@@ -126,6 +126,12 @@ def test_width_estimate_against_font_metrics(tex, font, exact):
     assert exact <= est <= 1.2 * exact, (tex, est, exact)
 
 
+def unbreak(cell):
+    """A transposed design's name cells joined where they break after a hyphen (skyhook- /
+    groundhook in a stacked header)."""
+    return cell.replace("-\\\\\\relax ", "-")
+
+
 def _fits(text):
     """Assert every tabular of ``text`` fits its float's width by the rule: each column as wide
     as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
@@ -190,7 +196,7 @@ def test_wide_table_is_split_never_shrunk(layout, width):
         if tr:  # transposed: designs as columns, headed by their stacked names
             assert layout != "split"
             for k, h in enumerate(head[1:], 1):
-                name = re.search(r"controller-number-\d", h).group(0)
+                name = re.search(r"controller-number-\d", unbreak(h)).group(0)
                 seen += [(name, b[0]) for b in body]
         else:
             assert layout != "transpose" and head[:2] == ["controller", "source"]
@@ -214,6 +220,15 @@ def test_no_part_holds_a_single_design(layout):
         assert sorted(shown) == [n_rows // 2, n_rows - n_rows // 2]  # 13 + 13, not 25 + 1
     else:  # 30 fields: two runs of fields, each part with every design of its group
         assert all(tr for tr in marks) and sum(shown) == 2 * len(rows)
+
+
+def test_design_names_break_after_hyphens_only_where_too_wide():
+    """A transposed design's name breaks after its hyphens to the width of its values (cmr10:
+    'skyhook-' 38.3 pt, 'groundhook' 53.6 pt), never inside math or a command."""
+    assert L.hyphen_lines("skyhook-groundhook", 30.0) == ["skyhook-", "groundhook"]
+    assert L.hyphen_lines("skyhook-groundhook", 200.0) == ["skyhook-groundhook"]
+    assert L.hyphen_lines("least-violating", 10.0) == ["least-", "violating"]
+    assert L.hyphen_lines("$-1.5$", 1.0) == ["$-1.5$"] and L.hyphen_lines("-", 1.0) == ["-"]
 
 
 def test_limits_key_and_legend():
@@ -531,7 +546,7 @@ def check_same_rows(reports):
                     assert md == "-" or md.startswith(want["status"]), (name, key, md)
                 elif isinstance(v, str):
                     assert md.startswith(v.replace("|", "\\|")), (name, key, md, v)
-            tex = grid[k]
+            tex = {key: unbreak(c) for key, c in grid[k].items()}
             if "_design" not in tex:
                 assert len(tex) == len(cols), (name, k, list(tex))
             assert any(latex_escape(want["controller"]) in c for c in tex.values())

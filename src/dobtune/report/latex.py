@@ -264,24 +264,34 @@ def _balanced(sizes, cap, fits=None):
     return _greedy(sizes, hi, fits)
 
 
-def _pack(widths, fixed, limit, heights=None, hfixed=0.0):
+def _distinct(lists, group):
+    """The distinct texts of ``lists`` at the indices of ``group``, in order."""
+    return list(dict.fromkeys(t for i in group for t in lists[i]))
+
+
+def _pack(widths, fixed, limit, notes=None, hfixed=0.0, font="normalsize", width=WIDTHS["column"]):
     """Groups of column indices (in order, as even as possible) whose widths plus ``fixed``
-    fit ``limit`` (and whose ``heights`` plus ``hfixed`` fit the height of a float's rows,
-    when given); a column too wide on its own gets a group of its own."""
+    fit ``limit`` (and, given ``notes`` per column, whose distinct notes below ``hfixed`` pt of
+    rows fit the height of a float's rows); a column too wide on its own gets a group of its
+    own."""
     keys = [k for k, _ in widths]
     fits = None
-    if heights:
+    if notes:
         def fits(group):
-            return hfixed + sum(heights[keys[i]] for i in group) <= _ROWS_HEIGHT
+            return hfixed + notes_height(_distinct(notes, [keys[i] for i in group]), font, width) <= _ROWS_HEIGHT
     groups = _balanced([w for _, w in widths], limit - fixed, fits)
     return [[keys[i] for i in g] for g in groups]
 
 
-def _chunks(rows, font, notes_pt=None, foot_pt=0.0):
-    """Runs of rows (as even as possible) whose height, that of the notes they bring
-    (``notes_pt``, pt per row) and ``foot_pt`` below the table fit one float."""
-    heights = [_ROW_PT[font] + (notes_pt[i] if notes_pt else 0.0) for i in range(len(rows))]
-    groups = _balanced(heights, max(_ROWS_HEIGHT - foot_pt, _ROW_PT[font]))
+def _chunks(rows, font, notes=None, foot_pt=0.0, width=WIDTHS["column"]):
+    """Runs of rows (as even as possible) whose height, that of their distinct notes
+    (``notes``: the texts of each row's notes) and ``foot_pt`` below the table fit one float."""
+    row = _ROW_PT[font]
+    fits = None
+    if notes:
+        def fits(group):
+            return foot_pt + row * len(group) + notes_height(_distinct(notes, group), font, width) <= _ROWS_HEIGHT
+    groups = _balanced([row] * len(rows), max(_ROWS_HEIGHT - foot_pt, row), fits)
     return [[rows[i] for i in g] for g in groups] or [[]]
 
 
@@ -300,14 +310,12 @@ def split_layout(grid, limit, font):
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
     foot = notes_height(grid.foot, font, limit)
-    notes_pt = [notes_height(t, font, limit) for t in grid.notes] if grid.notes else None
-    chunks = _chunks(grid.body, font, notes_pt, foot)
-    bare = _chunks(grid.body, font, None, foot) if grid.notes_col is not None else chunks
-    heights, hfixed = None, 0.0
+    chunks = _chunks(grid.body, font, grid.notes, foot, limit)
+    bare = _chunks(grid.body, font, None, foot, limit) if grid.notes_col is not None else chunks
+    hfixed = 0.0
     if grid.col_notes:  # transposed: a design's notes go with its column, below its fields
-        heights = [notes_height(t, font, limit) for t in grid.col_notes]
         hfixed = foot + max(len(c) for c in chunks) * _ROW_PT[font]
-    groups = _pack(others, fixed, limit, heights, hfixed) if others else [[]]
+    groups = _pack(others, fixed, limit, grid.col_notes, hfixed, font, limit) if others else [[]]
     parts = []
     for g in groups:
         ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
@@ -319,13 +327,33 @@ def split_layout(grid, limit, font):
     return parts
 
 
-def transpose(grid, heads_inline):
+#: the narrowest a transposed design's column is made by breaking its name (pt)
+_NARROWEST = 30.0
+
+
+def hyphen_lines(cell, target, font="normalsize"):
+    """A plain-text cell as lines broken after its hyphens (``skyhook-`` / ``groundhook``), each
+    at most ``target`` pt where the parts allow; math or commands stay on one line."""
+    if "$" in cell or "\\" in cell or "-" not in cell.strip("-"):
+        return [cell]
+    pieces = [p + "-" for p in cell.split("-")[:-1]] + [cell.split("-")[-1]]
+    lines = [""]
+    for p in pieces:
+        if lines[-1] and text_width(lines[-1] + p, font) > target:
+            lines.append("")
+        lines[-1] += p
+    return lines
+
+
+def transpose(grid, heads_inline, font="normalsize"):
     """The grid with designs as columns: the first column names the field (``heads_inline``: the
     one-line header of each non-label column), each design's column is headed by its label
     cells stacked."""
     fields = [k for k in range(len(grid.head)) if k not in grid.labels]
-    head = [stack(*[heads_inline[k] for k in grid.labels])] + [stack(*[r[k] for k in grid.labels])
-                                                                for r in grid.body]
+    # a design's name cells broken after their hyphens where wider than its values
+    head = [stack(*[heads_inline[k] for k in grid.labels])] + [
+        stack(*[line for k in grid.labels for line in hyphen_lines(r[k], max(
+            [text_width(r[j], font) for j in fields] + [_NARROWEST]), font)]) for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
                 col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot)
@@ -333,7 +361,7 @@ def transpose(grid, heads_inline):
 
 def transposed_layout(grid, heads_inline, limit, font):
     """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups)."""
-    return split_layout(transpose(grid, heads_inline), limit, font)
+    return split_layout(transpose(grid, heads_inline, font), limit, font)
 
 
 def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normalsize"):

@@ -316,6 +316,8 @@ def _display_cell(row, col, fmt, notes, digits=4):
     if col.metric and not row["_shown"]:
         return row["status"]
     value = row.get(col.key)
+    if col.key == "at_bounds" and value and fmt == "latex":  # the gains by their symbols (LaTeX)
+        return at_bounds_text({math_symbol(n): side for n, side in value.items()})
     if col.key == "at_bounds" and value is not None:
         value = at_bounds_text(value)
     if col.key == "active" and fmt == "latex" and isinstance(value, str):  # under 'active limits'
@@ -577,11 +579,10 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     -------
     str
     """
-    notes, body, tall = {}, [], []
-    for r in rows:
-        before = len(notes)
+    notes, body, tall, keys = {}, [], [], [c.key for c in columns]
+    for r in rows:  # the status cell carries a row's note
         body.append([_display_cell(r, c, "latex", notes, settings.digits) for c in columns])
-        tall.append([latex_escape(t) for t in list(notes)[before:]])
+        tall.append([latex_escape(short_reason(r["reason"]))] if r.get("reason") and "status" in keys else [])
     legend = _key_cells(columns, body)
     head = [_latex.stack(*_latex.wrap_to(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
                                                              + [_HEAD_MIN_PT]), settings.font))
