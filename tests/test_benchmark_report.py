@@ -102,6 +102,8 @@ def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
     if T.PDFLATEX is not None:
         (tmp_path / "tex").mkdir()
         T.check_compiles(reports, tmp_path / "tex")
+        (tmp_path / "cells").mkdir()
+        T.check_estimates(reports, tmp_path / "cells")
 
 
 def test_every_response_csv_loads_plainly_into_its_json(run):

@@ -401,6 +401,10 @@ def check_compiles(reports, tmp_path):
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_width_estimate_is_an_upper_bound_of_latex(reports, tmp_path):
+    check_estimates(reports, tmp_path)
+
+
+def check_estimates(reports, tmp_path):
     """Every cell of every report table, measured by pdflatex at its font size: the estimate is
     at least LaTeX's width and at most 40% (+3 pt) above it."""
     cells = set()
