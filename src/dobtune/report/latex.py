@@ -10,6 +10,7 @@ fonts, and rounded up by :data:`SAFETY`.
 """
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 
@@ -131,6 +132,7 @@ def _width10(text, pt, math=False):
     return w
 
 
+@functools.lru_cache(maxsize=65536)  # layouts measure the same cells and notes many times
 def text_width(tex, font="normalsize"):
     """Estimated width in pt of the LaTeX cell ``tex`` at table font ``font`` (the widest line of
     a ``\\shortstack``), rounded up by :data:`SAFETY`."""
@@ -222,9 +224,7 @@ class Grid:
     numeric: list
     labels: list
     transposed: bool = False
-    #: pt of table notes each body row brings (split layout), or each column (transposed)
-    #: per body row, the (escaped) texts of the notes it brings (split layout), or per column
-    #: (transposed)
+    #: per body row, the (escaped) texts of its notes (split layout), or per column (transposed)
     notes: list = None
     col_notes: list = None
     #: the column whose cells carry the notes' markers (None: any)
@@ -255,7 +255,7 @@ def _balanced(sizes, cap, fits=None):
     lo, hi = max(max(sizes), sum(sizes) / n), cap
     if lo >= hi:
         return _greedy(sizes, cap, fits)
-    for _ in range(40):
+    for _ in range(24):  # to a few millionths of the cap
         mid = 0.5 * (lo + hi)
         if len(_greedy(sizes, mid, fits)) <= n:
             hi = mid
