@@ -345,23 +345,30 @@ def hyphen_lines(cell, target, font="normalsize"):
     return lines
 
 
-def transpose(grid, heads_inline, font="normalsize"):
+def transpose(grid, heads_inline, font="normalsize", hyphens=False):
     """The grid with designs as columns: the first column names the field (``heads_inline``: the
     one-line header of each non-label column), each design's column is headed by its label
-    cells stacked."""
+    cells stacked (``hyphens``: broken after their hyphens where wider than its values)."""
     fields = [k for k in range(len(grid.head)) if k not in grid.labels]
-    # a design's name cells broken after their hyphens where wider than its values
+
+    def lines(r, k):
+        if not hyphens:
+            return [r[k]]
+        return hyphen_lines(r[k], max([text_width(r[j], font) for j in fields] + [_NARROWEST]), font)
+
     head = [stack(*[heads_inline[k] for k in grid.labels])] + [
-        stack(*[line for k in grid.labels for line in hyphen_lines(r[k], max(
-            [text_width(r[j], font) for j in fields] + [_NARROWEST]), font)]) for r in grid.body]
+        stack(*[line for k in grid.labels for line in lines(r, k)]) for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
                 col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot)
 
 
 def transposed_layout(grid, heads_inline, limit, font):
-    """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups)."""
-    return split_layout(transpose(grid, heads_inline, font), limit, font)
+    """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups); the
+    designs' names are broken after their hyphens only where that saves parts."""
+    whole = split_layout(transpose(grid, heads_inline, font), limit, font)
+    broken = split_layout(transpose(grid, heads_inline, font, hyphens=True), limit, font)
+    return broken if len(broken) < len(whole) else whole
 
 
 def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normalsize"):
