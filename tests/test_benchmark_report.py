@@ -78,8 +78,8 @@ def run(tmp_path_factory):
 
 
 def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
-    """The bound and stationary tables and the requirement columns (tire contact) as every
-    table: each tabular fits its width with no one-design part, every header is a label,
+    """The bound and stationary tables and the requirement columns (a tire-load RMS limit) as
+    every table: each tabular fits its width with no one-design part, every header is a label,
     every CSV loads into its JSON rows, the formats agree (a limits key's legend included),
     and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
     import test_report_tables as T
@@ -130,8 +130,9 @@ def test_every_response_csv_loads_plainly_into_its_json(run):
         assert len(header) == 3 + len(outputs) and got == want
 
 
-#: the cells that name a design (design_fields), besides the point (no sweep: no case column)
-_NAME = ("scenario", "controller", "type", "coordinates", "source")
+#: the cells that name a design (design_fields), besides the point and the swept keys (no sweep:
+#: no case column, None)
+_NAME = ("case", "scenario", "controller", "type", "coordinates", "source")
 
 
 def test_one_design_is_named_alike_in_every_table(run):
@@ -140,6 +141,12 @@ def test_one_design_is_named_alike_in_every_table(run):
     designs = {x for x in sets["gains"] if not x[0][1]}
     assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
                              and stored[x[0][0]]["scenario"] == "bump"} and sets["bound"]
+
+
+def manifest_entries(directory, point):
+    """The manifest's entries of stored point ``point`` (one per case that shares it)."""
+    with open(os.path.join(directory, "manifest.json")) as fh:
+        return [e for e in json.load(fh)["points"] if e["hash"] == point]
 
 
 def check_design_names(directory):
@@ -157,22 +164,23 @@ def check_design_names(directory):
         for r in (json.load(open(path)) if os.path.exists(path) else {"rows": []})["rows"]:
             if r["source"] in ("bound", "reference"):
                 continue
-            key = (r["point"], r["source"] == "paper")
+            key = (r["point"], r["source"] == "paper", r.get("case"))  # a point may serve several cases
             name = tuple(r.get(k) for k in _NAME)
             names.setdefault(key, set()).add(name)
             sets[table].add((key, name))
     assert all(len(v) == 1 for v in names.values()), {k: v for k, v in names.items() if len(v) > 1}
     designs = {x for x in sets["gains"] if not x[0][1]}
     shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal", "unconverged", "infeasible")}
-    if sets["stationary"]:
-        assert sets["stationary"] == shown
+    if sets["stationary"]:  # a point shared by several cases once: the same design on the same road
+        assert {x[0][:2] for x in sets["stationary"]} == {x[0][:2] for x in shown} and sets["stationary"] <= shown
     assert sets["bound"] <= {x for x in designs if stored[x[0][0]]["mode"] == "tuned"}
     assert sets["metrics"] == sets["gains"] and sets["comparison"] <= sets["gains"]
     tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
                     "failed": "unverified"}
-    for (h, paper), ((scen, ctrl, kind, coords, source),) in names.items():
+    for (h, paper, _), ((case, scen, ctrl, kind, coords, source),) in names.items():
         d = stored[h]
         assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
+        assert case is None or case in [e["case"] for e in manifest_entries(directory, h)]
         assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
                           tuned_source.get(d["status"], "not tuned"))
     return sets, stored
