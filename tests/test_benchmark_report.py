@@ -73,8 +73,117 @@ def _rerun(run, tmp_path, extra):
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     root = tmp_path_factory.mktemp("bench")
-    manifest, paths = _run(root, TABLES)
+    manifest, paths = _run(root, "outputs: {tables: [csv, json, latex, markdown], figures: []}\n")
     return root, manifest, paths
+
+
+def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
+    """The bound and stationary tables and the requirement columns (a tire-load RMS limit) as
+    every table: each tabular fits its width with no one-design part, every header is a label,
+    every CSV loads into its JSON rows, the formats agree (a limits key's legend included),
+    and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
+    import test_report_tables as T
+
+    _, manifest, _ = run
+    # the study's limits judge its fixed designs: a tire-load RMS limit added to the stored study
+    # gives the requirement columns without tuning again
+    folder = tmp_path / "bench_tiny"
+    shutil.copytree(manifest["dir"], folder)
+    T._set_study(str(folder), lambda doc: doc["limits"].update(tire_load_rms=500.0))
+    paths = write_report(str(folder))
+    reports = {"bench": str(folder)}
+    names = {os.path.basename(p) for p in paths}
+    assert {"bound.tex", "stationary.tex", "metrics.tex"} <= names
+    assert {"tire_load_rms_limit", "tire_load_rms_margin"} <= set(_json_table(paths, "metrics")["columns"])
+    T.check_fits(reports)
+    assert T.check_headers(reports) > 40
+    assert T.check_csv(reports) == 5  # gains, metrics, comparison, bound, stationary
+    T.check_same_rows(reports)
+    if T.PDFLATEX is not None:
+        (tmp_path / "tex").mkdir()
+        T.check_compiles(reports, tmp_path / "tex")
+        (tmp_path / "cells").mkdir()
+        T.check_estimates(reports, tmp_path / "cells")
+
+
+def test_every_response_csv_loads_plainly_into_its_json(run):
+    """response_<scenario>.csv (the transmissibility data): no comment lines, csv.reader gives
+    the sidecar's header and, per design of the JSON in its order, one row per frequency with
+    the JSON's numbers exactly (full precision)."""
+    _, manifest, paths = run
+    stems = sorted(os.path.basename(p)[:-4] for p in paths if os.path.basename(p).startswith("response_")
+                   and p.endswith(".csv"))
+    assert stems == ["response_bump", "response_rough"]
+    for stem in stems:
+        folder = os.path.join(manifest["dir"], "report")
+        with open(os.path.join(folder, f"{stem}.csv"), newline="", encoding="utf-8") as fh:
+            text = fh.read()
+        assert not any(ln.startswith("#") for ln in text.splitlines())
+        header, *rows = list(csv.reader(text.splitlines()))
+        with open(os.path.join(folder, f"{stem}.csv.json"), encoding="utf-8") as fh:
+            assert json.load(fh)["header"] == header
+        doc = _json_table(paths, stem)
+        outputs = list(doc["designs"][0]["magnitude"])
+        want = [[d["label"], d["point"] or "", f] + [d["magnitude"][k][i] for k in outputs]
+                for d in doc["designs"] for i, f in enumerate(doc["frequency_hz"])]
+        got = [r[:2] + [float(x) for x in r[2:]] for r in rows]
+        assert len(header) == 3 + len(outputs) and got == want
+
+
+#: the cells that name a design (design_fields), besides the point and the swept keys (no sweep:
+#: no case column, None)
+_NAME = ("case", "scenario", "controller", "type", "coordinates", "source")
+
+
+def test_one_design_is_named_alike_in_every_table(run):
+    _, manifest, _ = run
+    sets, stored = check_design_names(manifest["dir"])
+    designs = {x for x in sets["gains"] if not x[0][1]}
+    assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
+                             and stored[x[0][0]]["scenario"] == "bump"} and sets["bound"]
+
+
+def manifest_entries(directory, point):
+    """The manifest's entries of stored point ``point`` (one per case that shares it)."""
+    with open(os.path.join(directory, "manifest.json")) as fh:
+        return [e for e in json.load(fh)["points"] if e["hash"] == point]
+
+
+def check_design_names(directory):
+    """Every design (a point's tuned or fixed design, or the published gains beside it) has the
+    same name cells in every table of the report in ``directory`` that shows it; the stationary
+    table names the same set of designs as the gains table's shown ones, the bound table some
+    of its tuned ones (the references aside); the names say what the point files say (the
+    source: the tuning's outcome, independently typed here). Returns ({table: {(key, name)}},
+    {hash: point file})."""
+    stored = _points(directory)
+    names, sets = {}, {}
+    for table in ("gains", "metrics", "comparison", "bound", "stationary"):
+        path = os.path.join(directory, "report", f"{table}.json")
+        sets[table] = set()
+        for r in (json.load(open(path)) if os.path.exists(path) else {"rows": []})["rows"]:
+            if r["source"] in ("bound", "reference"):
+                continue
+            key = (r["point"], r["source"] == "paper", r.get("case"))  # a point may serve several cases
+            name = tuple(r.get(k) for k in _NAME)
+            names.setdefault(key, set()).add(name)
+            sets[table].add((key, name))
+    assert all(len(v) == 1 for v in names.values()), {k: v for k, v in names.items() if len(v) > 1}
+    designs = {x for x in sets["gains"] if not x[0][1]}
+    shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal", "unconverged", "infeasible")}
+    if sets["stationary"]:  # a point shared by several cases once: the same design on the same road
+        assert {x[0][:2] for x in sets["stationary"]} == {x[0][:2] for x in shown} and sets["stationary"] <= shown
+    assert sets["bound"] <= {x for x in designs if stored[x[0][0]]["mode"] == "tuned"}
+    assert sets["metrics"] == sets["gains"] and sets["comparison"] <= sets["gains"]
+    tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
+                    "failed": "unverified"}
+    for (h, paper, _), ((case, scen, ctrl, kind, coords, source),) in names.items():
+        d = stored[h]
+        assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
+        assert case is None or case in [e["case"] for e in manifest_entries(directory, h)]
+        assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
+                          tuned_source.get(d["status"], "not tuned"))
+    return sets, stored
 
 
 @pytest.mark.slow

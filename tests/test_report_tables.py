@@ -26,12 +26,12 @@ from dobtune import cli
 from dobtune.report import (TableSettings, latex_header, math_symbol, report_tables, write_report)
 from dobtune.report import latex as L
 from dobtune.report.results import ReportProgress, load_results
-from dobtune.report.tables import Column, gain_columns, latex_table, metric_columns
+from dobtune.report.tables import Column, gain_columns, latex_table, markdown_table, metric_columns
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from test_report import TINY
 
-TABLES = ("gains", "metrics", "comparison", "robust")
+TABLES = ("gains", "metrics", "comparison", "robust", "bound", "stationary")
 PDFLATEX = shutil.which("pdflatex")
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
@@ -126,6 +126,12 @@ def test_width_estimate_against_font_metrics(tex, font, exact):
     assert exact <= est <= 1.2 * exact, (tex, est, exact)
 
 
+def unbreak(cell):
+    """A transposed design's name cells joined where they break after a hyphen (skyhook- /
+    groundhook in a stacked header)."""
+    return cell.replace("-\\\\\\relax ", "-")
+
+
 def _fits(text):
     """Assert every tabular of ``text`` fits its float's width by the rule: each column as wide
     as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
@@ -141,10 +147,22 @@ def _fits(text):
     return fl
 
 
-def test_every_report_tabular_fits_its_width(reports):
+def check_fits(reports):
+    """Every tabular of every report in ``reports`` fits its float by the width rule, and no
+    float of a table of several designs shows only one (a body row, or a transposed column)."""
     for f in _tex_files(reports):
         with open(f, encoding="utf-8") as fh:
-            _fits(fh.read())
+            text = fh.read()
+        _fits(text)
+        designs = len(_json(f[:-len(".tex")] + ".json")["rows"])
+        marks = []
+        for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
+            shown = len(head) - 1 if tr else len(body)
+            assert designs < 2 or shown >= 2, (f, shown, designs)
+
+
+def test_every_report_tabular_fits_its_width(reports):
+    check_fits(reports)
 
 
 def _wide_rows(n_rows=7, n_gains=14):
@@ -178,12 +196,54 @@ def test_wide_table_is_split_never_shrunk(layout, width):
         if tr:  # transposed: designs as columns, headed by their stacked names
             assert layout != "split"
             for k, h in enumerate(head[1:], 1):
-                name = re.search(r"controller-number-\d", h).group(0)
+                name = re.search(r"controller-number-\d", unbreak(h)).group(0)
                 seen += [(name, b[0]) for b in body]
         else:
             assert layout != "transpose" and head[:2] == ["controller", "source"]
             seen += [(b[0], h) for b in body for h in head[2:]]
     assert len(seen) == len(set(seen)) == len(rows) * (len(cols) - 2)  # every value once
+
+
+@pytest.mark.parametrize("layout", ["split", "transpose"])
+def test_no_part_holds_a_single_design(layout):
+    """A table one row longer than a float holds (split), or with more fields than a float's
+    height (transposed), is cut into even parts: never one design alone beside full parts.
+    The reference: 300 pt of rows at 12 pt a row (normalsize) hold 25 rows."""
+    n_rows = int(L._ROWS_HEIGHT // L._ROW_PT["normalsize"]) + 1
+    cols, rows = _wide_rows(n_rows=n_rows if layout == "split" else 6, n_gains=1 if layout == "split" else 30)
+    text = latex_table(cols, rows, "Long.", "tab:long", TableSettings(width="page", layout=layout), labels=[0])
+    marks = []
+    fl = floats(text, marks)
+    shown = [len(head) - 1 if tr else len(body) for (env, font, spec, head, body), tr in zip(fl, marks)]
+    assert len(fl) >= 2 and min(shown) >= 2, shown
+    if layout == "split":
+        assert sorted(shown) == [n_rows // 2, n_rows - n_rows // 2]  # 13 + 13, not 25 + 1
+    else:  # 30 fields: two runs of fields, each part with every design of its group
+        assert all(tr for tr in marks) and sum(shown) == 2 * len(rows)
+
+
+def test_design_names_break_after_hyphens_only_where_too_wide():
+    """A transposed design's name breaks after its hyphens to the width of its values (cmr10:
+    'skyhook-' 38.3 pt, 'groundhook' 53.6 pt), never inside math or a command."""
+    assert L.hyphen_lines("skyhook-groundhook", 30.0) == ["skyhook-", "groundhook"]
+    assert L.hyphen_lines("skyhook-groundhook", 200.0) == ["skyhook-groundhook"]
+    assert L.hyphen_lines("least-violating", 10.0) == ["least-", "violating"]
+    assert L.hyphen_lines("$-1.5$", 1.0) == ["$-1.5$"] and L.hyphen_lines("-", 1.0) == ["-"]
+
+
+def test_limits_key_and_legend():
+    """A keyed column shows L1, L2 in order of first appearance, each text once in the legend
+    under every part that shows its key; the other formats keep the text."""
+    cols = [Column("controller", "controller", "controller"),
+            Column("limits", "limits", "limits", keyed="L"), Column("x", "x", "$x$", "m", numeric=True)]
+    long = ["travel 0.08 m, force 2500 N", "travel 0.08 m, force 2500 N, tire-load RMS 500 N"]
+    rows = [{"controller": f"c{i}", "limits": long[i % 2], "x": 0.5 + i, "_shown": True, "status": "optimal",
+             "point": f"p{i}", "reason": None} for i in range(4)]
+    text = latex_table(cols, rows, "Keyed.", "tab:keyed", TableSettings(width="column"))
+    (env, font, spec, head, body), = floats(text)
+    assert env == "table" and [b[1] for b in body] == ["L1", "L2", "L1", "L2"]
+    assert text.count(f"L1: {long[0]}\\par") == 1 and text.count(f"L2: {long[1]}\\par") == 1
+    assert long[0] in markdown_table(cols, rows)
 
 
 def test_headers_from_one_map():
@@ -212,6 +272,87 @@ def test_columns_come_from_the_rows():
 
 
 # --------------------------------------------------------------------------------------------
+# Headers: labels with units, never a raw key
+# --------------------------------------------------------------------------------------------
+
+#: a raw key outside math: an escaped underscore, or a dotted path (a letter on both sides)
+_RAW = re.compile(r"\\_|[A-Za-z]\.[A-Za-z]")
+
+
+def latex_headers(text):
+    """Every header cell of every float in ``text``: a split part's header row; a transposed
+    part's first header (the names of the label fields) and its first column (the fields)."""
+    out, marks = [], []
+    for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
+        out += [head[0]] + [b[0] for b in body] if tr else head
+    return out
+
+
+def raw_headers(headers):
+    """The headers that show a raw key (math, a symbol's subscripts, is left out)."""
+    return [h for h in headers if _RAW.search(re.sub(r"\$[^$]*\$", "", h))]
+
+
+def check_headers(reports):
+    """Every header of every table of every report in ``reports`` is a label: no escaped
+    underscore or dotted key outside math; returns how many were read."""
+    headers = [h for f in _tex_files(reports) for h in latex_headers(open(f, encoding="utf-8").read())]
+    assert headers and raw_headers(headers) == []
+    return len(headers)
+
+
+def test_raw_header_detector():
+    """The detector itself, on the raw headers of the review and on proper ones."""
+    assert raw_headers(["limits.tire\\_load\\_rms", "acc\\_wk\\_rms", "vehicle.body_mass"]) == \
+        ["limits.tire\\_load\\_rms", "acc\\_wk\\_rms", "vehicle.body_mass"]
+    assert raw_headers(["$\\ddot x_s$ RMS [m/s$^2$]", "$k_\\mathrm{body\\,rate}$", "0.08", "ratio to bound"]) == []
+
+
+def test_every_report_header_is_a_label(reports):
+    assert check_headers(reports) > 50
+
+
+def _shipped_sweep_keys():
+    keys = []
+    for path in sorted(glob.glob(os.path.join(REPO_ROOT, "studies", "*.yaml"))):
+        with open(path, encoding="utf-8") as fh:
+            keys += list(((yaml.safe_load(fh).get("sweep") or {}).get("grid") or {}))
+    return keys
+
+
+def test_every_gain_requirement_and_swept_key_header():
+    """Headers of every column the shipped studies can produce, against the registries they
+    come from: every parameter of every controller family (math mode, the family's unit),
+    every requirement cell (the unit of dobtune.tune.verify) and every key a shipped study
+    sweeps (its unit), none raw."""
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.report.tables import _LATEX_UNITS, _col, key_unit
+    from dobtune.tune.verify import REQUIREMENT_UNITS
+
+    def unit_tex(unit):
+        return f"[{_LATEX_UNITS[unit]}]" if unit else None
+
+    params = {p.name: p.unit for f in CONTROLLERS.values() for p in f.parameters or ()}
+    assert {"c_sky", "k_body_rate", "q_acc", "spring_stiffness"} <= set(params)
+    cols = gain_columns([{"_gain_keys": tuple(params)}])
+    for c in cols[:-1]:
+        head = c.latex_cell(stacked=False)
+        assert head.startswith("$") and not raw_headers([head]), head
+        assert c.unit == params[c.key] and (params[c.key] is None or head.endswith(unit_tex(params[c.key]))), head
+    for name, unit in REQUIREMENT_UNITS.items():
+        for key, u in ((name, unit), (name + "_limit", unit), (name + "_margin", None)):
+            head = [c for c in metric_columns([key]) if c.key == key][0].latex_cell(stacked=False)
+            assert not raw_headers([head]) and (u is None or head.endswith(unit_tex(u))), head
+    swept = _shipped_sweep_keys()
+    assert {"limits.travel", "limits.force", "vehicle.body_mass", "limits.tire_load_rms"} <= set(swept)
+    want = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg", "limits.tire_load_rms": "N"}
+    for k in swept:
+        c = _col(k, key_unit(k))
+        head = c.latex_cell(stacked=False)
+        assert not raw_headers([head]) and head.endswith(unit_tex(want[k])), head
+
+
+# --------------------------------------------------------------------------------------------
 # pdflatex: every .tex compiles, no overfull box, no font below 7 pt, the estimate is an upper bound
 # --------------------------------------------------------------------------------------------
 
@@ -229,6 +370,10 @@ def _pdflatex(folder, body):
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
+    check_compiles(reports, tmp_path)
+
+
+def check_compiles(reports, tmp_path):
     """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
     LaTeX's own width of each table is within its float's width, and every font in the PDF is
     a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
@@ -256,6 +401,10 @@ def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_width_estimate_is_an_upper_bound_of_latex(reports, tmp_path):
+    check_estimates(reports, tmp_path)
+
+
+def check_estimates(reports, tmp_path):
     """Every cell of every report table, measured by pdflatex at its font size: the estimate is
     at least LaTeX's width and at most 40% (+3 pt) above it."""
     cells = set()
@@ -301,6 +450,12 @@ def _report_tables(reports):
 
 
 def test_csv_loads_plainly_into_the_json_rows(reports):
+    assert check_csv(reports) >= 6
+
+
+def check_csv(reports):
+    """Every CSV of ``reports`` read by csv.reader (and pandas) holds its JSON table's rows;
+    returns how many tables were read."""
     manifest_keys = ("study", "study_hash", "dobtune", "casadi", "git_commit")
     n = 0
     for d, name, doc in _report_tables(reports):
@@ -327,7 +482,7 @@ def test_csv_loads_plainly_into_the_json_rows(reports):
             frame = pandas.read_csv(path)
             assert list(frame.columns) == header and len(frame) == len(doc["rows"])
         n += 1
-    assert n >= 6
+    return n
 
 
 def _close(text, value, digits):
@@ -350,11 +505,14 @@ def _latex_grid(path, keys):
     offset = {}
     marks = []
     for (env, font, spec, head, body), tr in zip(floats(open(path, encoding="utf-8").read(), marks), marks):
-        if tr:  # transposed: columns are rows
-            start = offset.get("t", 0)
+        if tr:  # transposed: columns are rows (the parts of one group of designs share a header)
+            key = ("t",) + tuple(head)
+            if key not in offset:
+                offset[key] = offset.get("t", 0)
+                offset["t"] = offset[key] + len(head) - 1
+            start = offset[key]
             for j in range(1, len(head)):
                 grid.setdefault(start + j - 1, {}).update({b[0]: b[j] for b in body}, _design=head[j])
-            offset["t"] = start + len(head) - 1
         else:
             key = tuple(head)
             start = offset.get(key, 0)
@@ -365,9 +523,14 @@ def _latex_grid(path, keys):
 
 
 def test_same_rows_in_every_format(reports):
+    check_same_rows(reports)
+
+
+def check_same_rows(reports):
     """JSON (full precision) is the reference: Markdown and LaTeX show the same rows in the same
     order, the same columns and the same numbers to 4 significant digits; hidden metrics say
-    the status."""
+    the status; a keyed LaTeX cell (L1, ...) is in the legend under its table with the JSON's
+    text."""
     from dobtune.report import latex_escape
 
     for d, name, doc in _report_tables(reports):
@@ -375,6 +538,8 @@ def test_same_rows_in_every_format(reports):
         header, md_rows = _md_table(os.path.join(d, "report", f"{name}.md"))
         assert len(header) == len(cols) and len(md_rows) == len(doc["rows"])
         grid = _latex_grid(os.path.join(d, "report", f"{name}.tex"), cols)
+        with open(os.path.join(d, "report", f"{name}.tex"), encoding="utf-8") as fh:
+            tex_text = fh.read()
         assert sorted(grid) == list(range(len(doc["rows"])))
         for k, want in enumerate(doc["rows"]):
             for j, key in enumerate(cols):
@@ -385,7 +550,7 @@ def test_same_rows_in_every_format(reports):
                     assert md == "-" or md.startswith(want["status"]), (name, key, md)
                 elif isinstance(v, str):
                     assert md.startswith(v.replace("|", "\\|")), (name, key, md, v)
-            tex = grid[k]
+            tex = {key: unbreak(c) for key, c in grid[k].items()}
             if "_design" not in tex:
                 assert len(tex) == len(cols), (name, k, list(tex))
             assert any(latex_escape(want["controller"]) in c for c in tex.values())
@@ -395,6 +560,10 @@ def test_same_rows_in_every_format(reports):
             for v in (want[c] for c in cols):
                 if isinstance(v, float) and v != 0:
                     assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
+            keyed = [c for c in cells if re.fullmatch(r"L\d+", c)]
+            assert len(keyed) == (1 if want.get("limits") else 0), (name, k, keyed)
+            for c in keyed:  # the legend under the table gives the JSON's text
+                assert f"\n{c}: {latex_escape(want['limits'])}\\par" in tex_text, (name, c, want["limits"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -548,20 +717,37 @@ def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
 
 @pytest.mark.slow
 def test_every_shipped_study_report_fits_loads_and_compiles(tmp_path):
-    """sweep_limits, sweep_vehicle and robust_iso_roads (1 start of 1-5 iterations, 1 s horizons):
-    every tabular fits by the width rule, every CSV loads into its JSON rows, the formats agree,
-    and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
+    """Every shipped study but the paper's (in the default suite), at 1 start of 1 iteration and
+    1 s horizons (the benchmark's also at a 10 ms grid, its bump early and its road of 10
+    sinusoids): every tabular fits by the width rule with no one-design part, every header is
+    a label, every CSV loads into its JSON rows, the formats agree, every design is named alike
+    in every table, and (pdflatex installed) every .tex compiles without an overfull box or a
+    font below 7 pt."""
+    from test_benchmark_report import check_design_names
+
     out = {}
-    for name in ("sweep_limits", "sweep_vehicle", "robust_iso_roads"):
+    names = sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(REPO_ROOT, "studies", "*.yaml")))
+    assert {"benchmark", "sweep_limits", "sweep_vehicle", "robust_iso_roads"} <= set(names)
+    for name in names:
+        if name == "paper_reproduction":
+            continue
         path = os.path.join(REPO_ROOT, "studies", f"{name}.yaml")
         with open(path, encoding="utf-8") as fh:
             raw = yaml.safe_load(fh)
-        horizons = [(f"scenarios.{sc['name']}.t_end", 1.0) for sc in raw.get("scenarios") or [{"name": "bump"}]]
+        scen = raw.get("scenarios") or [{"name": "bump"}]
+        horizons = [(f"scenarios.{sc['name']}.t_end", 1.0) for sc in scen]
+        if name == "benchmark":
+            horizons += [(f"scenarios.{sc['name']}.dt", 0.01) for sc in scen]
+            horizons += [("scenarios.bump.road.start", 0.1), ("scenarios.iso-C.road.components", 10)]
         out[name] = _run(path, tmp_path / "results", [("solver.starts", 0), ("solver.max_iter", 1)] + horizons)
     assert os.path.exists(os.path.join(out["robust_iso_roads"], "report", "robust.tex"))
-    test_every_report_tabular_fits_its_width(out)
-    test_csv_loads_plainly_into_the_json_rows(out)
-    test_same_rows_in_every_format(out)
+    assert {"bound.tex", "stationary.tex", "robust.tex"} <= set(os.listdir(os.path.join(out["benchmark"], "report")))
+    check_fits(out)
+    check_headers(out)
+    assert check_csv(out) >= 15
+    check_same_rows(out)
+    for folder in out.values():
+        check_design_names(folder)
     if PDFLATEX is not None:
         (tmp_path / "tex").mkdir()
-        test_report_tables_compile_without_overfull_boxes(out, tmp_path / "tex")
+        check_compiles(out, tmp_path / "tex")

@@ -10,6 +10,7 @@ fonts, and rounded up by :data:`SAFETY`.
 """
 from __future__ import annotations
 
+import functools
 import re
 from dataclasses import dataclass, field
 
@@ -131,6 +132,7 @@ def _width10(text, pt, math=False):
     return w
 
 
+@functools.lru_cache(maxsize=65536)  # layouts measure the same cells and notes many times
 def text_width(tex, font="normalsize"):
     """Estimated width in pt of the LaTeX cell ``tex`` at table font ``font`` (the widest line of
     a ``\\shortstack``), rounded up by :data:`SAFETY`."""
@@ -148,6 +150,51 @@ def stack(*lines):
     if len(lines) <= 1:
         return lines[0] if lines else ""
     return "\\shortstack{" + "\\\\\\relax ".join(lines) + "}"  # \\relax: '[' after it is no option
+
+
+def _words(line):
+    """The words of a LaTeX line: split at spaces outside math and braces."""
+    out, cur, math, depth, i = [], "", False, 0, 0
+    while i < len(line):
+        ch = line[i]
+        if ch == "\\":
+            cur += line[i:i + 2]
+            i += 2
+            continue
+        math ^= ch == "$"
+        depth += (ch == "{") - (ch == "}")
+        if ch == " " and not math and depth == 0:
+            out += [cur] if cur else []
+            cur = ""
+        else:
+            cur += ch
+        i += 1
+    return out + ([cur] if cur else [])
+
+
+def wrap(lines, target, font="normalsize"):
+    """``lines`` of a header wrapped at spaces to lines of at most ``target`` pt where the words
+    allow (a longer word keeps a line of its own); the given breaks stay."""
+    out = []
+    for line in lines:
+        cur = ""
+        for w in _words(line):
+            joined = f"{cur} {w}" if cur else w
+            if cur and text_width(joined, font) > target:
+                out.append(cur)
+                joined = w
+            cur = joined
+        out.append(cur)
+    return [x for x in out if x]
+
+
+def wrap_to(lines, cells, font="normalsize", most=4):
+    """A header's ``lines`` wrapped (:func:`wrap`) to its column's ``cells`` width (pt), widened
+    (if need be) until it takes at most ``most`` lines or as many as it is given."""
+    target, longest = cells, text_width(" ".join(lines), font)
+    while len(wrap(lines, target, font)) > max(most, len(lines)) and target < longest:
+        target += 4.0
+    return wrap(lines, target, font)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,45 +224,80 @@ class Grid:
     numeric: list
     labels: list
     transposed: bool = False
-    #: pt of table notes each body row brings (split layout), or each column (transposed)
-    notes_pt: list = None
-    col_notes_pt: list = None
+    #: per body row, the (escaped) texts of its notes (split layout), or per column (transposed)
+    notes: list = None
+    col_notes: list = None
+    #: the column whose cells carry the notes' markers (None: any)
+    notes_col: int = None
+    #: the texts below every float of the table (the legend of keyed cells)
+    foot: list = field(default_factory=list)
 
 
-def _pack(widths, fixed, limit, heights=None, hfixed=0.0):
-    """Greedy groups of column indices (in order) whose widths plus ``fixed`` fit ``limit``
-    (and whose ``heights`` plus ``hfixed`` fit the height of a float's rows, when given); a
-    column too wide on its own gets a group of its own."""
-    groups, cur, used, tall = [], [], fixed, hfixed
-    for k, w in widths:
-        h = heights[k] if heights else 0.0
-        if cur and (used + w > limit or tall + h > _ROWS_HEIGHT):
+def _greedy(sizes, cap, fits=None):
+    """Contiguous groups of ``sizes`` (in order) each summing to at most ``cap`` (and passing
+    ``fits(group)``, when given); an item too large on its own gets a group of its own."""
+    groups, cur, used = [], [], 0.0
+    for k, w in enumerate(sizes):
+        if cur and (used + w > cap or (fits is not None and not fits(cur + [k]))):
             groups.append(cur)
-            cur, used, tall = [], fixed, hfixed
+            cur, used = [], 0.0
         cur.append(k)
         used += w
-        tall += h
-    if cur:
-        groups.append(cur)
-    return groups
+    return groups + [cur] if cur else groups
 
 
-def _chunks(rows, font, notes_pt=None):
-    """Runs of rows whose height (and that of the notes they bring) fits one float."""
-    out, cur, tall = [], [], 0.0
-    for i, r in enumerate(rows):
-        h = _ROW_PT[font] + (notes_pt[i] if notes_pt else 0.0)
-        if cur and tall + h > _ROWS_HEIGHT:
-            out.append(cur)
-            cur, tall = [], 0.0
-        cur.append(r)
-        tall += h
-    return out + [cur] if cur or not out else out
+def _balanced(sizes, cap, fits=None):
+    """As few groups as :func:`_greedy` packs into ``cap``, as even as possible: the smallest
+    cap that still gives that many (so no last group of one item beside full ones)."""
+    if not sizes:
+        return []
+    n = len(_greedy(sizes, cap, fits))
+    lo, hi = max(max(sizes), sum(sizes) / n), cap
+    if lo >= hi:
+        return _greedy(sizes, cap, fits)
+    for _ in range(24):  # to a few millionths of the cap
+        mid = 0.5 * (lo + hi)
+        if len(_greedy(sizes, mid, fits)) <= n:
+            hi = mid
+        else:
+            lo = mid
+    return _greedy(sizes, hi, fits)
 
 
-def notes_height(texts, font="normalsize"):
-    """pt that notes of these (escaped) texts take below a table, lines of a column's width."""
-    lines = sum(-(-text_width(t, font) // (WIDTHS["column"] - 10.0)) for t in texts)
+def _distinct(lists, group):
+    """The distinct texts of ``lists`` at the indices of ``group``, in order."""
+    return list(dict.fromkeys(t for i in group for t in lists[i]))
+
+
+def _pack(widths, fixed, limit, notes=None, hfixed=0.0, font="normalsize", width=WIDTHS["column"]):
+    """Groups of column indices (in order, as even as possible) whose widths plus ``fixed``
+    fit ``limit`` (and, given ``notes`` per column, whose distinct notes below ``hfixed`` pt of
+    rows fit the height of a float's rows); a column too wide on its own gets a group of its
+    own."""
+    keys = [k for k, _ in widths]
+    fits = None
+    if notes:
+        def fits(group):
+            return hfixed + notes_height(_distinct(notes, [keys[i] for i in group]), font, width) <= _ROWS_HEIGHT
+    groups = _balanced([w for _, w in widths], limit - fixed, fits)
+    return [[keys[i] for i in g] for g in groups]
+
+
+def _chunks(rows, font, notes=None, foot_pt=0.0, width=WIDTHS["column"]):
+    """Runs of rows (as even as possible) whose height, that of their distinct notes
+    (``notes``: the texts of each row's notes) and ``foot_pt`` below the table fit one float."""
+    row = _ROW_PT[font]
+    fits = None
+    if notes:
+        def fits(group):
+            return foot_pt + row * len(group) + notes_height(_distinct(notes, group), font, width) <= _ROWS_HEIGHT
+    groups = _balanced([row] * len(rows), max(_ROWS_HEIGHT - foot_pt, row), fits)
+    return [[rows[i] for i in g] for g in groups] or [[]]
+
+
+def notes_height(texts, font="normalsize", width=WIDTHS["column"]):
+    """pt that notes of these (escaped) texts take below a table ``width`` pt wide."""
+    lines = sum(-(-text_width(t, font) // (width - 10.0)) for t in texts)
     return lines * _ROW_PT[font]
 
 
@@ -227,35 +309,66 @@ def split_layout(grid, limit, font):
     labels = [k for k in cols if k in grid.labels]
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
-    heights, hfixed = None, 0.0
-    if grid.col_notes_pt:  # transposed: a design's notes go with its column
-        heights, hfixed = grid.col_notes_pt, len(grid.body) * _ROW_PT[font]
-    groups = _pack(others, fixed, limit, heights, hfixed) if others else [[]]
+    foot = notes_height(grid.foot, font, limit)
+    chunks = _chunks(grid.body, font, grid.notes, foot, limit)
+    bare = _chunks(grid.body, font, None, foot, limit) if grid.notes_col is not None else chunks
+    hfixed = 0.0
+    if grid.col_notes:  # transposed: a design's notes go with its column, below its fields
+        hfixed = foot + max(len(c) for c in chunks) * _ROW_PT[font]
+    groups = _pack(others, fixed, limit, grid.col_notes, hfixed, font, limit) if others else [[]]
     parts = []
     for g in groups:
         ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
-        for rows in _chunks(grid.body, font, grid.notes_pt):
+        # the notes go below the parts that show the column whose cells carry their markers
+        for rows in (bare if grid.notes_col is not None and grid.notes_col not in ks else chunks):
             parts.append(Part("".join("r" if grid.numeric[k] else "l" for k in ks),
                               [grid.head[k] for k in ks], [[r[k] for k in ks] for r in rows],
                               sum(wid[k] for k in ks), [wid[k] for k in ks], grid.transposed))
     return parts
 
 
-def transpose(grid, heads_inline):
+#: the narrowest a transposed design's column is made by breaking its name (pt)
+_NARROWEST = 30.0
+
+
+def hyphen_lines(cell, target, font="normalsize"):
+    """A plain-text cell as lines broken after its hyphens (``skyhook-`` / ``groundhook``), each
+    at most ``target`` pt where the parts allow; math or commands stay on one line."""
+    if "$" in cell or "\\" in cell or "-" not in cell.strip("-"):
+        return [cell]
+    pieces = [p + "-" for p in cell.split("-")[:-1]] + [cell.split("-")[-1]]
+    lines = [""]
+    for p in pieces:
+        if lines[-1] and text_width(lines[-1] + p, font) > target:
+            lines.append("")
+        lines[-1] += p
+    return lines
+
+
+def transpose(grid, heads_inline, font="normalsize", hyphens=False):
     """The grid with designs as columns: the first column names the field (``heads_inline``: the
     one-line header of each non-label column), each design's column is headed by its label
-    cells stacked."""
+    cells stacked (``hyphens``: broken after their hyphens where wider than its values)."""
     fields = [k for k in range(len(grid.head)) if k not in grid.labels]
-    head = [stack(*[heads_inline[k] for k in grid.labels])] + [stack(*[r[k] for k in grid.labels])
-                                                                for r in grid.body]
+
+    def lines(r, k):
+        if not hyphens:
+            return [r[k]]
+        return hyphen_lines(r[k], max([text_width(r[j], font) for j in fields] + [_NARROWEST]), font)
+
+    head = [stack(*[heads_inline[k] for k in grid.labels])] + [
+        stack(*[line for k in grid.labels for line in lines(r, k)]) for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
-                col_notes_pt=[0.0] + list(grid.notes_pt or [0.0] * len(grid.body)))
+                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot)
 
 
 def transposed_layout(grid, heads_inline, limit, font):
-    """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups)."""
-    return split_layout(transpose(grid, heads_inline), limit, font)
+    """Parts of the transposed grid at most ``limit`` pt wide (designs split into groups); the
+    designs' names are broken after their hyphens only where that saves parts."""
+    whole = split_layout(transpose(grid, heads_inline, font), limit, font)
+    broken = split_layout(transpose(grid, heads_inline, font, hyphens=True), limit, font)
+    return broken if len(broken) < len(whole) else whole
 
 
 def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normalsize"):
@@ -269,7 +382,15 @@ def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normals
             cands.append(split_layout(grid, limit, font))
         if layout in ("auto", "transpose") and grid.labels:
             cands.append(transposed_layout(grid, heads_inline, limit, font))
-        return min(cands, key=len)  # ties: the first, the split (conventional) layout
+        # no part with a single design while another layout has none; then the fewest parts
+        # (ties: the first, the split (conventional) layout)
+        return min(cands, key=lambda parts: (lonely(parts), len(parts)))
+
+    def lonely(parts):
+        """Whether a part shows one design of several (a row, or a transposed column)."""
+        if len(grid.body) < 2:
+            return False
+        return any((len(p.head) - 1 if p.transposed else len(p.body)) < 2 for p in parts)
 
     if width in ("auto", "column"):
         parts = fit(WIDTHS["column"])
@@ -283,10 +404,11 @@ def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normals
 # booktabs text
 # ---------------------------------------------------------------------------------------------
 
-def render(parts, env, caption, label, notes, font="normalsize", title="Table"):
+def render(parts, env, caption, label, notes, font="normalsize", title="Table", legend=()):
     """The booktabs text of ``parts`` (one float each): the caption and label on the first, a
-    short caption ``(continued, part k of n)`` on the others; each part ends with the notes
-    whose marker it shows. ``notes``: {text: number}, ``text`` already escaped."""
+    short caption ``(continued, part k of n)`` on the others; each part ends with the legend
+    of the keys it shows, then the notes whose marker it shows. ``notes``: {text: number},
+    ``text`` already escaped; ``legend``: [(key, text)] of keyed cells, LaTeX."""
     out = []
     n = len(parts)
     for k, p in enumerate(parts, 1):
@@ -301,9 +423,12 @@ def render(parts, env, caption, label, notes, font="normalsize", title="Table"):
         lines += [" & ".join(r) + " \\\\" for r in p.body]
         lines += ["\\bottomrule", "\\end{tabular}"]
         text = "\n".join(p.head + [c for r in p.body for c in r])
+        cells = set(p.head) | {c for r in p.body for c in r}
+        keys = [(k, t) for k, t in legend if k in cells]
         shown = [(t, m) for t, m in notes.items() if f"\\textsuperscript{{{m}}}" in text]
-        if shown:
+        if keys or shown:
             lines += ["\\par\\smallskip\\raggedright"]
+            lines += [f"{k}: {t}\\par" for k, t in keys]
             lines += [f"\\textsuperscript{{{m}}}~{t}\\par" for t, m in shown]
         lines.append(f"\\end{{{env}}}")
         out.append("\n".join(lines))
