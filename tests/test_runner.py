@@ -633,3 +633,26 @@ def test_progress_line_per_finished_start_inside_tuned_points(tmp_path, capsys, 
                  and abs(p[2] - s["seconds"]) <= 0.051]
         assert match, (s, printed)
     assert seen == [2]
+
+
+def test_comfort_weighting_gives_a_tuned_point_its_wk_rms(tmp_path):
+    """A study's comfort_weighting reports acc_wk_rms for tuned points too, not only for fixed
+    ones (the benchmark's tuned rows showed none): the tuned passive car's value equals the Wk
+    RMS of the same spring and damper simulated as a fixed design with the Wk filter (1e-6)."""
+    f = _write(tmp_path / "wk.yaml", """name: wk
+comfort_weighting: true
+scenarios: [{name: bump, t_end: 1.0}]
+controllers:
+  - {name: passive-tuned, type: passive, tune: {}}
+solver: {starts: 0, max_iter: 15}
+""")
+    man = run_study(load_study(f), str(tmp_path / "out"), progress=False)
+    (entry,) = man["points"]
+    with open(os.path.join(man["dir"], entry["file"]), encoding="utf-8") as fh:
+        res = json.load(fh)["result"]
+    gains = {k: v for k, v in res["gains"].items() if v is not None}  # beside the null c, lambda, epsilon
+    from dobtune.model.design import CONTROLLERS
+    fam = CONTROLLERS["passive"]
+    ev = evaluate("passive", fam.gains_from_mapping(gains), options=SimOptions(t_end=1.0), weighting="wk")
+    assert res["metrics"]["acc_wk_rms"] == pytest.approx(ev.metrics["acc_wk_rms"], rel=1e-6)
+    assert res["metrics"]["acc_rms"] == pytest.approx(ev.metrics["acc_rms"], rel=1e-6)

@@ -112,7 +112,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
     settings = replace(objects["settings"], jobs=tune_jobs)
     if impl is not None:
         return _tune_implemented(spec, objects, controller, pb, settings, progress)
-    res = tune(pb, settings, progress=progress,
+    res = tune(pb, settings, progress=progress, weighting=objects.get("weighting"),
                extra_starts=[objects.get("initial")] if objects.get("initial") else None)
     tr = res.evaluation.assessment.trajectory if res.evaluation and res.evaluation.realizable else None
     robust = bool(objects.get("evaluate_on"))

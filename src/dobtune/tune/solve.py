@@ -34,7 +34,7 @@ def _solve_in_worker(problem, settings, theta0, index, deadline=None, nlp_factor
 
 
 def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_factory=TuningNLP,
-         conclude=_conclude):
+         conclude=_conclude, weighting=None):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
 
     Parameters
@@ -52,6 +52,10 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_f
     conclude : callable, optional
         ``conclude(nlp, start_results, seconds)`` verifies the best start (default the
         CVODES verification, returning a :class:`TuningResult`).
+    weighting : {None, 'wk'}, optional
+        The verification also runs the ISO 2631-1 Wk filter, so the tuned design's metrics
+        include ``acc_wk_rms`` (a study's ``comfort_weighting``) even when the objective does
+        not use it (it always runs when the objective does).
 
     Returns
     -------
@@ -103,9 +107,9 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_f
     if not ran:  # every worker found the budget spent: run the first start (stopped at once)
         ran = [nlp.solve(starts[0], deadline)]
         ran[0].index = 0
-    res = conclude(nlp, ran, time.perf_counter() - t0)
     if conclude is not _conclude:
-        return res
+        return conclude(nlp, ran, time.perf_counter() - t0)
+    res = _conclude(nlp, ran, time.perf_counter() - t0, weighting=weighting)
     res.starts_skipped = n - len(ran)
     if res.starts_skipped:
         res.message += (f" The time budget of {settings.max_seconds:g} s was spent: "

@@ -201,13 +201,15 @@ def best_start(results):
     return best, feasible
 
 
-def _conclude(nlp, results, seconds):
+def _conclude(nlp, results, seconds, *, weighting=None):
+    """The best start verified by CVODES (``weighting`` 'wk': with the Wk filter, whether or not
+    the objective uses it) as a :class:`TuningResult`."""
     pb, st = nlp.problem, nlp.settings
     best, feasible = best_start(results)
     gains = pb.family.gains_from_vector(best.gains)
     scen = pb.scenario_list()
     multi = len(scen) > 1
-    evs = evaluate_scenarios(pb, gains, weighting=nlp.weighting)
+    evs = evaluate_scenarios(pb, gains, weighting=nlp.weighting or weighting)
     ev = evs[0]
     thm = ev.theorem_conditions
 
