@@ -1,22 +1,30 @@
-# Benchmark (issue 11): the proposed law against what practitioners use, every family tuned under
-# the same limits on the paper's bump and on an ISO 8608 class C road at 20 m/s, without and with
-# a dynamic tire-load RMS limit of 500 N (about the passive car's 390 N on the bump and below its
-# 870 N on this road sample), beside the physical limit (analysis.bound: the least
-# body-acceleration RMS any force history achieves within the same limits knowing the road; on
-# the random road that of its seeded realisation). dobc-bump is tuned on the bump only and
-# evaluated on both roads (the robust table): the bump-tuned law on a random road. The report's
-# stationary table gives every design's exact RMS values on the class C road's PSD, and the
+# Benchmark (issue 11): the proposed law against what practitioners use. Every family is tuned
+# under the same limits on the paper's bump and on an ISO 8608 class C road at 20 m/s: the travel
+# and force limits, tire contact (the tire never lifts off) and a closed-loop decay rate of
+# 3 1/s (every pole's real part <= -3 1/s: the loop settles, which excludes the degenerate
+# designs that cancel the suspension force and leave the wheel undamped on the tire, or hold
+# the body with a pole near the origin). The sweep adds a dynamic tire-load RMS limit: 400 N is
+# about the passive car's 386 N on the bump ("road holding no worse than passive" there; no
+# feedback design meets it on the random road, where the passive car has about 950 N), 900 N
+# about the passive car's on the class C sample. Beside them the physical limit (analysis.bound:
+# the least body-acceleration RMS any force history achieves within the same travel, force,
+# tire-contact and tire-load limits knowing the road in advance; it has no decay rate, so it
+# is a lower bound of every row; on the random road the bound of its seeded realisation).
+# dobc-bump is tuned on the bump only and evaluated on both roads (the robust table): the
+# bump-tuned law on a random road. The report's stationary table gives every design's exact
+# RMS values on the class C road's PSD (the full ISO band, 0.011-2.83 cycles/m), and the
 # response_<scenario> figures its transmissibility (log-log, passive beside, wheel hop marked).
 # The random road is tuned on its simulated sample: a stationary objective (limits.stationary)
 # needs iso8608 roads on every scenario, so it would be a study of its own.
 # Kept short to run in minutes on 2 cores: 2 s horizons (one for both, since dobc-bump is
-# evaluated on both), a 5 ms grid, a road of 30 sinusoids up to 1.2 cycles/m (24 Hz at 20 m/s),
-# the default start and one space-filling start per tuning.
+# evaluated on both), a 5 ms grid, a road of 30 sinusoids, the default start and one
+# space-filling start per tuning, 100 IPOPT iterations each.
 name: benchmark
 description: >
   Every controller family tuned under the same travel and force limits, without and with a
   tire-load RMS limit, on the bump and on an ISO 8608 class C road at 20 m/s, beside the physical
-  limit, in stationary RMS on the random road and in the frequency domain.
+  limit, in stationary RMS on the random road and in the frequency domain; tire contact and a
+  3 1/s decay rate required of every tuned design.
 vehicle: configs/vehicles/paper.yaml
 scenarios:
   - name: bump
@@ -24,7 +32,7 @@ scenarios:
     t_end: 2.0
     dt: 0.005
   - name: iso-C
-    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30, n_max: 1.2}
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30}
     t_end: 2.0
     dt: 0.005
 controllers:
@@ -42,11 +50,11 @@ controllers:
     tune: {aggregate: mean, scenarios: [bump]}
 objective: {acc_rms: 1.0}
 comfort_weighting: true
-limits: {travel: 0.08, force: 2500}
-solver: {starts: 1, seed: 0, max_iter: 40, reltol: 1.0e-6, abstol: 1.0e-8}
+limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 3.0}
+solver: {starts: 1, seed: 0, max_iter: 100, reltol: 1.0e-6, abstol: 1.0e-8}
 sweep:
   grid:
-    limits.tire_load_rms: [null, 500.0]
+    limits.tire_load_rms: [null, 400.0, 900.0]
 analysis:
   bound: true
   bound_random_roads: true
