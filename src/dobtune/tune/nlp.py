@@ -37,7 +37,8 @@ from dobtune.tune.starts import project
 #: feasibility tolerance cannot put the re-simulated peak above the limit
 BACKOFF = 1e-3
 #: the decay-rate rows measure the poles in units of this fraction of sigma (the Lienard-Chipart
-#: conditions do not depend on it; 1e-3 measured worse: rows too large, IPOPT ran out of iterations)
+#: conditions do not depend on it; 1e-3 measured worse: rows too large, IPOPT ran out of iterations;
+#: relative rows (DECAY_RELATIVE) depend on it only through the floor of their denominator)
 DECAY_SCALE = 1e-2
 #: the decay-rate rows require poles left of -(1 + DECAY_MARGIN) sigma: at the usual optimum several
 #: poles meet at the shift, where a row's tolerance moves them by about its k-th root (k poles):
@@ -45,6 +46,9 @@ DECAY_SCALE = 1e-2
 DECAY_MARGIN = 1e-2
 #: the decay-rate formulation (dobtune.tune.requirements.DECAY_FORMS; bench/bench_decay.py compares)
 DECAY_FORM = "lienard"
+#: the decay rows relative to the unshifted loop's (dobtune.tune.requirements.decay_function;
+#: bench/bench_decay.py: without, skyhook at sigma = 3 and dobc at 50 kept their starts)
+DECAY_RELATIVE = True
 #: objective terms and the quadrature each one is the RMS of
 RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
                   "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
@@ -277,7 +281,7 @@ class TuningNLP:
         if lim.decay_rate is not None:
             # the shift is tightened by DECAY_MARGIN so the verified poles are left of -sigma
             f = decay_function(loop, lim.decay_rate * (1 + DECAY_MARGIN), DECAY_SCALE * lim.decay_rate,
-                               form=DECAY_FORM)
+                               form=DECAY_FORM, relative=DECAY_RELATIVE)
             self._add("decay_rate" + tag, f(theta, car), 0.0, math.inf)
         if lim.rest_at_end is not None:
             v = scenario.vehicle

@@ -8,10 +8,10 @@ Imports the base, model and sim layers.
   Lienard-Chipart conditions on det(sI - (A + sigma I)), A the Jacobian of the loop's right-hand
   side: every coefficient and the Hurwitz determinants Delta_{n-1}, Delta_{n-3}, ... positive
   (A + sigma I is Hurwitz). The characteristic polynomial comes from sums of principal minors,
-  both in CasADi, so the rows are exact polynomials in the entries of A. Their range
-  is wide for stiff designs: the rows are asinh(value), which keeps the sign and compresses the
-  range (asinh(x) ~ sign(x) log(2|x|)). Checked afterwards with numpy eigenvalues
-  (:func:`decay_rate`).
+  both in CasADi, so the rows are exact polynomials in the entries of A. In the NLP each row is
+  divided by the same row of the unshifted A (a ratio of about (distance of the slowest pole
+  from -sigma) / sigma near the boundary, see :func:`decay_function`), then compressed by asinh,
+  which keeps the sign. Checked afterwards with numpy eigenvalues (:func:`decay_rate`).
 - rest at the end: :func:`end_components` at T against the passive car's peaks.
 - tire-load RMS and tire contact are signals of the loop (tire_load) and their limits rows of
   the NLP (dobtune.tune.nlp).
@@ -89,10 +89,28 @@ def hurwitz_rows(a):
 DECAY_FORMS = ("lienard", "routh")
 
 
-def decay_function(loop, sigma, scale=None, form="lienard"):
+def _decay_rows(A, shift, scale, form):
+    """The Lienard-Chipart rows (or the Routh column without its leading 1) of det(zI - (A + shift I)/scale)."""
+    a = characteristic_polynomial((A + shift * ca.SX.eye(A.shape[0])) / scale)
+    return ca.vertcat(*(hurwitz_rows(a) if form == "lienard" else routh_column(a)[1:]))
+
+
+def decay_function(loop, sigma, scale=None, form="lienard", relative=False):
     """CasADi Function (gains[n_gains], car[5]) -> rows, all >= 0 when every pole of the loop has real
     part <= -sigma: asinh of the Lienard-Chipart rows (:func:`hurwitz_rows`; ``form='routh'``: the
     Routh column without its leading 1, :func:`routh_column`) of det(zI - (A + sigma I)/scale).
+
+    ``relative``: each row R(A + sigma I) divided by sqrt(R(A)^2 + 1), the same row of the unshifted
+    loop (the NLP's rows; the sign, so the conditions, unchanged). A row is a product over the
+    poles (c_n = prod(-p_i - sigma)), so for poles spread over decades (a baseline at sigma = 3
+    1/s: poles at 3 to 60 1/s) it is of order 1e10 in units of 1e-2 sigma, and asinh of it is a
+    logarithm up to a hair's breadth of the boundary: the skyhook row fell from +24 to -20
+    between c_sky = 5000 and 5500 N s/m, IPOPT's linear model of it was useless where the optimum
+    lies and the start was kept. Divided by the unshifted row, each fast pole contributes about
+    1 and a slow pole p about (-p - sigma)/(-p): near the boundary the row is about the slowest
+    pole's distance from -sigma over sigma, linear and of order one whatever the spread (the
+    "+ 1", in units of ``scale``, keeps the ratio finite where the unshifted loop is marginal).
+    bench/bench_decay.py measures both.
 
     ``scale`` (1/s, default sigma) divides the matrix; the conditions are unchanged by it. The
     optimum typically puts several poles at -sigma (backstepping: all four, whose sum is fixed
@@ -106,9 +124,10 @@ def decay_function(loop, sigma, scale=None, form="lienard"):
     scale = sigma if scale is None else scale
     n = loop.nx_loop
     A = ca.SX.sym("A", n, n)
-    a = characteristic_polynomial((A + sigma * ca.SX.eye(n)) / scale)
-    col = hurwitz_rows(a) if form == "lienard" else routh_column(a)[1:]
-    rows = ca.Function("decay_rows", [A], [ca.asinh(ca.vertcat(*col))])
+    col = _decay_rows(A, sigma, scale, form)
+    if relative:
+        col = col / ca.sqrt(_decay_rows(A, 0.0, scale, form) ** 2 + 1)
+    rows = ca.Function("decay_rows", [A], [ca.asinh(col)])
     th, car = ca.MX.sym("gains", loop.design.n_gains), ca.MX.sym("car", 5)
     return ca.Function("decay_rows", [th, car], [rows(loop_matrix_function(loop)(th, car))],
                        ["gains", "car"], ["rows"])
