@@ -196,3 +196,137 @@ def test_cli_tune_baseline_text_summary_names_its_gains():
     for k in shown:
         assert float(shown[k]) == pytest.approx(g[k], rel=1e-3)  # 4 significant digits shown
     assert "(default gains)" in text.stderr and "paper's gains" not in text.stderr
+
+
+# --- tuned under a decay rate: against brute force, numpy eigenvalues and the physical bound ---
+
+from dobtune.analysis.bound import BoundLimits, physical_bound  # noqa: E402
+from dobtune.tune import Limits, SolverSettings, TuningProblem, tune  # noqa: E402
+from dobtune.tune.nlp import DECAY_MARGIN  # noqa: E402
+
+#: a decay rate each baseline can meet but its free optimum does not (1/s): the passive car's
+#: slowest pole is 1.47 1/s, skyhook's free optimum (the largest c_sky) 0.28 1/s
+SIGMA = {"passive": 2.0, "skyhook": 3.0, "skyhook-groundhook": 3.0, "statefb": 3.0, "lqr": 3.0}
+_TUNED = {}
+
+
+def _tuned(name):
+    """The family tuned on the bump (T = 1.5 s) under SIGMA[name] and the default travel and force
+    limits, from its default start alone (cached: several tests use it)."""
+    if name not in _TUNED:
+        pb = TuningProblem(controller=name, coordinates="physical", options=SHORT,
+                           limits=Limits(decay_rate=SIGMA[name]))
+        _TUNED[name] = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=100))
+    return _TUNED[name]
+
+
+def _hand_decay(K):
+    """-max Re(eig) of the hand-written loop (numpy), 1/s."""
+    return float(-np.max(np.linalg.eigvals(_hand_matrix(CAR, np.array(K, dtype=float))).real))
+
+
+def _grid_min(name, points, to_K):
+    """The least acc RMS over the grid ``points`` (dicts of gains) that meet the tuning's
+    requirements: decay rate (hand-written loop, numpy eigenvalues) >= (1 + DECAY_MARGIN) sigma,
+    the NLP's own shift, and the travel and force peaks of the simulation within the limits."""
+    sigma = SIGMA[name] * (1 + DECAY_MARGIN)
+    best = (np.inf, None)
+    for g in points:
+        if _hand_decay(to_K(g)) < sigma:
+            continue
+        m = evaluate(name, FamilyGains(name, tuple(g.items())), options=SHORT).metrics
+        if m["susp_travel_peak"] <= 0.08 and m["force_peak"] <= 2500.0 and m["acc_rms"] < best[0]:
+            best = (m["acc_rms"], g)
+    return best
+
+
+def test_skyhook_under_decay_rate_is_the_brute_force_optimum():
+    """skyhook under sigma = 3 1/s: optimal (IPOPT converged from the default c_sky = 2000, which it
+    used to keep), at least as good as the best of 40 values of c_sky over the feasible interval
+    (found by numpy eigenvalues of the hand-written loop on 4000 values), to 1e-4 (the
+    verification's tolerance), and at that interval's upper end (acc RMS falls with c_sky there)."""
+    res = _tuned("skyhook")
+    assert res.status == "optimal", res.message
+    c = np.geomspace(1.0, 1e5, 4000)
+    sigma = SIGMA["skyhook"] * (1 + DECAY_MARGIN)
+    ok = np.array([_hand_decay([0, ci, 0, 0]) >= sigma for ci in c])
+    lo, hi = c[ok].min(), c[ok].max()
+    assert hi < 6000.0  # the requirement binds: the free optimum is far above
+    value, _ = _grid_min("skyhook", [{"c_sky": float(v)} for v in np.geomspace(lo, hi, 40)],
+                         lambda g: [0, g["c_sky"], 0, 0])
+    c_tuned = dict(res.gains.values)["c_sky"]
+    assert res.metrics["acc_rms"] <= value * (1 + 1e-4)
+    assert c_tuned == pytest.approx(hi, rel=2 * (c[1] / c[0] - 1))
+    assert _hand_decay([0, c_tuned, 0, 0]) >= SIGMA["skyhook"]
+
+
+def test_skyhook_groundhook_under_decay_rate_beats_a_grid():
+    """skyhook-groundhook under sigma = 3 1/s: optimal, and no worse than the best point of a 14 x 14
+    log grid of (c_sky, c_gnd) meeting the same requirements (1e-4)."""
+    res = _tuned("skyhook-groundhook")
+    assert res.status == "optimal", res.message
+    pts = [{"c_sky": float(a), "c_gnd": float(b)} for a in np.geomspace(300.0, 2e4, 14)
+           for b in np.geomspace(10.0, 1e4, 14)]
+    value, g = _grid_min("skyhook-groundhook", pts, lambda g: [0, g["c_sky"], 0, g["c_gnd"]])
+    assert g is not None
+    assert res.metrics["acc_rms"] <= value * (1 + 1e-4)
+
+
+def _family_K(res):
+    """The tuned design's feedback gains K on [xs, xs', xw, xw'] (u = -K x), for the hand-written loop."""
+    name = res.problem.controller
+    g = res.gains
+    d = Design(CAR, name, parametrised=True)
+    if name == "passive":
+        v = dict(g.values)
+        dk, dc = v["spring_stiffness"] - CAR.Ka, v["damping"] - CAR.Ca
+        return [dk, dc, -dk, -dc]  # u = -dk*(xs - xw) - dc*(xs' - xw')
+    K = np.asarray(d.loop_vector(g), dtype=float).ravel()
+    if name == "skyhook":
+        return [0, K[0], 0, 0]
+    if name == "skyhook-groundhook":
+        return [0, K[0], 0, K[1]]
+    return K
+
+
+@pytest.mark.parametrize("name", sorted(SIGMA))
+def test_baseline_under_decay_rate_meets_it_and_stays_above_the_physical_bound(name):
+    """Each baseline tuned on the bump under a decay rate: optimal; its decay rate from numpy
+    eigenvalues of the hand-written loop (Newton's law with its gains) >= sigma; and its acc RMS
+    >= the physical bound (analysis/bound.py: the least acc RMS of any force history knowing the road)
+    under the design's own limits: its suspension travel peak, force peak and tire-load RMS (the
+    design is one such force history). The bound is a QP on 5 ms knots; the tolerance is its
+    change from dt to dt/2 (its discretisation error) plus 1e-6."""
+    res = _tuned(name)
+    assert res.status == "optimal", res.message
+    assert _hand_decay(_family_K(res)) >= SIGMA[name]
+    m = res.metrics
+    out, _ = physical_bound(limits=BoundLimits(travel=m["susp_travel_peak"], force=max(m["force_peak"], 1.0),
+                                               tire_load_rms=m["tire_load_rms"]), t_end=SHORT.t_end, dt=5e-3)
+    tol = abs(out["acc_rms"] - out["acc_rms_half_dt"]) + 1e-6 * out["acc_rms"]
+    assert m["acc_rms"] >= min(out["acc_rms"], out["acc_rms_half_dt"]) - tol, (m, out)
+
+
+def test_default_lqr_weights_are_brysons_rule():
+    """The default LQR gain equals scipy's CARE for Bryson's cost written from the rule itself:
+    (acc / 1 m/s^2)^2 + (travel / 0.08 m)^2 + (Kt*xw / static load)^2 + (u / 2500 N)^2, with acc and
+    its u from Newton's law (the hand-written loop), to 1e-8."""
+    A = _hand_matrix(CAR, np.zeros(4))
+    B = np.array([[0], [1 / CAR.Mb], [0], [-1 / CAR.Mus]])
+    C = np.vstack([A[1:2], [[1.0, 0, -1.0, 0]], [[0, 0, CAR.Kt, 0]]])
+    D = np.vstack([B[1:2], [[0.0]], [[0.0]]])
+    W = np.diag([1 / 1.0 ** 2, 1 / 0.08 ** 2, 1 / CAR.static_load ** 2])
+    Q, N, R = C.T @ W @ C, C.T @ W @ D, D.T @ W @ D + 1 / 2500.0 ** 2
+    P = sl.solve_continuous_are(A, B, Q, R, s=N)
+    K = np.linalg.solve(R, B.T @ P + N.T).ravel()
+    got = Design(CAR, "lqr").loop_vector(None)  # the family's defaults
+    assert np.allclose(got, K, rtol=1e-8, atol=1e-8 * np.max(np.abs(K)))
+
+
+def test_default_lqr_beats_passive_within_the_limits():
+    """The default LQR on the paper's bump (T = 3 s): lower acc RMS than the passive car, suspension
+    travel within 0.08 m and force within 2500 N (the unit weights gave 2.80 m/s^2 against 0.912 and
+    3.5 kN)."""
+    lqr, passive = evaluate("lqr").metrics, evaluate("passive").metrics
+    assert lqr["acc_rms"] < 0.5 * passive["acc_rms"]
+    assert lqr["susp_travel_peak"] <= 0.08 and lqr["force_peak"] <= 2500.0

@@ -23,6 +23,13 @@ import numpy as np
 #: reference scales of the LQR cost: body acceleration by g, travel by 1 cm, tire load and force
 #: by the static load (Mb+Mus)*g
 LQR_TRAVEL_SCALE = 0.01
+#: Bryson's rule for the default LQR weights: each output weighted by 1/(its largest acceptable
+#: value)^2. Body acceleration 1 m/s^2 (ISO 2631-1, Annex C: 0.5 to 1 m/s^2 "fairly
+#: uncomfortable"), suspension travel and force the tuning's default limits (0.08 m, 2500 N), tire
+#: deflection force the static load (beyond it the wheel leaves the road); see bryson_weights
+BRYSON_ACC = 1.0
+BRYSON_TRAVEL = 0.08
+BRYSON_FORCE = 2500.0
 #: Kleinman (Newton) iterations of the Riccati solution from K = 0 before the implicit polish
 LQR_ITERATIONS = 40
 
@@ -79,6 +86,22 @@ def lqr_problem(vehicle):
     travel = np.array([[1.0, 0.0, -1.0, 0.0]]) / LQR_TRAVEL_SCALE
     tire = np.array([[0.0, 0.0, Kt, 0.0]]) / f0
     return A, B, C_acc, D_acc, travel, tire, 1.0 / f0 ** 2
+
+
+def bryson_weights(vehicle):
+    """[q_acc, q_travel, q_tire] of Bryson's rule: the cost (acc/BRYSON_ACC)^2 +
+    (travel/BRYSON_TRAVEL)^2 + (Kt*xw/F0)^2 + (u/BRYSON_FORCE)^2 in the units of
+    :func:`lqr_problem` (whose force weight is (u/F0)^2: the whole cost times (BRYSON_FORCE/F0)^2,
+    which leaves the Riccati gain unchanged).
+
+    Measured on the paper's car and bump (T = 3 s): acc RMS 0.204 m/s^2 against the passive car's
+    0.912, travel 5.6 cm, force peak 1.26 kN; the former unit weights gave 2.80 m/s^2 and 3.5 kN
+    (acceleration weighted by 1/g^2 against travel by 1/(1 cm)^2: a travel regulator).
+    """
+    f0 = vehicle.static_load
+    g = f0 / (vehicle.Mb + vehicle.Mus)
+    k = (BRYSON_FORCE / f0) ** 2
+    return [k * (g / BRYSON_ACC) ** 2, k * (LQR_TRAVEL_SCALE / BRYSON_TRAVEL) ** 2, k]
 
 
 def lqr_weights(vehicle, q):
@@ -158,10 +181,12 @@ def family_registry():
     )
     c_sky = Parameter("c_sky", "N s/m", 2000.0, (1.0, 1e5), "skyhook damping on the body velocity xs'")
     c_gnd = Parameter("c_gnd", "N s/m", 500.0, (1.0, 1e5), "groundhook damping on the wheel velocity xw'")
-    weights = tuple(Parameter(n, None, 1.0, (1e-4, 1e4), doc) for n, doc in (
-        ("q_acc", "LQR weight on (body acceleration / g)^2"),
-        ("q_travel", "LQR weight on (suspension travel / 1 cm)^2"),
-        ("q_tire", "LQR weight on (tire deflection force Kt*xw / static load)^2")))
+    weights = tuple(Parameter(n, None, lambda v, i=i: bryson_weights(v)[i], (1e-4, 1e4), doc)
+                    for i, (n, doc) in enumerate((
+                        ("q_acc", "LQR weight on (body acceleration / g)^2 (default: Bryson's rule)"),
+                        ("q_travel", "LQR weight on (suspension travel / 1 cm)^2 (default: Bryson's rule)"),
+                        ("q_tire", "LQR weight on (tire deflection force Kt*xw / static load)^2 "
+                                   "(default: Bryson's rule)"))))
     passive = (
         Parameter("spring_stiffness", "N/m", lambda v: v.Ka,
                   lambda v: (spring_floor(v), max(4 * v.Ka, 2 * spring_floor(v))),
