@@ -330,3 +330,32 @@ def test_default_lqr_beats_passive_within_the_limits():
     lqr, passive = evaluate("lqr").metrics, evaluate("passive").metrics
     assert lqr["acc_rms"] < 0.5 * passive["acc_rms"]
     assert lqr["susp_travel_peak"] <= 0.08 and lqr["force_peak"] <= 2500.0
+
+
+def test_start_slower_than_the_decay_rate_is_projected_onto_it():
+    """c_sky = 5e4 (skyhook's slow body pole at 0.34 1/s) projected onto sigma = 3 1/s: the nearest
+    c_sky (log) whose loop meets the NLP's shifted rate (numpy eigenvalues of the hand-written loop)
+    is the upper end of the feasible interval; the projection lands within 5% of it, inside."""
+    from dobtune.tune.nlp import TuningNLP
+
+    pb = TuningProblem(controller="skyhook", coordinates="physical", options=SHORT, limits=Limits(decay_rate=3.0))
+    nlp = TuningNLP(pb, SolverSettings(starts=0, jobs=1))
+    w, _, violation = nlp._project_decay(nlp.to_w([5e4]))
+    c = float(nlp.from_w(w)[0])
+    sigma = 3.0 * (1 + DECAY_MARGIN)
+    grid = np.geomspace(1000.0, 1e4, 4000)
+    hi = max(ci for ci in grid if _hand_decay([0, ci, 0, 0]) >= sigma)
+    assert violation == 0.0
+    assert _hand_decay([0, c, 0, 0]) >= sigma
+    assert hi * 0.95 <= c <= hi * (1 + 1e-3)
+
+
+def test_statefb_from_a_start_slower_than_the_decay_rate():
+    """statefb from K = 0 (the passive car, slowest pole 1.47 1/s) under sigma = 3 1/s at T = 3 s: it
+    ended infeasible (objective 33, IPOPT's first steps into unstable loops) before starts were
+    projected onto the decay rows; now optimal, its poles (numpy, hand-written loop) left of -3."""
+    pb = TuningProblem(controller="statefb", coordinates="physical", limits=Limits(decay_rate=3.0))
+    res = tune(pb, SolverSettings(starts=0, jobs=1))
+    assert res.status == "optimal", res.message
+    assert _hand_decay(_family_K(res)) >= 3.0
+    assert res.metrics["acc_rms"] < evaluate("passive").metrics["acc_rms"]

@@ -72,23 +72,26 @@ def test_rest_rows_against_resimulation(nlp):
     np.testing.assert_allclose(_rows(nlp, "rest_at_end", g), ref / scales, rtol=2e-3, atol=1e-6)
 
 
+@pytest.mark.parametrize("relative", [False, True])
 @pytest.mark.parametrize("form", rq.DECAY_FORMS)
 @pytest.mark.parametrize("factor, feasible", [(0.999, True), (1.001, False)])
-def test_decay_rows_against_eigenvalues(nlp, factor, feasible, form):
+def test_decay_rows_against_eigenvalues(nlp, factor, feasible, form, relative):
     """The decay rows are all >= 0 exactly when numpy's poles are all left of -sigma: at 0.999x
-    and 1.001x the numpy decay rate, for both formulations."""
+    and 1.001x the numpy decay rate, for both formulations, absolute and relative to the unshifted
+    loop's rows (the NLP's)."""
     loop = nlp.loops[0]
     car = car_vector(nlp.problem.vehicle)
     A = np.array(rq.loop_matrix_function(loop)(THETA, car), dtype=float)
     rate = -np.max(np.linalg.eigvals(A).real)
-    rows = np.array(rq.decay_function(loop, factor * rate, 1e-2 * rate, form=form)(THETA, car)).ravel()
+    rows = np.array(rq.decay_function(loop, factor * rate, 1e-2 * rate, form=form, relative=relative)(THETA, car))
     assert bool(np.all(rows >= 0)) is feasible
 
 
 @pytest.mark.parametrize("family", ["passive", "skyhook", "skyhook-groundhook", "statefb", "lqr"])
 def test_decay_rows_of_a_baseline_against_eigenvalues(family):
     """Families whose loop vector is not 8 long (1..4 gains): the decay rows take it, all >= 0 at
-    0.999x and not at 1.001x the decay rate of numpy's poles of the loop's closed_loop_matrix."""
+    0.999x and not at 1.001x the decay rate of numpy's poles of the loop's closed_loop_matrix
+    (absolute rows and relative to the unshifted loop's)."""
     from dobtune.model.design import Design
     from dobtune.model.vehicle import Vehicle
     from dobtune.sim.simulate import ClosedLoop
@@ -99,8 +102,9 @@ def test_decay_rows_of_a_baseline_against_eigenvalues(family):
     rate = -np.max(np.linalg.eigvals(loop.closed_loop_matrix(None)).real)
     assert rate > 0
     for factor, ok in ((0.999, True), (1.001, False)):
-        rows = np.array(rq.decay_function(loop, factor * rate)(theta, car_vector(car))).ravel()
-        assert bool(np.all(rows >= 0)) is ok
+        for relative in (False, True):
+            rows = np.array(rq.decay_function(loop, factor * rate, relative=relative)(theta, car_vector(car)))
+            assert bool(np.all(rows >= 0)) is ok
 
 
 def test_decay_rate_of_a_companion_matrix():

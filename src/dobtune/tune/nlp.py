@@ -29,7 +29,7 @@ from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, State
 from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.problem import THEOREM_MARGIN
 from dobtune.tune.requirements import decay_function, end_map, end_scales
-from dobtune.tune.results import StartResult
+from dobtune.tune.results import CONVERGED_STATUSES, StartResult
 from dobtune.tune.settings import SolverSettings
 from dobtune.tune.starts import project
 
@@ -49,6 +49,15 @@ DECAY_FORM = "lienard"
 #: the decay rows relative to the unshifted loop's (dobtune.tune.requirements.decay_function;
 #: bench/bench_decay.py: without, skyhook at sigma = 3 and dobc at 50 kept their starts)
 DECAY_RELATIVE = True
+#: IPOPT iterations at most of the projection of a start onto the decay-rate rows (TuningNLP.solve)
+DECAY_START_ITER = 100
+#: the projection keeps its rows this far inside their bounds (rows of order one). Measured
+#: (one start, T = 3 s unless said): 1e-4 (on the boundary) left statefb at sigma = 3 unconverged
+#: at 0.83 (IPOPT's first step left the stable designs); 0.05 left backstepping at 145 (T = 1 s)
+#: unconverged after 168 iterations; 0.01 converges both (22 and 55 iterations)
+PROJECTION_MARGIN = 0.01
+#: row groups that need no simulation: what the projection of a start keeps
+ALGEBRAIC_ROWS = ("decay_rate", "gain_cap", "theorem")
 #: objective terms and the quadrature each one is the RMS of
 RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
                   "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
@@ -342,6 +351,50 @@ class TuningNLP:
         self._nlp = {"x": ca.vertcat(w, s), "f": s, "g": self._g_all}
         self._ipopt_options = ipopt
         self.solver = self._ipopt()
+        self._build_decay_start(w)
+
+    def _build_decay_start(self, w):
+        """The projection of a start onto the decay rate: the nearest w (decision units) whose decay
+        rows hold, under the gain cap and the theorem's conditions. All three are algebraic in the
+        gains, so it needs no simulation. A start whose loop is slower than -sigma (the passive car,
+        K = 0 of statefb, LQR weights of a slow design) or unstable makes IPOPT's first steps run
+        through simulations that grow like exp(pole*T) (objective 1e8 and more at T = 3 s): statefb
+        at sigma = 3 ended infeasible from every start. None without a decay rate."""
+        self._decay_start = None
+        if not any(name.startswith("decay_rate") for name, _, _ in self.groups):
+            return
+        rows = [(g, lo, hi) for (name, _, _), g, lo, hi in zip(self.groups, self._g, self._lbg, self._ubg)
+                if name.startswith(ALGEBRAIC_ROWS)]
+        w0 = ca.MX.sym("w0", w.numel())
+        g = ca.densify(ca.vertcat(*(r[0] for r in rows)))
+        self._decay_start_bounds = (np.concatenate([r[1] for r in rows]), np.concatenate([r[2] for r in rows]))
+        self._decay_start_rows = ca.Function("algebraic_rows", [w], [g])
+        ipopt = dict(self._ipopt_options, max_iter=DECAY_START_ITER, hessian_approximation="limited-memory")
+        self._decay_start = _casadi.ipopt("decay_start", {"x": w, "p": w0, "f": ca.sumsqr(w - w0), "g": g},
+                                          {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
+                                           "show_eval_warnings": False})
+
+    def _project_decay(self, w0):
+        """(w, iterations, violation): w0 itself when it meets the algebraic rows (ALGEBRAIC_ROWS),
+        else their projection (:meth:`_build_decay_start`); violation is 0 when w meets them, else
+        the projection's largest violation of them (it failed)."""
+        if self._decay_start is None:
+            return w0, 0, 0.0
+        lo, hi = self._decay_start_bounds
+
+        def violation(w):
+            g = np.asarray(self._decay_start_rows(w), dtype=float).ravel()
+            if not np.all(np.isfinite(g)):
+                return math.inf
+            v = float(max(np.max(lo - g, initial=0.0), np.max(g - hi, initial=0.0)))
+            return 0.0 if v <= 1e-9 else v
+        if violation(w0) == 0.0:
+            return w0, 0, 0.0
+        with _casadi.silenced():  # rows inside by PROJECTION_MARGIN: IPOPT's tolerance leaves them at -1e-8
+            sol = self._decay_start(x0=w0, p=w0, lbx=self.lbx, ubx=self.ubx, lbg=lo + PROJECTION_MARGIN,
+                                    ubg=hi - PROJECTION_MARGIN)
+        w = np.array(sol["x"], dtype=float).ravel()
+        return w, int(self._decay_start.stats().get("iter_count", 0)), violation(w)
 
     def _ipopt(self, max_wall_time=None):
         """The IPOPT solver; with ``max_wall_time`` (s) one that stops at that much wall time."""
@@ -390,11 +443,39 @@ class TuningNLP:
                 sim.eager_jacobian = False
 
     def solve(self, theta0, deadline=None):
-        """One IPOPT run from a full gain vector; returns a :class:`StartResult`.
+        """One start from a full gain vector; returns a :class:`StartResult`.
 
+        A start that breaks the decay rate is run from its projection onto the decay rows
+        (:meth:`_project_decay`); when that run does not converge within the limits, from the
+        start itself too, and the better end is the result (iterations summed, the projection's
+        included): backstepping, dobc and the linear families converge from the projection, the
+        LQR weights (whose slow designs sit in a nearly flat valley) sometimes only from the
+        start. A start whose projection fails is not run: no design near it meets the rate.
         ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
-        w0 = self.to_w(np.asarray(theta0, dtype=float)[self.index])
+        w_start = self.to_w(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
+        w0, pre, v_pre = self._project_decay(w_start)
+        if v_pre > 0:
+            # its loop is slow or unstable, and its simulations (growing like exp(pole*T))
+            # would only mislead IPOPT
+            status = f"not projected onto the decay rate (violation {v_pre:.3g} of its rows)"
+            run = (status, w_start, math.nan, v_pre, 0)
+        else:
+            run = self._run(w0, deadline)
+            if w0 is not w_start and not (run[0] in CONVERGED_STATUSES and run[3] <= 1e-6):
+                alt = self._run(w_start, deadline)
+                better = (alt[3] <= 1e-6 and not run[3] <= 1e-6) or (
+                    (alt[3] <= 1e-6) == (run[3] <= 1e-6)
+                    and (alt[2] < run[2] if run[3] <= 1e-6 else alt[3] < run[3]))
+                run = (alt if better else run)[:4] + (run[4] + alt[4],)
+        status, w, fval, viol, iters = run
+        return StartResult(status=status, objective=fval, iterations=iters + pre,
+                           seconds=time.perf_counter() - t0, violation=viol,
+                           gains=self.theta(w).tolist(), start=list(map(float, theta0)),
+                           names=self.problem.family.names)
+
+    def _run(self, w0, deadline=None):
+        """One IPOPT run from decision variables w0: (status, w, objective, violation, iterations)."""
         solver = self.solver
         if deadline is not None:
             solver = self._ipopt(max(deadline - time.monotonic(), 1e-3))
@@ -430,10 +511,7 @@ class TuningNLP:
             interrupt.check()  # unless it was a signal
             w, fval, viol, iters = w0, math.nan, math.inf, 0
             status = f"error: {str(err).splitlines()[-1][:120]}"
-        return StartResult(status=status, objective=fval, iterations=iters,
-                           seconds=time.perf_counter() - t0, violation=viol,
-                           gains=self.theta(w).tolist(), start=list(map(float, theta0)),
-                           names=self.problem.family.names)
+        return status, w, fval, viol, iters
 
 
 def passive_stationary(problem, scenario):
