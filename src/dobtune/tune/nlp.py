@@ -92,6 +92,7 @@ class TuningNLP:
         self.scenario_names = [sc.name for sc in scenarios]
         self._g, self._lbg, self._ubg, self.groups = [], [], [], []
         self._stationary_fns = []
+        self._stability = []
         self.normaliser_list = self._normalisers(scenarios)
         self.normalisers = self.normaliser_list[0]
         w, theta = self._variables()
@@ -292,6 +293,9 @@ class TuningNLP:
             f = decay_function(loop, lim.decay_rate * (1 + DECAY_MARGIN), DECAY_SCALE * lim.decay_rate,
                                form=DECAY_FORM, relative=DECAY_RELATIVE)
             self._add("decay_rate" + tag, f(theta, car), 0.0, math.inf)
+            # the same rows at sigma = 0: all >= 0 when the loop is stable (a start whose projection
+            # fails is still run if its loop is stable, see solve)
+            self._stability.append(decay_function(loop, 0.0, DECAY_SCALE * lim.decay_rate, form=DECAY_FORM)(theta, car))
         if lim.rest_at_end is not None:
             v = scenario.vehicle
             E = ca.DM(np.array(end_map(v.Mb, v.Mus), dtype=float))
@@ -369,6 +373,7 @@ class TuningNLP:
         g = ca.densify(ca.vertcat(*(r[0] for r in rows)))
         self._decay_start_bounds = (np.concatenate([r[1] for r in rows]), np.concatenate([r[2] for r in rows]))
         self._decay_start_rows = ca.Function("algebraic_rows", [w], [g])
+        self._stability_rows = ca.Function("stability_rows", [w], [ca.vertcat(*self._stability)])
         ipopt = dict(self._ipopt_options, max_iter=DECAY_START_ITER, hessian_approximation="limited-memory")
         self._decay_start = _casadi.ipopt("decay_start", {"x": w, "p": w0, "f": ca.sumsqr(w - w0), "g": g},
                                           {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
@@ -450,16 +455,20 @@ class TuningNLP:
         start itself too, and the better end is the result (iterations summed, the projection's
         included): backstepping, dobc and the linear families converge from the projection, the
         LQR weights (whose slow designs sit in a nearly flat valley) sometimes only from the
-        start. A start whose projection fails is not run: no design near it meets the rate.
+        start. A start whose projection fails is run as it is when its loop is stable, and not at
+        all when it is unstable (most random statefb gains).
         ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
         w_start = self.to_w(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
         w0, pre, v_pre = self._project_decay(w_start)
-        if v_pre > 0:
-            # its loop is slow or unstable, and its simulations (growing like exp(pole*T))
-            # would only mislead IPOPT
-            status = f"not projected onto the decay rate (violation {v_pre:.3g} of its rows)"
+        stable = v_pre == 0 or bool(np.all(np.asarray(self._stability_rows(w_start), dtype=float) >= 0))
+        if not stable:
+            # unstable, and no design near it meets the rate: its simulations (growing like
+            # exp(pole*T)) would only mislead IPOPT
+            status = f"not projected onto the decay rate (violation {v_pre:.3g} of its rows), unstable"
             run = (status, w_start, math.nan, v_pre, 0)
+        elif v_pre > 0:  # a stable start whose projection failed: from the start itself
+            run = self._run(w_start, deadline)
         else:
             run = self._run(w0, deadline)
             if w0 is not w_start and not (run[0] in CONVERGED_STATUSES and run[3] <= 1e-6):
