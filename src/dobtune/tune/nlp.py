@@ -398,6 +398,7 @@ class TuningNLP:
         with _casadi.silenced():  # rows inside by PROJECTION_MARGIN: IPOPT's tolerance leaves them at -1e-8
             sol = self._decay_start(x0=w0, p=w0, lbx=self.lbx, ubx=self.ubx, lbg=lo + PROJECTION_MARGIN,
                                     ubg=hi - PROJECTION_MARGIN)
+        interrupt.check()  # IPOPT took a signal for an evaluation error: no result
         w = np.array(sol["x"], dtype=float).ravel()
         return w, int(self._decay_start.stats().get("iter_count", 0)), violation(w)
 
