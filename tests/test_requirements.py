@@ -303,3 +303,28 @@ def test_tune_cli_bad_requirements_one_line(capsys, argv, needle):
     assert main(["tune", "--controller", "backstepping", *argv]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("dobtune: error:") and needle in err[0]
+
+
+@pytest.mark.xfail(strict=True, reason="known defect (open): with a tire-load RMS limit the "
+                   "integrals acc^2 and tire_load^2 are integrated together as states, and the "
+                   "sensitivity of the acceleration integral comes out wrong (about 2x at the default "
+                   "tolerances, scale-dependent); tunings under a tire-load RMS limit then end "
+                   "unconverged")
+def test_objective_gradient_with_a_tire_load_rms_limit_central_differences():
+    """d objective / d log c_sky of skyhook on the bump with a (slack) 900 N tire-load RMS limit
+    against central differences (1e-4 relative), as it holds without the limit."""
+    import casadi as ca
+
+    grads = {}
+    for limit in (None, 900.0):
+        pb = TuningProblem(controller="skyhook", coordinates="physical", options=SimOptions(t_end=2.0, dt=0.005),
+                           limits=Limits(decay_rate=3.0, tire_load_rms=limit))
+        nlp = TuningNLP(pb, SolverSettings(starts=0))
+        w = ca.MX.sym("w", 1)
+        df = ca.Function("df", [w], [ca.jacobian(nlp.evaluate_fg(w)[0], w)])
+        w0 = np.log([5490.0])
+        h = 1e-5
+        fd = (float(nlp.evaluate_fg(w0 + h)[0]) - float(nlp.evaluate_fg(w0 - h)[0])) / (2 * h)
+        grads[limit] = (float(df(w0)), fd)
+    for limit, (ad, fd) in grads.items():
+        assert ad == pytest.approx(fd, rel=1e-4), limit
