@@ -305,14 +305,11 @@ def test_tune_cli_bad_requirements_one_line(capsys, argv, needle):
     assert len(err) == 1 and err[0].startswith("dobtune: error:") and needle in err[0]
 
 
-@pytest.mark.xfail(strict=True, reason="known defect (open): with a tire-load RMS limit the "
-                   "integrals acc^2 and tire_load^2 are integrated together as states, and the "
-                   "sensitivity of the acceleration integral comes out wrong (about 2x at the default "
-                   "tolerances, scale-dependent); tunings under a tire-load RMS limit then end "
-                   "unconverged")
 def test_objective_gradient_with_a_tire_load_rms_limit_central_differences():
     """d objective / d log c_sky of skyhook on the bump with a (slack) 900 N tire-load RMS limit
-    against central differences (1e-4 relative), as it holds without the limit."""
+    against central differences (1e-4 relative), as it holds without the limit. The tire load
+    squared integrated as a state beside the acceleration squared spoilt the latter's
+    sensitivity (-0.264 against -0.208): it now has an integration of its own."""
     import casadi as ca
 
     grads = {}
