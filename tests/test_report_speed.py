@@ -150,19 +150,114 @@ def test_png_is_matplotlibs_png_of_the_same_figure(tmp_path):
 
 
 def test_report_draws_on_every_idle_core_by_default(monkeypatch):
-    # reference: the cores of os.sched_getaffinity less os.getloadavg's 1-minute load
-    from dobtune.report import write
+    # reference: the cores of os.sched_getaffinity less the cores busy now (pool._busy_cores)
+    from dobtune.report import pool, write
 
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1, 2, 3, 4, 5}, raising=False)
-    for load, expected in ((0.0, 4), (0.3, 4), (2.6, 3), (4.4, 2), (5.7, 1), (12.0, 1)):
-        monkeypatch.setattr(os, "getloadavg", lambda load=load: (load, load, load))
+    for load, expected in ((0, 4), (0.3, 4), (2.6, 3), (4, 2), (5.7, 1), (12, 1)):
+        monkeypatch.setattr(pool, "_busy_cores", lambda load=load: load)
         assert write.figure_jobs() == min(expected, write.MAX_FIGURE_JOBS), load
-    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    monkeypatch.setattr(pool, "_busy_cores", lambda: 0)
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
     assert write.figure_jobs() == 2
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0}, raising=False)
     assert write.figure_jobs() == 1
     assert write.figure_jobs(1) == 1 and write.figure_jobs(3) == 3  # told: as told
+
+
+def test_busy_cores_are_the_processes_running_now_less_this_one(tmp_path, monkeypatch):
+    # reference: the fourth field of /proc/loadavg (running/total scheduling entities) as the
+    # kernel documents it, written by hand; without the file, os.getloadavg's 1-minute load
+    from dobtune.report.pool import _busy_cores
+
+    fake = tmp_path / "loadavg"
+    fake.write_text("1.91 1.20 0.80 3/113 32276\n")
+    assert _busy_cores(str(fake)) == 2  # three running, this process one of them
+    fake.write_text("0.91 1.20 0.80 1/113 32276\n")
+    assert _busy_cores(str(fake)) == 0
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.5, 1.0, 0.5))
+    assert _busy_cores(str(tmp_path / "missing")) == 1.5
+
+
+def test_font_subsets_are_read_back_from_the_store(tmp_path, monkeypatch):
+    # reference: the calls reaching matplotlib's subsetter (none once the store holds the
+    # subset), and the PDF read by poppler against the same figure embedded by matplotlib alone
+    from matplotlib.backends import _backend_pdf_ps as pdf_ps
+
+    if not hasattr(pdf_ps, "SubsetResults"):
+        pytest.skip("another matplotlib: no shared subsets")
+    monkeypatch.setenv("DOBTUNE_CACHE_DIR", str(tmp_path / "cache"))
+    calls = []
+    real = pdf_ps.get_glyphs_subset
+
+    def counted(fontfile, glyphs):
+        calls.append(str(fontfile))
+        return real(fontfile, glyphs)
+
+    monkeypatch.setattr(pdf_ps, "get_glyphs_subset", counted)
+    look = plots.Look(formats=("pdf",))
+    made = []
+    for name in ("first", "stored", "damaged"):
+        monkeypatch.setattr(plots, "_SUBSETS", {})  # a new process: nothing kept in memory
+        if name == "damaged":
+            for f in (tmp_path / "cache" / "pdf-font-subsets").iterdir():
+                f.write_bytes(b"{}\nnot a font")
+        n = len(calls)
+        made.append((plots.plot_force(_runs(), str(tmp_path / name), look=look)[0], len(calls) - n))
+    stored = list((tmp_path / "cache" / "pdf-font-subsets").iterdir())
+    assert made[0][1] >= 1 and len(stored) == made[0][1]  # one subset a font, each kept
+    assert made[1][1] == 0  # read back: no subset made
+    assert made[2][1] == made[0][1]  # a damaged store is made again
+    if shutil.which("pdffonts") and shutil.which("pdftotext"):
+        monkeypatch.setattr(plots, "_lean_fonts", __import__("contextlib").nullcontext)
+        own = plots.plot_force(_runs(), str(tmp_path / "own"), look=look)[0]
+        assert _pdffonts(made[1][0]) == _pdffonts(own) == _pdffonts(made[2][0])
+        text = [subprocess.run(["pdftotext", "-raw", p, "-"], capture_output=True, text=True, check=True).stdout
+                for p in (made[1][0], own)]
+        assert text[0] == text[1] and "Actuator force" in text[0]
+    # an unwritable store: the figure is drawn all the same
+    monkeypatch.setenv("DOBTUNE_CACHE_DIR", str(tmp_path / "stored" / "force.pdf"))  # a file, not a folder
+    monkeypatch.setattr(plots, "_SUBSETS", {})
+    assert os.path.getsize(plots.plot_force(_runs(), str(tmp_path / "nocache"), look=look)[0]) > 0
+
+
+def test_an_error_in_a_drawing_process_is_raised_here_with_its_traceback(tmp_path):
+    # reference: the same job run in this process raises the same error
+    from dobtune.report.pool import RemoteTraceback, drawn, figure_pool, submit
+
+    job = (drawn, ("plot_force", [("a", None, 0)], str(tmp_path)), {}, 1)
+    with pytest.raises(AttributeError) as here:
+        submit([job])()
+    with figure_pool(2) as pool:
+        assert pool is not None
+        wait = submit([job], pool)
+        with pytest.raises(AttributeError) as there:
+            wait()
+    assert str(there.value) == str(here.value)
+    assert isinstance(there.value.__cause__, RemoteTraceback) and "plot_force" in str(there.value.__cause__)
+
+
+def test_a_drawing_process_sent_nothing_is_stopped_at_once():
+    # reference: the time its own start-up takes (importing matplotlib, about a second):
+    # closing it without jobs does not wait for that
+    import time
+
+    from dobtune.report import pool as pool_module
+
+    t0 = time.perf_counter()
+    with pool_module.figure_pool(2) as pool:
+        process = pool._process
+    assert time.perf_counter() - t0 < 0.5 and not process.is_alive()
+    close = pool_module.start_early()
+    started = list(pool_module._early)
+    with pool_module.figure_pool(None) as taken:  # the default takes the early pool
+        assert started == [] or taken is started[0]
+    assert pool_module._early == []
+    close()
+    pool_module.start_early()
+    with pool_module.figure_pool(1) as none:  # told one process: the early one is stopped
+        assert none is None
+    assert pool_module._early == []
 
 
 def test_lean_fonts_drop_only_the_layout_tables():
@@ -226,8 +321,13 @@ def test_a_report_whose_figures_are_kept_imports_no_matplotlib(tmp_path):
     path.write_text(TINY.replace("configs/", os.path.join(REPO_ROOT, "configs", "")))
     directory = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)["dir"]
     assert not os.path.exists(os.path.join(directory, ".report-figures.json"))  # no report yet
-    assert _modules_after(["report", directory]) == "['matplotlib']"
+    assert _modules_after(["report", directory, "--jobs", "1"]) == "['matplotlib']"  # drawn here
     assert _modules_after(["report", directory]) == "[]"
+    # drawn in the drawing process: this one imports no matplotlib either
+    os.remove(os.path.join(directory, ".report-figures.json"))
+    os.remove(os.path.join(directory, "report", "force_case0_bump.png"))
+    assert _modules_after(["report", directory, "--jobs", "2"]) == "[]"
+    assert os.path.getsize(os.path.join(directory, "report", "force_case0_bump.png")) > 0
 
 
 def test_matplotlib_rc_is_left_as_it_was(tmp_path):

@@ -1,5 +1,5 @@
 import sys
 
-from dobtune.cli import main
+from dobtune.cli import run
 
-sys.exit(main())
+sys.exit(run())

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import sys
 
-from dobtune.cli.main import build_parser, main
+from dobtune.cli.main import build_parser, main, run
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_INFEASIBLE, EXIT_INPUT, EXIT_OK,
                                  EXIT_REFUSED, EXIT_UNCONVERGED, OPTION_NAMES, load_implementation,
                                  parse_road_spec, road_from_spec)
@@ -26,10 +26,10 @@ from dobtune.cli.study import predicted_work
 from dobtune.cli.tables import (comparison_table, format_table, implemented_table, simulation_table,
                                 tuning_summary)
 
-__all__ = ["main", "build_parser", "parse_road_spec", "road_from_spec", "load_implementation",
+__all__ = ["main", "run", "build_parser", "parse_road_spec", "road_from_spec", "load_implementation",
            "predicted_work", "format_table", "simulation_table", "implemented_table", "comparison_table",
            "tuning_summary", "OPTION_NAMES", "EXIT_OK", "EXIT_INPUT", "EXIT_REFUSED", "EXIT_INFEASIBLE",
            "EXIT_FAILED", "EXIT_UNCONVERGED", "EXIT_INCOMPLETE"]
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

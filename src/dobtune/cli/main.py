@@ -210,9 +210,10 @@ def main(argv=None):
     from dobtune import interrupt
 
     _select_backend()
-    parser = build_parser()
+    close_early = _start_report_figures(sys.argv[1:] if argv is None else list(argv))
     try:
         with interrupt.handling():
+            parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):
                 parser.print_help(sys.stderr)
@@ -230,7 +231,40 @@ def main(argv=None):
         except OSError:
             pass
         return 0
+    finally:
+        close_early()
+
+
+def _start_report_figures(argv):
+    """`dobtune report DIR` with the default ``--jobs``: its drawing process is started before
+    the parser is built (:func:`dobtune.report.pool.start_early`; it imports matplotlib meanwhile
+    and is stopped at once if the report keeps its figures); returns the function that closes
+    it if the command did not take it. Any other command starts nothing."""
+    if not argv or argv[0] != "report" or any(a in ("-h", "--help") or a.startswith("--jobs") for a in argv):
+        return lambda: None
+    from dobtune.report.pool import start_early
+
+    return start_early()
+
+
+def run(argv=None):
+    """The `dobtune` program (the console script and ``python -m dobtune``): :func:`main`, then
+    the objects still alive are frozen (``gc.freeze``) so that the interpreter's exit does not
+    walk them all once more for cycles: the exit frees the process anyway, and after a report
+    with figures that walk was about 0.3 s. Every file is written and closed by then (atomic
+    writes inside ``with`` blocks); standard output and error are flushed here. Callers in a
+    longer-lived process (tests, notebooks) call :func:`main`."""
+    import gc
+
+    code = main(argv)
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    gc.freeze()
+    return code
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run())

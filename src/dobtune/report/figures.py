@@ -12,6 +12,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from dobtune import GAIN_NAMES
+from dobtune.report.pool import draw, drawn, figure_pool, submit  # noqa: F401  (the drawing processes)
 from dobtune.report.results import KEY_UNITS, PARETO_KEYS
 from dobtune.report.rows import all_rows, point_rows
 from dobtune.study.records import TrajectoryRecord
@@ -68,7 +69,7 @@ class FigureSettings:
 
     @property
     def look(self):
-        from dobtune.report.plots import Look
+        from dobtune.report.looks import Look
 
         return Look(size=self.size, formats=self.formats, footer=self.footer)
 
@@ -106,7 +107,7 @@ def design_label(row):
 def design_styles(rows):
     """The report's style map: one look per design (:func:`design_key`), in the order the rows
     name them, the passive car in black."""
-    from dobtune.report.plots import style_map
+    from dobtune.report.looks import style_map
 
     keys = [design_key(r) for r in rows]
     passive = {design_key(r) for r in rows if r["type"] == "passive"}
@@ -237,7 +238,7 @@ def _left_out(group, groups, case):
 def _limit_values(group):
     """panel key -> the distinct limits of the group's points (travel, force, and any other
     numeric limit that names a time panel)."""
-    from dobtune.report.plots import TIME_PANELS
+    from dobtune.report.looks import TIME_PANELS
 
     out = {}
     for e in group:
@@ -282,7 +283,7 @@ def auto_window(traces, keys):
     -------
     (t0, t1) : floats, s
     """
-    from dobtune.report.plots import _signal
+    from dobtune.report.looks import _signal
 
     t = np.asarray(traces[0].time, float)
     r = np.asarray(traces[0].road, float)
@@ -313,63 +314,9 @@ def _case_title(kind, case, scenario, overrides):
     return f"{what}: scenario {scenario}" + (f", case {case} ({over})" if over else "")
 
 
-@contextlib.contextmanager
-def figure_pool(workers):
-    """A pool of ``workers`` forked processes to draw figures in (:func:`submit`), or None with
-    fewer than two workers or where there is no fork (Windows, macOS by default): the figures
-    are then drawn in this process. Forking copies the imported matplotlib, so a worker starts
-    in milliseconds; every worker is forked at the first job submitted."""
-    import multiprocessing
-
-    if int(workers or 1) < 2 or "fork" not in multiprocessing.get_all_start_methods():
-        yield None
-        return
-    from concurrent.futures import ProcessPoolExecutor
-
-    with ProcessPoolExecutor(int(workers), mp_context=multiprocessing.get_context("fork")) as pool:
-        yield pool
-
-
-def submit(jobs, pool=None):
-    """Start drawing jobs ``(function, args, kwargs, cost)`` (each function returns a list of
-    written paths): in ``pool`` (:func:`figure_pool`), the costliest first (``cost``: e.g. the
-    number of panels), else here and now. Each figure is independent of the others (same
-    inputs, its own files).
-
-    Returns
-    -------
-    callable
-        Waits for the jobs and returns their paths in job order (the caller may work meanwhile).
-    """
-    if pool is None:
-        out = [p for func, args, kwargs, _ in jobs for p in func(*args, **kwargs)]
-        return lambda: out
-    if jobs and not getattr(pool, "_dobtune_warm", False):
-        # what every worker's first figure would do, done once before the workers are forked
-        # (at the first job): the PDF backend (and fontTools) imported, mathtext's grammar
-        # built (about 0.3 s of CPU a worker)
-        import matplotlib.backends.backend_pdf  # noqa: F401
-        from matplotlib.mathtext import MathTextParser
-
-        MathTextParser("path").parse("$x$", 72)
-        pool._dobtune_warm = True
-    futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2])
-               for i in sorted(range(len(jobs)), key=lambda i: -jobs[i][3])}
-    return lambda: [p for i in range(len(jobs)) for p in futures[i].result()]
-
-
-def draw(jobs, workers=1):
-    """Draw jobs (as :func:`submit` takes them) in ``workers`` processes (:func:`figure_pool`;
-    never more than there are jobs) and return their paths in job order."""
-    with figure_pool(min(int(workers or 1), len(jobs))) as pool:
-        return submit(jobs, pool)()
-
-
 def write_time_figures(results, groups, folder, kinds, settings, styles, pool=None):
     """responses / force / disturbance figures for every (case, scenario) with drawable designs,
     started by :func:`submit` in ``pool``; returns the function that waits for their paths."""
-    from dobtune.report import plots
-
     overrides = {p.case: p.overrides for p in results.points}
     note = results.provenance_text() + "; stored trajectories"
     look = settings.look
@@ -388,9 +335,9 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, pool=No
         limits = _limit_values(group)
         stem = f"case{case}_{re.sub(r'[^A-Za-z0-9_.-]+', '-', scen)}"
         plain = [(lab, tr, st) for lab, tr, st, _ in runs]
-        for kind, func, data in (("responses", plots.plot_responses, plain),
-                                 ("force", plots.plot_force, plain),
-                                 ("disturbance", plots.plot_estimates, obs)):
+        for kind, func, data in (("responses", "plot_responses", plain),
+                                 ("force", "plot_force", plain),
+                                 ("disturbance", "plot_estimates", obs)):
             if kind not in kinds or not data:
                 continue
             notes = list(left_out)
@@ -399,8 +346,9 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, pool=No
             remark = ("not drawn: " + "; ".join(notes)) if notes else None
             title = _case_title(kind, case, scen, overrides.get(case, {}))
             kw = {"panels": panels} if kind == "responses" else {}
-            todo.append((func, (data, folder), dict(stem=f"{kind}_{stem}", title=title, note=note, look=look,
-                                                    window=window, limits=limits, remark=remark, **kw),
+            todo.append((drawn, (func, data, folder),
+                         dict(stem=f"{kind}_{stem}", title=title, note=note, look=look, window=window,
+                              limits=limits, remark=remark, **kw),
                          {"responses": len(panels), "disturbance": 2}.get(kind, 1)))
     return submit(todo, pool)
 
@@ -540,7 +488,7 @@ def write_sweep_figures(results, rows, folder, settings, styles):
 def _dashes(lines):
     """Lines that share a design's colour (one per value of another swept key) get distinct
     line styles and markers, in order."""
-    from dobtune.report.plots import _MARKERS, _STYLES
+    from dobtune.report.looks import _MARKERS, _STYLES
 
     seen = {}
     for ln in lines:

@@ -12,48 +12,55 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import json
 import math
 import os
 import textwrap
-from dataclasses import dataclass
 
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
 
-from dobtune._files import temporary_beside
+
+def _import_matplotlib():
+    """Import matplotlib's figure (and with it its artists) without building the property lists
+    of their ``set()`` docstrings: matplotlib makes one for every Artist class it defines
+    (``matplotlib.artist.kwdoc``, an inspection of every setter's docstring), about 0.3 s of the
+    0.8 s its import takes, for help text that a program drawing to files never shows. Only the
+    docstrings of the classes defined during this import are left short; the hook is restored
+    after it, and absent (another matplotlib) nothing is changed."""
+    import sys
+
+    if "matplotlib.figure" in sys.modules:
+        return
+    import matplotlib.artist as artist
+
+    kwdoc = getattr(artist, "kwdoc", None)
+    if kwdoc is None:
+        return
+    artist.kwdoc = lambda _artist: "Properties: see the class's set_* methods."
+    try:
+        import matplotlib.figure  # noqa: F401
+        import matplotlib.backends.backend_agg  # noqa: F401
+    finally:
+        artist.kwdoc = kwdoc
+
+
+_import_matplotlib()
+
+from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+
+from dobtune._files import cache_dir, temporary_beside
+from dobtune.report.looks import (_COLORS, _MARKERS, _STYLES, FORMATS, TIME_PANELS, WIDTHS, Look,  # noqa: F401
+                                  _line, _signal, _style, _windowed, line_style, style_map)
 
 # Figures are matplotlib.figure.Figure objects saved through their own canvas (Agg for PNG, the
 # PDF backend for PDF): no pyplot, no global figure state and no backend choice at import. Every
 # figure is built and saved inside :func:`journal_rc` (a local rc context), so the journal
 # settings (TrueType fonts in the PDF, font sizes) never leak into the caller's matplotlib.
 
-_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
-# Okabe-Ito colours (distinct for colour-blind readers and in grey), black kept for the passive car
-_COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442"]
-_MARKERS = ["o", "s", "^", "D", "v", "P"]
-#: figure widths, inches: one column and two columns of a two-column journal page
-WIDTHS = {"one": 3.5, "two": 7.2}
-#: the formats a figure can be written in
-FORMATS = ("png", "pdf", "svg")
 _RC = {"pdf.fonttype": 42, "ps.fonttype": 42, "svg.fonttype": "none", "font.size": 8,
        "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
        "legend.fontsize": 7, "figure.titlesize": 9, "lines.linewidth": 1.2, "axes.linewidth": 0.6,
        "grid.linewidth": 0.4, "xtick.major.width": 0.6, "ytick.major.width": 0.6, "savefig.dpi": 300}
-
-
-@dataclass(frozen=True)
-class Look:
-    """How a figure is laid out and written: ``size`` one | two (column widths, :data:`WIDTHS`),
-    ``formats`` (of :data:`FORMATS`) and whether the provenance ``footer`` is printed (it is always
-    stored in the files' metadata)."""
-
-    size: str = "two"
-    formats: tuple = ("png", "pdf")
-    footer: bool = False
-
-    @property
-    def width(self):
-        return WIDTHS[self.size]
 
 
 def journal_rc():
@@ -62,61 +69,6 @@ def journal_rc():
     import matplotlib
 
     return matplotlib.rc_context(_RC)
-
-
-def _style(i):
-    return {"linestyle": _STYLES[i % len(_STYLES)], "color": _COLORS[i % len(_COLORS)], "linewidth": 1.4}
-
-
-def line_style(color, dash=None):
-    """Colour from index ``color``; linestyle and marker from ``dash`` (default: same index).
-
-    Parameters
-    ----------
-    color : int
-    dash : int, optional
-
-    Returns
-    -------
-    dict
-        Keyword arguments for ``Axes.plot``.
-    """
-    d = color if dash is None else dash
-    return {"color": _COLORS[color % len(_COLORS)], "linestyle": _STYLES[d % len(_STYLES)],
-            "marker": _MARKERS[d % len(_MARKERS)], "linewidth": 1.2, "markersize": 4}
-
-
-def style_map(designs, reference=()):
-    """One look per design, fixed for every figure of a report.
-
-    Parameters
-    ----------
-    designs : list of hashable
-        The report's designs in order (each gets the next colour, line style and marker).
-    reference : collection
-        Designs drawn in black, solid (e.g. the passive car).
-
-    Returns
-    -------
-    dict
-        design -> ``Axes.plot`` keywords (``color``, ``linestyle``, ``marker``, ``linewidth``).
-    """
-    out, k = {}, 0
-    for d in dict.fromkeys(designs):
-        if d in reference:
-            out[d] = {"color": "black", "linestyle": "-", "marker": "P", "linewidth": 1.0}
-        else:
-            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": _STYLES[k % len(_STYLES)],
-                      "marker": _MARKERS[k % len(_MARKERS)], "linewidth": 1.2}
-            k += 1
-    return out
-
-
-def _line(style):
-    """``style`` (a style index or ``Axes.plot`` keywords) as keywords for a time trace."""
-    st = _style(style) if isinstance(style, int) else dict(style)
-    st.pop("marker", None)
-    return st
 
 
 def _runs(runs):
@@ -161,6 +113,67 @@ class _Subset:
         yield self
 
 
+#: most font subsets kept on disk (:class:`_SubsetStore`); the oldest are removed beyond it
+MAX_STORED_SUBSETS = 256
+
+
+class _SubsetStore:
+    """A font subset (:func:`_lean_fonts`) kept on disk between processes, in
+    :func:`dobtune._files.cache_dir` ``/pdf-font-subsets``: one file per (font file, its size
+    and modification time, face, glyphs, fontTools and matplotlib versions, the tables left
+    out), holding the glyph index map (one JSON line) and the subset font's bytes.
+
+    A report draws the same characters in every run (labels, ticks, legends), and making a
+    subset is most of embedding a font: about 0.08 s of CPU for DejaVu Sans, where reading it
+    back is well under a millisecond. Nothing here is required: an unreadable, unwritable or
+    damaged store makes the subset again (and the figure is the same)."""
+
+    def __init__(self, fontfile, gids):
+        import hashlib
+
+        import matplotlib
+
+        try:
+            from fontTools import version as ft_version
+        except ImportError:
+            ft_version = "?"
+        path = os.fspath(fontfile)
+        try:
+            st = os.stat(path)
+            stamp = [os.path.realpath(path), st.st_size, st.st_mtime_ns]
+        except (OSError, TypeError):
+            stamp = [str(fontfile)]
+        ident = json.dumps([stamp, getattr(fontfile, "face_index", 0), sorted(int(g) for g in gids),
+                            ft_version, matplotlib.__version__, list(LAYOUT_TABLES)])
+        self.folder = os.path.join(cache_dir(), "pdf-font-subsets")
+        self.path = os.path.join(self.folder, hashlib.sha256(ident.encode()).hexdigest()[:32] + ".subset")
+
+    def read(self):
+        """(font bytes, glyph index map) or None."""
+        try:
+            with open(self.path, "rb") as fh:
+                head, data = fh.read().split(b"\n", 1)
+            mapping = {int(k): int(v) for k, v in json.loads(head).items()}
+        except (OSError, ValueError, AttributeError):
+            return None
+        return (data, mapping) if data[:4] in (b"\x00\x01\x00\x00", b"true", b"OTTO") else None
+
+    def write(self, data, mapping):
+        try:
+            os.makedirs(self.folder, exist_ok=True)
+            fd, tmp = temporary_beside(self.path)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(json.dumps({str(int(k)): int(v) for k, v in mapping.items()}).encode() + b"\n" + data)
+            os.replace(tmp, self.path)
+            names = os.listdir(self.folder)
+            if len(names) > MAX_STORED_SUBSETS:
+                full = [os.path.join(self.folder, n) for n in names]
+                for old in sorted(full, key=os.path.getmtime)[:len(full) - MAX_STORED_SUBSETS]:
+                    os.unlink(old)
+        except OSError:
+            pass
+
+
 @contextlib.contextmanager
 def _lean_fonts():
     """While a PDF is written: the fonts matplotlib embeds (TrueType, subset by fontTools) are
@@ -203,8 +216,12 @@ def _lean_fonts():
         if key not in _SUBSETS:
             if len(_SUBSETS) >= 64:  # a bound on the memory kept (a subset is some 10 kB)
                 _SUBSETS.clear()
-            with make(fontfile, gids) as res:
-                _SUBSETS[key] = (pdf_ps.font_as_file(res.font).getvalue(), dict(res.glyph_index_map))
+            stored = _SubsetStore(fontfile, gids)
+            _SUBSETS[key] = stored.read()
+            if _SUBSETS[key] is None:
+                with make(fontfile, gids) as res:
+                    _SUBSETS[key] = (pdf_ps.font_as_file(res.font).getvalue(), dict(res.glyph_index_map))
+                stored.write(*_SUBSETS[key])
         return _Subset(*_SUBSETS[key]).cm()
 
     subset.load_font = lean
@@ -573,49 +590,10 @@ def _limit_lines(ax, values, unit):
                        label=f"limit \u00b1{v:g} {unit}")
 
 
-def _windowed(tr, window):
-    """Index slice of ``tr.time`` covering ``window`` (one sample either side), or all."""
-    import numpy as np
-
-    if window is None:
-        return slice(None)
-    t = np.asarray(tr.time)
-    i0 = max(int(np.searchsorted(t, window[0], side="right")) - 1, 0)
-    i1 = min(int(np.searchsorted(t, window[1], side="left")) + 1, len(t))
-    return slice(i0, i1)
-
-
-#: time-history panels: key -> (y label, unit of its limit, short y label for one column)
-TIME_PANELS = {
-    "road": ("road $r$ [m]", "m", "$r$ [m]"),
-    "acc": ("body acc. $\\ddot x_s$ [m/s$^2$]", "m/s$^2$", "$\\ddot x_s$ [m/s$^2$]"),
-    "acc_wk": ("$W_k$-weighted acc. [m/s$^2$]", "m/s$^2$", "$a_\\mathrm{w}$ [m/s$^2$]"),
-    "body": ("body travel $x_s$ [m]", "m", "$x_s$ [m]"),
-    "travel": ("susp. travel $x_s - x_w$ [m]", "m", "$x_s - x_w$ [m]"),
-    "wheel": ("wheel travel $x_w$ [m]", "m", "$x_w$ [m]"),
-    "tire_load": ("dyn. tire load [N]", "N", "$F_t$ [N]"),
-    "force": ("control force $u$ [N]", "N", "$u$ [N]"),
-    "err1": ("$d_1 - \\hat d_1$ [m]", "m", "$d_1 - \\hat d_1$ [m]"),
-    "err2": ("$d_2 - \\hat d_2$ [m]", "m", "$d_2 - \\hat d_2$ [m]"),
-}
-
-
 def _title(fig, title, width):
     """The figure title, wrapped to the figure's width (9 pt, about 0.55 em a character)."""
     if title:
         fig.suptitle(textwrap.fill(title, max(30, int(width * 72 / (9 * 0.55)))))
-
-
-def _signal(tr, key):
-    """A drawable time trace: a stored signal, the road, or an observer estimation error d_j - d_hat_j
-    (d1 = d2 = r, DESIGN.md section 1)."""
-    import numpy as np
-
-    if key == "road":
-        return np.asarray(tr.road)
-    if key in ("err1", "err2"):
-        return np.asarray(tr.road) - np.asarray(tr.signals[f"dhat{key[-1]}"])
-    return np.asarray(tr.signals[key])
 
 
 def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, window=None,

@@ -7,8 +7,9 @@ import hashlib
 import json
 import os
 
+from dobtune.report.pool import MAX_FIGURE_JOBS, _busy_cores, figure_jobs, figure_pool  # noqa: F401
 from dobtune.report.benchmark import write_benchmark
-from dobtune.report.figures import FigureSettings, figure_pool
+from dobtune.report.figures import FigureSettings
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -138,25 +139,31 @@ def _figure_key(results, kinds, figure_settings=None):
     return h.hexdigest()
 
 
-def _figures(results, folder, kinds, figure_settings=None, pool=None):
-    """Start the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
-    robust bars when the study has robust points) and return the function that waits for their
-    paths. When the report folder already holds the figures drawn from the same inputs
-    (:func:`_figure_key`), they are kept instead of redrawn. The time histories are drawn in
-    ``pool`` (:func:`dobtune.report.figures.figure_pool`) while the caller writes the tables."""
-    cache = os.path.join(results.directory, FIGURE_CACHE)
+def _kept_figures(results, folder, kinds, figure_settings=None):
+    """(paths, key): the figures the report folder already holds drawn from the same inputs
+    (:func:`_figure_key`), or None for paths when they must be drawn."""
     key = _figure_key(results, kinds, figure_settings)
     try:
-        with open(cache, encoding="utf-8") as fh:
+        with open(os.path.join(results.directory, FIGURE_CACHE), encoding="utf-8") as fh:
             old = json.load(fh)
         kept = [os.path.join(folder, n) for n in old["files"]]
         if old.get("key") == key and all(os.path.isfile(p) for p in kept):
-            return lambda: kept
+            return kept, key
     except (OSError, ValueError, KeyError, TypeError):
         pass
+    return None, key
+
+
+def _figures(results, folder, kinds, figure_settings=None, pool=None, key=None):
+    """Start the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
+    robust bars when the study has robust points) and return the function that waits for their
+    paths and records them with their inputs' ``key`` (:func:`_kept_figures`). The time
+    histories are drawn in ``pool`` (:func:`dobtune.report.pool.figure_pool`) while the
+    caller writes the tables."""
     from dobtune.report.figures import _robust_figure, write_figures
     from dobtune.report.rows import robust_rows
 
+    key = key or _figure_key(results, kinds, figure_settings)
     if pool is None:
         drawn = write_figures(results, folder, kinds, figure_settings)
         pending = lambda: drawn  # noqa: E731
@@ -167,37 +174,26 @@ def _figures(results, folder, kinds, figure_settings=None, pool=None):
 
     def done():
         paths = pending() + extra
-        atomic_write(cache, json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
+        atomic_write(os.path.join(results.directory, FIGURE_CACHE),
+                     json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
         return paths
 
     return done
 
 
-#: most processes a report draws its figures in by default (:func:`figure_jobs`)
-MAX_FIGURE_JOBS = 4
+def _time_figures(results, kinds):
+    """How many time-history figures a report draws at most (one of each such kind per case
+    and scenario): more drawing processes than these would have nothing to draw."""
+    per = len([k for k in kinds if k in ("responses", "force", "disturbance")])
+    return per * len({(p.case, s) for p in results.points for s in _point_scenarios(p)})
 
 
-def figure_jobs(jobs=None):
-    """Processes to draw a report's figures in: ``jobs``, or by default (None) the idle cores
-    of those this process may run on (the cores less the 1-minute load average, rounded), at
-    least one and at most :data:`MAX_FIGURE_JOBS`.
-
-    Each process pays its own start-up (about 0.5 s of CPU for its first figure), which only
-    pays off on a core nobody else is using: on a busy machine the figures are drawn here."""
-    if jobs is not None:
-        return max(1, int(jobs))
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except (AttributeError, OSError):
-        cores = os.cpu_count() or 1
-    try:
-        idle = int(cores - os.getloadavg()[0] + 0.5)
-    except (AttributeError, OSError):
-        idle = cores
-    return max(1, min(cores, idle, MAX_FIGURE_JOBS))
+def _point_scenarios(point):
+    evaluations = getattr(point.record, "scenario_evaluations", None) or []
+    return [e.get("name") for e in evaluations] or [point.scenario]
 
 
-def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=None):
+def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=None, pool=None):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -217,8 +213,11 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     figures : dict, optional
         ``report.figures`` keys over the study's (None values: the study's).
     jobs : int, optional
-        Processes drawing the figures (:func:`dobtune.report.figures.draw`); default
+        Processes drawing the figures (:func:`dobtune.report.pool.draw`); default
         :func:`figure_jobs` (the idle cores, at most :data:`MAX_FIGURE_JOBS`).
+    pool : dobtune.report.pool.FigurePool, optional
+        Started by the caller (e.g. before it read the results): the figures are drawn there,
+        and ``jobs`` is not used. Left to the caller to close.
 
     Returns
     -------
@@ -236,12 +235,14 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     progress("writing tables", 0, 2)
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
     during = getattr(progress, "during", None)
-    # the figures are drawn (in forked processes where there are cores) while the tables are
-    # written; the pool's workers are forked when the first figure is submitted, before the
-    # tables' work starts
-    with figure_pool(figure_jobs(jobs)) as pool, \
+    kept, key = _kept_figures(results, folder, figures, figure_settings) if results.points else ([], None)
+    # the figures are drawn (in forked processes where there are idle cores: they start at once,
+    # importing matplotlib) while the tables are written here; kept figures need no processes
+    workers = 1 if kept is not None or pool is not None else min(figure_jobs(jobs), _time_figures(results, figures))
+    with (contextlib.nullcontext(pool) if pool is not None else figure_pool(workers)) as pool, \
             (during("writing tables and figures") if during else contextlib.nullcontext()):
-        pending = _figures(results, folder, figures, figure_settings, pool) if results.points else list
+        pending = (lambda: kept) if kept is not None else _figures(results, folder, figures, figure_settings,
+                                                                   pool, key)
         paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
         progress("writing figures", 1, 2)
         bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
