@@ -12,18 +12,20 @@ fresh temporary results root:
 * ``report, redraw``: ``dobtune report DIR`` after deleting the figures' record
   (``.report-figures.json``): every figure drawn again, in as many processes as there are
   idle cores (the cores less the load average, at most 4: the command's default);
+* ``redraw, empty font store``: the same with an empty store of PDF font subsets (a first
+  report on a new machine: every subset made again);
 * ``redraw, --jobs 1``: the same, drawing every figure in the one process (what a single idle
   core does; its CPU time is the work the figures are);
 * ``tables``: the tables alone, in this process (``load_results`` + ``write_tables``), the part
   of the report that is the report's own work besides Matplotlib.
 
 Each time is the wall time of a fresh process (time.perf_counter around subprocess.run),
-imports included, best of ``--repeat`` for the reports, with the CPU time the process used
-(user + system, from getrusage: on a busy machine the wall time stretches, the CPU time much
-less). It prints the times, the ratios to ``run`` and the target (the first report of the paper
-study, figures drawn, under 3 s wall: BELOW TARGET otherwise; the CPU column says what an idle
-core would take), and the load average before and after. The script exits 0: it reports, it
-does not assert.
+imports included, best and median of ``--repeat`` for the reports, with the CPU time the process
+used (user + system, from getrusage, of the best: the drawing processes included, so with more
+than one process it exceeds the wall time). It prints the times, the ratios to ``run`` and the
+target (the report of the paper study with every figure drawn, under 3 s wall, best and
+median: BELOW TARGET otherwise), and the load average before and after. The script exits 0: it
+reports, it does not assert.
 
 Budgets: the paper study runs with its own solver budget; the robust study, by default, with a
 reduced one (:data:`REDUCED`: one start, 10 IPOPT iterations; the same scenarios, horizons and
@@ -52,9 +54,9 @@ TARGET = 3.0  # s, the paper study's report
 REDUCED = {"robust": ["solver.starts=1", "solver.max_iter=10"]}
 
 
-def _cli(*args):
+def _cli(*args, env=None):
     """(wall s, CPU s of the child: user + system) of one `dobtune` command."""
-    env = dict(os.environ, MPLBACKEND="Agg")
+    env = dict(os.environ, MPLBACKEND="Agg", **(env or {}))
     r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-m", "dobtune", *args], capture_output=True, text=True, env=env,
@@ -75,15 +77,19 @@ def _tables_only(directory):
     return time.perf_counter() - t0
 
 
-def _redrawn(directory, repeat, *options):
-    """Best (wall, CPU) of ``repeat`` reports of ``directory`` with every figure drawn again."""
+def _redrawn(directory, repeat, *options, cold=False):
+    """Best and median (wall, CPU) of ``repeat`` reports of ``directory`` with every figure drawn
+    again; ``cold``: each with an empty font store (``DOBTUNE_CACHE_DIR``, a new folder), as a
+    first report on a new machine."""
     out = []
     for _ in range(repeat):
         cache = os.path.join(directory, ".report-figures.json")
         if os.path.exists(cache):
             os.unlink(cache)
-        out.append(_cli("report", directory, *options))
-    return min(out, key=lambda t: t[0])
+        with tempfile.TemporaryDirectory() as store:
+            out.append(_cli("report", directory, *options, env={"DOBTUNE_CACHE_DIR": store} if cold else None))
+    out.sort(key=lambda t: t[0])
+    return out[0], out[len(out) // 2]
 
 
 def bench(key, quick, repeat, full=False):
@@ -99,24 +105,28 @@ def bench(key, quick, repeat, full=False):
             args += ["--set", s]
         t_run = _cli(*args)
         d = os.path.join(root, name)
-        t_rep = min((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
-        t_redraw = _redrawn(d, repeat)
-        t_jobs = _redrawn(d, repeat, "--jobs", "1")
+        kept = sorted((_cli("report", d) for _ in range(repeat)), key=lambda t: t[0])
+        t_rep, m_rep = kept[0], kept[len(kept) // 2]
+        t_redraw, m_redraw = _redrawn(d, repeat)
+        t_cold, m_cold = _redrawn(d, repeat, cold=True)
+        t_jobs, m_jobs = _redrawn(d, repeat, "--jobs", "1")
         t_tab = min(_tables_only(d) for _ in range(repeat))
     print(f"{name}{budget}:")
-    print("                          wall        CPU   wall/run   CPU/run")
+    print("                                wall   median        CPU   wall/run   CPU/run")
 
-    def line(what, t, target=False):
+    def line(what, t, median, target=False):
         tail = ""
-        if target:  # wall, and CPU (what an idle machine's wall approaches on one core)
-            tail = (f"   target < {TARGET:g} s: wall {'ok' if t[0] < TARGET else 'BELOW TARGET'}, "
-                    f"CPU {'ok' if t[1] < TARGET else 'BELOW TARGET'}")
-        print(f"  {what:<20} {t[0]:7.2f} s  {t[1]:7.2f} s   {t[0] / t_run[0]:6.3f}    {t[1] / t_run[1]:6.3f}" + tail)
+        if target:  # the best and the median wall
+            tail = (f"   target < {TARGET:g} s: best {'ok' if t[0] < TARGET else 'BELOW TARGET'}, "
+                    f"median {'ok' if median[0] < TARGET else 'BELOW TARGET'}")
+        print(f"  {what:<26} {t[0]:7.2f} s {median[0]:6.2f} s  {t[1]:7.2f} s   {t[0] / t_run[0]:6.3f}    "
+              f"{t[1] / t_run[1]:6.3f}" + tail)
 
-    print(f"  run                  {t_run[0]:7.2f} s  {t_run[1]:7.2f} s")
-    line("report", t_rep, key == "paper")
-    line("report, redraw", t_redraw, key == "paper")
-    line("redraw, --jobs 1", t_jobs, key == "paper")
+    print(f"  run                        {t_run[0]:7.2f} s           {t_run[1]:7.2f} s")
+    line("report", t_rep, m_rep)
+    line("report, redraw", t_redraw, m_redraw, key == "paper")
+    line("redraw, empty font store", t_cold, m_cold, key == "paper")
+    line("redraw, --jobs 1", t_jobs, m_jobs, key == "paper")
     print(f"  tables (in process)  {t_tab:7.2f} s             {t_tab / t_run[0]:6.3f}")
 
 
@@ -125,7 +135,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="smallest solver budget and 1 s horizons")
     ap.add_argument("--full", action="store_true", help="every study with its own solver budget")
     ap.add_argument("--studies", default="paper,robust", help="paper, robust or both (default)")
-    ap.add_argument("--repeat", type=int, default=2, help="reports timed N times, best kept (2)")
+    ap.add_argument("--repeat", type=int, default=3, help="reports timed N times, best and median kept (3)")
     args = ap.parse_args(argv)
     print(f"bench_report: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}"
           + ("; PYTHONDONTWRITEBYTECODE is set: every command compiles its modules again"

@@ -51,10 +51,10 @@ def _busy_cores(path="/proc/loadavg"):
 
 
 def _warm_worker():
-    """What every figure needs, done once in the process the figures are drawn from (its
-    initializer): matplotlib and its PDF backend (with fontTools) imported, mathtext's grammar
-    built. The process is forked before this one imports matplotlib, so the imports run while
-    this one writes the tables; the processes that draw are forked from it and inherit them."""
+    """What every figure needs, done once as the process the figures are drawn from starts:
+    matplotlib and its PDF backend (with fontTools) imported, mathtext's grammar built. That
+    process is forked before the report's imports matplotlib, so the imports run while the
+    report writes its tables; the processes it forks to draw inherit them."""
     from dobtune.report import plots  # noqa: F401  (matplotlib, without its set() docstrings)
     import matplotlib.backends.backend_pdf  # noqa: F401
     from matplotlib.mathtext import MathTextParser
@@ -76,6 +76,9 @@ def _figure_process(conn, workers):
     its error, until it is sent None."""
     import traceback
 
+    from dobtune import interrupt
+
+    interrupt._worker_init()  # Ctrl-C is the report's to handle (it then waits for this); SIGTERM ends it
     _warm_worker()
     while True:
         try:
@@ -114,7 +117,7 @@ class FigurePool:
         self._process = ctx.Process(target=_figure_process, args=(child, self.workers))
         self._process.start()
         child.close()
-        self._sent, self._replies, self._sender = 0, [], None
+        self._sent, self._replies, self._sender, self._closed = 0, [], None, False
 
     def _send(self, message):
         """Send ``message`` from a thread: the pipe holds a few kB, and the process reads its
@@ -149,7 +152,10 @@ class FigurePool:
     def close(self):
         """Wait for the jobs sent, then end the process (at once when none was sent). Replies
         nobody waited for (after an interrupt) are read and dropped, so that the process is
-        never left blocked on a full pipe."""
+        never left blocked on a full pipe. Closing again does nothing."""
+        if self._closed:
+            return
+        self._closed = True
         if self._sent:
             self._send(None)
             while self._process.is_alive():

@@ -217,7 +217,8 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         :func:`figure_jobs` (the idle cores, at most :data:`MAX_FIGURE_JOBS`).
     pool : dobtune.report.pool.FigurePool, optional
         Started by the caller (e.g. before it read the results): the figures are drawn there,
-        and ``jobs`` is not used. Left to the caller to close.
+        and ``jobs`` is not used. Closed here when the figures are kept, else left to the
+        caller to close.
 
     Returns
     -------
@@ -236,6 +237,9 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
     during = getattr(progress, "during", None)
     kept, key = _kept_figures(results, folder, figures, figure_settings) if results.points else ([], None)
+    if kept is not None and pool is not None:
+        pool.close()  # started early by the caller, not needed: stopped now rather than at its end
+        pool = None
     # the figures are drawn (in forked processes where there are idle cores: they start at once,
     # importing matplotlib) while the tables are written here; kept figures need no processes
     workers = 1 if kept is not None or pool is not None else min(figure_jobs(jobs), _time_figures(results, figures))
