@@ -190,7 +190,7 @@ def build_parser():
     _figure_options(rp)
     rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
                     help="processes drawing the time histories (default: the idle cores, the cores "
-                    "less the load average, at most 4; 1 draws them in this process)")
+                    "less the processes running now, at most 4; 1 draws them in this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")

@@ -114,8 +114,9 @@ def design_styles(rows):
     return style_map(keys, passive)
 
 
-def _robust_figure(results, rows, folder):
-    """Bar chart: the objective metric of every robust design on every scenario."""
+def _robust_figure(results, rows, folder, todo=None):
+    """Bar chart: the objective metric of every robust design on every scenario; with ``todo``,
+    queued there (:func:`_draw`)."""
     obj = results.study.get("objective") or {}
     term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
     scen = [r["scenario"] for r in rows if r["scenario"] not in ("mean", "worst")]
@@ -134,11 +135,9 @@ def _robust_figure(results, rows, folder):
             passive[p.spec.scenario] = p.result["metrics"].get(term)
     ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
               else "body acceleration RMS [m/s$^2$]")
-    from dobtune.report.plots import plot_bars
-
-    return plot_bars(scen, series, ylabel, folder, "robust_scenarios",
-                     title="Every design on every scenario", note=results.provenance_text(),
-                     reference=passive or None, colors={k: v for k, v in colors.items() if v})
+    return _draw(todo, "plot_bars", scen, series, ylabel, folder, "robust_scenarios",
+                 title="Every design on every scenario", note=results.provenance_text(),
+                 reference=passive or None, colors={k: v for k, v in colors.items() if v})
 
 
 # ---------------------------------------------------------------------------------------------
@@ -314,13 +313,23 @@ def _case_title(kind, case, scenario, overrides):
     return f"{what}: scenario {scenario}" + (f", case {case} ({over})" if over else "")
 
 
-def write_time_figures(results, groups, folder, kinds, settings, styles, pool=None):
+def _draw(todo, name, *args, **kwargs):
+    """``plots.<name>(*args, **kwargs)`` now (its paths), or, with a ``todo`` list, queued there
+    as a job (:func:`dobtune.report.pool.submit`) and no paths yet."""
+    if todo is None:
+        return drawn(name, *args, **kwargs)
+    todo.append((drawn, (name, *args), kwargs, 1))
+    return []
+
+
+def write_time_figures(results, groups, folder, kinds, settings, styles, pool=None, todo=None):
     """responses / force / disturbance figures for every (case, scenario) with drawable designs,
-    started by :func:`submit` in ``pool``; returns the function that waits for their paths."""
+    started by :func:`submit` in ``pool``; returns the function that waits for their paths.
+    With ``todo``, their jobs are added to it instead (and None is returned)."""
     overrides = {p.case: p.overrides for p in results.points}
     note = results.provenance_text() + "; stored trajectories"
     look = settings.look
-    todo = []
+    queue, todo = todo, ([] if todo is None else todo)
     for (case, scen), group in groups.items():
         runs = [(e.label, _trace(e.trajectory), styles[e.key], e.type) for e in group if not e.why]
         if not runs:
@@ -350,7 +359,7 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, pool=No
                          dict(stem=f"{kind}_{stem}", title=title, note=note, look=look, window=window,
                               limits=limits, remark=remark, **kw),
                          {"responses": len(panels), "disturbance": 2}.get(kind, 1)))
-    return submit(todo, pool)
+    return submit(todo, pool) if queue is None else None
 
 
 def _axis_label(key):
@@ -454,10 +463,9 @@ def sweep_lines(rows, keys, styles):
     return list(lines.values()), cats
 
 
-def write_sweep_figures(results, rows, folder, settings, styles):
-    """Objective and margins against the swept keys, one figure per scenario (sweeps only)."""
-    from dobtune.report import plots
-
+def write_sweep_figures(results, rows, folder, settings, styles, todo=None):
+    """Objective and margins against the swept keys, one figure per scenario (sweeps only);
+    with ``todo``, queued there (:func:`_draw`)."""
     keys = results.sweep_keys
     if not keys or len({r["case"] for r in rows}) < 2:
         return []
@@ -478,10 +486,9 @@ def write_sweep_figures(results, rows, folder, settings, styles):
         if gone:
             notes.append("not drawn: " + "; ".join(f"{k}: {v}" for k, v in gone.items()))
         remark = "\n".join(notes) or None
-        paths += plots.plot_sweep(lines, panels, _axis_label(keys[0]), folder, stem=f"sweep_{scen}",
-                                  title=f"Objective and constraint margins over the sweep: scenario {scen}",
-                                  note=results.provenance_text(), categories=cats, look=settings.look,
-                                  remark=remark)
+        paths += _draw(todo, "plot_sweep", lines, panels, _axis_label(keys[0]), folder, stem=f"sweep_{scen}",
+                       title=f"Objective and constraint margins over the sweep: scenario {scen}",
+                       note=results.provenance_text(), categories=cats, look=settings.look, remark=remark)
     return paths
 
 
@@ -499,10 +506,9 @@ def _dashes(lines):
         k.append(ln)
 
 
-def write_pareto_figures(results, rows, folder, settings, styles):
-    """acc_rms against peak suspension travel of the tuned designs (sweeps over limits only)."""
-    from dobtune.report import plots
-
+def write_pareto_figures(results, rows, folder, settings, styles, todo=None):
+    """acc_rms against peak suspension travel of the tuned designs (sweeps over limits only);
+    with ``todo``, queued there (:func:`_draw`)."""
     keys = results.sweep_keys
     if not keys or not set(keys) <= set(PARETO_KEYS):
         return []
@@ -517,9 +523,9 @@ def write_pareto_figures(results, rows, folder, settings, styles):
                            "y": [r["acc_rms"] for r in mine], "style": styles[key]})
         if series:
             note = results.provenance_text() + f"; tuned designs within their limits over {', '.join(keys)}"
-            paths += plots.plot_pareto(series, folder, stem=f"pareto_{scen}",
-                                       title=f"Objective against suspension travel: scenario {scen}",
-                                       note=note, look=settings.look)
+            paths += _draw(todo, "plot_pareto", series, folder, stem=f"pareto_{scen}",
+                           title=f"Objective against suspension travel: scenario {scen}",
+                           note=note, look=settings.look)
     return paths
 
 
@@ -543,11 +549,10 @@ def _grouped(items, all_cases):
     return "; ".join(out)
 
 
-def write_tradeoff_figures(results, groups, folder, settings, styles):
+def write_tradeoff_figures(results, groups, folder, settings, styles, todo=None):
     """Comfort against suspension travel and tire load over every design of the study (every
-    case), one figure per scenario, each point labelled."""
-    from dobtune.report import plots
-
+    case), one figure per scenario, each point labelled; with ``todo``, queued there
+    (:func:`_draw`)."""
     obj = results.study.get("objective") or {}
     term = "acc_wk_rms" if obj.get("acc_wk_rms") else "acc_rms"
     ylabel = ("$W_k$-weighted body acc. RMS [m/s$^2$]" if term == "acc_wk_rms"
@@ -588,14 +593,14 @@ def write_tradeoff_figures(results, groups, folder, settings, styles):
         notes = (["not drawn: " + _grouped(left, all_cases)] if left else []) + (
             ["not optimal: " + _grouped(status, all_cases)] if status else [])
         remark = "\n".join(notes) or None
-        paths += plots.plot_tradeoff(points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
-                                     title=f"Comfort, suspension travel and tire load: scenario {scen}"
-                                     + (f" (points labelled with {', '.join(keys)})" if keys else ""),
-                                     note=results.provenance_text(), look=settings.look, remark=remark)
+        paths += _draw(todo, "plot_tradeoff", points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
+                       title=f"Comfort, suspension travel and tire load: scenario {scen}"
+                       + (f" (points labelled with {', '.join(keys)})" if keys else ""),
+                       note=results.provenance_text(), look=settings.look, remark=remark)
     return paths
 
 
-def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None):
+def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None, extra=None):
     """Every figure of ``kinds`` that makes sense for the study; returns the paths.
 
     Parameters
@@ -615,22 +620,24 @@ def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None):
         figures are drawn here meanwhile), so that the caller can work while they are drawn.
     """
     if pool is not None:
-        return _write_figures(results, folder, kinds, settings, pool)
+        return _write_figures(results, folder, kinds, settings, pool, extra)
     with figure_pool(jobs) as own:
-        return _write_figures(results, folder, kinds, settings, own)()
+        return _write_figures(results, folder, kinds, settings, own, extra)()
 
 
-def _write_figures(results, folder, kinds, settings, pool):
+def _write_figures(results, folder, kinds, settings, pool, extra=None):
+    """Every figure's job (and ``extra`` jobs after them), started by :func:`submit` in
+    ``pool``; returns the function that waits for their paths."""
     settings = settings or FigureSettings.of(results.study)
     rows = all_rows(results)
     styles = design_styles(rows)
     groups = design_entries(results)
-    pending = write_time_figures(results, groups, folder, kinds, settings, styles, pool)
-    paths = []
+    todo = []
+    write_time_figures(results, groups, folder, kinds, settings, styles, todo=todo)
     if "sweep" in kinds:
-        paths += write_sweep_figures(results, rows, folder, settings, styles)
+        write_sweep_figures(results, rows, folder, settings, styles, todo)
     if "pareto" in kinds:
-        paths += write_pareto_figures(results, rows, folder, settings, styles)
+        write_pareto_figures(results, rows, folder, settings, styles, todo)
     if "tradeoff" in kinds:
-        paths += write_tradeoff_figures(results, groups, folder, settings, styles)
-    return lambda: pending() + paths
+        write_tradeoff_figures(results, groups, folder, settings, styles, todo)
+    return submit(todo + list(extra or []), pool)

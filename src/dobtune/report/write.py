@@ -164,16 +164,18 @@ def _figures(results, folder, kinds, figure_settings=None, pool=None, key=None):
     from dobtune.report.rows import robust_rows
 
     key = key or _figure_key(results, kinds, figure_settings)
+    rrows = robust_rows(results)
+    extra = []
+    if rrows:
+        _robust_figure(results, rrows, folder, extra)
     if pool is None:
-        drawn = write_figures(results, folder, kinds, figure_settings)
+        drawn = write_figures(results, folder, kinds, figure_settings, extra=extra)
         pending = lambda: drawn  # noqa: E731
     else:
-        pending = write_figures(results, folder, kinds, figure_settings, pool=pool)
-    rrows = robust_rows(results)
-    extra = _robust_figure(results, rrows, folder) if rrows else []
+        pending = write_figures(results, folder, kinds, figure_settings, pool=pool, extra=extra)
 
     def done():
-        paths = pending() + extra
+        paths = pending()
         atomic_write(os.path.join(results.directory, FIGURE_CACHE),
                      json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
         return paths
