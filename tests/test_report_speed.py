@@ -353,3 +353,24 @@ def test_figures_drawn_in_two_processes_are_the_ones_drawn_in_one(tmp_path):
         assert [os.path.basename(p) for p in paths] == ["force.png", "disturbance.png", "responses.png"]
         out[workers] = [open(p, "rb").read() for p in paths]
     assert out[1] == out[2]
+
+
+def test_figure_shares_are_within_grahams_bound_of_the_best_split():
+    # reference: the best split of the jobs' costs over n processes by brute force, and Graham's
+    # bound for the costliest-first rule (makespan <= (4/3 - 1/(3n)) x the best)
+    import itertools
+    import random
+
+    from dobtune.report.pool import _shares
+
+    rng = random.Random(3)
+    for _ in range(200):
+        costs = [rng.choice([1, 1, 2, 3, 4, 6]) for _ in range(rng.randint(1, 7))]
+        n = rng.randint(1, 3)
+        shares = _shares(costs, n)
+        assert sorted(i for s in shares for i in s) == list(range(len(costs)))  # every job once
+        got = max(sum(costs[i] for i in s) for s in shares)
+        best = min(max(sum(c for c, k in zip(costs, split) if k == j) for j in range(n))
+                   for split in itertools.product(range(n), repeat=len(costs)))
+        assert got <= (4 / 3 - 1 / (3 * n)) * best + 1e-12, (costs, n, shares)
+    assert sorted(map(sorted, _shares([4, 2, 1], 2))) == [[0], [1, 2]]  # the paper study's three figures

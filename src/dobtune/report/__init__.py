@@ -1,4 +1,4 @@
-"""The report layer: tables and figures from a study's stored results (results, rows, tables, figures, plots, write); it never simulates or tunes.
+"""The report layer: tables and figures from a study's stored results (results, rows, tables, figures, looks, plots, pool, write); it never simulates or tunes.
 
 May import: every layer before it (base to study); matplotlib only in plots.py; never cli or argparse.
 

@@ -183,11 +183,15 @@ def _figures(results, folder, kinds, figure_settings=None, pool=None, key=None):
     return done
 
 
-def _time_figures(results, kinds):
-    """How many time-history figures a report draws at most (one of each such kind per case
-    and scenario): more drawing processes than these would have nothing to draw."""
-    per = len([k for k in kinds if k in ("responses", "force", "disturbance")])
-    return per * len({(p.case, s) for p in results.points for s in _point_scenarios(p)})
+def _figure_count(results, kinds):
+    """How many figures a report draws at most (each time history per case and scenario, each
+    sweep, Pareto and trade-off figure per scenario, the robust bars): more drawing processes
+    than these would have nothing to draw."""
+    cases = {(p.case, s) for p in results.points for s in _point_scenarios(p)}
+    per_case = len([k for k in kinds if k in ("responses", "force", "disturbance")])
+    per_scenario = len([k for k in kinds if k in ("sweep", "pareto", "tradeoff")])
+    robust = any(p.mode == "robust" for p in results.points)
+    return per_case * len(cases) + per_scenario * len({s for _, s in cases}) + robust
 
 
 def _point_scenarios(point):
@@ -244,7 +248,7 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         pool = None
     # the figures are drawn (in forked processes where there are idle cores: they start at once,
     # importing matplotlib) while the tables are written here; kept figures need no processes
-    workers = 1 if kept is not None or pool is not None else min(figure_jobs(jobs), _time_figures(results, figures))
+    workers = 1 if kept is not None or pool is not None else min(figure_jobs(jobs), _figure_count(results, figures))
     with (contextlib.nullcontext(pool) if pool is not None else figure_pool(workers)) as pool, \
             (during("writing tables and figures") if during else contextlib.nullcontext()):
         pending = (lambda: kept) if kept is not None else _figures(results, folder, figures, figure_settings,
