@@ -374,3 +374,45 @@ def test_figure_shares_are_within_grahams_bound_of_the_best_split():
                    for split in itertools.product(range(n), repeat=len(costs)))
         assert got <= (4 / 3 - 1 / (3 * n)) * best + 1e-12, (costs, n, shares)
     assert sorted(map(sorted, _shares([4, 2, 1], 2))) == [[0], [1, 2]]  # the paper study's three figures
+
+
+def test_a_drawing_process_killed_outright_is_an_error_here_and_leaves_no_process(tmp_path):
+    # reference: the kernel's view of the processes (/proc) and of the folder: the report's
+    # wait raises at once, the process forked from the killed one ends with it, and the next
+    # report removes what the killed ones left half-written
+    import signal
+    import time
+
+    from dobtune.report import pool as pool_module
+    from dobtune.report.write import _remove_stale
+
+    def alive(pid):
+        try:
+            with open(f"/proc/{pid}/stat") as fh:
+                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc")
+    pool = pool_module.FigurePool(2)
+    jobs = [(pool_module.drawn, ("plot_responses", _runs(), str(tmp_path)), {"stem": f"r{i}"}, 4) for i in range(6)]
+    wait = pool.submit(jobs)
+    deadline = time.monotonic() + 60
+    kids = []
+    while not kids and time.monotonic() < deadline:  # the zygote forks its helper once it has the jobs
+        time.sleep(0.05)
+        kids = [int(p) for p in os.listdir("/proc") if p.isdigit() and alive(p)
+                and open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()[1] == str(pool._process.pid)]
+    assert kids, "no process was forked to draw"
+    os.kill(pool._process.pid, signal.SIGKILL)
+    t0 = time.monotonic()
+    with pytest.raises(RuntimeError, match="ended"):
+        wait()
+    assert time.monotonic() - t0 < 5
+    pool.close()
+    while any(alive(k) for k in kids) and time.monotonic() < t0 + 10:
+        time.sleep(0.05)
+    assert not any(alive(k) for k in kids)
+    _remove_stale(str(tmp_path), [])
+    assert [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")] == []

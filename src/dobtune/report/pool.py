@@ -70,20 +70,40 @@ class RemoteTraceback(Exception):
         return "\n" + self.args[0]
 
 
-def _figure_process(conn, workers):
-    """The process a :class:`FigurePool` draws in: imports matplotlib (:func:`_warm_worker`),
-    then draws every list of jobs it is sent (:func:`_draw_shared`) and sends back its paths or
-    its error, until it is sent None."""
-    import traceback
+def _die_with_parent():
+    """In a drawing process: Ctrl-C is the report's to handle (it then waits for this process),
+    SIGTERM ends it, and so does its parent's end (Linux: ``PR_SET_PDEATHSIG``), so that no
+    drawing process outlives a report killed outright."""
+    import signal
 
     from dobtune import interrupt
 
-    interrupt._worker_init()  # Ctrl-C is the report's to handle (it then waits for this); SIGTERM ends it
+    interrupt._worker_init()
+    parent = os.getppid()
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError, TypeError):
+        return
+    if os.getppid() != parent:  # the parent ended before the request took effect
+        os._exit(1)
+
+
+def _figure_process(conn, other, workers):
+    """The process a :class:`FigurePool` draws in: imports matplotlib (:func:`_warm_worker`),
+    then draws every list of jobs it is sent (:func:`_draw_shared`) and sends back its paths or
+    its error, until it is sent None or the report's end of the pipe is closed (``other``, the
+    copy of that end this process was forked with, is closed first)."""
+    import traceback
+
+    other.close()
+    _die_with_parent()
     _warm_worker()
     while True:
         try:
             jobs = conn.recv()
-        except EOFError:  # the report's process is gone
+        except (EOFError, OSError):  # the report's process is gone
             return
         if jobs is None:
             return
@@ -92,9 +112,14 @@ def _figure_process(conn, workers):
         except BaseException as err:  # noqa: BLE001  (sent back and raised there)
             reply = ("error", err, traceback.format_exc())
         try:
-            conn.send(reply)
-        except Exception:  # noqa: BLE001  (an error that does not pickle: its text)
-            conn.send(("error", RuntimeError(repr(reply[1])), reply[2]))
+            try:
+                conn.send(reply)
+            except OSError:
+                raise
+            except Exception:  # noqa: BLE001  (an error that does not pickle: its text)
+                conn.send(("error", RuntimeError(repr(reply[1])), reply[2]))
+        except OSError:  # the report's process is gone
+            return
 
 
 class FigurePool:
@@ -114,7 +139,7 @@ class FigurePool:
         ctx = multiprocessing.get_context("fork")
         self.workers = int(workers)
         self._conn, child = ctx.Pipe()
-        self._process = ctx.Process(target=_figure_process, args=(child, self.workers))
+        self._process = ctx.Process(target=_figure_process, args=(child, self._conn, self.workers))
         self._process.start()
         child.close()
         self._sent, self._replies, self._sender, self._closed = 0, [], None, False
@@ -126,8 +151,14 @@ class FigurePool:
 
         if self._sender is not None:
             self._sender.join()  # in order
-        self._sender = threading.Thread(target=self._conn.send, args=(message,), daemon=True)
+        self._sender = threading.Thread(target=self._send_now, args=(message,), daemon=True)
         self._sender.start()
+
+    def _send_now(self, message):
+        try:
+            self._conn.send(message)
+        except (OSError, ValueError):  # the process is gone: wait() and close() say so
+            pass
 
     def submit(self, jobs):
         """Send ``jobs`` (as :func:`submit` takes them); returns the function that waits for
@@ -137,11 +168,17 @@ class FigurePool:
 
         def wait():
             while len(self._replies) <= index:
-                try:
-                    self._replies.append(self._conn.recv())
-                except EOFError:
-                    raise RuntimeError("the process drawing the figures ended (exit code "
-                                       f"{self._process.exitcode})") from None
+                # polled: processes forked from the drawing one hold the pipe open after it died
+                if self._conn.poll(0.1):
+                    try:
+                        self._replies.append(self._conn.recv())
+                        continue
+                    except EOFError:
+                        pass
+                elif self._process.is_alive():
+                    continue
+                raise RuntimeError("the process drawing the figures ended (exit code "
+                                   f"{self._process.exitcode}) before it sent them")
             kind, value, trace = self._replies[index]
             if kind == "error":
                 raise value from (RemoteTraceback(trace) if trace else None)
@@ -251,7 +288,8 @@ def _draw_shared(jobs, workers):
     with contextlib.ExitStack() as stack:
         futures = {}
         if n > 1:
-            pool = stack.enter_context(ProcessPoolExecutor(n - 1, mp_context=multiprocessing.get_context("fork")))
+            pool = stack.enter_context(ProcessPoolExecutor(n - 1, mp_context=multiprocessing.get_context("fork"),
+                                                           initializer=_die_with_parent))
             futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2]) for share in shares[1:] for i in share}
         for i in shares[0]:
             out[i] = jobs[i][0](*jobs[i][1], **jobs[i][2])

@@ -26,7 +26,8 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
                     r"|^response_.*\.(png|pdf|svg|json|csv)$"
-                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$")
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$"
+                    r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json)$")  # a write a killed process left
 
 
 # ---------------------------------------------------------------------------------------------
