@@ -197,21 +197,23 @@ def test_font_subsets_are_read_back_from_the_store(tmp_path, monkeypatch):
     monkeypatch.setattr(pdf_ps, "get_glyphs_subset", counted)
     look = plots.Look(formats=("pdf",))
     made = []
-    for name in ("first", "stored", "damaged"):
+    for name in ("first", "stored", "damaged", "truncated"):
         monkeypatch.setattr(plots, "_SUBSETS", {})  # a new process: nothing kept in memory
-        if name == "damaged":
-            for f in (tmp_path / "cache" / "pdf-font-subsets").iterdir():
+        for f in (tmp_path / "cache" / "pdf-font-subsets").glob("*.subset"):
+            if name == "damaged":
                 f.write_bytes(b"{}\nnot a font")
+            elif name == "truncated":  # its header intact, the font cut short
+                f.write_bytes(f.read_bytes()[:f.read_bytes().index(b"\n") + 200])
         n = len(calls)
         made.append((plots.plot_force(_runs(), str(tmp_path / name), look=look)[0], len(calls) - n))
     stored = list((tmp_path / "cache" / "pdf-font-subsets").iterdir())
     assert made[0][1] >= 1 and len(stored) == made[0][1]  # one subset a font, each kept
     assert made[1][1] == 0  # read back: no subset made
-    assert made[2][1] == made[0][1]  # a damaged store is made again
+    assert made[2][1] == made[0][1] == made[3][1]  # a damaged or truncated store is made again
     if shutil.which("pdffonts") and shutil.which("pdftotext"):
         monkeypatch.setattr(plots, "_lean_fonts", __import__("contextlib").nullcontext)
         own = plots.plot_force(_runs(), str(tmp_path / "own"), look=look)[0]
-        assert _pdffonts(made[1][0]) == _pdffonts(own) == _pdffonts(made[2][0])
+        assert _pdffonts(made[1][0]) == _pdffonts(own) == _pdffonts(made[2][0]) == _pdffonts(made[3][0])
         text = [subprocess.run(["pdftotext", "-raw", p, "-"], capture_output=True, text=True, check=True).stdout
                 for p in (made[1][0], own)]
         assert text[0] == text[1] and "Actuator force" in text[0]
@@ -386,18 +388,8 @@ def test_a_drawing_process_killed_outright_is_an_error_here_and_leaves_no_proces
     from dobtune.report import pool as pool_module
     from dobtune.report.write import _remove_stale
 
-    def alive(pid):
-        try:
-            with open(f"/proc/{pid}/stat") as fh:
-                return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-        except OSError:
-            return False
-
-    if not os.path.isdir("/proc/self"):
-        pytest.skip("no /proc")
-    pool = pool_module.FigurePool(2)
-    jobs = [(pool_module.drawn, ("plot_responses", _runs(), str(tmp_path)), {"stem": f"r{i}"}, 4) for i in range(6)]
-    wait = pool.submit(jobs)
+    alive = _alive
+    pool, wait = _drawing(tmp_path, 6)
     deadline = time.monotonic() + 60
     kids = []
     while not kids and time.monotonic() < deadline:  # the zygote forks its helper once it has the jobs
@@ -407,7 +399,7 @@ def test_a_drawing_process_killed_outright_is_an_error_here_and_leaves_no_proces
     assert kids, "no process was forked to draw"
     os.kill(pool._process.pid, signal.SIGKILL)
     t0 = time.monotonic()
-    with pytest.raises(RuntimeError, match="ended"):
+    with pytest.raises(pool_module.FiguresFailed, match="killed by SIGKILL"):
         wait()
     assert time.monotonic() - t0 < 5
     pool.close()
@@ -416,3 +408,91 @@ def test_a_drawing_process_killed_outright_is_an_error_here_and_leaves_no_proces
     assert not any(alive(k) for k in kids)
     _remove_stale(str(tmp_path), [])
     assert [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")] == []
+
+
+def _drawing(folder, figures):
+    """A FigurePool of two processes drawing ``figures`` responses figures into ``folder``:
+    (pool, the function that waits for them); skipped without /proc."""
+    from dobtune.report import pool as pool_module
+
+    if not os.path.isdir("/proc/self"):
+        pytest.skip("no /proc")
+    pool = pool_module.FigurePool(2)
+    jobs = [(pool_module.drawn, ("plot_responses", _runs(), str(folder)), {"stem": f"r{i}"}, 4)
+            for i in range(figures)]
+    return pool, pool.submit(jobs)
+
+
+def _alive(pid):
+    """Whether process ``pid`` runs (exists and is not a zombie), from /proc."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _drawing_processes(root):
+    """pids of ``root`` and every process under it (from /proc)."""
+    parents = {}
+    for p in os.listdir("/proc"):
+        if p.isdigit():
+            try:
+                with open(f"/proc/{p}/stat") as fh:
+                    parents[int(p)] = int(fh.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                pass
+    out, todo = [], [root]
+    while todo:
+        pid = todo.pop()
+        out.append(pid)
+        todo += [c for c, pp in parents.items() if pp == pid]
+    return out
+
+
+def test_sigterm_to_every_drawing_process_abandons_the_figures_cleanly(tmp_path, capfd):
+    # reference: the folder and /proc after SIGTERM reached every drawing process (a terminal's
+    # kill of the process group): no temporary file left, no traceback, every process gone
+    import signal
+    import time
+
+    from dobtune.report import pool as pool_module
+
+    pool, wait = _drawing(tmp_path, 8)
+    deadline = time.monotonic() + 60
+    while not any(n.startswith(".tmp-") for n in os.listdir(tmp_path)) and time.monotonic() < deadline:
+        time.sleep(0.01)  # a figure is being written
+    procs = _drawing_processes(pool._process.pid)
+    for pid in procs:
+        os.kill(pid, signal.SIGTERM)
+    with pytest.raises(pool_module.FiguresFailed, match="exit code 143"):
+        wait()
+    pool.close()
+    time.sleep(0.2)
+    assert [n for n in os.listdir(tmp_path) if n.startswith(".tmp-")] == []
+    assert not any(_alive(p) for p in procs)
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_a_report_whose_drawing_process_dies_says_so_in_one_line_and_exits_7(tmp_path, monkeypatch, capsys):
+    # reference: the tables written beside (the same as a report that draws), the exit code of
+    # an incomplete report (7) and one line on stderr
+    import signal
+
+    from dobtune.cli import main
+    from dobtune.report import pool as pool_module
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    path = tmp_path / "tiny.yaml"
+    path.write_text(TINY.replace("configs/", os.path.join(REPO_ROOT, "configs", "")))
+    directory = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)["dir"]
+    monkeypatch.setattr(pool_module, "_draw_shared", lambda jobs, workers: os.kill(os.getpid(), signal.SIGKILL))
+    assert main(["report", directory, "--jobs", "2"]) == 7
+    err = [ln for ln in capsys.readouterr().err.splitlines() if not ln.startswith("report:")]
+    assert len(err) == 1 and err[0].startswith("dobtune: error: the report is incomplete: the process drawing "
+                                               "the figures ended (killed by SIGKILL)"), err
+    assert os.path.isfile(os.path.join(directory, "report", "metrics.csv"))
+    monkeypatch.undo()
+    assert main(["report", directory, "--jobs", "2"]) == 0
+    assert os.path.isfile(os.path.join(directory, "report", "force_case0_bump.png"))

@@ -189,8 +189,8 @@ def build_parser():
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)
     rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
-                    help="processes drawing the time histories (default: the idle cores, the cores "
-                    "less the processes running now, at most 4; 1 draws them in this process)")
+                    help="processes drawing the figures (default: the idle cores, the cores less "
+                    "the processes running now, at most 4; 1 draws them in this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")
@@ -210,9 +210,10 @@ def main(argv=None):
     from dobtune import interrupt
 
     _select_backend()
-    close_early = _start_report_figures(sys.argv[1:] if argv is None else list(argv))
+    close_early = lambda: None  # noqa: E731
     try:
         with interrupt.handling():
+            close_early = _start_report_figures(sys.argv[1:] if argv is None else list(argv))
             parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):

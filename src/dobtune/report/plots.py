@@ -121,7 +121,8 @@ class _SubsetStore:
     """A font subset (:func:`_lean_fonts`) kept on disk between processes, in
     :func:`dobtune._files.cache_dir` ``/pdf-font-subsets``: one file per (font file, its size
     and modification time, face, glyphs, fontTools and matplotlib versions, the tables left
-    out), holding the glyph index map (one JSON line) and the subset font's bytes.
+    out), holding the glyph index map with the font's length and sha256 (one JSON line) and
+    the subset font's bytes.
 
     A report draws the same characters in every run (labels, ticks, legends), and making a
     subset is most of embedding a font: about 0.08 s of CPU for DejaVu Sans, where reading it
@@ -149,29 +150,52 @@ class _SubsetStore:
         self.path = os.path.join(self.folder, hashlib.sha256(ident.encode()).hexdigest()[:32] + ".subset")
 
     def read(self):
-        """(font bytes, glyph index map) or None."""
+        """(font bytes, glyph index map) or None (missing, or not what was written: its length
+        and sha256 are checked)."""
+        import hashlib
+
         try:
             with open(self.path, "rb") as fh:
                 head, data = fh.read().split(b"\n", 1)
-            mapping = {int(k): int(v) for k, v in json.loads(head).items()}
-        except (OSError, ValueError, AttributeError):
+            doc = json.loads(head)
+            if doc["length"] != len(data) or doc["sha256"] != hashlib.sha256(data).hexdigest():
+                return None
+            return data, {int(k): int(v) for k, v in doc["map"].items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
             return None
-        return (data, mapping) if data[:4] in (b"\x00\x01\x00\x00", b"true", b"OTTO") else None
 
     def write(self, data, mapping):
+        import hashlib
+
+        tmp = None
         try:
             os.makedirs(self.folder, exist_ok=True)
+            head = {"length": len(data), "sha256": hashlib.sha256(data).hexdigest(),
+                    "map": {str(int(k)): int(v) for k, v in mapping.items()}}
             fd, tmp = temporary_beside(self.path)
             with os.fdopen(fd, "wb") as fh:
-                fh.write(json.dumps({str(int(k)): int(v) for k, v in mapping.items()}).encode() + b"\n" + data)
+                fh.write(json.dumps(head).encode() + b"\n" + data)
             os.replace(tmp, self.path)
-            names = os.listdir(self.folder)
-            if len(names) > MAX_STORED_SUBSETS:
-                full = [os.path.join(self.folder, n) for n in names]
-                for old in sorted(full, key=os.path.getmtime)[:len(full) - MAX_STORED_SUBSETS]:
-                    os.unlink(old)
+            tmp = None
+            self._prune()
         except OSError:
             pass
+        finally:
+            if tmp is not None:
+                with contextlib.suppress(OSError):
+                    os.unlink(tmp)
+
+    def _prune(self):
+        """Keep the newest :data:`MAX_STORED_SUBSETS` subsets (other processes' temporary files
+        are left alone)."""
+        ages = []
+        for name in os.listdir(self.folder):
+            if name.endswith(".subset"):
+                with contextlib.suppress(OSError):
+                    ages.append((os.path.getmtime(os.path.join(self.folder, name)), name))
+        for _, name in sorted(ages)[:max(len(ages) - MAX_STORED_SUBSETS, 0)]:
+            with contextlib.suppress(OSError):
+                os.unlink(os.path.join(self.folder, name))
 
 
 @contextlib.contextmanager

@@ -70,15 +70,30 @@ class RemoteTraceback(Exception):
         return "\n" + self.args[0]
 
 
+class Stopped(SystemExit):
+    """A drawing process was sent SIGTERM (by the report, or by its parent's end): the figure
+    being written is abandoned (its temporary file removed) and the process ends quietly."""
+
+
+class FiguresFailed(RuntimeError):
+    """The process drawing a report's figures ended before it sent them (killed outright)."""
+
+
+def _stop(signum, frame):
+    raise Stopped(128 + signum)
+
+
 def _die_with_parent():
-    """In a drawing process: Ctrl-C is the report's to handle (it then waits for this process),
-    SIGTERM ends it, and so does its parent's end (Linux: ``PR_SET_PDEATHSIG``), so that no
-    drawing process outlives a report killed outright."""
+    """In a drawing process: Ctrl-C is the report's to handle (it then waits for this process);
+    SIGTERM ends it (:class:`Stopped`: the figure being written is abandoned cleanly), and so
+    does its parent's end (Linux: ``PR_SET_PDEATHSIG`` sends it SIGTERM), so that no drawing
+    process outlives a report killed outright."""
     import signal
 
     from dobtune import interrupt
 
     interrupt._worker_init()
+    signal.signal(signal.SIGTERM, _stop)
     parent = os.getppid()
     try:
         import ctypes
@@ -95,31 +110,40 @@ def _figure_process(conn, other, workers):
     then draws every list of jobs it is sent (:func:`_draw_shared`) and sends back its paths or
     its error, until it is sent None or the report's end of the pipe is closed (``other``, the
     copy of that end this process was forked with, is closed first)."""
-    import traceback
-
     other.close()
     _die_with_parent()
-    _warm_worker()
+    _warm_worker()  # Stopped (SIGTERM) anywhere here ends the process quietly, exit code 143
     while True:
         try:
             jobs = conn.recv()
         except (EOFError, OSError):  # the report's process is gone
             return
-        if jobs is None:
+        if jobs is None or not _run_and_reply(conn, lambda: _draw_shared(jobs, workers)):
             return
+
+
+def _run_and_reply(conn, work):
+    """``work()``, its result sent on ``conn`` as ("paths", result, None), or its error as
+    ("error", error, traceback text); :class:`Stopped` passes through. False when the other
+    end of the pipe is gone."""
+    import traceback
+
+    try:
+        reply = ("paths", work(), None)
+    except Stopped:
+        raise
+    except BaseException as err:  # noqa: BLE001  (sent back and raised there)
+        reply = ("error", err, traceback.format_exc())
+    try:
         try:
-            reply = ("paths", _draw_shared(jobs, workers), None)
-        except BaseException as err:  # noqa: BLE001  (sent back and raised there)
-            reply = ("error", err, traceback.format_exc())
-        try:
-            try:
-                conn.send(reply)
-            except OSError:
-                raise
-            except Exception:  # noqa: BLE001  (an error that does not pickle: its text)
-                conn.send(("error", RuntimeError(repr(reply[1])), reply[2]))
-        except OSError:  # the report's process is gone
-            return
+            conn.send(reply)
+        except OSError:
+            raise
+        except Exception:  # noqa: BLE001  (an error that does not pickle: its text)
+            conn.send(("error", RuntimeError(repr(reply[1])), reply[2]))
+    except OSError:
+        return False
+    return True
 
 
 class FigurePool:
@@ -168,17 +192,7 @@ class FigurePool:
 
         def wait():
             while len(self._replies) <= index:
-                # polled: processes forked from the drawing one hold the pipe open after it died
-                if self._conn.poll(0.1):
-                    try:
-                        self._replies.append(self._conn.recv())
-                        continue
-                    except EOFError:
-                        pass
-                elif self._process.is_alive():
-                    continue
-                raise RuntimeError("the process drawing the figures ended (exit code "
-                                   f"{self._process.exitcode}) before it sent them")
+                self._replies.append(_receive(self._conn, self._process))
             kind, value, trace = self._replies[index]
             if kind == "error":
                 raise value from (RemoteTraceback(trace) if trace else None)
@@ -209,13 +223,25 @@ class FigurePool:
         self._conn.close()
 
 
+def _signal_name(signum):
+    import signal
+
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"signal {signum}"
+
+
 _early = []  # a FigurePool started by start_early(), not yet taken by figure_pool()
 
 
 def _forks():
+    """Whether drawing processes are forked here: where fork exists and is safe (not macOS,
+    whose system libraries may not survive a fork; Python's own default there is spawn)."""
     import multiprocessing
+    import sys
 
-    return "fork" in multiprocessing.get_all_start_methods()
+    return "fork" in multiprocessing.get_all_start_methods() and sys.platform != "darwin"
 
 
 def start_early():
@@ -237,8 +263,8 @@ def start_early():
 @contextlib.contextmanager
 def figure_pool(workers):
     """A :class:`FigurePool` of ``workers`` processes to draw figures in (:func:`submit`), or
-    None with fewer than two workers or where there is no fork (Windows, macOS by default): the
-    figures are then drawn in this process. ``workers`` None: the default (:func:`figure_jobs`),
+    None with fewer than two workers or where processes are not forked (:func:`_forks`: Windows,
+    macOS): the figures are then drawn in this process. ``workers`` None: the default (:func:`figure_jobs`),
     or the pool :func:`start_early` started, which is taken instead of starting one."""
     early = _early.pop() if _early else None
     if early is not None and workers is not None and early.workers != int(workers):
@@ -275,25 +301,59 @@ def _shares(costs, n):
     return shares
 
 
+def _receive(conn, process):
+    """The reply a process sends on ``conn``; :class:`FiguresFailed` when it ended without one
+    (polled: processes forked from it may hold the pipe open after it died)."""
+    while True:
+        if conn.poll(0.1):
+            try:
+                return conn.recv()
+            except EOFError:
+                pass
+        elif process.is_alive():
+            continue
+        code = process.exitcode
+        how = f"killed by {_signal_name(-code)}" if code is not None and code < 0 else f"exit code {code}"
+        raise FiguresFailed(f"the process drawing the figures ended ({how}) before it sent them")
+
+
+def _draw_share(conn, other, jobs, share):
+    """In a process forked from the drawing one: the jobs of ``share`` (inherited with the
+    fork, not sent), their paths sent back on ``conn``."""
+    other.close()
+    _die_with_parent()
+    _run_and_reply(conn, lambda: {i: jobs[i][0](*jobs[i][1], **jobs[i][2]) for i in share})
+
+
 def _draw_shared(jobs, workers):
     """In the process that imported matplotlib (:func:`figure_pool`): the jobs in ``workers``
     processes, this one and ``workers - 1`` forked from it (each a share, :func:`_shares`);
-    their paths in job order."""
+    their paths in job order. An error in any of them (or SIGTERM here) ends the others."""
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
 
     n = max(1, min(int(workers), len(jobs)))
     shares = _shares([job[3] for job in jobs], n)
-    out = {}
-    with contextlib.ExitStack() as stack:
-        futures = {}
-        if n > 1:
-            pool = stack.enter_context(ProcessPoolExecutor(n - 1, mp_context=multiprocessing.get_context("fork"),
-                                                           initializer=_die_with_parent))
-            futures = {i: pool.submit(jobs[i][0], *jobs[i][1], **jobs[i][2]) for share in shares[1:] for i in share}
-        for i in shares[0]:
-            out[i] = jobs[i][0](*jobs[i][1], **jobs[i][2])
-        out.update({i: f.result() for i, f in futures.items()})
+    ctx = multiprocessing.get_context("fork")
+    helpers = []
+    try:
+        for share in shares[1:]:
+            mine, theirs = ctx.Pipe(duplex=False)
+            process = ctx.Process(target=_draw_share, args=(theirs, mine, jobs, share))
+            process.start()
+            theirs.close()
+            helpers.append((process, mine))
+        out = {i: jobs[i][0](*jobs[i][1], **jobs[i][2]) for i in shares[0]}
+        for process, conn in helpers:
+            kind, value, trace = _receive(conn, process)
+            if kind == "error":
+                raise value from (RemoteTraceback(trace) if trace else None)
+            out.update(value)
+    finally:
+        for process, conn in helpers:
+            if process.is_alive() and process.exitcode is None:
+                process.terminate()
+            process.join()
+            conn.close()
     return [p for i in range(len(jobs)) for p in out[i]]
 
 
