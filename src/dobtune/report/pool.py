@@ -155,7 +155,7 @@ class FigurePool:
 
     :meth:`close` waits for the jobs sent (an interrupt included: every figure is finished and
     renamed into place, never left half-written) and ends the process; one that was sent no
-    jobs is stopped at once (the figures were kept)."""
+    jobs is killed at once (the figures were kept, or the command's arguments were wrong)."""
 
     def __init__(self, workers):
         import multiprocessing
@@ -215,8 +215,9 @@ class FigurePool:
                         self._conn.recv()
                 except (EOFError, OSError):
                     break
-        else:
-            self._process.terminate()
+        else:  # it has written nothing: killed, not asked (a SIGTERM raised inside its imports,
+            # e.g. in a finalizer, can be swallowed there)
+            self._process.kill()
         self._process.join()
         if self._sender is not None:
             self._sender.join(1.0)  # done unless the process died unread
@@ -301,6 +302,10 @@ def _shares(costs, n):
     return shares
 
 
+#: seconds a drawing process stopped by SIGTERM gets to end before it is killed
+GRACE = 5.0
+
+
 def _receive(conn, process):
     """The reply a process sends on ``conn``; :class:`FiguresFailed` when it ended without one
     (polled: processes forked from it may hold the pipe open after it died)."""
@@ -350,8 +355,11 @@ def _draw_shared(jobs, workers):
             out.update(value)
     finally:
         for process, conn in helpers:
-            if process.is_alive() and process.exitcode is None:
-                process.terminate()
+            if process.exitcode is None:
+                process.terminate()  # Stopped: the figure it writes abandoned cleanly
+                process.join(GRACE)
+                if process.exitcode is None:
+                    process.kill()  # its temporary file is removed by the next report
             process.join()
             conn.close()
     return [p for i in range(len(jobs)) for p in out[i]]
