@@ -239,12 +239,14 @@ def test_an_error_in_a_drawing_process_is_raised_here_with_its_traceback(tmp_pat
     assert isinstance(there.value.__cause__, RemoteTraceback) and "plot_force" in str(there.value.__cause__)
 
 
-def test_a_drawing_process_sent_nothing_is_stopped_at_once():
+def test_a_drawing_process_sent_nothing_is_stopped_at_once(monkeypatch):
     # reference: the time its own start-up takes (importing matplotlib, about a second):
     # closing it without jobs does not wait for that
     import time
 
     from dobtune.report import pool as pool_module
+
+    monkeypatch.setattr(pool_module, "figure_jobs", lambda jobs=None: 2 if jobs is None else int(jobs))
 
     t0 = time.perf_counter()
     with pool_module.figure_pool(2) as pool:
@@ -252,8 +254,9 @@ def test_a_drawing_process_sent_nothing_is_stopped_at_once():
     assert time.perf_counter() - t0 < 0.5 and not process.is_alive()
     close = pool_module.start_early()
     started = list(pool_module._early)
+    assert len(started) == 1  # two idle cores (as told): started
     with pool_module.figure_pool(None) as taken:  # the default takes the early pool
-        assert started == [] or taken is started[0]
+        assert taken is started[0]
     assert pool_module._early == []
     close()
     pool_module.start_early()

@@ -2,7 +2,6 @@
 bars); the drawing itself is :mod:`dobtune.report.plots`."""
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import re

@@ -7,7 +7,7 @@ import hashlib
 import json
 import os
 
-from dobtune.report.pool import MAX_FIGURE_JOBS, _busy_cores, figure_jobs, figure_pool  # noqa: F401
+from dobtune.report.pool import MAX_FIGURE_JOBS, figure_jobs, figure_pool  # noqa: F401  (MAX_FIGURE_JOBS: API)
 from dobtune.report.benchmark import write_benchmark
 from dobtune.report.figures import FigureSettings
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
