@@ -18,8 +18,12 @@ def cmd_assess(args):
     from dobtune.sim.evaluation import evaluate
     from dobtune.analysis.implementation import assess_ladder
 
-    gains = _gains(args, [args.controller])[args.controller]
-    vehicle = load_vehicle(args.vehicle)
+    if args.design:  # --design FILE: the file's family, gains, coordinates and car
+        _, by_name, vehicle = _designs(args)
+        gains = by_name[args.controller]
+    else:
+        gains = _gains(args, [args.controller])[args.controller]
+        vehicle = load_vehicle(args.vehicle)
     options = sim_options(args)
     with core_names():
         ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,

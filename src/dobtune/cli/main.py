@@ -195,6 +195,11 @@ def build_parser():
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")
     sc.set_defaults(func=cmd_schema)
+    from dobtune.cli.export import add_export_parser
+    from dobtune.cli.options import add_design_file
+    for parser in (s, a, fq):  # --design FILE in place of the design options (docs/export.md)
+        add_design_file(parser)
+    add_export_parser(sub)
     return p
 
 

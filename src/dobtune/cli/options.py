@@ -275,6 +275,8 @@ def _designs(args):
     from dobtune.study.config import load_vehicle
     from dobtune.model.design import CONTROLLERS
 
+    if getattr(args, "design", None):
+        return design_from_file(args)
     names = [n.strip() for n in args.controller.split(",") if n.strip()]
     if not names:
         raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(args.controller))
@@ -409,3 +411,38 @@ def _figure_options(parser):
 def figure_overrides(args):
     """report.figures keys given on the command line (for FigureSettings.of)."""
     return {"size": args.figure_size, "window": args.window, "formats": args.formats, "footer": args.footer}
+
+
+# --- --design FILE (docs/export.md): a design file in place of the design options ---------------
+#: the design options a design file replaces (argparse dests)
+DESIGN_DESTS = ("controller", "c", "lam", "epsilon", "gain", "coordinates", "omega", "levelling", "observer",
+                "vehicle")
+
+
+def add_design_file(parser):
+    """--design FILE on ``parser``, added after its design options (whose defaults it records, so
+    that one given beside --design is refused rather than silently overridden)."""
+    parser.add_argument("--design", default=None, metavar="FILE",
+                        help="a design file (YAML or JSON, from tune --save-design or run): its family, "
+                             "coordinates, gains, levelling and car replace the design options")
+    parser.set_defaults(design_defaults={d: parser.get_default(d) for d in DESIGN_DESTS})
+
+
+def design_from_file(args):
+    """(names, {name: gains}, Vehicle) of ``--design FILE`` (:func:`_designs`' result), with the
+    file's coordinates, omega, levelling and observer set on ``args``; a design option given
+    beside it is an error."""
+    from dobtune.study.designs import load_design_file
+
+    for dest, default in args.design_defaults.items():
+        if hasattr(args, dest) and getattr(args, dest) != default:
+            option = "--" + {"lam": "lambda"}.get(dest, dest)
+            raise InputError(key=option, expected="no design option beside --design (the file holds the design)",
+                             found=f"{option} and --design {args.design}")
+    df = load_design_file(args.design, "--design")
+    args.controller, args.coordinates, args.omega, args.levelling = (df.controller, df.coordinates, df.omega,
+                                                                     df.levelling)
+    if hasattr(args, "observer"):
+        args.observer = df.observer
+    args.design_file = df
+    return [df.controller], {df.controller: df.gains_object()}, df.vehicle
