@@ -102,3 +102,20 @@ def _write_mat(path, data):
         if not done:
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
+
+
+def save_tuned_design(args, problem, result):
+    """``tune --save-design FILE``: the tuned design written as a design file (nothing without
+    the option; a note on standard error when the tuning produced no design)."""
+    path = getattr(args, "save_design", None)
+    if not path:
+        return None
+    from dobtune.study.designs import save_design_file, tuned_design
+
+    df = tuned_design(problem, result, {"made_by": "dobtune tune"})
+    if df is None:
+        print(f"dobtune: no design to save in {path} (the tuning produced none)", file=sys.stderr)
+        return None
+    save_design_file(path, df)
+    print(f"design: {path}", file=sys.stderr)
+    return path

@@ -199,6 +199,8 @@ def build_parser():
     from dobtune.cli.options import add_design_file
     for parser in (s, a, fq):  # --design FILE in place of the design options (docs/export.md)
         add_design_file(parser)
+    t.add_argument("--save-design", default=None, metavar="FILE",
+                   help="write the tuned design to FILE (YAML, or JSON for a .json name), for --design FILE")
     add_export_parser(sub)
     return p
 

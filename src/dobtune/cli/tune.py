@@ -110,6 +110,9 @@ def cmd_tune(args):
 
     if args.theorem and args.no_theorem:
         raise InputError(key="--theorem", expected="either --theorem or --no-theorem", found="both")
+    if getattr(args, "save_design", None):  # --save-design FILE: refused before any work
+        from dobtune.study.designs import check_design_path
+        check_design_path(args.save_design)
     family = CONTROLLERS[args.controller]
     if not family.recursion and args.coordinates is not None:
         raise InputError(f"{args.controller} is not derived in design coordinates", key="--coordinates",
@@ -152,6 +155,8 @@ def cmd_tune(args):
     from dobtune.tune import tune
     main = tune(problem, settings, progress=_progress(problem.controller))
     rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
+    from dobtune.cli.export import save_tuned_design
+    save_tuned_design(args, problem, main.as_dict())
     if args.json:
         out = main.as_dict()
         out["requirements"] = main.requirements  # achieved values, imposed or not

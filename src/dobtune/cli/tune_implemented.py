@@ -54,6 +54,8 @@ def run_implemented(args, problem, settings):
     from dobtune.cli.tune import _progress
     with core_names():  # a refused levelling names --levelling
         out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
+    from dobtune.cli.export import save_tuned_design
+    save_tuned_design(args, problem, out)
     if args.json:
         print(json.dumps(out, indent=2, default=_json_default))
     else:

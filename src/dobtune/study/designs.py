@@ -38,3 +38,74 @@ def save_design_file(path, design_file):
 
     atomic_write(os.fspath(path), design_text(design_file, path))
     return os.fspath(path)
+
+
+def result_gains(family, result):
+    """The gains object of a stored tuning result (``TuningResult.as_dict()`` or the sampled
+    tuning's document, whose ``gain_vector`` is the family's full parameter vector)."""
+    import math
+
+    from dobtune import PAPER_GAINS
+    from dobtune.model.design import FamilyGains, Gains
+
+    if result.get("gain_vector") is not None:
+        return family.gains_from_vector(result["gain_vector"])
+    g = result.get("gains") or {}
+    num = lambda v: math.inf if v == "inf" else float(v)  # noqa: E731
+    if family.recursion:
+        part = lambda k, lo, hi: tuple(map(num, g.get(k) or PAPER_GAINS[lo:hi]))  # noqa: E731
+        return Gains(part("c", 0, 4), part("lambda", 4, 6), part("epsilon", 6, 8))
+    return FamilyGains(family.name, tuple((n, num(g[n])) for n in family.names if g.get(n) is not None))
+
+
+def tuned_design(problem, result, provenance=None):
+    """The :class:`DesignFile` of a tuning ``result`` (a document as above) of ``problem``; None
+    when the tuning produced no design."""
+    from dobtune.model.design import Design, FamilyGains
+
+    if not result or result.get("gains") is None:
+        return None
+    family = problem.family
+    gains = result_gains(family, result)
+    design = Design(problem.vehicle, problem.controller, problem.coordinates,
+                    problem.omega if problem.coordinates == "scaled" else None,
+                    parametrised=isinstance(gains, FamilyGains), levelling=problem.levelling)
+    prov = {"status": result.get("status"), "metrics": result.get("metrics")}
+    if result.get("implementation") is not None:
+        prov["implementation"] = result["implementation"]
+    prov.update(provenance or {})
+    from dobtune import __version__
+    prov.setdefault("dobtune", __version__)
+    return DesignFile.from_design(design, gains, problem.observer, provenance=prov)
+
+
+def check_design_path(path, option="--save-design"):
+    """Refuse, before any work, a design file path that cannot be written."""
+    p = os.fspath(path)
+    if os.path.isdir(p):
+        raise InputError(key=option, expected="a file path", found=f"{p!r} (a folder)")
+    folder = os.path.dirname(os.path.abspath(p))
+    if os.path.exists(folder) and not os.access(folder, os.W_OK | os.X_OK):
+        raise InputError(key=option, expected="a file in a writable folder", found=f"{p!r} (permission denied)")
+
+
+#: the folder of a study's results where ``run`` writes one design file per tuned point
+DESIGNS_DIR = "designs"
+
+
+def point_design_path(out, point):
+    """``out/designs/<controller>.<scenario>.<hash>.yaml``: the design file of a tuned point."""
+    name = f"{point.controller['name']}.{point.scenario['name']}.{point.hash}.yaml"
+    return os.path.join(out, DESIGNS_DIR, name)
+
+
+def write_point_design(out, point, result):
+    """Write the design file of a tuned ``point`` from its :class:`PointResult` (nothing for a
+    fixed point, or a tuning without a design); returns the path or None."""
+    if not point.tuned or result.mode not in ("tuned", "robust"):
+        return None
+    prov = {"made_by": "dobtune run", "study": point.study.name, "point": point.label, "hash": point.hash}
+    df = tuned_design(point.objects["problem"], result.result, prov)
+    if df is None:
+        return None
+    return save_design_file(point_design_path(out, point), df)

@@ -25,6 +25,7 @@ from dobtune._files import PACKAGE_DIR, temporary_beside
 from dobtune.errors import InputError
 from dobtune.interrupt import process_pool
 from dobtune.study.bounds import run_bounds
+from dobtune.study.designs import write_point_design
 from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
 
 RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
@@ -364,6 +365,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
 
     def finish(p, res):
         atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(res.to_dict()))
+        write_point_design(out, p, res)  # designs/<controller>.<scenario>.<hash>.yaml of a tuned point
         for i in index[p.hash]:
             manifest["points"][i]["status"] = res.status
         save_manifest()

@@ -1,0 +1,115 @@
+"""Design files (docs/export.md): validation, round trip, and a tuned point's design given back
+to `simulate --design` reproducing the point's metrics."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from dobtune.cli.main import main
+from dobtune.errors import InputError
+from dobtune.model.design import Design, FamilyGains, Gains
+from dobtune.model.designfile import DesignFile
+from dobtune.model.vehicle import Vehicle
+from dobtune.study.designs import load_design_file, save_design_file
+
+CAR = Vehicle().to_mapping()
+DOBC = {"controller": "dobc", "coordinates": "scaled", "vehicle": CAR,
+        "gains": {"c1": 5, "c2": 5, "c3": 5, "c4": 5, "lambda1": 20, "lambda2": 20, "eps1": 1, "eps2": "inf"}}
+
+
+def _write(path, text):
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize("design,gains", [
+    (Design(Vehicle(), "dobc", "scaled", levelling=0.5), Gains((3, 4, 5, 6), (20, 30), (1.5, math.inf))),
+    (Design(Vehicle(Mb=250.0), "backstepping", "physical"), Gains((10, 20, 30, 40))),
+    (Design(Vehicle(), "skyhook", "physical", parametrised=True), FamilyGains("skyhook", (("c_sky", 1234.5),))),
+    (Design(Vehicle(), "passive", "physical"), None),
+])
+def test_round_trip_gives_the_same_law(tmp_path, design, gains):
+    """Written (YAML and JSON) and read back, the design's law has the same gain matrix: exactly
+    the same floats, since YAML and JSON keep every digit of a double."""
+    df = DesignFile.from_design(design, gains)
+    for name in ("d.yaml", "d.json"):
+        back = load_design_file(save_design_file(tmp_path / name, df))
+        assert back == df
+        d2, g2 = back.design(), back.gains_object()
+        assert (d2.gain_matrix(g2) == design.gain_matrix(gains)).all()
+        assert d2.levelling == design.levelling and d2.vehicle == design.vehicle
+
+
+@pytest.mark.parametrize("change,needle", [
+    ({"colour": "red"}, "unknown key 'colour'"),
+    ({"controller": "pid"}, "controller: expected passive | "),
+    ({"gains": dict(DOBC["gains"], c9=1)}, "gains.c9"),
+    ({"gains": dict(DOBC["gains"], c1="fast")}, "gains.c1: expected a positive number"),
+    ({"gains": {k: v for k, v in DOBC["gains"].items() if k != "lambda2"}}, "missing gain 'lambda2'"),
+    ({"vehicle": dict(CAR, body_mass=-1)}, "vehicle.body_mass"),
+    ({"coordinates": "polar"}, "coordinates: expected physical | scaled"),
+    ({"format": "dobtune-design/9"}, "format"),
+    ({"levelling": "soon"}, "levelling"),
+])
+def test_bad_files_are_one_line_exit_2(tmp_path, capsys, change, needle):
+    path = _write(tmp_path / "bad.json", json.dumps(dict(DOBC, **change)))
+    with pytest.raises(InputError, match=None) as err:
+        load_design_file(path)
+    assert needle in str(err.value) and path in str(err.value)
+    assert main(["simulate", "--design", path]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and path in lines[0]
+
+
+def test_missing_file_is_called_missing(tmp_path, capsys):
+    path = str(tmp_path / "none.yaml")
+    for cmd in (["simulate"], ["response"], ["assess"], ["export", "--implementation", "typical"]):
+        assert main(cmd + ["--design", path]) == 2
+        err = capsys.readouterr().err
+        assert "missing file" in err and path in err and len(err.strip().splitlines()) == 1
+
+
+def test_design_options_beside_a_design_file_are_refused(tmp_path, capsys):
+    path = _write(tmp_path / "d.json", json.dumps(DOBC))
+    assert main(["simulate", "--design", path, "--lambda", "1,2"]) == 2
+    assert "--lambda" in capsys.readouterr().err
+
+
+def test_simulate_and_assess_take_the_file(tmp_path, capsys):
+    """`simulate --design` gives the same metrics as the same design typed as options (the same
+    CVODES run: 1e-12 relative)."""
+    path = _write(tmp_path / "d.yaml", json.dumps(DOBC))
+    assert main(["simulate", "--design", path, "--json"]) == 0
+    by_file = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "--controller", "dobc", "--coordinates", "scaled", "--c", "5,5,5,5",
+                 "--lambda", "20,20", "--epsilon", "1,inf", "--json"]) == 0
+    by_options = json.loads(capsys.readouterr().out)
+    assert len(by_file) == 1 and by_file[0]["controller"] == "dobc"
+    for k, v in by_options[0]["metrics"].items():
+        assert by_file[0]["metrics"][k] == pytest.approx(v, rel=1e-12), k
+
+
+def test_tuned_point_design_reproduces_its_metrics(tmp_path, capsys):
+    """A study's tuned point writes designs/<controller>.<scenario>.<hash>.yaml; given back to
+    `simulate --design` it reproduces the point's metrics to 1e-9 (relative)."""
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    study = _write(tmp_path / "s.yaml", "name: s\ncontrollers:\n"
+                   "  - {name: bt, type: backstepping, coordinates: physical, tune: {}}\n"
+                   "  - {name: sky, type: skyhook, tune: {}}\n"
+                   "solver: {starts: 0, max_iter: 4}\noutputs: {figures: []}\nanalysis: {bound: false}\n")
+    man = run_study(load_study(study), str(tmp_path / "out"), progress=False)
+    out = tmp_path / "out" / "s" / "designs"
+    files = sorted(out.iterdir())
+    assert len(files) == 2
+    for entry in man["points"]:
+        point = json.loads((tmp_path / "out" / "s" / entry["file"]).read_text())
+        (path,) = [f for f in files if f.name.startswith(entry["controller"] + ".") and entry["hash"] in f.name]
+        assert main(["simulate", "--design", str(path), "--json"]) == 0
+        (sim,) = json.loads(capsys.readouterr().out)
+        stored = point["result"]["metrics"]
+        for k, v in stored.items():
+            assert sim["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), (entry["controller"], k)
