@@ -113,3 +113,59 @@ def test_tuned_point_design_reproduces_its_metrics(tmp_path, capsys):
         stored = point["result"]["metrics"]
         for k, v in stored.items():
             assert sim["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), (entry["controller"], k)
+
+
+def test_study_fixed_controller_takes_a_design_file(tmp_path):
+    """`design: FILE` in a study's fixed controller: the same metrics as `simulate --design`
+    (the same CVODES run), the file's bytes in the point's hash, and bad uses refused naming the
+    study, the point and the key."""
+    from dobtune.study import StudyError, load_study
+    from dobtune.study.runner import run_study
+
+    _write(tmp_path / "d.json", json.dumps(DOBC))
+    text = ("name: fromfile\ncontrollers:\n  - {name: mine, type: dobc, design: d.json}\n"
+            "outputs: {figures: []}\nanalysis: {bound: false}\n")
+    study = _write(tmp_path / "s.yaml", text)
+    man = run_study(load_study(study), str(tmp_path / "out"), progress=False)
+    (entry,) = man["points"]
+    point = json.loads((tmp_path / "out" / "fromfile" / entry["file"]).read_text())
+    assert point["status"] == "simulated"
+    from dobtune.sim.evaluation import evaluate
+    df = load_design_file(str(tmp_path / "d.json"))
+    ref = evaluate("dobc", df.gains_object(), "scaled", vehicle=df.vehicle).metrics
+    for k, v in ref.items():
+        assert point["result"]["metrics"][k] == pytest.approx(v, rel=1e-12), k
+    h0 = load_study(study).points()[0].hash
+    _write(tmp_path / "d.json", json.dumps(dict(DOBC, gains=dict(DOBC["gains"], c1=6))))
+    assert load_study(study).points()[0].hash != h0
+    for bad, needle in (("{name: mine, type: skyhook, design: d.json}", "type: expected the design file's family"),
+                        ("{name: mine, type: dobc, design: d.json, gains: {c: [1, 2, 3, 4]}}", "gains"),
+                        ("{name: mine, type: dobc, design: gone.json}", "missing file")):
+        _write(tmp_path / "bad.yaml", text.replace("{name: mine, type: dobc, design: d.json}", bad))
+        with pytest.raises(StudyError) as err:
+            load_study(str(tmp_path / "bad.yaml")).points()
+        assert needle in str(err.value) and "point 'mine" in str(err.value)
+
+
+@pytest.mark.slow
+def test_point_tuned_through_an_implementation_reproduces_its_metrics(tmp_path, capsys):
+    """A point tuned through `typical` (a short budget: any design it ends with) writes its design
+    file; `simulate --design FILE --implementation typical` reproduces both the point's ideal
+    metrics and its metrics on the implementation to 1e-9."""
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    study = _write(tmp_path / "s.yaml", "name: s\nimplementation: typical\ncontrollers:\n"
+                   "  - {name: dobc, type: dobc, tune: {}}\nlimits: {theorem: false}\n"
+                   "solver: {starts: 0, max_iter: 30}\noutputs: {figures: []}\nanalysis: {bound: false}\n")
+    man = run_study(load_study(study), str(tmp_path / "out"), progress=False)
+    (entry,) = man["points"]
+    point = json.loads((tmp_path / "out" / "s" / entry["file"]).read_text())
+    (path,) = (tmp_path / "out" / "s" / "designs").iterdir()
+    assert main(["simulate", "--design", str(path), "--implementation", "typical", "--json"]) == 0
+    (sim,) = json.loads(capsys.readouterr().out)
+    for k, v in point["result"]["metrics"].items():
+        assert sim["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    if point["implementation"]["metrics"] is not None:
+        for k, v in point["implementation"]["metrics"].items():
+            assert sim["implementation"]["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k

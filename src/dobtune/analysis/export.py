@@ -204,6 +204,8 @@ def check_export(loop, ctrl, options=None):
                 "simulated_by": "the tool's sampled loop (car and actuator exact between samples, zero-order "
                                 "hold, the delay) with this A, B, C, D",
                 "implementation_model": {k: ref[k] for k in CHECK_METRICS},
+                "implementation_model_is": "ImplementedLoop on the implementation without saturation, rate "
+                                           "limit, quantisation and noise (the loop of the linear law)",
                 "relative_difference": diff, "tolerance": CHECK_TOLERANCE})
     if not diff <= CHECK_TOLERANCE:
         raise ExportRefused(f"the exported controller does not reproduce the implementation model "

@@ -71,8 +71,9 @@ def tuned_design(problem, result, provenance=None):
                     problem.omega if problem.coordinates == "scaled" else None,
                     parametrised=isinstance(gains, FamilyGains), levelling=problem.levelling)
     prov = {"status": result.get("status"), "metrics": result.get("metrics")}
-    if result.get("implementation") is not None:
+    if result.get("implementation") is not None:  # tuned through it: metrics are the ideal loop's
         prov["implementation"] = result["implementation"]
+        prov["acc_rms_on_implementation"] = result.get("acc_rms")
     prov.update(provenance or {})
     from dobtune import __version__
     prov.setdefault("dobtune", __version__)
@@ -109,3 +110,30 @@ def write_point_design(out, point, result):
     if df is None:
         return None
     return save_design_file(point_design_path(out, point), df)
+
+
+def design_file_path(ref, source):
+    """The path of a study controller's ``design:`` file (relative paths: to the study file)."""
+    return ref if os.path.isabs(ref) else os.path.join(os.path.dirname(os.path.abspath(source)), ref)
+
+
+#: controller keys a ``design:`` file replaces (given beside it: an error)
+REPLACED = ("gains", "tune", "coordinates", "omega", "levelling")
+
+
+def fixed_design(point, controller):
+    """A study's fixed controller with ``design: FILE``: the file's gains, coordinates and design
+    car set in ``point.objects`` (the point still drives the scenario's car); returns the
+    controller mapping with the file's coordinates, omega, levelling and observer, as the runner
+    reads them."""
+    given = [k for k in REPLACED if controller.get(k) is not None]
+    if given:
+        raise InputError(key=given[0], expected="no " + ", ".join(REPLACED) + " beside design: (the file "
+                         "holds the design)", found=f"{given[0]} and design: {controller['design']}")
+    df = load_design_file(design_file_path(controller["design"], point.study.source))
+    if df.controller != controller["type"]:
+        raise InputError(key="type", expected=f"the design file's family ({df.controller})",
+                         found=f"type: {controller['type']}")
+    point.objects.update(gains=df.gains_object(), coordinates=df.coordinates, vehicle=df.vehicle)
+    return dict(controller, coordinates=df.coordinates, omega=df.omega, levelling=df.levelling,
+                observer=df.observer)

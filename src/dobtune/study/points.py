@@ -146,6 +146,9 @@ class Point:
             road = sc.get("road") or {}
             if road.get("type") == "csv":
                 refs.append((road["file"], road_file(road, self.study.source)))
+        if self.controller.get("design") is not None:  # its bytes enter the hash, as a CSV road's
+            from dobtune.study.designs import design_file_path
+            refs.append((self.controller["design"], design_file_path(self.controller["design"], self.study.source)))
         return {ref: self.study.file_digest(p) for ref, p in refs if os.path.isfile(p)}
 
     @property
@@ -234,6 +237,9 @@ class Point:
                     ipopt=tuple(sorted((solver.get("ipopt") or {}).items())),
                     max_seconds=solver.get("max_seconds"))
                 self.objects["initial"] = dict(tune.get("initial") or {})
+            elif c.get("design") is not None:  # design: FILE (docs/export.md)
+                from dobtune.study.designs import fixed_design
+                self.controller = fixed_design(self, c)
             else:
                 g = c.get("gains") or {}
                 from dobtune import PAPER_GAINS

@@ -175,6 +175,9 @@ CONTROLLER = _map("A controller to simulate or tune", {
                       "static value on a low-passed road estimate (docs/design.md section 7)", default=None),
     "gains": GAINS,
     "tune": TUNE,
+    "design": _str("a design file (YAML or JSON; tune --save-design, run's designs/), relative to the study: "
+                   "its gains, coordinates, levelling and design car replace gains:, coordinates:, omega: "
+                   "and levelling: (docs/export.md)", default=None) | {"omit": True},
 })
 
 LIMITS = _map("Limits and admissibility", {
