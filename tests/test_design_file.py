@@ -169,3 +169,20 @@ def test_point_tuned_through_an_implementation_reproduces_its_metrics(tmp_path, 
     if point["implementation"]["metrics"] is not None:
         for k, v in point["implementation"]["metrics"].items():
             assert sim["implementation"]["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+
+
+def test_tune_save_design(tmp_path, capsys):
+    """`tune --save-design FILE` (JSON here) writes the tuned design; `simulate --design FILE`
+    gives the tuned metrics to 1e-9. A folder as the FILE is refused before any work."""
+    path = tmp_path / "sky.json"
+    assert main(["tune", "--controller", "skyhook", "--starts", "0", "--max-iter", "3", "--json",
+                 "--save-design", str(path)]) in (0, 6)
+    tuned = json.loads(capsys.readouterr().out)
+    doc = json.loads(path.read_text())
+    assert doc["controller"] == "skyhook" and doc["gains"] == {"c_sky": tuned["gains"]["c_sky"]}
+    assert main(["simulate", "--design", str(path), "--json"]) == 0
+    (sim,) = json.loads(capsys.readouterr().out)
+    for k, v in tuned["metrics"].items():
+        assert sim["metrics"][k] == pytest.approx(v, rel=1e-9, abs=1e-12), k
+    assert main(["tune", "--save-design", str(tmp_path)]) == 2
+    assert "--save-design" in capsys.readouterr().err

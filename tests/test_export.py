@@ -4,7 +4,7 @@
     cont2discrete, exact between samples) and the delay has the poles of the tool's sampled loop.
 (b) an independent sampled-data simulation written here (car, actuator and bump road exact
     between samples by the matrix exponential, Simpson's rule between samples for the RMS) of the
-    exported matrices reproduces ``check.acc_rms`` within 1% (the issue's acceptance).
+    exported matrices reproduces ``check.acc_rms`` (the issue's acceptance: within 1%; held to 1e-6).
 (c) the MAT file loads back with scipy.io.loadmat to the same matrices.
 """
 from __future__ import annotations
@@ -81,8 +81,8 @@ def test_python_control_loop_has_the_tool_poles(exports, case):
     """The exported StateSpace in positive feedback with the ZOH car (cont2discrete) and the
     delay z^-D has the nonzero poles of ImplementedLoop's loop matrix. The zero poles (held
     values, the duplicated delay line) differ in number and are ill-conditioned, so poles below
-    1e-4 in modulus are left out; the leaky integrators' double pole is sensitive as the square
-    root of rounding, hence 1e-6."""
+    1e-4 in modulus are left out. Measured agreement is 3e-13 or better; the tolerance 1e-6 is
+    that of a double pole (the leaky integrators'), sensitive as the square root of rounding."""
     design, gains, impl = CASES[case]
     ctrl = exports[case]
     T = 1.0 / ctrl.rate_hz
@@ -141,13 +141,14 @@ def _independent_run(ctrl, bandwidth_hz, t_end=3.0, substeps=10):
 @pytest.mark.parametrize("case", ["dobc typical-tuned on typical", "dobc on full sensors at 5 kHz",
                                   "skyhook on typical", "dobc with levelling, measured force, 2 samples"])
 def test_independent_simulation_reproduces_the_check(exports, case):
-    """The issue's acceptance: within 1% of check.acc_rms (the two differ only by rounding and
-    Simpson's rule, so they agree far better; 1% is the stated tolerance)."""
+    """The issue's acceptance is 1% of check.acc_rms. The two differ only by Simpson's rule
+    (error O((T/substeps)^4), measured about 1e-9 relative) and rounding, so 1e-6 is held,
+    which also holds the acceptance."""
     ctrl = exports[case]
     _, _, impl = CASES[case]
     substeps = 10 if ctrl.rate_hz <= 1000 else 2
     mine = _independent_run(ctrl, impl.actuator.bandwidth_hz, substeps=substeps)
-    assert mine == pytest.approx(ctrl.check["acc_rms"], rel=1e-2)
+    assert mine == pytest.approx(ctrl.check["acc_rms"], rel=1e-6)
     assert ctrl.check["relative_difference"] <= 1e-6
     for k in ("acc_rms", "susp_travel_peak", "force_peak"):
         assert ctrl.check[k] == pytest.approx(ctrl.check["implementation_model"][k], rel=1e-6)
