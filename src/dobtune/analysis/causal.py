@@ -19,12 +19,17 @@ For weights rho = (rho1, rho2) >= 0 the H2 problem
 
 over causal controllers with the full state (z, and the Wk states) is the LQR with
 Q = sum c_i' c_i, N = sum c_i' d_i, R = sum d_i^2 (the cross term N is the u inside acc, handled
-exactly). For ``acc_wk_rms`` the weighted acceleration has no direct force term (R = 0, a singular
-problem whose infimum needs unbounded force), so WK_REGULARISATION * acc^2 is added: the
-reported acc_wk_rms is then that of a real controller, above the infimum by a relative
-1e-4 or less (tests/test_causal.py measures it). The white road velocity never enters a
-weighted output directly, so full-state feedback is optimal among all causal controllers,
-including those with observers or road estimates.
+exactly). The white road velocity never enters a weighted output directly, so full-state
+feedback is optimal among all causal controllers, including those with observers or road
+estimates.
+
+For ``acc_wk_rms`` the weighted acceleration has no direct force term (R = 0): the problem is
+singular, and with a tire-load limit its infimum is reached only with force without bound at
+frequencies the Wk filter ignores (the optimum falls slowly as the force grows). The cost is then
+acc_wk^2 + eps acc^2 with eps = :data:`WK_REGULARISATION`, and the statement is exact: every
+causal controller within the limits has acc_wk_rms^2 + eps acc_rms^2 >= ``objective_value``^2
+(``acc_wk_rms`` itself is that of the optimal loop, a real controller). For a design with an
+acc RMS of a few m/s^2 the term eps acc_rms^2 moves the bound on its acc_wk_rms by 1e-4 or less.
 
 The RMS-limited problem min E[obj^2] s.t. E[travel^2] <= T^2, E[tire^2] <= N^2 is convex in
 the joint covariance, so its value is that of the dual: max over rho >= 0 of
@@ -118,6 +123,7 @@ class H2Plant:
     W: float
     objective: str
     vehicle: Vehicle
+    regularisation: float = 0.0
 
     @property
     def n_wk(self):
@@ -128,11 +134,12 @@ class H2Plant:
         return self.C[i:i + 1], self.D[i:i + 1]
 
 
-def h2_plant(vehicle, road, objective="acc_wk_rms"):
+def h2_plant(vehicle, road, objective="acc_wk_rms", regularisation=WK_REGULARISATION):
     """The :class:`H2Plant` of ``vehicle`` on the ISO 8608 ``road`` for ``objective``.
 
     The Wk filter is always appended (so acc_wk_rms is reported for either objective); for
-    ``acc_rms`` its states are never fed back.
+    ``acc_rms`` its states are never fed back. ``regularisation`` is the weight of acc^2 in the
+    ``acc_wk_rms`` cost (ignored for ``acc_rms``).
     """
     from dobtune.model.baselines import lqr_problem
     from dobtune.model.comfort import wk_filter
@@ -152,7 +159,10 @@ def h2_plant(vehicle, road, objective="acc_wk_rms"):
                    np.hstack([[[1.0, 0.0, -1.0, 0.0]], z]), np.hstack([[[0.0, 0.0, vehicle.Kt, 0.0]], z]),
                    np.zeros((1, 4 + m))])
     D = np.array([[b[0, 0]], [0.0], [0.0], [0.0], [1.0]])
-    return H2Plant(Af, Bf, Ef, C, D, W, objective, vehicle)
+    eps = 0.0 if objective == "acc_rms" else regularisation
+    if objective == "acc_wk_rms" and not (isinstance(eps, numbers.Real) and math.isfinite(eps) and eps > 0):
+        raise InputError(key="regularisation", expected="a positive weight for acc_wk_rms", found=repr(regularisation))
+    return H2Plant(Af, Bf, Ef, C, D, W, objective, vehicle, eps)
 
 
 def cost_terms(plant, rho):
@@ -160,7 +170,7 @@ def cost_terms(plant, rho):
     if plant.objective == "acc_rms":
         terms = [("acc", 1.0)]
     else:
-        terms = [("acc_wk", 1.0), ("acc", WK_REGULARISATION)]
+        terms = [("acc_wk", 1.0), ("acc", plant.regularisation)]
     return terms + [("travel", float(rho[0])), ("tire_load", float(rho[1]))]
 
 
@@ -395,7 +405,7 @@ def _solve_weights(search, travel, tire):
     return w1, w2, search(w1, w2)
 
 
-def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms"):
+def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", regularisation=WK_REGULARISATION):
     """The causal limit (see the module docstring) as a :class:`CausalResult`.
 
     Parameters
@@ -407,6 +417,8 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms"):
     limits : CausalLimits, optional
         RMS limits over the unlimited band; the travel limit defaults to the passive car's.
     objective : {'acc_rms', 'acc_wk_rms'}
+    regularisation : float
+        The weight eps of acc^2 in the ``acc_wk_rms`` cost.
 
     Raises
     ------
@@ -418,7 +430,7 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms"):
     vehicle = vehicle or Vehicle()
     road = ISO8608() if road is None else road
     limits = limits or CausalLimits()
-    plant = h2_plant(vehicle, road, objective)
+    plant = h2_plant(vehicle, road, objective, regularisation)
     passive = h2_rms(plant, np.zeros((1, plant.A.shape[0])))
     travel = limits.travel_rms if limits.travel_rms is not None else float(passive["travel"])
     search = _Search(plant, passive)
@@ -432,5 +444,7 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms"):
         limits={"travel_rms": travel, "tire_load_rms": limits.tire_load_rms,
                 "travel_rms_from": "given" if limits.travel_rms is not None else "passive"},
         active=active, road=road.describe(), gain=full_state_gain(plant, K), vehicle=vehicle.name,
-        extra={"band_hz": [road.n_min * road.speed, road.n_max * road.speed],
+        extra={"objective_value": math.sqrt(sum(w * rms[k] ** 2 for k, w in cost_terms(plant, (0, 0)))),
+               "regularisation": plant.regularisation,
+               "band_hz": [road.n_min * road.speed, road.n_max * road.speed],
                "road_velocity_intensity": plant.W})

@@ -99,8 +99,12 @@ def cmd_response(args):
 
 def cmd_bound(args):
     from dobtune.analysis.bound import BoundInfeasible, BoundLimits, physical_bound
+    from dobtune.cli.causal import check_causal_options, cmd_bound_causal
     from dobtune.study.config import load_vehicle
 
+    check_causal_options(args)
+    if args.causal:
+        return cmd_bound_causal(args)
     road = road_from_spec(args.road) if args.road else None
     vehicle = load_vehicle(args.vehicle)
     with core_names():
