@@ -247,18 +247,23 @@ def h2_rms(plant, K):
     return dict(zip(OUTPUT_ROWS, np.sqrt(np.maximum(var, 0.0))))
 
 
-def road_model(plant, K):
-    """The closed loop as a :class:`~dobtune.analysis.frequency.LinearModel` from road height.
+def road_model(plant, gain):
+    """The car under u = -K x as a :class:`~dobtune.analysis.frequency.LinearModel` from road height.
 
-    In absolute coordinates x_abs = x + s r, s = [1, 0, 1, 0, 0...]: since E = -s on the car and
-    0 on the filter, x_abs' = Acl x_abs - Acl s r and y = Ccl x_abs - Ccl s r.
+    ``gain`` is K on the full state [xs, xs', xw, xw', r, wk1...] (the ``K`` of
+    :func:`full_state_gain`; any full-state law, e.g. a ``statefb`` design with 0 on r and on
+    the filter). In absolute coordinates x = z + s r, s = [1, 0, 1, 0, 0...]; the road enters
+    the wheel as -A s r (only the tire's Kt/Mus remains), the tire load as -Kt r.
     """
     from dobtune.analysis.frequency import LinearModel
 
-    Acl, Ccl = closed_loop(plant, K)
-    s = np.zeros((Acl.shape[0], 1))
+    k = np.asarray(gain, dtype=float).ravel()
+    Kx = np.concatenate([k[:4], k[5:]])[None, :]
+    kr = k[4]
+    s = np.zeros((plant.A.shape[0], 1))
     s[[0, 2], 0] = 1.0
-    return LinearModel(Acl, -Acl @ s, Ccl, -Ccl @ s)
+    return LinearModel(plant.A - plant.B @ Kx, -plant.A @ s - plant.B * kr,
+                       plant.C - plant.D @ Kx, -plant.C @ s - plant.D * kr)
 
 
 def full_state_gain(plant, K):
@@ -438,12 +443,13 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", r
     rho = search.rho((w1, w2))
     terms = dict(cost_terms(plant, rho))
     active = [n for n, w in (("travel_rms", w1), ("tire_load_rms", w2)) if w > 0]
+    gain = full_state_gain(plant, K)
     return CausalResult(
-        objective, rms, stationary_rms(road_model(plant, K), road), passive,
+        objective, rms, stationary_rms(road_model(plant, gain["K"]), road), passive,
         weights={k: float(terms.get(k, 0.0)) for k in ("acc", "acc_wk", "travel", "tire_load")},
         limits={"travel_rms": travel, "tire_load_rms": limits.tire_load_rms,
                 "travel_rms_from": "given" if limits.travel_rms is not None else "passive"},
-        active=active, road=road.describe(), gain=full_state_gain(plant, K), vehicle=vehicle.name,
+        active=active, road=road.describe(), gain=gain, vehicle=vehicle.name,
         extra={"objective_value": math.sqrt(sum(w * rms[k] ** 2 for k, w in cost_terms(plant, (0, 0)))),
                "regularisation": plant.regularisation,
                "band_hz": [road.n_min * road.speed, road.n_max * road.speed],
