@@ -235,3 +235,35 @@ def test_cli(capsys):
 def test_infeasible_api():
     with pytest.raises(CausalInfeasible, match="tire-load RMS limit 100 N"):
         causal_limit(CAR, ROAD, CausalLimits(tire_load_rms=100.0), "acc_rms")
+
+
+def test_preview_floor_lies_below_the_h2_loop_on_the_band(acc_1100):
+    """The H2 loop is one controller within its own band figures: the full-preview floor at those
+    band limits cannot exceed its band acc RMS (margin 1e-9 for rounding), and it meets them."""
+    from dobtune.analysis.causal import preview_band_limit
+
+    band = acc_1100.band_rms
+    lim = CausalLimits(band["susp_travel_rms"], band["tire_load_rms"])
+    floor = preview_band_limit(h2_plant(CAR, ROAD, "acc_rms"), ROAD, lim)
+    assert floor["acc_rms"] <= band["acc_rms"] * (1 + 1e-9)
+    for k, name in (("travel_rms", "susp_travel_rms"), ("tire_load_rms", "tire_load_rms")):
+        assert floor[name] <= getattr(lim, k) * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("gains", [
+    None,  # Bryson's weights
+    # the lqr point of `dobtune tune --controller lqr --road iso8608,road_class=C,speed=20 --stationary
+    # --objective acc_wk_rms=1 --tire-load-rms-limit 1500 --starts 1`
+    (("q_acc", 118.99014011679357), ("q_travel", 1.000002051390938e-4), ("q_tire", 3.3754510230192016)),
+])
+def test_lqr_band_figures_lie_above_the_preview_floor(gains):
+    """LQR designs feed back absolute positions: on the white road their travel RMS is infinite,
+    so only the band comparison applies, against the floor no controller can pass (1e-9 margin)."""
+    from dobtune.analysis.causal import preview_band_limit
+
+    ev = judge("lqr", FamilyGains("lqr", gains) if gains else None)
+    band = stationary_metrics(ev, ROAD)
+    assert math.isinf(lyapunov_rms(LinearModel.of(ev.loop, ev.gains), ROAD)["susp_travel_rms"])
+    floor = preview_band_limit(h2_plant(CAR, ROAD, "acc_wk_rms"), ROAD,
+                               CausalLimits(band["susp_travel_rms"], band["tire_load_rms"]))
+    assert band["acc_wk_rms"] >= floor["acc_wk_rms"] * (1 - 1e-9)

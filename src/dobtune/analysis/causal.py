@@ -308,12 +308,13 @@ class CausalResult:
 
 
 class _Search:
-    """The H2 loop at dimensionless weights (w1, w2), rho_i = w_i * obj_p^2 / limit_scale_i^2
-    (the passive car's objective and travel, tire-load RMS), memoised."""
+    """An optimum at dimensionless weights (w1, w2), rho_i = w_i * obj_p^2 / scale_i^2 (the
+    passive car's objective, travel and tire-load RMS), memoised: ``solve(rho)`` returns
+    (payload, rms by :data:`OUTPUT_ROWS`) or raises ``numpy.linalg.LinAlgError``."""
 
-    def __init__(self, plant, passive):
-        self.plant = plant
-        obj = passive["acc" if plant.objective == "acc_rms" else "acc_wk"] ** 2
+    def __init__(self, solve, objective, passive):
+        self.solve = solve
+        obj = passive["acc" if objective == "acc_rms" else "acc_wk"] ** 2
         self.scale = (obj / passive["travel"] ** 2, obj / passive["tire_load"] ** 2)
         self.memo = {}
 
@@ -321,15 +322,22 @@ class _Search:
         return (w[0] * self.scale[0], w[1] * self.scale[1])
 
     def __call__(self, w1, w2):
-        """(K, rms) at the weights, or None where no stabilising solution exists."""
+        """(payload, rms) at the weights, or None where the problem has no solution."""
         key = (float(w1), float(w2))
         if key not in self.memo:
             try:
-                K, _ = lqr_gain(self.plant, self.rho(key))
-                self.memo[key] = (K, h2_rms(self.plant, K))
+                self.memo[key] = self.solve(self.rho(key))
             except np.linalg.LinAlgError:
                 self.memo[key] = None
         return self.memo[key]
+
+
+def h2_solver(plant):
+    """rho -> (K, rms): the H2 loop and its white-road RMS (for :class:`_Search`)."""
+    def solve(rho):
+        K, _ = lqr_gain(plant, rho)
+        return K, h2_rms(plant, K)
+    return solve
 
 
 def _bracketed(fun, a, b, fa, fb, xtol=1e-13):
@@ -383,17 +391,20 @@ def _log_ratio(point, name, limit):
     return math.log(v / limit) if v > 0 else -math.inf
 
 
-def _solve_weights(search, travel, tire):
-    """(w1, w2, point) meeting the limits; raises :class:`CausalInfeasible`."""
+def _solve_weights(search, travel, tire, travel_zero=False, who="causal controller"):
+    """(w1, w2, point) meeting the limits; raises :class:`CausalInfeasible`.
+
+    ``travel_zero``: try a zero travel weight (ill-posed for the H2 loop, fine for the preview
+    optimum, which needs no stabilising solution)."""
     last = {}
 
     def inner(w2):
-        # rho1 = 0 is never tried: with no travel weight the body floats (acc = 0, the
-        # Hamiltonian has eigenvalues on the imaginary axis), so the travel limit is always active
-        w1, state = _root(lambda w1: _log_ratio(search(w1, w2), "travel", travel), zero=False,
+        # rho1 = 0 is not tried for the H2 loop: with no travel weight the body floats (acc = 0,
+        # the Hamiltonian has eigenvalues on the imaginary axis): its travel limit is always active
+        w1, state = _root(lambda w1: _log_ratio(search(w1, w2), "travel", travel), zero=travel_zero,
                           guess=last.get("w1"))
         if state == "unmet":
-            raise CausalInfeasible(f"no causal controller keeps the travel RMS at most {travel:g} m")
+            raise CausalInfeasible(f"no {who} keeps the travel RMS at most {travel:g} m")
         last["w1"] = w1
         return w1
 
@@ -404,10 +415,61 @@ def _solve_weights(search, travel, tire):
         if state == "unmet":
             least = search(inner(w2), w2)[1]["tire_load"]
             raise CausalInfeasible(
-                f"the tire-load RMS limit {tire:g} N is below what any causal controller reaches with the "
+                f"the tire-load RMS limit {tire:g} N is below what any {who} reaches with the "
                 f"travel RMS at most {travel:g} m (the least found: {least:.6g} N)")
     w1 = inner(w2)
     return w1, w2, search(w1, w2)
+
+
+def preview_solver(plant, road):
+    """rho -> (None, rms on the road's band) of the best linear controller with full preview.
+
+    With the whole road known, u(f) = L(f) r(f) is free at every frequency of a stationary road:
+    the cost sum_k c_k |G_rk + G_uk L|^2 is minimised pointwise by
+    L = -sum c_k conj(G_uk) G_rk / sum c_k |G_uk|^2 (G: the passive car from road height and from
+    force to the outputs), and the RMS are the road-band quadrature of
+    :func:`dobtune.analysis.frequency.quadrature`. No causality, so no Riccati equation and no
+    regularisation (sum c_k |G_uk|^2 > 0 on the band): a floor under every controller's band
+    figures, whatever it measures or knows.
+    """
+    from dobtune.analysis.frequency import LinearModel, quadrature
+
+    f, q = quadrature(road)
+    Gr = road_model(plant, np.zeros(plant.A.shape[0] + 1)).response(f)
+    Gu = LinearModel(plant.A, plant.B, plant.C, plant.D).response(f)
+    rows = {name: i for i, name in enumerate(OUTPUT_ROWS)}
+
+    def solve(rho):
+        c = np.zeros(len(OUTPUT_ROWS))
+        c[rows["acc" if plant.objective == "acc_rms" else "acc_wk"]] = 1.0
+        c[rows["travel"]], c[rows["tire_load"]] = rho
+        L = -(c @ (np.conj(Gu) * Gr)) / (c @ np.abs(Gu) ** 2)
+        var = np.abs(Gr + Gu * L) ** 2 @ q
+        return None, dict(zip(OUTPUT_ROWS, np.sqrt(var)))
+    return solve
+
+
+def preview_band_limit(plant, road, limits):
+    """The full-preview floor on the road's band under ``limits`` on band figures (a dict).
+
+    The same dual search as the causal limit over :func:`preview_solver`; the travel limit
+    defaults to the passive car's band travel RMS. Raises :class:`CausalInfeasible`.
+    """
+    from dobtune.analysis.frequency import METRIC_OF, stationary_rms
+
+    solve = preview_solver(plant, road)
+    band = stationary_rms(road_model(plant, np.zeros(plant.A.shape[0] + 1)), road)
+    passive = {k: band[METRIC_OF[k]] for k in OUTPUT_ROWS}
+    travel = limits.travel_rms if limits.travel_rms is not None else passive["travel"]
+    search = _Search(solve, plant.objective, passive)
+    w1, w2, (_, rms) = _solve_weights(search, travel, limits.tire_load_rms, travel_zero=True,
+                                      who="controller (even with full preview)")
+    rho = search.rho((w1, w2))
+    out = {METRIC_OF[k]: float(v) for k, v in rms.items()}
+    out.update(weights={"travel": rho[0], "tire_load": rho[1]},
+               active=[n for n, w in (("travel_rms", w1), ("tire_load_rms", w2)) if w > 0],
+               limits={"travel_rms": travel, "tire_load_rms": limits.tire_load_rms})
+    return out
 
 
 def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", regularisation=WK_REGULARISATION):
@@ -438,12 +500,13 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", r
     plant = h2_plant(vehicle, road, objective, regularisation)
     passive = h2_rms(plant, np.zeros((1, plant.A.shape[0])))
     travel = limits.travel_rms if limits.travel_rms is not None else float(passive["travel"])
-    search = _Search(plant, passive)
+    search = _Search(h2_solver(plant), objective, passive)
     w1, w2, (K, rms) = _solve_weights(search, travel, limits.tire_load_rms)
     rho = search.rho((w1, w2))
     terms = dict(cost_terms(plant, rho))
     active = [n for n, w in (("travel_rms", w1), ("tire_load_rms", w2)) if w > 0]
     gain = full_state_gain(plant, K)
+    preview = preview_band_limit(plant, road, limits)
     return CausalResult(
         objective, rms, stationary_rms(road_model(plant, gain["K"]), road), passive,
         weights={k: float(terms.get(k, 0.0)) for k in ("acc", "acc_wk", "travel", "tire_load")},
@@ -451,6 +514,6 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", r
                 "travel_rms_from": "given" if limits.travel_rms is not None else "passive"},
         active=active, road=road.describe(), gain=gain, vehicle=vehicle.name,
         extra={"objective_value": math.sqrt(sum(w * rms[k] ** 2 for k, w in cost_terms(plant, (0, 0)))),
-               "regularisation": plant.regularisation,
+               "regularisation": plant.regularisation, "preview_band": preview,
                "band_hz": [road.n_min * road.speed, road.n_max * road.speed],
                "road_velocity_intensity": plant.W})

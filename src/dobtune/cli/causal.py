@@ -29,7 +29,7 @@ def check_causal_options(args):
 def _metric_rows(out):
     from dobtune.analysis.frequency import STATIONARY_METRICS
 
-    return [[m, out[m], out["band"][m], out["passive"][m]] for m in STATIONARY_METRICS]
+    return [[m, out[m], out["band"][m], out["preview_band"][m], out["passive"][m]] for m in STATIONARY_METRICS]
 
 
 def cmd_bound_causal(args):
@@ -66,8 +66,10 @@ def cmd_bound_causal(args):
     print(f"causal limit (H2, full state, {objective}) on the iso8608 class {road.road_class} road at "
           f"{road.speed:g} m/s; travel RMS <= {lim['travel_rms']:.4g} m ({lim['travel_rms_from']}), "
           f"tire-load RMS <= {tire}")
-    print(format_table(["", "limit (white road velocity)", "same loop on the road's band", "passive"],
-                       _metric_rows(out)))
+    print(format_table(["", "causal limit (white road velocity)", "same loop, road's band",
+                        "full-preview floor, road's band", "passive (white)"], _metric_rows(out)))
     print(f"active limits: {', '.join(out['active']) or 'none'}; weights: travel {out['weights']['travel']:.4g}, "
           f"tire_load {out['weights']['tire_load']:.4g}; objective value {out['objective_value']:.4g}")
+    print("compare designs' white-road RMS with the causal limit and their band RMS with the full-preview "
+          "floor (docs/causal.md)")
     return EXIT_OK
