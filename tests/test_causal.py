@@ -225,7 +225,8 @@ def test_cli(capsys):
     assert cli.main(["bound", "--causal", "--road", spec, "--tire-load-rms-limit", "100"]) == 4
     assert "tire-load RMS limit 100 N" in capsys.readouterr().err
     for bad in (["--road", "bump"], ["--road", spec, "--travel-rms-limit", "-1"], [],
-                ["--road", spec, "--tire-contact"]):
+                ["--road", spec, "--tire-contact"], ["--road", spec, "--dt", "0.01"],
+                ["--road", spec, "--travel-limit", "0.05"]):
         assert cli.main(["bound", "--causal", *bad]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1

@@ -10,7 +10,19 @@ from dobtune.cli.tables import format_table
 from dobtune.errors import InputError
 
 #: options of the full-preview bound that mean nothing to the causal one (attribute, option)
-PREVIEW_ONLY = (("tire_contact", "--tire-contact"),)
+PREVIEW_ONLY = (("tire_contact", "--tire-contact"), ("travel_limit", "--travel-limit"),
+                ("force_limit", "--force-limit"), ("dt", "--dt"), ("t_end", "--t-end"))
+
+
+def _preview_defaults():
+    """The parser's defaults of :data:`PREVIEW_ONLY` (a value other than these was typed)."""
+    import inspect
+
+    from dobtune.analysis.bound import BoundLimits, physical_bound
+
+    sig = inspect.signature(physical_bound).parameters
+    return {"tire_contact": False, "travel_limit": BoundLimits.travel, "force_limit": BoundLimits.force,
+            "dt": sig["dt"].default, "t_end": sig["t_end"].default}
 
 
 def check_causal_options(args):
@@ -20,10 +32,12 @@ def check_causal_options(args):
             if getattr(args, attr, None) is not None:
                 raise InputError(key=opt, expected="only with --causal", found=repr(getattr(args, attr)))
         return
+    defaults = _preview_defaults()
     for attr, opt in PREVIEW_ONLY:
-        if getattr(args, attr, None):
-            raise InputError(key=opt, expected="no --tire-contact with --causal (a peak limit, not an RMS)",
-                             found="--tire-contact")
+        if getattr(args, attr, defaults[attr]) != defaults[attr]:
+            raise InputError(key=opt, expected="no such option with --causal (the preview bound's, over a horizon "
+                             "and peaks; the causal limit takes --travel-rms-limit, --tire-load-rms-limit)",
+                             found=repr(getattr(args, attr)))
 
 
 def _metric_rows(out):
