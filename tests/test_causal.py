@@ -268,3 +268,5 @@ def test_lqr_band_figures_lie_above_the_preview_floor(gains):
     floor = preview_band_limit(h2_plant(CAR, ROAD, "acc_wk_rms"), ROAD,
                                CausalLimits(band["susp_travel_rms"], band["tire_load_rms"]))
     assert band["acc_wk_rms"] >= floor["acc_wk_rms"] * (1 - 1e-9)
+    with pytest.raises(CausalInfeasible, match="travel RMS limit 0.0001 m is below"):
+        causal_limit(CAR, ROAD, CausalLimits(travel_rms=1e-4), "acc_rms")

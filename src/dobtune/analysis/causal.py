@@ -404,14 +404,25 @@ def _solve_weights(search, travel, tire, travel_zero=False, who="causal controll
         w1, state = _root(lambda w1: _log_ratio(search(w1, w2), "travel", travel), zero=travel_zero,
                           guess=last.get("w1"))
         if state == "unmet":
-            raise CausalInfeasible(f"no {who} keeps the travel RMS at most {travel:g} m")
+            got = search(w1, w2)
+            least = f" (the least reached: {got[1]['travel']:.4g} m)" if got else ""
+            raise CausalInfeasible(f"the travel RMS limit {travel:g} m is below what any {who} reaches within "
+                                   f"the weights searched{least}")
         last["w1"] = w1
         return w1
 
     if tire is None:
         w2 = 0.0
     else:
-        w2, state = _root(lambda w2: _log_ratio(search(inner(w2), w2), "tire_load", tire))
+        hi = WEIGHT_MAX
+        while hi > WEIGHT_MIN:  # a tire weight so heavy that the travel limit cannot hold: lower it
+            try:
+                inner(hi)
+                break
+            except CausalInfeasible:
+                last.clear()
+                hi /= 10
+        w2, state = _root(lambda w2: _log_ratio(search(inner(w2), w2), "tire_load", tire), hi=hi)
         if state == "unmet":
             least = search(inner(w2), w2)[1]["tire_load"]
             raise CausalInfeasible(
@@ -465,7 +476,7 @@ def preview_band_limit(plant, road, limits):
     w1, w2, (_, rms) = _solve_weights(search, travel, limits.tire_load_rms, travel_zero=True,
                                       who="controller (even with full preview)")
     rho = search.rho((w1, w2))
-    out = {METRIC_OF[k]: float(v) for k, v in rms.items()}
+    out = {"status": "ok", **{METRIC_OF[k]: float(v) for k, v in rms.items()}}
     out.update(weights={"travel": rho[0], "tire_load": rho[1]},
                active=[n for n, w in (("travel_rms", w1), ("tire_load_rms", w2)) if w > 0],
                limits={"travel_rms": travel, "tire_load_rms": limits.tire_load_rms})
@@ -506,7 +517,10 @@ def causal_limit(vehicle=None, road=None, limits=None, objective="acc_wk_rms", r
     terms = dict(cost_terms(plant, rho))
     active = [n for n, w in (("travel_rms", w1), ("tire_load_rms", w2)) if w > 0]
     gain = full_state_gain(plant, K)
-    preview = preview_band_limit(plant, road, limits)
+    try:
+        preview = preview_band_limit(plant, road, limits)
+    except CausalInfeasible as err:  # the limits bind the band figures differently: say so, keep the limit
+        preview = {"status": "infeasible", "reason": str(err)}
     return CausalResult(
         objective, rms, stationary_rms(road_model(plant, gain["K"]), road), passive,
         weights={k: float(terms.get(k, 0.0)) for k in ("acc", "acc_wk", "travel", "tire_load")},

@@ -43,7 +43,7 @@ def check_causal_options(args):
 def _metric_rows(out):
     from dobtune.analysis.frequency import STATIONARY_METRICS
 
-    return [[m, out[m], out["band"][m], out["preview_band"][m], out["passive"][m]] for m in STATIONARY_METRICS]
+    return [[m, out[m], out["band"][m], out["preview_band"].get(m), out["passive"][m]] for m in STATIONARY_METRICS]
 
 
 def cmd_bound_causal(args):
