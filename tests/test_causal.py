@@ -270,3 +270,40 @@ def test_lqr_band_figures_lie_above_the_preview_floor(gains):
     assert band["acc_wk_rms"] >= floor["acc_wk_rms"] * (1 - 1e-9)
     with pytest.raises(CausalInfeasible, match="travel RMS limit 0.0001 m is below"):
         causal_limit(CAR, ROAD, CausalLimits(travel_rms=1e-4), "acc_rms")
+
+
+STATIONARY_STUDY = """
+name: causal_tiny
+vehicle: {name: paper, body_mass: 290.0, wheel_mass: 59.0, spring_stiffness: 16812.0,
+          tire_stiffness: 190000.0, damping: 1000.0}
+scenarios:
+  - name: rough
+    road: {type: iso8608, road_class: C, speed: 20.0}
+    t_end: 1.0
+    dt: 0.01
+controllers:
+  - {name: passive, type: passive}
+  - {name: sky, type: skyhook, tune: {}}
+  - {name: sg, type: skyhook-groundhook, tune: {}}
+limits: {travel: 0.08, force: 2500, stationary: true, tire_load_rms: 1100}
+"""
+
+
+def test_a_study_stores_the_causal_limit_of_its_stationary_points(tmp_path):
+    """`dobtune run` gives the stationary tuned points one causal unit per distinct limits (both
+    tuned families share it; the untuned passive car has none), computed as the API computes it."""
+    from dobtune.study import load_study
+    from dobtune.study.bounds import compute_bound, study_bounds
+
+    path = tmp_path / "s.yaml"
+    path.write_text(STATIONARY_STUDY)
+    study = load_study(str(path))
+    units = study_bounds(study)
+    assert len(units) == 1
+    (cfg, points), = units.values()
+    assert cfg["kind"] == "causal" and cfg["objective"] == "acc_rms" and len(points) == 2
+    doc = compute_bound(cfg, study.source)
+    assert doc["status"] == "optimal"
+    direct = causal_limit(CAR, ROAD, CausalLimits(tire_load_rms=1100.0), "acc_rms").as_dict()
+    assert doc["result"]["acc_rms"] == pytest.approx(direct["acc_rms"], rel=1e-9)
+    assert doc["result"]["preview_band"]["acc_rms"] == pytest.approx(direct["preview_band"]["acc_rms"], rel=1e-9)

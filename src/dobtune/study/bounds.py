@@ -17,6 +17,14 @@ The tuner's limits map onto the bound's: ``limits.travel`` and ``limits.force`` 
 ``limits.tire_load`` (|dynamic tire load| <= static load) becomes tire contact (the lower side
 only: a relaxation, so the bound stays a lower bound); ``limits.tire_load_rms`` and
 ``limits.tire_contact`` when the study has them.
+
+Tuned points with a stationary objective (``limits.stationary``) on an ``iso8608`` road get the
+causal limit instead (:func:`dobtune.analysis.causal.causal_limit`, :func:`causal_config`): the
+least stationary RMS of the point's objective (``acc_wk_rms`` when its objective weighs it,
+else ``acc_rms``) any causal controller reaches within the point's tire-load RMS limit and the
+passive car's travel RMS, beside the full-preview floor on the road's band. It is stored the same
+way, with ``"kind": "causal"`` in its configuration and the `bound --causal --json` object as
+its result; the physical bound's table does not list it.
 """
 from __future__ import annotations
 
@@ -75,6 +83,23 @@ def bound_config(point_config, random_roads=False):
     return _clean(cfg)
 
 
+def causal_config(point_config):
+    """What the causal limit of a stationary point on an iso8608 road depends on, or None."""
+    sc = (point_config or {}).get("scenario")
+    limits = (point_config or {}).get("limits") or {}
+    if not sc or (sc.get("road") or {}).get("type") != "iso8608" or not limits.get("stationary"):
+        return None
+    rms = limits.get("tire_load_rms")
+    objective = "acc_wk_rms" if (point_config.get("objective") or {}).get("acc_wk_rms") else "acc_rms"
+    cfg = {"kind": "causal", "vehicle": point_config["vehicle"], "scenario_vehicle": sc.get("vehicle") or {},
+           "road": sc["road"], "objective": objective,
+           "limits": {"travel_rms": None,
+                      "tire_load_rms": rms if isinstance(rms, (int, float)) and not isinstance(rms, bool) else None}}
+    if point_config.get("files"):
+        cfg["files"] = point_config["files"]
+    return _clean(cfg)
+
+
 def bound_hash(config):
     """The stored bound's hash: that of its configuration and the dobtune version."""
     from dobtune import __version__
@@ -86,6 +111,10 @@ def bound_hash(config):
 def bound_label(config):
     """A short label: road type, car and the limits, for progress lines and tables."""
     lim = config["limits"]
+    if config.get("kind") == "causal":
+        tire = lim["tire_load_rms"]
+        return (f"causal limit ({config['objective']}) iso8608 road, {config['vehicle'].get('name', 'vehicle')}: "
+                f"travel RMS passive's, tire-load RMS {'none' if tire is None else f'{tire:g} N'}")
     parts = [f"travel {lim['travel']:g} m" if lim["travel"] is not None else None,
              f"force {lim['force']:g} N" if lim["force"] is not None else None,
              f"tire-load RMS {lim['tire_load_rms']:g} N" if lim["tire_load_rms"] is not None else None,
@@ -105,11 +134,9 @@ def study_bounds(study):
     for p in study.points():
         if not p.tuned or p.robust:
             continue
-        cfg = bound_config(p.config, settings["bound_random_roads"])
-        if cfg is None:
-            continue
-        h = bound_hash(cfg)
-        out.setdefault(h, (cfg, []))[1].append(p.hash)
+        for cfg in (bound_config(p.config, settings["bound_random_roads"]), causal_config(p.config)):
+            if cfg is not None:
+                out.setdefault(bound_hash(cfg), (cfg, []))[1].append(p.hash)
     return out
 
 
@@ -121,6 +148,8 @@ def compute_bound(config, source):
 
     t0 = time.perf_counter()
     doc = {"hash": bound_hash(config), "format": BOUND_FORMAT, "label": bound_label(config), "config": config}
+    if config.get("kind") == "causal":
+        return _compute_causal(config, source, doc, t0)
     try:
         vehicle = scenario_vehicle(config["vehicle"], {"vehicle": config["scenario_vehicle"]}, source)
         road = make_road(config["road"], source)
@@ -132,6 +161,26 @@ def compute_bound(config, source):
         doc.update(status="infeasible", result=None, error=str(err))
     except Exception as err:  # noqa: BLE001 - a bound that fails is recorded, the run goes on
         interrupt.check()  # unless a signal came: then the error is the interrupt
+        doc.update(status="error", result=None, error=f"{type(err).__name__}: {err}"[:2000])
+    doc["seconds"] = time.perf_counter() - t0
+    return doc
+
+
+def _compute_causal(config, source, doc, t0):
+    """:func:`compute_bound` of a causal configuration."""
+    from dobtune.analysis.causal import CausalInfeasible, CausalLimits, causal_limit
+    from dobtune.study.points import make_road, scenario_vehicle
+
+    try:
+        vehicle = scenario_vehicle(config["vehicle"], {"vehicle": config["scenario_vehicle"]}, source)
+        lim = config["limits"]
+        res = causal_limit(vehicle, make_road(config["road"], source),
+                           CausalLimits(lim["travel_rms"], lim["tire_load_rms"]), config["objective"])
+        doc.update(status="optimal", result=_clean(res.as_dict()))
+    except CausalInfeasible as err:
+        doc.update(status="infeasible", result=None, error=str(err))
+    except Exception as err:  # noqa: BLE001 - a limit that fails is recorded, the run goes on
+        interrupt.check()
         doc.update(status="error", result=None, error=f"{type(err).__name__}: {err}"[:2000])
     doc["seconds"] = time.perf_counter() - t0
     return doc
