@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -274,8 +275,7 @@ def test_lqr_band_figures_lie_above_the_preview_floor(gains):
 
 STATIONARY_STUDY = """
 name: causal_tiny
-vehicle: {name: paper, body_mass: 290.0, wheel_mass: 59.0, spring_stiffness: 16812.0,
-          tire_stiffness: 190000.0, damping: 1000.0}
+vehicle: %s
 scenarios:
   - name: rough
     road: {type: iso8608, road_class: C, speed: 20.0}
@@ -296,7 +296,7 @@ def test_a_study_stores_the_causal_limit_of_its_stationary_points(tmp_path):
     from dobtune.study.bounds import compute_bound, study_bounds
 
     path = tmp_path / "s.yaml"
-    path.write_text(STATIONARY_STUDY)
+    path.write_text(STATIONARY_STUDY % (Path(__file__).resolve().parents[1] / "configs" / "vehicles" / "paper.yaml"))
     study = load_study(str(path))
     units = study_bounds(study)
     assert len(units) == 1
