@@ -307,3 +307,33 @@ def test_a_study_stores_the_causal_limit_of_its_stationary_points(tmp_path):
     direct = causal_limit(CAR, ROAD, CausalLimits(tire_load_rms=1100.0), "acc_rms").as_dict()
     assert doc["result"]["acc_rms"] == pytest.approx(direct["acc_rms"], rel=1e-9)
     assert doc["result"]["preview_band"]["acc_rms"] == pytest.approx(direct["preview_band"]["acc_rms"], rel=1e-9)
+
+
+@pytest.mark.slow
+def test_the_stationary_table_reads_the_stored_causal_limit(tmp_path):
+    """After `dobtune run` of a stationary study, the report's stationary table shows each tuned
+    point's stored causal limit and full-preview floor (read, not computed: they equal the stored
+    document), none for the untuned passive car; the tuned design's band figure lies above the
+    floor (about 20 s: a short tuning)."""
+    from dobtune.analysis.causal import preview_band_limit
+    from dobtune.report.benchmark import stationary_rows
+    from dobtune.report.results import load_results
+    from dobtune.study import load_study
+    from dobtune.study.bounds import read_bound
+    from dobtune.study.runner import run_study
+
+    path = tmp_path / "s.yaml"
+    path.write_text(STATIONARY_STUDY % (Path(__file__).resolve().parents[1] / "configs" / "vehicles" / "paper.yaml")
+                    + "solver: {starts: 0, max_iter: 5}\n")
+    manifest = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)
+    (entry,) = manifest["bounds"]
+    stored = read_bound(manifest["dir"], entry["hash"])["result"]
+    rows = {r["controller"]: r for r in stationary_rows(load_results(manifest["dir"]))}
+    assert rows["passive"].get("causal_limit") is None
+    for name in ("sky", "sg"):
+        assert rows[name]["causal_limit"] == stored["acc_rms"]
+        assert rows[name]["preview_floor"] == stored["preview_band"]["acc_rms"]
+        # the design's band figures against the floor at its own band travel and tire load
+        own = preview_band_limit(h2_plant(CAR, ROAD, "acc_rms"), ROAD,
+                                 CausalLimits(rows[name]["susp_travel_rms"], rows[name]["tire_load_rms"]))
+        assert rows[name]["acc_rms"] >= own["acc_rms"] * (1 - 1e-9)

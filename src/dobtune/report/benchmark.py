@@ -18,7 +18,8 @@ import os
 from dobtune.analysis.bound import ACTIVE_RTOL
 from dobtune.report.results import SHOWN_TUNED
 from dobtune.report.rows import design_fields, judged_design, point_rows, stored_gains
-from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
+from dobtune.study.bounds import (BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, causal_config,
+                                  read_bound)
 from dobtune.study.records import _clean
 from dobtune.study.runner import atomic_write
 
@@ -257,7 +258,21 @@ STATIONARY_COLUMNS = (("road", None, None, None),
                       ("acc_rms", "m/s^2", None, None),
                       ("acc_vs_passive", None, "$\\ddot x_s$ RMS\n/ passive", "acc_rms / passive"),
                       ("susp_travel_rms", "m", "$x_s - x_w$ RMS", None), ("tire_load_rms", "N", None, None),
-                      ("force_rms", "N", None, None))
+                      ("force_rms", "N", None, None),
+                      ("causal_limit", "m/s^2", "causal\nlimit", "causal limit (white road)"),
+                      ("preview_floor", "m/s^2", "preview\nfloor", "full-preview floor (band)"))
+
+
+def _causal_cells(results, point, scenario):
+    """The stored causal limit of a stationary tuned point on its own road (docs/causal.md): the
+    least RMS of its objective any causal controller reaches on the white road velocity, and the
+    full-preview floor on the road's band. Read from ``bounds/``, never computed here."""
+    cfg = causal_config(point.spec.config) if point.mode == "tuned" else None
+    if cfg is None or point.scenario != scenario["name"]:
+        return {}
+    res = (read_bound(results.directory, bound_hash(cfg)) or {}).get("result") or {}
+    return {"causal_limit": res.get(cfg["objective"]),
+            "preview_floor": (res.get("preview_band") or {}).get(cfg["objective"])}
 
 
 def stationary_rows(results):
@@ -300,6 +315,7 @@ def stationary_rows(results):
             if m:
                 row.update(m, acc_vs_passive=m["acc_rms"] / passive["acc_rms"],
                            acc_wk_vs_passive=m["acc_wk_rms"] / passive["acc_wk_rms"])
+                row.update(_causal_cells(results, p, sc))
             rows.append(row)
     return rows
 

@@ -19,12 +19,12 @@ only: a relaxation, so the bound stays a lower bound); ``limits.tire_load_rms`` 
 ``limits.tire_contact`` when the study has them.
 
 Tuned points with a stationary objective (``limits.stationary``) on an ``iso8608`` road get the
-causal limit instead (:func:`dobtune.analysis.causal.causal_limit`, :func:`causal_config`): the
+causal limit (:func:`dobtune.analysis.causal.causal_limit`, :func:`causal_config`), the
 least stationary RMS of the point's objective (``acc_wk_rms`` when its objective weighs it,
 else ``acc_rms``) any causal controller reaches within the point's tire-load RMS limit and the
 passive car's travel RMS, beside the full-preview floor on the road's band. It is stored the same
 way, with ``"kind": "causal"`` in its configuration and the `bound --causal --json` object as
-its result; the physical bound's table does not list it.
+its result; the physical bound's table does not list it, the stationary table shows it.
 """
 from __future__ import annotations
 
