@@ -58,7 +58,7 @@ from dobtune.model.vehicle import Vehicle
 CAUSAL_OBJECTIVES = ("acc_rms", "acc_wk_rms")
 #: weight of the unweighted acc^2 added to the acc_wk objective (its problem is singular alone)
 WK_REGULARISATION = 1e-4
-#: an active RMS limit is met to this relative accuracy
+#: an active RMS limit is met to this relative accuracy (checked after the search)
 LIMIT_RTOL = 1e-7
 #: the dimensionless weights (rho in units of the passive car's acc^2 / limit^2) searched over
 #: [WEIGHT_MIN, WEIGHT_MAX]; a tire-load limit not met at WEIGHT_MAX is infeasible
@@ -109,7 +109,7 @@ def road_intensity(road):
 
 @dataclass
 class H2Plant:
-    """The quarter car in road-relative coordinates, with the Wk filter for ``acc_wk_rms``.
+    """The quarter car in road-relative coordinates and the Wk filter driven by its acceleration.
 
     x' = A x + B u + E w (x: z then the Wk states), outputs y = C x + D u in the order of
     :data:`OUTPUT_ROWS` (the force row is u itself: C = 0, D = 1).
@@ -429,7 +429,11 @@ def _solve_weights(search, travel, tire, travel_zero=False, who="causal controll
                 f"the tire-load RMS limit {tire:g} N is below what any {who} reaches with the "
                 f"travel RMS at most {travel:g} m (the least found: {least:.6g} N)")
     w1 = inner(w2)
-    return w1, w2, search(w1, w2)
+    point = search(w1, w2)
+    for w, name, limit in ((w1, "travel", travel), (w2, "tire_load", tire)):
+        if w > WEIGHT_MIN and abs(point[1][name] / limit - 1) > LIMIT_RTOL:  # a search that went wrong
+            raise DobtuneError(f"the weight search left the {name} RMS at {point[1][name]:.8g}, not its limit {limit:g}")
+    return w1, w2, point
 
 
 def preview_solver(plant, road):
