@@ -148,10 +148,6 @@ def build_parser():
                                                          type=_positive("--tire-load-rms-limit")))
     b.add_argument("--tire-contact", action="store_true",
                    help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
-    b.add_argument("--dt", type=_positive("--dt"), default=bound["dt"].default,
-                   help=f"knot spacing, s ({bound['dt'].default:g})")
-    b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
-                   help=f"horizon T, s ({bound['t_end'].default:g})")
     b.add_argument("--causal", action="store_true",
                    help="instead: the least stationary RMS any causal linear controller reaches on an iso8608 "
                         "--road (H2, docs/causal.md)")
@@ -159,6 +155,10 @@ def build_parser():
                    help="with --causal: suspension-travel RMS limit, m (default: the passive car's)")
     b.add_argument("--objective", default=None, choices=["acc_rms", "acc_wk_rms"],
                    help="with --causal: the RMS minimised (default acc_wk_rms)")
+    b.add_argument("--dt", type=_positive("--dt"), default=bound["dt"].default,
+                   help=f"knot spacing, s ({bound['dt'].default:g})")
+    b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
+                   help=f"horizon T, s ({bound['t_end'].default:g})")
     b.add_argument("--vehicle", default=None)
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bound)
