@@ -148,6 +148,13 @@ def build_parser():
                                                          type=_positive("--tire-load-rms-limit")))
     b.add_argument("--tire-contact", action="store_true",
                    help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
+    b.add_argument("--causal", action="store_true",
+                   help="instead: the least stationary RMS any causal linear controller reaches on an iso8608 "
+                        "--road (H2, docs/causal.md)")
+    b.add_argument("--travel-rms-limit", type=_positive("--travel-rms-limit"), default=None, metavar="M",
+                   help="with --causal: suspension-travel RMS limit, m (default: the passive car's)")
+    b.add_argument("--objective", default=None, choices=["acc_rms", "acc_wk_rms"],
+                   help="with --causal: the RMS minimised (default acc_wk_rms)")
     b.add_argument("--dt", type=_positive("--dt"), default=bound["dt"].default,
                    help=f"knot spacing, s ({bound['dt'].default:g})")
     b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
