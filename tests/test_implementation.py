@@ -254,7 +254,7 @@ def test_road_anchor_removes_the_pole_at_the_origin():
     lam, V = np.linalg.eig(zero.loop_matrix())
     v = np.real(V[:, int(np.argmin(np.abs(lam)))])
     # measurements of the mode (accelerations 0, deflection v[2]): y1_road = Mb*y3 = true y1
-    m = zero._M[:, :4] @ v[:4]
+    m = zero.plant_matrices.M[:, :4] @ v[:4]
     y1_road = -(CAR.Mb + CAR.Mus) / CAR.Kt * (CAR.Mb * m[0] + CAR.Mus * m[1]) + CAR.Mb * m[2]
     assert abs(y1_road - v[0]) < 1e-9 * abs(v[0])
 

@@ -64,7 +64,9 @@ import casadi as ca
 import numpy as np
 
 from dobtune import _casadi
-from dobtune.analysis.implementation import PERF_SIGNALS, ImplementedLoop, _van_loan, assess, ladder
+from dobtune.analysis.implementation import (PERF_SIGNALS, ImplementedLoop, assess, bump_events, ladder,
+                                            sample_recurrence, split_sample)
+from dobtune.analysis.implementation.simulation import same_length
 from dobtune.errors import InputError
 from dobtune.model.design import Gains
 from dobtune.tune.nlp import BACKOFF, TuningNLP
@@ -120,7 +122,7 @@ class SampledSimulation:
         parts = loop.jump_parts(Ad, Bmd, bod, Cw, Dw, ca.mtimes)
         J = loop.jump_matrix(parts, ca.mtimes)
         SX, Sm, Su, UX, Um = parts
-        MX = loop._skeleton["MX"]
+        MX = loop.skeleton["MX"]
         U = UX + ca.mtimes(Um, MX)
         #: gains -> (J, U, SX + Sm MX, Su, Sm + Su Um): the update, the command row, the open loop
         self.parts = ca.Function("sampled_parts", [th], [J, U, SX + ca.mtimes(Sm, MX), Su,
@@ -132,67 +134,50 @@ class SampledSimulation:
 
     def simulate(self, theta, t_end, dt):
         """The bump from rest: {'integrals': {signal: MX}, 'signals': {signal: MX row on the output
-        grid}, 'command': MX row (the command at every sample)}."""
+        grid}, 'command': MX row (the command at every sample)}, by the numpy loop's own
+        recurrence (:func:`dobtune.analysis.implementation.sample_recurrence`)."""
         L = self.loop
         T, n, nz = L.T, L.n, L.nz
         N = int(round(t_end / T))
         J, U, *_ = self.matrices(theta)
-        Phi = ca.DM(L.Phi)
-        M = ca.mtimes(Phi, J)
-        events = {}
-        for i, b in enumerate(L.road.breakpoints):
-            k = int(math.floor(b / T + 1e-9))
-            if 0 <= k < N:
-                events.setdefault(k, []).append((max(b - k * T, 0.0), i))
-        reset = np.eye(n)
-        reset[L.ie, L.ie] = 0.0
-        reset = ca.DM(reset)
-        e_start = np.zeros(n)
-        e_start[L.ie] = L.e_start
+        M = ca.mtimes(ca.DM(L.Phi), J)
         pre, post = [], []           # column blocks over the samples, in order
-        pieces = []                  # (state at a piece's start, piece length) of split samples
         regular = []                 # post states of regular samples
-        X, zero, k = None, True, 0   # X None: exactly zero (at rest on a flat road)
-        for stop in sorted(events) + [N]:
-            if stop > k:
-                if zero:
-                    pre.append(ca.DM.zeros(n, stop - k))
-                    post.append(ca.DM.zeros(n, stop - k))
-                else:
-                    P = _powers(M, X, stop - k)
-                    pre.append(P)
-                    post.append(ca.mtimes(J, P))
-                    regular.append(post[-1])
-                    X = ca.mtimes(M, P[:, -1])
-            if stop == N:
-                break
-            Xk = ca.DM.zeros(n) if zero else X
+
+        def advance(X, k, stop):     # X None: exactly zero (at rest on a flat road)
+            if stop <= k:
+                return X
+            if X is None:
+                pre.append(ca.DM.zeros(n, stop - k))
+                post.append(ca.DM.zeros(n, stop - k))
+                return None
+            P = _powers(M, X, stop - k)
+            pre.append(P)
+            post.append(ca.mtimes(J, P))
+            regular.append(post[-1])
+            return ca.mtimes(M, P[:, -1])
+
+        def jump(X, k):
+            Xk = ca.DM.zeros(n) if X is None else X
             pre.append(Xk)
-            Xj = ca.mtimes(J, Xk)
-            t0, first = 0.0, None
-            for tb, i in sorted(events[stop]):
-                if tb > t0 + 1e-15:
-                    pieces.append((Xj, tb - t0))
-                    first = Xj if first is None else first
-                    Xj = ca.mtimes(ca.DM(L._flow(tb - t0)), Xj)
-                Xj = ca.mtimes(reset, Xj) + (ca.DM(e_start) if i == 0 else 0.0)
-                t0 = tb
-            post.append(Xj if first is None else first)
-            if T - t0 > 1e-15:
-                pieces.append((Xj, T - t0))
-                Xj = ca.mtimes(ca.DM(L._flow(T - t0)), Xj)
-            X, zero, k = Xj, False, stop + 1
+            return ca.mtimes(J, Xk)
+
+        def split(Xj, k):
+            out = split_sample(Xj, events[k], T, lambda tau: ca.DM(L.flow(tau)),
+                               lambda X, i: L.restart(X, i, ca.mtimes), ca.mtimes)
+            post.append(out[0])
+            return out
+        events = bump_events(L.road, T, N)
+        pieces = [p for _, _, ps in sample_recurrence(N, events, None, advance, jump, split) for p in ps]
         Pre, Post = ca.horzcat(*pre), ca.horzcat(*post)
         Zr = ca.horzcat(*regular)[:nz, :] if regular else None
         ints = {}
-        for name, c in zip(PERF_SIGNALS, L.perf_flow):
+        for name in PERF_SIGNALS:
             total = 0.0
-            W = _van_loan(L.F, np.outer(c, c), T)
             if Zr is not None:
-                total += ca.sum1(ca.sum2(Zr * ca.mtimes(ca.DM(W), Zr)))
+                total += ca.sum1(ca.sum2(Zr * ca.mtimes(ca.DM(L.weight(name, T)), Zr)))
             for Z, tau in pieces:
-                Wt = W if abs(tau - T) < 1e-12 * T else _van_loan(L.F, np.outer(c, c), tau)
-                total += ca.bilin(ca.DM(Wt), Z[:nz], Z[:nz])
+                total += ca.bilin(ca.DM(L.weight(name, same_length(tau, T))), Z[:nz], Z[:nz])
             ints[name] = total
         stride = max(1, int(round(dt / T)))
         S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride])
@@ -282,7 +267,7 @@ class SampledSimulation:
         L = self.loop
         c = L.perf_flow[PERF_SIGNALS.index(signal)]
         Cz = C[:L.nz, :]
-        W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(_van_loan(L.F, np.outer(c, c), L.T))), Cz)
+        W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(L.weight(signal, L.T))), Cz)
         return ca.sum1(ca.sum2(W * P)) / L.T
 
 
