@@ -116,3 +116,18 @@ def test_run_implementation_option_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert code == 2
     assert "--implementation: expected a file or one of ideal, typical; found 'nonesuch'" in err
+
+
+@pytest.mark.parametrize("limits, implementation, imposed", [
+    ("", "implementation: typical\n", False),            # the one default under an implementation: off
+    ("limits: {theorem: true}\n", "implementation: typical\n", True),
+    ("", "", True),                                      # the ideal tuning's default: on
+    ("limits: {theorem: false}\n", "", False),
+])
+def test_theorem_default_of_a_tuned_point_is_the_commands(tmp_path, limits, implementation, imposed):
+    """A tuned point's theorem conditions: off under an implementation unless the study sets
+    limits.theorem (as `tune --implementation`), on otherwise (the TuningProblem the point builds)."""
+    text = STUDY.replace("controllers:\n", "controllers:\n  - {name: t, type: dobc, tune: {}}\n") + limits + implementation
+    study = load_study(_write(tmp_path, text))
+    point = next(p for p in study.points() if p.controller["name"] == "t")
+    assert point.build()["problem"].theorem is imposed

@@ -264,10 +264,8 @@ def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
 
 
 @pytest.mark.parametrize("extra, option", [
-    (["--decay-rate", "5"], "--decay-rate"),
-    (["--tire-load-rms-limit", "300"], "--tire-load-rms-limit"),
-    (["--tire-contact"], "--tire-contact"),
     (["--road", "iso8608,road_class=C,speed=20", "--stationary"], "--stationary"),
+    (["--road", "step,height=0.02"], "--road"),
     (["--objective", "acc_wk_rms=1"], "--objective"),
 ])
 def test_tune_through_implementation_refuses_what_it_does_not_impose(extra, option):
@@ -281,3 +279,99 @@ def test_tune_through_implementation_refuses_what_it_does_not_impose(extra, opti
     assert r.returncode == 2 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"dobtune: error: {option}:")
+
+
+# --- every family and every requirement through an implementation (issue 20, items 1 and 2) ---
+
+#: one point of each family's parameters (the parameter vector, not the loop vector)
+FAMILY_POINTS = {"passive": [3.0e4, 1500.0], "skyhook": [3000.0], "skyhook-groundhook": [3000.0, 800.0],
+                 "statefb": [2000.0, 2500.0, -500.0, 300.0], "lqr": [1.0, 2.0, 0.5],
+                 "backstepping": [12.0, 9.0, 20.0, 15.0, 1.0, 1.0, 1.0, 1.0]}
+
+
+@pytest.mark.parametrize("family", sorted(FAMILY_POINTS))
+def test_every_family_sampled_expression_equals_the_numpy_loop(family):
+    """Each family's sampled loop as CasADi expressions of its loop vector (the LQR: the Riccati
+    gains of its weights) reproduces the numpy loop's exact integrals to 1e-9, the gains given
+    by name through the family registry."""
+    from dobtune.model.design import CONTROLLERS
+
+    fam = CONTROLLERS[family]
+    design = Design(CAR, family, fam.tuned_coordinates, parametrised=True)
+    gains = fam.gains_from_vector(FAMILY_POINTS[family])
+    loop = ImplementedLoop(design, gains, TYPICAL_LINEAR)
+    th = ca.MX.sym("th", design.n_gains)
+    out = SampledSimulation(loop).simulate(th, 0.9, 1e-3)
+    got = ca.Function("f", [th], [out["integrals"][k] for k in PERF_SIGNALS])(design.loop_vector(gains))
+    run = loop.simulate(SimOptions(t_end=0.9))
+    for k, name in enumerate(PERF_SIGNALS):
+        ref = run.integrals[name]
+        assert abs(float(got[k]) - ref) <= 1e-9 * abs(ref) + 1e-300, (family, name)
+
+
+def _requirement_nlp(family, limits, weights=(("acc_rms", 1.0),), t_end=1.2):
+    from dobtune.sim.simulate import SimOptions as Opts
+    from dobtune.tune.problem import TuningProblem
+    from dobtune.tune.sampled import ImplementedTuning
+    from dobtune.tune.settings import SolverSettings
+
+    pb = TuningProblem(controller=family, coordinates="physical", limits=limits, weights=weights,
+                       options=Opts(t_end=t_end), theorem=False)
+    spec = ImplementedTuning(TYPICAL, mass_range=0.0)
+    return spec(spec.robust_problem(pb), SolverSettings(starts=0))
+
+
+def _rows(nlp, name):
+    _, start, n = next(g for g in nlp.groups if g[0] == name)
+    return slice(start, start + n)
+
+
+def test_requirement_rows_equal_the_numpy_loop_and_their_gradients_central_differences():
+    """Through `typical` (noise in the objective), skyhook-groundhook with every requirement: the
+    tire-load RMS row is the numpy loop's expected RMS (bump integral + stationary noise) over
+    the limit, the rest-at-end rows the numpy loop's end state over the passive peaks, the
+    certificate row at the requested decay rate bounds the eigenvalues' rate; every row's and
+    the objective's gradient in the decision variables against central differences."""
+    from dobtune.tune.problem import Limits
+    from dobtune.tune.requirements import end_components
+
+    lim = Limits(tire_load_rms=600.0, tire_contact=True, decay_rate=3.0, rest_at_end=0.5)
+    nlp = _requirement_nlp("skyhook-groundhook", lim, weights=(("acc_rms", 1.0), ("tire_load_rms", 0.5)))
+    theta = np.array([3000.0, 800.0])
+    w0 = nlp.to_w(theta)
+    f, g = nlp.evaluate_fg(w0)
+    g = np.array(g, dtype=float).ravel()
+    loop = nlp.loops[0]
+    design = loop.design
+    gains = design.family.gains_from_vector(theta)
+    lin = ImplementedLoop(design, gains, TYPICAL_LINEAR, plant=CAR)
+    noisy = ImplementedLoop(design, gains, TYPICAL, plant=CAR)
+    run = lin.simulate(SimOptions(t_end=1.2))
+    ms_load = run.integrals["tire_load"] / run.t_end + noisy.noise_mean_square("tire_load")
+    assert abs(g[_rows(nlp, "tire_load_rms")][0] - np.sqrt(ms_load) / 600.0) < 1e-9
+    ms_acc = run.integrals["acc"] / run.t_end + noisy.noise_mean_square("acc")
+    norm = nlp.normaliser_list[0]
+    f_ref = np.sqrt(ms_acc) / norm["acc_rms"] + 0.5 * np.sqrt(ms_load) / norm["tire_load_rms"]
+    assert abs(float(f) / f_ref - 1) < 1e-9
+
+    class End:  # the numpy run's last state, as end_components reads a trajectory
+        states = run.final[:4, None]
+        road = np.zeros(1)
+    e = end_components(End, CAR)[:, -1] / norm["_end_scales"]
+    assert np.max(np.abs(g[_rows(nlp, "rest_at_end")] - e)) < 1e-9
+    # the certificate at the decay rate: an upper bound of the eigenvalues' largest log|z|/T
+    assert g[_rows(nlp, "decay")][0] * 3.0 >= noisy.max_real_pole() - 1e-9
+    # tire contact: KS of -load/static >= the grid's largest -load/static
+    assert g[_rows(nlp, "tire_contact")][0] >= np.max(-run.signals["tire_load"]) / CAR.static_load - 1e-12
+    jac = ca.Function("J", [nlp.w], [ca.jacobian(ca.vertcat(nlp.evaluate_fg(nlp.w)[0],
+                                                            nlp.evaluate_fg(nlp.w)[1]), nlp.w)])
+    J = np.array(jac(w0), dtype=float)
+    h = 1e-5
+    for i in range(len(w0)):
+        e_i = np.zeros(len(w0))
+        e_i[i] = h
+        up = np.concatenate([np.ravel(v) for v in map(np.array, nlp.evaluate_fg(w0 + e_i))])
+        dn = np.concatenate([np.ravel(v) for v in map(np.array, nlp.evaluate_fg(w0 - e_i))])
+        fd = (up - dn) / (2 * h)
+        # central differences of step 1e-5 in the decision variables: truncation ~1e-10 relative
+        assert np.all(np.abs(J[:, i] - fd) <= 1e-5 * np.abs(fd) + 1e-7 * np.max(np.abs(J))), i

@@ -15,19 +15,21 @@ def _fmt(v, spec=".4g"):
 
 
 def _refuse_unsupported(args, problem):
-    """The sampled-loop tuning tunes the acc RMS on the bump under the travel and force limits:
-    what it does not impose is refused (one line, exit 2), never silently ignored."""
+    """What the sampled-loop tuning does not compute is refused (one line, exit 2), never silently
+    ignored: a road other than a bump, --stationary and the Wk-weighted objective term (the exact
+    sampled model covers bumps, without the comfort filter)."""
     from dobtune.cli.options import OPTION_NAMES
     from dobtune.model.road import Bump
+    from dobtune.tune.sampled import RMS_SIGNALS
 
-    fields = list(problem.limits.requirements())
-    fields += ["stationary"] if problem.stationary else []
+    fields = ["stationary"] if problem.stationary else []
     fields += ["road"] if not isinstance(problem.road, Bump) else []
-    fields += ["objective"] if any(t != "acc_rms" for t, w in problem.weights if w > 0) else []
+    fields += ["objective"] if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0) else []
     given = [OPTION_NAMES[f] for f in fields]  # the one field -> option table
     if given:
-        raise InputError(f"{given[0]} is not imposed by the tuning through an implementation (it tunes "
-                         "the acc RMS on the bump under the travel and force limits)", key=given[0],
+        what = {"--objective": "objective terms " + ", ".join(RMS_SIGNALS)}.get(given[0], "bump roads")
+        raise InputError(f"{given[0]} is not computed by the tuning through an implementation (its exact "
+                         f"sampled-loop model covers {what})", key=given[0],
                          expected=f"{given[0]} without --implementation", found=f"{given[0]} with --implementation")
 
 
@@ -53,7 +55,7 @@ def run_implemented(args, problem, settings):
               f"starts", file=sys.stderr, flush=True)
     from dobtune.cli.tune import _progress
     with core_names():  # a refused levelling names --levelling
-        out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
+        out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller)).as_dict()
     if args.json:
         print(json.dumps(out, indent=2, default=_json_default))
     else:
@@ -65,16 +67,21 @@ def run_implemented(args, problem, settings):
     return EXIT_INFEASIBLE if out["status"] == STATUS_INFEASIBLE else EXIT_FAILED
 
 
+def _gain_items(g):
+    """(name, value) of the gains JSON: c1.., lambda1.., eps1.. of the recursion, else the family's own."""
+    items = ([(f"c{i + 1}", c) for i, c in enumerate(g["c"] or [])]
+             + [(f"lambda{i + 1}", c) for i, c in enumerate(g["lambda"] or [])]
+             + [(f"eps{i + 1}", c) for i, c in enumerate(g["epsilon"] or [])])
+    return items + [(k, v) for k, v in g.items() if k not in ("c", "lambda", "epsilon")]
+
+
 def summary(out):
     """The text form of a tuning through an implementation."""
     g = out["gains"]
     lev = f", levelling {out['levelling']:g} s" if out.get("levelling") is not None else ""
     lines = [f"{out['controller']} ({out['coordinates']}{lev}) through '{out['implementation']}': {out['status']}: "
              f"{out['message']}",
-             "gains: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in (
-                 [(f"c{i + 1}", c) for i, c in enumerate(g["c"] or [])]
-                 + [(f"lambda{i + 1}", c) for i, c in enumerate(g["lambda"] or [])]
-                 + [(f"eps{i + 1}", c) for i, c in enumerate(g["epsilon"] or [])])),
+             "gains: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in _gain_items(g)),
              f"acc_rms on '{out['implementation']}' (design car): {_fmt(out['acc_rms'])} m/s^2; ideal loop "
              f"{_fmt(out['acc_rms_ideal'])}; passive {_fmt(out['acc_rms_passive'])}", ""]
     rows = [[r["name"], "yes" if r["stable"] else "NO", _fmt(r["spectral_radius"], ".6f"),

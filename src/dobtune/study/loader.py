@@ -202,6 +202,10 @@ def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLE
     doc = chk.mapping(data, STUDY, [])
     if doc is not None and implementation is not None:
         doc["implementation"] = implementation.as_dict()
+    if doc is not None and doc.get("implementation") is not None and "theorem" not in (data.get("limits") or {}):
+        # one default under an implementation, the command's: off (the conditions prove stability of
+        # the ideal continuous loop only; the sampled loop's is certified and verified instead)
+        doc["limits"]["theorem"] = False
     vehicle_file = []
     if doc is not None and isinstance(doc.get("vehicle"), str):
         doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk, vehicle_file)

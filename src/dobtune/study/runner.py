@@ -136,8 +136,9 @@ def _implemented(objects, controller, gains, coordinates=None):
     if not isinstance(road, Bump):
         return {"name": impl.name, "status": "unsupported",
                 "reason": f"the implementation model handles bump roads only (this one: {road.describe()['type']})"}
+    # parametrised: a tuned passive car's gains are its spring and damper (u = 0 at the defaults)
     design = Design(objects["vehicle"], controller["type"], coordinates or objects["coordinates"],
-                    controller.get("omega"), levelling=controller.get("levelling"))
+                    controller.get("omega"), parametrised=True, levelling=controller.get("levelling"))
     rung = assess(design, gains, impl, objects["options"], road=road, plant=objects.get("plant"))
     return _clean(dict(rung.as_dict(), status="stable" if rung.stable else "unstable"))
 
@@ -150,10 +151,11 @@ def _tune_implemented(spec, objects, controller, pb, settings, progress):
     from dobtune.model.design import Gains
     from dobtune.tune.sampled import ImplementedTuning, tune_implemented
 
-    out = tune_implemented(pb, settings, ImplementedTuning(objects["implementation"]), progress=progress)
+    res = tune_implemented(pb, settings, ImplementedTuning(objects["implementation"]), progress=progress)
+    out = res.as_dict()
     paper_doc = _paper(controller["type"], pb, objects)
     paper_doc["implementation"] = _implemented(objects, controller, Gains(), pb.coordinates)
-    tuned = _implemented(objects, controller, Gains.from_vector(out["gain_vector"]), pb.coordinates)
+    tuned = _implemented(objects, controller, res.gains, pb.coordinates)
     return PointResult(spec, mode="tuned", status=out["status"], result=_clean(out), paper=_clean(paper_doc),
                        implementation=tuned)
 

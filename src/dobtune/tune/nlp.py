@@ -27,15 +27,12 @@ from dobtune.model.vehicle import car_vector
 from dobtune.sim.evaluation import evaluate
 from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 from dobtune.sim.simulate import ClosedLoop
-from dobtune.tune.problem import THEOREM_MARGIN
-from dobtune.tune.requirements import decay_function, end_map, end_scales
+from dobtune.tune.constraints import BACKOFF, Constraints
+from dobtune.tune.requirements import decay_function, end_scales
 from dobtune.tune.results import CONVERGED_STATUSES, StartResult
 from dobtune.tune.settings import SolverSettings
 from dobtune.tune.starts import project
 
-#: constraints are tightened by this fraction of the limit so that the solver's own
-#: feasibility tolerance cannot put the re-simulated peak above the limit
-BACKOFF = 1e-3
 #: the decay-rate rows measure the poles in units of this fraction of sigma (the Lienard-Chipart
 #: conditions do not depend on it; 1e-3 measured worse: rows too large, IPOPT ran out of iterations;
 #: relative rows (DECAY_RELATIVE) depend on it only through the floor of their denominator)
@@ -63,18 +60,44 @@ RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire
                   "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
 
 
+class CvodesTranscription:
+    """The default transcription: every scenario simulated by CVODES with forward sensitivities
+    (:meth:`TuningNLP._simulate_scenarios`), solved start by start (:meth:`TuningNLP.solve_start`).
+
+    A transcription is what differs between the tuning methods: ``build(nlp, scenarios, theta)``
+    returns the per-scenario objectives and the loops ({scenario index: loop}) and adds the
+    scenarios' rows through ``nlp.constraints``
+    (the one :class:`~dobtune.tune.constraints.Constraints` builder); ``finish(nlp)`` runs once the
+    solver exists; ``solve(nlp, theta0, deadline)`` runs one start (a :class:`StartResult`).
+    """
+
+    name = "cvodes"
+
+    def build(self, nlp, scenarios, theta):
+        return nlp._simulate_scenarios(scenarios, theta), nlp.loops
+
+    def finish(self, nlp):
+        """Nothing beyond the solver."""
+
+    def solve(self, nlp, theta0, deadline=None):
+        return nlp.solve_start(theta0, deadline)
+
+
 class TuningNLP:
     """The NLP of a :class:`TuningProblem`, built once: CasADi functions and an IPOPT solver.
 
     The constructor runs the steps in order: :meth:`_normalisers` (the passive car per
-    scenario), :meth:`_variables` (log-gains -> gains), :meth:`_simulate_scenarios` (the
-    simulations, objective terms and peak-limit rows), :meth:`_theorem_rows`,
-    :meth:`_gain_cap_rows`, then :meth:`_build_solver` (epigraph form and IPOPT).
+    scenario), :meth:`_variables` (log-gains -> gains), the transcription's ``build`` (the
+    simulations, objective terms and the scenarios' rows: :class:`CvodesTranscription` by default,
+    the sampled loop of :class:`dobtune.tune.sampled.SampledTranscription` through an
+    implementation), :meth:`_theorem_rows`, :meth:`_gain_cap_rows`, then :meth:`_build_solver`
+    (epigraph form and IPOPT). Every row goes through one builder, :attr:`constraints`.
     """
 
-    def __init__(self, problem, settings=None):
+    def __init__(self, problem, settings=None, transcription=None):
         settings = settings or SolverSettings()
         self.problem, self.settings = problem, settings
+        self.transcription = transcription or CvodesTranscription()
         pb = problem
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
                              pb.omega if pb.coordinates == "scaled" else None, parametrised=True,
@@ -90,15 +113,20 @@ class TuningNLP:
         self.base = pb.base_vector()
         scenarios = pb.scenario_list()
         self.scenario_names = [sc.name for sc in scenarios]
-        self._g, self._lbg, self._ubg, self.groups = [], [], [], []
+        #: the one builder of every row; ``groups``: its (name, first row, rows) list
+        self.constraints = Constraints()
+        self.groups = self.constraints.groups
+        self._sims = []  # the CVODES callbacks (CasADi does not own Python callbacks: kept alive here)
         self._stationary_fns = []
         self._stability = []
         self.normaliser_list = self._normalisers(scenarios)
         self.normalisers = self.normaliser_list[0]
         w, theta = self._variables()
-        #: the vector the loop takes (the LQR: Riccati weights -> feedback gains)
+        #: the decision variables (a CasADi symbol) and the vector the loop takes (the LQR:
+        #: Riccati weights -> feedback gains)
+        self.w = w
         self.theta_loop = self.design.loop_parameters(theta)
-        f_list = self._simulate_scenarios(scenarios, self.theta_loop)
+        f_list, self.loops = self.transcription.build(self, scenarios, self.theta_loop)
         self.loop = self.loops[0]
         self.f_scenarios = ca.vertcat(*f_list)
         f = ca.sum1(self.f_scenarios) / len(f_list) if pb.aggregate == "mean" else None
@@ -108,14 +136,11 @@ class TuningNLP:
         self._theorem_rows(theta)
         self._gain_cap_rows(self.theta_loop)
         self._build_solver(w, f, len(f_list))
+        self.transcription.finish(self)
 
     def _add(self, name, expr, lo, hi):
         """Append constraint rows ``name``: lo <= vec(expr) <= hi."""
-        n = expr.numel()
-        self.groups.append((name, sum(e.numel() for e in self._g), n))
-        self._g.append(ca.vec(expr))
-        self._lbg.append(np.full(n, lo))
-        self._ubg.append(np.full(n, hi))
+        self.constraints.add(name, expr, lo, hi)
 
     def _normalisers(self, scenarios):
         """Per-scenario normalisers of the objective terms: the passive car on the same road and
@@ -297,7 +322,7 @@ class TuningNLP:
         """Rows of the active requirements of one scenario: tire-load RMS, decay rate, rest at T."""
         lim = self.problem.limits
         if lim.tire_load_rms is not None:
-            self._add("tire_load_rms" + tag, rms["tire_load_rms"] / lim.tire_load_rms, -math.inf, 1 - BACKOFF)
+            self.constraints.tire_load_rms(tag, rms["tire_load_rms"], lim.tire_load_rms)
         if lim.decay_rate is not None:
             # the shift is tightened by DECAY_MARGIN so the verified poles are left of -sigma
             f = decay_function(loop, lim.decay_rate * (1 + DECAY_MARGIN), DECAY_SCALE * lim.decay_rate,
@@ -307,46 +332,27 @@ class TuningNLP:
             # fails is still run if its loop is stable, see solve)
             self._stability.append(decay_function(loop, 0.0, DECAY_SCALE * lim.decay_rate, form=DECAY_FORM)(theta, car))
         if lim.rest_at_end is not None:
-            v = scenario.vehicle
-            E = ca.DM(np.array(end_map(v.Mb, v.Mus), dtype=float))
-            e = ca.mtimes(E, y_end) - ca.DM([r_end, r_end, 0.0, 0.0])
-            tol = lim.rest_at_end * (1 - BACKOFF)
-            self._add("rest_at_end" + tag, e / ca.DM(norm["_end_scales"]), -tol, tol)
+            self.constraints.rest_at_end(tag, scenario.vehicle, y_end, r_end, norm["_end_scales"], lim.rest_at_end)
 
     def _peak_rows(self, name, v, two_sided=True):
         """Rows keeping |v| <= 1 - BACKOFF on the grid (v: a signal over its limit); one-sided,
         v <= 1 - BACKOFF."""
-        if self.settings.constraints == "pointwise":
-            self._add(name, v.T, -(1 - BACKOFF) if two_sided else -math.inf, 1 - BACKOFF)
-            return
-        # KS(v) = logsumexp(rho*[v; -v])/rho >= max_k |v_k| (and exceeds it by at most
-        # log(2N)/rho), so KS <= 1 bounds the peak on the grid: an aggregate that provably
-        # bounds the maximum, with 1 row instead of N.
-        rho = self.settings.ks_rho
-        both = ca.vertcat(v.T, -v.T) if two_sided else v.T
-        self._add(name, ca.logsumexp(rho * both) / rho, -math.inf, 1 - BACKOFF)
+        self.constraints.peak(name, v, two_sided=two_sided, pointwise=self.settings.constraints == "pointwise",
+                              rho=self.settings.ks_rho)
 
     def _theorem_rows(self, theta):
         """The theorem's conditions lambda_j/omega > n_j*eps_j, linear in the log-gains."""
-        if not (self.problem.theorem and self.design.young_counts):
-            return
-        om = self.design.coordinates.omega
-        logs = ca.log(theta)
-        for j, n in enumerate(self.design.young_counts):
-            # log(lambda_j/omega) - log(n_j*eps_j) > 0, linear in the log-gains
-            self._add(f"theorem{j + 1}", logs[4 + j] - math.log(om) - math.log(n) - logs[6 + j],
-                      THEOREM_MARGIN, math.inf)
+        if self.problem.theorem and self.design.young_counts:
+            self.constraints.theorem(self.design, theta)
 
     def _gain_cap_rows(self, theta):
         """|K| <= gain_cap for every feedback gain (so every design stays computable)."""
-        K = self.design.feedback(theta)
-        self._add("gain_cap", ca.vec(K) / self.problem.gain_cap, -1.0, 1.0)
+        self.constraints.gain_cap(self.design, theta, self.problem.gain_cap)
 
     def _build_solver(self, w, f, n_scenarios):
         """The constraint vector, the bounds of w, the evaluation functions and IPOPT."""
         pb, settings = self.problem, self.settings
-        self.g_expr = ca.vertcat(*self._g)
-        self.lbg, self.ubg = np.concatenate(self._lbg), np.concatenate(self._ubg)
+        self.g_expr, self.lbg, self.ubg = self.constraints.vector()
         self.lbx = self.to_w([pb.bound(n)[0] for n in self.free])
         self.ubx = self.to_w([pb.bound(n)[1] for n in self.free])
         self.evaluate_fg = ca.Function("fg", [w], [f, ca.densify(self.g_expr)])
@@ -363,7 +369,8 @@ class TuningNLP:
                  "acceptable_iter": 5, "mu_strategy": "adaptive", "sb": "yes"}
         ipopt.update(dict(settings.ipopt))
         self._nlp = {"x": ca.vertcat(w, s), "f": s, "g": self._g_all}
-        self._ipopt_options = ipopt
+        #: IPOPT's options of every start (a transcription's own solvers start from them)
+        self.ipopt_options = self._ipopt_options = ipopt
         self.solver = self._ipopt()
         self._build_decay_start(w)
 
@@ -377,11 +384,10 @@ class TuningNLP:
         self._decay_start = None
         if not any(name.startswith("decay_rate") for name, _, _ in self.groups):
             return
-        rows = [(g, lo, hi) for (name, _, _), g, lo, hi in zip(self.groups, self._g, self._lbg, self._ubg)
-                if name.startswith(ALGEBRAIC_ROWS)]
+        rows, lo, hi = self.constraints.select(ALGEBRAIC_ROWS)
         w0 = ca.MX.sym("w0", w.numel())
-        g = ca.densify(ca.vertcat(*(r[0] for r in rows)))
-        self._decay_start_bounds = (np.concatenate([r[1] for r in rows]), np.concatenate([r[2] for r in rows]))
+        g = ca.densify(ca.vertcat(*rows))
+        self._decay_start_bounds = (np.concatenate(lo), np.concatenate(hi))
         self._decay_start_rows = ca.Function("algebraic_rows", [w], [g])
         self._stability_rows = ca.Function("stability_rows", [w], [ca.vertcat(*self._stability)])
         ipopt = dict(self._ipopt_options, max_iter=DECAY_START_ITER, hessian_approximation="limited-memory")
@@ -389,7 +395,7 @@ class TuningNLP:
                                           {"ipopt": ipopt, "print_time": False, "error_on_fail": False,
                                            "show_eval_warnings": False})
 
-    def _project_decay(self, w0):
+    def _project_decay(self, w0, box=None):
         """(w, iterations, violation): w0 itself when it meets the algebraic rows (ALGEBRAIC_ROWS),
         else their projection (:meth:`_build_decay_start`); violation is 0 when w meets them, else
         the projection's largest violation of them (it failed)."""
@@ -406,7 +412,8 @@ class TuningNLP:
         if violation(w0) == 0.0:
             return w0, 0, 0.0
         with _casadi.silenced():  # rows inside by PROJECTION_MARGIN: IPOPT's tolerance leaves them at -1e-8
-            sol = self._decay_start(x0=w0, p=w0, lbx=self.lbx, ubx=self.ubx, lbg=lo + PROJECTION_MARGIN,
+            lbx, ubx = box or (self.lbx, self.ubx)
+            sol = self._decay_start(x0=w0, p=w0, lbx=lbx, ubx=ubx, lbg=lo + PROJECTION_MARGIN,
                                     ubg=hi - PROJECTION_MARGIN)
         interrupt.check()  # IPOPT took a signal for an evaluation error: no result
         w = np.array(sol["x"], dtype=float).ravel()
@@ -459,6 +466,11 @@ class TuningNLP:
                 sim.eager_jacobian = False
 
     def solve(self, theta0, deadline=None):
+        """One start from a full gain vector, as the transcription runs it (:class:`CvodesTranscription`:
+        :meth:`solve_start`); returns a :class:`StartResult`."""
+        return self.transcription.solve(self, theta0, deadline)
+
+    def solve_start(self, theta0, deadline=None, box=None):
         """One start from a full gain vector; returns a :class:`StartResult`.
 
         A start that breaks the decay rate is run from its projection onto the decay rows
@@ -468,10 +480,11 @@ class TuningNLP:
         LQR weights (whose slow designs sit in a nearly flat valley) sometimes only from the
         start. A start whose projection fails is run as it is when its loop is stable, and not at
         all when it is unstable (most random statefb gains).
-        ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``)."""
+        ``deadline`` (a ``time.monotonic()`` value) stops IPOPT there (``max_wall_time``); ``box``
+        (lower, upper) in decision units replaces the search box (a trust region)."""
         w_start = self.to_w(np.asarray(theta0, dtype=float)[self.index])
         t0 = time.perf_counter()
-        w0, pre, v_pre = self._project_decay(w_start)
+        w0, pre, v_pre = self._project_decay(w_start, box)
         stable = v_pre == 0 or bool(np.all(np.asarray(self._stability_rows(w_start), dtype=float) >= 0))
         if not stable:
             # unstable, and no design near it meets the rate: its simulations (growing like
@@ -479,11 +492,11 @@ class TuningNLP:
             status = f"not projected onto the decay rate (violation {v_pre:.3g} of its rows), unstable"
             run = (status, w_start, math.nan, v_pre, 0)
         elif v_pre > 0:  # a stable start whose projection failed: from the start itself
-            run = self._run(w_start, deadline)
+            run = self._run(w_start, deadline, box)
         else:
-            run = self._run(w0, deadline)
+            run = self._run(w0, deadline, box)
             if w0 is not w_start and not (run[0] in CONVERGED_STATUSES and run[3] <= 1e-6):
-                alt = self._run(w_start, deadline)
+                alt = self._run(w_start, deadline, box)
                 better = (alt[3] <= 1e-6 and not run[3] <= 1e-6) or (
                     (alt[3] <= 1e-6) == (run[3] <= 1e-6)
                     and (alt[2] < run[2] if run[3] <= 1e-6 else alt[3] < run[3]))
@@ -494,8 +507,10 @@ class TuningNLP:
                            gains=self.theta(w).tolist(), start=list(map(float, theta0)),
                            names=self.problem.family.names)
 
-    def _run(self, w0, deadline=None):
-        """One IPOPT run from decision variables w0: (status, w, objective, violation, iterations)."""
+    def _run(self, w0, deadline=None, box=None):
+        """One IPOPT run from decision variables w0 (in ``box``, default the search box): (status,
+        w, objective, violation, iterations)."""
+        lbx, ubx = box or (self.lbx, self.ubx)
         solver = self.solver
         if deadline is not None:
             solver = self._ipopt(max(deadline - time.monotonic(), 1e-3))
@@ -505,8 +520,8 @@ class TuningNLP:
             v0 = self.violation(g0)
             ne = self._n_epi
             with _casadi.silenced(), self._eager_jacobians():
-                sol = solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(self.lbx, 0.0),
-                                  ubx=np.append(self.ubx, np.inf),
+                sol = solver(x0=np.append(w0, f0 * 1.01), lbx=np.append(lbx, 0.0),
+                                  ubx=np.append(ubx, np.inf),
                                   lbg=np.concatenate([self.lbg, np.full(ne, -np.inf)]),
                                   ubg=np.concatenate([self.ubg, np.zeros(ne)]))
             interrupt.check()  # IPOPT took a signal for an evaluation error: no result

@@ -77,6 +77,36 @@ class StartResult:
 
 
 @dataclass
+class ImplementedSummary:
+    """What a tuning through an implementation adds to its :class:`TuningResult`.
+
+    Attributes
+    ----------
+    implementation : str
+        The implementation's name.
+    tuning : dict
+        The :class:`~dobtune.tune.sampled.ImplementedTuning` (cars, certificate rate, loop limits).
+    objective_check : float
+        The objective recomputed on fresh numpy loops (nan when a car is unstable).
+    acc_rms, acc_rms_passive, acc_rms_ideal : float or None
+        The nominal car's acc RMS through the implementation, the passive car's, the ideal loop's.
+    ladder : list of dict
+        The ladder's rungs the implementation contains (:meth:`Rung.as_dict`).
+    theorem_note : str
+        Why the theorem's conditions are off by default under an implementation.
+    """
+
+    implementation: str
+    tuning: dict
+    objective_check: float
+    acc_rms: float | None
+    acc_rms_passive: float | None
+    acc_rms_ideal: float | None
+    ladder: list
+    theorem_note: str
+
+
+@dataclass
 class TuningResult:
     """A tuned design, verified, with the settings that produced it.
 
@@ -114,8 +144,11 @@ class TuningResult:
     theorem_conditions: bool | None = None
     scenario_results: list = field(default_factory=list)
     starts_skipped: int = 0
-    #: the achieved requirement values (dobtune.tune.verify.achieved), None without a design
-    requirements: dict | None = None
+    #: the achieved requirement values (dobtune.tune.verify.achieved; through an implementation a
+    #: list, one per scenario), None without a design
+    requirements: dict | list | None = None
+    #: what a tuning through an implementation adds (None: the ideal loop's tuning)
+    implemented: ImplementedSummary | None = None
 
     @property
     def at_bounds(self):
@@ -132,7 +165,24 @@ class TuningResult:
                 "starts_skipped": self.starts_skipped,
                 "exceeded": self.starts_skipped > 0 or any("WallTime" in s.status for s in self.starts)}
 
+    def _implemented_dict(self):
+        """The JSON of a tuning through an implementation (`tune --implementation --json`)."""
+        pb, s = self.problem, self.implemented
+        return {"controller": pb.controller, "coordinates": pb.coordinates,
+                **({"levelling": pb.levelling} if pb.levelling is not None else {}), "status": self.status,
+                "message": self.message, "gains": self.evaluation.gains_dict(),
+                "gain_vector": [float(v) for v in self.best.gains], "objective": self.best.objective,
+                "objective_check": s.objective_check, "aggregate": pb.aggregate, "theorem": pb.theorem,
+                "theorem_note": s.theorem_note, "implementation": s.implementation, "tuning": s.tuning,
+                "acc_rms": s.acc_rms, "acc_rms_passive": s.acc_rms_passive, "acc_rms_ideal": s.acc_rms_ideal,
+                "ideal_metrics": self.metrics, "metrics": self.metrics, "scenarios": self.scenario_results,
+                "ladder": s.ladder, "constraints": self.constraints, "starts": [r.as_dict() for r in self.starts],
+                **({"requirements": self.requirements} if self.requirements else {}),
+                "seconds": round(self.seconds, 3)}
+
     def as_dict(self):
+        if self.implemented is not None:
+            return self._implemented_dict()
         pb = self.problem
         return {"controller": pb.controller, "coordinates": pb.coordinates,
                 **({"levelling": pb.levelling} if pb.levelling is not None else {}), "status": self.status,

@@ -57,12 +57,12 @@ from dobtune.analysis.implementation.blocks import PERF_SIGNALS, ControllerBlock
 from dobtune.analysis.implementation.ladder import Rung, assess, assess_ladder, ladder, noise_levels
 from dobtune.analysis.implementation.loop import MARGINAL, ImplementedLoop
 from dobtune.analysis.implementation.noise import KRONECKER_MAX
-from dobtune.analysis.implementation.simulation import (BLOCK, ImplementedRun, bump_events, sample_recurrence,
-                                                        split_sample)
+from dobtune.analysis.implementation.simulation import (BLOCK, ImplementedRun, bump_events, same_length,
+                                                        sample_recurrence, split_sample)
 from dobtune.analysis.implementation.spec import (ANCHORS, OBSERVER_FORCES, PRESETS, SENSOR_SETS, SENSOR_SIGNALS,
                                                   TYPICAL_NOISE, Actuator, Implementation, Sensors, preset)
 
 __all__ = ["ANCHORS", "BLOCK", "KRONECKER_MAX", "MARGINAL", "OBSERVER_FORCES", "PERF_SIGNALS", "PRESETS",
            "SENSOR_SETS", "SENSOR_SIGNALS", "TYPICAL_NOISE", "Actuator", "ControllerBlock", "Implementation",
            "ImplementedLoop", "ImplementedRun", "PlantBlock", "Rung", "Sensors", "assess", "assess_ladder",
-           "bump_events", "ladder", "noise_levels", "preset", "sample_recurrence", "split_sample", "van_loan"]
+           "bump_events", "ladder", "noise_levels", "preset", "same_length", "sample_recurrence", "split_sample", "van_loan"]

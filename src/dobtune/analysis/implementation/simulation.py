@@ -59,7 +59,7 @@ def sample_recurrence(N, events, X0, regular, jump, split):
     """The samples 0..N-1 of the loop from X0: ``regular(X, k, stop)`` advances the samples
     k..stop-1 (none holding a breakpoint) and returns the state at sample ``stop``;
     ``jump(X, k)`` is the update at sample k; ``split(Xj, k)`` is :func:`split_sample` of
-    sample k. Returns [(k, output state, pieces)] of the split samples."""
+    sample k. Returns ([(k, output state, pieces)] of the split samples, the state at N T)."""
     X, k, split_samples = X0, 0, []
     for stop in sorted(events) + [N]:
         X = regular(X, k, stop)
@@ -68,7 +68,7 @@ def sample_recurrence(N, events, X0, regular, jump, split):
         post, pieces, X = split(jump(X, stop), stop)
         split_samples.append((stop, post, pieces))
         k = stop + 1
-    return split_samples
+    return split_samples, X
 
 
 def same_length(tau, T):
@@ -119,7 +119,7 @@ class LoopSimulation:
         def split(Xj, k):
             return split_sample(Xj, events[k], T, self.flow, self.restart, np.matmul)
         events = bump_events(self.road, T, N)
-        specials = sample_recurrence(N, events, np.zeros(n), regular, jump, split)
+        specials, final = sample_recurrence(N, events, np.zeros(n), regular, jump, split)
         for k, out, _ in specials:
             post[k] = out
         ints = self._integrals(T, N, post, specials)
@@ -127,7 +127,7 @@ class LoopSimulation:
         grid = np.arange(0, N, stride)
         S = post[grid] @ self.perf.T                   # signals just after each output sample
         sig = {name: S[:, i] for i, name in enumerate(PERF_SIGNALS)}
-        return ImplementedRun(grid * T, sig, ints, N * T, self.impl, self.gains, post[grid])
+        return ImplementedRun(grid * T, sig, ints, N * T, self.impl, self.gains, post[grid], final)
 
     def _steppers(self, T, noise, pre, post):
         """(regular, jump) of :func:`sample_recurrence` for this loop: nonlinear, noisy or
@@ -283,6 +283,8 @@ class ImplementedRun:
     gains : Gains
     states : ndarray (N, n)
         The loop's state just after each output sample (y1..y4 first).
+    final : ndarray (n,) or None
+        The loop's state at ``t_end`` (before that sample's update).
     """
 
     time: np.ndarray
@@ -292,6 +294,7 @@ class ImplementedRun:
     implementation: object
     gains: object
     states: np.ndarray
+    final: np.ndarray | None = None
 
     def metrics(self):
         """:data:`dobtune.sim.metrics.METRIC_NAMES`: RMS from the exact integrals, peaks on the output grid."""
