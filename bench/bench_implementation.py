@@ -12,17 +12,21 @@ default; in epigraph form the objective terms are rows of g) against one without
 (``noise_in_objective=False``).
 (b) One single-start tuning of each (``--max-iter`` IPOPT iterations, default 20), phase one of
 the implemented tuning included.
+(d) With ``--full``: the default problems with the default settings (9 starts, ``--jobs``
+processes), `dobtune tune` against `dobtune tune --implementation typical`: wall times, their
+ratio and the verified objectives (issue 20's speed target).
 The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
 
 Each figure of (a) is the best of ``--repeat`` runs (default 3). The script always exits 0.
 
-    python bench/bench_implementation.py [--repeat N] [--max-iter N]
+    python bench/bench_implementation.py [--repeat N] [--max-iter N] [--full [--jobs N]]
 """
 from __future__ import annotations
 
 import argparse
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -47,6 +51,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--max-iter", type=int, default=20)
+    ap.add_argument("--full", action="store_true", help="also time the default tunings (about 2 minutes on 2 idle cores)")
+    ap.add_argument("--jobs", type=int, default=2, help="processes of the --full tunings")
     args = ap.parse_args()
     problem = TuningProblem()
     settings = SolverSettings(starts=0, max_iter=args.max_iter, jobs=1)
@@ -92,7 +98,28 @@ def main():
     t_ts = time.perf_counter() - t
     print(f"(b) one start, at most {args.max_iter} IPOPT iterations")
     print(f"    ideal tuning:   {t_ti:7.2f} s, status {r_ideal.status}, objective {r_ideal.best.objective:.4g}")
-    print(f"    typical tuning: {t_ts:7.2f} s, status {r_samp['status']}, objective {r_samp['objective']:.4g}")
+    print(f"    typical tuning: {t_ts:7.2f} s, status {r_samp.status}, objective {r_samp.best.objective:.4g}")
+    print(f"    ratio typical / ideal: {t_ts / t_ti:.2f}")
+    if args.full:
+        full(args.jobs)
+
+
+def full(jobs):
+    """(d) the default problems with the default settings (9 starts), as `dobtune tune` and
+    `dobtune tune --implementation typical` run them: wall times, their ratio (issue 20's target:
+    at most 4, or 30 s on 2 idle cores) and the verified objectives."""
+    problem, settings = TuningProblem(), SolverSettings(jobs=jobs)
+    spec = ImplementedTuning(PRESETS["typical"])
+    t = time.perf_counter()
+    r_ideal = tune(problem, settings)
+    t_ti = time.perf_counter() - t
+    t = time.perf_counter()
+    r_samp = tune_implemented(replace(problem, theorem=False), settings, spec)
+    t_ts = time.perf_counter() - t
+    print(f"(d) the default tunings, {settings.starts} + 1 starts, {jobs} process(es)")
+    print(f"    ideal tuning:   {t_ti:7.2f} s, status {r_ideal.status}, objective {r_ideal.best.objective:.5g}")
+    print(f"    typical tuning: {t_ts:7.2f} s, status {r_samp.status}, verified objective "
+          f"{r_samp.implemented.objective_check:.5g}")
     print(f"    ratio typical / ideal: {t_ts / t_ti:.2f}")
 
 

@@ -102,12 +102,26 @@ def test_bad_implementation_blocks_name_the_key(tmp_path, block, needle):
     assert str(err.value).count("\n") == 0
 
 
-def test_tuned_point_through_an_implementation_refuses_aggregate(tmp_path):
-    text = STUDY.replace("controllers:\n", "controllers:\n  - name: t\n    type: dobc\n"
-                         "    tune: {aggregate: mean}\n") + "implementation: typical\n"
+def test_multi_scenario_tuned_point_through_an_implementation_crosses_the_cars(tmp_path):
+    """A tuned point over two bump scenarios (aggregate max) through an implementation: each
+    scenario crossed with body mass -20%, 0, +20% (6 cars, named by both), the aggregate kept;
+    an ISO road among them is refused naming the key."""
+    from dobtune.tune.sampled import ImplementedTuning
+
+    text = ("name: multi\nscenarios:\n  - {name: small, t_end: 1.0, road: {type: bump, height: 0.02}}\n"
+            "  - {name: big, t_end: 1.0, road: {type: bump, height: 0.05}}\ncontrollers:\n"
+            "  - {name: t, type: skyhook, tune: {aggregate: max, scenarios: [small, big]}}\n"
+            "implementation: typical\n")
+    point = next(p for p in load_study(_write(tmp_path, text)).points() if p.controller["name"] == "t")
+    pb = ImplementedTuning(PRESETS["typical"]).robust_problem(point.build()["problem"])
+    assert pb.aggregate == "max" and len(pb.scenarios) == 6
+    assert [sc.name for sc in pb.scenarios[:3]] == ["small, body mass -20%", "small, body mass +0%",
+                                                    "small, body mass +20%"]
+    assert pb.scenarios[4].road.height == 0.05 and abs(pb.scenarios[5].vehicle.Mb / Vehicle().Mb - 1.2) < 1e-12
+    bad = text.replace("{type: bump, height: 0.05}", "{type: iso8608}")
     with pytest.raises(StudyError) as err:
-        load_study(_write(tmp_path, text))
-    assert "implementation: expected no tune.aggregate beside it" in str(err.value)
+        load_study(_write(tmp_path, bad, "bad.yaml"))
+    assert "implementation: expected bump roads for a tuned point" in str(err.value)
 
 
 def test_run_implementation_option_errors(tmp_path, capsys):

@@ -359,8 +359,17 @@ def test_requirement_rows_equal_the_numpy_loop_and_their_gradients_central_diffe
         road = np.zeros(1)
     e = end_components(End, CAR)[:, -1] / norm["_end_scales"]
     assert np.max(np.abs(g[_rows(nlp, "rest_at_end")] - e)) < 1e-9
-    # the certificate at the decay rate: an upper bound of the eigenvalues' largest log|z|/T
-    assert g[_rows(nlp, "decay")][0] * 3.0 >= noisy.max_real_pole() - 1e-9
+    # the certificate at the decay rate: an upper bound of the eigenvalues' largest log|z|/T over
+    # the poles but the idle one (skyhook-groundhook does not use y1: the y1 leak's pole
+    # exp(-leak T) is a pole whatever the gains, and every other eigenvalue is the rest's)
+    assert g[_rows(nlp, "decay")][0] * 3.0 >= -noisy.moving_decay_rate() - 1e-9
+    idle = noisy.idle()
+    M = noisy.loop_matrix()
+    assert len(idle) == 1 and abs(M[idle[0], idle[0]] - np.exp(-TYPICAL.sensors.leak_rad_s * noisy.T)) < 1e-15
+    keep = [i for i in range(M.shape[0]) if i not in idle]
+    all_eigs = np.sort_complex(np.linalg.eigvals(M))
+    rest = np.sort_complex(np.append(np.linalg.eigvals(M[np.ix_(keep, keep)]), M[idle[0], idle[0]]))
+    assert np.max(np.abs(all_eigs - rest)) < 1e-9
     # tire contact: KS of -load/static >= the grid's largest -load/static
     assert g[_rows(nlp, "tire_contact")][0] >= np.max(-run.signals["tire_load"]) / CAR.static_load - 1e-12
     jac = ca.Function("J", [nlp.w], [ca.jacobian(ca.vertcat(nlp.evaluate_fg(nlp.w)[0],

@@ -208,13 +208,12 @@ class Point:
                              make_road(o["road"], self.study.source)) for o in self.evaluated_on]
             if self.tuned and "implementation" in self.objects:
                 from dobtune.model.road import Bump
-                if self.robust:
-                    raise InputError(key="implementation", expected="no tune.aggregate beside it (tuning "
-                                     "through an implementation is robust over body mass -20%..+20% itself)",
-                                     found="tune.aggregate")
-                if not isinstance(road, Bump):
-                    raise InputError(key="implementation", expected="a bump road for a tuned point (the "
-                                     "sampled loop is exact for bumps only)", found=f"road type {sc['road'].get('type')}")
+                # each scenario tuned over is crossed with body mass -20%, 0, +20% (ImplementedTuning)
+                for other in (self.tuned_over if self.robust else [sc]):
+                    if not isinstance(make_road(other["road"], self.study.source), Bump):
+                        raise InputError(key="implementation", expected="bump roads for a tuned point (the "
+                                         "sampled loop is exact for bumps only)",
+                                         found=f"road type {other['road'].get('type')}")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]

@@ -51,7 +51,7 @@ def _requirement_values(pb, spec, loop, lrun, sc, norm):
         out["tire_load_peak"] = float(np.max(np.abs(lrun.signals["tire_load"])))
         out["static_load"] = sc.vehicle.static_load
     if lim.decay_rate is not None:
-        out["decay_rate"] = -loop.max_real_pole()
+        out["decay_rate"] = loop.moving_decay_rate()
     if lim.rest_at_end is not None:
         traj = _EndTrajectory(lrun.final[:4, None], sc.road(np.array([lrun.t_end])))
         out["rest_at_end"] = end_state(traj, sc.vehicle, norm["_end_scales"])

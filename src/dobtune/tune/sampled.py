@@ -145,9 +145,16 @@ class ImplementedTuning:
         return (1.0,) if r == 0 else (1.0 - r, 1.0, 1.0 + r)
 
     def robust_problem(self, problem):
-        """``problem`` with one scenario per body-mass factor (the road of ``problem``)."""
-        scen = tuple(Scenario(f"body mass {100 * (f - 1):+.0f}%", problem.vehicle.scaled(Mb=f), problem.road)
-                     for f in self.factors())
+        """``problem`` with one scenario per body-mass factor: of the problem's car and road, or,
+        for a multi-scenario problem, of each of its scenarios (named '<scenario>, body mass
+        +20%'), aggregated as the problem says (mean or max)."""
+        base = problem.scenario_list()
+        many = len(problem.scenarios) > 1
+
+        def name(sc, f):
+            mass = f"body mass {100 * (f - 1):+.0f}%"
+            return f"{sc.name}, {mass}" if many else mass
+        scen = tuple(Scenario(name(sc, f), sc.vehicle.scaled(Mb=f), sc.road) for sc in base for f in self.factors())
         return replace(problem, scenarios=scen if len(scen) > 1 else (), warm_start=None)
 
     def certified_rate(self, problem):

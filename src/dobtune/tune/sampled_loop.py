@@ -41,7 +41,8 @@ import math
 import casadi as ca
 import numpy as np
 
-from dobtune.analysis.implementation import PERF_SIGNALS, bump_events, same_length, sample_recurrence, split_sample
+from dobtune.analysis.implementation import (PERF_SIGNALS, bump_events, idle_modes, same_length, sample_recurrence,
+                                            split_sample)
 from dobtune.errors import InputError
 
 #: samples advanced at once by stacked powers of the transition matrix
@@ -61,6 +62,7 @@ class SampledSimulation:
                              "through the implementation", found="null")
         self.loop = loop
         self._noise_memo = {}
+        self._moving = None
         th = ca.SX.sym("gains", loop.design.n_gains)
         Ad, Bmd, bod = loop.controller_sampled(th)
         _, _, _, Cw, Dw = loop.controller(th)
@@ -131,12 +133,31 @@ class SampledSimulation:
         return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
                 "command": ca.mtimes(U, Pre), "t_end": N * T, "end": ca.DM.zeros(n) if X_end is None else X_end}
 
+    def moving(self):
+        """Positions in :attr:`ImplementedLoop.loop_index` of the modes the certificate covers:
+        all but the idle ones (:func:`~dobtune.analysis.implementation.idle_modes` on the
+        structural sparsity of the loop matrix, candidates: a gain-independent diagonal inside the
+        unit circle, nonzero). Those fixed poles (the y1 leak of a law that does not use y1)
+        cannot be moved and move nothing; the rest's eigenvalues are the loop's others."""
+        if self._moving is None:
+            L = self.loop
+            th = ca.SX.sym("gains", L.design.n_gains)
+            idx = L.loop_index
+            M = ca.sparsify(ca.mtimes(ca.sparsify(ca.DM(L.Phi)), self.parts(th)[0]))[idx, idx]
+            sp, n = M.sparsity(), len(idx)
+            nonzero = [[sp.has_nz(i, j) for j in range(n)] for i in range(n)]
+            diag = np.abs(np.diag(L.loop_matrix()))
+            fixed = [not ca.depends_on(M[j, j], th) and 0 < diag[j] < 1 for j in range(n)]
+            idle = set(idle_modes(nonzero, fixed))
+            self._moving = [k for k in range(n) if k not in idle]
+        return self._moving
+
     def decay_bound(self, theta):
         """log||M^K||_F / (K T) for K = 2**DOUBLINGS, an upper bound of the largest log|z|/T of
-        the loop's poles (road states removed)."""
+        the loop's poles (road states removed) but its idle ones (:meth:`moving`)."""
         L = self.loop
         J = self.matrices(theta)[0]
-        idx = L.loop_index
+        idx = [L.loop_index[k] for k in self.moving()]
         M = ca.mtimes(ca.DM(L.Phi), J)[idx, idx]
         return _log_norm_power(M, DOUBLINGS) / (2 ** DOUBLINGS * L.T)
 

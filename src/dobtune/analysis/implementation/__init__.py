@@ -55,7 +55,7 @@ from __future__ import annotations
 
 from dobtune.analysis.implementation.blocks import PERF_SIGNALS, ControllerBlock, PlantBlock, van_loan
 from dobtune.analysis.implementation.ladder import Rung, assess, assess_ladder, ladder, noise_levels
-from dobtune.analysis.implementation.loop import MARGINAL, ImplementedLoop
+from dobtune.analysis.implementation.loop import MARGINAL, ImplementedLoop, idle_modes
 from dobtune.analysis.implementation.noise import KRONECKER_MAX
 from dobtune.analysis.implementation.simulation import (BLOCK, ImplementedRun, bump_events, same_length,
                                                         sample_recurrence, split_sample)
@@ -65,4 +65,4 @@ from dobtune.analysis.implementation.spec import (ANCHORS, OBSERVER_FORCES, PRES
 __all__ = ["ANCHORS", "BLOCK", "KRONECKER_MAX", "MARGINAL", "OBSERVER_FORCES", "PERF_SIGNALS", "PRESETS",
            "SENSOR_SETS", "SENSOR_SIGNALS", "TYPICAL_NOISE", "Actuator", "ControllerBlock", "Implementation",
            "ImplementedLoop", "ImplementedRun", "PlantBlock", "Rung", "Sensors", "assess", "assess_ladder",
-           "bump_events", "ladder", "noise_levels", "preset", "same_length", "sample_recurrence", "split_sample", "van_loan"]
+           "bump_events", "idle_modes", "ladder", "noise_levels", "preset", "same_length", "sample_recurrence", "split_sample", "van_loan"]

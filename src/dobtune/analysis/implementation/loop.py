@@ -26,6 +26,27 @@ from dobtune.analysis.implementation.spec import Implementation
 MARGINAL = 1e-6
 
 
+def idle_modes(nonzero, fixed):
+    """The modes of a loop matrix that move nothing: indices j with ``fixed[j]`` whose column has
+    no nonzero off the diagonal among the remaining modes (no other mode reads them), found
+    repeatedly (removing one can idle another). Each one's eigenvalue is its own diagonal entry
+    and the others are the eigenvalues of the rest (the matrix is block triangular). The leaky
+    integrator of y1 when the law does not use y1 is one: a pole at -leak_rad_s whatever the
+    gains, which moves neither the car nor the law. ``nonzero``: boolean [n, n] of the
+    (structurally) nonzero entries; ``fixed``: boolean [n], the candidates. Returns the sorted
+    list of idle indices."""
+    n = len(fixed)
+    rest, idle, changed = set(range(n)), [], True
+    while changed:
+        changed = False
+        for j in sorted(rest):
+            if fixed[j] and not any(nonzero[i][j] for i in rest if i != j):
+                rest.discard(j)
+                idle.append(j)
+                changed = True
+    return sorted(idle)
+
+
 def _bump_exosystem(road):
     """(rvec, Om, e_start): the bump r = rvec . e with e' = Om e, started at e_start."""
     H, w = road.height, 2 * math.pi / road.duration
@@ -268,3 +289,18 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
     def stable(self):
         """Every pole's real part below -:data:`MARGINAL` 1/s (a sampled loop's: log|z|/T)."""
         return self.max_real_pole() < -MARGINAL
+
+    def idle(self):
+        """Indices (in :attr:`loop_index` order) of the sampled loop's stable idle modes
+        (:func:`idle_modes`, with a nonzero diagonal inside the unit circle): fixed poles that
+        move nothing, left out of the decay rate."""
+        M = self.loop_matrix()
+        d = np.abs(np.diag(M))
+        return idle_modes(M != 0, (d > 0) & (d < 1))
+
+    def moving_decay_rate(self):
+        """The sampled loop's decay rate -max log|z|/T over its poles but the idle ones
+        (:meth:`idle`), 1/s: what a decay-rate requirement through an implementation imposes."""
+        M = self.loop_matrix()
+        keep = [i for i in range(M.shape[0]) if i not in set(self.idle())]
+        return -math.log(float(np.max(np.abs(np.linalg.eigvals(M[np.ix_(keep, keep)]))))) / self.T
