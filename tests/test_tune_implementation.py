@@ -384,3 +384,75 @@ def test_requirement_rows_equal_the_numpy_loop_and_their_gradients_central_diffe
         fd = (up - dn) / (2 * h)
         # central differences of step 1e-5 in the decision variables: truncation ~1e-10 relative
         assert np.all(np.abs(J[:, i] - fd) <= 1e-5 * np.abs(fd) + 1e-7 * np.max(np.abs(J))), i
+
+
+#: the keys of `tune --implementation --json` (the CLI contract: extended, never renamed)
+IMPLEMENTED_JSON_KEYS = ("controller", "coordinates", "status", "message", "gains", "gain_vector", "objective",
+                         "objective_check", "aggregate", "theorem", "theorem_note", "implementation", "tuning",
+                         "acc_rms", "acc_rms_passive", "acc_rms_ideal", "ideal_metrics", "metrics", "scenarios",
+                         "ladder", "constraints", "starts", "seconds")
+
+
+def test_tuning_through_an_implementation_returns_a_tuning_result():
+    """Both methods return a TuningResult: through `typical` (one car, skyhook, a 1 s bump, one
+    start of 5 iterations) its as_dict() has the command's keys in order, its gains are the
+    family's (by name, from the registry), and its verified objective is the numpy loop's noisy
+    acc RMS over the passive car's (independent: ImplementedLoop, 1e-9)."""
+    from dobtune.model.design import FamilyGains
+    from dobtune.tune.problem import TuningProblem
+    from dobtune.tune.results import TuningResult
+    from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+    from dobtune.tune.settings import SolverSettings
+
+    opts = SimOptions(t_end=1.0)
+    pb = TuningProblem(controller="skyhook", coordinates="physical", options=opts, theorem=False)
+    res = tune_implemented(pb, SolverSettings(starts=0, max_iter=5, jobs=1), ImplementedTuning(TYPICAL, mass_range=0.0))
+    assert isinstance(res, TuningResult) and isinstance(res.gains, FamilyGains)
+    out = res.as_dict()
+    assert tuple(out) == IMPLEMENTED_JSON_KEYS
+    assert out["gains"]["c_sky"] == res.gains.as_dict()["c_sky"] == out["gain_vector"][0]
+    design = Design(CAR, "skyhook", "physical", parametrised=True)
+    loop = ImplementedLoop(design, res.gains, TYPICAL)
+    run = ImplementedLoop(design, res.gains, TYPICAL_LINEAR).simulate(opts)
+    passive = ImplementedLoop(Design(CAR, "passive"), Gains(), TYPICAL_LINEAR).simulate(opts)
+    ref = np.sqrt(run.integrals["acc"] / run.t_end + loop.noise_mean_square("acc"))
+    ref /= np.sqrt(passive.integrals["acc"] / passive.t_end)
+    # the normaliser is the CVODES passive car's acc RMS (rel 1e-6 against the exact sampled one:
+    # two integrators), the rest the same numpy loop
+    assert abs(out["objective_check"] / ref - 1) < 1e-5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("family, extra", [("passive", []), ("skyhook", []), ("skyhook-groundhook", []),
+                                           ("statefb", []), ("lqr", []), ("backstepping", []), ("dobc", []),
+                                           ("dobc", ["--levelling", "0.2"])])
+def test_every_family_tunes_through_typical_with_requirements(family, extra):
+    """`tune --implementation typical --controller F --decay-rate 3 --tire-load-rms-limit 400`
+    ends optimal (exit 0) or infeasible (exit 4) for every family, never an error; an optimal
+    design meets both requirements on every car by the numpy loop (independent of the NLP: the
+    expected tire-load RMS of the noisy run, the eigenvalues' decay rate over the moving poles)."""
+    import json
+    import subprocess
+    import sys
+
+    from dobtune.model.design import CONTROLLERS
+
+    r = subprocess.run([sys.executable, "-m", "dobtune", "tune", "--implementation", "typical", "--controller",
+                        family, "--decay-rate", "3", "--tire-load-rms-limit", "400", *extra, "--json"],
+                       capture_output=True, text=True, timeout=3600)
+    assert r.returncode in (0, 4), r.stderr[-2000:]
+    out = json.loads(r.stdout)
+    assert tuple(out)[:len(IMPLEMENTED_JSON_KEYS) - 1] == IMPLEMENTED_JSON_KEYS[:-1]
+    assert out["status"] == ("optimal" if r.returncode == 0 else "infeasible")
+    if r.returncode:
+        return
+    fam = CONTROLLERS[family]
+    gains = fam.gains_from_vector(out["gain_vector"])
+    levelling = float(extra[1]) if extra else None
+    design = Design(CAR, family, out["coordinates"], parametrised=True, levelling=levelling)
+    for row, f in zip(out["scenarios"], (0.8, 1.0, 1.2)):
+        car = CAR.scaled(Mb=f)
+        loop = ImplementedLoop(design, gains, TYPICAL, plant=car)
+        run = ImplementedLoop(design, gains, TYPICAL_LINEAR, plant=car).simulate()
+        load = np.sqrt(run.integrals["tire_load"] / run.t_end + loop.noise_mean_square("tire_load"))
+        assert load <= 400 * (1 + 1e-6) and loop.moving_decay_rate() >= 3 * (1 - 1e-6), row["name"]

@@ -29,7 +29,8 @@ def _refuse_unsupported(args, problem):
     if given:
         what = {"--objective": "objective terms " + ", ".join(RMS_SIGNALS)}.get(given[0], "bump roads")
         raise InputError(f"{given[0]} is not computed by the tuning through an implementation (its exact "
-                         f"sampled-loop model covers {what})", key=given[0],
+                         f"sampled-loop model covers {what}; stationary metrics of the sampled loop are not "
+                         "implemented yet, docs/implementation.md)", key=given[0],
                          expected=f"{given[0]} without --implementation", found=f"{given[0]} with --implementation")
 
 

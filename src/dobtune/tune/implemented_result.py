@@ -121,7 +121,8 @@ def _status(nlp, results, best, feasible, rows, rel):
                 else "its simulation overflows: violation not computable")
         return STATUS_INFEASIBLE, (f"no start found a design within the limits and stable on every car; the "
                                    f"least-violating one is shown ({viol}); it is not a tuned design. Its "
-                                   f"sampled loop by the eigenvalues: {stability_summary(rows)}.")
+                                   f"sampled loop by the eigenvalues: {stability_summary(rows)}."
+                                   + shortfalls(nlp.problem, rows))
     if not all_stable:
         return STATUS_FAILED, (f"the best design is unstable on a car by the eigenvalues, though its "
                                f"certificate said stable: {stability_summary(rows)}.")
@@ -167,6 +168,19 @@ def conclude(nlp, results, seconds):
     reqs = [dict(r["requirements"], scenario=r["name"]) for r in rows if r.get("requirements")]
     return TuningResult(status, gains, ideal.metrics, constraints, results, best, ideal, msg, pb, nlp.settings,
                         seconds, scenario_results=rows, requirements=reqs or None, implemented=summary)
+
+
+def shortfalls(pb, rows):
+    """' It misses: decay rate 1.84 1/s (required 3) on body mass -20%; ...' for the requirements
+    the verified rows miss (empty when none)."""
+    lim, out = pb.limits, []
+    for r in rows:
+        q = r.get("requirements") or {}
+        if lim.decay_rate is not None and q.get("decay_rate", math.inf) < lim.decay_rate:
+            out.append(f"decay rate {q['decay_rate']:.3g} 1/s (required {lim.decay_rate:g}) on {r['name']}")
+        if lim.tire_load_rms is not None and q.get("tire_load_rms", 0.0) > lim.tire_load_rms:
+            out.append(f"tire-load RMS {q['tire_load_rms']:.4g} N (limit {lim.tire_load_rms:g}) on {r['name']}")
+    return f" It misses: {'; '.join(out)}." if out else ""
 
 
 def stability_summary(rows):

@@ -28,6 +28,7 @@ from dobtune.sim.evaluation import evaluate
 from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.constraints import BACKOFF, Constraints
+from dobtune.tune.problem import DECAY_MARGIN
 from dobtune.tune.requirements import decay_function, end_scales
 from dobtune.tune.results import CONVERGED_STATUSES, StartResult
 from dobtune.tune.settings import SolverSettings
@@ -37,10 +38,6 @@ from dobtune.tune.starts import project
 #: conditions do not depend on it; 1e-3 measured worse: rows too large, IPOPT ran out of iterations;
 #: relative rows (DECAY_RELATIVE) depend on it only through the floor of their denominator)
 DECAY_SCALE = 1e-2
-#: the decay-rate rows require poles left of -(1 + DECAY_MARGIN) sigma: at the usual optimum several
-#: poles meet at the shift, where a row's tolerance moves them by about its k-th root (k poles):
-#: with BACKOFF (0.1%) IPOPT's solutions had poles 0.3-0.4% right of the shift at sigma = 150-250
-DECAY_MARGIN = 1e-2
 #: the decay-rate formulation (dobtune.tune.requirements.DECAY_FORMS; bench/bench_decay.py compares)
 DECAY_FORM = "lienard"
 #: the decay rows relative to the unshifted loop's (dobtune.tune.requirements.decay_function;

@@ -23,6 +23,10 @@ from dobtune.sim.simulate import SimOptions
 DEFAULT_BOUNDS = {p.name: p.bounds for p in RECURSION_PARAMETERS}
 #: the theorem's strict inequality lambda_j/omega > n_j*eps_j is imposed with this margin (in log)
 THEOREM_MARGIN = 1e-3
+#: the decay-rate rows require poles left of -(1 + DECAY_MARGIN) sigma: at the usual optimum several
+#: poles meet at the shift, where a row's tolerance moves them by about its k-th root (k poles):
+#: with BACKOFF (0.1%) IPOPT's solutions had poles 0.3-0.4% right of the shift at sigma = 150-250
+DECAY_MARGIN = 1e-2
 #: terms of a weighted objective and what each is normalised by
 OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
 
@@ -174,8 +178,6 @@ class TuningProblem:
             raise InputError(key="controller", expected=" | ".join(TUNABLE), found=repr(self.controller))
         object.__setattr__(self, "levelling", check_levelling(self.levelling, self.controller))
         if self.levelling is not None and self.limits.decay_rate is not None:
-            from dobtune.tune.nlp import DECAY_MARGIN
-
             # r_lp' = (d_hat1 - r_lp)/tau is driven by the observer's error alone: -1/tau is a pole
             # of the levelled loop whatever the gains (docs/design.md section 7)
             if self.limits.decay_rate * (1 + DECAY_MARGIN) >= 1 / self.levelling:
