@@ -145,3 +145,23 @@ def test_theorem_default_of_a_tuned_point_is_the_commands(tmp_path, limits, impl
     study = load_study(_write(tmp_path, text))
     point = next(p for p in study.points() if p.controller["name"] == "t")
     assert point.build()["problem"].theorem is imposed
+
+
+def test_a_tuned_baseline_point_through_an_implementation(tmp_path):
+    """A study's tuned skyhook point through `typical` (one start of 3 iterations, a 1 s bump):
+    its stored result is the command's object with skyhook's gain by name, and its stored
+    implementation entry is a direct assess() of those gains (rel 1e-12: the plumbing carries the
+    family's gains, not the dobc vectors)."""
+    from dobtune.model.design import CONTROLLERS
+
+    text = STUDY.replace("controllers:\n", "controllers:\n  - {name: t, type: skyhook, tune: {}}\n") + \
+        "solver: {starts: 0, max_iter: 3}\nimplementation: typical\n"
+    manifest = run_study(load_study(_write(tmp_path, text)), out_root=str(tmp_path / "res"), progress=False)
+    doc = _docs(manifest["dir"])["t"]
+    res = doc["result"]
+    assert res["controller"] == "skyhook" and res["theorem"] is False
+    gains = CONTROLLERS["skyhook"].gains_from_vector(res["gain_vector"])
+    assert res["gains"]["c_sky"] == res["gain_vector"][0]
+    direct = assess(Design(Vehicle(), "skyhook", "physical", parametrised=True), gains, PRESETS["typical"],
+                    SimOptions(t_end=1.0))
+    assert abs(doc["implementation"]["spectral_radius"] / direct.spectral_radius - 1) < 1e-12
