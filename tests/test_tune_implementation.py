@@ -423,14 +423,18 @@ def test_tuning_through_an_implementation_returns_a_tuning_result():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("family, extra", [("passive", []), ("skyhook", []), ("skyhook-groundhook", []),
-                                           ("statefb", []), ("lqr", []), ("backstepping", []), ("dobc", []),
-                                           ("dobc", ["--levelling", "0.2"])])
-def test_every_family_tunes_through_typical_with_requirements(family, extra):
+@pytest.mark.parametrize("family, extra, rate", [
+    ("passive", [], 3.0), ("skyhook", [], 3.0), ("skyhook-groundhook", [], 3.0), ("statefb", [], 3.0),
+    ("lqr", [], 3.0), ("backstepping", [], 3.0), ("dobc", [], 3.0), ("dobc", ["--levelling", "0.2"], 3.0),
+    # feasible through typical (measured: optimal, the tire-load RMS active on the light car)
+    ("skyhook-groundhook", ["--tire-contact", "--rest-at-end"], 1.0)])
+def test_every_family_tunes_through_typical_with_requirements(family, extra, rate):
     """`tune --implementation typical --controller F --decay-rate 3 --tire-load-rms-limit 400`
-    ends optimal (exit 0) or infeasible (exit 4) for every family, never an error; an optimal
-    design meets both requirements on every car by the numpy loop (independent of the NLP: the
-    expected tire-load RMS of the noisy run, the eigenvalues' decay rate over the moving poles)."""
+    ends optimal (exit 0) or infeasible (exit 4) for every family, never an error (through
+    `typical` the estimator's leak bounds the rate near 1-2 1/s: infeasible); an optimal design
+    meets the requirements on every car by the numpy loop (independent of the NLP: the expected
+    tire-load RMS of the noisy run, the eigenvalues' decay rate over the moving poles, the
+    tire load on the grid against the static load)."""
     import json
     import subprocess
     import sys
@@ -438,7 +442,7 @@ def test_every_family_tunes_through_typical_with_requirements(family, extra):
     from dobtune.model.design import CONTROLLERS
 
     r = subprocess.run([sys.executable, "-m", "dobtune", "tune", "--implementation", "typical", "--controller",
-                        family, "--decay-rate", "3", "--tire-load-rms-limit", "400", *extra, "--json"],
+                        family, "--decay-rate", f"{rate:g}", "--tire-load-rms-limit", "400", *extra, "--json"],
                        capture_output=True, text=True, timeout=3600)
     assert r.returncode in (0, 4), r.stderr[-2000:]
     out = json.loads(r.stdout)
@@ -448,11 +452,13 @@ def test_every_family_tunes_through_typical_with_requirements(family, extra):
         return
     fam = CONTROLLERS[family]
     gains = fam.gains_from_vector(out["gain_vector"])
-    levelling = float(extra[1]) if extra else None
+    levelling = float(extra[1]) if extra[:1] == ["--levelling"] else None
     design = Design(CAR, family, out["coordinates"], parametrised=True, levelling=levelling)
     for row, f in zip(out["scenarios"], (0.8, 1.0, 1.2)):
         car = CAR.scaled(Mb=f)
         loop = ImplementedLoop(design, gains, TYPICAL, plant=car)
         run = ImplementedLoop(design, gains, TYPICAL_LINEAR, plant=car).simulate()
         load = np.sqrt(run.integrals["tire_load"] / run.t_end + loop.noise_mean_square("tire_load"))
-        assert load <= 400 * (1 + 1e-6) and loop.moving_decay_rate() >= 3 * (1 - 1e-6), row["name"]
+        assert load <= 400 * (1 + 1e-6) and loop.moving_decay_rate() >= rate * (1 - 1e-6), row["name"]
+        if "--tire-contact" in extra:
+            assert np.min(run.signals["tire_load"]) >= -car.static_load, row["name"]
