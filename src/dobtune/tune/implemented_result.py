@@ -38,7 +38,7 @@ def _expected_rms(spec, loop, lrun, term):
     signal = TERM_SIGNALS[term]
     ms = lrun.integrals[signal] / lrun.t_end
     noise = loop.noise_mean_square(signal) if spec.noise_in_objective else None
-    return math.sqrt(ms + (noise or 0.0))
+    return math.sqrt(max(ms + (noise or 0.0), 0.0))  # 0 to rounding (the untuned passive car's force)
 
 
 def _requirement_values(pb, spec, loop, lrun, sc, norm):
@@ -82,7 +82,7 @@ def verify_scenarios(nlp, spec, gains):
             lrun = ImplementedLoop(nlp.design, gains, lin, sc.road, plant=sc.vehicle).simulate(pb.options)
             row["metrics_linear"] = lrun.metrics()
             ms = loop.noise_mean_square("acc")
-            row["noise_acc_rms"] = None if ms is None else math.sqrt(ms)
+            row["noise_acc_rms"] = None if ms is None else math.sqrt(max(ms, 0.0))
             norm = nlp.normaliser_list[k]
             row["objective"] = sum(wt * _expected_rms(spec, loop, lrun, t) / norm[t] for t, wt in pb.weights if wt > 0)
             row["metrics"] = loop.simulate(pb.options).metrics()
