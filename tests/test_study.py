@@ -83,7 +83,7 @@ GENERATED = {
                    "binary.yaml", "(file)", "binary data"),
     "not_utf8": (lambda d: (d / "latin1.yaml").write_bytes("name: caf\xe9\n".encode("latin-1")),
                  "latin1.yaml", "(file)", "not UTF-8"),
-    "missing_file": (lambda d: None, "does_not_exist.yaml", "(file)", "no such file"),
+    "missing_file": (lambda d: None, "does_not_exist.yaml", "(file)", "the file is missing"),
     "directory": (lambda d: (d / "a_folder.yaml").mkdir(), "a_folder.yaml", "(file)", "is a directory"),
 }
 
@@ -715,7 +715,7 @@ def test_sweep_over_default_scenario(tmp_path):
     ("controllers.nobody.gains.c", "does not exist"),
     ("controllers.passive", "does not exist"),          # a block, not a value
     ("limits", "does not exist"),
-    ("scenarios.bump.road.hieght", "did you mean 'height'"),
+    ("scenarios.bump.road.hieght", "did you mean 'scenarios.bump.road.height'"),
     ("outputs.tables", "dotted key under"),
 ])
 def test_bad_sweep_keys(tmp_path, key, words):

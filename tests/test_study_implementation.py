@@ -115,4 +115,5 @@ def test_run_implementation_option_errors(tmp_path, capsys):
     code = cli.main(["run", p, "--out", str(tmp_path / "res"), "--implementation", "nonesuch"])
     err = capsys.readouterr().err
     assert code == 2
-    assert "--implementation: expected a file or one of ideal, typical; found 'nonesuch'" in err
+    assert ("--implementation: the file is missing (and no preset has that name); expected a file or one of "
+            "ideal, typical; found 'nonesuch'") in err

@@ -40,3 +40,12 @@ class InputError(DobtuneError, ValueError):
 
 class SimulationError(DobtuneError, RuntimeError):
     """The integrator failed (step size underflow, too many steps, non-finite values)."""
+
+
+def did_you_mean(word, options):
+    """`` (did you mean 'X'?)`` for the option closest to ``word`` (difflib, cutoff 0.6), else ``""``:
+    the one suggestion every unknown name (controller, key, file key) gets."""
+    import difflib
+
+    m = difflib.get_close_matches(str(word), [str(o) for o in options if isinstance(o, str)], n=1, cutoff=0.6)
+    return f" (did you mean '{m[0]}'?)" if m else ""

@@ -1,6 +1,6 @@
 # expect: sweep.grid.limits.travle
 # line: 9
-# says: did you mean 'travel'
+# says: did you mean 'limits.travel'
 name: bad-sweep-key
 controllers:
   - {name: passive, type: passive}

@@ -1,6 +1,6 @@
 # expect: vehicle
 # line: 5
-# says: no such file
+# says: the file is missing
 name: bad-vehicle-file
 vehicle: configs/vehicles/no_such_car.yaml
 controllers:

@@ -8,7 +8,8 @@ import sys
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
 from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _figure_options, _levelling,
-                                 _Parser, _positive, _size_options, add_sim_options, from_field)
+                                 _Parser, _positive, _size_options, add_sim_options, from_field,
+                                 VEHICLE_HELP)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
 from dobtune.cli.tune import _fraction, cmd_tune
@@ -34,7 +35,7 @@ def build_parser():
     _design_options(s)
     s.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
     add_sim_options(s)
-    s.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    s.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
     s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
     s.add_argument("--implementation", default=None, metavar="NAME|FILE",
@@ -50,7 +51,7 @@ def build_parser():
     a.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
     _design_options(a)
     add_sim_options(a, tolerances=False)
-    a.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    a.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     a.add_argument("--json", action="store_true", help="print a JSON array, one object per rung")
     a.set_defaults(func=cmd_assess)
 
@@ -130,7 +131,7 @@ def build_parser():
     t.add_argument("--noise-force-rms-max", type=_positive("--noise-force-rms-max"), default=None, metavar="N",
                    help="with --implementation: noise-driven force RMS at most N")
     add_sim_options(t)
-    t.add_argument("--vehicle", default=None)
+    t.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     t.add_argument("--json", action="store_true")
     t.set_defaults(func=cmd_tune)
 
@@ -152,7 +153,7 @@ def build_parser():
                    help=f"knot spacing, s ({bound['dt'].default:g})")
     b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
                    help=f"horizon T, s ({bound['t_end'].default:g})")
-    b.add_argument("--vehicle", default=None)
+    b.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bound)
 

@@ -11,10 +11,14 @@ import os
 import re
 
 from dobtune import fields
-from dobtune.errors import InputError
+from dobtune.errors import InputError, did_you_mean
 
 EXIT_OK, EXIT_INPUT, EXIT_REFUSED, EXIT_INFEASIBLE, EXIT_FAILED = 0, 2, 3, 4, 5
 EXIT_UNCONVERGED, EXIT_INCOMPLETE = 6, 7
+
+
+VEHICLE_HELP = ("vehicle YAML file, or paper (default: the published car, configs/vehicles/paper.yaml, "
+                "packaged: found from any directory)")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -24,6 +28,13 @@ class _Parser(argparse.ArgumentParser):
         super().__init__(*args, **kwargs)
         # '-1,200' is a (bad) value, not an option: let the converters say what is wrong with it
         self._negative_number_matcher = re.compile(r"^-\d|^-\.\d|^-inf")
+
+    def _check_value(self, action, value):
+        # argparse's own check, with the closest choice suggested (e.g. --controller dobcc)
+        if action.choices is not None and value not in action.choices:
+            choices = ", ".join(map(repr, action.choices))
+            raise argparse.ArgumentError(action, f"invalid choice: {value!r}"
+                                         f"{did_you_mean(value, action.choices)} (choose from {choices})")
 
     def error(self, message):
         sub = self.prog.split(" ", 1)[1] if " " in self.prog else ""  # 'dobtune tune' -> 'tune'
@@ -252,9 +263,7 @@ def _gains(args, names):
         name = name.strip()
         known = sorted({g for f in families if not f.recursion for g in f.names})
         if not sep or name not in known:
-            raise InputError(key="--gain", expected="NAME=VALUE with NAME one of "
-                             + (", ".join(known) or f"no name ({', '.join(names)} take --c/--lambda/--epsilon)"),
-                             found=repr(item))
+            raise _gain_error(item, name, names, known)
         try:
             values[name] = float(value)
         except ValueError:
@@ -269,6 +278,28 @@ def _gains(args, names):
     return out
 
 
+def _gain_error(item, name, names, known):
+    """The one line for a --gain NAME=VALUE that no controller of --controller takes: which
+    families take NAME (add one to --controller), or how the named ones take their gains."""
+    from dobtune.model.design import CONTROLLERS
+
+    owners = [n for n, f in CONTROLLERS.items() if not f.recursion and name in f.names]
+    listed = ", ".join(names)
+    take = "takes" if len(names) == 1 else "take"
+    if not known:  # only the recursion's laws: their gains are --c/--lambda/--epsilon
+        fix = (f"{name} is a gain of {', '.join(owners)}: add it to --controller, e.g. --controller "
+               f"{owners[0]} --gain {item}" if owners else
+               f"their gains are --c c1,c2,c3,c4, --lambda l1,l2 and --epsilon e1,e2")
+        return InputError(f"{listed} {take} no --gain ({fix})", key="--gain",
+                          expected="a baseline family in --controller (passive, skyhook, ...)", found=repr(item))
+    if owners and "=" in item:
+        return InputError(f"{name} is a gain of {', '.join(owners)}, not of {listed} (add it: --controller "
+                          f"{','.join([*names, owners[0]])})", key="--gain",
+                          expected="NAME=VALUE with NAME one of " + ", ".join(known), found=repr(item))
+    return InputError(f"unknown gain '{name}'" + did_you_mean(name, known) if "=" in item else None,
+                      key="--gain", expected="NAME=VALUE with NAME one of " + ", ".join(known), found=repr(item))
+
+
 def _designs(args):
     """(controller names, {name: gains}, Vehicle) from the design options `simulate` and
     `response` share."""
@@ -280,7 +311,8 @@ def _designs(args):
         raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(args.controller))
     for n in names:
         if n not in CONTROLLERS:
-            raise InputError(key="--controller", expected=" | ".join(CONTROLLERS), found=repr(n))
+            raise InputError(f"unknown controller '{n}'" + did_you_mean(n, CONTROLLERS), key="--controller",
+                             expected=" | ".join(CONTROLLERS), found=repr(n))
     if getattr(args, "levelling", None) is not None and not any(CONTROLLERS[n].uses_observer for n in names):
         raise InputError(key="--levelling", expected="a controller with the disturbance observer (dobc) "
                          "in --controller", found=repr(args.controller))
@@ -297,8 +329,10 @@ def load_implementation(spec):
     if spec in PRESETS:
         return PRESETS[spec]
     if not os.path.exists(spec):
-        raise InputError(key="--implementation", expected="a file or one of " + ", ".join(PRESETS),
-                         found=repr(spec))
+        close = did_you_mean(spec, PRESETS)
+        raise InputError((f"no preset of that name{close}, and the file is missing" if close else
+                          "the file is missing (and no preset has that name)"), key="--implementation",
+                         expected="a file or one of " + ", ".join(PRESETS), found=repr(spec))
     data = load_yaml(spec, "implementation YAML file")
     if isinstance(data, dict) and set(data) == {"implementation"}:
         data = data["implementation"]
@@ -333,6 +367,17 @@ def parse_road_spec(text, option="--road"):
     if checker.problems:
         raise StudyError(checker.problems)
     return road
+
+
+def require_stationary_road(args):
+    """``--stationary`` needs ``--road iso8608,...``: refused in one line that says what to type."""
+    if not getattr(args, "stationary", False):
+        return
+    kind = str(args.road or "").split(",")[0].strip()
+    if kind != "iso8608":
+        raise InputError("needs a stationary random road: add --road iso8608,road_class=C,speed=20 "
+                         "(any ISO 8608 class and speed, m/s)", key="--stationary",
+                         expected="--road iso8608,...", found=f"--road {args.road}" if args.road else "no --road")
 
 
 def road_from_spec(text, option="--road"):

@@ -5,7 +5,8 @@ import json
 import sys
 
 from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder, core_names,
-                                 levelling_for, load_implementation, road_from_spec, sim_options)
+                                 levelling_for, load_implementation, require_stationary_road, road_from_spec,
+                                 sim_options)
 from dobtune.cli.tables import format_table, implemented_table, simulation_table
 from dobtune.errors import InputError
 
@@ -51,9 +52,7 @@ def _stationary(args, names, gains, vehicle, road):
     """`simulate --stationary`: exact RMS values on a stationary ISO 8608 road, no integration."""
     from dobtune.analysis.frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
 
-    if road is None or road.describe().get("type") != "iso8608":
-        raise InputError(key="--stationary", expected="--road iso8608,... (a stationary random road)",
-                         found=repr(args.road))
+    require_stationary_road(args)
     if args.plot:
         raise InputError(key="--plot", expected="no --plot with --stationary (see dobtune response)",
                          found=repr(args.plot))

@@ -138,10 +138,34 @@ def _report(directory, args=None):
     return not results.unreadable
 
 
+def _not_results(path):
+    """The one line for a ``dobtune report DIR`` whose DIR holds no manifest.json: what DIR is
+    (missing, a file, a study's report/ or points/ folder, a results root holding studies) and
+    the command to type instead."""
+    manifest = "manifest.json"
+    if not os.path.exists(path):
+        found = "nothing: the folder is missing"
+    elif not os.path.isdir(path):
+        found = f"a file (a study file runs with: dobtune run {path})" if path.endswith((".yaml", ".yml")) else "a file"
+    else:
+        parent = os.path.dirname(os.path.abspath(path))
+        inside = sorted(d for d in os.listdir(path) if os.path.isfile(os.path.join(path, d, manifest)))
+        if os.path.isfile(os.path.join(parent, manifest)):
+            found = (f"the {os.path.basename(os.path.abspath(path))}/ folder of a study's results "
+                     f"(type: dobtune report {parent})")
+        elif inside:
+            shown = ", ".join(inside[:6]) + (", ..." if len(inside) > 6 else "")
+            found = (f"a results root holding {len(inside)} stud{'y' if len(inside) == 1 else 'ies'}: {shown} "
+                     f"(type: dobtune report {os.path.join(path, inside[0])})")
+        else:
+            found = (f"no {manifest} (dobtune run STUDY.yaml --out {path} writes a study's results to "
+                     f"{os.path.join(path, '<study name>')})")
+    return InputError(source=path, expected=f"a study results folder (with {manifest})", found=found)
+
+
 def cmd_report(args):
     if not os.path.isdir(args.dir) or not os.path.exists(os.path.join(args.dir, "manifest.json")):
-        raise InputError(source=args.dir, expected="a study results folder (with manifest.json)",
-                         found="no manifest.json")
+        raise _not_results(args.dir)
     _writable_folder("DIR", os.path.join(args.dir, "report"))
     return EXIT_OK if _report(args.dir, args) else EXIT_INCOMPLETE
 

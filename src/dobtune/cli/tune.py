@@ -6,7 +6,7 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 core_names, road_from_spec, sim_options)
+                                 core_names, require_stationary_road, road_from_spec, sim_options)
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
 
@@ -119,6 +119,7 @@ def cmd_tune(args):
         flag = "--no-theorem" if args.no_theorem else "--theorem"
         raise InputError(f"{args.controller} has no theorem conditions", key=flag,
                          expected=f"{flag} with --controller dobc only", found=flag)
+    require_stationary_road(args)
     coords = args.coordinates or family.default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     road = road_from_spec(args.road) if args.road else Bump()

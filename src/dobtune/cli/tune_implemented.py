@@ -20,6 +20,16 @@ def _refuse_unsupported(args, problem):
     from dobtune.cli.options import OPTION_NAMES
     from dobtune.model.road import Bump
 
+    from dobtune.model.design import CONTROLLERS
+
+    recursion = [n for n, f in CONTROLLERS.items() if f.recursion]
+    if problem.controller not in recursion:
+        raise InputError(f"{problem.controller} cannot be tuned through an implementation yet (only "
+                         f"{', '.join(recursion)} can); tune it without --implementation, then check the "
+                         f"design: dobtune simulate --controller {problem.controller} --gain NAME=VALUE "
+                         f"--implementation {args.implementation}",
+                         key="--controller", expected=" | ".join(recursion) + " with --implementation",
+                         found=repr(problem.controller))
     fields = list(problem.limits.requirements())
     fields += ["stationary"] if problem.stationary else []
     fields += ["road"] if not isinstance(problem.road, Bump) else []

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields, replace
 import casadi as ca
 import numpy as np
 
-from dobtune.errors import InputError
+from dobtune.errors import InputError, did_you_mean
 from dobtune.fields import param, spec
 
 GRAVITY = 9.80665  # m/s^2
@@ -67,7 +67,8 @@ class Vehicle:
                              found=type(data).__name__)
         unknown = sorted(set(data) - set(_KEYS) - {"name"})
         if unknown:
-            raise InputError(f"unknown key '{unknown[0]}'", source=source, key=unknown[0],
+            raise InputError(f"unknown key '{unknown[0]}'" + did_you_mean(unknown[0], ["name", *_KEYS]),
+                             source=source, key=unknown[0],
                              expected="one of " + ", ".join(["name", *_KEYS]))
         missing = [k for k in _KEYS if k not in data]
         if missing:

@@ -195,7 +195,9 @@ _POINT_KEYS = ("hash", "status", "mode", "case", "scenario", "controller")
 def _point_problem(doc, entry, path):
     """Why a stored point cannot be used for its manifest entry (None: it can)."""
     if isinstance(doc, InputError):
-        return "no result file (not run yet)" if not os.path.exists(path) else f"unreadable ({doc.found})"
+        if not os.path.exists(path):
+            return "the result file is missing (not run yet)"
+        return f"unreadable ({doc.found})"
     if not isinstance(doc, dict) or any(k not in doc for k in _POINT_KEYS):
         return "corrupt (not a point result: " + ("missing " + ", ".join(
             k for k in _POINT_KEYS if k not in doc) if isinstance(doc, dict) else type(doc).__name__) + ")"

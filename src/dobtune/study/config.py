@@ -10,12 +10,11 @@ from dobtune.errors import InputError
 from dobtune.model.vehicle import Vehicle
 
 
-
 def load_yaml(path, what="YAML file"):
     """Parse a YAML file with ``yaml.safe_load``; every failure is an :class:`InputError`."""
     p = os.fspath(path)
     if not os.path.exists(p):
-        raise InputError("no such file", source=p, expected=f"an existing {what}")
+        raise InputError("the file is missing", source=p, expected=f"an existing {what}")
     if os.path.isdir(p):
         raise InputError("is a directory", source=p, expected=f"a {what}")
     try:
@@ -38,14 +37,35 @@ def load_yaml(path, what="YAML file"):
     return data
 
 
+#: the packaged vehicles, by the name ``--vehicle`` and a study's ``vehicle:`` may give
+PACKAGED_VEHICLES = ("paper",)
+DEFAULT_VEHICLE = "configs/vehicles/paper.yaml"  # what the help names; found from any directory
+
+
 def default_vehicle_path():
     """configs/vehicles/paper.yaml of the checkout, or the packaged copy."""
     repo = os.path.join(CHECKOUT_DIR, "configs", "vehicles", "paper.yaml")
     return repo if os.path.exists(repo) else os.path.join(DATA_DIR, "paper.yaml")
 
 
+def vehicle_path(ref):
+    """The file of a ``--vehicle`` value: the path itself when it exists; else, for a packaged
+    car named as the help names it (``configs/vehicles/paper.yaml``) or by its name (``paper``),
+    the packaged copy, so the documented default works outside the repository. Anything else
+    is returned as given (and then reported missing)."""
+    p = os.fspath(ref)
+    if os.path.exists(p) or os.path.isabs(p):
+        return p
+    norm = os.path.normpath(p).replace(os.sep, "/")
+    for name in PACKAGED_VEHICLES:
+        if norm in (name, f"{name}.yaml", f"configs/vehicles/{name}.yaml"):
+            return os.path.join(DATA_DIR, f"{name}.yaml")
+    return p
+
+
 def load_vehicle(path=None):
-    """A :class:`Vehicle` from a YAML file (the published car when ``path`` is None)."""
-    p = path or default_vehicle_path()
-    data = load_yaml(p, "vehicle YAML file")
+    """A :class:`Vehicle` from a YAML file (the published car when ``path`` is None; see
+    :func:`vehicle_path` for the names that find the packaged cars from any directory)."""
+    p = vehicle_path(path) if path else default_vehicle_path()
+    data = load_yaml(p, "vehicle YAML file (or paper, the packaged published car)")
     return Vehicle.from_mapping(data, source=os.fspath(p))

@@ -58,7 +58,7 @@ def read_study_file(path):
     """Parse a study file: (data, line map). Raises StudyError with one message on failure."""
     p = os.fspath(path)
     if not os.path.exists(p):
-        raise StudyError([f"{p}: no such file; expected a study YAML file"])
+        raise StudyError([f"{p}: the file is missing; expected a study YAML file"])
     if os.path.isdir(p):
         raise StudyError([f"{p}: is a directory; expected a study YAML file"])
     try:
@@ -135,7 +135,7 @@ def _load_vehicle_ref(ref, study_path, chk, found=None):
                 found.append((ref, p))
             return out
     chk.add(["vehicle"], "an existing vehicle file (e.g. configs/vehicles/paper.yaml) or a mapping",
-            _show(ref), "no such file")
+            _show(ref), "the file is missing (looked for in " + ", ".join(dict.fromkeys(paths)) + ")")
     return None
 
 

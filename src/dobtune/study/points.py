@@ -276,7 +276,7 @@ def make_road(spec, source):
     if t == "csv":
         path = road_file(spec, source)
         if not os.path.isfile(path):
-            raise InputError("no such file", key="road.file", expected="an existing CSV file", found=repr(kw["file"]))
+            raise InputError("the file is missing", key="road.file", expected="an existing CSV file", found=repr(kw["file"]))
         return read_road_csv(path, kw.get("speed"))
     raise InputError(key="road.type", expected=" | ".join(ROAD_TYPES), found=repr(t))
 

@@ -51,8 +51,11 @@ def _check_sweep_key(doc, key, chk, path):
         parent, _, leaf = key.rpartition(".")
         okp, pnode = _get_path(doc, parent) if parent else (True, doc)
         opts = list(pnode.keys()) if okp and isinstance(pnode, dict) else []
+        close = _did_you_mean(leaf, opts)
+        if close and parent:  # the full dotted key, to paste into the sweep
+            close = close.replace(" '", f" '{parent}.", 1)
         chk.add(path, "a key that exists in the study (with its default)", _show(key),
-                f"sweep key '{key}' does not exist" + _did_you_mean(leaf, opts))
+                f"sweep key '{key}' does not exist" + close)
         return False
     return True
 

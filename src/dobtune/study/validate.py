@@ -3,11 +3,11 @@ kind), did-you-mean suggestions, and the cross-field checks (:func:`_semantics`)
 from __future__ import annotations
 
 import copy
-import difflib
 import json
 import math
 import numbers
 
+from dobtune.errors import did_you_mean
 from dobtune.model.design import CONTROLLERS
 from dobtune.study.schema import ROAD_TYPES, VEHICLE, _str
 
@@ -233,13 +233,12 @@ def _show(v):
 
 
 def _did_you_mean(word, options):
-    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
-    return f" (did you mean '{m[0]}'?)" if m else ""
+    return did_you_mean(word, options)
 
 
 def _suggest(word, options):
-    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
-    return f"did you mean '{m[0]}'?" if m else None
+    text = did_you_mean(word, options).strip()
+    return text[1:-1] if text else None
 
 
 def _semantics(doc, chk):
