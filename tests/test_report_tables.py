@@ -326,7 +326,7 @@ def test_every_gain_requirement_and_swept_key_header():
     every requirement cell (the unit of dobtune.tune.verify) and every key a shipped study
     sweeps (its unit), none raw."""
     from dobtune.model.design import CONTROLLERS
-    from dobtune.report.tables import _LATEX_UNITS, _col, key_unit
+    from dobtune.report.columns import _LATEX_UNITS, _col, key_unit
     from dobtune.tune.verify import REQUIREMENT_UNITS
 
     def unit_tex(unit):
