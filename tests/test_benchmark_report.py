@@ -97,7 +97,7 @@ def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
     assert {"tire_load_rms_limit", "tire_load_rms_margin"} <= set(_json_table(paths, "metrics")["columns"])
     T.check_fits(reports)
     assert T.check_headers(reports) > 40
-    assert T.check_csv(reports) == 5  # gains, metrics, comparison, bound, stationary
+    assert T.check_csv(reports) == 6  # decision, gains, metrics, comparison, bound, stationary
     T.check_same_rows(reports)
     if T.PDFLATEX is not None:
         (tmp_path / "tex").mkdir()

@@ -246,8 +246,8 @@ def test_markdown_tables_render(results):
         text = open(os.path.join(d, "report", f"{name}.md")).read()
         header, sep, body = check_markdown(text)
         assert "tiny" in text.split("|")[0]  # provenance above the table
-        if name != "gains":
-            k = header.index("acc_rms [m/s^2]")
+        if name != "gains":  # the RMS window [0, T] is in the header
+            k = next(i for i, h in enumerate(header) if h.startswith("acc_rms [0, "))
             assert sep[k].endswith(":")  # number columns right-aligned
         assert header.index("status") < len(header)
 
@@ -276,7 +276,9 @@ def test_csv_matches_point_files(results):
         if row["source"] in ("tuned", "least-violating"):
             status = points[row["point"]]["status"]
             assert (row["source"] == "tuned") == (status == "optimal"), (row["source"], status)
-    assert len(rows) == sum(1 + (p["mode"] == "tuned") for p in points.values())
+    # a design refused alike in every sweep case is one row (issue 22: refused rows once)
+    folded = sum(p["status"] == "refused" for p in points.values()) - 1
+    assert len(rows) == sum(1 + (p["mode"] == "tuned") for p in points.values()) - folded
     gains = read_csv(os.path.join(d, "report", "gains.csv"))
     for row in gains:
         block = source_block(points[row["point"]], row["source"])
@@ -302,7 +304,8 @@ def test_json_matches_point_files(results):
             p = points[row["point"]]
             block = source_block(p, row["source"])
             assert row["controller"] == p["controller"] and row["scenario"] == p["scenario"]
-            assert row["limits.travel"] == p["overrides"]["limits.travel"]
+            assert row["limits.travel"] == p["overrides"]["limits.travel"] or (
+                row["limits.travel"] == "all" and p["status"] == "refused")  # shown once for every case
             if name != "gains":
                 for m in METRICS:
                     want = block["metrics"][m] if shown(p, row["source"]) else None
@@ -329,14 +332,14 @@ def test_refused_rows_have_no_metrics_and_carry_the_reason(results):
     assert reason
     for row in read_csv(os.path.join(d, "report", "metrics.csv")):
         if row["controller"] == "dobc-paper":
-            assert row["status"] == "refused" and row["reason"] == reason
+            assert row["status"] == "refused" and row["reason"].startswith(reason)
             assert all(row[column(list(row), m)] == "" for m in METRICS)
     for row in read_json(os.path.join(d, "report", "metrics.json"))["rows"]:
         if row["controller"] == "dobc-paper":
-            assert row["reason"] == reason and all(row[m] is None for m in METRICS)
+            assert row["reason"].startswith(reason) and all(row[m] is None for m in METRICS)
     md = open(os.path.join(d, "report", "metrics.md")).read()
     header, _, body = check_markdown(md)
-    k = header.index("acc_rms [m/s^2]")
+    k = next(i for i, h in enumerate(header) if h.startswith("acc_rms [0, "))
     for row in body:
         if row[header.index("controller")] == "dobc-paper":
             assert row[k] == "refused" and row[header.index("status")].startswith("refused (")
@@ -540,7 +543,9 @@ def test_gain_tables_list_tuned_gains_at_bounds(results):
     col = column(list(csv_rows[0]), "at bounds")
     by_point = {r["point"]: r for r in csv_rows if r["source"] not in ("fixed", "paper")}
     for r in tuned:
-        assert json.loads(by_point[r["point"]][col]) == r["at_bounds"]
+        sides = ["{} {}".format(" ".join(n for n, x in r["at_bounds"].items() if x == side), side)
+                 for side in ("lower", "upper") if side in r["at_bounds"].values()]
+        assert by_point[r["point"]][col] == ("; ".join(sides) or "none")  # plain text, never JSON
     with open(os.path.join(d, "report", "gains.md"), encoding="utf-8") as fh:
         md = fh.read()
     assert "at bounds" in md.splitlines()[next(i for i, ln in enumerate(md.splitlines()) if ln.startswith("|"))]

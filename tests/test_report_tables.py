@@ -31,7 +31,7 @@ from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from test_report import TINY
 
-TABLES = ("gains", "metrics", "comparison", "robust", "bound", "stationary")
+TABLES = ("decision", "gains", "metrics", "comparison", "robust", "bound", "stationary")
 PDFLATEX = shutil.which("pdflatex")
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
@@ -436,8 +436,11 @@ def _csv_value(cell, value):
         return cell == "inf"
     if isinstance(value, (int, float)):
         return float(cell) == float(value)
-    if isinstance(value, (dict, list)):
-        return json.loads(cell) == value
+    if isinstance(value, (dict, list)):  # plain text, never JSON: 'c1 c2 lower; q upper', 'a; b', 'none'
+        if cell.startswith(("{", "[")):
+            return False
+        parts = [f"{k}" for k in value] + ([str(v) for v in value.values()] if isinstance(value, dict) else [])
+        return all(p in cell for p in parts) and (value or cell == "none")
     return cell == str(value)
 
 
@@ -488,6 +491,8 @@ def check_csv(reports):
 def _close(text, value, digits):
     """A Markdown/LaTeX number cell is the JSON value to ``digits`` significant digits."""
     t = text.replace("$", "").replace("\\times10^", "e").replace("{", "").replace("}", "")
+    if t.endswith("%"):  # a margin in whole percent (the decision table): rounded to 0.5 point
+        return abs(float(t.rstrip("%").rstrip("\\")) - 100 * value) <= 0.5 + 1e-9
     got = float(t)
     return math.isclose(got, value, rel_tol=0.51 * 10 ** (1 - digits), abs_tol=1e-300)
 
@@ -556,7 +561,7 @@ def check_same_rows(reports):
             assert any(latex_escape(want["controller"]) in c for c in tex.values())
             cells = [c for k2, c in tex.items() if k2 != "_design"]
             cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
-            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?", c)]
+            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?(\\%)?", c)]
             for v in (want[c] for c in cols):
                 if isinstance(v, float) and v != 0:
                     assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
@@ -580,7 +585,8 @@ def test_report_block_chooses_columns_designs_and_digits(tiny_copy):
     assert doc["columns"] == ["controller", "source", "acc_rms", "reason", "point"]
     assert {r["controller"] for r in doc["rows"]} == {"passive", "bs_tuned"}
     header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
-    assert header == ["controller", "source", "acc_rms [m/s^2]"]
+    t_end = yaml.safe_load(open(os.path.join(tiny_copy, "study.resolved.yaml")))["scenarios"][0]["t_end"]
+    assert header == ["controller", "source", f"acc_rms [0, {t_end:g} s] [m/s^2]"]  # the RMS window stated
     for r, want in zip(rows, doc["rows"]):
         if want["acc_rms"] is not None:
             assert _close(r[2], want["acc_rms"], 3)

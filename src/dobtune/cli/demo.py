@@ -12,9 +12,11 @@ def main(argv=None):
     code = cli_main(["run", STUDY, *args])
     table = os.path.join("results", "paper_reproduction", "report", "comparison.md")
     if code == 0 and os.path.exists(table):
-        print()
-        with open(table, encoding="utf-8") as fh:
-            print(fh.read())
+        from dobtune.report import load_results
+        from dobtune.report.tables import decision_text
+
+        print()  # the decision columns, at most 100 characters wide (the report files hold every column)
+        print(decision_text(load_results(os.path.dirname(os.path.dirname(table)))))
         print(f"full report (tables in CSV, Markdown, LaTeX, JSON; figures in PNG and PDF): "
               f"{os.path.dirname(table)}/")
     return code

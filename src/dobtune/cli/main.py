@@ -8,8 +8,8 @@ import sys
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
 from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _figure_options, _levelling,
-                                 _Parser, _positive, _size_options, add_sim_options, from_field,
-                                 VEHICLE_HELP)
+                                 _Parser, _positive, _size_options, _terminal_table_options, add_sim_options,
+                                 from_field, VEHICLE_HELP)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
 from dobtune.cli.tune import _fraction, cmd_tune
@@ -133,6 +133,7 @@ def build_parser():
     add_sim_options(t)
     t.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     t.add_argument("--json", action="store_true")
+    _terminal_table_options(t)
     t.set_defaults(func=cmd_tune)
 
     bound = inspect.signature(physical_bound).parameters
@@ -180,12 +181,15 @@ def build_parser():
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")
     rp.add_argument("dir")
-    rp.add_argument("--columns", action="append", metavar="TABLE=COLUMN,...",
-                    help="the columns of a table (gains, metrics, comparison, robust), in order, "
-                    "e.g. metrics=controller,source,acc_rms (repeatable; default: the study's "
-                    "report.tables.columns, else all)")
+    rp.add_argument("--columns", action="append", metavar="decision|all|TABLE=COLUMN,...",
+                    help="the columns of a table (decision, gains, metrics, comparison, robust), in order, "
+                    "e.g. metrics=controller,source,acc_rms, or a preset for every table: decision (status, "
+                    "the objective, vs passive, the limited quantities with their margins) or all (repeatable; "
+                    "default: the study's report.tables.columns, else all; decision.* holds the decision "
+                    "columns always)")
     rp.add_argument("--digits", type=_count("--digits", 1), default=None,
-                    help="significant digits in Markdown and LaTeX (default: report.tables.digits, 4)")
+                    help="significant digits in Markdown and LaTeX, no exponent from 1e-3 to 1e6 "
+                    "(default: report.tables.digits, 4)")
     rp.add_argument("--designs", default=None, metavar="NAME,...",
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)

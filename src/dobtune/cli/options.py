@@ -439,6 +439,18 @@ def _formats(text):
     return out
 
 
+def _terminal_table_options(parser, digits=True):
+    """--columns decision|all, --wide and --digits of a table printed to the terminal."""
+    parser.add_argument("--columns", choices=["decision", "all"], default="decision",
+                        help="decision (default): status, the objective, vs passive, the limited quantities "
+                             "with their margins, and each design's gains below; all: every metric and gain")
+    parser.add_argument("--wide", action="store_true",
+                        help="print the whole table (default: at most 100 characters wide; the rest is named)")
+    if digits:
+        parser.add_argument("--digits", type=_count("--digits", 1), default=4,
+                            help="significant digits of the numbers (4)")
+
+
 def _figure_options(parser):
     """Options of `dobtune report` over the study's report.figures (none given: the study's)."""
     parser.add_argument("--figure-size", choices=("one", "two"), default=None,

@@ -84,15 +84,19 @@ def _table_options(args, results):
     """The report's table settings: the study's ``report.tables`` with ``--columns``,
     ``--digits`` and ``--designs`` on top (each checked, one line per mistake)."""
     from dobtune.report import TableSettings
+    from dobtune.report.shape import PRESETS
     from dobtune.study.schema import REPORT_TABLE_NAMES
 
     settings = TableSettings.from_study(results.study, os.path.join(results.directory, "study.resolved.yaml"))
     columns = {}
     for text in getattr(args, "columns", None) or []:
+        if text.strip() in PRESETS:  # a preset for every table (a TABLE=... given later wins)
+            columns.update({t: [text.strip()] for t in REPORT_TABLE_NAMES})
+            continue
         table, eq, names = text.partition("=")
         cols = [c.strip() for c in names.split(",") if c.strip()]
         if not eq or table.strip() not in REPORT_TABLE_NAMES or not cols:
-            raise InputError(key="--columns", expected="TABLE=COLUMN,... with TABLE one of "
+            raise InputError(key="--columns", expected="decision, all, or TABLE=COLUMN,... with TABLE one of "
                              + ", ".join(REPORT_TABLE_NAMES), found=repr(text))
         columns[table.strip()] = cols
     designs = None

@@ -1,6 +1,8 @@
 """Plain text tables of the `dobtune` commands (the report's tables live in dobtune.report)."""
 from __future__ import annotations
 
+import textwrap
+
 
 def _fmt(v):
     if v is None:
@@ -71,41 +73,92 @@ def _gain_text(v):
     return f"{v:.4g}"
 
 
-def _requirement_columns(rows):
-    """(title, key) of the comparison's requirement columns (:func:`dobtune.tune.verify.requirement_cells`
-    of every row's imposed requirements, the tire-load RMS itself in its metric column); none
-    when no requirement is imposed."""
+def flat_gains(gains):
+    """{name: value} of a design's gains: the recursion's lists as c1..c4, lambda1, lambda2,
+    eps1, eps2, a baseline family's by its own names (c_sky, ...); unused gains left out."""
+    out = {}
+    for key, vals in (gains or {}).items():
+        if isinstance(vals, (list, tuple)):
+            prefix = {"epsilon": "eps"}.get(key, key)
+            out.update({f"{prefix}{i + 1}": v for i, v in enumerate(vals)})
+        elif vals is not None:
+            out[key] = vals
+    return out
+
+
+def _comparison_rows(rows, limits):
+    """The comparison's rows as report rows (:mod:`dobtune.report.shape`): gains by name,
+    metrics, margins of the travel and force limits and of each requirement, and the ratio
+    of the objective to the passive car's (the first row)."""
     from dobtune.sim.metrics import METRIC_NAMES
-    from dobtune.tune.verify import requirement_cells, requirement_unit
-
-    keys = []
-    for r in rows:
-        keys += [k for k in requirement_cells(r.requirements, METRIC_NAMES) if k not in keys]
-    return [(k + (f" [{requirement_unit(k)}]" if requirement_unit(k) else ""), k) for k in keys]
-
-
-def comparison_table(rows):
-    """The tuned-versus-paper comparison: one line per design, gains beside the metrics."""
-    from dobtune.sim.metrics import METRIC_NAMES
-    from dobtune.sim.metrics import at_bounds_text
     from dobtune.tune.verify import requirement_cells
 
-    reqs = _requirement_columns(rows)
-    header = ["design", "gains", "status", "c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2",
-              *METRIC_NAMES, *[title for title, _ in reqs], "within limits", "at bounds"]
-    body = []
+    out = []
     for r in rows:
-        g = r.gains or {}
-        gains = (g.get("c") or [None] * 4) + (g.get("lambda") or [None] * 2) + (g.get("epsilon") or [None] * 2)
-        body.append([r.label, r.source, r.status] + [_gain_text(v) for v in gains]
-                    + [r.metrics[k] if r.metrics else "-" for k in METRIC_NAMES]
-                    + [cells.get(k, "-") for cells in [requirement_cells(r.requirements, METRIC_NAMES)]
-                       for _, k in reqs]
-                    + [r.within_limits]
-                    + [at_bounds_text(r.at_bounds) if r.at_bounds is not None else "-"])
-    text = format_table(header, body)
-    notes = [f"{r.label} [{r.source}] {r.status}: {r.reason}" for r in rows if r.reason]
-    return text + ("\n\n" + "\n".join(notes) if notes else "")
+        m = r.metrics or {}
+        d = {"controller": r.label, "source": r.source, "status": r.status, "reason": r.reason,
+             "_shown": r.metrics is not None, "within_limits": r.within_limits, **flat_gains(r.gains), **m,
+             "_gain_keys": tuple(flat_gains(r.gains))}
+        if m and limits is not None:
+            d["travel_margin"] = (limits.travel - m["susp_travel_peak"]) / limits.travel
+            d["force_margin"] = (limits.force - m["force_peak"]) / limits.force
+        cells = requirement_cells(r.requirements, METRIC_NAMES) if m else {}
+        d.update({k: v for k, v in cells.items() if not k.endswith("_limit")})
+        d["_margin_keys"] = ("travel_margin", "force_margin", *[k for k in cells if k.endswith("_margin")])
+        out.append(d)
+    return out
+
+
+def comparison_table(rows, problem=None, columns="decision", wide=False, digits=4):
+    """The tuned-versus-paper comparison, one line per design, at most 100 characters wide
+    unless ``wide``. ``columns`` decision (default): status, the objective, its ratio to the
+    passive car, each limited quantity with its margin, and each design's own gains by name on
+    a line below; all: every metric and gain column that has a value for some row."""
+    from dataclasses import replace
+
+    from dobtune.report.columns import _col, gain_columns, gain_unit, margin_names
+    from dobtune.report.shape import TERMINAL_WIDTH, drop_empty, terminal_text, with_vs_passive
+    from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS
+    from dobtune.tune.verify import requirement_unit
+
+    terms = [t for t, w in (problem.weights if problem is not None else (("acc_rms", 1.0),)) if w]
+    body = _comparison_rows(rows, getattr(problem, "limits", None))
+    for d, r in zip(body, rows):  # the passive car (source '-') is what 'vs passive' divides by
+        d.update(type="passive" if r.controller == "passive" and r.source == "-" else None, _role="fixed")
+    body = with_vs_passive(body, terms)
+    unit = (lambda k: METRIC_UNITS.get(k) or requirement_unit(k))
+    cols = [_col("controller", title="design"), _col("source"), _col("status")]
+    cols += [_col(t, unit(t), numeric=True, metric=True) for t in terms]
+    cols.append(_col("vs_passive", numeric=True, metric=True, title="vs passive"))
+    for margin in margin_names(body):
+        name = margin[:-len("_margin")]
+        value = {"travel": "susp_travel_peak", "force": "force_peak"}.get(name, name)
+        cols.append(replace(_col(value, unit(value), numeric=True, metric=True),
+                            pair=_col(margin, numeric=True, metric=True)))
+    if columns == "all":
+        shown = {c.key for c in cols}
+        cols += [_col(k, unit(k), numeric=True, metric=True) for k in METRIC_NAMES if k not in shown]
+        cols += [c for c in gain_columns(body) if c.key != "at_bounds"] + [_col("within_limits", title="within limits")]
+    cols = drop_empty(cols, body)
+    if problem is not None:
+        cols = [replace(c, window=f"[0, {problem.options.t_end:g} s]") if c.key.endswith("_rms") else c for c in cols]
+    text = terminal_text(cols, body, digits, wide=wide)
+    if columns != "all":
+        lines = []
+        for d, r in zip(body, rows):
+            g = flat_gains(r.gains)
+            if g:
+                units = {k: gain_unit(k) for k in g}
+                lines.append(f"  {r.label} [{r.source}]: " + ", ".join(
+                    f"{k} = {_gain_text(v)}" + (f" {units[k]}" if units[k] else "") for k, v in g.items()))
+            if r.at_bounds:
+                from dobtune.sim.metrics import at_bounds_text
+                lines.append(f"    at a bound of the search box: {at_bounds_text(r.at_bounds)}")
+        if lines:
+            wrapped = lines if wide else [w for ln in lines for w in textwrap.wrap(
+                ln, TERMINAL_WIDTH, initial_indent="", subsequent_indent="      ", drop_whitespace=False)]
+            text += "\ngains:\n" + "\n".join(wrapped)
+    return text
 
 
 def tuning_summary(res):

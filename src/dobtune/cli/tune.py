@@ -162,7 +162,7 @@ def cmd_tune(args):
         print(tuning_summary(main))
         print()
         print("comparison under the same limits:")
-        print(comparison_table(rows))
+        print(comparison_table(rows, problem, args.columns, args.wide, args.digits))
     if main.status == STATUS_OPTIMAL:
         return EXIT_OK
     if main.status == STATUS_UNCONVERGED:

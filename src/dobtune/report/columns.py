@@ -37,6 +37,9 @@ class Column:
     keyed : str
         A long text column: LaTeX shows a short key per distinct text (``keyed`` and a number,
         e.g. L1) with a legend under the table; the other formats show the text ('': no key).
+    window : str
+        The time window of an RMS column, e.g. ``[0, 3 s]``, shown in its Markdown and LaTeX
+        header ('' none; the CSV header keeps :attr:`title`, its sidecar the window).
     """
 
     key: str
@@ -46,6 +49,25 @@ class Column:
     numeric: bool = False
     metric: bool = False
     keyed: str = ""
+    window: str = ""
+    #: the column shown inside this one's cells in Markdown and LaTeX (a limited quantity's
+    #: margin: ``0.05854 (27%)``); CSV and JSON keep it a column of its own (:meth:`flat`)
+    pair: "Column | None" = None
+    #: a fraction shown as a whole percent in Markdown, LaTeX and the terminal (``-7%``; CSV
+    #: and JSON keep the fraction)
+    percent: bool = False
+
+    def flat(self):
+        """This column, then its :attr:`pair` (the columns of CSV and JSON: one value a cell)."""
+        return [self] + ([self.pair] if self.pair is not None else [])
+
+    def heading(self):
+        """The plain header with the RMS window (Markdown, terminal): ``acc_rms [0, 3 s] [m/s^2]``."""
+        pair = " (margin)" if self.pair is not None else ""
+        if not self.window:
+            return self.title + pair
+        name, sep, unit = self.title.partition(" [")
+        return f"{name} {self.window}" + (f" [{unit}" if sep else "") + pair
 
     def latex_cell(self, stacked=True):
         """The LaTeX header: symbol and unit, stacked (the lines of :attr:`latex`, split at
@@ -56,7 +78,10 @@ class Column:
     def latex_lines(self):
         """The lines of the LaTeX header: those of :attr:`latex`, then the unit (if any)."""
         unit = latex_unit(self.unit)
-        return self.latex.split("\n") + ([unit] if unit else [])
+        # one unbreakable line: [0,~3\,s]
+        window = [latex_escape(self.window).replace(" s]", "\\,s]").replace(", ", ",~")] if self.window else []
+        pair = ["(margin)"] if self.pair is not None else []
+        return self.latex.split("\n") + window + ([unit] if unit else []) + pair
 
 
 _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg", "N/m": "N/m",
@@ -260,8 +285,15 @@ def _is_inf(v):
 
 
 def fmt_number(v, digits=4):
-    """``digits`` significant digits (plain text)."""
-    return f"{v:.{digits}g}"
+    """``digits`` significant digits (plain text), without an exponent from 1e-3 to 1e6
+    (``1137`` to 3 digits is ``1140``, not ``1.14e+03``; trailing zeros after the point dropped,
+    as ``%g`` does); outside that range ``%g``'s exponent form."""
+    a = abs(v)
+    if not (math.isfinite(v) and 1e-3 <= a < 1e6):
+        return f"{v:.{digits}g}"
+    decimals = digits - 1 - math.floor(math.log10(a))
+    s = f"{round(v, decimals):.{max(decimals, 0)}f}"
+    return s.rstrip("0").rstrip(".") if "." in s else s
 
 
 def latex_escape(text):
@@ -313,7 +345,13 @@ def _display_cell(row, col, fmt, notes, digits=4):
         value = at_bounds_text(value)
     if col.key == "active" and fmt == "latex" and isinstance(value, str):  # under 'active limits'
         value = ", ".join(_ACTIVE_WORDS.get(n, n) for n in value.split(", "))
+    pct = "\\%" if fmt == "latex" else "%"
+    if col.percent and isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        return (f"${100 * value:.0f}${pct}" if value < 0 and fmt == "latex" else f"{100 * value:.0f}{pct}")
     text = _plain(value, fmt, digits)
+    margin = row.get(col.pair.key) if col.pair is not None else None
+    if margin is not None and math.isfinite(margin):
+        text += f" ({100 * margin:.0f}{pct})"
     if col.key == "status" and row.get("reason"):
         k = notes.setdefault(short_reason(row["reason"]) if fmt == "latex" else row["reason"], len(notes) + 1)
         text += f"\\textsuperscript{{{k}}}" if fmt == "latex" else f" ({k})"
@@ -337,8 +375,13 @@ def _csv_cell(v):
         return "inf"
     if isinstance(v, float):
         return repr(v)
-    if isinstance(v, (list, dict)):
-        return json.dumps(v)
+    if isinstance(v, dict):  # e.g. at bounds {c1: lower}: 'c1 lower', never JSON
+        sides = set(v.values()) <= {"lower", "upper"}
+        if not v:
+            return "none"
+        return at_bounds_text(v) if sides else "; ".join(f"{k} {_csv_cell(x)}" for k, x in v.items())
+    if isinstance(v, (list, tuple)):
+        return "; ".join(_csv_cell(x) for x in v)
     return str(v)
 
 

@@ -24,7 +24,11 @@ TABCOLSEP = 4.0
 #: the estimate is rounded up by this factor (kerning, rounding of the metrics)
 SAFETY = 1.08
 #: body rows of one table: at most this height (pt) of rows, a column and a caption below a page
-_ROWS_HEIGHT = 300.0
+ROWS_HEIGHT = _ROWS_HEIGHT = 300.0
+#: rows (and notes) of a float that takes a page of its own: the text height of a two-column
+#: 10 pt article on A4 (598 pt, measured by pdflatex) less a header of 4 lines, a caption of
+#: up to 7 lines and the rules (about 175 pt)
+PAGE_ROWS_HEIGHT = 420.0
 _ROW_PT = {"normalsize": 12.0, "small": 11.0, "footnotesize": 9.5}
 
 # widths of cmr10 glyphs in pt (the TFM widths, rounded to 0.01 pt)
@@ -37,7 +41,7 @@ _CM10.update(zip("ABCDEFGHIJKLMNOPQRSTUVWXYZ",
 _CM10.update({d: 5.0 for d in "0123456789"})
 _CM10.update({".": 2.78, ",": 2.78, ":": 2.78, ";": 2.78, "-": 3.33, "+": 7.78, "=": 7.78,
               "(": 3.89, ")": 3.89, "[": 2.78, "]": 2.78, "/": 5.0, " ": 3.33, "'": 2.78,
-              "|": 2.78, "*": 5.0, "!": 2.78, "?": 4.72, "<": 7.78, ">": 7.78})
+              "|": 2.78, "*": 5.0, "!": 2.78, "?": 4.72, "<": 7.78, ">": 7.78, "~": 3.33})
 _DEFAULT_GLYPH = 7.5  # anything else: as wide as a capital
 # width at 10 pt of the commands the report writes
 _COMMANDS = {"_": 5.0, "%": 8.33, "&": 7.78, "#": 8.33, "$": 5.0, "{": 5.0, "}": 5.0, ",": 1.67,
@@ -231,6 +235,9 @@ class Grid:
     notes_col: int = None
     #: the texts below every float of the table (the legend of keyed cells)
     foot: list = field(default_factory=list)
+    #: pt of rows (and their notes) one float may hold: :data:`_ROWS_HEIGHT` (a float beside
+    #: text), :data:`PAGE_ROWS_HEIGHT` for a table meant to take a page of its own
+    height: float = _ROWS_HEIGHT
 
 
 def _greedy(sizes, cap, fits=None):
@@ -269,7 +276,8 @@ def _distinct(lists, group):
     return list(dict.fromkeys(t for i in group for t in lists[i]))
 
 
-def _pack(widths, fixed, limit, notes=None, hfixed=0.0, font="normalsize", width=WIDTHS["column"]):
+def _pack(widths, fixed, limit, notes=None, hfixed=0.0, font="normalsize", width=WIDTHS["column"],
+          height=_ROWS_HEIGHT):
     """Groups of column indices (in order, as even as possible) whose widths plus ``fixed``
     fit ``limit`` (and, given ``notes`` per column, whose distinct notes below ``hfixed`` pt of
     rows fit the height of a float's rows); a column too wide on its own gets a group of its
@@ -278,20 +286,20 @@ def _pack(widths, fixed, limit, notes=None, hfixed=0.0, font="normalsize", width
     fits = None
     if notes:
         def fits(group):
-            return hfixed + notes_height(_distinct(notes, [keys[i] for i in group]), font, width) <= _ROWS_HEIGHT
+            return hfixed + notes_height(_distinct(notes, [keys[i] for i in group]), font, width) <= height
     groups = _balanced([w for _, w in widths], limit - fixed, fits)
     return [[keys[i] for i in g] for g in groups]
 
 
-def _chunks(rows, font, notes=None, foot_pt=0.0, width=WIDTHS["column"]):
+def _chunks(rows, font, notes=None, foot_pt=0.0, width=WIDTHS["column"], height=_ROWS_HEIGHT):
     """Runs of rows (as even as possible) whose height, that of their distinct notes
     (``notes``: the texts of each row's notes) and ``foot_pt`` below the table fit one float."""
     row = _ROW_PT[font]
     fits = None
     if notes:
         def fits(group):
-            return foot_pt + row * len(group) + notes_height(_distinct(notes, group), font, width) <= _ROWS_HEIGHT
-    groups = _balanced([row] * len(rows), max(_ROWS_HEIGHT - foot_pt, row), fits)
+            return foot_pt + row * len(group) + notes_height(_distinct(notes, group), font, width) <= height
+    groups = _balanced([row] * len(rows), max(height - foot_pt, row), fits)
     return [[rows[i] for i in g] for g in groups] or [[]]
 
 
@@ -310,12 +318,12 @@ def split_layout(grid, limit, font):
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
     foot = notes_height(grid.foot, font, limit)
-    chunks = _chunks(grid.body, font, grid.notes, foot, limit)
-    bare = _chunks(grid.body, font, None, foot, limit) if grid.notes_col is not None else chunks
+    chunks = _chunks(grid.body, font, grid.notes, foot, limit, grid.height)
+    bare = _chunks(grid.body, font, None, foot, limit, grid.height) if grid.notes_col is not None else chunks
     hfixed = 0.0
     if grid.col_notes:  # transposed: a design's notes go with its column, below its fields
         hfixed = foot + max(len(c) for c in chunks) * _ROW_PT[font]
-    groups = _pack(others, fixed, limit, grid.col_notes, hfixed, font, limit) if others else [[]]
+    groups = _pack(others, fixed, limit, grid.col_notes, hfixed, font, limit, grid.height) if others else [[]]
     parts = []
     for g in groups:
         ks = sorted(labels + g)  # the columns keep their order; the labels are in every part
@@ -360,7 +368,7 @@ def transpose(grid, heads_inline, font="normalsize", hyphens=False):
         stack(*[line for k in grid.labels for line in lines(r, k)]) for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
-                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot)
+                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot, height=grid.height)
 
 
 def transposed_layout(grid, heads_inline, limit, font):

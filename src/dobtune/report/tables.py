@@ -18,6 +18,8 @@ from dobtune.report.columns import (Column, _col, _csv_cell, _display_cell, _jso
                                     latex_header, latex_number, latex_unit, margin_names, math_symbol,
                                     metric_columns, short_reason, table_columns, words)
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
+from dobtune.report.shape import (decision_columns, decision_rows, drop_empty, fold_repeats, terminal_text,
+                                  window_sentence, with_windows)
 from dobtune.sim.metrics import METRIC_UNITS
 from dobtune.study.runner import atomic_write
 from dobtune.study.schema import REPORT_TABLES
@@ -81,16 +83,20 @@ class TableSettings:
                        designs=self.designs if designs is None else tuple(designs))
 
 
-def _select(name, columns, rows, settings):
+def _select(name, columns, rows, settings, decision=()):
     """The columns and rows of table ``name`` that ``settings`` shows. An unknown column name is
     an :class:`~dobtune.errors.InputError` naming its source (file and key, or option) and the
-    table's columns."""
+    table's columns. The presets: ``["all"]`` every column, ``["decision"]`` those of
+    ``decision`` (:func:`~dobtune.report.shape.decision_columns`) the table has."""
     if settings.designs is not None:
         rows = [r for r in rows if r.get("controller") in settings.designs]
     wanted = settings.columns.get(name)
-    if not wanted:
+    if not wanted or wanted == ["all"]:
         return columns, rows
     by_key = {c.key: c for c in columns}
+    if wanted == ["decision"]:  # the preset: the decision columns this table has, in its order
+        keys = {f.key for c in decision for f in c.flat()}
+        return [c for c in columns if c.key in keys] or columns, rows
     for k in wanted:
         if k not in by_key:
             source, key = settings.sources.get(name, ("report.tables", f"columns.{name}"))
@@ -129,7 +135,8 @@ def label_columns(columns, rows, sweep_keys=()):
 # Table writers
 # ---------------------------------------------------------------------------------------------
 
-_TITLES = {"robust": "Robust against nominal tuning: every design on every scenario",
+_TITLES = {"decision": "Every design: status, objective, ratio to the passive car, limited quantities and margins",
+           "robust": "Robust against nominal tuning: every design on every scenario",
            "gains": "Gains and realizability of every design",
            "metrics": "Metrics and constraint margins of every design",
            "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)",
@@ -137,6 +144,9 @@ _TITLES = {"robust": "Robust against nominal tuning: every design on every scena
            "stationary": "Every design on the study's random roads: exact stationary RMS values"}
 
 _EXPLAIN = {
+    "decision": "vs passive = the objective relative to the passive car's on the same case and road "
+                "(below 1: better); margin = the fraction of the limit left (negative: exceeded). "
+                "Refused or failed designs show no metrics; the other tables hold every column.",
     "robust": "Each robust point was tuned over the scenarios in 'tuned over' (aggregate: mean or max "
               "of the per-scenario objective) and is evaluated here on every scenario of the study; "
               "rows 'mean' and 'worst' summarise each design.",
@@ -182,7 +192,7 @@ def markdown_table(columns, rows, digits=4):
     """
     notes = {}
     body = [[_display_cell(r, c, "markdown", notes, digits) for c in columns] for r in rows]
-    head = [c.title for c in columns]
+    head = [c.heading() for c in columns]
     widths = [max([len(h), 4] + [len(b[i]) for b in body]) for i, h in enumerate(head)]
 
     def line(cells):
@@ -214,22 +224,27 @@ class Table:
     @property
     def explanation(self):
         """What the table's columns mean (and its requirement columns, when it has any)."""
+        text = _EXPLAIN[self.name]
         if self.name in ("metrics", "comparison") and any(c.key.endswith("_limit") for c in self.columns):
-            return f"{_EXPLAIN[self.name]} {_REQUIREMENTS_EXPLAINED}"
-        return _EXPLAIN[self.name]
+            text = f"{text} {_REQUIREMENTS_EXPLAINED}"
+        if any(c.window for c in self.columns):
+            text = f"{text} {window_sentence(self.results, self.rows)}"
+        return text
 
 
 def write_markdown(path, table):
     """Write a Markdown table with a heading and a provenance line."""
     text = (f"## {table.title}\n\n"
-            f"From {table.results.provenance_text()}; {len(table.results.points)} stored points.\n"
+            f"<!-- from {table.results.provenance_text()} -->\n"
+            f"Study {table.results.provenance['study']}, {len(table.results.points)} stored points. "
             f"{table.explanation}\n\n"
             + markdown_table(table.columns, table.rows, table.settings.digits) + "\n")
     atomic_write(path, text)
     return path
 
 
-def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=None, title="Table"):
+def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=None, title="Table",
+                height=_latex.ROWS_HEIGHT):
     """Booktabs tables (one float each) holding ``rows``, fitted to the settings' width by
     splitting or transposing (never shrunk), with the reasons as table notes.
 
@@ -239,6 +254,8 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     ----------
     labels : list of int, optional
         The columns that name a design (repeated in every part); default :func:`label_columns`.
+    height : float
+        pt of rows one float holds (:data:`dobtune.report.latex.PAGE_ROWS_HEIGHT`: a page).
 
     Returns
     -------
@@ -255,7 +272,7 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     grid = _latex.Grid(head, body, [c.numeric for c in columns],
                        label_columns(columns, rows) if labels is None else labels, notes=tall,
                        notes_col=next((j for j, c in enumerate(columns) if c.key == "status"), None),
-                       foot=[f"{k}: {t}" for k, t in legend])
+                       foot=[f"{k}: {t}" for k, t in legend], height=height)
     parts, env = _latex.choose_layout(grid, [c.latex_cell(stacked=False) for c in columns],
                                       settings.width, settings.layout, settings.font)
     return _latex.render(parts, env, caption, label, {latex_escape(t): k for t, k in notes.items()},
@@ -284,29 +301,35 @@ def _latex_label(results, name):
 
 
 def write_latex(path, table):
-    """Write LaTeX booktabs tables, provenance in comments and in the caption."""
+    """Write LaTeX booktabs tables; provenance in comments, the caption free of it."""
     results, name = table.results, table.name
-    p = results.provenance
     cut = any(r.get("reason") and short_reason(r["reason"]) != r["reason"] for r in table.rows)
-    caption = (f"{latex_escape(table.title)}. {latex_escape(table.explanation)} "
-               + ("Notes: the first clause of each reason (the table's other formats hold it whole). " if cut else "")
-               +
-               f"Study {latex_escape(p['study'])} (study hash {latex_escape(p['study_hash'])}), "
-               f"dobtune {latex_escape(p['dobtune'])}, CasADi {latex_escape(p['casadi'])}.")
+    # provenance (hash, versions, commit) in the comments above, never in the caption a paper prints
+    caption = (f"{latex_escape(table.title)}. {latex_escape(table.explanation)}"
+               + (" Notes: the first clause of each reason (the table's other formats hold it whole)." if cut else ""))
     head = [f"% {table.title}", f"% {results.provenance_text()}",
-            f"% git commit {p['git_commit']}; written by dobtune report from stored results",
+            f"% git commit {results.provenance['git_commit']}; written by dobtune report from stored results",
             "% needs \\usepackage{booktabs}; wide tables are split or transposed, never shrunk"]
     labels = label_columns(table.columns, table.rows, results.sweep_keys)
+    height = _latex.ROWS_HEIGHT
+    if name == "decision":  # the paper's table: a float may take a page of its own
+        height = _latex.PAGE_ROWS_HEIGHT
     atomic_write(path, "\n".join(head) + "\n" + latex_table(table.columns, table.rows, caption,
                                                              _latex_label(results, name), table.settings,
-                                                             labels, table.title) + "\n")
+                                                             labels, table.title, height) + "\n")
     return path
 
 
 def _provenance(table, fmt_columns):
     """Title, provenance, columns and units of a table (the JSON table and the CSV sidecar)."""
     return {"table": table.name, "title": table.title, **table.results.provenance,
-            "columns": fmt_columns, "units": {c.key: c.unit for c in table.columns if c.unit}}
+            "columns": fmt_columns, "units": {c.key: c.unit for c in _flat(table.columns) if c.unit},
+            **({"rms_window": w} if (w := next((c.window for c in table.columns if c.window), None)) else {})}
+
+
+def _flat(columns):
+    """The columns of CSV and JSON: a paired margin (:attr:`Column.pair`) a column of its own."""
+    return [f for c in columns for f in c.flat()]
 
 
 def write_csv(path, table):
@@ -315,13 +338,14 @@ def write_csv(path, table):
     both paths."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    header = [c.title for c in table.columns] + ["reason", "point"]
+    columns = _flat(table.columns)
+    header = [c.title for c in columns] + ["reason", "point"]
     w.writerow(header)
     for r in table.rows:
-        cells = ["" if (c.metric and not r["_shown"]) else _csv_cell(r.get(c.key)) for c in table.columns]
+        cells = ["" if (c.metric and not r["_shown"]) else _csv_cell(r.get(c.key)) for c in columns]
         w.writerow(cells + [r.get("reason") or "", r["point"]])
     atomic_write(path, buf.getvalue())
-    side = dict(_provenance(table, [c.key for c in table.columns] + ["reason", "point"]),
+    side = dict(_provenance(table, [c.key for c in columns] + ["reason", "point"]),
                 file=os.path.basename(path), header=header, rows=len(table.rows))
     atomic_write(path + ".json", json.dumps(side, indent=1, allow_nan=False) + "\n")
     return [path, path + ".json"]
@@ -332,11 +356,11 @@ def write_json(path, table):
     out_rows = []
     for r in table.rows:
         obj = {c.key: (None if (c.metric and not r["_shown"]) else _json_cell(r.get(c.key)))
-               for c in table.columns}
+               for c in _flat(table.columns)}
         obj["reason"] = r.get("reason")
         obj["point"] = r["point"]
         out_rows.append(obj)
-    doc = dict(_provenance(table, [c.key for c in table.columns] + ["reason", "point"]), rows=out_rows)
+    doc = dict(_provenance(table, [c.key for c in _flat(table.columns)] + ["reason", "point"]), rows=out_rows)
     atomic_write(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
     return path
 
@@ -378,16 +402,34 @@ def report_tables(results, settings=None):
         results.study, os.path.join(results.directory, "study.resolved.yaml"))
     rows = all_rows(results)
     rrows = robust_rows(results)
-    cands = [("robust", robust_columns(results, rrows) if rrows else [], rrows),
-             ("gains", None, rows), ("metrics", None, rows), ("comparison", None, comparison_rows(rows))]
+    case_keys = ["case", *results.sweep_keys] if results.sweep_keys else []
+    fold = (lambda rs: fold_repeats(rs, case_keys)) if case_keys else (lambda rs: rs)
+    drows = decision_rows(results, fold(rows))
+    decision = decision_columns(results, drows)
+    cands = [("decision", decision, drows),
+             ("robust", robust_columns(results, rrows) if rrows else [], rrows),
+             ("gains", None, fold(rows)), ("metrics", None, fold(rows)),
+             ("comparison", None, fold(comparison_rows(rows)))]
     out = []
     for name, cols, trows in cands:
         if cols is None:
             cols = table_columns(results, name, trows)
-        cols, trows = _select(name, cols, trows, settings)
+        chosen = settings.columns.get(name) not in (None, ["all"], ["decision"])
+        cols, trows = _select(name, cols, trows, settings, decision)
+        if not chosen:  # the columns a user names are shown; otherwise only those with a value
+            cols = drop_empty(cols, trows)
         if trows:
-            out.append(Table(name, cols, trows, results, settings))
+            out.append(Table(name, with_windows(cols, results, trows), trows, results, settings))
     return out
+
+
+def decision_text(results, settings=None, wide=False):
+    """The decision table of ``results`` as plain text for a terminal: at most 100 characters
+    wide unless ``wide`` (the report's decision.md, .csv, .tex hold all of it); '' without rows."""
+    table = next((t for t in report_tables(results, settings) if t.name == "decision"), None)
+    if table is None:
+        return ""
+    return terminal_text(table.columns, table.rows, table.settings.digits, wide=wide)
 
 
 def write_tables(results, folder, formats, settings=None, tables=None):

@@ -112,14 +112,14 @@ def _configs_root(study_path):
 
 def _load_vehicle_ref(ref, study_path, chk, found=None):
     """The vehicle mapping of a file reference; appends (reference, the file's path) to ``found``."""
-    from dobtune.study.config import load_yaml
+    from dobtune.study.config import load_yaml, vehicle_path
 
     if os.path.isabs(ref):
         paths = [ref]
     else:
         paths = [os.path.join(root, ref) for root in _configs_root(study_path)]
         pkg = os.path.join(DATA_DIR, os.path.basename(ref))
-        paths.append(pkg)
+        paths += [pkg, vehicle_path(ref)]  # vehicle_path: a packaged car by its name (paper)
     for p in paths:
         if os.path.isfile(p):
             try:

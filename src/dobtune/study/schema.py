@@ -223,11 +223,11 @@ IMPLEMENTATION = {"kind": "implementation", "default": None,
                           "through it"}
 
 #: the report's tables (``report.tables.columns`` has one key per table)
-REPORT_TABLE_NAMES = ("gains", "metrics", "comparison", "robust")
+REPORT_TABLE_NAMES = ("decision", "gains", "metrics", "comparison", "robust")
 LATEX_FONTS = ("normalsize", "small", "footnotesize")
 
 REPORT_TABLES = _map("Which columns, designs and digits the report's tables show, and their LaTeX layout", {
-    "columns": _dict_of("the columns of a table, in order (names as in its JSON file; absent: all)",
+    "columns": _dict_of("the columns of a table, in order (names as in its JSON file, or one preset: [decision] or [all]; absent: all)",
                         _list("column names", _str("column name")), REPORT_TABLE_NAMES),
     "digits": _num("significant digits of the numbers in Markdown and LaTeX (CSV and JSON keep "
                    "full precision)", default=4, integer=True, minimum=1),
