@@ -71,14 +71,15 @@ def test_tune_decay_rate_in_json_limits_requirements_and_comparison_table(capfd,
     assert passive["within_limits"] is False and paper["within_limits"] is False  # slower than SIGMA
     assert bs_tuned["within_limits"] is True and bs_tuned["source"] == "tuned"
     # the comparison table shows the achieved value and the limit in a column each
-    text = comparison_table([ComparisonRow(**r) for r in rows])
+    # (names on the first header line, units and '(margin)' on the second; the limit is the
+    # command's, printed above the table)
+    text = comparison_table([ComparisonRow(**r) for r in rows], wide=True)
     lines = text.splitlines()
-    header = lines[0].split("  ")
-    header = [h.strip() for h in header if h.strip()]
-    assert "decay_rate [1/s]" in header and "decay_rate_limit [1/s]" in header
+    assert "decay_rate" in lines[0].split() and "[1/s] (margin)" in lines[1]
     for i, ref in expected.items():
-        line = lines[2 + i]
-        assert f"{ref:.4g}" in line.split() and f"{SIGMA:.4g}" in line.split(), line
+        line = lines[3 + i]
+        margin = f"({100 * (ref - SIGMA) / SIGMA:.0f}%)"  # the fraction of the limit left
+        assert f"{ref:.4g}" in line.split() and margin in line.split(), line
 
 
 def test_tune_without_requirements_has_no_requirement_cells(paper_car):

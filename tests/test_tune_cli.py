@@ -301,7 +301,9 @@ def test_tune_lists_gains_on_the_bound_given(capfd):
     assert res["at_bounds"] == ref
     assert "eps1" not in res["at_bounds"]  # fixed, not searched
     text = cli.comparison_table([cli_row for cli_row in _rows_from_json(res["comparison"])])
-    assert "at bounds" in text.splitlines()[0]
+    if ref:  # under the gains of the tuned row: the gains on a bound, by name
+        line = next(ln for ln in text.splitlines() if "at a bound of the search box:" in ln)
+        assert all(n in line for n in ref), line
 
 
 def _rows_from_json(rows):
