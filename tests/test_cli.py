@@ -211,3 +211,22 @@ def test_unreachable_scheduler_is_bad_input_and_writes_nothing(capsys, tmp_path,
     last = err.strip().splitlines()[-1]
     assert last.startswith("dobtune: error: --scheduler") and "tcp://127.0.0.1:1" in last
     assert not (tmp_path / "res" / "paper_reproduction").exists()
+
+
+def test_wide_text_tables_are_stacked_to_100_columns(capsys):
+    """`assess` prints 11 columns (about 190 characters on one line): stacked tables at most 100
+    characters wide, each repeating the rung's name, every column once, every rung in each."""
+    from dobtune.cli.tables import RUNG_HEADER
+
+    code, out, err = _run(capsys, ["assess", "--controller", "passive"])
+    assert code == 0, err
+    lines = out.splitlines()
+    assert max(len(ln) for ln in lines) <= 100
+    heads = [ln for ln in lines if ln.startswith("rung ")]
+    assert len(heads) >= 2
+    for title in RUNG_HEADER:
+        assert sum(title in h for h in heads) == 1, title
+    rungs = [ln.split("  ")[0] for ln in lines[lines.index(heads[0]) + 2:] if ln.strip()][:3]
+    for h in heads:  # each block lists the same rungs, in the same order
+        block = lines[lines.index(h) + 2:]
+        assert [ln.split("  ")[0] for ln in block[:3]] == rungs

@@ -14,16 +14,29 @@ def _fmt(v):
     return str(v)
 
 
-def format_table(header, rows):
-    """A plain text table: header is a list of column titles, rows lists of cells."""
+def format_table(header, rows, width=100):
+    """A plain text table: header is a list of column titles, rows lists of cells. Wider than
+    ``width`` characters (None: never), it is printed as several tables one under the other,
+    each repeating the first column and taking as many of the next as fit."""
     cells = [[str(h) for h in header]] + [[_fmt(c) for c in r] for r in rows]
     widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
-    lines = []
-    for k, r in enumerate(cells):
-        lines.append("  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))))
-        if k == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    groups, used = [[]], widths[0]
+    for i in range(1, len(header)):
+        if width is not None and groups[-1] and used + 2 + widths[i] > width:
+            groups.append([])
+            used = widths[0]
+        groups[-1].append(i)
+        used += 2 + widths[i]
+    blocks = []
+    for group in groups:
+        cols = [0] + group
+        lines = []
+        for k, r in enumerate(cells):
+            lines.append("  ".join(r[i].ljust(widths[i]) if i == 0 else r[i].rjust(widths[i]) for i in cols))
+            if k == 0:
+                lines.append("  ".join("-" * widths[i] for i in cols))
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)
 
 
 def simulation_table(evaluations):
