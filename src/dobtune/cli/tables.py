@@ -159,17 +159,21 @@ def comparison_table(rows, problem=None, columns="decision", wide=False, digits=
     if columns != "all":
         lines = []
         for d, r in zip(body, rows):
-            g = flat_gains(r.gains)
-            if g:
-                units = {k: gain_unit(k) for k in g}
-                lines.append(f"  {r.label} [{r.source}]: " + ", ".join(
-                    f"{k} = {_gain_text(v)}" + (f" {units[k]}" if units[k] else "") for k, v in g.items()))
+            parts = []  # the recursion's lists as one group each (c = 40, 40, 40, 40 1/s)
+            for key, vals in (r.gains or {}).items():
+                if vals is None:
+                    continue
+                unit = gain_unit(f"{key}1" if key in ("c", "lambda") else key)
+                text = ", ".join(_gain_text(v) for v in vals) if isinstance(vals, (list, tuple)) else _gain_text(vals)
+                parts.append(f"{key} = {text}" + (f" {unit}" if unit else ""))
+            if parts:
+                lines.append(f"  {r.label} [{r.source}]: " + "; ".join(parts))
             if r.at_bounds:
                 from dobtune.sim.metrics import at_bounds_text
                 lines.append(f"    at a bound of the search box: {at_bounds_text(r.at_bounds)}")
         if lines:
             wrapped = lines if wide else [w for ln in lines for w in textwrap.wrap(
-                ln, TERMINAL_WIDTH, initial_indent="", subsequent_indent="      ", drop_whitespace=False)]
+                ln, TERMINAL_WIDTH, subsequent_indent="      ", break_on_hyphens=False)]
             text += "\ngains:\n" + "\n".join(wrapped)
     return text
 
