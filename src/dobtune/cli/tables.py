@@ -164,8 +164,8 @@ def comparison_table(rows, problem=None, columns="decision", wide=False, digits=
                 if vals is None:
                     continue
                 unit = gain_unit(f"{key}1" if key in ("c", "lambda") else key)
-                text = ", ".join(_gain_text(v) for v in vals) if isinstance(vals, (list, tuple)) else _gain_text(vals)
-                parts.append(f"{key} = {text}" + (f" {unit}" if unit else ""))
+                shown = ", ".join(_gain_text(v) for v in vals) if isinstance(vals, (list, tuple)) else _gain_text(vals)
+                parts.append(f"{key} = {shown}" + (f" {unit}" if unit else ""))
             if parts:
                 lines.append(f"  {r.label} [{r.source}]: " + "; ".join(parts))
             if r.at_bounds:
