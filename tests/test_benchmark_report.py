@@ -180,7 +180,8 @@ def check_design_names(directory):
     for (h, paper, _), ((case, scen, ctrl, kind, coords, source),) in names.items():
         d = stored[h]
         assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
-        assert case is None or case in [e["case"] for e in manifest_entries(directory, h)]
+        # 'all': a design refused alike in every case of a sweep, shown once (issue 22)
+        assert case is None or case == "all" or case in [e["case"] for e in manifest_entries(directory, h)]
         assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
                           tuned_source.get(d["status"], "not tuned"))
     return sets, stored

@@ -62,6 +62,13 @@ def drop_empty(columns, rows):
             or any(r.get(f.key) is not None for f in c.flat() for r in rows)]
 
 
+def drop_swept_limits(columns, sweep_keys):
+    """Without a requirement's ``X_limit`` column where ``limits.X`` is swept: the swept key's
+    column holds the same limit per case (and the two had one header in LaTeX)."""
+    swept = {k.split(".", 1)[1] + "_limit" for k in sweep_keys if k.startswith("limits.")}
+    return [c for c in columns if c.key not in swept]
+
+
 def fold_repeats(rows, case_keys):
     """Rows without metrics (refused, failed) that repeat in several sweep cases with the same
     design, status and reason (the published gains beside every case's tuning): shown once,

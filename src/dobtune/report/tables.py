@@ -18,8 +18,8 @@ from dobtune.report.columns import (Column, _col, _csv_cell, _display_cell, _jso
                                     latex_header, latex_number, latex_unit, margin_names, math_symbol,
                                     metric_columns, short_reason, table_columns, words)
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
-from dobtune.report.shape import (decision_columns, decision_rows, drop_empty, fold_repeats, terminal_text,
-                                  window_sentence, with_windows)
+from dobtune.report.shape import (decision_columns, decision_rows, drop_empty, drop_swept_limits, fold_repeats,
+                                  terminal_text, window_sentence, with_windows)
 from dobtune.sim.metrics import METRIC_UNITS
 from dobtune.study.runner import atomic_write
 from dobtune.study.schema import REPORT_TABLES
@@ -417,7 +417,7 @@ def report_tables(results, settings=None):
         chosen = settings.columns.get(name) not in (None, ["all"], ["decision"])
         cols, trows = _select(name, cols, trows, settings, decision)
         if not chosen:  # the columns a user names are shown; otherwise only those with a value
-            cols = drop_empty(cols, trows)
+            cols = drop_swept_limits(drop_empty(cols, trows), results.sweep_keys)
         if trows:
             out.append(Table(name, with_windows(cols, results, trows), trows, results, settings))
     return out
