@@ -58,7 +58,7 @@ def read_study_file(path):
     """Parse a study file: (data, line map). Raises StudyError with one message on failure."""
     p = os.fspath(path)
     if not os.path.exists(p):
-        raise StudyError([f"{p}: no such file; expected a study YAML file"])
+        raise StudyError([f"{p}: the file is missing; expected a study YAML file"])
     if os.path.isdir(p):
         raise StudyError([f"{p}: is a directory; expected a study YAML file"])
     try:
@@ -112,14 +112,14 @@ def _configs_root(study_path):
 
 def _load_vehicle_ref(ref, study_path, chk, found=None):
     """The vehicle mapping of a file reference; appends (reference, the file's path) to ``found``."""
-    from dobtune.study.config import load_yaml
+    from dobtune.study.config import load_yaml, vehicle_path
 
     if os.path.isabs(ref):
         paths = [ref]
     else:
         paths = [os.path.join(root, ref) for root in _configs_root(study_path)]
         pkg = os.path.join(DATA_DIR, os.path.basename(ref))
-        paths.append(pkg)
+        paths += [pkg, vehicle_path(ref)]  # vehicle_path: a packaged car by its name (paper)
     for p in paths:
         if os.path.isfile(p):
             try:
@@ -135,7 +135,7 @@ def _load_vehicle_ref(ref, study_path, chk, found=None):
                 found.append((ref, p))
             return out
     chk.add(["vehicle"], "an existing vehicle file (e.g. configs/vehicles/paper.yaml) or a mapping",
-            _show(ref), "no such file")
+            _show(ref), "the file is missing (looked for in " + ", ".join(dict.fromkeys(paths)) + ")")
     return None
 
 
