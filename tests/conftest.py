@@ -19,13 +19,6 @@ from scipy.linalg import expm
 from dobtune.model.design import Design
 from dobtune.model.vehicle import Vehicle
 
-# the suite never reads or writes the user's cache (the PDF font subsets, dobtune._files.cache_dir):
-# one fresh folder for the session, inherited by every CLI subprocess
-if "DOBTUNE_CACHE_DIR" not in os.environ:
-    import tempfile
-
-    os.environ["DOBTUNE_CACHE_DIR"] = tempfile.mkdtemp(prefix="dobtune-test-cache-")
-
 TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
 REPO_ROOT = os.path.dirname(TESTS_DIR)
 PAPER_YAML = os.path.join(REPO_ROOT, "configs", "vehicles", "paper.yaml")

@@ -11,17 +11,6 @@ CHECKOUT_DIR = os.path.normpath(os.path.join(PACKAGE_DIR, "..", ".."))
 
 
 
-def cache_dir():
-    """The folder dobtune keeps what it can make again in (font subsets of its PDFs):
-    ``$DOBTUNE_CACHE_DIR``, else ``dobtune`` in ``$XDG_CACHE_HOME`` (default ``~/.cache``).
-    Never required: a folder that cannot be written is skipped by its users."""
-    env = os.environ.get("DOBTUNE_CACHE_DIR")
-    if env:
-        return env
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return os.path.join(base, "dobtune")
-
-
 def _umask(folder):
     """The process's file-creation mask, read without changing it (``os.umask`` can only be
     read by setting it, a process-wide change other threads would see): Linux's

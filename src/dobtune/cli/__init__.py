@@ -5,9 +5,9 @@ May import: every layer (base, model, sim, analysis, tune, study, report); nothi
 Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
 5 a tuned design failed its verification (tune) or a point failed (run), 6 the best design
 found is verified but no start converged to it (tune: unconverged), 7 the report is incomplete:
-point files missing or unreadable, or the process drawing its figures ended before it sent
-them (report, run), 130 interrupted (SIGINT, Ctrl-C), 143
-stopped by SIGTERM.
+point files missing or unreadable, or a process drawing its figures (``report --jobs N``)
+ended before it returned them (report, run), 130 interrupted (SIGINT, Ctrl-C), 143 stopped by
+SIGTERM.
 
 Modules: :mod:`~dobtune.cli.main` (parser and entry point), :mod:`~dobtune.cli.options`
 (exit codes, converters, shared option groups, the core-field -> option table),

@@ -188,9 +188,8 @@ def build_parser():
     rp.add_argument("--designs", default=None, metavar="NAME,...",
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)
-    rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
-                    help="processes drawing the figures (default: the idle cores, the cores less "
-                    "the processes running now, at most 4; 1 draws them in this process)")
+    rp.add_argument("--jobs", type=_count("--jobs", 1), default=1,
+                    help="processes drawing the figures (default 1: this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")
@@ -210,10 +209,8 @@ def main(argv=None):
     from dobtune import interrupt
 
     _select_backend()
-    close_early = lambda: None  # noqa: E731
     try:
         with interrupt.handling():
-            close_early = _start_report_figures(sys.argv[1:] if argv is None else list(argv))
             parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):
@@ -232,38 +229,18 @@ def main(argv=None):
         except OSError:
             pass
         return 0
-    finally:
-        close_early()
-
-
-def _start_report_figures(argv):
-    """`dobtune report DIR` with the default ``--jobs``: its drawing process is started before
-    the parser is built (:func:`dobtune.report.pool.start_early`; it imports matplotlib meanwhile
-    and is stopped at once if the report keeps its figures); returns the function that closes
-    it if the command did not take it. Any other command starts nothing."""
-    if not argv or argv[0] != "report" or any(a in ("-h", "--help") or a.startswith("--jobs") for a in argv):
-        return lambda: None
-    from dobtune.report.pool import start_early
-
-    return start_early()
 
 
 def run(argv=None):
     """The `dobtune` program (the console script and ``python -m dobtune``): :func:`main`, then
-    the objects still alive are frozen (``gc.freeze``) so that the interpreter's exit does not
-    walk them all once more for cycles: the exit frees the process anyway, and after a report
-    with figures that walk was about 0.3 s. Every file is written and closed by then (atomic
-    writes inside ``with`` blocks); standard output and error are flushed here. Callers in a
-    longer-lived process (tests, notebooks) call :func:`main`."""
-    import gc
-
+    standard output and error flushed. Callers in a longer-lived process (tests, notebooks)
+    call :func:`main`."""
     code = main(argv)
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):
             pass
-    gc.freeze()
     return code
 
 

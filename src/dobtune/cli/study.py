@@ -111,26 +111,21 @@ def _report(directory, args=None):
     """Write the report of ``directory``; every missing or unreadable point file is named on
     stderr (one line each). True when every point of the manifest was read. ``figures``:
     report.figures keys over the study's (:func:`dobtune.cli.options.figure_overrides`)."""
-    from dobtune.report.pool import FiguresFailed, figure_pool
+    from dobtune.report import FiguresFailed, ReportProgress, load_results, write_report
 
-    # the process that draws the figures starts first (it imports matplotlib while this one
-    # reads the results); it is stopped at once if the figures are kept
-    with figure_pool(getattr(args, "jobs", None)) as pool:
-        from dobtune.report import ReportProgress, load_results, write_report
-
-        progress = ReportProgress(sys.stderr)
-        results = load_results(directory, progress)
-        settings = _table_options(args, results)  # a bad option: before any file is written
-        for problem in results.unreadable:
-            print(f"dobtune: warning: {problem}", file=sys.stderr)
-        try:
-            paths = write_report(directory, progress, results, settings,
-                                 figures=figure_overrides(args) if args is not None else None,
-                                 jobs=None if pool is not None else 1, pool=pool)
-        except FiguresFailed as err:
-            print(f"dobtune: error: the report is incomplete: {err} (the tables are written; "
-                  f"`dobtune report {directory}` draws them again)", file=sys.stderr)
-            return False
+    progress = ReportProgress(sys.stderr)
+    results = load_results(directory, progress)
+    settings = _table_options(args, results)  # a bad option: before any file is written
+    for problem in results.unreadable:
+        print(f"dobtune: warning: {problem}", file=sys.stderr)
+    try:
+        paths = write_report(directory, progress, results, settings,
+                             figures=figure_overrides(args) if args is not None else None,
+                             jobs=getattr(args, "jobs", None) or 1)
+    except FiguresFailed as err:
+        print(f"dobtune: error: the report is incomplete: {err} (the tables are written; "
+              f"`dobtune report {directory}` draws them again)", file=sys.stderr)
+        return False
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "

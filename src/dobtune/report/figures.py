@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from dobtune import GAIN_NAMES
-from dobtune.report.pool import draw, drawn, figure_pool, submit  # noqa: F401  (the drawing processes)
+from dobtune.report.outputs import FigureJob, draw
 from dobtune.report.results import KEY_UNITS, PARETO_KEYS
 from dobtune.report.rows import all_rows, point_rows
 from dobtune.study.records import TrajectoryRecord
@@ -314,21 +314,21 @@ def _case_title(kind, case, scenario, overrides):
 
 def _draw(todo, name, *args, **kwargs):
     """``plots.<name>(*args, **kwargs)`` now (its paths), or, with a ``todo`` list, queued there
-    as a job (:func:`dobtune.report.pool.submit`) and no paths yet."""
+    as a :class:`~dobtune.report.outputs.FigureJob` and no paths yet."""
+    job = FigureJob(name, args, kwargs)
     if todo is None:
-        return drawn(name, *args, **kwargs)
-    todo.append((drawn, (name, *args), kwargs, 1))
+        return job()
+    todo.append(job)
     return []
 
 
-def write_time_figures(results, groups, folder, kinds, settings, styles, pool=None, todo=None):
-    """responses / force / disturbance figures for every (case, scenario) with drawable designs,
-    started by :func:`submit` in ``pool``; returns the function that waits for their paths.
-    With ``todo``, their jobs are added to it instead (and None is returned)."""
+def write_time_figures(results, groups, folder, kinds, settings, styles, todo=None):
+    """responses / force / disturbance figures for every (case, scenario) with drawable designs;
+    returns their paths, or with ``todo``, queues their jobs there (:func:`_draw`)."""
     overrides = {p.case: p.overrides for p in results.points}
     note = results.provenance_text() + "; stored trajectories"
     look = settings.look
-    queue, todo = todo, ([] if todo is None else todo)
+    paths = []
     for (case, scen), group in groups.items():
         runs = [(e.label, _trace(e.trajectory), styles[e.key], e.type) for e in group if not e.why]
         if not runs:
@@ -354,11 +354,9 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, pool=No
             remark = ("not drawn: " + "; ".join(notes)) if notes else None
             title = _case_title(kind, case, scen, overrides.get(case, {}))
             kw = {"panels": panels} if kind == "responses" else {}
-            todo.append((drawn, (func, data, folder),
-                         dict(stem=f"{kind}_{stem}", title=title, note=note, look=look, window=window,
-                              limits=limits, remark=remark, **kw),
-                         {"responses": len(panels), "disturbance": 2}.get(kind, 1)))
-    return submit(todo, pool) if queue is None else None
+            paths += _draw(todo, func, data, folder, stem=f"{kind}_{stem}", title=title, note=note,
+                           look=look, window=window, limits=limits, remark=remark, **kw)
+    return paths
 
 
 def _axis_label(key):
@@ -599,7 +597,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles, todo=None)
     return paths
 
 
-def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None, extra=None):
+def write_figures(results, folder, kinds, settings=None, jobs=1, extra=None):
     """Every figure of ``kinds`` that makes sense for the study; returns the paths.
 
     Parameters
@@ -611,32 +609,26 @@ def write_figures(results, folder, kinds, settings=None, jobs=1, pool=None, extr
     settings : FigureSettings, optional
         Default: the study's ``report.figures`` (:meth:`FigureSettings.of`).
     jobs : int
-        Processes drawing the time histories (:func:`draw`; default 1: this one), when no
-        ``pool`` is given.
-    pool : optional
-        A :func:`figure_pool` the time histories are drawn in; then the function that waits
-        for every path is returned instead of the paths (the sweep, Pareto and trade-off
-        figures are drawn here meanwhile), so that the caller can work while they are drawn.
+        Processes drawing the figures (:func:`dobtune.report.outputs.draw`; default 1: this one).
+    extra : list of FigureJob, optional
+        Drawn after them (e.g. the robust bars).
     """
-    if pool is not None:
-        return _write_figures(results, folder, kinds, settings, pool, extra)
-    with figure_pool(jobs) as own:
-        return _write_figures(results, folder, kinds, settings, own, extra)()
+    return draw(figure_jobs(results, folder, kinds, settings) + list(extra or []), jobs)
 
 
-def _write_figures(results, folder, kinds, settings, pool, extra=None):
-    """Every figure's job (and ``extra`` jobs after them), started by :func:`submit` in
-    ``pool``; returns the function that waits for their paths."""
+def figure_jobs(results, folder, kinds, settings=None):
+    """The :class:`~dobtune.report.outputs.FigureJob` of every figure of ``kinds`` that makes
+    sense for the study (as :func:`write_figures` draws them)."""
     settings = settings or FigureSettings.of(results.study)
     rows = all_rows(results)
     styles = design_styles(rows)
     groups = design_entries(results)
     todo = []
-    write_time_figures(results, groups, folder, kinds, settings, styles, todo=todo)
+    write_time_figures(results, groups, folder, kinds, settings, styles, todo)
     if "sweep" in kinds:
         write_sweep_figures(results, rows, folder, settings, styles, todo)
     if "pareto" in kinds:
         write_pareto_figures(results, rows, folder, settings, styles, todo)
     if "tradeoff" in kinds:
         write_tradeoff_figures(results, groups, folder, settings, styles, todo)
-    return submit(todo + list(extra or []), pool)
+    return todo

@@ -7,7 +7,6 @@ import hashlib
 import json
 import os
 
-from dobtune.report.pool import MAX_FIGURE_JOBS, figure_jobs, figure_pool  # noqa: F401  (MAX_FIGURE_JOBS: API)
 from dobtune.report.benchmark import write_benchmark
 from dobtune.report.figures import FigureSettings
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
@@ -104,9 +103,9 @@ def _listed(outputs, key, default):
 
 
 #: the figure inputs' record, in the study folder (beside report/, never listed in it)
-FIGURE_CACHE = ".report-figures.json"
+REPORT_RECORD = ".report-figures.json"
 #: the modules whose code draws the figures: a change to any of them redraws every figure
-_FIGURE_CODE = ("figures", "plots", "rows", "results")
+_FIGURE_CODE = ("figures", "plots", "layout", "labels", "looks", "outputs", "rows", "results")
 
 
 def _figure_key(results, kinds, figure_settings=None):
@@ -144,7 +143,7 @@ def _kept_figures(results, folder, kinds, figure_settings=None):
     (:func:`_figure_key`), or None for paths when they must be drawn."""
     key = _figure_key(results, kinds, figure_settings)
     try:
-        with open(os.path.join(results.directory, FIGURE_CACHE), encoding="utf-8") as fh:
+        with open(os.path.join(results.directory, REPORT_RECORD), encoding="utf-8") as fh:
             old = json.load(fh)
         kept = [os.path.join(folder, n) for n in old["files"]]
         if old.get("key") == key and all(os.path.isfile(p) for p in kept):
@@ -154,12 +153,10 @@ def _kept_figures(results, folder, kinds, figure_settings=None):
     return None, key
 
 
-def _figures(results, folder, kinds, figure_settings=None, pool=None, key=None):
-    """Start the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
-    robust bars when the study has robust points) and return the function that waits for their
-    paths and records them with their inputs' ``key`` (:func:`_kept_figures`). The time
-    histories are drawn in ``pool`` (:func:`dobtune.report.pool.figure_pool`) while the
-    caller writes the tables."""
+def _figures(results, folder, kinds, figure_settings=None, key=None, jobs=1):
+    """Draw the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
+    robust bars when the study has robust points) in ``jobs`` processes, and record them with
+    their inputs' ``key`` (:func:`_kept_figures`); returns their paths."""
     from dobtune.report.figures import _robust_figure, write_figures
     from dobtune.report.rows import robust_rows
 
@@ -168,38 +165,13 @@ def _figures(results, folder, kinds, figure_settings=None, pool=None, key=None):
     extra = []
     if rrows:
         _robust_figure(results, rrows, folder, extra)
-    if pool is None:
-        drawn = write_figures(results, folder, kinds, figure_settings, extra=extra)
-        pending = lambda: drawn  # noqa: E731
-    else:
-        pending = write_figures(results, folder, kinds, figure_settings, pool=pool, extra=extra)
-
-    def done():
-        paths = pending()
-        atomic_write(os.path.join(results.directory, FIGURE_CACHE),
-                     json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
-        return paths
-
-    return done
+    paths = write_figures(results, folder, kinds, figure_settings, jobs=jobs, extra=extra)
+    atomic_write(os.path.join(results.directory, REPORT_RECORD),
+                 json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
+    return paths
 
 
-def _figure_count(results, kinds):
-    """How many figures a report draws at most (each time history per case and scenario, each
-    sweep, Pareto and trade-off figure per scenario, the robust bars): more drawing processes
-    than these would have nothing to draw."""
-    cases = {(p.case, s) for p in results.points for s in _point_scenarios(p)}
-    per_case = len([k for k in kinds if k in ("responses", "force", "disturbance")])
-    per_scenario = len([k for k in kinds if k in ("sweep", "pareto", "tradeoff")])
-    robust = any(p.mode == "robust" for p in results.points)
-    return per_case * len(cases) + per_scenario * len({s for _, s in cases}) + robust
-
-
-def _point_scenarios(point):
-    evaluations = getattr(point.record, "scenario_evaluations", None) or []
-    return [e.get("name") for e in evaluations] or [point.scenario]
-
-
-def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=None, pool=None):
+def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=1):
     """Write the tables, figures and README of a study's stored results.
 
     Reads only ``manifest.json``, ``study.resolved.yaml`` and ``points/*.json``; nothing is
@@ -218,13 +190,8 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
         Columns, designs and digits of the tables (default: the study's ``report.tables``).
     figures : dict, optional
         ``report.figures`` keys over the study's (None values: the study's).
-    jobs : int, optional
-        Processes drawing the figures (:func:`dobtune.report.pool.draw`); default
-        :func:`figure_jobs` (the idle cores, at most :data:`MAX_FIGURE_JOBS`).
-    pool : dobtune.report.pool.FigurePool, optional
-        Started by the caller (e.g. before it read the results): the figures are drawn there,
-        and ``jobs`` is not used. Closed here when the figures are kept, else left to the
-        caller to close.
+    jobs : int
+        Processes drawing the figures (:func:`dobtune.report.outputs.draw`; default 1: this one).
 
     Returns
     -------
@@ -241,22 +208,16 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
+    paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
+    progress("writing figures", 1, 2)
+    notes = []
     during = getattr(progress, "during", None)
-    kept, key = _kept_figures(results, folder, figures, figure_settings) if results.points else ([], None)
-    if kept is not None and pool is not None:
-        pool.close()  # started early by the caller, not needed: stopped now rather than at its end
-        pool = None
-    # the figures are drawn (in forked processes where there are idle cores: they start at once,
-    # importing matplotlib) while the tables are written here; kept figures need no processes
-    workers = 1 if kept is not None or pool is not None else min(figure_jobs(jobs), _figure_count(results, figures))
-    with (contextlib.nullcontext(pool) if pool is not None else figure_pool(workers)) as pool, \
-            (during("writing tables and figures") if during else contextlib.nullcontext()):
-        pending = (lambda: kept) if kept is not None else _figures(results, folder, figures, figure_settings,
-                                                                   pool, key)
-        paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
-        progress("writing figures", 1, 2)
-        bench, notes = write_benchmark(results, folder, formats, figures) if results.points else ([], [])
-        paths += pending() + bench
+    if results.points:
+        kept, key = _kept_figures(results, folder, figures, figure_settings)
+        with during("writing figures") if during else contextlib.nullcontext():
+            bench, notes = write_benchmark(results, folder, formats, figures)
+            paths += (kept if kept is not None else _figures(results, folder, figures, figure_settings, key, jobs))
+        paths += bench
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
     return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths) + notes)]
