@@ -688,27 +688,27 @@ def test_progress_line_during_a_long_step():
 
 
 def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
-    import dobtune.report.figures as figures
+    from dobtune.report.outputs import FigureJob
 
     _set_study(tiny_copy, lambda d: d.update(outputs={"tables": ["json"], "figures": ["force"]}))
     first = write_report(tiny_copy)
     drawn = [p for p in first if p.endswith(".png")]
     assert drawn
-    calls = []
-    real = figures.write_figures
-    monkeypatch.setattr(figures, "write_figures", lambda *a, **k: calls.append(1) or real(*a, **k))
+    calls = []  # one a figure drawn
+    real = FigureJob.__call__
+    monkeypatch.setattr(FigureJob, "__call__", lambda job: calls.append(1) or real(job))
     assert write_report(tiny_copy) == first and calls == []  # same inputs: kept
     _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": 3}}))
     assert write_report(tiny_copy) == first and calls == []  # a table setting: figures kept
     os.unlink(drawn[0])
-    assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: redrawn
+    assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: that figure redrawn
     point = glob.glob(os.path.join(tiny_copy, "points", "*.json"))[0]
     doc = _json(point)
     doc["seconds"] = (doc.get("seconds") or 0) + 1.0
     with open(point, "w") as fh:
         json.dump(doc, fh)
     write_report(tiny_copy)
-    assert len(calls) == 2  # a point file changed: redrawn
+    assert len(calls) == 1 + len(drawn)  # a point file changed: every figure redrawn
 
 
 # --------------------------------------------------------------------------------------------

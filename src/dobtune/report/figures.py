@@ -13,7 +13,7 @@ import numpy as np
 from dobtune import GAIN_NAMES
 from dobtune.report.outputs import FigureJob, draw
 from dobtune.report.results import KEY_UNITS, PARETO_KEYS
-from dobtune.report.rows import all_rows, point_rows
+from dobtune.report.rows import all_rows, point_rows, robust_rows
 from dobtune.study.records import TrajectoryRecord
 
 # ---------------------------------------------------------------------------------------------
@@ -134,7 +134,7 @@ def _robust_figure(results, rows, folder, todo=None):
             passive[p.spec.scenario] = p.result["metrics"].get(term)
     ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
               else "body acceleration RMS [m/s$^2$]")
-    return _draw(todo, "plot_bars", scen, series, ylabel, folder, "robust_scenarios",
+    return _draw(todo, "plot_bars", scen, series, ylabel, folder, stem="robust_scenarios",
                  title="Every design on every scenario", note=results.provenance_text(),
                  reference=passive or None, colors={k: v for k, v in colors.items() if v})
 
@@ -597,7 +597,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles, todo=None)
     return paths
 
 
-def write_figures(results, folder, kinds, settings=None, jobs=1, extra=None):
+def write_figures(results, folder, kinds, settings=None, jobs=1):
     """Every figure of ``kinds`` that makes sense for the study; returns the paths.
 
     Parameters
@@ -610,15 +610,14 @@ def write_figures(results, folder, kinds, settings=None, jobs=1, extra=None):
         Default: the study's ``report.figures`` (:meth:`FigureSettings.of`).
     jobs : int
         Processes drawing the figures (:func:`dobtune.report.outputs.draw`; default 1: this one).
-    extra : list of FigureJob, optional
-        Drawn after them (e.g. the robust bars).
     """
-    return draw(figure_jobs(results, folder, kinds, settings) + list(extra or []), jobs)
+    return draw(figure_jobs(results, folder, kinds, settings), jobs)
 
 
 def figure_jobs(results, folder, kinds, settings=None):
     """The :class:`~dobtune.report.outputs.FigureJob` of every figure of ``kinds`` that makes
-    sense for the study (as :func:`write_figures` draws them)."""
+    sense for the study (as :func:`write_figures` draws them), the robust bars last when the
+    study has robust points."""
     settings = settings or FigureSettings.of(results.study)
     rows = all_rows(results)
     styles = design_styles(rows)
@@ -631,4 +630,7 @@ def figure_jobs(results, folder, kinds, settings=None):
         write_pareto_figures(results, rows, folder, settings, styles, todo)
     if "tradeoff" in kinds:
         write_tradeoff_figures(results, groups, folder, settings, styles, todo)
+    rrows = robust_rows(results)
+    if rrows:
+        _robust_figure(results, rrows, folder, todo)
     return todo

@@ -3,12 +3,13 @@ the stored results and never simulating or tuning anything."""
 from __future__ import annotations
 
 import contextlib
-import hashlib
+import dataclasses
 import json
 import os
 
 from dobtune.report.benchmark import write_benchmark
-from dobtune.report.figures import FigureSettings
+from dobtune.report.figures import FigureSettings, figure_jobs
+from dobtune.report.outputs import Record, digest, draw
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
@@ -102,73 +103,53 @@ def _listed(outputs, key, default):
     return list(default) if value is None else list(value)
 
 
-#: the figure inputs' record, in the study folder (beside report/, never listed in it)
-REPORT_RECORD = ".report-figures.json"
+#: the record of the report's outputs written complete (:class:`dobtune.report.outputs.Record`),
+#: in the study folder (beside report/, never listed in it)
+REPORT_RECORD = ".report-complete.json"
+#: the record of an earlier dobtune (the figures' inputs only), removed when found
+_OLD_RECORD = ".report-figures.json"
 #: the modules whose code draws the figures: a change to any of them redraws every figure
 _FIGURE_CODE = ("figures", "plots", "layout", "labels", "looks", "outputs", "rows", "results")
 
 
-def _figure_key(results, kinds, figure_settings=None):
-    """A digest of everything the figures are drawn from: the figure kinds and settings, the
-    bytes of every point file, the drawing code and the versions of dobtune and Matplotlib."""
+def _inputs(results):
+    """What every output is made from: the versions of dobtune and Matplotlib, the manifest's
+    points and the bytes of every point file and of the drawing code (read, not imported)."""
     from importlib import metadata
 
     import dobtune
 
-    h = hashlib.sha256()
-    # the figure settings as drawn (the study's report.figures with the command line's choices on
-    # top, defaults filled in): how they were spelled does not matter
-    drawn = (repr(figure_settings) if figure_settings is not None
-             else (results.study.get("report") or {}).get("figures"))
-    settings = {"kinds": list(kinds), "figures": drawn,
-                "dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")}
-    h.update(json.dumps(settings, sort_keys=True, default=str).encode())
-    h.update(json.dumps([{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")}
-                         for e in results.manifest.get("points") or []], default=str).encode())
-    files = [os.path.join(results.directory, str(e.get("file") or f"points/{e.get('hash')}.json"))
-             for e in results.manifest.get("points") or []]
+    points = results.manifest.get("points") or []
+    files = [os.path.join(results.directory, str(e.get("file") or f"points/{e.get('hash')}.json")) for e in points]
     here = os.path.dirname(os.path.abspath(__file__))
-    files += [os.path.join(here, f"{m}.py") for m in _FIGURE_CODE]  # read, not imported (matplotlib)
-    for path in dict.fromkeys(files):
-        try:
-            with open(path, "rb") as fh:
-                h.update(hashlib.sha256(fh.read()).digest())
-        except OSError:
-            h.update(b"missing " + path.encode())
-    return h.hexdigest()
+    files += [os.path.join(here, f"{m}.py") for m in _FIGURE_CODE]
+    return digest({"dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")},
+                  [{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")} for e in points],
+                  files=list(dict.fromkeys(files)))
 
 
-def _kept_figures(results, folder, kinds, figure_settings=None):
-    """(paths, key): the figures the report folder already holds drawn from the same inputs
-    (:func:`_figure_key`), or None for paths when they must be drawn."""
-    key = _figure_key(results, kinds, figure_settings)
-    try:
-        with open(os.path.join(results.directory, REPORT_RECORD), encoding="utf-8") as fh:
-            old = json.load(fh)
-        kept = [os.path.join(folder, n) for n in old["files"]]
-        if old.get("key") == key and all(os.path.isfile(p) for p in kept):
-            return kept, key
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
-    return None, key
+def _options(inputs, **options):
+    """(key, options): the digest of ``options`` and ``inputs`` (:func:`_inputs`), and the
+    options as JSON keeps them (dataclasses as dicts)."""
+    doc = {k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for k, v in options.items()}
+    doc = json.loads(json.dumps(doc, sort_keys=True, default=str))
+    return digest(doc, inputs), doc
 
 
-def _figures(results, folder, kinds, figure_settings=None, key=None, jobs=1):
-    """Draw the figures of the report (:func:`dobtune.report.figures.write_figures`, and the
-    robust bars when the study has robust points) in ``jobs`` processes, and record them with
-    their inputs' ``key`` (:func:`_kept_figures`); returns their paths."""
-    from dobtune.report.figures import _robust_figure, write_figures
-    from dobtune.report.rows import robust_rows
+def _draw_figures(folder, record, jobs, key, options, workers, during=None):
+    """Draw the figure ``jobs`` not recorded complete with ``key``, each recorded (with
+    ``options``) as it is written; returns every figure's paths in job order, the kept ones too."""
+    todo = [j for j in jobs if not record.complete(folder, j.files, key)]
+    drawn = {}
 
-    key = key or _figure_key(results, kinds, figure_settings)
-    rrows = robust_rows(results)
-    extra = []
-    if rrows:
-        _robust_figure(results, rrows, folder, extra)
-    paths = write_figures(results, folder, kinds, figure_settings, jobs=jobs, extra=extra)
-    atomic_write(os.path.join(results.directory, REPORT_RECORD),
-                 json.dumps({"key": key, "files": [os.path.basename(p) for p in paths]}) + "\n")
-    return paths
+    def done(job, paths):
+        drawn[id(job)] = paths
+        record.add(paths, key, options)
+
+    if todo:
+        with during("writing figures") if during else contextlib.nullcontext():
+            draw(todo, workers, done)
+    return [p for j in jobs for p in drawn.get(id(j), [os.path.join(folder, n) for n in j.files])]
 
 
 def write_report(directory, progress=None, results=None, settings=None, figures=None, jobs=1):
@@ -208,16 +189,28 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     figures = [f for f in _listed(outputs, "figures", FIGURES) if f in FIGURES]
     progress("writing tables", 0, 2)
     chosen = report_tables(results, settings) if results.points else []  # a bad column: before any file
+    inputs = _inputs(results)
+    record = Record(os.path.join(directory, REPORT_RECORD))
+    fig_jobs = figure_jobs(results, folder, figures, figure_settings) if results.points else []
+    fig_key, fig_options = _options(inputs, kinds=list(figures), figures=figure_settings)
+    # every record but those of the figures kept goes before any file is written: what is
+    # rewritten is recorded again once it is written, never while it is
+    record.keep_only([n for j in fig_jobs if record.complete(folder, j.files, fig_key) for n in j.files])
+    with contextlib.suppress(OSError):
+        os.unlink(os.path.join(directory, _OLD_RECORD))
     paths = write_tables(results, folder, formats, tables=chosen) if results.points else []
+    record.add(paths, *_options(inputs, tables=settings, formats=formats))
     progress("writing figures", 1, 2)
     notes = []
-    during = getattr(progress, "during", None)
     if results.points:
-        kept, key = _kept_figures(results, folder, figures, figure_settings)
-        with during("writing figures") if during else contextlib.nullcontext():
-            bench, notes = write_benchmark(results, folder, formats, figures)
-            paths += (kept if kept is not None else _figures(results, folder, figures, figure_settings, key, jobs))
-        paths += bench
+        bench, notes = write_benchmark(results, folder, formats, figures)
+        record.add(bench, *_options(inputs, formats=formats, kinds=list(figures)))
+        paths += _draw_figures(folder, record, fig_jobs, fig_key, fig_options, jobs,
+                               getattr(progress, "during", None)) + bench
     progress("writing figures", 2, 2)
     _remove_stale(folder, paths)
-    return paths + [write_readme(results, folder, paths, _skipped(results, formats, figures, paths) + notes)]
+    record.keep_only([os.path.basename(p) for p in paths])
+    readme = write_readme(results, folder, paths, _skipped(results, formats, figures, paths) + notes)
+    record.add([readme], *_options(inputs, tables=settings, formats=formats, kinds=list(figures),
+                                   figures=figure_settings))
+    return paths + [readme]
