@@ -1,7 +1,9 @@
 """SIGINT and SIGTERM sent to real `dobtune` processes (interrupt.py, runner.py, cli.py).
 
-Each run is stopped at a known moment, found from its progress lines on stderr: during a
-simulation point, during a tuning point (inside IPOPT), during the report. The reference is an
+Each run is stopped at a known moment: the command runs under tests/stop_at.py, which makes
+the process reaching that moment (at the start of a simulation point, inside IPOPT, in the
+report) print one line on stderr and wait there; the signal is sent once that line and the
+progress lines before it are read. No test waits a guessed time. The reference is an
 uninterrupted run of the same study: every point the interrupted run stored, and every point
 of the rerun, must equal it exactly (timing fields aside); the point that was being computed
 when the signal came must not be stored (a swallowed signal would let the run finish it, with
@@ -99,24 +101,47 @@ def _env():
     return dict(os.environ, MPLBACKEND="Agg")
 
 
-def _start(args):
-    return subprocess.Popen([sys.executable, "-m", "dobtune", *args], stdout=subprocess.PIPE,
+#: runs `dobtune` stopped at one moment (its docstring lists them)
+STOP_AT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "stop_at.py")
+
+
+def _start(args, stop=None):
+    """`dobtune ARGS` in a session of its own; ``stop``: (where, what) of tests/stop_at.py."""
+    cmd = [STOP_AT, *stop] if stop else ["-m", "dobtune"]
+    return subprocess.Popen([sys.executable, *cmd, *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=_env(), start_new_session=True)
 
 
-def _read_until(proc, predicate):
-    """stderr lines up to and including the first for which ``predicate`` holds."""
-    lines = []
-    deadline = time.monotonic() + TIMEOUT
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        if predicate(line):
-            return lines
-    proc.kill()
+def _stopped(line):
+    return line.startswith("STOPPED HERE")
+
+
+def _read_until(proc, predicate, count=1, progress=0):
+    """stderr lines up to the ``count``-th for which ``predicate`` holds and the ``progress``-th
+    progress line, whichever comes last (each read blocks until the child writes it)."""
+    lines, seen, done = [], 0, 0
+    watchdog = threading.Timer(TIMEOUT, _kill_all, (proc,))  # a safety net against a hang, not a synchronisation
+    watchdog.start()
+    try:
+        for line in proc.stderr:
+            lines.append(line)
+            seen += bool(predicate(line))
+            done += bool(PROGRESS.search(line))
+            if seen >= count and done >= progress:
+                return lines
+    finally:
+        watchdog.cancel()
+    _kill_all(proc)
     pytest.fail(f"the moment never came; stderr so far: {''.join(lines)}")
+
+
+def _kill_all(proc):
+    """SIGKILL to the command and its workers (its session's process group): a worker stopped
+    by tests/stop_at.py must not outlive a failed test."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
 
 
 def _children(proc):
@@ -148,9 +173,15 @@ def _stop(proc, signum):
     kids = _children(proc)
     _send(proc, signum)
     out, err = proc.communicate(timeout=TIMEOUT)
-    deadline = time.monotonic() + 30
-    while _alive(kids) and time.monotonic() < deadline:
-        time.sleep(0.05)
+    procs = []
+    for pid, created in kids:
+        try:
+            p = psutil.Process(pid)
+            if p.create_time() == created:
+                procs.append(p)
+        except psutil.NoSuchProcess:
+            pass
+    psutil.wait_procs(procs, timeout=30)  # returns as soon as every one has ended
     return kids, out, err, _alive(kids)
 
 
@@ -159,11 +190,13 @@ def _one_line(err, signum):
     assert err.splitlines() == [f"dobtune: interrupted by {signal.Signals(signum).name}"], err
 
 
-# moment: how many progress lines to wait for, then how long (s) before the signal
+# moment: how many progress lines to read, and where the run stops (tests/stop_at.py) before the
+# signal: at the start of the second simulation point (and of the tuning point, which another
+# worker may reach first), inside IPOPT, after the report's tables are recorded
 MOMENTS = {
-    "simulation": (1, 0.0),  # the next simulation point has just started
-    "tuning": (3, 0.4),      # the tuning point is inside IPOPT (it needs about 1.5 s)
-    "report": (4, 0.3),      # every point stored; the figures take several seconds
+    "simulation": (1, ("point", "dobc-a bump,bt bump")),
+    "tuning": (3, ("ipopt", "-")),
+    "report": (4, ("recorded", "1")),
 }
 # every (jobs, signal) pair at two moments, every moment with both signals and both job counts;
 # the default suite sends one signal at each moment (each case runs a study twice, 10-30 s), the
@@ -181,10 +214,10 @@ def test_signal_during_run_then_rerun(study, reference, tmp_path, moment, jobs, 
     ref, hashes = reference
     out = str(tmp_path / "out")
     d = os.path.join(out, "sig")
-    lines_wanted, delay = MOMENTS[moment]
-    proc = _start(["run", study, "--out", out, "--jobs", str(jobs)])
-    seen = _read_until(proc, lambda ln: (m := PROGRESS.search(ln)) and int(m.group(1)) >= lines_wanted)
-    time.sleep(delay)
+    lines_wanted, stop = MOMENTS[moment]
+    proc = _start(["run", study, "--out", out, "--jobs", str(jobs)], stop)
+    # the progress lines wanted and the line of the stop, in either order (workers run apart)
+    _read_until(proc, _stopped, progress=lines_wanted)
     kids, stdout, err, alive = _stop(proc, signum)
     assert proc.returncode == 128 + signum == (130 if signum == signal.SIGINT else 143)
     _one_line(err, signum)
@@ -215,14 +248,10 @@ def test_signal_during_run_then_rerun(study, reference, tmp_path, moment, jobs, 
 
 
 def test_sigint_during_tune_exits_130_and_prints_nothing(tmp_path):
-    """`dobtune tune` with two worker processes: stopped during the first IPOPT runs."""
+    """`dobtune tune` with two worker processes: stopped while both are inside IPOPT."""
     proc = _start(["tune", "--controller", "backstepping", "--starts", "1", "--max-iter", "40",
-                   "--jobs", "2"])
-    _read_until(proc, lambda ln: ln.startswith("tuning backstepping"))
-    deadline = time.monotonic() + TIMEOUT
-    while len(_children(proc)) < 2 and time.monotonic() < deadline:
-        time.sleep(0.01)
-    time.sleep(0.3)  # the workers are inside IPOPT (each start takes over a second)
+                   "--jobs", "2"], ("ipopt", "-"))
+    _read_until(proc, _stopped)  # a worker at its first evaluation (both are forked at the first start)
     kids, stdout, err, alive = _stop(proc, signal.SIGINT)
     assert proc.returncode == 130
     _one_line(err, signal.SIGINT)
@@ -246,27 +275,46 @@ def test_sigint_during_simulate_exits_130_and_writes_no_figure(tmp_path):
     assert stdout == "" and os.listdir(plots) == []
 
 
-def test_ipopt_does_not_take_a_signal_for_an_evaluation_error():
+def _signal_at_evaluation(monkeypatch, n, signum=signal.SIGINT):
+    """A real ``signum`` to this process at the ``n``-th evaluation of an NLP callback (inside
+    IPOPT, from CasADi's C++): the moment is an event, not a guessed time."""
+    from dobtune import _casadi
+
+    seen = [0]
+    for name in ("eval", "eval_buffer"):
+        real = getattr(_casadi.GainsCallback, name)
+
+        def evaluated(self, *args, _real=real):
+            seen[0] += 1
+            if seen[0] == n:
+                os.kill(os.getpid(), signum)  # the handler raises inside this callback
+            return _real(self, *args)
+
+        monkeypatch.setattr(_casadi.GainsCallback, name, evaluated)
+    return seen
+
+
+def test_ipopt_does_not_take_a_signal_for_an_evaluation_error(monkeypatch):
     """In this process: a real SIGINT while IPOPT runs raises Interrupted from solve(), instead
     of being caught by CasADi as a failed evaluation after which IPOPT goes on to another
-    answer. The signal comes a third of the way through an uninterrupted (warm) solve's time."""
+    answer. The signal comes at the fifth evaluation of an uninterrupted solve's dozens."""
     pb = TuningProblem(controller="backstepping", coordinates="physical", options=SimOptions(t_end=3.0))
     nlp = TuningNLP(pb, SolverSettings(starts=0, max_iter=40, jobs=1))
     theta0 = start_points(nlp)[0]
     nlp.solve(theta0)  # builds the integrators
-    t0 = time.perf_counter()
     whole = nlp.solve(theta0)
     assert whole.converged and whole.iterations > 5
-    wait = (time.perf_counter() - t0) / 3
-    timer = threading.Timer(wait, os.kill, (os.getpid(), signal.SIGINT))
-    with interrupt.handling():
-        timer.start()
-        with pytest.raises(interrupt.Interrupted) as err:
-            nlp.solve(theta0)
-    timer.join()
+    with monkeypatch.context() as m:
+        seen = _signal_at_evaluation(m, 5)
+        with interrupt.handling():
+            with pytest.raises(interrupt.Interrupted) as err:
+                nlp.solve(theta0)
+    assert seen[0] >= 5  # the signal came from inside IPOPT
     assert err.value.signum == signal.SIGINT and err.value.exit_code == 130
     assert interrupt.received() is None  # handling() leaves nothing behind
-    assert nlp.solve(theta0).objective == whole.objective  # the NLP is still usable
+    # the NLP is still usable: the same warm solve from the same start gives the same answer
+    # (to 1e-9 relative, far inside IPOPT's own tolerance of 1e-8 on the objective)
+    assert nlp.solve(theta0).objective == pytest.approx(whole.objective, rel=1e-9)
 
 
 @pytest.mark.slow  # a Dask cluster starts in the test (about 20-50 s)
@@ -406,25 +454,41 @@ def test_casadis_own_keyboard_interrupt_after_a_sigterm_is_the_sigterm():
 
 
 def test_what_cvodes_prints_after_a_signal_does_not_reach_stderr(capfd):
-    """A real SIGINT while CVODES integrates (a stiff oscillator, seconds of work): CasADi's
-    right-hand side takes the signal and CVODES prints "rhs failed: KeyboardInterrupt" to file
-    descriptor 2 as it unwinds. From the signal until handling() ends, descriptor 2 is the null
-    device: the command's one line is all the terminal sees; after handling() it is restored."""
+    """A real SIGINT while CVODES integrates: the right-hand side (an oscillator with a Python
+    callback term, zero in value) sends it at its 200th evaluation, so CasADi's right-hand side
+    takes the signal and CVODES prints "rhs failed: ..." to file descriptor 2 as it unwinds.
+    From the signal until handling() ends, descriptor 2 is the null device: the command's one
+    line is all the terminal sees; after handling() it is restored."""
     import casadi as ca
 
     from dobtune import _casadi
 
-    x, p = ca.SX.sym("x", 2), ca.SX.sym("p")
-    F = _casadi.integrator("osc", {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * x[0])}, 0.0,
+    class Zero(ca.Callback):  # 0 * x0, evaluated in Python: where the signal is sent from
+        def __init__(self):
+            ca.Callback.__init__(self)
+            self.calls = 0
+            self.construct("zero", {"enable_fd": True})  # CVODES's Jacobian by finite differences
+
+        def get_n_in(self):
+            return 1
+
+        def get_n_out(self):
+            return 1
+
+        def eval(self, arg):
+            self.calls += 1
+            if self.calls == 200:
+                os.kill(os.getpid(), signal.SIGINT)
+            return [0 * arg[0]]
+
+    zero = Zero()
+    x, p = ca.MX.sym("x", 2), ca.MX.sym("p")
+    F = _casadi.integrator("osc", {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * x[0] + zero(x[0]))}, 0.0,
                            np.linspace(0.01, 50.0, 5000), reltol=1e-12, abstol=1e-12, max_num_steps=10**8)
-    timer = threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT))
-    t0 = time.perf_counter()
-    with pytest.raises(interrupt.Interrupted):
+    with pytest.raises(interrupt.Interrupted) as info:
         with interrupt.handling():
-            timer.start()
             F(x0=[1.0, 0.0], p=1e4)
-    timer.join()
-    assert time.perf_counter() - t0 < 5.0  # the integration (seconds) was stopped by the signal
+    assert zero.calls >= 200 and info.value.signum == signal.SIGINT  # stopped from inside CVODES
     os.write(2, b"after\n")
     err = capfd.readouterr().err
     assert err == "after\n", err
