@@ -503,8 +503,8 @@ def test_outputs_selection_and_stale_files(copy):
     assert "notes.txt" in names  # not a report file: left alone
     names.remove("notes.txt")
     assert names == sorted(os.path.basename(p) for p in paths)
-    assert {os.path.splitext(n)[1] for n in names} == {".md", ".png", ".pdf"}
-    assert all(n.startswith("force_") for n in names if n.endswith(".png"))
+    assert {os.path.splitext(n)[1] for n in names} == {".md", ".png", ".pdf", ".txt"}  # .txt: captions
+    assert all(n.startswith("force_") for n in names if n.endswith((".png", ".txt")))
 
 
 def _at_bounds_from_box(result):

@@ -131,7 +131,7 @@ def test_figures_drawn_in_two_processes_are_the_ones_drawn_in_one(tmp_path):
         jobs = [FigureJob("plot_force", (_runs(), folder), {"look": look, "stem": "force"}),
                 FigureJob("plot_estimates", (_runs(), folder), {"look": look, "stem": "disturbance"}),
                 FigureJob("plot_responses", (_runs(), folder), {"look": look, "stem": "responses"})]
-        paths = draw(jobs, workers)
+        paths = [p for p in draw(jobs, workers) if not p.endswith(".txt")]  # less the caption files
         assert [os.path.basename(p) for p in paths] == ["force.png", "disturbance.png", "responses.png"]
         out[workers] = [open(p, "rb").read() for p in paths]
     assert out[1] == out[2]

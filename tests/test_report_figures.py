@@ -157,7 +157,10 @@ def small(tmp_path_factory):
 
 
 def _draw(directory, drawn, tmp_path, kinds=KINDS, **settings):
+    """The figures drawn with their titles and notes in them (``annotate``, unless told), so
+    that their layout can be read back."""
     results = load_results(directory)
+    settings.setdefault("annotate", True)
     st = FigureSettings.of(results.study, formats=["png"], **settings)
     paths = write_figures(results, str(tmp_path / "report"), kinds, st)
     return paths, dict(drawn)
@@ -165,7 +168,7 @@ def _draw(directory, drawn, tmp_path, kinds=KINDS, **settings):
 
 @pytest.fixture(scope="module")
 def figs(small, tmp_path_factory):
-    """Every figure of the small study, drawn once with the defaults (PNG only)."""
+    """Every figure of the small study, drawn once with the defaults (PNG only), annotated."""
     with pytest.MonkeyPatch.context() as mp:
         drawn = Drawn().patch(mp)
         return _draw(small, drawn, tmp_path_factory.mktemp("figs-report"))[1]
@@ -285,8 +288,9 @@ def test_pdf_fonts_are_embedded_truetype_and_rc_is_local(small, tmp_path):
     results = load_results(small)
     paths = write_figures(results, str(tmp_path / "report"), ("force",),
                           FigureSettings.of(results.study, formats=["pdf"]))
-    assert paths and all(p.endswith(".pdf") for p in paths)
-    for p in paths:
+    figures = [p for p in paths if not p.endswith(".txt")]  # each with its caption file
+    assert figures and all(p.endswith(".pdf") for p in figures)
+    for p in figures:
         data = open(p, "rb").read()
         assert b"/FontFile2" in data and b"/Type3" not in data and b"/FontFile3" not in data, p
     assert dict(matplotlib.rcParams) == before
@@ -450,7 +454,7 @@ def test_coinciding_tradeoff_designs_are_drawn_apart_and_each_labelled(drawn, tm
             {"label": "f", "design": "f", "style": styles["f"], "x": {"travel": 0.03, "tire": 500.0}, "y": 0.3}]
     with matplotlib.rc_context():
         plots.plot_tradeoff(pts, [("travel", "travel [m]"), ("tire", "tire load [N]")], "acc [m/s$^2$]",
-                            str(tmp_path), title="t", look=plots.Look(formats=("png",)))
+                            str(tmp_path), title="t", look=plots.Look(formats=("png",), annotate=True))
     info = drawn["tradeoff"]
     texts = _check_visible_and_labelled(info)
     assert all(sorted(t) == list("abcdef") for t in texts)
@@ -590,7 +594,30 @@ def test_report_figure_options_override_the_study(small, tmp_path, capfd):
     path.write_text(yaml.safe_dump(study))
     assert main(["report", str(d), "--formats", "svg", "--figure-size", "one", "--window", "0.4,1.2"]) == 0
     names = sorted(os.listdir(d / "report"))
-    assert [n for n in names if n.startswith("force_")] == [f"force_case{k}_bump.svg" for k in range(4)]
+    assert [n for n in names if n.startswith("force_")] == [f"force_case{k}_bump.{ext}" for k in range(4)
+                                                            for ext in ("svg", "txt")]  # each with its caption
     svg = (d / "report" / "force_case0_bump.svg").read_text()
     width = float(re.search(r'<svg[^>]* width="([0-9.]+)pt"', svg).group(1)) / 72
     assert abs(width - 3.5) < 0.3, width  # one column, give or take the tight bounding box
+
+
+def test_figures_for_a_manuscript_have_no_title_or_note_and_a_caption_file(small, drawn, tmp_path):
+    # reference: the same figures drawn annotated (their titles and notes, read back from the
+    # figure) against the default: nothing of them in the figure, all of them in the caption
+    # file, and the RMS window [0, T] with the study's T (read from the study file) there
+    paths, plain = _draw(small, drawn, tmp_path / "plain", annotate=False)
+    drawn.clear()
+    _, annotated = _draw(small, drawn, tmp_path / "annotated", annotate=True)
+    t_end = yaml.safe_load(SMALL)["scenarios"][0]["t_end"]
+    assert set(plain) == set(annotated)
+    for stem, info in plain.items():
+        assert info["title"] == "" and info["notes"] == [], stem
+        with open(os.path.join(tmp_path / "plain" / "report", stem + ".txt"), encoding="utf-8") as fh:
+            caption = fh.read()
+        title = annotated[stem]["title"].replace("\n", " ")
+        assert title and caption.startswith(title), (stem, caption)
+        for text, _ in annotated[stem]["notes"]:
+            assert " ".join(text.split()) in " ".join(caption.split()), (stem, text, caption)
+        if stem.startswith(("sweep", "tradeoff", "pareto")):
+            assert f"[0, T] of its scenario, T = {t_end:g} s" in caption, caption
+    assert all(os.path.isfile(p) for p in paths) and any(p.endswith(".txt") for p in paths)

@@ -404,8 +404,11 @@ def _figure_options(parser):
                         help="figure file formats")
     parser.add_argument("--footer", action=argparse.BooleanOptionalAction, default=None,
                         help="print the provenance line under each figure")
+    parser.add_argument("--annotate", action=argparse.BooleanOptionalAction, default=None,
+                        help="draw each figure's title and notes in it (default: in its caption file only)")
 
 
 def figure_overrides(args):
     """report.figures keys given on the command line (for FigureSettings.of)."""
-    return {"size": args.figure_size, "window": args.window, "formats": args.formats, "footer": args.footer}
+    return {"size": args.figure_size, "window": args.window, "formats": args.formats, "footer": args.footer,
+            "annotate": args.annotate}

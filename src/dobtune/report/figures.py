@@ -2,7 +2,6 @@
 bars); the drawing itself is :mod:`dobtune.report.plots`."""
 from __future__ import annotations
 
-import json
 import math
 import re
 from dataclasses import dataclass, field
@@ -11,8 +10,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from dobtune import GAIN_NAMES
-from dobtune.report.outputs import FigureJob, draw
-from dobtune.report.results import KEY_UNITS, PARETO_KEYS
+from dobtune.report.looks import design_key, design_label, design_name, design_styles, status_note  # noqa: F401
+from dobtune.report.outputs import draw, queue
+from dobtune.report.sweeps import rms_window, write_pareto_figures, write_sweep_figures
+from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, point_rows, robust_rows
 from dobtune.study.records import TrajectoryRecord
 
@@ -41,6 +42,9 @@ class FigureSettings:
     footer : bool
         Print the provenance line under each figure (default off: it is always in the files'
         metadata and in the README).
+    annotate : bool
+        Draw the title and the notes in the figure (default off: they are in its caption file,
+        ``<stem>.txt``; ``dobtune report --annotate``).
     size : "one" or "two"
         Figure width: one column (3.5 in) or two columns (7.2 in).
     formats : tuple of str
@@ -51,6 +55,7 @@ class FigureSettings:
     footer: bool = False
     size: str = "two"
     formats: tuple = ("png", "pdf")
+    annotate: bool = False
 
     @classmethod
     def of(cls, study, **overrides):
@@ -64,56 +69,17 @@ class FigureSettings:
                    traces=tuple(doc.get("traces") or base.traces),
                    footer=bool(doc.get("footer", base.footer)),
                    size=doc.get("size") or base.size,
-                   formats=tuple(doc.get("formats") or base.formats))
+                   formats=tuple(doc.get("formats") or base.formats),
+                   annotate=bool(doc.get("annotate", base.annotate)))
 
     @property
     def look(self):
         from dobtune.report.looks import Look
 
-        return Look(size=self.size, formats=self.formats, footer=self.footer)
+        return Look(size=self.size, formats=self.formats, footer=self.footer, annotate=self.annotate)
 
 
-def design_key(row):
-    """What identifies a design across the figures of a report: the study's controller name, or
-    the published gains of a controller type in its coordinates."""
-    if row["_role"] == "paper":
-        return ("published", row["type"], row.get("coordinates"))
-    return ("design", row["controller"])
-
-
-def design_name(row):
-    """The one name of a design in every figure: the study's controller name, or the published
-    gains of its type."""
-    if row["_role"] == "paper":
-        from dobtune.model.design import CONTROLLERS
-
-        family = CONTROLLERS.get(row["type"])
-        if family is not None and not family.recursion:  # a baseline has no published gains
-            return f"{row['type']}, default gains"
-        return f"{row['type']}, published gains ({row.get('coordinates')})"
-    return row["controller"]
-
-
-def _status_note(row):
-    return f" ({row['status']})" if row["_role"] == "tuned" and row["status"] != "optimal" else ""
-
-
-def design_label(row):
-    """:func:`design_name`, with the tuning status when it did not end optimal."""
-    return design_name(row) + _status_note(row)
-
-
-def design_styles(rows):
-    """The report's style map: one look per design (:func:`design_key`), in the order the rows
-    name them, the passive car in black."""
-    from dobtune.report.looks import style_map
-
-    keys = [design_key(r) for r in rows]
-    passive = {design_key(r) for r in rows if r["type"] == "passive"}
-    return style_map(keys, passive)
-
-
-def _robust_figure(results, rows, folder, todo=None):
+def _robust_figure(results, rows, folder, todo=None, look=None):
     """Bar chart: the objective metric of every robust design on every scenario; with ``todo``,
     queued there (:func:`_draw`)."""
     obj = results.study.get("objective") or {}
@@ -134,9 +100,10 @@ def _robust_figure(results, rows, folder, todo=None):
             passive[p.spec.scenario] = p.result["metrics"].get(term)
     ylabel = ("Wk-weighted body acceleration RMS [m/s$^2$]" if term == "acc_wk_rms"
               else "body acceleration RMS [m/s$^2$]")
-    return _draw(todo, "plot_bars", scen, series, ylabel, folder, stem="robust_scenarios",
+    return queue(todo, "plot_bars", scen, series, ylabel, folder, stem="robust_scenarios",
                  title="Every design on every scenario", note=results.provenance_text(),
-                 reference=passive or None, colors={k: v for k, v in colors.items() if v})
+                 reference=passive or None, colors={k: v for k, v in colors.items() if v}, look=look,
+                 caption=rms_window(results))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -312,16 +279,6 @@ def _case_title(kind, case, scenario, overrides):
     return f"{what}: scenario {scenario}" + (f", case {case} ({over})" if over else "")
 
 
-def _draw(todo, name, *args, **kwargs):
-    """``plots.<name>(*args, **kwargs)`` now (its paths), or, with a ``todo`` list, queued there
-    as a :class:`~dobtune.report.outputs.FigureJob` and no paths yet."""
-    job = FigureJob(name, args, kwargs)
-    if todo is None:
-        return job()
-    todo.append(job)
-    return []
-
-
 def write_time_figures(results, groups, folder, kinds, settings, styles, todo=None):
     """responses / force / disturbance figures for every (case, scenario) with drawable designs;
     returns their paths, or with ``todo``, queues their jobs there (:func:`_draw`)."""
@@ -354,175 +311,8 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, todo=No
             remark = ("not drawn: " + "; ".join(notes)) if notes else None
             title = _case_title(kind, case, scen, overrides.get(case, {}))
             kw = {"panels": panels} if kind == "responses" else {}
-            paths += _draw(todo, func, data, folder, stem=f"{kind}_{stem}", title=title, note=note,
+            paths += queue(todo, func, data, folder, stem=f"{kind}_{stem}", title=title, note=note,
                            look=look, window=window, limits=limits, remark=remark, **kw)
-    return paths
-
-
-def _axis_label(key):
-    return key + (f" [{KEY_UNITS[key]}]" if key in KEY_UNITS else "")
-
-
-def _hashable(v):
-    return json.dumps(v) if isinstance(v, (list, dict)) else v
-
-
-def _xvalues(values):
-    """x coordinate of each swept value: numbers as they are, anything else a category index.
-
-    Returns
-    -------
-    xmap : dict
-        :func:`_hashable` value -> x.
-    categories : list of str or None
-        Tick labels when the values are categories.
-    """
-    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
-        return {v: v for v in values}, None
-    cats = list(dict.fromkeys(str(_hashable(v)) for v in values))
-    return {_hashable(v): cats.index(str(_hashable(v))) for v in values}, cats
-
-
-def _same(a, b):
-    return all((x == y) or (x != x and y != y) for x, y in zip(a, b)) and len(a) == len(b)
-
-
-def _constant(values):
-    finite = [v for v in values if v == v]
-    return len(finite) == len(values) and len(finite) > 1 and all(
-        abs(v - finite[0]) <= 1e-12 * max(1.0, abs(finite[0])) for v in finite)
-
-
-SWEEP_PANELS = ("acc_rms", "travel_margin", "force_margin")
-
-
-def sweep_lines(rows, keys, styles):
-    """Series for the sweep figure: per panel, one line per design and value of the other swept
-    keys where those change it.
-
-    In each panel, the series of one design that are the same for several values of the other
-    swept keys are one line (labelled with those values only when the design has other lines
-    there); a series that is one value at every swept value is drawn as a horizontal reference
-    line (``constant``): the swept key does not change it.
-
-    Parameters
-    ----------
-    rows : list of dict
-        Rows of one scenario; only fixed and tuned rows are drawn.
-    keys : list of str
-        Swept keys; the first is the x axis.
-    styles : dict
-        The report's style map (:func:`design_styles`).
-
-    Returns
-    -------
-    lines : list of dict
-        For :func:`dobtune.report.plots.plot_sweep` (with ``panels``: the panels each is drawn in).
-    categories : list of str or None
-    """
-    rows = [r for r in rows if r["_role"] in ("fixed", "tuned")]
-    xmap, cats = _xvalues([r.get(keys[0]) for r in rows])
-    series = {}
-    for r in rows:
-        rest = tuple((k, _hashable(r.get(k))) for k in keys[1:])
-        series.setdefault(design_key(r), {}).setdefault(rest, []).append(r)
-    lines = {}
-    for key, by_rest in series.items():
-        curves = []
-        for rest, members in by_rest.items():
-            members.sort(key=lambda r: xmap[_hashable(r.get(keys[0]))])
-            curves.append((rest, [xmap[_hashable(r.get(keys[0]))] for r in members], members,
-                           {k: [r[k] if r["_shown"] else math.nan for r in members] for k in SWEEP_PANELS}))
-        for panel in SWEEP_PANELS:
-            groups = []  # curves alike in this panel
-            for c in curves:
-                if not any(v == v for v in c[3][panel]):
-                    continue  # nothing to draw (refused or failed everywhere): named in the note
-                g = next((g for g in groups if g[0][1] == c[1] and _same(g[0][3][panel], c[3][panel])), None)
-                if g is None:
-                    groups.append([c])
-                else:
-                    g.append(c)
-            for g in groups:
-                rest, x, members, y = g[0]
-                label = design_label(members[0])
-                if len(groups) > 1:
-                    label += "".join(f", {k} = " + "/".join(str(dict(c[0])[k]) for c in g) for k, _ in rest)
-                ln = lines.setdefault(label, {"label": label, "x": x, "y": {}, "style": styles[key],
-                                              "constant": [], "panels": [],
-                                              "flag": [r["status"] == "infeasible" for r in members]})
-                ln["y"][panel] = y[panel]
-                ln["panels"].append(panel)
-                if _constant(y[panel]):
-                    ln["constant"].append(panel)
-    for ln in lines.values():
-        ln["y"] = {k: ln["y"].get(k, [math.nan] * len(ln["x"])) for k in SWEEP_PANELS}
-    return list(lines.values()), cats
-
-
-def write_sweep_figures(results, rows, folder, settings, styles, todo=None):
-    """Objective and margins against the swept keys, one figure per scenario (sweeps only);
-    with ``todo``, queued there (:func:`_draw`)."""
-    keys = results.sweep_keys
-    if not keys or len({r["case"] for r in rows}) < 2:
-        return []
-    panels = [("acc_rms", "body acc. RMS [m/s$^2$]", None),
-              ("travel_margin", "travel margin (limit $-$ peak)/limit", 0.0),
-              ("force_margin", "force margin (limit $-$ peak)/limit", 0.0)]
-    paths = []
-    for scen in dict.fromkeys(r["scenario"] for r in rows):
-        lines, cats = sweep_lines([r for r in rows if r["scenario"] == scen], keys, styles)
-        if not lines:
-            continue
-        _dashes(lines)
-        const = sorted({ln["label"] for ln in lines if "acc_rms" in ln["constant"]})
-        notes = [f"not changed by {keys[0]} (horizontal line): " + ", ".join(const)] if const else []
-        drawn = {re.sub(r" \(.*$", "", ln["label"].split(", ")[0]) for ln in lines}
-        gone = {design_name(r): r["status"] for r in rows if r["scenario"] == scen
-                and r["_role"] in ("fixed", "tuned") and design_name(r) not in drawn}
-        if gone:
-            notes.append("not drawn: " + "; ".join(f"{k}: {v}" for k, v in gone.items()))
-        remark = "\n".join(notes) or None
-        paths += _draw(todo, "plot_sweep", lines, panels, _axis_label(keys[0]), folder, stem=f"sweep_{scen}",
-                       title=f"Objective and constraint margins over the sweep: scenario {scen}",
-                       note=results.provenance_text(), categories=cats, look=settings.look, remark=remark)
-    return paths
-
-
-def _dashes(lines):
-    """Lines that share a design's colour (one per value of another swept key) get distinct
-    line styles and markers, in order."""
-    from dobtune.report.looks import _MARKERS, _STYLES
-
-    seen = {}
-    for ln in lines:
-        k = seen.setdefault(ln["style"]["color"], [])
-        if k:
-            j = len(k)
-            ln["style"] = dict(ln["style"], linestyle=_STYLES[j % len(_STYLES)], marker=_MARKERS[j % len(_MARKERS)])
-        k.append(ln)
-
-
-def write_pareto_figures(results, rows, folder, settings, styles, todo=None):
-    """acc_rms against peak suspension travel of the tuned designs (sweeps over limits only);
-    with ``todo``, queued there (:func:`_draw`)."""
-    keys = results.sweep_keys
-    if not keys or not set(keys) <= set(PARETO_KEYS):
-        return []
-    paths = []
-    for scen in dict.fromkeys(r["scenario"] for r in rows):
-        tuned = [r for r in rows if r["scenario"] == scen and r["_role"] == "tuned"
-                 and r["status"] == "optimal" and r["_shown"]]
-        series = []
-        for key in dict.fromkeys(design_key(r) for r in tuned):
-            mine = [r for r in tuned if design_key(r) == key]
-            series.append({"label": design_label(mine[0]), "x": [r["susp_travel_peak"] for r in mine],
-                           "y": [r["acc_rms"] for r in mine], "style": styles[key]})
-        if series:
-            note = results.provenance_text() + f"; tuned designs within their limits over {', '.join(keys)}"
-            paths += _draw(todo, "plot_pareto", series, folder, stem=f"pareto_{scen}",
-                           title=f"Objective against suspension travel: scenario {scen}",
-                           note=note, look=settings.look)
     return paths
 
 
@@ -572,7 +362,7 @@ def write_tradeoff_figures(results, groups, folder, settings, styles, todo=None)
                     continue
                 at[where] = {"label": None, "y": m[term], "x": {k: m[k] for k, _ in panels},
                              "style": styles[e.key], "design": design_name(e.row), "cases": {e.case},
-                             "labels": [_short(e.overrides)], "status": _status_note(e.row), "name": e.label,
+                             "labels": [_short(e.overrides)], "status": status_note(e.row), "name": e.label,
                              "style_key": e.key}
                 points.append(at[where])
             else:
@@ -590,10 +380,11 @@ def write_tradeoff_figures(results, groups, folder, settings, styles, todo=None)
         notes = (["not drawn: " + _grouped(left, all_cases)] if left else []) + (
             ["not optimal: " + _grouped(status, all_cases)] if status else [])
         remark = "\n".join(notes) or None
-        paths += _draw(todo, "plot_tradeoff", points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
+        paths += queue(todo, "plot_tradeoff", points, panels, ylabel, folder, stem=f"tradeoff_{scen}",
                        title=f"Comfort, suspension travel and tire load: scenario {scen}"
                        + (f" (points labelled with {', '.join(keys)})" if keys else ""),
-                       note=results.provenance_text(), look=settings.look, remark=remark)
+                       note=results.provenance_text(), look=settings.look, remark=remark,
+                       caption=rms_window(results))
     return paths
 
 
@@ -632,5 +423,5 @@ def figure_jobs(results, folder, kinds, settings=None):
         write_tradeoff_figures(results, groups, folder, settings, styles, todo)
     rrows = robust_rows(results)
     if rrows:
-        _robust_figure(results, rrows, folder, todo)
+        _robust_figure(results, rrows, folder, todo, settings.look)
     return todo

@@ -8,9 +8,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1))]
-# Okabe-Ito colours (distinct for colour-blind readers and in grey), black kept for the passive car
-_COLORS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#F0E442"]
+#: six line styles, one a colour (so that two designs differ in style too, and in grey print)
+_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
+#: Paul Tol's muted scheme (distinct for colour-blind readers) without its three pale colours
+#: (sand, cyan, teal: under 3:1 against white); each has a WCAG contrast ratio of at least 3:1
+#: on white. Black is kept for the passive car.
+_COLORS = ["#332288", "#CC6677", "#117733", "#999933", "#AA4499", "#882255"]
 _MARKERS = ["o", "s", "^", "D", "v", "P"]
 #: figure widths, inches: one column and two columns of a two-column journal page
 WIDTHS = {"one": 3.5, "two": 7.2}
@@ -21,12 +24,14 @@ FORMATS = ("png", "pdf", "svg")
 @dataclass(frozen=True)
 class Look:
     """How a figure is laid out and written: ``size`` one | two (column widths, :data:`WIDTHS`),
-    ``formats`` (of :data:`FORMATS`) and whether the provenance ``footer`` is printed (it is always
-    stored in the files' metadata)."""
+    ``formats`` (of :data:`FORMATS`), whether the provenance ``footer`` is printed (it is always
+    stored in the files' metadata) and whether the title and the notes are drawn in the figure
+    (``annotate``; by default they are only in its caption file, as a manuscript wants them)."""
 
     size: str = "two"
     formats: tuple = ("png", "pdf")
     footer: bool = False
+    annotate: bool = False
 
     @property
     def width(self):
@@ -34,7 +39,8 @@ class Look:
 
 
 def _style(i):
-    return {"linestyle": _STYLES[i % len(_STYLES)], "color": _COLORS[i % len(_COLORS)], "linewidth": 1.4}
+    return {"linestyle": _STYLES[(i + i // len(_COLORS)) % len(_STYLES)], "color": _COLORS[i % len(_COLORS)],
+            "linewidth": 1.4}
 
 
 def line_style(color, dash=None):
@@ -75,7 +81,8 @@ def style_map(designs, reference=()):
         if d in reference:
             out[d] = {"color": "black", "linestyle": "-", "marker": "P", "linewidth": 1.0}
         else:
-            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": _STYLES[k % len(_STYLES)],
+            # past the sixth design the colours come round again, each with another line style
+            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": _STYLES[(k + k // len(_COLORS)) % len(_STYLES)],
                       "marker": _MARKERS[k % len(_MARKERS)], "linewidth": 1.2}
             k += 1
     return out
@@ -125,3 +132,46 @@ def _signal(tr, key):
     if key in ("err1", "err2"):
         return np.asarray(tr.road) - np.asarray(tr.signals[f"dhat{key[-1]}"])
     return np.asarray(tr.signals[key])
+
+
+# ---------------------------------------------------------------------------------------------
+# One name and one look per design, in every figure of a report
+# ---------------------------------------------------------------------------------------------
+
+def design_key(row):
+    """What identifies a design across the figures of a report: the study's controller name, or
+    the published gains of a controller type in its coordinates."""
+    if row["_role"] == "paper":
+        return ("published", row["type"], row.get("coordinates"))
+    return ("design", row["controller"])
+
+
+def design_name(row):
+    """The one name of a design in every figure: the study's controller name, or the published
+    gains of its type."""
+    if row["_role"] == "paper":
+        from dobtune.model.design import CONTROLLERS
+
+        family = CONTROLLERS.get(row["type"])
+        if family is not None and not family.recursion:  # a baseline has no published gains
+            return f"{row['type']}, default gains"
+        return f"{row['type']}, published gains ({row.get('coordinates')})"
+    return row["controller"]
+
+
+def status_note(row):
+    """' (status)' of a tuned design that did not end optimal, else ''."""
+    return f" ({row['status']})" if row["_role"] == "tuned" and row["status"] != "optimal" else ""
+
+
+def design_label(row):
+    """:func:`design_name`, with the tuning status when it did not end optimal."""
+    return design_name(row) + status_note(row)
+
+
+def design_styles(rows):
+    """The report's style map: one look per design (:func:`design_key`), in the order the rows
+    name them, the passive car in black."""
+    keys = [design_key(r) for r in rows]
+    passive = {design_key(r) for r in rows if r["type"] == "passive"}
+    return style_map(keys, passive)

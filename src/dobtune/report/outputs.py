@@ -32,11 +32,22 @@ class FigureJob:
 
     @property
     def files(self):
-        """The names of the files it writes: its ``stem`` in each format of its ``look``."""
+        """The names of the files it writes: its ``stem`` in each format of its ``look``, and its
+        caption ``stem.txt``."""
         from dobtune.report.looks import Look
 
         look = self.kwargs.get("look") or Look()
-        return [f"{self.kwargs['stem']}.{ext}" for ext in look.formats]
+        return [f"{self.kwargs['stem']}.{ext}" for ext in look.formats] + [f"{self.kwargs['stem']}.txt"]
+
+
+def queue(todo, name, *args, **kwargs):
+    """``plots.<name>(*args, **kwargs)`` now (its paths), or, with a ``todo`` list, queued there
+    as a :class:`FigureJob` and no paths yet."""
+    job = FigureJob(name, args, kwargs)
+    if todo is None:
+        return job()
+    todo.append(job)
+    return []
 
 
 def _run(job):

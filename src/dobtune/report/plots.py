@@ -35,18 +35,25 @@ def _runs(runs):
     return out
 
 
-def _save(fig, directory, stem, note=None, look=None, remark=None, place=None):
+def _save(fig, directory, stem, note=None, look=None, remark=None, place=None, caption=None):
     """Write ``stem.<format>`` for each of the look's formats atomically (temporary name in the
-    folder, then renamed) with matplotlib's ``savefig``; must be called inside :func:`journal_rc`.
+    folder, then renamed) with matplotlib's ``savefig``, and the caption file ``stem.txt``; must
+    be called inside :func:`journal_rc`.
 
-    ``note`` (provenance) is stored in the files' metadata and printed under the axes when the
-    look has a footer; ``remark`` (e.g. designs left out, and why) is always printed.
-    ``place(renderer)``, when given, runs once the layout is final, before the first format is
-    drawn (e.g. labels placed in display coordinates).
+    The caption holds the figure's title, ``remark`` (e.g. designs left out, and why) and
+    ``caption`` (e.g. the RMS window); the title and the remark are drawn in the figure only
+    when the look says ``annotate``. ``note`` (provenance) is stored in the files' metadata and
+    printed under the axes when the look has a footer. ``place(renderer)``, when given, runs
+    once the layout is final, before the first format is drawn (e.g. labels placed in display
+    coordinates).
     """
     look = look or Look(footer=True)
     os.makedirs(directory, exist_ok=True)
-    add_note(fig, note, look, remark)
+    heading = fig._suptitle if fig._suptitle is not None and fig._suptitle.get_text() else None
+    title = heading.get_text().replace("\n", " ") if heading is not None else ""
+    if heading is not None and not look.annotate:
+        heading.set_text("")  # in the caption only
+    add_note(fig, note, look, remark if look.annotate else None)
     bbox = lay_out(fig)
     if place is not None:
         place(fig.canvas.get_renderer())
@@ -63,7 +70,21 @@ def _save(fig, directory, stem, note=None, look=None, remark=None, place=None):
                 os.unlink(tmp)
             raise
         paths.append(path)
-    return paths
+    return paths + [write_caption(directory, stem, title, remark, caption)]
+
+
+def write_caption(directory, stem, title=None, remark=None, caption=None):
+    """The caption file ``stem.txt`` of a figure: its title as a sentence, then ``remark`` and
+    ``caption``, one paragraph each; returns its path."""
+    from dobtune.study.runner import atomic_write
+
+    first = title.strip() if title else ""
+    if first and not first.endswith("."):
+        first += "."
+    text = "\n\n".join(t.strip() for t in (first, remark, caption) if t and t.strip())
+    path = os.path.join(directory, f"{stem}.txt")
+    atomic_write(path, text + "\n")
+    return path
 
 
 def _limit_lines(ax, values, unit):
@@ -96,7 +117,10 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
     limits : dict, optional
         panel key -> list of limit values drawn at +-value.
     remark : str, optional
-        A note line always printed under the figure (e.g. which design is not drawn and why).
+        A note (e.g. which design is not drawn and why): in the caption file, and printed under
+        the figure when ``look.annotate``.
+    caption : str, optional
+        More of the caption (e.g. the window of the RMS values).
 
     Returns
     -------
@@ -150,7 +174,7 @@ def plot_force(runs, directory, stem="force", title="Actuator force", note=None,
 
 
 def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", note=None,
-               categories=None, look=None, ticks=None, remark=None):
+               categories=None, look=None, ticks=None, remark=None, caption=None):
     """Quantities against a swept value: one panel per quantity, one line per series, ticks at
     the swept values, the legend in a row of its own.
 
@@ -215,7 +239,7 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
                                                            linestyle="none", mew=1.5)
         legend_row(fig, list(labels.values()), list(labels), look.width)
         set_title(fig, title, look.width)
-        return _save(fig, directory, stem, note, look, remark)
+        return _save(fig, directory, stem, note, look, remark, caption=caption)
 
 
 def pareto_front(x, y):
@@ -238,7 +262,7 @@ def pareto_front(x, y):
 
 def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=None,
                 xlabel="peak suspension travel $|x_s - x_w|_{\\max}$ [m]",
-                ylabel="body acceleration RMS [m/s$^2$]", look=None, remark=None):
+                ylabel="body acceleration RMS [m/s$^2$]", look=None, remark=None, caption=None):
     """Objective against a constraint value, the non-dominated front of each series marked.
 
     Parameters
@@ -273,11 +297,11 @@ def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=Non
         ax.grid(True, alpha=0.3)
         legend_row(fig, *ax.get_legend_handles_labels(), look.width)
         set_title(fig, title, look.width)
-        return _save(fig, directory, stem, note, look, remark)
+        return _save(fig, directory, stem, note, look, remark, caption=caption)
 
 
 def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None, note=None,
-                  look=None, remark=None):
+                  look=None, remark=None, caption=None):
     """The comfort / road-holding / travel trade-off: the objective (body acceleration) against
     each of ``panels``, one marker per design, each labelled.
 
@@ -342,7 +366,7 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
                 place_labels(ax, [(p["x"][key], p["y"]) for p in points], [p["label"] for p in points],
                              renderer, shifts=sh)
 
-        return _save(fig, directory, stem, note, look, remark, place=place)
+        return _save(fig, directory, stem, note, look, remark, place=place, caption=caption)
 
 
 def plot_evaluations(evaluations, directory):
@@ -367,7 +391,7 @@ def _in_journal_rc(func):
 
 @_in_journal_rc
 def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None, reference=None,
-              colors=None):
+              colors=None, look=None, caption=None):
     """Grouped bars: one group per category (scenario), one bar per series (design).
 
     Parameters
@@ -378,8 +402,12 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
         Drawn as black markers (e.g. the passive car).
     colors : dict label -> colour, optional
         The report's colour of each series' design (default: the colour cycle).
+    look, caption
+        As in :func:`plot_time` (the formats are PNG and PDF).
     """
     import numpy as np
+
+    look = Look(footer=True) if look is None else Look(footer=look.footer, annotate=look.annotate)
 
     fig, ax = subplots(figsize=(max(6, 1.4 * len(categories) + 2), 4.2))
     n = max(len(series), 1)
@@ -401,11 +429,12 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="best", fontsize=8)
     if title:
-        ax.set_title(title)
-    if note:
+        fig.suptitle(title)  # drawn when the look says annotate, else in the caption only
+    if note and look.footer:
         fig.text(0.01, 0.005, note, fontsize=6, alpha=0.7)
     fig.tight_layout()
-    return _save(fig, directory, stem)
+    return _save(fig, directory, stem, look=Look(formats=look.formats, annotate=look.annotate),
+                 caption=caption)
 
 
 def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None, look=None):

@@ -25,9 +25,9 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
-                    r"|^response_.*\.(png|pdf|svg|json|csv)$"
-                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$"
-                    r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json)$")  # a write a killed process left
+                    r"|^response_.*\.(png|pdf|svg|json|csv|txt)$"
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg|txt)$"
+                    r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json|txt)$")  # a write a killed process left
 
 
 # ---------------------------------------------------------------------------------------------

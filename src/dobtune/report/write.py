@@ -109,7 +109,7 @@ REPORT_RECORD = ".report-complete.json"
 #: the record of an earlier dobtune (the figures' inputs only), removed when found
 _OLD_RECORD = ".report-figures.json"
 #: the modules whose code draws the figures: a change to any of them redraws every figure
-_FIGURE_CODE = ("figures", "plots", "layout", "labels", "looks", "outputs", "rows", "results")
+_FIGURE_CODE = ("figures", "sweeps", "plots", "layout", "labels", "looks", "outputs", "rows", "results")
 
 
 def _inputs(results):
