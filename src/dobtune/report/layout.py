@@ -129,6 +129,17 @@ def _lines(artist):
     return artist.get_text().count("\n") + 1 if artist is not None else 0
 
 
+def _text_height(title, legend, notes):
+    """Inches the title, the legend row and the note lines take besides the rows of panels,
+    estimated from their lines (1.25 x their font size; 1.8 x for a legend row) and the gaps."""
+    extra = 2 * PAD + GAP * ((title is not None) + (legend is not None) + len(notes))
+    extra += _lines(title) * 1.25 * title.get_fontsize() / 72 if title is not None else 0.0
+    if legend is not None:
+        rows = -(-len(legend.get_texts()) // max(getattr(legend, "_ncols", 1), 1))
+        extra += rows * 1.8 * legend.prop.get_size() / 72
+    return extra + sum(_lines(t) * 1.25 * t.get_fontsize() / 72 for t in notes)
+
+
 def arrange(fig):
     """Lay out a figure of panels (:func:`panel_grid`) in one measuring pass: the panels at the
     figure's width in a grid whose margins and gaps are the decorations' measured reach plus
@@ -147,13 +158,7 @@ def arrange(fig):
     legend = fig.legends[0] if fig.legends else None
     notes = [t for t in fig.texts if t.get_gid() == NOTE_GID]
     width = fig.get_figwidth()
-    # the size: rows, then the text lines above and under them (1.25 x their font size)
-    extra = 2 * PAD + GAP * ((title is not None) + (legend is not None) + len(notes))
-    extra += _lines(title) * 1.25 * title.get_fontsize() / 72 if title is not None else 0.0
-    if legend is not None:
-        rows = -(-len(legend.get_texts()) // max(getattr(legend, "_ncols", 1), 1))
-        extra += rows * 1.8 * legend.prop.get_size() / 72
-    extra += sum(_lines(t) * 1.25 * t.get_fontsize() / 72 for t in notes)
+    extra = _text_height(title, legend, notes)
     height = row_h * nrow + extra
     fig.set_size_inches(width, height, forward=False)
     renderer = canvas(fig)
@@ -204,7 +209,15 @@ def arrange(fig):
         axes_h = 0.5 * row_h
         height = head + foot + sum(top) + sum(bottom) + (nrow - 1) * GAP + nrow * axes_h
         fig.set_size_inches(width, height, forward=False)
-    y = place(left, right, bottom, top, head, axes_h)
+    _place_texts(fig, title, legend, notes, ext, place(left, right, bottom, top, head, axes_h))
+    fig._dobtune_laid_out = True
+    return renderer
+
+
+def _place_texts(fig, title, legend, notes, ext, y):
+    """The title at the top, then the legend row and the note lines from ``y`` (inches from the
+    top: the bottom of the panels' decorations) down, :data:`GAP` apart; ``ext``: their heights."""
+    width, height = fig.get_size_inches()
     if title:
         title.set_y(1.0 - PAD / height)
         title.set_verticalalignment("top")
@@ -219,8 +232,6 @@ def arrange(fig):
         t.set_position((PAD / width, 1.0 - y / height))
         t.set_verticalalignment("top")
         y += ext[t]
-    fig._dobtune_laid_out = True
-    return renderer
 
 
 def lay_out(fig):
