@@ -1,4 +1,4 @@
-"""Atomic file writing shared by the runner (JSON, YAML) and the figures (PNG, PDF)."""
+"""Atomic file writing shared by the runner (JSON, YAML), the bounds and the report (tables, figures)."""
 from __future__ import annotations
 
 import os
@@ -47,7 +47,11 @@ def _umask(folder):
             pass
 
 
-def temporary_beside(path, prefix=".tmp-"):
+#: the prefix of a temporary file beside its target (a killed writer leaves one; reruns remove them)
+TMP_PREFIX = ".tmp-"
+
+
+def temporary_beside(path, prefix=TMP_PREFIX):
     """A new empty temporary file in ``path``'s folder, with the permissions an ordinary new file
     would get (mkstemp's 0600 would survive the rename onto ``path``): (fd, temporary path)."""
     d = os.path.dirname(os.path.abspath(path))
@@ -66,3 +70,33 @@ def file_sha256(path):
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def atomic_write(path, text):
+    """Write text to path so that a reader sees the old file or the whole new one, never part."""
+    fd, tmp = temporary_beside(path, TMP_PREFIX)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def remove_partial_files(*folders):
+    """Delete temporary files an earlier run left when it was killed mid-write."""
+    for folder in folders:
+        if not os.path.isdir(folder):
+            continue
+        for name in os.listdir(folder):
+            if name.startswith(TMP_PREFIX):
+                try:
+                    os.unlink(os.path.join(folder, name))
+                except OSError:
+                    pass

@@ -7,23 +7,9 @@ import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
                                  core_names, road_from_spec, sim_options)
+from dobtune.cli.progress import tuning_progress as _progress
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
-
-
-def _progress(label):
-    from dobtune.model.design import CONTROLLERS
-
-    family = CONTROLLERS.get(label)
-    # the last start: the published gains of the paper's laws, a baseline family's defaults
-    last = "default gains" if family is not None and not family.recursion else "paper's gains"
-
-    def report(k, n, r):
-        obj = f"{r.objective:.5g}" if math.isfinite(r.objective) else "-"
-        which = last if r.index == n - 1 else f"start {r.index + 1}"
-        print(f"[{label}] {k}/{n} done ({which}): {r.status}, objective {obj}, "
-              f"{r.iterations} iterations, {r.seconds:.1f} s", file=sys.stderr, flush=True)
-    return report
 
 
 def _fraction(text):

@@ -51,7 +51,7 @@ def run_implemented(args, problem, settings):
               f"'{impl.name}' ({impl.rate_hz:g} Hz, {impl.delay_samples} sample(s) of delay), body mass "
               f"x {', '.join(f'{f:g}' for f in spec.factors())} ({args.aggregate}); {settings.starts} + 1 "
               f"starts", file=sys.stderr, flush=True)
-    from dobtune.cli.tune import _progress
+    from dobtune.cli.progress import tuning_progress as _progress
     with core_names():  # a refused levelling names --levelling
         out = tune_implemented(problem, settings, spec, progress=_progress(problem.controller))
     if args.json:

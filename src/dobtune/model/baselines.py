@@ -20,6 +20,8 @@ import math
 import casadi as ca
 import numpy as np
 
+from dobtune.model.family import ControllerFamily, Parameter
+
 #: reference scales of the LQR cost: body acceleration by g, travel by 1 cm, tire load and force
 #: by the static load (Mb+Mus)*g
 LQR_TRAVEL_SCALE = 0.01
@@ -168,8 +170,6 @@ def _lqr_to_loop(design):
 def family_registry():
     """(the passive car's parameters, the baseline families): called by the registry of
     :mod:`dobtune.model.design` (which this module's families are instances of)."""
-    from dobtune.model.design import ControllerFamily, Parameter
-
     def spring_floor(v):  # the stiffness of a 1 Hz body frequency on Mb
         return v.Mb * (2 * math.pi) ** 2
 

@@ -15,12 +15,12 @@ import json
 import math
 import os
 
+from dobtune._files import atomic_write
 from dobtune.analysis.bound import ACTIVE_RTOL
 from dobtune.report.results import SHOWN_TUNED
 from dobtune.report.rows import design_fields, judged_design, point_rows, stored_gains
 from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
 from dobtune.study.records import _clean
-from dobtune.study.runner import atomic_write
 
 #: the bound table's value columns (key, unit, LaTeX header, plain title; None: the column's
 #: own, :func:`dobtune.report.tables.latex_header`, as in every table)

@@ -25,6 +25,8 @@ import os
 import time
 
 from dobtune import interrupt
+from dobtune._files import atomic_write, remove_partial_files
+from dobtune.progress import Progress
 from dobtune.study.records import _clean
 
 BOUND_DIR = "bounds"
@@ -153,8 +155,6 @@ def run_bounds(study, out, manifest, save_manifest, force=False, progress=True):
     A stored bound with the same hash is reused (an ``error`` one is retried); each new one is
     written atomically as soon as it is solved. Returns the number of bounds computed.
     """
-    from dobtune.study.runner import Progress, atomic_write, remove_partial_files
-
     units = study_bounds(study)
     if not units:
         return 0
