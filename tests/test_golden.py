@@ -36,6 +36,10 @@ def _compare(study_name, tmp_path, jobs=2):
     for h, doc in sorted(docs.items()):
         # the typed record is the file: reading and writing it back changes nothing, key order included
         assert list(PointResult.from_dict(doc).to_dict().items()) == list(doc.items()), h
+        # the derived block (what a report prints beyond the point's result, computed by the run:
+        # dobtune.study.derived) is newer than the digests and checked by tests/test_report.py;
+        # every key the pre-restructure files had must still match
+        doc = {k: v for k, v in doc.items() if k != "derived"}
         ref = stored[h]
         if regen.digest(doc) != ref["sha256"]:
             where = regen.first_difference(doc, ref["parts"])

@@ -253,3 +253,179 @@ def test_temporary_files_get_the_mode_an_ordinary_new_file_gets(tmp_path):
             assert os.umask(mask) == mask  # and the mask is as it was set
     finally:
         os.umask(old)
+
+
+# ---------------------------------------------------------------------------------------------
+# Import circles and private reach-ins (issue 19 item 4)
+# ---------------------------------------------------------------------------------------------
+
+#: circles still in flight with other developers, each named (the set of modules of one strongly
+#: connected component of the import graph); nothing else may close a circle
+ALLOWED_CIRCLES = {
+    # the tuning problem and its NLP (impl developer: tune/nlp.py <-> tune/problem.py, with
+    # results and starts inside the same component)
+    frozenset({"dobtune.tune.nlp", "dobtune.tune.problem", "dobtune.tune.results", "dobtune.tune.starts"}):
+        "tune/ problem <-> nlp (impl developer)",
+    # comparison() looks tune() up on the package (where tests patch it) while tune/__init__
+    # imports the comparison (impl developer's tune/ restructuring)
+    frozenset({"dobtune.tune", "dobtune.tune.comparison"}): "tune/__init__ <-> comparison (impl developer)",
+}
+
+#: private names still imported across modules by files other developers are changing now: one
+#: line per importing module, imported module and the names (under dobtune.); none may be added
+_IN_FLIGHT = """
+# tune/ and analysis/implementation.py (impl developer)
+tune.verify                tune.problem               _scenario_objective
+tune.solve                 tune.verify                _conclude
+tune.sampled               analysis.implementation    _van_loan
+analysis.implementation    model.vehicle              _KEYS
+# report/plots.py, figures.py, write.py (report developer, removing the speed machinery)
+report.plots               report.looks               _COLORS _MARKERS _STYLES _line _signal _style _windowed
+report.figures             report.looks               _signal _MARKERS _STYLES
+report.write               report.results             _STALE
+report.write               report.figures             _robust_figure
+# report/tables.py (tables developer): its writers and column constructor, the study checker
+report.benchmark           report.tables              _WRITERS _col
+report.tables              study.validate             _Checker
+# cli/* (several developers): the shared option helpers and text cells, the study checker
+cli.main                   cli.options                _count _design_options _figure_options _levelling _Parser
+cli.main                   cli.options                _positive _size_options
+cli.main                   cli.tune                   _fraction
+cli.simulate               cli.options                _designs _json_default _writable_folder
+cli.study                  cli.options                _folders_or_nothing _writable_folder
+cli.study                  study.runner               _dask_client
+cli.tune                   cli.options                _json_default
+cli.tune_implemented       cli.options                _json_default
+cli.options                study.validate             _Checker
+cli.analysis               cli.options                _designs _gains _json_default _writable_folder
+cli.analysis               cli.tables                 _fmt _rung_cells
+"""
+ALLOWED_PRIVATE = {(f"dobtune.{line.split()[0]}", f"dobtune.{line.split()[1]}", name)
+                   for line in _IN_FLIGHT.splitlines() if line.strip() and not line.startswith("#")
+                   for name in line.split()[2:]}
+
+MODULE_NAMES = {m for _, m, _ in MODULES}
+
+
+def _lazy_api(package):
+    """{public name: defining module} of a package whose ``__init__`` names them lazily (an
+    ``_API`` table, :mod:`dobtune._api`); {} for the others."""
+    import importlib
+
+    api = getattr(importlib.import_module(package), "_API", None) or {}
+    return {k: v if "." in v else f"{package}.{v}" for k, v in api.items()}
+
+
+def _edges(module, tree):
+    """(line, imported module, name or None) of every dobtune import in ``tree``, at any depth:
+    ``from X import name`` counts as an import of the submodule X.name when there is one, of the
+    module a lazy package's table names for ``name``, else of X itself."""
+    package = module if tree_is_package(module) else module.rpartition(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] == "dobtune":
+                    yield node.lineno, a.name, None
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join(anchor + ([base] if base else []))
+            if base.split(".")[0] != "dobtune":
+                continue
+            api = _lazy_api(base) if base in MODULE_NAMES and tree_is_package(base) else {}
+            for a in node.names:
+                sub = f"{base}.{a.name}"
+                if sub in MODULE_NAMES:
+                    yield node.lineno, sub, None
+                else:
+                    yield node.lineno, api.get(a.name, base), a.name
+
+
+def import_graph(modules=MODULES):
+    """{module: {imported module}} over every import of ``modules`` (function-level ones too)."""
+    return {m: {t for _, t, _ in _edges(m, tree) if t in MODULE_NAMES and t != m} for _, m, tree in modules}
+
+
+def circles(graph):
+    """The import circles of ``graph``: its strongly connected components of two or more modules
+    (Tarjan's algorithm, iterative), each a frozenset."""
+    index, low, stack, on, out, counter = {}, {}, [], set(), [], [0]
+    for root in sorted(graph):
+        if root in index:
+            continue
+        work = [(root, iter(sorted(graph.get(root, ()))))]
+        index[root] = low[root] = counter[0]
+        counter[0] += 1
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, children = work[-1]
+            w = next(children, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = counter[0]
+                    counter[0] += 1
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(sorted(graph.get(w, ())))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = set()
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.add(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(frozenset(comp))
+    return out
+
+
+def test_the_circle_finder_sees_function_level_and_package_circles():
+    # reference: circles written by hand, one closed by an import inside a function, one through
+    # a package __init__, and a chain that is no circle
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "p": {"p.x"}, "p.x": {"p"}, "u": {"v"}, "v": set()}
+    assert sorted(map(sorted, circles(graph))) == [["a", "b", "c"], ["p", "p.x"]]
+    source = "import os\n\ndef f():\n    from dobtune.study.runner import run_study\n"
+    edges = list(_edges("dobtune.study.bounds", ast.parse(source)))
+    assert edges == [(4, "dobtune.study.runner", "run_study")]
+
+
+def test_no_import_circle():
+    found = circles(import_graph())
+    bad = [sorted(c) for c in found if c not in ALLOWED_CIRCLES]
+    assert not bad, "import circles (function-level imports count):\n" + "\n".join(" <-> ".join(c) for c in bad)
+
+
+def test_no_private_name_imported_from_another_module():
+    bad = []
+    for rel, module, tree in MODULES:
+        for line, target, name in _edges(module, tree):
+            if name and name.startswith("_") and not name.startswith("__") and target != module \
+                    and (module, target, name) not in ALLOWED_PRIVATE:
+                bad.append(f"{rel}:{line}: {name} from {target}")
+    assert not bad, "private names imported across modules (give them a public name):\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize("package", ["dobtune.model", "dobtune.study"])
+def test_each_lazy_package_api_names_the_object_of_its_module(package):
+    # the one __init__ convention (dobtune._api): every public name is the object its table's
+    # module defines, unknown names raise AttributeError, and importing the package alone loads
+    # none of its modules (checked in a fresh interpreter)
+    import importlib
+
+    pkg = importlib.import_module(package)
+    for name, module in pkg._API.items():
+        assert getattr(pkg, name) is getattr(importlib.import_module(module), name), name
+    assert set(pkg.__all__) <= set(pkg._API) and set(pkg.__all__) <= set(dir(pkg))
+    with pytest.raises(AttributeError):
+        pkg.no_such_name  # noqa: B018
+    code = f"import sys, {package}\nprint(sorted(m for m in sys.modules if m.startswith('{package}.')))\n"
+    assert _fresh_python(code) == "[]"

@@ -352,19 +352,15 @@ def test_sampled_tuning_refuses_a_levelling_slower_than_its_certificate(paper_ca
 
 
 def test_report_judges_a_stored_levelled_design(paper_car):
-    """The report's stationary and response rows judge a stored point's design again: a levelled
-    point's loop is the levelled one (7 states; its closed-loop matrix the one the hand-built
-    loop checks above), not the law without levelling."""
-    from types import SimpleNamespace
-
-    from dobtune.report.rows import judged_design as _judged
+    """The run judges a stored point's design again for the report's stationary and response
+    rows (dobtune.study.derived): a levelled point's loop is the levelled one (7 states; its
+    closed-loop matrix the one the hand-built loop checks above), not the law without levelling."""
     from dobtune.sim.evaluation import evaluate
+    from dobtune.study.derived import judge_stored
 
     result = evaluate("dobc", MODERATE, "scaled", vehicle=paper_car, levelling=0.5,
                       options=SimOptions(t_end=0.1)).as_dict()
-    point = SimpleNamespace(spec=SimpleNamespace(config={
-        "controller": {"type": "dobc", "observer": "nominal", "levelling": 0.5}, "vehicle": paper_car.to_mapping()}))
-    ev = _judged(point, result, paper_car)
+    ev = judge_stored(paper_car, {"type": "dobc", "observer": "nominal", "levelling": 0.5}, result, paper_car)
     assert ev.loop.nx_loop == 7 and ev.as_dict()["levelling"] == 0.5
     ref = ClosedLoop(Design(paper_car, "dobc", "scaled", levelling=0.5)).closed_loop_matrix(MODERATE)
     np.testing.assert_allclose(ev.loop.closed_loop_matrix(ev.gains)[:7, :7], ref, rtol=1e-12, atol=1e-12)

@@ -371,22 +371,126 @@ def test_pareto_only_for_limit_sweeps_with_tuned_designs(results):
     assert any(os.path.basename(p) == "pareto_bump.png" for p in paths) == optimal
 
 
-def test_write_report_does_not_simulate(copy, monkeypatch):
-    import dobtune.sim.evaluation
-    import dobtune.sim.simulate
-    import dobtune.tune
+REQUIREMENTS_STUDY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "studies", "requirements_small.yaml")
+
+
+@pytest.fixture(scope="module")
+def req_results(tmp_path_factory):
+    """A real run of tests/studies/requirements_small.yaml (every requirement, a random road,
+    the transmissibility figure), without its report: the study folder."""
+    root = tmp_path_factory.mktemp("requirements")
+    return run_study(load_study(REQUIREMENTS_STUDY), str(root / "results"), progress=False)["dir"]
+
+
+@pytest.fixture
+def req_copy(req_results, tmp_path):
+    dst = tmp_path / "requirements_small"
+    shutil.copytree(req_results, dst)
+    return str(dst)
+
+
+#: everything that simulates, tunes, builds a closed loop or judges a design (what the report did
+#: before issue 19: re-simulations, eigenvalues, stationary metrics, transmissibility)
+_COMPUTES = (("dobtune.sim.simulate", "ClosedLoop.simulate"), ("dobtune.sim.simulate", "ClosedLoop.symbolic"),
+             ("dobtune.sim.evaluation", "evaluate"), ("dobtune.sim.evaluation", "build_loop"),
+             ("dobtune.tune", "tune"), ("dobtune.tune.solve", "tune"), ("dobtune.analysis.frequency", "judge"),
+             ("dobtune.analysis.frequency", "transmissibility"), ("dobtune.analysis.frequency", "stationary_metrics"),
+             ("dobtune.analysis.frequency", "stationary_rms"), ("dobtune.tune.requirements", "decay_rate"),
+             ("dobtune.analysis.bound", "physical_bound"))
+
+
+def test_write_report_does_not_simulate(req_copy, monkeypatch):
+    """A study with every requirement and the response figure: its report reads what the run
+    stored; anything that would evaluate a design raises."""
+    import importlib
 
     def boom(*args, **kwargs):
-        raise AssertionError("the report must not simulate")
+        raise AssertionError("the report must not simulate, tune or judge a design")
 
-    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "simulate", boom)
-    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "symbolic", boom)
-    monkeypatch.setattr(dobtune.sim.evaluation, "evaluate", boom)
-    monkeypatch.setattr(dobtune.tune, "tune", boom)
-    _set_outputs(copy, ["csv", "markdown", "latex", "json"], ["responses", "pareto"])
-    paths = write_report(copy)
-    assert any(p.endswith("responses_case0_bump.png") for p in paths)
-    assert any(p.endswith("metrics.csv") for p in paths)
+    for module, name in _COMPUTES:
+        owner = importlib.import_module(module)
+        if "." in name:
+            owner, name = getattr(owner, name.split(".")[0]), name.split(".")[1]
+        monkeypatch.setattr(owner, name, boom)
+    paths = write_report(req_copy)
+    names = {os.path.basename(p) for p in paths}
+    assert {"metrics.csv", "stationary.csv", "response_bump.png", "response_rough.csv"} <= names
+    # every requirement has its cells on the shown fixed and tuned rows
+    rows = read_json(os.path.join(req_copy, "report", "metrics.json"))["rows"]
+    shown = [r for r in rows if r["status"] in ("simulated", "optimal", "infeasible")]
+    assert shown and all(r[k] is not None for r in shown for k in
+                         ("decay_rate", "tire_load_min", "end_state_margin", "tire_load_rms_margin")), shown
+
+
+def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
+    """The whole report of that study (tables, the stationary table, the transmissibility data and
+    figure) in a new process: CasADi is never imported."""
+    import subprocess
+    import sys
+
+    from conftest import REPO_ROOT
+
+    code = ("import sys\nfrom dobtune.report import write_report\n"
+            f"write_report({req_copy!r})\n"
+            "print(sorted(m for m in sys.modules if m == 'casadi' or m.startswith('casadi.')))\n")
+    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_gain_units_without_casadi_are_the_registry_units():
+    """The report's gain units come from the families' parameter declarations
+    (dobtune.model.parameters, no CasADi): the same unit as every registry entry declares."""
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.model.parameters import parameter_unit
+
+    declared = {(p.name, p.unit) for f in CONTROLLERS.values() for p in f.parameters}
+    assert len(declared) >= 17 and all(parameter_unit(name) == unit for name, unit in declared)
+    assert parameter_unit("no_such_gain") is None
+
+
+def test_results_of_an_older_dobtune_are_refused_in_one_line(req_copy, capfd):
+    """Point files without the derived block (written before the run stored it): the report
+    refuses them, exit 2 and one line naming the file, and writes nothing."""
+    from dobtune import cli
+
+    for f in glob.glob(os.path.join(req_copy, "points", "*.json")):
+        with open(f) as fh:
+            doc = json.load(fh)
+        doc.pop("derived", None)
+        with open(f, "w") as fh:
+            json.dump(doc, fh)
+    assert cli.run(["report", req_copy]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "made by an older dobtune: run it again" in err[0] and "points" in err[0], err
+    assert not glob.glob(os.path.join(req_copy, "report", "*.csv"))
+
+
+def test_rerun_keeps_the_derived_blocks_and_a_new_context_renews_them(req_copy, monkeypatch):
+    """A second run computes no derived block (same context); a study whose random road changes
+    renews each block (and no point is simulated or tuned again)."""
+    from dobtune.study import runner
+
+    calls = []
+    real = runner.derive_points
+    monkeypatch.setattr(runner, "derive_points", lambda *a, **k: calls.append(real(*a, **k)) or calls[-1])
+    root = os.path.dirname(req_copy)
+    run_study(load_study(REQUIREMENTS_STUDY), root, progress=False)
+    with open(REQUIREMENTS_STUDY) as fh:
+        text = fh.read().replace("components: 20}", "components: 20, seed: 3}")
+    other = os.path.join(root, "other.yaml")
+    with open(other, "w") as fh:
+        fh.write(text)
+    before = {os.path.basename(f): json.load(open(f))["seconds"] for f in glob.glob(os.path.join(req_copy, "points", "*.json"))}
+    run_study(load_study(other), root, progress=False)
+    assert calls[0] == 0
+    after = {os.path.basename(f): json.load(open(f)) for f in glob.glob(os.path.join(req_copy, "points", "*.json"))}
+    kept = [n for n in before if n in after]
+    # the points on the bump keep their files (their hash does not see the other road) ...
+    assert kept and all(after[n]["seconds"] == before[n] for n in kept)
+    # ... and each gets a block whose stationary values are those of the new road
+    assert calls[1] >= len(kept)
 
 
 # --------------------------------------------------------------------------------------------

@@ -804,7 +804,7 @@ def test_point_hash_depends_on_what_matters(tmp_path):
 
 def test_resolved_study_reloads_to_the_same_study(tmp_path):
     """study.resolved.yaml as written by run is itself a valid study with the same hashes."""
-    from dobtune.study.runner import _clean
+    from dobtune.study.records import clean as _clean
     st = load_study(os.path.join(STUDIES, "sweep_vehicle.yaml"))
     p = tmp_path / "resolved.yaml"
     p.write_text(yaml.safe_dump(_clean(st.resolved()), sort_keys=False))

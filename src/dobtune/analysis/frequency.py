@@ -19,18 +19,15 @@ log f. For waviness 2 and an unlimited band the road velocity is white (one-side
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
+from dobtune.analysis.response import OUTPUTS, Transmissibility
 from dobtune.errors import InputError
 from dobtune.model.road import ISO8608_GD0, ISO8608_N0
 
-#: transmissibility outputs (signal names of ClosedLoop), per metre of road height:
-#: body acceleration (m/s^2/m), Wk-weighted acceleration (m/s^2/m), suspension travel (m/m),
-#: dynamic tire load (N/m), actuator force (N/m)
-OUTPUTS = ("acc", "acc_wk", "travel", "tire_load", "force")
 #: the stationary metric of each output (the core's metric names)
 METRIC_OF = {"acc": "acc_rms", "acc_wk": "acc_wk_rms", "travel": "susp_travel_rms",
              "tire_load": "tire_load_rms", "force": "force_rms"}
@@ -99,38 +96,6 @@ class LinearModel:
         M = s[:, None, None] * np.eye(n)[None] - self.A[None]
         X = np.linalg.solve(M, np.broadcast_to(self.B.astype(complex), (f.size, n, 1)))[:, :, 0]
         return (X @ self.C.T).T + self.D
-
-
-@dataclass
-class Transmissibility:
-    """|H| from road height to each output at ``frequency_hz``, and where it came from.
-
-    Attributes
-    ----------
-    frequency_hz : ndarray
-    magnitude : dict output -> ndarray, per metre of road height (units in :data:`OUTPUTS`)
-    label, controller : str
-    evaluation : dict
-        The design's description (the `simulate --json` fields without metrics).
-    wheel_hop_hz : float
-    """
-
-    frequency_hz: np.ndarray
-    magnitude: dict
-    label: str
-    controller: str
-    evaluation: dict = field(default_factory=dict)
-    wheel_hop_hz: float = float("nan")
-
-    def as_dict(self):
-        """The `dobtune response --json` object of one design (a contract: extend, never rename)."""
-        out = dict(self.evaluation)
-        out.update({"frequency_hz": [float(v) for v in self.frequency_hz],
-                    "magnitude": {k: [float(v) for v in m] for k, m in self.magnitude.items()},
-                    "wheel_hop_hz": self.wheel_hop_hz,
-                    "units": {"acc": "m/s^2 per m", "acc_wk": "m/s^2 per m", "travel": "m per m",
-                              "tire_load": "N per m", "force": "N per m"}})
-        return out
 
 
 def transmissibility(evaluation, frequency_hz=None):

@@ -15,23 +15,17 @@ May import the base layer and model.vehicle.
 """
 from __future__ import annotations
 
-import math
 
 import casadi as ca
 import numpy as np
 
-from dobtune.model.family import ControllerFamily, Parameter
+from dobtune.model.family import ControllerFamily
+# the families' parameters (names, units, defaults, boxes) are declared without CasADi, so that
+# a reader of stored results finds their units: re-exported here, where they always were
+from dobtune.model.parameters import (BRYSON_ACC, BRYSON_FORCE, BRYSON_TRAVEL, C_GND, C_SKY,  # noqa: F401
+                                      LQR_TRAVEL_SCALE, LQR_WEIGHTS, PASSIVE_PARAMETERS, STATEFB_PARAMETERS,
+                                      bryson_weights)
 
-#: reference scales of the LQR cost: body acceleration by g, travel by 1 cm, tire load and force
-#: by the static load (Mb+Mus)*g
-LQR_TRAVEL_SCALE = 0.01
-#: Bryson's rule for the default LQR weights: each output weighted by 1/(its largest acceptable
-#: value)^2. Body acceleration 1 m/s^2 (ISO 2631-1, Annex C: 0.5 to 1 m/s^2 "fairly
-#: uncomfortable"), suspension travel and force the tuning's default limits (0.08 m, 2500 N), tire
-#: deflection force the static load (beyond it the wheel leaves the road); see bryson_weights
-BRYSON_ACC = 1.0
-BRYSON_TRAVEL = 0.08
-BRYSON_FORCE = 2500.0
 #: Kleinman (Newton) iterations of the Riccati solution from K = 0 before the implicit polish
 LQR_ITERATIONS = 40
 
@@ -88,22 +82,6 @@ def lqr_problem(vehicle):
     travel = np.array([[1.0, 0.0, -1.0, 0.0]]) / LQR_TRAVEL_SCALE
     tire = np.array([[0.0, 0.0, Kt, 0.0]]) / f0
     return A, B, C_acc, D_acc, travel, tire, 1.0 / f0 ** 2
-
-
-def bryson_weights(vehicle):
-    """[q_acc, q_travel, q_tire] of Bryson's rule: the cost (acc/BRYSON_ACC)^2 +
-    (travel/BRYSON_TRAVEL)^2 + (Kt*xw/F0)^2 + (u/BRYSON_FORCE)^2 in the units of
-    :func:`lqr_problem` (whose force weight is (u/F0)^2: the whole cost times (BRYSON_FORCE/F0)^2,
-    which leaves the Riccati gain unchanged).
-
-    Measured on the paper's car and bump (T = 3 s): acc RMS 0.204 m/s^2 against the passive car's
-    0.912, travel 5.6 cm, force peak 1.26 kN; the former unit weights gave 2.80 m/s^2 and 3.5 kN
-    (acceleration weighted by 1/g^2 against travel by 1/(1 cm)^2: a travel regulator).
-    """
-    f0 = vehicle.static_load
-    g = f0 / (vehicle.Mb + vehicle.Mus)
-    k = (BRYSON_FORCE / f0) ** 2
-    return [k * (g / BRYSON_ACC) ** 2, k * (LQR_TRAVEL_SCALE / BRYSON_TRAVEL) ** 2, k]
 
 
 def lqr_weights(vehicle, q):
@@ -170,41 +148,16 @@ def _lqr_to_loop(design):
 def family_registry():
     """(the passive car's parameters, the baseline families): called by the registry of
     :mod:`dobtune.model.design` (which this module's families are instances of)."""
-    def spring_floor(v):  # the stiffness of a 1 Hz body frequency on Mb
-        return v.Mb * (2 * math.pi) ** 2
-
-    statefb_params = (
-        Parameter("k_body", "N/m", 0.0, (-1e5, 1e5), "gain on the body position xs", log=False),
-        Parameter("k_body_rate", "N s/m", 0.0, (-2e4, 2e4), "gain on the body velocity xs'", log=False),
-        Parameter("k_wheel", "N/m", 0.0, (-1e5, 1e5), "gain on the wheel position xw", log=False),
-        Parameter("k_wheel_rate", "N s/m", 0.0, (-2e4, 2e4), "gain on the wheel velocity xw'", log=False),
-    )
-    c_sky = Parameter("c_sky", "N s/m", 2000.0, (1.0, 1e5), "skyhook damping on the body velocity xs'")
-    c_gnd = Parameter("c_gnd", "N s/m", 500.0, (1.0, 1e5), "groundhook damping on the wheel velocity xw'")
-    weights = tuple(Parameter(n, None, lambda v, i=i: bryson_weights(v)[i], (1e-4, 1e4), doc)
-                    for i, (n, doc) in enumerate((
-                        ("q_acc", "LQR weight on (body acceleration / g)^2 (default: Bryson's rule)"),
-                        ("q_travel", "LQR weight on (suspension travel / 1 cm)^2 (default: Bryson's rule)"),
-                        ("q_tire", "LQR weight on (tire deflection force Kt*xw / static load)^2 "
-                                   "(default: Bryson's rule)"))))
-    passive = (
-        Parameter("spring_stiffness", "N/m", lambda v: v.Ka,
-                  lambda v: (spring_floor(v), max(4 * v.Ka, 2 * spring_floor(v))),
-                  "the tuned car's spring Ka' (>= the 1 Hz body-frequency stiffness Mb*(2*pi)^2)", log=False),
-        Parameter("damping", "N s/m", lambda v: v.Ca, lambda v: (0.0, 10 * v.Ca),
-                  "the tuned car's damper Ca'", log=False),
-    )
-
     def family(name, params, law, doc, **kw):
         return ControllerFamily(name, tuple(p.name for p in params), True, "physical", "physical", doc,
                                 synthesize=law, parameters=params, **kw)
 
-    return passive, [
-        family("skyhook", (c_sky,), skyhook, "skyhook damping u = -c_sky*xs'"),
-        family("skyhook-groundhook", (c_sky, c_gnd), skyhook_groundhook,
+    return PASSIVE_PARAMETERS, [
+        family("skyhook", (C_SKY,), skyhook, "skyhook damping u = -c_sky*xs'"),
+        family("skyhook-groundhook", (C_SKY, C_GND), skyhook_groundhook,
                "skyhook + groundhook damping u = -c_sky*xs' - c_gnd*xw'"),
-        family("statefb", statefb_params, statefb, "full-state feedback u = -K [xs, xs', xw, xw']"),
-        family("lqr", weights, statefb, "LQR (H2 for white road velocity) from weights on "
+        family("statefb", STATEFB_PARAMETERS, statefb, "full-state feedback u = -K [xs, xs', xw, xw']"),
+        family("lqr", LQR_WEIGHTS, statefb, "LQR (H2 for white road velocity) from weights on "
                "acceleration, travel and tire deflection", to_loop=_lqr_to_loop, loop_size=4),
     ]
 

@@ -17,26 +17,17 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from dobtune import GAIN_NAMES, PAPER_GAINS
+from dobtune import GAIN_NAMES
 from dobtune.errors import InputError
 from dobtune.model import baselines as b
 # the registry's types live in model/family.py (baselines builds its families from them); they
 # are re-exported here, where every caller has always found them
-from dobtune.model.family import ControllerFamily, FamilyGains, Gains, Parameter
-
-#: c1..c4, lambda1, lambda2, eps1, eps2: the recursion's parameters (paper defaults, default search box)
-RECURSION_PARAMETERS = tuple(
-    Parameter(n, None if n.startswith("eps") else "1/s", v,
-              (1e-2, 1e3) if n.startswith("eps") else (1.0, 1e4) if n.startswith("lambda") else (0.5, 500.0),
-              {"c": "recursion gain", "l": "observer bandwidth", "e": "Young's-inequality weight"}[n[0]],
-              allow_inf=n.startswith("eps"))
-    for n, v in zip(GAIN_NAMES, PAPER_GAINS))
-
+from dobtune.model.family import ControllerFamily, FamilyGains, Gains, Parameter  # noqa: F401
+from dobtune.model.parameters import RECURSION_PARAMETERS
 
 def _recursion(design, y, dhat, theta):
     return design._synthesize(y, dhat, theta)

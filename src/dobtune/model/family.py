@@ -1,4 +1,4 @@
-"""A controller family's registry entry (:class:`ControllerFamily`, its :class:`Parameter`\ s) and
+"""A controller family's registry entry (:class:`ControllerFamily` and its parameters) and
 the gains types (:class:`Gains` of the recursion, :class:`FamilyGains` of the other families).
 
 Its own module so that the laws (:mod:`dobtune.model.baselines`) and the registry

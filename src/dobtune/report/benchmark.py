@@ -3,9 +3,10 @@ limits (table ``bound``), and the transmissibility of every design of each scena
 (figure and data ``response_<scenario>``).
 
 Both read stored results only: the bounds that `dobtune run` stored in ``bounds/``
-(:mod:`dobtune.study.bounds`) and the stored gains, whose transmissibility is linear algebra on
-the closed loop's CasADi A, B, C, D (:func:`dobtune.analysis.frequency.transmissibility`):
-nothing is simulated or tuned.
+(:mod:`dobtune.study.bounds`), and what it stored with each point (its ``derived`` block,
+:mod:`dobtune.study.derived`): the transmissibility of each design and of the passive car, the
+stationary RMS values on the study's random roads, the bound limits a tuned design meets.
+Nothing is simulated, judged or tuned here.
 """
 from __future__ import annotations
 
@@ -16,11 +17,10 @@ import math
 import os
 
 from dobtune._files import atomic_write
-from dobtune.analysis.bound import ACTIVE_RTOL
 from dobtune.report.results import SHOWN_TUNED
-from dobtune.report.rows import design_fields, judged_design, point_rows, stored_gains
-from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, bound_limits, read_bound
-from dobtune.study.records import _clean
+from dobtune.report.rows import Row, derived_of, design_fields, point_rows
+from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, read_bound
+from dobtune.study.records import clean
 
 #: the bound table's value columns (key, unit, LaTeX header, plain title; None: the column's
 #: own, :func:`dobtune.report.tables.latex_header`, as in every table)
@@ -34,18 +34,6 @@ BOUND_COLUMNS = (("limits", None, None, None), ("acc_rms", "m/s^2", None, None),
 # ---------------------------------------------------------------------------------------------
 # The bound table
 # ---------------------------------------------------------------------------------------------
-
-def _active(metrics, limits):
-    """Names of the bound limits a design meets within :data:`ACTIVE_RTOL`."""
-    lim = bound_limits(limits)
-    out = []
-    for name, key, metric in (("travel_limit", "travel", "susp_travel_peak"), ("force_limit", "force", "force_peak"),
-                              ("tire_load_rms_limit", "tire_load_rms", "tire_load_rms")):
-        v = metrics.get(metric)
-        if lim[key] is not None and isinstance(v, (int, float)) and v >= lim[key] * (1 - ACTIVE_RTOL):
-            out.append(name)
-    return out
-
 
 def _names(active):
     return ", ".join(active) or "none"
@@ -84,29 +72,29 @@ def bound_rows(results):
         label = (doc or {}).get("label") or "-"
         limits_text = label.split(": ", 1)[-1]
         for p in points:
-            row = dict(next(r for r in point_rows(p) if r["_role"] == "tuned"))
+            row = next(r for r in point_rows(p) if r.role == "tuned")
             m = {k: row.get(k) for k in ("acc_rms", "force_peak", "susp_travel_peak", "tire_load_rms")}
-            shown = row["_shown"] and p.status in SHOWN_TUNED
+            shown = row.shown and p.status in SHOWN_TUNED
             ratio = None
             if shown and isinstance(bound, (int, float)) and isinstance(m["acc_rms"], (int, float)):
                 ratio = m["acc_rms"] / bound if bound > 0 else math.inf
-            row.update(m, limits=limits_text, ratio_to_bound=ratio, acc_rms_half_dt=None,
-                       active=_names(_active(m, (p.spec.config or {}).get("limits"))) if shown else None,
-                       bound_converged=None, bound=h, _shown=shown)
+            row = row.with_cells(**m, limits=limits_text, ratio_to_bound=ratio, acc_rms_half_dt=None,
+                                 active=_names(derived_of(p, "tuned").active or []) if shown else None,
+                                 bound_converged=None, bound=h)
+            row.shown = shown
             rows.append(row)
         first = points[0]
         status = (doc or {}).get("status") or "missing"
         shown = status == "optimal"
         row = {"point": h, "case": first.case, **first.overrides,
                "scenario": "+".join(dict.fromkeys(p.scenario for p in points)), "controller": "bound",
-               "type": "bound", "coordinates": None, "source": "bound", "_role": "bound", "status": status,
+               "type": "bound", "coordinates": None, "source": "bound", "status": status,
                "limits": limits_text, "acc_rms": bound, "ratio_to_bound": 1.0 if shown else None,
                "acc_rms_half_dt": res.get("acc_rms_half_dt"), "force_peak": res.get("force_peak"),
                "susp_travel_peak": res.get("susp_travel_peak"), "tire_load_rms": res.get("tire_load_rms"),
                "active": _names(res.get("active")) if shown else None, "bound_converged": res.get("converged"), "bound": h,
-               "reason": None if shown else ((doc or {}).get("error") or "no stored bound: run the study again"),
-               "_shown": shown, "_metric_keys": ()}
-        rows.append(row)
+               "reason": None if shown else ((doc or {}).get("error") or "no stored bound: run the study again")}
+        rows.append(Row(row, role="bound", shown=shown))
     return rows
 
 
@@ -122,24 +110,13 @@ def write_bound_tables(results, folder, formats):
 def _design(point):
     """(label, stored result block) of a point's shown design, or None."""
     rec = point.record
-    res = rec.result or {}
+    res = rec.result
     if rec.mode == "fixed" and rec.status == "simulated":
         return point.controller, res
-    if rec.mode == "tuned" and rec.status in SHOWN_TUNED and res.get("gains"):
+    if rec.mode == "tuned" and rec.status in SHOWN_TUNED and res and res.gains:
         # the study's controller name, as in every figure; the status only when not optimal
         return point.controller + ("" if rec.status == "optimal" else f" ({rec.status})"), res
     return None
-
-
-def design_transmissibility(point, result, frequency_hz=None):
-    """The :class:`~dobtune.analysis.frequency.Transmissibility` of a stored design on its
-    scenario's car (None when the design is refused)."""
-    from dobtune.analysis.frequency import transmissibility
-    from dobtune.study.points import scenario_vehicle
-
-    cfg = point.spec.config
-    plant = scenario_vehicle(cfg["vehicle"], cfg["scenario"], None) if cfg["scenario"].get("vehicle") else None
-    return transmissibility(judged_design(point, result, plant), frequency_hz)
 
 
 def response_groups(results):
@@ -165,11 +142,8 @@ def _label(point, label, results):
 
 def write_responses(results, folder, formats=("json", "csv"), draw=True):
     """response_<scenario>.{png,pdf,json,csv}: |H| from road height of every shown design of each
-    scenario's car, the passive car beside: the data in the table ``formats`` json and csv, the
-    figure when ``draw``; returns (paths, notes)."""
-    from dobtune.analysis.frequency import judge, transmissibility
-    from dobtune.model.vehicle import Vehicle
-
+    scenario's car, the passive car beside, as the run stored them: the data in the table
+    ``formats`` json and csv, the figure when ``draw``; returns (paths, notes)."""
     data = [f for f in ("json", "csv") if f in formats]
     if not data and not draw:
         return [], []
@@ -182,8 +156,8 @@ def write_responses(results, folder, formats=("json", "csv"), draw=True):
         k = seen[scen] = seen.get(scen, -1) + 1
         stem = f"response_{scen}" + (f"_car{k}" if per_scenario[scen] > 1 else "")
         curves, refused = [], []
-        for p, label, res in entries:
-            tr = design_transmissibility(p, res)
+        for p, label, _ in entries:
+            tr = derived_of(p, "fixed" if p.mode == "fixed" else "tuned").transmissibility
             if tr is None:
                 refused.append(label)
                 continue
@@ -195,22 +169,21 @@ def write_responses(results, folder, formats=("json", "csv"), draw=True):
             continue
         reference = None
         if not any(tr.controller == "passive" for _, tr in curves):
-            cfg = curves[0][0].spec.config
-            car_map = json.loads(car)
-            reference = transmissibility(judge("passive", vehicle=Vehicle.from_mapping(cfg["vehicle"]),
-                                               plant=Vehicle.from_mapping(car_map)))
-            reference.label = "passive"
+            reference = derived_of(curves[0][0]).reference.transmissibility
         paths += _write_response_data(results, folder, stem, scen, json.loads(car), curves, reference, data)
         if draw:
-            from dobtune.report.plots import plot_transmissibility
-            from dobtune.report.figures import FigureSettings
-            from dobtune.report.plots import Look
-
-            fs = FigureSettings.of(results.study)  # footer off by default, as in every figure
-            paths += plot_transmissibility([tr for _, tr in curves], folder, stem=stem, reference=reference,
-                                           note=results.provenance_text() + f"; stored gains on scenario {scen}'s car",
-                                           look=Look(footer=fs.footer, formats=tuple(f for f in fs.formats)))
+            paths += _draw_responses(results, folder, stem, scen, curves, reference)
     return paths, notes
+
+
+def _draw_responses(results, folder, stem, scen, curves, reference):
+    from dobtune.report.figures import FigureSettings
+    from dobtune.report.plots import Look, plot_transmissibility
+
+    fs = FigureSettings.of(results.study)  # footer off by default, as in every figure
+    return plot_transmissibility([tr for _, tr in curves], folder, stem=stem, reference=reference,
+                                 note=results.provenance_text() + f"; stored gains on scenario {scen}'s car",
+                                 look=Look(footer=fs.footer, formats=tuple(f for f in fs.formats)))
 
 
 def _write_response_data(results, folder, stem, scen, car, curves, reference, formats):
@@ -224,7 +197,7 @@ def _write_response_data(results, folder, stem, scen, car, curves, reference, fo
     paths = []
     if "json" in formats:
         paths.append(os.path.join(folder, f"{stem}.json"))
-        atomic_write(paths[-1], json.dumps(_clean(doc), indent=1, allow_nan=False) + "\n")
+        atomic_write(paths[-1], json.dumps(clean(doc), indent=1, allow_nan=False) + "\n")
     if "csv" not in formats:
         return paths
     buf = io.StringIO()
@@ -242,7 +215,7 @@ def _write_response_data(results, folder, stem, scen, car, curves, reference, fo
     side = {"title": f"Transmissibility from road height, scenario {scen}'s car", **results.provenance,
             "file": os.path.basename(paths[-1]), "header": header, "units": first.as_dict()["units"]}
     paths.append(paths[-1] + ".json")
-    atomic_write(paths[-1], json.dumps(_clean(side), indent=1, allow_nan=False) + "\n")
+    atomic_write(paths[-1], json.dumps(clean(side), indent=1, allow_nan=False) + "\n")
     return paths
 
 
@@ -262,45 +235,40 @@ STATIONARY_COLUMNS = (("road", None, None, None),
 
 def stationary_rows(results):
     """Every shown design (fixed, tuned, robust) on every iso8608 road of the study, its exact
-    stationary RMS values from the road's PSD (:func:`~dobtune.analysis.frequency.stationary_metrics`),
-    and the passive car on the same road and car first; [] when the study has no random road."""
-    from dobtune.analysis.frequency import judge, stationary_metrics
-    from dobtune.model.vehicle import Vehicle
-    from dobtune.study.points import make_road, scenario_vehicle
-
+    stationary RMS values from the road's PSD as the run stored them
+    (:func:`~dobtune.analysis.frequency.stationary_metrics`), and the passive car on the same road
+    and car first; [] when the study has no random road."""
     study = results.study
     roads = [sc for sc in study.get("scenarios") or [] if (sc.get("road") or {}).get("type") == "iso8608"]
     designs = []
     for p in results.points:
         d = _design(p)
         rec = p.record
-        if d is None and rec.mode == "robust" and rec.status in SHOWN_TUNED and (rec.result or {}).get("gains"):
+        if d is None and rec.mode == "robust" and rec.status in SHOWN_TUNED and rec.result and rec.result.gains:
             d = (f"{p.controller} (tuned)", rec.result)
         if d is not None and all(q.hash != p.hash for q, _, _ in designs):
             designs.append((p, d[0], d[1]))
     rows = []
     if not roads or not designs:
         return rows
-    base = study["vehicle"] if isinstance(study.get("vehicle"), dict) else designs[0][0].spec.config["vehicle"]
+    reference = derived_of(designs[0][0]).reference.stationary or {}
     for sc in roads:
-        road = make_road(sc["road"], results.directory)
-        plant = scenario_vehicle(base, sc, None)
-        passive = stationary_metrics(judge("passive", vehicle=Vehicle.from_mapping(base), plant=plant), road)
-        common = {"road": sc["name"], "type": None, "coordinates": None, "reason": None, "_metric_keys": ()}
-        rows.append(dict(common, point=None, case=None, scenario="-", controller="passive (reference)",
-                         type="passive", source="reference", _role="reference", status="stationary", _shown=True,
-                         acc_vs_passive=1.0, acc_wk_vs_passive=1.0, **passive))
+        passive = reference[sc["name"]]
+        common = {"road": sc["name"], "type": None, "coordinates": None, "reason": None}
+        rows.append(Row(dict(common, point=None, case=None, scenario="-", controller="passive (reference)",
+                             type="passive", source="reference", status="stationary",
+                             acc_vs_passive=1.0, acc_wk_vs_passive=1.0, **passive), role="reference"))
         for p, label, res in designs:
-            m = stationary_metrics(judged_design(p, res, plant), road)
+            m = (derived_of(p, "fixed" if p.mode == "fixed" else "tuned").stationary or {}).get(sc["name"])
             # named as in every table (a robust point like a tuned one)
-            row = dict(common, **design_fields(p, "fixed" if p.mode == "fixed" else "tuned", p.status,
-                                               res.get("coordinates")),
-                       status="stationary" if m else "refused",
-                       _shown=m is not None, reason=None if m else "unstable or over the gain cap on this car")
+            role = "fixed" if p.mode == "fixed" else "tuned"
+            cells = dict(common, **design_fields(p, role, p.status, res.coordinates),
+                         status="stationary" if m else "refused",
+                         reason=None if m else "unstable or over the gain cap on this car")
             if m:
-                row.update(m, acc_vs_passive=m["acc_rms"] / passive["acc_rms"],
-                           acc_wk_vs_passive=m["acc_wk_rms"] / passive["acc_wk_rms"])
-            rows.append(row)
+                cells.update(m, acc_vs_passive=m["acc_rms"] / passive["acc_rms"],
+                             acc_wk_vs_passive=m["acc_wk_rms"] / passive["acc_wk_rms"])
+            rows.append(Row(cells, role=role, shown=m is not None))
     return rows
 
 
@@ -317,7 +285,7 @@ def _write_table(results, folder, formats, name, rows, spec, settings=None):
     settings = settings or TableSettings.from_study(results.study,
                                                     os.path.join(results.directory, "study.resolved.yaml"))
     if settings.designs is not None:
-        rows = [r for r in rows if r.get("controller") in settings.designs or r.get("_role") in ("bound", "reference")]
+        rows = [r for r in rows if r.get("controller") in settings.designs or r.role in ("bound", "reference")]
     table = Table(name, cols, rows, results, settings)
     paths = []
     for fmt in formats:
@@ -344,5 +312,5 @@ def write_benchmark(results, folder, formats, figures=("response",)):
     return paths + rpaths, notes + rnotes
 
 
-__all__ = ["BOUND_DIR", "bound_groups", "bound_rows", "design_transmissibility", "stationary_rows",
-           "stored_gains", "write_benchmark", "write_bound_tables", "write_responses"]
+__all__ = ["BOUND_DIR", "bound_groups", "bound_rows", "stationary_rows", "write_benchmark", "write_bound_tables",
+           "write_responses"]

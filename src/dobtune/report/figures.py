@@ -6,7 +6,6 @@ import json
 import math
 import re
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -14,7 +13,7 @@ from dobtune import GAIN_NAMES
 from dobtune.report.pool import draw, drawn, figure_pool, submit  # noqa: F401  (the drawing processes)
 from dobtune.report.results import KEY_UNITS, PARETO_KEYS
 from dobtune.report.rows import all_rows, point_rows
-from dobtune.study.records import TrajectoryRecord
+from dobtune.study.records import stored_trajectory
 
 # ---------------------------------------------------------------------------------------------
 # Settings, design names and looks (one of each per report)
@@ -85,10 +84,7 @@ def design_name(row):
     """The one name of a design in every figure: the study's controller name, or the published
     gains of its type."""
     if row["_role"] == "paper":
-        from dobtune.model.design import CONTROLLERS
-
-        family = CONTROLLERS.get(row["type"])
-        if family is not None and not family.recursion:  # a baseline has no published gains
+        if row.get("c1") is None:  # a baseline (named gains, no c1..c4) has no published gains
             return f"{row['type']}, default gains"
         return f"{row['type']}, published gains ({row.get('coordinates')})"
     return row["controller"]
@@ -153,7 +149,7 @@ class Entry:
     case: int
     scenario: str
     type: str
-    trajectory: object = None      # a TrajectoryRecord, or None
+    trajectory: object = None      # a stored Trajectory, or None
     metrics: dict = None
     limits: dict = None
     overrides: dict = field(default_factory=dict)
@@ -172,7 +168,7 @@ def _robust_entries(p, r):
     base = dict(key=design_key(r), label=design_label(r), case=p.case, type=r["type"],
                 limits=(p.spec.config or {}).get("limits"), overrides=p.overrides, row=r)
     for e in p.record.scenario_evaluations:
-        tr = TrajectoryRecord.from_dict(e.get("trajectory"))
+        tr = stored_trajectory(e.get("trajectory"))
         if tr is None and "trajectory" not in e and e["name"] == p.scenario:
             tr = r["_trajectory"]  # stored by an earlier dobtune: the tuning scenario's only
         why = None
@@ -253,10 +249,9 @@ def _limit_values(group):
 # ---------------------------------------------------------------------------------------------
 
 def _trace(rec):
-    """A stored trajectory (:class:`~dobtune.study.records.TrajectoryRecord`) as arrays, as the
-    plotting functions take them."""
-    return SimpleNamespace(time=np.asarray(rec.time, float), road=np.asarray(rec.road, float),
-                           signals={k: np.asarray(v, float) for k, v in rec.signals.items()})
+    """A stored trajectory (:class:`~dobtune.sim.trajectory.Trajectory`, read back with numpy
+    arrays) as the plotting functions take it."""
+    return rec
 
 
 SETTLE_FRACTION = 0.02   # settled: within 2 % of its largest deviation from its final value

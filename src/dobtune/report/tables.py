@@ -20,8 +20,8 @@ from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.study.runner import atomic_write
-from dobtune.study.schema import REPORT_TABLES
-from dobtune.tune.verify import requirement_unit
+from dobtune.study.nodes import REPORT_TABLES
+from dobtune.sim.judging import requirement_unit
 
 # Columns and cell formatting
 # ---------------------------------------------------------------------------------------------
@@ -154,13 +154,9 @@ def sweep_key_latex(key):
 
 def gain_unit(name):
     """The unit a controller family declares for gain ``name`` (its registry entry), or None."""
-    from dobtune.model.design import CONTROLLERS
+    from dobtune.model.parameters import parameter_unit
 
-    for family in CONTROLLERS.values():
-        for p in family.parameters or ():
-            if p.name == name:
-                return p.unit
-    return None
+    return parameter_unit(name)
 
 
 def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None, keyed=""):

@@ -27,7 +27,7 @@ import time
 from dobtune import interrupt
 from dobtune._files import atomic_write, remove_partial_files
 from dobtune.progress import Progress
-from dobtune.study.records import _clean
+from dobtune.study.records import clean, content_hash
 
 BOUND_DIR = "bounds"
 #: the bound files' format
@@ -74,13 +74,12 @@ def bound_config(point_config, random_roads=False):
            "t_end": sc["t_end"], "dt": sc["dt"], "limits": bound_limits(point_config.get("limits"))}
     if point_config.get("files"):
         cfg["files"] = point_config["files"]
-    return _clean(cfg)
+    return clean(cfg)
 
 
 def bound_hash(config):
     """The stored bound's hash: that of its configuration and the dobtune version."""
     from dobtune import __version__
-    from dobtune.study.points import content_hash
 
     return content_hash({"bound": config, "dobtune": __version__})
 
@@ -129,7 +128,7 @@ def compute_bound(config, source):
         lim = config["limits"]
         limits = BoundLimits(lim["travel"], lim["force"], lim["tire_load_rms"], lim["tire_contact"])
         out, _ = physical_bound(vehicle, road, limits, t_end=config["t_end"], dt=config["dt"])
-        doc.update(status="optimal", result=_clean(out))
+        doc.update(status="optimal", result=clean(out))
     except BoundInfeasible as err:
         doc.update(status="infeasible", result=None, error=str(err))
     except Exception as err:  # noqa: BLE001 - a bound that fails is recorded, the run goes on
@@ -173,7 +172,7 @@ def run_bounds(study, out, manifest, save_manifest, force=False, progress=True):
             bar.update(entry["label"], stored["status"], skipped=True)
             continue
         doc = compute_bound(cfg, study.source)
-        atomic_write(os.path.join(folder, f"{h}.json"), json.dumps(_clean(doc)))
+        atomic_write(os.path.join(folder, f"{h}.json"), json.dumps(clean(doc)))
         computed += 1
         entry["status"] = doc["status"]
         save_manifest()

@@ -11,9 +11,10 @@ from dobtune._files import CHECKOUT_DIR, DATA_DIR
 from dobtune.errors import InputError
 from dobtune.study.points import Study
 from dobtune.study.schema import STUDY, VEHICLE, StudyError
-from dobtune.study.sweeps import (MAX_POINTS, MAX_SAMPLES, _check_point_count, _check_sweep_key,
+from dobtune.study.sweeps import (MAX_POINTS, MAX_SAMPLES, check_point_count, check_sweep_key,
                                   check_sizes)
-from dobtune.study.validate import _Checker, _semantics, _show
+from dobtune.study.nodes import show as _show
+from dobtune.study.validate import Checker, semantics
 
 # ---------------------------------------------------------------------------------------------
 # Loading with line numbers
@@ -128,7 +129,7 @@ def _load_vehicle_ref(ref, study_path, chk, found=None):
                 chk.add(["vehicle"], "a readable vehicle file", None, str(err))
                 return None
             with open(p, encoding="utf-8") as fh:
-                sub = _Checker(p, _line_map(fh.read()))
+                sub = Checker(p, _line_map(fh.read()))
             out = sub.mapping(data, VEHICLE, [])
             chk.problems.extend(sub.problems)
             if found is not None:
@@ -198,7 +199,7 @@ def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLE
     data, lines = read_study_file(path)
     if overrides:
         _apply_overrides(data, overrides, os.fspath(path))
-    chk = _Checker(os.fspath(path), lines, [k for k, _ in overrides])
+    chk = Checker(os.fspath(path), lines, [k for k, _ in overrides])
     doc = chk.mapping(data, STUDY, [])
     if doc is not None and implementation is not None:
         doc["implementation"] = implementation.as_dict()
@@ -206,21 +207,21 @@ def load_study(path, overrides=(), max_points=MAX_POINTS, max_samples=MAX_SAMPLE
     if doc is not None and isinstance(doc.get("vehicle"), str):
         doc["vehicle"] = _load_vehicle_ref(doc["vehicle"], path, chk, vehicle_file)
     if doc is not None:
-        _semantics(doc, chk)
+        semantics(doc, chk)
         sweep = doc.get("sweep") or {}
         for part in ("grid", "zip"):
             for key in (sweep.get(part) or {}):
-                _check_sweep_key(doc, key, chk, ["sweep", part, key])
+                check_sweep_key(doc, key, chk, ["sweep", part, key])
         for i, case in enumerate(sweep.get("cases") or []):
             for key in (case or {}):
-                _check_sweep_key(doc, key, chk, ["sweep", "cases", i, key])
+                check_sweep_key(doc, key, chk, ["sweep", "cases", i, key])
         zipped = sweep.get("zip") or {}
         lens = {k: len(v) for k, v in zipped.items() if isinstance(v, list)}
         if len(set(lens.values())) > 1:
             chk.add(["sweep", "zip"], "lists of equal length", _show(lens))
         check_sizes(doc, chk, max_samples)
     if not chk.problems:
-        _check_point_count(doc, chk, max_points)
+        check_point_count(doc, chk, max_points)
     if chk.problems:
         raise StudyError(chk.problems)
     study = Study(doc, os.fspath(path), vehicle_file[0] if vehicle_file else None, max_samples)

@@ -3,16 +3,14 @@ scenario vehicles."""
 from __future__ import annotations
 
 import copy
-import hashlib
-import json
-import math
 import os
 
 from dobtune.errors import InputError
 from dobtune.model.design import CONTROLLERS
+from dobtune.study.records import content_hash
 from dobtune.study.schema import ROAD_TYPES, STUDY, StudyError
-from dobtune.study.sweeps import MAX_SAMPLES, _set_path, check_sizes, expand_sweep
-from dobtune.study.validate import _Checker
+from dobtune.study.sweeps import MAX_SAMPLES, set_path, check_sizes, expand_sweep
+from dobtune.study.validate import Checker
 from dobtune.tune import REQUIREMENTS
 
 #: limits keys that are off by default: left out of a point's hash while off
@@ -50,15 +48,15 @@ class Study:
         """Every (sweep combination, scenario, controller): a list of :class:`Point`."""
         if self._points is not None:
             return self._points
-        chk = _Checker(self.source, {})
+        chk = Checker(self.source, {})
         combos = expand_sweep(self.doc, chk)
         points = []
         for k, combo in enumerate(combos):
             doc = copy.deepcopy(self.doc)
             for key, value in combo.items():
-                _set_path(doc, key, value)
+                set_path(doc, key, value)
             # re-validate the swept document so a bad swept value is caught before running
-            sub = _Checker(self.source, {})
+            sub = Checker(self.source, {})
             doc2 = sub.mapping(doc, STUDY, [])
             if not sub.problems:
                 check_sizes(doc2, sub, self.max_samples)
@@ -83,18 +81,6 @@ class Study:
             p.build()  # object-level validation (Vehicle, Bump, Gains, TuningProblem ...)
         self._points = points
         return points
-
-
-def content_hash(obj):
-    """sha256 of the canonical JSON form, first 16 hex digits."""
-    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=_json_default)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
-def _json_default(v):
-    if isinstance(v, float) and math.isinf(v):
-        return "inf"
-    return str(v)
 
 
 class Point:

@@ -18,13 +18,13 @@ from dataclasses import replace
 import numpy as np
 
 from dobtune import __version__, interrupt
-from dobtune._casadi import CASADI_VERSION
 from dobtune._files import PACKAGE_DIR, TMP_PREFIX, atomic_write, remove_partial_files, temporary_beside
 from dobtune.errors import InputError
 from dobtune.interrupt import process_pool
 from dobtune.progress import Progress
 from dobtune.study.bounds import run_bounds
-from dobtune.study.records import FORMAT, PointResult, PointSpec, TrajectoryRecord, _clean
+from dobtune.study.records import FORMAT, PointResult, PointSpec, stored_trajectory
+from dobtune.study.records import clean
 
 RESULT_VERSION = FORMAT  # the point files' format (dobtune.study.records)
 
@@ -72,8 +72,8 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       plant=objects.get("plant"),
                       weighting=objects.get("weighting"), levelling=controller.get("levelling"))
         return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
-                           result=_clean(ev.as_dict()),
-                           trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory),
+                           result=clean(ev.as_dict()),
+                           trajectory=_stored(ev.assessment.trajectory),
                            implementation=None if impl is None else _implemented(objects, controller,
                                                                                  objects["gains"]))
     pb = objects["problem"]
@@ -87,9 +87,9 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
     everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
                   if robust else None)
     return PointResult(spec, mode="robust" if robust else "tuned", status=res.status,
-                       result=_clean(res.as_dict()), paper=_clean(_paper(kind, pb, objects)),
-                       trajectory=TrajectoryRecord.from_trajectory(tr),
-                       scenario_evaluations=None if everywhere is None else _clean(everywhere))
+                       result=clean(res.as_dict()), paper=clean(_paper(kind, pb, objects)),
+                       trajectory=_stored(tr),
+                       scenario_evaluations=None if everywhere is None else clean(everywhere))
 
 
 def _implemented(objects, controller, gains, coordinates=None):
@@ -107,7 +107,7 @@ def _implemented(objects, controller, gains, coordinates=None):
     design = Design(objects["vehicle"], controller["type"], coordinates or objects["coordinates"],
                     controller.get("omega"), levelling=controller.get("levelling"))
     rung = assess(design, gains, impl, objects["options"], road=road, plant=objects.get("plant"))
-    return _clean(dict(rung.as_dict(), status="stable" if rung.stable else "unstable"))
+    return clean(dict(rung.as_dict(), status="stable" if rung.stable else "unstable"))
 
 
 def _tune_implemented(spec, objects, controller, pb, settings, progress):
@@ -122,7 +122,7 @@ def _tune_implemented(spec, objects, controller, pb, settings, progress):
     paper_doc = _paper(controller["type"], pb, objects)
     paper_doc["implementation"] = _implemented(objects, controller, Gains(), pb.coordinates)
     tuned = _implemented(objects, controller, Gains.from_vector(out["gain_vector"]), pb.coordinates)
-    return PointResult(spec, mode="tuned", status=out["status"], result=_clean(out), paper=_clean(paper_doc),
+    return PointResult(spec, mode="tuned", status=out["status"], result=clean(out), paper=clean(paper_doc),
                        implementation=tuned)
 
 
@@ -156,8 +156,13 @@ def _fixed_values(objects, pb, ev):
 
 
 def _trajectory(traj):
-    rec = TrajectoryRecord.from_trajectory(traj)
-    return None if rec is None else rec.to_dict()
+    """The stored mapping of a trajectory (7 significant digits), None for None."""
+    return None if traj is None else traj.to_dict()
+
+
+def _stored(traj):
+    """A trajectory as its point file keeps it (what a report reads back), None for None."""
+    return None if traj is None else stored_trajectory(traj.to_dict())
 
 
 def _evaluate_everywhere(problem, gains, scenarios, weighting):
@@ -236,23 +241,13 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
 
     points = study.points()
     out = results_dir(out_root, study.name)
-    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
+    client, own_client = dask_client(scheduler) if scheduler is not None else (None, False)
     pdir = os.path.join(out, "points")
     os.makedirs(pdir, exist_ok=True)
     remove_partial_files(out, pdir, os.path.join(out, "report"))
     atomic_write(os.path.join(out, "study.resolved.yaml"),
-                 yaml.safe_dump(_clean(study.resolved()), sort_keys=False))
-    manifest = {
-        "study": study.name, "source": os.path.abspath(study.source), "study_hash": study.hash(),
-        "dobtune": __version__, "casadi": CASADI_VERSION, "numpy": np.__version__,
-        "python": platform.python_version(), "git_commit": _git_commit(),
-        "seeds": sorted({p.doc["solver"]["seed"] for p in points if p.tuned}),
-        "started": _now(), "finished": None, "status": "running",
-        "points": [{"hash": p.hash, "label": p.label, "status": "pending",
-                    "file": f"points/{p.hash}.json", "case": p.case, "overrides": _clean(p.overrides),
-                    "scenario": p.scenario["name"], "controller": p.controller["name"]}
-                   for p in points],
-    }
+                 yaml.safe_dump(clean(study.resolved()), sort_keys=False))
+    manifest = _new_manifest(study, points)
     index = {}
     for i, p in enumerate(points):
         index.setdefault(p.hash, []).append(i)  # identical points share one file
@@ -261,24 +256,11 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
         write_manifest(out, manifest)
 
     bar = Progress(len(points), enabled=progress)
-    todo = []
-    seen = set()
-    for p in points:
-        path = os.path.join(pdir, f"{p.hash}.json")
-        if p.hash in seen:
-            continue
-        seen.add(p.hash)
-        stored = None if force else _load_existing(path, p.hash)
-        if stored is not None and stored.status == "error":
-            stored = None  # a point that crashed is retried on the next run
-        if stored is not None:
-            for i in index[p.hash]:
-                manifest["points"][i]["status"] = stored.status
-                bar.update(points[i].label, stored.status, skipped=True)
-        else:
-            todo.append(p)
+    records = {}  # hash -> PointResult, of this run or stored before
+    todo = _reuse_stored(points, pdir, force, index, manifest, bar, records)
 
     def finish(p, res):
+        records[p.hash] = res
         atomic_write(os.path.join(pdir, f"{p.hash}.json"), json.dumps(res.to_dict()))
         for i in index[p.hash]:
             manifest["points"][i]["status"] = res.status
@@ -300,6 +282,7 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
             for p in todo:
                 finish(p, execute_point(*payload(p), tune_jobs=jobs,
                                         progress=lambda k, n, r, lab=p.label: bar.start_done(lab, k, n, r)))
+        derive_points(study, points, records, pdir, force=force)
         run_bounds(study, out, manifest, save_manifest, force=force, progress=progress)
     except KeyboardInterrupt:  # Ctrl-C, SIGTERM (interrupt.Interrupted): the pool is gone already
         mark_interrupted(out, manifest)
@@ -312,6 +295,71 @@ def run_study(study, out_root="results", jobs=1, scheduler=None, force=False, pr
     save_manifest()
     manifest["dir"] = out
     return manifest
+
+
+def _new_manifest(study, points):
+    """The manifest of a run that starts: versions, study hash, seeds, every point pending."""
+    from dobtune._casadi import CASADI_VERSION
+
+    return {
+        "study": study.name, "source": os.path.abspath(study.source), "study_hash": study.hash(),
+        "dobtune": __version__, "casadi": CASADI_VERSION, "numpy": np.__version__,
+        "python": platform.python_version(), "git_commit": _git_commit(),
+        "seeds": sorted({p.doc["solver"]["seed"] for p in points if p.tuned}),
+        "started": _now(), "finished": None, "status": "running",
+        "points": [{"hash": p.hash, "label": p.label, "status": "pending",
+                    "file": f"points/{p.hash}.json", "case": p.case, "overrides": clean(p.overrides),
+                    "scenario": p.scenario["name"], "controller": p.controller["name"]}
+                   for p in points],
+    }
+
+
+def _reuse_stored(points, folder, force, index, manifest, bar, records):
+    """The points to compute: those without a stored result of the same hash in ``folder`` (or
+    all with ``force``; a stored ``error`` is retried). The stored ones go into ``records`` and
+    the manifest, each told to ``bar`` as cached."""
+    todo, seen = [], set()
+    for p in points:
+        if p.hash in seen:
+            continue
+        seen.add(p.hash)
+        stored = None if force else _load_existing(os.path.join(folder, f"{p.hash}.json"), p.hash)
+        if stored is not None and stored.status == "error":
+            stored = None  # a point that crashed is retried on the next run
+        if stored is None:
+            todo.append(p)
+            continue
+        records[p.hash] = stored
+        for i in index[p.hash]:
+            manifest["points"][i]["status"] = stored.status
+            bar.update(points[i].label, stored.status, skipped=True)
+    return todo
+
+
+def derive_points(study, points, records, folder, force=False):
+    """Give every stored point of ``study`` its :class:`~dobtune.study.records.Derived` block (what
+    a report prints beyond its result, :mod:`dobtune.study.derived`), rewriting its file in
+    ``folder`` atomically; a block made in the same context is kept (unless ``force``).
+    Returns the number of blocks computed."""
+    from dobtune.study.derived import context_key, derive, random_roads
+
+    shared = {}
+    for p in points:
+        shared.setdefault(p.hash, []).append(p)  # identical points (cases) share one file
+    roads, computed = None, 0
+    for h, same in shared.items():
+        rec = records.get(h)
+        if rec is None or rec.mode == "error":
+            continue
+        roads = random_roads(study) if roads is None else roads
+        fixed_limits = [q.doc["limits"] for q in same]
+        key = context_key(rec, roads, fixed_limits)
+        if not force and rec.derived is not None and rec.derived.key == key:
+            continue
+        rec.derived = derive(same[0], rec, roads, fixed_limits, key)
+        atomic_write(os.path.join(folder, f"{h}.json"), json.dumps(rec.to_dict()))
+        computed += 1
+    return computed
 
 
 def write_manifest(out, manifest):
@@ -363,7 +411,7 @@ def _run_pool(todo, payload, finish, jobs, folder):
         raise
 
 
-def _dask_client(scheduler):
+def dask_client(scheduler):
     """(client, whether we own it) for a scheduler address or an existing Client/cluster,
     connected before anything is written; a missing extra or an unreachable scheduler is bad
     input (one line, exit 2)."""
@@ -379,6 +427,9 @@ def _dask_client(scheduler):
     except (OSError, ValueError) as err:  # unreachable, or not an address
         raise InputError(key="scheduler", expected="a reachable Dask scheduler",
                          found=f"{scheduler!r} ({str(err).splitlines()[0][:120]})") from None
+
+
+_dask_client = dask_client  # the name cli/study.py (in flight elsewhere) still imports
 
 
 def _run_dask(todo, payload, finish, client):

@@ -2,96 +2,29 @@
 Schema and the docs; :func:`json_schema` converts it."""
 from __future__ import annotations
 
-import dataclasses
 import re
 
 from dobtune import GAIN_NAMES
-from dobtune.errors import InputError
 from dobtune.model import road as _road
 from dobtune.model.design import CONTROLLERS, PARAMETER_NAMES
 from dobtune.sim.simulate import SimOptions
+from dobtune.study.nodes import (  # noqa: F401  (re-exported: the schema's names)
+    ANALYSIS, FIGURE_FORMATS, FIGURE_TRACES, FIGURES, LATEX_FONTS, OUTPUTS, REPORT, REPORT_FIGURES,
+    REPORT_TABLE_NAMES, REPORT_TABLES, TABLE_FORMATS, StudyError)
+from dobtune.study.nodes import boolean as _bool, dict_of as _dict_of, field_node as _field
+from dobtune.study.nodes import listing as _list, mapping as _map, num as _num, numlist as _numlist
+from dobtune.study.nodes import road_fields as _road_fields, string as _str
 from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-TABLE_FORMATS = ("csv", "markdown", "latex", "json")
-FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "response", "tradeoff")
-#: time traces the responses figure can draw (report.figures.traces)
-FIGURE_TRACES = ("road", "acc", "acc_wk", "body", "travel", "wheel", "tire_load")
-FIGURE_FORMATS = ("png", "pdf", "svg")
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
 OBJECTIVE_TERMS = ("acc_rms", "susp_travel_rms", "tire_load_rms", "force_rms", "acc_wk_rms")
 
 
-class StudyError(InputError):
-    """One or more problems in a study file; ``problems`` lists them, one line each."""
-
-    def __init__(self, problems):
-        self.problems = list(problems)
-        super().__init__("\n".join(self.problems))
-
-    def _format(self):
-        return "\n".join(getattr(self, "problems", []) or [self.detail or "invalid study"])
-
-
 # ---------------------------------------------------------------------------------------------
 # The schema: one description drives validation, defaults, the JSON Schema and the docs.
 # ---------------------------------------------------------------------------------------------
-
-def _num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False):
-    return {"kind": "integer" if integer else "number", "desc": desc, "default": default,
-            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required}
-
-
-def _str(desc, default=None, enum=None, required=False, pattern=None):
-    return {"kind": "string", "desc": desc, "default": default, "enum": enum, "required": required,
-            "pattern": pattern}
-
-
-def _field(cls, name, desc, kind="number", **checks):
-    """The schema node of setting ``name`` of dataclass ``cls``: its default comes from the field
-    (one source), its description from the field's metadata (``dobtune.fields.param``) when
-    declared, else ``desc``. ``kind``: number | integer | string | bool; ``checks``: _num/_str's."""
-    f = next(x for x in dataclasses.fields(cls) if x.name == name)
-    default = f.default if f.default is not dataclasses.MISSING else None
-    meta = f.metadata.get("dobtune") or {}
-    if meta.get("doc"):
-        desc = meta["doc"] + (f", {meta['unit']}" if meta.get("unit") else "")
-    if kind == "bool":
-        return _bool(desc, default)
-    if kind == "string":
-        return _str(desc, default=default, **checks)
-    return _num(desc, default=default, integer=kind == "integer", **checks)
-
-
-def _road_fields(cls, nodes):
-    """A road type's fields, in the dataclass's order: ``nodes`` {field: (desc, kind, checks)}."""
-    def node(name, desc, kind="number", checks=None):
-        return _field(cls, name, desc, kind, **(checks or {}))
-
-    return {f.name: node(f.name, *nodes[f.name]) for f in dataclasses.fields(cls) if f.name in nodes}
-
-
-def _bool(desc, default):
-    return {"kind": "bool", "desc": desc, "default": default}
-
-
-def _map(desc, fields, required=False, default=None):
-    return {"kind": "mapping", "desc": desc, "fields": fields, "required": required, "default": default}
-
-
-def _list(desc, item, required=False, default=None, min_items=0):
-    return {"kind": "list", "desc": desc, "item": item, "required": required, "default": default,
-            "min_items": min_items}
-
-
-def _numlist(desc, n, allow_inf=False):
-    return {"kind": "numlist", "desc": desc, "n": n, "allow_inf": allow_inf}
-
-
-def _dict_of(desc, value, keys):
-    return {"kind": "dict_of", "desc": desc, "value": value, "keys": keys}
-
 
 VEHICLE = _map("Quarter-car parameters, SI units", {
     "name": _str("label for tables", default="vehicle"),
@@ -210,64 +143,11 @@ SWEEP = _map("Sweeps over dotted keys (e.g. limits.travel, vehicle.body_mass)", 
     "cases": _list("explicit overrides, one mapping of dotted keys per case", {"kind": "overrides"}),
 })
 
-OUTPUTS = _map("What the report writes", {
-    "tables": {"kind": "enumlist", "desc": "table formats", "enum": TABLE_FORMATS,
-               "default": list(TABLE_FORMATS)},
-    "figures": {"kind": "enumlist", "desc": "figures", "enum": FIGURES, "default": list(FIGURES)},
-})
-
 IMPLEMENTATION = {"kind": "implementation", "default": None,
                   "desc": "run every design through this implementation too (sampling, delay, actuator, "
                           "sensors, noise, actual car; docs/study-format.md): a preset name (typical, ideal) "
                           "or the block's keys inline; fixed designs are assessed on it, tuned points tune "
                           "through it"}
-
-#: the report's tables (``report.tables.columns`` has one key per table)
-REPORT_TABLE_NAMES = ("gains", "metrics", "comparison", "robust")
-LATEX_FONTS = ("normalsize", "small", "footnotesize")
-
-REPORT_TABLES = _map("Which columns, designs and digits the report's tables show, and their LaTeX layout", {
-    "columns": _dict_of("the columns of a table, in order (names as in its JSON file; absent: all)",
-                        _list("column names", _str("column name")), REPORT_TABLE_NAMES),
-    "digits": _num("significant digits of the numbers in Markdown and LaTeX (CSV and JSON keep "
-                   "full precision)", default=4, integer=True, minimum=1),
-    "designs": _list("the controllers whose rows the tables show (absent: all)", _str("controller name"),
-                     default=None),
-    "latex": _map("LaTeX layout (booktabs, never shrunk)", {
-        "width": _str("the width a table must fit: column (\\columnwidth), page (\\textwidth, table*), "
-                      "or auto (column when it fits, else page)", default="auto",
-                      enum=("auto", "column", "page")),
-        "layout": _str("a table wider than its width: split (several tables, each repeating the "
-                       "design's name), transpose (designs as columns, split if still too wide) or "
-                       "auto (whichever needs fewer tables)", default="auto",
-                       enum=("auto", "split", "transpose")),
-        "font": _str("font size of the tables: normalsize (10 pt in a 10 pt class, sub- and "
-                     "superscripts 7 pt), small (9 pt) or footnotesize (8 pt; their scripts are 6 pt)",
-                     default="normalsize", enum=LATEX_FONTS),
-    }),
-})
-
-
-ANALYSIS = _map("Analyses run beside the points (dobtune.study.bounds) and shown in the report", {
-    "bound": _bool("compute the physical limit for the limits of every tuned point and show each "
-                   "tuned design beside it", True),
-    "bound_random_roads": _bool("also on iso8608 roads (the bound of the seeded realisation)", False),
-})
-
-REPORT_FIGURES = _map("How the report draws its figures", {
-    "window": {"kind": "window", "desc": "time axis of the time histories: auto (from the road's first "
-               "event, less a margin, to when the responses settle) or [t0, t1] in s", "default": "auto"},
-    "traces": {"kind": "enumlist", "desc": "panels of the responses figure", "enum": FIGURE_TRACES,
-               "default": ["acc", "body", "travel", "wheel"]},
-    "footer": _bool("print the provenance line under each figure (it is always in the files' metadata)",
-                    False),
-    "size": _str("figure width: one column (3.5 in) or two columns (7.2 in)", default="two",
-                 enum=("one", "two")),
-    "formats": {"kind": "enumlist", "desc": "file formats of each figure", "enum": FIGURE_FORMATS,
-                "default": ["png", "pdf"]},
-})
-REPORT = _map("What the report shows: its tables and figures", {"tables": REPORT_TABLES,
-                                                                  "figures": REPORT_FIGURES})
 
 STUDY = _map("A dobtune study", {
     "name": _str("study name (folder under the results root)", required=True, pattern=NAME_RE),

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 
-from dobtune.study.validate import _did_you_mean, _show
+from dobtune.study.nodes import did_you_mean as _did_you_mean, show as _show
 
 def _get_path(doc, dotted):
     """Follow a dotted key; list items (scenarios, controllers) are addressed by name."""
@@ -24,7 +24,7 @@ def _get_path(doc, dotted):
     return True, node
 
 
-def _set_path(doc, dotted, value):
+def set_path(doc, dotted, value):
     parts = dotted.split(".")
     node = doc
     for part in parts[:-1]:
@@ -41,7 +41,7 @@ def _set_path(doc, dotted, value):
 _SWEEPABLE_ROOTS = ("vehicle", "scenarios", "controllers", "objective", "limits", "solver")
 
 
-def _check_sweep_key(doc, key, chk, path):
+def check_sweep_key(doc, key, chk, path):
     if not isinstance(key, str) or key.split(".")[0] not in _SWEEPABLE_ROOTS:
         chk.add(path, "a dotted key under " + ", ".join(_SWEEPABLE_ROOTS), _show(key),
                 f"sweep key '{key}' does not exist")
@@ -98,7 +98,7 @@ def count_points(doc):
     return combos * total, combos * tuned
 
 
-def _check_point_count(doc, chk, max_points):
+def check_point_count(doc, chk, max_points):
     total, _ = count_points(doc)
     if total > max_points:
         combos = sweep_size(doc)

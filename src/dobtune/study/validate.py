@@ -1,17 +1,17 @@
-"""Validation of a study document against the schema: the :class:`_Checker` (one step per node
-kind), did-you-mean suggestions, and the cross-field checks (:func:`_semantics`)."""
+"""Validation of a study document against the schema: the :class:`Checker` (one step per node
+kind), did-you-mean suggestions, and the cross-field checks (:func:`semantics`)."""
 from __future__ import annotations
 
 import copy
-import difflib
-import json
 import math
 import numbers
 
-from dobtune.model.design import CONTROLLERS
-from dobtune.study.schema import ROAD_TYPES, VEHICLE, _str
+# the study's own nodes (the vehicle, the road types, the controllers) are read where a study
+# file is checked: a reader of stored results validates its report block with the rest only
+from dobtune.study.nodes import did_you_mean as _did_you_mean, show as _show, string as _str
+from dobtune.study.nodes import suggest as _suggest
 
-class _Checker:
+class Checker:
     def __init__(self, source, lines, overridden=()):
         self.source, self.lines, self.problems = source, lines, []
         self.overridden = [tuple(k.split(".")) for k in overridden]  # keys set by --set
@@ -134,11 +134,15 @@ class _Checker:
         return v
 
     def vehicle(self, v, spec, path):
+        from dobtune.study.schema import VEHICLE
+
         if isinstance(v, str):
             return v
         return self.mapping(v, VEHICLE, path)
 
     def road(self, v, spec, path):
+        from dobtune.study.schema import ROAD_TYPES
+
         if not isinstance(v, dict):
             self.add(path, "a mapping with type: " + " | ".join(ROAD_TYPES), _show(v))
             return None
@@ -220,30 +224,17 @@ class _Checker:
         return out
 
 
-# the step (a _Checker method) that validates each kind of schema node
+# the step (a Checker method) that validates each kind of schema node
 _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "boolean",
           "numlist": "numlist", "enumlist": "enumlist", "mapping": "mapping", "list": "items",
           "dict_of": "dict_of", "values": "values", "overrides": "overrides", "vehicle": "vehicle",
           "road": "road", "free": "free", "implementation": "implementation", "window": "window"}
 
 
-def _show(v):
-    text = repr(v) if not isinstance(v, (dict, list)) else json.dumps(v, default=str)
-    return text if len(text) <= 60 else text[:57] + "..."
-
-
-def _did_you_mean(word, options):
-    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
-    return f" (did you mean '{m[0]}'?)" if m else ""
-
-
-def _suggest(word, options):
-    m = difflib.get_close_matches(str(word), [o for o in options if isinstance(o, str)], n=1, cutoff=0.6)
-    return f"did you mean '{m[0]}'?" if m else None
-
-
-def _semantics(doc, chk):
+def semantics(doc, chk):
     """Checks across fields: unique names, gains vs controller type, bounds low < high."""
+    from dobtune.model.design import CONTROLLERS
+
     for group in ("scenarios", "controllers"):
         names = [x.get("name") for x in (doc.get(group) or []) if isinstance(x, dict)]
         for n in {n for n in names if names.count(n) > 1 and n is not None}:
@@ -306,3 +297,7 @@ def _report_semantics(doc, chk):
         if n is not None and n not in known:
             chk.add(["report", "tables", "designs", k], "names of the study's controllers", _show(n),
                     f"unknown controller '{n}'" + _did_you_mean(str(n), known))
+
+
+# the names the modules of other developers still import (report/tables.py, cli/options.py): to go
+_Checker = Checker

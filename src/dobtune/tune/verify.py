@@ -14,6 +14,9 @@ from dobtune.sim.evaluation import evaluate
 from dobtune.sim.metrics import compute_metrics
 from dobtune.model.vehicle import car_vector
 from dobtune.tune.problem import _scenario_objective
+# the judging of values against requirements is numpy-free (a report reads it): re-exported here
+from dobtune.sim.judging import (REQUIREMENT_UNITS, requirement_cells, requirement_entries,  # noqa: F401
+                                  requirement_unit)
 from dobtune.tune.requirements import decay_rate, end_scales, end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
                                   TuningResult)
@@ -46,23 +49,6 @@ PER_SCENARIO = ("susp_travel_peak", "force_peak", "tire_load_peak", "tire_load_r
                 "decay_rate", "end_state")
 
 
-def requirement_entries(limits, values):
-    """The imposed requirements of ``limits`` as constraint-table entries {name: {'value', 'limit'
-    [, 'sense': '>']}}, from achieved ``values`` (:func:`achieved` with ``static_load``); {} when
-    none is imposed."""
-    out = {}
-    if limits.tire_load_rms is not None:
-        out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": limits.tire_load_rms}
-    if limits.tire_contact:
-        out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
-                                "sense": ">"}
-    if limits.decay_rate is not None:
-        out["decay_rate"] = {"value": values["decay_rate"], "limit": limits.decay_rate, "sense": ">"}
-    if limits.rest_at_end is not None:
-        out["end_state"] = {"value": values["end_state"], "limit": limits.rest_at_end}
-    return out
-
-
 @dataclass(frozen=True)
 class Judging:
     """What judging a fixed design's requirements needs besides the design (a TuningProblem has
@@ -70,29 +56,6 @@ class Judging:
 
     stationary: bool = False
     observer: object = None
-
-
-#: units of the requirement entries (:func:`requirement_entries`) and of their table cells
-REQUIREMENT_UNITS = {"tire_load_rms": "N", "tire_load_min": "N", "decay_rate": "1/s", "end_state": None}
-
-
-def requirement_unit(key):
-    """The unit of a requirement cell (``<name>``, ``<name>_limit``; margins have none), or None."""
-    return REQUIREMENT_UNITS.get(key[:-len("_limit")] if key.endswith("_limit") else key)
-
-
-def requirement_cells(entries, metric_names=()):
-    """The table cells of requirement entries (:func:`requirement_entries`), in order: per entry
-    ``<name>`` (the achieved value; left out when ``metric_names`` holds it, a metric column shows
-    it), ``<name>_limit`` and ``<name>_margin``, the fraction of the limit left (> 0: met)."""
-    out = {}
-    for name, e in (entries or {}).items():
-        v, lim = e["value"], e["limit"]
-        if name not in metric_names:
-            out[name] = v
-        out[name + "_limit"] = lim
-        out[name + "_margin"] = (v - lim if e.get("sense") == ">" else lim - v) / abs(lim)
-    return out
 
 
 def design_values(judging, evaluation, scenario, passive_traj):
