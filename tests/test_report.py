@@ -439,6 +439,83 @@ def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
     assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
+def test_stored_points_read_back_into_their_types(req_results):
+    """Every point file of the requirements study is PointResult.to_dict() of what from_dict
+    reads (key order included), with its designs, trajectories and derived block typed."""
+    from dobtune.analysis.response import OUTPUTS, Transmissibility
+    from dobtune.sim.trajectory import Trajectory
+    from dobtune.study.records import Derived, PointResult, StoredDesign
+
+    docs = stored_points(req_results)
+    assert len(docs) == 8
+    for doc in docs.values():
+        rec = PointResult.from_dict(doc)
+        assert list(rec.to_dict().items()) == list(doc.items())
+        assert isinstance(rec.result, StoredDesign) and isinstance(rec.derived, Derived)
+        if rec.status in ("simulated", "optimal"):
+            assert isinstance(rec.trajectory, Trajectory) and rec.trajectory.time[0] == 0.0
+            role = "fixed" if rec.mode == "fixed" else "tuned"
+            tr = rec.derived.design(role).transmissibility
+            assert isinstance(tr, Transmissibility) and set(tr.magnitude) == set(OUTPUTS)
+            assert tr.frequency_hz.shape == tr.magnitude["acc"].shape == (400,)
+            # the stationary values on the study's one random road, and the passive car's there
+            assert set(rec.derived.design(role).stationary) == {"rough"}
+            assert rec.derived.reference.stationary["rough"]["acc_rms"] > 0
+
+
+def _quarter_car(c_sky):
+    """State matrix of the study's car, x = (xs, xs', xw, xw'), skyhook force u = -c_sky*xs' on the
+    body and its reaction on the wheel (c_sky = 0: the passive car), and the road's input column."""
+    Mb, Mus, Ka, Kt, Ca = 290.0, 59.0, 16812.0, 190000.0, 1000.0
+    A = np.array([[0, 1, 0, 0], [-Ka / Mb, -(Ca + c_sky) / Mb, Ka / Mb, Ca / Mb], [0, 0, 0, 1],
+                  [Ka / Mus, (Ca + c_sky) / Mus, -(Ka + Kt) / Mus, -Ca / Mus]])
+    return A, np.array([0, 0, 0, Kt / Mus]), Kt
+
+
+def _bump_run(c_sky, h=0.05, start=0.2, duration=0.25, t_end=1.5, dt=0.01):
+    """(xs - r, xw - r, xs', xw') on the output grid by scipy (DOP853, 1e-12), piecewise over the
+    bump's corners, and the dynamic tire load Kt*(xw - r)."""
+    from scipy.integrate import solve_ivp
+
+    A, B, Kt = _quarter_car(c_sky)
+
+    def road(t):
+        return 0.5 * h * (1 - np.cos(2 * np.pi * (t - start) / duration)) if start <= t < start + duration else 0.0
+
+    grid = np.linspace(0.0, t_end, int(round(t_end / dt)) + 1)
+    x, pieces = np.zeros(4), []
+    for a, b in zip((0.0, start, start + duration), (start, start + duration, t_end)):
+        sol = solve_ivp(lambda t, x: A @ x + B * road(t), (a, b), x, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True)
+        pieces.append((a, b, sol.sol))
+        x = sol.y[:, -1]
+    X = np.array([next(f for a, b, f in pieces if a <= t <= b)(t) for t in grid]).T
+    r = np.array([road(t) for t in grid])
+    comp = np.vstack([X[0] - r, X[2] - r, X[1], X[3]])
+    return comp, Kt * comp[1]
+
+
+def test_stored_requirement_values_of_fixed_designs_by_hand(req_results):
+    """What the run stored for the fixed passive and skyhook designs on the bump, against
+    independent references: the decay rate against numpy eigenvalues of the car typed here
+    (rel 1e-9: both are eigenvalues of the same 4x4 matrix), the least tire load against scipy's
+    solve_ivp on the output grid (rel 1e-6: the stored trajectory keeps 7 digits), and the end
+    state (the run re-simulates a fixed design for rest at the end) against the same solutions
+    at T over the passive car's peaks (rel 1e-6: CVODES ran at reltol 1e-8, abstol 1e-10; it
+    agrees to about 1e-8)."""
+    passive, _ = _bump_run(0.0)
+    scale = np.max(np.abs(passive), axis=1)
+    docs = {(d["controller"], d["scenario"]): d for d in stored_points(req_results).values()}
+    for name, c_sky in (("passive", 0.0), ("sky", 2000.0)):
+        values = docs[(name, "bump")]["derived"]["designs"]["fixed"]["requirements"]
+        comp, tire_load = _bump_run(c_sky)
+        A, _, _ = _quarter_car(c_sky)
+        assert values["decay_rate"] == pytest.approx(-np.max(np.linalg.eigvals(A).real), rel=1e-9)
+        assert values["tire_load_min"] == pytest.approx(tire_load.min(), rel=1e-6)
+        assert values["end_state"] == pytest.approx(np.max(np.abs(comp[:, -1]) / scale), rel=1e-6)
+        assert values["static_load"] == pytest.approx((290.0 + 59.0) * 9.80665, rel=1e-12)
+
+
 def test_gain_units_without_casadi_are_the_registry_units():
     """The report's gain units come from the families' parameter declarations
     (dobtune.model.parameters, no CasADi): the same unit as every registry entry declares."""
