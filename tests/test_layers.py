@@ -262,10 +262,6 @@ def test_temporary_files_get_the_mode_an_ordinary_new_file_gets(tmp_path):
 #: circles still in flight with other developers, each named (the set of modules of one strongly
 #: connected component of the import graph); nothing else may close a circle
 ALLOWED_CIRCLES = {
-    # the tuning problem and its NLP (impl developer: tune/nlp.py <-> tune/problem.py, with
-    # results and starts inside the same component)
-    frozenset({"dobtune.tune.nlp", "dobtune.tune.problem", "dobtune.tune.results", "dobtune.tune.starts"}):
-        "tune/ problem <-> nlp (impl developer)",
     # comparison() looks tune() up on the package (where tests patch it) while tune/__init__
     # imports the comparison (impl developer's tune/ restructuring)
     frozenset({"dobtune.tune", "dobtune.tune.comparison"}): "tune/__init__ <-> comparison (impl developer)",
@@ -299,6 +295,8 @@ cli.tune_implemented       cli.options                _json_default
 cli.options                study.validate             _Checker
 cli.analysis               cli.options                _designs _gains _json_default _writable_folder
 cli.analysis               cli.tables                 _fmt _rung_cells
+cli.causal                 cli.options                _json_default
+cli.export                 cli.options                _designs _design_options _json_default
 """
 ALLOWED_PRIVATE = {(f"dobtune.{line.split()[0]}", f"dobtune.{line.split()[1]}", name)
                    for line in _IN_FLIGHT.splitlines() if line.strip() and not line.startswith("#")

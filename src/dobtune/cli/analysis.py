@@ -18,8 +18,12 @@ def cmd_assess(args):
     from dobtune.sim.evaluation import evaluate
     from dobtune.analysis.implementation import assess_ladder
 
-    gains = _gains(args, [args.controller])[args.controller]
-    vehicle = load_vehicle(args.vehicle)
+    if args.design:  # --design FILE: the file's family, gains, coordinates and car
+        _, by_name, vehicle = _designs(args)
+        gains = by_name[args.controller]
+    else:
+        gains = _gains(args, [args.controller])[args.controller]
+        vehicle = load_vehicle(args.vehicle)
     options = sim_options(args)
     with core_names():
         ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
@@ -99,8 +103,12 @@ def cmd_response(args):
 
 def cmd_bound(args):
     from dobtune.analysis.bound import BoundInfeasible, BoundLimits, physical_bound
+    from dobtune.cli.causal import check_causal_options, cmd_bound_causal
     from dobtune.study.config import load_vehicle
 
+    check_causal_options(args)
+    if args.causal:
+        return cmd_bound_causal(args)
     road = road_from_spec(args.road) if args.road else None
     vehicle = load_vehicle(args.vehicle)
     with core_names():

@@ -19,7 +19,7 @@ from dobtune.report import latex as _latex
 from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
-from dobtune.study.runner import atomic_write
+from dobtune._files import atomic_write
 from dobtune.study.nodes import REPORT_TABLES
 from dobtune.sim.judging import requirement_unit
 

@@ -132,6 +132,9 @@ class Point:
             road = sc.get("road") or {}
             if road.get("type") == "csv":
                 refs.append((road["file"], road_file(road, self.study.source)))
+        if self.controller.get("design") is not None:  # its bytes enter the hash, as a CSV road's
+            from dobtune.study.designs import design_file_path
+            refs.append((self.controller["design"], design_file_path(self.controller["design"], self.study.source)))
         return {ref: self.study.file_digest(p) for ref, p in refs if os.path.isfile(p)}
 
     @property
@@ -194,13 +197,12 @@ class Point:
                              make_road(o["road"], self.study.source)) for o in self.evaluated_on]
             if self.tuned and "implementation" in self.objects:
                 from dobtune.model.road import Bump
-                if self.robust:
-                    raise InputError(key="implementation", expected="no tune.aggregate beside it (tuning "
-                                     "through an implementation is robust over body mass -20%..+20% itself)",
-                                     found="tune.aggregate")
-                if not isinstance(road, Bump):
-                    raise InputError(key="implementation", expected="a bump road for a tuned point (the "
-                                     "sampled loop is exact for bumps only)", found=f"road type {sc['road'].get('type')}")
+                # each scenario tuned over is crossed with body mass -20%, 0, +20% (ImplementedTuning)
+                for other in (self.tuned_over if self.robust else [sc]):
+                    if not isinstance(make_road(other["road"], self.study.source), Bump):
+                        raise InputError(key="implementation", expected="bump roads for a tuned point (the "
+                                         "sampled loop is exact for bumps only)",
+                                         found=f"road type {other['road'].get('type')}")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]
@@ -220,6 +222,9 @@ class Point:
                     ipopt=tuple(sorted((solver.get("ipopt") or {}).items())),
                     max_seconds=solver.get("max_seconds"))
                 self.objects["initial"] = dict(tune.get("initial") or {})
+            elif c.get("design") is not None:  # design: FILE (docs/export.md)
+                from dobtune.study.designs import fixed_design
+                self.controller = fixed_design(self, c)
             else:
                 g = c.get("gains") or {}
                 from dobtune import PAPER_GAINS
