@@ -374,22 +374,203 @@ def test_pareto_only_for_limit_sweeps_with_tuned_designs(results):
     assert any(os.path.basename(p) == "pareto_bump.png" for p in paths) == optimal
 
 
-def test_write_report_does_not_simulate(copy, monkeypatch):
-    import dobtune.sim.evaluation
-    import dobtune.sim.simulate
-    import dobtune.tune
+REQUIREMENTS_STUDY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "studies", "requirements_small.yaml")
+
+
+@pytest.fixture(scope="module")
+def req_results(tmp_path_factory):
+    """A real run of tests/studies/requirements_small.yaml (every requirement, a random road,
+    the transmissibility figure), without its report: the study folder."""
+    root = tmp_path_factory.mktemp("requirements")
+    return run_study(load_study(REQUIREMENTS_STUDY), str(root / "results"), progress=False)["dir"]
+
+
+@pytest.fixture
+def req_copy(req_results, tmp_path):
+    dst = tmp_path / "requirements_small"
+    shutil.copytree(req_results, dst)
+    return str(dst)
+
+
+#: everything that simulates, tunes, builds a closed loop or judges a design (what the report did
+#: before issue 19: re-simulations, eigenvalues, stationary metrics, transmissibility)
+_COMPUTES = (("dobtune.sim.simulate", "ClosedLoop.simulate"), ("dobtune.sim.simulate", "ClosedLoop.symbolic"),
+             ("dobtune.sim.evaluation", "evaluate"), ("dobtune.sim.evaluation", "build_loop"),
+             ("dobtune.tune", "tune"), ("dobtune.tune.solve", "tune"), ("dobtune.analysis.frequency", "judge"),
+             ("dobtune.analysis.frequency", "transmissibility"), ("dobtune.analysis.frequency", "stationary_metrics"),
+             ("dobtune.analysis.frequency", "stationary_rms"), ("dobtune.tune.requirements", "decay_rate"),
+             ("dobtune.analysis.bound", "physical_bound"))
+
+
+def test_write_report_does_not_simulate(req_copy, monkeypatch):
+    """A study with every requirement and the response figure: its report reads what the run
+    stored; anything that would evaluate a design raises."""
+    import importlib
 
     def boom(*args, **kwargs):
-        raise AssertionError("the report must not simulate")
+        raise AssertionError("the report must not simulate, tune or judge a design")
 
-    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "simulate", boom)
-    monkeypatch.setattr(dobtune.sim.simulate.ClosedLoop, "symbolic", boom)
-    monkeypatch.setattr(dobtune.sim.evaluation, "evaluate", boom)
-    monkeypatch.setattr(dobtune.tune, "tune", boom)
-    _set_outputs(copy, ["csv", "markdown", "latex", "json"], ["responses", "pareto"])
-    paths = write_report(copy)
-    assert any(p.endswith("responses_case0_bump.png") for p in paths)
-    assert any(p.endswith("metrics.csv") for p in paths)
+    for module, name in _COMPUTES:
+        owner = importlib.import_module(module)
+        if "." in name:
+            owner, name = getattr(owner, name.split(".")[0]), name.split(".")[1]
+        monkeypatch.setattr(owner, name, boom)
+    paths = write_report(req_copy)
+    names = {os.path.basename(p) for p in paths}
+    assert {"metrics.csv", "stationary.csv", "response_bump.png", "response_rough.csv"} <= names
+    # every requirement has its cells on the shown fixed and tuned rows
+    rows = read_json(os.path.join(req_copy, "report", "metrics.json"))["rows"]
+    shown = [r for r in rows if r["status"] in ("simulated", "optimal", "infeasible")]
+    assert shown and all(r[k] is not None for r in shown for k in
+                         ("decay_rate", "tire_load_min", "end_state_margin", "tire_load_rms_margin")), shown
+
+
+def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
+    """The whole report of that study (tables, the stationary table, the transmissibility data and
+    figure) in a new process: CasADi is never imported."""
+    import subprocess
+    import sys
+
+    from conftest import REPO_ROOT
+
+    code = ("import sys\nfrom dobtune.report import write_report\n"
+            f"write_report({req_copy!r})\n"
+            "print(sorted(m for m in sys.modules if m == 'casadi' or m.startswith('casadi.')))\n")
+    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_stored_points_read_back_into_their_types(req_results):
+    """Every point file of the requirements study is PointResult.to_dict() of what from_dict
+    reads (key order included), with its designs, trajectories and derived block typed."""
+    from dobtune.analysis.response import OUTPUTS, Transmissibility
+    from dobtune.sim.trajectory import Trajectory
+    from dobtune.study.records import Derived, PointResult, StoredDesign
+
+    docs = stored_points(req_results)
+    assert len(docs) == 8
+    for doc in docs.values():
+        rec = PointResult.from_dict(doc)
+        assert list(rec.to_dict().items()) == list(doc.items())
+        assert isinstance(rec.result, StoredDesign) and isinstance(rec.derived, Derived)
+        if rec.status in ("simulated", "optimal"):
+            assert isinstance(rec.trajectory, Trajectory) and rec.trajectory.time[0] == 0.0
+            role = "fixed" if rec.mode == "fixed" else "tuned"
+            tr = rec.derived.design(role).transmissibility
+            assert isinstance(tr, Transmissibility) and set(tr.magnitude) == set(OUTPUTS)
+            assert tr.frequency_hz.shape == tr.magnitude["acc"].shape == (400,)
+            # the stationary values on the study's one random road, and the passive car's there
+            assert set(rec.derived.design(role).stationary) == {"rough"}
+            assert rec.derived.reference.stationary["rough"]["acc_rms"] > 0
+
+
+def _quarter_car(c_sky):
+    """State matrix of the study's car, x = (xs, xs', xw, xw'), skyhook force u = -c_sky*xs' on the
+    body and its reaction on the wheel (c_sky = 0: the passive car), and the road's input column."""
+    Mb, Mus, Ka, Kt, Ca = 290.0, 59.0, 16812.0, 190000.0, 1000.0
+    A = np.array([[0, 1, 0, 0], [-Ka / Mb, -(Ca + c_sky) / Mb, Ka / Mb, Ca / Mb], [0, 0, 0, 1],
+                  [Ka / Mus, (Ca + c_sky) / Mus, -(Ka + Kt) / Mus, -Ca / Mus]])
+    return A, np.array([0, 0, 0, Kt / Mus]), Kt
+
+
+def _bump_run(c_sky, h=0.05, start=0.2, duration=0.25, t_end=1.5, dt=0.01):
+    """(xs - r, xw - r, xs', xw') on the output grid by scipy (DOP853, 1e-12), piecewise over the
+    bump's corners, and the dynamic tire load Kt*(xw - r)."""
+    from scipy.integrate import solve_ivp
+
+    A, B, Kt = _quarter_car(c_sky)
+
+    def road(t):
+        return 0.5 * h * (1 - np.cos(2 * np.pi * (t - start) / duration)) if start <= t < start + duration else 0.0
+
+    grid = np.linspace(0.0, t_end, int(round(t_end / dt)) + 1)
+    x, pieces = np.zeros(4), []
+    for a, b in zip((0.0, start, start + duration), (start, start + duration, t_end)):
+        sol = solve_ivp(lambda t, x: A @ x + B * road(t), (a, b), x, method="DOP853", rtol=1e-12, atol=1e-14,
+                        dense_output=True)
+        pieces.append((a, b, sol.sol))
+        x = sol.y[:, -1]
+    X = np.array([next(f for a, b, f in pieces if a <= t <= b)(t) for t in grid]).T
+    r = np.array([road(t) for t in grid])
+    comp = np.vstack([X[0] - r, X[2] - r, X[1], X[3]])
+    return comp, Kt * comp[1]
+
+
+def test_stored_requirement_values_of_fixed_designs_by_hand(req_results):
+    """What the run stored for the fixed passive and skyhook designs on the bump, against
+    independent references: the decay rate against numpy eigenvalues of the car typed here
+    (rel 1e-9: both are eigenvalues of the same 4x4 matrix), the least tire load against scipy's
+    solve_ivp on the output grid (rel 1e-6: the stored trajectory keeps 7 digits), and the end
+    state (the run re-simulates a fixed design for rest at the end) against the same solutions
+    at T over the passive car's peaks (rel 1e-6: CVODES ran at reltol 1e-8, abstol 1e-10; it
+    agrees to about 1e-8)."""
+    passive, _ = _bump_run(0.0)
+    scale = np.max(np.abs(passive), axis=1)
+    docs = {(d["controller"], d["scenario"]): d for d in stored_points(req_results).values()}
+    for name, c_sky in (("passive", 0.0), ("sky", 2000.0)):
+        values = docs[(name, "bump")]["derived"]["designs"]["fixed"]["requirements"]
+        comp, tire_load = _bump_run(c_sky)
+        A, _, _ = _quarter_car(c_sky)
+        assert values["decay_rate"] == pytest.approx(-np.max(np.linalg.eigvals(A).real), rel=1e-9)
+        assert values["tire_load_min"] == pytest.approx(tire_load.min(), rel=1e-6)
+        assert values["end_state"] == pytest.approx(np.max(np.abs(comp[:, -1]) / scale), rel=1e-6)
+        assert values["static_load"] == pytest.approx((290.0 + 59.0) * 9.80665, rel=1e-12)
+
+
+def test_gain_units_without_casadi_are_the_registry_units():
+    """The report's gain units come from the families' parameter declarations
+    (dobtune.model.parameters, no CasADi): the same unit as every registry entry declares."""
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.model.parameters import parameter_unit
+
+    declared = {(p.name, p.unit) for f in CONTROLLERS.values() for p in f.parameters}
+    assert len(declared) >= 17 and all(parameter_unit(name) == unit for name, unit in declared)
+    assert parameter_unit("no_such_gain") is None
+
+
+def test_results_of_an_older_dobtune_are_refused_in_one_line(req_copy, capfd):
+    """Point files without the derived block (written before the run stored it): the report
+    refuses them, exit 2 and one line naming the file, and writes nothing."""
+    from dobtune import cli
+
+    for f in glob.glob(os.path.join(req_copy, "points", "*.json")):
+        with open(f) as fh:
+            doc = json.load(fh)
+        doc.pop("derived", None)
+        with open(f, "w") as fh:
+            json.dump(doc, fh)
+    assert cli.run(["report", req_copy]) == 2
+    err = capfd.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "made by an older dobtune: run it again" in err[0] and "points" in err[0], err
+    assert not glob.glob(os.path.join(req_copy, "report", "*.csv"))
+
+
+def test_rerun_keeps_the_derived_blocks_and_a_new_context_renews_them(req_copy, monkeypatch):
+    """A second run computes no derived block (same context); a study whose random road changes
+    renews each block (and no point is simulated or tuned again)."""
+    from dobtune.study import runner
+
+    calls = []
+    real = runner.derive_points
+    monkeypatch.setattr(runner, "derive_points", lambda *a, **k: calls.append(real(*a, **k)) or calls[-1])
+    root = os.path.dirname(req_copy)
+    run_study(load_study(REQUIREMENTS_STUDY), root, progress=False)
+    with open(REQUIREMENTS_STUDY) as fh:
+        text = fh.read().replace("components: 20}", "components: 20, seed: 3}")
+    other = os.path.join(root, "other.yaml")
+    with open(other, "w") as fh:
+        fh.write(text)
+    before = {os.path.basename(f): json.load(open(f))["seconds"] for f in glob.glob(os.path.join(req_copy, "points", "*.json"))}
+    run_study(load_study(other), root, progress=False)
+    assert calls[0] == 0
+    after = {os.path.basename(f): json.load(open(f)) for f in glob.glob(os.path.join(req_copy, "points", "*.json"))}
+    kept = [n for n in before if n in after]
+    # the points on the bump keep their files (their hash does not see the other road) ...
+    assert kept and all(after[n]["seconds"] == before[n] for n in kept)
+    # ... and each gets a block whose stationary values are those of the new road
+    assert calls[1] >= len(kept)
 
 
 # --------------------------------------------------------------------------------------------

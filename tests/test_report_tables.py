@@ -326,7 +326,7 @@ def test_every_gain_requirement_and_swept_key_header():
     every requirement cell (the unit of dobtune.tune.verify) and every key a shipped study
     sweeps (its unit), none raw."""
     from dobtune.model.design import CONTROLLERS
-    from dobtune.report.columns import _LATEX_UNITS, _col, key_unit
+    from dobtune.report.columns import _LATEX_UNITS, make_column, key_unit
     from dobtune.tune.verify import REQUIREMENT_UNITS
 
     def unit_tex(unit):
@@ -347,7 +347,7 @@ def test_every_gain_requirement_and_swept_key_header():
     assert {"limits.travel", "limits.force", "vehicle.body_mass", "limits.tire_load_rms"} <= set(swept)
     want = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg", "limits.tire_load_rms": "N"}
     for k in swept:
-        c = _col(k, key_unit(k))
+        c = make_column(k, key_unit(k))
         head = c.latex_cell(stacked=False)
         assert not raw_headers([head]) and head.endswith(unit_tex(want[k])), head
 

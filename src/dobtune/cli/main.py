@@ -8,7 +8,7 @@ import sys
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
 from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _figure_options, _levelling,
-                                 _Parser, _positive, _size_options, _terminal_table_options, add_sim_options,
+                                 _Parser, _positive, _size_options, terminal_table_options, add_sim_options,
                                  from_field, VEHICLE_HELP)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
@@ -133,7 +133,7 @@ def build_parser():
     add_sim_options(t)
     t.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     t.add_argument("--json", action="store_true")
-    _terminal_table_options(t)
+    terminal_table_options(t)
     t.set_defaults(func=cmd_tune)
 
     bound = inspect.signature(physical_bound).parameters

@@ -441,7 +441,7 @@ def _formats(text):
     return out
 
 
-def _terminal_table_options(parser, digits=True):
+def terminal_table_options(parser, digits=True):
     """--columns decision|all, --wide and --digits of a table printed to the terminal."""
     parser.add_argument("--columns", choices=["decision", "all"], default="decision",
                         help="decision (default): status, the objective, vs passive, the limited quantities "

@@ -59,7 +59,7 @@ def cmd_run(args):
     _folders_or_nothing("--out", [args.out, out, os.path.join(out, "points"), os.path.join(out, "report")])
     scheduler, own = args.scheduler, False
     if scheduler is not None:
-        from dobtune.study.runner import _dask_client
+        from dobtune.study.runner import dask_client as _dask_client
         with core_names():
             scheduler, own = _dask_client(scheduler)  # a bad address is refused before any output
     try:

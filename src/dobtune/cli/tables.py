@@ -129,7 +129,7 @@ def comparison_table(rows, problem=None, columns="decision", wide=False, digits=
     a line below; all: every metric and gain column that has a value for some row."""
     from dataclasses import replace
 
-    from dobtune.report.columns import _col, gain_columns, gain_unit, margin_names
+    from dobtune.report.columns import make_column, gain_columns, gain_unit, margin_names
     from dobtune.report.shape import TERMINAL_WIDTH, drop_empty, terminal_text, with_vs_passive
     from dobtune.sim.metrics import METRIC_NAMES, METRIC_UNITS
     from dobtune.tune.verify import requirement_unit
@@ -140,18 +140,18 @@ def comparison_table(rows, problem=None, columns="decision", wide=False, digits=
         d.update(type="passive" if r.controller == "passive" and r.source == "-" else None, _role="fixed")
     body = with_vs_passive(body, terms)
     unit = (lambda k: METRIC_UNITS.get(k) or requirement_unit(k))
-    cols = [_col("controller", title="design"), _col("source"), _col("status")]
-    cols += [_col(t, unit(t), numeric=True, metric=True) for t in terms]
-    cols.append(_col("vs_passive", numeric=True, metric=True, title="vs passive"))
+    cols = [make_column("controller", title="design"), make_column("source"), make_column("status")]
+    cols += [make_column(t, unit(t), numeric=True, metric=True) for t in terms]
+    cols.append(make_column("vs_passive", numeric=True, metric=True, title="vs passive"))
     for margin in margin_names(body):
         name = margin[:-len("_margin")]
         value = {"travel": "susp_travel_peak", "force": "force_peak"}.get(name, name)
-        cols.append(replace(_col(value, unit(value), numeric=True, metric=True),
-                            pair=_col(margin, numeric=True, metric=True)))
+        cols.append(replace(make_column(value, unit(value), numeric=True, metric=True),
+                            pair=make_column(margin, numeric=True, metric=True)))
     if columns == "all":
         shown = {c.key for c in cols}
-        cols += [_col(k, unit(k), numeric=True, metric=True) for k in METRIC_NAMES if k not in shown]
-        cols += [c for c in gain_columns(body) if c.key != "at_bounds"] + [_col("within_limits", title="within limits")]
+        cols += [make_column(k, unit(k), numeric=True, metric=True) for k in METRIC_NAMES if k not in shown]
+        cols += [c for c in gain_columns(body) if c.key != "at_bounds"] + [make_column("within_limits", title="within limits")]
     cols = drop_empty(cols, body)
     if problem is not None:
         cols = [replace(c, window=f"[0, {problem.options.t_end:g} s]") if c.key.endswith("_rms") else c for c in cols]

@@ -12,7 +12,7 @@ from dobtune import GAIN_NAMES
 from dobtune.report import latex as _latex
 from dobtune.report.results import KEY_UNITS
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
-from dobtune.tune.verify import requirement_unit
+from dobtune.sim.judging import requirement_unit
 
 # Columns and cell formatting
 # ---------------------------------------------------------------------------------------------
@@ -170,16 +170,12 @@ def sweep_key_latex(key):
 
 def gain_unit(name):
     """The unit a controller family declares for gain ``name`` (its registry entry), or None."""
-    from dobtune.model.design import CONTROLLERS
+    from dobtune.model.parameters import parameter_unit
 
-    for family in CONTROLLERS.values():
-        for p in family.parameters or ():
-            if p.name == name:
-                return p.unit
-    return None
+    return parameter_unit(name)
 
 
-def _col(key, unit=None, latex=None, numeric=False, metric=False, title=None, keyed=""):
+def make_column(key, unit=None, latex=None, numeric=False, metric=False, title=None, keyed=""):
     title = (title or key) + (f" [{unit}]" if unit else "")
     tex = latex or latex_header(key)
     return Column(key, title, tex, unit, numeric, metric, keyed)
@@ -204,12 +200,12 @@ def key_columns(results):
     cols = []
     keys = results.sweep_keys
     if keys:
-        cols.append(_col("case", numeric=True))
+        cols.append(make_column("case", numeric=True))
     for k in keys:
         values = [p.overrides.get(k) for p in results.points]
         num = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
-        cols.append(_col(k, key_unit(k), numeric=num))
-    cols += [_col(k) for k in ("scenario", "controller", "type", "coordinates", "source", "status")]
+        cols.append(make_column(k, key_unit(k), numeric=num))
+    cols += [make_column(k) for k in ("scenario", "controller", "type", "coordinates", "source", "status")]
     return cols
 
 
@@ -225,9 +221,9 @@ def gain_names(rows=()):
 def gain_columns(rows=()):
     """The gains (in the units their family declares), and which tuned gains are at a search
     bound."""
-    return ([_col(g, gain_unit(g), math_symbol(g), numeric=True)
+    return ([make_column(g, gain_unit(g), math_symbol(g), numeric=True)
              for g in gain_names(rows)]
-            + [_col("at_bounds", title="at bounds")])
+            + [make_column("at_bounds", title="at bounds")])
 
 
 def extra_metrics(rows):
@@ -249,9 +245,9 @@ def margin_names(rows=()):
 
 def metric_columns(extra=(), rows=()):
     """The eight metrics, any ``extra`` stored metrics, and the constraint margins."""
-    cols = [_col(k, METRIC_UNITS.get(k) or requirement_unit(k), numeric=True, metric=True)
+    cols = [make_column(k, METRIC_UNITS.get(k) or requirement_unit(k), numeric=True, metric=True)
             for k in tuple(METRIC_NAMES) + tuple(extra)]
-    cols += [_col(k, numeric=True, metric=True) for k in margin_names(rows)]
+    cols += [make_column(k, numeric=True, metric=True) for k in margin_names(rows)]
     return cols
 
 
@@ -260,10 +256,10 @@ def implementation_columns(rows):
     with an ``implementation:`` block); none otherwise, so other tables are unchanged."""
     if not any(r.get("implemented") for r in rows):
         return []
-    return [_col("implemented", title="implemented"),
-            _col("implemented_spectral_radius", latex="implemented $\\rho$", numeric=True,
+    return [make_column("implemented", title="implemented"),
+            make_column("implemented_spectral_radius", latex="implemented $\\rho$", numeric=True,
                  title="implemented rho"),
-            _col("implemented_acc_rms", "m/s^2", latex="implemented $\\ddot x_s$ RMS", numeric=True,
+            make_column("implemented_acc_rms", "m/s^2", latex="implemented $\\ddot x_s$ RMS", numeric=True,
                  title="implemented acc_rms")]
 
 
@@ -271,12 +267,12 @@ def table_columns(results, name, rows=()):
     """Every column of table ``name`` (gains, metrics or comparison) for ``rows``."""
     keys = key_columns(results)
     extra = extra_metrics(rows)
-    diag = [_col("theorem"), _col("max_abs_gain", numeric=True)]
+    diag = [make_column("theorem"), make_column("max_abs_gain", numeric=True)]
     if name == "gains":
         return keys + gain_columns(rows) + diag
     if name == "metrics":
         return keys + metric_columns(extra, rows) + implementation_columns(rows)
-    change = _col("acc_change", "%", numeric=True, metric=True, title="acc_rms vs paper")
+    change = make_column("acc_change", "%", numeric=True, metric=True, title="acc_rms vs paper")
     return keys + gain_columns(rows) + metric_columns(extra, rows) + [change]
 
 
@@ -334,7 +330,7 @@ _ACTIVE_WORDS = {"travel_limit": "travel", "force_limit": "force", "tire_load_rm
                  "tire_contact": "tire contact"}
 
 
-def _display_cell(row, col, fmt, notes, digits=4):
+def display_cell(row, col, fmt, notes, digits=4):
     """Markdown/LaTeX cell: hidden metrics say the status; the status cell carries the note."""
     if col.metric and not row["_shown"]:
         return row["status"]
@@ -366,7 +362,7 @@ def short_reason(reason):
     return head + "."
 
 
-def _csv_cell(v):
+def csv_cell(v):
     if v is None:
         return ""
     if isinstance(v, bool):
@@ -379,13 +375,13 @@ def _csv_cell(v):
         sides = set(v.values()) <= {"lower", "upper"}
         if not v:
             return "none"
-        return at_bounds_text(v) if sides else "; ".join(f"{k} {_csv_cell(x)}" for k, x in v.items())
+        return at_bounds_text(v) if sides else "; ".join(f"{k} {csv_cell(x)}" for k, x in v.items())
     if isinstance(v, (list, tuple)):
-        return "; ".join(_csv_cell(x) for x in v)
+        return "; ".join(csv_cell(x) for x in v)
     return str(v)
 
 
-def _json_cell(v):
+def json_cell(v):
     if isinstance(v, float) and not math.isfinite(v):
         return "inf" if v > 0 else "-inf" if v < 0 else "nan"
     return v

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass, field
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -15,7 +14,7 @@ from dobtune.report.outputs import draw, queue
 from dobtune.report.sweeps import rms_window, write_pareto_figures, write_sweep_figures
 from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, point_rows, robust_rows
-from dobtune.study.records import TrajectoryRecord
+from dobtune.study.records import stored_trajectory
 
 # ---------------------------------------------------------------------------------------------
 # Settings, design names and looks (one of each per report)
@@ -120,7 +119,7 @@ class Entry:
     case: int
     scenario: str
     type: str
-    trajectory: object = None      # a TrajectoryRecord, or None
+    trajectory: object = None      # a stored Trajectory, or None
     metrics: dict = None
     limits: dict = None
     overrides: dict = field(default_factory=dict)
@@ -139,7 +138,7 @@ def _robust_entries(p, r):
     base = dict(key=design_key(r), label=design_label(r), case=p.case, type=r["type"],
                 limits=(p.spec.config or {}).get("limits"), overrides=p.overrides, row=r)
     for e in p.record.scenario_evaluations:
-        tr = TrajectoryRecord.from_dict(e.get("trajectory"))
+        tr = stored_trajectory(e.get("trajectory"))
         if tr is None and "trajectory" not in e and e["name"] == p.scenario:
             tr = r["_trajectory"]  # stored by an earlier dobtune: the tuning scenario's only
         why = None
@@ -220,10 +219,9 @@ def _limit_values(group):
 # ---------------------------------------------------------------------------------------------
 
 def _trace(rec):
-    """A stored trajectory (:class:`~dobtune.study.records.TrajectoryRecord`) as arrays, as the
-    plotting functions take them."""
-    return SimpleNamespace(time=np.asarray(rec.time, float), road=np.asarray(rec.road, float),
-                           signals={k: np.asarray(v, float) for k, v in rec.signals.items()})
+    """A stored trajectory (:class:`~dobtune.sim.trajectory.Trajectory`, read back with numpy
+    arrays) as the plotting functions take it."""
+    return rec
 
 
 SETTLE_FRACTION = 0.02   # settled: within 2 % of its largest deviation from its final value

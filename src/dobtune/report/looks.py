@@ -9,12 +9,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: six line styles, one a colour (so that two designs differ in style too, and in grey print)
-_STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
+STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
 #: Paul Tol's muted scheme (distinct for colour-blind readers) without its three pale colours
 #: (sand, cyan, teal: under 3:1 against white); each has a WCAG contrast ratio of at least 3:1
 #: on white. Black is kept for the passive car.
 _COLORS = ["#332288", "#CC6677", "#117733", "#999933", "#AA4499", "#882255"]
-_MARKERS = ["o", "s", "^", "D", "v", "P"]
+MARKERS = ["o", "s", "^", "D", "v", "P"]
 #: figure widths, inches: one column and two columns of a two-column journal page
 WIDTHS = {"one": 3.5, "two": 7.2}
 #: the formats a figure can be written in
@@ -39,7 +39,7 @@ class Look:
 
 
 def _style(i):
-    return {"linestyle": _STYLES[(i + i // len(_COLORS)) % len(_STYLES)], "color": _COLORS[i % len(_COLORS)],
+    return {"linestyle": STYLES[(i + i // len(_COLORS)) % len(STYLES)], "color": _COLORS[i % len(_COLORS)],
             "linewidth": 1.4}
 
 
@@ -57,8 +57,8 @@ def line_style(color, dash=None):
         Keyword arguments for ``Axes.plot``.
     """
     d = color if dash is None else dash
-    return {"color": _COLORS[color % len(_COLORS)], "linestyle": _STYLES[d % len(_STYLES)],
-            "marker": _MARKERS[d % len(_MARKERS)], "linewidth": 1.2, "markersize": 4}
+    return {"color": _COLORS[color % len(_COLORS)], "linestyle": STYLES[d % len(STYLES)],
+            "marker": MARKERS[d % len(MARKERS)], "linewidth": 1.2, "markersize": 4}
 
 
 def style_map(designs, reference=()):
@@ -82,8 +82,8 @@ def style_map(designs, reference=()):
             out[d] = {"color": "black", "linestyle": "-", "marker": "P", "linewidth": 1.0}
         else:
             # past the sixth design the colours come round again, each with another line style
-            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": _STYLES[(k + k // len(_COLORS)) % len(_STYLES)],
-                      "marker": _MARKERS[k % len(_MARKERS)], "linewidth": 1.2}
+            out[d] = {"color": _COLORS[k % len(_COLORS)], "linestyle": STYLES[(k + k // len(_COLORS)) % len(STYLES)],
+                      "marker": MARKERS[k % len(MARKERS)], "linewidth": 1.2}
             k += 1
     return out
 
@@ -150,10 +150,7 @@ def design_name(row):
     """The one name of a design in every figure: the study's controller name, or the published
     gains of its type."""
     if row["_role"] == "paper":
-        from dobtune.model.design import CONTROLLERS
-
-        family = CONTROLLERS.get(row["type"])
-        if family is not None and not family.recursion:  # a baseline has no published gains
+        if row.get("c1") is None:  # a baseline (named gains, no c1..c4) has no published gains
             return f"{row['type']}, default gains"
         return f"{row['type']}, published gains ({row.get('coordinates')})"
     return row["controller"]

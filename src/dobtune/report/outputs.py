@@ -139,7 +139,7 @@ class Record:
         self.save()
 
     def save(self):
-        from dobtune.study.runner import atomic_write
+        from dobtune._files import atomic_write
 
         atomic_write(self.path, json.dumps({"format": self.FORMAT, "outputs": self.outputs}, sort_keys=True,
                                            default=str) + "\n")

@@ -76,7 +76,7 @@ def _save(fig, directory, stem, note=None, look=None, remark=None, place=None, c
 def write_caption(directory, stem, title=None, remark=None, caption=None):
     """The caption file ``stem.txt`` of a figure: its title as a sentence, then ``remark`` and
     ``caption``, one paragraph each; returns its path."""
-    from dobtune.study.runner import atomic_write
+    from dobtune._files import atomic_write
 
     first = title.strip() if title else ""
     if first and not first.endswith("."):

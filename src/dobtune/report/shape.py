@@ -8,9 +8,9 @@ import json
 import textwrap
 from dataclasses import replace
 
-from dobtune.report.columns import _col, _display_cell, key_columns, margin_names
+from dobtune.report.columns import make_column, display_cell, key_columns, margin_names
 from dobtune.sim.metrics import METRIC_UNITS
-from dobtune.tune.verify import requirement_unit
+from dobtune.sim.judging import requirement_unit
 
 #: column presets of ``--columns`` / ``report.tables.columns``: the decision columns or every one
 PRESETS = ("decision", "all")
@@ -69,12 +69,22 @@ def drop_swept_limits(columns, sweep_keys):
     return [c for c in columns if c.key not in swept]
 
 
+def _cells(row):
+    """The cells of a report Row, or a plain row dict (the tune command's comparison rows)."""
+    return row.cells if hasattr(row, "cells") else {k: v for k, v in row.items() if not k.startswith("_")}
+
+
+def _with_cells(row, **cells):
+    """A copy of ``row`` (a Row or a plain dict) with ``cells`` added or changed."""
+    return row.with_cells(**cells) if hasattr(row, "with_cells") else dict(row, **cells)
+
+
 def fold_repeats(rows, case_keys):
     """Rows without metrics (refused, failed) that repeat in several sweep cases with the same
     design, status and reason (the published gains beside every case's tuning): shown once,
     their case cells 'all', and their reason saying so. Returns the new list of rows."""
     def signature(r):
-        return json.dumps({k: v for k, v in r.items() if k not in (*case_keys, "point") and not k.startswith("_")},
+        return json.dumps({k: v for k, v in _cells(r).items() if k not in (*case_keys, "point")},
                           default=str, sort_keys=True)
 
     groups = {}
@@ -89,8 +99,8 @@ def fold_repeats(rows, case_keys):
             out.append(r)
         elif sig not in done:
             done.add(sig)
-            folded = dict(r, reason=f"{r['reason']} (the same in all {len(same)} cases: shown once)")
-            folded.update({k: "all" for k in case_keys if k in r})
+            folded = _with_cells(r, reason=f"{r['reason']} (the same in all {len(same)} cases: shown once)",
+                                  **{k: "all" for k in case_keys if k in _cells(r)})
             out.append(folded)
     return out
 
@@ -106,7 +116,7 @@ def with_vs_passive(rows, terms):
         ratio = None
         if p is not None and r.get("_shown") and all(p.get(t) and r.get(t) is not None for t in terms):
             ratio = sum(r[t] / p[t] for t in terms) / len(terms)
-        out.append(dict(r, vs_passive=ratio))
+        out.append(_with_cells(r, vs_passive=ratio))
     return out
 
 
@@ -118,11 +128,11 @@ def decision_columns(results, rows):
     out = [keys[k] for k in results.sweep_keys if k in keys]
     out += [keys[k] for k in ("scenario", "controller", "status")]
     terms = objective_terms(results)
-    out += [_col(k, METRIC_UNITS.get(k) or requirement_unit(k), numeric=True, metric=True) for k in terms]
-    out.append(_col("vs_passive", numeric=True, metric=True, title="vs passive", latex="vs\npassive"))
+    out += [make_column(k, METRIC_UNITS.get(k) or requirement_unit(k), numeric=True, metric=True) for k in terms]
+    out.append(make_column("vs_passive", numeric=True, metric=True, title="vs passive", latex="vs\npassive"))
     # each limit by its margin, in percent (the values themselves are in the metrics table): what
     # decides is how far each design is from each limit, and margins alone keep the table to a page
-    out += [replace(_col(m, numeric=True, metric=True), percent=True) for m in margin_names(rows)]
+    out += [replace(make_column(m, numeric=True, metric=True), percent=True) for m in margin_names(rows)]
     return out
 
 
@@ -138,7 +148,7 @@ def terminal_text(columns, rows, digits=4, width=TERMINAL_WIDTH, wide=False):
     unless ``wide`` (columns past the width are left out, the design's name kept, and a last
     line says how many and how to see them); reasons numbered below it."""
     notes = {}
-    body = [[_display_cell(r, c, "markdown", notes, digits).replace("\\|", "|") for c in columns] for r in rows]
+    body = [[display_cell(r, c, "markdown", notes, digits).replace("\\|", "|") for c in columns] for r in rows]
     window = next((c.window for c in columns if c.window), "")
     # two header lines, the name over its unit and '(margin)'; the window goes on a line below
     heads = [replace(c, window="").heading().partition(" ") for c in columns]

@@ -7,7 +7,7 @@ import json
 import math
 import re
 
-from dobtune.report.looks import _MARKERS, _STYLES, design_key, design_label, design_name
+from dobtune.report.looks import MARKERS, STYLES, design_key, design_label, design_name
 from dobtune.report.outputs import queue
 from dobtune.report.results import KEY_UNITS, PARETO_KEYS
 
@@ -166,7 +166,7 @@ def _dashes(lines):
         k = seen.setdefault(ln["style"]["color"], [])
         if k:
             j = len(k)
-            ln["style"] = dict(ln["style"], linestyle=_STYLES[j % len(_STYLES)], marker=_MARKERS[j % len(_MARKERS)])
+            ln["style"] = dict(ln["style"], linestyle=STYLES[j % len(STYLES)], marker=MARKERS[j % len(MARKERS)])
         k.append(ln)
 
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 
 from dobtune.errors import InputError, did_you_mean
 from dobtune.report import latex as _latex
-from dobtune.report.columns import (Column, _col, _csv_cell, _display_cell, _json_cell, fmt_number,  # noqa: F401
+from dobtune.report.columns import (Column, make_column, csv_cell, display_cell, json_cell, fmt_number,  # noqa: F401
                                     gain_columns, gain_names, gain_unit, key_columns, key_unit, latex_escape,
                                     latex_header, latex_number, latex_unit, margin_names, math_symbol,
                                     metric_columns, short_reason, table_columns, words)
@@ -21,8 +21,8 @@ from dobtune.report.rows import all_rows, comparison_rows, robust_rows
 from dobtune.report.shape import (decision_columns, decision_rows, drop_empty, drop_swept_limits, fold_repeats,
                                   terminal_text, window_sentence, with_windows)
 from dobtune.sim.metrics import METRIC_UNITS
-from dobtune.study.runner import atomic_write
-from dobtune.study.schema import REPORT_TABLES
+from dobtune._files import atomic_write
+from dobtune.study.nodes import REPORT_TABLES
 
 
 # ---------------------------------------------------------------------------------------------
@@ -191,7 +191,7 @@ def markdown_table(columns, rows, digits=4):
     str
     """
     notes = {}
-    body = [[_display_cell(r, c, "markdown", notes, digits) for c in columns] for r in rows]
+    body = [[display_cell(r, c, "markdown", notes, digits) for c in columns] for r in rows]
     head = [c.heading() for c in columns]
     widths = [max([len(h), 4] + [len(b[i]) for b in body]) for i, h in enumerate(head)]
 
@@ -263,7 +263,7 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
     """
     notes, body, tall, keys = {}, [], [], [c.key for c in columns]
     for r in rows:  # the status cell carries a row's note
-        body.append([_display_cell(r, c, "latex", notes, settings.digits) for c in columns])
+        body.append([display_cell(r, c, "latex", notes, settings.digits) for c in columns])
         tall.append([latex_escape(short_reason(r["reason"]))] if r.get("reason") and "status" in keys else [])
     legend = _key_cells(columns, body)
     head = [_latex.stack(*_latex.wrap_to(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
@@ -342,7 +342,7 @@ def write_csv(path, table):
     header = [c.title for c in columns] + ["reason", "point"]
     w.writerow(header)
     for r in table.rows:
-        cells = ["" if (c.metric and not r["_shown"]) else _csv_cell(r.get(c.key)) for c in columns]
+        cells = ["" if (c.metric and not r["_shown"]) else csv_cell(r.get(c.key)) for c in columns]
         w.writerow(cells + [r.get("reason") or "", r["point"]])
     atomic_write(path, buf.getvalue())
     side = dict(_provenance(table, [c.key for c in columns] + ["reason", "point"]),
@@ -355,7 +355,7 @@ def write_json(path, table):
     """Write JSON: provenance, columns and units, and ``rows`` (full precision, null = not shown)."""
     out_rows = []
     for r in table.rows:
-        obj = {c.key: (None if (c.metric and not r["_shown"]) else _json_cell(r.get(c.key)))
+        obj = {c.key: (None if (c.metric and not r["_shown"]) else json_cell(r.get(c.key)))
                for c in _flat(table.columns)}
         obj["reason"] = r.get("reason")
         obj["point"] = r["point"]
@@ -376,11 +376,11 @@ def robust_columns(results, rows):
     metrics = (["acc_wk_rms"] if obj.get("acc_wk_rms") else []) + ["acc_rms", "susp_travel_peak",
                                                                       "force_peak", "tire_load_rms"]
     swept = [c for c in key_columns(results) if c.key == "case" or c.key in results.sweep_keys]
-    cols = swept + [_col("controller"), _col("aggregate"), _col("tuned_over", title="tuned over"),
-                    _col("scenario"), _col("status")]
+    cols = swept + [make_column("controller"), make_column("aggregate"), make_column("tuned_over", title="tuned over"),
+                    make_column("scenario"), make_column("status")]
     cols += gain_columns(rows)
-    cols += [_col("objective", numeric=True, metric=True)]
-    cols += [_col(k, METRIC_UNITS.get(k), numeric=True, metric=True) for k in metrics]
+    cols += [make_column("objective", numeric=True, metric=True)]
+    cols += [make_column(k, METRIC_UNITS.get(k), numeric=True, metric=True) for k in metrics]
     return cols
 
 

@@ -13,7 +13,7 @@ from dobtune.report.outputs import Record, digest, draw
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
 from dobtune.study import FIGURES, TABLE_FORMATS
-from dobtune.study.runner import atomic_write
+from dobtune._files import atomic_write
 
 # README and entry point
 # ---------------------------------------------------------------------------------------------

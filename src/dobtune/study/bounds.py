@@ -33,7 +33,9 @@ import os
 import time
 
 from dobtune import interrupt
-from dobtune.study.records import _clean
+from dobtune._files import atomic_write, remove_partial_files
+from dobtune.progress import Progress
+from dobtune.study.records import clean, content_hash
 
 BOUND_DIR = "bounds"
 #: the bound files' format
@@ -80,7 +82,7 @@ def bound_config(point_config, random_roads=False):
            "t_end": sc["t_end"], "dt": sc["dt"], "limits": bound_limits(point_config.get("limits"))}
     if point_config.get("files"):
         cfg["files"] = point_config["files"]
-    return _clean(cfg)
+    return clean(cfg)
 
 
 def causal_config(point_config):
@@ -97,13 +99,12 @@ def causal_config(point_config):
                       "tire_load_rms": rms if isinstance(rms, (int, float)) and not isinstance(rms, bool) else None}}
     if point_config.get("files"):
         cfg["files"] = point_config["files"]
-    return _clean(cfg)
+    return clean(cfg)
 
 
 def bound_hash(config):
     """The stored bound's hash: that of its configuration and the dobtune version."""
     from dobtune import __version__
-    from dobtune.study.points import content_hash
 
     return content_hash({"bound": config, "dobtune": __version__})
 
@@ -156,7 +157,7 @@ def compute_bound(config, source):
         lim = config["limits"]
         limits = BoundLimits(lim["travel"], lim["force"], lim["tire_load_rms"], lim["tire_contact"])
         out, _ = physical_bound(vehicle, road, limits, t_end=config["t_end"], dt=config["dt"])
-        doc.update(status="optimal", result=_clean(out))
+        doc.update(status="optimal", result=clean(out))
     except BoundInfeasible as err:
         doc.update(status="infeasible", result=None, error=str(err))
     except Exception as err:  # noqa: BLE001 - a bound that fails is recorded, the run goes on
@@ -176,7 +177,7 @@ def _compute_causal(config, source, doc, t0):
         lim = config["limits"]
         res = causal_limit(vehicle, make_road(config["road"], source),
                            CausalLimits(lim["travel_rms"], lim["tire_load_rms"]), config["objective"])
-        doc.update(status="optimal", result=_clean(res.as_dict()))
+        doc.update(status="optimal", result=clean(res.as_dict()))
     except CausalInfeasible as err:
         doc.update(status="infeasible", result=None, error=str(err))
     except Exception as err:  # noqa: BLE001 - a limit that fails is recorded, the run goes on
@@ -202,8 +203,6 @@ def run_bounds(study, out, manifest, save_manifest, force=False, progress=True):
     A stored bound with the same hash is reused (an ``error`` one is retried); each new one is
     written atomically as soon as it is solved. Returns the number of bounds computed.
     """
-    from dobtune.study.runner import Progress, atomic_write, remove_partial_files
-
     units = study_bounds(study)
     if not units:
         return 0
@@ -222,7 +221,7 @@ def run_bounds(study, out, manifest, save_manifest, force=False, progress=True):
             bar.update(entry["label"], stored["status"], skipped=True)
             continue
         doc = compute_bound(cfg, study.source)
-        atomic_write(os.path.join(folder, f"{h}.json"), json.dumps(_clean(doc)))
+        atomic_write(os.path.join(folder, f"{h}.json"), json.dumps(clean(doc)))
         computed += 1
         entry["status"] = doc["status"]
         save_manifest()

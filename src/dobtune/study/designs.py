@@ -34,7 +34,7 @@ def design_text(design_file, path):
 
 def save_design_file(path, design_file):
     """Write ``design_file`` to ``path`` atomically (the old file or the whole new one, never part)."""
-    from dobtune.study.runner import atomic_write
+    from dobtune._files import atomic_write
 
     atomic_write(os.fspath(path), design_text(design_file, path))
     return os.fspath(path)
