@@ -308,20 +308,26 @@ def test_tune_cli_bad_requirements_one_line(capsys, argv, needle):
 def test_objective_gradient_with_a_tire_load_rms_limit_central_differences():
     """d objective / d log c_sky of skyhook on the bump with a (slack) 900 N tire-load RMS limit
     against central differences (1e-4 relative), as it holds without the limit. The tire load
-    squared integrated as a state beside the acceleration squared spoilt the latter's
-    sensitivity (-0.264 against -0.208): it now has an integration of its own."""
+    squared integrated beside the acceleration squared spoilt the latter's sensitivity (-0.264
+    against -0.208) while CVODES's Newton systems were solved by QR (see
+    dobtune.sim.loop.SENSITIVITY_LINEAR_SOLVER). The reference: central differences (h = 1e-3)
+    of the same NLP built with 1000x tighter tolerances: truncation ~h^2/6 ~ 2e-7 relative, noise
+    ~ reltol |f| / (h |f'|) ~ 5e-8. (At the default reltol 1e-8 the differences' noise is ~5e-5
+    at this step and ~5e-3 at h = 1e-5: the tire-load integral, ~1e5 N^2 s, takes part in
+    CVODES's error test, so the steps change between the two points.)"""
     import casadi as ca
 
+    opts = SimOptions(t_end=2.0, dt=0.005)
     grads = {}
     for limit in (None, 900.0):
-        pb = TuningProblem(controller="skyhook", coordinates="physical", options=SimOptions(t_end=2.0, dt=0.005),
-                           limits=Limits(decay_rate=3.0, tire_load_rms=limit))
-        nlp = TuningNLP(pb, SolverSettings(starts=0))
+        nlps = [TuningNLP(TuningProblem(controller="skyhook", coordinates="physical", options=o,
+                                        limits=Limits(decay_rate=3.0, tire_load_rms=limit)),
+                          SolverSettings(starts=0)) for o in (opts, opts.tighter(1000.0))]
         w = ca.MX.sym("w", 1)
-        df = ca.Function("df", [w], [ca.jacobian(nlp.evaluate_fg(w)[0], w)])
+        df = ca.Function("df", [w], [ca.jacobian(nlps[0].evaluate_fg(w)[0], w)])
         w0 = np.log([5490.0])
-        h = 1e-5
-        fd = (float(nlp.evaluate_fg(w0 + h)[0]) - float(nlp.evaluate_fg(w0 - h)[0])) / (2 * h)
+        h = 1e-3
+        fd = (float(nlps[1].evaluate_fg(w0 + h)[0]) - float(nlps[1].evaluate_fg(w0 - h)[0])) / (2 * h)
         grads[limit] = (float(df(w0)), fd)
     for limit, (ad, fd) in grads.items():
         assert ad == pytest.approx(fd, rel=1e-4), limit

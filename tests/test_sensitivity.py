@@ -6,13 +6,16 @@ finite differences of the values (Jacobian). Tolerances are stated with each che
 """
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from dobtune.model.design import Design, Gains
+from dobtune.model.design import Design, FamilyGains, Gains
 from dobtune.sim.simulate import ClosedLoop, DifferentiableSimulation, SimOptions
-from dobtune.model.vehicle import car_vector
+from dobtune.sim.sensitivity import StateSimulation
+from dobtune.model.vehicle import Vehicle, car_vector
 
 GAINS = Gains((40.0,) * 4, (200.0, 200.0), (1.0, 1.0))  # computable dobc, scaled coordinates
 TIGHT = SimOptions(t_end=1.5, dt=2e-3, reltol=1e-10, abstol=1e-12)
@@ -233,3 +236,97 @@ def test_one_meaning_per_output(loop, paper_car):
             assert np.array_equal(np.array(a), np.array(b))
     with pytest.raises(ValueError):
         SignalSimulation(loop, opts, cars, ())
+
+
+# --------------------------------------------------------------------------------------------
+# Every integral a tuning can ask for, in every combination, against central differences
+# --------------------------------------------------------------------------------------------
+
+#: the tuning's horizon and tolerances (the defect showed in the decay after the bump: T = 1.5 s
+#: hid it), a coarse grid (the integrals do not depend on it)
+TUNING_OPTIONS = SimOptions(t_end=3.0, dt=1e-2)
+#: the reference: 1000x tighter tolerances, central differences in log-gain space at h and 2h,
+#: combined by Richardson extrapolation (4 D(h) - D(2h)) / 3
+REFERENCE_OPTIONS = SimOptions(t_end=3.0, dt=1e-2, reltol=1e-11, abstol=1e-13)
+FD_STEP = 1e-3
+#: (family, its parameters, values, Wk filter): skyhook at the gain whose tuning under a
+#: tire-load RMS limit failed; skyhook-groundhook for two gain directions, with and without Wk
+#: (acc_wk exists only with it)
+FD_CASES = {"skyhook": ("skyhook", ("c_sky",), (5490.0,), None),
+            "sg": ("skyhook-groundhook", ("c_sky", "c_gnd"), (5490.0, 500.0), None),
+            "sg-wk": ("skyhook-groundhook", ("c_sky", "c_gnd"), (5490.0, 500.0), "wk")}
+
+
+def _tuning_integrals(weighting):
+    """The integrals a tuning's objective terms and RMS limits can take (tune.nlp.RMS_QUADRATURE):
+    acc_wk only on a loop with the Wk filter."""
+    from dobtune.tune.nlp import RMS_QUADRATURE
+
+    names = ClosedLoop(Design(Vehicle(), "passive", "physical"), weighting=weighting).quad_names
+    return tuple(q for q in names if q in set(RMS_QUADRATURE.values()))
+
+
+def _combinations():
+    for case, (_, _, _, weighting) in FD_CASES.items():
+        names = _tuning_integrals(weighting)
+        for n in range(1, len(names) + 1):
+            for combo in itertools.combinations(names, n):
+                yield pytest.param(case, combo, id=f"{case}:{'+'.join(combo)}")
+
+
+@pytest.fixture(scope="module")
+def fd_case(paper_car):
+    """{case: (the parametrised loop the NLP builds, theta, {integral: reference d integral /
+    d log gain})}, the reference from the plain simulation (ClosedLoop.simulate: values only,
+    an independent path from the callback's sensitivities), built on first use."""
+    cache = {}
+
+    def get(case):
+        if case not in cache:
+            controller, names, values, weighting = FD_CASES[case]
+            theta = np.array(values)
+            plain = ClosedLoop(Design(paper_car, controller, "physical"), weighting=weighting)
+
+            def differences(h):
+                cols = []
+                for e in np.eye(theta.size):
+                    up, down = (plain.simulate(FamilyGains(controller, tuple(zip(names, theta * np.exp(s * h * e)))),
+                                               REFERENCE_OPTIONS).integrals for s in (1.0, -1.0))
+                    cols.append([(up[q] - down[q]) / (2 * h) for q in plain.quad_names])
+                return np.array(cols).T
+            d1, d2 = differences(FD_STEP), differences(2 * FD_STEP)
+            ref = dict(zip(plain.quad_names, (4 * d1 - d2) / 3))
+            loop = ClosedLoop(Design(paper_car, controller, "physical", parametrised=True), weighting=weighting)
+            cache[case] = (loop, theta, ref)
+        return cache[case]
+    return get
+
+
+def test_the_integrals_tested_are_those_a_tuning_takes():
+    """The combinations cover every integral a tuning can request (its objective terms and the
+    tire-load RMS limit), all of a loop's integrals: a new one enters the test by itself."""
+    from dobtune.tune.nlp import RMS_QUADRATURE
+
+    assert set(_tuning_integrals("wk")) == set(RMS_QUADRATURE.values())
+    assert _tuning_integrals(None) == ("acc", "force", "tire_load", "travel")
+
+
+@pytest.mark.parametrize("case, quads", list(_combinations()))
+def test_every_integral_sensitivity_in_every_combination(paper_car, fd_case, case, quads):
+    """Each integral's gradient (log gains), integrated as sensitivities beside any other
+    integrals a tuning can ask for, at the tuning's tolerances, equals the central differences
+    to 1e-4 of its largest entry.
+
+    CVODES's Newton systems are solved by LU (sim.loop.SENSITIVITY_LINEAR_SOLVER). With CasADi's
+    default QR the acceleration integral's gradient came out wrong beside the tire-load one
+    (skyhook: by 120%, skyhook-groundhook: 0.3%; -0.264 against -0.208 in the objective).
+    The reference: Richardson's truncation is O(h^4) ~ 1e-12; its noise ~ the values'
+    smoothness at reltol 1e-11 over h, measured (against D(h) alone) within 4e-6 of each row's
+    largest entry. The sensitivities follow the states' steps at reltol 1e-8 (they are kept out
+    of the error test, see DifferentiableSimulation): measured within 7e-6.
+    """
+    loop, theta, ref = fd_case(case)
+    sim = StateSimulation(loop, TUNING_OPTIONS, car_vector(paper_car)[:, None], quads=quads)
+    J = np.asarray(sim.jacobian_blocks(theta)[1], dtype=float) * theta  # d Q / d log gain
+    for i, q in enumerate(quads):
+        assert np.max(np.abs(J[i] - ref[q])) <= 1e-4 * np.max(np.abs(ref[q])), (q, J[i], ref[q])

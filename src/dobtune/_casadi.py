@@ -19,7 +19,7 @@ CASADI_VERSION = ca.__version__
 
 
 def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sensitivity=None,
-               max_step=math.inf):
+               max_step=math.inf, linear_solver=None):
     """A CVODES integrator on an output grid (CasADi >= 3.6 signature).
 
     Parameters
@@ -38,6 +38,13 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
     sensitivity : {'forward', 'adjoint'}, optional
         How the integrator is differentiated: 'forward' (default) lets CasADi propagate
         forward sensitivities; 'adjoint' asks it to prefer reverse mode (backward integration).
+    linear_solver : {None, 'qr', 'csparse'}
+        CasADi's solver of CVODES's Newton systems (I - gamma J) dz = b: None keeps CasADi's
+        default, a sparse Householder QR ('qr'); 'csparse' is a sparse LU with partial
+        pivoting. QR's rounding error is normwise (about machine epsilon times the largest
+        component of the correction, in every component); LU's is row by row. A state whose
+        components span more than ~1e12 (sensitivities integrated as states, see
+        :meth:`dobtune.sim.loop.ClosedLoop.segments`) needs LU.
     """
     opts = {"reltol": reltol, "abstol": abstol, "max_num_steps": max_num_steps,
             "show_eval_warnings": False, "error_on_fail": True,
@@ -46,6 +53,8 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
             "disable_internal_warnings": True}
     if math.isfinite(max_step):
         opts["max_step_size"] = float(max_step)
+    if linear_solver is not None:
+        opts["linear_solver"] = linear_solver
     if sensitivity == "adjoint":
         opts.update({"ad_weight": 1.0, "ad_weight_sp": 1.0})
     elif sensitivity == "forward":

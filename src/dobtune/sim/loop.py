@@ -26,10 +26,25 @@ QUAD_NAMES = ("acc", "force", "tire_load", "travel")
 #: that they do not enter CVODES's local error test (see DifferentiableSimulation).
 SENSITIVITY_SCALE = 1e-6
 #: The integrals (quadratures) are integrated as extra states holding QUAD_SCALE * integral:
-#: as states they cost about a tenth of CVODES's quadrature interface (bench/bench_simulate.py), and
-#: scaled this far below abstol / reltol they stay out of the local error test, like CVODES
-#: quadratures without error control (the CasADi default).
+#: as states they cost about a tenth of CVODES's quadrature interface (bench/bench_simulate.py).
+#: Scaled this far, those in m^2/s^3 and m^2 s (acc, acc_wk, travel) stay below abstol, out of the
+#: local error test, like CVODES quadratures without error control (the CasADi default); those in
+#: N^2 s (force, tire_load: 1e4-1e6) become 1e-8-1e-6 and take part in it.
 QUAD_SCALE = 1e-12
+#: CasADi's solver of CVODES's Newton systems (I - gamma J) dz = b when the sensitivities are
+#: integrated as states: a sparse LU with partial pivoting. CasADi's default, a Householder QR,
+#: leaves an error of about machine epsilon times the largest component of dz in every component
+#: (normwise backward stability). The augmented state spans some 16 orders of magnitude (states
+#: ~1; QUAD_SCALE * the tire-load integral ~1e-7; SENSITIVITY_SCALE * QUAD_SCALE * d(acc
+#: integral)/dgain ~1e-22): with QR the acceleration integral's sensitivity on skyhook came out
+#: -0.264 against -0.208 by central differences once the tire-load integral was integrated
+#: beside it, an absolute error of ~1e-23 whatever QUAD_SCALE (1e-18 gave 1e5 times the value).
+#: LU's error is row by row: an integral's row is an identity column that is never a pivot, so
+#: the smallest rows keep the relative accuracy of the largest (tests/test_sensitivity.py, every
+#: combination of integrals against central differences). Values-only integrations keep QR:
+#: their components span ~1e12, where QR's error stays below 1e-11 relative, and their results
+#: are unchanged.
+SENSITIVITY_LINEAR_SOLVER = "csparse"
 #: the most integrator sets (and buffered calls) one loop keeps (oldest dropped first)
 _MAX_CACHED = 16
 SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load", "dhat1", "dhat2")
@@ -233,18 +248,15 @@ class ClosedLoop:
         over all components, which would let one car's local error grow by up to sqrt(K): the
         same division by sqrt(nz / nx) covers it, so that every car is integrated at least as
         accurately as alone.
+
+        With ``sensitivity='states'`` CVODES's Newton systems are solved by a sparse LU
+        (:data:`SENSITIVITY_LINEAR_SOLVER`), not CasADi's default QR: see there.
         """
         quads = tuple(self.quad_names if quads is None else quads)
-        qsel = [self.quad_names.index(q) for q in quads]
         key = (options, sensitivity, batch, quads, max_step)
         if key in self._segments and not fresh:
             return self._segments[key]
         grid = options.grid()
-        x, th, r, P = self.symbols
-        if batch > 1:
-            nP = P.numel()
-            x = ca.SX.sym("x", self.nx * batch)
-            P = ca.SX.sym("cars", nP * batch)
         t = ca.SX.sym("t")
         segs = []
         for i, a, b in self.road.intervals(0.0, options.t_end):
@@ -252,52 +264,58 @@ class ClosedLoop:
             end_on_grid = bool(np.any(np.abs(grid - b) <= 1e-12))
             idx = list(inside) + ([int(np.argmin(np.abs(grid - b)))] if end_on_grid else [])
             tout = [grid[k] for k in inside] + [b]
-            rp = self.road.piece(i, t)
-            if batch > 1:
-                parts = [self.rhs_family(x[k * self.nx:(k + 1) * self.nx], th,
-                                         P[k * nP:(k + 1) * nP], rp) for k in range(batch)]
-                xdot = ca.vertcat(*(e[0] for e in parts))
-                quad = ca.vertcat(*(e[1][qsel] for e in parts))
-            else:
-                xdot, quad = self.rhs_family(x, th, P, rp)
-                quad = quad[qsel]
-            if sensitivity in ("forward", "adjoint"):
-                # CasADi differentiates these itself: its own quadratures (forward and adjoint
-                # sensitivities of quadratures are native to CVODES; as states they made the
-                # adjoint NLP's construction several times slower)
-                z, zdot = x, xdot
-            else:
-                q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
-                z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
-            if sensitivity == "states":
-                S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
-                zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
-                                               + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
-                z = ca.vertcat(z, ca.vec(S))
-            par = ca.vertcat(th, P)
-            dae = {"x": z, "p": par, "t": t, "ode": zdot}
-            coef = None
-            if sensitivity == "states":
-                # The sensitivity equations are full of gain- and car-only subexpressions (the
-                # entries of df/dx and df/dgains): computed once per integration and passed as
-                # parameters instead of at every right-hand-side and Jacobian evaluation (the
-                # same operations on the same values, so the same results)
-                ode, syms, vals = ca.extract_parametric(zdot, par)
-                if syms:
-                    dae.update(p=ca.vertcat(par, *syms), ode=ode)
-                    coef = ca.Function(f"coef{len(segs)}", [par], [ca.vertcat(*vals)])
-            if sensitivity in ("forward", "adjoint"):
-                dae["quad"] = quad
-            dil = math.sqrt(z.numel() / self.nx)  # see the docstring: error-test dilution
+            dae, coef = self._piece_dae(self.road.piece(i, t), t, sensitivity, batch, quads, len(segs))
+            dil = math.sqrt(dae["x"].numel() / self.nx)  # see the docstring: error-test dilution
             h = min(self.road.max_step(i), max_step)
             budget = options.max_num_steps + (math.ceil((b - a) / h) if math.isfinite(h) else 0)
             F = _casadi.integrator(f"seg{len(segs)}", dae, a, tout, reltol=options.reltol / dil,
                                    abstol=options.abstol / dil, max_num_steps=budget, max_step=h,
-                                   sensitivity=None if sensitivity == "states" else sensitivity)
+                                   sensitivity=None if sensitivity == "states" else sensitivity,
+                                   linear_solver=SENSITIVITY_LINEAR_SOLVER if sensitivity == "states" else None)
             segs.append(Segment(F, np.array(idx, dtype=int), end_on_grid, coef))
         if not fresh:
             _remember(self._segments, key, segs)
         return segs
+
+    def _piece_dae(self, rp, t, sensitivity, batch, quads, n):
+        """(the DAE dict of one road piece, road height ``rp`` of time ``t``; its extra-parameter
+        Function or None), as :meth:`segments` describes; ``n`` numbers the Function."""
+        x, th, r, P = self.symbols
+        qsel = [self.quad_names.index(q) for q in quads]
+        if batch > 1:
+            nP = P.numel()
+            x = ca.SX.sym("x", self.nx * batch)
+            P = ca.SX.sym("cars", nP * batch)
+            parts = [self.rhs_family(x[k * self.nx:(k + 1) * self.nx], th,
+                                     P[k * nP:(k + 1) * nP], rp) for k in range(batch)]
+            xdot = ca.vertcat(*(e[0] for e in parts))
+            quad = ca.vertcat(*(e[1][qsel] for e in parts))
+        else:
+            xdot, quad = self.rhs_family(x, th, P, rp)
+            quad = quad[qsel]
+        par = ca.vertcat(th, P)
+        if sensitivity in ("forward", "adjoint"):
+            # CasADi differentiates these itself: its own quadratures (forward and adjoint
+            # sensitivities of quadratures are native to CVODES; as states they made the
+            # adjoint NLP's construction several times slower)
+            return {"x": x, "p": par, "t": t, "ode": xdot, "quad": quad}, None
+        q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
+        z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
+        if sensitivity != "states":
+            return {"x": z, "p": par, "t": t, "ode": zdot}, None
+        S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
+        zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
+                                       + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
+        z = ca.vertcat(z, ca.vec(S))
+        # The sensitivity equations are full of gain- and car-only subexpressions (the entries
+        # of df/dx and df/dgains): computed once per integration and passed as parameters
+        # instead of at every right-hand-side and Jacobian evaluation (the same operations on
+        # the same values, so the same results)
+        ode, syms, vals = ca.extract_parametric(zdot, par)
+        if not syms:
+            return {"x": z, "p": par, "t": t, "ode": zdot}, None
+        coef = ca.Function(f"coef{n}", [par], [ca.vertcat(*vals)])
+        return {"x": z, "p": ca.vertcat(par, *syms), "t": t, "ode": ode}, coef
 
     def symbolic(self, options, sensitivity=None, family=False):
         """An MX Function (x0, gains) -> (X on the grid [nx, N], integrals at T) to differentiate.

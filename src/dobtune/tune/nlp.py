@@ -231,24 +231,14 @@ class TuningNLP:
             agg = ((settings.ks_rho, [[limit(nm, k) for k in ks] for nm in snames])
                    if ks_inside else None)
             cars_array = np.array(cars)
-            # the tire load squared (N^2) integrated as a state beside another integral spoils
-            # that integral's sensitivity (the acceleration's gradient came out -0.264 against
-            # -0.208 by central differences on skyhook): it gets an integration of its own
-            alone = [q for q in qnames if q == "tire_load"] if len(qnames) > 1 else []
-            together = [q for q in qnames if q not in alone]
-            qnames = together + alone  # the rows of Q_all
             if agg is not None:
-                Fm = AggregateSimulation(loop, sim_opts, cars_array, snames, *agg, quads=together)
+                Fm = AggregateSimulation(loop, sim_opts, cars_array, snames, *agg, quads=qnames)
             elif Cf is not None and snames and not need_states:
-                Fm = SignalSimulation(loop, sim_opts, cars_array, snames, quads=together)
+                Fm = SignalSimulation(loop, sim_opts, cars_array, snames, quads=qnames)
             else:
-                Fm = StateSimulation(loop, sim_opts, cars_array, quads=together)
+                Fm = StateSimulation(loop, sim_opts, cars_array, quads=qnames)
             self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
             X_all, Q_all = Fm(theta)
-            if alone:
-                Ft = StateSimulation(loop, sim_opts, cars_array, quads=alone)
-                self._sims.append(Ft)
-                Q_all = ca.vertcat(Q_all, Ft(theta)[1])
         else:
             Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
                   else loop.symbolic(sim_opts, settings.sensitivity, family=True))
