@@ -212,11 +212,13 @@ _TUNED = {}
 
 def _tuned(name):
     """The family tuned on the bump (T = 1.5 s) under SIGMA[name] and the default travel and force
-    limits, from its default start alone (cached: several tests use it)."""
+    limits, from its default start alone (cached: several tests use it). 150 IPOPT iterations:
+    the LQR weights, in their nearly flat valley, need 100-120 from the default start, so at 100
+    whether lqr converged turned on the gradients' last bits (the sensitivities' linear solver)."""
     if name not in _TUNED:
         pb = TuningProblem(controller=name, coordinates="physical", options=SHORT,
                            limits=Limits(decay_rate=SIGMA[name]))
-        _TUNED[name] = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=100))
+        _TUNED[name] = tune(pb, SolverSettings(starts=0, jobs=1, max_iter=150))
     return _TUNED[name]
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -23,13 +22,12 @@ import numpy as np
 from dobtune import _casadi, interrupt
 from dobtune.errors import SimulationError
 from dobtune.model.design import Design
-from dobtune.model.vehicle import car_vector
 from dobtune.sim.evaluation import evaluate
-from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.problem import THEOREM_MARGIN
 from dobtune.tune.requirements import decay_function, end_map, end_scales
 from dobtune.tune.results import CONVERGED_STATUSES, StartResult
+from dobtune.tune.roadsim import RMS_QUADRATURE, peak_limit, road_plan, simulate_road
 from dobtune.tune.settings import SolverSettings
 from dobtune.tune.starts import project
 
@@ -58,9 +56,6 @@ DECAY_START_ITER = 100
 PROJECTION_MARGIN = 0.01
 #: row groups that need no simulation: what the projection of a start keeps
 ALGEBRAIC_ROWS = ("decay_rate", "gain_cap", "theorem")
-#: objective terms and the quadrature each one is the RMS of
-RMS_QUADRATURE = {"acc_rms": "acc", "force_rms": "force", "tire_load_rms": "tire_load",
-                  "susp_travel_rms": "travel", "acc_wk_rms": "acc_wk"}
 
 
 class TuningNLP:
@@ -178,98 +173,40 @@ class TuningNLP:
         return f_list
 
     def _simulate_road(self, road_obj, ks, scenarios, theta, f_list):
-        """The scenarios ``ks`` on one road: one (batched) simulation, objective terms into
-        ``f_list``, peak-limit rows."""
-        pb, settings, weighting = self.problem, self.settings, self.weighting
-        T = pb.options.t_end
-        grid = pb.options.grid()
-        N = grid.size
-        used_terms = [t for t, wt in pb.weights if wt > 0]
-        lim = pb.limits
-        multi = len(scenarios) > 1
-        # RMS values from the simulation: the objective's terms and the tire-load RMS limit,
-        # unless they are the stationary values (from the road's PSD, no simulation)
-        rms_terms = [] if pb.stationary else list(used_terms)
-        if lim.tire_load_rms is not None and not pb.stationary and "tire_load_rms" not in rms_terms:
-            rms_terms.append("tire_load_rms")
-        loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=weighting)
+        """The scenarios ``ks`` on one road: one (batched) simulation (tune.roadsim), objective
+        terms into ``f_list``, peak-limit and requirement rows."""
+        pb = self.problem
+        loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=self.weighting)
         for k in ks:
             self.loops[k] = loop
-        # A design so stiff that CVODES needs more than max_steps steps per road piece fails
-        # fast; IPOPT treats that as an evaluation error and shortens its step.
-        sim_opts = replace(pb.options, max_num_steps=settings.max_steps)
-        m = len(ks)
-        cars = ca.DM(np.column_stack([car_vector(scenarios[k].vehicle) for k in ks]))
-        # only the quadratures the objective (and the tire-load RMS limit) use, and the
-        # peak-limited signals
-        qnames = [q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in rms_terms)]
-        # peak limits: (row name, signal, sense); tire contact is the lower side of tire_load
-        # alone (implied by the two-sided tire_load limit when that is on)
-        peaks = [("travel", "travel", 0), ("force", "force", 0)]
-        peaks += [("tire_load", "tire_load", 0)] if lim.tire_load else []
-        peaks += [("tire_contact", "tire_load", -1)] if lim.tire_contact and not lim.tire_load else []
-        snames = list(dict.fromkeys(sig for _, sig, _ in peaks))
-        Cf = loop.signal_matrix_family  # signals = C(gains, car) [x; r], or None
-        rows = [loop.signal_names.index(nm) for nm in snames]
-        r_grid = np.asarray(road_obj(grid), dtype=float).reshape(1, -1)
-        # rest at the end needs the state at T: the simulation returns the states
-        need_states = lim.rest_at_end is not None
-
-        def limit(nm, k):
-            return {"travel": lim.travel, "force": lim.force,
-                    "tire_load": scenarios[k].vehicle.static_load}[nm]
-
-        # KS aggregates inside the simulation callback (forward, aggregate, linear signals,
-        # two-sided peak limits only)
-        ks_inside = (settings.sensitivity == "forward" and Cf is not None
-                     and settings.constraints != "pointwise" and not need_states
-                     and all(sense == 0 for _, _, sense in peaks))
-        if settings.sensitivity == "forward":
-            # CVODES integrates the sensitivity equations as states; the callback returns
-            # the limited signals on the grid (not all states: fewer rows to differentiate),
-            # or directly their KS aggregates
-            agg = ((settings.ks_rho, [[limit(nm, k) for k in ks] for nm in snames])
-                   if ks_inside else None)
-            cars_array = np.array(cars)
-            if agg is not None:
-                Fm = AggregateSimulation(loop, sim_opts, cars_array, snames, *agg, quads=qnames)
-            elif Cf is not None and snames and not need_states:
-                Fm = SignalSimulation(loop, sim_opts, cars_array, snames, quads=qnames)
-            else:
-                Fm = StateSimulation(loop, sim_opts, cars_array, quads=qnames)
-            self._sims.append(Fm)  # CasADi does not own Python callbacks: keep them alive
-            X_all, Q_all = Fm(theta)
-        else:
-            Fm = (loop.symbolic_batch(sim_opts, m, settings.sensitivity) if m > 1
-                  else loop.symbolic(sim_opts, settings.sensitivity, family=True))
-            X_all, Q_all = Fm(ca.DM.zeros(loop.nx, m), ca.repmat(theta, 1, m), cars)
-            Q_all = Q_all[[loop.quad_names.index(q) for q in qnames], :]
-        X_states = X_all if need_states else None
-        if Cf is None:
-            X_all = loop.signals_family.map(N * m)(X_all, ca.repmat(theta, 1, N * m),
-                                                  _repeat_columns(cars, N),
-                                                  ca.DM(np.tile(r_grid, (1, m))))[rows, :]
-        signals_ready = Cf is None or (settings.sensitivity == "forward" and not need_states)
+        plan = road_plan(pb, self.settings, loop)
+        sim = simulate_road(loop, plan, pb, self.settings, [scenarios[k].vehicle for k in ks], theta)
+        self._sims.extend(sim.callbacks)  # CasADi does not own Python callbacks: keep them alive
+        tagged = len(scenarios) > 1
         for j, k in enumerate(ks):
-            S = X_all[:, j] if ks_inside else X_all[:, j * N:(j + 1) * N]
-            if not signals_ready:
-                S = ca.mtimes(Cf(theta, cars[:, j])[rows, :], ca.vertcat(S, ca.DM(r_grid)))
-            sig = {nm: S[i, :] for i, nm in enumerate(snames)}
-            rms = {t: ca.sqrt(Q_all[qnames.index(RMS_QUADRATURE[t]), j] / T) for t in rms_terms}
-            if pb.stationary:
-                rms.update(self._stationary_rms(scenarios[k], theta))
-            norm = self.normaliser_list[k]
-            f_list[k] = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
-            tag = f"[{scenarios[k].name}]" if multi else ""
-            for name, signal, sense in peaks:
-                if ks_inside:  # the callback's KS aggregate of v (see below)
-                    self._add(name + tag, sig[signal], -math.inf, 1 - BACKOFF)
-                    continue
-                v = sig[signal] / limit(signal, k)
-                self._peak_rows(name + tag, v if sense == 0 else sense * v, two_sided=sense == 0)
-            self._requirement_rows(loop, tag, scenarios[k], theta, cars[:, j], rms,
-                                   None if X_states is None else X_states[:4, j * N + N - 1],
-                                   float(r_grid[0, -1]), norm)
+            f_list[k] = self._scenario_rows(loop, plan, sim, j, scenarios[k], k, theta,
+                                            f"[{scenarios[k].name}]" if tagged else "")
+
+    def _scenario_rows(self, loop, plan, sim, j, scenario, k, theta, tag):
+        """Car j of a road's simulation, scenario k: its peak-limit and requirement rows;
+        returns its objective (the weighted RMS terms over the passive car's)."""
+        pb = self.problem
+        T = pb.options.t_end
+        rms = {t: ca.sqrt(sim.integrals[plan.integrals.index(RMS_QUADRATURE[t]), j] / T)
+               for t in plan.rms_terms}
+        if pb.stationary:
+            rms.update(self._stationary_rms(scenario, theta))
+        norm = self.normaliser_list[k]
+        sig = sim.signals[j]
+        for name, signal, sense in plan.peaks:
+            if plan.ks_inside:  # the callback's KS aggregate of signal / limit (see _peak_rows)
+                self._add(name + tag, sig[signal], -math.inf, 1 - BACKOFF)
+                continue
+            v = sig[signal] / peak_limit(pb.limits, scenario.vehicle, signal)
+            self._peak_rows(name + tag, v if sense == 0 else sense * v, two_sided=sense == 0)
+        self._requirement_rows(loop, tag, scenario, theta, sim.cars[:, j], rms, sim.states_end[j],
+                               sim.road_end, norm)
+        return sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
 
     def _stationary_rms(self, scenario, theta):
         """{metric: stationary RMS} of the design on the scenario's ISO road (CasADi, exact gradients)."""
@@ -537,8 +474,3 @@ def passive_stationary(problem, scenario):
     out["force_rms"] = problem.limits.force
     return out
 
-
-def _repeat_columns(M, n):
-    """Each column of M repeated n times, side by side (k columns -> k*n)."""
-    M = ca.DM(M)
-    return ca.horzcat(*[ca.repmat(M[:, j], 1, n) for j in range(M.size2())])
