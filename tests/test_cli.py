@@ -69,10 +69,12 @@ def test_passive_and_backstepping_json(capsys, paper_car, passive_reference, han
     for k in METRICS:
         assert back["metrics"][k] == pytest.approx(ref[k], rel=1e-5), k
     assert back["gains"]["c"] == [40.0, 40.0, 40.0, 40.0]
-    # slowest/fastest pole of the passive car: eigenvalues of the hand-typed plant
+    # slowest/fastest pole of the passive car: eigenvalues of the hand-typed plant. The two
+    # matrices agree to rounding; an eigenvalue moves by up to eps ||A|| times its condition
+    # number (about 500 and 1400 here), i.e. 1.2e-8 and 5.6e-9 of the poles' real parts
     ev = np.linalg.eigvals(hand_loop(paper_car, np.zeros(6)).A)
-    assert passive["diagnostics"]["fastest_pole"] == pytest.approx(np.abs(ev.real).max(), rel=1e-10)
-    assert passive["diagnostics"]["slowest_pole"] == pytest.approx(np.abs(ev.real).min(), rel=1e-10)
+    assert passive["diagnostics"]["fastest_pole"] == pytest.approx(np.abs(ev.real).max(), rel=2e-8)
+    assert passive["diagnostics"]["slowest_pole"] == pytest.approx(np.abs(ev.real).min(), rel=2e-8)
     assert passive["diagnostics"]["max_abs_gain"] == 0.0
 
 

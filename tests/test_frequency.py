@@ -105,13 +105,24 @@ def test_wk_weighted_response_is_wk_times_acceleration(designs, name):
 def test_stationary_wide_band_equals_lyapunov(designs, name):
     """w = 2 over an unlimited band: the road velocity is white with one-sided PSD
     4 pi^2 Gd(n0) n0^2 v; outputs that vanish at DC have var = C P C' (scipy's Lyapunov solver
-    on the loop driven through A^-1 B). The quadrature over 1e-6..1e4 cycles/m must agree."""
+    on the loop driven through A^-1 B). The quadrature over 1e-6..1e4 cycles/m must agree to
+    2e-5 (its truncation at 400 panels of 16 nodes), the code's Lyapunov form to 1e-9.
+
+    The reference's accuracy: the Lyapunov operator's condition number is ~2.5e11 here (the
+    Wk filter's slow poles beside the wheel hop), and scipy's Bartels-Stewart solution alone was
+    3.5e-8 off for the passive car's acc_wk_rms (against an extended-precision refinement). Two
+    steps of iterative refinement (the residual A P + P A' + Q, its correction by the same
+    solver) bring it within 2e-11 of the code's Kronecker solve for every output (the
+    corrections end at ~1e-18 of P); 1e-9 leaves 50x for another CPU's rounding."""
     _, m = designs[name]
     wide = ISO8608("C", 20.0, n_min=1e-6, n_max=1e4)
     got = fr.stationary_rms(m, wide, panels=400, nodes=16)
     G = 4 * math.pi ** 2 * 256e-6 * 0.1 ** 2 * 20.0  # class C: Gd(n0) = 256e-6 m^3
     Bt = np.linalg.solve(m.A, m.B)
-    P = solve_continuous_lyapunov(m.A, -(Bt @ Bt.T) * G / 2)
+    Q = (Bt @ Bt.T) * G / 2
+    P = solve_continuous_lyapunov(m.A, -Q)
+    for _ in range(2):  # iterative refinement of the reference
+        P = P + solve_continuous_lyapunov(m.A, -(m.A @ P + P @ m.A.T + Q))
     names = {"passive": ("acc_rms", "acc_wk_rms", "susp_travel_rms", "tire_load_rms"),
              "dobc": ("acc_rms", "acc_wk_rms", "tire_load_rms")}[name]  # dobc: travel, force H(0) != 0
     lyap = fr.lyapunov_rms(m, wide)
@@ -119,7 +130,7 @@ def test_stationary_wide_band_equals_lyapunov(designs, name):
         row = m.C[fr.OUTPUTS.index(QUADS[k])]
         ref = math.sqrt(row @ P @ row)
         assert got[k] == pytest.approx(ref, rel=2e-5), k
-        assert lyap[k] == pytest.approx(ref, rel=1e-8), k
+        assert lyap[k] == pytest.approx(ref, rel=1e-9), k
     if name == "dobc":
         assert math.isinf(lyap["susp_travel_rms"]) and math.isinf(lyap["force_rms"])
 

@@ -1,9 +1,13 @@
-"""The shipped studies' point files are identical, bit for bit, to the stored reference.
+"""The shipped studies' point files against their stored reference values, at stated tolerances.
 
-Reference: ``tests/data/golden/<study>.json``, the digests of the point files written by the
-pre-restructure code (commit 8f36cb2; see ``tests/data/golden/README.md``). Only the wall-clock keys
-(``seconds``, ``started``, ``finished``) are left out of the comparison; every number, string and
-key of a point file must match exactly (sha256 of the canonical JSON).
+Reference: ``tests/data/golden/<study>.json``, every value of each point file by its key path
+(see ``tests/data/golden/README.md``). Wall-clock keys (``seconds``, ``started``, ``finished``)
+are left out; strings, integers and flags must match exactly; numbers match to a relative
+tolerance, not bit for bit: the same code and package versions give other last bits on another
+CPU (an eigenvalue differed by 1e-11 on a fresh 2-core machine). The tolerances and why each
+suffices are in ``regenerate.py``: RTOL = 1e-9 for simulated points, 1e-6 for the trajectories'
+summaries (stored to 7 digits), 1e-5 for a tuned point's metrics (its optimum is known to the
+optimiser's accuracy; the gains along flat directions and each start's path are not compared).
 """
 from __future__ import annotations
 
@@ -37,12 +41,11 @@ def _compare(study_name, tmp_path, jobs=2):
         # the typed record is the file: reading and writing it back changes nothing, key order included
         assert list(PointResult.from_dict(doc).to_dict().items()) == list(doc.items()), h
         ref = stored[h]
-        if regen.digest(doc) != ref["sha256"]:
-            where = regen.first_difference(doc, ref["parts"])
-            now = regen.summary(doc)
-            problems.append(f"{study_name} point {h} ({ref['label']}): first differing key {where}; "
-                            f"status {now['status']} (golden {ref['status']}), "
-                            f"acc_rms {now['acc_rms']!r} (golden {ref['acc_rms']!r})")
+        if "values" not in ref:  # a file not regenerated with values yet: its digest, bit for bit
+            if regen.digest(doc) != ref["sha256"]:
+                problems.append(f"{study_name} point {h} ({ref['label']}): digest differs (no stored values)")
+            continue
+        problems += [f"{study_name} point {h} ({ref['label']}): {line}" for line in regen.compare(doc, ref["values"])]
     assert not problems, "\n".join(problems)
 
 
@@ -58,16 +61,29 @@ def test_shipped_study_identical(study_name, tmp_path):
     _compare(study_name, tmp_path)
 
 
-def test_first_difference_names_the_changed_key():
-    """The locator itself: a changed metric is reported at its key path, a removed key too."""
-    doc = {"hash": "x", "seconds": 1.0, "result": {"metrics": {"acc_rms": 0.5, "acc_peak": 2.0}}}
-    ref = regen.parts(doc)
-    changed = json.loads(json.dumps(doc))
-    changed["result"]["metrics"]["acc_rms"] = 0.5000000000000001
-    changed["seconds"] = 99.0  # wall clock: ignored
-    assert regen.first_difference(changed, ref) == "result.metrics.acc_rms"
-    assert regen.digest(changed) != regen.digest(doc)
-    del changed["result"]["metrics"]["acc_rms"]
-    assert regen.first_difference(changed, ref) == "result.metrics.acc_rms"
-    timed = dict(doc, seconds=5.0)
-    assert regen.digest(timed) == regen.digest(doc) and regen.first_difference(timed, ref) is None
+def test_compare_names_each_change_beyond_its_tolerance():
+    """The comparison itself: a simulated point's number moved by 1e-10 relative passes (below
+    RTOL), by 1e-8 it is named by its key path; a string must match exactly; the trajectories'
+    summaries pass a change of one unit in the 7th digit; a tuned point's gains are free, its
+    metrics held to TUNED_RTOL; wall-clock keys are ignored."""
+    traj = [0.1 * k for k in range(100)]
+    doc = {"hash": "x", "mode": "fixed", "seconds": 1.0, "label": "a",
+           "result": {"metrics": {"acc_rms": 0.5}, "gains": {"c": [1.0, 2.0]}},
+           "trajectory": {"signals": {"acc": traj}}}
+    ref = regen.values(doc)
+    assert ref["trajectory.signals.acc#summary"][0] == 100 and regen.compare(doc, ref) == []
+
+    def changed(edit, mode="fixed"):
+        d = json.loads(json.dumps(doc))
+        d["mode"] = mode
+        edit(d)
+        return [line.split(":")[0] for line in regen.compare(d, ref if mode == "fixed" else regen.values(
+            dict(doc, mode=mode)))]
+    assert changed(lambda d: d["result"]["metrics"].update(acc_rms=0.5 * (1 + 1e-10))) == []
+    assert changed(lambda d: d["result"]["metrics"].update(acc_rms=0.5 * (1 + 1e-8))) == ["result.metrics.acc_rms"]
+    assert changed(lambda d: d.update(label="b")) == ["label"]
+    assert changed(lambda d: d.update(seconds=99.0)) == []
+    assert changed(lambda d: d["trajectory"]["signals"]["acc"].__setitem__(50, 5.0 * (1 + 1e-7))) == []
+    assert changed(lambda d: d["result"]["gains"]["c"].__setitem__(0, 1.1), mode="tuned") == []
+    assert changed(lambda d: d["result"]["metrics"].update(acc_rms=0.5 * (1 + 1e-4)),
+                   mode="tuned") == ["result.metrics.acc_rms"]

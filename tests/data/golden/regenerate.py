@@ -1,19 +1,22 @@
-"""Regenerate the golden digests of the shipped studies' point files.
+"""Regenerate the golden values of the shipped studies' point files.
 
 Usage (from the checkout)::
 
     python tests/data/golden/regenerate.py RESULTS_ROOT [STUDY ...]
 
 ``RESULTS_ROOT/<study>/points/*.json`` are read (as written by ``dobtune run``) and
-``tests/data/golden/<study>.json`` is written: per point hash, the sha256 of the point's canonical
-JSON (see :func:`canonical`) and a short summary (label, status, acc_rms) for the failure message.
-Regenerate only when a change of results is intended (see README.md beside this script).
+``tests/data/golden/<study>.json`` is written: per point hash, a short summary (label, status,
+mode, acc_rms) and the point's values (:func:`values`: every leaf by its key path, long numeric
+lists as their summary), which tests/test_golden.py compares at stated tolerances
+(:func:`compare`). Regenerate only when a change of results is intended (see README.md beside
+this script).
 """
 from __future__ import annotations
 
 import glob
 import hashlib
 import json
+import math
 import os
 import sys
 
@@ -23,6 +26,29 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 STUDIES = ("paper_reproduction", "sweep_limits", "sweep_vehicle", "robust_iso_roads")
 VOLATILE = TIMING_KEYS  # wall-clock keys, at any depth
 strip = without_timing
+#: numeric lists longer than this (the trajectories on the grid) are stored as their summary
+LONG = 32
+
+#: Relative tolerance of every number of a point that is simulated, not tuned. On another CPU
+#: with the same package versions the last bits differ: the eigenvalue diagnostics here by up to
+#: 1e-11 against the machine that wrote the digests these values replaced (every metric,
+#: integral, check and trajectory was bit for bit the same). 1e-9 is 100x that and 10x below
+#: CVODES's reltol (1e-8), so a change of the integration itself shows.
+RTOL = 1e-9
+#: The trajectories are stored rounded to 7 significant digits: a last-bit change can move a
+#: sample by one unit of its 7th digit (1e-7 relative); their summaries are compared at 1e-6.
+TRAJECTORY_RTOL = 1e-6
+#: A tuned point's optimum is known only to the optimiser's accuracy: its objective is verified
+#: to ~5e-8 (the "objective agrees to" of its message), and across machines (and between CVODES
+#: linear solvers) the converged gains move by up to 0.3% along the objective's flat directions
+#: while its metrics moved by at most 2e-7 (measured on paper_reproduction). Metrics, objectives
+#: and trajectory summaries of tuned points are compared at 1e-5.
+TUNED_RTOL = 1e-5
+#: What a tuned point's optimiser path decides (its gains along flat directions, each start's
+#: iterations and end, the gain-based constraints and diagnostics, the verification's message,
+#: the tuned design's paper-coordinates evaluation): not compared.
+TUNED_FREE = ("result.gains", "result.at_bounds", "result.starts", "result.message",
+              "result.constraints", "result.diagnostics", "paper")
 
 
 def canonical(doc):
@@ -34,37 +60,75 @@ def digest(doc):
     return hashlib.sha256(canonical(doc).encode("utf-8")).hexdigest()
 
 
-def parts(doc, depth=3, prefix=""):
-    """{dotted key path: short digest} of every mapping entry down to ``depth`` levels: locates a
-    difference without storing the whole file."""
+def values(doc):
+    """{key path: leaf} of a point document without its wall-clock keys; list items by index
+    (``starts[3].status``); numeric lists longer than :data:`LONG` as ``path#summary`` [length,
+    max |x|, root mean square, mean]."""
     out = {}
-    for key, value in strip(doc).items():
-        path = f"{prefix}{key}"
-        out[path] = digest(value)[:12]
-        if isinstance(value, dict) and depth > 1:
-            out.update(parts(value, depth - 1, path + "."))
+
+    def walk(x, path):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                walk(v, f"{path}.{k}" if path else k)
+        elif isinstance(x, list) and len(x) > LONG and all(isinstance(v, (int, float)) for v in x):
+            n = len(x)
+            out[path + "#summary"] = [n, max(abs(v) for v in x), math.sqrt(sum(v * v for v in x) / n),
+                                      sum(x) / n]
+        elif isinstance(x, list):
+            for i, v in enumerate(x):
+                walk(v, f"{path}[{i}]")
+        else:
+            out[path] = x
+    walk(strip(doc), "")
     return out
 
 
-def first_difference(doc, stored_parts):
-    """The first (sorted) key path whose digest differs from ``stored_parts``, refined to the first
-    differing path below it; None if none differs."""
-    now = parts(doc)
-    differing = sorted(p for p in set(now) | set(stored_parts) if now.get(p) != stored_parts.get(p))
-    if not differing:
+def tolerance(path, tuned):
+    """The relative tolerance of a number at ``path``; None: not compared."""
+    if tuned and path.startswith(TUNED_FREE):
         return None
-    where = differing[0]
-    while True:  # down to the deepest stored level that still differs
-        below = [p for p in differing if p.startswith(where + ".") and "." not in p[len(where) + 1:]]
-        if not below:
-            return where
-        where = below[0]
+    if tuned:
+        return TUNED_RTOL
+    return TRAJECTORY_RTOL if path.endswith("#summary") else RTOL
+
+
+def compare(doc, ref):
+    """Differences of a point document from its stored :func:`values` ``ref``: a list of
+    'path: now X, golden Y' lines (empty when it matches)."""
+    now = values(doc)
+    tuned = doc.get("mode") == "tuned"
+    problems = []
+    for path in sorted(set(now) | set(ref)):
+        rtol = tolerance(path, tuned)
+        if rtol is None:
+            continue
+        a, b = now.get(path, "(missing)"), ref.get(path, "(missing)")
+        if not _close(a, b, rtol):
+            problems.append(f"{path}: now {a!r}, golden {b!r} (relative tolerance {rtol:g})")
+    return problems
+
+
+def _close(a, b, rtol):
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b) == 4:
+        # a summary [n, max |x|, rms, mean]: each to rtol of the signal's largest value (its mean
+        # of a signal that crosses zero is ~0: a relative comparison of it would be noise)
+        scale = max(a[1], b[1])
+        return a[0] == b[0] and all(abs(x - y) <= rtol * scale for x, y in zip(a[1:], b[1:]))
+    numbers = (int, float)
+    if isinstance(a, numbers) and isinstance(b, numbers) and not isinstance(a, bool) and not isinstance(b, bool):
+        if isinstance(a, int) and isinstance(b, int):
+            return a == b
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return a == b or abs(a - b) <= rtol * max(abs(a), abs(b))
+    return a == b
 
 
 def summary(doc):
     result = doc.get("result") or {}
     metrics = result.get("metrics") or {}
-    return {"label": doc.get("label"), "status": doc.get("status"), "acc_rms": metrics.get("acc_rms")}
+    return {"label": doc.get("label"), "status": doc.get("status"), "mode": doc.get("mode"),
+            "acc_rms": metrics.get("acc_rms")}
 
 
 def point_docs(folder):
@@ -78,7 +142,7 @@ def point_docs(folder):
 
 
 def golden(folder):
-    return {h: {"sha256": digest(d), **summary(d), "parts": parts(d)} for h, d in point_docs(folder).items()}
+    return {h: {**summary(d), "values": values(d)} for h, d in point_docs(folder).items()}
 
 
 def main(argv):
