@@ -27,7 +27,9 @@ Last, what bounding the step by the road's features costs (``road_features``): t
 on the bump with its bound, on the bump without it (the baseline, the integrator as it ran before
 roads bounded their steps), and on a 10 000-knot table sampling the bump, each with its steps.
 
-Each method is timed as the best (minimum) of several repeats with time.perf_counter. The
+Each method is timed as the best (minimum) of several repeats with time.perf_counter. On a
+shared machine wall time measures the other processes as much as this one, so the comparison is
+repeated in CPU time (time.thread_time), interleaved, medians over the rounds (``cpu_ratios``). The
 results are checked against each other (suspension travel y3 and body displacement). Targets:
 dobtune at least 10x faster than LSODA and 50x faster than Radau; a missed target is printed as
 BELOW TARGET. The script always exits with status 0: it reports, it does not assert.
@@ -300,6 +302,8 @@ def main(argv=None):
         how = "given the exact Jacobian" if with_jac else "same rhs, scipy's own Jacobian"
         print(f"speed-up vs {method} ({how}): {ratio:.1f}x (target >= {target:g}x){flag}")
 
+    if scipy is not None:
+        cpu_ratios(loop, rep_s)
     # How far down could a CVODES simulation through CasADi go? The integrator alone, layer by
     # layer: if even the bare states are not 10x faster than LSODA, no simulate can be.
     lsoda = min((secs for _, secs, key in rows if key and key[0] == "LSODA"), default=None)
@@ -315,6 +319,27 @@ def main(argv=None):
     print()
     road_features(rep_d)
     return 0
+
+
+def cpu_ratios(loop, rounds):
+    """The same comparison in CPU time (time.thread_time: what this process computed, not what
+    it waited for on a shared machine), interleaved: each round runs simulate, LSODA and Radau
+    (scipy's own Jacobian) once; medians over the rounds, and the ratios of the medians."""
+    runs = {"dobtune simulate": lambda: loop.simulate(GAINS, OPTIONS),
+            "scipy LSODA": scipy_runner(loop, GAINS, OPTIONS, "LSODA", False),
+            "scipy Radau": scipy_runner(loop, GAINS, OPTIONS, "Radau", False)}
+    cpu = {k: [] for k in runs}
+    for _ in range(max(rounds, 5)):
+        for k, run in runs.items():
+            t0 = time.thread_time()
+            run()
+            cpu[k].append(time.thread_time() - t0)
+    med = {k: float(np.median(v)) for k, v in cpu.items()}
+    base = med["dobtune simulate"]
+    print(f"CPU time, interleaved, median of {len(cpu['scipy LSODA'])} rounds:")
+    for k, v in med.items():
+        print(f"  {k:<20}{v * 1e3:9.2f} ms  {v / base:6.1f}x")
+    print()
 
 
 class _UnboundedBump(Bump):

@@ -135,6 +135,7 @@ class ClosedLoop:
         self._segments = {}
         self._calls = {}
         self._road_on_grid = {}
+        self._signal_buffer = None  # (buffer, run, input, output) of C(th), made on first use
 
     def _loop_expressions(self):
         """Symbols (kept as :attr:`symbols`) and the loop's expressions: (xdot, the quadratures'
@@ -211,6 +212,31 @@ class ClosedLoop:
         if calls is None:
             calls = _remember(self._calls, key, build())
         return calls
+
+    def _grid_and_road(self, options):
+        """(the output grid, the road on it) of ``options``: fresh copies of arrays computed once
+        per (T, dt) (the trajectory owns what it is given)."""
+        key = (options.t_end, options.dt)
+        if key not in self._road_on_grid:
+            grid = options.grid()
+            _remember(self._road_on_grid, key, (grid, np.asarray(self.road(grid), dtype=float)))
+        grid, road = self._road_on_grid[key]
+        return grid.copy(), road.copy()
+
+    def _signal_matrix_at(self, th):
+        """C(th) (numpy) of the signals' matrix, through CasADi's buffers (a plain call converts
+        its input and output: most of its ~80 us)."""
+        if self._signal_buffer is None:
+            nr, nc = self._signal_matrix.size_out(0)
+            arg, res = np.zeros(self._signal_matrix.nnz_in(0)), np.zeros(nr * nc)
+            buf, run = _casadi.buffered(self._signal_matrix)
+            buf.set_arg(0, memoryview(arg))
+            buf.set_res(0, memoryview(res))
+            self._signal_buffer = (buf, run, arg, res.reshape((nr, nc), order="F"))
+        _, run, arg, res = self._signal_buffer
+        arg[:] = th
+        run()
+        return res.copy()
 
     def closed_loop_matrix(self, gains):
         """A_cl with x' = A_cl x + (road terms): the loop is LTI for this plant."""
@@ -373,7 +399,7 @@ class ClosedLoop:
             When CVODES fails or returns non-finite values.
         """
         options = options or SimOptions()
-        grid = options.grid()
+        grid, road = self._grid_and_road(options)
         th = self.design.loop_vector(gains)
         pv = np.concatenate([th, self.car])
         nx = self.nx
@@ -405,12 +431,8 @@ class ClosedLoop:
         q = zk[nx:] / QUAD_SCALE
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
             raise SimulationError("CVODES returned non-finite values")
-        gkey = (options.t_end, options.dt)
-        if gkey not in self._road_on_grid:
-            _remember(self._road_on_grid, gkey, np.asarray(self.road(grid), dtype=float))
-        road = self._road_on_grid[gkey].copy()
         if self._signal_matrix is not None:
-            S = self._signal_matrix(th).full() @ np.vstack([X, road])
+            S = self._signal_matrix_at(th) @ np.vstack([X, road])
         else:
             S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
         signals = {k: S[i] for i, k in enumerate(self.signal_names)}
