@@ -229,6 +229,23 @@ def cvodes_floor(loop, gains, options, repeat):
     return out
 
 
+def print_dobtune(d, grid):
+    """The construction costs and the warm simulate of :func:`time_dobtune`'s result ``d``."""
+    st = d["traj"].stats
+    print("dobtune construction (not in the timings below):")
+    print(f"  Design(...)            {d['design'] * 1e3:9.2f} ms")
+    print(f"  ClosedLoop(...)        {d['closed_loop'] * 1e3:9.2f} ms")
+    print(f"  3 CVODES integrators   {d['integrators'] * 1e3:9.2f} ms")
+    print(f"  warm-up simulate       {d['warm_up'] * 1e3:9.2f} ms")
+    print(f"dobtune warm simulate: {d['seconds'] * 1e3:.2f} ms (CVODES: {st['nsteps']} steps, "
+          f"{st['nfevals']} rhs evals, {st['nlinsetups']} lin. setups)")
+    print(f"  integrator calls + copies (stats['seconds'])  {d['cvodes'] * 1e3:7.2f} ms")
+    print(f"  rest of simulate                              {(d['seconds'] - d['cvodes']) * 1e3:7.2f} ms"
+          f"  (alone: Road.__call__(grid) {d['road'] * 1e3:.2f} ms, "
+          f"signals.map({grid.size}) {d['signals'] * 1e3:.2f} ms)")
+    print()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=None, metavar="N",
@@ -250,19 +267,7 @@ def main(argv=None):
 
     d = time_dobtune("dobc", "scaled", GAINS, OPTIONS, rep_d)
     loop, traj = d["loop"], d["traj"]
-    st = traj.stats
-    print("dobtune construction (not in the timings below):")
-    print(f"  Design(...)            {d['design'] * 1e3:9.2f} ms")
-    print(f"  ClosedLoop(...)        {d['closed_loop'] * 1e3:9.2f} ms")
-    print(f"  3 CVODES integrators   {d['integrators'] * 1e3:9.2f} ms")
-    print(f"  warm-up simulate       {d['warm_up'] * 1e3:9.2f} ms")
-    print(f"dobtune warm simulate: {d['seconds'] * 1e3:.2f} ms (CVODES: {st['nsteps']} steps, "
-          f"{st['nfevals']} rhs evals, {st['nlinsetups']} lin. setups)")
-    print(f"  integrator calls + copies (stats['seconds'])  {d['cvodes'] * 1e3:7.2f} ms")
-    print(f"  rest of simulate                              {(d['seconds'] - d['cvodes']) * 1e3:7.2f} ms"
-          f"  (alone: Road.__call__(grid) {d['road'] * 1e3:.2f} ms, "
-          f"signals.map({grid.size}) {d['signals'] * 1e3:.2f} ms)")
-    print()
+    print_dobtune(d, grid)
 
     rows = [("dobtune (CVODES)", d["seconds"], None)]
     checks = []
