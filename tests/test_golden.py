@@ -6,8 +6,9 @@ are left out; strings, integers and flags must match exactly; numbers match to a
 tolerance, not bit for bit: the same code and package versions give other last bits on another
 CPU (an eigenvalue differed by 1e-11 on a fresh 2-core machine). The tolerances and why each
 suffices are in ``regenerate.py``: RTOL = 1e-9 for simulated points, 1e-6 for the trajectories'
-summaries (stored to 7 digits), 1e-5 for a tuned point's metrics (its optimum is known to the
-optimiser's accuracy; the gains along flat directions and each start's path are not compared).
+summaries (stored to 7 digits); a tuned point's optimum is known to the optimiser's accuracy: its
+objective terms at 1e-5, its other metrics and trajectory at 1e-3 (they move with the gains along
+the objective's flat directions), the gains and each start's path not compared.
 """
 from __future__ import annotations
 
@@ -85,5 +86,9 @@ def test_compare_names_each_change_beyond_its_tolerance():
     assert changed(lambda d: d.update(seconds=99.0)) == []
     assert changed(lambda d: d["trajectory"]["signals"]["acc"].__setitem__(50, 5.0 * (1 + 1e-7))) == []
     assert changed(lambda d: d["result"]["gains"]["c"].__setitem__(0, 1.1), mode="tuned") == []
+    assert changed(lambda d: d["result"]["metrics"].update(acc_rms=0.5 * (1 + 1e-4)),
+                   mode="tuned") == []  # not an objective term of this document: 1e-3
+    doc["config"] = {"objective": {"acc_rms": 1.0}}
+    ref = regen.values(doc)
     assert changed(lambda d: d["result"]["metrics"].update(acc_rms=0.5 * (1 + 1e-4)),
                    mode="tuned") == ["result.metrics.acc_rms"]

@@ -39,11 +39,15 @@ RTOL = 1e-9
 #: sample by one unit of its 7th digit (1e-7 relative); their summaries are compared at 1e-6.
 TRAJECTORY_RTOL = 1e-6
 #: A tuned point's optimum is known only to the optimiser's accuracy: its objective is verified
-#: to ~5e-8 (the "objective agrees to" of its message), and across machines (and between CVODES
-#: linear solvers) the converged gains move by up to 0.3% along the objective's flat directions
-#: while its metrics moved by at most 2e-7 (measured on paper_reproduction). Metrics, objectives
-#: and trajectory summaries of tuned points are compared at 1e-5.
+#: to ~5e-8 (the "objective agrees to" of its message); across machines and between CVODES
+#: linear solvers the tuned objective moved by up to 1.4e-7 (sweep_vehicle). Its objective terms
+#: (the metrics its study's objective weights, and each scenario's objective) are compared at
+#: 1e-5.
 TUNED_RTOL = 1e-5
+#: The converged gains move by up to 0.3% along the objective's flat directions, and a tuned
+#: point's other metrics and its trajectory with them: by up to 8e-5 (sweep_vehicle, dobc-tuned
+#: at 319 kg, QR against LU in the sensitivities). They are compared at 1e-3.
+TUNED_OTHER_RTOL = 1e-3
 #: What a tuned point's optimiser path decides (its gains along flat directions, each start's
 #: iterations and end, the gain-based constraints and diagnostics, the verification's message,
 #: the tuned design's paper-coordinates evaluation): not compared.
@@ -83,12 +87,16 @@ def values(doc):
     return out
 
 
-def tolerance(path, tuned):
-    """The relative tolerance of a number at ``path``; None: not compared."""
+def tolerance(path, tuned, objective=()):
+    """The relative tolerance of a number at ``path``; None: not compared. ``objective``: the
+    metrics a tuned point's objective weights."""
     if tuned and path.startswith(TUNED_FREE):
         return None
     if tuned:
-        return TUNED_RTOL
+        term = path.rsplit(".", 1)[-1]
+        objective_term = (term == "objective" or
+                          (term in objective and (path.startswith("result.metrics.") or ".metrics." in path)))
+        return TUNED_RTOL if objective_term else TUNED_OTHER_RTOL
     return TRAJECTORY_RTOL if path.endswith("#summary") else RTOL
 
 
@@ -97,9 +105,10 @@ def compare(doc, ref):
     'path: now X, golden Y' lines (empty when it matches)."""
     now = values(doc)
     tuned = doc.get("mode") == "tuned"
+    objective = tuple(((doc.get("config") or {}).get("objective") or {}).keys())
     problems = []
     for path in sorted(set(now) | set(ref)):
-        rtol = tolerance(path, tuned)
+        rtol = tolerance(path, tuned, objective)
         if rtol is None:
             continue
         a, b = now.get(path, "(missing)"), ref.get(path, "(missing)")
