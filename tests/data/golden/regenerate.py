@@ -40,7 +40,7 @@ RTOL = 1e-9
 TRAJECTORY_RTOL = 1e-6
 #: A tuned point's optimum is known only to the optimiser's accuracy: its objective is verified
 #: to ~5e-8 (the "objective agrees to" of its message); across machines and between CVODES
-#: linear solvers the tuned objective moved by up to 1.4e-7 (sweep_vehicle). Its objective terms
+#: linear solvers the tuned objective moved by up to 1.6e-7 (sweep_limits). Its objective terms
 #: (the metrics its study's objective weights, and each scenario's objective) are compared at
 #: 1e-5.
 TUNED_RTOL = 1e-5
