@@ -48,6 +48,16 @@ TUNED_RTOL = 1e-5
 #: point's other metrics and its trajectory with them: by up to 8e-5 (sweep_vehicle, dobc-tuned
 #: at 319 kg, QR against LU in the sensitivities). They are compared at 1e-3.
 TUNED_OTHER_RTOL = 1e-3
+#: The tolerances above hold at the default CVODES tolerances (reltol 1e-8), where no step
+#: decision changed between the two machines. A study run at a looser reltol r is reproducible
+#: only to its integration's accuracy: at r = 1e-6 (robust_iso_roads, 30-sinusoid roads) the
+#: passive car's metrics differed by up to 3.4e-6 across machines, within their own verified
+#: accuracy (the check: 5.8e-6 against a 100x tighter run). Its numbers are compared at no less
+#: than LOOSE_FACTOR * r.
+DEFAULT_RELTOL = 1e-8
+LOOSE_FACTOR = 10.0
+#: the modes of a point whose gains an optimiser chose (a robust point is tuned over scenarios)
+TUNED_MODES = ("tuned", "robust")
 #: What a tuned point's optimiser path decides (its gains along flat directions, each start's
 #: iterations and end, the gain-based constraints and diagnostics, the verification's message,
 #: the tuned design's paper-coordinates evaluation): not compared.
@@ -104,13 +114,17 @@ def compare(doc, ref):
     """Differences of a point document from its stored :func:`values` ``ref``: a list of
     'path: now X, golden Y' lines (empty when it matches)."""
     now = values(doc)
-    tuned = doc.get("mode") == "tuned"
-    objective = tuple(((doc.get("config") or {}).get("objective") or {}).keys())
+    tuned = doc.get("mode") in TUNED_MODES
+    config = doc.get("config") or {}
+    objective = tuple((config.get("objective") or {}).keys())
+    reltol = (config.get("solver") or {}).get("reltol") or DEFAULT_RELTOL
+    floor = LOOSE_FACTOR * reltol if reltol > DEFAULT_RELTOL else 0.0
     problems = []
     for path in sorted(set(now) | set(ref)):
         rtol = tolerance(path, tuned, objective)
         if rtol is None:
             continue
+        rtol = max(rtol, floor)
         a, b = now.get(path, "(missing)"), ref.get(path, "(missing)")
         if not _close(a, b, rtol):
             problems.append(f"{path}: now {a!r}, golden {b!r} (relative tolerance {rtol:g})")
