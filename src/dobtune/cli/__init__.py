@@ -2,8 +2,10 @@
 
 May import: every layer (base, model, sim, analysis, tune, study, report); nothing imports it.
 
-Exit codes: 0 done, 2 bad input, 3 a design refused (simulate), 4 no feasible design (tune),
-5 a tuned design failed its verification (tune) or a point failed (run), 6 the best design
+Exit codes: 0 done, 2 bad input (tolerances looser than 1e-5 too), 3 a design refused
+(simulate), 4 no feasible design (tune), 5 unverified: a result differs from the independent
+re-simulation at fixed tight tolerances by more than 1e-5, a tuned design failed its
+verification (tune, assess, simulate) or a point failed or is unverified (run), 6 the best design
 found is verified but no start converged to it (tune: unconverged), 7 the report is incomplete:
 point files missing or unreadable, or the process drawing its figures ended before it sent
 them (report, run), 130 interrupted (SIGINT, Ctrl-C), 143

@@ -9,6 +9,7 @@ import sys
 from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, _designs, _gains, _json_default,
                                  _writable_folder, check_grid, core_names, levelling_for, road_from_spec,
                                  sim_options)
+from dobtune.cli.simulate import evaluations_exit
 from dobtune.cli.tables import RUNG_HEADER, _fmt, _rung_cells, format_table
 from dobtune.errors import InputError
 
@@ -25,10 +26,11 @@ def cmd_assess(args):
         ev = evaluate(args.controller, gains, args.coordinates, observer="nominal", vehicle=vehicle, options=options,
                       omega=args.omega, levelling=args.levelling)
     if not ev.realizable:
-        print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
+        if ev.status != "unverified":  # evaluations_exit says why an unverified one stops
+            print(f"dobtune: {ev.label} refused: {ev.assessment.reason}", file=sys.stderr)
         if args.json:
             print("[]")
-        return EXIT_REFUSED
+        return evaluations_exit([ev])
     rungs = assess_ladder(ev.loop.design, gains, options)
     if args.json:
         print(json.dumps([r.as_dict() for r in rungs], indent=2, default=_json_default))

@@ -115,7 +115,9 @@ def build_parser():
     t.add_argument("--jobs", type=_count("--jobs", 1), default=min(2, os.cpu_count() or 1),
                    help="parallel processes for the starts (default: min(2, cores))")
     t.add_argument("--max-seconds", metavar="S", **from_field(
-        SolverSettings, "max_seconds", "time budget of each tuning: no start begins after it, IPOPT stops at it",
+        SolverSettings, "max_seconds", "time budget of the whole command, shared by every tuning it "
+        "runs (the comparison's too): no start begins after it, IPOPT stops at it; the paper's or the "
+        "family's default start always runs first, so the result is never worse than it",
         type=_positive("--max-seconds")))
     t.add_argument("--implementation", default=None, metavar="NAME|FILE",
                    help="tune through an implementation (sampled loop inside the NLP): typical or a YAML file")

@@ -4,7 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
-from dobtune.cli.options import (EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder, core_names,
+from dobtune.cli.options import (EXIT_FAILED, EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder, core_names,
                                  levelling_for, load_implementation, road_from_spec, sim_options)
 from dobtune.cli.tables import format_table, implemented_table, simulation_table
 from dobtune.errors import InputError
@@ -44,6 +44,18 @@ def cmd_simulate(args):
         if implemented is not None:
             print(f"\non implementation '{implementation.name}':")
             print(implemented_table(evals, implemented))
+    return evaluations_exit(evals)
+
+
+def evaluations_exit(evals):
+    """The exit code of simulated designs: 5 when any is unverified (its independent check
+    disagreed; the line naming the tolerance to tighten goes to stderr), else 3 when any is
+    refused, else 0."""
+    bad = [e for e in evals if e.status == "unverified"]
+    for e in bad:
+        print(f"dobtune: {e.label} {e.assessment.reason}", file=sys.stderr)
+    if bad:
+        return EXIT_FAILED
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import textwrap
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing, core_names,
                                  _writable_folder, figure_overrides)
@@ -76,8 +77,37 @@ def cmd_run(args):
     except KeyboardInterrupt:  # the points are stored; the report is not: the run is not complete
         mark_interrupted(manifest["dir"], manifest)
         raise
-    bad = [p for p in manifest["points"] if p["status"] in ("failed", "error")]
+    bad = [p for p in manifest["points"] if p["status"] in ("failed", "error", "unverified")]
+    _say_points(manifest)
     return EXIT_FAILED if bad else EXIT_OK if complete else EXIT_INCOMPLETE
+
+
+def _say_points(manifest):
+    """To stderr, wrapped at 100 columns: one line per unverified fixed point (its reason names
+    the tolerance to tighten), then each note of the tuned points (the problem judged by itself,
+    :mod:`dobtune.tune.judge`) once, with the points it applies to."""
+    notes = {}
+    for p in manifest["points"]:
+        if p["status"] not in ("unverified", "optimal", "unconverged"):
+            continue
+        try:
+            with open(os.path.join(manifest["dir"], "points", f"{p['hash']}.json"), encoding="utf-8") as fh:
+                result = json.load(fh)["result"]
+            lines = [result["reason"]] if p["status"] == "unverified" else result.get("notes") or []
+        except (OSError, ValueError, KeyError, TypeError):
+            lines = ["(its point file is unreadable)"]
+        if p["status"] == "unverified":
+            for line in lines:
+                _say(f"dobtune: point '{p['label']}' {line}")
+            continue
+        for line in lines:
+            notes.setdefault(line, []).append(p["label"])
+    for line, labels in notes.items():
+        _say(f"dobtune: note ({', '.join(labels)}): {line}")
+
+
+def _say(text):
+    print(textwrap.fill(text, 100, subsequent_indent="  ", break_on_hyphens=False), file=sys.stderr)
 
 
 def _table_options(args, results):

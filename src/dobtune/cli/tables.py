@@ -32,15 +32,20 @@ def simulation_table(evaluations):
     rows = []
     for k in METRIC_NAMES:
         rows.append([f"{k} [{METRIC_UNITS[k]}]"] +
-                    [e.metrics[k] if e.metrics else "refused" for e in evaluations])
+                    [e.metrics[k] if e.metrics else _no_metrics(e) for e in evaluations])
     rows.append(["theorem conditions"] + [e.theorem_conditions for e in evaluations])
     rows.append(["max |gain|"] + [e.assessment.diagnostics.max_abs_gain for e in evaluations])
     rows.append(["fastest pole [rad/s]"] + [e.assessment.diagnostics.fastest_pole for e in evaluations])
     rows.append(["slowest pole [rad/s]"] + [e.assessment.diagnostics.slowest_pole for e in evaluations])
     rows.append(["stable"] + [e.assessment.diagnostics.stable for e in evaluations])
     text = format_table(header, rows)
-    notes = [f"{e.label} refused: {e.assessment.reason}" for e in evaluations if not e.realizable]
+    notes = [f"{e.label} {_no_metrics(e)}: {e.assessment.reason}" for e in evaluations if not e.realizable]
     return text + ("\n\n" + "\n".join(notes) if notes else "")
+
+
+def _no_metrics(evaluation):
+    """What a table shows for a design without metrics: 'unverified' or 'refused'."""
+    return getattr(evaluation, "status", "refused")
 
 
 def _rung_cells(r):

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import math
 import sys
+import time
+from dataclasses import replace
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
                                  core_names, road_from_spec, sim_options)
@@ -101,6 +103,36 @@ def theorem_imposed(args):
     return bool(args.theorem or not (args.no_theorem or args.implementation))
 
 
+class Budget:
+    """``--max-seconds``: the time budget of the whole command, shared by its tunings (None: none)."""
+
+    def __init__(self, seconds, clock=time.monotonic):
+        self.clock = clock
+        self.deadline = None if seconds is None else clock() + seconds
+
+    def share(self, settings, tunings):
+        """``settings`` with ``max_seconds`` the equal share of what is left of the budget among
+        the ``tunings`` still to run (time one leaves unused goes to the next); at least 1 ms, so
+        a spent budget still runs each tuning's default start, stopped at once."""
+        if self.deadline is None:
+            return settings
+        return replace(settings, max_seconds=max((self.deadline - self.clock()) / tunings, 1e-3))
+
+
+def _passive_verified(problem):
+    """Whether the passive car, which normalises the objective, passes the independent check at
+    the problem's tolerances on every scenario (one line naming the tolerance to tighten if not:
+    a tuning at those tolerances cannot be verified either)."""
+    from dobtune.sim.evaluation import evaluate
+
+    for sc in problem.scenario_list():
+        ev = evaluate("passive", vehicle=problem.vehicle, plant=sc.vehicle, road=sc.road, options=problem.options)
+        if ev.status == "unverified":
+            print(f"dobtune: the passive car (the objective's scale) is {ev.assessment.reason}", file=sys.stderr)
+            return False
+    return True
+
+
 def cmd_tune(args):
     from dobtune.model.design import CONTROLLERS
     from dobtune.model.road import Bump
@@ -108,6 +140,7 @@ def cmd_tune(args):
     from dobtune.tune import (STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED, Limits, SolverSettings,
                        TuningProblem, comparison)
 
+    budget = Budget(args.max_seconds)  # the whole command's: it starts now
     if args.theorem and args.no_theorem:
         raise InputError(key="--theorem", expected="either --theorem or --no-theorem", found="both")
     family = CONTROLLERS[args.controller]
@@ -134,9 +167,11 @@ def cmd_tune(args):
                                 theorem=theorem_imposed(args), gain_cap=args.gain_cap, levelling=args.levelling)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)
+    if not _passive_verified(problem):
+        return EXIT_FAILED
     if args.implementation:
         from dobtune.cli.tune_implemented import run_implemented
-        return run_implemented(args, problem, settings)
+        return run_implemented(args, problem, budget.share(settings, 1))
     extra = [o for o in ("crossover_max", "delay_margin_min", "noise_force_rms_max") if getattr(args, o)]
     if extra:
         raise InputError(key="--" + extra[0].replace("_", "-"), expected="--implementation with it",
@@ -150,8 +185,10 @@ def cmd_tune(args):
               f"{problem.limits.force:g} N{reqs}; {settings.starts} + 1 starts, seed {settings.seed}, "
               f"{settings.jobs} job(s)", file=sys.stderr, flush=True)
     from dobtune.tune import tune
-    main = tune(problem, settings, progress=_progress(problem.controller))
-    rows, tuned = comparison(problem, settings, progress=_progress("comparison"), tuned={problem.controller: main})
+    # the recursion's comparison tunes the other law too: the budget is shared between both
+    main = tune(problem, budget.share(settings, 2 if family.recursion else 1), progress=_progress(problem.controller))
+    rows, tuned = comparison(problem, budget.share(settings, 1), progress=_progress("comparison"),
+                             tuned={problem.controller: main})
     if args.json:
         out = main.as_dict()
         out["requirements"] = main.requirements  # achieved values, imposed or not
@@ -162,6 +199,8 @@ def cmd_tune(args):
         print()
         print("comparison under the same limits:")
         print(comparison_table(rows))
+        for note in main.notes:  # what the result can say: the problem judged by itself
+            print(f"note: {note}")
     if main.status == STATUS_OPTIMAL:
         return EXIT_OK
     if main.status == STATUS_UNCONVERGED:

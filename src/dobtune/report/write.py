@@ -63,6 +63,9 @@ def write_readme(results, folder, paths, skipped):
              + ", ".join(f"{n} {s}" for s, n in counts.items()) + "); nothing was re-simulated.", ""]
     if results.missing:
         lines += ["Not in this report (no stored result):", ""] + [f"- {m}" for m in results.missing] + [""]
+    notes = [f"- {p.spec.label}: {n}" for p in results.points for n in (p.record.result or {}).get("notes") or []]
+    if notes:  # the tuned points' problems judged by themselves (dobtune.tune.judge), each with its fix
+        lines += ["Notes on what the tuned results can say:", ""] + notes + [""]
     lines += ["CSV files hold the table only (header line, then rows: `pandas.read_csv(path)`); "
               "their provenance is beside them in `NAME.csv.json`.",
               "LaTeX tables need `\\usepackage{booktabs}`; wide tables are split or transposed, never shrunk.", "",

@@ -6,10 +6,47 @@ from dataclasses import dataclass
 from dobtune import __version__
 from dobtune._casadi import CASADI_VERSION
 from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
-from dobtune.sim.metrics import GAIN_CAP, assess
+from dobtune.sim.metrics import AGREEMENT_RTOL, GAIN_CAP, assess
 from dobtune.model.road import Bump
 from dobtune.sim.simulate import ClosedLoop, SimOptions
 from dobtune.model.vehicle import Vehicle
+
+#: the independent check's tolerances: the defaults tightened 100x, whatever the user's are (a
+#: check that loosens with the user's tolerance verifies nothing). Measured on the paper's bump,
+#: six families: 2e-9 to 1.4e-8 (relative) from a solution at reltol 1e-12, far inside the
+#: 1e-5 it judges by (docs/verification.md)
+CHECK_RELTOL = SimOptions().reltol / 100
+CHECK_ABSTOL = SimOptions().abstol / 100
+#: the relative agreement the check requires of every metric; fixed as well
+VERIFY_RTOL = AGREEMENT_RTOL
+
+
+def check_options(options):
+    """The :class:`SimOptions` of the independent check of a run with ``options``: its horizon and
+    grid, the fixed :data:`CHECK_RELTOL` / :data:`CHECK_ABSTOL`, 4x its step limit."""
+    return SimOptions(options.t_end, options.dt, CHECK_RELTOL, CHECK_ABSTOL, options.max_num_steps * 4)
+
+
+def tighten_hint(options):
+    """The one-line fix of an unverified result run with ``options``: a tolerance looser than its
+    default goes back to the default (every family agrees there, docs/verification.md); when
+    none is, both go 100x tighter, not beyond the check's own; at the check's own, lower gains."""
+    default = SimOptions()
+    pairs = [(k, getattr(options, k), getattr(default, k), floor) for k, floor in
+             (("reltol", CHECK_RELTOL), ("abstol", CHECK_ABSTOL))]
+    loose = [(k, d) for k, v, d, _ in pairs if v > d]
+    fix = loose or [(k, max(v / 100, floor)) for k, v, _, floor in pairs if v > floor]
+    if not fix:
+        return "rounding, not the tolerance, decides: lower the design's gains"
+    return ("tighten the tolerances: " + " ".join(f"--{k} {v:g}" for k, v in fix) + " (in a study: "
+            + ", ".join(f"solver.{k} {v:g}" for k, v in fix) + ")")
+
+
+def unverified_reason(check, options):
+    """The one-line reason of a result its check did not confirm (``check``: the Assessment's)."""
+    return (f"unverified: its metrics differ by {check['max_relative_difference']:.1e} (relative) from "
+            f"an independent re-simulation at reltol {check['reltol']:g}, abstol {check['abstol']:g}, "
+            f"more than the {check['threshold']:g} allowed; {tighten_hint(options)}.")
 
 
 @dataclass
@@ -38,6 +75,14 @@ class Evaluation:
     @property
     def realizable(self):
         return self.assessment.realizable
+
+    @property
+    def status(self):
+        """'simulated' (metrics verified), 'unverified' (the independent check disagreed: no
+        metrics) or 'refused' (not computable)."""
+        if self.assessment.realizable:
+            return "simulated"
+        return "unverified" if self.assessment.verified is False else "refused"
 
     @property
     def metrics(self):
@@ -70,6 +115,7 @@ class Evaluation:
             "omega": d.coordinates.omega,
             **({"levelling": d.levelling} if d.levelling is not None else {}),
             "realizable": bool(a.realizable),
+            "status": self.status,
             "reason": a.reason,
             "diagnostics": a.diagnostics.as_dict(),
             "metrics": a.metrics,
@@ -120,7 +166,9 @@ def evaluate(controller="dobc", gains=None, coordinates="physical", *, observer=
     options = options or SimOptions()
     loop = build_loop(controller, coordinates, observer, vehicle, road=road, omega=omega, plant=plant,
                       weighting=weighting, parametrised=isinstance(gains, FamilyGains), levelling=levelling)
-    a = assess(loop, gains, options, gain_cap=gain_cap)
+    a = assess(loop, gains, options, gain_cap=gain_cap, rtol=VERIFY_RTOL, check_options=check_options(options))
+    if a.verified is False:
+        a.reason = unverified_reason(a.check, options)
     return Evaluation(controller, coordinates, observer, gains, loop.design.theorem_conditions(gains), a,
                       loop, options)
 

@@ -45,8 +45,9 @@ METRIC_LATEX = {n: m.latex for n, m in METRICS.items() if m.latex is not None}
 #: the published car's scaled dobc law agrees with a 100x tighter re-simulation to 1e-7 at a
 #: largest gain of 1e14, to 5e-5 at 1e18 and not at all at 4e22.
 GAIN_CAP = 1e12
-#: relative agreement required between the result and a 100x tighter, freshly built integrator
-#: (at least; with a looser integrator it is 1000x its reltol)
+#: relative agreement required between the result and the independent check, a freshly built
+#: integrator at fixed tight tolerances (:data:`dobtune.sim.evaluation.CHECK_RELTOL`); fixed: it
+#: does not grow with the user's tolerances
 AGREEMENT_RTOL = 1e-5
 
 
@@ -156,6 +157,8 @@ class Assessment:
     metrics: dict | None
     trajectory: object = None
     check: dict | None = None
+    #: whether the independent check agreed (None: not simulated, or refused before it)
+    verified: bool | None = None
 
 
 def _agree(a, b, rtol):
@@ -166,7 +169,8 @@ def _agree(a, b, rtol):
     return worst <= rtol, worst
 
 
-def assess(loop, gains, options=None, *, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, simulate=True):
+def assess(loop, gains, options=None, *, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL, simulate=True,
+           check_options=None):
     """Judge a design and, when it can be computed faithfully, simulate it.
 
     With ``simulate`` False only the gain cap and stability are judged (no metrics): what a
@@ -175,7 +179,9 @@ def assess(loop, gains, options=None, *, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL,
     A design is refused (``realizable = False``, no metrics) when its largest feedback gain
     exceeds ``gain_cap``, when the closed loop is unstable, when CVODES fails, or when a freshly
     built integrator at 100x tighter tolerances, its step bounded on every road piece by half the
-    road's shortest feature, disagrees with the result by more than ``rtol``.
+    road's shortest feature, disagrees with the result by more than ``rtol`` (``check_options``:
+    that integrator's settings, fixed by :func:`dobtune.sim.evaluation.evaluate`; None: 100x
+    tighter than ``options``). ``verified`` then says whether the check agreed.
     """
     from dobtune.sim.simulate import SimOptions
 
@@ -203,19 +209,19 @@ def assess(loop, gains, options=None, *, gain_cap=GAIN_CAP, rtol=AGREEMENT_RTOL,
         traj = loop.simulate(gains, options)
         # the check must not share the run's blind spots: besides 100x tighter tolerances its
         # step is bounded on every piece (flat ones too) by half the road's shortest feature
-        check = loop.simulate(gains, options.tighter(), fresh=True,
-                              max_step=loop.road.shortest_feature / 2)
+        tight = check_options or options.tighter()
+        check = loop.simulate(gains, tight, fresh=True, max_step=loop.road.shortest_feature / 2)
     except SimulationError as err:
         return Assessment(False, f"the integrator could not compute this design: {err}.", diag, None)
     m, m2 = compute_metrics(traj), compute_metrics(check)
-    rtol = max(rtol, 1000 * options.reltol)
     ok, worst = _agree(m, m2, rtol)
-    info = {"reltol": options.reltol / 100, "abstol": options.abstol / 100,
+    info = {"reltol": tight.reltol, "abstol": tight.abstol,
             "max_step": loop.road.shortest_feature / 2 if math.isfinite(loop.road.shortest_feature) else None,
-            "max_relative_difference": worst, "rtol": rtol}
+            "max_relative_difference": worst, "rtol": rtol, "threshold": rtol, "metrics": m2}
     if not ok:
         reason = (f"CVODES results change by {worst:.1e} (relative) when the tolerances are tightened "
-                  f"100x, more than {rtol:.0e}: the integrator's tolerance or rounding, not the design, "
-                  "decides the numbers (tighten reltol/abstol, or lower the design's gains).")
-        return Assessment(False, reason, diag, None, None, info)
-    return Assessment(True, None, diag, m, traj, info)
+                  f"to reltol {tight.reltol:g}, abstol {tight.abstol:g}, more than {rtol:.0e}: the "
+                  "integrator's tolerance or rounding, not the design, decides the numbers (tighten "
+                  "reltol/abstol, or lower the design's gains).")
+        return Assessment(False, reason, diag, None, None, info, verified=False)
+    return Assessment(True, None, diag, m, traj, info, verified=True)

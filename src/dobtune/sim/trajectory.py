@@ -14,6 +14,13 @@ from dobtune.errors import InputError
 from dobtune.fields import param
 
 
+#: the loosest reltol and abstol accepted: at reltol 1e-5 (abstol 1e-10) or abstol 1e-4 (reltol
+#: 1e-8) every family's metrics on the paper's bump are already 2e-5 to 2e-4 off the exact
+#: solution, beyond the 1e-5 the independent check allows (docs/verification.md), so looser
+#: tolerances can only give unverified numbers
+LOOSEST_TOLERANCE = 1e-5
+
+
 @dataclass(frozen=True)
 class SimOptions:
     """Horizon, output grid and CVODES settings; recorded with every result.
@@ -41,6 +48,11 @@ class SimOptions:
             v = getattr(self, k)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v) or v <= 0:
                 raise InputError(key=k, expected="a positive number", found=repr(v))
+        for k in ("reltol", "abstol"):
+            if getattr(self, k) > LOOSEST_TOLERANCE:
+                raise InputError("too loose to give numbers that agree with a tight solution to 1e-5",
+                                 key=k, expected=f"at most {LOOSEST_TOLERANCE:g} (default "
+                                 f"{type(self).__dataclass_fields__[k].default:g})", found=repr(getattr(self, k)))
         if self.dt > self.t_end:
             raise InputError(key="dt", expected=f"at most t_end = {self.t_end}", found=repr(self.dt))
 

@@ -110,7 +110,7 @@ _OPTIONAL = ("scenario_evaluations", "implementation", "error")  # stored only w
 class PointResult:
     """What a point produced, with the spec it was computed from.
 
-    ``mode``: fixed | tuned | robust | error. ``status``: simulated | refused (fixed points), the
+    ``mode``: fixed | tuned | robust | error. ``status``: simulated | refused | unverified (fixed points), the
     tuning status (tuned and robust points) or error. ``result``: the evaluation (fixed) or the
     tuning result (``TuneResult.as_dict()``); ``paper``: the paper's gains evaluated on the same
     problem (tuned points), with its trajectory; ``scenario_evaluations``: a robust design on

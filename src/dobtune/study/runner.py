@@ -103,7 +103,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
                       plant=objects.get("plant"),
                       weighting=objects.get("weighting"), levelling=controller.get("levelling"))
-        return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
+        return PointResult(spec, mode="fixed", status=ev.status,
                            result=_clean(ev.as_dict()),
                            trajectory=TrajectoryRecord.from_trajectory(ev.assessment.trajectory),
                            implementation=None if impl is None else _implemented(objects, controller,
@@ -257,8 +257,10 @@ class Progress:
         if not self.enabled:
             return
         obj = f"{result.objective:.5g}" if math.isfinite(result.objective) else "-"
-        print(f"  {label}: start {k} of {n} done: {result.status}, objective {obj}, "
-              f"{result.seconds:.1f} s", file=self.stream, flush=True)
+        tail = f", objective {obj}, {result.seconds:.1f} s"
+        head = f"  {_shorten(label, 40)}: start {k} of {n} done: "
+        print(head + _shorten(result.status, LINE_WIDTH - len(head) - len(tail)) + tail, file=self.stream,
+              flush=True)
 
     def _bar(self, width=24):
         frac = self.done / self.total if self.total else 1.0
@@ -276,9 +278,22 @@ class Progress:
         elapsed = self.clock() - self.t0
         eta = self.eta()
         what = "cached" if skipped else status
-        line = (f"{self._bar()} {self.done}/{self.total} {label}: {what}  "
-                f"elapsed {elapsed:.0f} s, ETA {'?' if eta is None else f'{eta:.0f}'} s")
-        print(line, file=self.stream, flush=True)
+        count = f" {self.done}/{self.total} "
+        tail = f": {what}  elapsed {elapsed:.0f} s, ETA {'?' if eta is None else f'{eta:.0f}'} s"
+        # a long line narrows the bar first (to 8), then shortens the label
+        bar = self._bar(max(8, min(24, LINE_WIDTH - 2 - len(count) - len(label) - len(tail))))
+        room = LINE_WIDTH - len(bar) - len(count) - len(tail)
+        print(bar + count + _shorten(label, room) + tail, file=self.stream, flush=True)
+
+
+#: the progress lines keep to a terminal this wide (a long label or status is shortened)
+LINE_WIDTH = 100
+
+
+def _shorten(text, width):
+    """``text`` cut to ``width`` characters (at least 12), ending in '...' when cut."""
+    width = max(width, 12)
+    return text if len(text) <= width else text[:width - 3] + "..."
 
 
 def results_dir(out_root, study_name):

@@ -10,6 +10,7 @@ from dobtune.errors import InputError
 from dobtune.model import road as _road
 from dobtune.model.design import CONTROLLERS, PARAMETER_NAMES
 from dobtune.sim.simulate import SimOptions
+from dobtune.sim.trajectory import LOOSEST_TOLERANCE
 from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -38,9 +39,11 @@ class StudyError(InputError):
 # The schema: one description drives validation, defaults, the JSON Schema and the docs.
 # ---------------------------------------------------------------------------------------------
 
-def _num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False):
+def _num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False,
+         maximum=None):
     return {"kind": "integer" if integer else "number", "desc": desc, "default": default,
-            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required}
+            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required,
+            "maximum": maximum}
 
 
 def _str(desc, default=None, enum=None, required=False, pattern=None):
@@ -198,8 +201,8 @@ SOLVER = _map("Solver settings", {
     "tol": _field(SolverSettings, "tol", "IPOPT tolerance"),
     "constraints": _field(SolverSettings, "constraints", "peak constraints", "string",
                           enum=("aggregate", "pointwise")),
-    "reltol": _field(SimOptions, "reltol", "CVODES relative tolerance"),
-    "abstol": _field(SimOptions, "abstol", "CVODES absolute tolerance"),
+    "reltol": _field(SimOptions, "reltol", "CVODES relative tolerance", maximum=LOOSEST_TOLERANCE),
+    "abstol": _field(SimOptions, "abstol", "CVODES absolute tolerance", maximum=LOOSEST_TOLERANCE),
     "ipopt": {"kind": "free", "desc": "extra IPOPT options (name: value)", "default": {}},
     "max_seconds": _field(SolverSettings, "max_seconds", "time budget of each tuned point, s (none by default)"),
 })
@@ -305,6 +308,8 @@ def json_schema():
                 out["exclusiveMinimum"] = 0
             if spec.get("minimum") is not None:
                 out["minimum"] = spec["minimum"]
+            if spec.get("maximum") is not None:
+                out["maximum"] = spec["maximum"]
         elif kind == "string":
             out["type"] = "string"
             if spec.get("enum"):

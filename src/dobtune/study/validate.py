@@ -57,6 +57,9 @@ class _Checker:
         if spec.get("minimum") is not None and v < spec["minimum"]:
             self.add(path, f"a number >= {spec['minimum']}", _show(v))
             return None
+        if spec.get("maximum") is not None and v > spec["maximum"]:
+            self.add(path, f"a number <= {spec['maximum']:g}", _show(v))
+            return None
         return v
 
     def check(self, v, spec, path):

@@ -53,7 +53,7 @@ def _within(problem, metrics, requirements=None):
 def _row_from_evaluation(problem, ev, source, passive_traj):
     reqs = design_requirements(problem, ev, passive_traj)
     return ComparisonRow(ev.label, ev.controller, ev.coordinates, source,
-                         "simulated" if ev.realizable else "refused", ev.gains_dict(), ev.metrics,
+                         ev.status, ev.gains_dict(), ev.metrics,
                          _within(problem, ev.metrics, reqs), ev.assessment.reason, requirements=reqs)
 
 

@@ -116,6 +116,8 @@ class TuningResult:
     starts_skipped: int = 0
     #: the achieved requirement values (dobtune.tune.verify.achieved), None without a design
     requirements: dict | None = None
+    #: one-line notes on what the result can say, each with its fix (dobtune.tune.judge)
+    notes: list = field(default_factory=list)
 
     @property
     def at_bounds(self):
@@ -146,6 +148,7 @@ class TuningResult:
                 "scenarios": self.scenario_results,
                 "aggregate": pb.aggregate,
                 "time_budget": self.time_budget(),
+                "notes": list(self.notes),
                 # a result of a problem without requirements is stored exactly as before them
                 **({"requirements": self.requirements}
                    if pb.limits.requirements() or pb.stationary else {}),

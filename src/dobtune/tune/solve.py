@@ -33,6 +33,15 @@ def _solve_in_worker(problem, settings, theta0, index, deadline=None, nlp_factor
     return res
 
 
+def run_order(n):
+    """The order the ``n`` starts of :func:`~dobtune.tune.starts.start_points` run in: the default
+    start (the paper's gains, a family's defaults: the last) first, so a budget always leaves it
+    run and the result is never worse than it (a start never ends worse than where it began,
+    :meth:`~dobtune.tune.nlp.TuningNLP.solve`); then the others in index order. Results keep
+    their index, so the order changes no result."""
+    return [n - 1] + list(range(n - 1)) if n else []
+
+
 def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_factory=TuningNLP,
          conclude=_conclude, weighting=None):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
@@ -78,11 +87,12 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_f
     starts = start_points(nlp, extra)
     results = [None] * len(starts)
     n = len(starts)
+    order = run_order(n)
     if settings.jobs > 1 and n > 1:
         from concurrent.futures import as_completed
         with interrupt.process_pool(min(settings.jobs, n)) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, th, k, deadline, nlp_factory): k
-                    for k, th in enumerate(starts)}
+            futs = {ex.submit(_solve_in_worker, problem, settings, starts[k], k, deadline, nlp_factory): k
+                    for k in order}
             done = 0
             for fut in as_completed(futs):
                 r = None if fut.cancelled() else fut.result()
@@ -96,17 +106,17 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_f
                 if progress:
                     progress(done, n, r)
     else:
-        for k, th in enumerate(starts):
-            if k > 0 and deadline is not None and time.monotonic() >= deadline:
-                break  # the budget is spent (the first start always runs, so there is a result)
-            results[k] = nlp.solve(th, deadline)
+        for done, k in enumerate(order):
+            if done > 0 and deadline is not None and time.monotonic() >= deadline:
+                break  # the budget is spent (the default start runs first, so there is a result)
+            results[k] = nlp.solve(starts[k], deadline)
             results[k].index = k
             if progress:
-                progress(k + 1, n, results[k])
+                progress(done + 1, n, results[k])
     ran = [r for r in results if r is not None]
-    if not ran:  # every worker found the budget spent: run the first start (stopped at once)
-        ran = [nlp.solve(starts[0], deadline)]
-        ran[0].index = 0
+    if not ran:  # every worker found the budget spent: run the default start (stopped at once)
+        ran = [nlp.solve(starts[-1], deadline)]
+        ran[0].index = n - 1
     if conclude is not _conclude:
         return conclude(nlp, ran, time.perf_counter() - t0)
     res = _conclude(nlp, ran, time.perf_counter() - t0, weighting=weighting)

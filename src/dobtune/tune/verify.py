@@ -10,9 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from dobtune.errors import SimulationError
-from dobtune.sim.evaluation import evaluate
+from dobtune.sim.evaluation import CHECK_ABSTOL, CHECK_RELTOL, check_options, evaluate
 from dobtune.sim.metrics import compute_metrics
 from dobtune.model.vehicle import car_vector
+from dobtune.tune.judge import problem_notes
 from dobtune.tune.problem import _scenario_objective
 from dobtune.tune.requirements import decay_rate, end_scales, end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
@@ -217,6 +218,7 @@ def _conclude(nlp, results, seconds, *, weighting=None):
         r = TuningResult(status, gains, metrics, cons, results, best, ev, message, pb, st, seconds, thm)
         r.scenario_results = per or []
         r.requirements = _requirement_values(reqs, scen)
+        r.notes = problem_notes(r, nlp.normaliser_list[0].get("tire_load_rms"))
         return r
 
     reqs = []
@@ -228,8 +230,8 @@ def _conclude(nlp, results, seconds, *, weighting=None):
                       f"(violation {best.violation:.3g} of the limits) cannot even be computed: "
                       f"{bad.assessment.reason} It is not a tuned design.")
     if bad is not None:
-        return result(STATUS_FAILED, None, {}, "the best design does not pass the realizability check: "
-                      f"{bad.assessment.reason}")
+        return result(STATUS_FAILED, None, {}, bad.assessment.reason if bad.status == "unverified" else
+                      f"the best design does not pass the realizability check: {bad.assessment.reason}")
     cons, per, reqs = {}, [], []
     for k, (sc, e) in enumerate(zip(scen, evs)):
         reqs.append(dict(achieved(pb, e.loop, gains, sc, e.assessment.trajectory, nlp.normaliser_list[k]),
@@ -244,11 +246,11 @@ def _conclude(nlp, results, seconds, *, weighting=None):
         return result(STATUS_INFEASIBLE, m, cons,
                       "no start found a design within the limits; the least-violating one is "
                       f"shown (violation {best.violation:.3g} of the limits); it is not a tuned design.", per)
-    # Independent verification: freshly built integrators at 100x tighter tolerances.
+    # Independent verification: freshly built integrators at the fixed tight tolerances.
     f_checks, cons_ok = [], honoured(cons)
     for k, (sc, e) in enumerate(zip(scen, evs)):
         try:
-            tight = e.loop.simulate(gains, pb.options.tighter(), fresh=True,
+            tight = e.loop.simulate(gains, check_options(pb.options), fresh=True,
                                   max_step=e.loop.road.shortest_feature / 2)
         except SimulationError as err:
             return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
@@ -271,8 +273,8 @@ def _conclude(nlp, results, seconds, *, weighting=None):
         return result(STATUS_FAILED, m, cons, "the re-simulated design breaks a limit the solver "
                       "reported as met.", per)
     n_conv = sum(r.converged for r in results)
-    verified = (f"verified by a fresh integrator at 100x tighter tolerances (objective agrees to "
-                f"{rel:.1e})")
+    verified = (f"verified by a fresh integrator at reltol {CHECK_RELTOL:g}, abstol {CHECK_ABSTOL:g} "
+                f"(objective agrees to {rel:.1e})")
     if not best.converged:
         # within the limits and verified, but no start converged to it: not an optimum
         return result(STATUS_UNCONVERGED, m, cons, f"best of {len(results)} starts ({n_conv} converged), "

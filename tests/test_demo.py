@@ -1,0 +1,91 @@
+"""`make demo` (dobtune.cli.demo): the paper's problem beside the same tuning under the benchmark's
+requirements, summarised in at most 100 columns.
+
+The demo runs two small studies here (the shipped ones take minutes): the summary's ratios are
+checked against the stored point files and bounds they come from, and the physical limit against
+its defining property: it is a lower bound of every design under the same limits (the tuned
+design adds a decay rate the bound does not have, so the bound stays a relaxation).
+"""
+from __future__ import annotations
+
+import json
+import os
+
+import pytest
+
+from dobtune.cli import demo
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+STUDY = """name: {name}
+vehicle: {vehicle}
+scenarios:
+  - name: bump
+    road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}
+    t_end: 1.5
+    dt: 0.002
+controllers:
+  - {{name: passive, type: passive}}
+  - {{name: skyhook-tuned, type: skyhook, tune: {{}}}}
+objective: {{acc_rms: 1.0}}
+limits: {limits}
+solver: {{starts: 0, seed: 0, max_iter: 30}}
+outputs: {{tables: [json], figures: []}}
+"""
+
+
+@pytest.fixture(scope="module")
+def ran(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("demo")
+    vehicle = os.path.join(ROOT, "configs", "vehicles", "paper.yaml")
+    studies = []
+    for label, name, limits in (
+            ("paper limits", "small_paper", "{travel: 0.08, force: 2500}"),
+            ("+ requirements", "small_requirements",
+             "{travel: 0.08, force: 2500, tire_contact: true, decay_rate: 3.0, tire_load_rms: 600.0}")):
+        path = tmp / f"{name}.yaml"
+        path.write_text(STUDY.format(name=name, vehicle=vehicle, limits=limits), encoding="utf-8")
+        studies.append((label, str(path)))
+    return tmp, studies
+
+
+def test_demo_output_fits_100_columns(ran, capfd, monkeypatch):
+    tmp, studies = ran
+    monkeypatch.chdir(tmp)  # results/<study> as `make demo` writes them, not pytest's long paths
+    code = demo.main([], studies=studies, out="results")  # with the run's progress lines
+    out, err = capfd.readouterr()
+    assert code == 0
+    lines = (out + err).splitlines()
+    assert max(len(x) for x in lines) <= demo.WIDTH, max(lines, key=len)
+    assert "how much better than passive" in out and "+ requirements" in out
+    # the paper's limits: the limit is zero, said with its fix; the requirements: a number
+    assert "-> 0" in out and "--decay-rate 3" in out
+
+
+def _point(folder, controller):
+    pdir = os.path.join(folder, "points")
+    for name in os.listdir(pdir):
+        with open(os.path.join(pdir, name), encoding="utf-8") as fh:
+            doc = json.load(fh)
+        if doc["controller"] == controller:
+            return doc
+
+
+def test_summary_ratios_and_the_bound(ran):
+    from dobtune.report.results import load_results
+
+    tmp, studies = ran
+    folder = os.path.join(tmp, "results", "small_requirements")
+    if not os.path.exists(folder):  # the width test runs the demo; run it here when alone
+        demo.main(["--quiet"], studies=studies, out=str(tmp / "results"))
+    rows = {r[1]: r for r in demo.summary_rows("+ requirements", load_results(folder))}
+    passive = _point(folder, "passive")["result"]["metrics"]["acc_rms"]
+    tuned = _point(folder, "skyhook-tuned")["result"]["metrics"]["acc_rms"]
+    assert rows["passive"][4] == pytest.approx(1.0, rel=1e-12)
+    assert rows["skyhook-tuned"][3] == tuned
+    assert rows["skyhook-tuned"][4] == pytest.approx(tuned / passive, rel=1e-12)
+    bound = rows["skyhook-tuned"][5]
+    bdir = os.path.join(folder, "bounds")
+    doc = json.load(open(os.path.join(bdir, os.listdir(bdir)[0]), encoding="utf-8"))
+    assert bound == doc["result"]["acc_rms"] and doc["result"]["converged"]
+    assert 0 < bound <= tuned  # a lower bound of every design under the same limits
+    assert rows["skyhook-tuned"][6] == pytest.approx(tuned / bound, rel=1e-12) and rows["skyhook-tuned"][6] >= 1
