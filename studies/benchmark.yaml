@@ -51,7 +51,9 @@ controllers:
 objective: {acc_rms: 1.0}
 comfort_weighting: true
 limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 3.0}
-solver: {starts: 1, seed: 0, max_iter: 100, reltol: 1.0e-6, abstol: 1.0e-8}
+# reltol 1e-7 (not 1e-6): at 1e-6 tuned designs are 1e-5 to 3e-5 off a tight solution, beyond
+# the 1e-5 the independent check allows (docs/verification.md)
+solver: {starts: 1, seed: 0, max_iter: 100, reltol: 1.0e-7, abstol: 1.0e-9}
 sweep:
   grid:
     limits.tire_load_rms: [null, 400.0, 900.0]

@@ -32,6 +32,7 @@ controllers:
 objective: {acc_rms: 1.0}
 limits: {travel: 0.08, force: 2500, theorem: true, tire_contact: true, decay_rate: 3.0, tire_load_rms: 400.0}
 solver: {starts: 2, seed: 0, max_iter: 50}
+analysis: {bound: true}  # the physical limit under the same limits (its tire-load RMS limit active)
 outputs:
   tables: [csv, markdown, latex, json]
   figures: [responses]

@@ -62,6 +62,8 @@ controllers:
     tune: {aggregate: max, warm_start: C-nominal}
 objective: {acc_wk_rms: 1.0}
 limits: {travel: 0.08, force: 2500}
-solver: {starts: 4, seed: 0, max_iter: 50, reltol: 1.0e-6, abstol: 1.0e-8}
+# reltol 1e-7 (not 1e-6): at 1e-6 tuned designs are 1e-5 to 3e-5 off a tight solution, beyond
+# the 1e-5 the independent check allows (docs/verification.md)
+solver: {starts: 4, seed: 0, max_iter: 50, reltol: 1.0e-7, abstol: 1.0e-9}
 outputs:
   figures: [responses, force]

@@ -21,7 +21,7 @@ vehicle: {vehicle}
 scenarios:
   - name: bump
     road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}
-    t_end: 1.5
+    t_end: 1.0
     dt: 0.002
 controllers:
   - {{name: passive, type: passive}}
@@ -59,6 +59,13 @@ def test_demo_output_fits_100_columns(ran, capfd, monkeypatch):
     assert "how much better than passive" in out and "+ requirements" in out
     # the paper's limits: the limit is zero, said with its fix; the requirements: a number
     assert "-> 0" in out and "--decay-rate 3" in out
+    # `run` says it once per note (stderr), and the report's summary file keeps it
+    assert " ".join(err.split()).count("this problem's limit is zero") == 1
+    with open(os.path.join("results", "small_paper", "report", "README.md"), encoding="utf-8") as fh:
+        readme = fh.read()
+    assert "skyhook-tuned bump: this problem's limit is zero" in readme
+    with open(os.path.join("results", "small_requirements", "report", "README.md"), encoding="utf-8") as fh:
+        assert "limit is zero" not in fh.read()
 
 
 def _point(folder, controller):
@@ -89,3 +96,38 @@ def test_summary_ratios_and_the_bound(ran):
     assert bound == doc["result"]["acc_rms"] and doc["result"]["converged"]
     assert 0 < bound <= tuned  # a lower bound of every design under the same limits
     assert rows["skyhook-tuned"][6] == pytest.approx(tuned / bound, rel=1e-12) and rows["skyhook-tuned"][6] >= 1
+
+
+def test_paper_requirements_study_runs(tmp_path):
+    """studies/paper_requirements.yaml with a reduced budget (no space-filling start, 5 IPOPT
+    iterations, T = 1 s; its bound is left to the demo): every design it calls within the limits
+    meets the requirements when re-simulated here from its stored gains (tire-load RMS and least
+    tire load on a fresh simulation, the decay rate from numpy's eigenvalues of the closed loop)."""
+    from dobtune.model.design import Gains
+    from dobtune.model.vehicle import Vehicle
+    from dobtune.sim.evaluation import evaluate
+    from dobtune.sim.simulate import SimOptions
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    reduced = [("solver.starts", 0), ("solver.max_iter", 5), ("scenarios.bump.t_end", 1.0),
+               ("analysis.bound", False)]
+    st = load_study(os.path.join(ROOT, "studies", "paper_requirements.yaml"), overrides=reduced)
+    man = run_study(st, str(tmp_path), progress=False)
+    assert man["status"] == "complete" and len(man["points"]) == 3
+    static = Vehicle().static_load
+    checked = 0
+    for entry in man["points"]:
+        with open(os.path.join(tmp_path, "paper_requirements", entry["file"]), encoding="utf-8") as fh:
+            doc = json.load(fh)
+        if doc["mode"] != "tuned" or doc["status"] not in ("optimal", "unconverged"):
+            continue
+        res, g = doc["result"], doc["result"]["gains"]
+        gains = Gains(tuple(g["c"]), tuple(g.get("lambda") or (200.0, 200.0)),
+                      tuple(g.get("epsilon") or (0.001, 0.001)))
+        ev = evaluate(doc["controller_type"], gains, res["coordinates"], options=SimOptions(t_end=1.0))
+        assert ev.metrics["tire_load_rms"] <= 400.0 * (1 + 1e-5)
+        assert min(ev.assessment.trajectory.signals["tire_load"]) >= -static
+        assert ev.assessment.diagnostics.slowest_pole >= 3.0 * (1 - 1e-9)
+        checked += 1
+    assert checked >= 1

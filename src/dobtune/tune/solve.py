@@ -42,6 +42,40 @@ def run_order(n):
     return [n - 1] + list(range(n - 1)) if n else []
 
 
+def _run_starts(nlp, problem, starts, deadline, settings, progress, nlp_factory):
+    """Each start's :class:`StartResult` by index (None: not run, the budget was spent), run in
+    :func:`run_order`, over a process pool when ``settings.jobs`` > 1."""
+    results = [None] * len(starts)
+    n = len(starts)
+    order = run_order(n)
+    if settings.jobs > 1 and n > 1:
+        from concurrent.futures import as_completed
+        with interrupt.process_pool(min(settings.jobs, n)) as ex:
+            futs = {ex.submit(_solve_in_worker, problem, settings, starts[k], k, deadline, nlp_factory): k
+                    for k in order}
+            done = 0
+            for fut in as_completed(futs):
+                r = None if fut.cancelled() else fut.result()
+                if deadline is not None and time.monotonic() >= deadline:
+                    for f in futs:  # the budget is spent: starts not begun are not begun
+                        f.cancel()
+                if r is None:
+                    continue
+                results[futs[fut]] = r
+                done += 1
+                if progress:
+                    progress(done, n, r)
+    else:
+        for done, k in enumerate(order):
+            if done > 0 and deadline is not None and time.monotonic() >= deadline:
+                break  # the budget is spent (the default start runs first, so there is a result)
+            results[k] = nlp.solve(starts[k], deadline)
+            results[k].index = k
+            if progress:
+                progress(done + 1, n, results[k])
+    return results
+
+
 def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_factory=TuningNLP,
          conclude=_conclude, weighting=None):
     """Tune the gains of ``problem`` by multi-start IPOPT and verify the answer.
@@ -85,34 +119,8 @@ def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_f
         if pre.status == STATUS_OPTIMAL:
             extra.append({n: v for n, v in zip(problem.family.names, nlp.design.vector(pre.gains)) if n in nlp.free})
     starts = start_points(nlp, extra)
-    results = [None] * len(starts)
     n = len(starts)
-    order = run_order(n)
-    if settings.jobs > 1 and n > 1:
-        from concurrent.futures import as_completed
-        with interrupt.process_pool(min(settings.jobs, n)) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, starts[k], k, deadline, nlp_factory): k
-                    for k in order}
-            done = 0
-            for fut in as_completed(futs):
-                r = None if fut.cancelled() else fut.result()
-                if deadline is not None and time.monotonic() >= deadline:
-                    for f in futs:  # the budget is spent: starts not begun are not begun
-                        f.cancel()
-                if r is None:
-                    continue
-                results[futs[fut]] = r
-                done += 1
-                if progress:
-                    progress(done, n, r)
-    else:
-        for done, k in enumerate(order):
-            if done > 0 and deadline is not None and time.monotonic() >= deadline:
-                break  # the budget is spent (the default start runs first, so there is a result)
-            results[k] = nlp.solve(starts[k], deadline)
-            results[k].index = k
-            if progress:
-                progress(done + 1, n, results[k])
+    results = _run_starts(nlp, problem, starts, deadline, settings, progress, nlp_factory)
     ran = [r for r in results if r is not None]
     if not ran:  # every worker found the budget spent: run the default start (stopped at once)
         ran = [nlp.solve(starts[-1], deadline)]
