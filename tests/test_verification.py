@@ -184,3 +184,14 @@ def test_study_point_loose_tolerance_unverified(capsys, tmp_path, passive_refere
     for k, ref in passive_reference.items():
         if ref != 0.0:
             assert _relative(metrics[k], ref) <= VERIFY_RTOL, k
+
+
+def test_study_tuned_point_loose_tolerance_names_the_fix(capsys, tmp_path):
+    """A tuned point at reltol 1e-5: the passive car that scales its objective is unverified, so
+    the point cannot run (status error), the run exits 5 and says which tolerance to tighten."""
+    controllers = "[{name: sky, type: skyhook, tune: {}}]"
+    path = _study(tmp_path, 1e-5, 1e-10, controllers)
+    code, out, err = _run(capsys, ["run", path, "--out", str(tmp_path / "out"), "--quiet"])
+    assert code == 5
+    text = " ".join(err.split())
+    assert "point 'sky bump' error" in text and "unverified" in text and "solver.reltol 1e-08" in text

@@ -84,19 +84,20 @@ def cmd_run(args):
 
 def _say_points(manifest):
     """To stderr, wrapped at 100 columns: one line per unverified fixed point (its reason names
-    the tolerance to tighten), then each note of the tuned points (the problem judged by itself,
+    the tolerance to tighten) and per point that raised (its error), then each note of the tuned points (the problem judged by itself,
     :mod:`dobtune.tune.judge`) once, with the points it applies to."""
     notes = {}
     for p in manifest["points"]:
-        if p["status"] not in ("unverified", "optimal", "unconverged"):
+        if p["status"] not in ("unverified", "error", "optimal", "unconverged"):
             continue
         try:
             with open(os.path.join(manifest["dir"], "points", f"{p['hash']}.json"), encoding="utf-8") as fh:
-                result = json.load(fh)["result"]
-            lines = [result["reason"]] if p["status"] == "unverified" else result.get("notes") or []
+                doc = json.load(fh)
+            lines = ([doc["result"]["reason"]] if p["status"] == "unverified" else [f"error: {doc['error']}"]
+                     if p["status"] == "error" else doc["result"].get("notes") or [])
         except (OSError, ValueError, KeyError, TypeError):
             lines = ["(its point file is unreadable)"]
-        if p["status"] == "unverified":
+        if p["status"] in ("unverified", "error"):
             for line in lines:
                 _say(f"dobtune: point '{p['label']}' {line}")
             continue
