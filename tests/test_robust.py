@@ -248,7 +248,9 @@ def test_stored_scenario_evaluation_is_the_design_on_that_car_and_road(reduced_r
     assert spec["road"]["type"] == "iso8608"
     road = ISO8608(**road_kw)
     plant = Vehicle(Mb=float(spec["vehicle"]["body_mass"]), Mus=59.0, Ka=16812.0, Kt=190000.0, Ca=1000.0)
-    opts = SimOptions(t_end=REDUCED_T, dt=REDUCED_DT, reltol=1e-6, abstol=1e-8)
+    with open(STUDY, encoding="utf-8") as fh:
+        solver = yaml.safe_load(fh)["solver"]  # the study's own tolerances (reltol 1e-7 since issue 22)
+    opts = SimOptions(t_end=REDUCED_T, dt=REDUCED_DT, reltol=solver["reltol"], abstol=solver["abstol"])
     ev = evaluate("dobc", gains, "scaled", vehicle=NOMINAL, plant=plant, road=road, options=opts,
                   weighting="wk")
     pa = evaluate("passive", vehicle=NOMINAL, plant=plant, road=road, options=opts, weighting="wk")
