@@ -27,9 +27,11 @@ class StudyError(InputError):
         return "\n".join(getattr(self, "problems", []) or [self.detail or "invalid study"])
 
 
-def num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False):
+def num(desc, default=None, positive=True, minimum=None, allow_inf=False, integer=False, required=False,
+        maximum=None):
     return {"kind": "integer" if integer else "number", "desc": desc, "default": default,
-            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required}
+            "positive": positive, "minimum": minimum, "allow_inf": allow_inf, "required": required,
+            "maximum": maximum}
 
 
 def string(desc, default=None, enum=None, required=False, pattern=None):

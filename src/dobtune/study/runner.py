@@ -72,7 +72,7 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
                       omega=controller.get("omega"), gain_cap=spec.config["limits"]["gain_cap"],
                       plant=objects.get("plant"),
                       weighting=objects.get("weighting"), levelling=controller.get("levelling"))
-        return PointResult(spec, mode="fixed", status="simulated" if ev.realizable else "refused",
+        return PointResult(spec, mode="fixed", status=ev.status,
                            result=clean(ev.as_dict()),
                            trajectory=_stored(ev.assessment.trajectory),
                            implementation=None if impl is None else _implemented(objects, controller,

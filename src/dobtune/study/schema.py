@@ -14,6 +14,7 @@ from dobtune.study.nodes import (  # noqa: F401  (re-exported: the schema's name
 from dobtune.study.nodes import boolean as _bool, dict_of as _dict_of, field_node as _field
 from dobtune.study.nodes import listing as _list, mapping as _map, num as _num, numlist as _numlist
 from dobtune.study.nodes import road_fields as _road_fields, string as _str
+from dobtune.sim.trajectory import LOOSEST_TOLERANCE
 from dobtune.tune import Limits, SolverSettings, TuningProblem
 
 NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
@@ -134,8 +135,8 @@ SOLVER = _map("Solver settings", {
     "tol": _field(SolverSettings, "tol", "IPOPT tolerance"),
     "constraints": _field(SolverSettings, "constraints", "peak constraints", "string",
                           enum=("aggregate", "pointwise")),
-    "reltol": _field(SimOptions, "reltol", "CVODES relative tolerance"),
-    "abstol": _field(SimOptions, "abstol", "CVODES absolute tolerance"),
+    "reltol": _field(SimOptions, "reltol", "CVODES relative tolerance", maximum=LOOSEST_TOLERANCE),
+    "abstol": _field(SimOptions, "abstol", "CVODES absolute tolerance", maximum=LOOSEST_TOLERANCE),
     "ipopt": {"kind": "free", "desc": "extra IPOPT options (name: value)", "default": {}},
     "max_seconds": _field(SolverSettings, "max_seconds", "time budget of each tuned point, s (none by default)"),
 })
@@ -188,6 +189,8 @@ def json_schema():
                 out["exclusiveMinimum"] = 0
             if spec.get("minimum") is not None:
                 out["minimum"] = spec["minimum"]
+            if spec.get("maximum") is not None:
+                out["maximum"] = spec["maximum"]
         elif kind == "string":
             out["type"] = "string"
             if spec.get("enum"):

@@ -149,6 +149,8 @@ class TuningResult:
     requirements: dict | list | None = None
     #: what a tuning through an implementation adds (None: the ideal loop's tuning)
     implemented: ImplementedSummary | None = None
+    #: one-line notes on what the result can say, each with its fix (dobtune.tune.judge)
+    notes: list = field(default_factory=list)
 
     @property
     def at_bounds(self):
@@ -196,6 +198,7 @@ class TuningResult:
                 "scenarios": self.scenario_results,
                 "aggregate": pb.aggregate,
                 "time_budget": self.time_budget(),
+                "notes": list(self.notes),
                 # a result of a problem without requirements is stored exactly as before them
                 **({"requirements": self.requirements}
                    if pb.limits.requirements() or pb.stationary else {}),
