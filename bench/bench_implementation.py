@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import resource
 import time
 from dataclasses import replace
 
@@ -104,23 +105,37 @@ def main():
         full(args.jobs)
 
 
+def cpu_seconds():
+    """CPU seconds of this process and of its finished children (the start workers)."""
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
+def timed(fn):
+    """(result, wall s, CPU s) of fn(); the CPU of its process pool counts once the pool is shut
+    down (tune() closes its pool before it returns)."""
+    t, c = time.perf_counter(), cpu_seconds()
+    out = fn()
+    return out, time.perf_counter() - t, cpu_seconds() - c
+
+
 def full(jobs):
     """(d) the default problems with the default settings (9 starts), as `dobtune tune` and
-    `dobtune tune --implementation typical` run them: wall times, their ratio (issue 20's target:
-    at most 4, or 30 s on 2 idle cores) and the verified objectives."""
+    `dobtune tune --implementation typical` run them: wall and CPU times, their ratios (issue 20's
+    target: at most 4, or 30 s on 2 idle cores) and the verified objectives."""
     problem, settings = TuningProblem(), SolverSettings(jobs=jobs)
     spec = ImplementedTuning(PRESETS["typical"])
-    t = time.perf_counter()
-    r_ideal = tune(problem, settings)
-    t_ti = time.perf_counter() - t
-    t = time.perf_counter()
-    r_samp = tune_implemented(replace(problem, theorem=False), settings, spec)
-    t_ts = time.perf_counter() - t
+    r_ideal, t_ti, c_ti = timed(lambda: tune(problem, settings))
+    r_samp, t_ts, c_ts = timed(lambda: tune_implemented(replace(problem, theorem=False), settings, spec))
     print(f"(d) the default tunings, {settings.starts} + 1 starts, {jobs} process(es)")
-    print(f"    ideal tuning:   {t_ti:7.2f} s, status {r_ideal.status}, objective {r_ideal.best.objective:.5g}")
-    print(f"    typical tuning: {t_ts:7.2f} s, status {r_samp.status}, verified objective "
+    print(f"    ideal tuning:   {t_ti:7.2f} s wall, {c_ti:7.2f} s CPU, status {r_ideal.status}, "
+          f"objective {r_ideal.best.objective:.5g}")
+    print(f"    typical tuning: {t_ts:7.2f} s wall, {c_ts:7.2f} s CPU, status {r_samp.status}, verified objective "
           f"{r_samp.implemented.objective_check:.5g}")
-    print(f"    ratio typical / ideal: {t_ts / t_ti:.2f}")
+    print(f"    ratio typical / ideal: {t_ts / t_ti:.2f} wall, {c_ts / c_ti:.2f} CPU")
+    wins = sorted(r_samp.starts, key=lambda r: (not r.feasible, r.objective))[:3] if hasattr(r_samp, "starts") else []
+    for r in wins:
+        print(f"    start {r.index}: objective {r.objective:.5g}, {r.iterations} iterations, {r.status}")
 
 
 if __name__ == "__main__":

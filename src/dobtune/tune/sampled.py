@@ -76,6 +76,8 @@ N_FREQ = 80
 #: half-width of the box in the decision variables, and the most IPOPT rounds
 TRUST_RADIUS = 0.5
 TRUST_RADIUS_MIN = 1.0 / 32
+#: the largest half-width: a round that improves and ends on its box doubles the next box up to it
+TRUST_RADIUS_MAX = 2.0
 TRUST_ROUNDS = 12
 #: ... and at most this many times the settings' max_iter IPOPT iterations over all rounds
 TRUST_ITER_BUDGET = 4
@@ -362,7 +364,8 @@ class SampledTranscription:
             iters += res.iterations
             w1 = nlp.to_w(np.asarray(res.gains)[nlp.index])
             on_face = np.any((w1 <= box[0] + 1e-6) & (box[0] > lbx)) or np.any((w1 >= box[1] - 1e-6) & (box[1] < ubx))
-            if best is None or (res.feasible and res.objective < best.objective):
+            improved = best is None or (res.feasible and res.objective < best.objective)
+            if improved:
                 best, theta = res, np.asarray(res.gains, dtype=float)
             if res.converged and not on_face:
                 converged = best is res
@@ -371,6 +374,10 @@ class SampledTranscription:
                 r /= 2
                 if r < TRUST_RADIUS_MIN:
                     break
+            elif improved and on_face:
+                # the box, not the problem, stopped the round: the model held that far, so the
+                # next round may go twice as far (a trust region's expansion on success)
+                r = min(2 * r, TRUST_RADIUS_MAX)
             if (deadline is not None and time.monotonic() >= deadline) or \
                     iters >= TRUST_ITER_BUDGET * nlp.settings.max_iter:
                 break

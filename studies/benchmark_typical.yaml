@@ -1,0 +1,56 @@
+# The benchmark on a car (issue 20 item 6): every family of studies/benchmark.yaml tuned through
+# the `typical` implementation (1 kHz, one sample of delay, 30 Hz actuator with the observer fed
+# the commanded force, 2.5 kN saturation, the practical sensors with their noise and leaky
+# integrators), robust over body mass -20/0/+20 %, with the benchmark's travel and force limits,
+# tire contact and the sweep over the dynamic tire-load RMS limit (none, 400 N: the passive
+# car's road holding on the bump).
+#
+# The decay rate is 0.4 1/s, not the benchmark's 3 1/s. Through `typical` the sensors'
+# leaky integrators (corner 1 rad/s) bound the decay rate the sampled loop can certify: about
+# 1.8 1/s for skyhook, 1.4-1.65 for LQR, 0.49 for the proposed law; with 3 1/s every family is
+# infeasible, which compares nothing. 0.4 1/s is below the slowest family's reachable rate, so
+# the rate excludes no family by itself and still rules out the degenerate designs that hold the
+# body with a pole near the origin (docs/benchmark.md, "The benchmark on a car").
+#
+# Kept short to run in about 10 minutes on 2 cores: 2 s horizon, 5 ms output grid, the default
+# start and two space-filling ones (solver.starts: 2; with the default start alone the proposed
+# law is not stabilised by phase one at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
+# the rounds of a start).
+#
+# The ISO 8608 class C road (stationary) waits on stationary metrics through an implementation
+# (not in main yet): `stationary` and roads other than bumps are refused through an
+# implementation today. When they land, add the scenario and the stationary limit below:
+#
+#  - name: iso-C
+#    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30}
+#    t_end: 2.0
+#    dt: 0.005
+# limits: {..., stationary: true}   # and objective acc_wk_rms on the iso-C points
+name: benchmark_typical
+description: >
+  Every controller family tuned through the typical implementation (sampled at 1 kHz, delayed,
+  30 Hz actuator, practical noisy sensors; robust over body mass -20/0/+20 %) under the
+  benchmark's travel and force limits and tire contact, a 0.4 1/s certified decay rate, without
+  and with a 400 N tire-load RMS limit, on the paper's bump.
+vehicle: configs/vehicles/paper.yaml
+implementation: typical
+scenarios:
+  - name: bump
+    road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
+    t_end: 2.0
+    dt: 0.005
+controllers:
+  - {name: passive, type: passive}
+  - {name: passive-tuned, type: passive, tune: {}}
+  - {name: skyhook, type: skyhook, tune: {}}
+  - {name: skyhook-groundhook, type: skyhook-groundhook, tune: {}}
+  - {name: statefb, type: statefb, tune: {}}
+  - {name: lqr, type: lqr, tune: {}}
+  - {name: backstepping, type: backstepping, coordinates: physical, tune: {}}
+  - {name: dobc, type: dobc, coordinates: scaled, tune: {}}
+objective: {acc_rms: 1.0}
+limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 0.4}
+solver: {starts: 2, seed: 0, max_iter: 60, reltol: 1.0e-6, abstol: 1.0e-8}
+sweep:
+  grid:
+    limits.tire_load_rms: [null, 400.0]
