@@ -5,16 +5,18 @@
 # tire contact and the sweep over the dynamic tire-load RMS limit (none, 400 N: the passive
 # car's road holding on the bump).
 #
-# The decay rate is 0.4 1/s, not the benchmark's 3 1/s. Through `typical` the sensors'
-# leaky integrators (corner 1 rad/s) bound the decay rate the sampled loop can certify: about
-# 1.8 1/s for skyhook, 1.4-1.65 for LQR, 0.49 for the proposed law; with 3 1/s every family is
-# infeasible, which compares nothing. 0.4 1/s is below the slowest family's reachable rate, so
-# the rate excludes no family by itself and still rules out the degenerate designs that hold the
-# body with a pole near the origin (docs/benchmark.md, "The benchmark on a car").
+# The decay rate is 0.3 1/s, not the benchmark's 3 1/s. Through `typical` the sensors' leaky
+# integrators (corner 1 rad/s) and the observer bound the decay rate the sampled loop can
+# certify: about 1.8 1/s for skyhook, 1.4-1.65 for LQR, and 0.33-0.38 1/s for the proposed law
+# (phase one from the three starts of this study, which minimises the worst certificate alone).
+# With 3 1/s every family is infeasible, which compares nothing; with 0.4 1/s the proposed law
+# is (measured). 0.3 1/s is below every family's reachable rate, so the rate excludes no family by
+# itself and still rules out designs that hold the body with a pole near the origin
+# (docs/benchmark.md, "The benchmark on a car").
 #
 # Kept short to run in about 10 minutes on 2 cores: 2 s horizon, 5 ms output grid, the default
-# start and two space-filling ones (solver.starts: 2; with the default start alone the proposed
-# law is not stabilised by phase one at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
+# start and two space-filling ones (solver.starts: 2: the default start alone ends infeasible for
+# the proposed law, measured), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
 # the rounds of a start).
 #
 # The ISO 8608 class C road (stationary) waits on stationary metrics through an implementation
@@ -30,7 +32,7 @@ name: benchmark_typical
 description: >
   Every controller family tuned through the typical implementation (sampled at 1 kHz, delayed,
   30 Hz actuator, practical noisy sensors; robust over body mass -20/0/+20 %) under the
-  benchmark's travel and force limits and tire contact, a 0.4 1/s certified decay rate, without
+  benchmark's travel and force limits and tire contact, a 0.3 1/s certified decay rate, without
   and with a 400 N tire-load RMS limit, on the paper's bump.
 vehicle: configs/vehicles/paper.yaml
 implementation: typical
@@ -49,7 +51,7 @@ controllers:
   - {name: backstepping, type: backstepping, coordinates: physical, tune: {}}
   - {name: dobc, type: dobc, coordinates: scaled, tune: {}}
 objective: {acc_rms: 1.0}
-limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 0.4}
+limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 0.3}
 solver: {starts: 2, seed: 0, max_iter: 60, reltol: 1.0e-6, abstol: 1.0e-8}
 sweep:
   grid:

@@ -316,7 +316,8 @@ class SampledTranscription:
     def stabilise(self, nlp, w0, d0):
         """Phase one in the same trust region as the main solve: rounds of at most
         :data:`STABILISER_ITER` iterations in a box of half-width r around the least unstable
-        design so far (r halved when a round does not lower the worst certificate), until every
+        design so far (r halved when a round does not lower the worst certificate, doubled up to
+        :data:`TRUST_RADIUS_MAX` when it lowers it on the box), until every
         car is certified or :data:`TRUST_ROUNDS` rounds. Returns (w, certificates, iterations)."""
         lbg, ubg = self._stab_bounds
         w, d, iters, r = w0, d0, 0, TRUST_RADIUS
@@ -334,6 +335,8 @@ class SampledTranscription:
             d1 = self.certificates(w1)
             if worst(d1) < worst(d):
                 w, d = w1, d1
+                if on_box(w1, lo, hi, nlp):
+                    r = min(2 * r, TRUST_RADIUS_MAX)  # as the main solve's rounds (trust_region)
             else:
                 r /= 2
                 if r < TRUST_RADIUS_MIN:
@@ -345,7 +348,8 @@ class SampledTranscription:
     def trust_region(self, nlp, theta0, deadline):
         """IPOPT from a feasible (certified stable) design, confined to a box of half-width r in
         the decision variables around it, repeated from each improved design (r halved when a
-        round does not improve). Unconfined, IPOPT's quasi-Newton steps leave the thin region
+        round does not improve, doubled up to :data:`TRUST_RADIUS_MAX` when it improves and ends
+        on the box). Unconfined, IPOPT's quasi-Newton steps leave the thin region
         of stable designs in one step (a factor e^4 in a gain) and do not come back: measured
         from a stable soft design, the constraint violation went from 0 to 6e3 in 2
         iterations and the run ended at its start. Each round keeps feasibility (a round that
@@ -362,8 +366,7 @@ class SampledTranscription:
             box = (np.maximum(lbx, w - r), np.minimum(ubx, w + r))
             res = nlp.solve_start(theta, deadline, box=box)
             iters += res.iterations
-            w1 = nlp.to_w(np.asarray(res.gains)[nlp.index])
-            on_face = np.any((w1 <= box[0] + 1e-6) & (box[0] > lbx)) or np.any((w1 >= box[1] - 1e-6) & (box[1] < ubx))
+            on_face = on_box(nlp.to_w(np.asarray(res.gains)[nlp.index]), box[0], box[1], nlp)
             improved = best is None or (res.feasible and res.objective < best.objective)
             if improved:
                 best, theta = res, np.asarray(res.gains, dtype=float)
@@ -389,6 +392,12 @@ class SampledTranscription:
     def verify(self, nlp, gains):
         """Fresh numpy loops of the design on every scenario (:func:`verify_scenarios`)."""
         return verify_scenarios(nlp, self.spec, gains)
+
+
+def on_box(w, lo, hi, nlp):
+    """Whether w lies on a face of the trust-region box [lo, hi] that is not a face of the NLP's
+    own search box (within 1e-6 in decision units)."""
+    return bool(np.any((w <= lo + 1e-6) & (lo > nlp.lbx)) or np.any((w >= hi - 1e-6) & (hi < nlp.ubx)))
 
 
 def tune_implemented(problem, settings, spec, *, progress=None):
