@@ -14,9 +14,10 @@
 # itself and still rules out designs that hold the body with a pole near the origin
 # (docs/benchmark.md, "The benchmark on a car").
 #
-# Kept short to run in about 10 minutes on 2 cores: 2 s horizon, 5 ms output grid, the default
-# start and two space-filling ones (solver.starts: 2: the default start alone ends infeasible for
-# the proposed law, measured), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
+# Kept short to run within 10 minutes on 2 cores (measured: 151 s CPU; 17 min wall on 2 shared cores
+# at load 14-19): 2 s horizon, 5 ms output grid, the default
+# start and two space-filling ones (solver.starts: 2; with its default start alone, the proposed law
+# ended infeasible at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
 # the rounds of a start).
 #
 # The ISO 8608 class C road (stationary) waits on stationary metrics through an implementation
