@@ -13,8 +13,9 @@ default; in epigraph form the objective terms are rows of g) against one without
 (b) One single-start tuning of each (``--max-iter`` IPOPT iterations, default 20), phase one of
 the implemented tuning included.
 (d) With ``--full``: the default problems with the default settings (9 starts, ``--jobs``
-processes), `dobtune tune` against `dobtune tune --implementation typical`: wall times, their
-ratio and the verified objectives (issue 20's speed target).
+processes), `dobtune tune` against `dobtune tune --implementation typical`: wall and CPU times
+(workers included), their ratios, the verified objectives (issue 20's speed target) and the three
+best starts. On a loaded machine the CPU ratio is the figure to read.
 The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
 
 Each figure of (a) is the best of ``--repeat`` runs (default 3). The script always exits 0.
