@@ -444,7 +444,7 @@ class ImplementedLoop:
             dhat, pdot = ca.SX.zeros(2), ca.SX(0, 1)
         # the law's own states (levelling: r_lp' = (d_hat1 - r_lp)/tau), discretised with the rest
         xl = ca.SX.sym("r_lp", design.nc)
-        xldot = design.controller_dynamics(dhat, xl) if design.nc else ca.SX(0, 1)
+        xldot = design.controller_dynamics(dhat, xl, th) if design.nc else ca.SX(0, 1)
         K = design.feedback(th)
         u = ca.mtimes(K, ca.vertcat(yhat, dhat, xl))
         w = ca.vertcat(p, xe, xl)
@@ -471,9 +471,8 @@ class ImplementedLoop:
                 p_next = a * p + (1 - a) / lam * v
             else:
                 p_next = ca.SX(0, 1)
-            if design.nc:  # exact for d_hat1 held over the sample
-                al = math.exp(-T / design.levelling)
-                xl_next = al * xl + (1 - al) * dhat[0]
+            if design.nc:
+                xl_next = design.law_states_next(dhat, xl, th, T)
             else:
                 xl_next = ca.SX(0, 1)
             wn = ca.vertcat(p_next, xe_next, xl_next)

@@ -24,6 +24,7 @@ import numpy as np
 
 from dobtune import GAIN_NAMES, PAPER_GAINS
 from dobtune.errors import InputError
+from dobtune.model.reference import levelling_states
 
 
 
@@ -138,6 +139,9 @@ class ControllerFamily:
     #: without gains the law is u = 0 as an expression (the passive car exactly as it always was:
     #: the same integrator, bit for bit); :class:`Design` ``parametrised=True`` gives the law
     zero_without_gains: bool = False
+    #: ``law_states(vehicle) -> LawStates`` (dobtune.model.reference): states the law carries and
+    #: the y1 reference the recursion tracks (None: y1_ref = 0, or levelling's when it is on)
+    law_states: object = None
 
     @property
     def names(self):
@@ -198,6 +202,7 @@ def _recursion(design, y, dhat, theta):
 
 def _registry():
     from dobtune.model import baselines as b
+    from dobtune.model import reference as ref
 
     passive, baselines = b.family_registry()
     recursion = dict(parameters=RECURSION_PARAMETERS, synthesize=_recursion, recursion=True)
@@ -214,6 +219,11 @@ def _registry():
                          "the proposed disturbance-observer-based law, paper eq. (23)",
                          uses_observer=True, **recursion),
     ]
+    families.append(ControllerFamily(
+        "dobc-reference", GAIN_NAMES + ref.REFERENCE_NAMES, True, "scaled", "scaled",
+        "the proposed law tracking the y1 of a reference car on the observer's road estimate",
+        uses_observer=True, synthesize=ref.synthesize, law_states=ref.reference_states,
+        parameters=RECURSION_PARAMETERS + ref.reference_parameters(Parameter)))
     families += baselines
     return {f.name: f for f in families}
 
@@ -372,7 +382,13 @@ class Design:
         family = self.family = CONTROLLERS[controller]
         self.uses_observer = family.uses_observer
         self.levelling = check_levelling(levelling, controller)
-        self.nc = 0 if self.levelling is None else 1
+        if self.levelling is not None and family.law_states is not None:
+            raise InputError(key="levelling", expected=f"no levelling with {controller} (its reference "
+                             "car already rests on the road estimate)", found=repr(levelling))
+        #: the law's own states and the y1 reference they generate (None: y1_ref = 0)
+        self.law_states = (levelling_states(vehicle, self.levelling) if self.levelling is not None
+                           else family.law_states(vehicle) if family.law_states is not None else None)
+        self.nc = 0 if self.law_states is None else self.law_states.n
         #: length of the parameter vector and of the vector the law and the loop take
         self.n_params = len(family.parameters)
         self.n_gains = family.loop_size or self.n_params
@@ -380,7 +396,7 @@ class Design:
         dhat = ca.SX.sym("dhat", 2)
         theta = ca.SX.sym("gains", self.n_gains)
         #: the law's own states (r_lp with levelling), read by _synthesize
-        self._xc = xc = ca.SX.sym("r_lp", self.nc)
+        self._xc = xc = ca.SX.sym("r_lp" if self.levelling is not None else "xc", self.nc)
         if family.synthesize is None or (family.zero_without_gains and not parametrised):
             u, aux, counts = ca.SX(0), ca.SX.zeros(3), None
         else:
@@ -389,9 +405,11 @@ class Design:
         self.parametrised = bool(parametrised) or not family.zero_without_gains
         self.aux = ca.Function("aux", [theta], [aux], ["gains"], ["aux"])
         if self.nc:
-            self.law = ca.Function("law", [y, dhat, theta, xc], [u], ["y", "dhat", "gains", "r_lp"], ["u"])
-            self.controller_dynamics = ca.Function("levelling", [dhat, xc], [(dhat[0] - xc) / self.levelling],
-                                                   ["dhat", "r_lp"], ["r_lp_dot"])
+            xname = "r_lp" if self.levelling is not None else "xc"
+            self.law = ca.Function("law", [y, dhat, theta, xc], [u], ["y", "dhat", "gains", xname], ["u"])
+            self.controller_dynamics = ca.Function(
+                "law_states", [dhat, xc, theta], [self.law_states.dynamics(dhat, xc, theta)],
+                ["dhat", xname, "gains"], [xname + "_dot"])
         else:
             self.law = ca.Function("law", [y, dhat, theta], [u], ["y", "dhat", "gains"], ["u"])
             self.controller_dynamics = None
@@ -470,14 +488,15 @@ class Design:
         counts = [0, 0]
         z1, Xy = X[0], X
         if self.nc:
-            # Levelling (docs/design.md section 7): the recursion runs on the augmented state
-            # [X; r_lp], r_lp a low-passed road estimate with known dynamics (it is driven by
-            # d_hat1, not by d), and regulates y1 to its static value on the road r_lp.
-            r_lp = self._xc[0]
-            X = ca.vertcat(X, r_lp)
-            xdot = ca.vertcat(xdot, (dh[0] - r_lp) / (self.levelling * w))
-            E = ca.vertcat(E, ca.DM.zeros(1, 2))
-            z1 = z1 - float(co.S[0, 0]) * (self.vehicle.Mb + self.vehicle.Mus) * r_lp
+            # Law states (levelling, docs/design.md section 7; a reference car, section 8): the
+            # recursion runs on the augmented state [X; xc], xc (physical units) with known
+            # dynamics (driven by d_hat, not by d: no row in E; design time tau = omega*t), and
+            # regulates y1 to the reference y1_ref(xc) they generate.
+            xc, ls = self._xc, self.law_states
+            X = ca.vertcat(X, xc)
+            xdot = ca.vertcat(xdot, ls.dynamics(dh, xc, theta) / w)
+            E = ca.vertcat(E, ca.DM.zeros(self.nc, 2))
+            z1 = z1 - float(co.S[0, 0]) * ls.y1_ref(xc, theta)
 
         def L(z):
             return ca.jtimes(z, X, xdot)
@@ -510,12 +529,32 @@ class Design:
         aux = ca.vertcat(ch2, ch3, ch4) if obs else ca.SX.zeros(3)
         return u_phys, aux, (tuple(counts) if obs else None)
 
+    def law_states_next(self, dhat, xc, theta, T):
+        """The law states one sample of T s later, d_hat held over it (CasADi): exact where the
+        states' own hold is (levelling), else the trapezoidal rule on xc' = A xc + B d_hat
+        (which keeps a stable filter stable at any T)."""
+        ls = self.law_states
+        if ls.exact_hold is not None:
+            a, b = ls.exact_hold(T)
+            return a * xc + b * dhat[0]
+        f = ls.dynamics(dhat, xc, theta)
+        A, B = ca.jacobian(f, xc), ca.jacobian(f, dhat)
+        eye = ca.DM.eye(self.nc)
+        return ca.solve(eye - A * (T / 2), ca.mtimes(eye + A * (T / 2), xc) + ca.mtimes(B, dhat) * T)
+
     def theorem_conditions(self, gains):
         """Whether lambda_j > n_j*eps_j (scaled: lambda_j/omega > n_j*eps_j); None without observer."""
-        if self.young_counts is None or not isinstance(gains, Gains):
+        if self.young_counts is None:
+            return None
+        if isinstance(gains, FamilyGains):  # dobc-reference: the recursion's gains by name
+            v = self.vector(gains)
+            lams, epss = v[4:6], v[6:8]
+        elif isinstance(gains, Gains):
+            lams, epss = gains.lam, gains.eps
+        else:
             return None
         w = self.coordinates.omega
-        return all(lam / w > n * eps for lam, n, eps in zip(gains.lam, self.young_counts, gains.eps))
+        return all(lam / w > n * eps for lam, n, eps in zip(lams, self.young_counts, epss))
 
     def gain_matrix(self, gains):
         """K with u = K @ [y; d_hat] (with levelling [y; d_hat; r_lp]), numpy (1, 6 + nc)."""

@@ -105,7 +105,7 @@ class ClosedLoop:
         if observer not in OBSERVERS:
             raise InputError(key="observer", expected=" | ".join(OBSERVERS), found=repr(observer))
         self.observer = Observer(design.vehicle, observer) if design.uses_observer else None
-        # states: y[4], the observer's p[2], the law's own states (levelling: r_lp), then Wk's
+        # states: y[4], the observer's p[2], the law's own states (levelling: r_lp; a reference car), then Wk's
         self.nx_loop = 4 + (2 if self.observer else 0) + design.nc
         wk = None
         if weighting == "wk":
@@ -142,7 +142,7 @@ class ClosedLoop:
         ydot = car.dynamics(y, u, ca.vertcat(r, r))
         xdot = ca.vertcat(ydot, self.observer.dynamics(y, p, u, th[4:6])) if self.observer else ydot
         if self.design.nc:
-            xdot = ca.vertcat(xdot, self.design.controller_dynamics(dhat, xc))
+            xdot = ca.vertcat(xdot, self.design.controller_dynamics(dhat, xc, th))
         out = car.outputs(y, u, r)
         #: the symbols the loop's expressions are written in: states, gains, road, car parameters
         self.symbols = (x, th, r, P)

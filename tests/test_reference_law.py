@@ -1,0 +1,151 @@
+"""The proposed law tracking a reference car (``dobc-reference``, docs/design.md section 8).
+
+References:
+* the closed-loop spectrum: in (z1, z2, M, P, e, r_f, x_R) coordinates the loop is block
+  triangular (z and the law states are driven by e, not by each other), so its poles are
+  eig(A_z)*omega U {-lambda1, -lambda2} U {-w_ref} U eig(A_R), A_R the reference car's matrix
+  typed here from its equations of motion; checked on the loop hand-assembled with numpy from the
+  design's feedback row K (only K comes from the code);
+* the auxiliary gains by hand: the reference enters z2 and M only through y1_R, y1_R' and
+  y1_R'' = -Kt*(xw_R - r_f), which hold no d_hat, so c_hat(z2) and c_hat(M) are plain dobc's;
+  P holds L^3(y1_R) = -Kt*(xw_R' - w_ref*(d_hat1 - r_f)), so k1(P) is plain dobc's minus
+  Kt*w_ref*lambda1 (scaled: w_ref*lambda1/omega^2) and k2(P) is unchanged;
+* statics: on a raised level road with every state at rest on it the law needs no force;
+* levelling in the same machinery: the law states of levelling give the levelled law.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import plant_matrices
+from dobtune.errors import InputError
+from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
+
+INF = float("inf")
+NAMES = CONTROLLERS["dobc-reference"].names
+REF = {"k_ref": 8000.0, "c_ref": 600.0, "c_sky_ref": 2500.0, "c_gnd_ref": 300.0, "w_ref": 150.0}
+CASES = [((10.0,) * 4, (200.0, 200.0), (10.0, 10.0), REF),
+         ((2.0, 3.0, 5.0, 8.0), (300.0, 500.0), (1.0, 2.0), dict(REF, w_ref=40.0, c_gnd_ref=5.0)),
+         ((10.0,) * 4, (200.0, 300.0), (INF, INF), dict(REF, k_ref=20000.0, c_sky_ref=50.0))]
+
+
+def _gains(c, lam, eps, ref):
+    values = dict(zip(NAMES, list(c) + list(lam) + list(eps)))
+    values.update(ref)
+    return FamilyGains("dobc-reference", tuple(values.items()))
+
+
+def _reference_car(v, k, c, sky, gnd):
+    """The reference car's state matrix, [xs, xs', xw, xw'], from Mb*xs'' = -k*(xs-xw) -
+    c*(xs'-xw') - sky*xs' - gnd*xw' and Mus*xw'' = the opposite force - Kt*xw (road at rest)."""
+    f = np.array([-k, -(c + sky), k, c - gnd])  # the suspension + actuator force on the body
+    return np.array([[0, 1, 0, 0], f / v.Mb, [0, 0, 0, 1], -f / v.Mus - np.array([0, 0, v.Kt, 0]) / v.Mus])
+
+
+def _hand_loop(car, K, lam, ref):
+    """x = [y; p; r_f; x_R] with the nominal observer, r_f' = w*(d_hat1 - r_f), x_R' = A_R x_R +
+    [0, 0, 0, Kt/Mus] r_f and u = K @ [y; d_hat; r_f; x_R]: the closed-loop matrix (no road)."""
+    Ap, Bp, Ep = plant_matrices(car)
+    K = np.asarray(K, dtype=float).ravel()
+    gr = np.array([Ep[1, 0], Ep[3, 1]])
+    ell = np.asarray(lam, dtype=float) / gr
+    n = 11
+    D = np.zeros((2, n))                       # d_hat = D @ x
+    D[0, 1], D[1, 3] = ell
+    D[0, 4], D[1, 5] = 1.0, 1.0
+    U = K[:4] @ np.eye(4, n) + K[4:6] @ D
+    U[6:] += K[6:]                             # u = U @ x
+    A = np.zeros((n, n))
+    A[:4, :4] = Ap
+    A[:4] += np.outer(Bp, U)
+    for j, row in enumerate((1, 3)):
+        known = np.zeros(n)
+        known[:4] = Ap[row]
+        known += Bp[row] * U + gr[j] * D[j]
+        A[4 + j] = -ell[j] * known
+    w = ref["w_ref"]
+    A[6] = w * D[0]
+    A[6, 6] -= w
+    A[7:, 7:] = _reference_car(car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
+    A[10, 6] += car.Kt / car.Mus
+    return A
+
+
+def _assert_spectrum(ref, got, rtol=1e-7):
+    from scipy.optimize import linear_sum_assignment
+    ref, got = np.asarray(ref, complex), np.asarray(got, complex)
+    i, j = linear_sum_assignment(np.abs(ref[:, None] - got[None, :]))
+    a, b = ref[i], got[j]
+    bad = np.abs(a - b) > rtol * np.abs(a) + 1e-11 * np.abs(a).max()
+    assert not bad.any(), f"eigenvalues differ: ref {a[bad]}, got {b[bad]}"
+
+
+@pytest.mark.parametrize("case", CASES, ids=range(len(CASES)))
+def test_reference_law_poles_closed_form(paper_car, az_matrix, case):
+    c, lam, eps, ref = case
+    d = Design(paper_car, "dobc-reference", "scaled")
+    g = _gains(*case)
+    w = d.coordinates.omega
+    ch = np.array(d.aux(d.vector(g))).ravel()
+    A_R = _reference_car(paper_car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
+    expect = np.concatenate([np.linalg.eigvals(az_matrix(c, ch, w)) * w, -np.array(lam), [-ref["w_ref"]],
+                             np.linalg.eigvals(A_R)])
+    A_hand = _hand_loop(paper_car, d.gain_matrix(g), lam, ref)
+    _assert_spectrum(expect, np.linalg.eigvals(A_hand))
+    from dobtune.sim.simulate import ClosedLoop
+    A_code = ClosedLoop(d).closed_loop_matrix(g)
+    assert np.allclose(A_code, A_hand, rtol=1e-9, atol=1e-9 * np.abs(A_hand).max())
+
+
+@pytest.mark.parametrize("case", CASES[:2], ids=range(2))
+def test_aux_gains_closed_form(paper_car, case):
+    """c_hat(z2), c_hat(M) are plain dobc's; k1(P) = k1_plain(P) - w_ref*lambda1/omega^2."""
+    c, lam, eps, ref = case
+    d = Design(paper_car, "dobc-reference", "scaled")
+    plain = Design(paper_car, "dobc", "scaled")
+    w = d.coordinates.omega
+    got = np.array(d.aux(d.vector(_gains(*case)))).ravel()
+    # eps2 = inf isolates channel 1 in plain dobc's c_hat(P): |k1_plain(P)| and its sign from
+    # the reference law's value, which must be one of the two
+    base = np.array(plain.aux(Gains(c, lam, eps).vector())).ravel()
+    assert got[:2] == pytest.approx(base[:2], rel=1e-10)
+    k1 = np.sqrt(4 * eps[0] * np.array(plain.aux(Gains(c, lam, (eps[0], INF)).vector())).ravel()[2])
+    k2sq = base[2] - k1 ** 2 / (4 * eps[0])
+    delta = -ref["w_ref"] * lam[0] / w ** 2
+    options = [(s * k1 + delta) ** 2 / (4 * eps[0]) + k2sq for s in (1, -1)]
+    assert min(abs(o - got[2]) / got[2] for o in options) < 1e-9
+
+
+def test_young_counts_and_theorem(paper_car):
+    d = Design(paper_car, "dobc-reference", "scaled")
+    assert d.young_counts == (3, 1)
+    w = d.coordinates.omega
+    assert d.theorem_conditions(_gains((10.0,) * 4, (200.0, 200.0), (200 / w / 3 * 0.99, 1.0), REF)) is True
+    assert d.theorem_conditions(_gains((10.0,) * 4, (200.0, 200.0), (200 / w / 3 * 1.01, 1.0), REF)) is False
+
+
+def test_no_force_at_rest_on_a_raised_road(paper_car):
+    """Plant, observer and reference car all at rest on r: y1 = (Mb+Mus)*r, d_hat = r_f = r,
+    xs_R = xw_R = r (the reference car's static state on r), so u = 0."""
+    v, r = paper_car, 0.04
+    x = np.array([(v.Mb + v.Mus) * r, 0, 0, 0, r, r, r, r, 0, r, 0])
+    d = Design(v, "dobc-reference", "scaled")
+    K = d.gain_matrix(_gains(*CASES[0])).ravel()
+    assert abs(K @ x) <= 1e-12 * np.abs(K).max() * r * 10
+
+
+def test_levelling_is_the_first_order_law_state(paper_car):
+    """Levelling's law state in the same augmentation: r_lp' = (d_hat1 - r_lp)/tau, y1_ref =
+    (Mb+Mus)*r_lp, held exactly over a sample: a = exp(-T/tau)."""
+    from dobtune.model.reference import levelling_states
+    ls = levelling_states(paper_car, 0.5)
+    a, b = ls.exact_hold(1e-3)
+    assert a == pytest.approx(np.exp(-1e-3 / 0.5), rel=1e-14) and a + b == pytest.approx(1.0, rel=1e-14)
+    d = Design(paper_car, "dobc", "scaled", levelling=0.5)
+    assert d.nc == 1 and d.law_states.names == ("r_lp",)
+
+
+def test_reference_law_refuses_levelling(paper_car):
+    with pytest.raises(InputError, match="levelling"):
+        Design(paper_car, "dobc-reference", "scaled", levelling=0.5)
