@@ -1,15 +1,15 @@
 """The proposed law tracking a reference car (``dobc-reference``, docs/design.md section 8).
 
 References:
-* the closed-loop spectrum: in (z1, z2, M, P, e, r_f, x_R) coordinates the loop is block
+* the closed-loop spectrum: in (z1, z2, M, P, e, x_R) coordinates the loop is block
   triangular (z and the law states are driven by e, not by each other), so its poles are
-  eig(A_z)*omega U {-lambda1, -lambda2} U {-w_ref} U eig(A_R), A_R the reference car's matrix
+  eig(A_z)*omega U {-lambda1, -lambda2} U eig(A_R), A_R the reference car's matrix
   typed here from its equations of motion; checked on the loop hand-assembled with numpy from the
   design's feedback row K (only K comes from the code);
-* the auxiliary gains by hand: the reference enters z2 and M only through y1_R, y1_R' and
-  y1_R'' = -Kt*(xw_R - r_f), which hold no d_hat, so c_hat(z2) and c_hat(M) are plain dobc's;
-  P holds L^3(y1_R) = -Kt*(xw_R' - w_ref*(d_hat1 - r_f)), so k1(P) is plain dobc's minus
-  Kt*w_ref*lambda1 (scaled: w_ref*lambda1/omega^2) and k2(P) is unchanged;
+* the auxiliary gains by hand: y1_R' holds no d_hat, so c_hat(z2) = 1/(4*eps1) (scaled,
+  k1(z2) = 1) as plain dobc's; y1_R'' = -c_sky_ref*xs_R' - c_gnd_ref*xw_R' - Kt*(xw_R - d_hat1)
+  holds Kt*d_hat1, which cancels the plant's in M, so k1(M) = (c1 + c2)/omega + c_hat(z2)
+  (plain dobc: the same plus lambda1/omega) and c_hat(M) = k1(M)^2/(4*eps1) (M holds no y4);
 * statics: on a raised level road with every state at rest on it the law needs no force;
 * levelling in the same machinery: the law states of levelling give the levelled law.
 """
@@ -24,9 +24,9 @@ from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
 
 INF = float("inf")
 NAMES = CONTROLLERS["dobc-reference"].names
-REF = {"k_ref": 8000.0, "c_ref": 600.0, "c_sky_ref": 2500.0, "c_gnd_ref": 300.0, "w_ref": 150.0}
+REF = {"k_ref": 8000.0, "c_ref": 600.0, "c_sky_ref": 2500.0, "c_gnd_ref": 300.0}
 CASES = [((10.0,) * 4, (200.0, 200.0), (10.0, 10.0), REF),
-         ((2.0, 3.0, 5.0, 8.0), (300.0, 500.0), (1.0, 2.0), dict(REF, w_ref=40.0, c_gnd_ref=5.0)),
+         ((2.0, 3.0, 5.0, 8.0), (300.0, 500.0), (1.0, 2.0), dict(REF, c_gnd_ref=5.0)),
          ((10.0,) * 4, (200.0, 300.0), (INF, INF), dict(REF, k_ref=20000.0, c_sky_ref=50.0))]
 
 
@@ -38,19 +38,20 @@ def _gains(c, lam, eps, ref):
 
 def _reference_car(v, k, c, sky, gnd):
     """The reference car's state matrix, [xs, xs', xw, xw'], from Mb*xs'' = -k*(xs-xw) -
-    c*(xs'-xw') - sky*xs' - gnd*xw' and Mus*xw'' = the opposite force - Kt*xw (road at rest)."""
-    f = np.array([-k, -(c + sky), k, c - gnd])  # the suspension + actuator force on the body
-    return np.array([[0, 1, 0, 0], f / v.Mb, [0, 0, 0, 1], -f / v.Mus - np.array([0, 0, v.Kt, 0]) / v.Mus])
+    c*(xs'-xw') - sky*xs' and Mus*xw'' = k*(xs-xw) + c*(xs'-xw') - gnd*xw' - Kt*xw (no road)."""
+    f = np.array([-k, -c, k, c])  # the suspension force on the body
+    return np.array([[0, 1, 0, 0], (f - [0, sky, 0, 0]) / v.Mb, [0, 0, 0, 1],
+                     (-f - [0, 0, v.Kt, gnd]) / v.Mus])
 
 
 def _hand_loop(car, K, lam, ref):
-    """x = [y; p; r_f; x_R] with the nominal observer, r_f' = w*(d_hat1 - r_f), x_R' = A_R x_R +
-    [0, 0, 0, Kt/Mus] r_f and u = K @ [y; d_hat; r_f; x_R]: the closed-loop matrix (no road)."""
+    """x = [y; p; x_R] with the nominal observer, x_R' = A_R x_R + [0, 0, 0, Kt/Mus] d_hat1 and
+    u = K @ [y; d_hat; x_R]: the closed-loop matrix (no road)."""
     Ap, Bp, Ep = plant_matrices(car)
     K = np.asarray(K, dtype=float).ravel()
     gr = np.array([Ep[1, 0], Ep[3, 1]])
     ell = np.asarray(lam, dtype=float) / gr
-    n = 11
+    n = 10
     D = np.zeros((2, n))                       # d_hat = D @ x
     D[0, 1], D[1, 3] = ell
     D[0, 4], D[1, 5] = 1.0, 1.0
@@ -64,11 +65,8 @@ def _hand_loop(car, K, lam, ref):
         known[:4] = Ap[row]
         known += Bp[row] * U + gr[j] * D[j]
         A[4 + j] = -ell[j] * known
-    w = ref["w_ref"]
-    A[6] = w * D[0]
-    A[6, 6] -= w
-    A[7:, 7:] = _reference_car(car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
-    A[10, 6] += car.Kt / car.Mus
+    A[6:, 6:] = _reference_car(car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
+    A[9] += car.Kt / car.Mus * D[0]
     return A
 
 
@@ -89,8 +87,7 @@ def test_reference_law_poles_closed_form(paper_car, az_matrix, case):
     w = d.coordinates.omega
     ch = np.array(d.aux(d.vector(g))).ravel()
     A_R = _reference_car(paper_car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
-    expect = np.concatenate([np.linalg.eigvals(az_matrix(c, ch, w)) * w, -np.array(lam), [-ref["w_ref"]],
-                             np.linalg.eigvals(A_R)])
+    expect = np.concatenate([np.linalg.eigvals(az_matrix(c, ch, w)) * w, -np.array(lam), np.linalg.eigvals(A_R)])
     A_hand = _hand_loop(paper_car, d.gain_matrix(g), lam, ref)
     _assert_spectrum(expect, np.linalg.eigvals(A_hand))
     from dobtune.sim.simulate import ClosedLoop
@@ -100,21 +97,17 @@ def test_reference_law_poles_closed_form(paper_car, az_matrix, case):
 
 @pytest.mark.parametrize("case", CASES[:2], ids=range(2))
 def test_aux_gains_closed_form(paper_car, case):
-    """c_hat(z2), c_hat(M) are plain dobc's; k1(P) = k1_plain(P) - w_ref*lambda1/omega^2."""
+    """c_hat(z2) = 1/(4 eps1) and c_hat(M) = ((c1 + c2)/omega + c_hat(z2))^2/(4 eps1): without
+    plain dobc's lambda1/omega in k1(M)."""
     c, lam, eps, ref = case
     d = Design(paper_car, "dobc-reference", "scaled")
-    plain = Design(paper_car, "dobc", "scaled")
     w = d.coordinates.omega
     got = np.array(d.aux(d.vector(_gains(*case)))).ravel()
-    # eps2 = inf isolates channel 1 in plain dobc's c_hat(P): |k1_plain(P)| and its sign from
-    # the reference law's value, which must be one of the two
-    base = np.array(plain.aux(Gains(c, lam, eps).vector())).ravel()
-    assert got[:2] == pytest.approx(base[:2], rel=1e-10)
-    k1 = np.sqrt(4 * eps[0] * np.array(plain.aux(Gains(c, lam, (eps[0], INF)).vector())).ravel()[2])
-    k2sq = base[2] - k1 ** 2 / (4 * eps[0])
-    delta = -ref["w_ref"] * lam[0] / w ** 2
-    options = [(s * k1 + delta) ** 2 / (4 * eps[0]) + k2sq for s in (1, -1)]
-    assert min(abs(o - got[2]) / got[2] for o in options) < 1e-9
+    ch2 = 1 / (4 * eps[0])
+    assert got[0] == pytest.approx(ch2, rel=1e-12)
+    assert got[1] == pytest.approx(((c[0] + c[1]) / w + ch2) ** 2 / (4 * eps[0]), rel=1e-12)
+    plain = np.array(Design(paper_car, "dobc", "scaled").aux(Gains(c, lam, eps).vector())).ravel()
+    assert plain[1] == pytest.approx(((c[0] + c[1] + lam[0]) / w + ch2) ** 2 / (4 * eps[0]), rel=1e-12)
 
 
 def test_young_counts_and_theorem(paper_car):
@@ -126,10 +119,10 @@ def test_young_counts_and_theorem(paper_car):
 
 
 def test_no_force_at_rest_on_a_raised_road(paper_car):
-    """Plant, observer and reference car all at rest on r: y1 = (Mb+Mus)*r, d_hat = r_f = r,
+    """Plant, observer and reference car all at rest on r: y1 = (Mb+Mus)*r, d_hat = r,
     xs_R = xw_R = r (the reference car's static state on r), so u = 0."""
     v, r = paper_car, 0.04
-    x = np.array([(v.Mb + v.Mus) * r, 0, 0, 0, r, r, r, r, 0, r, 0])
+    x = np.array([(v.Mb + v.Mus) * r, 0, 0, 0, r, r, r, 0, r, 0])
     d = Design(v, "dobc-reference", "scaled")
     K = d.gain_matrix(_gains(*CASES[0])).ravel()
     assert abs(K @ x) <= 1e-12 * np.abs(K).max() * r * 10

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -223,7 +223,8 @@ def _registry():
         "dobc-reference", GAIN_NAMES + ref.REFERENCE_NAMES, True, "scaled", "scaled",
         "the proposed law tracking the y1 of a reference car on the observer's road estimate",
         uses_observer=True, synthesize=ref.synthesize, law_states=ref.reference_states,
-        parameters=RECURSION_PARAMETERS + ref.reference_parameters(Parameter)))
+        parameters=tuple(replace(p, default=v) for p, v in zip(RECURSION_PARAMETERS, ref.RECURSION_DEFAULTS))
+        + ref.reference_parameters(Parameter)))
     families += baselines
     return {f.name: f for f in families}
 
@@ -537,8 +538,9 @@ class Design:
         if ls.exact_hold is not None:
             a, b = ls.exact_hold(T)
             return a * xc + b * dhat[0]
-        f = ls.dynamics(dhat, xc, theta)
-        A, B = ca.jacobian(f, xc), ca.jacobian(f, dhat)
+        dh, x = ca.SX.sym("dh", 2), ca.SX.sym("x", self.nc)  # xc' = A x + B dh, A and B of theta only
+        f = ls.dynamics(dh, x, theta)
+        A, B = ca.jacobian(f, x), ca.jacobian(f, dh)
         eye = ca.DM.eye(self.nc)
         return ca.solve(eye - A * (T / 2), ca.mtimes(eye + A * (T / 2), xc) + ca.mtimes(B, dhat) * T)
 

@@ -1,20 +1,27 @@
 """The proposed law tracking a reference car: the ``dobc-reference`` family (docs/design.md section 8).
 
 y1 = Mb*xs + Mus*xw is the quarter car's flat output (u cancels from y1'' = -Kt*(xw - r)), so
-any car one would rather ride in is a y1 reference. The law's own states are
+any car one would rather ride in is a y1 reference. The law carries a reference car on the
+observer's road estimate d_hat1 (which estimates r; the observer's lambda1 is its filter):
 
-    r_f' = w_ref*(d_hat1 - r_f)                   the observer's road estimate, low-passed
-    x_R' = A_R x_R + E_R r_f                      a reference car on the road r_f
+    x_R' = A_R x_R + E_R d_hat1
 
-with x_R = [xs, xs', xw, xw'] of a car with the design car's masses and tire, spring k_ref,
-damper c_ref, and the skyhook / groundhook forces -c_sky_ref*xs' - c_gnd_ref*xw' between body
-and wheel. The recursion of section 3 runs on the augmented state [y; r_f; x_R] with
+x_R = [xs, xs', xw, xw'] of a car with the design car's masses and tire, spring k_ref,
+damper c_ref, a skyhook damper c_sky_ref on the body and a groundhook damper c_gnd_ref on the
+wheel, both to the inertial frame (the ideal dampers: the reference is a model, not a car one
+actuator must realise, and with every parameter positive it dissipates energy, so it is stable).
+The recursion of section 3 runs on the augmented state [y; x_R] with
 
     z1 = y1 - y1_ref,   y1_ref = Mb*xs_R + Mus*xw_R
 
 The augmentation is the levelling one generalised (levelling: one state r_lp, y1_ref =
 (Mb+Mus)*r_lp): the states are driven by d_hat1, not by d, so their derivatives belong to the
 known dynamics L and they have no row in E. :func:`levelling_states` is levelling in this form.
+
+Driven by d_hat1 itself, y1_R'' holds Kt*d_hat1, which cancels the plant's Kt*d_hat1 in M: the
+coupling of M with e1 no longer grows with lambda1 (docs/design.md section 8). A low-pass filter
+between d_hat1 and the reference car (measured: 16-560x passive on ISO C) moves that term
+to P, multiplied by the filter's corner.
 
 May import the base layer and model.vehicle.
 """
@@ -67,34 +74,23 @@ def levelling_states(vehicle, tau):
 
 #: index of the first reference parameter in the family's vector (after the recursion's 8)
 FIRST = 8
+#: defaults of c1..c4, lambda1, lambda2 (1/s), eps1, eps2: a computable design in scaled coordinates
+#: that meets the theorem (lambda1/omega = 5.8 > 3*eps1), unlike the paper's eps = 0.001
+RECURSION_DEFAULTS = (10.0, 10.0, 10.0, 10.0, 300.0, 300.0, 1.0, 1.0)
 #: the reference parameters, in vector order
-REFERENCE_NAMES = ("k_ref", "c_ref", "c_sky_ref", "c_gnd_ref", "w_ref")
+REFERENCE_NAMES = ("k_ref", "c_ref", "c_sky_ref", "c_gnd_ref")
 
 
 def reference_car_matrices(vehicle, k, c, sky, gnd):
     """(A_R, E_R) of the reference car, state [xs, xs', xw, xw'], input road height (numpy or
-    CasADi): Mb*xs'' = -k*(xs-xw) - c*(xs'-xw') - sky*xs' - gnd*xw',
-    Mus*xw'' = k*(xs-xw) + c*(xs'-xw') + sky*xs' + gnd*xw' - Kt*(xw - r)."""
+    CasADi): Mb*xs'' = -k*(xs-xw) - c*(xs'-xw') - sky*xs',
+    Mus*xw'' = k*(xs-xw) + c*(xs'-xw') - gnd*xw' - Kt*(xw - r)."""
     Mb, Mus, Kt = vehicle.Mb, vehicle.Mus, vehicle.Kt
     rows = [[0, 1, 0, 0],
-            [-k / Mb, -(c + sky) / Mb, k / Mb, (c - gnd) / Mb],
+            [-k / Mb, -(c + sky) / Mb, k / Mb, c / Mb],
             [0, 0, 0, 1],
-            [k / Mus, (c + sky) / Mus, -(k + Kt) / Mus, -(c - gnd) / Mus]]
+            [k / Mus, c / Mus, -(k + Kt) / Mus, -(c + gnd) / Mus]]
     return rows, [0, 0, 0, Kt / Mus]
-
-
-def reference_states(vehicle):
-    """The ``dobc-reference`` law states: [r_f, xs_R, xs_R', xw_R, xw_R'] (see the module)."""
-
-    def dynamics(dhat, xc, theta):
-        k, c, sky, gnd, w = (theta[FIRST + i] for i in range(5))
-        A, E = reference_car_matrices(vehicle, k, c, sky, gnd)
-        r_f, xR = xc[0], xc[1:5]
-        car = [sum(A[i][j] * xR[j] for j in range(4)) + E[i] * r_f for i in range(4)]
-        return ca.vertcat(w * (dhat[0] - r_f), *car)
-
-    return LawStates(("r_f", "xs_ref", "vs_ref", "xw_ref", "vw_ref"), dynamics,
-                     lambda xc, theta: vehicle.Mb * xc[1] + vehicle.Mus * xc[3])
 
 
 def reference_parameters(Parameter):
@@ -106,10 +102,22 @@ def reference_parameters(Parameter):
                   "reference car's suspension damper"),
         Parameter("c_sky_ref", "N s/m", 2000.0, (1.0, 3e4), "reference car's skyhook damper"),
         Parameter("c_gnd_ref", "N s/m", 100.0, (1.0, 1e4), "reference car's groundhook damper"),
-        Parameter("w_ref", "rad/s", 300.0, (1.0, 1e4), "corner of the road-estimate filter"),
     )
 
 
 def synthesize(design, y, dhat, theta):
     """``dobc-reference``: the recursion on [y; law states] tracking the reference car's y1."""
     return design._synthesize(y, dhat, theta)
+
+
+def reference_states(vehicle):
+    """The ``dobc-reference`` law states: the reference car on the road estimate d_hat1,
+    [xs_R, xs_R', xw_R, xw_R'] (see the module)."""
+
+    def dynamics(dhat, xc, theta):
+        k, c, sky, gnd = (theta[FIRST + i] for i in range(4))
+        A, E = reference_car_matrices(vehicle, k, c, sky, gnd)
+        return ca.vertcat(*[sum(A[i][j] * xc[j] for j in range(4)) + E[i] * dhat[0] for i in range(4)])
+
+    return LawStates(("xs_ref", "vs_ref", "xw_ref", "vw_ref"), dynamics,
+                     lambda xc, theta: vehicle.Mb * xc[0] + vehicle.Mus * xc[2])
