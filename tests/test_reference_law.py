@@ -7,7 +7,7 @@ References:
   typed here from its equations of motion; checked on the loop hand-assembled with numpy from the
   design's feedback row K (only K comes from the code);
 * the auxiliary gains by hand: y1_R' holds no d_hat, so c_hat(z2) = 1/(4*eps1) (scaled,
-  k1(z2) = 1) as plain dobc's; y1_R'' = -c_sky_ref*xs_R' - c_gnd_ref*xw_R' - Kt*(xw_R - d_hat1)
+  k1(z2) = 1) as plain dobc's; y1_R'' = -Kt*(xw_R - d_hat1) (one actuator: internal forces cancel)
   holds Kt*d_hat1, which cancels the plant's in M, so k1(M) = (c1 + c2)/omega + c_hat(z2)
   (plain dobc: the same plus lambda1/omega) and c_hat(M) = k1(M)^2/(4*eps1) (M holds no y4);
 * statics: on a raised level road with every state at rest on it the law needs no force;
@@ -37,11 +37,11 @@ def _gains(c, lam, eps, ref):
 
 
 def _reference_car(v, k, c, sky, gnd):
-    """The reference car's state matrix, [xs, xs', xw, xw'], from Mb*xs'' = -k*(xs-xw) -
-    c*(xs'-xw') - sky*xs' and Mus*xw'' = k*(xs-xw) + c*(xs'-xw') - gnd*xw' - Kt*xw (no road)."""
-    f = np.array([-k, -c, k, c])  # the suspension force on the body
-    return np.array([[0, 1, 0, 0], (f - [0, sky, 0, 0]) / v.Mb, [0, 0, 0, 1],
-                     (-f - [0, 0, v.Kt, gnd]) / v.Mus])
+    """The reference car's state matrix, [xs, xs', xw, xw'] (no road): Mb*xs'' = F,
+    Mus*xw'' = -F - Kt*xw, F = -k*(xs-xw) - c*(xs'-xw') + u_R, u_R = -sky*xs' - gnd*xw' (the
+    skyhook-groundhook family's force)."""
+    F = np.array([-k, -c, k, c]) + np.array([0, -sky, 0, -gnd])
+    return np.array([[0, 1, 0, 0], F / v.Mb, [0, 0, 0, 1], (-F - [0, 0, v.Kt, 0]) / v.Mus])
 
 
 def _hand_loop(car, K, lam, ref):

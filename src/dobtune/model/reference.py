@@ -6,10 +6,12 @@ observer's road estimate d_hat1 (which estimates r; the observer's lambda1 is it
 
     x_R' = A_R x_R + E_R d_hat1
 
-x_R = [xs, xs', xw, xw'] of a car with the design car's masses and tire, spring k_ref,
-damper c_ref, a skyhook damper c_sky_ref on the body and a groundhook damper c_gnd_ref on the
-wheel, both to the inertial frame (the ideal dampers: the reference is a model, not a car one
-actuator must realise, and with every parameter positive it dissipates energy, so it is stable).
+x_R = [xs, xs', xw, xw'] of the ``skyhook-groundhook`` car (its force u_R = -c_sky_ref*xs' -
+c_gnd_ref*xw' between body and wheel, as that family defines it) with the design car's masses
+and tire and its own spring k_ref and damper c_ref. A car with one actuator, so that
+y1_R'' = -Kt*(xw_R - d_hat1): the real car can follow its y1 exactly (dampers to the inertial
+frame would put their forces into y1_R'', and no car with one actuator has that y1). Its four
+poles are poles of the loop: the reference car must be stable.
 The recursion of section 3 runs on the augmented state [y; x_R] with
 
     z1 = y1 - y1_ref,   y1_ref = Mb*xs_R + Mus*xw_R
@@ -83,13 +85,12 @@ REFERENCE_NAMES = ("k_ref", "c_ref", "c_sky_ref", "c_gnd_ref")
 
 def reference_car_matrices(vehicle, k, c, sky, gnd):
     """(A_R, E_R) of the reference car, state [xs, xs', xw, xw'], input road height (numpy or
-    CasADi): Mb*xs'' = -k*(xs-xw) - c*(xs'-xw') - sky*xs',
-    Mus*xw'' = k*(xs-xw) + c*(xs'-xw') - gnd*xw' - Kt*(xw - r)."""
+    CasADi): with f = -k*(xs-xw) - c*(xs'-xw') - sky*xs' - gnd*xw' (suspension + actuator force
+    on the body), Mb*xs'' = f, Mus*xw'' = -f - Kt*(xw - r)."""
     Mb, Mus, Kt = vehicle.Mb, vehicle.Mus, vehicle.Kt
-    rows = [[0, 1, 0, 0],
-            [-k / Mb, -(c + sky) / Mb, k / Mb, c / Mb],
-            [0, 0, 0, 1],
-            [k / Mus, c / Mus, -(k + Kt) / Mus, -(c + gnd) / Mus]]
+    f = [-k, -(c + sky), k, c - gnd]
+    rows = [[0, 1, 0, 0], [v / Mb for v in f], [0, 0, 0, 1],
+            [-f[0] / Mus, -f[1] / Mus, -(f[2] + Kt) / Mus, -f[3] / Mus]]
     return rows, [0, 0, 0, Kt / Mus]
 
 
@@ -100,8 +101,9 @@ def reference_parameters(Parameter):
                   "reference car's suspension spring"),
         Parameter("c_ref", "N s/m", lambda v: v.Ca, lambda v: (0.05 * v.Ca, 10 * v.Ca),
                   "reference car's suspension damper"),
-        Parameter("c_sky_ref", "N s/m", 2000.0, (1.0, 3e4), "reference car's skyhook damper"),
-        Parameter("c_gnd_ref", "N s/m", 100.0, (1.0, 1e4), "reference car's groundhook damper"),
+        # the boxes and defaults of the skyhook-groundhook family's c_sky, c_gnd
+        Parameter("c_sky_ref", "N s/m", 2000.0, (1.0, 1e5), "reference car's skyhook gain (u_R = -c_sky_ref*xs')"),
+        Parameter("c_gnd_ref", "N s/m", 500.0, (1.0, 1e5), "reference car's groundhook gain (u_R = -c_gnd_ref*xw')"),
     )
 
 
