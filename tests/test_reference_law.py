@@ -142,3 +142,53 @@ def test_levelling_is_the_first_order_law_state(paper_car):
 def test_reference_law_refuses_levelling(paper_car):
     with pytest.raises(InputError, match="levelling"):
         Design(paper_car, "dobc-reference", "scaled", levelling=0.5)
+
+
+def _hand_stationary(car, d, g, lam, ref, road):
+    """acc and tire-load RMS of the hand-assembled loop on the road's PSD: H(f) = C (j w I - A)^-1 B
+    with the road entering y2' (Kt) and y4' (g4r), summed over the tool's quadrature nodes."""
+    from dobtune.analysis.frequency import quadrature
+    K = d.gain_matrix(g).ravel()
+    A = _hand_loop(car, K, lam, ref)
+    Ap, Bp, Ep = plant_matrices(car)
+    B = np.zeros(10)
+    B[:4] = Ep.sum(axis=1)
+    # u = U @ x, the same row _hand_loop closes: recover it from A's plant rows
+    U = (A[3, :] - np.r_[Ap[3], np.zeros(6)]) / Bp[3]
+    m = car.Mb + car.Mus
+    acc = (np.r_[0, 0, -car.Ka, -car.Ca, np.zeros(6)] + U) / car.Mb
+    tire_x, tire_r = car.Kt * np.r_[1 / m, 0, -car.Mb / m, 0, np.zeros(6)], -car.Kt
+    f, w = quadrature(road)
+    out = []
+    for C, Dr in ((acc, 0.0), (tire_x, tire_r)):
+        H = [C @ np.linalg.solve(2j * np.pi * fi * np.eye(10) - A, B) + Dr for fi in f]
+        out.append(float(np.sqrt(np.abs(np.array(H)) ** 2 @ w)))
+    return out
+
+
+def test_cli_stationary_and_design_file(paper_car, tmp_path, capsys):
+    """`simulate --stationary --json` of dobc-reference (gains by --gain, and again from a design
+    file written by the tool) against the hand-assembled loop on the ISO C PSD."""
+    import json
+    from dobtune.cli import main
+    from dobtune.cli.options import road_from_spec
+    from dobtune.model.designfile import DesignFile
+    from dobtune.study.designs import save_design_file
+    c, lam, eps, ref = CASES[1]
+    g = _gains(*CASES[1])
+    road = "iso8608,road_class=C,speed=20"
+    argv = ["simulate", "--controller", "dobc-reference", "--road", road, "--stationary", "--json"]
+    gains = [a for n, val in g.values for a in ("--gain", f"{n}={val}")]
+    assert main(argv + gains) == 0
+    got = json.loads(capsys.readouterr().out)[0]
+    d = Design(paper_car, "dobc-reference", "scaled")
+    acc, tire = _hand_stationary(paper_car, d, g, lam, ref, road_from_spec(road))
+    # the tool's and the hand loop's H agree to rounding; the same quadrature: 1e-8
+    assert got["metrics"]["acc_rms"] == pytest.approx(acc, rel=1e-8)
+    assert got["metrics"]["tire_load_rms"] == pytest.approx(tire, rel=1e-8)
+    assert got["coordinates"] == "scaled" and got["young_counts"] == [3, 1]
+    path = tmp_path / "ref.yaml"
+    save_design_file(path, DesignFile.from_design(d, g))
+    assert main(["simulate", "--design", str(path), "--road", road, "--stationary", "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)[0]
+    assert again["metrics"]["acc_rms"] == pytest.approx(acc, rel=1e-8)

@@ -379,8 +379,12 @@ class Design:
         if controller not in CONTROLLERS:
             raise InputError(key="controller", expected=" | ".join(CONTROLLERS), found=repr(controller))
         self.vehicle, self.controller = vehicle, controller
-        self.coordinates = Coordinates(vehicle, coordinates, omega)
         family = self.family = CONTROLLERS[controller]
+        if family.law_states is not None and not family.recursion:
+            # a family outside the recursion's options (dobc-reference) is derived in its own
+            # coordinates, as --coordinates is the recursion's option
+            coordinates, omega = family.fixed_coordinates, None if family.fixed_coordinates == "physical" else omega
+        self.coordinates = Coordinates(vehicle, coordinates, omega)
         self.uses_observer = family.uses_observer
         self.levelling = check_levelling(levelling, controller)
         if self.levelling is not None and family.law_states is not None:

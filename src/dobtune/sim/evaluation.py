@@ -62,7 +62,9 @@ class Evaluation:
         d = self.loop.design
         return {
             "controller": self.controller,
-            "coordinates": self.coordinates,
+            # the design's own (dobc-reference is always derived in its family's coordinates)
+            "coordinates": d.coordinates.kind if d.law_states is not None and d.levelling is None
+            else self.coordinates,
             "observer": self.observer if d.uses_observer else None,
             "gains": self.gains_dict(),
             "theorem_conditions": self.theorem_conditions,
