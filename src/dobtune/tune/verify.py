@@ -127,8 +127,9 @@ def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values
         out.update(requirement_entries(lim, values))
     if problem.theorem and design.young_counts:
         om = design.coordinates.omega
+        v = design.vector(gains)  # [c1..c4, lambda1, lambda2, eps1, eps2, ...] (dobc, dobc-reference)
         for j, n in enumerate(design.young_counts):
-            out[f"theorem{j + 1}"] = {"value": gains.lam[j] / om, "limit": n * gains.eps[j],
+            out[f"theorem{j + 1}"] = {"value": float(v[4 + j]) / om, "limit": n * float(v[6 + j]),
                                       "sense": ">"}
     return out
 
