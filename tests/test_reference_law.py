@@ -192,3 +192,23 @@ def test_cli_stationary_and_design_file(paper_car, tmp_path, capsys):
     assert main(["simulate", "--design", str(path), "--road", road, "--stationary", "--json"]) == 0
     again = json.loads(capsys.readouterr().out)[0]
     assert again["metrics"]["acc_rms"] == pytest.approx(acc, rel=1e-8)
+
+
+def test_sampled_law_states_are_the_bilinear_transform(paper_car):
+    """The sampled controller's reference-car update is Tustin's, as scipy's bilinear transform
+    of the reference car (typed here) on the input d_hat1 gives it: to rounding."""
+    import casadi as ca
+    from scipy.signal import cont2discrete
+    d = Design(paper_car, "dobc-reference", "scaled")
+    th = d.vector(_gains(*CASES[0]))
+    T = 1e-3
+    xc, dh = ca.SX.sym("x", 4), ca.SX.sym("d", 2)
+    nxt = ca.Function("n", [xc, dh], [d.law_states_next(dh, xc, ca.DM(th), T)])
+    Ad_code = np.array(ca.Function("J", [xc, dh], [ca.jacobian(nxt(xc, dh), xc)])(0, 0))
+    Bd_code = np.array(ca.Function("J", [xc, dh], [ca.jacobian(nxt(xc, dh), dh)])(0, 0))
+    A = _reference_car(paper_car, REF["k_ref"], REF["c_ref"], REF["c_sky_ref"], REF["c_gnd_ref"])
+    B = np.array([[0.0], [0.0], [0.0], [paper_car.Kt / paper_car.Mus]])
+    Ad, Bd, *_ = cont2discrete((A, B, np.eye(4), np.zeros((4, 1))), T, method="bilinear")
+    assert np.allclose(Ad_code, Ad, rtol=1e-12, atol=1e-12)
+    assert np.allclose(Bd_code[:, 0], Bd[:, 0], rtol=1e-12, atol=1e-15)
+    assert np.abs(Bd_code[:, 1]).max() <= 1e-15 * np.abs(Bd_code).max()  # d_hat2 drives nothing
