@@ -66,7 +66,6 @@ import numpy as np
 from dobtune import _casadi
 from dobtune.analysis.implementation import PERF_SIGNALS, ImplementedLoop, _van_loan, assess, ladder
 from dobtune.errors import InputError
-from dobtune.model.design import Gains
 from dobtune.tune.nlp import BACKOFF, TuningNLP
 from dobtune.tune.problem import Scenario
 from dobtune.tune.results import StartResult, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED
@@ -114,7 +113,7 @@ class SampledSimulation:
                              "through the implementation", found="null")
         self.loop = loop
         self._noise_memo = {}
-        th = ca.SX.sym("gains", 8)
+        th = ca.SX.sym("gains", loop.design.n_gains)
         Ad, Bmd, bod = loop.controller_sampled(th)
         _, _, _, Cw, Dw = loop.controller(th)
         parts = loop.jump_parts(Ad, Bmd, bod, Cw, Dw, ca.mtimes)
@@ -525,7 +524,7 @@ class SampledNLP(TuningNLP):
         pb, spec, settings = self.problem, self.spec, self.settings
         lim = pb.limits
         rho = settings.ks_rho
-        gains0 = Gains.from_vector(self.base)
+        gains0 = pb.family.gains_from_vector(self.base)
         self.loops, self.sampled, self._sims = {}, [], []
         f_list = []
         multi = len(scenarios) > 1
@@ -606,7 +605,7 @@ def conclude(nlp, results, seconds):
 
     pb, spec = nlp.problem, nlp.spec
     best, feasible = best_start(results)
-    gains = Gains.from_vector(best.gains)
+    gains = pb.family.gains_from_vector(best.gains)
     rows = nlp.verify(gains)
     agg = np.mean if pb.aggregate == "mean" else np.max
     all_stable = all(r["stable"] for r in rows)
