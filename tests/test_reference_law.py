@@ -212,3 +212,19 @@ def test_sampled_law_states_are_the_bilinear_transform(paper_car):
     assert np.allclose(Ad_code, Ad, rtol=1e-12, atol=1e-12)
     assert np.allclose(Bd_code[:, 0], Bd[:, 0], rtol=1e-12, atol=1e-15)
     assert np.abs(Bd_code[:, 1]).max() <= 1e-15 * np.abs(Bd_code).max()  # d_hat2 drives nothing
+
+
+def test_tune_reports_the_theorem_rows(paper_car, capsys):
+    """`tune --json` of dobc-reference (two IPOPT iterations on a short coarse bump): the
+    theorem's rows are lambda_j/omega against n_j*eps_j of the gains it reports."""
+    import json
+    from dobtune.cli import main
+    from dobtune.cli.options import EXIT_UNCONVERGED
+    assert main(["tune", "--controller", "dobc-reference", "--starts", "0", "--max-iter", "2",
+                 "--t-end", "1", "--dt", "0.01", "--json"]) == EXIT_UNCONVERGED  # 2 iterations
+    out = json.loads(capsys.readouterr().out)
+    g, w = out["gains"], paper_car.omega
+    assert out["constraints"]["theorem1"]["value"] == pytest.approx(g["lambda1"] / w, rel=1e-12)
+    assert out["constraints"]["theorem1"]["limit"] == pytest.approx(3 * g["eps1"], rel=1e-12)
+    assert out["constraints"]["theorem2"]["limit"] == pytest.approx(g["eps2"], rel=1e-12)
+    assert out["theorem_conditions"] is (g["lambda1"] / w > 3 * g["eps1"] and g["lambda2"] / w > g["eps2"])
