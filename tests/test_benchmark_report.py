@@ -97,7 +97,7 @@ def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
     assert {"tire_load_rms_limit", "tire_load_rms_margin"} <= set(_json_table(paths, "metrics")["columns"])
     T.check_fits(reports)
     assert T.check_headers(reports) > 40
-    assert T.check_csv(reports) == 5  # gains, metrics, comparison, bound, stationary
+    assert T.check_csv(reports) == 6  # decision, gains, metrics, comparison, bound, stationary
     T.check_same_rows(reports)
     if T.PDFLATEX is not None:
         (tmp_path / "tex").mkdir()
@@ -180,7 +180,8 @@ def check_design_names(directory):
     for (h, paper, _), ((case, scen, ctrl, kind, coords, source),) in names.items():
         d = stored[h]
         assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
-        assert case is None or case in [e["case"] for e in manifest_entries(directory, h)]
+        # 'all': a design refused alike in every case of a sweep, shown once (issue 22)
+        assert case is None or case == "all" or case in [e["case"] for e in manifest_entries(directory, h)]
         assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
                           tuned_source.get(d["status"], "not tuned"))
     return sets, stored

@@ -31,7 +31,7 @@ from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from test_report import TINY
 
-TABLES = ("gains", "metrics", "comparison", "robust", "bound", "stationary")
+TABLES = ("decision", "gains", "metrics", "comparison", "robust", "bound", "stationary")
 PDFLATEX = shutil.which("pdflatex")
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
@@ -326,7 +326,7 @@ def test_every_gain_requirement_and_swept_key_header():
     every requirement cell (the unit of dobtune.tune.verify) and every key a shipped study
     sweeps (its unit), none raw."""
     from dobtune.model.design import CONTROLLERS
-    from dobtune.report.tables import _LATEX_UNITS, _col, key_unit
+    from dobtune.report.columns import _LATEX_UNITS, _col, key_unit
     from dobtune.tune.verify import REQUIREMENT_UNITS
 
     def unit_tex(unit):
@@ -436,8 +436,11 @@ def _csv_value(cell, value):
         return cell == "inf"
     if isinstance(value, (int, float)):
         return float(cell) == float(value)
-    if isinstance(value, (dict, list)):
-        return json.loads(cell) == value
+    if isinstance(value, (dict, list)):  # plain text, never JSON: 'c1 c2 lower; q upper', 'a; b', 'none'
+        if cell.startswith(("{", "[")):
+            return False
+        parts = [f"{k}" for k in value] + ([str(v) for v in value.values()] if isinstance(value, dict) else [])
+        return all(p in cell for p in parts) and (value or cell == "none")
     return cell == str(value)
 
 
@@ -488,6 +491,8 @@ def check_csv(reports):
 def _close(text, value, digits):
     """A Markdown/LaTeX number cell is the JSON value to ``digits`` significant digits."""
     t = text.replace("$", "").replace("\\times10^", "e").replace("{", "").replace("}", "")
+    if t.endswith("%"):  # a margin in whole percent (the decision table): rounded to 0.5 point
+        return abs(float(t.rstrip("%").rstrip("\\")) - 100 * value) <= 0.5 + 1e-9
     got = float(t)
     return math.isclose(got, value, rel_tol=0.51 * 10 ** (1 - digits), abs_tol=1e-300)
 
@@ -556,7 +561,7 @@ def check_same_rows(reports):
             assert any(latex_escape(want["controller"]) in c for c in tex.values())
             cells = [c for k2, c in tex.items() if k2 != "_design"]
             cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
-            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?", c)]
+            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?(\\%)?", c)]
             for v in (want[c] for c in cols):
                 if isinstance(v, float) and v != 0:
                     assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
@@ -580,7 +585,8 @@ def test_report_block_chooses_columns_designs_and_digits(tiny_copy):
     assert doc["columns"] == ["controller", "source", "acc_rms", "reason", "point"]
     assert {r["controller"] for r in doc["rows"]} == {"passive", "bs_tuned"}
     header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
-    assert header == ["controller", "source", "acc_rms [m/s^2]"]
+    t_end = yaml.safe_load(open(os.path.join(tiny_copy, "study.resolved.yaml")))["scenarios"][0]["t_end"]
+    assert header == ["controller", "source", f"acc_rms [0, {t_end:g} s] [m/s^2]"]  # the RMS window stated
     for r, want in zip(rows, doc["rows"]):
         if want["acc_rms"] is not None:
             assert _close(r[2], want["acc_rms"], 3)
@@ -688,27 +694,27 @@ def test_progress_line_during_a_long_step():
 
 
 def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
-    import dobtune.report.figures as figures
+    from dobtune.report.outputs import FigureJob
 
     _set_study(tiny_copy, lambda d: d.update(outputs={"tables": ["json"], "figures": ["force"]}))
     first = write_report(tiny_copy)
     drawn = [p for p in first if p.endswith(".png")]
     assert drawn
-    calls = []
-    real = figures.write_figures
-    monkeypatch.setattr(figures, "write_figures", lambda *a, **k: calls.append(1) or real(*a, **k))
+    calls = []  # one a figure drawn
+    real = FigureJob.__call__
+    monkeypatch.setattr(FigureJob, "__call__", lambda job: calls.append(1) or real(job))
     assert write_report(tiny_copy) == first and calls == []  # same inputs: kept
     _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": 3}}))
     assert write_report(tiny_copy) == first and calls == []  # a table setting: figures kept
     os.unlink(drawn[0])
-    assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: redrawn
+    assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: that figure redrawn
     point = glob.glob(os.path.join(tiny_copy, "points", "*.json"))[0]
     doc = _json(point)
     doc["seconds"] = (doc.get("seconds") or 0) + 1.0
     with open(point, "w") as fh:
         json.dump(doc, fh)
     write_report(tiny_copy)
-    assert len(calls) == 2  # a point file changed: redrawn
+    assert len(calls) == 1 + len(drawn)  # a point file changed: every figure redrawn
 
 
 # --------------------------------------------------------------------------------------------

@@ -102,12 +102,26 @@ def test_bad_implementation_blocks_name_the_key(tmp_path, block, needle):
     assert str(err.value).count("\n") == 0
 
 
-def test_tuned_point_through_an_implementation_refuses_aggregate(tmp_path):
-    text = STUDY.replace("controllers:\n", "controllers:\n  - name: t\n    type: dobc\n"
-                         "    tune: {aggregate: mean}\n") + "implementation: typical\n"
+def test_multi_scenario_tuned_point_through_an_implementation_crosses_the_cars(tmp_path):
+    """A tuned point over two bump scenarios (aggregate max) through an implementation: each
+    scenario crossed with body mass -20%, 0, +20% (6 cars, named by both), the aggregate kept;
+    an ISO road among them is refused naming the key."""
+    from dobtune.tune.sampled import ImplementedTuning
+
+    text = ("name: multi\nscenarios:\n  - {name: small, t_end: 1.0, road: {type: bump, height: 0.02}}\n"
+            "  - {name: big, t_end: 1.0, road: {type: bump, height: 0.05}}\ncontrollers:\n"
+            "  - {name: t, type: skyhook, tune: {aggregate: max, scenarios: [small, big]}}\n"
+            "implementation: typical\n")
+    point = next(p for p in load_study(_write(tmp_path, text)).points() if p.controller["name"] == "t")
+    pb = ImplementedTuning(PRESETS["typical"]).robust_problem(point.build()["problem"])
+    assert pb.aggregate == "max" and len(pb.scenarios) == 6
+    assert [sc.name for sc in pb.scenarios[:3]] == ["small, body mass -20%", "small, body mass +0%",
+                                                    "small, body mass +20%"]
+    assert pb.scenarios[4].road.height == 0.05 and abs(pb.scenarios[5].vehicle.Mb / Vehicle().Mb - 1.2) < 1e-12
+    bad = text.replace("{type: bump, height: 0.05}", "{type: iso8608}")
     with pytest.raises(StudyError) as err:
-        load_study(_write(tmp_path, text))
-    assert "implementation: expected no tune.aggregate beside it" in str(err.value)
+        load_study(_write(tmp_path, bad, "bad.yaml"))
+    assert "implementation: expected bump roads for a tuned point" in str(err.value)
 
 
 def test_run_implementation_option_errors(tmp_path, capsys):
@@ -115,4 +129,40 @@ def test_run_implementation_option_errors(tmp_path, capsys):
     code = cli.main(["run", p, "--out", str(tmp_path / "res"), "--implementation", "nonesuch"])
     err = capsys.readouterr().err
     assert code == 2
-    assert "--implementation: expected a file or one of ideal, typical; found 'nonesuch'" in err
+    assert ("--implementation: the file is missing (and no preset has that name); expected a file or one of "
+            "ideal, typical; found 'nonesuch'") in err
+
+
+@pytest.mark.parametrize("limits, implementation, imposed", [
+    ("", "implementation: typical\n", False),            # the one default under an implementation: off
+    ("limits: {theorem: true}\n", "implementation: typical\n", True),
+    ("", "", True),                                      # the ideal tuning's default: on
+    ("limits: {theorem: false}\n", "", False),
+])
+def test_theorem_default_of_a_tuned_point_is_the_commands(tmp_path, limits, implementation, imposed):
+    """A tuned point's theorem conditions: off under an implementation unless the study sets
+    limits.theorem (as `tune --implementation`), on otherwise (the TuningProblem the point builds)."""
+    text = STUDY.replace("controllers:\n", "controllers:\n  - {name: t, type: dobc, tune: {}}\n") + limits + implementation
+    study = load_study(_write(tmp_path, text))
+    point = next(p for p in study.points() if p.controller["name"] == "t")
+    assert point.build()["problem"].theorem is imposed
+
+
+def test_a_tuned_baseline_point_through_an_implementation(tmp_path):
+    """A study's tuned skyhook point through `typical` (one start of 3 iterations, a 1 s bump):
+    its stored result is the command's object with skyhook's gain by name, and its stored
+    implementation entry is a direct assess() of those gains (rel 1e-12: the plumbing carries the
+    family's gains, not the dobc vectors)."""
+    from dobtune.model.design import CONTROLLERS
+
+    text = STUDY.replace("controllers:\n", "controllers:\n  - {name: t, type: skyhook, tune: {}}\n") + \
+        "solver: {starts: 0, max_iter: 3}\nimplementation: typical\n"
+    manifest = run_study(load_study(_write(tmp_path, text)), out_root=str(tmp_path / "res"), progress=False)
+    doc = _docs(manifest["dir"])["t"]
+    res = doc["result"]
+    assert res["controller"] == "skyhook" and res["theorem"] is False
+    gains = CONTROLLERS["skyhook"].gains_from_vector(res["gain_vector"])
+    assert res["gains"]["c_sky"] == res["gain_vector"][0]
+    direct = assess(Design(Vehicle(), "skyhook", "physical", parametrised=True), gains, PRESETS["typical"],
+                    SimOptions(t_end=1.0))
+    assert abs(doc["implementation"]["spectral_radius"] / direct.spectral_radius - 1) < 1e-12

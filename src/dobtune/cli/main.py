@@ -8,7 +8,8 @@ import sys
 from dobtune import __version__
 from dobtune.cli.analysis import cmd_assess, cmd_bound, cmd_response
 from dobtune.cli.options import (EXIT_INPUT, LEVELLING_HELP, _count, _design_options, _figure_options, _levelling,
-                                 _Parser, _positive, _size_options, add_sim_options, from_field)
+                                 _Parser, _positive, _size_options, _terminal_table_options, add_sim_options,
+                                 from_field, VEHICLE_HELP)
 from dobtune.cli.simulate import cmd_simulate
 from dobtune.cli.study import cmd_report, cmd_run, cmd_schema, cmd_validate
 from dobtune.cli.tune import _fraction, cmd_tune
@@ -34,7 +35,7 @@ def build_parser():
     _design_options(s)
     s.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
     add_sim_options(s)
-    s.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    s.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
     s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
     s.add_argument("--implementation", default=None, metavar="NAME|FILE",
@@ -50,7 +51,7 @@ def build_parser():
     a.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
     _design_options(a)
     add_sim_options(a, tolerances=False)
-    a.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
+    a.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     a.add_argument("--json", action="store_true", help="print a JSON array, one object per rung")
     a.set_defaults(func=cmd_assess)
 
@@ -130,8 +131,9 @@ def build_parser():
     t.add_argument("--noise-force-rms-max", type=_positive("--noise-force-rms-max"), default=None, metavar="N",
                    help="with --implementation: noise-driven force RMS at most N")
     add_sim_options(t)
-    t.add_argument("--vehicle", default=None)
+    t.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     t.add_argument("--json", action="store_true")
+    _terminal_table_options(t)
     t.set_defaults(func=cmd_tune)
 
     bound = inspect.signature(physical_bound).parameters
@@ -159,7 +161,7 @@ def build_parser():
                    help=f"knot spacing, s ({bound['dt'].default:g})")
     b.add_argument("--t-end", type=_positive("--t-end"), default=bound["t_end"].default,
                    help=f"horizon T, s ({bound['t_end'].default:g})")
-    b.add_argument("--vehicle", default=None)
+    b.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
     b.add_argument("--json", action="store_true")
     b.set_defaults(func=cmd_bound)
 
@@ -186,18 +188,20 @@ def build_parser():
 
     rp = sub.add_parser("report", help="tables and figures from a study's stored results")
     rp.add_argument("dir")
-    rp.add_argument("--columns", action="append", metavar="TABLE=COLUMN,...",
-                    help="the columns of a table (gains, metrics, comparison, robust), in order, "
-                    "e.g. metrics=controller,source,acc_rms (repeatable; default: the study's "
-                    "report.tables.columns, else all)")
+    rp.add_argument("--columns", action="append", metavar="decision|all|TABLE=COLUMN,...",
+                    help="the columns of a table (decision, gains, metrics, comparison, robust), in order, "
+                    "e.g. metrics=controller,source,acc_rms, or a preset for every table: decision (status, "
+                    "the objective, vs passive, the limited quantities with their margins) or all (repeatable; "
+                    "default: the study's report.tables.columns, else all; decision.* holds the decision "
+                    "columns always)")
     rp.add_argument("--digits", type=_count("--digits", 1), default=None,
-                    help="significant digits in Markdown and LaTeX (default: report.tables.digits, 4)")
+                    help="significant digits in Markdown and LaTeX, no exponent from 1e-3 to 1e6 "
+                    "(default: report.tables.digits, 4)")
     rp.add_argument("--designs", default=None, metavar="NAME,...",
                     help="only the rows of these controllers (default: report.tables.designs, else all)")
     _figure_options(rp)
-    rp.add_argument("--jobs", type=_count("--jobs", 1), default=None,
-                    help="processes drawing the figures (default: the idle cores, the cores less "
-                    "the processes running now, at most 4; 1 draws them in this process)")
+    rp.add_argument("--jobs", type=_count("--jobs", 1), default=1,
+                    help="processes drawing the figures (default 1: this process)")
     rp.set_defaults(func=cmd_report)
 
     sc = sub.add_parser("schema", help="print the study format as JSON Schema")
@@ -224,10 +228,8 @@ def main(argv=None):
     from dobtune import interrupt
 
     _select_backend()
-    close_early = lambda: None  # noqa: E731
     try:
         with interrupt.handling():
-            close_early = _start_report_figures(sys.argv[1:] if argv is None else list(argv))
             parser = build_parser()
             args = parser.parse_args(argv)
             if not getattr(args, "func", None):
@@ -246,38 +248,18 @@ def main(argv=None):
         except OSError:
             pass
         return 0
-    finally:
-        close_early()
-
-
-def _start_report_figures(argv):
-    """`dobtune report DIR` with the default ``--jobs``: its drawing process is started before
-    the parser is built (:func:`dobtune.report.pool.start_early`; it imports matplotlib meanwhile
-    and is stopped at once if the report keeps its figures); returns the function that closes
-    it if the command did not take it. Any other command starts nothing."""
-    if not argv or argv[0] != "report" or any(a in ("-h", "--help") or a.startswith("--jobs") for a in argv):
-        return lambda: None
-    from dobtune.report.pool import start_early
-
-    return start_early()
 
 
 def run(argv=None):
     """The `dobtune` program (the console script and ``python -m dobtune``): :func:`main`, then
-    the objects still alive are frozen (``gc.freeze``) so that the interpreter's exit does not
-    walk them all once more for cycles: the exit frees the process anyway, and after a report
-    with figures that walk was about 0.3 s. Every file is written and closed by then (atomic
-    writes inside ``with`` blocks); standard output and error are flushed here. Callers in a
-    longer-lived process (tests, notebooks) call :func:`main`."""
-    import gc
-
+    standard output and error flushed. Callers in a longer-lived process (tests, notebooks)
+    call :func:`main`."""
     code = main(argv)
     for stream in (sys.stdout, sys.stderr):
         try:
             stream.flush()
         except (OSError, ValueError):
             pass
-    gc.freeze()
     return code
 
 

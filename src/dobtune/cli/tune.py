@@ -6,7 +6,7 @@ import math
 import sys
 
 from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 core_names, road_from_spec, sim_options)
+                                 core_names, require_stationary_road, road_from_spec, sim_options)
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
 
@@ -122,6 +122,7 @@ def cmd_tune(args):
         flag = "--no-theorem" if args.no_theorem else "--theorem"
         raise InputError(f"{args.controller} has no theorem conditions", key=flag,
                          expected=f"{flag} with --controller dobc only", found=flag)
+    require_stationary_road(args)
     coords = args.coordinates or family.default_coordinates(tuned=True)
     vehicle = load_vehicle(args.vehicle)
     road = road_from_spec(args.road) if args.road else Bump()
@@ -166,7 +167,7 @@ def cmd_tune(args):
         print(tuning_summary(main))
         print()
         print("comparison under the same limits:")
-        print(comparison_table(rows))
+        print(comparison_table(rows, problem, args.columns, args.wide, args.digits))
     if main.status == STATUS_OPTIMAL:
         return EXIT_OK
     if main.status == STATUS_UNCONVERGED:

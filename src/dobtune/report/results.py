@@ -25,9 +25,9 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
-                    r"|^response_.*\.(png|pdf|svg|json|csv)$"
-                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg)$"
-                    r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json)$")  # a write a killed process left
+                    r"|^response_.*\.(png|pdf|svg|json|csv|txt)$"
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg|txt)$"
+                    r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json|txt)$")  # a write a killed process left
 
 
 # ---------------------------------------------------------------------------------------------
@@ -195,7 +195,9 @@ _POINT_KEYS = ("hash", "status", "mode", "case", "scenario", "controller")
 def _point_problem(doc, entry, path):
     """Why a stored point cannot be used for its manifest entry (None: it can)."""
     if isinstance(doc, InputError):
-        return "no result file (not run yet)" if not os.path.exists(path) else f"unreadable ({doc.found})"
+        if not os.path.exists(path):
+            return "the result file is missing (not run yet)"
+        return f"unreadable ({doc.found})"
     if not isinstance(doc, dict) or any(k not in doc for k in _POINT_KEYS):
         return "corrupt (not a point result: " + ("missing " + ", ".join(
             k for k in _POINT_KEYS if k not in doc) if isinstance(doc, dict) else type(doc).__name__) + ")"
