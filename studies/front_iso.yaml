@@ -1,9 +1,10 @@
 # IDEAL LOOP (issue 21 item 3, written against what main has): the comfort / road-holding front
 # on the ISO 8608 class C road at 20 m/s, stationary (the exact RMS on the road's PSD, full ISO
-# band). Issue 21 asks for every family tuned through the `typical` implementation; tuning a
-# stationary objective through an implementation is branch `impl`, not in main yet, so every
-# family here is tuned on the ideal loop (continuous, exact sensors) and this file must gain
-# `implementation: typical` on each tuning when that lands. Every tuned point also gets the
+# band). Issue 21 asks for every family tuned through the `typical` implementation; main tunes
+# every family through an implementation on the bump, but not a stationary objective (the
+# sampled loop's stationary metrics are not implemented), so every family here is tuned on the
+# ideal loop (continuous, exact sensors) and this file must gain `implementation: typical` on
+# each tuning when they are. Every tuned point also gets the
 # causal limit at its tire-load limit (docs/causal.md). The sweep runs the tire-load RMS limit
 # from 0.8x to 2x the passive car's stationary 1012 N; there is no stationary travel-RMS limit in
 # main's tuning (issue 21 asks for travel RMS at most passive's), so travel is reported, not held.
