@@ -126,6 +126,9 @@ class ControllerFamily:
     #: without gains the law is u = 0 as an expression (the passive car exactly as it always was:
     #: the same integrator, bit for bit); :class:`Design` ``parametrised=True`` gives the law
     zero_without_gains: bool = False
+    #: ``law_states(vehicle) -> LawStates`` (dobtune.model.reference): states the law carries and
+    #: the y1 reference the recursion tracks (None: y1_ref = 0, or levelling's when it is on)
+    law_states: object = None
 
     @property
     def names(self):

@@ -71,7 +71,19 @@ PASSIVE_PARAMETERS = (
 )
 
 #: every family's parameters, the recursion's first
-ALL_PARAMETERS = (*RECURSION_PARAMETERS, *PASSIVE_PARAMETERS, C_SKY, C_GND, *STATEFB_PARAMETERS, *LQR_WEIGHTS)
+#: the reference car of dobc-reference (dobtune.model.reference): spring, damper, skyhook, groundhook
+REFERENCE_PARAMETERS = (
+    Parameter("k_ref", "N/m", lambda v: v.Ka, lambda v: (0.05 * v.Ka, 5 * v.Ka),
+              "reference car's suspension spring"),
+    Parameter("c_ref", "N s/m", lambda v: v.Ca, lambda v: (0.05 * v.Ca, 10 * v.Ca),
+              "reference car's suspension damper"),
+    # the boxes and defaults of the skyhook-groundhook family's c_sky, c_gnd
+    Parameter("c_sky_ref", "N s/m", 2000.0, (1.0, 1e5), "reference car's skyhook gain (u_R = -c_sky_ref*xs')"),
+    Parameter("c_gnd_ref", "N s/m", 500.0, (1.0, 1e5), "reference car's groundhook gain (u_R = -c_gnd_ref*xw')"),
+)
+
+ALL_PARAMETERS = (*RECURSION_PARAMETERS, *PASSIVE_PARAMETERS, C_SKY, C_GND, *STATEFB_PARAMETERS, *LQR_WEIGHTS,
+                  *REFERENCE_PARAMETERS)
 
 
 def parameter_unit(name):

@@ -119,9 +119,11 @@ class ControllerBlock:
     np_: int
 
 
-def _sampled_update(design, T, parts, m, nm):
+def _sampled_update(design, T, parts, m, nm, th):
     """w+ of the sampled controller: p exact for inputs held over the sample, xe exact ZOH
-    (gain-independent), the levelling state exact for d_hat1 held over the sample."""
+    (gain-independent), the law's states as :meth:`Design.law_states_next` steps them (the
+    levelling state exact for d_hat1 held over the sample, a reference car by the trapezoidal
+    rule)."""
     p, pdot, lam, xe, xedot, xl, dhat = parts
     ne = xe.numel()
     if ne:
@@ -137,8 +139,7 @@ def _sampled_update(design, T, parts, m, nm):
     else:
         p_next = ca.SX(0, 1)
     if design.nc:
-        al = math.exp(-T / design.levelling)
-        xl_next = al * xl + (1 - al) * dhat[0]
+        xl_next = design.law_states_next(dhat, xl, th, T)
     else:
         xl_next = ca.SX(0, 1)
     return ca.vertcat(p_next, xe_next, xl_next)
@@ -152,9 +153,9 @@ def controller_block(design, sensors, nm, T=None):
     uo = ca.SX.sym("u_obs")
     xe, yhat, xedot = _estimator(design, sensors, m)
     p, dhat, pdot, lam = _observer(design, yhat, th, uo)
-    # the law's own states (levelling: r_lp' = (d_hat1 - r_lp)/tau), discretised with the rest
+    # the law's own states (levelling: r_lp' = (d_hat1 - r_lp)/tau; a reference car), discretised with the rest
     xl = ca.SX.sym("r_lp", design.nc)
-    xldot = design.controller_dynamics(dhat, xl) if design.nc else ca.SX(0, 1)
+    xldot = design.controller_dynamics(dhat, xl, th) if design.nc else ca.SX(0, 1)
     u = ca.mtimes(design.feedback(th), ca.vertcat(yhat, dhat, xl))
     w = ca.vertcat(p, xe, xl)
     wdot = ca.vertcat(pdot, xedot, xldot)
@@ -163,7 +164,7 @@ def controller_block(design, sensors, nm, T=None):
                              ["gains"], ["Aw", "Bm", "bo", "Cw", "Dw"])
     sampled = None
     if T is not None:
-        wn = _sampled_update(design, T, (p, pdot, lam, xe, xedot, xl, dhat), m, nm)
+        wn = _sampled_update(design, T, (p, pdot, lam, xe, xedot, xl, dhat), m, nm, th)
         sampled = ca.Function("controller_sampled", [th], [jac(wn, w), jac(wn, m), jac(wn, uo)], ["gains"],
                               ["Ad", "Bmd", "bod"])
     return ControllerBlock(continuous, sampled, w.numel(), p.numel())

@@ -1,0 +1,119 @@
+"""The proposed law tracking a reference car: the ``dobc-reference`` family (docs/design.md section 8).
+
+y1 = Mb*xs + Mus*xw is the quarter car's flat output (u cancels from y1'' = -Kt*(xw - r)), so
+any car one would rather ride in is a y1 reference. The law carries a reference car on the
+observer's road estimate d_hat1 (which estimates r; the observer's lambda1 is its filter):
+
+    x_R' = A_R x_R + E_R d_hat1
+
+x_R = [xs, xs', xw, xw'] of the ``skyhook-groundhook`` car (its force u_R = -c_sky_ref*xs' -
+c_gnd_ref*xw' between body and wheel, as that family defines it) with the design car's masses
+and tire and its own spring k_ref and damper c_ref. A car with one actuator, so that
+y1_R'' = -Kt*(xw_R - d_hat1): the real car can follow its y1 exactly (dampers to the inertial
+frame would put their forces into y1_R'', and no car with one actuator has that y1). Its four
+poles are poles of the loop: the reference car must be stable.
+The recursion of section 3 runs on the augmented state [y; x_R] with
+
+    z1 = y1 - y1_ref,   y1_ref = Mb*xs_R + Mus*xw_R
+
+The augmentation is the levelling one generalised (levelling: one state r_lp, y1_ref =
+(Mb+Mus)*r_lp): the states are driven by d_hat1, not by d, so their derivatives belong to the
+known dynamics L and they have no row in E. :func:`levelling_states` is levelling in this form.
+
+Driven by d_hat1 itself, y1_R'' holds Kt*d_hat1, which cancels the plant's Kt*d_hat1 in M: the
+coupling of M with e1 no longer grows with lambda1 (docs/design.md section 8). A low-pass filter
+between d_hat1 and the reference car (measured: 16-560x passive on ISO C) moves that term
+to P, multiplied by the filter's corner.
+
+May import the base layer and model.vehicle.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+
+@dataclass(frozen=True)
+class LawStates:
+    """The states a law carries beyond the observer, and the y1 reference they generate.
+
+    Attributes
+    ----------
+    names : tuple of str
+        One name per state (signal and export names).
+    dynamics : callable
+        ``dynamics(dhat, xc, theta) -> xc'`` (CasADi, physical time, xc in its own units):
+        driven by the estimates d_hat only (known dynamics, no row in E).
+    y1_ref : callable
+        ``y1_ref(xc, theta) -> y1 reference``, kg m.
+    exact_hold : callable or None
+        ``exact_hold(T) -> (a, b)``: the exact discretisation xc+ = a*xc + b*d_hat1 for d_hat1
+        held over a sample of T s, where it is gain-independent (levelling); None: the sampled
+        controller uses the trapezoidal rule.
+    """
+
+    names: tuple
+    dynamics: object
+    y1_ref: object
+    exact_hold: object = None
+
+    @property
+    def n(self):
+        return len(self.names)
+
+
+def levelling_states(vehicle, tau):
+    """Levelling (docs/design.md section 7) as law states: r_lp' = (d_hat1 - r_lp)/tau,
+    y1_ref = (Mb+Mus)*r_lp."""
+    import math
+
+    m = vehicle.Mb + vehicle.Mus
+    return LawStates(("r_lp",), lambda dhat, xc, theta: (dhat[0] - xc[0]) / tau,
+                     lambda xc, theta: m * xc[0],
+                     lambda T: (math.exp(-T / tau), 1 - math.exp(-T / tau)))
+
+
+#: index of the first reference parameter in the family's vector (after the recursion's 8)
+FIRST = 8
+#: defaults of c1..c4, lambda1, lambda2 (1/s), eps1, eps2: a computable design in scaled coordinates
+#: that meets the theorem (lambda1/omega = 5.8 > 3*eps1), unlike the paper's eps = 0.001
+RECURSION_DEFAULTS = (10.0, 10.0, 10.0, 10.0, 300.0, 300.0, 1.0, 1.0)
+#: the reference parameters, in vector order
+REFERENCE_NAMES = ("k_ref", "c_ref", "c_sky_ref", "c_gnd_ref")
+
+
+def reference_car_matrices(vehicle, k, c, sky, gnd):
+    """(A_R, E_R) of the reference car, state [xs, xs', xw, xw'], input road height (numpy or
+    CasADi): with f = -k*(xs-xw) - c*(xs'-xw') - sky*xs' - gnd*xw' (suspension + actuator force
+    on the body), Mb*xs'' = f, Mus*xw'' = -f - Kt*(xw - r)."""
+    Mb, Mus, Kt = vehicle.Mb, vehicle.Mus, vehicle.Kt
+    f = [-k, -(c + sky), k, c - gnd]
+    rows = [[0, 1, 0, 0], [v / Mb for v in f], [0, 0, 0, 1],
+            [-f[0] / Mus, -f[1] / Mus, -(f[2] + Kt) / Mus, -f[3] / Mus]]
+    return rows, [0, 0, 0, Kt / Mus]
+
+
+def reference_parameters(Parameter=None):
+    """The reference car's Parameter entries (declared CasADi-free in dobtune.model.parameters)."""
+    from dobtune.model.parameters import REFERENCE_PARAMETERS
+
+    return REFERENCE_PARAMETERS
+
+
+def synthesize(design, y, dhat, theta):
+    """``dobc-reference``: the recursion on [y; law states] tracking the reference car's y1."""
+    return design._synthesize(y, dhat, theta)
+
+
+def reference_states(vehicle):
+    """The ``dobc-reference`` law states: the reference car on the road estimate d_hat1,
+    [xs_R, xs_R', xw_R, xw_R'] (see the module)."""
+
+    def dynamics(dhat, xc, theta):
+        k, c, sky, gnd = (theta[FIRST + i] for i in range(4))
+        A, E = reference_car_matrices(vehicle, k, c, sky, gnd)
+        return ca.vertcat(*[sum(A[i][j] * xc[j] for j in range(4)) + E[i] * dhat[0] for i in range(4)])
+
+    return LawStates(("xs_ref", "vs_ref", "xw_ref", "vw_ref"), dynamics,
+                     lambda xc, theta: vehicle.Mb * xc[0] + vehicle.Mus * xc[2])
