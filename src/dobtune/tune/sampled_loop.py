@@ -41,6 +41,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from dobtune.analysis.implementation.stationary import noise_series
 from dobtune.analysis.implementation import (PERF_SIGNALS, bump_events, idle_modes, same_length, sample_recurrence,
                                             split_sample)
 from dobtune.errors import InputError
@@ -199,18 +200,7 @@ class SampledSimulation:
         J, _, _, _, Gn = self.matrices(theta)
         Phi = ca.DM(L.Phi)
         idx = L.loop_index
-        nm = len(L.msig)
-        a, b = L.noise_filters()
-        M = ca.mtimes(Phi, J)[idx, idx]
-        G = ca.mtimes(Phi, Gn)[idx, :]
-        n = len(idx)
-        A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
-        Bq = np.zeros((n + nm, n + nm))
-        Bq[n:, n:] = np.diag(b ** 2)
-        P = ca.DM(Bq)
-        for _ in range(NOISE_DOUBLINGS):
-            P = P + ca.mtimes(ca.mtimes(A, P), A.T)
-            A = ca.mtimes(A, A)
+        P = noise_series(L, ca.mtimes(Phi, J)[idx, idx], ca.mtimes(Phi, Gn)[idx, :], NOISE_DOUBLINGS)
         out = (P, ca.horzcat(J[:, idx], Gn))
         self._noise_memo[key] = (theta, out)
         return out

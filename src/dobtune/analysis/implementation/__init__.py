@@ -48,7 +48,8 @@ The model (every part optional; the defaults are the ideal loop)
 Modules by job: :mod:`.spec` (what an implementation is, the presets), :mod:`.blocks` (the plant
 and controller blocks, Van Loan), :mod:`.loop` (:class:`ImplementedLoop`, the assembly),
 :mod:`.simulation` (the bump, the one sampled recurrence), :mod:`.margins`, :mod:`.noise`,
-:mod:`.ladder` (:func:`assess` and the rungs of `dobtune assess`). This package re-exports
+:mod:`.ladder` (:func:`assess` and the rungs of `dobtune assess`), :mod:`.stationary` (the
+exact stationary metrics on a random road's PSD, with the noise). This package re-exports
 their public names.
 """
 from __future__ import annotations
@@ -59,10 +60,12 @@ from dobtune.analysis.implementation.loop import MARGINAL, ImplementedLoop, idle
 from dobtune.analysis.implementation.noise import KRONECKER_MAX
 from dobtune.analysis.implementation.simulation import (BLOCK, ImplementedRun, bump_events, same_length,
                                                         sample_recurrence, split_sample)
+from dobtune.analysis.implementation.stationary import STATIONARY_SIGNALS, stationary_expressions, stationary_metrics
 from dobtune.analysis.implementation.spec import (ANCHORS, OBSERVER_FORCES, PRESETS, SENSOR_SETS, SENSOR_SIGNALS,
                                                   TYPICAL_NOISE, Actuator, Implementation, Sensors, preset)
 
 __all__ = ["ANCHORS", "BLOCK", "KRONECKER_MAX", "MARGINAL", "OBSERVER_FORCES", "PERF_SIGNALS", "PRESETS",
-           "SENSOR_SETS", "SENSOR_SIGNALS", "TYPICAL_NOISE", "Actuator", "ControllerBlock", "Implementation",
+           "SENSOR_SETS", "SENSOR_SIGNALS", "STATIONARY_SIGNALS", "TYPICAL_NOISE", "Actuator", "ControllerBlock", "Implementation",
            "ImplementedLoop", "ImplementedRun", "PlantBlock", "Rung", "Sensors", "assess", "assess_ladder",
-           "bump_events", "idle_modes", "ladder", "noise_levels", "preset", "same_length", "sample_recurrence", "split_sample", "van_loan"]
+           "bump_events", "idle_modes", "ladder", "noise_levels", "preset", "same_length", "sample_recurrence", "split_sample", "stationary_expressions",
+           "stationary_metrics", "van_loan"]

@@ -1,0 +1,243 @@
+"""Exact stationary metrics of the sampled loop on a stationary random road (its PSD), with the
+sensor noise, as CasADi expressions of the gains (so a tuning differentiates them exactly).
+
+The road is the one of :mod:`dobtune.analysis.frequency`: one-sided temporal PSD Gd(f/v)/v over
+the road's band [n_min v, n_max v] (a brick wall), integrated by the same composite
+Gauss-Legendre nodes f_i and weights w_i (:func:`~dobtune.analysis.frequency.quadrature`). The
+band is not a rational spectrum, so no finite shaping filter reproduces it; instead each node is
+solved exactly as a harmonic road. A sampled LTI loop driven by r = e^{j w t} settles to
+y(t) = e^{j w t} p(t) with p periodic in T (the loop is periodically time varying), and a
+stationary road is a sum of uncorrelated harmonics, so the time-averaged mean square of a signal
+is
+
+    E y^2 = sum_i w_i (1/T) int_0^T |p_{w_i}(tau)|^2 dtau,
+
+which tends to the ideal loop's sum_i w_i |H(j w_i)|^2 as T -> 0 (the same nodes, so the two
+agree in the fast-rate limit). Per node, the flowing part z of the loop (car, actuator, held
+command and, for ``acc_wk``, the Wk filter's 8 states driven by the body acceleration) is
+augmented with the road's phasor c' = j w c, and its exact flow over a sample is the complex
+matrix exponential G = expm(Fa T) = [[Phi, g], [0, e^{j w T}]]. With X the loop state (road
+states removed) just before a sample, the jump X+ = J X + j_r r (j_r = Gn Mr: the road enters
+the controller through its measurements, as the noise does) and the flow give the periodic
+solution X_k = Xb e^{j w k T}:
+
+    (e^{j w T} I - Phi J) Xb = Phi j_r + g,
+
+and, with v = [J Xb + j_r restricted to z; 1] at the sample, the signal's integral over the sample
+is v^H W v, W = int_0^T expm(Fa' s)^H c' c expm(Fa s) ds (Van Loan, exact between samples).
+
+The sensor noise is independent of the road: its stationary mean square (the discrete Lyapunov
+equation of the loop with the noise filters, :mod:`.noise`, here with the Wk states when
+``acc_wk`` is asked) adds. Every metric is an RMS: sqrt(road variance + noise mean square).
+"""
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import scipy.linalg as sla
+
+from dobtune.analysis.implementation.blocks import PERF_SIGNALS, van_loan
+from dobtune.model.comfort import wk_filter
+
+#: stationary metrics of the sampled loop (the core's names) and the signal each is the RMS of
+STATIONARY_SIGNALS = {"acc_rms": "acc", "acc_wk_rms": "acc_wk", "susp_travel_rms": "travel",
+                      "tire_load_rms": "tire_load", "force_rms": "force"}
+#: terms of the stationary noise covariance's series, 2**NOISE_DOUBLINGS (as tune.sampled_loop's)
+NOISE_DOUBLINGS = 20
+
+
+def _flowing(loop, wk):
+    """(F0, E0, C0, Cr, nzf): the flowing part z = [xc; h; q] (q: the Wk states when ``wk``) with
+    z' = F0 z + E0 r, and the signal rows y = C0 z + Cr r of :data:`PERF_SIGNALS` (+ acc_wk)."""
+    nxc = loop.nxc
+    P, Y = loop.plant_matrices.P, loop.plant_matrices.Y
+    nzf = nxc + 1
+    Ff = np.zeros((nzf, nzf))
+    Ff[:nxc, :nxc], Ff[:nxc, nxc] = P[:, :nxc], P[:, nxc]
+    Ef = np.zeros(nzf)
+    Ef[:nxc] = P[:, nxc + 1]
+    Cf, Crf = Y[:, :nxc + 1], Y[:, nxc + 1]
+    if not wk:
+        return Ff, Ef, Cf, Crf, nzf
+    Aq, Bq, Cq, Dq = wk_filter()
+    nq = Aq.shape[0]
+    ia = PERF_SIGNALS.index("acc")
+    F0 = np.block([[Ff, np.zeros((nzf, nq))], [Bq @ Cf[ia:ia + 1], Aq]])
+    E0 = np.concatenate([Ef, Bq[:, 0] * Crf[ia]])
+    C0 = np.vstack([np.hstack([Cf, np.zeros((len(PERF_SIGNALS), nq))]),
+                    np.hstack([Dq[0, 0] * Cf[ia:ia + 1], Cq])])
+    Cr = np.append(Crf, Dq[0, 0] * Crf[ia])
+    return F0, E0, C0, Cr, nzf + nq
+
+
+def _exp_integral(mu, tau):
+    """int_0^tau e^(mu s) ds, elementwise for complex mu (tau where mu is 0)."""
+    x = mu * tau
+    small = np.abs(x) < 1e-8
+    safe = np.where(small, 1.0, x)
+    return tau * np.where(small, 1.0 + x / 2, np.expm1(safe) / safe)
+
+
+def harmonic_weights(F0, E0, rows, omega, tau):
+    """Modal closed forms of the flow z' = F0 z + E0 e^(j w t) over tau s, per frequency w:
+    (g [nodes, nz], {row index: W [nodes, nz+1, nz+1]}), g the forced response at tau from z = 0
+    and W the Van Loan weight of the signal c z + cr e^(j w t) (``rows``: {index: (c, cr)}) in
+    [z; 1]. F0 is diagonalised once (V diag(lambda) V^-1) so the nodes are closed forms: the
+    signal is sum_k alpha_k e^(lambda_k s) + beta e^(j w s), and int |.|^2 is the Gram matrix
+    of those exponentials, int e^((conj(mu_k) + mu_l) s) ds."""
+    lam, V = np.linalg.eig(F0)
+    Vi = np.linalg.inv(V)
+    n, nodes = lam.size, omega.size
+    jw = 1j * omega[:, None]
+    d = (Vi @ E0)[None, :] / (jw - lam[None, :])              # [nodes, n]
+    eT = np.exp(lam * tau)
+    g = ((np.exp(jw * tau) - eT[None, :]) * d) @ V.T          # [nodes, nz]
+    mu = np.concatenate([np.broadcast_to(lam, (nodes, n)), jw], axis=1)   # [nodes, n+1]
+    Gram = _exp_integral(np.conj(mu)[:, :, None] + mu[:, None, :], tau)
+    Ws = {}
+    for i, (c, cr) in rows.items():
+        cv = c @ V
+        K = np.zeros((nodes, n + 1, n + 1), dtype=complex)
+        K[:, :n, :n] = (cv[:, None] * Vi)[None]
+        K[:, :n, n] = -cv[None, :] * d
+        K[:, n, n] = cr + np.sum(cv[None, :] * d, axis=1)
+        Ws[i] = np.conj(np.transpose(K, (0, 2, 1))) @ Gram @ K
+    return g, Ws
+
+
+def road_data(loop, road, signals):
+    """The gain-independent numbers of the harmonic nodes: {'omega', 'weight' (m^2), 'Phi'
+    [nz, nz] (the flow of z over a sample, real), 'g' [nodes, nz] complex, 'W' {signal: [nodes,
+    nz+1, nz+1] complex}, 'nz', 'wk'}, for ``signals`` (names of :data:`STATIONARY_SIGNALS`
+    values)."""
+    from dobtune.analysis.frequency import quadrature
+
+    wk = "acc_wk" in signals
+    F0, E0, C0, Cr, nz = _flowing(loop, wk)
+    f, w = quadrature(road)
+    om = 2 * np.pi * f
+    names = list(PERF_SIGNALS) + (["acc_wk"] if wk else [])
+    rows = {names.index(k): (C0[names.index(k)], Cr[names.index(k)]) for k in signals}
+    g, W = harmonic_weights(F0, E0, rows, om, loop.T)
+    Ws = {k: W[names.index(k)] for k in signals}
+    return {"omega": om, "weight": w, "Phi": sla.expm(F0 * loop.T), "g": g, "W": Ws, "nz": nz,
+            "wk": wk, "F0": F0, "C0": C0, "names": names}
+
+
+def _extended(loop, J, Gn, data):
+    """(Je, jr, Gne, sel): the jump on the loop state extended with the Wk states (identity),
+    the road's column, the noise's, and the positions of z in the extended state."""
+    idx = loop.loop_index
+    nl, nzf = len(idx), loop.nxc + 1
+    nq = data["nz"] - nzf
+    Mr = loop.plant_matrices.M[:, loop.nxc + 1]
+    Jl, Gl = J[idx, idx], Gn[idx, :]
+    jr = ca.mtimes(Gl, ca.DM(Mr))
+    if nq:
+        Jl = ca.blockcat([[Jl, ca.DM.zeros(nl, nq)], [ca.DM.zeros(nq, nl), ca.DM.eye(nq)]])
+        jr = ca.vertcat(jr, ca.DM.zeros(nq))
+        Gl = ca.vertcat(Gl, ca.DM.zeros(nq, Gn.shape[1]))
+    sel = list(range(nzf)) + list(range(nl, nl + nq))
+    return Jl, jr, Gl, sel
+
+
+def _flow_full(data, ne, sel):
+    """The flow of the extended loop state over a sample (w, buf hold), numpy [ne, ne]."""
+    Phi = np.eye(ne)
+    Phi[np.ix_(sel, sel)] = data["Phi"]
+    return Phi
+
+
+def road_variances(loop, J, Gn, data):
+    """{signal: the road-driven variance} (CasADi expressions of whatever J, Gn are: the jump
+    and noise-input matrices of the sampled loop, numbers or expressions of the gains)."""
+    Je, jr, _, sel = _extended(loop, J, Gn, data)
+    ne = Je.shape[0]
+    Phi = ca.DM(_flow_full(data, ne, sel))
+    M, b0 = ca.mtimes(Phi, Je), ca.mtimes(Phi, jr)
+    nodes = data["omega"].size
+    nz = data["nz"]
+    S = np.zeros((ne, nz))
+    S[sel, np.arange(nz)] = 1.0
+    gfull = data["g"] @ S.T                                  # [nodes, ne]
+    # one node as a Function, mapped: the real form of the complex solve
+    Ms, bs, Js, js = (ca.MX.sym(k, *v.shape) for k, v in (("M", M), ("b", b0), ("J", Je), ("j", jr)))
+    a, s = ca.MX.sym("a"), ca.MX.sym("s")
+    gr, gi = ca.MX.sym("gr", ne), ca.MX.sym("gi", ne)
+    names = list(data["W"])
+    Wr = [ca.MX.sym("Wr" + k, nz + 1, nz + 1) for k in names]
+    Wi = [ca.MX.sym("Wi" + k, nz + 1, nz + 1) for k in names]
+    I = ca.MX.eye(ne)
+    R = ca.blockcat([[a * I - Ms, -s * I], [s * I, a * I - Ms]])
+    x = ca.solve(R, ca.vertcat(bs + gr, gi), "lapacklu", {})
+    Sel = ca.DM(S.T)
+    ur = ca.vertcat(ca.mtimes(Sel, ca.mtimes(Js, x[:ne]) + js), 1)
+    ui = ca.vertcat(ca.mtimes(Sel, ca.mtimes(Js, x[ne:])), 0)
+    ms = [ca.bilin(p, ur, ur) + ca.bilin(p, ui, ui) + 2 * ca.bilin(q, ui, ur) for p, q in zip(Wr, Wi)]
+    node = ca.Function("node", [Ms, bs, Js, js, a, s, gr, gi] + Wr + Wi, [ca.vertcat(*ms)])
+    T, om = loop.T, data["omega"]
+    args = [M, b0, Je, jr, ca.DM(np.cos(om * T)).T, ca.DM(np.sin(om * T)).T, ca.DM(gfull.real.T), ca.DM(gfull.imag.T)]
+    args += [ca.DM(np.hstack(list(data["W"][k].real))) for k in names]
+    args += [ca.DM(np.hstack(list(data["W"][k].imag))) for k in names]
+    out = node.map(nodes)(*args)                              # [signals, nodes]
+    var = ca.mtimes(out, ca.DM(data["weight"])) / T
+    return {k: var[i] for i, k in enumerate(names)}
+
+
+def noise_series(loop, M, G, doublings=NOISE_DOUBLINGS):
+    """The stationary covariance of [X; n] with X+ = M X + G n and the noise filters of
+    :meth:`LoopNoise.noise_filters` (n+ = a n + b e): the series sum_k A^k Q A'^k by doubling
+    (P <- P + A P A', A <- A^2), 2**doublings terms, CasADi (M, G: numbers or expressions)."""
+    n, nm = M.shape[0], G.shape[1]
+    a, b = loop.noise_filters()
+    A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
+    Q = np.zeros((n + nm, n + nm))
+    Q[n:, n:] = np.diag(b ** 2)
+    P = ca.DM(Q)
+    for _ in range(doublings):
+        P = P + ca.mtimes(ca.mtimes(A, P), A.T)
+        A = ca.mtimes(A, A)
+    return P
+
+
+def noise_mean_squares(loop, J, Gn, data):
+    """{signal: the stationary mean square driven by the sensor noise} (averaged between samples,
+    the Wk states in the flow when asked), CasADi; {} without noise. The covariance is the series
+    sum_k A^k Q A'^k by doubling (as :meth:`SampledSimulation.noise_covariance`)."""
+    if not loop.impl.sensors.noise:
+        return {}
+    Je, _, Ge, sel = _extended(loop, J, Gn, data)
+    ne = Je.shape[0]
+    Phi = ca.DM(_flow_full(data, ne, sel))
+    P = noise_series(loop, ca.mtimes(Phi, Je), ca.mtimes(Phi, Ge))
+    C = ca.horzcat(Je, Ge)[sel, :]                           # z just after the sample
+    out = {}
+    for k in data["W"]:
+        i = data["names"].index(k)
+        c = data["C0"][i]
+        W = van_loan(data["F0"], np.outer(c, c), loop.T)
+        out[k] = ca.sum1(ca.sum2(ca.mtimes(ca.mtimes(C.T, ca.DM(W)), C) * P)) / loop.T
+    return out
+
+
+def stationary_expressions(loop, road, metrics, J, Gn):
+    """{metric: RMS} of :data:`STATIONARY_SIGNALS` metrics on the stationary ``road``, road and
+    noise together, as CasADi expressions of the jump J and noise-input Gn matrices."""
+    signals = list(dict.fromkeys(STATIONARY_SIGNALS[m] for m in metrics))
+    data = road_data(loop, road, signals)
+    var = road_variances(loop, J, Gn, data)
+    noise = noise_mean_squares(loop, J, Gn, data)
+    return {m: ca.sqrt(ca.fmax(var[STATIONARY_SIGNALS[m]] + noise.get(STATIONARY_SIGNALS[m], 0.0), 0.0))
+            for m in metrics}
+
+
+def stationary_metrics(loop, road, metrics=tuple(STATIONARY_SIGNALS)):
+    """{metric: RMS} of the numpy loop (its gains) on the stationary ``road``, floats; None when
+    the sampled loop is unstable (no stationary response)."""
+    if not loop.stable():
+        return None
+    Gn = loop.Sm + np.outer(loop.Su, loop.Um)
+    ex = stationary_expressions(loop, road, metrics, ca.DM(loop.J), ca.DM(Gn))
+    return {m: float(ca.evalf(v)) for m, v in ex.items()}
