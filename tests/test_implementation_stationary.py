@@ -161,3 +161,19 @@ def test_gradients_against_central_differences():
         fd = (np.array(f(xp)) - np.array(f(xm))).ravel() / (2 * h)
         # central differences: truncation ~h^2 f''', rounding ~1e-16 f / h
         assert np.allclose(Jg[:, i], fd, rtol=1e-5, atol=1e-7 * np.abs(Jg).max())
+
+
+def test_passive_through_typical_is_the_ideal_passive_car(capsys):
+    """The passive law applies no force, so its sampled loop through `typical` (noise, delay,
+    actuator included) is the passive car: `simulate --implementation typical --stationary`
+    reports the ideal frequency-domain metrics, same nodes, to rounding (1e-9)."""
+    import json
+    from dobtune.cli import main
+
+    code = main(["simulate", "--controller", "passive", "--implementation", "typical", "--stationary",
+                 "--road", "iso8608,road_class=C,speed=20", "--json"])
+    d = json.loads(capsys.readouterr().out)[0]
+    assert code == 0 and d["implementation"]["stable"]
+    for k, v in d["metrics"].items():
+        got = d["implementation"]["metrics"][k]
+        assert abs(got - v) <= 1e-9 * max(v, 1e-9), k

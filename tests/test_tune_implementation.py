@@ -264,7 +264,6 @@ def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
 
 
 @pytest.mark.parametrize("extra, option", [
-    (["--road", "iso8608,road_class=C,speed=20", "--stationary"], "--stationary"),
     (["--road", "step,height=0.02"], "--road"),
     (["--objective", "acc_wk_rms=1"], "--objective"),
 ])

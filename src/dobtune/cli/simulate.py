@@ -47,6 +47,18 @@ def cmd_simulate(args):
     return EXIT_OK if all(e.realizable for e in evals) else EXIT_REFUSED
 
 
+def _implemented_stationary(evaluation, impl, road):
+    """The stationary metrics of the design's sampled loop through ``impl`` on the road's PSD, the
+    sensor noise included (None when the loop is unstable there or the design is refused)."""
+    from dobtune.analysis.implementation import ImplementedLoop, stationary_metrics
+
+    if not evaluation.realizable:
+        return {"implementation": impl.name, "stable": False, "metrics": None}
+    loop = ImplementedLoop(evaluation.loop.design, evaluation.gains, impl)
+    return {"implementation": impl.name, "stable": loop.stable(),
+            "metrics": stationary_metrics(loop, road) if impl.rate_hz else None}
+
+
 def _stationary(args, names, gains, vehicle, road):
     """`simulate --stationary`: exact RMS values on a stationary ISO 8608 road, no integration."""
     from dobtune.analysis.frequency import STATIONARY_METRICS, band_hz, describe, judge, stationary_metrics
@@ -61,12 +73,15 @@ def _stationary(args, names, gains, vehicle, road):
                    levelling=levelling_for(n, args.levelling)) for n in names]
     with core_names():
         f1, f2 = band_hz(road)
+    impl = load_implementation(args.implementation) if args.implementation else None
     out = []
     for e in evals:
         d = describe(e)
         d["metrics"] = stationary_metrics(e, road)
         d["settings"]["stationary"] = {"method": "integral of |H|^2 times the road PSD over its band",
                                        "band_hz": [f1, f2]}
+        if impl is not None:
+            d["implementation"] = _implemented_stationary(e, impl, road)
         out.append(d)
     if args.json:
         print(json.dumps(out, indent=2))
@@ -75,6 +90,12 @@ def _stationary(args, names, gains, vehicle, road):
         rows = [[k] + [d["metrics"][k] if d["metrics"] else "refused" for d in out]
                 for k in STATIONARY_METRICS]
         rows.append(["stable"] + [e.assessment.diagnostics.stable for e in evals])
+        if impl is not None:
+            header += [f"{e.label} @ {impl.name}" for e in evals]
+            for row, k in zip(rows, STATIONARY_METRICS):
+                row += [d["implementation"]["metrics"][k] if d["implementation"]["metrics"] else "unstable"
+                        for d in out]
+            rows[-1] += [d["implementation"]["stable"] for d in out]
         notes = [f"{e.label} refused: {e.assessment.reason}" for e in evals if not e.realizable]
         print(f"stationary RMS on {road.describe()['road_class']} at {road.speed:g} m/s, "
               f"band {f1:.4g}-{f2:.4g} Hz (SI units)")

@@ -11,7 +11,8 @@ from dataclasses import replace
 
 import numpy as np
 
-from dobtune.analysis.implementation import ImplementedLoop, assess, ladder
+from dobtune.analysis.implementation import ImplementedLoop, assess, ladder, stationary_metrics
+from dobtune.model.road import Bump
 from dobtune.tune.requirements import end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
                                   ImplementedSummary, TuningResult)
@@ -32,20 +33,30 @@ def _linear(impl):
                    sensors=replace(impl.sensors, noise=(), quantization=()))
 
 
-def _expected_rms(spec, loop, lrun, term):
+def time_road(problem, scenario):
+    """The road of a scenario's time-domain rows (peaks, tire contact, rest at the end): its own,
+    or for a stationary problem (RMS terms on the random road's PSD) the paper's bump, the road
+    the implementation model simulates exactly."""
+    return Bump() if problem.stationary else scenario.road
+
+
+def _expected_rms(spec, loop, lrun, term, stationary=None):
     """The RMS of a term on the linear bump run, with the noise's stationary mean square added
-    (as the NLP: noise_in_objective)."""
+    (as the NLP: noise_in_objective); for a stationary problem the term of ``stationary`` (the
+    exact stationary metrics on the road's PSD, noise included)."""
+    if stationary is not None:
+        return stationary[term]
     signal = TERM_SIGNALS[term]
     ms = lrun.integrals[signal] / lrun.t_end
     noise = loop.noise_mean_square(signal) if spec.noise_in_objective else None
     return math.sqrt(max(ms + (noise or 0.0), 0.0))  # 0 to rounding (the untuned passive car's force)
 
 
-def _requirement_values(pb, spec, loop, lrun, sc, norm):
+def _requirement_values(pb, spec, loop, lrun, sc, norm, stationary=None):
     """The achieved value of each active requirement on the verified loop."""
     lim, out = pb.limits, {}
     if lim.tire_load_rms is not None:
-        out["tire_load_rms"] = _expected_rms(spec, loop, lrun, "tire_load_rms")
+        out["tire_load_rms"] = _expected_rms(spec, loop, lrun, "tire_load_rms", stationary)
     if lim.tire_contact or lim.tire_load:
         out["tire_load_min"] = float(np.min(lrun.signals["tire_load"]))
         out["tire_load_peak"] = float(np.max(np.abs(lrun.signals["tire_load"])))
@@ -53,7 +64,7 @@ def _requirement_values(pb, spec, loop, lrun, sc, norm):
     if lim.decay_rate is not None:
         out["decay_rate"] = loop.moving_decay_rate()
     if lim.rest_at_end is not None:
-        traj = _EndTrajectory(lrun.final[:4, None], sc.road(np.array([lrun.t_end])))
+        traj = _EndTrajectory(lrun.final[:4, None], loop.road(np.array([lrun.t_end])))
         out["rest_at_end"] = end_state(traj, sc.vehicle, norm["_end_scales"])
     return out
 
@@ -72,25 +83,30 @@ def verify_scenarios(nlp, spec, gains):
     pb, out = nlp.problem, []
     lin = _linear(spec.implementation)
     for k, sc in enumerate(pb.scenario_list()):
-        loop = ImplementedLoop(nlp.design, gains, spec.implementation, sc.road, plant=sc.vehicle)
+        road = time_road(pb, sc)
+        loop = ImplementedLoop(nlp.design, gains, spec.implementation, road, plant=sc.vehicle)
         stable = loop.stable()
         row = {"name": sc.name, "body_mass": sc.vehicle.Mb, "stable": stable,
                "spectral_radius": loop.spectral_radius(), "max_real_pole": loop.max_real_pole(),
                "objective": None, "metrics": None, "metrics_linear": None, "command_peak": None,
                "margins": None, "noise_force_rms": None, "noise_acc_rms": None}
         if stable:
-            lrun = ImplementedLoop(nlp.design, gains, lin, sc.road, plant=sc.vehicle).simulate(pb.options)
+            lrun = ImplementedLoop(nlp.design, gains, lin, road, plant=sc.vehicle).simulate(pb.options)
+            st = stationary_metrics(loop, sc.road) if pb.stationary else None
+            if st is not None:
+                row["stationary"] = st
             row["metrics_linear"] = lrun.metrics()
             ms = loop.noise_mean_square("acc")
             row["noise_acc_rms"] = None if ms is None else math.sqrt(max(ms, 0.0))
             norm = nlp.normaliser_list[k]
-            row["objective"] = sum(wt * _expected_rms(spec, loop, lrun, t) / norm[t] for t, wt in pb.weights if wt > 0)
+            row["objective"] = sum(wt * _expected_rms(spec, loop, lrun, t, st) / norm[t]
+                                   for t, wt in pb.weights if wt > 0)
             row["metrics"] = loop.simulate(pb.options).metrics()
             mg = loop.margins()
             row["margins"] = {"crossover": mg["crossover"], "gain": mg["gain_margin"],
                               "phase_deg": mg["phase_margin"], "delay_s": mg["delay_margin"]}
             row["noise_force_rms"] = loop.noise_force_rms()
-            reqs = _requirement_values(pb, spec, loop, lrun, sc, norm)
+            reqs = _requirement_values(pb, spec, loop, lrun, sc, norm, st)
             if reqs:
                 row["requirements"] = reqs
         out.append(row)

@@ -61,10 +61,10 @@ import casadi as ca
 import numpy as np
 
 from dobtune import _casadi
-from dobtune.analysis.implementation import ImplementedLoop
+from dobtune.analysis.implementation import ImplementedLoop, stationary_expressions
 from dobtune.errors import InputError
 from dobtune.tune.constraints import BACKOFF
-from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, verify_scenarios
+from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
 from dobtune.tune.nlp import TuningNLP
 from dobtune.tune.problem import Scenario
 from dobtune.tune.results import StartResult
@@ -191,24 +191,29 @@ class SampledTranscription:
         gains0 = pb.family.gains_from_vector(nlp.base)
         loops, f_list = {}, []
         for k, sc in enumerate(scenarios):
-            loop = ImplementedLoop(nlp.design, gains0, self.spec.implementation, sc.road, plant=sc.vehicle)
+            loop = ImplementedLoop(nlp.design, gains0, self.spec.implementation, time_road(pb, sc), plant=sc.vehicle)
             sim = SampledSimulation(loop)
             loops[k] = loop
             self.sims.append(sim)
             out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
-            rms = self._rms(pb, sim, theta, out)
+            rms = self._rms(pb, sim, theta, out, sc.road)
             norm = nlp.normaliser_list[k]
             f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0))
             tag = f"[{sc.name}]" if len(scenarios) > 1 else ""
             self._rows(nlp, sim, theta, out, rms, tag, sc, norm)
         return f_list, loops
 
-    def _rms(self, pb, sim, theta, out):
+    def _rms(self, pb, sim, theta, out, road):
         """{term: RMS expression} of the objective's terms and the tire-load RMS limit: the exact
-        integrals over the horizon, plus the noise's stationary mean square (noise_in_objective)."""
+        integrals over the horizon, plus the noise's stationary mean square (noise_in_objective);
+        for a stationary problem the exact stationary metrics of the sampled loop on the road's
+        PSD, noise included (:func:`~dobtune.analysis.implementation.stationary_expressions`)."""
         terms = [t for t, wt in pb.weights if wt > 0]
         if pb.limits.tire_load_rms is not None:
             terms.append("tire_load_rms")
+        if pb.stationary:
+            J, _, _, _, Gn = sim.matrices(theta)
+            return stationary_expressions(sim.loop, road, list(dict.fromkeys(terms)), J, Gn)
         rms = {}
         for term in dict.fromkeys(terms):
             if term not in RMS_SIGNALS:
@@ -241,7 +246,7 @@ class SampledTranscription:
         if lim.tire_load_rms is not None:
             con.tire_load_rms(tag, rms["tire_load_rms"], lim.tire_load_rms)
         if lim.rest_at_end is not None:
-            r_end = float(np.asarray(scenario.road(np.array([out["t_end"]])), dtype=float).ravel()[0])
+            r_end = float(np.asarray(sim.loop.road(np.array([out["t_end"]])), dtype=float).ravel()[0])
             con.rest_at_end(tag, scenario.vehicle, out["end"][:4], r_end, norm["_end_scales"], lim.rest_at_end)
 
     def _loop_rows(self, con, sim, theta, tag, rho):
