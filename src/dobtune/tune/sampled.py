@@ -18,7 +18,7 @@ Requirements and objectives through an implementation (the bump; each at every s
 * objective terms acc_rms, susp_travel_rms, tire_load_rms and force_rms: the RMS of the sampled
   loop's exact integrals over the horizon, with the noise's stationary mean square added (the
   expected RMS of a noisy run) when the implementation has noise and ``noise_in_objective``;
-  acc_wk_rms (the Wk filter is not part of the implementation model) is refused;
+  acc_wk_rms (the Wk filter is not simulated on the bump) is refused but in stationary problems;
 * tire-load RMS limit: the same RMS of the dynamic tire load, at most the limit;
 * tire contact and the two-sided tire-load limit: the dynamic tire load just after each sample of
   the output grid (the grid the verified peaks are taken on) against the static load;
@@ -26,8 +26,14 @@ Requirements and objectives through an implementation (the bump; each at every s
   sampled loop satisfies log|z|/T <= -sigma (verified by the eigenvalues);
 * rest at the end: the plant's state at T against the passive car's peaks, as the ideal tuning's.
 
-Refused (one line, exit 2 in the CLI): roads other than bumps and ``--stationary``, which the
-exact sampled model does not cover yet.
+Stationary problems (``--stationary``, iso8608 roads): every objective term (acc_wk_rms included)
+and the tire-load RMS limit are the exact stationary metrics of the sampled loop on the road's
+PSD with the sensor noise (:mod:`dobtune.analysis.implementation.stationary`); the time-domain
+rows (peaks, tire contact, rest at the end) are taken on the paper's bump
+(:func:`~dobtune.tune.implemented_result.time_road`).
+
+Refused (one line, exit 2 in the CLI): roads other than bumps in the time domain, which the exact
+sampled model does not cover yet.
 
 Solving. A start not certified stable on every car first runs a phase one (minimise the worst
 certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot
