@@ -202,16 +202,32 @@ def noise_series(loop, M, G, doublings=NOISE_DOUBLINGS):
     return P
 
 
+def noise_lyapunov(loop, M, G):
+    """The same covariance as :func:`noise_series`, as the one linear system
+    (I - A kron A) vec P = vec Q (exact, as :meth:`LoopNoise.noise_covariance`). Unlike the
+    series it stays finite for an unstable loop (no product of two poles equal to 1), so a
+    tuning's trial point outside the stable set gets a finite value and gradient (the series
+    overflows there, and its NaN gradient stops IPOPT) and the certificate row takes it back."""
+    n, nm = M.shape[0], G.shape[1]
+    a, b = loop.noise_filters()
+    A = ca.blockcat([[M, G], [ca.DM.zeros(nm, n), ca.DM(np.diag(a))]])
+    N = n + nm
+    Q = np.zeros((N, N))
+    Q[n:, n:] = np.diag(b ** 2)
+    vec = ca.solve(ca.DM.eye(N * N) - ca.kron(A, A), ca.DM(Q.reshape(-1)), "lapacklu", {})
+    return ca.reshape(vec, N, N).T  # row-major vec of a symmetric matrix
+
+
 def noise_mean_squares(loop, J, Gn, data):
     """{signal: the stationary mean square driven by the sensor noise} (averaged between samples,
-    the Wk states in the flow when asked), CasADi; {} without noise. The covariance is the series
-    sum_k A^k Q A'^k by doubling (as :meth:`SampledSimulation.noise_covariance`)."""
+    the Wk states in the flow when asked), CasADi; {} without noise. The covariance is the
+    discrete Lyapunov equation's solution (:func:`noise_lyapunov`)."""
     if not loop.impl.sensors.noise:
         return {}
     Je, _, Ge, sel = _extended(loop, J, Gn, data)
     ne = Je.shape[0]
     Phi = ca.DM(_flow_full(data, ne, sel))
-    P = noise_series(loop, ca.mtimes(Phi, Je), ca.mtimes(Phi, Ge))
+    P = noise_lyapunov(loop, ca.mtimes(Phi, Je), ca.mtimes(Phi, Ge))
     C = ca.horzcat(Je, Ge)[sel, :]                           # z just after the sample
     out = {}
     for k in data["W"]:
