@@ -34,7 +34,8 @@ def _linear(impl):
 
 
 def time_road(problem, scenario):
-    """The road of a scenario's time-domain rows (peaks, tire contact, rest at the end): its own,
+    """The road of a scenario's (or the problem's: anything with a ``road``) time-domain rows and
+    runs (peaks, tire contact, rest at the end, the ladder): its own,
     or for a stationary problem (RMS terms on the random road's PSD) the paper's bump, the road
     the implementation model simulates exactly."""
     return Bump() if problem.stationary else scenario.road
@@ -219,7 +220,8 @@ def _typical_rungs(design, gains, spec, pb):
              "body mass -20%", "body mass +20%"}
     if impl.actuator.bandwidth_hz:
         names.add(f"actuator {impl.actuator.bandwidth_hz:g} Hz ({impl.actuator.observer_force} force)")
-    rungs = [r for r in ladder(design.vehicle, pb.road) if r.name in names or r.name == impl.name]
+    road = time_road(pb, pb)  # the problem's own road, or the bump of a stationary problem
+    rungs = [r for r in ladder(design.vehicle, road) if r.name in names or r.name == impl.name]
     if all(r.name != impl.name for r in rungs):
         rungs.append(impl)
-    return [assess(design, gains, r, pb.options, road=pb.road) for r in rungs]
+    return [assess(design, gains, r, pb.options, road=road) for r in rungs]
