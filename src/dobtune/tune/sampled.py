@@ -18,7 +18,7 @@ Requirements and objectives through an implementation (the bump; each at every s
 * objective terms acc_rms, susp_travel_rms, tire_load_rms and force_rms: the RMS of the sampled
   loop's exact integrals over the horizon, with the noise's stationary mean square added (the
   expected RMS of a noisy run) when the implementation has noise and ``noise_in_objective``;
-  acc_wk_rms (the Wk filter is not part of the implementation model) is refused;
+  acc_wk_rms (the Wk filter is not simulated on the bump) is refused but in stationary problems;
 * tire-load RMS limit: the same RMS of the dynamic tire load, at most the limit;
 * tire contact and the two-sided tire-load limit: the dynamic tire load just after each sample of
   the output grid (the grid the verified peaks are taken on) against the static load;
@@ -26,8 +26,14 @@ Requirements and objectives through an implementation (the bump; each at every s
   sampled loop satisfies log|z|/T <= -sigma (verified by the eigenvalues);
 * rest at the end: the plant's state at T against the passive car's peaks, as the ideal tuning's.
 
-Refused (one line, exit 2 in the CLI): roads other than bumps and ``--stationary``, which the
-exact sampled model does not cover yet.
+Stationary problems (``--stationary``, iso8608 roads): every objective term (acc_wk_rms included)
+and the tire-load RMS limit are the exact stationary metrics of the sampled loop on the road's
+PSD with the sensor noise (:mod:`dobtune.analysis.implementation.stationary`); the time-domain
+rows (peaks, tire contact, rest at the end) are taken on the paper's bump
+(:func:`~dobtune.tune.implemented_result.time_road`).
+
+Refused (one line, exit 2 in the CLI): roads other than bumps in the time domain, which the exact
+sampled model does not cover yet.
 
 Solving. A start not certified stable on every car first runs a phase one (minimise the worst
 certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot
@@ -61,10 +67,10 @@ import casadi as ca
 import numpy as np
 
 from dobtune import _casadi
-from dobtune.analysis.implementation import ImplementedLoop
+from dobtune.analysis.implementation import ImplementedLoop, stationary_expressions
 from dobtune.errors import InputError
 from dobtune.tune.constraints import BACKOFF
-from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, verify_scenarios
+from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
 from dobtune.tune.nlp import TuningNLP
 from dobtune.tune.problem import Scenario
 from dobtune.tune.results import StartResult
@@ -193,24 +199,29 @@ class SampledTranscription:
         gains0 = pb.family.gains_from_vector(nlp.base)
         loops, f_list = {}, []
         for k, sc in enumerate(scenarios):
-            loop = ImplementedLoop(nlp.design, gains0, self.spec.implementation, sc.road, plant=sc.vehicle)
+            loop = ImplementedLoop(nlp.design, gains0, self.spec.implementation, time_road(pb, sc), plant=sc.vehicle)
             sim = SampledSimulation(loop)
             loops[k] = loop
             self.sims.append(sim)
             out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
-            rms = self._rms(pb, sim, theta, out)
+            rms = self._rms(pb, sim, theta, out, sc.road)
             norm = nlp.normaliser_list[k]
             f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0))
             tag = f"[{sc.name}]" if len(scenarios) > 1 else ""
             self._rows(nlp, sim, theta, out, rms, tag, sc, norm)
         return f_list, loops
 
-    def _rms(self, pb, sim, theta, out):
+    def _rms(self, pb, sim, theta, out, road):
         """{term: RMS expression} of the objective's terms and the tire-load RMS limit: the exact
-        integrals over the horizon, plus the noise's stationary mean square (noise_in_objective)."""
+        integrals over the horizon, plus the noise's stationary mean square (noise_in_objective);
+        for a stationary problem the exact stationary metrics of the sampled loop on the road's
+        PSD, noise included (:func:`~dobtune.analysis.implementation.stationary_expressions`)."""
         terms = [t for t, wt in pb.weights if wt > 0]
         if pb.limits.tire_load_rms is not None:
             terms.append("tire_load_rms")
+        if pb.stationary:
+            J, _, _, _, Gn = sim.matrices(theta)
+            return stationary_expressions(sim.loop, road, list(dict.fromkeys(terms)), J, Gn)
         rms = {}
         for term in dict.fromkeys(terms):
             if term not in RMS_SIGNALS:
@@ -243,7 +254,7 @@ class SampledTranscription:
         if lim.tire_load_rms is not None:
             con.tire_load_rms(tag, rms["tire_load_rms"], lim.tire_load_rms)
         if lim.rest_at_end is not None:
-            r_end = float(np.asarray(scenario.road(np.array([out["t_end"]])), dtype=float).ravel()[0])
+            r_end = float(np.asarray(sim.loop.road(np.array([out["t_end"]])), dtype=float).ravel()[0])
             con.rest_at_end(tag, scenario.vehicle, out["end"][:4], r_end, norm["_end_scales"], lim.rest_at_end)
 
     def _loop_rows(self, con, sim, theta, tag, rho):
