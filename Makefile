@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow bench install compile clean
+.PHONY: demo test test-unit test-slow bench install compile clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,12 @@ demo: $(STAMP) compile
 test: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
+# the fast core (model and sim: the plant, roads, observer, laws, integration, sensitivities, metrics)
+UNIT_TESTS := tests/test_design.py tests/test_observer.py tests/test_roads.py tests/test_comfort.py \
+              tests/test_metrics.py tests/test_simulate.py tests/test_sensitivity.py tests/test_frequency.py
+test-unit: $(STAMP) compile
+	MPLBACKEND=Agg $(BIN)/python -m pytest -q $(UNIT_TESTS)
+
 test-slow: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q -m slow
 
@@ -36,6 +42,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_assess.py
 	$(BIN)/python bench/bench_implementation.py
 	$(BIN)/python bench/bench_bound.py
+	$(BIN)/python bench/bench_causal.py
 	$(BIN)/python bench/bench_response.py
 	$(BIN)/python bench/bench_report.py
 

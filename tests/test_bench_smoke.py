@@ -23,6 +23,7 @@ QUICK = {
     "bench_report.py": ["--quick", "--studies", "paper", "--repeat", "1"],
     "bench_response.py": ["--t-end", "2", "--repeat", "1"],
     "bench_simulate.py": ["--repeat", "1"],
+    "bench_causal.py": ["--repeat", "1"],
 }
 #: scripts that take tens of seconds at their smallest (several tunings or nine scenarios)
 SLOW = {

@@ -293,7 +293,7 @@ def test_stationary_needs_iso_roads():
 @pytest.mark.parametrize("argv, needle", [
     (["--decay-rate", "-1"], "--decay-rate"),
     (["--road", "iso8608,road_class=Q"], "--road"),
-    (["--stationary"], "--stationary: expected iso8608 roads"),
+    (["--stationary"], "--stationary: needs a stationary random road: add --road iso8608"),
     (["--objective", "acc_rms=x"], "--objective acc_rms: expected a number"),
 ])
 def test_tune_cli_bad_requirements_one_line(capsys, argv, needle):

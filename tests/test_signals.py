@@ -65,11 +65,21 @@ def _load(path):
         return json.load(fh)
 
 
+def _point(doc):
+    """A stored point without its timing fields and without the ``derived`` block, which the run
+    adds once every point is done (an interrupted run has none yet; its rerun adds it)."""
+    doc = without_timing(doc)
+    doc.pop("derived", None)
+    return doc
+
+
 def _stored(study_dir):
-    """{hash: stored document without timing fields} and {hash: mtime}."""
+    """{hash: stored point (:func:`_point`)} and {hash: its computation's own ``seconds``}: a rerun
+    that only adds the ``derived`` block keeps that (the file's mtime it does not); a recomputed
+    point measures its time anew.""" 
     files = glob.glob(os.path.join(study_dir, "points", "*.json"))
-    return ({os.path.basename(f)[:-5]: without_timing(_load(f)) for f in files},
-            {os.path.basename(f)[:-5]: os.stat(f).st_mtime_ns for f in files})
+    docs = {os.path.basename(f)[:-5]: _load(f) for f in files}
+    return ({h: _point(d) for h, d in docs.items()}, {h: d.get("seconds") for h, d in docs.items()})
 
 
 def _leftovers(folder):
@@ -187,7 +197,9 @@ def _stop(proc, signum):
 
 def _one_line(err, signum):
     assert "Traceback" not in err, err
-    assert err.splitlines() == [f"dobtune: interrupted by {signal.Signals(signum).name}"], err
+    # one message line (blank lines and the stop markers other workers of tests/stop_at.py print
+    # after the one the test read are not dobtune's messages)
+    assert [ln for ln in err.splitlines() if ln.strip() and not _stopped(ln)] == [f"dobtune: interrupted by {signal.Signals(signum).name}"], err
 
 
 # moment: how many progress lines to read, and where the run stops (tests/stop_at.py) before the

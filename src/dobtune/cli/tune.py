@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import math
 import sys
+import textwrap
 import time
 from dataclasses import replace
 
@@ -12,6 +13,9 @@ from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNC
 from dobtune.cli.progress import tuning_progress as _progress
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
+
+#: the terminal width tune's notes are wrapped to (as its tables)
+NOTE_WIDTH = 100
 
 
 def _fraction(text):
@@ -192,7 +196,7 @@ def cmd_tune(args):
         print("comparison under the same limits:")
         print(comparison_table(rows, problem, args.columns, args.wide, args.digits))
         for note in main.notes:  # what the result can say: the problem judged by itself
-            print(f"note: {note}")
+            print(textwrap.fill(f"note: {note}", NOTE_WIDTH, subsequent_indent="  ", break_on_hyphens=False))
     if main.status == STATUS_OPTIMAL:
         return EXIT_OK
     if main.status == STATUS_UNCONVERGED:
