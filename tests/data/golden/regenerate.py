@@ -160,6 +160,9 @@ def point_docs(folder):
     for path in sorted(glob.glob(os.path.join(folder, "points", "*.json"))):
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
+        # the derived block (what the run computes for the report after the points) is checked
+        # by tests/test_report.py, not here: tests/test_golden.py leaves it out too
+        doc.pop("derived", None)
         docs[doc["hash"]] = doc
     return docs
 
