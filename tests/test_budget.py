@@ -89,6 +89,11 @@ def test_tune_command_budget_covers_the_comparison(capsys, monkeypatch):
     out = json.loads(capsys.readouterr().out)
     assert code in (0, 6)
     assert [c for c, _, _ in deadlines] == ["backstepping", "dobc"]  # the comparison tuned dobc too
-    # by the command's deadline, or (budget spent) the 1 ms that runs the default start alone
-    assert all(d <= max(t0 + 0.5, now) + 1e-3 + 1e-9 for _, now, d in deadlines)
+    # by the command's deadline, or (budget spent) the 1 ms that runs the default start alone. The
+    # budget starts inside the command, after t0 and before the first tuning: its deadline is at
+    # most the first tuning's start + 0.5 s (t0 + 0.5 would count the parsing against it, a race
+    # on a loaded machine); a budget spent twice puts the comparison's deadline past that
+    first = deadlines[0][1]
+    assert t0 <= first
+    assert all(d <= max(first + 0.5, now) + 1e-3 + 1e-9 for _, now, d in deadlines)
     assert out["time_budget"]["max_seconds"] <= 0.25 + 1e-9  # at most half: the other half for dobc

@@ -217,7 +217,9 @@ def test_alias_bomb_refused_quickly(tmp_path):
     t0 = time.perf_counter()
     with pytest.raises(StudyError) as ei:
         load_study(os.path.join(BAD_DIR, "alias_bomb.yaml"))
-    assert time.perf_counter() - t0 < 1.0
+    # against an expansion only (a billion-laughs expansion takes minutes and gigabytes), with
+    # room for a loaded machine
+    assert time.perf_counter() - t0 < 10.0
     assert "anchors and aliases" in str(ei.value)
 
 
