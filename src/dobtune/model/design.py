@@ -28,7 +28,7 @@ from dobtune.model import baselines as b
 # the registry's types live in model/family.py (baselines builds its families from them); they
 # are re-exported here, where every caller has always found them
 from dobtune.model.family import ControllerFamily, FamilyGains, Gains, Parameter  # noqa: F401
-from dobtune.model.parameters import RECURSION_PARAMETERS
+from dobtune.model.parameters import RECURSION_PARAMETERS, REFERENCE_PARAMETERS
 from dobtune.model.reference import levelling_states
 
 def _recursion(design, y, dhat, theta):
@@ -58,7 +58,7 @@ def _registry():
         "the proposed law tracking the y1 of a reference car on the observer's road estimate",
         uses_observer=True, synthesize=ref.synthesize, law_states=ref.reference_states,
         parameters=tuple(replace(p, default=v) for p, v in zip(RECURSION_PARAMETERS, ref.RECURSION_DEFAULTS))
-        + ref.reference_parameters(Parameter)))
+        + REFERENCE_PARAMETERS))
     families += baselines
     return {f.name: f for f in families}
 

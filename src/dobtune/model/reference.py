@@ -94,12 +94,6 @@ def reference_car_matrices(vehicle, k, c, sky, gnd):
     return rows, [0, 0, 0, Kt / Mus]
 
 
-def reference_parameters(Parameter=None):
-    """The reference car's Parameter entries (declared CasADi-free in dobtune.model.parameters)."""
-    from dobtune.model.parameters import REFERENCE_PARAMETERS
-
-    return REFERENCE_PARAMETERS
-
 
 def synthesize(design, y, dhat, theta):
     """``dobc-reference``: the recursion on [y; law states] tracking the reference car's y1."""
