@@ -25,9 +25,9 @@ demo: $(STAMP) compile
 test: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q
 
-# the fast core (model and sim: the plant, roads, observer, laws, integration, sensitivities, metrics)
-UNIT_TESTS := tests/test_design.py tests/test_observer.py tests/test_roads.py tests/test_comfort.py \
-              tests/test_metrics.py tests/test_simulate.py tests/test_sensitivity.py tests/test_frequency.py
+# the fast core: the tests of model and sim (the plant, roads, observer, laws, integration,
+# sensitivities, metrics)
+UNIT_TESTS := tests/model tests/sim
 test-unit: $(STAMP) compile
 	MPLBACKEND=Agg $(BIN)/python -m pytest -q $(UNIT_TESTS)
 

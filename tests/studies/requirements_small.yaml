@@ -1,5 +1,5 @@
 # A small copy of studies/benchmark.yaml's requirements, for the tests that hold the report to
-# reading what the run stored (tests/test_report.py): tire contact, a decay rate, a tire-load RMS
+# reading what the run stored (tests/report/test_report.py): tire contact, a decay rate, a tire-load RMS
 # limit and rest at the end on every design, a bump and a stationary (iso8608) road, fixed
 # designs of three families and one tuned family, the transmissibility figure. Short horizon,
 # coarse grid and one start of few iterations: the whole run takes a few seconds.

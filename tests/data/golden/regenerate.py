@@ -7,7 +7,7 @@ Usage (from the checkout)::
 ``RESULTS_ROOT/<study>/points/*.json`` are read (as written by ``dobtune run``) and
 ``tests/data/golden/<study>.json`` is written: per point hash, a short summary (label, status,
 mode, acc_rms) and the point's values (:func:`values`: every leaf by its key path, long numeric
-lists as their summary), which tests/test_golden.py compares at stated tolerances
+lists as their summary), which tests/study/test_golden.py compares at stated tolerances
 (:func:`compare`). Regenerate only when a change of results is intended (see README.md beside
 this script).
 """
@@ -161,7 +161,7 @@ def point_docs(folder):
         with open(path, encoding="utf-8") as fh:
             doc = json.load(fh)
         # the derived block (what the run computes for the report after the points) is checked
-        # by tests/test_report.py, not here: tests/test_golden.py leaves it out too
+        # by tests/report/test_report.py, not here: tests/study/test_golden.py leaves it out too
         doc.pop("derived", None)
         docs[doc["hash"]] = doc
     return docs

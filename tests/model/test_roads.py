@@ -9,7 +9,7 @@ Independent references used here, all typed in this file:
   consecutive zero crossings the phase advances by pi, and for a linear frequency the average
   over the half period equals the frequency at its midpoint, so 1/(2*dt) is exact there;
 * a smooth function (sine) sampled into CSV files;
-* an exact passive quarter car (conftest.HandLoop, typed from docs/design.md section 1) integrated by
+* an exact passive quarter car (references.HandLoop, typed from docs/design.md section 1) integrated by
   scipy for the smoothed step.
 """
 from __future__ import annotations

@@ -43,8 +43,9 @@ from io import StringIO
 
 from dobtune.cli.main import build_parser
 from dobtune.errors import InputError
+from testkit import REPO_ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(REPO_ROOT)
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 TOP_FOLDERS = ("src/", "docs/", "tests/", "bench/", "studies/", "configs/")
 #: the package's subpackages, which the docs also name from inside src/dobtune/ (`sim/metrics.py`)

@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from conftest import REPO_ROOT
+from testkit import REPO_ROOT
 
 #: script -> its quickest arguments (seconds of work that still pass every code path)
 QUICK = {

@@ -21,8 +21,7 @@ import matplotlib
 import numpy as np
 
 from dobtune.report import layout, plots
-
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from testkit import REPO_ROOT
 
 
 def _runs():

@@ -21,7 +21,7 @@ import subprocess
 import pytest
 import yaml
 
-from conftest import REPO_ROOT
+from testkit import REPO_ROOT
 from dobtune import cli
 from dobtune.report import (TableSettings, latex_header, math_symbol, report_tables, write_report)
 from dobtune.report import latex as L

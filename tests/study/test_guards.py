@@ -13,8 +13,9 @@ import pytest
 from dobtune import cli
 from dobtune.report import ReportProgress
 from dobtune.study import count_points, load_study, point_file_bytes, samples
+from testkit import BAD_STUDIES_DIR, SHIPPED_STUDIES_DIR
 
-BAD = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bad_studies")
+BAD = BAD_STUDIES_DIR
 PASSIVE = "name: s\ncontrollers:\n  - {name: passive, type: passive}\n"
 
 
@@ -110,7 +111,7 @@ def test_out_folder_collides_with_a_file(tmp_path, capfd, where):
 
 
 def test_road_type_list_through_set(capfd):
-    study = os.path.join(BAD, "..", "..", "studies", "paper_reproduction.yaml")
+    study = os.path.join(SHIPPED_STUDIES_DIR, "paper_reproduction.yaml")
     code, out, err = _main(capfd, ["validate", study, "--set", "scenarios.bump.road={type: [bump, step]}"])
     assert code == 2 and out == "" and len(err.splitlines()) == 1 and "road.type" in err, err
 

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +26,7 @@ from dobtune.analysis.frequency import LinearModel, judge, lyapunov_rms, station
 from dobtune.model.design import FamilyGains
 from dobtune.model.road import ISO8608
 from dobtune.model.vehicle import Vehicle
+from testkit import PAPER_YAML
 
 ROAD = ISO8608(road_class="C", speed=20.0)
 CAR = Vehicle()
@@ -296,7 +296,7 @@ def test_a_study_stores_the_causal_limit_of_its_stationary_points(tmp_path):
     from dobtune.study.bounds import compute_bound, study_bounds
 
     path = tmp_path / "s.yaml"
-    path.write_text(STATIONARY_STUDY % (Path(__file__).resolve().parents[1] / "configs" / "vehicles" / "paper.yaml"))
+    path.write_text(STATIONARY_STUDY % PAPER_YAML)
     study = load_study(str(path))
     units = study_bounds(study)
     assert len(units) == 1
@@ -323,7 +323,7 @@ def test_the_stationary_table_reads_the_stored_causal_limit(tmp_path):
     from dobtune.study.runner import run_study
 
     path = tmp_path / "s.yaml"
-    path.write_text(STATIONARY_STUDY % (Path(__file__).resolve().parents[1] / "configs" / "vehicles" / "paper.yaml")
+    path.write_text(STATIONARY_STUDY % PAPER_YAML
                     + "solver: {starts: 0, max_iter: 5}\n")
     manifest = run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)
     (entry,) = manifest["bounds"]

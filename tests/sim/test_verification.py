@@ -20,8 +20,8 @@ from dobtune.model.design import CONTROLLERS, FamilyGains
 from dobtune.sim.evaluation import CHECK_ABSTOL, CHECK_RELTOL, VERIFY_RTOL, evaluate
 from dobtune.sim.metrics import compute_metrics
 from dobtune.sim.simulate import SimOptions
+from testkit import PAPER_YAML
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FAMILIES = ("passive", "skyhook", "backstepping")
 #: reltol, abstol: accepted but looser than the defaults (1e-5: every family unverified on the
 #: bump; 1e-6: some pass, some not; 1e-7 all pass, docs/verification.md)
@@ -142,7 +142,7 @@ def test_tuned_design_unverified_is_failed(monkeypatch):
 def _study(tmp_path, reltol, abstol, controllers="[{name: passive, type: passive}]"):
     path = tmp_path / "loose.yaml"
     path.write_text(f"""name: loose
-vehicle: {os.path.join(ROOT, "configs", "vehicles", "paper.yaml")}
+vehicle: {PAPER_YAML}
 scenarios:
   - name: bump
     road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}

@@ -21,9 +21,10 @@ import pytest
 from dobtune.study import load_study
 from dobtune.study.records import PointResult
 from dobtune.study.runner import run_study
+from testkit import GOLDEN_DIR, REPO_ROOT
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-GOLDEN = os.path.join(ROOT, "tests", "data", "golden")
+ROOT = REPO_ROOT
+GOLDEN = GOLDEN_DIR
 
 _spec = importlib.util.spec_from_file_location("golden_regenerate", os.path.join(GOLDEN, "regenerate.py"))
 regen = importlib.util.module_from_spec(_spec)
@@ -42,7 +43,7 @@ def _compare(study_name, tmp_path, jobs=2):
         # the typed record is the file: reading and writing it back changes nothing, key order included
         assert list(PointResult.from_dict(doc).to_dict().items()) == list(doc.items()), h
         # the derived block (what a report prints beyond the point's result, computed by the run:
-        # dobtune.study.derived) is newer than the digests and checked by tests/test_report.py;
+        # dobtune.study.derived) is newer than the digests and checked by tests/report/test_report.py;
         # every key the pre-restructure files had must still match
         doc = {k: v for k, v in doc.items() if k != "derived"}
         ref = stored[h]

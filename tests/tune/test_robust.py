@@ -29,14 +29,14 @@ from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.tune import Scenario, SolverSettings, TuningNLP, TuningProblem
 from dobtune.model.vehicle import Vehicle
+from testkit import SHIPPED_STUDIES_DIR
 
-TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
-STUDY = os.path.join(os.path.dirname(TESTS_DIR), "studies", "robust_iso_roads.yaml")
+STUDY = os.path.join(SHIPPED_STUDIES_DIR, "robust_iso_roads.yaml")
 
 #: Forward sensitivities through CVODES are not error-controlled in the NLP (fsens_err_con off),
 #: so their accuracy follows the state tolerances: at reltol 1e-10 / abstol 1e-12 the
 #: single-scenario gradient already differs from central differences by ~2e-4; at 1e-12 / 1e-14
-#: (as tests/test_tune.py) by ~1e-6. The tighter setting is used for the 1e-4 gradient check.
+#: (as tests/tune/test_tune.py) by ~1e-6. The tighter setting is used for the 1e-4 gradient check.
 TIGHT = SimOptions(t_end=2.0, dt=1e-3, reltol=1e-12, abstol=1e-14)
 WEIGHTS = (("acc_wk_rms", 1.0), ("tire_load_rms", 0.5))
 DESIGN = (40.0, 40.0, 40.0, 40.0, 200.0, 200.0, 1.0, 1.0)  # computable dobc, scaled coordinates

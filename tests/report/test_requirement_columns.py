@@ -22,6 +22,7 @@ from dobtune.cli.tables import comparison_table
 from dobtune.model.design import Design, Gains
 from dobtune.sim.metrics import METRIC_NAMES
 from dobtune.tune import ComparisonRow
+from testkit import REPO_ROOT
 
 SIGMA = 145.0  # above the free optimum's ~143 1/s: the requirement is active
 G = 9.80665
@@ -126,8 +127,6 @@ def _trapezoid_rms(t, x):
 
 def test_study_report_tire_load_rms_limit_for_every_design(tmp_path, capfd, paper_car, hand_loop,
                                                            exact_response, ref_metrics):
-    from conftest import REPO_ROOT
-
     limit = 300.0
     study = tmp_path / "reqcols.yaml"
     study.write_text(STUDY.format(root=REPO_ROOT, limit=limit))

@@ -1,6 +1,6 @@
 """Frequency response and stationary ISO 8608 metrics (frequency.py, `dobtune response`,
 `simulate --stationary`) against independent references: the closed loop typed by hand from
-docs/design.md section 1 (conftest.HandLoop) evaluated as C (sI - A)^-1 B + D, the
+docs/design.md section 1 (references.HandLoop) evaluated as C (sI - A)^-1 B + D, the
 passive car's invariant point Kt/Mb at sqrt(Kt/Mus), the ISO 2631-1 Wk weighting typed as a
 complex product, a Lyapunov equation (scipy) for the white road velocity, the road's own sum of
 sinusoids, CVODES simulations and central finite differences."""

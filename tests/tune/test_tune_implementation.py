@@ -1,10 +1,10 @@
 """Tuning through the implementation (issue 13, item 3): the sampled loop as CasADi expressions.
 
 References: the numpy ImplementedLoop (its exact matrix-exponential simulation, eigenvalues,
-loop transfer and discrete Lyapunov noise RMS: tests/test_implementation.py holds those against
+loop transfer and discrete Lyapunov noise RMS: tests/analysis/test_implementation.py holds those against
 CVODES between samples, python-control and long simulations); central differences. The 50 kHz
 sampled loop against the continuous CVODES loop (1e-3) is
-tests/test_implementation.py::test_50khz_without_delay_reproduces_the_continuous_loop.
+tests/analysis/test_implementation.py::test_50khz_without_delay_reproduces_the_continuous_loop.
 """
 from dataclasses import replace
 

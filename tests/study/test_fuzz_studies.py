@@ -19,9 +19,9 @@ import pytest
 import yaml
 
 from dobtune import cli
+from testkit import SHIPPED_STUDIES_DIR
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-STUDIES = os.path.join(REPO, "studies")
+STUDIES = SHIPPED_STUDIES_DIR
 SHIPPED = sorted(f for f in os.listdir(STUDIES) if f.endswith(".yaml"))
 
 # (label, Python value for the file, YAML text for --set)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import plant_matrices
+from references import plant_matrices
 from dobtune.errors import InputError
 from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
 

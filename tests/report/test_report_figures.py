@@ -28,9 +28,9 @@ from dobtune.report.results import load_results
 from dobtune.report.figures import write_figures
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
+from testkit import SHIPPED_STUDIES_DIR
 
-TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
-ROBUST = os.path.join(os.path.dirname(TESTS_DIR), "studies", "robust_iso_roads.yaml")
+ROBUST = os.path.join(SHIPPED_STUDIES_DIR, "robust_iso_roads.yaml")
 BUMP_START, T_END, DT = 0.5, 2.5, 0.01
 
 SMALL = f"""

@@ -34,6 +34,7 @@ from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.study.records import without_timing
 from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points
+from testkit import STOP_AT
 
 # 3 simulation points (about 0.3 s each), then one tuning (IPOPT, 14 iterations, about 1.5 s)
 STUDY = """name: sig
@@ -110,9 +111,6 @@ def reference(study, tmp_path_factory):
 def _env():
     return dict(os.environ, MPLBACKEND="Agg")
 
-
-#: runs `dobtune` stopped at one moment (its docstring lists them)
-STOP_AT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "stop_at.py")
 
 
 def _start(args, stop=None):

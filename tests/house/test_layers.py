@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from conftest import REPO_ROOT
+from testkit import REPO_ROOT
 
 SRC = os.path.join(REPO_ROOT, "src", "dobtune")
 

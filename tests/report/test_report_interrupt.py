@@ -25,8 +25,7 @@ import pytest
 
 from dobtune.cli import main
 from dobtune.report.write import REPORT_RECORD
-
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from testkit import REPO_ROOT, STOP_AT
 
 TINY = """
 name: tiny
@@ -43,9 +42,6 @@ outputs:
   tables: [csv, markdown]
   figures: [responses, force]
 """
-
-#: runs `dobtune` stopped at one moment (its docstring lists them)
-STOP_AT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "stop_at.py")
 
 
 @pytest.fixture(scope="module")

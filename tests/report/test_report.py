@@ -23,6 +23,7 @@ import yaml
 from dobtune.report import write_report
 from dobtune.study.runner import run_study
 from dobtune.study import load_study
+from testkit import REPO_ROOT, STUDIES_DIR
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
@@ -374,7 +375,7 @@ def test_pareto_only_for_limit_sweeps_with_tuned_designs(results):
     assert any(os.path.basename(p) == "pareto_bump.png" for p in paths) == optimal
 
 
-REQUIREMENTS_STUDY = os.path.join(os.path.dirname(os.path.abspath(__file__)), "studies", "requirements_small.yaml")
+REQUIREMENTS_STUDY = os.path.join(STUDIES_DIR, "requirements_small.yaml")
 
 
 @pytest.fixture(scope="module")
@@ -431,7 +432,6 @@ def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
     import subprocess
     import sys
 
-    from conftest import REPO_ROOT
 
     code = ("import sys\nfrom dobtune.report import write_report\n"
             f"write_report({req_copy!r})\n"

@@ -14,6 +14,7 @@ from dobtune import cli
 from dobtune.study.config import default_vehicle_path, load_vehicle
 from dobtune.model.design import Design, Gains
 from dobtune.model.vehicle import Vehicle
+from testkit import SHIPPED_STUDIES_DIR
 
 METRICS = {"acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms"}
@@ -190,7 +191,7 @@ def test_unwritable_output_folders_are_bad_input(capsys, tmp_path, kind):
     code, out, err = _run(capsys, ["simulate", "--controller", "passive", "--plot", target])
     assert code == 2 and out == ""
     assert err.count("\n") == 1 and "--plot" in err and target in err and "Traceback" not in err
-    study = os.path.join(os.path.dirname(os.path.dirname(__file__)), "studies", "paper_reproduction.yaml")
+    study = os.path.join(SHIPPED_STUDIES_DIR, "paper_reproduction.yaml")
     code, out, err = _run(capsys, ["run", study, "--out", target, "--quiet"])
     assert code == 2
     assert err.strip().splitlines()[-1].startswith("dobtune: error: --out") and target in err
@@ -206,7 +207,7 @@ def test_unreachable_scheduler_is_bad_input_and_writes_nothing(capsys, tmp_path,
         raise OSError(f"Timed out trying to connect to {address} after {timeout} s")
 
     monkeypatch.setattr(distributed, "Client", refuse)
-    study = os.path.join(os.path.dirname(os.path.dirname(__file__)), "studies", "paper_reproduction.yaml")
+    study = os.path.join(SHIPPED_STUDIES_DIR, "paper_reproduction.yaml")
     code, out, err = _run(capsys, ["run", study, "--out", str(tmp_path / "res"), "--quiet",
                                    "--scheduler", "tcp://127.0.0.1:1"])
     assert code == 2

@@ -32,11 +32,11 @@ from dobtune.model.road import Bump
 from dobtune.sim.simulate import SimOptions
 from dobtune.study import STUDY, StudyError, expand_sweep, json_schema, load_study
 from dobtune.model.vehicle import Vehicle
+from testkit import BAD_STUDIES_DIR, REPO_ROOT, SHIPPED_STUDIES_DIR
 
-TESTS_DIR = os.path.dirname(os.path.abspath(__file__))
-REPO = os.path.dirname(TESTS_DIR)
-STUDIES = os.path.join(REPO, "studies")
-BAD_DIR = os.path.join(TESTS_DIR, "bad_studies")
+REPO = REPO_ROOT
+STUDIES = SHIPPED_STUDIES_DIR
+BAD_DIR = BAD_STUDIES_DIR
 DOCS = os.path.join(REPO, "docs", "study-format.md")
 SHIPPED = sorted(f[:-5] for f in os.listdir(STUDIES) if f.endswith(".yaml"))
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",

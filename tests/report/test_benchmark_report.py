@@ -3,7 +3,7 @@ report/benchmark.py), against independent references: `physical_bound` called di
 same car, road and limits; the bound's own lower-bound property against every tuned design; the
 stored bound files (reused on a rerun, recomputed when a limit changes); `transmissibility` of
 the stored gains, and the closed loop typed by hand from docs/design.md section 1
-(conftest.HandLoop) as C (sI - A)^-1 B + D."""
+(references.HandLoop) as C (sI - A)^-1 B + D."""
 from __future__ import annotations
 
 import csv

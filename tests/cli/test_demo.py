@@ -14,8 +14,8 @@ import os
 import pytest
 
 from dobtune.cli import demo
+from testkit import REPO_ROOT as ROOT
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STUDY = """name: {name}
 vehicle: {vehicle}
 scenarios:

@@ -20,7 +20,7 @@ import os
 import numpy as np
 import pytest
 
-from conftest import plant_matrices
+from references import plant_matrices
 from dobtune.cli import main
 from dobtune.errors import InputError
 from dobtune.model.design import Design, Gains
@@ -256,7 +256,7 @@ def test_tuning_problem_levelling(paper_car):
 def test_tuning_gradient_through_levelled_loop(paper_car):
     """What `tune --levelling` differentiates: the quadratures' gradient in log-gains through the
     levelled loop on the step, against central differences of the values (h = 1e-4, reltol 1e-10;
-    to 1e-4 of each row's largest entry, as tests/test_sensitivity.py)."""
+    to 1e-4 of each row's largest entry, as tests/sim/test_sensitivity.py)."""
     import casadi as ca
     from dobtune.model.vehicle import car_vector
     from dobtune.sim.simulate import DifferentiableSimulation

@@ -11,7 +11,6 @@ import pytest
 
 from dobtune import cli
 
-HERE = os.path.dirname(os.path.abspath(__file__))
 PAPER_CAR = (290.0, 59.0, 16812.0, 190000.0, 1000.0)  # configs/vehicles/paper.yaml, the published car
 
 
