@@ -47,24 +47,19 @@ def coefficients(paper_car):
     return plant_coefficients(v.Mb, v.Mus, v.Ka, v.Kt, v.Ca)
 
 
-@pytest.fixture(scope="session")
-def hand_loop():
-    return HandLoop
+def _serve(name, value):
+    """A session fixture ``name`` giving ``value`` (a reference of references.py, unchanged)."""
+    @pytest.fixture(scope="session", name=name)
+    def fixture():
+        return value
+    return fixture
 
 
-@pytest.fixture(scope="session")
-def exact_response():
-    return exact_bump_response
-
-
-@pytest.fixture(scope="session")
-def ref_metrics():
-    return reference_metrics
-
-
-@pytest.fixture(scope="session")
-def az_matrix():
-    return A_z
+# the references as fixtures, for the tests that take them as arguments
+hand_loop = _serve("hand_loop", HandLoop)
+exact_response = _serve("exact_response", exact_bump_response)
+ref_metrics = _serve("ref_metrics", reference_metrics)
+az_matrix = _serve("az_matrix", A_z)
 
 
 @pytest.fixture(scope="session")

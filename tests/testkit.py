@@ -25,21 +25,22 @@ PAPER_YAML = os.path.join(REPO_ROOT, "configs", "vehicles", "paper.yaml")
 STOP_AT = os.path.join(TESTS_DIR, "stop_at.py")
 
 
-def study_text(name, **fields):
-    """The text of tests/studies/``name``.yaml with its ``$field`` placeholders filled in.
+def study_text(study, **fields):
+    """The text of tests/studies/``study``.yaml with its ``$field`` placeholders filled in.
 
     ``$vehicle`` is the paper car's file unless told (``$``: YAML's flow mappings use braces).
     """
-    with open(os.path.join(STUDIES_DIR, f"{name}.yaml"), encoding="utf-8") as fh:
+    with open(os.path.join(STUDIES_DIR, f"{study}.yaml"), encoding="utf-8") as fh:
         text = fh.read()
     return string.Template(text).substitute({"vehicle": PAPER_YAML, **fields})
 
 
-def write_study(directory, name, text=None, **fields):
-    """Write tests/studies/``name``.yaml (or ``text``) into ``directory``; return its path (str)."""
-    path = os.path.join(str(directory), f"{name}.yaml")
+def write_study(directory, study, text=None, file=None, **fields):
+    """Write tests/studies/``study``.yaml (filled in by :func:`study_text`), or ``text``, into
+    ``directory`` as ``file`` (``study``.yaml unless told); its path (str)."""
+    path = os.path.join(str(directory), file or f"{study}.yaml")
     with open(path, "w", encoding="utf-8") as fh:
-        fh.write(study_text(name, **fields) if text is None else text)
+        fh.write(study_text(study, **fields) if text is None else text)
     return path
 
 
@@ -78,11 +79,11 @@ def at_bounds(gains, box, rel=1e-3):
 
 
 
-def run_study_file(directory, name, text=None, out="results", **fields):
+def run_study_file(directory, study, text=None, out="results", **fields):
     """Write the study into ``directory`` (as :func:`write_study`) and run it into
     ``directory/out`` without a progress line; the run's manifest."""
     from dobtune.study import load_study
     from dobtune.study.runner import run_study
 
-    path = write_study(directory, name, text, **fields)
+    path = write_study(directory, study, text, **fields)
     return run_study(load_study(path), os.path.join(str(directory), out), progress=False)

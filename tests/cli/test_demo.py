@@ -14,37 +14,18 @@ import os
 import pytest
 
 from dobtune.cli import demo
-from testkit import REPO_ROOT as ROOT
-
-STUDY = """name: {name}
-vehicle: {vehicle}
-scenarios:
-  - name: bump
-    road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}
-    t_end: 1.0
-    dt: 0.002
-controllers:
-  - {{name: passive, type: passive}}
-  - {{name: skyhook-tuned, type: skyhook, tune: {{}}}}
-objective: {{acc_rms: 1.0}}
-limits: {limits}
-solver: {{starts: 0, seed: 0, max_iter: 30}}
-outputs: {{tables: [json], figures: []}}
-"""
+from testkit import SHIPPED_STUDIES_DIR, write_study
 
 
 @pytest.fixture(scope="module")
 def ran(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("demo")
-    vehicle = os.path.join(ROOT, "configs", "vehicles", "paper.yaml")
     studies = []
     for label, name, limits in (
             ("paper limits", "small_paper", "{travel: 0.08, force: 2500}"),
             ("+ requirements", "small_requirements",
              "{travel: 0.08, force: 2500, tire_contact: true, decay_rate: 3.0, tire_load_rms: 600.0}")):
-        path = tmp / f"{name}.yaml"
-        path.write_text(STUDY.format(name=name, vehicle=vehicle, limits=limits), encoding="utf-8")
-        studies.append((label, str(path)))
+        studies.append((label, write_study(tmp, "demo_small", file=f"{name}.yaml", name=name, limits=limits)))
     return tmp, studies
 
 
@@ -112,7 +93,7 @@ def test_paper_requirements_study_runs(tmp_path):
 
     reduced = [("solver.starts", 0), ("solver.max_iter", 5), ("scenarios.bump.t_end", 1.0),
                ("analysis.bound", False)]
-    st = load_study(os.path.join(ROOT, "studies", "paper_requirements.yaml"), overrides=reduced)
+    st = load_study(os.path.join(SHIPPED_STUDIES_DIR, "paper_requirements.yaml"), overrides=reduced)
     man = run_study(st, str(tmp_path), progress=False)
     assert man["status"] == "complete" and len(man["points"]) == 3
     static = Vehicle().static_load

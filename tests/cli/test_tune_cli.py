@@ -19,6 +19,7 @@ import pytest
 
 from dobtune import cli
 from dobtune.model.design import Design, Gains
+from testkit import at_bounds
 
 METRICS = {"acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms"}
@@ -214,6 +215,8 @@ def test_tuning_summary_does_not_call_an_infeasible_design_tuned():
     ["--max-seconds", "inf"],
     ["--max-seconds", "soon"],
 ], ids=lambda a: " ".join(a))
+
+
 def test_tune_bad_input_one_line_exit_2(capfd, args):
     code, out, err = _run(capfd, ["tune", "--json", *args])
     assert code == 2
@@ -292,12 +295,7 @@ def test_tune_lists_gains_on_the_bound_given(capfd):
            "lambda1": (100.0, 1000.0), "lambda2": (1.0, 50.0), "eps2": (1e-2, 1e3)}
     g = dict(zip(["c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2"],
                  res["gains"]["c"] + res["gains"]["lambda"] + res["gains"]["epsilon"]))
-    ref = {}
-    for n, (lo, hi) in box.items():
-        if abs(g[n] - lo) <= 1e-3 * lo:
-            ref[n] = "lower"
-        elif abs(g[n] - hi) <= 1e-3 * hi:
-            ref[n] = "upper"
+    ref = at_bounds(g, box)
     assert res["at_bounds"] == ref
     assert "eps1" not in res["at_bounds"]  # fixed, not searched
     text = cli.comparison_table([cli_row for cli_row in _rows_from_json(res["comparison"])])

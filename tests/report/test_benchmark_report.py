@@ -24,37 +24,17 @@ from dobtune.report import write_report
 from dobtune.study import load_study
 from dobtune.study import bounds as study_bounds
 from dobtune.study.runner import run_study
+from report_checks import (PDFLATEX, check_compiles, check_csv, check_design_names, check_estimates, check_fits,
+                           check_headers, check_same_rows, set_study)
+from testkit import read_points, study_text
 
 CAR = {"name": "paper", "body_mass": 290.0, "wheel_mass": 59.0, "spring_stiffness": 16812.0,
        "tire_stiffness": 190000.0, "damping": 1000.0}
-# short horizon and a coarse grid: each bound (dt and dt/2) solves in well under a second
-STUDY = """
-name: bench_tiny
-vehicle: {name: paper, body_mass: 290.0, wheel_mass: 59.0, spring_stiffness: 16812.0,
-          tire_stiffness: 190000.0, damping: 1000.0}
-scenarios:
-  - name: bump
-    road: {type: bump, height: 0.05, start: 0.2, duration: 0.25}
-    t_end: 1.0
-    dt: 0.01
-  - name: rough
-    road: {type: iso8608, road_class: C, speed: 20.0, components: 20}
-    t_end: 1.0
-    dt: 0.01
-controllers:
-  - {name: passive, type: passive}
-  - {name: dobc-paper, type: dobc, coordinates: physical}
-  - {name: sky, type: skyhook, gains: {c_sky: 2000.0}}
-  - {name: bs_tuned, type: backstepping, coordinates: physical, tune: {}}
-limits: {travel: 0.08, force: 2500, tire_load: true}
-solver: {starts: 0, max_iter: 30}
-%s
-"""
 
 
 def _run(tmp_path, extra="", name="s.yaml", out="results"):
     path = tmp_path / name
-    path.write_text(STUDY % extra)
+    path.write_text(study_text("bench_tiny", extra=extra))
     manifest = run_study(load_study(str(path)), str(tmp_path / out), progress=False)
     return manifest, write_report(manifest["dir"])
 
@@ -82,28 +62,26 @@ def test_benchmark_tables_fit_load_agree_and_compile(run, tmp_path):
     every table: each tabular fits its width with no one-design part, every header is a label,
     every CSV loads into its JSON rows, the formats agree (a limits key's legend included),
     and (pdflatex installed) every .tex compiles without an overfull box or a font below 7 pt."""
-    import test_report_tables as T
-
     _, manifest, _ = run
     # the study's limits judge its fixed designs: a tire-load RMS limit added to the stored study
     # gives the requirement columns without tuning again
     folder = tmp_path / "bench_tiny"
     shutil.copytree(manifest["dir"], folder)
-    T._set_study(str(folder), lambda doc: doc["limits"].update(tire_load_rms=500.0))
+    set_study(str(folder), lambda doc: doc["limits"].update(tire_load_rms=500.0))
     paths = write_report(str(folder))
     reports = {"bench": str(folder)}
     names = {os.path.basename(p) for p in paths}
     assert {"bound.tex", "stationary.tex", "metrics.tex"} <= names
     assert {"tire_load_rms_limit", "tire_load_rms_margin"} <= set(_json_table(paths, "metrics")["columns"])
-    T.check_fits(reports)
-    assert T.check_headers(reports) > 40
-    assert T.check_csv(reports) == 6  # decision, gains, metrics, comparison, bound, stationary
-    T.check_same_rows(reports)
-    if T.PDFLATEX is not None:
+    check_fits(reports)
+    assert check_headers(reports) > 40
+    assert check_csv(reports) == 6  # decision, gains, metrics, comparison, bound, stationary
+    check_same_rows(reports)
+    if PDFLATEX is not None:
         (tmp_path / "tex").mkdir()
-        T.check_compiles(reports, tmp_path / "tex")
+        check_compiles(reports, tmp_path / "tex")
         (tmp_path / "cells").mkdir()
-        T.check_estimates(reports, tmp_path / "cells")
+        check_estimates(reports, tmp_path / "cells")
 
 
 def test_every_response_csv_loads_plainly_into_its_json(run):
@@ -130,61 +108,12 @@ def test_every_response_csv_loads_plainly_into_its_json(run):
         assert len(header) == 3 + len(outputs) and got == want
 
 
-#: the cells that name a design (design_fields), besides the point and the swept keys (no sweep:
-#: no case column, None)
-_NAME = ("case", "scenario", "controller", "type", "coordinates", "source")
-
-
 def test_one_design_is_named_alike_in_every_table(run):
     _, manifest, _ = run
     sets, stored = check_design_names(manifest["dir"])
     designs = {x for x in sets["gains"] if not x[0][1]}
     assert sets["bound"] == {x for x in designs if stored[x[0][0]]["mode"] == "tuned"
                              and stored[x[0][0]]["scenario"] == "bump"} and sets["bound"]
-
-
-def manifest_entries(directory, point):
-    """The manifest's entries of stored point ``point`` (one per case that shares it)."""
-    with open(os.path.join(directory, "manifest.json")) as fh:
-        return [e for e in json.load(fh)["points"] if e["hash"] == point]
-
-
-def check_design_names(directory):
-    """Every design (a point's tuned or fixed design, or the published gains beside it) has the
-    same name cells in every table of the report in ``directory`` that shows it; the stationary
-    table names the same set of designs as the gains table's shown ones, the bound table some
-    of its tuned ones (the references aside); the names say what the point files say (the
-    source: the tuning's outcome, independently typed here). Returns ({table: {(key, name)}},
-    {hash: point file})."""
-    stored = _points(directory)
-    names, sets = {}, {}
-    for table in ("gains", "metrics", "comparison", "bound", "stationary"):
-        path = os.path.join(directory, "report", f"{table}.json")
-        sets[table] = set()
-        for r in (json.load(open(path)) if os.path.exists(path) else {"rows": []})["rows"]:
-            if r["source"] in ("bound", "reference"):
-                continue
-            key = (r["point"], r["source"] == "paper", r.get("case"))  # a point may serve several cases
-            name = tuple(r.get(k) for k in _NAME)
-            names.setdefault(key, set()).add(name)
-            sets[table].add((key, name))
-    assert all(len(v) == 1 for v in names.values()), {k: v for k, v in names.items() if len(v) > 1}
-    designs = {x for x in sets["gains"] if not x[0][1]}
-    shown = {x for x in designs if stored[x[0][0]]["status"] in ("simulated", "optimal", "unconverged", "infeasible")}
-    if sets["stationary"]:  # a point shared by several cases once: the same design on the same road
-        assert {x[0][:2] for x in sets["stationary"]} == {x[0][:2] for x in shown} and sets["stationary"] <= shown
-    assert sets["bound"] <= {x for x in designs if stored[x[0][0]]["mode"] == "tuned"}
-    assert sets["metrics"] == sets["gains"] and sets["comparison"] <= sets["gains"]
-    tuned_source = {"optimal": "tuned", "unconverged": "unconverged", "infeasible": "least-violating",
-                    "failed": "unverified"}
-    for (h, paper, _), ((case, scen, ctrl, kind, coords, source),) in names.items():
-        d = stored[h]
-        assert (scen, ctrl, kind) == (d["scenario"], d["controller"], d["controller_type"])
-        # 'all': a design refused alike in every case of a sweep, shown once (issue 22)
-        assert case is None or case == "all" or case in [e["case"] for e in manifest_entries(directory, h)]
-        assert source == ("paper" if paper else "fixed" if d["mode"] == "fixed" else
-                          tuned_source.get(d["status"], "not tuned"))
-    return sets, stored
 
 
 @pytest.mark.slow
@@ -200,15 +129,6 @@ def _json_table(paths, stem):
     path = next(p for p in paths if os.path.basename(p) == f"{stem}.json")
     with open(path) as fh:
         return json.load(fh)
-
-
-def _points(directory):
-    out = {}
-    for name in os.listdir(os.path.join(directory, "points")):
-        with open(os.path.join(directory, "points", name)) as fh:
-            doc = json.load(fh)
-        out[doc["hash"]] = doc
-    return out
 
 
 def test_bound_row_equals_physical_bound_called_directly(run):
@@ -232,7 +152,7 @@ def test_every_tuned_design_is_at_or_above_the_bound(run):
     rows = _json_table(paths, "bound")["rows"]
     bound = next(r for r in rows if r["controller"] == "bound")
     designs = [r for r in rows if r["controller"] != "bound"]
-    stored = _points(manifest["dir"])
+    stored = read_points(manifest["dir"])
     tuned_on_bump = [h for h, d in stored.items() if d["mode"] == "tuned" and d["scenario"] == "bump"]
     assert sorted(r["point"] for r in designs) == sorted(tuned_on_bump)
     floor = min(bound["acc_rms"], bound["acc_rms_half_dt"])  # the bound less its discretisation error
@@ -249,7 +169,7 @@ def test_every_tuned_design_is_at_or_above_the_bound(run):
 def test_bound_is_reused_on_a_rerun_and_recomputed_when_a_limit_changes(run, tmp_path, monkeypatch):
     root, manifest, _ = run
     shutil.copytree(manifest["dir"], tmp_path / "results" / "bench_tiny")
-    (tmp_path / "s.yaml").write_text(STUDY % "")
+    (tmp_path / "s.yaml").write_text(study_text("bench_tiny", extra=""))
     before = sorted(os.listdir(tmp_path / "results" / "bench_tiny" / "bounds"))
     calls = []
     real = study_bounds.compute_bound
@@ -285,7 +205,7 @@ def _hand_magnitude(hand_loop, car, evaluation, f, key):
 
 def test_response_data_is_the_transmissibility_of_the_stored_gains(run, hand_loop):
     _, manifest, paths = run
-    stored = _points(manifest["dir"])
+    stored = read_points(manifest["dir"])
     car = Vehicle.from_mapping(CAR)
     for scen in ("bump", "rough"):
         doc = _json_table(paths, f"response_{scen}")
@@ -336,7 +256,7 @@ def test_random_road_bound_on_request_and_bad_switch(run, tmp_path, capsys):
     rows = _json_table(paths, "bound")["rows"]
     assert sorted(r["scenario"] for r in rows if r["controller"] == "bound") == ["bump", "rough"]
     bad = tmp_path / "bad.yaml"
-    bad.write_text(STUDY % "analysis: {bound: maybe}")
+    bad.write_text(study_text("bench_tiny", extra="analysis: {bound: maybe}"))
     assert cli.main(["validate", str(bad)]) == 2
     err = capsys.readouterr().err
     assert "analysis.bound" in err and "maybe" in err
@@ -349,7 +269,7 @@ def test_stationary_table_is_the_psd_rms_of_the_stored_gains_on_the_random_road(
 
     _, manifest, paths = run
     rows = _json_table(paths, "stationary")["rows"]
-    stored = _points(manifest["dir"])
+    stored = read_points(manifest["dir"])
     car = Vehicle.from_mapping(CAR)
     road = ISO8608("C", 20.0, components=20)
     passive = fr.stationary_rms(fr.LinearModel.of(*_loop_gains(fr.judge("passive", vehicle=car))), road)
@@ -393,7 +313,7 @@ def test_a_tuned_passive_car_hashes_its_limits_and_solver(tmp_path):
     """passive is tunable (spring and damper): its tuned points depend on the limits, objective
     and solver like any tuned point (an untuned passive car still does not)."""
     path = tmp_path / "p.yaml"
-    path.write_text(STUDY % "")
+    path.write_text(study_text("bench_tiny", extra=""))
     points = {}
     for rms in (None, 500.0):
         st = load_study(str(path), overrides=[("limits.tire_load_rms", rms),

@@ -23,41 +23,11 @@ import yaml
 from dobtune.report import write_report
 from dobtune.study.runner import run_study
 from dobtune.study import load_study
-from testkit import REPO_ROOT, STUDIES_DIR
+from testkit import STUDIES_DIR, at_bounds, run_study_file, subprocess_env
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
 GAINS = ("c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2")
-
-TINY = """
-name: tiny
-vehicle: {name: paper, body_mass: 290.0, wheel_mass: 59.0, spring_stiffness: 16812.0,
-          tire_stiffness: 190000.0, damping: 1000.0}
-scenarios:
-  - name: bump
-    road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
-    t_end: 1.5
-    dt: 0.002
-controllers:
-  - {name: passive, type: passive}
-  - name: dobc-scaled
-    type: dobc
-    coordinates: scaled
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [1.0, 1.0]}
-  - name: dobc-paper
-    type: dobc
-    coordinates: physical
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [0.001, 0.001]}
-  - name: bs_tuned
-    type: backstepping
-    coordinates: physical
-    tune: {}
-limits: {travel: 0.08, force: 2500}
-solver: {starts: 0, max_iter: 30}
-sweep:
-  grid:
-    limits.travel: [0.07, 0.09]
-"""
 
 
 # --------------------------------------------------------------------------------------------
@@ -67,10 +37,7 @@ sweep:
 @pytest.fixture(scope="module")
 def results(tmp_path_factory):
     """A real run of the tiny study and its report: (study folder, written paths)."""
-    root = tmp_path_factory.mktemp("report")
-    path = root / "tiny.yaml"
-    path.write_text(TINY)
-    manifest = run_study(load_study(str(path)), str(root / "results"), progress=False)
+    manifest = run_study_file(tmp_path_factory.mktemp("report"), "tiny")
     return manifest["dir"], write_report(manifest["dir"])
 
 
@@ -436,7 +403,7 @@ def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
     code = ("import sys\nfrom dobtune.report import write_report\n"
             f"write_report({req_copy!r})\n"
             "print(sorted(m for m in sys.modules if m == 'casadi' or m.startswith('casadi.')))\n")
-    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    env = subprocess_env()
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
@@ -696,13 +663,7 @@ def _at_bounds_from_box(result):
     box = result["settings"]["problem"]["bounds"]
     g = result["gains"]
     flat = dict(zip(GAINS, (g["c"] or [None] * 4) + (g["lambda"] or [None] * 2) + (g["epsilon"] or [None] * 2)))
-    out = {}
-    for n, (lo, hi) in box.items():
-        if abs(flat[n] - lo) <= 1e-3 * lo:
-            out[n] = "lower"
-        elif abs(flat[n] - hi) <= 1e-3 * hi:
-            out[n] = "upper"
-    return out
+    return at_bounds(flat, box)
 
 
 def test_gain_tables_list_tuned_gains_at_bounds(results):

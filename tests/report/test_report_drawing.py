@@ -21,7 +21,7 @@ import matplotlib
 import numpy as np
 
 from dobtune.report import layout, plots
-from testkit import REPO_ROOT
+from testkit import REPO_ROOT, run_study_file, subprocess_env
 
 
 def _runs():
@@ -65,7 +65,7 @@ def _modules_after(args):
             "except SystemExit:\n"
             "    pass\n"
             "print(sorted(m for m in ('scipy', 'matplotlib') if m in sys.modules))\n")
-    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    env = subprocess_env()
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120,
                          cwd=REPO_ROOT)
     assert out.returncode == 0, out.stderr
@@ -77,30 +77,8 @@ def test_commands_without_numerics_import_no_scipy_or_matplotlib():
         assert _modules_after(args) == "[]", args
 
 
-TINY = """
-name: tiny
-vehicle: configs/vehicles/paper.yaml
-scenarios:
-  - name: bump
-    road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
-    t_end: 1.0
-    dt: 0.01
-controllers:
-  - {name: passive, type: passive}
-  - {name: bs, type: backstepping, coordinates: physical, gains: {c: [40, 40, 40, 40]}}
-outputs:
-  tables: [csv]
-  figures: [force, responses]
-"""
-
-
 def _tiny(tmp_path):
-    from dobtune.study import load_study
-    from dobtune.study.runner import run_study
-
-    path = tmp_path / "tiny.yaml"
-    path.write_text(TINY.replace("configs/", os.path.join(REPO_ROOT, "configs", "")))
-    return run_study(load_study(str(path)), str(tmp_path / "results"), progress=False)["dir"]
+    return run_study_file(tmp_path, "tiny_plain")["dir"]
 
 
 def test_a_report_whose_figures_are_kept_imports_no_matplotlib(tmp_path):

@@ -28,7 +28,7 @@ from dobtune.report.results import load_results
 from dobtune.report.figures import write_figures
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
-from testkit import SHIPPED_STUDIES_DIR
+from testkit import SHIPPED_STUDIES_DIR, read_manifest, read_points, run_study_file
 
 ROBUST = os.path.join(SHIPPED_STUDIES_DIR, "robust_iso_roads.yaml")
 BUMP_START, T_END, DT = 0.5, 2.5, 0.01
@@ -133,27 +133,9 @@ def drawn(monkeypatch):
     return Drawn().patch(monkeypatch)
 
 
-def _read_points(directory):
-    out = {}
-    for f in glob.glob(os.path.join(directory, "points", "*.json")):
-        with open(f, encoding="utf-8") as fh:
-            doc = json.load(fh)
-        out[doc["hash"]] = doc
-    return out
-
-
-def _manifest(directory):
-    with open(os.path.join(directory, "manifest.json"), encoding="utf-8") as fh:
-        return json.load(fh)
-
-
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
-    root = tmp_path_factory.mktemp("figs")
-    path = root / "small.yaml"
-    path.write_text(SMALL)
-    man = run_study(load_study(str(path)), str(root / "results"), progress=False)
-    return man["dir"]
+    return run_study_file(tmp_path_factory.mktemp("figs"), "small", SMALL)["dir"]
 
 
 def _draw(directory, drawn, tmp_path, kinds=KINDS, **settings):
@@ -181,8 +163,8 @@ def _panel(info, startswith):
 
 def _case_of(directory, case):
     """(overrides, point documents) of one sweep case, from the manifest and point files."""
-    points = _read_points(directory)
-    entries = [e for e in _manifest(directory)["points"] if e["case"] == case]
+    points = read_points(directory)
+    entries = [e for e in read_manifest(directory)["points"] if e["case"] == case]
     return entries[0]["overrides"], [points[e["hash"]] for e in entries]
 
 
@@ -191,7 +173,7 @@ def _case_of(directory, case):
 # --------------------------------------------------------------------------------------------
 
 def test_limit_lines_at_the_limits_the_points_ran_under(small, figs):
-    n_cases = len({e["case"] for e in _manifest(small)["points"]})
+    n_cases = len({e["case"] for e in read_manifest(small)["points"]})
     assert n_cases == 4
     for case in range(n_cases):
         _, docs = _case_of(small, case)
@@ -314,7 +296,7 @@ def test_one_column_width(small, tmp_path):
 def test_sweep_ticks_at_the_swept_values_and_one_line_per_changed_design(small, figs):
     swept = yaml.safe_load(SMALL)["sweep"]["grid"]["limits.travel"]
     info = figs["sweep_bump"]
-    points = _read_points(small)
+    points = read_points(small)
     fixed = [p for p in points.values() if p["controller"] == "dobc-scaled"]
     acc = {p["result"]["metrics"]["acc_rms"] for p in fixed}
     assert len(acc) == 1  # the limits do not change a fixed design
@@ -333,7 +315,7 @@ def test_sweep_ticks_at_the_swept_values_and_one_line_per_changed_design(small, 
 
 def test_tradeoff_places_and_labels_every_design(small, figs):
     info = figs["tradeoff_bump"]
-    points = _read_points(small)
+    points = read_points(small)
     ok = [p for p in points.values() if p["status"] != "refused" and p["result"]["metrics"]]
     expected = {(p["result"]["metrics"]["susp_travel_peak"], p["result"]["metrics"]["acc_rms"]) for p in ok}
     travel = next(a for a in info["axes"] if "travel" in a["xlabel"])
@@ -425,15 +407,15 @@ def test_tradeoff_every_design_visible_and_labelled(small, figs):
     # reference: the point files (one marker per design and distinct result), the display
     # positions of the drawn markers and the points their labels point at
     info = figs["tradeoff_bump"]
-    points = _read_points(small)
+    points = read_points(small)
     ok = {(p["controller"], p["result"]["metrics"]["susp_travel_peak"], p["result"]["metrics"]["acc_rms"])
           for p in points.values() if p["status"] != "refused" and p["result"]["metrics"]}
     texts = _check_visible_and_labelled(info)
     assert all(len(t) >= len(ok) for t in texts) and len({len(t) for t in texts}) == 1
     # a design refused in every case is named once in the note, not once a case
-    cases = {e["case"] for e in _manifest(small)["points"]}
+    cases = {e["case"] for e in read_manifest(small)["points"]}
     by_name = {}
-    for e in _manifest(small)["points"]:
+    for e in read_manifest(small)["points"]:
         by_name.setdefault(e["controller"], set()).add((e["case"], points[e["hash"]]["status"]))
     refused = [n for n, st in by_name.items() if {s for _, s in st} == {"refused"} and {c for c, _ in st} == cases]
     assert refused == ["dobc-paper"]
@@ -515,7 +497,7 @@ def test_every_design_on_every_scenario_of_the_robust_study(robust, drawn, tmp_p
     _, figs = _draw(directory, drawn, tmp_path, kinds=("responses",))
     with open(ROBUST, encoding="utf-8") as fh:
         controllers = [c["name"] for c in yaml.safe_load(fh)["controllers"]]
-    points = _read_points(directory)
+    points = read_points(directory)
     robust_pts = [p for p in points.values() if p.get("scenario_evaluations")]
     assert sorted(p["controller"] for p in robust_pts) == sorted(controllers[1:])
     for scen in names:
@@ -574,6 +556,8 @@ def test_robust_figure_names_a_design_it_cannot_draw(robust, drawn, tmp_path):
 @pytest.mark.parametrize("argv, option", [(["--window", "1.0,0.5"], "--window"),
                                           (["--formats", "png,gif"], "--formats"),
                                           (["--figure-size", "three"], "--figure-size")])
+
+
 def test_report_figure_options_refuse_bad_values_in_one_line(small, capfd, argv, option):
     from dobtune.cli import main
 

@@ -25,35 +25,13 @@ import pytest
 
 from dobtune.cli import main
 from dobtune.report.write import REPORT_RECORD
-from testkit import REPO_ROOT, STOP_AT
-
-TINY = """
-name: tiny
-vehicle: {vehicle}
-scenarios:
-  - name: bump
-    road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}
-    t_end: 1.0
-    dt: 0.01
-controllers:
-  - {{name: passive, type: passive}}
-  - {{name: bs, type: backstepping, coordinates: physical, gains: {{c: [40, 40, 40, 40]}}}}
-outputs:
-  tables: [csv, markdown]
-  figures: [responses, force]
-"""
+from testkit import REPO_ROOT, STOP_AT, run_study_file, subprocess_env
 
 
 @pytest.fixture(scope="module")
 def reported(tmp_path_factory, paper_yaml):
     """A results folder of the tiny study with a complete plain report."""
-    from dobtune.study import load_study
-    from dobtune.study.runner import run_study
-
-    root = tmp_path_factory.mktemp("interrupt")
-    path = root / "tiny.yaml"
-    path.write_text(TINY.format(vehicle=paper_yaml))
-    directory = run_study(load_study(str(path)), str(root / "results"), progress=False)["dir"]
+    directory = run_study_file(tmp_path_factory.mktemp("interrupt"), "tiny_plain", vehicle=paper_yaml)["dir"]
     assert main(["report", directory]) == 0
     return directory
 
@@ -74,7 +52,7 @@ def _reference(reported, tmp_path_factory, options):
 
 def _interrupted(directory, where, what, signum):
     """`dobtune report DIR --figure-size one` stopped by ``signum`` at (where, what)."""
-    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    env = subprocess_env()
     proc = subprocess.Popen([sys.executable, STOP_AT, where, what, "report", directory, "--figure-size", "one"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO_ROOT)
     try:

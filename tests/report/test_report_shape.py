@@ -22,10 +22,10 @@ from dobtune.report.results import load_results
 from dobtune.report.tables import decision_text
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
-from test_report import TINY
+from testkit import study_text
 
 #: the tiny study with a skyhook design beside the paper's laws (a family with its own gain)
-STUDY = TINY.replace("controllers:\n", "controllers:\n  - {name: sky, type: skyhook, gains: {c_sky: 2500.0}}\n")
+STUDY = study_text("tiny").replace("controllers:\n", "controllers:\n  - {name: sky, type: skyhook, gains: {c_sky: 2500.0}}\n")
 
 
 @pytest.fixture(scope="module")

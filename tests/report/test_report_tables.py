@@ -9,19 +9,15 @@ to the stated digits; csv.reader (and pandas when installed) against the JSON ro
 """
 from __future__ import annotations
 
-import csv
 import glob
 import json
-import math
 import os
 import re
 import shutil
-import subprocess
 
 import pytest
 import yaml
 
-from testkit import REPO_ROOT
 from dobtune import cli
 from dobtune.report import (TableSettings, latex_header, math_symbol, report_tables, write_report)
 from dobtune.report import latex as L
@@ -29,12 +25,10 @@ from dobtune.report.results import ReportProgress, load_results
 from dobtune.report.tables import Column, gain_columns, latex_table, markdown_table, metric_columns
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
-from test_report import TINY
-
-TABLES = ("decision", "gains", "metrics", "comparison", "robust", "bound", "stationary")
-PDFLATEX = shutil.which("pdflatex")
-#: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
-DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
+from report_checks import (PDFLATEX, check_compiles, check_csv, check_design_names, check_estimates, check_fits,
+                           check_headers, check_same_rows, close_to_digits, fits, floats, md_table, raw_headers,
+                           set_study, unbreak)
+from testkit import REPO_ROOT, read_json, study_text
 
 
 # --------------------------------------------------------------------------------------------
@@ -52,7 +46,7 @@ def _run(path, root, overrides=()):
 def reports(tmp_path_factory):
     """{name: study folder} of the tiny study and the shipped paper study (reduced budget)."""
     root = tmp_path_factory.mktemp("tables")
-    (root / "tiny.yaml").write_text(TINY.replace("max_iter: 30", "max_iter: 5"))
+    (root / "tiny.yaml").write_text(study_text("tiny").replace("max_iter: 30", "max_iter: 5"))
     out = {"tiny": _run(root / "tiny.yaml", root / "results")}
     out["paper_reproduction"] = _run(os.path.join(REPO_ROOT, "studies", "paper_reproduction.yaml"),
                                      root / "results", [("solver.starts", 0), ("solver.max_iter", 2),
@@ -67,44 +61,9 @@ def tiny_copy(reports, tmp_path):
     return str(dst)
 
 
-def _tex_files(reports):
-    return sorted(f for d in reports.values() for f in glob.glob(os.path.join(d, "report", "*.tex")))
-
-
-def _json(path):
-    with open(path, encoding="utf-8") as fh:
-        return json.load(fh)
-
-
-def _set_study(directory, edit):
-    path = os.path.join(directory, "study.resolved.yaml")
-    with open(path, encoding="utf-8") as fh:
-        doc = yaml.safe_load(fh)
-    edit(doc)
-    with open(path, "w", encoding="utf-8") as fh:
-        yaml.safe_dump(doc, fh)
-
-
 # --------------------------------------------------------------------------------------------
 # Parsing the LaTeX back (independent of the writer)
 # --------------------------------------------------------------------------------------------
-
-def floats(text, marks=None):
-    """[(environment, font command, spec, header cells, body rows)] of every float in ``text``;
-    ``marks`` (a list) gets, per float, whether it is transposed (designs as columns)."""
-    out, transposed = [], marks if marks is not None else []
-    for m in re.finditer(r"\\begin\{(table\*?)\}(.*?)\\end\{\1\}", text, re.S):
-        env, inner = m.group(1), m.group(2)
-        font = re.findall(r"^\\(normalsize|small|footnotesize|scriptsize|tiny)\s*$", inner, re.M)
-        t = re.search(r"\\begin\{tabular\}\{([lrc]+)\}(.*?)\\end\{tabular\}", inner, re.S)
-        assert t, "a float without a tabular"
-        lines = [ln.strip() for ln in t.group(2).splitlines()]
-        rows = [re.split(r"(?<!\\)&", ln[:-2]) for ln in lines if ln.endswith("\\\\")]
-        rows = [[c.strip() for c in r] for r in rows]
-        assert all(len(r) == len(t.group(1)) for r in rows)
-        out.append((env, font, t.group(1), rows[0], rows[1:]))
-        transposed.append("% transposed" in inner)
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -121,44 +80,11 @@ def floats(text, marks=None):
     ("$\\lambda_2$", "normalsize", 5.833 + 4.05),
     ("\\shortstack{0123\\\\\\relax 01234567}", "normalsize", 40.0),  # the widest line
 ])
+
+
 def test_width_estimate_against_font_metrics(tex, font, exact):
     est = L.text_width(tex, font)
     assert exact <= est <= 1.2 * exact, (tex, est, exact)
-
-
-def unbreak(cell):
-    """A transposed design's name cells joined where they break after a hyphen (skyhook- /
-    groundhook in a stacked header)."""
-    return cell.replace("-\\\\\\relax ", "-")
-
-
-def _fits(text):
-    """Assert every tabular of ``text`` fits its float's width by the rule: each column as wide
-    as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
-    assert "\\resizebox" not in text and "\\scalebox" not in text
-    fl = floats(text)
-    assert fl
-    for env, font, spec, head, body in fl:
-        assert font and font[0] in ("normalsize", "small", "footnotesize"), font
-        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * L.TABCOLSEP
-                    for col in zip(head, *body))
-        limit = L.WIDTHS["column"] if env == "table" else L.WIDTHS["page"]
-        assert total <= limit, (env, total, limit)
-    return fl
-
-
-def check_fits(reports):
-    """Every tabular of every report in ``reports`` fits its float by the width rule, and no
-    float of a table of several designs shows only one (a body row, or a transposed column)."""
-    for f in _tex_files(reports):
-        with open(f, encoding="utf-8") as fh:
-            text = fh.read()
-        _fits(text)
-        designs = len(_json(f[:-len(".tex")] + ".json")["rows"])
-        marks = []
-        for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
-            shown = len(head) - 1 if tr else len(body)
-            assert designs < 2 or shown >= 2, (f, shown, designs)
 
 
 def test_every_report_tabular_fits_its_width(reports):
@@ -185,7 +111,7 @@ def test_wide_table_is_split_never_shrunk(layout, width):
     cols, rows = _wide_rows()
     settings = TableSettings(width=width, layout=layout, font="normalsize")
     text = latex_table(cols, rows, "Wide.", "tab:wide", settings, labels=[0, 1])
-    fl = _fits(text)
+    fl = fits(text)
     assert len(fl) > 1
     envs = {env for env, *_ in fl}
     assert len(envs) == 1 and (width != "page" or envs == {"table*"})
@@ -275,31 +201,6 @@ def test_columns_come_from_the_rows():
 # Headers: labels with units, never a raw key
 # --------------------------------------------------------------------------------------------
 
-#: a raw key outside math: an escaped underscore, or a dotted path (a letter on both sides)
-_RAW = re.compile(r"\\_|[A-Za-z]\.[A-Za-z]")
-
-
-def latex_headers(text):
-    """Every header cell of every float in ``text``: a split part's header row; a transposed
-    part's first header (the names of the label fields) and its first column (the fields)."""
-    out, marks = [], []
-    for (env, font, spec, head, body), tr in zip(floats(text, marks), marks):
-        out += [head[0]] + [b[0] for b in body] if tr else head
-    return out
-
-
-def raw_headers(headers):
-    """The headers that show a raw key (math, a symbol's subscripts, is left out)."""
-    return [h for h in headers if _RAW.search(re.sub(r"\$[^$]*\$", "", h))]
-
-
-def check_headers(reports):
-    """Every header of every table of every report in ``reports`` is a label: no escaped
-    underscore or dotted key outside math; returns how many were read."""
-    headers = [h for f in _tex_files(reports) for h in latex_headers(open(f, encoding="utf-8").read())]
-    assert headers and raw_headers(headers) == []
-    return len(headers)
-
 
 def test_raw_header_detector():
     """The detector itself, on the raw headers of the review and on proper ones."""
@@ -356,47 +257,10 @@ def test_every_gain_requirement_and_swept_key_header():
 # pdflatex: every .tex compiles, no overfull box, no font below 7 pt, the estimate is an upper bound
 # --------------------------------------------------------------------------------------------
 
-def _pdflatex(folder, body):
-    doc = ("\\pdfobjcompresslevel=0\n\\documentclass[twocolumn,a4paper,10pt]{article}\n"
-           "\\usepackage{booktabs}\n\\begin{document}\n" + body + "\n\\end{document}\n")
-    (folder / "doc.tex").write_text(doc, encoding="utf-8")
-    out = subprocess.run([PDFLATEX, "-interaction=nonstopmode", "-halt-on-error", "doc.tex"], cwd=folder,
-                         capture_output=True, text=True, timeout=300)
-    log = (folder / "doc.log").read_text(encoding="latin-1")
-    assert out.returncode == 0, log[-3000:]
-    pdf = folder / "doc.pdf"
-    return log, pdf.read_bytes() if pdf.exists() else b""
-
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
     check_compiles(reports, tmp_path)
-
-
-def check_compiles(reports, tmp_path):
-    """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
-    LaTeX's own width of each table is within its float's width, and every font in the PDF is
-    a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
-    superscripts 7 pt)."""
-    files = _tex_files(reports)
-    body = ["\\newlength\\tw"]
-    for k, f in enumerate(files):
-        text = open(f, encoding="utf-8").read()
-        body.append(f"\\input{{{f}}}\\clearpage")
-        for j, (env, font, spec, head, rows) in enumerate(floats(text)):
-            tab = "\n".join(["\\begin{tabular}{" + spec + "}"] + [" & ".join(r) + " \\\\" for r in [head] + rows]
-                            + ["\\end{tabular}"])
-            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{L.TABCOLSEP}pt}}{tab}}}"
-                        f"\\typeout{{WIDTH {k} {j} {env} \\the\\tw}}")
-    log, pdf = _pdflatex(tmp_path, "\n".join(body))
-    assert "Overfull" not in log and "Float too large" not in log
-    widths = re.findall(r"WIDTH (\d+) (\d+) (table\*?) ([\d.]+)pt", log)
-    assert len(widths) == sum(len(floats(open(f).read())) for f in files)
-    for k, j, env, w in widths:
-        assert float(w) <= DOC_WIDTHS[env], (files[int(k)], j, w)
-    fonts = set(re.findall(rb"/BaseFont\s*/[A-Z]{6}\+([A-Za-z]+?)(\d+)", pdf))
-    assert fonts
-    assert all(int(size) >= 7 for _, size in fonts), fonts
 
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
@@ -404,171 +268,17 @@ def test_width_estimate_is_an_upper_bound_of_latex(reports, tmp_path):
     check_estimates(reports, tmp_path)
 
 
-def check_estimates(reports, tmp_path):
-    """Every cell of every report table, measured by pdflatex at its font size: the estimate is
-    at least LaTeX's width and at most 40% (+3 pt) above it."""
-    cells = set()
-    for f in _tex_files(reports):
-        for env, font, spec, head, rows in floats(open(f, encoding="utf-8").read()):
-            cells |= {(font[0], c) for c in head + [x for r in rows for x in r] if c}
-    cells = sorted(cells)
-    body = ["\\newlength\\tw"] + [f"\\settowidth{{\\tw}}{{\\{font} {c}}}\\typeout{{CELL {i} \\the\\tw}}"
-                                  for i, (font, c) in enumerate(cells)]
-    log, _ = _pdflatex(tmp_path, "\n".join(body))
-    got = {int(i): float(w) for i, w in re.findall(r"CELL (\d+) ([\d.]+)pt", log)}
-    assert len(got) == len(cells)
-    for i, (font, c) in enumerate(cells):
-        est = L.text_width(c, font)
-        assert got[i] <= est <= 1.4 * got[i] + 3.0, (c, font, est, got[i])
-
-
 # --------------------------------------------------------------------------------------------
 # CSV: plain, provenance beside it; the same rows in every format
 # --------------------------------------------------------------------------------------------
-
-def _csv_value(cell, value):
-    """A CSV cell against the JSON table's value: exact for numbers (full precision)."""
-    if value is None:
-        return cell == ""
-    if isinstance(value, bool):
-        return cell == ("true" if value else "false")
-    if value == "inf":
-        return cell == "inf"
-    if isinstance(value, (int, float)):
-        return float(cell) == float(value)
-    if isinstance(value, (dict, list)):  # plain text, never JSON: 'c1 c2 lower; q upper', 'a; b', 'none'
-        if cell.startswith(("{", "[")):
-            return False
-        parts = [f"{k}" for k in value] + ([str(v) for v in value.values()] if isinstance(value, dict) else [])
-        return all(p in cell for p in parts) and (value or cell == "none")
-    return cell == str(value)
-
-
-def _report_tables(reports):
-    for d in reports.values():
-        for name in TABLES:
-            path = os.path.join(d, "report", f"{name}.json")
-            if os.path.exists(path):
-                yield d, name, _json(path)
 
 
 def test_csv_loads_plainly_into_the_json_rows(reports):
     assert check_csv(reports) >= 6
 
 
-def check_csv(reports):
-    """Every CSV of ``reports`` read by csv.reader (and pandas) holds its JSON table's rows;
-    returns how many tables were read."""
-    manifest_keys = ("study", "study_hash", "dobtune", "casadi", "git_commit")
-    n = 0
-    for d, name, doc in _report_tables(reports):
-        path = os.path.join(d, "report", f"{name}.csv")
-        with open(path, newline="", encoding="utf-8") as fh:
-            text = fh.read()
-        assert not any(ln.startswith("#") for ln in text.splitlines())
-        with open(path, newline="", encoding="utf-8") as fh:
-            header, *rows = list(csv.reader(fh))
-        side = _json(path + ".json")
-        manifest = _json(os.path.join(d, "manifest.json"))
-        assert {k: side[k] for k in manifest_keys} == {k: manifest[k] for k in manifest_keys}
-        assert side["columns"] == doc["columns"] and side["header"] == header and side["rows"] == len(rows)
-        assert len(header) == len(doc["columns"])
-        assert len(rows) == len(doc["rows"])
-        for row, want in zip(rows, doc["rows"]):
-            for cell, key in zip(row, doc["columns"]):
-                assert _csv_value(cell, want[key]), (name, key, cell, want[key])
-        try:
-            import pandas
-        except ImportError:
-            pandas = None
-        if pandas is not None:
-            frame = pandas.read_csv(path)
-            assert list(frame.columns) == header and len(frame) == len(doc["rows"])
-        n += 1
-    return n
-
-
-def _close(text, value, digits):
-    """A Markdown/LaTeX number cell is the JSON value to ``digits`` significant digits."""
-    t = text.replace("$", "").replace("\\times10^", "e").replace("{", "").replace("}", "")
-    if t.endswith("%"):  # a margin in whole percent (the decision table): rounded to 0.5 point
-        return abs(float(t.rstrip("%").rstrip("\\")) - 100 * value) <= 0.5 + 1e-9
-    got = float(t)
-    return math.isclose(got, value, rel_tol=0.51 * 10 ** (1 - digits), abs_tol=1e-300)
-
-
-def _md_table(path):
-    lines = [ln for ln in open(path, encoding="utf-8").read().splitlines() if ln.startswith("|")]
-    cells = [[c.strip() for c in re.split(r"(?<!\\)\|", ln.strip())[1:-1]] for ln in lines]
-    return cells[0], cells[2:]
-
-
-def _latex_grid(path, keys):
-    """The LaTeX table reassembled: {row number: {column header: cell}} over every part (split or
-    transposed), matching rows by their order."""
-    grid = {}
-    offset = {}
-    marks = []
-    for (env, font, spec, head, body), tr in zip(floats(open(path, encoding="utf-8").read(), marks), marks):
-        if tr:  # transposed: columns are rows (the parts of one group of designs share a header)
-            key = ("t",) + tuple(head)
-            if key not in offset:
-                offset[key] = offset.get("t", 0)
-                offset["t"] = offset[key] + len(head) - 1
-            start = offset[key]
-            for j in range(1, len(head)):
-                grid.setdefault(start + j - 1, {}).update({b[0]: b[j] for b in body}, _design=head[j])
-        else:
-            key = tuple(head)
-            start = offset.get(key, 0)
-            for i, b in enumerate(body):
-                grid.setdefault(start + i, {}).update(dict(zip(head, b)))
-            offset[key] = start + len(body)
-    return grid
-
-
 def test_same_rows_in_every_format(reports):
     check_same_rows(reports)
-
-
-def check_same_rows(reports):
-    """JSON (full precision) is the reference: Markdown and LaTeX show the same rows in the same
-    order, the same columns and the same numbers to 4 significant digits; hidden metrics say
-    the status; a keyed LaTeX cell (L1, ...) is in the legend under its table with the JSON's
-    text."""
-    from dobtune.report import latex_escape
-
-    for d, name, doc in _report_tables(reports):
-        cols = [c for c in doc["columns"] if c not in ("reason", "point")]
-        header, md_rows = _md_table(os.path.join(d, "report", f"{name}.md"))
-        assert len(header) == len(cols) and len(md_rows) == len(doc["rows"])
-        grid = _latex_grid(os.path.join(d, "report", f"{name}.tex"), cols)
-        with open(os.path.join(d, "report", f"{name}.tex"), encoding="utf-8") as fh:
-            tex_text = fh.read()
-        assert sorted(grid) == list(range(len(doc["rows"])))
-        for k, want in enumerate(doc["rows"]):
-            for j, key in enumerate(cols):
-                v, md = want[key], md_rows[k][j]
-                if isinstance(v, (int, float)) and not isinstance(v, bool):
-                    assert _close(md, v, 4), (name, key, md, v)
-                elif v is None:
-                    assert md == "-" or md.startswith(want["status"]), (name, key, md)
-                elif isinstance(v, str):
-                    assert md.startswith(v.replace("|", "\\|")), (name, key, md, v)
-            tex = {key: unbreak(c) for key, c in grid[k].items()}
-            if "_design" not in tex:
-                assert len(tex) == len(cols), (name, k, list(tex))
-            assert any(latex_escape(want["controller"]) in c for c in tex.values())
-            cells = [c for k2, c in tex.items() if k2 != "_design"]
-            cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
-            tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?(\\%)?", c)]
-            for v in (want[c] for c in cols):
-                if isinstance(v, float) and v != 0:
-                    assert any(_close(c, v, 4) for c in tex_nums), (name, k, v, tex_nums)
-            keyed = [c for c in cells if re.fullmatch(r"L\d+", c)]
-            assert len(keyed) == (1 if want.get("limits") else 0), (name, k, keyed)
-            for c in keyed:  # the legend under the table gives the JSON's text
-                assert f"\n{c}: {latex_escape(want['limits'])}\\par" in tex_text, (name, c, want["limits"])
 
 
 # --------------------------------------------------------------------------------------------
@@ -579,19 +289,19 @@ def test_report_block_chooses_columns_designs_and_digits(tiny_copy):
     def edit(doc):
         doc["report"] = {"tables": {"columns": {"metrics": ["controller", "source", "acc_rms"]},
                                     "digits": 3, "designs": ["passive", "bs_tuned"]}}
-    _set_study(tiny_copy, edit)
+    set_study(tiny_copy, edit)
     write_report(tiny_copy)
-    doc = _json(os.path.join(tiny_copy, "report", "metrics.json"))
+    doc = read_json(os.path.join(tiny_copy, "report", "metrics.json"))
     assert doc["columns"] == ["controller", "source", "acc_rms", "reason", "point"]
     assert {r["controller"] for r in doc["rows"]} == {"passive", "bs_tuned"}
-    header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
+    header, rows = md_table(os.path.join(tiny_copy, "report", "metrics.md"))
     t_end = yaml.safe_load(open(os.path.join(tiny_copy, "study.resolved.yaml")))["scenarios"][0]["t_end"]
     assert header == ["controller", "source", f"acc_rms [0, {t_end:g} s] [m/s^2]"]  # the RMS window stated
     for r, want in zip(rows, doc["rows"]):
         if want["acc_rms"] is not None:
-            assert _close(r[2], want["acc_rms"], 3)
+            assert close_to_digits(r[2], want["acc_rms"], 3)
             assert len(re.sub(r"[^0-9]", "", r[2]).lstrip("0")) <= 3
-    gains = _json(os.path.join(tiny_copy, "report", "gains.json"))
+    gains = read_json(os.path.join(tiny_copy, "report", "gains.json"))
     assert "c1" in gains["columns"] and {r["controller"] for r in gains["rows"]} == {"passive", "bs_tuned"}
     fl = floats(open(os.path.join(tiny_copy, "report", "metrics.tex")).read())
     assert len(fl) == 1 and fl[0][0] == "table"  # three columns fit a column
@@ -607,13 +317,13 @@ def test_report_options(tiny_copy, capsys):
     code, out, err = _cli(capsys, "report", tiny_copy, "--columns", "metrics=controller,acc_rms",
                           "--columns", "gains=controller,c1", "--digits", "2", "--designs", "passive,dobc-scaled")
     assert code == 0, err
-    doc = _json(os.path.join(tiny_copy, "report", "metrics.json"))
+    doc = read_json(os.path.join(tiny_copy, "report", "metrics.json"))
     assert doc["columns"] == ["controller", "acc_rms", "reason", "point"]
     assert {r["controller"] for r in doc["rows"]} == {"passive", "dobc-scaled"}
-    header, rows = _md_table(os.path.join(tiny_copy, "report", "metrics.md"))
+    header, rows = md_table(os.path.join(tiny_copy, "report", "metrics.md"))
     for r, want in zip(rows, doc["rows"]):
-        assert _close(r[1], want["acc_rms"], 2)
-    assert _json(os.path.join(tiny_copy, "report", "gains.json"))["columns"][:2] == ["controller", "c1"]
+        assert close_to_digits(r[1], want["acc_rms"], 2)
+    assert read_json(os.path.join(tiny_copy, "report", "gains.json"))["columns"][:2] == ["controller", "c1"]
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -623,6 +333,8 @@ def test_report_options(tiny_copy, capsys):
     (["--designs", "pasive"], ["--designs", "controller names", "'pasive'"]),
     (["--digits", "0"], ["--digits", "whole number >= 1"]),
 ])
+
+
 def test_bad_report_options_one_line_exit_2(tiny_copy, capsys, argv, words):
     before = {f: os.path.getmtime(f) for f in glob.glob(os.path.join(tiny_copy, "report", "*"))}
     code, out, err = _cli(capsys, "report", tiny_copy, *argv)
@@ -636,7 +348,7 @@ def test_bad_report_options_one_line_exit_2(tiny_copy, capsys, argv, words):
 
 
 def test_unknown_column_in_the_study_names_file_and_key(tiny_copy, capsys):
-    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"columns": {"gains": ["controler"]}}}))
+    set_study(tiny_copy, lambda d: d.update(report={"tables": {"columns": {"gains": ["controler"]}}}))
     code, out, err = _cli(capsys, "report", tiny_copy)
     assert code == 2
     line = err.strip()
@@ -645,7 +357,7 @@ def test_unknown_column_in_the_study_names_file_and_key(tiny_copy, capsys):
 
 
 def test_edited_report_block_is_checked_again(tiny_copy, capsys):
-    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": "many", "layot": "split"}}))
+    set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": "many", "layot": "split"}}))
     code, out, err = _cli(capsys, "report", tiny_copy)
     assert code == 2 and "Traceback" not in err
     lines = err.strip().splitlines()
@@ -696,7 +408,7 @@ def test_progress_line_during_a_long_step():
 def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
     from dobtune.report.outputs import FigureJob
 
-    _set_study(tiny_copy, lambda d: d.update(outputs={"tables": ["json"], "figures": ["force"]}))
+    set_study(tiny_copy, lambda d: d.update(outputs={"tables": ["json"], "figures": ["force"]}))
     first = write_report(tiny_copy)
     drawn = [p for p in first if p.endswith(".png")]
     assert drawn
@@ -704,12 +416,12 @@ def test_figures_of_unchanged_inputs_are_kept(tiny_copy, monkeypatch):
     real = FigureJob.__call__
     monkeypatch.setattr(FigureJob, "__call__", lambda job: calls.append(1) or real(job))
     assert write_report(tiny_copy) == first and calls == []  # same inputs: kept
-    _set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": 3}}))
+    set_study(tiny_copy, lambda d: d.update(report={"tables": {"digits": 3}}))
     assert write_report(tiny_copy) == first and calls == []  # a table setting: figures kept
     os.unlink(drawn[0])
     assert write_report(tiny_copy) == first and len(calls) == 1  # a file gone: that figure redrawn
     point = glob.glob(os.path.join(tiny_copy, "points", "*.json"))[0]
-    doc = _json(point)
+    doc = read_json(point)
     doc["seconds"] = (doc.get("seconds") or 0) + 1.0
     with open(point, "w") as fh:
         json.dump(doc, fh)
@@ -729,8 +441,6 @@ def test_every_shipped_study_report_fits_loads_and_compiles(tmp_path):
     a label, every CSV loads into its JSON rows, the formats agree, every design is named alike
     in every table, and (pdflatex installed) every .tex compiles without an overfull box or a
     font below 7 pt."""
-    from test_benchmark_report import check_design_names
-
     out = {}
     names = sorted(os.path.basename(p)[:-5] for p in glob.glob(os.path.join(REPO_ROOT, "studies", "*.yaml")))
     assert {"benchmark", "sweep_limits", "sweep_vehicle", "robust_iso_roads"} <= set(names)

@@ -22,7 +22,7 @@ from dobtune.cli.tables import comparison_table
 from dobtune.model.design import Design, Gains
 from dobtune.sim.metrics import METRIC_NAMES
 from dobtune.tune import ComparisonRow
-from testkit import REPO_ROOT
+from testkit import study_text
 
 SIGMA = 145.0  # above the free optimum's ~143 1/s: the requirement is active
 G = 9.80665
@@ -92,34 +92,6 @@ def test_tune_without_requirements_has_no_requirement_cells(paper_car):
     assert not any("_limit" in h or "_margin" in h for h in header) and "decay_rate" not in header
 
 
-STUDY = """\
-name: reqcols
-vehicle: {root}/configs/vehicles/paper.yaml
-scenarios:
-  - name: bump
-    road: {{type: bump, height: 0.05, start: 0.5, duration: 0.25}}
-    t_end: 1.0
-    dt: 0.001
-controllers:
-  - {{name: passive, type: passive}}
-  - name: backstepping-paper
-    type: backstepping
-    coordinates: physical
-    gains: {{c: [40, 40, 40, 40]}}
-  - name: backstepping-tuned
-    type: backstepping
-    coordinates: physical
-    tune: {{}}
-objective: {{acc_rms: 1.0}}
-limits: {{travel: 0.08, force: 2500, tire_load_rms: {limit}, tire_contact: true}}
-solver: {{starts: 0, seed: 0, max_iter: 60}}
-analysis: {{bound: false}}
-outputs:
-  tables: [json, markdown]
-  figures: []
-"""
-
-
 def _trapezoid_rms(t, x):
     t, x = np.asarray(t, dtype=float), np.asarray(x, dtype=float)
     return float(np.sqrt(np.sum((x[1:] ** 2 + x[:-1] ** 2) * np.diff(t)) / 2 / (t[-1] - t[0])))
@@ -129,7 +101,7 @@ def test_study_report_tire_load_rms_limit_for_every_design(tmp_path, capfd, pape
                                                            exact_response, ref_metrics):
     limit = 300.0
     study = tmp_path / "reqcols.yaml"
-    study.write_text(STUDY.format(root=REPO_ROOT, limit=limit))
+    study.write_text(study_text("reqcols", limit=limit))
     assert cli.main(["run", str(study), "--out", str(tmp_path / "res")]) == 0
     capfd.readouterr()
     folder = tmp_path / "res" / "reqcols"

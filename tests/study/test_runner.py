@@ -30,49 +30,15 @@ from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.study.records import without_timing
 from dobtune.model.vehicle import Vehicle
+from testkit import write_study
 
 METRICS = ("acc_rms", "acc_peak", "body_travel_peak", "susp_travel_peak", "wheel_travel_peak",
            "force_peak", "force_rms", "tire_load_rms")
-
-# 4 fast fixed-gain points: 2 body masses x (passive, computable dobc), 1 s horizon
-FAST = """name: fast
-scenarios:
-  - name: bump
-    t_end: 1.0
-controllers:
-  - {name: passive, type: passive}
-  - name: dobc-scaled
-    type: dobc
-    coordinates: scaled
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [1.0, 1.0]}
-sweep:
-  grid:
-    vehicle.body_mass: [270.0, 310.0]
-"""
-
-# 9 points for the kill test: 3 masses x (passive, fixed dobc, one cheap tuning)
-KILL = """name: killme
-scenarios:
-  - name: bump
-    t_end: 1.0
-controllers:
-  - {name: passive, type: passive}
-  - name: dobc-scaled
-    type: dobc
-    coordinates: scaled
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [1.0, 1.0]}
-  - {name: bt, type: backstepping, coordinates: physical, tune: {}}
-solver: {starts: 0, max_iter: 5}
-sweep:
-  grid:
-    vehicle.body_mass: [270.0, 290.0, 310.0]
-"""
 
 
 def _write(path, text):
     path.write_text(text, encoding="utf-8")
     return str(path)
-
 
 
 def _read(path):
@@ -88,9 +54,9 @@ def _tmp_files(study_dir):
     return [os.path.join(d, f) for d, _, fs in os.walk(study_dir) for f in fs if f.startswith(".tmp-")]
 
 
-@pytest.fixture
-def calls(monkeypatch):
-    """Count execute_point calls (serial runs call it through the module global)."""
+def _counting(monkeypatch):
+    """The labels of the points executed from now on (serial runs call execute_point through the
+    module global)."""
     seen = []
     real = runner.execute_point
 
@@ -103,8 +69,13 @@ def calls(monkeypatch):
 
 
 @pytest.fixture
+def calls(monkeypatch):
+    return _counting(monkeypatch)
+
+
+@pytest.fixture
 def fast(tmp_path):
-    return _write(tmp_path / "fast.yaml", FAST)
+    return write_study(tmp_path, "fast")
 
 
 # =============================================================================================
@@ -237,7 +208,7 @@ def _popen(study, out, cwd):
 
 @pytest.mark.slow  # kills and reruns a 9-point study with tunings (about 1-2 min)
 def test_sigkill_then_rerun_gives_the_uninterrupted_results(tmp_path):
-    study = _write(tmp_path / "kill.yaml", KILL)
+    study = write_study(tmp_path, "killme")
     n = len(load_study(study).points())
     assert n == 9
     cwd = tmp_path / "cwd"
@@ -372,14 +343,7 @@ def test_point_that_raises_is_recorded_and_retried(tmp_path, fast, monkeypatch):
     assert doc["status"] == "error" and "SimulationError: CVODES: too much work" in doc["error"]
     # the next run (integrator fixed) retries that point only
     monkeypatch.setattr(runner, "_execute", real)
-    seen = []
-    real_ep = runner.execute_point
-
-    def counting(objects, controller, meta, **kwargs):
-        seen.append(meta["label"])
-        return real_ep(objects, controller, meta, **kwargs)
-
-    monkeypatch.setattr(runner, "execute_point", counting)
+    seen = _counting(monkeypatch)
     man = run_study(load_study(fast), out, progress=False)
     assert seen == [labels[bad]]
     assert [e["status"] for e in man["points"]] == ["simulated"] * 4

@@ -34,26 +34,8 @@ from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.study.records import without_timing
 from dobtune.tune import SolverSettings, TuningNLP, TuningProblem, start_points
-from testkit import STOP_AT
+from testkit import STOP_AT, write_study
 
-# 3 simulation points (about 0.3 s each), then one tuning (IPOPT, 14 iterations, about 1.5 s)
-STUDY = """name: sig
-scenarios:
-  - name: bump
-    t_end: 3.0
-controllers:
-  - {name: passive, type: passive}
-  - name: dobc-a
-    type: dobc
-    coordinates: scaled
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [1.0, 1.0]}
-  - name: dobc-b
-    type: dobc
-    coordinates: scaled
-    gains: {c: [40, 40, 40, 40], lambda: [200, 200], epsilon: [2.0, 2.0]}
-  - {name: bt, type: backstepping, coordinates: physical, tune: {}}
-solver: {starts: 0, max_iter: 40}
-"""
 LABELS = ["passive bump", "dobc-a bump", "dobc-b bump", "bt bump"]
 PROGRESS = re.compile(r"\] (\d+)/4 ")
 #: generous: the machine may be shared
@@ -90,8 +72,7 @@ def _leftovers(folder):
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     d = tmp_path_factory.mktemp("signals")
-    path = d / "sig.yaml"
-    path.write_text(STUDY, encoding="utf-8")
+    path = write_study(d, "sig")
     return str(path)
 
 

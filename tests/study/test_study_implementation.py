@@ -22,18 +22,10 @@ from dobtune.model.vehicle import Vehicle
 from dobtune.sim.simulate import SimOptions
 from dobtune.study import StudyError, load_study
 from dobtune.study.runner import run_study
+from testkit import study_text
 
-STUDY = """\
-name: impl_study
-scenarios:
-  - {name: bump, t_end: 1.0}
-controllers:
-  - {name: passive, type: passive}
-  - name: moderate
-    type: dobc
-    coordinates: scaled
-    gains: {c: [10, 10, 10, 10], lambda: [200, 200], epsilon: [10, 10]}
-"""
+#: a passive car and a moderate fixed dobc, 1 s (the tests add their implementation: block)
+STUDY = study_text("impl_study")
 
 
 def _write(tmp_path, text, name="study.yaml"):
@@ -95,6 +87,8 @@ def test_without_implementation_the_hash_is_unchanged_and_run_option_overrides(t
     ("implementation: {rate_hz: -1}\n", "implementation.rate_hz: expected a number > 0 or null; found -1"),
     ("implementation: {actuator: {bandwidth: 30}}\n", "unknown key 'bandwidth'"),
 ])
+
+
 def test_bad_implementation_blocks_name_the_key(tmp_path, block, needle):
     with pytest.raises(StudyError) as err:
         load_study(_write(tmp_path, STUDY + block))
@@ -139,6 +133,8 @@ def test_run_implementation_option_errors(tmp_path, capsys):
     ("", "", True),                                      # the ideal tuning's default: on
     ("limits: {theorem: false}\n", "", False),
 ])
+
+
 def test_theorem_default_of_a_tuned_point_is_the_commands(tmp_path, limits, implementation, imposed):
     """A tuned point's theorem conditions: off under an implementation unless the study sets
     limits.theorem (as `tune --implementation`), on otherwise (the TuningProblem the point builds)."""

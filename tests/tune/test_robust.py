@@ -8,7 +8,6 @@ max/mean and the summary's percentages recomputed from the stored point files.
 """
 from __future__ import annotations
 
-import glob
 import json
 import math
 import os
@@ -29,7 +28,7 @@ from dobtune.sim.simulate import SimOptions
 from dobtune.study import load_study
 from dobtune.tune import Scenario, SolverSettings, TuningNLP, TuningProblem
 from dobtune.model.vehicle import Vehicle
-from testkit import SHIPPED_STUDIES_DIR
+from testkit import SHIPPED_STUDIES_DIR, read_points
 
 STUDY = os.path.join(SHIPPED_STUDIES_DIR, "robust_iso_roads.yaml")
 
@@ -178,15 +177,6 @@ for _n in SCENARIO_NAMES:
                 (f"scenarios.{_n}.road.components", REDUCED_COMPONENTS)]
 
 
-def _read_points(study_dir):
-    points = {}
-    for path in glob.glob(os.path.join(study_dir, "points", "*.json")):
-        with open(path, encoding="utf-8") as fh:
-            doc = json.load(fh)
-        points[doc["hash"]] = doc
-    return points
-
-
 @pytest.fixture(scope="module")
 def reduced_run(tmp_path_factory):
     study = load_study(STUDY, overrides=REDUCED)
@@ -194,7 +184,7 @@ def reduced_run(tmp_path_factory):
     paths = write_report(man["dir"])
     with open(os.path.join(man["dir"], "report", "robust.json"), encoding="utf-8") as fh:
         table = json.load(fh)
-    return {"dir": man["dir"], "manifest": man, "points": _read_points(man["dir"]), "table": table,
+    return {"dir": man["dir"], "manifest": man, "points": read_points(man["dir"]), "table": table,
             "paths": paths}
 
 
@@ -376,7 +366,7 @@ def test_report_rows_keep_their_scenario_and_controller(tmp_path):
         "outputs: {figures: []}\n", encoding="utf-8")
     man = run_study(load_study(str(study)), str(tmp_path / "out"), progress=False)
     write_report(man["dir"])
-    points = _read_points(man["dir"])
+    points = read_points(man["dir"])
     with open(os.path.join(man["dir"], "report", "metrics.json"), encoding="utf-8") as fh:
         rows = json.load(fh)["rows"]
     assert len(rows) == 4
@@ -398,7 +388,7 @@ def test_shipped_study_worst_case_tuning_is_no_worse_in_the_worst_case(tmp_path)
     tuned on the nominal car and class C road alone; both are verified designs evaluated on all
     six scenarios."""
     man = run_study(load_study(STUDY), str(tmp_path), progress=False)
-    points = _read_points(man["dir"])
+    points = read_points(man["dir"])
     expected = _expected_objectives(points)
     worst = {}
     for h, p in _robust_points(points).items():
