@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import time
 
 import casadi as ca
 import numpy as np
@@ -35,18 +34,10 @@ from dobtune.analysis.implementation import PRESETS, Implementation, Implemented
 from dobtune.sim.metrics import compute_metrics
 from dobtune.sim.simulate import ClosedLoop, SimOptions
 from dobtune.model.vehicle import Vehicle
+from benchkit import best_of
 
 GAINS = Gains((10.0,) * 4, (200.0, 200.0), (10.0, 10.0))
 TARGET = 5.0
-
-
-def best_of(fn, repeat):
-    best, out = math.inf, None
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t)
-    return best, out
 
 
 def cvodes_between_samples(loop, options):

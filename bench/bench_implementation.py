@@ -25,7 +25,6 @@ Each figure of (a) is the best of ``--repeat`` runs (default 3). The script alwa
 from __future__ import annotations
 
 import argparse
-import math
 import resource
 import time
 from dataclasses import replace
@@ -36,17 +35,9 @@ from dobtune.analysis.implementation import PRESETS
 from dobtune.tune import SolverSettings, TuningProblem, tune
 from dobtune.tune.nlp import TuningNLP
 from dobtune.tune.sampled import ImplementedTuning, tune_implemented
+from benchkit import best_of
 
 MODERATE = np.array([10.0] * 4 + [200.0, 200.0, 10.0, 10.0])
-
-
-def best_of(fn, repeat):
-    best = math.inf
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def main():
@@ -76,8 +67,8 @@ def main():
             nlp.solver.get_function("nlp_jac_g")(np.append(w + 1e-6 * calls[0], 1.0), [])
         return once
 
-    t_ideal = best_of(jac(ideal), args.repeat)
-    t_sampled = best_of(jac(sampled), args.repeat)
+    t_ideal = best_of(jac(ideal), args.repeat)[0]
+    t_sampled = best_of(jac(sampled), args.repeat)[0]
     print("(a) one evaluation of g and its Jacobian (dobc scaled, moderate design)")
     print(f"    ideal NLP (1 car, CVODES sensitivities): {t_ideal * 1e3:8.1f} ms  (build {t_ideal_build:.2f} s)")
     print(f"    typical NLP (3 cars, sampled loop):      {t_sampled * 1e3:8.1f} ms  (build {t_sampled_build:.2f} s)")
@@ -86,8 +77,8 @@ def main():
     t = time.perf_counter()
     sampled_quiet = quiet(quiet.robust_problem(problem), settings)
     t_quiet_build = time.perf_counter() - t
-    t_noisy_f = best_of(jac(sampled), args.repeat)  # again, back to back with the one without
-    t_quiet_f = best_of(jac(sampled_quiet), args.repeat)
+    t_noisy_f = best_of(jac(sampled), args.repeat)[0]  # again, back to back with the one without
+    t_quiet_f = best_of(jac(sampled_quiet), args.repeat)[0]
     print("(c) the same evaluation of the typical NLP without the noise-driven acc in the objective")
     print(f"    bump only:          {t_quiet_f * 1e3:8.1f} ms  (build {t_quiet_build:.2f} s)")
     print(f"    bump + noise term:  {t_noisy_f * 1e3:8.1f} ms  (build {t_sampled_build:.2f} s)")

@@ -27,15 +27,7 @@ import os
 import time
 
 import numpy as np
-
-
-def best(fn, repeat):
-    out = math.inf
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        out = min(out, time.perf_counter() - t)
-    return out
+from benchkit import best_of
 
 
 def main():
@@ -61,13 +53,13 @@ def main():
     for name, gains, coords in (("passive", Gains(), "physical"), ("dobc", tuned, "scaled")):
         loop = build_loop(name, coords, "nominal", Vehicle(), road=road, weighting="wk")
         st = fr.stationary_rms(fr.LinearModel.of(loop, gains), road)
-        t_st = best(lambda: fr.stationary_rms(fr.LinearModel.of(loop, gains), road), args.repeat)
+        t_st = best_of(lambda: fr.stationary_rms(fr.LinearModel.of(loop, gains), road), args.repeat)[0]
         F = fr.stationary_function(loop, road)
         x = ca.MX.sym("x", loop.design.n_gains)
         J = ca.Function("J", [x], [ca.jacobian(F(x), x)])
         th = loop.design.loop_vector(gains)
-        t_f = best(lambda: F(th), args.repeat)
-        t_j = best(lambda: J(th), args.repeat)
+        t_f = best_of(lambda: F(th), args.repeat)[0]
+        t_j = best_of(lambda: J(th), args.repeat)[0]
         opts = SimOptions(t_end=args.t_end, dt=1e-3)
         loop.segments(opts)  # build the integrators outside the timing
         t0 = time.perf_counter()

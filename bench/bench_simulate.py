@@ -55,20 +55,11 @@ from dobtune.model.design import Design, Gains
 from dobtune.model.road import Bump
 from dobtune.sim.simulate import ClosedLoop, SimOptions
 from dobtune.model.vehicle import Vehicle
+from benchkit import best_of
 
 TARGETS = {"LSODA": 10.0, "Radau": 50.0}
 GAINS = Gains(c=(40.0,) * 4, lam=(200.0, 200.0), eps=(1.0, 1.0))
 OPTIONS = SimOptions(t_end=3.0, dt=1e-3, reltol=1e-8, abstol=1e-10)
-
-
-def best_of(fn, repeat):
-    """(minimum wall time over ``repeat`` calls, result of the last call)."""
-    best, out = math.inf, None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def road_numpy(road):

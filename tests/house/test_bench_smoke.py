@@ -14,7 +14,7 @@ import sys
 
 import pytest
 
-from testkit import REPO_ROOT
+from testkit import REPO_ROOT, subprocess_env
 
 #: script -> its quickest arguments (seconds of work that still pass every code path)
 QUICK = {
@@ -36,12 +36,12 @@ SLOW = {
 
 
 def test_every_bench_script_is_listed():
-    found = {os.path.basename(p) for p in glob.glob(os.path.join(REPO_ROOT, "bench", "*.py"))}
+    found = {os.path.basename(p) for p in glob.glob(os.path.join(REPO_ROOT, "bench", "bench_*.py"))}
     assert found == set(QUICK) | set(SLOW)
 
 
 def _run(script, args):
-    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    env = subprocess_env()
     out = subprocess.run([sys.executable, os.path.join(REPO_ROOT, "bench", script), *args], cwd=REPO_ROOT,
                          capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, f"{script} {' '.join(args)} exited {out.returncode}:\n{out.stderr[-2000:]}"
