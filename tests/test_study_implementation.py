@@ -105,7 +105,7 @@ def test_bad_implementation_blocks_name_the_key(tmp_path, block, needle):
 def test_multi_scenario_tuned_point_through_an_implementation_crosses_the_cars(tmp_path):
     """A tuned point over two bump scenarios (aggregate max) through an implementation: each
     scenario crossed with body mass -20%, 0, +20% (6 cars, named by both), the aggregate kept;
-    an ISO road among them is refused naming the key."""
+    an ISO road among them is taken too."""
     from dobtune.tune.sampled import ImplementedTuning
 
     text = ("name: multi\nscenarios:\n  - {name: small, t_end: 1.0, road: {type: bump, height: 0.02}}\n"
@@ -118,10 +118,11 @@ def test_multi_scenario_tuned_point_through_an_implementation_crosses_the_cars(t
     assert [sc.name for sc in pb.scenarios[:3]] == ["small, body mass -20%", "small, body mass +0%",
                                                     "small, body mass +20%"]
     assert pb.scenarios[4].road.height == 0.05 and abs(pb.scenarios[5].vehicle.Mb / Vehicle().Mb - 1.2) < 1e-12
-    bad = text.replace("{type: bump, height: 0.05}", "{type: iso8608}")
-    with pytest.raises(StudyError) as err:
-        load_study(_write(tmp_path, bad, "bad.yaml"))
-    assert "implementation: expected bump roads for a tuned point" in str(err.value)
+    # any road in the time domain (issue 20: the sampled loop takes it as a held input)
+    iso = text.replace("{type: bump, height: 0.05}", "{type: iso8608}")
+    point = next(p for p in load_study(_write(tmp_path, iso, "iso.yaml")).points() if p.controller["name"] == "t")
+    pb = ImplementedTuning(PRESETS["typical"]).robust_problem(point.build()["problem"])
+    assert len(pb.scenarios) == 6 and all(sc.road.describe()["type"] == "iso8608" for sc in pb.scenarios[3:])
 
 
 def test_run_implementation_option_errors(tmp_path, capsys):
@@ -166,3 +167,14 @@ def test_a_tuned_baseline_point_through_an_implementation(tmp_path):
     direct = assess(Design(Vehicle(), "skyhook", "physical", parametrised=True), gains, PRESETS["typical"],
                     SimOptions(t_end=1.0))
     assert abs(doc["implementation"]["spectral_radius"] / direct.spectral_radius - 1) < 1e-12
+
+
+def test_stationary_tuned_point_through_an_implementation_is_one_refusal(tmp_path):
+    """Any road is tuned through an implementation in the time domain; limits.stationary through
+    one is the CLI's alone (`dobtune tune --stationary`): one line naming the key."""
+    text = ("name: stat\nscenarios:\n  - {name: iso, t_end: 1.0, road: {type: iso8608}}\ncontrollers:\n"
+            "  - {name: t, type: skyhook, tune: {}}\nimplementation: typical\nlimits: {stationary: true}\n")
+    with pytest.raises(StudyError) as err:
+        load_study(_write(tmp_path, text))
+    assert "implementation: expected a time-domain tuned point" in str(err.value)
+    assert str(err.value).count("\n") == 0

@@ -29,7 +29,7 @@ def cmd_simulate(args):
     implemented = None
     if implementation is not None:
         from dobtune.analysis.implementation import assess
-        implemented = [assess(e.loop.design, e.gains, implementation, options) if e.realizable else None
+        implemented = [assess(e.loop.design, e.gains, implementation, options, road=road) if e.realizable else None
                        for e in evals]
     if args.plot:
         from dobtune.report.plots import plot_evaluations

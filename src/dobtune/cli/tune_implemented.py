@@ -16,25 +16,23 @@ def _fmt(v, spec=".4g"):
 
 def _refuse_unsupported(args, problem):
     """What the sampled-loop tuning does not compute is refused (one line, exit 2), never silently
-    ignored: a road other than a bump in the time domain and the Wk-weighted objective term there
-    (the exact sampled model simulates bumps, without the comfort filter). --stationary on an
-    iso8608 road takes every term (the stationary metrics of the sampled loop)."""
+    ignored: the Wk-weighted objective term in the time domain (the comfort filter is not
+    simulated through the sampled loop). Every road is taken: the bump as its exosystem, any
+    other as an input held linearly between knots. --stationary on an iso8608 road takes every
+    term (the stationary metrics of the sampled loop)."""
     from dobtune.cli.options import OPTION_NAMES
-    from dobtune.model.road import Bump
     from dobtune.tune.sampled import RMS_SIGNALS
 
     if problem.stationary:
         return  # the problem checked its roads are iso8608; every term is stationary
-    fields = ["road"] if not isinstance(problem.road, Bump) else []
-    fields += ["objective"] if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0) else []
-    given = [OPTION_NAMES[f] for f in fields]  # the one field -> option table
-    if given:
-        what = {"--objective": "objective terms " + ", ".join(RMS_SIGNALS)}.get(given[0], "bump roads")
-        raise InputError(f"{given[0]} is not computed by the tuning through an implementation in the time "
-                         f"domain (its exact sampled-loop model covers {what}; --stationary takes an iso8608 "
-                         "road and every term, docs/implementation.md)", key=given[0],
-                         expected=f"{given[0]} without --implementation, or with --stationary",
-                         found=f"{given[0]} with --implementation")
+    if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0):
+        option = OPTION_NAMES["objective"]
+        raise InputError(f"{option} is not computed by the tuning through an implementation in the time "
+                         f"domain (its sampled loop gives the objective terms {', '.join(RMS_SIGNALS)}; the "
+                         "Wk filter is not simulated there; --stationary takes an iso8608 road and every "
+                         "term, docs/implementation.md)", key=option,
+                         expected=f"{option} without --implementation, or with --stationary",
+                         found=f"{option} with --implementation")
 
 
 def run_implemented(args, problem, settings):

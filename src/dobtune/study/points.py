@@ -195,14 +195,13 @@ class Point:
                 self.objects["evaluate_on"] = [
                     Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
                              make_road(o["road"], self.study.source)) for o in self.evaluated_on]
-            if self.tuned and "implementation" in self.objects:
-                from dobtune.model.road import Bump
-                # each scenario tuned over is crossed with body mass -20%, 0, +20% (ImplementedTuning)
-                for other in (self.tuned_over if self.robust else [sc]):
-                    if not isinstance(make_road(other["road"], self.study.source), Bump):
-                        raise InputError(key="implementation", expected="bump roads for a tuned point (the "
-                                         "sampled loop is exact for bumps only)",
-                                         found=f"road type {other['road'].get('type')}")
+            if self.tuned and "implementation" in self.objects and self.doc["limits"].get("stationary"):
+                # every road is simulated through the sampled loop in the time domain (the bump
+                # as its exosystem, any other as a held input); a study does not yet plumb the
+                # stationary metrics of the sampled loop (the CLI does)
+                raise InputError(key="implementation", expected="a time-domain tuned point (limits.stationary "
+                                 "through an implementation is `dobtune tune --stationary` only)",
+                                 found="limits.stationary: true")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]

@@ -95,16 +95,12 @@ def _execute(objects, controller, meta, tune_jobs, progress=None):
 
 def _implemented(objects, controller, gains, coordinates=None):
     """``gains`` run through the point's implementation on its car (the scenario's vehicle):
-    :meth:`Rung.as_dict` with ``status`` stable | unstable, or ``status`` unsupported (not a
-    bump road: the implementation model handles bumps only)."""
+    :meth:`Rung.as_dict` with ``status`` stable | unstable, on the scenario's road (any road:
+    the bump as the loop's exosystem, another as an input held linearly between knots)."""
     from dobtune.analysis.implementation import assess
     from dobtune.model.design import Design
-    from dobtune.model.road import Bump
 
     impl, road = objects["implementation"], objects["road"]
-    if not isinstance(road, Bump):
-        return {"name": impl.name, "status": "unsupported",
-                "reason": f"the implementation model handles bump roads only (this one: {road.describe()['type']})"}
     # parametrised: a tuned passive car's gains are its spring and damper (u = 0 at the defaults)
     design = Design(objects["vehicle"], controller["type"], coordinates or objects["coordinates"],
                     controller.get("omega"), parametrised=True, levelling=controller.get("levelling"))

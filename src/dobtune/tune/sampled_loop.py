@@ -75,6 +75,11 @@ class SampledSimulation:
         #: gains -> (J, U, SX + Sm MX, Su, Sm + Su Um): the update, the command row, the open loop
         self.parts = ca.Function("sampled_parts", [th], [J, U, SX + ca.mtimes(Sm, MX), Su,
                                                           Sm + ca.mtimes(Su, Um)])
+        if loop.road_is_input:  # the road at the sample, through the measurements
+            Mr = ca.DM(loop.road_columns[2])
+            #: gains -> (the jumped state's road column Gn Mr, the command's Um Mr)
+            self.road_parts = ca.Function("road_parts", [th], [ca.mtimes(Sm + ca.mtimes(Su, Um), Mr),
+                                                                ca.mtimes(Um, Mr)])
 
     def matrices(self, theta):
         J, U, A0, B0, Gn = self.parts(theta)
@@ -88,6 +93,8 @@ class SampledSimulation:
         L = self.loop
         T, n, nz = L.T, L.n, L.nz
         N = int(round(t_end / T))
+        if L.road_is_input:
+            return self._simulate_input_road(theta, N, dt)
         J, U, *_ = self.matrices(theta)
         M = ca.mtimes(ca.DM(L.Phi), J)
         pre, post = [], []           # column blocks over the samples, in order
@@ -133,6 +140,29 @@ class SampledSimulation:
         S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride])
         return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
                 "command": ca.mtimes(U, Pre), "t_end": N * T, "end": ca.DM.zeros(n) if X_end is None else X_end}
+
+    def _simulate_input_road(self, theta, N, dt):
+        """:meth:`simulate` on a road that enters as an input, as the numpy loop's
+        ``_simulate_input_road``: X_k+ = J X_k + (Gn Mr) r_k, X_(k+1) = Phi X_k+ + Gamma rho_k,
+        the integrals the exact quadratic forms of [z_k+; rho_k]."""
+        L = self.loop
+        T, n, nz = L.T, L.n, L.nz
+        ri = L.road_input(T)
+        R = ri.knots(L.road, N)
+        J, U, *_ = self.matrices(theta)
+        g_r, u_r = self.road_parts(theta)
+        G = np.zeros((n, ri.m + 1))
+        G[:nz] = ri.Gamma
+        r0 = ca.DM(R[:, 0]).T
+        forcing = ca.mtimes(ca.mtimes(ca.DM(L.Phi), g_r), r0) + ca.DM(R @ G.T).T
+        Pre, X_end = _forced_states(ca.mtimes(ca.DM(L.Phi), J), forcing, N)
+        Post = ca.mtimes(J, Pre) + ca.mtimes(g_r, r0)
+        V = ca.vertcat(Post[:nz, :], ca.DM(R.T))
+        ints = {name: ca.sum1(ca.sum2(V * ca.mtimes(ca.DM(W), V))) for name, W in zip(PERF_SIGNALS, ri.weights)}
+        stride = max(1, int(round(dt / T)))
+        S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride]) + ca.DM(np.outer(ri.d, R[::stride, 0]))
+        return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
+                "command": ca.mtimes(U, Pre) + ca.mtimes(u_r, r0), "t_end": N * T, "end": X_end}
 
     def moving(self):
         """Positions in :attr:`ImplementedLoop.loop_index` of the modes the certificate covers:
@@ -246,6 +276,26 @@ def _powers(M, X, count):
     step = ca.Function("block", [Xs, Ms], [ca.mtimes(Ms, Xs), Xs])
     _, P = step.mapaccum("blocks", nblocks, [0], [0], {})(P0, MB)
     return P[:, :count]
+
+
+def _forced_states(M, forcing, count):
+    """([X_0, ..., X_(count-1)], X_count) of X_(k+1) = M X_k + forcing[:, k] from X_0 = 0, by
+    blocks of BLOCK samples (one mapaccum step per block)."""
+    n = M.size1()
+    b = min(BLOCK, count)
+    nblocks = -(-count // b)
+    if nblocks * b > count:
+        forcing = ca.horzcat(forcing, ca.DM.zeros(n, nblocks * b - count))
+    Xs, Ms, Fs = ca.MX.sym("X", n), ca.MX.sym("M", n, n), ca.MX.sym("F", n, b)
+    cols, X = [], Xs
+    for j in range(b):
+        cols.append(X)
+        X = ca.mtimes(Ms, X) + Fs[:, j]
+    step = ca.Function("forced_block", [Xs, Ms, Fs], [X, ca.horzcat(*cols)])
+    X_last, P = step.mapaccum("forced_blocks", nblocks, [0], [0], {})(ca.DM.zeros(n), M, forcing)
+    P = P[:, :count]
+    X_end = X_last[:, -1] if nblocks * b == count else ca.mtimes(M, P[:, -1]) + forcing[:, count - 1]
+    return P, X_end
 
 
 def _log_norm_power(M, doublings):

@@ -12,11 +12,11 @@ import math
 import numpy as np
 import scipy.linalg as sla
 
-from dobtune.errors import InputError
 from dobtune.model.road import Bump
 from dobtune.analysis.implementation.blocks import PERF_SIGNALS, controller_block, plant_block
 from dobtune.analysis.implementation.margins import LoopMargins
 from dobtune.analysis.implementation.noise import LoopNoise
+from dobtune.analysis.implementation.roadinput import RoadInput, knots_per_sample
 from dobtune.analysis.implementation.simulation import LoopSimulation
 from dobtune.analysis.implementation.spec import Implementation
 
@@ -48,7 +48,10 @@ def idle_modes(nonzero, fixed):
 
 
 def _bump_exosystem(road):
-    """(rvec, Om, e_start): the bump r = rvec . e with e' = Om e, started at e_start."""
+    """(rvec, Om, e_start): the bump r = rvec . e with e' = Om e, started at e_start; any other
+    road leaves the exosystem idle (rvec = 0) and enters as an input (:mod:`.roadinput`)."""
+    if not isinstance(road, Bump):
+        return np.zeros(3), np.zeros((3, 3)), np.zeros(3)
     H, w = road.height, 2 * math.pi / road.duration
     rvec = np.array([0.5 * H, -0.5 * H, 0.0])
     Om = np.array([[0, 0, 0], [0, 0, -w], [0, w, 0.0]])
@@ -83,7 +86,7 @@ def _skeleton(n, nz, nw, D, ih, fi, MX):
 
 
 class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
-    """A design with its gains, run through an :class:`Implementation` on the paper's bump.
+    """A design with its gains, run through an :class:`Implementation` on a road (the paper's bump).
 
     Parameters
     ----------
@@ -91,8 +94,9 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         The controller, derived for ``design.vehicle`` (the design car); any family.
     gains : Gains or FamilyGains
     implementation : Implementation
-    road : Bump, optional
-        The road (default the paper's bump; only bumps are supported).
+    road : Road, optional
+        The road (default the paper's bump). A bump is the output of an exosystem in the flow;
+        any other road enters as an input held linearly between knots (:mod:`.roadinput`).
     plant : Vehicle, optional
         The car the law runs on before the implementation's ``plant`` factors (default the
         design car): a robust tuning's actual car.
@@ -113,9 +117,9 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         self.design, self.gains = design, gains
         self.impl = impl = implementation or Implementation()
         self.road = road if road is not None else Bump()
-        if not isinstance(self.road, Bump):
-            raise InputError(key="road", expected="a bump (the implementation model handles bumps exactly)",
-                             found=type(self.road).__name__)
+        #: the road is an input (not the bump's exosystem): :meth:`road_input`
+        self.road_is_input = not isinstance(self.road, Bump)
+        self._road_inputs = {}
         self.plant = impl.car(design.vehicle if plant is None else plant)
         self.sampled = impl.rate_hz is not None
         self.T = 1.0 / impl.rate_hz if self.sampled else None
@@ -175,6 +179,12 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         perf = np.zeros((len(PERF_SIGNALS), n))
         perf[:, ix], perf[:, ie] = Yx, np.outer(Yr, rvec)
         perf += np.outer(Yu, Ux)
+        # a unit road as an input (the column the exosystem's rvec multiplies): flow and signals
+        u_r = (Dw @ Mr) / den
+        m_r = Mr + Mu * u_r
+        A_r = np.zeros(n)
+        A_r[ix], A_r[iw] = Ec + Bc * u_r, Bm @ m_r + bo * (m_r[fi] if fi is not None else u_r)
+        self.road_columns = (A_r, Yr + Yu * u_r, None)
         self.n, self.ie, self.perf = n, ie, perf
         self.F, self.perf_flow = A, perf                    # the flow and its signals
         loop = [i for i in range(n) if not (nxc <= i < nxc + 3)]
@@ -210,6 +220,10 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         pf[:, ix], pf[:, ih], pf[:, ie] = Yx, Yu, np.outer(Yr, rvec)
         self.perf_flow = pf
         self.perf = np.hstack([pf, np.zeros((len(PERF_SIGNALS), nw + D))])
+        E_r = np.zeros(nz)
+        E_r[ix] = Ec
+        #: a unit road as an input: (its column of the flow, of the signals, of the measurements)
+        self.road_columns = (E_r, Yr, Mr)
         MX = np.zeros((nm, n))                                # m at the sample (force: the held one)
         MX[:, ix], MX[:, ih], MX[:, ie] = Mx, Mu, np.outer(Mr, rvec)
         self.skeleton = _skeleton(n, nz, nw, D, ih, self._fi, MX)
@@ -253,6 +267,17 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         SX, Sm, Su, UX, Um = parts
         MX = self.skeleton["MX"]
         return SX + mtimes(Sm, MX) + mtimes(Su, UX + mtimes(Um, MX))
+
+    def road_input(self, T):
+        """The :class:`~.roadinput.RoadInput` of this loop's road over steps of T s (memoised):
+        None for a bump (its exosystem is in the flow)."""
+        if not self.road_is_input:
+            return None
+        key = round(T, 15)
+        if key not in self._road_inputs:
+            E, d, _ = self.road_columns
+            self._road_inputs[key] = RoadInput(self.F, E, self.perf_flow, d, T, knots_per_sample(self.road, T))
+        return self._road_inputs[key]
 
     def flow(self, tau):
         """The state transition over tau s without a jump (sampled: z flows, w and buf hold)."""

@@ -1,5 +1,5 @@
-"""The implemented loop on the bump from rest, exact between samples, and the one recurrence
-both simulations of it share.
+"""The implemented loop on its road from rest, exact between samples, and the one recurrence
+both simulations of it share (the bump; any other road enters as an input, :mod:`.roadinput`).
 
 :func:`sample_recurrence` is the sampled loop's bump simulation in one place: the samples a
 breakpoint of the bump falls in are split at it (the exosystem restarted or stopped there), the
@@ -113,6 +113,8 @@ class LoopSimulation:
                              found=repr(self.impl.rate_hz))
         n = self.n
         noise = self._noise(N) if self.sampled else None
+        if self.road_is_input:
+            return self._simulate_input_road(T, N, noise, options)
         pre, post = np.empty((N, n)), np.empty((N, n))
         regular, jump = self._steppers(T, noise, pre, post)
 
@@ -126,6 +128,35 @@ class LoopSimulation:
         stride = max(1, int(round(options.dt / T)))
         grid = np.arange(0, N, stride)
         S = post[grid] @ self.perf.T                   # signals just after each output sample
+        sig = {name: S[:, i] for i, name in enumerate(PERF_SIGNALS)}
+        return ImplementedRun(grid * T, sig, ints, N * T, self.impl, self.gains, post[grid], final)
+
+    def _simulate_input_road(self, T, N, noise, options):
+        """:meth:`simulate` on a road that enters as an input (:mod:`.roadinput`): each sample's
+        update sees the road at its instant through the measurements (added to m as the noise
+        is), the flow adds Gamma rho_k, the integrals are the exact quadratic forms of [z; rho]."""
+        ri = self.road_input(T)
+        R = ri.knots(self.road, N)
+        n, nz = self.n, (self.nz if self.sampled else self.n)
+        G = np.zeros((n, ri.m + 1))
+        G[:nz] = ri.Gamma
+        forcing = R @ G.T
+        pre, post = np.empty((N, n)), np.empty((N, n))
+        X = np.zeros(n)
+        if self.sampled:
+            meas = np.outer(R[:, 0], self.road_columns[2])
+            noise = meas if noise is None else noise + meas
+        if self.sampled and not self.impl.linear:
+            final = self._nonlinear_steps(X, 0, N, noise, {"u_prev": 0.0}, pre, post, forcing)
+        elif self.sampled:
+            Jn = self.Sm + np.outer(self.Su, self.Um)
+            final = self._noisy_steps(X, 0, N, noise, (self.M_cl, self.Phi @ Jn, self.J, Jn), pre, post, forcing)
+        else:
+            M = self.flow(T)
+            final = self._noisy_steps(X, 0, N, None, (M, None, np.eye(n), None), pre, post, forcing)
+        ints = dict(zip(PERF_SIGNALS, ri.integrals(post[:, :nz], R)))
+        grid = np.arange(0, N, max(1, int(round(options.dt / T))))
+        S = post[grid] @ self.perf.T + np.outer(R[grid, 0], ri.d)
         sig = {name: S[:, i] for i, name in enumerate(PERF_SIGNALS)}
         return ImplementedRun(grid * T, sig, ints, N * T, self.impl, self.gains, post[grid], final)
 
@@ -145,8 +176,7 @@ class LoopSimulation:
 
         def regular(X, k, stop):
             if nonlinear:
-                self._nonlinear_steps(X, k, stop, noise, state, pre, post)
-                return Phi @ post[stop - 1] if stop > k else X
+                return self._nonlinear_steps(X, k, stop, noise, state, pre, post)
             if noise is not None:
                 return self._noisy_steps(X, k, stop, noise, (M, Phi @ Jn, J, Jn), pre, post)
             if not powers:
@@ -171,15 +201,20 @@ class LoopSimulation:
             return J @ X + (Jn @ noise[k] if noise is not None else 0.0)
         return regular, jump
 
-    def _noisy_steps(self, X, k, stop, noise, mats, pre, post):
-        """Samples k .. stop-1 of a linear loop with noise; returns the state at ``stop``."""
+    def _noisy_steps(self, X, k, stop, noise, mats, pre, post, forcing=None):
+        """Samples k .. stop-1 of a linear loop with noise (or None) and the flow's road forcing
+        (or None); returns the state at ``stop``."""
         M, Gn, J, Jn = mats
         for j in range(k, stop):
             pre[j] = X
-            X = M @ X + Gn @ noise[j]
+            X = M @ X
+            if noise is not None:
+                X = X + Gn @ noise[j]
+            if forcing is not None:
+                X = X + forcing[j]
             if j % 256 == 0:
-                self._check(X, j * self.T)
-        post[k:stop] = pre[k:stop] @ J.T + noise[k:stop] @ Jn.T
+                self._check(X, j * (self.T or 0.0))
+        post[k:stop] = pre[k:stop] @ J.T + (noise[k:stop] @ Jn.T if noise is not None else 0.0)
         return X
 
     def _integrals(self, T, N, post, specials):
@@ -220,11 +255,12 @@ class LoopSimulation:
         state["u_prev"] = u
         return u
 
-    def _nonlinear_steps(self, X, k, stop, noise, state, pre, post):
+    def _nonlinear_steps(self, X, k, stop, noise, state, pre, post, forcing=None):
         """Samples k .. stop-1 of a loop with saturation, rate limit or quantisation: pre- and
-        post-jump states written into ``pre`` and ``post``."""
+        post-jump states written into ``pre`` and ``post``; returns the state at ``stop``
+        (``forcing``: the flow's road input per sample, or None)."""
         if stop <= k:
-            return
+            return X
         Phi = self.Phi
         A1, B1, c1 = Phi @ self.SX, Phi @ self.Sm, Phi @ self.Su
         MX = self.MX
@@ -238,9 +274,12 @@ class LoopSimulation:
             u = self._command(m, X, state)
             mm[j - k], uu[j - k] = m, u
             X = A1 @ X + B1 @ m + c1 * u
+            if forcing is not None:
+                X = X + forcing[j]
             if j % 256 == 0:
                 self._check(X, j * self.T)
         post[k:stop] = pre[k:stop] @ self.SX.T + mm @ self.Sm.T + np.outer(uu, self.Su)
+        return X
 
     @staticmethod
     def _check(X, t):
