@@ -32,8 +32,10 @@ PSD with the sensor noise (:mod:`dobtune.analysis.implementation.stationary`); t
 rows (peaks, tire contact, rest at the end) are taken on the paper's bump
 (:func:`~dobtune.tune.implemented_result.time_road`).
 
-Refused (one line, exit 2 in the CLI): roads other than bumps in the time domain, which the exact
-sampled model does not cover yet.
+Every road in the time domain: the bump as the loop's exosystem, any other (ISO samples, CSV
+tables, steps) as an input held linearly between knots and integrated exactly for that hold
+(:mod:`dobtune.analysis.implementation.roadinput`); the rows above are taken over its record.
+Refused (one line, exit 2 in the CLI): acc_wk_rms in the time domain.
 
 Solving. A start not certified stable on every car first runs a phase one (minimise the worst
 certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot

@@ -11,8 +11,11 @@ by the same :meth:`ImplementedLoop.jump_parts` that assembles the numpy loop. Th
 simulated exactly as the numpy loop does it (its breakpoints split the sample they fall in), the
 samples advanced in blocks of 64 by stacked powers of the transition matrix (one ``mapaccum``
 step per block), the RMS integrals exact quadratic forms of the post-sample states with the Van
-Loan matrices of each signal. So IPOPT differentiates the same numbers the numpy simulation
-computes (tests: 1e-9 relative, gradients against central differences).
+Loan matrices of each signal. Any other road enters as an input held linearly between knots
+(:mod:`dobtune.analysis.implementation.roadinput`): X_k+ = J X_k + (Gn Mr) r_k, X_(k+1) =
+Phi X_k+ + Gamma rho_k, advanced in blocks of 64 samples by ``mapaccum``. So IPOPT
+differentiates the same numbers the numpy simulation computes (tests: 1e-9 relative, gradients
+against central differences).
 
 Nonlinear parts. Saturation: the force limit of the tuning is imposed on the *command* at every
 sample (a Kreisselmeier-Steinhauser aggregate, as the ideal tuning's), so with the limit at or

@@ -23,7 +23,9 @@ The model (every part optional; the defaults are the ideal loop)
 * **Plant.** Continuous and LTI: between samples it is advanced exactly by the matrix
   exponential, the bump road included as the output of an exosystem (r = h/2*(a - c) with
   a' = 0, c' = -w s, s' = w c, started and stopped at the bump's breakpoints, which split a
-  sample interval when they fall inside one). The integrals behind the RMS metrics are exact
+  sample interval when they fall inside one). Any other road enters as an input held linearly
+  between knots, m per sample, and is integrated exactly for that hold (:mod:`.roadinput`). The
+  integrals behind the RMS metrics are exact
   too (Van Loan's matrix exponential of the quadratic forms). Tests hold this against the
   project's CVODES simulation.
 * **Actuator.** ``bandwidth_hz``: first-order lag f' = 2 pi bw (u - f) (None: f = u). ``saturation``:
@@ -47,7 +49,8 @@ The model (every part optional; the defaults are the ideal loop)
 
 Modules by job: :mod:`.spec` (what an implementation is, the presets), :mod:`.blocks` (the plant
 and controller blocks, Van Loan), :mod:`.loop` (:class:`ImplementedLoop`, the assembly),
-:mod:`.simulation` (the bump, the one sampled recurrence), :mod:`.margins`, :mod:`.noise`,
+:mod:`.simulation` (the loop on its road, the bump's sampled recurrence), :mod:`.roadinput` (any
+other road, held linearly between knots), :mod:`.margins`, :mod:`.noise`,
 :mod:`.ladder` (:func:`assess` and the rungs of `dobtune assess`), :mod:`.stationary` (the
 exact stationary metrics on a random road's PSD, with the noise). This package re-exports
 their public names.
