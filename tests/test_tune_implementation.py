@@ -265,7 +265,6 @@ def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
 
 @pytest.mark.parametrize("extra, option", [
     (["--objective", "acc_wk_rms=1"], "--objective"),
-    (["--road", "step,height=0.02", "--objective", "acc_wk_rms=1"], "--objective"),
 ])
 def test_tune_through_implementation_refuses_what_it_does_not_impose(extra, option):
     """Options the sampled-loop tuning does not impose are refused before any tuning: one

@@ -17,9 +17,10 @@ from scipy.integrate import solve_ivp
 from dobtune.analysis.export import linear_part
 from dobtune.analysis.implementation import PRESETS, Actuator, Implementation, ImplementedLoop
 from dobtune.analysis.implementation.roadinput import knots_per_sample
+from dobtune.model.comfort import wk_filter
 from dobtune.model.design import Design, Gains
 from dobtune.model.observer import Observer
-from dobtune.model.road import Bump, ISO8608, Road, SmoothStep, read_road_csv
+from dobtune.model.road import Bump, ISO8608, Road, SmoothStep, TableRoad, read_road_csv
 from dobtune.model.vehicle import Vehicle
 from dobtune.sim.metrics import compute_metrics
 from dobtune.sim.simulate import ClosedLoop, SimOptions
@@ -40,7 +41,8 @@ def _table(tmp_path):
 
 def _reference(design, gains, road, n):
     """The independent sampled loop on the first-order hold of ``road`` (knots as the loop's):
-    integrals of acc^2, tire_load^2 and force^2 and the travel after each sample."""
+    integrals of acc^2, tire_load^2, force^2 and acc_wk^2 (the Wk filter of model/comfort.py,
+    the ISO 2631-1 definition, integrated as ODE states) and the travel after each sample."""
     Mb, Mus, Ka, Kt, Ca = CAR.Mb, CAR.Mus, CAR.Ka, CAR.Kt, CAR.Ca
     g4, m_ = 1 / Mb + 1 / Mus, Mb + Mus
     b1, b2, b3 = -Kt / m_, Kt * Mb / m_, Kt / (Mus * m_)
@@ -50,16 +52,19 @@ def _reference(design, gains, road, n):
     tk = np.arange(n * m + 1) * (T / m)
     rk = np.asarray(road(tk), dtype=float)
     wa = 2 * math.pi * BW
+    Aq, Bq, Cq, Dq = (np.asarray(a, dtype=float) for a in wk_filter())
 
     def rhs(t, x, u, i):
         r = rk[i] + (rk[i + 1] - rk[i]) * (t - tk[i]) / (T / m)
         y1, y2, y3, y4, f = x[:5]
+        q = x[9:]
         xw = (y1 - Mb * y3) / m_
         acc = (-Ka * y3 - Ca * y4 + f) / Mb
+        acc_wk = Cq[0] @ q + Dq[0, 0] * acc
         return [y2, b1 * y1 + b2 * y3 + Kt * r, y4, b3 * y1 + b4 * y3 + b5 * y4 + g4 * f + g4r * r,
-                wa * (u - f), acc ** 2, (Kt * (xw - r)) ** 2, f ** 2]
+                wa * (u - f), acc ** 2, (Kt * (xw - r)) ** 2, f ** 2, acc_wk ** 2, *(Aq @ q + Bq[:, 0] * acc)]
     obs, lam, th = Observer(CAR), np.array(gains.lam), gains.vector()
-    x, p, buf, travel = np.zeros(8), np.zeros(2), [0.0] * DELAY, []
+    x, p, buf, travel = np.zeros(9 + Aq.shape[0]), np.zeros(2), [0.0] * DELAY, []
     for k in range(n):
         y = x[:4]
         dh = np.array(obs.estimate(y, p, lam)).ravel()
@@ -72,12 +77,13 @@ def _reference(design, gains, road, n):
         for j in range(m):
             i = k * m + j
             x = solve_ivp(rhs, (tk[i], tk[i + 1]), x, "DOP853", rtol=1e-12, atol=1e-15, args=(h, i)).y[:, -1]
-    return x[5:], np.array(travel)
+    return x[5:9], np.array(travel)
 
 
 @pytest.mark.parametrize("which", ["iso", "csv", "step"])
 def test_sampled_loop_on_a_road_equals_an_independent_solve_ivp_loop(which, tmp_path):
-    """1 kHz, one sample of delay, a 30 Hz actuator, full sensors: RMS values and the travel
+    """1 kHz, one sample of delay, a 30 Hz actuator, full sensors: RMS values (acc, tire load,
+    force, Wk-weighted acc) and the travel
     after each sample against the DOP853 loop to 1e-9 (measured: 1e-14 to 7e-14; the reference
     integrates at rtol 1e-12 over a few thousand knot intervals)."""
     road = {"iso": ISO8608(speed=20.0, fade=0.2), "csv": _table(tmp_path),
@@ -87,7 +93,7 @@ def test_sampled_loop_on_a_road_equals_an_independent_solve_ivp_loop(which, tmp_
     impl = Implementation(rate_hz=RATE, delay_samples=DELAY, actuator=Actuator(bandwidth_hz=BW))
     run = ImplementedLoop(design, GAINS, impl, road).simulate(SimOptions(t_end=t_end, dt=1.0 / RATE))
     q, travel = _reference(design, GAINS, road, int(round(t_end * RATE)))
-    for i, name in enumerate(("acc", "tire_load", "force")):
+    for i, name in enumerate(("acc", "tire_load", "force", "acc_wk")):
         assert abs(math.sqrt(run.integrals[name] / q[i]) - 1) < 1e-9, name
     assert np.max(np.abs(run.signals["travel"] - travel)) < 1e-9 * np.max(np.abs(travel))
 
@@ -100,7 +106,8 @@ def test_the_hold_of_an_iso_road_is_near_the_true_road():
     design = Design(CAR, "dobc", "scaled")
     ref = compute_metrics(ClosedLoop(design, road=road).simulate(GAINS, opts))
     got = ImplementedLoop(design, GAINS, Implementation(), road).simulate(opts).metrics()
-    for k in ("acc_rms", "tire_load_rms", "susp_travel_peak", "force_rms"):
+    ref["acc_wk_rms"] = compute_metrics(ClosedLoop(design, road=road, weighting="wk").simulate(GAINS, opts))["acc_wk_rms"]
+    for k in ("acc_rms", "acc_wk_rms", "tire_load_rms", "susp_travel_peak", "force_rms"):
         assert abs(got[k] / ref[k] - 1) < 2e-3, k
 
 
@@ -134,3 +141,20 @@ def test_the_road_through_practical_sensors_matches_the_bump_exosystem():
     for name in ("acc", "tire_load", "travel"):
         scale = np.max(np.abs(ref.signals[name]))
         assert np.max(np.abs(got.signals[name] - ref.signals[name])) < 5e-7 * scale, name
+
+
+def test_noise_driven_wk_mean_square_against_long_noisy_runs():
+    """`typical` without saturation on a flat road (a table of zeros): the Wk-weighted acc mean
+    square of 20 s noisy runs (two seeds, the exact Wk integral of the simulated run) against the
+    stationary one of the augmented discrete Lyapunov equation. Statistical: within 10% (each
+    run's own scatter measured 1-3%)."""
+    from dataclasses import replace
+
+    noisy = replace(PRESETS["typical"], actuator=replace(PRESETS["typical"].actuator, saturation=None))
+    design = Design(CAR, "dobc", "scaled")
+    flat = TableRoad(tuple(np.linspace(0.0, 1.0, 5)), (0.0,) * 5)
+    ms = ImplementedLoop(design, GAINS, noisy, flat).noise_mean_square("acc_wk")
+    runs = [ImplementedLoop(design, GAINS, replace(noisy, sensors=replace(noisy.sensors, seed=s)), flat)
+            .simulate(SimOptions(t_end=20.0)) for s in (1, 2)]
+    got = np.mean([r.integrals["acc_wk"] / r.t_end for r in runs])
+    assert abs(got / ms - 1) < 0.1

@@ -64,16 +64,17 @@ def test_sampled_expressions_on_a_road_equal_the_numpy_loop(road, impl):
 
 def _nlp(road, limits):
     pb = TuningProblem(controller="skyhook-groundhook", coordinates="physical", road=road, limits=limits,
-                       weights=(("acc_rms", 1.0), ("tire_load_rms", 0.5)), options=SimOptions(t_end=1.0),
+                       weights=(("acc_wk_rms", 1.0), ("tire_load_rms", 0.5)), options=SimOptions(t_end=1.0),
                        theorem=False)
     spec = ImplementedTuning(TYPICAL, mass_range=0.0)
     return spec(spec.robust_problem(pb), SolverSettings(starts=0))
 
 
 def test_rows_on_an_iso_road_and_their_gradients_against_central_differences():
-    """skyhook-groundhook through `typical` on 1 s of ISO C with the tire-load RMS limit, tire
-    contact and rest at the end: the tire-load RMS row is the numpy loop's expected RMS (the
-    road run's integral plus the noise's stationary mean square) over the limit (1e-9); the
+    """skyhook-groundhook through `typical` on 1 s of ISO C, acc_wk_rms + 0.5 tire_load_rms, with
+    the tire-load RMS limit, tire contact and rest at the end: the tire-load RMS row is the numpy
+    loop's expected RMS (the road run's integral plus the noise's stationary mean square) over
+    the limit (1e-9), the objective the numpy loop's (1e-7); the
     Jacobian of the objective and every row against central differences (step 1e-5 in the
     log-gains: truncation near 1e-10 relative)."""
     nlp = _nlp(ISO, Limits(tire_load_rms=900.0, tire_contact=True, rest_at_end=0.5))
@@ -87,6 +88,12 @@ def test_rows_on_an_iso_road_and_their_gradients_against_central_differences():
     ms = run.integrals["tire_load"] / run.t_end + noisy.noise_mean_square("tire_load")
     _, start, _ = next(grp for grp in nlp.groups if grp[0] == "tire_load_rms")
     assert abs(float(np.array(g).ravel()[start]) - np.sqrt(ms) / 900.0) < 1e-9
+    # the objective: Wk-weighted acc (the road run's integral plus the noise's stationary mean
+    # square of the augmented Lyapunov equation, solved in Kronecker form by numpy, by doubling
+    # in the NLP: 1e-7) and the tire load, over the normalisers
+    norm = nlp.normaliser_list[0]
+    wk = np.sqrt(run.integrals["acc_wk"] / run.t_end + noisy.noise_mean_square("acc_wk"))
+    assert abs(float(f) / (wk / norm["acc_wk_rms"] + 0.5 * np.sqrt(ms) / norm["tire_load_rms"]) - 1) < 1e-7
     both = ca.Function("fg", [nlp.w], [ca.vertcat(*nlp.evaluate_fg(nlp.w))])
     J = np.array(ca.Function("J", [nlp.w], [ca.jacobian(both(nlp.w), nlp.w)])(w0), dtype=float)
     h = 1e-5
@@ -98,14 +105,15 @@ def test_rows_on_an_iso_road_and_their_gradients_against_central_differences():
 
 
 def test_tune_through_typical_on_a_short_iso_record(capsys):
-    """`tune --implementation typical --road iso8608,...` (1 s, one car, the default start):
+    """`tune --implementation typical --road iso8608,... --objective acc_wk_rms=1` (1 s, one car,
+    the default start):
     optimal or infeasible with exit 0 or 4, never an error; an optimal design is stable on the
-    car by the eigenvalues and its verified objective is the numpy loop's expected acc RMS on the
+    car by the eigenvalues and its verified objective is the numpy loop's expected Wk RMS on the
     same road (the noise's stationary mean square added) over the ideal passive car's, 1e-6
     (the normaliser is a CVODES run: two integrators)."""
     code = cli.main(["tune", "--implementation", "typical", "--controller", "skyhook", "--road",
                      "iso8608,road_class=C,speed=20,fade=0.2", "--t-end", "1.0", "--starts", "0",
-                     "--max-iter", "20", "--mass-range", "0", "--json"])
+                     "--max-iter", "20", "--mass-range", "0", "--objective", "acc_wk_rms=1", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert (out["status"], code) in (("optimal", 0), ("infeasible", 4))
     if out["status"] == "optimal":
@@ -114,10 +122,11 @@ def test_tune_through_typical_on_a_short_iso_record(capsys):
         loop = ImplementedLoop(design, gains, TYPICAL, ISO)
         assert loop.stable()
         run = ImplementedLoop(design, gains, TYPICAL_LINEAR, ISO).simulate(SimOptions(t_end=1.0))
-        ref = np.sqrt(run.integrals["acc"] / run.t_end + loop.noise_mean_square("acc"))
-        # the objective's normaliser: the ideal passive car's acc RMS on the analytic road (CVODES)
-        passive = compute_metrics(ClosedLoop(Design(CAR, "passive"), road=ISO).simulate(Gains(), SimOptions(t_end=1.0)))
-        assert abs(out["objective_check"] / (ref / passive["acc_rms"]) - 1) < 1e-6
+        ref = np.sqrt(run.integrals["acc_wk"] / run.t_end + loop.noise_mean_square("acc_wk"))
+        # the objective's normaliser: the ideal passive car's Wk RMS on the analytic road (CVODES)
+        passive = compute_metrics(ClosedLoop(Design(CAR, "passive"), road=ISO, weighting="wk").simulate(
+            Gains(), SimOptions(t_end=1.0)))
+        assert abs(out["objective_check"] / (ref / passive["acc_wk_rms"]) - 1) < 1e-6
 
 
 @pytest.mark.slow
@@ -129,3 +138,24 @@ def test_tune_through_typical_on_an_iso_record_over_three_cars(capsys):
     out = json.loads(capsys.readouterr().out)
     assert (out["status"], code) in (("optimal", 0), ("infeasible", 4))
     assert [r["name"] for r in out["scenarios"]] == ["body mass -20%", "body mass +0%", "body mass +20%"]
+
+
+def test_noise_driven_wk_mean_square_of_the_nlp_equals_the_numpy_loop():
+    """The NLP's noise-driven acc_wk mean square (augmented loop, doubling series) against the
+    numpy loop's (Kronecker-form Lyapunov solve): 1e-6 (measured 2e-8, the two solvers'
+    rounding); its gradient in the gains against central differences."""
+    noisy = replace(TYPICAL, actuator=replace(TYPICAL.actuator, saturation=None))
+    loop = ImplementedLoop(Design(CAR, "dobc", "scaled"), GAINS, noisy, ISO)
+    th = ca.MX.sym("th", 8)
+    ms = SampledSimulation(loop).noise_mean_square(th, "acc_wk")
+    f = ca.Function("f", [th], [ms, ca.gradient(ms, th)])
+    th0 = np.array(loop.design.loop_vector(GAINS), dtype=float).ravel()
+    val, grad = f(th0)
+    assert abs(float(val) / loop.noise_mean_square("acc_wk") - 1) < 1e-6
+    grad = np.array(grad, dtype=float).ravel()
+    for i in range(8):
+        h = 1e-6 * abs(th0[i])
+        e = np.zeros(8)
+        e[i] = h
+        fd = (float(f(th0 + e)[0]) - float(f(th0 - e)[0])) / (2 * h)
+        assert abs(grad[i] - fd) <= 1e-5 * abs(fd) + 1e-8 * np.max(np.abs(grad)), i

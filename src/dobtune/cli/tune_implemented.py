@@ -16,23 +16,26 @@ def _fmt(v, spec=".4g"):
 
 def _refuse_unsupported(args, problem):
     """What the sampled-loop tuning does not compute is refused (one line, exit 2), never silently
-    ignored: the Wk-weighted objective term in the time domain (the comfort filter is not
-    simulated through the sampled loop). Every road is taken: the bump as its exosystem, any
+    ignored: the Wk-weighted objective term on the bump in the time domain (the comfort filter is
+    carried beside the loop on a road that enters as an input only). Every road is taken: the bump as its exosystem, any
     other as an input held linearly between knots. --stationary on an iso8608 road takes every
     term (the stationary metrics of the sampled loop)."""
     from dobtune.cli.options import OPTION_NAMES
-    from dobtune.tune.sampled import RMS_SIGNALS
+    from dobtune.model.road import Bump
+    from dobtune.tune.sampled import INPUT_ROAD_SIGNALS, RMS_SIGNALS
 
     if problem.stationary:
         return  # the problem checked its roads are iso8608; every term is stationary
-    if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0):
+    bump = any(isinstance(sc.road, Bump) for sc in problem.scenario_list())
+    known = RMS_SIGNALS if bump else INPUT_ROAD_SIGNALS
+    if any(t not in known for t, w in problem.weights if w > 0):
         option = OPTION_NAMES["objective"]
-        raise InputError(f"{option} is not computed by the tuning through an implementation in the time "
-                         f"domain (its sampled loop gives the objective terms {', '.join(RMS_SIGNALS)}; the "
-                         "Wk filter is not simulated there; --stationary takes an iso8608 road and every "
-                         "term, docs/implementation.md)", key=option,
-                         expected=f"{option} without --implementation, or with --stationary",
-                         found=f"{option} with --implementation")
+        raise InputError(f"{option} is not computed by the tuning through an implementation on the bump in "
+                         f"the time domain (its sampled loop gives the objective terms {', '.join(known)} there; "
+                         "acc_wk_rms is taken on any other --road, and with --stationary, "
+                         "docs/implementation.md)", key=option,
+                         expected=f"{option} without --implementation, on another --road, or with --stationary",
+                         found=f"{option} with --implementation on the bump")
 
 
 def run_implemented(args, problem, settings):

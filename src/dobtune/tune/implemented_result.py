@@ -24,7 +24,8 @@ THEOREM_NOTE = ("the conditions lambda_j/omega > n_j*eps_j prove stability of th
 #: relative agreement required between the NLP's objective and the numpy re-simulation
 VERIFY_RTOL = 1e-6
 #: objective terms of the implemented loop, and the signal each one is the RMS of
-TERM_SIGNALS = {"acc_rms": "acc", "susp_travel_rms": "travel", "tire_load_rms": "tire_load", "force_rms": "force"}
+TERM_SIGNALS = {"acc_rms": "acc", "susp_travel_rms": "travel", "tire_load_rms": "tire_load", "force_rms": "force",
+                "acc_wk_rms": "acc_wk"}  # acc_wk: on a road that enters as an input
 
 
 def _linear(impl):

@@ -35,7 +35,9 @@ rows (peaks, tire contact, rest at the end) are taken on the paper's bump
 Every road in the time domain: the bump as the loop's exosystem, any other (ISO samples, CSV
 tables, steps) as an input held linearly between knots and integrated exactly for that hold
 (:mod:`dobtune.analysis.implementation.roadinput`); the rows above are taken over its record.
-Refused (one line, exit 2 in the CLI): acc_wk_rms in the time domain.
+acc_wk_rms on such a road: the Wk filter carried beside the loop
+(:mod:`dobtune.analysis.implementation.wk`). Refused (one line, exit 2 in the CLI): acc_wk_rms
+on a bump in the time domain.
 
 Solving. A start not certified stable on every car first runs a phase one (minimise the worst
 certificate under the gain cap and, when imposed, the theorem's conditions); a start it cannot
@@ -93,8 +95,10 @@ TRUST_ITER_BUDGET = 4
 STABILISER_ITER = 50
 #: objective terms the sampled loop computes, and the signal each one is the RMS of
 RMS_SIGNALS = {"acc_rms": "acc", "susp_travel_rms": "travel", "tire_load_rms": "tire_load", "force_rms": "force"}
+#: ... and on a road that enters as an input (not the bump's exosystem): the Wk filter beside the loop
+INPUT_ROAD_SIGNALS = dict(RMS_SIGNALS, acc_wk_rms="acc_wk")
 
-__all__ = ["BLOCK", "DOUBLINGS", "NOISE_DOUBLINGS", "N_FREQ", "RMS_SIGNALS", "THEOREM_NOTE", "VERIFY_RTOL",
+__all__ = ["BLOCK", "DOUBLINGS", "INPUT_ROAD_SIGNALS", "NOISE_DOUBLINGS", "N_FREQ", "RMS_SIGNALS", "THEOREM_NOTE", "VERIFY_RTOL",
            "ImplementedTuning", "SampledSimulation", "SampledTranscription", "tune_implemented"]
 
 
@@ -226,10 +230,11 @@ class SampledTranscription:
             return stationary_expressions(sim.loop, road, list(dict.fromkeys(terms)), J, Gn)
         rms = {}
         for term in dict.fromkeys(terms):
-            if term not in RMS_SIGNALS:
-                raise InputError(f"{term} is not computed by the implementation model", key="objective",
-                                 expected=" | ".join(RMS_SIGNALS), found=repr(term))
-            signal = RMS_SIGNALS[term]
+            known = INPUT_ROAD_SIGNALS if sim.loop.road_is_input else RMS_SIGNALS
+            if term not in known:
+                raise InputError(f"{term} is not computed by the implementation model on this road", key="objective",
+                                 expected=" | ".join(known), found=repr(term))
+            signal = known[term]
             ms = out["integrals"][signal] / out["t_end"]
             if self.spec.noise_in_objective:
                 noise = sim.noise_mean_square(theta, signal)

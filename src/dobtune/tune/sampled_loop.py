@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune.analysis.implementation.stationary import noise_series
+from dobtune.analysis.implementation.wk import wk_input, wk_noise_system
 from dobtune.analysis.implementation import (PERF_SIGNALS, bump_events, idle_modes, same_length, sample_recurrence,
                                             split_sample)
 from dobtune.errors import InputError
@@ -162,6 +163,10 @@ class SampledSimulation:
         Post = ca.mtimes(J, Pre) + ca.mtimes(g_r, r0)
         V = ca.vertcat(Post[:nz, :], ca.DM(R.T))
         ints = {name: ca.sum1(ca.sum2(V * ca.mtimes(ca.DM(W), V))) for name, W in zip(PERF_SIGNALS, ri.weights)}
+        wk = wk_input(L, T)   # the Wk filter beside the loop, driven by the post-sample states
+        Q, _ = _forced_states(ca.DM(wk.Aqq), ca.mtimes(ca.DM(wk.Aqz), Post[:nz, :]) + ca.DM(R @ wk.Gq.T).T, N)
+        Vw = ca.vertcat(Post[:nz, :], Q, ca.DM(R.T))
+        ints["acc_wk"] = ca.sum1(ca.sum2(Vw * ca.mtimes(ca.DM(wk.W), Vw)))
         stride = max(1, int(round(dt / T)))
         S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride]) + ca.DM(np.outer(ri.d, R[::stride, 0]))
         return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
@@ -254,11 +259,33 @@ class SampledSimulation:
         cov = self.noise_covariance(theta)
         if cov is None:
             return None
+        if signal == "acc_wk":
+            return self._noise_wk_mean_square(theta)
         P, C = cov
         L = self.loop
         c = L.perf_flow[PERF_SIGNALS.index(signal)]
         Cz = C[:L.nz, :]
         W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(L.weight(signal, L.T))), Cz)
+        return ca.sum1(ca.sum2(W * P)) / L.T
+
+
+    def _noise_wk_mean_square(self, theta):
+        """The noise-driven stationary mean square of acc_wk (the road an input), as
+        :func:`~dobtune.analysis.implementation.wk.wk_noise_mean_square`: the noise loop
+        augmented with the Wk states, its covariance by doubling (as :meth:`noise_covariance`)."""
+        L = self.loop
+        J, _, _, _, Gn = self.matrices(theta)
+        Phi, idx = ca.DM(L.Phi), L.loop_index
+        nl, nm = len(idx), len(L.msig)
+        a, b = L.noise_filters()
+        A = ca.blockcat([[ca.mtimes(Phi, J)[idx, idx], ca.mtimes(Phi, Gn)[idx, :]],
+                         [ca.DM.zeros(nm, nl), ca.DM(np.diag(a))]])
+        B = np.vstack([np.zeros((nl, nm)), np.diag(b)])
+        A, B, W = wk_noise_system(L, A, B, ca.horzcat(J[:, idx], Gn), ca.mtimes)
+        P = ca.mtimes(B, B.T)
+        for _ in range(NOISE_DOUBLINGS):
+            P = P + ca.mtimes(ca.mtimes(A, P), A.T)
+            A = ca.mtimes(A, A)
         return ca.sum1(ca.sum2(W * P)) / L.T
 
 

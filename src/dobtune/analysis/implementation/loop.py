@@ -17,6 +17,7 @@ from dobtune.analysis.implementation.blocks import PERF_SIGNALS, controller_bloc
 from dobtune.analysis.implementation.margins import LoopMargins
 from dobtune.analysis.implementation.noise import LoopNoise
 from dobtune.analysis.implementation.roadinput import RoadInput, knots_per_sample
+from dobtune.analysis.implementation.wk import wk_noise_mean_square
 from dobtune.analysis.implementation.simulation import LoopSimulation
 from dobtune.analysis.implementation.spec import Implementation
 
@@ -267,6 +268,14 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         SX, Sm, Su, UX, Um = parts
         MX = self.skeleton["MX"]
         return SX + mtimes(Sm, MX) + mtimes(Su, UX + mtimes(Um, MX))
+
+    def noise_mean_square(self, signal, samples=None):
+        """:meth:`.noise.LoopNoise.noise_mean_square`; ``acc_wk`` (stationary, on a loop whose
+        road is an input) from the noise loop augmented with the Wk states
+        (:func:`.wk.wk_noise_mean_square`)."""
+        if signal == "acc_wk" and samples is None:
+            return wk_noise_mean_square(self)
+        return LoopNoise.noise_mean_square(self, signal, samples)
 
     def road_input(self, T):
         """The :class:`~.roadinput.RoadInput` of this loop's road over steps of T s (memoised):

@@ -20,6 +20,7 @@ from dobtune.errors import InputError, SimulationError
 from dobtune.sim.metrics import METRIC_NAMES, rms
 from dobtune.sim.simulate import SimOptions
 from dobtune.analysis.implementation.blocks import PERF_SIGNALS, van_loan
+from dobtune.analysis.implementation.wk import wk_integral
 
 #: steps advanced at once by stacked matrix powers (linear loops without noise)
 BLOCK = 64
@@ -155,6 +156,7 @@ class LoopSimulation:
             M = self.flow(T)
             final = self._noisy_steps(X, 0, N, None, (M, None, np.eye(n), None), pre, post, forcing)
         ints = dict(zip(PERF_SIGNALS, ri.integrals(post[:, :nz], R)))
+        ints["acc_wk"] = wk_integral(self, T, post[:, :nz], R)
         grid = np.arange(0, N, max(1, int(round(options.dt / T))))
         S = post[grid] @ self.perf.T + np.outer(R[grid, 0], ri.d)
         sig = {name: S[:, i] for i, name in enumerate(PERF_SIGNALS)}
@@ -316,7 +318,8 @@ class ImplementedRun:
     signals : dict of ndarray
         :data:`PERF_SIGNALS` just after each output sample, SI units.
     integrals : dict of float
-        Exact time integrals of the squared signals over the horizon.
+        Exact time integrals of the squared signals over the horizon (``acc_wk`` too on a road
+        that enters as an input).
     t_end : float
     implementation : Implementation
     gains : Gains
@@ -343,5 +346,8 @@ class ImplementedRun:
                "susp_travel_peak": peak(s["travel"]), "wheel_travel_peak": peak(s["wheel"]),
                "force_peak": peak(s["force"]), "force_rms": rms(q["force"], T),
                "tire_load_rms": rms(q["tire_load"], T)}
-        return {k: out[k] for k in METRIC_NAMES}
+        keep = {k: out[k] for k in METRIC_NAMES}
+        if "acc_wk" in q:  # a road that enters as an input: the Wk filter beside the loop
+            keep["acc_wk_rms"] = rms(q["acc_wk"], T)
+        return keep
 
