@@ -159,3 +159,48 @@ def test_noise_driven_wk_mean_square_of_the_nlp_equals_the_numpy_loop():
         e[i] = h
         fd = (float(f(th0 + e)[0]) - float(f(th0 - e)[0])) / (2 * h)
         assert abs(grad[i] - fd) <= 1e-5 * abs(fd) + 1e-8 * np.max(np.abs(grad)), i
+
+
+def test_simulate_implementation_runs_on_the_given_road(capsys):
+    """`simulate --implementation typical --road step,...`: the implemented metrics are of that
+    road (they were of the bump). The passive car applies no force, so through `typical` it is
+    the ideal passive car on the road's hold: within 2e-3 of the CVODES metrics (the hold's
+    error, tests/analysis/test_implemented_roads.py), and far from the bump's."""
+    code = cli.main(["simulate", "--controller", "passive", "--implementation", "typical", "--road",
+                     "step,height=0.03,start=0.1,rise=0.05", "--t-end", "1.0", "--json"])
+    out = json.loads(capsys.readouterr().out)[0]
+    assert code == 0
+    ideal, implemented = out["metrics"], out["implementation"]["metrics"]
+    for k in ("acc_rms", "tire_load_rms", "susp_travel_peak"):
+        assert abs(implemented[k] / ideal[k] - 1) < 2e-3, k
+
+
+@pytest.mark.slow
+def test_bump_and_iso_together_over_three_cars():
+    """A multi-scenario tuning through `typical`: the bump and 1.5 s of ISO C, each crossed with
+    body mass -20/0/+20% (6 cars), aggregate max, tire contact: optimal or infeasible; its
+    verified objective is the largest over the 6 of the numpy loop's expected acc RMS over the
+    ideal passive car's on that road and car (CVODES), 1e-6."""
+    from dobtune.model.road import Bump
+    from dobtune.tune.problem import Scenario
+    from dobtune.tune.sampled import tune_implemented
+
+    opts = SimOptions(t_end=1.5)
+    pb = TuningProblem(controller="skyhook-groundhook", coordinates="physical", options=opts, theorem=False,
+                       limits=Limits(tire_contact=True), aggregate="max",
+                       scenarios=(Scenario("bump", CAR, Bump()), Scenario("iso", CAR, ISO)))
+    res = tune_implemented(pb, SolverSettings(starts=0, max_iter=30, jobs=1),
+                           ImplementedTuning(TYPICAL, mass_range=0.2)).as_dict()
+    assert res["status"] in ("optimal", "infeasible") and len(res["scenarios"]) == 6
+    design = Design(CAR, "skyhook-groundhook", "physical", parametrised=True)
+    gains = design.family.gains_from_vector(res["gain_vector"])
+    ratios = []
+    for road in (Bump(), ISO):
+        for f in (0.8, 1.0, 1.2):
+            plant = CAR.scaled(Mb=f)
+            passive = compute_metrics(ClosedLoop(Design(CAR, "passive"), plant=plant, road=road).simulate(
+                Gains(), opts))["acc_rms"]
+            run = ImplementedLoop(design, gains, TYPICAL_LINEAR, road, plant=plant).simulate(opts)
+            noise = ImplementedLoop(design, gains, TYPICAL, road, plant=plant).noise_mean_square("acc")
+            ratios.append(np.sqrt(run.integrals["acc"] / run.t_end + noise) / passive)
+    assert abs(res["objective_check"] / max(ratios) - 1) < 1e-6
