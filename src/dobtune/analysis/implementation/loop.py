@@ -270,9 +270,8 @@ class ImplementedLoop(LoopMargins, LoopSimulation, LoopNoise):
         return SX + mtimes(Sm, MX) + mtimes(Su, UX + mtimes(Um, MX))
 
     def noise_mean_square(self, signal, samples=None):
-        """:meth:`.noise.LoopNoise.noise_mean_square`; ``acc_wk`` (stationary, on a loop whose
-        road is an input) from the noise loop augmented with the Wk states
-        (:func:`.wk.wk_noise_mean_square`)."""
+        """:meth:`.noise.LoopNoise.noise_mean_square`; ``acc_wk`` (stationary) from the noise
+        loop augmented with the Wk states (:func:`.wk.wk_noise_mean_square`)."""
         if signal == "acc_wk" and samples is None:
             return wk_noise_mean_square(self)
         return LoopNoise.noise_mean_square(self, signal, samples)

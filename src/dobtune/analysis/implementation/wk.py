@@ -49,14 +49,15 @@ class WkInput:
 
 
 def wk_input(loop, T):
-    """The :class:`WkInput` of ``loop`` (its road an input) over steps of T s, memoised on the loop."""
+    """The :class:`WkInput` of ``loop`` over steps of T s, memoised on the loop. On a bump (its
+    road in the flow's exosystem) only the noise analysis uses it: the knots there carry no road."""
     memo = loop.__dict__.setdefault("_wk_inputs", {})
     key = round(T, 15)
     if key not in memo:
         ri = loop.road_input(T)
         E, d, _ = loop.road_columns
         ia = PERF_SIGNALS.index("acc")
-        memo[key] = WkInput(loop.F, E, loop.perf_flow[ia], d[ia], T, ri.m)
+        memo[key] = WkInput(loop.F, E, loop.perf_flow[ia], d[ia], T, 1 if ri is None else ri.m)
     return memo[key]
 
 
