@@ -11,8 +11,11 @@ by the same :meth:`ImplementedLoop.jump_parts` that assembles the numpy loop. Th
 simulated exactly as the numpy loop does it (its breakpoints split the sample they fall in), the
 samples advanced in blocks of 64 by stacked powers of the transition matrix (one ``mapaccum``
 step per block), the RMS integrals exact quadratic forms of the post-sample states with the Van
-Loan matrices of each signal. So IPOPT differentiates the same numbers the numpy simulation
-computes (tests: 1e-9 relative, gradients against central differences).
+Loan matrices of each signal. Any other road enters as an input held linearly between knots
+(:mod:`dobtune.analysis.implementation.roadinput`): X_k+ = J X_k + (Gn Mr) r_k, X_(k+1) =
+Phi X_k+ + Gamma rho_k, advanced in blocks of 64 samples by ``mapaccum``. So IPOPT
+differentiates the same numbers the numpy simulation computes (tests: 1e-9 relative, gradients
+against central differences).
 
 Nonlinear parts. Saturation: the force limit of the tuning is imposed on the *command* at every
 sample (a Kreisselmeier-Steinhauser aggregate, as the ideal tuning's), so with the limit at or
@@ -42,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune.analysis.implementation.stationary import noise_series
+from dobtune.analysis.implementation.wk import wk_input, wk_noise_system
 from dobtune.analysis.implementation import (PERF_SIGNALS, bump_events, idle_modes, same_length, sample_recurrence,
                                             split_sample)
 from dobtune.errors import InputError
@@ -75,6 +79,11 @@ class SampledSimulation:
         #: gains -> (J, U, SX + Sm MX, Su, Sm + Su Um): the update, the command row, the open loop
         self.parts = ca.Function("sampled_parts", [th], [J, U, SX + ca.mtimes(Sm, MX), Su,
                                                           Sm + ca.mtimes(Su, Um)])
+        if loop.road_is_input:  # the road at the sample, through the measurements
+            Mr = ca.DM(loop.road_columns[2])
+            #: gains -> (the jumped state's road column Gn Mr, the command's Um Mr)
+            self.road_parts = ca.Function("road_parts", [th], [ca.mtimes(Sm + ca.mtimes(Su, Um), Mr),
+                                                                ca.mtimes(Um, Mr)])
 
     def matrices(self, theta):
         J, U, A0, B0, Gn = self.parts(theta)
@@ -88,6 +97,8 @@ class SampledSimulation:
         L = self.loop
         T, n, nz = L.T, L.n, L.nz
         N = int(round(t_end / T))
+        if L.road_is_input:
+            return self._simulate_input_road(theta, N, dt)
         J, U, *_ = self.matrices(theta)
         M = ca.mtimes(ca.DM(L.Phi), J)
         pre, post = [], []           # column blocks over the samples, in order
@@ -133,6 +144,33 @@ class SampledSimulation:
         S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride])
         return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
                 "command": ca.mtimes(U, Pre), "t_end": N * T, "end": ca.DM.zeros(n) if X_end is None else X_end}
+
+    def _simulate_input_road(self, theta, N, dt):
+        """:meth:`simulate` on a road that enters as an input, as the numpy loop's
+        ``_simulate_input_road``: X_k+ = J X_k + (Gn Mr) r_k, X_(k+1) = Phi X_k+ + Gamma rho_k,
+        the integrals the exact quadratic forms of [z_k+; rho_k]."""
+        L = self.loop
+        T, n, nz = L.T, L.n, L.nz
+        ri = L.road_input(T)
+        R = ri.knots(L.road, N)
+        J, U, *_ = self.matrices(theta)
+        g_r, u_r = self.road_parts(theta)
+        G = np.zeros((n, ri.m + 1))
+        G[:nz] = ri.Gamma
+        r0 = ca.DM(R[:, 0]).T
+        forcing = ca.mtimes(ca.mtimes(ca.DM(L.Phi), g_r), r0) + ca.DM(R @ G.T).T
+        Pre, X_end = _forced_states(ca.mtimes(ca.DM(L.Phi), J), forcing, N)
+        Post = ca.mtimes(J, Pre) + ca.mtimes(g_r, r0)
+        V = ca.vertcat(Post[:nz, :], ca.DM(R.T))
+        ints = {name: ca.sum1(ca.sum2(V * ca.mtimes(ca.DM(W), V))) for name, W in zip(PERF_SIGNALS, ri.weights)}
+        wk = wk_input(L, T)   # the Wk filter beside the loop, driven by the post-sample states
+        Q, _ = _forced_states(ca.DM(wk.Aqq), ca.mtimes(ca.DM(wk.Aqz), Post[:nz, :]) + ca.DM(R @ wk.Gq.T).T, N)
+        Vw = ca.vertcat(Post[:nz, :], Q, ca.DM(R.T))
+        ints["acc_wk"] = ca.sum1(ca.sum2(Vw * ca.mtimes(ca.DM(wk.W), Vw)))
+        stride = max(1, int(round(dt / T)))
+        S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride]) + ca.DM(np.outer(ri.d, R[::stride, 0]))
+        return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
+                "command": ca.mtimes(U, Pre) + ca.mtimes(u_r, r0), "t_end": N * T, "end": X_end}
 
     def moving(self):
         """Positions in :attr:`ImplementedLoop.loop_index` of the modes the certificate covers:
@@ -221,11 +259,33 @@ class SampledSimulation:
         cov = self.noise_covariance(theta)
         if cov is None:
             return None
+        if signal == "acc_wk":
+            return self._noise_wk_mean_square(theta)
         P, C = cov
         L = self.loop
         c = L.perf_flow[PERF_SIGNALS.index(signal)]
         Cz = C[:L.nz, :]
         W = ca.mtimes(ca.mtimes(Cz.T, ca.DM(L.weight(signal, L.T))), Cz)
+        return ca.sum1(ca.sum2(W * P)) / L.T
+
+
+    def _noise_wk_mean_square(self, theta):
+        """The noise-driven stationary mean square of acc_wk (the road an input), as
+        :func:`~dobtune.analysis.implementation.wk.wk_noise_mean_square`: the noise loop
+        augmented with the Wk states, its covariance by doubling (as :meth:`noise_covariance`)."""
+        L = self.loop
+        J, _, _, _, Gn = self.matrices(theta)
+        Phi, idx = ca.DM(L.Phi), L.loop_index
+        nl, nm = len(idx), len(L.msig)
+        a, b = L.noise_filters()
+        A = ca.blockcat([[ca.mtimes(Phi, J)[idx, idx], ca.mtimes(Phi, Gn)[idx, :]],
+                         [ca.DM.zeros(nm, nl), ca.DM(np.diag(a))]])
+        B = np.vstack([np.zeros((nl, nm)), np.diag(b)])
+        A, B, W = wk_noise_system(L, A, B, ca.horzcat(J[:, idx], Gn), ca.mtimes)
+        P = ca.mtimes(B, B.T)
+        for _ in range(NOISE_DOUBLINGS):
+            P = P + ca.mtimes(ca.mtimes(A, P), A.T)
+            A = ca.mtimes(A, A)
         return ca.sum1(ca.sum2(W * P)) / L.T
 
 
@@ -246,6 +306,26 @@ def _powers(M, X, count):
     step = ca.Function("block", [Xs, Ms], [ca.mtimes(Ms, Xs), Xs])
     _, P = step.mapaccum("blocks", nblocks, [0], [0], {})(P0, MB)
     return P[:, :count]
+
+
+def _forced_states(M, forcing, count):
+    """([X_0, ..., X_(count-1)], X_count) of X_(k+1) = M X_k + forcing[:, k] from X_0 = 0, by
+    blocks of BLOCK samples (one mapaccum step per block)."""
+    n = M.size1()
+    b = min(BLOCK, count)
+    nblocks = -(-count // b)
+    if nblocks * b > count:
+        forcing = ca.horzcat(forcing, ca.DM.zeros(n, nblocks * b - count))
+    Xs, Ms, Fs = ca.MX.sym("X", n), ca.MX.sym("M", n, n), ca.MX.sym("F", n, b)
+    cols, X = [], Xs
+    for j in range(b):
+        cols.append(X)
+        X = ca.mtimes(Ms, X) + Fs[:, j]
+    step = ca.Function("forced_block", [Xs, Ms, Fs], [X, ca.horzcat(*cols)])
+    X_last, P = step.mapaccum("forced_blocks", nblocks, [0], [0], {})(ca.DM.zeros(n), M, forcing)
+    P = P[:, :count]
+    X_end = X_last[:, -1] if nblocks * b == count else ca.mtimes(M, P[:, -1]) + forcing[:, count - 1]
+    return P, X_end
 
 
 def _log_norm_power(M, doublings):
