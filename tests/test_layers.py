@@ -284,9 +284,6 @@ report.write               report.figures             _robust_figure
 report.benchmark           report.tables              _WRITERS
 report.tables              study.validate             _Checker
 # cli/* (several developers): the shared option helpers and text cells, the study checker
-cli.main                   cli.options                _count _design_options _figure_options _levelling _Parser
-cli.main                   cli.options                _positive _size_options
-cli.main                   cli.tune                   _fraction
 cli.simulate               cli.options                _designs _json_default _writable_folder
 cli.study                  cli.options                _folders_or_nothing _writable_folder
 cli.study                  study.runner               _dask_client
@@ -296,7 +293,7 @@ cli.options                study.validate             _Checker
 cli.analysis               cli.options                _designs _gains _json_default _writable_folder
 cli.analysis               cli.tables                 _fmt _rung_cells
 cli.causal                 cli.options                _json_default
-cli.export                 cli.options                _designs _design_options _json_default
+cli.export                 cli.options                _designs _json_default
 """
 ALLOWED_PRIVATE = {(f"dobtune.{line.split()[0]}", f"dobtune.{line.split()[1]}", name)
                    for line in _IN_FLIGHT.splitlines() if line.strip() and not line.startswith("#")

@@ -442,6 +442,27 @@ def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
     assert out.stdout.strip().splitlines()[-1] == "[]"
 
 
+
+def test_report_command_imports_no_casadi(req_copy):
+    """`python -m dobtune report DIR` on that study, in a new process, with options that convert
+    values (--formats, --columns, --digits): its parser, its options' defaults and the report
+    import no CasADi module (read from ``-X importtime``, which names every module imported)."""
+    import subprocess
+    import sys
+
+    from conftest import REPO_ROOT
+
+    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
+    out = subprocess.run([sys.executable, "-X", "importtime", "-m", "dobtune", "report", req_copy,
+                          "--formats", "png", "--columns", "decision", "--digits", "3"],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr
+    imported = [line.rsplit("|", 1)[-1].strip() for line in out.stderr.splitlines()
+                if line.startswith("import time:")]
+    assert "dobtune.report" in imported and "dobtune.cli.main" in imported  # the scan reads the real imports
+    assert [m for m in imported if m.split(".")[0] == "casadi"] == []
+    assert os.path.exists(os.path.join(req_copy, "report", "metrics.csv"))
+
 def test_stored_points_read_back_into_their_types(req_results):
     """Every point file of the requirements study is PointResult.to_dict() of what from_dict
     reads (key order included), with its designs, trajectories and derived block typed."""

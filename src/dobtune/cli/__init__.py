@@ -11,11 +11,12 @@ point files missing or unreadable, or a process drawing its figures (``report --
 ended before it returned them (report, run), 130 interrupted (SIGINT, Ctrl-C), 143 stopped by
 SIGTERM.
 
-Modules: :mod:`~dobtune.cli.main` (parser and entry point), :mod:`~dobtune.cli.options`
-(exit codes, converters, shared option groups, the core-field -> option table),
-:mod:`~dobtune.cli.tables` (text tables) and one module per command group
+Modules: :mod:`~dobtune.cli.main` (the table of subcommands and the entry point),
+:mod:`~dobtune.cli.options` (exit codes, converters, shared option groups, the core-field ->
+option table), :mod:`~dobtune.cli.tables` (text tables) and one module per command group
 (:mod:`~dobtune.cli.simulate`, :mod:`~dobtune.cli.analysis`, :mod:`~dobtune.cli.tune`,
-:mod:`~dobtune.cli.study`).
+:mod:`~dobtune.cli.study`, :mod:`~dobtune.cli.export`), each with the ``add_*_parser`` function
+that gives a subcommand its options beside the ``cmd_*`` function that runs it.
 """
 from __future__ import annotations
 

@@ -6,12 +6,74 @@ import json
 import math
 import sys
 
-from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, _designs, _gains, _json_default,
-                                 _writable_folder, check_grid, core_names, levelling_for, road_from_spec,
-                                 sim_options)
-from dobtune.cli.simulate import evaluations_exit
+from dobtune.cli.options import (EXIT_INFEASIBLE, EXIT_OK, EXIT_REFUSED, VEHICLE_HELP, _designs,
+                                 design_options, _gains, _json_default, positive, _writable_folder,
+                                 add_design_file, add_sim_options, check_grid, core_names, from_field,
+                                 levelling_for, road_from_spec, sim_options)
+from dobtune.cli.simulate import add_designs_options, evaluations_exit
 from dobtune.cli.tables import RUNG_HEADER, _fmt, _rung_cells, format_table
 from dobtune.errors import InputError
+
+
+def add_assess_parser(a):
+    """The options of `dobtune assess` on its parser ``a``."""
+    from dobtune.model.design import CONTROLLERS
+
+    a.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
+    design_options(a)
+    add_sim_options(a, tolerances=False)
+    a.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
+    a.add_argument("--json", action="store_true", help="print a JSON array, one object per rung")
+    a.set_defaults(func=cmd_assess)
+    add_design_file(a)
+
+
+def add_response_parser(fq):
+    """The options of `dobtune response` on its parser ``fq``: the designs as simulate has them."""
+    add_designs_options(fq)
+    fq.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
+    fq.add_argument("--freq", default=None, metavar="F1,F2,...",
+                    help="frequencies in Hz (default: 400 log-spaced from 0.1 to 100)")
+    fq.add_argument("--plot", default=None, metavar="DIR", help="write the figure (PNG and PDF) to DIR")
+    fq.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    fq.set_defaults(func=cmd_response)
+    add_design_file(fq)
+
+
+def add_bound_parser(b):
+    """The options of `dobtune bound` on its parser ``b``: limits from :class:`BoundLimits`, the
+    grid from :func:`physical_bound`'s own defaults."""
+    import inspect
+
+    from dobtune.analysis.bound import BoundLimits, physical_bound
+
+    grid = inspect.signature(physical_bound).parameters
+    b.add_argument("--road", default=None, metavar="SPEC",
+                   help="TYPE[,KEY=VALUE...] as a study's road, e.g. iso8608,road_class=C,speed=20 "
+                   "(default: the paper's bump)")
+    b.add_argument("--travel-limit", **from_field(BoundLimits, "travel", "m ({default:g})",
+                                                  type=positive("--travel-limit")))
+    b.add_argument("--force-limit", **from_field(BoundLimits, "force", "N ({default:g})",
+                                                 type=positive("--force-limit")))
+    b.add_argument("--tire-load-rms-limit", **from_field(BoundLimits, "tire_load_rms",
+                                                         "dynamic tire-load RMS limit, N (default none)",
+                                                         type=positive("--tire-load-rms-limit")))
+    b.add_argument("--tire-contact", action="store_true",
+                   help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
+    b.add_argument("--causal", action="store_true",
+                   help="instead: the least stationary RMS any causal linear controller reaches on an iso8608 "
+                        "--road (H2, docs/causal.md)")
+    b.add_argument("--travel-rms-limit", type=positive("--travel-rms-limit"), default=None, metavar="M",
+                   help="with --causal: suspension-travel RMS limit, m (default: the passive car's)")
+    b.add_argument("--objective", default=None, choices=["acc_rms", "acc_wk_rms"],
+                   help="with --causal: the RMS minimised (default acc_wk_rms)")
+    b.add_argument("--dt", type=positive("--dt"), default=grid["dt"].default,
+                   help=f"knot spacing, s ({grid['dt'].default:g})")
+    b.add_argument("--t-end", type=positive("--t-end"), default=grid["t_end"].default,
+                   help=f"horizon T, s ({grid['t_end'].default:g})")
+    b.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
+    b.add_argument("--json", action="store_true")
+    b.set_defaults(func=cmd_bound)
 
 
 def cmd_assess(args):

@@ -5,20 +5,19 @@ import json
 import os
 import sys
 
-from dobtune.cli.options import (EXIT_FAILED, EXIT_OK, EXIT_REFUSED, _designs, _design_options, _json_default,
+from dobtune.cli.options import (EXIT_FAILED, EXIT_OK, EXIT_REFUSED, _designs, design_options, _json_default,
                                  add_design_file, core_names, load_implementation)
 from dobtune.errors import InputError
 
 FORMATS = ("json", "mat")
 
 
-def add_export_parser(sub):
-    """The `export` subcommand on the subparsers ``sub``."""
+def add_export_parser(e):
+    """The options of `dobtune export` on its parser ``e``."""
     from dobtune.model.design import CONTROLLERS
 
-    e = sub.add_parser("export", help="write the discrete-time controller a design runs on a car (JSON or MAT)")
     e.add_argument("--controller", default="dobc", choices=list(CONTROLLERS))
-    _design_options(e)
+    design_options(e)
     e.add_argument("--vehicle", default=None, help="vehicle YAML file (default configs/vehicles/paper.yaml)")
     e.add_argument("--implementation", required=True, metavar="NAME|FILE",
                    help="the implementation it runs on (a sampled one: typical or a YAML file)")
@@ -27,7 +26,6 @@ def add_export_parser(sub):
     e.add_argument("--out", default=None, metavar="FILE", help="write here (default: JSON to standard output)")
     add_design_file(e)
     e.set_defaults(func=cmd_export)
-    return e
 
 
 def cmd_export(args):

@@ -20,8 +20,11 @@ EXIT_UNCONVERGED, EXIT_INCOMPLETE = 6, 7
 VEHICLE_HELP = ("vehicle YAML file, or paper (default: the published car, configs/vehicles/paper.yaml, "
                 "packaged: found from any directory)")
 
+ROAD_HELP = ("road TYPE,KEY=VALUE,... with the study format's keys, e.g. iso8608,road_class=C,speed=20 "
+             "(default: the paper's bump)")
 
-class _Parser(argparse.ArgumentParser):
+
+class Parser(argparse.ArgumentParser):
     """argparse that reports a usage error in one line, exit 2."""
 
     def __init__(self, *args, **kwargs):
@@ -59,7 +62,7 @@ def _numbers(text, n, option, allow_inf=False):
     return tuple(out)
 
 
-def _positive(option):
+def positive(option):
     def conv(text):
         try:
             v = float(text)
@@ -71,11 +74,11 @@ def _positive(option):
     return conv
 
 
-def _levelling(text):
+def parse_levelling(text):
     """--levelling: a time constant in s, or ``off``."""
     if str(text).strip().lower() == "off":
         return None
-    return _positive("--levelling")(text)
+    return positive("--levelling")(text)
 
 
 LEVELLING_HELP = ("levelling time constant TAU, s, or off (default): the law regulates y1 to its static value "
@@ -90,7 +93,7 @@ def levelling_for(name, levelling):
     return levelling if CONTROLLERS[name].uses_observer else None
 
 
-def _count(option, lo):
+def count(option, lo):
     def conv(text):
         try:
             v = int(text)
@@ -213,7 +216,7 @@ def add_sim_options(parser, tolerances=True):
                        ("reltol", hidden or "CVODES reltol ({default:g})"),
                        ("abstol", hidden or "CVODES abstol ({default:g})")):
         option = OPTION_NAMES[name]
-        parser.add_argument(option, **from_field(SimOptions, name, text, type=_positive(option)))
+        parser.add_argument(option, **from_field(SimOptions, name, text, type=positive(option)))
 
 
 def check_grid(t_end, dt):
@@ -389,7 +392,7 @@ def road_from_spec(text, option="--road"):
     return make_road(parse_road_spec(text, option), os.path.join(os.getcwd(), option))
 
 
-def _design_options(p):
+def design_options(p):
     """The gain and coordinate options shared by simulate and assess (defaults: the paper's gains)."""
     from dobtune import PAPER_GAINS
     from dobtune.model.design import COORDINATES
@@ -403,17 +406,17 @@ def _design_options(p):
                         "skyhook-groundhook: c_sky, c_gnd; statefb: k_body, k_body_rate, k_wheel, k_wheel_rate; "
                         "lqr: q_acc, q_travel, q_tire); repeatable; the others at their defaults")
     p.add_argument("--coordinates", default=COORDINATES[0], choices=list(COORDINATES))
-    p.add_argument("--omega", type=_positive("--omega"), default=None,
+    p.add_argument("--omega", type=positive("--omega"), default=None,
                    help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")
-    p.add_argument("--levelling", type=_levelling, default=None, metavar="TAU", help=LEVELLING_HELP)
+    p.add_argument("--levelling", type=parse_levelling, default=None, metavar="TAU", help=LEVELLING_HELP)
 
 
-def _size_options(parser):
+def size_options(parser):
     from dobtune.study import MAX_POINTS, MAX_SAMPLES
 
-    parser.add_argument("--max-points", type=_count("--max-points", 1), default=MAX_POINTS,
+    parser.add_argument("--max-points", type=count("--max-points", 1), default=MAX_POINTS,
                         help=f"refuse a study with more points ({MAX_POINTS})")
-    parser.add_argument("--max-samples", type=_count("--max-samples", 1), default=MAX_SAMPLES,
+    parser.add_argument("--max-samples", type=count("--max-samples", 1), default=MAX_SAMPLES,
                         help=f"refuse a scenario with more output samples per signal ({MAX_SAMPLES})")
 
 
@@ -432,7 +435,7 @@ def _window(text):
 
 def _formats(text):
     """--formats: a comma-separated list of the figure formats."""
-    from dobtune.study.schema import FIGURE_FORMATS
+    from dobtune.study.nodes import FIGURE_FORMATS
 
     out = [x.strip() for x in text.split(",")]
     if not out or any(x not in FIGURE_FORMATS for x in out):
@@ -449,11 +452,11 @@ def terminal_table_options(parser, digits=True):
     parser.add_argument("--wide", action="store_true",
                         help="print the whole table (default: at most 100 characters wide; the rest is named)")
     if digits:
-        parser.add_argument("--digits", type=_count("--digits", 1), default=4,
+        parser.add_argument("--digits", type=count("--digits", 1), default=4,
                             help="significant digits of the numbers (4)")
 
 
-def _figure_options(parser):
+def figure_options(parser):
     """Options of `dobtune report` over the study's report.figures (none given: the study's)."""
     parser.add_argument("--figure-size", choices=("one", "two"), default=None,
                         help="figure width: one column (3.5 in) or two (7.2 in)")

@@ -4,11 +4,44 @@ from __future__ import annotations
 import json
 import sys
 
-from dobtune.cli.options import (EXIT_FAILED, EXIT_OK, EXIT_REFUSED, _designs, _json_default, _writable_folder,
-                                 core_names, levelling_for, load_implementation, require_stationary_road,
-                                 road_from_spec, sim_options)
+from dobtune.cli.options import (EXIT_FAILED, EXIT_OK, EXIT_REFUSED, ROAD_HELP, VEHICLE_HELP, _designs,
+                                 design_options, _json_default, _writable_folder, add_design_file,
+                                 add_sim_options, core_names, levelling_for, load_implementation,
+                                 require_stationary_road, road_from_spec, sim_options)
 from dobtune.cli.tables import format_table, implemented_table, simulation_table
 from dobtune.errors import InputError
+
+
+#: the designs simulate and response run by default: the car and the paper's two laws
+EVERY = ",".join(("passive", "backstepping", "dobc"))
+
+
+def add_designs_options(parser):
+    """--controller (a comma-separated list), the gain and coordinate options and --observer:
+    the designs simulate and response run, exactly alike in both."""
+    from dobtune.model.design import CONTROLLERS
+    from dobtune.model.observer import OBSERVERS
+
+    parser.add_argument("--controller", default=EVERY,
+                        help=" | ".join(CONTROLLERS) + ", comma-separated (default: " + EVERY + ")")
+    design_options(parser)
+    parser.add_argument("--observer", default=OBSERVERS[0], choices=list(OBSERVERS))
+
+
+def add_simulate_parser(s):
+    """The options of `dobtune simulate` on its parser ``s``."""
+    add_designs_options(s)
+    add_sim_options(s)
+    s.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
+    s.add_argument("--plot", default=None, metavar="DIR", help="write figures (PNG and PDF) to DIR")
+    s.add_argument("--json", action="store_true", help="print a JSON array, one object per controller")
+    s.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="also run each design through an implementation: ideal, typical or a YAML file")
+    s.add_argument("--road", default=None, metavar="SPEC", help=ROAD_HELP)
+    s.add_argument("--stationary", action="store_true",
+                   help="exact stationary RMS values on the --road (iso8608) from its PSD; no integration")
+    s.set_defaults(func=cmd_simulate)
+    add_design_file(s)  # --design FILE in place of the design options (docs/export.md)
 
 
 def cmd_simulate(args):

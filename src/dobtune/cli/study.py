@@ -6,9 +6,64 @@ import os
 import sys
 import textwrap
 
-from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, _folders_or_nothing, core_names,
-                                 _writable_folder, figure_overrides)
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INCOMPLETE, EXIT_OK, count, figure_options,
+                                 _folders_or_nothing, size_options, _writable_folder, core_names,
+                                 figure_overrides)
 from dobtune.errors import InputError
+
+
+_SET_HELP = "override a value (e.g. solver.starts=2)"
+
+
+def add_validate_parser(v):
+    """The options of `dobtune validate` on its parser ``v``."""
+    v.add_argument("file")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE", help=_SET_HELP)
+    size_options(v)
+    v.set_defaults(func=cmd_validate)
+
+
+def add_run_parser(r):
+    """The options of `dobtune run` on its parser ``r``."""
+    r.add_argument("file")
+    r.add_argument("--out", default="results", help="results root (default results/)")
+    r.add_argument("--jobs", type=count("--jobs", 1), default=1, help="local worker processes (1)")
+    r.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="Dask scheduler address, e.g. tcp://127.0.0.1:8786 (needs dobtune[dask])")
+    r.add_argument("--force", action="store_true", help="recompute points already finished")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help=_SET_HELP)
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    r.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="run every design through this implementation (typical, ideal or a YAML file; "
+                        "replaces the study's implementation: block); tuned points tune through it")
+    size_options(r)
+    r.set_defaults(func=cmd_run)
+
+
+def add_report_parser(rp):
+    """The options of `dobtune report` on its parser ``rp``: nothing here imports CasADi (the report
+    only reads stored results)."""
+    rp.add_argument("dir")
+    rp.add_argument("--columns", action="append", metavar="decision|all|TABLE=COLUMN,...",
+                    help="the columns of a table (decision, gains, metrics, comparison, robust), in order, "
+                    "e.g. metrics=controller,source,acc_rms, or a preset for every table: decision (status, "
+                    "the objective, vs passive, the limited quantities with their margins) or all (repeatable; "
+                    "default: the study's report.tables.columns, else all; decision.* holds the decision "
+                    "columns always)")
+    rp.add_argument("--digits", type=count("--digits", 1), default=None,
+                    help="significant digits in Markdown and LaTeX, no exponent from 1e-3 to 1e6 "
+                    "(default: report.tables.digits, 4)")
+    rp.add_argument("--designs", default=None, metavar="NAME,...",
+                    help="only the rows of these controllers (default: report.tables.designs, else all)")
+    figure_options(rp)
+    rp.add_argument("--jobs", type=count("--jobs", 1), default=1,
+                    help="processes drawing the figures (default 1: this process)")
+    rp.set_defaults(func=cmd_report)
+
+
+def add_schema_parser(sc):
+    """`dobtune schema` has no options."""
+    sc.set_defaults(func=cmd_schema)
 
 
 def _load(args):
@@ -116,7 +171,7 @@ def _table_options(args, results):
     ``--digits`` and ``--designs`` on top (each checked, one line per mistake)."""
     from dobtune.report import TableSettings
     from dobtune.report.shape import PRESETS
-    from dobtune.study.schema import REPORT_TABLE_NAMES
+    from dobtune.study.nodes import REPORT_TABLE_NAMES
 
     settings = TableSettings.from_study(results.study, os.path.join(results.directory, "study.resolved.yaml"))
     columns = {}

@@ -3,13 +3,16 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import textwrap
 import time
 from dataclasses import replace
 
-from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, _json_default,
-                                 core_names, require_stationary_road, road_from_spec, sim_options)
+from dobtune.cli.options import (EXIT_FAILED, EXIT_INFEASIBLE, EXIT_OK, EXIT_UNCONVERGED, LEVELLING_HELP,
+                                 ROAD_HELP, VEHICLE_HELP, count, _json_default, parse_levelling, positive,
+                                 add_sim_options, core_names, from_field, require_stationary_road,
+                                 road_from_spec, sim_options, terminal_table_options)
 from dobtune.cli.progress import tuning_progress as _progress
 from dobtune.cli.tables import comparison_table, tuning_summary
 from dobtune.errors import InputError
@@ -28,6 +31,94 @@ def _fraction(text):
     if v is None or not 0 <= v < 1:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1); found {text!r}")
     return v
+
+
+def add_tune_parser(t):
+    """The options of `dobtune tune` on its parser ``t``: defaults, choices and help of those that
+    set a core setting from its dataclass field (:func:`~dobtune.cli.options.from_field`)."""
+    from dobtune.model.design import COORDINATES, TUNABLE
+    from dobtune.tune import OBJECTIVE_TERMS, SolverSettings, TuningProblem
+
+    t.add_argument("--controller", **from_field(TuningProblem, "controller", choices=list(TUNABLE)))
+    t.add_argument("--coordinates", default=None, choices=sorted(COORDINATES, reverse=True),
+                   help="default: scaled for dobc, physical for backstepping (the recursion's laws only)")
+    _requirement_options(t)
+    t.add_argument("--objective", action="append", metavar="TERM=WEIGHT",
+                   help="objective term and weight (repeatable; default acc_rms=1): " + " | ".join(OBJECTIVE_TERMS))
+    t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
+                                            type=count("--starts", 0)))
+    t.add_argument("--seed", **from_field(SolverSettings, "seed", type=count("--seed", 0)))
+    t.add_argument("--fix", action="append", metavar="NAME=VALUE", help="hold a gain at a value")
+    t.add_argument("--bound", action="append", metavar="NAME=LOW:HIGH", help="bounds of a gain")
+    t.add_argument("--no-theorem", action="store_true",
+                   help="do not impose lambda_j > n_j*eps_j (the default with --implementation)")
+    t.add_argument("--theorem", action="store_true",
+                   help="impose the theorem's conditions lambda_j > n_j*eps_j: the default without "
+                        "--implementation; with it they are off unless this is given, because they prove "
+                        "stability of the ideal continuous loop only, while --implementation imposes the "
+                        "sampled loop's stability directly (certificate rows, verified by its eigenvalues)")
+    t.add_argument("--levelling", type=parse_levelling, default=None, metavar="TAU", help=LEVELLING_HELP)
+    t.add_argument("--gain-cap", **from_field(TuningProblem, "gain_cap", "largest |feedback gain| allowed ({default:g})",
+                                              type=positive("--gain-cap")))
+    t.add_argument("--constraints", **from_field(SolverSettings, "constraints", choices=["aggregate", "pointwise"]))
+    t.add_argument("--max-iter", **from_field(SolverSettings, "max_iter", "IPOPT iterations per start ({default})",
+                                              type=count("--max-iter", 1)))
+    t.add_argument("--jobs", type=count("--jobs", 1), default=min(2, os.cpu_count() or 1),
+                   help="parallel processes for the starts (default: min(2, cores))")
+    t.add_argument("--max-seconds", metavar="S", **from_field(
+        SolverSettings, "max_seconds", "time budget of the whole command, shared by every tuning it "
+        "runs (the comparison's too): no start begins after it, IPOPT stops at it; the paper's or the "
+        "family's default start always runs first, so the result is never worse than it",
+        type=positive("--max-seconds")))
+    _implementation_options(t)
+    add_sim_options(t)
+    t.add_argument("--vehicle", default=None, help=VEHICLE_HELP)
+    t.add_argument("--json", action="store_true")
+    terminal_table_options(t)
+    t.add_argument("--save-design", default=None, metavar="FILE",
+                   help="write the tuned design to FILE (YAML, or JSON for a .json name), for --design FILE")
+    t.set_defaults(func=cmd_tune)
+
+
+def _requirement_options(t):
+    """tune's limits and requirements, and the road they hold on."""
+    from dobtune.tune import REST_TOLERANCE, Limits
+
+    t.add_argument("--travel-limit", **from_field(Limits, "travel", "m ({default:g})",
+                                                  type=positive("--travel-limit")))
+    t.add_argument("--force-limit", **from_field(Limits, "force", "N ({default:g})",
+                                                 type=positive("--force-limit")))
+    t.add_argument("--tire-load-limit", action="store_true",
+                   help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
+    t.add_argument("--tire-load-rms-limit", metavar="N", type=positive("--tire-load-rms-limit"), default=None,
+                   help="requirement: dynamic tire-load RMS <= N on every scenario (default none)")
+    t.add_argument("--tire-contact", action="store_true",
+                   help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
+    t.add_argument("--decay-rate", metavar="SIGMA", type=positive("--decay-rate"), default=None,
+                   help="requirement: every closed-loop pole has real part <= -SIGMA, 1/s (default none)")
+    t.add_argument("--rest-at-end", metavar="TOL", nargs="?", const=REST_TOLERANCE, default=None,
+                   type=positive("--rest-at-end"),
+                   help="requirement: at T, (xs - r, xw - r, xs', xw') each within TOL of the passive car's "
+                        f"peak (TOL default {REST_TOLERANCE:g})")
+    t.add_argument("--road", default=None, metavar="SPEC", help=ROAD_HELP)
+    t.add_argument("--stationary", action="store_true",
+                   help="objective and tire-load RMS limit from the exact stationary RMS on the --road (iso8608)")
+
+
+def _implementation_options(t):
+    """tune through an implementation: the robust, sampled-loop tuning's options."""
+    t.add_argument("--implementation", default=None, metavar="NAME|FILE",
+                   help="tune through an implementation (sampled loop inside the NLP): typical or a YAML file")
+    t.add_argument("--mass-range", type=_fraction, default=0.2, metavar="R",
+                   help="with --implementation: robust over body mass (1-R, 1, 1+R) x the design car's (0.2)")
+    t.add_argument("--aggregate", choices=["mean", "max"], default="mean",
+                   help="with --implementation: objective over the cars, mean or worst case (mean)")
+    t.add_argument("--crossover-max", type=positive("--crossover-max"), default=None, metavar="RAD_S",
+                   help="with --implementation: loop crossover at the force input at most RAD_S")
+    t.add_argument("--delay-margin-min", type=positive("--delay-margin-min"), default=None, metavar="S",
+                   help="with --implementation: delay margin at the force input at least S")
+    t.add_argument("--noise-force-rms-max", type=positive("--noise-force-rms-max"), default=None, metavar="N",
+                   help="with --implementation: noise-driven force RMS at most N")
 
 
 def _parse_fix(items, names=None):
