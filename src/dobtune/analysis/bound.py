@@ -311,23 +311,7 @@ class BoundProblem:
             lba += list(-c)
             uba += list(-c)
             row += 5
-            # general constraints at the knots inside the stage (its first knot is a state bound)
-            C, lo, hi = [], [], []
-            # each row divided by its limit's size, so every row and bound is of order 1
-            for j in range(1, mk):
-                if lim.travel is not None:
-                    C.append(Y[j, 2] / lim.travel)
-                    lo.append(-1.0 - yc[j, 2] / lim.travel)
-                    hi.append(1.0 - yc[j, 2] / lim.travel)
-                if lim.force is not None:
-                    C.append(U[j] / lim.force)
-                    lo.append(-1.0)
-                    hi.append(1.0)
-            if lim.tire_contact:
-                for j in range(mk):
-                    C.append(cw @ Y[j] / v.static_load)
-                    lo.append(-1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
-                    hi.append(math.inf)
+            C, lo, hi = self._knot_rows(k0, mk, Y, yc, U, cw)
             self._general(C, lo, hi, D, row, col, rows, cols, vals, lba, uba)
             row += len(C)
             nx_list.append(5)
@@ -354,6 +338,36 @@ class BoundProblem:
 
         self.A = sp.csc_matrix((vals, (rows, cols)), shape=(row, nz_total))
         self.lba, self.uba = np.array(lba, dtype=float), np.array(uba, dtype=float)
+        self.lbx, self.ubx = self._state_bounds(nz_total)
+        self.nz = nz_total
+        self._solver = None
+
+    def _knot_rows(self, k0, mk, Y, yc, U, cw):
+        """General constraint rows (C, lo, hi) at the knots inside the stage of ``mk`` knots from
+        ``k0`` (its first knot is a state bound), each row divided by its limit's size so that
+        every row and bound is of order 1; ``cw @ y`` is Kt*xw."""
+        v, lim = self.vehicle, self.limits
+        C, lo, hi = [], [], []
+        for j in range(1, mk):
+            if lim.travel is not None:
+                C.append(Y[j, 2] / lim.travel)
+                lo.append(-1.0 - yc[j, 2] / lim.travel)
+                hi.append(1.0 - yc[j, 2] / lim.travel)
+            if lim.force is not None:
+                C.append(U[j] / lim.force)
+                lo.append(-1.0)
+                hi.append(1.0)
+        if lim.tire_contact:
+            for j in range(mk):
+                C.append(cw @ Y[j] / v.static_load)
+                lo.append(-1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
+                hi.append(math.inf)
+        return C, lo, hi
+
+    def _state_bounds(self, nz_total):
+        """(lbx, ubx) of the ``nz_total`` scaled variables: the travel and force limits on every
+        knot's state, the first knot at rest with zero force."""
+        lim = self.limits
         lbx = np.full(nz_total, -math.inf)
         ubx = np.full(nz_total, math.inf)
         xcols = np.array([i for i, _ in self.u_index] + [self.u_last]) - 4  # first column of each x
@@ -362,8 +376,7 @@ class BoundProblem:
         if lim.force is not None:
             lbx[xcols + 4], ubx[xcols + 4] = -lim.force / self.xscale[4], lim.force / self.xscale[4]
         lbx[:5] = ubx[:5] = 0.0  # start at rest, with zero force
-        self.lbx, self.ubx, self.nz = lbx, ubx, nz_total
-        self._solver = None
+        return lbx, ubx
 
     @staticmethod
     def _general(C, lo, hi, D, row, col, rows, cols, vals, lba, uba):

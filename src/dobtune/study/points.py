@@ -160,9 +160,7 @@ class Point:
 
     def build(self):
         """Objects the core needs; raises StudyError naming the point on a bad value."""
-        from dobtune.model.design import Gains
         from dobtune.sim.simulate import SimOptions
-        from dobtune.tune import SolverSettings, TuningProblem
         from dobtune.model.vehicle import Vehicle
 
         try:
@@ -189,12 +187,13 @@ class Point:
                         raise InputError(f"scenario '{other['name']}' has another t_end/dt than "
                                          f"'{sc['name']}'", key="scenarios",
                                          expected="one horizon and grid for a robust tuning")
-                scen_objs = tuple(Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
-                                           make_road(o["road"], self.study.source))
-                                  for o in self.tuned_over)
-                self.objects["evaluate_on"] = [
-                    Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
-                             make_road(o["road"], self.study.source)) for o in self.evaluated_on]
+
+                def scenario(o):
+                    return Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
+                                    make_road(o["road"], self.study.source))
+
+                scen_objs = tuple(scenario(o) for o in self.tuned_over)
+                self.objects["evaluate_on"] = [scenario(o) for o in self.evaluated_on]
             if self.tuned and "implementation" in self.objects:
                 from dobtune.model.road import Bump
                 # each scenario tuned over is crossed with body mass -20%, 0, +20% (ImplementedTuning)
@@ -204,43 +203,56 @@ class Point:
                                          "sampled loop is exact for bumps only)",
                                          found=f"road type {other['road'].get('type')}")
             if self.tuned:
-                lim = self.doc["limits"]
-                tune = c["tune"]
-                weights = tuple((self.doc["objective"] or {"acc_rms": 1.0}).items())
-                self.objects["problem"] = TuningProblem(
-                    controller=c["type"], coordinates=coords, vehicle=v, road=road, options=options,
-                    observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
-                    fixed=tuple(sorted((tune.get("fixed") or {}).items())),
-                    bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
-                    limits=limits_of(lim),
-                    stationary=bool(lim.get("stationary")), weights=weights,
-                    theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
-                    aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
-                self.objects["settings"] = SolverSettings(
-                    starts=solver["starts"], seed=solver["seed"], max_iter=solver["max_iter"],
-                    tol=solver["tol"], constraints=solver["constraints"],
-                    ipopt=tuple(sorted((solver.get("ipopt") or {}).items())),
-                    max_seconds=solver.get("max_seconds"))
-                self.objects["initial"] = dict(tune.get("initial") or {})
+                self.objects.update(self._tuning(v, road, options, coords, scen_objs))
             elif c.get("design") is not None:  # design: FILE (docs/export.md)
                 from dobtune.study.designs import fixed_design
                 self.controller = fixed_design(self, c)
             else:
-                g = c.get("gains") or {}
-                from dobtune import PAPER_GAINS
-                family = CONTROLLERS[c["type"]]
-                if not family.recursion:
-                    given = {k: v for k, v in g.items() if k in family.names and v is not None}
-                    self.objects["gains"] = family.gains_from_mapping(given) if given else None
-                else:
-                    self.objects["gains"] = Gains(tuple(g.get("c") or PAPER_GAINS[:4]),
-                                                  tuple(g.get("lambda") or PAPER_GAINS[4:6]),
-                                                  tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
+                self.objects["gains"] = _fixed_gains(c)
         except InputError as err:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None
         return self.objects
 
+
+    def _tuning(self, v, road, options, coords, scenarios):
+        """The problem, solver settings and initial gains of a tuned point (``scenarios``: the
+        robust tuning's, else ())."""
+        from dobtune.tune import SolverSettings, TuningProblem
+
+        c, lim, solver = self.controller, self.doc["limits"], self.doc["solver"]
+        tune = c["tune"]
+        weights = tuple((self.doc["objective"] or {"acc_rms": 1.0}).items())
+        problem = TuningProblem(
+            controller=c["type"], coordinates=coords, vehicle=v, road=road, options=options,
+            observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
+            fixed=tuple(sorted((tune.get("fixed") or {}).items())),
+            bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
+            limits=limits_of(lim),
+            stationary=bool(lim.get("stationary")), weights=weights,
+            theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scenarios,
+            aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
+        settings = SolverSettings(
+            starts=solver["starts"], seed=solver["seed"], max_iter=solver["max_iter"],
+            tol=solver["tol"], constraints=solver["constraints"],
+            ipopt=tuple(sorted((solver.get("ipopt") or {}).items())),
+            max_seconds=solver.get("max_seconds"))
+        return {"problem": problem, "settings": settings, "initial": dict(tune.get("initial") or {})}
+
+
+def _fixed_gains(c):
+    """The gains of a fixed controller entry ``c``: a baseline family's given gains (None: its
+    defaults), the recursion's c, lambda, epsilon with the paper's where not given."""
+    from dobtune import PAPER_GAINS
+    from dobtune.model.design import Gains
+
+    g = c.get("gains") or {}
+    family = CONTROLLERS[c["type"]]
+    if not family.recursion:
+        given = {k: v for k, v in g.items() if k in family.names and v is not None}
+        return family.gains_from_mapping(given) if given else None
+    return Gains(tuple(g.get("c") or PAPER_GAINS[:4]), tuple(g.get("lambda") or PAPER_GAINS[4:6]),
+                 tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
 
 def limits_of(lim):
     """The :class:`dobtune.tune.Limits` of a validated ``limits`` mapping (requirements absent: off)."""

@@ -176,83 +176,108 @@ STUDY = _map("A dobtune study", {
 
 def json_schema():
     """The study format as JSON Schema (draft 2020-12), for editor completion."""
-
-    def conv(spec):
-        kind = spec["kind"]
-        out = {"description": spec.get("desc", "")}
-        if kind in ("number", "integer"):
-            out["type"] = kind
-            if spec.get("allow_inf"):
-                out = {"description": out["description"],
-                       "anyOf": [{"type": "number"}, {"type": "string", "enum": ["inf", ".inf"]}]}
-            elif spec.get("positive"):
-                out["exclusiveMinimum"] = 0
-            if spec.get("minimum") is not None:
-                out["minimum"] = spec["minimum"]
-            if spec.get("maximum") is not None:
-                out["maximum"] = spec["maximum"]
-        elif kind == "string":
-            out["type"] = "string"
-            if spec.get("enum"):
-                out["enum"] = list(spec["enum"])
-            if spec.get("pattern") is not None:
-                out["pattern"] = spec["pattern"].pattern
-        elif kind == "bool":
-            out["type"] = "boolean"
-        elif kind == "numlist":
-            item = {"type": "number"} if not spec.get("allow_inf") else {
-                "anyOf": [{"type": "number"}, {"type": "string", "enum": ["inf", ".inf"]}]}
-            out.update({"type": "array", "items": item, "minItems": spec["n"], "maxItems": spec["n"]})
-        elif kind == "enumlist":
-            out.update({"type": "array", "items": {"type": "string", "enum": list(spec["enum"])}})
-        elif kind == "mapping":
-            def prop(name, f):
-                sub = conv(f)
-                plain_mapping = f["kind"] == "mapping" and name not in ("gains", "tune")
-                if f.get("default") is None and not f.get("required") and not plain_mapping:
-                    return {"anyOf": [sub, {"type": "null"}], "description": sub.get("description", "")}
-                return sub
-            out.update({"type": "object", "additionalProperties": False,
-                        "properties": {k: prop(k, f) for k, f in spec["fields"].items()},
-                        "required": [k for k, f in spec["fields"].items() if f.get("required")]})
-        elif kind == "list":
-            out.update({"type": "array", "items": conv(spec["item"]), "minItems": spec.get("min_items", 0)})
-        elif kind == "dict_of":
-            out["type"] = "object"
-            if spec["keys"]:
-                out["properties"] = {k: conv(spec["value"]) for k in spec["keys"]}
-                out["additionalProperties"] = False
-            else:
-                out["additionalProperties"] = conv(spec["value"])
-        elif kind == "values":
-            out.update({"type": "array", "minItems": 1})
-        elif kind == "overrides":
-            out.update({"type": "object", "minProperties": 1})
-        elif kind == "vehicle":
-            out["anyOf"] = [{"type": "string"}, conv(VEHICLE)]
-        elif kind == "road":
-            out["oneOf"] = []
-            for t, fields in ROAD_TYPES.items():
-                f2 = dict(fields, type={"kind": "string", "desc": "road type", "enum": (t,)})
-                sub = conv({"kind": "mapping", "desc": f"{t} road", "fields": f2})
-                if t == "bump":
-                    sub["required"] = []
-                else:
-                    sub["required"] = ["type"] + sub["required"]
-                out["oneOf"].append(sub)
-        elif kind == "free":
-            out["type"] = "object"
-        elif kind == "implementation":
-            out["anyOf"] = [{"type": "string"}, {"type": "object"}]
-        elif kind == "window":
-            out["anyOf"] = [{"type": "string", "enum": ["auto"]},
-                            {"type": "array", "items": {"type": "number", "minimum": 0},
-                             "minItems": 2, "maxItems": 2}]
-        if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
-            out["default"] = spec["default"]
-        return out
-
-    schema = conv(STUDY)
+    schema = _json_node(STUDY)
     schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
     schema["title"] = "dobtune study"
     return schema
+
+
+def _inf_number():
+    """A number or inf (a new mapping each time: the schema returned is the caller's to change)."""
+    return {"anyOf": [{"type": "number"}, {"type": "string", "enum": ["inf", ".inf"]}]}
+
+
+def _json_number(spec, out):
+    out["type"] = spec["kind"]
+    if spec.get("allow_inf"):
+        out = {"description": out["description"], **_inf_number()}
+    elif spec.get("positive"):
+        out["exclusiveMinimum"] = 0
+    if spec.get("minimum") is not None:
+        out["minimum"] = spec["minimum"]
+    if spec.get("maximum") is not None:
+        out["maximum"] = spec["maximum"]
+    return out
+
+
+def _json_string(spec, out):
+    out["type"] = "string"
+    if spec.get("enum"):
+        out["enum"] = list(spec["enum"])
+    if spec.get("pattern") is not None:
+        out["pattern"] = spec["pattern"].pattern
+    return out
+
+
+def _json_mapping(spec, out):
+    def prop(name, f):
+        sub = _json_node(f)
+        plain_mapping = f["kind"] == "mapping" and name not in ("gains", "tune")
+        if f.get("default") is None and not f.get("required") and not plain_mapping:
+            return {"anyOf": [sub, {"type": "null"}], "description": sub.get("description", "")}
+        return sub
+
+    out.update({"type": "object", "additionalProperties": False,
+                "properties": {k: prop(k, f) for k, f in spec["fields"].items()},
+                "required": [k for k, f in spec["fields"].items() if f.get("required")]})
+    return out
+
+
+def _json_dict_of(spec, out):
+    out["type"] = "object"
+    if spec["keys"]:
+        out["properties"] = {k: _json_node(spec["value"]) for k in spec["keys"]}
+        out["additionalProperties"] = False
+    else:
+        out["additionalProperties"] = _json_node(spec["value"])
+    return out
+
+
+def _json_road(spec, out):
+    """One object schema per road type, ``type`` required but for the bump (the default)."""
+    out["oneOf"] = []
+    for t, fields in ROAD_TYPES.items():
+        f2 = dict(fields, type={"kind": "string", "desc": "road type", "enum": (t,)})
+        sub = _json_node({"kind": "mapping", "desc": f"{t} road", "fields": f2})
+        if t == "bump":
+            sub["required"] = []
+        else:
+            sub["required"] = ["type"] + sub["required"]
+        out["oneOf"].append(sub)
+    return out
+
+
+#: the JSON Schema of a node of each kind: fn(spec, {"description": ...}) -> the schema
+_JSON_KINDS = {
+    "number": _json_number,
+    "integer": _json_number,
+    "string": _json_string,
+    "bool": lambda spec, out: dict(out, type="boolean"),
+    "numlist": lambda spec, out: dict(out, type="array", items=_inf_number() if spec.get("allow_inf") else
+                                      {"type": "number"}, minItems=spec["n"], maxItems=spec["n"]),
+    "enumlist": lambda spec, out: dict(out, type="array", items={"type": "string", "enum": list(spec["enum"])}),
+    "mapping": _json_mapping,
+    "list": lambda spec, out: dict(out, type="array", items=_json_node(spec["item"]),
+                                   minItems=spec.get("min_items", 0)),
+    "dict_of": _json_dict_of,
+    "values": lambda spec, out: dict(out, type="array", minItems=1),
+    "overrides": lambda spec, out: dict(out, type="object", minProperties=1),
+    "vehicle": lambda spec, out: dict(out, anyOf=[{"type": "string"}, _json_node(VEHICLE)]),
+    "road": _json_road,
+    "free": lambda spec, out: dict(out, type="object"),
+    "implementation": lambda spec, out: dict(out, anyOf=[{"type": "string"}, {"type": "object"}]),
+    "window": lambda spec, out: dict(out, anyOf=[{"type": "string", "enum": ["auto"]},
+                                                 {"type": "array", "items": {"type": "number", "minimum": 0},
+                                                  "minItems": 2, "maxItems": 2}]),
+}
+
+
+def _json_node(spec):
+    """The JSON Schema of one schema node (its description, its kind's keys, its default)."""
+    kind = spec["kind"]
+    out = {"description": spec.get("desc", "")}
+    if kind in _JSON_KINDS:
+        out = _JSON_KINDS[kind](spec, out)
+    if "default" in spec and spec["default"] is not None and kind not in ("mapping",):
+        out["default"] = spec["default"]
+    return out
