@@ -105,8 +105,18 @@ class _OneEvent(Road):
     its step bounded by a quarter of the span."""
 
     _span_field = None  # the name of the field holding the event's length, s
+    _stays = False  # after the event the road stays at its height (a step), else is back at 0
 
-    def _check(self):
+    def event(self, t):
+        """Expression of r during the event (the piece between the breakpoints)."""
+        raise NotImplementedError
+
+    def piece(self, i, t):
+        if i == 1:
+            return self.event(t)
+        return _zero(t) + self.height if i == 2 and self._stays else _zero(t)
+
+    def __post_init__(self):
         _finite("height", self.height)
         _finite("start", self.start, minimum=0.0)
         _finite(self._span_field, getattr(self, self._span_field), positive=True)
@@ -117,6 +127,10 @@ class _OneEvent(Road):
 
     def max_step(self, i):
         return getattr(self, self._span_field) / 4 if i == 1 else math.inf
+
+    def describe(self):
+        return {"type": road_type(self), "height": self.height, "start": self.start,
+                self._span_field: getattr(self, self._span_field)}
 
 
 @dataclass(frozen=True)
@@ -141,18 +155,9 @@ class Bump(_OneEvent):
     duration: float = param(0.25, unit="s", doc="bump duration")
     _span_field = "duration"
 
-    def __post_init__(self):
-        self._check()
-
-    def piece(self, i, t):
-        if i == 1:
-            w = 2 * math.pi / self.duration
-            return 0.5 * self.height * (1 - ca.cos(w * (t - self.start)))
-        return ca.SX(0) if isinstance(t, ca.SX) else 0 * t
-
-    def describe(self):
-        return {"type": "bump", "height": self.height, "start": self.start,
-                "duration": self.duration}
+    def event(self, t):
+        w = 2 * math.pi / self.duration
+        return 0.5 * self.height * (1 - ca.cos(w * (t - self.start)))
 
 
 def _finite(name, v, positive=False, minimum=None):
@@ -279,19 +284,10 @@ class SmoothStep(_OneEvent):
     start: float = param(0.5, unit="s", doc="time the step starts")
     rise: float = param(0.05, unit="s", doc="rise time (C2 quintic)")
     _span_field = "rise"
+    _stays = True
 
-    def __post_init__(self):
-        self._check()
-
-    def piece(self, i, t):
-        if i == 0:
-            return _zero(t)
-        if i == 1:
-            return self.height * _smoothstep((t - self.start) / self.rise)
-        return _zero(t) + self.height
-
-    def describe(self):
-        return {"type": "step", "height": self.height, "start": self.start, "rise": self.rise}
+    def event(self, t):
+        return self.height * _smoothstep((t - self.start) / self.rise)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ trajectories (any object with ``time``, ``road`` and ``signals`` attributes will
 A run is ``(label, trajectory)`` or ``(label, trajectory, style)``; ``style`` is an index
 into the colour/linestyle cycle, so one controller keeps its look across the figures of a case.
 """
+import contextlib
 import functools
 import os
 
@@ -24,6 +25,13 @@ from dobtune.report.looks import (_COLORS, FORMATS, TIME_PANELS, WIDTHS, Look, _
 # PDF backend for PDF): no pyplot, no global figure state and no backend choice at import. Every
 # figure is built and saved inside :func:`journal_rc` (a local rc context), so the journal
 # settings (TrueType fonts in the PDF, font sizes) never leak into the caller's matplotlib.
+
+
+@contextlib.contextmanager
+def _drawing(look):
+    """Inside :func:`journal_rc`, the figure's look (default: with the provenance footer)."""
+    with journal_rc():
+        yield look or Look(footer=True)
 
 
 def _runs(runs):
@@ -127,10 +135,9 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
     list of str
         The written paths.
     """
-    look = look or Look(footer=True)
     runs = _runs(runs)
     limits = limits or {}
-    with journal_rc():
+    with _drawing(look) as look:
         fig, axes = panel_grid(len(panels), look, 2, (1.15, 1.55), sharex=True)
         ncol = axes.shape[1]
         for ax, key in zip(axes.flat, panels):
@@ -201,8 +208,7 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
     -------
     list of str
     """
-    look = look or Look(footer=True)
-    with journal_rc():
+    with _drawing(look) as look:
         n = len(panels)
         fig, axes = panel_grid(n, look, 3, (1.6, 2.1))
         flagged = False
@@ -277,8 +283,7 @@ def plot_pareto(series, directory, stem="pareto", title="Pareto front", note=Non
     -------
     list of str
     """
-    look = look or Look(footer=True)
-    with journal_rc():
+    with _drawing(look) as look:
         h = 2.3 if look.size == "one" else 3.1
         fig, axes = panel_grid(1, look, 1, (h, h))
         ax = axes[0, 0]
@@ -326,8 +331,7 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
     """
     from matplotlib.transforms import offset_copy
 
-    look = look or Look(footer=True)
-    with journal_rc():
+    with _drawing(look) as look:
         fig, axes = panel_grid(len(panels), look, len(panels), (2.4, 2.9), sharey=True)
         legend, drawn, moved = {}, [], False
         for ax, (key, xlabel) in zip(axes.flat, panels):
@@ -452,7 +456,6 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
     import numpy as np
     from matplotlib.ticker import NullLocator
 
-    look = look or Look(footer=True)
     panels = [("acc", "body acceleration [m/s$^2$/m]"),
               ("acc_wk", "Wk-weighted acc. [m/s$^2$/m]"),
               ("travel", "suspension travel [m/m]"), ("tire_load", "dynamic tire load [N/m]"),
@@ -460,7 +463,7 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
     lines = ([(reference, {"color": "black", "linestyle": "-", "linewidth": 1.2})] if reference else [])
     lines += [(r, _style(i)) for i, r in enumerate(results)]
     f0 = (reference or results[0]).wheel_hop_hz
-    with journal_rc():
+    with _drawing(look) as look:
         fig, axes = panel_grid(len(panels), look, 2, (1.3, 1.6), sharex=True)
         for ax, (key, ylabel) in zip(axes.flat, panels):
             for r, style in lines:

@@ -38,6 +38,12 @@ class Checker:
             text += f"; found {found}"
         self.problems.append(text)
 
+    def refuse(self, path, expected, v, message=None):
+        """Record that the value ``v`` at ``path`` is not the ``expected``; None (the value
+        checked, unusable)."""
+        self.add(path, expected, _show(v), message)
+        return None
+
     # -- leaf checks -------------------------------------------------------------------------
     def number(self, v, spec, path):
         integer = spec["kind"] == "integer"
@@ -45,21 +51,17 @@ class Checker:
         if isinstance(v, str) and spec.get("allow_inf") and v.strip().lower() in ("inf", ".inf", "infinity"):
             return math.inf
         if not ok_type or (integer and not float(v).is_integer()):
-            self.add(path, "an integer" if integer else "a number", _show(v))
-            return None
+            return self.refuse(path, "an integer" if integer else "a number", v)
         v = int(v) if integer else float(v)
         if math.isnan(v) or (math.isinf(v) and not spec.get("allow_inf")):
-            self.add(path, "a finite number", _show(v))
-            return None
+            return self.refuse(path, "a finite number", v)
         if spec.get("positive") and v <= 0:
             self.add(path, "a positive number" + (" or inf" if spec.get("allow_inf") else ""), _show(v))
             return None
         if spec.get("minimum") is not None and v < spec["minimum"]:
-            self.add(path, f"a number >= {spec['minimum']}", _show(v))
-            return None
+            return self.refuse(path, f"a number >= {spec['minimum']}", v)
         if spec.get("maximum") is not None and v > spec["maximum"]:
-            self.add(path, f"a number <= {spec['maximum']:g}", _show(v))
-            return None
+            return self.refuse(path, f"a number <= {spec['maximum']:g}", v)
         return v
 
     def check(self, v, spec, path):
@@ -69,34 +71,26 @@ class Checker:
     # -- one step per node kind (the schema DSL's kinds, see dobtune.study.schema) ----------------
     def string(self, v, spec, path):
         if not isinstance(v, str):
-            self.add(path, "a string", _show(v))
-            return None
+            return self.refuse(path, "a string", v)
         if spec.get("enum") and v not in spec["enum"]:
-            self.add(path, " | ".join(spec["enum"]), _show(v), _suggest(v, spec["enum"]))
-            return None
+            return self.refuse(path, " | ".join(spec["enum"]), v, _suggest(v, spec["enum"]))
         if spec.get("pattern") is not None and not spec["pattern"].match(v):
-            self.add(path, "a name of letters, digits, '_', '.', '-' (no '/', no leading '.')", _show(v))
-            return None
+            return self.refuse(path, "a name of letters, digits, '_', '.', '-' (no '/', no leading '.')", v)
         return v
 
     def boolean(self, v, spec, path):
-        if not isinstance(v, bool):
-            self.add(path, "true or false", _show(v))
-            return None
-        return v
+        return v if isinstance(v, bool) else self.refuse(path, "true or false", v)
 
     def numlist(self, v, spec, path):
         if not isinstance(v, list) or len(v) != spec["n"]:
-            self.add(path, f"a list of {spec['n']} numbers", _show(v))
-            return None
+            return self.refuse(path, f"a list of {spec['n']} numbers", v)
         item = {"kind": "number", "positive": True, "allow_inf": spec.get("allow_inf")}
         out = [self.number(x, item, path + [i]) for i, x in enumerate(v)]
         return None if any(x is None for x in out) else out
 
     def enumlist(self, v, spec, path):
         if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            self.add(path, "a list of " + " | ".join(spec["enum"]), _show(v))
-            return None
+            return self.refuse(path, "a list of " + " | ".join(spec["enum"]), v)
         bad = [x for x in v if x not in spec["enum"]]
         for x in bad:
             self.add(path, " | ".join(spec["enum"]), _show(x), _suggest(x, spec["enum"]))
@@ -104,8 +98,7 @@ class Checker:
 
     def items(self, v, spec, path):
         if not isinstance(v, list):
-            self.add(path, "a list", _show(v))
-            return None
+            return self.refuse(path, "a list", v)
         if len(v) < spec.get("min_items", 0):
             self.add(path, f"at least {spec['min_items']} item(s)", "an empty list")
             return None
@@ -113,8 +106,7 @@ class Checker:
 
     def dict_of(self, v, spec, path):
         if not isinstance(v, dict):
-            self.add(path, "a mapping", _show(v))
-            return None
+            return self.refuse(path, "a mapping", v)
         out = {}
         for k, x in v.items():
             if spec["keys"] is not None and k not in spec["keys"]:
@@ -125,16 +117,10 @@ class Checker:
         return out
 
     def values(self, v, spec, path):
-        if not isinstance(v, list) or not v:
-            self.add(path, "a non-empty list of values", _show(v))
-            return None
-        return v
+        return v if isinstance(v, list) and v else self.refuse(path, "a non-empty list of values", v)
 
     def overrides(self, v, spec, path):
-        if not isinstance(v, dict) or not v:
-            self.add(path, "a mapping of dotted keys to values", _show(v))
-            return None
-        return v
+        return v if isinstance(v, dict) and v else self.refuse(path, "a mapping of dotted keys to values", v)
 
     def vehicle(self, v, spec, path):
         from dobtune.study.schema import VEHICLE
@@ -147,8 +133,7 @@ class Checker:
         from dobtune.study.schema import ROAD_TYPES
 
         if not isinstance(v, dict):
-            self.add(path, "a mapping with type: " + " | ".join(ROAD_TYPES), _show(v))
-            return None
+            return self.refuse(path, "a mapping with type: " + " | ".join(ROAD_TYPES), v)
         t = v.get("type", "bump")
         if not isinstance(t, str) or t not in ROAD_TYPES:
             self.add(path + ["type"], " | ".join(ROAD_TYPES), _show(t), _suggest(str(t), ROAD_TYPES))
@@ -182,19 +167,14 @@ class Checker:
                                                         and math.isfinite(x) for x in v)
                 and 0 <= v[0] < v[1]):
             return [float(x) for x in v]
-        self.add(path, "auto or [t0, t1] (s, 0 <= t0 < t1)", _show(v))
-        return None
+        return self.refuse(path, "auto or [t0, t1] (s, 0 <= t0 < t1)", v)
 
     def free(self, v, spec, path):
-        if not isinstance(v, dict):
-            self.add(path, "a mapping", _show(v))
-            return None
-        return v
+        return v if isinstance(v, dict) else self.refuse(path, "a mapping", v)
 
     def mapping(self, v, spec, path):
         if not isinstance(v, dict):
-            self.add(path, "a mapping", _show(v))
-            return None
+            return self.refuse(path, "a mapping", v)
         fields = spec["fields"]
         out = {}
         for k in v:

@@ -25,10 +25,12 @@ _CONSTRAINTS = ("aggregate", "pointwise")
 _INT_MIN = {"starts": 0, "jobs": 1, "max_iter": 1, "max_steps": 100}
 
 
-def _check(obj, names):
-    """Validate the named fields of ``obj`` (one InputError naming the first bad field)."""
-    for k in names:
-        v = getattr(obj, k)
+def _check(obj):
+    """Validate every field of ``obj`` that has a rule: max_seconds positive or None, the
+    integers of :data:`_INT_MIN` at least their minimum, a field declared with choices one of
+    them (one InputError naming the first bad field, in field order)."""
+    for f in dataclasses.fields(obj):
+        k, v = f.name, getattr(obj, f.name)
         if k == "max_seconds":
             if v is not None and (isinstance(v, bool) or not isinstance(v, numbers.Real)
                                   or not math.isfinite(v) or v <= 0):
@@ -43,8 +45,15 @@ def _check(obj, names):
                 raise InputError(key=k, expected=" | ".join(choices), found=repr(v))
 
 
+class _Checked:
+    """Settings whose fields are checked by their rules when made (:func:`_check`)."""
+
+    def __post_init__(self):
+        _check(self)
+
+
 @dataclass(frozen=True)
-class TranscriptionSettings:
+class TranscriptionSettings(_Checked):
     """How the problem becomes an NLP: derivatives, how peak limits are imposed, step budget."""
 
     sensitivity: str = param("forward", choices=_SENSITIVITIES,
@@ -60,12 +69,10 @@ class TranscriptionSettings:
                                      "design needs ~300-800); designs needing more are evaluation "
                                      "errors, so IPOPT backs off")
 
-    def __post_init__(self):
-        _check(self, ("max_steps", "constraints", "sensitivity"))
 
 
 @dataclass(frozen=True)
-class IpoptSettings:
+class IpoptSettings(_Checked):
     """IPOPT's settings for every start, and the time budget of the whole tuning."""
 
     max_iter: int = param(50, doc="IPOPT iteration limit per start")
@@ -77,12 +84,10 @@ class IpoptSettings:
                                           "begins after it is spent, and a running start's IPOPT "
                                           "stops at it (max_wall_time); such a start is not converged")
 
-    def __post_init__(self):
-        _check(self, ("max_seconds", "max_iter", "hessian"))
 
 
 @dataclass(frozen=True)
-class MultiStartSettings:
+class MultiStartSettings(_Checked):
     """The starts: how many, their seed, and the processes that run them."""
 
     starts: int = param(8, doc="space-filling starts (Latin hypercube in log-gain space); the paper's "
@@ -90,8 +95,6 @@ class MultiStartSettings:
     seed: int = param(0, doc="seed of the Latin hypercube")
     jobs: int = param(1, doc="parallel processes for the starts (never changes the result)")
 
-    def __post_init__(self):
-        _check(self, ("starts", "jobs"))
 
 
 _PARTS = {"multistart": MultiStartSettings, "solver": IpoptSettings, "transcription": TranscriptionSettings}
@@ -105,7 +108,7 @@ def _same(name):
 
 
 @dataclass(frozen=True)
-class SolverSettings:
+class SolverSettings(_Checked):
     """How the problem is solved: the transcription, IPOPT and multi-start settings, flat.
 
     Every field is declared once, in its part (:class:`TranscriptionSettings`,
@@ -124,10 +127,6 @@ class SolverSettings:
     max_steps: int = _same("max_steps")
     ipopt: tuple = _same("ipopt")
     max_seconds: float | None = _same("max_seconds")
-
-    def __post_init__(self):
-        _check(self, ("max_seconds", "starts", "jobs", "max_iter", "max_steps", "hessian",
-                      "constraints", "sensitivity"))
 
     def _part(self, cls):
         return cls(**{f.name: getattr(self, f.name) for f in dataclasses.fields(cls)})
