@@ -425,28 +425,12 @@ def test_write_report_does_not_simulate(req_copy, monkeypatch):
                          ("decay_rate", "tire_load_min", "end_state_margin", "tire_load_rms_margin")), shown
 
 
-def test_report_reads_no_casadi_in_a_fresh_interpreter(req_copy):
-    """The whole report of that study (tables, the stationary table, the transmissibility data and
-    figure) in a new process: CasADi is never imported."""
-    import subprocess
-    import sys
-
-    from conftest import REPO_ROOT
-
-    code = ("import sys\nfrom dobtune.report import write_report\n"
-            f"write_report({req_copy!r})\n"
-            "print(sorted(m for m in sys.modules if m == 'casadi' or m.startswith('casadi.')))\n")
-    env = dict(os.environ, PYTHONPATH=os.path.join(REPO_ROOT, "src"), MPLBACKEND="Agg")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.strip().splitlines()[-1] == "[]"
-
-
-
 def test_report_command_imports_no_casadi(req_copy):
-    """`python -m dobtune report DIR` on that study, in a new process, with options that convert
-    values (--formats, --columns, --digits): its parser, its options' defaults and the report
-    import no CasADi module (read from ``-X importtime``, which names every module imported)."""
+    """The whole report of that study (tables, the stationary table, the transmissibility data and
+    figure) as `python -m dobtune report DIR` writes it in a new process, with options that
+    convert values (--formats, --columns, --digits): the parser, its options' defaults and
+    :func:`write_report` import no CasADi module (read from ``-X importtime``, which names
+    every module imported)."""
     import subprocess
     import sys
 

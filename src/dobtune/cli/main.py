@@ -45,8 +45,8 @@ def build_parser(command=None):
                 "control of an active quarter-car suspension.")
     p.add_argument("--version", action="version", version=f"dobtune {__version__}")
     sub = p.add_subparsers(dest="command", parser_class=Parser)
-    for name, help, add_options in COMMANDS:
-        parser = sub.add_parser(name, help=help)
+    for name, summary, add_options in COMMANDS:
+        parser = sub.add_parser(name, help=summary)
         if command is None or name == command:
             add_options(parser)
     return p

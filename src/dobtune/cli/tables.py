@@ -105,9 +105,11 @@ def flat_gains(gains):
 
 
 def _comparison_rows(rows, limits):
-    """The comparison's rows as report rows (:mod:`dobtune.report.shape`): gains by name,
-    metrics, margins of the travel and force limits and of each requirement, and the ratio
-    of the objective to the passive car's (the first row)."""
+    """The comparison's rows (:class:`~dobtune.tune.comparison.ComparisonRow`) as report
+    :class:`~dobtune.report.rows.Row` s (what :mod:`dobtune.report.shape` takes): gains by name,
+    metrics, margins of the travel and force limits and of each requirement; the passive car
+    (source '-') typed ``passive``, what 'vs passive' divides by."""
+    from dobtune.report.rows import Row
     from dobtune.sim.metrics import METRIC_NAMES
     from dobtune.tune.verify import requirement_cells
 
@@ -115,15 +117,15 @@ def _comparison_rows(rows, limits):
     for r in rows:
         m = r.metrics or {}
         d = {"controller": r.label, "source": r.source, "status": r.status, "reason": r.reason,
-             "_shown": r.metrics is not None, "within_limits": r.within_limits, **flat_gains(r.gains), **m,
-             "_gain_keys": tuple(flat_gains(r.gains))}
+             "within_limits": r.within_limits, **flat_gains(r.gains), **m}
         if m and limits is not None:
             d["travel_margin"] = (limits.travel - m["susp_travel_peak"]) / limits.travel
             d["force_margin"] = (limits.force - m["force_peak"]) / limits.force
         cells = requirement_cells(r.requirements, METRIC_NAMES) if m else {}
         d.update({k: v for k, v in cells.items() if not k.endswith("_limit")})
-        d["_margin_keys"] = ("travel_margin", "force_margin", *[k for k in cells if k.endswith("_margin")])
-        out.append(d)
+        d["type"] = "passive" if r.controller == "passive" and r.source == "-" else None
+        out.append(Row(d, role="fixed", shown=r.metrics is not None, gain_keys=tuple(flat_gains(r.gains)),
+                       margin_keys=("travel_margin", "force_margin", *[k for k in cells if k.endswith("_margin")])))
     return out
 
 
@@ -140,10 +142,7 @@ def comparison_table(rows, problem=None, columns="decision", wide=False, digits=
     from dobtune.tune.verify import requirement_unit
 
     terms = [t for t, w in (problem.weights if problem is not None else (("acc_rms", 1.0),)) if w]
-    body = _comparison_rows(rows, getattr(problem, "limits", None))
-    for d, r in zip(body, rows):  # the passive car (source '-') is what 'vs passive' divides by
-        d.update(type="passive" if r.controller == "passive" and r.source == "-" else None, _role="fixed")
-    body = with_vs_passive(body, terms)
+    body = with_vs_passive(_comparison_rows(rows, getattr(problem, "limits", None)), terms)
     unit = (lambda k: METRIC_UNITS.get(k) or requirement_unit(k))
     cols = [make_column("controller", title="design"), make_column("source"), make_column("status")]
     cols += [make_column(t, unit(t), numeric=True, metric=True) for t in terms]

@@ -69,38 +69,28 @@ def drop_swept_limits(columns, sweep_keys):
     return [c for c in columns if c.key not in swept]
 
 
-def _cells(row):
-    """The cells of a report Row, or a plain row dict (the tune command's comparison rows)."""
-    return row.cells if hasattr(row, "cells") else {k: v for k, v in row.items() if not k.startswith("_")}
-
-
-def _with_cells(row, **cells):
-    """A copy of ``row`` (a Row or a plain dict) with ``cells`` added or changed."""
-    return row.with_cells(**cells) if hasattr(row, "with_cells") else dict(row, **cells)
-
-
 def fold_repeats(rows, case_keys):
     """Rows without metrics (refused, failed) that repeat in several sweep cases with the same
     design, status and reason (the published gains beside every case's tuning): shown once,
     their case cells 'all', and their reason saying so. Returns the new list of rows."""
     def signature(r):
-        return json.dumps({k: v for k, v in _cells(r).items() if k not in (*case_keys, "point")},
+        return json.dumps({k: v for k, v in r.cells.items() if k not in (*case_keys, "point")},
                           default=str, sort_keys=True)
 
     groups = {}
     for r in rows:
-        if not r.get("_shown", True) and r.get("reason"):
+        if not r.shown and r.get("reason"):
             groups.setdefault(signature(r), []).append(r)
     out, done = [], set()
     for r in rows:
-        sig = signature(r) if not r.get("_shown", True) and r.get("reason") else None
+        sig = signature(r) if not r.shown and r.get("reason") else None
         same = groups.get(sig) or []
         if len(same) < 2:
             out.append(r)
         elif sig not in done:
             done.add(sig)
-            folded = _with_cells(r, reason=f"{r['reason']} (the same in all {len(same)} cases: shown once)",
-                                  **{k: "all" for k in case_keys if k in _cells(r)})
+            folded = r.with_cells(reason=f"{r['reason']} (the same in all {len(same)} cases: shown once)",
+                                  **{k: "all" for k in case_keys if k in r.cells})
             out.append(folded)
     return out
 
@@ -109,14 +99,14 @@ def with_vs_passive(rows, terms):
     """``rows`` with ``vs_passive``: the objective (the mean of its terms, each over the passive
     car's) relative to the passive car's on the same case and scenario (None: no passive row)."""
     passive = {(r.get("case"), r.get("scenario")): r for r in rows
-               if r.get("type") == "passive" and r.get("_role") == "fixed" and r.get("_shown")}
+               if r.get("type") == "passive" and r.role == "fixed" and r.shown}
     out = []
     for r in rows:
         p = passive.get((r.get("case"), r.get("scenario")))
         ratio = None
-        if p is not None and r.get("_shown") and all(p.get(t) and r.get(t) is not None for t in terms):
+        if p is not None and r.shown and all(p.get(t) and r.get(t) is not None for t in terms):
             ratio = sum(r[t] / p[t] for t in terms) / len(terms)
-        out.append(_with_cells(r, vs_passive=ratio))
+        out.append(r.with_cells(vs_passive=ratio))
     return out
 
 
@@ -140,7 +130,7 @@ def decision_rows(results, rows):
     """The rows of the decision table: the designs to choose from (fixed and tuned; the
     published or default gains beside a tuning are in the comparison table), with
     ``vs_passive``."""
-    return [r for r in with_vs_passive(rows, objective_terms(results)) if r.get("_role") != "paper"]
+    return [r for r in with_vs_passive(rows, objective_terms(results)) if r.role != "paper"]
 
 
 def terminal_text(columns, rows, digits=4, width=TERMINAL_WIDTH, wide=False):
