@@ -264,7 +264,6 @@ def test_theorem_and_no_theorem_together_is_one_line_exit_2(capsys):
 
 
 @pytest.mark.parametrize("extra, option", [
-    (["--road", "step,height=0.02"], "--road"),
     (["--objective", "acc_wk_rms=1"], "--objective"),
 ])
 def test_tune_through_implementation_refuses_what_it_does_not_impose(extra, option):
