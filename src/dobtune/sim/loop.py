@@ -40,7 +40,7 @@ QUAD_SCALE = 1e-12
 #: -0.264 against -0.208 by central differences once the tire-load integral was integrated
 #: beside it, an absolute error of ~1e-23 whatever QUAD_SCALE (1e-18 gave 1e5 times the value).
 #: LU's error is row by row: an integral's row is an identity column that is never a pivot, so
-#: the smallest rows keep the relative accuracy of the largest (tests/test_sensitivity.py, every
+#: the smallest rows keep the relative accuracy of the largest (tests/sim/test_sensitivity.py, every
 #: combination of integrals against central differences). Values-only integrations keep QR:
 #: their components span ~1e12, where QR's error stays below 1e-11 relative, and their results
 #: are unchanged.

@@ -6,7 +6,7 @@ A stored point file (``points/<hash>.json``) is exactly ``PointResult.to_dict()`
 and ``PointResult.from_dict`` reads it back: ``from_dict(d).to_dict() == d`` for every file the
 runner writes. The file carries its format version under ``format`` (:data:`FORMAT`, the number
 the point files have carried since they exist), so the stored JSON is unchanged by the types: the
-golden test (tests/test_golden.py) compares it with the pre-restructure files.
+golden test (tests/study/test_golden.py) compares it with the pre-restructure files.
 """
 from __future__ import annotations
 
