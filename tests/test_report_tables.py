@@ -35,6 +35,8 @@ TABLES = ("decision", "gains", "metrics", "comparison", "robust", "bound", "stat
 PDFLATEX = shutil.which("pdflatex")
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
+#: the design size (pt) of the sub- and superscripts of each table font in a 10 pt class (size10.clo)
+FONT_SCRIPT_PT = {"normalsize": 7, "small": 6, "footnotesize": 6}
 
 
 # --------------------------------------------------------------------------------------------
@@ -107,6 +109,11 @@ def floats(text, marks=None):
     return out
 
 
+def tabcolseps(text):
+    """The \\tabcolsep (pt) each float of ``text`` sets, in order."""
+    return [float(m.group(1)) for m in re.finditer(r"\\setlength\{\\tabcolsep\}\{([\d.]+)pt\}", text)]
+
+
 # --------------------------------------------------------------------------------------------
 # The width rule (pure Python)
 # --------------------------------------------------------------------------------------------
@@ -137,10 +144,11 @@ def _fits(text):
     as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
     assert "\\resizebox" not in text and "\\scalebox" not in text
     fl = floats(text)
-    assert fl
-    for env, font, spec, head, body in fl:
+    assert fl and len(tabcolseps(text)) == len(fl)
+    for (env, font, spec, head, body), sep in zip(fl, tabcolseps(text)):
         assert font and font[0] in ("normalsize", "small", "footnotesize"), font
-        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * L.TABCOLSEP
+        assert sep >= 3.0  # half of LaTeX's default; booktabs tables are set at 3-6 pt
+        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * sep
                     for col in zip(head, *body))
         limit = L.WIDTHS["column"] if env == "table" else L.WIDTHS["page"]
         assert total <= limit, (env, total, limit)
@@ -376,17 +384,20 @@ def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
 def check_compiles(reports, tmp_path):
     """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
     LaTeX's own width of each table is within its float's width, and every font in the PDF is
-    a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
-    superscripts 7 pt)."""
+    a Computer Modern of design size 7 pt or more (a table at 10 pt, its sub- and superscripts
+    7 pt), or 6 pt where a table is set at 9 or 8 pt (the scripts LaTeX's 10 pt class gives
+    \\small and \\footnotesize)."""
     files = _tex_files(reports)
     body = ["\\newlength\\tw"]
+    smallest = min((FONT_SCRIPT_PT[fl[1][0]] for f in files for fl in floats(open(f, encoding="utf-8").read())),
+                   default=7)
     for k, f in enumerate(files):
         text = open(f, encoding="utf-8").read()
         body.append(f"\\input{{{f}}}\\clearpage")
-        for j, (env, font, spec, head, rows) in enumerate(floats(text)):
+        for j, ((env, font, spec, head, rows), sep) in enumerate(zip(floats(text), tabcolseps(text))):
             tab = "\n".join(["\\begin{tabular}{" + spec + "}"] + [" & ".join(r) + " \\\\" for r in [head] + rows]
                             + ["\\end{tabular}"])
-            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{L.TABCOLSEP}pt}}{tab}}}"
+            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{sep:g}pt}}{tab}}}"
                         f"\\typeout{{WIDTH {k} {j} {env} \\the\\tw}}")
     log, pdf = _pdflatex(tmp_path, "\n".join(body))
     assert "Overfull" not in log and "Float too large" not in log
@@ -396,7 +407,7 @@ def check_compiles(reports, tmp_path):
         assert float(w) <= DOC_WIDTHS[env], (files[int(k)], j, w)
     fonts = set(re.findall(rb"/BaseFont\s*/[A-Z]{6}\+([A-Za-z]+?)(\d+)", pdf))
     assert fonts
-    assert all(int(size) >= 7 for _, size in fonts), fonts
+    assert all(int(size) >= smallest for _, size in fonts), (fonts, smallest)
 
 
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
@@ -420,6 +431,59 @@ def check_estimates(reports, tmp_path):
     for i, (font, c) in enumerate(cells):
         est = L.text_width(c, font)
         assert got[i] <= est <= 1.4 * got[i] + 3.0, (c, font, est, got[i])
+
+
+# --------------------------------------------------------------------------------------------
+# The benchmark's decision table: every column in each part, at most 2 parts (issue 22)
+# --------------------------------------------------------------------------------------------
+
+#: the decision columns of studies/benchmark.yaml's results (its sweep key, names, status, the
+#: objective, vs passive, and the margin of every limit and requirement it imposes)
+BENCHMARK_DECISION = ["limits.tire_load_rms", "scenario", "controller", "status", "acc_rms", "vs_passive",
+                      "travel_margin", "force_margin", "tire_load_min_margin", "decay_rate_margin",
+                      "tire_load_rms_margin"]
+
+
+@pytest.fixture(scope="module")
+def benchmark_shaped(tmp_path_factory):
+    """A run of tests/studies/benchmark_shaped.yaml (every family, the benchmark's limits,
+    requirements and sweep; seconds) and its report, tables only."""
+    root = tmp_path_factory.mktemp("bench_shaped")
+    study = load_study(os.path.join(REPO_ROOT, "tests", "studies", "benchmark_shaped.yaml"))
+    manifest = run_study(study, str(root / "results"), progress=False)
+    write_report(manifest["dir"])
+    return manifest["dir"]
+
+
+def test_benchmark_decision_table_is_at_most_two_parts_with_every_column(benchmark_shaped, tmp_path):
+    """The decision table of a benchmark-shaped result (every controller family, every decision
+    column, 3 cases x 2 roads: more rows than the benchmark's 51): at most 2 floats, each a
+    table* holding every column (split by rows, never by columns), fitting \\textwidth by the
+    width rule; its abbreviated heads are explained in the caption; the same numbers as its JSON
+    rows; and (pdflatex installed) in a two-column article it compiles as at most 2 floats with
+    no overfull box, LaTeX's own width of each tabular within \\textwidth."""
+    from dobtune.model.design import CONTROLLERS
+
+    doc = _json(os.path.join(benchmark_shaped, "report", "decision.json"))
+    assert [c for c in doc["columns"] if c not in ("reason", "point")] == BENCHMARK_DECISION
+    assert {r["type"] for r in _json(os.path.join(benchmark_shaped, "report", "gains.json"))["rows"]} == set(CONTROLLERS)
+    assert len(doc["rows"]) > 51
+    tex = os.path.join(benchmark_shaped, "report", "decision.tex")
+    text = open(tex, encoding="utf-8").read()
+    fl = _fits(text)
+    assert 1 <= len(fl) <= 2 and all(env == "table*" and len(head) == len(BENCHMARK_DECISION)
+                                     for env, font, spec, head, body in fl), [(f[0], len(f[3])) for f in fl]
+    assert sum(len(body) for *_, body in fl) == len(doc["rows"])
+    caption = re.search(r"\\caption\{(.*?)\}\n", text).group(1)
+    for short in ("vs P = vs passive", "TL RMS = tire-load RMS", "contact = least tire load", "TL RMS limit ="):
+        assert short in caption, short
+    check_same_rows({"bench": benchmark_shaped})
+    if PDFLATEX is None:
+        pytest.skip("pdflatex is not installed: the decision table was not compiled")
+    check_compiles({"bench": benchmark_shaped}, tmp_path)  # also LaTeX's own widths
+    log, _ = _pdflatex(tmp_path, f"\\input{{{tex}}}")
+    assert "Overfull \\hbox" not in log and "Float too large" not in log
+    assert len(re.findall(r"\\begin\{table\*\}", text)) <= 2
 
 
 # --------------------------------------------------------------------------------------------
@@ -559,7 +623,9 @@ def check_same_rows(reports):
             if "_design" not in tex:
                 assert len(tex) == len(cols), (name, k, list(tex))
             assert any(latex_escape(want["controller"]) in c for c in tex.values())
-            cells = [c for k2, c in tex.items() if k2 != "_design"]
+            # a margin whose head carries its unit [%] (the decision table's abbreviated heads)
+            cells = [c + "\\%" if name == "decision" and "[\\%]" in k2 and re.fullmatch(r"\$?-?\d+\$?", c) else c
+                     for k2, c in tex.items() if k2 != "_design"]
             cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
             tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?(\\%)?", c)]
             for v in (want[c] for c in cols):

@@ -343,6 +343,7 @@ def display_cell(row, col, fmt, notes, digits=4):
         value = ", ".join(_ACTIVE_WORDS.get(n, n) for n in value.split(", "))
     pct = "\\%" if fmt == "latex" else "%"
     if col.percent and isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        pct = "" if col.unit == "%" else pct  # the unit in the head: the cells carry no sign
         return (f"${100 * value:.0f}${pct}" if value < 0 and fmt == "latex" else f"{100 * value:.0f}{pct}")
     text = _plain(value, fmt, digits)
     margin = row.get(col.pair.key) if col.pair is not None else None

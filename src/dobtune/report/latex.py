@@ -143,9 +143,9 @@ def text_width(tex, font="normalsize"):
     return SAFETY * _width10(tex, FONT_PT[font])
 
 
-def column_width(cells, font="normalsize"):
-    """The width rule for one column: its widest cell plus 2 * TABCOLSEP."""
-    return max(text_width(c, font) for c in cells) + 2 * TABCOLSEP
+def column_width(cells, font="normalsize", sep=TABCOLSEP):
+    """The width rule for one column: its widest cell plus 2 * ``sep`` (the table's \\tabcolsep)."""
+    return max(text_width(c, font) for c in cells) + 2 * sep
 
 
 def stack(*lines):
@@ -238,6 +238,8 @@ class Grid:
     #: pt of rows (and their notes) one float may hold: :data:`_ROWS_HEIGHT` (a float beside
     #: text), :data:`PAGE_ROWS_HEIGHT` for a table meant to take a page of its own
     height: float = _ROWS_HEIGHT
+    #: pt on either side of a cell (the table's \\tabcolsep)
+    sep: float = TABCOLSEP
 
 
 def _greedy(sizes, cap, fits=None):
@@ -313,7 +315,7 @@ def split_layout(grid, limit, font):
     """Parts of ``grid`` at most ``limit`` pt wide: the label columns and as many of the other
     columns as fit, in their order; long tables also split by rows."""
     cols = list(range(len(grid.head)))
-    wid = [column_width([grid.head[k]] + [r[k] for r in grid.body], font) for k in cols]
+    wid = [column_width([grid.head[k]] + [r[k] for r in grid.body], font, grid.sep) for k in cols]
     labels = [k for k in cols if k in grid.labels]
     fixed = sum(wid[k] for k in labels)
     others = [(k, wid[k]) for k in cols if k not in labels]
@@ -368,7 +370,8 @@ def transpose(grid, heads_inline, font="normalsize", hyphens=False):
         stack(*[line for k in grid.labels for line in lines(r, k)]) for r in grid.body]
     body = [[heads_inline[k]] + [r[k] for r in grid.body] for k in fields]
     return Grid(head, body, [False] + [True] * len(grid.body), [0], transposed=True,
-                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot, height=grid.height)
+                col_notes=[[]] + list(grid.notes or [[]] * len(grid.body)), foot=grid.foot, height=grid.height,
+                sep=grid.sep)
 
 
 def transposed_layout(grid, heads_inline, limit, font):
@@ -412,11 +415,12 @@ def choose_layout(grid, heads_inline, width="auto", layout="auto", font="normals
 # booktabs text
 # ---------------------------------------------------------------------------------------------
 
-def render(parts, env, caption, label, notes, font="normalsize", title="Table", legend=()):
+def render(parts, env, caption, label, notes, font="normalsize", title="Table", legend=(), sep=TABCOLSEP):
     """The booktabs text of ``parts`` (one float each): the caption and label on the first, a
     short caption ``(continued, part k of n)`` on the others; each part ends with the legend
     of the keys it shows, then the notes whose marker it shows. ``notes``: {text: number},
-    ``text`` already escaped; ``legend``: [(key, text)] of keyed cells, LaTeX."""
+    ``text`` already escaped; ``legend``: [(key, text)] of keyed cells, LaTeX; ``sep``: the
+    tables' \\tabcolsep, pt."""
     out = []
     n = len(parts)
     for k, p in enumerate(parts, 1):
@@ -424,7 +428,7 @@ def render(parts, env, caption, label, notes, font="normalsize", title="Table", 
         if k == 1 and n > 1:
             cap += f" In {n} parts."
         lines = [f"\\begin{{{env}}}[htbp]", "\\centering", f"\\{font}",
-                 f"\\setlength{{\\tabcolsep}}{{{TABCOLSEP:g}pt}}", f"\\caption{{{cap}}}",
+                 f"\\setlength{{\\tabcolsep}}{{{sep:g}pt}}", f"\\caption{{{cap}}}",
                  f"\\label{{{label}{'' if k == 1 else f'-part{k}'}}}",
                  *(["% transposed: one column per design"] if p.transposed else []),
                  f"\\begin{{tabular}}{{{p.spec}}}", "\\toprule", " & ".join(p.head) + " \\\\", "\\midrule"]

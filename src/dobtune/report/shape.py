@@ -143,6 +143,39 @@ def decision_rows(results, rows):
     return [r for r in with_vs_passive(rows, objective_terms(results)) if r.get("_role") != "paper"]
 
 
+#: short names of limited quantities for abbreviated LaTeX heads, and what each stands for
+_SHORT_NAMES = {"travel": ("travel", "suspension travel"), "force": ("force", "actuator force"),
+                "tire_load_min": ("contact", "least tire load"),
+                "decay_rate": ("decay", "decay rate"), "tire_load_rms": ("TL RMS", "tire-load RMS"),
+                "end_state": ("rest", "rest at the end")}
+
+
+def abbreviated(columns):
+    """``columns`` with abbreviated LaTeX heads where one is known (a decision table that must
+    keep every column on a page): a margin by the short name of its quantity with the unit
+    [%] in its head (its cells then carry no sign), a swept limit by that name and 'limit',
+    ``vs_passive`` as 'vs P'. Returns (columns, legend): the legend of the abbreviations, a
+    LaTeX sentence for the caption ('' when none)."""
+    out, named, margins = [], [], []
+    for c in columns:
+        quantity = c.key[:-len("_margin")] if c.key.endswith("_margin") else None
+        limit = c.key.split(".", 1)[1] if c.key.startswith("limits.") else None
+        if quantity in _SHORT_NAMES:
+            short, what = _SHORT_NAMES[quantity]
+            c = replace(c, latex=short, unit="%")
+            margins.append(f"{short} = {what}")
+        elif limit in _SHORT_NAMES:
+            short, what = _SHORT_NAMES[limit]
+            c = replace(c, latex=f"{short}\nlimit")
+            named += [f"{short} limit = {what} limit"] if short != what else []
+        elif c.key == "vs_passive":
+            c = replace(c, latex="vs P")
+            named.append("vs P = vs passive")
+        out.append(c)
+    parts = named + ([f"margins in % of the limit left ({', '.join(margins)})"] if margins else [])
+    return out, "; ".join(parts).replace("%", "\\%")
+
+
 def terminal_text(columns, rows, digits=4, width=TERMINAL_WIDTH, wide=False):
     """A plain text table of report rows for a terminal: at most ``width`` characters wide
     unless ``wide`` (columns past the width are left out, the design's name kept, and a last

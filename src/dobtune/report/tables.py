@@ -18,7 +18,7 @@ from dobtune.report.columns import (Column, make_column, csv_cell, display_cell,
                                     latex_header, latex_number, latex_unit, margin_names, math_symbol,
                                     metric_columns, short_reason, table_columns, words)
 from dobtune.report.rows import all_rows, comparison_rows, robust_rows
-from dobtune.report.shape import (decision_columns, decision_rows, drop_empty, drop_swept_limits, fold_repeats,
+from dobtune.report.shape import (abbreviated, decision_columns, decision_rows, drop_empty, drop_swept_limits, fold_repeats,
                                   terminal_text, window_sentence, with_windows)
 from dobtune.sim.metrics import METRIC_UNITS
 from dobtune._files import atomic_write
@@ -43,7 +43,8 @@ class TableSettings:
         Controller names whose rows are shown (None: all).
     width, layout, font : str
         LaTeX: the width to fit (auto | column | page), the layout of a table too wide for it
-        (auto | split | transpose) and the font size (normalsize | small | footnotesize).
+        (auto | split | transpose) and the font size (normalsize | small | footnotesize, or
+        auto: normalsize, the decision table as :data:`COMPACT_STYLES` allow).
     """
 
     columns: dict = field(default_factory=dict)
@@ -51,7 +52,7 @@ class TableSettings:
     designs: tuple | None = None
     width: str = "auto"
     layout: str = "auto"
-    font: str = "normalsize"
+    font: str = "auto"
     #: where each table's column choice came from (named by the error of an unknown column)
     sources: dict = field(default_factory=dict)
 
@@ -72,7 +73,7 @@ class TableSettings:
         return cls(columns=columns, sources={k: (source, f"report.tables.columns.{k}") for k in columns},
                    digits=block.get("digits") or 4, designs=None if designs is None else tuple(designs),
                    width=latex.get("width") or "auto", layout=latex.get("layout") or "auto",
-                   font=latex.get("font") or "normalsize")
+                   font=latex.get("font") or "auto")
 
     def override(self, columns=None, digits=None, designs=None, source="--columns"):
         """These settings with the command line's choices (None: unchanged); ``source`` names
@@ -243,8 +244,16 @@ def write_markdown(path, table):
     return path
 
 
+#: the LaTeX styles of a table that should keep every column in each part (the decision
+#: table: a long one is split by rows, never by columns), tried in order: (font, abbreviated
+#: heads, \tabcolsep pt); a study's ``report.tables.latex.font`` keeps only its own size
+COMPACT_STYLES = (("normalsize", False, 4.0), ("small", False, 4.0), ("footnotesize", False, 4.0),
+                  ("normalsize", True, 4.0), ("small", True, 4.0), ("footnotesize", True, 4.0),
+                  ("footnotesize", True, 3.0))
+
+
 def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=None, title="Table",
-                height=_latex.ROWS_HEIGHT):
+                height=_latex.ROWS_HEIGHT, compact=False):
     """Booktabs tables (one float each) holding ``rows``, fitted to the settings' width by
     splitting or transposing (never shrunk), with the reasons as table notes.
 
@@ -256,27 +265,51 @@ def latex_table(columns, rows, caption, label, settings=TableSettings(), labels=
         The columns that name a design (repeated in every part); default :func:`label_columns`.
     height : float
         pt of rows one float holds (:data:`dobtune.report.latex.PAGE_ROWS_HEIGHT`: a page).
+    compact : bool
+        Keep every column in each part where a style of :data:`COMPACT_STYLES` allows (the
+        first that does; abbreviated heads get a legend in the caption, the metrics of a design
+        without any show '--' beside its status); else the layout at the settings' font.
 
     Returns
     -------
     str
     """
+    labels = label_columns(columns, rows) if labels is None else labels
+    for font, short, sep in COMPACT_STYLES if compact else ():
+        if settings.font not in ("auto", font):
+            continue
+        cols, legend = abbreviated(columns) if short else (columns, "")
+        parts, env, notes, keys = _laid_out(cols, rows, settings, labels, height, font, sep, hide=True)
+        limit = _latex.WIDTHS["column" if env == "table" else "page"]
+        if all(not p.transposed and len(p.head) == len(cols) and p.width <= limit for p in parts):
+            heads = [legend] if legend else []
+            heads += ["-- = no metrics (see the status)"] if any(not r["_shown"] for r in rows) else []
+            if heads:
+                caption += " Heads: " + "; ".join(heads) + "."
+            return _latex.render(parts, env, caption, label, notes, font, latex_escape(title), keys, sep)
+    font = "normalsize" if settings.font == "auto" else settings.font
+    parts, env, notes, keys = _laid_out(columns, rows, settings, labels, height, font, _latex.TABCOLSEP)
+    return _latex.render(parts, env, caption, label, notes, font, latex_escape(title), keys)
+
+
+def _laid_out(columns, rows, settings, labels, height, font, sep, hide=False):
+    """(parts, environment, notes {escaped text: number}, legend of keyed cells) of the table
+    at ``font`` and \\tabcolsep ``sep`` (``hide``: a hidden metric is '--', not the status)."""
     notes, body, tall, keys = {}, [], [], [c.key for c in columns]
     for r in rows:  # the status cell carries a row's note
-        body.append([display_cell(r, c, "latex", notes, settings.digits) for c in columns])
+        cells = [display_cell(r, c, "latex", notes, settings.digits) for c in columns]
+        body.append(["--" if hide and c.metric and not r["_shown"] else x for x, c in zip(cells, columns)])
         tall.append([latex_escape(short_reason(r["reason"]))] if r.get("reason") and "status" in keys else [])
     legend = _key_cells(columns, body)
-    head = [_latex.stack(*_latex.wrap_to(c.latex_lines(), max([_latex.text_width(b[j], settings.font) for b in body]
-                                                             + [_HEAD_MIN_PT]), settings.font))
+    head = [_latex.stack(*_latex.wrap_to(c.latex_lines(), max([_latex.text_width(b[j], font) for b in body]
+                                                             + [_HEAD_MIN_PT]), font))
             for j, c in enumerate(columns)]
-    grid = _latex.Grid(head, body, [c.numeric for c in columns],
-                       label_columns(columns, rows) if labels is None else labels, notes=tall,
+    grid = _latex.Grid(head, body, [c.numeric for c in columns], labels, notes=tall,
                        notes_col=next((j for j, c in enumerate(columns) if c.key == "status"), None),
-                       foot=[f"{k}: {t}" for k, t in legend], height=height)
+                       foot=[f"{k}: {t}" for k, t in legend], height=height, sep=sep)
     parts, env = _latex.choose_layout(grid, [c.latex_cell(stacked=False) for c in columns],
-                                      settings.width, settings.layout, settings.font)
-    return _latex.render(parts, env, caption, label, {latex_escape(t): k for t, k in notes.items()},
-                         settings.font, latex_escape(title), legend)
+                                      settings.width, settings.layout, font)
+    return parts, env, {latex_escape(t): k for t, k in notes.items()}, legend
 
 
 def _key_cells(columns, body):
@@ -316,7 +349,8 @@ def write_latex(path, table):
         height = _latex.PAGE_ROWS_HEIGHT
     atomic_write(path, "\n".join(head) + "\n" + latex_table(table.columns, table.rows, caption,
                                                              _latex_label(results, name), table.settings,
-                                                             labels, table.title, height) + "\n")
+                                                             labels, table.title, height,
+                                                             compact=name == "decision") + "\n")
     return path
 
 

@@ -92,7 +92,7 @@ OUTPUTS = mapping("What the report writes", {
 
 #: the report's tables (``report.tables.columns`` has one key per table)
 REPORT_TABLE_NAMES = ("decision", "gains", "metrics", "comparison", "robust")
-LATEX_FONTS = ("normalsize", "small", "footnotesize")
+LATEX_FONTS = ("auto", "normalsize", "small", "footnotesize")
 
 REPORT_TABLES = mapping("Which columns, designs and digits the report's tables show, and their LaTeX layout", {
     "columns": dict_of("the columns of a table, in order (names as in its JSON file, or one preset: [decision] or [all]; absent: all)",
@@ -110,8 +110,10 @@ REPORT_TABLES = mapping("Which columns, designs and digits the report's tables s
                        "auto (whichever needs fewer tables)", default="auto",
                        enum=("auto", "split", "transpose")),
         "font": string("font size of the tables: normalsize (10 pt in a 10 pt class, sub- and "
-                     "superscripts 7 pt), small (9 pt) or footnotesize (8 pt; their scripts are 6 pt)",
-                     default="normalsize", enum=LATEX_FONTS),
+                     "superscripts 7 pt), small (9 pt), footnotesize (8 pt; their scripts are 6 pt) or "
+                     "auto (normalsize; the decision table the largest size, then abbreviated heads, "
+                     "that keeps all its columns in each part)",
+                     default="auto", enum=LATEX_FONTS),
     }),
 })
 
