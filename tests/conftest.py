@@ -284,3 +284,19 @@ def passive_reference(paper_car):
     loop = HandLoop(paper_car, np.zeros(6))
     X, sig, integ = exact_bump_response(loop, 0.05, 0.5, 0.25, grid, nodes=16)
     return reference_metrics(sig, integ, 3.0)
+
+
+@pytest.fixture(scope="session")
+def benchmark_shaped(tmp_path_factory):
+    """A run of tests/studies/benchmark_shaped.yaml (every controller family, the benchmark's
+    limits, requirements and tire-load RMS sweep on its two roads; seconds) and its report,
+    tables only: the study folder."""
+    from dobtune.report import write_report
+    from dobtune.study import load_study
+    from dobtune.study.runner import run_study
+
+    root = tmp_path_factory.mktemp("bench_shaped")
+    study = load_study(os.path.join(REPO_ROOT, "tests", "studies", "benchmark_shaped.yaml"))
+    manifest = run_study(study, str(root / "results"), progress=False)
+    write_report(manifest["dir"])
+    return manifest["dir"]

@@ -145,3 +145,19 @@ def test_relative_vehicle_path_prefers_the_real_file(outside):
     os.remove(outside / "configs" / "vehicles" / "paper.yaml")
     v = load_vehicle("configs/vehicles/paper.yaml")
     assert (v.Mb, v.Mus, v.Ka, v.Kt, v.Ca) == PAPER_CAR
+
+
+def test_tune_through_an_implementation_takes_every_family(outside):
+    """`tune --implementation typical --controller skyhook` once said `--c: expected 4 values;
+    found 1: [2000.0]` (exit 2): it tunes c_sky now (one iteration: unconverged, exit 6, or
+    optimal, exit 0), no error line, the JSON's gains by the family's name."""
+    env = dict(os.environ, PYTHONPATH=os.path.dirname(os.path.dirname(cli.__file__)) + os.pathsep
+               + os.environ.get("PYTHONPATH", ""))
+    proc = subprocess.run([sys.executable, "-m", "dobtune", "tune", "--implementation", "typical", "--controller",
+                           "skyhook", "--max-iter", "1", "--starts", "0", "--t-end", "1", "--json"],
+                          cwd=outside, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode in (0, 6), proc.stderr
+    assert "error" not in proc.stderr and "expected 4 values" not in proc.stderr, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out["controller"] == "skyhook" and out["gains"]["c_sky"] > 0 and out["gains"]["c"] is None
+    assert out["status"] == ("optimal" if proc.returncode == 0 else "unconverged")

@@ -444,17 +444,6 @@ BENCHMARK_DECISION = ["limits.tire_load_rms", "scenario", "controller", "status"
                       "tire_load_rms_margin"]
 
 
-@pytest.fixture(scope="module")
-def benchmark_shaped(tmp_path_factory):
-    """A run of tests/studies/benchmark_shaped.yaml (every family, the benchmark's limits,
-    requirements and sweep; seconds) and its report, tables only."""
-    root = tmp_path_factory.mktemp("bench_shaped")
-    study = load_study(os.path.join(REPO_ROOT, "tests", "studies", "benchmark_shaped.yaml"))
-    manifest = run_study(study, str(root / "results"), progress=False)
-    write_report(manifest["dir"])
-    return manifest["dir"]
-
-
 def test_benchmark_decision_table_is_at_most_two_parts_with_every_column(benchmark_shaped, tmp_path):
     """The decision table of a benchmark-shaped result (every controller family, every decision
     column, 3 cases x 2 roads: more rows than the benchmark's 51): at most 2 floats, each a

@@ -465,12 +465,15 @@ def _figure_options(parser):
                         help="print the provenance line under each figure")
     parser.add_argument("--annotate", action=argparse.BooleanOptionalAction, default=None,
                         help="draw each figure's title and notes in it (default: in its caption file only)")
+    parser.add_argument("--overlay", action=argparse.BooleanOptionalAction, default=None,
+                        help="a sweep's cases overlaid: one figure per signal and scenario, a panel per design "
+                             "and a line per case (overlay_<scenario>_<signal>)")
 
 
 def figure_overrides(args):
     """report.figures keys given on the command line (for FigureSettings.of)."""
     return {"size": args.figure_size, "window": args.window, "formats": args.formats, "footer": args.footer,
-            "annotate": args.annotate}
+            "annotate": args.annotate, "overlay": getattr(args, "overlay", None)}
 
 
 # --- --design FILE (docs/export.md): a design file in place of the design options ---------------

@@ -17,6 +17,7 @@ import math
 import os
 
 from dobtune._files import atomic_write
+from dobtune.report.columns import case_text
 from dobtune.report.results import SHOWN_TUNED
 from dobtune.report.rows import Row, derived_of, design_fields, point_rows
 from dobtune.study.bounds import BOUND_DIR, analysis_settings, bound_config, bound_hash, causal_config, read_bound
@@ -181,9 +182,21 @@ def _draw_responses(results, folder, stem, scen, curves, reference):
     from dobtune.report.plots import Look, plot_transmissibility
 
     fs = FigureSettings.of(results.study)  # footer off by default, as in every figure
+    # more designs than a panel carries: small multiples, a row per family (or per case)
+    keys = [("family", [p.spec.controller_type for p, _ in curves]),
+            ("case", [_label(p, "case", results) for p, _ in curves])]
+    passive = [i for i, (p, _) in enumerate(curves) if p.mode == "fixed" and p.spec.controller_type == "passive"]
+    short = [_short_label(p, tr.label) for p, tr in curves]  # a row's legend beside narrow panels
     return plot_transmissibility([tr for _, tr in curves], folder, stem=stem, reference=reference,
                                  note=results.provenance_text() + f"; stored gains on scenario {scen}'s car",
-                                 look=Look(footer=fs.footer, formats=tuple(f for f in fs.formats)))
+                                 look=Look(footer=fs.footer, formats=tuple(f for f in fs.formats)), keys=keys,
+                                 passive=passive, labels=short)
+
+
+def _short_label(point, label):
+    """A design's legend entry in small multiples: its name and the case's swept values, each
+    by its value and unit ('skyhook (unconverged), tire_load_rms 400 N')."""
+    return ", ".join(x for x in (label.split(" [", 1)[0], case_text(point.overrides)) if x)
 
 
 def _write_response_data(results, folder, stem, scen, car, curves, reference, formats):

@@ -195,6 +195,17 @@ def key_unit(key):
     return (requirement_unit(name) or METRIC_UNITS.get(name)) if group == "limits" else None
 
 
+def case_text(overrides):
+    """A sweep case's values as a legend entry: each swept key's last part, its value and unit
+    (``tire_load_rms 400 N, travel 0.07 m``; ``none`` for no value)."""
+    def value(k, v):
+        if v is None:
+            return "none"
+        return f"{v:g} {key_unit(k) or ''}".strip() if isinstance(v, (int, float)) else str(v)
+
+    return ", ".join(f"{k.rsplit('.', 1)[-1]} {value(k, v)}" for k, v in overrides.items())
+
+
 def key_columns(results):
     """Columns that say which design a row is: case, swept keys, scenario, controller, ..."""
     cols = []

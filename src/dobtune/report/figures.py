@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dobtune import GAIN_NAMES
+from dobtune.report.columns import case_text
 from dobtune.report.looks import design_key, design_label, design_name, design_styles, status_note  # noqa: F401
 from dobtune.report.outputs import draw, queue
 from dobtune.report.sweeps import rms_window, write_pareto_figures, write_sweep_figures
@@ -47,6 +48,9 @@ class FigureSettings:
     size : "one" or "two"
         Figure width: one column (3.5 in) or two columns (7.2 in).
     formats : tuple of str
+    overlay : bool
+        A sweep's cases overlaid, one figure per signal and scenario (``dobtune report
+        --overlay``; :func:`write_overlay_figures`).
     """
 
     window: object = "auto"
@@ -55,6 +59,7 @@ class FigureSettings:
     size: str = "two"
     formats: tuple = ("png", "pdf")
     annotate: bool = False
+    overlay: bool = False
 
     @classmethod
     def of(cls, study, **overrides):
@@ -69,7 +74,8 @@ class FigureSettings:
                    footer=bool(doc.get("footer", base.footer)),
                    size=doc.get("size") or base.size,
                    formats=tuple(doc.get("formats") or base.formats),
-                   annotate=bool(doc.get("annotate", base.annotate)))
+                   annotate=bool(doc.get("annotate", base.annotate)),
+                   overlay=bool(doc.get("overlay", base.overlay)))
 
     @property
     def look(self):
@@ -285,7 +291,8 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, todo=No
     look = settings.look
     paths = []
     for (case, scen), group in groups.items():
-        runs = [(e.label, _trace(e.trajectory), styles[e.key], e.type) for e in group if not e.why]
+        drawn = [e for e in group if not e.why]
+        runs = [(e.label, _trace(e.trajectory), styles[e.key], e.type) for e in drawn]
         if not runs:
             continue
         left_out = _left_out(group, groups, case)
@@ -298,9 +305,12 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, todo=No
         limits = _limit_values(group)
         stem = f"case{case}_{re.sub(r'[^A-Za-z0-9_.-]+', '-', scen)}"
         plain = [(lab, tr, st) for lab, tr, st, _ in runs]
-        for kind, func, data in (("responses", "plot_responses", plain),
-                                 ("force", "plot_force", plain),
-                                 ("disturbance", "plot_estimates", obs)):
+        # the passive car (fixed: not a tuned passive design) in every panel of small multiples
+        passive = [i for i, e in enumerate(drawn) if e.type == "passive" and e.row["_role"] == "fixed"]
+        types = [t for *_, t in runs]
+        for kind, func, data, ref, kinds_of in (("responses", "plot_responses", plain, passive, types),
+                                                ("force", "plot_force", plain, passive, types),
+                                                ("disturbance", "plot_estimates", obs, [], ["dobc"] * len(obs))):
             if kind not in kinds or not data:
                 continue
             notes = list(left_out)
@@ -309,8 +319,46 @@ def write_time_figures(results, groups, folder, kinds, settings, styles, todo=No
             remark = ("not drawn: " + "; ".join(notes)) if notes else None
             title = _case_title(kind, case, scen, overrides.get(case, {}))
             kw = {"panels": panels} if kind == "responses" else {}
+            # more designs than a panel carries: small multiples, the passive car in every panel
+            kw.update(reference=ref, keys=[("family", kinds_of)])
             paths += queue(todo, func, data, folder, stem=f"{kind}_{stem}", title=title, note=note,
                            look=look, window=window, limits=limits, remark=remark, **kw)
+    return paths
+
+
+def write_overlay_figures(results, groups, folder, settings, todo=None):
+    """overlay_<scenario>_<signal>: every case of a sweep overlaid, one figure per signal (the
+    responses figure's traces and the force) and scenario, a panel per design and a line per
+    case (its swept values in the legend); the passive car drawn in every panel when it is one
+    stored design for every case. Returns their paths, or with ``todo``, queues their jobs."""
+    cases = {p.case: p.overrides for p in results.points}
+    paths = []
+    for scen in dict.fromkeys(s for _, s in groups):
+        entries = [e for (c, s), g in sorted(groups.items(), key=lambda kv: kv[0][0]) if s == scen
+                   for e in g if not e.why]
+        order = sorted({e.case for e in entries})
+        if len(order) < 2:
+            continue
+        designs, reference = {}, None
+        for e in entries:
+            designs.setdefault(e.key, (e.label.split(" (")[0], {}))[1][order.index(e.case)] = e.trajectory
+        passive = [k for k in designs if k[0] == "design" and any(
+            e.key == k and e.type == "passive" and e.row["_role"] == "fixed" for e in entries)]
+        if len(passive) == 1 and len({e.row.get("point") for e in entries if e.key == passive[0]}) == 1:
+            name, by_case = designs.pop(passive[0])
+            reference = (name, next(iter(by_case.values())))
+        traces = [tr for _, by_case in designs.values() for tr in by_case.values()]
+        if not traces:
+            continue
+        signals = [k for k in settings.traces if all(k == "road" or k in tr.signals for tr in traces)] + ["force"]
+        window = auto_window(traces, signals) if settings.window == "auto" else tuple(settings.window)
+        labels = [case_text(cases[c]) or f"case {c}" for c in order]
+        for sig in signals:
+            stem = f"overlay_{re.sub(r'[^A-Za-z0-9_.-]+', '-', scen)}_{sig}"
+            paths += queue(todo, "plot_overlay", list(designs.values()), sig, labels, folder, stem=stem,
+                           title=f"Every case overlaid: {sig}, scenario {scen}", note=results.provenance_text(),
+                           look=settings.look, window=window, reference=reference,
+                           limits=_limit_values([e for e in entries]).get(sig))
     return paths
 
 
@@ -413,6 +461,8 @@ def figure_jobs(results, folder, kinds, settings=None):
     groups = design_entries(results)
     todo = []
     write_time_figures(results, groups, folder, kinds, settings, styles, todo)
+    if settings.overlay and results.sweep_keys and "responses" in kinds:
+        write_overlay_figures(results, groups, folder, settings, todo)
     if "sweep" in kinds:
         write_sweep_figures(results, rows, folder, settings, styles, todo)
     if "pareto" in kinds:

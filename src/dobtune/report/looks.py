@@ -13,7 +13,7 @@ STYLES = ["-", "--", ":", "-.", (0, (5, 1, 1, 1)), (0, (3, 1, 1, 1, 1, 1))]
 #: Paul Tol's muted scheme (distinct for colour-blind readers) without its three pale colours
 #: (sand, cyan, teal: under 3:1 against white); each has a WCAG contrast ratio of at least 3:1
 #: on white. Black is kept for the passive car.
-_COLORS = ["#332288", "#CC6677", "#117733", "#999933", "#AA4499", "#882255"]
+_COLORS = COLORS = ["#332288", "#CC6677", "#117733", "#999933", "#AA4499", "#882255"]
 MARKERS = ["o", "s", "^", "D", "v", "P"]
 #: figure widths, inches: one column and two columns of a two-column journal page
 WIDTHS = {"one": 3.5, "two": 7.2}
@@ -172,3 +172,8 @@ def design_styles(rows):
     keys = [design_key(r) for r in rows]
     passive = {design_key(r) for r in rows if r["type"] == "passive"}
     return style_map(keys, passive)
+
+
+#: public names of the trace readers (:mod:`dobtune.report.multiplot` draws with them)
+signal_of = _signal
+windowed = _windowed

@@ -17,8 +17,10 @@ from dobtune._files import temporary_beside
 from dobtune.report.labels import MARKER, place_labels, side_by_side  # noqa: F401  (side_by_side: API)
 from dobtune.report.layout import (NOTE_GID, PAD, add_note, journal_rc, lay_out, legend_entries,  # noqa: F401
                                    legend_row, metadata, panel_grid, set_title, subplots)
+from dobtune.report import multiplot
 from dobtune.report.looks import (_COLORS, FORMATS, TIME_PANELS, WIDTHS, Look, _line,  # noqa: F401
                                   _signal, _style, _windowed, line_style, style_map)
+from dobtune.report.multiples import panel_styles
 
 # Figures are matplotlib.figure.Figure objects saved through their own canvas (Agg for PNG, the
 # PDF backend for PDF): no pyplot, no global figure state and no backend choice at import. Every
@@ -89,14 +91,11 @@ def write_caption(directory, stem, title=None, remark=None, caption=None):
 
 def _limit_lines(ax, values, unit):
     """Dashed grey lines at +-value for each limit value (symmetric limits on |signal|)."""
-    for v in values:
-        for sign in (1.0, -1.0):
-            ax.axhline(sign * v, color="0.35", linestyle=(0, (4, 2)), linewidth=0.8, zorder=1.5,
-                       label=f"limit \u00b1{v:g} {unit}")
+    multiplot.limit_lines(ax, values, unit)
 
 
 def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, window=None,
-              limits=None, remark=None):
+              limits=None, remark=None, reference=(), keys=()):
     """Time histories: one panel per key of ``panels`` (:data:`TIME_PANELS`), one line per run,
     the legend in a row of its own, limit lines where given.
 
@@ -121,6 +120,12 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
         the figure when ``look.annotate``.
     caption : str, optional
         More of the caption (e.g. the window of the RMS values).
+    reference : collection of int
+        The runs drawn in every panel (the passive car) when there are more runs than a panel
+        carries (:data:`~dobtune.report.multiples.MOST_LINES`): small multiples then, a row of
+        panels per group of runs (:func:`~dobtune.report.multiples.groups` over ``keys``).
+    keys : sequence of (name, list)
+        The groupings of the runs to try (a value per run: its family, its case).
 
     Returns
     -------
@@ -130,6 +135,16 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
     look = look or Look(footer=True)
     runs = _runs(runs)
     limits = limits or {}
+    ref, designs, rows = multiplot.split(runs, reference, keys)
+    if len(rows) > 1:
+        with journal_rc():
+            fig, _ = multiplot.time_multiples(ref, designs, rows, panels, window, limits)
+            set_title(fig, title, WIDTHS["two"])
+            return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
+                         caption=multiplot.caption(len(designs), rows, reference=bool(ref)))
+    fresh = iter(panel_styles([st for i, (_, _, st) in enumerate(runs) if i not in reference],
+                              taken={st.get("color") for _, _, st in ref}))
+    runs = [(lab, tr, st if i in reference else next(fresh)) for i, (lab, tr, st) in enumerate(runs)]
     with journal_rc():
         fig, axes = panel_grid(len(panels), look, 2, (1.15, 1.55), sharex=True)
         ncol = axes.shape[1]
@@ -160,6 +175,32 @@ def plot_responses(runs, directory, stem="responses", title="Bump response", not
     :func:`plot_time`, ``panels`` to choose others)."""
     panels = kw.pop("panels", None) or ["acc", "body", "travel", "wheel"]
     return plot_time(runs, panels, directory, stem, title, note, **kw)
+
+
+def plot_overlay(designs, signal, cases, directory, stem="overlay", title=None, note=None, look=None,
+                 window=None, reference=None, limits=None, remark=None):
+    """A sweep's cases overlaid for one ``signal`` (:data:`TIME_PANELS`): a panel per design, a
+    line per case (:func:`dobtune.report.multiplot.overlay_figure`), two columns wide.
+
+    Parameters
+    ----------
+    designs : list of (name, {case index: Trajectory})
+    cases : list of str
+        Each case's legend entry (its swept values).
+    reference : (name, Trajectory), optional
+        Drawn in every panel (the passive car, one design for every case).
+    limits : list of float, optional
+        Limit values drawn at +-value.
+    directory, stem, title, note, look, window, remark
+        As in :func:`plot_time`.
+    """
+    look = look or Look(footer=True)
+    with journal_rc():
+        fig, _ = multiplot.overlay_figure(designs, signal, cases, reference, window, limits)
+        set_title(fig, title, WIDTHS["two"])
+        return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
+                     caption=f"Every case of the sweep overlaid ({len(cases)} cases, a line each)"
+                     + (f"; {reference[0]} in black in every panel." if reference else "."))
 
 
 def plot_estimates(runs, directory, stem="disturbance", title="Observer estimation errors", note=None, **kw):
@@ -202,11 +243,19 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
     list of str
     """
     look = look or Look(footer=True)
+    xs = sorted({x for ln in lines for x in ln["x"]}) if ticks is None else list(ticks)
+    lines, (ref, designs, rows) = _sweep_looks(lines)
+    if len(rows) > 1:
+        with journal_rc():
+            fig, _ = multiplot.sweep_multiples(ref, designs, rows, panels, xlabel, xs, categories)
+            set_title(fig, title, WIDTHS["two"])
+            return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
+                         caption=" ".join(filter(None, [caption, multiplot.caption(len(designs), rows,
+                                                                                  reference=bool(ref))])))
     with journal_rc():
         n = len(panels)
         fig, axes = panel_grid(n, look, 3, (1.6, 2.1))
         flagged = False
-        xs = sorted({x for ln in lines for x in ln["x"]}) if ticks is None else list(ticks)
         for ax, (key, ylabel, ref) in zip(axes.flat, panels):
             for ln in lines:
                 if key not in ln.get("panels", (key,)):
@@ -240,6 +289,23 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
         legend_row(fig, list(labels.values()), list(labels), look.width)
         set_title(fig, title, look.width)
         return _save(fig, directory, stem, note, look, remark, caption=caption)
+
+
+def _sweep_looks(lines):
+    """(lines, small multiples): the sweep ``lines`` recoloured so that no two designs share a
+    colour in a panel (a design's lines over another swept key keep its colour, told apart by
+    their dashes), and :func:`dobtune.report.multiplot.split` of them, the passive car's (black)
+    lines the reference drawn in every row when they are more than a panel carries."""
+    black = [i for i, ln in enumerate(lines) if ln["style"].get("color") == "black"]
+    split = multiplot.split([(ln, ln["style"]) for ln in lines], black)
+    design = [ln.get("design", ln["label"]) for ln in lines]
+    names = list(dict.fromkeys(d for i, d in enumerate(design) if i not in black))
+    if len(split[2]) > 1:
+        return lines, split
+    fresh = dict(zip(names, panel_styles([lines[design.index(d)]["style"] for d in names],
+                                         taken={"black"} if black else ())))
+    return [ln if i in black else dict(ln, style=dict(ln["style"], color=fresh[design[i]]["color"]))
+            for i, ln in enumerate(lines)], split
 
 
 def pareto_front(x, y):
@@ -437,7 +503,8 @@ def plot_bars(categories, series, ylabel, directory, stem, title=None, note=None
                  caption=caption)
 
 
-def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None, look=None):
+def plot_transmissibility(results, directory, stem="transmissibility", reference=None, note=None, look=None,
+                          keys=(), passive=None, labels=None):
     """Log-log |H| from road height to body acceleration, Wk-weighted acceleration, suspension
     travel, tire load and force, the wheel-hop frequency marked; panels at the look's width, the
     legend in a row of its own under them (never over the data), laid out in one pass.
@@ -448,6 +515,13 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
         (:func:`dobtune.analysis.frequency.transmissibility`), drawn in order.
     reference : Transmissibility, optional
         Drawn first in black (the passive car), when ``results`` does not contain it.
+    keys : sequence of (name, list)
+        Groupings of ``results`` (a value each: its family, its case) for small multiples, when
+        there are more designs than a panel carries (:func:`plot_time`); the passive car
+        (``reference`` and the results at indices ``passive``, default those of controller
+        passive) is drawn in every panel.
+    labels : list of str, optional
+        The legend entry of each result in small multiples (default: its label).
     """
     import numpy as np
     from matplotlib.ticker import NullLocator
@@ -457,8 +531,26 @@ def plot_transmissibility(results, directory, stem="transmissibility", reference
               ("acc_wk", "Wk-weighted acc. [m/s$^2$/m]"),
               ("travel", "suspension travel [m/m]"), ("tire_load", "dynamic tire load [N/m]"),
               ("force", "actuator force [N/m]")]
-    lines = ([(reference, {"color": "black", "linestyle": "-", "linewidth": 1.2})] if reference else [])
-    lines += [(r, _style(i)) for i, r in enumerate(results)]
+    black = {"color": "black", "linestyle": "-", "linewidth": 1.2}
+    if passive is None:
+        passive = [i for i, r in enumerate(results) if r.controller == "passive"]
+    lines = [(r, black if i in passive else _style(i)) for i, r in enumerate(results)]
+    ref, designs, rows = multiplot.split(lines, set(passive), [(n, list(of)) for n, of in keys])
+    ref = ([(reference, black)] if reference else []) + ref
+    if len(rows) > 1:
+        names = dict(zip(map(id, results), labels or [r.label for r in results]))
+        if reference is not None:
+            names[id(reference)] = reference.label
+        short = ["body acc. [m/s$^2$/m]", "$W_k$ acc. [m/s$^2$/m]", "susp. travel [m/m]", "tire load [N/m]",
+                 "force [N/m]"]
+        with journal_rc():
+            fig, _ = multiplot.transmissibility_multiples(ref, designs, rows, [(k, t) for (k, _), t in zip(panels, short)],
+                                                          names)
+            set_title(fig, "Transmissibility from road height", WIDTHS["two"])
+            return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate),
+                         caption=multiplot.caption(len(designs), rows))
+    lines = ref + list(zip([r for r, _ in designs], panel_styles([st for _, st in designs],
+                                                                 taken={st["color"] for _, st in ref})))
     f0 = (reference or results[0]).wheel_hop_hz
     with journal_rc():
         fig, axes = panel_grid(len(panels), look, 2, (1.3, 1.6), sharex=True)

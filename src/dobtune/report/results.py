@@ -26,7 +26,7 @@ PARETO_KEYS = ("limits.travel", "limits.force")
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
 _STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
                     r"|^response_.*\.(png|pdf|svg|json|csv|txt)$"
-                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff)_.*\.(png|pdf|svg|txt)$"
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff|overlay)_.*\.(png|pdf|svg|txt)$"
                     r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json|txt)$")  # a write a killed process left
 
 

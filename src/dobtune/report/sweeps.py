@@ -116,7 +116,7 @@ def sweep_lines(rows, keys, styles):
                 label = design_label(members[0])
                 if len(groups) > 1:
                     label += "".join(f", {k} = " + "/".join(str(dict(c[0])[k]) for c in g) for k, _ in rest)
-                ln = lines.setdefault(label, {"label": label, "x": x, "y": {}, "style": styles[key],
+                ln = lines.setdefault(label, {"label": label, "x": x, "y": {}, "style": styles[key], "design": key,
                                               "constant": [], "panels": [],
                                               "flag": [r["status"] == "infeasible" for r in members]})
                 ln["y"][panel] = y[panel]

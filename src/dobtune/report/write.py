@@ -28,6 +28,7 @@ _DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
              ("responses_", "body acceleration, body, suspension and wheel travel (paper Fig. 2)"),
              ("disturbance_", "observer estimation errors d - d_hat (paper Fig. 3)"),
              ("force_", "actuator force (paper Fig. 4)"),
+             ("overlay_", "every case of the sweep overlaid, one figure per signal: a panel per design, a line per case"),
              ("sweep_", "objective and constraint margins against the swept keys"),
              ("pareto_", "acc_rms against peak suspension travel, non-dominated designs marked"),
              ("bound_", "each tuned design beside the physical limit under the same limits"),
@@ -112,7 +113,8 @@ REPORT_RECORD = ".report-complete.json"
 #: the record of an earlier dobtune (the figures' inputs only), removed when found
 _OLD_RECORD = ".report-figures.json"
 #: the modules whose code draws the figures: a change to any of them redraws every figure
-_FIGURE_CODE = ("figures", "sweeps", "plots", "layout", "labels", "looks", "outputs", "rows", "results")
+_FIGURE_CODE = ("figures", "sweeps", "plots", "layout", "labels", "looks", "outputs", "rows", "results",
+                "multiples", "multiplot")
 
 
 def _inputs(results):

@@ -135,6 +135,8 @@ REPORT_FIGURES = mapping("How the report draws its figures", {
                  enum=("one", "two")),
     "formats": {"kind": "enumlist", "desc": "file formats of each figure", "enum": FIGURE_FORMATS,
                 "default": ["png", "pdf"]},
+    "overlay": boolean("a sweep's cases overlaid: one figure per signal and scenario, a panel per design, "
+                     "a line per case (overlay_<scenario>_<signal>)", False),
 })
 REPORT = mapping("What the report shows: its tables and figures", {"tables": REPORT_TABLES,
                                                                   "figures": REPORT_FIGURES})
