@@ -31,6 +31,8 @@ PDFLATEX = shutil.which("pdflatex")
 
 #: LaTeX's \columnwidth and \textwidth of the test document (twocolumn, a4paper, 10pt), pt
 DOC_WIDTHS = {"table": 221.5, "table*": 452.97}
+#: the design size (pt) of the sub- and superscripts of each table font in a 10 pt class (size10.clo)
+FONT_SCRIPT_PT = {"normalsize": 7, "small": 6, "footnotesize": 6}
 
 
 def _tex_files(reports):
@@ -70,15 +72,21 @@ def unbreak(cell):
     return cell.replace("-\\\\\\relax ", "-")
 
 
+def tabcolseps(text):
+    """The \\tabcolsep (pt) each float of ``text`` sets, in order."""
+    return [float(m.group(1)) for m in re.finditer(r"\\setlength\{\\tabcolsep\}\{([\d.]+)pt\}", text)]
+
+
 def fits(text):
     """Assert every tabular of ``text`` fits its float's width by the rule: each column as wide
-    as its longest cell at the float's font size plus 2*tabcolsep, summed; fonts >= 7 pt only."""
+    as its longest cell at the float's font size plus 2*tabcolsep (the float's own), summed."""
     assert "\\resizebox" not in text and "\\scalebox" not in text
     fl = floats(text)
-    assert fl
-    for env, font, spec, head, body in fl:
+    assert fl and len(tabcolseps(text)) == len(fl)
+    for (env, font, spec, head, body), sep in zip(fl, tabcolseps(text)):
         assert font and font[0] in ("normalsize", "small", "footnotesize"), font
-        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * L.TABCOLSEP
+        assert sep >= 3.0  # half of LaTeX's default; booktabs tables are set at 3-6 pt
+        total = sum(max(L.text_width(c, font[0]) for c in col) + 2 * sep
                     for col in zip(head, *body))
         limit = L.WIDTHS["column"] if env == "table" else L.WIDTHS["page"]
         assert total <= limit, (env, total, limit)
@@ -125,7 +133,7 @@ def check_headers(reports):
     return len(headers)
 
 
-def _pdflatex(folder, body):
+def pdflatex_log(folder, body):
     doc = ("\\pdfobjcompresslevel=0\n\\documentclass[twocolumn,a4paper,10pt]{article}\n"
            "\\usepackage{booktabs}\n\\begin{document}\n" + body + "\n\\end{document}\n")
     (folder / "doc.tex").write_text(doc, encoding="utf-8")
@@ -140,19 +148,22 @@ def _pdflatex(folder, body):
 def check_compiles(reports, tmp_path):
     """Every .tex in a two-column article with booktabs: it compiles, the log has no 'Overfull',
     LaTeX's own width of each table is within its float's width, and every font in the PDF is
-    a Computer Modern of design size 7 pt or more (the tables' text is 10 pt, their sub- and
-    superscripts 7 pt)."""
+    a Computer Modern of design size 7 pt or more (a table at 10 pt, its sub- and superscripts
+    7 pt), or 6 pt where a table is set at 9 or 8 pt (the scripts LaTeX's 10 pt class gives
+    \\small and \\footnotesize)."""
     files = _tex_files(reports)
     body = ["\\newlength\\tw"]
+    smallest = min((FONT_SCRIPT_PT[fl[1][0]] for f in files for fl in floats(open(f, encoding="utf-8").read())),
+                   default=7)
     for k, f in enumerate(files):
         text = open(f, encoding="utf-8").read()
         body.append(f"\\input{{{f}}}\\clearpage")
-        for j, (env, font, spec, head, rows) in enumerate(floats(text)):
+        for j, ((env, font, spec, head, rows), sep) in enumerate(zip(floats(text), tabcolseps(text))):
             tab = "\n".join(["\\begin{tabular}{" + spec + "}"] + [" & ".join(r) + " \\\\" for r in [head] + rows]
                             + ["\\end{tabular}"])
-            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{L.TABCOLSEP}pt}}{tab}}}"
+            body.append(f"\\settowidth{{\\tw}}{{\\{font[0]}\\setlength{{\\tabcolsep}}{{{sep:g}pt}}{tab}}}"
                         f"\\typeout{{WIDTH {k} {j} {env} \\the\\tw}}")
-    log, pdf = _pdflatex(tmp_path, "\n".join(body))
+    log, pdf = pdflatex_log(tmp_path, "\n".join(body))
     assert "Overfull" not in log and "Float too large" not in log
     widths = re.findall(r"WIDTH (\d+) (\d+) (table\*?) ([\d.]+)pt", log)
     assert len(widths) == sum(len(floats(open(f).read())) for f in files)
@@ -160,7 +171,7 @@ def check_compiles(reports, tmp_path):
         assert float(w) <= DOC_WIDTHS[env], (files[int(k)], j, w)
     fonts = set(re.findall(rb"/BaseFont\s*/[A-Z]{6}\+([A-Za-z]+?)(\d+)", pdf))
     assert fonts
-    assert all(int(size) >= 7 for _, size in fonts), fonts
+    assert all(int(size) >= smallest for _, size in fonts), (fonts, smallest)
 
 
 def check_estimates(reports, tmp_path):
@@ -173,7 +184,7 @@ def check_estimates(reports, tmp_path):
     cells = sorted(cells)
     body = ["\\newlength\\tw"] + [f"\\settowidth{{\\tw}}{{\\{font} {c}}}\\typeout{{CELL {i} \\the\\tw}}"
                                   for i, (font, c) in enumerate(cells)]
-    log, _ = _pdflatex(tmp_path, "\n".join(body))
+    log, _ = pdflatex_log(tmp_path, "\n".join(body))
     got = {int(i): float(w) for i, w in re.findall(r"CELL (\d+) ([\d.]+)pt", log)}
     assert len(got) == len(cells)
     for i, (font, c) in enumerate(cells):
@@ -306,7 +317,9 @@ def check_same_rows(reports):
             if "_design" not in tex:
                 assert len(tex) == len(cols), (name, k, list(tex))
             assert any(latex_escape(want["controller"]) in c for c in tex.values())
-            cells = [c for k2, c in tex.items() if k2 != "_design"]
+            # a margin whose head carries its unit [%] (the decision table's abbreviated heads)
+            cells = [c + "\\%" if name == "decision" and "[\\%]" in k2 and re.fullmatch(r"\$?-?\d+\$?", c) else c
+                     for k2, c in tex.items() if k2 != "_design"]
             cells += re.split(r"\\\\\\relax ", tex.get("_design", "").replace("\\shortstack{", "")[:-1])
             tex_nums = [c for c in cells if re.fullmatch(r"\$?-?[\d.]+(\\times10\^\{-?\d+\})?\$?(\\%)?", c)]
             for v in (want[c] for c in cols):

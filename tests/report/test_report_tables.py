@@ -26,8 +26,8 @@ from dobtune.report.tables import Column, gain_columns, latex_table, markdown_ta
 from dobtune.study import load_study
 from dobtune.study.runner import run_study
 from report_checks import (PDFLATEX, check_compiles, check_csv, check_design_names, check_estimates, check_fits,
-                           check_headers, check_same_rows, close_to_digits, fits, floats, md_table, raw_headers,
-                           set_study, unbreak)
+                           check_headers, check_same_rows, close_to_digits, fits, floats, md_table, pdflatex_log,
+                           raw_headers, set_study, unbreak)
 from testkit import REPO_ROOT, read_json, study_text
 
 
@@ -266,6 +266,48 @@ def test_report_tables_compile_without_overfull_boxes(reports, tmp_path):
 @pytest.mark.skipif(PDFLATEX is None, reason="pdflatex is not installed")
 def test_width_estimate_is_an_upper_bound_of_latex(reports, tmp_path):
     check_estimates(reports, tmp_path)
+
+
+# --------------------------------------------------------------------------------------------
+# The benchmark's decision table: every column in each part, at most 2 parts (issue 22)
+# --------------------------------------------------------------------------------------------
+
+#: the decision columns of studies/benchmark.yaml's results (its sweep key, names, status, the
+#: objective, vs passive, and the margin of every limit and requirement it imposes)
+BENCHMARK_DECISION = ["limits.tire_load_rms", "scenario", "controller", "status", "acc_rms", "vs_passive",
+                      "travel_margin", "force_margin", "tire_load_min_margin", "decay_rate_margin",
+                      "tire_load_rms_margin"]
+
+
+def test_benchmark_decision_table_is_at_most_two_parts_with_every_column(benchmark_shaped, tmp_path):
+    """The decision table of a benchmark-shaped result (every controller family, every decision
+    column, 3 cases x 2 roads: more rows than the benchmark's 51): at most 2 floats, each a
+    table* holding every column (split by rows, never by columns), fitting \\textwidth by the
+    width rule; its abbreviated heads are explained in the caption; the same numbers as its JSON
+    rows; and (pdflatex installed) in a two-column article it compiles as at most 2 floats with
+    no overfull box, LaTeX's own width of each tabular within \\textwidth."""
+    from dobtune.model.design import CONTROLLERS
+
+    doc = read_json(os.path.join(benchmark_shaped, "report", "decision.json"))
+    assert [c for c in doc["columns"] if c not in ("reason", "point")] == BENCHMARK_DECISION
+    assert {r["type"] for r in read_json(os.path.join(benchmark_shaped, "report", "gains.json"))["rows"]} == set(CONTROLLERS)
+    assert len(doc["rows"]) > 51
+    tex = os.path.join(benchmark_shaped, "report", "decision.tex")
+    text = open(tex, encoding="utf-8").read()
+    fl = fits(text)
+    assert 1 <= len(fl) <= 2 and all(env == "table*" and len(head) == len(BENCHMARK_DECISION)
+                                     for env, font, spec, head, body in fl), [(f[0], len(f[3])) for f in fl]
+    assert sum(len(body) for *_, body in fl) == len(doc["rows"])
+    caption = re.search(r"\\caption\{(.*?)\}\n", text).group(1)
+    for short in ("vs P = vs passive", "TL RMS = tire-load RMS", "contact = least tire load", "TL RMS limit ="):
+        assert short in caption, short
+    check_same_rows({"bench": benchmark_shaped})
+    if PDFLATEX is None:
+        pytest.skip("pdflatex is not installed: the decision table was not compiled")
+    check_compiles({"bench": benchmark_shaped}, tmp_path)  # also LaTeX's own widths
+    log, _ = pdflatex_log(tmp_path, f"\\input{{{tex}}}")
+    assert "Overfull \\hbox" not in log and "Float too large" not in log
+    assert len(re.findall(r"\\begin\{table\*\}", text)) <= 2
 
 
 # --------------------------------------------------------------------------------------------

@@ -195,6 +195,17 @@ def key_unit(key):
     return (requirement_unit(name) or METRIC_UNITS.get(name)) if group == "limits" else None
 
 
+def case_text(overrides):
+    """A sweep case's values as a legend entry: each swept key's last part, its value and unit
+    (``tire_load_rms 400 N, travel 0.07 m``; ``none`` for no value)."""
+    def value(k, v):
+        if v is None:
+            return "none"
+        return f"{v:g} {key_unit(k) or ''}".strip() if isinstance(v, (int, float)) else str(v)
+
+    return ", ".join(f"{k.rsplit('.', 1)[-1]} {value(k, v)}" for k, v in overrides.items())
+
+
 def key_columns(results):
     """Columns that say which design a row is: case, swept keys, scenario, controller, ..."""
     cols = []
@@ -343,6 +354,7 @@ def display_cell(row, col, fmt, notes, digits=4):
         value = ", ".join(_ACTIVE_WORDS.get(n, n) for n in value.split(", "))
     pct = "\\%" if fmt == "latex" else "%"
     if col.percent and isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+        pct = "" if col.unit == "%" else pct  # the unit in the head: the cells carry no sign
         return (f"${100 * value:.0f}${pct}" if value < 0 and fmt == "latex" else f"{100 * value:.0f}{pct}")
     text = _plain(value, fmt, digits)
     margin = row.get(col.pair.key) if col.pair is not None else None
