@@ -80,6 +80,9 @@ def build_parser():
                    help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
     t.add_argument("--tire-load-rms-limit", metavar="N", type=_positive("--tire-load-rms-limit"), default=None,
                    help="requirement: dynamic tire-load RMS <= N on every scenario (default none)")
+    t.add_argument("--travel-rms-limit", metavar="M", type=_positive("--travel-rms-limit"), default=None,
+                   help="requirement: suspension-travel RMS <= M (m) on every scenario, the stationary RMS "
+                        "with --stationary (as bound --causal's; default none)")
     t.add_argument("--tire-contact", action="store_true",
                    help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
     t.add_argument("--decay-rate", metavar="SIGMA", type=_positive("--decay-rate"), default=None,

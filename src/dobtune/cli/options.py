@@ -143,7 +143,7 @@ OPTION_NAMES = {
     "observer": "--observer", "vehicle": "--vehicle", "road": "--road",
     "c": "--c", "lambda": "--lambda", "epsilon": "--epsilon",
     "travel": "--travel-limit", "force": "--force-limit", "tire_load": "--tire-load-limit",
-    "tire_load_rms": "--tire-load-rms-limit", "tire_contact": "--tire-contact",
+    "tire_load_rms": "--tire-load-rms-limit", "tire_contact": "--tire-contact", "travel_rms": "--travel-rms-limit",
     "decay_rate": "--decay-rate", "rest_at_end": "--rest-at-end", "stationary": "--stationary",
     "objective": "--objective",
     "fix": "--fix", "bounds": "--bound", "theorem": "--no-theorem", "gain_cap": "--gain-cap",

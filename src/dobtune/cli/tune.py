@@ -154,7 +154,7 @@ def cmd_tune(args):
                                 options=sim_options(args), fixed=_parse_fix(args.fix, family.names),
                                 bounds=_parse_bounds(args.bound, family),
                                 limits=Limits(args.travel_limit, args.force_limit, args.tire_load_limit,
-                                              tire_load_rms=args.tire_load_rms_limit,
+                                              tire_load_rms=args.tire_load_rms_limit, travel_rms=args.travel_rms_limit,
                                               tire_contact=args.tire_contact, decay_rate=args.decay_rate,
                                               rest_at_end=args.rest_at_end),
                                 weights=_parse_objective(args.objective), stationary=args.stationary,

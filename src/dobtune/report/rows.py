@@ -222,7 +222,7 @@ def derived_of(point, role=None):
 
 #: the stored value each requirement judges
 VALUE_OF = {"tire_load_rms": "tire_load_rms", "tire_contact": "tire_load_min", "decay_rate": "decay_rate",
-            "rest_at_end": "end_state"}
+            "rest_at_end": "end_state", "travel_rms": "susp_travel_rms"}
 
 
 def _design_requirements(point, role, limits):

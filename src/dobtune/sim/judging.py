@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 #: the limits beyond travel and force (:class:`dobtune.tune.Limits` has the same names)
-REQUIREMENT_NAMES = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end")
+REQUIREMENT_NAMES = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end", "travel_rms")
 
 
 @dataclass(frozen=True)
@@ -20,13 +20,14 @@ class RequirementLimits:
     tire_contact: bool = False
     decay_rate: float | None = None
     rest_at_end: float | None = None
+    travel_rms: float | None = None
 
     @classmethod
     def of(cls, limits):
         """From a validated ``limits`` mapping (absent keys: off)."""
         limits = limits or {}
         return cls(limits.get("tire_load_rms"), bool(limits.get("tire_contact")), limits.get("decay_rate"),
-                   limits.get("rest_at_end"))
+                   limits.get("rest_at_end"), limits.get("travel_rms"))
 
     def requirements(self):
         """The active requirements: {name: value}."""
@@ -40,6 +41,8 @@ def requirement_entries(limits, values):
     out = {}
     if limits.tire_load_rms is not None:
         out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": limits.tire_load_rms}
+    if getattr(limits, "travel_rms", None) is not None:
+        out["susp_travel_rms"] = {"value": values["susp_travel_rms"], "limit": limits.travel_rms}
     if limits.tire_contact:
         out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
                                 "sense": ">"}
@@ -51,7 +54,7 @@ def requirement_entries(limits, values):
 
 
 #: units of the requirement entries (:func:`requirement_entries`) and of their table cells
-REQUIREMENT_UNITS = {"tire_load_rms": "N", "tire_load_min": "N", "decay_rate": "1/s", "end_state": None}
+REQUIREMENT_UNITS = {"tire_load_rms": "N", "susp_travel_rms": "m", "tire_load_min": "N", "decay_rate": "1/s", "end_state": None}
 
 
 def requirement_unit(key):

@@ -109,7 +109,7 @@ class _Judge:
 def requirement_values(judge, role, result, trajectory, stored, limits):
     """The requirement values a report judges a shown design on: the static load, the decay rate
     (numpy eigenvalues of the loop on the scenario's car), the least tire load on the stored
-    trajectory's grid, the tire-load RMS (the stored or the stationary one, as
+    trajectory's grid, the tire-load and travel RMS (the stored or the stationary one, as
     ``limits.stationary`` says) and the end state (stored, or for a fixed design a re-simulation).
 
     A tuned design (and the paper's gains beside it) has them when its ``limits`` impose a
@@ -117,6 +117,7 @@ def requirement_values(judge, role, result, trajectory, stored, limits):
     is shared by every case): only the end state, which needs a re-simulation, is left out
     unless ``limits`` imposes rest at the end. A robust design's are its stored worst-scenario ones.
     """
+    from dobtune.analysis.frequency import stationary_metrics
     from dobtune.model.vehicle import Vehicle, car_vector
     from dobtune.tune.requirements import decay_rate
 
@@ -135,6 +136,12 @@ def requirement_values(judge, role, result, trajectory, stored, limits):
         values["tire_load_min"] = float(np.min(np.asarray(trajectory.signals["tire_load"], dtype=float)))
     if values["tire_load_rms"] is None and (fixed or lim.tire_load_rms is not None):
         values["tire_load_rms"] = _tire_load_rms(judge, role, result, dict(limits, stationary=False))
+    if lim.travel_rms is not None:
+        values["susp_travel_rms"] = (stored or {}).get("susp_travel_rms")
+        if values["susp_travel_rms"] is None:  # a fixed design: its stationary or re-simulated RMS
+            values["susp_travel_rms"] = (
+                stationary_metrics(judge.design(result, key=role), judge.objects["road"])["susp_travel_rms"]
+                if limits.get("stationary") else _resimulated(judge, result, plant)["susp_travel_rms"])
     if fixed or lim.decay_rate is not None:
         ev = judge.design(result, key=role)
         values["decay_rate"] = decay_rate(ev.loop, ev.loop.design.loop_vector(ev.gains), car_vector(plant))

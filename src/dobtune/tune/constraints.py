@@ -56,6 +56,15 @@ class Constraints:
         """The dynamic tire-load RMS of a scenario at most ``limit`` N."""
         self.add("tire_load_rms" + tag, value / limit, -math.inf, 1 - BACKOFF)
 
+    def rms_limits(self, tag, rms, limits):
+        """The RMS requirements of ``limits`` on one scenario, from its RMS expressions ``rms``
+        ({term: expression}, :data:`RMS_LIMITS` terms): the dynamic tire load (N) and the
+        suspension travel (m), each when imposed."""
+        if limits.tire_load_rms is not None:
+            self.tire_load_rms(tag, rms["tire_load_rms"], limits.tire_load_rms)
+        if limits.travel_rms is not None:
+            self.add("susp_travel_rms" + tag, rms["susp_travel_rms"] / limits.travel_rms, -math.inf, 1 - BACKOFF)
+
     def rest_at_end(self, tag, vehicle, y_end, r_end, scales, tolerance):
         """At T the car rests on the road: every component of (xs - r, xw - r, xs', xw') within
         ``tolerance`` of the passive car's peak ``scales`` (y_end: the plant state y1..y4 at T)."""
@@ -88,3 +97,12 @@ class Constraints:
         lo = np.concatenate(self.lower) if self.lower else np.zeros(0)
         hi = np.concatenate(self.upper) if self.upper else np.zeros(0)
         return g, lo, hi
+
+
+#: the RMS requirements of :class:`~dobtune.tune.problem.Limits` and the RMS term each limits
+RMS_LIMITS = {"tire_load_rms": "tire_load_rms", "travel_rms": "susp_travel_rms"}
+
+
+def rms_limit_terms(limits):
+    """The RMS terms the active RMS requirements of ``limits`` need, in order."""
+    return [t for k, t in RMS_LIMITS.items() if getattr(limits, k) is not None]

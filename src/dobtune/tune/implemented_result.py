@@ -58,6 +58,8 @@ def _requirement_values(pb, spec, loop, lrun, sc, norm, stationary=None):
     lim, out = pb.limits, {}
     if lim.tire_load_rms is not None:
         out["tire_load_rms"] = _expected_rms(spec, loop, lrun, "tire_load_rms", stationary)
+    if lim.travel_rms is not None:
+        out["susp_travel_rms"] = _expected_rms(spec, loop, lrun, "susp_travel_rms", stationary)
     if lim.tire_contact or lim.tire_load:
         out["tire_load_min"] = float(np.min(lrun.signals["tire_load"]))
         out["tire_load_peak"] = float(np.max(np.abs(lrun.signals["tire_load"])))
@@ -121,6 +123,7 @@ def _honoured(pb, rows):
         m, q = r["metrics_linear"], r.get("requirements", {})
         ok = m["susp_travel_peak"] <= lim.travel and m["force_peak"] <= lim.force
         ok = ok and (lim.tire_load_rms is None or q["tire_load_rms"] <= lim.tire_load_rms * (1 + 1e-6))
+        ok = ok and (lim.travel_rms is None or q["susp_travel_rms"] <= lim.travel_rms * (1 + 1e-6))
         ok = ok and (not lim.tire_contact or q["tire_load_min"] >= -q["static_load"] * (1 + 1e-6))
         ok = ok and (not lim.tire_load or q["tire_load_peak"] <= q["static_load"] * (1 + 1e-6))
         ok = ok and (lim.decay_rate is None or q["decay_rate"] >= lim.decay_rate * (1 - 1e-6))
@@ -197,6 +200,8 @@ def shortfalls(pb, rows):
             out.append(f"decay rate {q['decay_rate']:.3g} 1/s (required {lim.decay_rate:g}) on {r['name']}")
         if lim.tire_load_rms is not None and q.get("tire_load_rms", 0.0) > lim.tire_load_rms:
             out.append(f"tire-load RMS {q['tire_load_rms']:.4g} N (limit {lim.tire_load_rms:g}) on {r['name']}")
+        if lim.travel_rms is not None and q.get("susp_travel_rms", 0.0) > lim.travel_rms:
+            out.append(f"travel RMS {q['susp_travel_rms']:.4g} m (limit {lim.travel_rms:g}) on {r['name']}")
     return f" It misses: {'; '.join(out)}." if out else ""
 
 

@@ -22,7 +22,7 @@ ACTIVE_RTOL = 1e-3
 #: the constraint-table entries that are physical limits or requirements (not the gain cap or
 #: the theorem's conditions); robust tunings name them ``name[scenario]``
 LIMIT_ENTRIES = ("susp_travel_peak", "force_peak", "tire_load_peak", "tire_load_rms", "tire_load_min",
-                 "decay_rate", "end_state")
+                 "decay_rate", "end_state", "susp_travel_rms")
 
 
 def holding_still(vehicle, road, t_end, dt=None):
@@ -36,7 +36,7 @@ def holding_still(vehicle, road, t_end, dt=None):
     -------
     dict
         ``susp_travel_peak`` (m), ``force_peak`` (N), ``tire_load_peak`` (N, |Kt*(xw - r)|) and
-        ``tire_load_rms`` (N, sampled mean over [0, T]).
+        ``tire_load_rms`` (N, sampled mean over [0, T]) and ``susp_travel_rms`` (m, likewise).
     """
     from scipy.signal import lsim
 
@@ -53,7 +53,8 @@ def holding_still(vehicle, road, t_end, dt=None):
     return {"susp_travel_peak": float(np.max(np.abs(xw))),
             "force_peak": float(np.max(np.abs(vehicle.Ka * xw + vehicle.Ca * vw))),
             "tire_load_peak": float(np.max(np.abs(tire))),
-            "tire_load_rms": float(math.sqrt(np.mean(tire ** 2)))}
+            "tire_load_rms": float(math.sqrt(np.mean(tire ** 2))),
+            "susp_travel_rms": float(math.sqrt(np.mean(xw ** 2)))}
 
 
 def zero_limit(problem):
@@ -72,7 +73,8 @@ def zero_limit(problem):
         static = sc.vehicle.static_load
         ok = (m["susp_travel_peak"] <= lim.travel and m["force_peak"] <= lim.force
               and (not (lim.tire_load or lim.tire_contact) or m["tire_load_peak"] <= static)
-              and (lim.tire_load_rms is None or m["tire_load_rms"] <= lim.tire_load_rms))
+              and (lim.tire_load_rms is None or m["tire_load_rms"] <= lim.tire_load_rms)
+              and (lim.travel_rms is None or m["susp_travel_rms"] <= lim.travel_rms))
         if not ok:
             return None
         worst = {k: max(v, worst.get(k, 0.0)) for k, v in m.items()}

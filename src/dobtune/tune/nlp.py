@@ -243,10 +243,9 @@ class TuningNLP:
         return {t: out[i] for i, t in enumerate(STATIONARY_METRICS)}
 
     def _requirement_rows(self, loop, tag, scenario, theta, car, rms, y_end, r_end, norm):
-        """Rows of the active requirements of one scenario: tire-load RMS, decay rate, rest at T."""
+        """Rows of the active requirements of one scenario: tire-load and travel RMS, decay rate, rest at T."""
         lim = self.problem.limits
-        if lim.tire_load_rms is not None:
-            self.constraints.tire_load_rms(tag, rms["tire_load_rms"], lim.tire_load_rms)
+        self.constraints.rms_limits(tag, rms, lim)
         if lim.decay_rate is not None:
             # the shift is tightened by DECAY_MARGIN so the verified poles are left of -sigma
             f = decay_function(loop, lim.decay_rate * (1 + DECAY_MARGIN), DECAY_SCALE * lim.decay_rate,

@@ -51,6 +51,10 @@ class Limits:
     tire_load_rms : float or None
         Requirement: RMS of the dynamic tire load Kt*(xw - r) over the horizon <= this, N, on
         every scenario (stationary problems: the stationary RMS). None: off.
+    travel_rms : float or None
+        Requirement: RMS of the suspension travel xs - xw over the horizon <= this, m, on every
+        scenario (stationary problems: the stationary RMS, as ``bound --causal
+        --travel-rms-limit``). None: off.
     tire_contact : bool
         Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
         the one-sided form of ``tire_load``).
@@ -73,9 +77,11 @@ class Limits:
                                                           "<= -decay_rate (none by default)")
     rest_at_end: float | None = param(None, doc="at T every component of (xs - r, xw - r, xs', xw') within this "
                                                 "fraction of the passive car's peak (none by default)")
+    travel_rms: float | None = param(None, unit="m", doc="suspension-travel RMS limit on every scenario (none by "
+                                                        "default)")
 
     def __post_init__(self):
-        for k in ("travel", "force", "tire_load_rms", "decay_rate", "rest_at_end"):
+        for k in ("travel", "force", "tire_load_rms", "decay_rate", "rest_at_end", "travel_rms"):
             v = getattr(self, k)
             if v is None and k not in ("travel", "force"):
                 continue
@@ -99,7 +105,7 @@ class Limits:
 #: the default tolerance of rest at the end (``--rest-at-end`` without a value): 5% of the passive peak
 REST_TOLERANCE = 0.05
 #: the road-holding and settling requirements of :class:`Limits` (each off by default)
-REQUIREMENTS = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end")
+REQUIREMENTS = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end", "travel_rms")
 
 
 @dataclass(frozen=True)

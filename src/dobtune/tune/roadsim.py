@@ -15,6 +15,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune.model.vehicle import car_vector
+from dobtune.tune.constraints import rms_limit_terms
 from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 
 #: objective terms and the quadrature each one is the RMS of
@@ -57,8 +58,8 @@ def road_plan(problem, settings, loop):
     """The :class:`RoadPlan` of ``problem`` (a TuningProblem) under ``settings`` on ``loop``."""
     lim = problem.limits
     rms_terms = [] if problem.stationary else [t for t, wt in problem.weights if wt > 0]
-    if lim.tire_load_rms is not None and not problem.stationary and "tire_load_rms" not in rms_terms:
-        rms_terms.append("tire_load_rms")
+    if not problem.stationary:  # the RMS requirements (tire load, travel) from the same integrals
+        rms_terms = list(dict.fromkeys(rms_terms + rms_limit_terms(lim)))
     integrals = tuple(q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in rms_terms))
     # tire contact is the lower side of tire_load alone (implied by the two-sided tire_load
     # limit when that is on)

@@ -19,7 +19,8 @@ Requirements and objectives through an implementation (the bump; each at every s
   loop's exact integrals over the horizon, with the noise's stationary mean square added (the
   expected RMS of a noisy run) when the implementation has noise and ``noise_in_objective``;
   acc_wk_rms (the Wk filter is not simulated on the bump) is refused but in stationary problems;
-* tire-load RMS limit: the same RMS of the dynamic tire load, at most the limit;
+* tire-load and travel RMS limits: the same RMS of the dynamic tire load and of the suspension
+  travel, each at most its limit;
 * tire contact and the two-sided tire-load limit: the dynamic tire load just after each sample of
   the output grid (the grid the verified peaks are taken on) against the static load;
 * decay rate sigma: the stability certificate at rate max(decay_min, sigma), so every pole of the
@@ -69,7 +70,7 @@ import numpy as np
 from dobtune import _casadi
 from dobtune.analysis.implementation import ImplementedLoop, stationary_expressions
 from dobtune.errors import InputError
-from dobtune.tune.constraints import BACKOFF
+from dobtune.tune.constraints import BACKOFF, rms_limit_terms
 from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
 from dobtune.tune.nlp import TuningNLP
 from dobtune.tune.problem import Scenario
@@ -216,9 +217,7 @@ class SampledTranscription:
         integrals over the horizon, plus the noise's stationary mean square (noise_in_objective);
         for a stationary problem the exact stationary metrics of the sampled loop on the road's
         PSD, noise included (:func:`~dobtune.analysis.implementation.stationary_expressions`)."""
-        terms = [t for t, wt in pb.weights if wt > 0]
-        if pb.limits.tire_load_rms is not None:
-            terms.append("tire_load_rms")
+        terms = [t for t, wt in pb.weights if wt > 0] + rms_limit_terms(pb.limits)
         if pb.stationary:
             J, _, _, _, Gn = sim.matrices(theta)
             return stationary_expressions(sim.loop, road, list(dict.fromkeys(terms)), J, Gn)
@@ -251,8 +250,7 @@ class SampledTranscription:
             con.peak("tire_load" + tag, load, pointwise=pointwise, rho=rho)
         elif lim.tire_contact:
             con.peak("tire_contact" + tag, -load, two_sided=False, pointwise=pointwise, rho=rho)
-        if lim.tire_load_rms is not None:
-            con.tire_load_rms(tag, rms["tire_load_rms"], lim.tire_load_rms)
+        con.rms_limits(tag, rms, lim)
         if lim.rest_at_end is not None:
             r_end = float(np.asarray(sim.loop.road(np.array([out["t_end"]])), dtype=float).ravel()[0])
             con.rest_at_end(tag, scenario.vehicle, out["end"][:4], r_end, norm["_end_scales"], lim.rest_at_end)

@@ -31,23 +31,25 @@ SAME_OPTIMUM_RTOL = 1e-5
 def achieved(problem, loop, gains, scenario, traj, norm):
     """The requirements' values of a design on one scenario (whether or not they are imposed):
     decay_rate (1/s, numpy eigenvalues of the loop), tire_load_rms (N; stationary problems: the
-    stationary value from the road's PSD), tire_load_min (N, on the grid), contact_margin (the
+    stationary value from the road's PSD), susp_travel_rms (m, likewise), tire_load_min (N, on the grid), contact_margin (the
     fraction of the static load left at the least tire load; < 0: the tire lifts off) and
     end_state (see :func:`dobtune.tune.requirements.end_state`)."""
     static = scenario.vehicle.static_load
     tl_min = float(np.min(traj.signals["tire_load"]))
     if problem.stationary:
-        tl_rms = _stationary_values(problem, loop, gains, scenario)["tire_load_rms"]
+        st = _stationary_values(problem, loop, gains, scenario)
+        tl_rms, tr_rms = st["tire_load_rms"], st["susp_travel_rms"]
     else:
         tl_rms = compute_metrics(traj)["tire_load_rms"]
+        tr_rms = math.sqrt(traj.integrals["travel"] / traj.options.t_end)
     return {"decay_rate": decay_rate(loop, loop.design.loop_vector(gains), car_vector(scenario.vehicle)),
             "tire_load_rms": tl_rms, "tire_load_min": tl_min, "contact_margin": (tl_min + static) / static,
-            "end_state": end_state(traj, scenario.vehicle, norm["_end_scales"])}
+            "end_state": end_state(traj, scenario.vehicle, norm["_end_scales"]), "susp_travel_rms": tr_rms}
 
 
 #: constraint-table entries that are per scenario in a robust tuning (named name[scenario])
 PER_SCENARIO = ("susp_travel_peak", "force_peak", "tire_load_peak", "tire_load_rms", "tire_load_min",
-                "decay_rate", "end_state")
+                "decay_rate", "end_state", "susp_travel_rms")
 
 
 @dataclass(frozen=True)
