@@ -98,6 +98,11 @@ def build_parser():
                    help="objective and tire-load RMS limit from the exact stationary RMS on the --road (iso8608)")
     t.add_argument("--objective", action="append", metavar="TERM=WEIGHT",
                    help="objective term and weight (repeatable; default acc_rms=1): " + " | ".join(OBJECTIVE_TERMS))
+    t.add_argument("--stationary-road", action="append", metavar="SPEC",
+                   help="with --implementation: also a scenario on this iso8608 road judged by its stationary "
+                        "metrics, beside the --road one (repeatable; docs/implementation.md, mixed scenarios)")
+    t.add_argument("--stationary-objective", action="append", metavar="TERM=WEIGHT",
+                   help="the objective on the --stationary-road scenarios (repeatable; default: --objective's)")
     t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
                                             type=_count("--starts", 0)))
     t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))

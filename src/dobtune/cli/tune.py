@@ -93,6 +93,34 @@ def theorem_imposed(args):
     return bool(args.theorem or not (args.no_theorem or args.implementation))
 
 
+def _mixed_scenarios(args, vehicle, road):
+    """``--stationary-road SPEC`` (repeatable): the scenarios of a mixed problem, the --road one
+    (named by its type) then one per SPEC judged stationary ('stationary', 'stationary2', ...)
+    with the ``--stationary-objective`` (default: the problem's); () without the option."""
+    from dobtune.tune import Scenario
+
+    specs = args.stationary_road or []
+    if args.stationary_objective and not specs:
+        raise InputError(key="--stationary-objective", expected="--stationary-road beside it",
+                         found="no --stationary-road")
+    if not specs:
+        return ()
+    if not args.implementation:
+        raise InputError("mixed stationary and time-domain scenarios are tuned through an implementation "
+                         "from the command line (the ideal loop takes them in a study: scenarios[].stationary)",
+                         key="--stationary-road", expected="--implementation with it", found="no --implementation")
+    weights = _parse_objective(args.stationary_objective) if args.stationary_objective else ()
+    out = [Scenario(road.describe()["type"], vehicle, road)]
+    for i, spec in enumerate(specs):
+        r = road_from_spec(spec, "--stationary-road")
+        if r.describe().get("type") != "iso8608":
+            raise InputError(key="--stationary-road", expected="an iso8608 road (iso8608,road_class=C,speed=20)",
+                             found=repr(spec))
+        out.append(Scenario("stationary" + (str(i + 1) if len(specs) > 1 else ""), vehicle, r, stationary=True,
+                            weights=weights))
+    return tuple(out)
+
+
 class Budget:
     """``--max-seconds``: the time budget of the whole command, shared by its tunings (None: none)."""
 
@@ -158,6 +186,7 @@ def cmd_tune(args):
                                               tire_contact=args.tire_contact, decay_rate=args.decay_rate,
                                               rest_at_end=args.rest_at_end),
                                 weights=_parse_objective(args.objective), stationary=args.stationary,
+                                scenarios=_mixed_scenarios(args, vehicle, road),
                                 theorem=theorem_imposed(args), gain_cap=args.gain_cap, levelling=args.levelling)
         settings = SolverSettings(starts=args.starts, seed=args.seed, jobs=args.jobs, max_iter=args.max_iter,
                                   constraints=args.constraints, max_seconds=args.max_seconds)

@@ -23,10 +23,12 @@ def _refuse_unsupported(args, problem):
     from dobtune.model.road import Bump
     from dobtune.tune.sampled import RMS_SIGNALS
 
-    if problem.stationary:
+    timed = [sc for sc in problem.scenario_list() if not problem.is_stationary(sc)]
+    if not timed:
         return  # the problem checked its roads are iso8608; every term is stationary
-    fields = ["road"] if not isinstance(problem.road, Bump) else []
-    fields += ["objective"] if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0) else []
+    fields = ["road"] if any(not isinstance(sc.road, Bump) for sc in timed) else []
+    fields += ["objective"] if any(t not in RMS_SIGNALS for sc in timed for t, w in problem.weights_at(sc)
+                                   if w > 0) else []
     given = [OPTION_NAMES[f] for f in fields]  # the one field -> option table
     if given:
         what = {"--objective": "objective terms " + ", ".join(RMS_SIGNALS)}.get(given[0], "bump roads")

@@ -183,37 +183,36 @@ class Point:
                     self.doc["implementation"], source=self.study.source)
             scen_objs = ()
             if self.robust:
-                from dobtune.tune import Scenario
                 for other in self.evaluated_on:
                     if (other["t_end"], other["dt"]) != (sc["t_end"], sc["dt"]):
                         raise InputError(f"scenario '{other['name']}' has another t_end/dt than "
                                          f"'{sc['name']}'", key="scenarios",
                                          expected="one horizon and grid for a robust tuning")
-                scen_objs = tuple(Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
-                                           make_road(o["road"], self.study.source))
-                                  for o in self.tuned_over)
-                self.objects["evaluate_on"] = [
-                    Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
-                             make_road(o["road"], self.study.source)) for o in self.evaluated_on]
+                scen_objs = tuple(self._scenario(o) for o in self.tuned_over)
+                self.objects["evaluate_on"] = [self._scenario(o) for o in self.evaluated_on]
             if self.tuned and "implementation" in self.objects:
                 from dobtune.model.road import Bump
                 # each scenario tuned over is crossed with body mass -20%, 0, +20% (ImplementedTuning)
                 for other in (self.tuned_over if self.robust else [sc]):
-                    if not isinstance(make_road(other["road"], self.study.source), Bump):
+                    stationary = other.get("stationary") or self.doc["limits"].get("stationary")
+                    if not stationary and not isinstance(make_road(other["road"], self.study.source), Bump):
                         raise InputError(key="implementation", expected="bump roads for a tuned point (the "
-                                         "sampled loop is exact for bumps only)",
+                                         "sampled loop is exact for bumps only), or a stationary scenario",
                                          found=f"road type {other['road'].get('type')}")
             if self.tuned:
                 lim = self.doc["limits"]
                 tune = c["tune"]
                 weights = tuple((self.doc["objective"] or {"acc_rms": 1.0}).items())
+                if not self.robust and sc.get("objective"):  # the scenario's own objective
+                    weights = tuple(sc["objective"].items())
                 self.objects["problem"] = TuningProblem(
                     controller=c["type"], coordinates=coords, vehicle=v, road=road, options=options,
                     observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
                     fixed=tuple(sorted((tune.get("fixed") or {}).items())),
                     bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
                     limits=limits_of(lim),
-                    stationary=bool(lim.get("stationary")), weights=weights,
+                    stationary=bool(lim.get("stationary") or (not self.robust and sc.get("stationary"))),
+                    weights=weights,
                     theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scen_objs,
                     aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
                 self.objects["settings"] = SolverSettings(
@@ -240,6 +239,16 @@ class Point:
             where = f"{self.study.source}: point '{self.label}'"
             raise StudyError([f"{where}: {err}"]) from None
         return self.objects
+
+
+    def _scenario(self, o):
+        """The :class:`~dobtune.tune.Scenario` of a validated scenario mapping (its car variant,
+        road, ``stationary`` and own ``objective``)."""
+        from dobtune.tune import Scenario
+
+        src = self.study.source
+        return Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, src), make_road(o["road"], src),
+                        stationary=bool(o.get("stationary")), weights=tuple((o.get("objective") or {}).items()))
 
 
 def limits_of(lim):

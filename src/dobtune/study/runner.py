@@ -125,8 +125,12 @@ def _tune_implemented(spec, objects, controller, pb, settings, progress):
     paper_doc = _paper(controller["type"], pb, objects)
     paper_doc["implementation"] = _implemented(objects, controller, Gains(), pb.coordinates)
     tuned = _implemented(objects, controller, res.gains, pb.coordinates)
-    return PointResult(spec, mode="tuned", status=out["status"], result=clean(out), paper=clean(paper_doc),
-                       implementation=tuned)
+    robust = bool(objects.get("evaluate_on"))  # several scenarios (each crossed with the body masses)
+    everywhere = (_evaluate_everywhere(pb, res.gains, objects["evaluate_on"], objects.get("weighting"))
+                  if robust else None)
+    return PointResult(spec, mode="robust" if robust else "tuned", status=out["status"], result=clean(out),
+                       paper=clean(paper_doc), implementation=tuned,
+                       scenario_evaluations=None if everywhere is None else clean(everywhere))
 
 
 def _paper(kind, pb, objects):

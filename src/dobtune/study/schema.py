@@ -73,6 +73,11 @@ SCENARIO = _map("A road, a horizon and an output grid (and optionally a car vari
                                         "tire_stiffness", "damping")),
     "t_end": _field(SimOptions, "t_end", "horizon T, s"),
     "dt": _field(SimOptions, "dt", "output grid step, s"),
+    "stationary": _bool("a tuning judges this scenario by its exact stationary metrics on the road's PSD "
+                        "(iso8608 roads), beside time-domain scenarios (docs/study-format.md, mixed "
+                        "scenarios)", False) | {"omit": True},
+    "objective": _dict_of("this scenario's own objective weights (default: the study's objective)",
+                          _num("weight", positive=False, minimum=0.0), OBJECTIVE_TERMS) | {"omit": True},
 })
 
 GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf; a baseline "

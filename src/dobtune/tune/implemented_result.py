@@ -36,9 +36,9 @@ def _linear(impl):
 def time_road(problem, scenario):
     """The road of a scenario's (or the problem's: anything with a ``road``) time-domain rows and
     runs (peaks, tire contact, rest at the end, the ladder): its own,
-    or for a stationary problem (RMS terms on the random road's PSD) the paper's bump, the road
-    the implementation model simulates exactly."""
-    return Bump() if problem.stationary else scenario.road
+    or for a stationary scenario (RMS terms on the random road's PSD) the paper's bump, the road
+    the implementation model simulates exactly (``scenario`` may be the problem itself)."""
+    return Bump() if problem.is_stationary(scenario) else scenario.road
 
 
 def _expected_rms(spec, loop, lrun, term, stationary=None):
@@ -54,8 +54,8 @@ def _expected_rms(spec, loop, lrun, term, stationary=None):
 
 
 def _requirement_values(pb, spec, loop, lrun, sc, norm, stationary=None):
-    """The achieved value of each active requirement on the verified loop."""
-    lim, out = pb.limits, {}
+    """The achieved value of each requirement active on the scenario, on the verified loop."""
+    lim, out = pb.scenario_limits(sc), {}
     if lim.tire_load_rms is not None:
         out["tire_load_rms"] = _expected_rms(spec, loop, lrun, "tire_load_rms", stationary)
     if lim.travel_rms is not None:
@@ -95,7 +95,7 @@ def verify_scenarios(nlp, spec, gains):
                "margins": None, "noise_force_rms": None, "noise_acc_rms": None}
         if stable:
             lrun = ImplementedLoop(nlp.design, gains, lin, road, plant=sc.vehicle).simulate(pb.options)
-            st = stationary_metrics(loop, sc.road) if pb.stationary else None
+            st = stationary_metrics(loop, sc.road) if pb.is_stationary(sc) else None
             if st is not None:
                 row["stationary"] = st
             row["metrics_linear"] = lrun.metrics()
@@ -103,7 +103,7 @@ def verify_scenarios(nlp, spec, gains):
             row["noise_acc_rms"] = None if ms is None else math.sqrt(max(ms, 0.0))
             norm = nlp.normaliser_list[k]
             row["objective"] = sum(wt * _expected_rms(spec, loop, lrun, t, st) / norm[t]
-                                   for t, wt in pb.weights if wt > 0)
+                                   for t, wt in pb.weights_at(sc) if wt > 0)
             row["metrics"] = loop.simulate(pb.options).metrics()
             mg = loop.margins()
             row["margins"] = {"crossover": mg["crossover"], "gain": mg["gain_margin"],
@@ -117,11 +117,12 @@ def verify_scenarios(nlp, spec, gains):
 
 
 def _honoured(pb, rows):
-    """Every verified row within the limits and requirements the solver reported as met."""
-    lim = pb.limits
-    for r in rows:
+    """Every verified row within the limits and requirements the solver reported as met (the
+    peaks on the scenarios with time-domain rows)."""
+    for sc, r in zip(pb.scenario_list(), rows):
+        lim = pb.scenario_limits(sc)
         m, q = r["metrics_linear"], r.get("requirements", {})
-        ok = m["susp_travel_peak"] <= lim.travel and m["force_peak"] <= lim.force
+        ok = not pb.time_rows(sc) or (m["susp_travel_peak"] <= lim.travel and m["force_peak"] <= lim.force)
         ok = ok and (lim.tire_load_rms is None or q["tire_load_rms"] <= lim.tire_load_rms * (1 + 1e-6))
         ok = ok and (lim.travel_rms is None or q["susp_travel_rms"] <= lim.travel_rms * (1 + 1e-6))
         ok = ok and (not lim.tire_contact or q["tire_load_min"] >= -q["static_load"] * (1 + 1e-6))
@@ -176,12 +177,13 @@ def conclude(nlp, results, seconds):
     status, msg = _status(nlp, results, best, feasible, rows, rel)
     ideal = evaluate(pb.controller, gains, pb.coordinates, observer=pb.observer, vehicle=pb.vehicle,
                      road=pb.road, options=pb.options, omega=pb.omega, gain_cap=pb.gain_cap, levelling=pb.levelling)
-    nominal = rows[len(rows) // 2]
+    k_nom = nominal_index(pb)
+    nominal = rows[k_nom]
     steps = _typical_rungs(nlp.design, gains, spec, pb) if all_stable else []
     summary = ImplementedSummary(
         implementation=spec.implementation.name, tuning=spec.as_dict(), objective_check=f_check,
         acc_rms=nominal["metrics"]["acc_rms"] if nominal["metrics"] else None,
-        acc_rms_passive=nlp.normaliser_list[len(rows) // 2]["acc_rms"],
+        acc_rms_passive=nlp.normaliser_list[k_nom]["acc_rms"],
         acc_rms_ideal=ideal.metrics["acc_rms"] if ideal.metrics else None,
         ladder=[r.as_dict() for r in steps], theorem_note=THEOREM_NOTE)
     constraints = {name: float(v) for name, v in zip([g[0] for g in nlp.groups], _group_values(nlp, best))}
@@ -190,12 +192,21 @@ def conclude(nlp, results, seconds):
                         seconds, scenario_results=rows, requirements=reqs or None, implemented=summary)
 
 
+def nominal_index(pb):
+    """The scenario of the design car (the middle body mass) on the first road of the problem:
+    its bump run is the result's ``acc_rms``."""
+    scen = pb.scenario_list()
+    same = [k for k, sc in enumerate(scen) if sc.vehicle.Mb == pb.vehicle.Mb]
+    timed = [k for k in same if pb.time_rows(scen[k]) and not pb.is_stationary(scen[k])]
+    return (timed or same or [len(scen) // 2])[0]
+
+
 def shortfalls(pb, rows):
     """' It misses: decay rate 1.84 1/s (required 3) on body mass -20%; ...' for the requirements
     the verified rows miss (empty when none)."""
-    lim, out = pb.limits, []
-    for r in rows:
-        q = r.get("requirements") or {}
+    out = []
+    for sc, r in zip(pb.scenario_list(), rows):
+        lim, q = pb.scenario_limits(sc), r.get("requirements") or {}
         if lim.decay_rate is not None and q.get("decay_rate", math.inf) < lim.decay_rate:
             out.append(f"decay rate {q['decay_rate']:.3g} 1/s (required {lim.decay_rate:g}) on {r['name']}")
         if lim.tire_load_rms is not None and q.get("tire_load_rms", 0.0) > lim.tire_load_rms:

@@ -63,7 +63,7 @@ def zero_limit(problem):
     (a decay rate or rest at the end always do: its wheel never settles) or the objective is not
     the body acceleration alone."""
     lim = problem.limits
-    if lim.decay_rate is not None or lim.rest_at_end is not None or problem.stationary:
+    if lim.decay_rate is not None or lim.rest_at_end is not None or problem.any_stationary:
         return None
     if {t for t, w in problem.weights if w > 0} - {"acc_rms", "acc_wk_rms"}:
         return None  # force or travel in the objective: holding still is not free

@@ -22,6 +22,7 @@ import numpy as np
 from dobtune import _casadi, interrupt
 from dobtune.errors import SimulationError
 from dobtune.model.design import Design
+from dobtune.model.vehicle import car_vector
 from dobtune.sim.evaluation import evaluate
 from dobtune.sim.simulate import ClosedLoop
 from dobtune.tune.constraints import BACKOFF, Constraints
@@ -94,7 +95,8 @@ class TuningNLP:
         self.design = Design(pb.vehicle, pb.controller, pb.coordinates,
                              pb.omega if pb.coordinates == "scaled" else None, parametrised=True,
                              levelling=pb.levelling)
-        self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for t, wt in pb.weights) else None
+        self.weighting = "wk" if any(t == "acc_wk_rms" and wt > 0 for sc in pb.scenario_list()
+                                     for t, wt in pb.weights_at(sc)) else None
         self.free = pb.free
         names = pb.family.names
         self.index = [names.index(n) for n in self.free]
@@ -151,7 +153,7 @@ class TuningNLP:
                     "tire_load_rms": pm["tire_load_rms"], "force_rms": pb.limits.force}
             if weighting:
                 norm["acc_wk_rms"] = pm["acc_wk_rms"]
-            if pb.stationary:
+            if pb.is_stationary(sc):
                 norm.update(passive_stationary(pb, sc))
             # the passive car's peaks that scale the end state (rest at the end)
             norm["_end_scales"] = end_scales(tr, sc.vehicle)
@@ -185,11 +187,14 @@ class TuningNLP:
         so 9 cars cost well under 9x one (bench/bench_scenarios.py).
         """
         by_road = {}
-        for k, sc in enumerate(scenarios):
-            by_road.setdefault(sc.road, []).append(k)
         self.loops = {}
         self._sims = []
         f_list = [None] * len(scenarios)
+        for k, sc in enumerate(scenarios):
+            if self.problem.time_rows(sc):
+                by_road.setdefault(sc.road, []).append(k)
+            else:  # a stationary scenario of a mixed problem: its PSD alone, no simulation
+                f_list[k] = self._stationary_scenario(sc, k, theta, f"[{sc.name}]")
         for road_obj, ks in by_road.items():
             self._simulate_road(road_obj, ks, scenarios, theta, f_list)
         return f_list
@@ -201,7 +206,7 @@ class TuningNLP:
         loop = ClosedLoop(self.design, observer=pb.observer, road=road_obj, weighting=self.weighting)
         for k in ks:
             self.loops[k] = loop
-        plan = road_plan(pb, self.settings, loop)
+        plan = road_plan(pb, self.settings, loop, [scenarios[k] for k in ks])
         sim = simulate_road(loop, plan, pb, self.settings, [scenarios[k].vehicle for k in ks], theta)
         self._sims.extend(sim.callbacks)  # CasADi does not own Python callbacks: keep them alive
         tagged = len(scenarios) > 1
@@ -216,7 +221,7 @@ class TuningNLP:
         T = pb.options.t_end
         rms = {t: ca.sqrt(sim.integrals[plan.integrals.index(RMS_QUADRATURE[t]), j] / T)
                for t in plan.rms_terms}
-        if pb.stationary:
+        if pb.is_stationary(scenario):
             rms.update(self._stationary_rms(scenario, theta))
         norm = self.normaliser_list[k]
         sig = sim.signals[j]
@@ -228,7 +233,18 @@ class TuningNLP:
             self._peak_rows(name + tag, v if sense == 0 else sense * v, two_sided=sense == 0)
         self._requirement_rows(loop, tag, scenario, theta, sim.cars[:, j], rms, sim.states_end[j],
                                sim.road_end, norm)
-        return sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
+        return sum(wt * rms[t] / norm[t] for t, wt in pb.weights_at(scenario) if wt > 0)
+
+    def _stationary_scenario(self, scenario, k, theta, tag):
+        """A stationary scenario of a mixed problem, scenario k: its stationary objective and its
+        RMS limit and decay-rate rows (:meth:`_requirement_rows`); returns its objective."""
+        pb = self.problem
+        loop = ClosedLoop(self.design, observer=pb.observer, road=scenario.road, weighting=self.weighting)
+        self.loops[k] = loop
+        rms = self._stationary_rms(scenario, theta)
+        norm = self.normaliser_list[k]
+        self._requirement_rows(loop, tag, scenario, theta, ca.DM(car_vector(scenario.vehicle)), rms, None, None, norm)
+        return sum(wt * rms[t] / norm[t] for t, wt in pb.weights_at(scenario) if wt > 0)
 
     def _stationary_rms(self, scenario, theta):
         """{metric: stationary RMS} of the design on the scenario's ISO road (CasADi, exact gradients)."""
@@ -244,7 +260,7 @@ class TuningNLP:
 
     def _requirement_rows(self, loop, tag, scenario, theta, car, rms, y_end, r_end, norm):
         """Rows of the active requirements of one scenario: tire-load and travel RMS, decay rate, rest at T."""
-        lim = self.problem.limits
+        lim = self.problem.scenario_limits(scenario)
         self.constraints.rms_limits(tag, rms, lim)
         if lim.decay_rate is not None:
             # the shift is tightened by DECAY_MARGIN so the verified poles are left of -sigma

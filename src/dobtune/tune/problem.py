@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from dataclasses import dataclass, field, asdict
+from dataclasses import dataclass, field, asdict, replace
 
 import numpy as np
 
@@ -110,14 +110,31 @@ REQUIREMENTS = ("tire_load_rms", "tire_contact", "decay_rate", "rest_at_end", "t
 
 @dataclass(frozen=True)
 class Scenario:
-    """One case of a robust tuning: the car that is driven (the design stays nominal) and a road."""
+    """One case of a robust tuning: the car that is driven (the design stays nominal) and a road.
+
+    Attributes
+    ----------
+    stationary : bool
+        The scenario is judged by its exact stationary metrics on the road's PSD (an iso8608
+        road): its objective terms and RMS limits are stationary values (see
+        :meth:`TuningProblem.scenario_limits` for what a stationary scenario imposes beside
+        time-domain ones).
+    weights : tuple of (term, weight)
+        The scenario's own objective (empty: the problem's), e.g. ``acc_wk_rms`` on a random
+        road beside ``acc_rms`` on the bump.
+    """
 
     name: str
     vehicle: Vehicle
     road: object
+    stationary: bool = False
+    weights: tuple = ()
 
     def describe(self):
-        return {"name": self.name, "vehicle": self.vehicle.to_mapping(), "road": self.road.describe()}
+        # a scenario without the options is described exactly as before they existed
+        return {"name": self.name, "vehicle": self.vehicle.to_mapping(), "road": self.road.describe(),
+                **({"stationary": True} if self.stationary else {}),
+                **({"objective": dict(self.weights)} if self.weights else {})}
 
 
 @dataclass(frozen=True)
@@ -206,24 +223,56 @@ class TuningProblem:
             if name not in family.names:
                 raise InputError(key="bounds", expected="one of " + ", ".join(family.names), found=repr(name))
             family.parameter(name).check_bounds(lo, hi, f"bounds {name}")
-        for term, w in self.weights:
-            if term not in OBJECTIVE_TERMS:
-                raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
-            if not (isinstance(w, numbers.Real) and w >= 0 and math.isfinite(w)):
-                raise InputError(key=f"objective {term}", expected="a weight >= 0", found=repr(w))
-        if not any(w > 0 for _, w in self.weights):
-            raise InputError(key="objective", expected="at least one positive weight", found="none")
+        for weights in [self.weights] + [sc.weights for sc in self.scenarios if sc.weights]:
+            _check_weights(weights)
         if not self.free:
             raise InputError(key="fix", expected="at least one gain left free", found="all fixed")
-        if self.stationary:
-            for sc in self.scenario_list():
-                if sc.road.describe().get("type") != "iso8608":
-                    raise InputError(key="stationary", expected="iso8608 roads on every scenario",
-                                     found=repr(sc.road.describe().get("type")))
+        for sc in self.scenario_list():
+            if self.is_stationary(sc) and sc.road.describe().get("type") != "iso8608":
+                raise InputError(key="stationary", expected="iso8608 roads on every stationary scenario",
+                                 found=repr(sc.road.describe().get("type")))
 
     def scenario_list(self):
         """The scenarios tuned over; without any, the single (vehicle, road) of the problem."""
         return list(self.scenarios) or [Scenario("nominal", self.vehicle, self.road)]
+
+    def is_stationary(self, scenario):
+        """Whether ``scenario`` is judged by its stationary metrics (the problem's ``stationary``,
+        or the scenario's own)."""
+        return self.stationary or scenario.stationary
+
+    @property
+    def mixed(self):
+        """Stationary scenarios beside time-domain ones (e.g. the bump and an ISO road)."""
+        kinds = {self.is_stationary(sc) for sc in self.scenario_list()}
+        return len(kinds) == 2
+
+    @property
+    def any_stationary(self):
+        return any(self.is_stationary(sc) for sc in self.scenario_list())
+
+    def weights_at(self, scenario):
+        """The objective (term, weight) pairs of ``scenario``: its own, else the problem's."""
+        return scenario.weights or self.weights
+
+    def time_rows(self, scenario):
+        """Whether ``scenario`` imposes time-domain rows (peaks, tire contact, rest at the end)
+        on a simulated road: every scenario but the stationary ones of a mixed problem, whose
+        time-domain limits are the time-domain scenarios' (a stationary problem alone keeps them,
+        on the simulated road sample or, through an implementation, on the paper's bump)."""
+        return not (self.mixed and self.is_stationary(scenario))
+
+    def scenario_limits(self, scenario):
+        """The :class:`Limits` imposed on ``scenario``. In a mixed problem the RMS limits
+        (tire load, travel) hold on its stationary scenarios only, where they are the stationary
+        RMS of the random road, and the time-domain requirements (tire contact, the tire-load
+        peak, rest at the end) on its time-domain scenarios only; the decay rate on every one.
+        Otherwise every limit on every scenario."""
+        if not self.mixed:
+            return self.limits
+        if self.is_stationary(scenario):
+            return replace(self.limits, tire_load=False, tire_contact=False, rest_at_end=None)
+        return replace(self.limits, tire_load_rms=None, travel_rms=None)
 
     @property
     def free(self):
@@ -266,11 +315,22 @@ class TuningProblem:
                 **({"stationary": True} if self.stationary else {})}
 
 
-def _scenario_objective(problem, metrics, traj, norm):
+def _check_weights(weights):
+    """An objective's (term, weight) pairs: known terms, weights >= 0, one positive."""
+    for term, w in weights:
+        if term not in OBJECTIVE_TERMS:
+            raise InputError(key="objective", expected=" | ".join(OBJECTIVE_TERMS), found=repr(term))
+        if not (isinstance(w, numbers.Real) and w >= 0 and math.isfinite(w)):
+            raise InputError(key=f"objective {term}", expected="a weight >= 0", found=repr(w))
+    if not any(w > 0 for _, w in weights):
+        raise InputError(key="objective", expected="at least one positive weight", found="none")
+
+
+def _scenario_objective(problem, metrics, traj, norm, weights=None):
     T = problem.options.t_end
     rms = dict(metrics)
     rms["susp_travel_rms"] = math.sqrt(traj.integrals["travel"] / T)
-    return sum(w * rms[t] / norm[t] for t, w in problem.weights if w > 0)
+    return sum(w * rms[t] / norm[t] for t, w in (weights or problem.weights) if w > 0)
 
 
 def scenario_objective(problem, traj, passive_traj):

@@ -201,7 +201,7 @@ class TuningResult:
                 "notes": list(self.notes),
                 # a result of a problem without requirements is stored exactly as before them
                 **({"requirements": self.requirements}
-                   if pb.limits.requirements() or pb.stationary else {}),
+                   if pb.limits.requirements() or pb.any_stationary else {}),
                 "seconds": round(self.seconds, 3),
                 # the number of processes never changes the result, so a stored result does not
                 # depend on how it was run (an interrupted and rerun study equals an uninterrupted one)

@@ -54,12 +54,17 @@ class RoadPlan:
     ks_inside: bool
 
 
-def road_plan(problem, settings, loop):
-    """The :class:`RoadPlan` of ``problem`` (a TuningProblem) under ``settings`` on ``loop``."""
+def road_plan(problem, settings, loop, scenarios=None):
+    """The :class:`RoadPlan` of ``problem`` (a TuningProblem) under ``settings`` on ``loop``, for
+    the ``scenarios`` simulated on it (default: the problem's)."""
     lim = problem.limits
-    rms_terms = [] if problem.stationary else [t for t, wt in problem.weights if wt > 0]
-    if not problem.stationary:  # the RMS requirements (tire load, travel) from the same integrals
-        rms_terms = list(dict.fromkeys(rms_terms + rms_limit_terms(lim)))
+    scenarios = scenarios or problem.scenario_list()
+    rms_terms = []
+    for sc in scenarios:
+        if not problem.is_stationary(sc):  # its objective and RMS requirements from the integrals
+            rms_terms += [t for t, wt in problem.weights_at(sc) if wt > 0]
+            rms_terms += rms_limit_terms(problem.scenario_limits(sc))
+    rms_terms = list(dict.fromkeys(rms_terms))
     integrals = tuple(q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in rms_terms))
     # tire contact is the lower side of tire_load alone (implied by the two-sided tire_load
     # limit when that is on)

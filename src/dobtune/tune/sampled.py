@@ -73,7 +73,6 @@ from dobtune.errors import InputError
 from dobtune.tune.constraints import BACKOFF, rms_limit_terms
 from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
 from dobtune.tune.nlp import TuningNLP
-from dobtune.tune.problem import Scenario
 from dobtune.tune.results import StartResult
 from dobtune.tune.sampled_loop import BLOCK, DOUBLINGS, NOISE_DOUBLINGS, SampledSimulation
 
@@ -163,7 +162,7 @@ class ImplementedTuning:
         def name(sc, f):
             mass = f"body mass {100 * (f - 1):+.0f}%"
             return f"{sc.name}, {mass}" if many else mass
-        scen = tuple(Scenario(name(sc, f), sc.vehicle.scaled(Mb=f), sc.road) for sc in base for f in self.factors())
+        scen = tuple(replace(sc, name=name(sc, f), vehicle=sc.vehicle.scaled(Mb=f)) for sc in base for f in self.factors())
         return replace(problem, scenarios=scen if len(scen) > 1 else (), warm_start=None)
 
     def certified_rate(self, problem):
@@ -198,29 +197,34 @@ class SampledTranscription:
         pb = nlp.problem
         self.rate = self.spec.certified_rate(pb)
         gains0 = pb.family.gains_from_vector(nlp.base)
-        loops, f_list = {}, []
+        loops, f_list, certified = {}, [], set()
         for k, sc in enumerate(scenarios):
             loop = ImplementedLoop(nlp.design, gains0, self.spec.implementation, time_road(pb, sc), plant=sc.vehicle)
             sim = SampledSimulation(loop)
             loops[k] = loop
             self.sims.append(sim)
-            out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
-            rms = self._rms(pb, sim, theta, out, sc.road)
+            # a stationary scenario of a mixed problem has no time-domain rows: no bump simulation
+            out = sim.simulate(theta, pb.options.t_end, pb.options.dt) if pb.time_rows(sc) else None
+            rms = self._rms(pb, sim, theta, out, sc)
             norm = nlp.normaliser_list[k]
-            f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0))
+            f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights_at(sc) if wt > 0))
             tag = f"[{sc.name}]" if len(scenarios) > 1 else ""
-            self._rows(nlp, sim, theta, out, rms, tag, sc, norm)
+            # one certificate per car: a car's loop is the same on every road (a duplicate row
+            # would make the active rows' Jacobian rank deficient)
+            car = tuple(sorted(sc.vehicle.to_mapping().items()))
+            self._rows(nlp, sim, theta, out, rms, tag, sc, norm, certify=car not in certified)
+            certified.add(car)
         return f_list, loops
 
-    def _rms(self, pb, sim, theta, out, road):
-        """{term: RMS expression} of the objective's terms and the tire-load RMS limit: the exact
+    def _rms(self, pb, sim, theta, out, sc):
+        """{term: RMS expression} of the scenario's objective terms and RMS limits: the exact
         integrals over the horizon, plus the noise's stationary mean square (noise_in_objective);
-        for a stationary problem the exact stationary metrics of the sampled loop on the road's
+        for a stationary scenario the exact stationary metrics of the sampled loop on the road's
         PSD, noise included (:func:`~dobtune.analysis.implementation.stationary_expressions`)."""
-        terms = [t for t, wt in pb.weights if wt > 0] + rms_limit_terms(pb.limits)
-        if pb.stationary:
+        terms = [t for t, wt in pb.weights_at(sc) if wt > 0] + rms_limit_terms(pb.scenario_limits(sc))
+        if pb.is_stationary(sc):
             J, _, _, _, Gn = sim.matrices(theta)
-            return stationary_expressions(sim.loop, road, list(dict.fromkeys(terms)), J, Gn)
+            return stationary_expressions(sim.loop, sc.road, list(dict.fromkeys(terms)), J, Gn)
         rms = {}
         for term in dict.fromkeys(terms):
             if term not in RMS_SIGNALS:
@@ -234,17 +238,24 @@ class SampledTranscription:
             rms[term] = ca.sqrt(ms)
         return rms
 
-    def _rows(self, nlp, sim, theta, out, rms, tag, scenario, norm):
+    def _rows(self, nlp, sim, theta, out, rms, tag, scenario, norm, certify=True):
         """The rows of one scenario: the peak limits (the force on the command at every sample),
-        the stability certificate, the optional loop constraints, then the requirements."""
-        pb, spec, con = nlp.problem, self.spec, nlp.constraints
-        lim, rho = pb.limits, nlp.settings.ks_rho
+        the stability certificate and the optional loop constraints (``certify``: the first
+        scenario of its car), then the requirements; ``out`` None (a stationary scenario of a
+        mixed problem): the certificate and the RMS limits alone."""
+        pb, con = nlp.problem, nlp.constraints
+        lim, rho = pb.scenario_limits(scenario), nlp.settings.ks_rho
         pointwise = nlp.settings.constraints == "pointwise"
-        for name, v in (("travel", out["signals"]["travel"] / lim.travel), ("command", out["command"] / lim.force)):
-            con.peak(name + tag, v, pointwise=pointwise, rho=rho)
-        self.decay.append(sim.decay_bound(theta))
-        con.add("decay" + tag, self.decay[-1] / self.rate, -math.inf, -1.0)
-        self._loop_rows(con, sim, theta, tag, rho)
+        if out is not None:
+            for name, v in (("travel", out["signals"]["travel"] / lim.travel), ("command", out["command"] / lim.force)):
+                con.peak(name + tag, v, pointwise=pointwise, rho=rho)
+        if certify:
+            self.decay.append(sim.decay_bound(theta))
+            con.add("decay" + tag, self.decay[-1] / self.rate, -math.inf, -1.0)
+            self._loop_rows(con, sim, theta, tag, rho)
+        if out is None:
+            con.rms_limits(tag, rms, lim)
+            return
         load = out["signals"]["tire_load"] / scenario.vehicle.static_load
         if lim.tire_load:
             con.peak("tire_load" + tag, load, pointwise=pointwise, rho=rho)

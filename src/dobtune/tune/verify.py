@@ -36,7 +36,7 @@ def achieved(problem, loop, gains, scenario, traj, norm):
     end_state (see :func:`dobtune.tune.requirements.end_state`)."""
     static = scenario.vehicle.static_load
     tl_min = float(np.min(traj.signals["tire_load"]))
-    if problem.stationary:
+    if problem.stationary or getattr(scenario, "stationary", False):
         st = _stationary_values(problem, loop, gains, scenario)
         tl_rms, tr_rms = st["tire_load_rms"], st["susp_travel_rms"]
     else:
@@ -81,11 +81,16 @@ def design_requirements(problem, evaluation, passive_traj):
     return requirement_entries(problem.limits, dict(values, static_load=sc.vehicle.static_load))
 
 
-def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values=None):
-    lim = problem.limits
-    out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
-           "force_peak": {"value": metrics["force_peak"], "limit": lim.force},
-           "max_abs_gain": {"value": diagnostics.max_abs_gain, "limit": problem.gain_cap}}
+def _constraint_table(problem, metrics, diagnostics, design, gains, traj, values=None, scenario=None):
+    """The constraint table of a design on ``scenario`` (None: the problem's own limits): its
+    limits (the peaks where the scenario has time-domain rows), the gain cap, the imposed
+    requirements and the theorem's conditions, each {'value', 'limit'[, 'sense']}."""
+    lim = problem.limits if scenario is None else problem.scenario_limits(scenario)
+    out = {}
+    if scenario is None or problem.time_rows(scenario):
+        out = {"susp_travel_peak": {"value": metrics["susp_travel_peak"], "limit": lim.travel},
+               "force_peak": {"value": metrics["force_peak"], "limit": lim.force}}
+    out["max_abs_gain"] = {"value": diagnostics.max_abs_gain, "limit": problem.gain_cap}
     if lim.tire_load:
         out["tire_load_peak"] = {"value": float(np.max(np.abs(traj.signals["tire_load"]))),
                                   "limit": problem.vehicle.static_load}
@@ -139,7 +144,7 @@ def _stationary_values(problem, loop, gains, scenario):
 def stationary_objective(problem, loop, gains, scenario, norm):
     """The per-scenario stationary objective (force_rms normalised by the force limit)."""
     m = _stationary_values(problem, loop, gains, scenario)
-    return sum(w * m[t] / norm[t] for t, w in problem.weights if w > 0)
+    return sum(w * m[t] / norm[t] for t, w in problem.weights_at(scenario) if w > 0)
 
 
 def evaluate_scenarios(problem, gains, *, weighting=None):
@@ -203,7 +208,7 @@ def _conclude(nlp, results, seconds, *, weighting=None):
         reqs.append(dict(achieved(pb, e.loop, gains, sc, e.assessment.trajectory, nlp.normaliser_list[k]),
                          static_load=sc.vehicle.static_load))
         c = _constraint_table(pb, e.metrics, e.assessment.diagnostics, nlp.design, gains,
-                              e.assessment.trajectory, reqs[-1])
+                              e.assessment.trajectory, reqs[-1], sc)
         cons.update({(f"{k}[{sc.name}]" if multi and k in PER_SCENARIO else k): v for k, v in c.items()})
         per.append({"name": sc.name, "metrics": e.metrics, "vehicle": sc.vehicle.to_mapping(),
                     "road": sc.road.describe()})
@@ -222,14 +227,14 @@ def _conclude(nlp, results, seconds, *, weighting=None):
             return result(STATUS_FAILED, m, cons, f"the verification re-simulation failed: {err}", per)
         mt = compute_metrics(tight)
         norm = nlp.normaliser_list[k]
-        if pb.stationary:  # numpy's own stationary RMS (not the NLP's CasADi function)
+        if pb.is_stationary(sc):  # numpy's own stationary RMS (not the NLP's CasADi function)
             f_checks.append(stationary_objective(pb, e.loop, gains, sc, norm))
         else:
-            f_checks.append(_scenario_objective(pb, mt, tight, norm))
+            f_checks.append(_scenario_objective(pb, mt, tight, norm, pb.weights_at(sc)))
         per[k]["objective"] = f_checks[-1]
         tight_values = dict(achieved(pb, e.loop, gains, sc, tight, norm), static_load=sc.vehicle.static_load)
         cons_ok = cons_ok and honoured(_constraint_table(pb, mt, e.assessment.diagnostics,
-                                                          nlp.design, gains, tight, tight_values))
+                                                          nlp.design, gains, tight, tight_values, sc))
     f_check = float(np.mean(f_checks)) if pb.aggregate == "mean" else float(np.max(f_checks))
     rel = abs(f_check - best.objective) / max(abs(best.objective), 1e-12)
     if rel > VERIFY_RTOL:
