@@ -203,3 +203,42 @@ def test_stationary_tuning_through_typical_ends_optimal_or_infeasible(controller
     if r.returncode == 0:
         out = json.loads(r.stdout)
         assert out["status"] == "optimal"
+
+
+def test_wk_noise_against_the_full_discrete_lyapunov():
+    """The noise part of acc_wk (the Wk states solved downstream of the loop: a Sylvester equation
+    and a fixed Lyapunov operator) against scipy's discrete Lyapunov solution of the whole
+    extended loop (loop, Wk states and noise filters in one matrix), with the signal integrated
+    between samples by the same Van Loan weight. Both are exact; the loop's spectral radius
+    0.99954 makes the Lyapunov systems ill conditioned (1/(1 - rho^2) ~ 1e3, more with the
+    loop's non-normality), and the two differ by 7e-8 relative (the whole-loop Kronecker form
+    of the tool's earlier code agreed with the new one to 7e-8 too): 1e-6."""
+    from dobtune.analysis.implementation import van_loan
+    from dobtune.analysis.implementation.stationary import noise_mean_squares
+
+    L = _loop(PRESETS["typical"], SOFT)
+    data = road_data(L, ROAD, ["acc_wk", "tire_load"])
+    Gn = L.Sm + np.outer(L.Su, L.Um)
+    got = {k: float(ca.evalf(v)) for k, v in noise_mean_squares(L, ca.DM(L.J), ca.DM(Gn), data).items()}
+    idx, nzf, nz = L.loop_index, L.nxc + 1, data["nz"]
+    nl, nq = len(idx), nz - nzf
+    J = np.block([[L.J[np.ix_(idx, idx)], np.zeros((nl, nq))], [np.zeros((nq, nl)), np.eye(nq)]])
+    G = np.vstack([Gn[idx], np.zeros((nq, Gn.shape[1]))])
+    sel = list(range(nzf)) + list(range(nl, nl + nq))
+    Phi = np.eye(nl + nq)
+    Phi[np.ix_(sel, sel)] = data["Phi"]
+    a, b = L.noise_filters()
+    n, nm = nl + nq, a.size
+    A = np.block([[Phi @ J, Phi @ G], [np.zeros((nm, n)), np.diag(a)]])
+    Q = np.zeros((n + nm, n + nm))
+    Q[n:, n:] = np.diag(b ** 2)
+    # the direct (Kronecker) method: the loop's spectral radius 0.9995 makes the default
+    # bilinear method lose ~1e-5 here (its residual), the direct one's residual is ~1e-13
+    P = sla.solve_discrete_lyapunov(A, Q, method="direct")
+    assert np.abs(A @ P @ A.T - P + Q).max() <= 1e-12 * np.abs(P).max()
+    C = np.hstack([J, G])[sel]
+    for k in ("acc_wk", "tire_load"):
+        c = data["C0"][data["names"].index(k)]
+        W = van_loan(data["F0"], np.outer(c, c), L.T)
+        ref = float(np.sum((C.T @ W @ C) * P)) / L.T
+        assert abs(got[k] - ref) <= 1e-6 * ref, k

@@ -152,33 +152,53 @@ def _flow_full(data, ne, sel):
 
 def road_variances(loop, J, Gn, data):
     """{signal: the road-driven variance} (CasADi expressions of whatever J, Gn are: the jump
-    and noise-input matrices of the sampled loop, numbers or expressions of the gains)."""
-    Je, jr, _, sel = _extended(loop, J, Gn, data)
-    ne = Je.shape[0]
-    Phi = ca.DM(_flow_full(data, ne, sel))
-    M, b0 = ca.mtimes(Phi, Je), ca.mtimes(Phi, jr)
-    nodes = data["omega"].size
-    nz = data["nz"]
-    S = np.zeros((ne, nz))
-    S[sel, np.arange(nz)] = 1.0
-    gfull = data["g"] @ S.T                                  # [nodes, ne]
+    and noise-input matrices of the sampled loop, numbers or expressions of the gains).
+
+    The Wk states q are downstream of the loop (driven by the body acceleration, read by
+    nothing), so the periodic solve is block triangular: the loop's own nl states solve the
+    gain-dependent system (e^{jwT} I - Phi_l J_l) x_l = Phi_l j_r + g_l, and q just before a
+    sample solves (e^{jwT} I - Phi_qq) x_q = Phi_qf v_f + g_q with the constant flow Phi_qq of the
+    Wk filter (v_f: the flowing part just after the sample), one fixed inverse per node. The
+    gain-dependent LU is then of the loop's size, not the loop's plus the filter's 8 states:
+    about 3x less time per evaluation with its gradient (bench/bench_implementation.py)."""
+    Jl, jr, _, _ = _extended(loop, J, Gn, dict(data, nz=loop.nxc + 1))  # the loop alone (no q)
+    nl, nzf, nz = Jl.shape[0], loop.nxc + 1, data["nz"]
+    nq = nz - nzf
+    Phi = np.eye(nl)
+    Phi[:nzf, :nzf] = data["Phi"][:nzf, :nzf]
+    M, b0 = ca.mtimes(ca.DM(Phi), Jl), ca.mtimes(ca.DM(Phi), jr)
+    T, om = loop.T, data["omega"]
+    nodes = om.size
+    gl = np.zeros((nodes, nl), dtype=complex)
+    gl[:, :nzf] = data["g"][:, :nzf]
     # one node as a Function, mapped: the real form of the complex solve
-    Ms, bs, Js, js = (ca.MX.sym(k, *v.shape) for k, v in (("M", M), ("b", b0), ("J", Je), ("j", jr)))
+    Ms, bs, Js, js = (ca.MX.sym(k, *v.shape) for k, v in (("M", M), ("b", b0), ("J", Jl), ("j", jr)))
     a, s = ca.MX.sym("a"), ca.MX.sym("s")
-    gr, gi = ca.MX.sym("gr", ne), ca.MX.sym("gi", ne)
+    gr, gi = ca.MX.sym("gr", nl), ca.MX.sym("gi", nl)
     names = list(data["W"])
     Wr = [ca.MX.sym("Wr" + k, nz + 1, nz + 1) for k in names]
     Wi = [ca.MX.sym("Wi" + k, nz + 1, nz + 1) for k in names]
-    I = ca.MX.eye(ne)
+    I = ca.MX.eye(nl)
     R = ca.blockcat([[a * I - Ms, -s * I], [s * I, a * I - Ms]])
     x = ca.solve(R, ca.vertcat(bs + gr, gi), "lapacklu", {})
-    Sel = ca.DM(S.T)
-    ur = ca.vertcat(ca.mtimes(Sel, ca.mtimes(Js, x[:ne]) + js), 1)
-    ui = ca.vertcat(ca.mtimes(Sel, ca.mtimes(Js, x[ne:])), 0)
+    vr = ca.mtimes(Js, x[:nl])[:nzf] + js[:nzf]
+    vi = ca.mtimes(Js, x[nl:])[:nzf]
+    ins = [Ms, bs, Js, js, a, s, gr, gi]
+    args = [M, b0, Jl, jr, ca.DM(np.cos(om * T)).T, ca.DM(np.sin(om * T)).T, ca.DM(gl.real.T), ca.DM(gl.imag.T)]
+    if nq:
+        Pqf = ca.DM(data["Phi"][nzf:, :nzf])
+        Rs = [ca.MX.sym(k, nq, nq) for k in ("Rr", "Ri")]
+        gq = [ca.MX.sym(k, nq) for k in ("gqr", "gqi")]
+        yr, yi = ca.mtimes(Pqf, vr) + gq[0], ca.mtimes(Pqf, vi) + gq[1]
+        vr = ca.vertcat(vr, ca.mtimes(Rs[0], yr) - ca.mtimes(Rs[1], yi))
+        vi = ca.vertcat(vi, ca.mtimes(Rs[0], yi) + ca.mtimes(Rs[1], yr))
+        Rq = np.linalg.inv(np.exp(1j * om * T)[:, None, None] * np.eye(nq)[None] - data["Phi"][None, nzf:, nzf:])
+        ins += Rs + gq
+        args += [ca.DM(np.hstack(list(Rq.real))), ca.DM(np.hstack(list(Rq.imag))),
+                 ca.DM(data["g"][:, nzf:].real.T), ca.DM(data["g"][:, nzf:].imag.T)]
+    ur, ui = ca.vertcat(vr, 1), ca.vertcat(vi, 0)
     ms = [ca.bilin(p, ur, ur) + ca.bilin(p, ui, ui) + 2 * ca.bilin(q, ui, ur) for p, q in zip(Wr, Wi)]
-    node = ca.Function("node", [Ms, bs, Js, js, a, s, gr, gi] + Wr + Wi, [ca.vertcat(*ms)])
-    T, om = loop.T, data["omega"]
-    args = [M, b0, Je, jr, ca.DM(np.cos(om * T)).T, ca.DM(np.sin(om * T)).T, ca.DM(gfull.real.T), ca.DM(gfull.imag.T)]
+    node = ca.Function("node", ins + Wr + Wi, [ca.vertcat(*ms)])
     args += [ca.DM(np.hstack(list(data["W"][k].real))) for k in names]
     args += [ca.DM(np.hstack(list(data["W"][k].imag))) for k in names]
     out = node.map(nodes)(*args)                              # [signals, nodes]
@@ -220,21 +240,50 @@ def noise_lyapunov(loop, M, G):
 
 def noise_mean_squares(loop, J, Gn, data):
     """{signal: the stationary mean square driven by the sensor noise} (averaged between samples,
-    the Wk states in the flow when asked), CasADi; {} without noise. The covariance is the
-    discrete Lyapunov equation's solution (:func:`noise_lyapunov`)."""
+    the Wk states in the flow when asked), CasADi; {} without noise.
+
+    The covariance P of xi = [X; n] (the loop and the noise filters) is the discrete Lyapunov
+    equation's solution (:func:`noise_lyapunov`). The Wk states q are downstream, q+ = Phi_qq q
+    + H xi (H = Phi_qf [J Gn]_f), so their covariances follow without enlarging that system: the
+    cross covariance from the Sylvester equation X = Phi_qq X A' + H P A' (gain-dependent, nq x
+    size(xi) unknowns) and E q q' from the constant Lyapunov operator of Phi_qq (one fixed
+    inverse)."""
     if not loop.impl.sensors.noise:
         return {}
-    Je, _, Ge, sel = _extended(loop, J, Gn, data)
-    ne = Je.shape[0]
-    Phi = ca.DM(_flow_full(data, ne, sel))
-    P = noise_lyapunov(loop, ca.mtimes(Phi, Je), ca.mtimes(Phi, Ge))
-    C = ca.horzcat(Je, Ge)[sel, :]                           # z just after the sample
+    nzf, nz = loop.nxc + 1, data["nz"]
+    nq = nz - nzf
+    Jl, _, Gl, _ = _extended(loop, J, Gn, dict(data, nz=nzf))
+    nl = Jl.shape[0]
+    Phi = np.eye(nl)
+    Phi[:nzf, :nzf] = data["Phi"][:nzf, :nzf]
+    Ml, Gm = ca.mtimes(ca.DM(Phi), Jl), ca.mtimes(ca.DM(Phi), Gl)
+    P = noise_lyapunov(loop, Ml, Gm)
+    N1 = P.shape[0]
+    Cf = ca.horzcat(Jl, Gl)[:nzf, :]                          # the flowing part just after the sample
+    cov, C = P, Cf
+    if nq:
+        a, _ = loop.noise_filters()
+        A = ca.blockcat([[Ml, Gm], [ca.DM.zeros(a.size, nl), ca.DM(np.diag(a))]])
+        Pqq, Pqf = data["Phi"][nzf:, nzf:], ca.DM(data["Phi"][nzf:, :nzf])
+        H = ca.mtimes(Pqf, Cf)
+        # row-major vec: vec(Pqq X A') = (Pqq kron A) vec(X)
+        rhs = ca.mtimes(ca.mtimes(H, P), A.T)
+        X = ca.reshape(ca.solve(ca.DM.eye(nq * N1) - ca.kron(ca.DM(Pqq), A), ca.vec(rhs.T), "lapacklu", {}),
+                       N1, nq).T                                # E q xi', [nq, N1]
+        Y = ca.mtimes(ca.mtimes(ca.DM(Pqq), X), H.T)
+        Y = Y + Y.T + ca.mtimes(ca.mtimes(H, P), H.T)
+        Linv = np.linalg.inv(np.eye(nq * nq) - np.kron(Pqq, Pqq))
+        Qq = ca.reshape(ca.mtimes(ca.DM(Linv), ca.vec(Y)), nq, nq)   # symmetric: either vec order
+        cov = ca.blockcat([[P, X.T], [X, Qq]])
+        C = ca.blockcat([[Cf, ca.DM.zeros(nzf, nq)], [ca.DM.zeros(nq, N1), ca.DM.eye(nq)]])
     out = {}
     for k in data["W"]:
-        i = data["names"].index(k)
-        c = data["C0"][i]
+        c = data["C0"][data["names"].index(k)]
         W = van_loan(data["F0"], np.outer(c, c), loop.T)
-        out[k] = ca.sum1(ca.sum2(ca.mtimes(ca.mtimes(C.T, ca.DM(W)), C) * P)) / loop.T
+        if not np.any(c[nzf:]):  # a signal of the loop alone: its own covariance block
+            out[k] = ca.sum1(ca.sum2(ca.mtimes(ca.mtimes(Cf.T, ca.DM(W[:nzf, :nzf])), Cf) * P)) / loop.T
+        else:
+            out[k] = ca.sum1(ca.sum2(ca.mtimes(ca.mtimes(C.T, ca.DM(W)), C) * cov)) / loop.T
     return out
 
 
