@@ -80,6 +80,9 @@ def build_parser():
                    help="also keep |dynamic tire load| <= static load (Mb+Mus)*g")
     t.add_argument("--tire-load-rms-limit", metavar="N", type=_positive("--tire-load-rms-limit"), default=None,
                    help="requirement: dynamic tire-load RMS <= N on every scenario (default none)")
+    t.add_argument("--travel-rms-limit", metavar="M", type=_positive("--travel-rms-limit"), default=None,
+                   help="requirement: suspension-travel RMS <= M (m) on every scenario, the stationary RMS "
+                        "with --stationary (as bound --causal's; default none)")
     t.add_argument("--tire-contact", action="store_true",
                    help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
     t.add_argument("--decay-rate", metavar="SIGMA", type=_positive("--decay-rate"), default=None,
@@ -95,6 +98,11 @@ def build_parser():
                    help="objective and tire-load RMS limit from the exact stationary RMS on the --road (iso8608)")
     t.add_argument("--objective", action="append", metavar="TERM=WEIGHT",
                    help="objective term and weight (repeatable; default acc_rms=1): " + " | ".join(OBJECTIVE_TERMS))
+    t.add_argument("--stationary-road", action="append", metavar="SPEC",
+                   help="with --implementation: also a scenario on this iso8608 road judged by its stationary "
+                        "metrics, beside the --road one (repeatable; docs/implementation.md, mixed scenarios)")
+    t.add_argument("--stationary-objective", action="append", metavar="TERM=WEIGHT",
+                   help="the objective on the --stationary-road scenarios (repeatable; default: --objective's)")
     t.add_argument("--starts", **from_field(SolverSettings, "starts", "space-filling starts ({default})",
                                             type=_count("--starts", 0)))
     t.add_argument("--seed", **from_field(SolverSettings, "seed", type=_count("--seed", 0)))
