@@ -1,18 +1,18 @@
-# IDEAL LOOP (issue 21 item 3, written against what main has): the comfort / road-holding front
-# on the ISO 8608 class C road at 20 m/s, stationary (the exact RMS on the road's PSD, full ISO
-# band). Issue 21 asks for every family tuned through the `typical` implementation; main tunes
-# every family through an implementation on the bump, but not a stationary objective (the
-# sampled loop's stationary metrics are not implemented), so every family here is tuned on the
-# ideal loop (continuous, exact sensors) and this file must gain `implementation: typical` on
-# each tuning when they are. Every tuned point also gets the
-# causal limit at its tire-load limit (docs/causal.md). The sweep runs the tire-load RMS limit
-# from 0.8x to 2x the passive car's stationary 1012 N; there is no stationary travel-RMS limit in
-# main's tuning (issue 21 asks for travel RMS at most passive's), so travel is reported, not held.
-# The bump's peak limits (8 cm, 2.5 kN) still apply on the simulated horizon.
+# THROUGH `typical` (issue 21 item 3): the comfort / road-holding front on the ISO 8608 class C
+# road at 20 m/s, stationary (the sampled loop's exact RMS on the road's PSD, full ISO band, the
+# sensor noise included), every family tuned through the `typical` implementation (robust over
+# body mass -20%, 0, +20%) with the travel RMS at most the passive car's 13.28 mm
+# (`limits.travel_rms`), under a swept tire-load RMS limit from 0.8x to 2x the passive car's
+# stationary 1012 N. Every tuned point also gets the causal limit at its tire-load limit (and
+# the passive car's travel; docs/causal.md). The bump's peak limits (8 cm, 2.5 kN) still apply
+# on the simulated horizon. NOT RUN on branch roadlaw2: one stationary tuning of dobc-reference
+# through `typical` did not finish in 40 minutes on the machine of that session (loaded 10-20x
+# by other sessions), so this file's 25 tunings cannot be shown to fit in 20 minutes on 2 cores;
+# docs/road-law.md says so.
 name: front_iso
 description: >
   Wk-weighted body acceleration against dynamic tire-load RMS on ISO 8608 class C at 20 m/s
-  (stationary), every family tuned on the ideal loop under a swept tire-load RMS limit, beside
+  (stationary), every family tuned through typical with the travel RMS at most passive's under a swept tire-load RMS limit, beside
   the causal limit and the passive car.
 vehicle: configs/vehicles/paper.yaml
 scenarios:
@@ -29,7 +29,8 @@ controllers:
   - {name: dobc-reference, type: dobc-reference, tune: {}}
 objective: {acc_wk_rms: 1.0}
 comfort_weighting: true
-limits: {travel: 0.08, force: 2500, stationary: true}
+implementation: typical
+limits: {travel: 0.08, force: 2500, stationary: true, travel_rms: 0.013277}
 solver: {starts: 1, seed: 0, max_iter: 100, reltol: 1.0e-6, abstol: 1.0e-8}
 sweep:
   grid:
