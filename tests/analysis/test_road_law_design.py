@@ -246,5 +246,5 @@ def test_shipped_design_is_stable_on_typical_at_body_mass_pm_20(shipped):
         car = replace(df.vehicle, Mb=df.vehicle.Mb * m)
         rho = spectral_radius(car, ctrl)
         assert rho < 1.0
-        tool = ImplementedLoop(design, gains, replace(TYPICAL, sensors=TYPICAL.sensors), plant=car).spectral_radius()
+        tool = ImplementedLoop(design, gains, TYPICAL, plant=car).spectral_radius()
         assert rho == pytest.approx(tool, abs=1e-6)
