@@ -29,4 +29,4 @@ provenance:
     through typical (sampled-loop stationary ISO C Wk, penalties on travel RMS > 0.99x
     passive, tire-load RMS > 1.58x, bump acc > 0.48x, bump peaks; stable at body mass
     -20%/+20%); docs/road-law.md'
-  goal_met: all but ISO C Wk <= 0.75x passive (about 0.81x)
+  goal_met: 'all but ISO C Wk <= 0.75x passive (0.81x); the bump 0.499x is noise-free, 0.539x with typical''s sensor noise'
