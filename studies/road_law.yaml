@@ -5,8 +5,9 @@
 # passive car's 13.28 mm, tire-load RMS at most 1.6x passive's 1012 N). Each scenario's objective
 # is normalised by the passive car on it and weighted by 1/goal (bump acc RMS 0.5x, ISO Wk
 # 0.75x), and the tuning minimises the worst over scenarios x cars: below 1 everywhere means the
-# goal's ride figures are met. It starts from the shipped configs/designs/road_law.yaml (found
-# by a search through the same figures, docs/road-law.md) and from the family's defaults.
+# goal's ride figures are met. `tune.initial` names the shipped configs/designs/road_law.yaml
+# (found by a search through the same figures, docs/road-law.md) as a start, but the study path
+# through an implementation drops it (docs/road-law.md): the run starts from the defaults only.
 name: road_law
 description: >
   dobc-reference tuned through typical on the bump and on ISO C (stationary) together, over body
