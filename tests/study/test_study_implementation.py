@@ -165,12 +165,14 @@ def test_a_tuned_baseline_point_through_an_implementation(tmp_path):
     assert abs(doc["implementation"]["spectral_radius"] / direct.spectral_radius - 1) < 1e-12
 
 
-def test_stationary_tuned_point_through_an_implementation_is_one_refusal(tmp_path):
-    """Any road is tuned through an implementation in the time domain; limits.stationary through
-    one is the CLI's alone (`dobtune tune --stationary`): one line naming the key."""
+def test_stationary_tuned_point_through_an_implementation_builds_a_stationary_problem(tmp_path):
+    """limits.stationary on a point tuned through an implementation is taken (the sampled loop's
+    stationary metrics, docs/implementation.md): its problem is stationary on its iso8608
+    scenario, with the implementation beside it."""
     text = ("name: stat\nscenarios:\n  - {name: iso, t_end: 1.0, road: {type: iso8608}}\ncontrollers:\n"
             "  - {name: t, type: skyhook, tune: {}}\nimplementation: typical\nlimits: {stationary: true}\n")
-    with pytest.raises(StudyError) as err:
-        load_study(_write(tmp_path, text))
-    assert "implementation: expected a time-domain tuned point" in str(err.value)
-    assert str(err.value).count("\n") == 0
+    (point,) = [p for p in load_study(_write(tmp_path, text)).points() if p.tuned]
+    objs = point.build()
+    problem = objs["problem"]
+    assert problem.stationary and all(problem.is_stationary(sc) for sc in problem.scenario_list())
+    assert "implementation" in objs

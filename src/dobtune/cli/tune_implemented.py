@@ -24,18 +24,19 @@ def _refuse_unsupported(args, problem):
     from dobtune.model.road import Bump
     from dobtune.tune.sampled import INPUT_ROAD_SIGNALS, RMS_SIGNALS
 
-    if problem.stationary:
+    timed = [sc for sc in problem.scenario_list() if not problem.is_stationary(sc)]
+    if not timed:
         return  # the problem checked its roads are iso8608; every term is stationary
-    bump = any(isinstance(sc.road, Bump) for sc in problem.scenario_list())
-    known = RMS_SIGNALS if bump else INPUT_ROAD_SIGNALS
-    if any(t not in known for t, w in problem.weights if w > 0):
-        option = OPTION_NAMES["objective"]
-        raise InputError(f"{option} is not computed by the tuning through an implementation on the bump in "
-                         f"the time domain (its sampled loop gives the objective terms {', '.join(known)} there; "
-                         "acc_wk_rms is taken on any other --road, and with --stationary, "
-                         "docs/implementation.md)", key=option,
-                         expected=f"{option} without --implementation, on another --road, or with --stationary",
-                         found=f"{option} with --implementation on the bump")
+    for sc in timed:
+        known = RMS_SIGNALS if isinstance(sc.road, Bump) else INPUT_ROAD_SIGNALS
+        if any(t not in known for t, w in problem.weights_at(sc) if w > 0):
+            option = OPTION_NAMES["objective"]
+            raise InputError(f"{option} is not computed by the tuning through an implementation on the bump in "
+                             f"the time domain (its sampled loop gives the objective terms {', '.join(known)} there; "
+                             "acc_wk_rms is taken on any other --road, and with --stationary, "
+                             "docs/implementation.md)", key=option,
+                             expected=f"{option} without --implementation, on another --road, or with --stationary",
+                             found=f"{option} with --implementation on the bump")
 
 
 def run_implemented(args, problem, settings):

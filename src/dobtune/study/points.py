@@ -181,28 +181,15 @@ class Point:
                     self.doc["implementation"], source=self.study.source)
             scen_objs = ()
             if self.robust:
-                from dobtune.tune import Scenario
                 for other in self.evaluated_on:
                     if (other["t_end"], other["dt"]) != (sc["t_end"], sc["dt"]):
                         raise InputError(f"scenario '{other['name']}' has another t_end/dt than "
                                          f"'{sc['name']}'", key="scenarios",
                                          expected="one horizon and grid for a robust tuning")
-
-                def scenario(o):
-                    return Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, self.study.source),
-                                    make_road(o["road"], self.study.source))
-
-                scen_objs = tuple(scenario(o) for o in self.tuned_over)
-                self.objects["evaluate_on"] = [scenario(o) for o in self.evaluated_on]
-            if self.tuned and "implementation" in self.objects and self.doc["limits"].get("stationary"):
-                # every road is simulated through the sampled loop in the time domain (the bump
-                # as its exosystem, any other as a held input); a study does not yet plumb the
-                # stationary metrics of the sampled loop (the CLI does)
-                raise InputError(key="implementation", expected="a time-domain tuned point (limits.stationary "
-                                 "through an implementation is `dobtune tune --stationary` only)",
-                                 found="limits.stationary: true")
+                scen_objs = tuple(self._scenario(o) for o in self.tuned_over)
+                self.objects["evaluate_on"] = [self._scenario(o) for o in self.evaluated_on]
             if self.tuned:
-                self.objects.update(self._tuning(v, road, options, coords, scen_objs))
+                self.objects.update(self._tuning(v, road, options, coords, scen_objs, sc))
             elif c.get("design") is not None:  # design: FILE (docs/export.md)
                 from dobtune.study.designs import fixed_design
                 self.controller = fixed_design(self, c)
@@ -213,22 +200,34 @@ class Point:
             raise StudyError([f"{where}: {err}"]) from None
         return self.objects
 
+    def _scenario(self, o):
+        """The :class:`~dobtune.tune.Scenario` of a validated scenario mapping (its car variant,
+        road, ``stationary`` and own ``objective``)."""
+        from dobtune.tune import Scenario
 
-    def _tuning(self, v, road, options, coords, scenarios):
+        src = self.study.source
+        return Scenario(o["name"], scenario_vehicle(self.doc["vehicle"], o, src), make_road(o["road"], src),
+                        stationary=bool(o.get("stationary")), weights=tuple((o.get("objective") or {}).items()))
+
+    def _tuning(self, v, road, options, coords, scenarios, sc):
         """The problem, solver settings and initial gains of a tuned point (``scenarios``: the
-        robust tuning's, else ())."""
+        robust tuning's, else (); ``sc``: its scenario mapping, whose own ``objective`` and
+        ``stationary`` a single-scenario tuning takes)."""
         from dobtune.tune import SolverSettings, TuningProblem
 
         c, lim, solver = self.controller, self.doc["limits"], self.doc["solver"]
         tune = c["tune"]
         weights = tuple((self.doc["objective"] or {"acc_rms": 1.0}).items())
+        if not self.robust and sc.get("objective"):  # the scenario's own objective
+            weights = tuple(sc["objective"].items())
         problem = TuningProblem(
             controller=c["type"], coordinates=coords, vehicle=v, road=road, options=options,
             observer=c["observer"], omega=c.get("omega"), levelling=c.get("levelling"),
             fixed=tuple(sorted((tune.get("fixed") or {}).items())),
             bounds=tuple(sorted((k, tuple(b)) for k, b in (tune.get("bounds") or {}).items())),
             limits=limits_of(lim),
-            stationary=bool(lim.get("stationary")), weights=weights,
+            stationary=bool(lim.get("stationary") or (not self.robust and sc.get("stationary"))),
+            weights=weights,
             theorem=lim["theorem"], gain_cap=lim["gain_cap"], scenarios=scenarios,
             aggregate=tune.get("aggregate") or "mean", warm_start=tune.get("warm_start"))
         settings = SolverSettings(
@@ -252,6 +251,7 @@ def _fixed_gains(c):
         return family.gains_from_mapping(given) if given else None
     return Gains(tuple(g.get("c") or PAPER_GAINS[:4]), tuple(g.get("lambda") or PAPER_GAINS[4:6]),
                  tuple(g.get("epsilon") or PAPER_GAINS[6:8]))
+
 
 def limits_of(lim):
     """The :class:`dobtune.tune.Limits` of a validated ``limits`` mapping (requirements absent: off)."""

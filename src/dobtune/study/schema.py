@@ -73,6 +73,11 @@ SCENARIO = _map("A road, a horizon and an output grid (and optionally a car vari
                                         "tire_stiffness", "damping")),
     "t_end": _field(SimOptions, "t_end", "horizon T, s"),
     "dt": _field(SimOptions, "dt", "output grid step, s"),
+    "stationary": _bool("a tuning judges this scenario by its exact stationary metrics on the road's PSD "
+                        "(iso8608 roads), beside time-domain scenarios (docs/study-format.md, mixed "
+                        "scenarios)", False) | {"omit": True},
+    "objective": _dict_of("this scenario's own objective weights (default: the study's objective)",
+                          _num("weight", positive=False, minimum=0.0), OBJECTIVE_TERMS) | {"omit": True},
 })
 
 GAINS = _map("Fixed gains (c in 1/s, lambda in 1/s, epsilon dimensionless or inf; a baseline "
@@ -119,6 +124,7 @@ LIMITS = _map("Limits and admissibility", {
     "force": _field(Limits, "force", "|u| limit, N"),
     "tire_load": _field(Limits, "tire_load", "|dynamic tire load| <= static load", "bool"),
     "tire_load_rms": _field(Limits, "tire_load_rms", "dynamic tire-load RMS limit, N"),
+    "travel_rms": _field(Limits, "travel_rms", "suspension-travel RMS limit, m"),
     "tire_contact": _field(Limits, "tire_contact", "dynamic tire load >= -(Mb+Mus)*g", "bool"),
     "decay_rate": _field(Limits, "decay_rate", "closed-loop decay rate, 1/s"),
     "rest_at_end": _field(Limits, "rest_at_end", "end-state tolerance (fraction of the passive peak)"),
