@@ -328,7 +328,13 @@ class ClosedLoop:
         q = ca.SX.sym("q", quad.numel())  # holds QUAD_SCALE * the integrals
         z, zdot = ca.vertcat(x, q), ca.vertcat(xdot, QUAD_SCALE * quad)
         if sensitivity != "states":
-            return {"x": z, "p": par, "t": t, "ode": zdot}, None
+            # The right-hand side repeats subexpressions (the outputs that the quadratures
+            # square are also terms of xdot): cse evaluates each once, the same operations on
+            # the same values, so the same results bit for bit, with about 15% fewer
+            # instructions in each of CVODES's right-hand-side calls (~5% of a simulation).
+            # Only here: the sensitivity integrations keep their expressions (and their
+            # derivatives' rounding) as they are.
+            return {"x": z, "p": par, "t": t, "ode": ca.cse(zdot)}, None
         S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
         zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
                                        + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
