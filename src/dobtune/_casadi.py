@@ -62,6 +62,20 @@ def integrator(name, dae, t0, tout, *, reltol, abstol, max_num_steps=100000, sen
     return ca.integrator(name, "cvodes", dae, float(t0), [float(t) for t in tout], opts)
 
 
+def differentiated_by_jacobian(name, inputs, outputs):
+    """A Function whose directional derivatives are always taken from its own Jacobian.
+
+    CasADi differentiates a call node inside a larger graph with as many directions as the
+    graph needs (forward mode with one direction per decision variable for an NLP's Jacobian),
+    unless its heuristic (``jac_penalty``, default 2) prefers the call's full Jacobian. With
+    ``jac_penalty`` 0 it always takes the Jacobian, and that Jacobian picks forward or reverse
+    mode by its own shape: a call with few outputs of many inputs (a simulation's few rows of
+    the gains) is differentiated in reverse mode, one adjoint sweep per output. The values are
+    the same; only the cost differs (bench/bench_implementation.py).
+    """
+    return ca.Function(name, inputs, outputs, {"jac_penalty": 0})
+
+
 def buffered(F):
     """CasADi's zero-copy buffer interface of Function ``F``: (buffer, run); the buffer's
     ``set_arg``/``set_res`` take memoryviews of preallocated arrays and ``stats()``."""

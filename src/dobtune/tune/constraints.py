@@ -13,6 +13,7 @@ import math
 import casadi as ca
 import numpy as np
 
+from dobtune import _casadi
 from dobtune.tune.problem import THEOREM_MARGIN
 from dobtune.tune.requirements import end_map
 
@@ -75,6 +76,20 @@ class Constraints:
     def gain_cap(self, design, theta, cap):
         """|K| <= cap for every feedback gain (so every design stays computable)."""
         self.add("gain_cap", ca.vec(design.feedback(theta)) / cap, -1.0, 1.0)
+
+    def call(self, name, first, sym, value, extra):
+        """Make the rows of the groups from ``first`` on that depend on the symbol ``sym``, and
+        the expressions ``extra``, the outputs of one CasADi Function of ``sym`` called at
+        ``value``, differentiated by its own Jacobian
+        (:func:`dobtune._casadi.differentiated_by_jacobian`: a simulation's few rows of the gains
+        in reverse mode). The values are unchanged. Returns the outputs standing for ``extra``."""
+        keep = [k for k in range(first, len(self.exprs)) if ca.depends_on(self.exprs[k], sym)]
+        extra = list(extra)
+        fn = _casadi.differentiated_by_jacobian(name, [sym], extra + [self.exprs[k] for k in keep])
+        out = fn.call([value])
+        for k, v in zip(keep, out[len(extra):]):
+            self.exprs[k] = v
+        return out[:len(extra)]
 
     def select(self, prefixes):
         """(rows, lower, upper) of the groups whose names start with one of ``prefixes``: lists,

@@ -203,12 +203,18 @@ class SampledTranscription:
             sim = SampledSimulation(loop)
             loops[k] = loop
             self.sims.append(sim)
-            out = sim.simulate(theta, pb.options.t_end, pb.options.dt)
-            rms = self._rms(pb, sim, theta, out, sc.road)
+            # the scenario's rows are built on a gains symbol of their own and become the outputs
+            # of one call at theta (Constraints.call), differentiated in reverse mode: its few
+            # rows cost one adjoint sweep of the bump simulation each, where the NLP's forward
+            # Jacobian would take one sweep per gain (measured 2x faster, same values)
+            th, first = ca.MX.sym("gains", theta.numel()), len(nlp.constraints.exprs)
+            out = sim.simulate(th, pb.options.t_end, pb.options.dt)
+            rms = self._rms(pb, sim, th, out, sc.road)
             norm = nlp.normaliser_list[k]
-            f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0))
+            f = sum(wt * rms[t] / norm[t] for t, wt in pb.weights if wt > 0)
             tag = f"[{sc.name}]" if len(scenarios) > 1 else ""
-            self._rows(nlp, sim, theta, out, rms, tag, sc, norm)
+            self._rows(nlp, sim, (th, theta), out, rms, tag, sc, norm)
+            f_list.extend(nlp.constraints.call(f"scenario_{k}", first, th, theta, [f]))
         return f_list, loops
 
     def _rms(self, pb, sim, theta, out, road):
@@ -235,15 +241,18 @@ class SampledTranscription:
             rms[term] = ca.sqrt(ms)
         return rms
 
-    def _rows(self, nlp, sim, theta, out, rms, tag, scenario, norm):
+    def _rows(self, nlp, sim, thetas, out, rms, tag, scenario, norm):
         """The rows of one scenario: the peak limits (the force on the command at every sample),
-        the stability certificate, the optional loop constraints, then the requirements."""
+        the stability certificate, the optional loop constraints, then the requirements.
+        ``thetas``: (the scenario's gains symbol, the NLP's gains); the certificate is built on
+        the NLP's, so phase one (:meth:`finish`) evaluates it without the bump simulation."""
         pb, spec, con = nlp.problem, self.spec, nlp.constraints
+        theta, theta_nlp = thetas
         lim, rho = pb.limits, nlp.settings.ks_rho
         pointwise = nlp.settings.constraints == "pointwise"
         for name, v in (("travel", out["signals"]["travel"] / lim.travel), ("command", out["command"] / lim.force)):
             con.peak(name + tag, v, pointwise=pointwise, rho=rho)
-        self.decay.append(sim.decay_bound(theta))
+        self.decay.append(sim.decay_bound(theta_nlp))
         con.add("decay" + tag, self.decay[-1] / self.rate, -math.inf, -1.0)
         self._loop_rows(con, sim, theta, tag, rho)
         load = out["signals"]["tire_load"] / scenario.vehicle.static_load
