@@ -33,16 +33,16 @@ class QuadraticNLP:
 
 
 def test_a_far_optimum_is_reached_by_expanding_boxes():
-    # 9 units away along one coordinate: boxes of half-width 0.5, 1, 2, 2, 2, 2 (doubled after each
-    # round that improves on its face, up to TRUST_RADIUS_MAX) reach it in the 6th round; boxes that
-    # never grew (0.5 each) would cover 6 units in TRUST_ROUNDS = 12 rounds and end short of it
-    assert (TRUST_RADIUS, TRUST_RADIUS_MAX, TRUST_ROUNDS) == (0.5, 2.0, 12)
-    nlp = QuadraticNLP([9.0, 0.3])
+    # 8.5 units away along one coordinate: boxes of half-width 1, 2, 2, 2, 2 (doubled after each
+    # round that improves on its face, up to TRUST_RADIUS_MAX) reach it in the 5th round (ends at 1,
+    # 3, 5, 7, then 8.5 inside its box); boxes that never grew would take 9 rounds
+    assert (TRUST_RADIUS, TRUST_RADIUS_MAX, TRUST_ROUNDS) == (1.0, 2.0, 12)
+    nlp = QuadraticNLP([8.5, 0.3])
     res = SampledTranscription.trust_region(None, nlp, np.zeros(2), None)
-    np.testing.assert_allclose(res.gains, [9.0, 0.3], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(res.gains, [8.5, 0.3], rtol=0, atol=1e-12)
     assert res.objective <= 1e-24 and res.status == "Solve_Succeeded"
     widths = [float(hi[0] - lo[0]) / 2 for lo, hi in nlp.boxes]
-    np.testing.assert_allclose(widths, [0.5, 1.0, 2.0, 2.0, 2.0, 2.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(widths, [1.0, 2.0, 2.0, 2.0, 2.0], rtol=0, atol=1e-12)
     assert res.iterations == 3 * len(nlp.boxes)
 
 

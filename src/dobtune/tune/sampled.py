@@ -79,8 +79,11 @@ from dobtune.tune.sampled_loop import BLOCK, DOUBLINGS, NOISE_DOUBLINGS, Sampled
 #: frequencies of the crossover and delay-margin grids
 N_FREQ = 80
 #: trust region of the main solve (SampledTranscription.trust_region): initial and smallest
-#: half-width of the box in the decision variables, and the most IPOPT rounds
-TRUST_RADIUS = 0.5
+#: half-width of the box in the decision variables, and the most IPOPT rounds. Initial 1.0 (a
+#: factor e in each gain): measured on the default dobc problem's 9 starts against 0.5, 2109 ->
+#: 1508 iterations, 3 starts instead of 1 at the best verified objective (0.42573; 2.0 did as
+#: well in 1069 iterations but leaves the expansion nothing to do; docs/implementation.md)
+TRUST_RADIUS = 1.0
 TRUST_RADIUS_MIN = 1.0 / 32
 #: the largest half-width: a round that improves and ends on its box doubles the next box up to it
 TRUST_RADIUS_MAX = 2.0

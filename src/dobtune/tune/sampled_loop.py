@@ -84,26 +84,32 @@ class SampledSimulation:
         """The bump from rest: {'integrals': {signal: MX}, 'signals': {signal: MX row on the output
         grid}, 'command': MX row (the command at every sample), 'end': the state at N T,
         't_end': N T}, by the numpy loop's own
-        recurrence (:func:`dobtune.analysis.implementation.sample_recurrence`)."""
+        recurrence (:func:`dobtune.analysis.implementation.sample_recurrence`).
+
+        Only the flowing part z (the first ``nz`` rows) of the post-jump states is formed: the
+        signals and integrals read nothing else. The regular samples' integrals are
+        sum_k z_k' W z_k = sum(W .* G), G = sum_k z_k z_k' (one Gram matrix for every signal, as
+        the numpy loop's :meth:`LoopSimulation._integrals`)."""
         L = self.loop
         T, n, nz = L.T, L.n, L.nz
         N = int(round(t_end / T))
         J, U, *_ = self.matrices(theta)
         M = ca.mtimes(ca.DM(L.Phi), J)
-        pre, post = [], []           # column blocks over the samples, in order
-        regular = []                 # post states of regular samples
+        Jz = J[:nz, :]
+        pre, post = [], []           # column blocks over the samples, in order (post: z only)
+        gram = []                    # Gram matrices of the regular samples' z
 
         def advance(X, k, stop):     # X None: exactly zero (at rest on a flat road)
             if stop <= k:
                 return X
             if X is None:
                 pre.append(ca.DM.zeros(n, stop - k))
-                post.append(ca.DM.zeros(n, stop - k))
+                post.append(ca.DM.zeros(nz, stop - k))
                 return None
             P = _powers(M, X, stop - k)
             pre.append(P)
-            post.append(ca.mtimes(J, P))
-            regular.append(post[-1])
+            post.append(ca.mtimes(Jz, P))
+            gram.append(ca.mtimes(post[-1], post[-1].T))
             return ca.mtimes(M, P[:, -1])
 
         def jump(X, k):
@@ -114,23 +120,23 @@ class SampledSimulation:
         def split(Xj, k):
             out = split_sample(Xj, events[k], T, lambda tau: ca.DM(L.flow(tau)),
                                lambda X, i: L.restart(X, i, ca.mtimes), ca.mtimes)
-            post.append(out[0])
+            post.append(out[0][:nz])
             return out
         events = bump_events(L.road, T, N)
         specials, X_end = sample_recurrence(N, events, None, advance, jump, split)
         pieces = [p for _, _, ps in specials for p in ps]
         Pre, Post = ca.horzcat(*pre), ca.horzcat(*post)
-        Zr = ca.horzcat(*regular)[:nz, :] if regular else None
+        G = sum(gram[1:], gram[0]) if gram else None
         ints = {}
         for name in PERF_SIGNALS:
             total = 0.0
-            if Zr is not None:
-                total += ca.sum1(ca.sum2(Zr * ca.mtimes(ca.DM(L.weight(name, T)), Zr)))
+            if G is not None:
+                total += ca.sum1(ca.sum2(ca.DM(L.weight(name, T)) * G))
             for Z, tau in pieces:
                 total += ca.bilin(ca.DM(L.weight(name, same_length(tau, T))), Z[:nz], Z[:nz])
             ints[name] = total
         stride = max(1, int(round(dt / T)))
-        S = ca.mtimes(ca.DM(L.perf), Post[:, ::stride])
+        S = ca.mtimes(ca.DM(L.perf[:, :nz]), Post[:, ::stride])  # perf reads z only
         return {"integrals": ints, "signals": {name: S[i, :] for i, name in enumerate(PERF_SIGNALS)},
                 "command": ca.mtimes(U, Pre), "t_end": N * T, "end": ca.DM.zeros(n) if X_end is None else X_end}
 
