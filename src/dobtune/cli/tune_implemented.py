@@ -16,25 +16,26 @@ def _fmt(v, spec=".4g"):
 
 def _refuse_unsupported(args, problem):
     """What the sampled-loop tuning does not compute is refused (one line, exit 2), never silently
-    ignored: a road other than a bump in the time domain and the Wk-weighted objective term there
-    (the exact sampled model simulates bumps, without the comfort filter). --stationary on an
-    iso8608 road takes every term (the stationary metrics of the sampled loop)."""
+    ignored: the Wk-weighted objective term on the bump in the time domain (the comfort filter is
+    carried beside the loop on a road that enters as an input only). Every road is taken: the bump as its exosystem, any
+    other as an input held linearly between knots. --stationary on an iso8608 road takes every
+    term (the stationary metrics of the sampled loop)."""
     from dobtune.cli.options import OPTION_NAMES
     from dobtune.model.road import Bump
-    from dobtune.tune.sampled import RMS_SIGNALS
+    from dobtune.tune.sampled import INPUT_ROAD_SIGNALS, RMS_SIGNALS
 
     if problem.stationary:
         return  # the problem checked its roads are iso8608; every term is stationary
-    fields = ["road"] if not isinstance(problem.road, Bump) else []
-    fields += ["objective"] if any(t not in RMS_SIGNALS for t, w in problem.weights if w > 0) else []
-    given = [OPTION_NAMES[f] for f in fields]  # the one field -> option table
-    if given:
-        what = {"--objective": "objective terms " + ", ".join(RMS_SIGNALS)}.get(given[0], "bump roads")
-        raise InputError(f"{given[0]} is not computed by the tuning through an implementation in the time "
-                         f"domain (its exact sampled-loop model covers {what}; --stationary takes an iso8608 "
-                         "road and every term, docs/implementation.md)", key=given[0],
-                         expected=f"{given[0]} without --implementation, or with --stationary",
-                         found=f"{given[0]} with --implementation")
+    bump = any(isinstance(sc.road, Bump) for sc in problem.scenario_list())
+    known = RMS_SIGNALS if bump else INPUT_ROAD_SIGNALS
+    if any(t not in known for t, w in problem.weights if w > 0):
+        option = OPTION_NAMES["objective"]
+        raise InputError(f"{option} is not computed by the tuning through an implementation on the bump in "
+                         f"the time domain (its sampled loop gives the objective terms {', '.join(known)} there; "
+                         "acc_wk_rms is taken on any other --road, and with --stationary, "
+                         "docs/implementation.md)", key=option,
+                         expected=f"{option} without --implementation, on another --road, or with --stationary",
+                         found=f"{option} with --implementation on the bump")
 
 
 def run_implemented(args, problem, settings):
