@@ -95,8 +95,8 @@ class SampledSimulation:
         't_end': N T}, by the numpy loop's own
         recurrence (:func:`dobtune.analysis.implementation.sample_recurrence`).
 
-        Only the flowing part z (the first ``nz`` rows) of the post-jump states is formed: the
-        signals and integrals read nothing else. The regular samples' integrals are
+        On the bump, only the flowing part z (the first ``nz`` rows) of the post-jump states is
+        formed: the signals and integrals read nothing else. The regular samples' integrals are
         sum_k z_k' W z_k = sum(W .* G), G = sum_k z_k z_k' (one Gram matrix for every signal, as
         the numpy loop's :meth:`LoopSimulation._integrals`)."""
         L = self.loop
