@@ -122,8 +122,9 @@ def test_a_study_states_a_mixed_problem_through_an_implementation(tmp_path):
     assert pb.scenario_limits(iso).travel_rms == 0.0133 and not pb.scenario_limits(iso).tire_contact
     robust = ImplementedTuning(PRESETS["typical"]).robust_problem(pb)
     assert [sc.stationary for sc in robust.scenario_list()] == [False] * 3 + [True] * 3
-    # without `stationary` the random road is refused through the implementation, as before
+    # without `stationary` the random road is a time-domain scenario through the implementation
+    # (the road held linearly between knots, docs/implementation.md)
     path.write_text(STUDY.replace("    stationary: true\n", ""))
-    from dobtune.study.loader import StudyError
-    with pytest.raises(StudyError, match="bump roads"):
-        load_study(str(path)).points()
+    (pt,) = [p for p in load_study(str(path)).points() if p.robust]
+    pt.build()
+    assert not any(pt.objects["problem"].is_stationary(sc) for sc in pt.objects["problem"].scenario_list())

@@ -83,8 +83,11 @@ from dobtune.tune.sampled_loop import BLOCK, DOUBLINGS, NOISE_DOUBLINGS, Sampled
 #: frequencies of the crossover and delay-margin grids
 N_FREQ = 80
 #: trust region of the main solve (SampledTranscription.trust_region): initial and smallest
-#: half-width of the box in the decision variables, and the most IPOPT rounds
-TRUST_RADIUS = 0.5
+#: half-width of the box in the decision variables, and the most IPOPT rounds. Initial 1.0 (a
+#: factor e in each gain): measured on the default dobc problem's 9 starts against 0.5, 2109 ->
+#: 1508 iterations, 3 starts instead of 1 at the best verified objective (0.42573; 2.0 did as
+#: well in 1069 iterations but leaves the expansion nothing to do; docs/implementation.md)
+TRUST_RADIUS = 1.0
 TRUST_RADIUS_MIN = 1.0 / 32
 #: the largest half-width: a round that improves and ends on its box doubles the next box up to it
 TRUST_RADIUS_MAX = 2.0
@@ -209,17 +212,23 @@ class SampledTranscription:
             sim = SampledSimulation(loop)
             loops[k] = loop
             self.sims.append(sim)
+            # the scenario's rows are built on a gains symbol of their own and become the outputs
+            # of one call at theta (Constraints.call), differentiated in reverse mode: its few
+            # rows cost one adjoint sweep of the bump simulation each, where the NLP's forward
+            # Jacobian would take one sweep per gain (measured 2x faster, same values)
+            th, first = ca.MX.sym("gains", theta.numel()), len(nlp.constraints.exprs)
             # a stationary scenario of a mixed problem has no time-domain rows: no bump simulation
-            out = sim.simulate(theta, pb.options.t_end, pb.options.dt) if pb.time_rows(sc) else None
-            rms = self._rms(pb, sim, theta, out, sc)
+            out = sim.simulate(th, pb.options.t_end, pb.options.dt) if pb.time_rows(sc) else None
+            rms = self._rms(pb, sim, th, out, sc)
             norm = nlp.normaliser_list[k]
-            f_list.append(sum(wt * rms[t] / norm[t] for t, wt in pb.weights_at(sc) if wt > 0))
+            f = sum(wt * rms[t] / norm[t] for t, wt in pb.weights_at(sc) if wt > 0)
             tag = f"[{sc.name}]" if len(scenarios) > 1 else ""
             # one certificate per car: a car's loop is the same on every road (a duplicate row
             # would make the active rows' Jacobian rank deficient)
             car = tuple(sorted(sc.vehicle.to_mapping().items()))
-            self._rows(nlp, sim, theta, out, rms, tag, sc, norm, certify=car not in certified)
+            self._rows(nlp, sim, (th, theta), out, rms, tag, sc, norm, certify=car not in certified)
             certified.add(car)
+            f_list.extend(nlp.constraints.call(f"scenario_{k}", first, th, theta, [f]))
         return f_list, loops
 
     def _rms(self, pb, sim, theta, out, sc):
@@ -245,19 +254,22 @@ class SampledTranscription:
             rms[term] = ca.sqrt(ms)
         return rms
 
-    def _rows(self, nlp, sim, theta, out, rms, tag, scenario, norm, certify=True):
+    def _rows(self, nlp, sim, thetas, out, rms, tag, scenario, norm, certify=True):
         """The rows of one scenario: the peak limits (the force on the command at every sample),
         the stability certificate and the optional loop constraints (``certify``: the first
         scenario of its car), then the requirements; ``out`` None (a stationary scenario of a
-        mixed problem): the certificate and the RMS limits alone."""
+        mixed problem): the certificate and the RMS limits alone. ``thetas``: (the scenario's
+        gains symbol, the NLP's gains); the certificate is built on the NLP's, so phase one
+        (:meth:`finish`) evaluates it without the bump simulation."""
         pb, con = nlp.problem, nlp.constraints
+        theta, theta_nlp = thetas
         lim, rho = pb.scenario_limits(scenario), nlp.settings.ks_rho
         pointwise = nlp.settings.constraints == "pointwise"
         if out is not None:
             for name, v in (("travel", out["signals"]["travel"] / lim.travel), ("command", out["command"] / lim.force)):
                 con.peak(name + tag, v, pointwise=pointwise, rho=rho)
         if certify:
-            self.decay.append(sim.decay_bound(theta))
+            self.decay.append(sim.decay_bound(theta_nlp))
             con.add("decay" + tag, self.decay[-1] / self.rate, -math.inf, -1.0)
             self._loop_rows(con, sim, theta, tag, rho)
         if out is None:
