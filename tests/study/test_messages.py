@@ -61,6 +61,11 @@ CASES = [
     (["simulate", "--controller", "passive", "--vehicle", "nocar.yaml"],
      ["nocar.yaml: the file is missing; expected an existing vehicle YAML file (or paper"]),
     (["run", "nostudy.yaml"], ["nostudy.yaml: the file is missing; expected a study YAML file"]),
+    # a horizon that ends before the bump: the passive car's RMS, the objective's divisor, is 0
+    (["tune", "--controller", "skyhook", "--t-end", "0.5"],
+     ["--t-end: the passive car's acc_rms on scenario 'nominal' over [0, 0.5] s is 0", "found T = 0.5 s"]),
+    (["tune", "--controller", "skyhook", "--t-end", "0.5", "--implementation", "typical"],
+     ["--t-end: the passive car's acc_rms on scenario 'nominal' over [0, 0.5] s is 0"]),
 ]
 
 

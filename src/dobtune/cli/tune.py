@@ -241,12 +241,16 @@ def _passive_verified(problem):
     the problem's tolerances on every scenario (one line naming the tolerance to tighten if not:
     a tuning at those tolerances cannot be verified either)."""
     from dobtune.sim.evaluation import evaluate
+    from dobtune.tune.nlp import check_normalisers
 
     for sc in problem.scenario_list():
         ev = evaluate("passive", vehicle=problem.vehicle, plant=sc.vehicle, road=sc.road, options=problem.options)
         if ev.status == "unverified":
             print(f"dobtune: the passive car (the objective's scale) is {ev.assessment.reason}", file=sys.stderr)
             return False
+        if ev.realizable and not problem.is_stationary(sc):  # refused before the banner, as every input
+            with core_names():
+                check_normalisers(ev.metrics, problem.weights_at(sc), sc, problem.options.t_end)
     return True
 
 

@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from dobtune import _casadi, interrupt
-from dobtune.errors import SimulationError
+from dobtune.errors import InputError, SimulationError
 from dobtune.model.design import Design
 from dobtune.model.vehicle import car_vector
 from dobtune.sim.evaluation import evaluate
@@ -74,6 +74,19 @@ class CvodesTranscription:
 
     def solve(self, nlp, theta0, deadline=None):
         return nlp.solve_start(theta0, deadline)
+
+
+def check_normalisers(norm, weights, scenario, t_end):
+    """Every objective term is divided by the passive car's value on the same road: one that is
+    zero or not finite (a horizon that ends before the road acts) makes the objective undefined,
+    so it is refused up front (one line, exit 2) rather than left to IPOPT's invalid numbers."""
+    for term, wt in weights:
+        v = norm.get(term)
+        if wt > 0 and v is not None and not (math.isfinite(v) and v > 0):
+            raise InputError(f"the passive car's {term} on scenario '{scenario.name}' over [0, {t_end:g}] s is "
+                             f"{v:g}, and the objective is normalised by it", key="t_end",
+                             expected="a horizon over which the road moves the car (e.g. the bump inside [0, T])",
+                             found=f"T = {t_end:g} s")
 
 
 class TuningNLP:
@@ -157,6 +170,7 @@ class TuningNLP:
                 norm.update(passive_stationary(pb, sc))
             # the passive car's peaks that scale the end state (rest at the end)
             norm["_end_scales"] = end_scales(tr, sc.vehicle)
+            check_normalisers(norm, pb.weights_at(sc), sc, T)
             out.append(norm)
         return out
 
