@@ -176,3 +176,21 @@ def test_stationary_tuned_point_through_an_implementation_builds_a_stationary_pr
     problem = objs["problem"]
     assert problem.stationary and all(problem.is_stationary(sc) for sc in problem.scenario_list())
     assert "implementation" in objs
+
+
+def test_tuned_point_through_an_implementation_starts_from_tune_initial(tmp_path, monkeypatch):
+    """A study's `tune.initial` is one more start of the tuning through an implementation, as of
+    an ideal one (it was dropped: the road-law study never started from its shipped design)."""
+    import dobtune.tune.sampled as sampled
+
+    seen = {}
+
+    def record(problem, settings, spec, *, progress=None, extra_starts=None):
+        seen["extra_starts"] = extra_starts
+        raise RuntimeError("recorded")
+
+    monkeypatch.setattr(sampled, "tune_implemented", record)
+    text = ("name: init\nscenarios:\n  - {name: bump, t_end: 1.0}\ncontrollers:\n"
+            "  - {name: t, type: skyhook, tune: {initial: {c_sky: 1234}}}\nimplementation: typical\n")
+    run_study(load_study(_write(tmp_path, text)), str(tmp_path / "out"), progress=False)
+    assert seen["extra_starts"] == [{"c_sky": 1234}]

@@ -116,7 +116,8 @@ def _tune_implemented(spec, objects, controller, pb, settings, progress):
     from dobtune.model.design import Gains
     from dobtune.tune.sampled import ImplementedTuning, tune_implemented
 
-    res = tune_implemented(pb, settings, ImplementedTuning(objects["implementation"]), progress=progress)
+    res = tune_implemented(pb, settings, ImplementedTuning(objects["implementation"]), progress=progress,
+                           extra_starts=[objects["initial"]] if objects.get("initial") else None)
     out = res.as_dict()
     paper_doc = _paper(controller["type"], pb, objects)
     paper_doc["implementation"] = _implemented(objects, controller, Gains(), pb.coordinates)

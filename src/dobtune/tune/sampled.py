@@ -439,10 +439,11 @@ def on_box(w, lo, hi, nlp):
     return bool(np.any((w <= lo + 1e-6) & (lo > nlp.lbx)) or np.any((w >= hi - 1e-6) & (hi < nlp.ubx)))
 
 
-def tune_implemented(problem, settings, spec, *, progress=None):
+def tune_implemented(problem, settings, spec, *, progress=None, extra_starts=None):
     """Tune ``problem`` through ``spec.implementation`` (robust over ``spec``'s cars): a
     :class:`~dobtune.tune.results.TuningResult` (its ``as_dict()`` is what
-    `tune --implementation --json` prints)."""
+    `tune --implementation --json` prints). ``extra_starts``: more starts, as
+    :func:`~dobtune.tune.solve.tune`'s (a study's ``tune.initial``)."""
     from dobtune.tune.solve import tune
 
     rate = spec.certified_rate(problem)
@@ -452,4 +453,5 @@ def tune_implemented(problem, settings, spec, *, progress=None):
                          f"decay rate 1/tau cannot reach the certified {rate:g} 1/s", key="levelling",
                          expected=f"a time constant below 1/decay_min = {1 / rate:g} s",
                          found=repr(problem.levelling))
-    return tune(spec.robust_problem(problem), settings, progress=progress, nlp_factory=spec, conclude=conclude)
+    return tune(spec.robust_problem(problem), settings, progress=progress, nlp_factory=spec, conclude=conclude,
+                extra_starts=extra_starts)
