@@ -77,15 +77,9 @@ class CausalInfeasible(DobtuneError, RuntimeError):
 
 @dataclass(frozen=True)
 class CausalLimits:
-    """RMS limits of the causal problem, over the unlimited band (white road velocity).
-
-    Attributes
-    ----------
-    travel_rms : float or None
-        Suspension-travel RMS limit, m (None: the passive car's).
-    tire_load_rms : float or None
-        Dynamic tire-load RMS limit, N (None: no limit).
-    """
+    """RMS limits of the causal problem, over the unlimited band (white road velocity): the
+    suspension-travel RMS ``travel_rms`` (m; None: the passive car's) and the dynamic tire-load
+    RMS ``tire_load_rms`` (N; None: no limit)."""
 
     travel_rms: float | None = None
     tire_load_rms: float | None = None
