@@ -16,11 +16,18 @@ the implemented tuning included.
 processes), `dobtune tune` against `dobtune tune --implementation typical`: wall and CPU times
 (workers included), their ratios, the verified objectives (issue 20's speed target) and the three
 best starts. On a loaded machine the CPU ratio is the figure to read.
+(e) With ``--mixed``: the bump and the ISO C road at 20 m/s (stationary, Wk-weighted) tuned
+together through `typical` over 3 cars (body mass -20/0/+20%, mean; docs/implementation.md,
+mixed scenarios: tire contact on the bump, travel RMS at most passive's 0.0133 m and tire-load
+RMS at most 1.6x passive's on the road), dobc, ``--mixed-starts`` space-filling starts (default
+2) + the paper's: one evaluation of g and its Jacobian and the whole tuning, each against the
+ideal NLP and the ideal default tune measured in the same run (issue 20's target: at most 2
+minutes on 2 idle cores).
 The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
 
 Each figure of (a) is the best of ``--repeat`` runs (default 3). The script always exits 0.
 
-    python bench/bench_implementation.py [--repeat N] [--max-iter N] [--full [--jobs N]]
+    python bench/bench_implementation.py [--repeat N] [--max-iter N] [--full [--jobs N]] [--mixed [--mixed-starts N]]
 """
 from __future__ import annotations
 
@@ -55,6 +62,8 @@ def main():
     ap.add_argument("--max-iter", type=int, default=20)
     ap.add_argument("--full", action="store_true", help="also time the default tunings (about 2 minutes on 2 idle cores)")
     ap.add_argument("--jobs", type=int, default=2, help="processes of the --full tunings")
+    ap.add_argument("--mixed", action="store_true", help="also time the bump + ISO C (stationary) tuning over 3 cars")
+    ap.add_argument("--mixed-starts", type=int, default=2, help="space-filling starts of the --mixed tuning")
     args = ap.parse_args()
     problem = TuningProblem()
     settings = SolverSettings(starts=0, max_iter=args.max_iter, jobs=1)
@@ -104,6 +113,8 @@ def main():
     print(f"    ratio typical / ideal: {t_ts / t_ti:.2f}")
     if args.full:
         full(args.jobs)
+    if args.mixed:
+        mixed(args.jobs, args.mixed_starts, args.repeat, jac(ideal), t_ideal)
 
 
 def cpu_seconds():
@@ -137,6 +148,48 @@ def full(jobs):
     wins = sorted(r_samp.starts, key=lambda r: (not r.feasible, r.objective))[:3] if hasattr(r_samp, "starts") else []
     for r in wins:
         print(f"    start {r.index}: objective {r.objective:.5g}, {r.iterations} iterations, {r.status}")
+
+
+def mixed_problem():
+    """The bump (acc_rms) and ISO C at 20 m/s (stationary, acc_wk_rms) together, dobc, with
+    issue 21's road limits: tire contact on the bump, travel RMS <= passive's (0.0133 m) and
+    tire-load RMS <= 1.6 x passive's (1012 N) on the road."""
+    from dobtune.model.road import ISO8608, Bump
+    from dobtune.model.vehicle import Vehicle
+    from dobtune.tune import Limits, Scenario
+
+    car = Vehicle()
+    return TuningProblem(controller="dobc", theorem=False,
+                         limits=Limits(tire_contact=True, travel_rms=0.0133, tire_load_rms=1.6 * 1012.0),
+                         scenarios=(Scenario("bump", car, Bump()),
+                                    Scenario("iso", car, ISO8608(road_class="C", speed=20.0), stationary=True,
+                                             weights=(("acc_wk_rms", 1.0),))))
+
+
+def mixed(jobs, starts, repeat, ideal_jac, t_ideal_jac):
+    """(e) the bump + ISO C stationary tuning over 3 cars against the ideal default tune."""
+    spec = ImplementedTuning(PRESETS["typical"])
+    problem = mixed_problem()
+    t = time.perf_counter()
+    nlp = spec(spec.robust_problem(problem), SolverSettings(starts=0))
+    t_build = time.perf_counter() - t
+    w, calls = np.log(MODERATE[nlp.index]), [0]
+
+    def once():
+        calls[0] += 1
+        nlp.solver.get_function("nlp_jac_g")(np.append(w + 1e-6 * calls[0], 1.0), [])
+    t_mixed = best_of(once, repeat)
+    t_ideal = min(t_ideal_jac, best_of(ideal_jac, repeat))
+    print("(e) bump + ISO C (stationary) through typical over 3 cars (6 scenarios)")
+    print(f"    one evaluation of g and its Jacobian: {t_mixed * 1e3:8.1f} ms (build {t_build:.2f} s), "
+          f"ideal NLP {t_ideal * 1e3:.1f} ms: ratio {t_mixed / t_ideal:.2f}")
+    r_ideal, t_ti, c_ti = timed(lambda: tune(TuningProblem(), SolverSettings(jobs=jobs)))
+    settings = SolverSettings(starts=starts, jobs=jobs)
+    r_mix, t_tm, c_tm = timed(lambda: tune_implemented(problem, settings, spec))
+    print(f"    ideal default tuning: {t_ti:7.2f} s wall, {c_ti:7.2f} s CPU, status {r_ideal.status}")
+    print(f"    mixed tuning ({starts} + 1 starts, {jobs} process(es)): {t_tm:7.2f} s wall, {c_tm:7.2f} s CPU, "
+          f"status {r_mix.status}, verified objective {r_mix.implemented.objective_check:.5g}")
+    print(f"    ratio mixed / ideal default: {t_tm / t_ti:.2f} wall, {c_tm / c_ti:.2f} CPU")
 
 
 if __name__ == "__main__":

@@ -242,3 +242,35 @@ def test_wk_noise_against_the_full_discrete_lyapunov():
         W = van_loan(data["F0"], np.outer(c, c), L.T)
         ref = float(np.sum((C.T @ W @ C) * P)) / L.T
         assert abs(got[k] - ref) <= 1e-6 * ref, k
+
+
+def test_stationary_objective_gradient_of_the_nlp_against_central_differences():
+    """What IPOPT sees for issue 20's must-show (dobc through `typical`, acc_wk_rms on ISO C,
+    stationary; the design car, as each of the 3 cars is the same code): the gradient of the
+    NLP's objective (acc_wk_rms over passive's, noise included) and of its certificate row w.r.t. every decision variable (the
+    log-gains) against central differences. h = 1e-4 in log-gain: truncation ~h^2 |f'''| and
+    rounding ~1e-13 / h, both below 1e-6 of the largest entry; 1e-5 allowed."""
+    from dobtune.tune import SolverSettings, TuningProblem
+    from dobtune.tune.sampled import ImplementedTuning
+
+    pb = TuningProblem(controller="dobc", road=ROAD, stationary=True, theorem=False, weights=(("acc_wk_rms", 1.0),))
+    spec = ImplementedTuning(PRESETS["typical"], mass_range=0.0)
+    nlp = spec(spec.robust_problem(pb), SolverSettings(starts=0))
+    vec = np.array(nlp.design.loop_vector(SOFT), dtype=float)
+    w0 = nlp.to_w(vec[nlp.index])
+    rows = [s for name, s, n in nlp.groups if name.startswith("decay")]
+    fn = nlp.evaluate_fg
+    jac = fn.factory("dfg", ["i0"], ["jac:o0:i0", "jac:o1:i0"])
+    Jf, Jg = (np.array(m) for m in jac(w0))
+    got = np.vstack([Jf, Jg[rows]])
+
+    def value(w):
+        f, g = fn(w)
+        return np.concatenate([np.array(f).ravel(), np.array(g).ravel()[rows]])
+    h = 1e-4
+    for i in range(w0.size):
+        wp, wm = w0.copy(), w0.copy()
+        wp[i] += h
+        wm[i] -= h
+        fd = (value(wp) - value(wm)) / (2 * h)
+        assert np.allclose(got[:, i], fd, rtol=1e-5, atol=1e-5 * np.abs(got).max()), i
