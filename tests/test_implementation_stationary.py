@@ -182,14 +182,10 @@ def test_passive_through_typical_is_the_ideal_passive_car(capsys):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", [
-    # issue 20's must-show, not met yet: the paper's-gains start (after phase one, objective 1.96)
-    # is still improving when its trust-region rounds' iteration budget runs out (each round a
-    # cold IPOPT run ending on its box); it is the best start, so the result is unconverged
-    # (exit 6). Gradients verified (test_stationary_objective_gradient_of_the_nlp_...).
-    pytest.param("dobc", marks=pytest.mark.xfail(reason="dobc's stationary tuning through typical ends "
-                                                        "unconverged (exit 6): the best start's trust-region "
-                                                        "budget runs out while it still improves (measured)",
-                                                 strict=False)),
+    # issue 20's must-show: passes on this branch (344 s, load 2-6); the paper's-gains start
+    # converges in its fifth trust-region round with 152 of the rounds' 200 iterations
+    # (docs/implementation.md), so the budget's margin is thin
+    "dobc",
     "skyhook-groundhook"])
 def test_stationary_tuning_through_typical_ends_optimal_or_infeasible(controller):
     """Issue 20's must-show: `tune --implementation typical --road iso8608,... --stationary
