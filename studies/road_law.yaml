@@ -6,8 +6,7 @@
 # is normalised by the passive car on it and weighted by 1/goal (bump acc RMS 0.5x, ISO Wk
 # 0.75x), and the tuning minimises the worst over scenarios x cars: below 1 everywhere means the
 # goal's ride figures are met. `tune.initial` names the shipped configs/designs/road_law.yaml
-# (found by a search through the same figures, docs/road-law.md) as a start, but the study path
-# through an implementation drops it (docs/road-law.md): the run starts from the defaults only.
+# (found by a search through the same figures, docs/road-law.md) as a start beside the defaults.
 name: road_law
 description: >
   dobc-reference tuned through typical on the bump and on ISO C (stationary) together, over body
