@@ -126,5 +126,4 @@ def test_a_study_states_a_mixed_problem_through_an_implementation(tmp_path):
     # (the road held linearly between knots, docs/implementation.md)
     path.write_text(STUDY.replace("    stationary: true\n", ""))
     (pt,) = [p for p in load_study(str(path)).points() if p.robust]
-    pt.build()
     assert not any(pt.objects["problem"].is_stationary(sc) for sc in pt.objects["problem"].scenario_list())
