@@ -217,6 +217,10 @@ def _report(directory, args=None):
               f"`dobtune report {directory}` draws them again)", file=sys.stderr)
         return False
     print(f"report: {os.path.join(directory, 'report')} ({len(paths)} files)")
+    from dobtune.report.front import front_warnings
+
+    for warning in front_warnings(results):  # a tuned point below the causal limit (docs/causal.md)
+        print(f"dobtune: warning: front {warning}", file=sys.stderr)
     if results.unreadable:
         print(f"dobtune: error: the report is incomplete: {len(results.unreadable)} of "
               f"{len(results.manifest['points'])} point file(s) missing or unreadable", file=sys.stderr)

@@ -101,7 +101,7 @@ def bound_rows(results):
 
 def write_bound_tables(results, folder, formats):
     """The bound table in ``formats``; [] without bounds."""
-    return _write_table(results, folder, formats, "bound", bound_rows(results), BOUND_COLUMNS)
+    return write_table(results, folder, formats, "bound", bound_rows(results), BOUND_COLUMNS)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -300,7 +300,7 @@ def stationary_rows(results):
     return rows
 
 
-def _write_table(results, folder, formats, name, rows, spec, settings=None):
+def write_table(results, folder, formats, name, rows, spec, settings=None):
     """Table ``name`` in ``formats`` (the report's table writers): key columns, then ``spec``."""
     from dobtune.report.tables import _WRITERS, Table, TableSettings, make_column, key_columns
 
@@ -327,7 +327,7 @@ def write_benchmark(results, folder, formats, figures=("response",)):
     """The bound and stationary tables in the table ``formats``, the transmissibility data (json,
     csv) and figure (when ``figures`` has ``response``); returns (paths, notes for the README)."""
     paths = write_bound_tables(results, folder, formats)
-    paths += _write_table(results, folder, formats, "stationary", stationary_rows(results), STATIONARY_COLUMNS)
+    paths += write_table(results, folder, formats, "stationary", stationary_rows(results), STATIONARY_COLUMNS)
     notes = []
     settings = analysis_settings(results.study)
     if settings["bound"] and not settings["bound_random_roads"]:
@@ -341,4 +341,4 @@ def write_benchmark(results, folder, formats, figures=("response",)):
 
 
 __all__ = ["BOUND_DIR", "bound_groups", "bound_rows", "stationary_rows", "write_benchmark", "write_bound_tables",
-           "write_responses"]
+           "write_responses", "write_table"]

@@ -12,6 +12,7 @@ from dobtune import GAIN_NAMES
 from dobtune.report.columns import case_text
 from dobtune.report.looks import design_key, design_label, design_name, design_styles, status_note  # noqa: F401
 from dobtune.report.outputs import draw, queue
+from dobtune.report.front import front_figure_jobs
 from dobtune.report.sweeps import rms_window, write_pareto_figures, write_sweep_figures
 from dobtune.report.results import KEY_UNITS
 from dobtune.report.rows import all_rows, point_rows, robust_rows
@@ -469,6 +470,8 @@ def figure_jobs(results, folder, kinds, settings=None):
         write_pareto_figures(results, rows, folder, settings, styles, todo)
     if "tradeoff" in kinds:
         write_tradeoff_figures(results, groups, folder, settings, styles, todo)
+    if "front" in kinds:
+        front_figure_jobs(results, folder, settings, styles, todo)
     rrows = robust_rows(results)
     if rrows:
         _robust_figure(results, rrows, folder, todo, settings.look)

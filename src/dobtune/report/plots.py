@@ -441,6 +441,18 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
         return _save(fig, directory, stem, note, look, remark, place=place, caption=caption)
 
 
+def plot_front(series, references, passive, xlabel, ylabel, directory, stem="front", title=None, note=None,
+               look=None, remark=None, caption=None):
+    """The comfort / road-holding front (:func:`dobtune.report.frontplot.front_figure`, whose
+    arguments the first five are), written as :func:`plot_time` writes its figures."""
+    from dobtune.report.frontplot import front_figure
+
+    with _drawing(look) as look:
+        fig, _ = front_figure(series, references, passive, xlabel, ylabel, look)
+        set_title(fig, title, fig.get_figwidth())
+        return _save(fig, directory, stem, note, look, remark, caption=caption)
+
+
 def plot_evaluations(evaluations, directory):
     """All three figures for the realizable evaluations; returns the written paths."""
     good = [e for e in evaluations if e.realizable]

@@ -24,9 +24,9 @@ KEY_UNITS = {"limits.travel": "m", "limits.force": "N", "vehicle.body_mass": "kg
 PARETO_KEYS = ("limits.travel", "limits.force")
 #: tuning outcomes whose re-simulated design is shown (unconverged and infeasible: flagged)
 SHOWN_TUNED = ("optimal", "unconverged", "infeasible")
-_STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary)\.(csv|md|tex|json|csv\.json)$"
+_STALE = re.compile(r"^(gains|metrics|comparison|bound|stationary|front)\.(csv|md|tex|json|csv\.json)$"
                     r"|^response_.*\.(png|pdf|svg|json|csv|txt)$"
-                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff|overlay)_.*\.(png|pdf|svg|txt)$"
+                    r"|^(responses|force|disturbance|sweep|pareto|tradeoff|overlay|front)_.*\.(png|pdf|svg|txt)$"
                     r"|^\.tmp-.*\.(png|pdf|svg|csv|md|tex|json|txt)$")  # a write a killed process left
 
 

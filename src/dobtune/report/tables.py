@@ -142,7 +142,8 @@ _TITLES = {"decision": "Every design: status, objective, ratio to the passive ca
            "metrics": "Metrics and constraint margins of every design",
            "comparison": "Tuned gains beside the published ones (same controller, same car, road and limits)",
            "bound": "Every tuned design beside the physical limit under the same limits",
-           "stationary": "Every design on the study's random roads: exact stationary RMS values"}
+           "stationary": "Every design on the study's random roads: exact stationary RMS values",
+           "front": "The comfort / road-holding front: each tuned point beside the causal limit at its tire-load limit"}
 
 _EXPLAIN = {
     "decision": "vs passive = the objective relative to the passive car's on the same case and road "
@@ -169,6 +170,13 @@ _EXPLAIN = {
     "stationary": "Each design (whatever scenario it was tuned on) on each iso8608 road of the study and "
                   "that scenario's car: RMS values from the road's PSD through the transmissibility "
                   "(seed-free, no simulation); / passive = ratio to the passive car on the same road.",
+    "front": "Each tuned point of the tire-load RMS sweep on its stationary road (docs/causal.md): the achieved "
+             "stationary tire-load, objective (Wk-weighted or plain body acceleration) and travel RMS "
+             "(car: the ideal loop, or through an implementation the design car's; worst = the worst over "
+             "the implementation's cars, which the limits hold on); within limits = the tire-load and travel RMS limits met; "
+             "causal limit = the least objective RMS any causal full-state controller reaches on the white "
+             "road within the tire-load limit and the passive car's travel; full-preview floor = the least "
+             "band RMS of any controller; ratios = objective RMS over each.",
 }
 
 #: the sentence the tables with requirement columns add (limits.tire_load_rms, tire_contact, ...)

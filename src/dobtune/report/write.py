@@ -7,8 +7,9 @@ import dataclasses
 import json
 import os
 
-from dobtune.report.benchmark import write_benchmark
+from dobtune.report.benchmark import write_benchmark, write_table
 from dobtune.report.figures import FigureSettings, figure_jobs
+from dobtune.report.front import FRONT_COLUMNS, front_warnings, table_rows
 from dobtune.report.outputs import Record, digest, draw
 from dobtune.report.results import REPORT_DIR, _STALE, load_results
 from dobtune.report.tables import report_tables, write_tables
@@ -35,7 +36,9 @@ _DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
              ("stationary_", "every design's exact stationary RMS values on the study's random roads"),
              ("response_", "transmissibility from road height of every design on the scenario's car"),
 
-             ("tradeoff_", "comfort against suspension travel and tire load, every design labelled")]
+             ("tradeoff_", "comfort against suspension travel and tire load, every design labelled"),
+             ("front_", "the comfort / road-holding front: objective against tire-load RMS beside the causal "
+                        "limit and the passive car (figures front_<scenario>), its data (table front)")]
 
 
 def _describe(name):
@@ -64,6 +67,9 @@ def write_readme(results, folder, paths, skipped):
              + ", ".join(f"{n} {s}" for s, n in counts.items()) + "); nothing was re-simulated.", ""]
     if results.missing:
         lines += ["Not in this report (no stored result):", ""] + [f"- {m}" for m in results.missing] + [""]
+    warnings = front_warnings(results) if results.points else []
+    if warnings:  # a tuned point below the causal limit: a wrong bound or metric (dobtune.report.front)
+        lines += ["Warnings:", ""] + [f"- WARNING: front {w}" for w in warnings] + [""]
     notes = [f"- {p.spec.label}: {n}" for p in results.points for n in (p.record.result or {}).get("notes") or []]
     if notes:  # the tuned points' problems judged by themselves (dobtune.tune.judge), each with its fix
         lines += ["Notes on what the tuned results can say:", ""] + notes + [""]
@@ -114,7 +120,7 @@ REPORT_RECORD = ".report-complete.json"
 _OLD_RECORD = ".report-figures.json"
 #: the modules whose code draws the figures: a change to any of them redraws every figure
 _FIGURE_CODE = ("figures", "sweeps", "plots", "layout", "labels", "looks", "outputs", "rows", "results",
-                "multiples", "multiplot")
+                "multiples", "multiplot", "front", "frontplot")
 
 
 def _inputs(results):
@@ -128,6 +134,9 @@ def _inputs(results):
     files = [os.path.join(results.directory, str(e.get("file") or f"points/{e.get('hash')}.json")) for e in points]
     here = os.path.dirname(os.path.abspath(__file__))
     files += [os.path.join(here, f"{m}.py") for m in _FIGURE_CODE]
+    # the stored bounds (the front's causal limits): a bound computed again redraws the figures
+    files += [os.path.join(results.directory, str(e.get("file"))) for e in results.manifest.get("bounds") or []
+              if isinstance(e, dict) and e.get("file")]
     return digest({"dobtune": dobtune.__version__, "matplotlib": metadata.version("matplotlib")},
                   [{k: e.get(k) for k in ("hash", "file", "case", "scenario", "controller", "label")} for e in points],
                   files=list(dict.fromkeys(files)))
@@ -209,6 +218,7 @@ def write_report(directory, progress=None, results=None, settings=None, figures=
     notes = []
     if results.points:
         bench, notes = write_benchmark(results, folder, formats, figures)
+        bench += write_table(results, folder, formats, "front", table_rows(results), FRONT_COLUMNS)
         record.add(bench, *_options(inputs, formats=formats, kinds=list(figures)))
         paths += _draw_figures(folder, record, fig_jobs, fig_key, fig_options, jobs,
                                getattr(progress, "during", None)) + bench

@@ -10,7 +10,7 @@ from dobtune.errors import InputError
 from dobtune.errors import did_you_mean as _errors_did_you_mean
 
 TABLE_FORMATS = ("csv", "markdown", "latex", "json")
-FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "response", "tradeoff")
+FIGURES = ("responses", "force", "disturbance", "sweep", "pareto", "response", "tradeoff", "front")
 #: time traces the responses figure can draw (report.figures.traces)
 FIGURE_TRACES = ("road", "acc", "acc_wk", "body", "travel", "wheel", "tire_load")
 FIGURE_FORMATS = ("png", "pdf", "svg")
