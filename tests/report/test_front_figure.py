@@ -207,3 +207,70 @@ def test_a_point_below_the_causal_limit_is_named_in_a_warning(run, tmp_path, cap
         assert line in caption and "WARNING" in caption
         assert f"dobtune: warning: front iso-C: {line}" in err
     assert "limit 950 N" not in readme  # infeasible points are not judged against a limit they miss
+
+
+def test_more_families_than_a_panel_carries_are_small_multiples_with_every_reference():
+    """Seven families: two panels of at most six (report/multiples.py), each with the causal
+    limit, the floor and the passive car in black, no colour twice in a panel and none black;
+    each family drawn once, through its own points."""
+    from dobtune.report.looks import Look, style_map
+
+    names = [f"f{k}" for k in range(7)]
+    styles = style_map(names)
+    series = [{"label": n, "x": [1000.0 + k, 1200.0 + k], "y": [1.0 - 0.01 * k, 0.9 - 0.01 * k],
+               "open": [False, k == 3], "within": [True, True], "style": styles[n]} for k, n in enumerate(names)]
+    refs = [{"label": "causal limit (white road)", "gid": "causal", "x": [1000.0, 1200.0], "y": [0.95, 0.8]},
+            {"label": "full-preview floor (road band)", "gid": "floor", "x": [1000.0, 1200.0], "y": [0.5, 0.4]}]
+    passive = {"label": "passive", "x": 1012.0, "y": 1.13}
+    fig, axes = front_figure(series, refs, passive, "x [N]", "y [m/s$^2$]", Look())
+    shown = [ax for ax in axes.flat if ax.get_visible()]
+    assert len(shown) == 2
+    drawn = []
+    for ax in shown:
+        lines = {ln.get_gid(): ln for ln in ax.get_lines()}
+        fams = [g for g in lines if g and g.startswith("family:")]
+        assert 1 <= len(fams) <= 6
+        colours = [lines[g].get_color() for g in fams]
+        assert len(set(colours)) == len(colours) and "black" not in colours
+        for gid in ("causal", "floor", "passive"):
+            assert lines[gid].get_color() == "black"
+        for g in fams:
+            s = series[names.index(g.split(":", 1)[1])]
+            assert list(lines[g].get_xdata()) == s["x"] and list(lines[g].get_ydata()) == s["y"]
+        drawn += fams
+    assert sorted(drawn) == sorted(f"family:{n}" for n in names)
+
+
+@pytest.mark.slow
+def test_a_point_tuned_through_an_implementation_shows_the_design_cars_values(tmp_path):
+    """Through `typical` (robust over body mass -20/0/+20%; one family, one limit, five IPOPT
+    iterations: about a minute): the front's point is the stationary values the verification
+    stored for the design car (body mass 290 kg), the table's worst_* the largest over the three
+    cars, and the causal limit the stored one."""
+    text = open(os.path.join(os.path.dirname(__file__), "..", "studies", "front_small.yaml"),
+                encoding="utf-8").read()
+    text = (text.replace("name: front_small", "name: front_impl")
+            .replace("  - {name: skygnd, type: skyhook-groundhook, tune: {}}\n", "")
+            .replace("limits.tire_load_rms: [950.0, 1300.0]", "limits.tire_load_rms: [1300.0]")
+            .replace("solver: {starts: 0, max_iter: 20}", "solver: {starts: 0, max_iter: 5}\nimplementation: typical"))
+    directory = run_study_file(tmp_path, "front_impl", text=text)["dir"]
+    point = next(d for d in read_points(directory).values() if d["mode"] == "tuned")
+    cars = point["result"]["scenarios"]
+    assert len(cars) == 3 and all(c.get("stationary") for c in cars)
+    design = next(c for c in cars if c["body_mass"] == CAR["body_mass"])["stationary"]
+    job = _front_job(directory, tmp_path)
+    _, axes = front_figure(*job.args[:5], look=job.kwargs["look"])
+    lines = {ln.get_gid(): ln for ln in axes.flat[0].get_lines()}
+    drawn = lines.get("family:sky") or lines["outside:sky"]
+    assert drawn.get_xdata()[0] == pytest.approx(design["tire_load_rms"], rel=1e-12)
+    assert drawn.get_ydata()[0] == pytest.approx(design["acc_wk_rms"], rel=1e-12)
+    write_report(directory)
+    with open(os.path.join(directory, "report", "front.csv"), encoding="utf-8") as fh:
+        row = list(csv.DictReader(fh))[1]
+    assert float(row["worst tire-load RMS [N]"]) == pytest.approx(max(c["stationary"]["tire_load_rms"] for c in cars),
+                                                                  rel=1e-12)
+    assert float(row["worst objective RMS [m/s^2]"]) == pytest.approx(max(c["stationary"]["acc_wk_rms"] for c in cars),
+                                                                      rel=1e-12)
+    assert row["car"].startswith("typical, design car (body mass 290 kg")
+    causal = _bounds(directory)[1300.0]["result"]["acc_wk_rms"]
+    assert float(row["causal limit (white road) [m/s^2]"]) == pytest.approx(causal, rel=1e-12)
