@@ -23,6 +23,7 @@ from dobtune import cli
 from dobtune.report import load_results, write_report
 from dobtune.report.figures import FigureSettings, figure_jobs
 from dobtune.report.frontplot import front_figure
+from report_checks import PDFLATEX, check_compiles
 from testkit import read_json, read_points, run_study_file
 
 CAR = {"body_mass": 290.0, "wheel_mass": 59.0, "spring_stiffness": 16812.0, "tire_stiffness": 190000.0,
@@ -145,10 +146,15 @@ def test_front_figure_draws_the_stored_points_causal_limits_and_the_passive_car(
     assert not fig._suptitle or not job.kwargs["look"].annotate  # no title drawn on the figure
 
 
-def test_front_table_holds_the_stored_values_and_their_ratios(run):
+def test_front_table_holds_the_stored_values_and_their_ratios(run, tmp_path):
     """front.csv: the passive car (its stationary RMS, by hand and scipy), then every tuned point
-    with its stored values, the stored causal limit and floor at its limit, and the ratios."""
+    with its stored values, the stored causal limit and floor at its limit, and the ratios; its
+    LaTeX form compiles within the page (the report's table machinery)."""
     write_report(run)
+    if PDFLATEX:
+        os.makedirs(tmp_path / "tex" / "report")
+        shutil.copy(os.path.join(run, "report", "front.tex"), tmp_path / "tex" / "report")
+        check_compiles({"front": str(tmp_path / "tex")}, tmp_path)
     with open(os.path.join(run, "report", "front.csv"), encoding="utf-8") as fh:
         rows = list(csv.DictReader(fh))
     ref = _passive_reference()

@@ -17,7 +17,7 @@ controllers:
 objective: {acc_wk_rms: 1.0}
 limits: {travel: 0.08, force: 2500, stationary: true, travel_rms: 0.013277}
 solver: {starts: 0, max_iter: 20}
-outputs: {tables: [csv, json, markdown], figures: [front]}
+outputs: {tables: [csv, json, markdown, latex], figures: [front]}
 sweep:
   grid:
     limits.tire_load_rms: [950.0, 1300.0]

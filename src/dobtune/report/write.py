@@ -37,6 +37,7 @@ _DESCRIBE = [("gains.csv_", "provenance, columns and units of gains.csv"),
              ("response_", "transmissibility from road height of every design on the scenario's car"),
 
              ("tradeoff_", "comfort against suspension travel and tire load, every design labelled"),
+             ("front.csv_", "provenance, columns and units of front.csv"),
              ("front_", "the comfort / road-holding front: objective against tire-load RMS beside the causal "
                         "limit and the passive car (figures front_<scenario>), its data (table front)")]
 
