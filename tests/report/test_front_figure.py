@@ -181,7 +181,8 @@ def test_front_table_holds_the_stored_values_and_their_ratios(run, tmp_path):
         assert r["within limits"] == ("true" if within and status != "infeasible" else "false")
         assert r["car"] == "ideal loop"
     caption = open(os.path.join(run, "report", "front_iso-C.txt"), encoding="utf-8").read()
-    assert "Every tuned point within its limits (2) lies at or above the causal limit" in caption
+    assert "Every tuned point compared (2: within its limits, travel RMS at most the passive car's) lies at or " \
+           "above the causal limit" in caption
     assert "WARNING" not in open(os.path.join(run, "report", "README.md"), encoding="utf-8").read()
 
 
@@ -280,3 +281,25 @@ def test_a_point_tuned_through_an_implementation_shows_the_design_cars_values(tm
     assert row["car"].startswith("typical, design car (body mass 290 kg")
     causal = _bounds(directory)[1300.0]["result"]["acc_wk_rms"]
     assert float(row["causal limit (white road) [m/s^2]"]) == pytest.approx(causal, rel=1e-12)
+
+
+def test_a_point_with_more_travel_than_the_causal_limit_holds_is_not_compared(run, tmp_path):
+    """The causal limit holds the travel RMS at the passive car's: with the stored limit's travel
+    set below the points' own travel (and its value above them), no point is judged against it,
+    no warning is written, and the caption names the points left out of the check."""
+    copy = tmp_path / "front_small"
+    shutil.copytree(run, copy)
+    inside = [t for t in _tuned(str(copy)) if t[1] == 1300.0 and t[2] in ("optimal", "unconverged")]
+    for name in os.listdir(copy / "bounds"):
+        path = copy / "bounds" / name
+        doc = read_json(str(path))
+        if doc["config"]["limits"]["tire_load_rms"] == 1300.0:
+            doc["result"]["acc_wk_rms"] = 2.0 * max(t[3]["acc_wk_rms"] for t in inside)
+            doc["result"]["limits"]["travel_rms"] = 0.5 * min(t[3]["susp_travel_rms"] for t in inside)
+            path.write_text(json.dumps(doc))
+    write_report(str(copy))
+    caption = (copy / "report" / "front_iso-C.txt").read_text()
+    assert "WARNING" not in caption and "WARNING" not in (copy / "report" / "README.md").read_text()
+    assert "Not compared (travel RMS above the passive car's" in caption
+    for family, *_ in inside:
+        assert f"{family} at 1300 N" in caption.split("Not compared", 1)[1]

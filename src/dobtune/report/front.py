@@ -61,7 +61,17 @@ class FrontPoint:
     within: bool = False
     causal: float = None
     floor: float = None
+    causal_travel: float = None     # the travel RMS limit the causal limit holds (passive's)
     why: str = None
+
+    @property
+    def comparable(self):
+        """Whether the causal limit at its tire-load limit bounds it: within its limits, and its
+        travel RMS (every car) at most the one the causal limit holds."""
+        v = self.values or {}
+        travel = v.get("worst_susp_travel_rms", v.get("susp_travel_rms"))
+        return (self.within and _number(self.y) and self.causal is not None
+                and (self.causal_travel is None or (_number(travel) and travel <= self.causal_travel * (1 + LIMIT_RTOL))))
 
     @property
     def x(self):
@@ -82,6 +92,7 @@ class Front:
     points: list
     passive: dict
     causal: dict = field(default_factory=dict)      # limit -> stored causal limit (objective)
+    travel: dict = field(default_factory=dict)      # limit -> the causal limit's travel RMS limit
     floor: dict = field(default_factory=dict)       # limit -> stored full-preview floor
     missing: list = field(default_factory=list)     # limits without a stored causal limit, and why
     warnings: list = field(default_factory=list)
@@ -157,6 +168,7 @@ def fronts(results):
             res = doc.get("result") or {}
             if _number(res.get(objective)):
                 front.causal[limit] = res[objective]
+                front.travel[limit] = (res.get("limits") or {}).get("travel_rms")
                 floor = (res.get("preview_band") or {}).get(objective)
                 if _number(floor):
                     front.floor[limit] = floor
@@ -166,6 +178,7 @@ def fronts(results):
             values, car = _values(p, objective)
             fp = FrontPoint(p, p.controller, limit, p.status, objective, values, car if values else "",
                             causal=front.causal.get(limit), floor=front.floor.get(limit),
+                            causal_travel=front.travel.get(limit),
                             why=None if values else car)
             fp.within = values is not None and _within(fp, (p.spec.config or {}).get("limits") or {})
             front.points.append(fp)
@@ -175,12 +188,12 @@ def fronts(results):
 
 
 def check(front):
-    """The warning lines of a front: every point within its limits that lies below the causal
-    limit by more than :data:`CAUSAL_RTOL`, or below the full-preview floor by more than
+    """The warning lines of a front: every comparable point (:attr:`FrontPoint.comparable`: within
+    its limits, its travel at most the causal limit's) that lies below the causal limit by more than :data:`CAUSAL_RTOL`, or below the full-preview floor by more than
     :data:`FLOOR_RTOL` (relative), named with its values."""
     out = []
     for fp in front.points:
-        if not fp.within or not _number(fp.y):
+        if not fp.comparable:
             continue
         where = (f"{fp.family} at tire-load RMS limit {fp.limit:g} N ({fp.objective} {fp.y:.4g} m/s^2, "
                  f"tire-load RMS {fp.x:.4g} N, {fp.car})")
@@ -196,17 +209,23 @@ def check(front):
 
 
 def checked_sentence(front):
-    """The caption's sentence on the check: how many points within their limits were compared
-    with the causal limit, and whether every one lies at or above it (else the warnings)."""
-    compared = [fp for fp in front.points if fp.within and _number(fp.y) and fp.causal is not None]
+    """The caption's sentence on the check: how many points were compared with the causal limit
+    (:attr:`FrontPoint.comparable`), and whether every one lies at or above it (else the
+    warnings); the points within their limits left out of the check, and why."""
+    compared = [fp for fp in front.points if fp.comparable]
+    apart = [f"{fp.family} at {fp.limit:g} N" for fp in front.points
+             if fp.within and fp.causal is not None and not fp.comparable]
+    tail = (" Not compared (travel RMS above the passive car's, which the causal limit holds): "
+            + "; ".join(apart) + ".") if apart else ""
     if front.warnings:
-        return "WARNING: " + "; ".join(front.warnings) + "."
+        return "WARNING: " + "; ".join(front.warnings) + "." + tail
     if not compared:
-        return "No tuned point within its limits has a stored causal limit to be compared with."
+        return "No tuned point within its limits has a stored causal limit to be compared with." + tail
     least = min(fp.y / fp.causal for fp in compared)
-    return (f"Every tuned point within its limits ({len(compared)}) lies at or above the causal limit at its "
+    return (f"Every tuned point compared ({len(compared)}: within its limits, travel RMS at most the passive "
+            f"car's) lies at or above the causal limit at its "
             f"tire-load limit (least ratio {least:.4f}; tolerance {CAUSAL_RTOL:g}) and above the full-preview "
-            f"floor (tolerance {FLOOR_RTOL:g}).")
+            f"floor (tolerance {FLOOR_RTOL:g})." + tail)
 
 
 def front_rows(front):
