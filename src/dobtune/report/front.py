@@ -113,10 +113,13 @@ def _implemented_values(point, objective):
     nominal = next((r for r in rows if mass is not None and abs(r.get("body_mass", math.nan) - mass) < 1e-9),
                    rows[len(rows) // 2])
     values = dict(nominal["stationary"])
+    every = point.result.get("scenarios")
     for key in ("tire_load_rms", objective, "susp_travel_rms"):
-        values[f"worst_{key}"] = max(r["stationary"][key] for r in rows)
+        # a car without stationary values is unstable: its RMS is unbounded
+        values[f"worst_{key}"] = max(r["stationary"][key] for r in rows) if len(rows) == len(every) else math.inf
     car = (f"{point.result.get('implementation')}, design car (body mass {nominal.get('body_mass'):g} kg; "
-           f"worst_* over {len(rows)} cars)")
+           f"worst_* over {len(every)} cars" + (f", {len(every) - len(rows)} unstable" if len(rows) < len(every)
+                                                else "") + ")")
     return values, car
 
 
