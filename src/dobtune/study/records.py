@@ -113,41 +113,49 @@ def _doc(design):
 
 _OPTIONAL = ("scenario_evaluations", "implementation", "error", "derived")  # stored only when present
 
-@dataclass(frozen=True)
+#: the fields of a stored design a report reads (None where the mapping has none)
+STORED_DESIGN_FIELDS = ("gains", "coordinates", "metrics", "realizable", "status", "reason", "message",
+                        "diagnostics", "theorem_conditions", "at_bounds", "requirements", "implementation",
+                        "scenarios", "aggregate")
+
+
 class StoredDesign:
     """One stored design, typed as a report reads it: a fixed point's evaluation (the
     `dobtune simulate --json` object), the published gains beside a tuned point (with their
     trajectory and requirement values), or a tuning's result (either method's).
 
     ``doc`` is the stored mapping itself (what :meth:`to_dict` gives back, key order included);
-    the attributes are its fields (None where it has none). ``get`` and ``[]`` read ``doc`` for
-    the modules that still take a mapping.
+    the attributes of :data:`STORED_DESIGN_FIELDS` read its keys (None where it has none) and
+    ``trajectory`` is its stored trajectory as a :class:`~dobtune.sim.trajectory.Trajectory`.
+    ``get`` and ``[]`` read ``doc`` for the modules that still take a mapping. The fields are a
+    view of ``doc``, not state of their own, so the two cannot disagree.
     """
 
-    doc: dict
-    gains: dict | None = None
-    coordinates: str | None = None
-    metrics: dict | None = None
-    realizable: bool | None = None
-    status: str | None = None
-    reason: str | None = None
-    message: str | None = None
-    diagnostics: dict | None = None
-    theorem_conditions: object = None
-    at_bounds: dict | None = None
-    requirements: dict | None = None
-    implementation: dict | None = None
-    scenarios: list | None = None
-    aggregate: str | None = None
-    trajectory: Trajectory | None = None
+    __slots__ = ("doc", "trajectory")
+
+    def __init__(self, doc):
+        self.doc = doc
+        self.trajectory = stored_trajectory(doc.get("trajectory"))
+
+    def __getattr__(self, name):
+        if name in STORED_DESIGN_FIELDS:
+            return self.doc.get(name)
+        raise AttributeError(f"{type(self).__name__} has no field {name!r}")
+
+    def __eq__(self, other):
+        return isinstance(other, StoredDesign) and self.doc == other.doc
+
+    __hash__ = None
+
+    def __repr__(self):
+        return f"StoredDesign({self.doc!r})"
 
     @classmethod
     def from_dict(cls, d):
         """The design of a stored mapping (None stays None; a StoredDesign is returned as it is)."""
         if d is None or isinstance(d, cls):
             return d
-        names = [f.name for f in fields(cls) if f.name not in ("doc", "trajectory")]
-        return cls(d, **{k: d.get(k) for k in names}, trajectory=stored_trajectory(d.get("trajectory")))
+        return cls(d)
 
     def to_dict(self):
         return self.doc
