@@ -5,7 +5,9 @@ travel xs - xw, its rate]; body xs and wheel xw from y exactly, docs/design.md s
 
 - ``passive``: u = -(Ka' - Ka)*y3 - (Ca' - Ca)*y4, i.e. the given car with spring Ka' and damper
   Ca' (the plant is unchanged; at the defaults Ka' = Ka, Ca' = Ca the force is zero);
-- ``skyhook``: u = -c_sky*xs'; ``skyhook-groundhook``: u = -c_sky*xs' - c_gnd*xw';
+- ``skyhook``: u = -c_sky*xs'; ``skyhook-groundhook``: u = -c_sky*xs' - c_gnd*xw' (the force acts
+  -u on the wheel, so c_gnd > 0 takes damping off the wheel: classical groundhook is
+  u = +c_gnd*xw'; the family keeps its documented definition, which stored designs use);
 - ``statefb``: u = -(k_body*xs + k_body_rate*xs' + k_wheel*xw + k_wheel_rate*xw');
 - ``lqr``: the state feedback of ``statefb`` whose gains solve the continuous-time algebraic
   Riccati equation (CARE) of the linear quarter car for weights on body acceleration,
