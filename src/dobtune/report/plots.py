@@ -36,6 +36,17 @@ def _drawing(look):
         yield look or Look(footer=True)
 
 
+def _save_two(build, directory, stem, title, note, look, remark, caption):
+    """Draw ``build()`` (a two-column figure: small multiples, overlays; it returns (fig, axes))
+    inside :func:`journal_rc`, title it and save it at two-column width in the look's formats."""
+    look = look or Look(footer=True)
+    with journal_rc():
+        fig, _ = build()
+        set_title(fig, title, WIDTHS["two"])
+        return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
+                     caption=caption)
+
+
 def _runs(runs):
     """Normalise runs to (label, trajectory, style keywords)."""
     out = []
@@ -145,11 +156,9 @@ def plot_time(runs, panels, directory, stem, title=None, note=None, look=None, w
     look = look or Look(footer=True)
     ref, designs, rows = multiplot.split(runs, reference, keys)
     if len(rows) > 1:
-        with journal_rc():
-            fig, _ = multiplot.time_multiples(ref, designs, rows, panels, window, limits)
-            set_title(fig, title, WIDTHS["two"])
-            return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
-                         caption=multiplot.caption(len(designs), rows, reference=bool(ref)))
+        return _save_two(lambda: multiplot.time_multiples(ref, designs, rows, panels, window, limits),
+                         directory, stem, title, note, look, remark,
+                         multiplot.caption(len(designs), rows, reference=bool(ref)))
     fresh = iter(panel_styles([st for i, (_, _, st) in enumerate(runs) if i not in reference],
                               taken={st.get("color") for _, _, st in ref}))
     runs = [(lab, tr, st if i in reference else next(fresh)) for i, (lab, tr, st) in enumerate(runs)]
@@ -203,11 +212,9 @@ def plot_overlay(designs, signal, cases, directory, stem="overlay", title=None, 
         As in :func:`plot_time`.
     """
     look = look or Look(footer=True)
-    with journal_rc():
-        fig, _ = multiplot.overlay_figure(designs, signal, cases, reference, window, limits)
-        set_title(fig, title, WIDTHS["two"])
-        return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
-                     caption=f"Every case of the sweep overlaid ({len(cases)} cases, a line each)"
+    return _save_two(lambda: multiplot.overlay_figure(designs, signal, cases, reference, window, limits),
+                     directory, stem, title, note, look, remark,
+                     f"Every case of the sweep overlaid ({len(cases)} cases, a line each)"
                      + (f"; {reference[0]} in black in every panel." if reference else "."))
 
 
@@ -254,12 +261,9 @@ def plot_sweep(lines, panels, xlabel, directory, stem="sweep", title="Sweep", no
     xs = sorted({x for ln in lines for x in ln["x"]}) if ticks is None else list(ticks)
     lines, (ref, designs, rows) = _sweep_looks(lines)
     if len(rows) > 1:
-        with journal_rc():
-            fig, _ = multiplot.sweep_multiples(ref, designs, rows, panels, xlabel, xs, categories)
-            set_title(fig, title, WIDTHS["two"])
-            return _save(fig, directory, stem, note, Look("two", look.formats, look.footer, look.annotate), remark,
-                         caption=" ".join(filter(None, [caption, multiplot.caption(len(designs), rows,
-                                                                                  reference=bool(ref))])))
+        return _save_two(lambda: multiplot.sweep_multiples(ref, designs, rows, panels, xlabel, xs, categories),
+                         directory, stem, title, note, look, remark,
+                         " ".join(filter(None, [caption, multiplot.caption(len(designs), rows, reference=bool(ref))])))
     with journal_rc():
         n = len(panels)
         fig, axes = panel_grid(n, look, 3, (1.6, 2.1))
