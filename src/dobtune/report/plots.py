@@ -21,6 +21,7 @@ from dobtune.report.layout import (NOTE_GID, PAD, add_note, journal_rc, lay_out,
 from dobtune.report import multiplot
 from dobtune.report.looks import (_COLORS, FORMATS, TIME_PANELS, WIDTHS, Look, _line,  # noqa: F401
                                   _signal, _style, _windowed, line_style, style_map)
+from dobtune.report.frontplot import front_figure
 from dobtune.report.multiples import panel_styles
 
 # Figures are matplotlib.figure.Figure objects saved through their own canvas (Agg for PNG, the
@@ -447,10 +448,7 @@ def plot_tradeoff(points, panels, ylabel, directory, stem="tradeoff", title=None
 
 def plot_front(series, references, passive, xlabel, ylabel, directory, stem="front", title=None, note=None,
                look=None, remark=None, caption=None):
-    """The comfort / road-holding front (:func:`dobtune.report.frontplot.front_figure`, whose
-    arguments the first five are), written as :func:`plot_time` writes its figures."""
-    from dobtune.report.frontplot import front_figure
-
+    """The comfort / road-holding front (:func:`~dobtune.report.frontplot.front_figure`), saved."""
     with _drawing(look) as look:
         fig, _ = front_figure(series, references, passive, xlabel, ylabel, look)
         set_title(fig, title, fig.get_figwidth())
