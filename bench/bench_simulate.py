@@ -207,7 +207,7 @@ def cvodes_floor(loop, gains, options, repeat):
 
         out[label] = best_of(run, repeat)[0]
     # what simulate itself runs: the integrals as scaled extra states (dobtune.sim.simulate.QUAD_SCALE)
-    calls = [BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
+    calls = [BufferedCall(seg.F, seg.idx, seg.coef) for seg in loop.segments(options)]
     z0 = np.zeros(calls[0].x0.size)
 
     def run_simulate_integrators():

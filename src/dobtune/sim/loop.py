@@ -51,9 +51,27 @@ SIGNALS = ("acc", "force", "body", "wheel", "travel", "tire_load", "dhat1", "dha
 
 
 #: One smooth road piece's integrator: the CasADi Function, the grid points it outputs, whether
-#: its end is a grid point, and (sensitivity='states') the Function giving the extra parameters
-#: it expects after [gains; cars] (None: none).
+#: its end is a grid point, and the Function giving the extra parameters it expects after
+#: [gains; cars] (the right-hand side's gain- and car-only subexpressions; None: none, as with
+#: sensitivity 'forward' or 'adjoint').
 Segment = namedtuple("Segment", "F idx end_on_grid coef")
+
+
+def _parametric(z, t, ode, par, n):
+    """(the DAE dict of states ``z``, time ``t`` and right-hand side ``ode`` of the parameters
+    ``par``; its extra-parameter Function or None), ``n`` numbering the Function.
+
+    The right-hand side is full of gain- and car-only subexpressions (the closed loop's matrix
+    entries; with sensitivities also those of df/dx and df/dgains): they are computed once per
+    integration and passed as extra parameters instead of at every right-hand-side and
+    Jacobian evaluation. The same operations on the same values, so the same results; about a
+    fifth fewer instructions per right-hand side of a values-only simulation.
+    """
+    ode, syms, vals = ca.extract_parametric(ode, par)
+    if not syms:
+        return {"x": z, "p": par, "t": t, "ode": ode}, None
+    coef = ca.Function(f"coef{n}", [par], [ca.vertcat(*vals)])
+    return {"x": z, "p": ca.vertcat(par, *syms), "t": t, "ode": ode}, coef
 
 
 def _remember(cache, key, value):
@@ -69,10 +87,12 @@ class BufferedCall:
 
     Inputs and outputs live in preallocated numpy arrays, so a call costs the integration and
     nothing else (no DM conversions, ~1.5 ms per simulation saved); the returned array (the
-    states on the piece's output times) is overwritten by the next call.
+    states on the piece's output times) is overwritten by the next call. With ``coef`` (the
+    segment's extra-parameter Function, :data:`Segment`) the call takes [gains; cars] and
+    evaluates the extra parameters into the integrator's parameter buffer itself.
     """
 
-    def __init__(self, F, idx):
+    def __init__(self, F, idx, coef=None):
         self.F, self.idx = F, idx
         assert np.all(np.diff(idx) == 1), "a road piece's grid points must be consecutive"
         # the grid points a road piece outputs are consecutive: a slice copies without gathering
@@ -86,10 +106,20 @@ class BufferedCall:
         self.buf.set_arg(0, memoryview(self.x0))
         self.buf.set_arg(2, memoryview(self.p))
         self.buf.set_res(0, memoryview(xf))
+        self.npar, self._coef = self.p.size, None
+        if coef is not None:
+            # [gains; cars] -> the extra parameters, written straight behind them
+            self.npar = self.p.size - coef.nnz_out(0)
+            cbuf, crun = _casadi.buffered(coef)
+            cbuf.set_arg(0, memoryview(self.p[: self.npar]))
+            cbuf.set_res(0, memoryview(self.p[self.npar:]))
+            self._coef = (cbuf, crun)
 
     def __call__(self, x0, p):
         self.x0[:] = x0
-        self.p[:] = p
+        self.p[: self.npar] = p
+        if self._coef is not None:
+            self._coef[1]()
         self.run()
         interrupt.check()  # a signal during CVODES: the states are not a result
         return self.xf
@@ -334,20 +364,11 @@ class ClosedLoop:
             # instructions in each of CVODES's right-hand-side calls (~5% of a simulation).
             # Only here: the sensitivity integrations keep their expressions (and their
             # derivatives' rounding) as they are.
-            return {"x": z, "p": par, "t": t, "ode": ca.cse(zdot)}, None
+            return _parametric(z, t, ca.cse(zdot), par, n)
         S = ca.SX.sym("S", z.numel(), th.numel())  # holds SENSITIVITY_SCALE * dz/dgains
         zdot = ca.vertcat(zdot, ca.vec(ca.mtimes(ca.jacobian(zdot, z), S)
                                        + SENSITIVITY_SCALE * ca.jacobian(zdot, th)))
-        z = ca.vertcat(z, ca.vec(S))
-        # The sensitivity equations are full of gain- and car-only subexpressions (the entries
-        # of df/dx and df/dgains): computed once per integration and passed as parameters
-        # instead of at every right-hand-side and Jacobian evaluation (the same operations on
-        # the same values, so the same results)
-        ode, syms, vals = ca.extract_parametric(zdot, par)
-        if not syms:
-            return {"x": z, "p": par, "t": t, "ode": zdot}, None
-        coef = ca.Function(f"coef{n}", [par], [ca.vertcat(*vals)])
-        return {"x": z, "p": ca.vertcat(par, *syms), "t": t, "ode": ode}, coef
+        return _parametric(ca.vertcat(z, ca.vec(S)), t, zdot, par, n)
 
     def symbolic(self, options, sensitivity=None, family=False):
         """An MX Function (x0, gains) -> (X on the grid [nx, N], integrals at T) to differentiate.
@@ -384,8 +405,9 @@ class ClosedLoop:
         """The road pieces' integrators one after the other: (X on the grid, integrals at T)."""
         n, nz = x0.numel(), segs[0].F.size1_in(0)
         cols, zk, q = [x0], ca.vertcat(x0, ca.MX.zeros(nz - n)), 0
+        par = ca.vertcat(th, car)
         for seg in segs:
-            res = seg.F(x0=zk, p=ca.vertcat(th, car))
+            res = seg.F(x0=zk, p=par if seg.coef is None else ca.vertcat(par, seg.coef(par)))
             zf = res["xf"]
             cols.append(zf[:n, : len(seg.idx)])
             zk = zf[:, -1]
@@ -418,7 +440,8 @@ class ClosedLoop:
         t0 = time.perf_counter()
         ckey = options if max_step == math.inf else (options, max_step)
         def build():
-            return [BufferedCall(seg.F, seg.idx) for seg in self.segments(options, fresh=fresh, max_step=max_step)]
+            return [BufferedCall(seg.F, seg.idx, seg.coef)
+                    for seg in self.segments(options, fresh=fresh, max_step=max_step)]
 
         calls = build() if fresh else self.cached_calls(ckey, build)
         for call in calls:

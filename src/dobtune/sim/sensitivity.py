@@ -103,15 +103,14 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         key = (self.options, sensitivity, self.K, self.quads)
         pv = np.concatenate([theta, self.cars.ravel(order="F")])
         calls = self.loop.cached_calls(key, lambda: [
-            (BufferedCall(seg.F, seg.idx), seg.coef)
+            BufferedCall(seg.F, seg.idx, seg.coef)
             for seg in self.loop.segments(self.options, sensitivity, batch=self.K, quads=self.quads)])
-        nz = calls[0][0].x0.size
+        nz = calls[0].x0.size
         Z = np.empty((nz, self.N))
         Z[:, 0] = 0.0
         zk = np.zeros(nz)
-        for call, coef in calls:
-            p = pv if coef is None else np.concatenate([pv, np.asarray(coef(pv), dtype=float).ravel()])
-            zf = call(zk, p)
+        for call in calls:
+            zf = call(zk, pv)
             Z[:, call.cols] = zf[:, : call.n]
             zk = zf[:, -1].copy()
         return Z, zk
