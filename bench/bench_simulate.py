@@ -23,6 +23,10 @@ pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, 
 each against LSODA: if even the bare states are not 10x faster than LSODA, no CVODES
 simulation through CasADi can be.
 
+Then what CasADi timing its own calls costs (``casadi_timing``): it reads ``std::clock()``, a system
+call, before and after every right-hand-side and Jacobian evaluation; the calls are counted from
+CVODES's statistics and one call is timed, which bounds the ratio to LSODA at these step counts.
+
 Last, what bounding the step by the road's features costs (``road_features``): the same design
 on the bump with its bound, on the bump without it (the baseline, the integrator as it ran before
 roads bounded their steps), and on a 10 000-knot table sampling the bump, each with its steps.
@@ -309,12 +313,48 @@ def main(argv=None):
         vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
         print(f"  {label:<42}{secs * 1e3:8.2f} ms{vs}")
     print()
+    casadi_timing(d, lsoda)
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
           f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
     print()
     road_features(rep_d)
     return 0
+
+
+def clock_cost(n=20000, batches=5):
+    """Seconds of one ``clock_gettime(CLOCK_PROCESS_CPUTIME_ID)``, the system call behind
+    ``std::clock()``: time.process_time makes the same call; the Python call around it is taken
+    off as measured on time.perf_counter (a vDSO read, no system call). Median of ``batches``."""
+    def per_call(fn):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()
+        return (time.perf_counter() - t0) / n
+
+    return float(np.median([per_call(time.process_time) - per_call(time.perf_counter)
+                            for _ in range(batches)]))
+
+
+def casadi_timing(d, lsoda):
+    """What bounds the ratio to LSODA: CasADi's OracleFunction::calc_function reads
+    ``std::clock()`` before and after every right-hand-side and Jacobian evaluation
+    (unconditionally, in CasADi 3.8), a system call here; its share of the warm simulate
+    ``d`` (:func:`time_dobtune`), and what is left without it. CVODES's every linear setup
+    evaluates the Jacobian (CasADi's default ``always_recalculate_jacobian``): with the
+    right-hand sides 2 (nfevals + nlinsetups) calls, as ``strace -c`` counts them."""
+    st = d["traj"].stats
+    calls = 2 * (st["nfevals"] + st["nlinsetups"])
+    secs = calls * clock_cost()
+    rest = d["seconds"] - secs
+    print("CasADi timing its own calls (std::clock() around every RHS and Jacobian evaluation):")
+    print(f"  2 x ({st['nfevals']} rhs + {st['nlinsetups']} Jacobian evals) = {calls} clock() calls, "
+          f"{secs / calls * 1e6:.2f} us each here: {secs * 1e3:.2f} ms, "
+          f"{100 * secs / d['seconds']:.0f}% of the warm simulate")
+    if lsoda:
+        print(f"  the simulate less those calls: {rest * 1e3:.2f} ms, LSODA / that {lsoda / rest:.1f}x; "
+              f"the calls alone: LSODA / them {lsoda / secs:.1f}x (the ceiling at these step counts)")
+    print()
 
 
 def cpu_ratios(loop, rounds):
