@@ -302,8 +302,7 @@ def main(argv=None):
         how = "given the exact Jacobian" if with_jac else "same rhs, scipy's own Jacobian"
         print(f"speed-up vs {method} ({how}): {ratio:.1f}x (target >= {target:g}x){flag}")
 
-    if scipy is not None:
-        cpu_ratios(loop, rep_s)
+    cpu = cpu_ratios(loop, rep_s) if scipy is not None else {}
     # How far down could a CVODES simulation through CasADi go? The integrator alone, layer by
     # layer: if even the bare states are not 10x faster than LSODA, no simulate can be.
     lsoda = min((secs for _, secs, key in rows if key and key[0] == "LSODA"), default=None)
@@ -313,7 +312,7 @@ def main(argv=None):
         vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
         print(f"  {label:<42}{secs * 1e3:8.2f} ms{vs}")
     print()
-    casadi_timing(d, lsoda)
+    casadi_timing(loop, cpu.get("scipy LSODA"))
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
           f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
@@ -322,45 +321,48 @@ def main(argv=None):
     return 0
 
 
-def clock_cost(n=20000, batches=5):
-    """Seconds of one ``clock_gettime(CLOCK_PROCESS_CPUTIME_ID)``, the system call behind
-    ``std::clock()``: time.process_time makes the same call; the Python call around it is taken
-    off as measured on time.perf_counter (a vDSO read, no system call). Median of ``batches``."""
-    def per_call(fn):
-        t0 = time.perf_counter()
+def casadi_timing(loop, lsoda_cpu, rounds=7, n=2000):
+    """What bounds the ratio to LSODA: CasADi's OracleFunction::calc_function reads
+    ``std::clock()`` (``clock_gettime(CLOCK_PROCESS_CPUTIME_ID)``, a system call) before and
+    after every right-hand-side and Jacobian evaluation, unconditionally in CasADi 3.8. CVODES's
+    every linear setup evaluates the Jacobian (CasADi's default ``always_recalculate_jacobian``),
+    so a simulation makes 2 (nfevals + nlinsetups) such calls, as ``strace -c`` counts them.
+
+    In CPU time (time.thread_time), interleaved: each round times one simulate and ``n`` calls
+    of time.process_time (the same system call), less ``n`` of time.perf_counter (the Python
+    call around it: a vDSO read, no system call); medians over the rounds. ``lsoda_cpu`` is
+    LSODA's CPU-time median from :func:`cpu_ratios` (None: no ratios)."""
+    def batch(fn):
+        t0 = time.thread_time()
         for _ in range(n):
             fn()
-        return (time.perf_counter() - t0) / n
+        return (time.thread_time() - t0) / n
 
-    return float(np.median([per_call(time.process_time) - per_call(time.perf_counter)
-                            for _ in range(batches)]))
-
-
-def casadi_timing(d, lsoda):
-    """What bounds the ratio to LSODA: CasADi's OracleFunction::calc_function reads
-    ``std::clock()`` before and after every right-hand-side and Jacobian evaluation
-    (unconditionally, in CasADi 3.8), a system call here; its share of the warm simulate
-    ``d`` (:func:`time_dobtune`), and what is left without it. CVODES's every linear setup
-    evaluates the Jacobian (CasADi's default ``always_recalculate_jacobian``): with the
-    right-hand sides 2 (nfevals + nlinsetups) calls, as ``strace -c`` counts them."""
-    st = d["traj"].stats
+    sim, clock = [], []
+    for _ in range(rounds):
+        t0 = time.thread_time()
+        traj = loop.simulate(GAINS, OPTIONS)
+        sim.append(time.thread_time() - t0)
+        clock.append(batch(time.process_time) - batch(time.perf_counter))
+    st, sim, clock = traj.stats, float(np.median(sim)), float(np.median(clock))
     calls = 2 * (st["nfevals"] + st["nlinsetups"])
-    secs = calls * clock_cost()
-    rest = d["seconds"] - secs
-    print("CasADi timing its own calls (std::clock() around every RHS and Jacobian evaluation):")
+    secs = calls * clock
+    print(f"CasADi timing its own calls (std::clock() around every RHS and Jacobian evaluation), "
+          f"CPU time, median of {rounds} rounds:")
     print(f"  2 x ({st['nfevals']} rhs + {st['nlinsetups']} Jacobian evals) = {calls} clock() calls, "
-          f"{secs / calls * 1e6:.2f} us each here: {secs * 1e3:.2f} ms, "
-          f"{100 * secs / d['seconds']:.0f}% of the warm simulate")
-    if lsoda:
-        print(f"  the simulate less those calls: {rest * 1e3:.2f} ms, LSODA / that {lsoda / rest:.1f}x; "
-              f"the calls alone: LSODA / them {lsoda / secs:.1f}x (the ceiling at these step counts)")
+          f"{clock * 1e6:.2f} us each here: {secs * 1e3:.2f} ms of the simulate's {sim * 1e3:.2f} ms "
+          f"({100 * secs / sim:.0f}%)")
+    if lsoda_cpu:
+        print(f"  LSODA / simulate {lsoda_cpu / sim:.1f}x; the simulate less those calls "
+              f"{(sim - secs) * 1e3:.2f} ms: LSODA / that {lsoda_cpu / (sim - secs):.1f}x")
     print()
 
 
 def cpu_ratios(loop, rounds):
     """The same comparison in CPU time (time.thread_time: what this process computed, not what
     it waited for on a shared machine), interleaved: each round runs simulate, LSODA and Radau
-    (scipy's own Jacobian) once; medians over the rounds, and the ratios of the medians."""
+    (scipy's own Jacobian) once; medians over the rounds, and the ratios of the medians.
+    Returns the medians by name."""
     runs = {"dobtune simulate": lambda: loop.simulate(GAINS, OPTIONS),
             "scipy LSODA": scipy_runner(loop, GAINS, OPTIONS, "LSODA", False),
             "scipy Radau": scipy_runner(loop, GAINS, OPTIONS, "Radau", False)}
@@ -376,6 +378,7 @@ def cpu_ratios(loop, rounds):
     for k, v in med.items():
         print(f"  {k:<20}{v * 1e3:9.2f} ms  {v / base:6.1f}x")
     print()
+    return med
 
 
 class _UnboundedBump(Bump):
