@@ -19,9 +19,10 @@ breakpoints: it integrates piecewise over [0, 0.5], [0.5, 0.75], [0.75, 3] like 
 scipy computes states only (no quadratures, no signals), so the comparison favours scipy.
 
 The integrator alone is then timed layer by layer (bare states with output only at the road
-pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, for scale),
-each against LSODA: if even the bare states are not 10x faster than LSODA, no CVODES
-simulation through CasADi can be.
+pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, for scale; the
+integrators simulate runs; simulate itself), each against LSODA, in wall time (best of) and in
+CPU time (interleaved rounds, medians, against cpu_ratios' LSODA median): if even the bare
+states are not 10x faster than LSODA, no CVODES simulation through CasADi can be.
 
 Then what CasADi timing its own calls costs (``casadi_timing``): it reads ``std::clock()``, a system
 call, before and after every right-hand-side and Jacobian evaluation; the calls are counted from
@@ -175,12 +176,13 @@ def time_dobtune(controller, coordinates, gains, options, repeat):
 
 def cvodes_floor(loop, gains, options, repeat):
     """What the integrator alone costs, layer by layer, on the same loop, road pieces,
-    tolerances and step budget as ``simulate``: best-of-``repeat`` seconds for (a) the bare
-    states, output only at each road piece's end; (b) the states on the output grid; (c) the
-    states on the grid and the four integrals as CVODES quadratures (how ``simulate`` computed
-    them before it carried them as scaled states); (d) the integrators ``simulate`` runs (the
-    integrals as scaled extra states). All are called through CasADi's zero-copy buffers, like
-    ``simulate``."""
+    tolerances and step budget as ``simulate``: (a) the bare states, output only at each road
+    piece's end; (b) the states on the output grid; (c) the states on the grid and the four
+    integrals as CVODES quadratures (how ``simulate`` computed them before it carried them as
+    scaled states); (d) the integrators ``simulate`` runs (the integrals as scaled extra states);
+    (e) ``simulate`` itself. All are called through CasADi's zero-copy buffers, like
+    ``simulate``. Timed in ``repeat`` interleaved rounds: {label: (best wall seconds, median CPU
+    seconds (time.thread_time))}."""
     from dobtune import _casadi
     from dobtune.sim.loop import BufferedCall
 
@@ -188,7 +190,7 @@ def cvodes_floor(loop, gains, options, repeat):
     t = ca.SX.sym("t")
     grid = options.grid()
     pv = np.concatenate([loop.design.loop_vector(gains), loop.car])
-    out = {}
+    runs = {}
     for label, on_grid, quads in (("bare states, piece ends only", False, False),
                                   ("states on the grid", True, False),
                                   ("states on the grid + CVODES quadratures", True, True)):
@@ -203,13 +205,13 @@ def cvodes_floor(loop, gains, options, repeat):
                                    abstol=options.abstol, max_num_steps=options.max_num_steps)
             calls.append(BufferedCall(F, np.arange(1, len(inside) + 2)))
 
-        def run():
+        def run(calls=calls):
             xk = np.zeros(loop.nx)
             for c in calls:
                 xk = c(xk, pv)[:, -1].copy()
             return xk
 
-        out[label] = best_of(run, repeat)[0]
+        runs[label] = run
     # what simulate itself runs: the integrals as scaled extra states (dobtune.sim.simulate.QUAD_SCALE)
     calls = [BufferedCall(seg.F, seg.idx, seg.coef) for seg in loop.segments(options)]
     z0 = np.zeros(calls[0].x0.size)
@@ -220,8 +222,16 @@ def cvodes_floor(loop, gains, options, repeat):
             zk = c(zk, pv)[:, -1].copy()
         return zk
 
-    out["states on the grid + integrals as states"] = best_of(run_simulate_integrators, repeat)[0]
-    return out
+    runs["states on the grid + integrals as states"] = run_simulate_integrators
+    runs["simulate (+ signals, copies, stats)"] = lambda: loop.simulate(gains, options)
+    wall, cpu = {k: [] for k in runs}, {k: [] for k in runs}
+    for _ in range(repeat):
+        for k, run in runs.items():
+            t0, c0 = time.perf_counter(), time.thread_time()
+            run()
+            cpu[k].append(time.thread_time() - c0)
+            wall[k].append(time.perf_counter() - t0)
+    return {k: (min(wall[k]), float(np.median(cpu[k]))) for k in runs}
 
 
 def print_dobtune(d, grid):
@@ -307,9 +317,12 @@ def main(argv=None):
     # layer: if even the bare states are not 10x faster than LSODA, no simulate can be.
     lsoda = min((secs for _, secs, key in rows if key and key[0] == "LSODA"), default=None)
     print()
-    print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers):")
-    for label, secs in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
+    print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers), "
+          "best wall | median CPU, interleaved:")
+    for label, (secs, cpu_secs) in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
         vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
+        if cpu.get("scipy LSODA"):
+            vs += f"  | CPU {cpu_secs * 1e3:6.2f} ms, LSODA / this: {cpu['scipy LSODA'] / cpu_secs:4.1f}x"
         print(f"  {label:<42}{secs * 1e3:8.2f} ms{vs}")
     print()
     casadi_timing(loop, cpu.get("scipy LSODA"))
