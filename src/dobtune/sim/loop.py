@@ -434,7 +434,10 @@ class ClosedLoop:
         zk = np.zeros(nx + len(self.quad_names))
         if x0 is not None:
             zk[:nx] = np.asarray(x0, dtype=float)
-        X = np.empty((nx, grid.size))
+        # the states with the road below them, [X; r]: the signals' product takes it as it is
+        XR = np.empty((nx + 1, grid.size))
+        XR[nx] = road
+        X = XR[:nx]
         X[:, 0] = zk[:nx]
         stats = {"nsteps": 0, "nfevals": 0, "netfails": 0, "nlinsetups": 0, "pieces": 0}
         t0 = time.perf_counter()
@@ -461,7 +464,7 @@ class ClosedLoop:
         if not (np.all(np.isfinite(X)) and np.all(np.isfinite(q))):
             raise SimulationError("CVODES returned non-finite values")
         if self._signal_matrix is not None:
-            S = self._signal_matrix_at(th) @ np.vstack([X, road])
+            S = self._signal_matrix_at(th) @ XR
         else:
             S = np.array(self.signals.map(grid.size)(X, th, road.reshape(1, -1)), dtype=float)
         signals = {k: S[i] for i, k in enumerate(self.signal_names)}
