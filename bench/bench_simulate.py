@@ -19,9 +19,14 @@ breakpoints: it integrates piecewise over [0, 0.5], [0.5, 0.75], [0.75, 3] like 
 scipy computes states only (no quadratures, no signals), so the comparison favours scipy.
 
 The integrator alone is then timed layer by layer (bare states with output only at the road
-pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, for scale),
-each against LSODA: if even the bare states are not 10x faster than LSODA, no CVODES
-simulation through CasADi can be.
+pieces' ends; the states on the grid; plus the integrals as CVODES quadratures, for scale; the
+integrators simulate runs; simulate itself), each against LSODA, in wall time (best of) and in
+CPU time (interleaved rounds, medians, against cpu_ratios' LSODA median): if even the bare
+states are not 10x faster than LSODA, no CVODES simulation through CasADi can be.
+
+Then what CasADi timing its own calls costs (``casadi_timing``): it reads ``std::clock()``, a system
+call, before and after every right-hand-side and Jacobian evaluation; the calls are counted from
+CVODES's statistics and one call is timed, which bounds the ratio to LSODA at these step counts.
 
 Last, what bounding the step by the road's features costs (``road_features``): the same design
 on the bump with its bound, on the bump without it (the baseline, the integrator as it ran before
@@ -171,12 +176,13 @@ def time_dobtune(controller, coordinates, gains, options, repeat):
 
 def cvodes_floor(loop, gains, options, repeat):
     """What the integrator alone costs, layer by layer, on the same loop, road pieces,
-    tolerances and step budget as ``simulate``: best-of-``repeat`` seconds for (a) the bare
-    states, output only at each road piece's end; (b) the states on the output grid; (c) the
-    states on the grid and the four integrals as CVODES quadratures (how ``simulate`` computed
-    them before it carried them as scaled states); (d) the integrators ``simulate`` runs (the
-    integrals as scaled extra states). All are called through CasADi's zero-copy buffers, like
-    ``simulate``."""
+    tolerances and step budget as ``simulate``: (a) the bare states, output only at each road
+    piece's end; (b) the states on the output grid; (c) the states on the grid and the four
+    integrals as CVODES quadratures (how ``simulate`` computed them before it carried them as
+    scaled states); (d) the integrators ``simulate`` runs (the integrals as scaled extra states);
+    (e) ``simulate`` itself. All are called through CasADi's zero-copy buffers, like
+    ``simulate``. Timed in ``repeat`` interleaved rounds: {label: (best wall seconds, median CPU
+    seconds (time.thread_time))}."""
     from dobtune import _casadi
     from dobtune.sim.loop import BufferedCall
 
@@ -184,7 +190,7 @@ def cvodes_floor(loop, gains, options, repeat):
     t = ca.SX.sym("t")
     grid = options.grid()
     pv = np.concatenate([loop.design.loop_vector(gains), loop.car])
-    out = {}
+    runs = {}
     for label, on_grid, quads in (("bare states, piece ends only", False, False),
                                   ("states on the grid", True, False),
                                   ("states on the grid + CVODES quadratures", True, True)):
@@ -199,15 +205,15 @@ def cvodes_floor(loop, gains, options, repeat):
                                    abstol=options.abstol, max_num_steps=options.max_num_steps)
             calls.append(BufferedCall(F, np.arange(1, len(inside) + 2)))
 
-        def run():
+        def run(calls=calls):
             xk = np.zeros(loop.nx)
             for c in calls:
                 xk = c(xk, pv)[:, -1].copy()
             return xk
 
-        out[label] = best_of(run, repeat)[0]
+        runs[label] = run
     # what simulate itself runs: the integrals as scaled extra states (dobtune.sim.simulate.QUAD_SCALE)
-    calls = [BufferedCall(seg.F, seg.idx) for seg in loop.segments(options)]
+    calls = [BufferedCall(seg.F, seg.idx, seg.coef) for seg in loop.segments(options)]
     z0 = np.zeros(calls[0].x0.size)
 
     def run_simulate_integrators():
@@ -216,8 +222,16 @@ def cvodes_floor(loop, gains, options, repeat):
             zk = c(zk, pv)[:, -1].copy()
         return zk
 
-    out["states on the grid + integrals as states"] = best_of(run_simulate_integrators, repeat)[0]
-    return out
+    runs["states on the grid + integrals as states"] = run_simulate_integrators
+    runs["simulate (+ signals, copies, stats)"] = lambda: loop.simulate(gains, options)
+    wall, cpu = {k: [] for k in runs}, {k: [] for k in runs}
+    for _ in range(repeat):
+        for k, run in runs.items():
+            t0, c0 = time.perf_counter(), time.thread_time()
+            run()
+            cpu[k].append(time.thread_time() - c0)
+            wall[k].append(time.perf_counter() - t0)
+    return {k: (min(wall[k]), float(np.median(cpu[k]))) for k in runs}
 
 
 def print_dobtune(d, grid):
@@ -298,17 +312,20 @@ def main(argv=None):
         how = "given the exact Jacobian" if with_jac else "same rhs, scipy's own Jacobian"
         print(f"speed-up vs {method} ({how}): {ratio:.1f}x (target >= {target:g}x){flag}")
 
-    if scipy is not None:
-        cpu_ratios(loop, rep_s)
+    cpu = cpu_ratios(loop, rep_s) if scipy is not None else {}
     # How far down could a CVODES simulation through CasADi go? The integrator alone, layer by
     # layer: if even the bare states are not 10x faster than LSODA, no simulate can be.
     lsoda = min((secs for _, secs, key in rows if key and key[0] == "LSODA"), default=None)
     print()
-    print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers):")
-    for label, secs in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
+    print("the integrator alone (CasADi CVODES, same loop, pieces and tolerances; buffers), "
+          "best wall | median CPU, interleaved:")
+    for label, (secs, cpu_secs) in cvodes_floor(loop, GAINS, OPTIONS, max(rep_d, 10)).items():
         vs = f"   LSODA / this: {lsoda / secs:5.1f}x" if lsoda else ""
+        if cpu.get("scipy LSODA"):
+            vs += f"  | CPU {cpu_secs * 1e3:6.2f} ms, LSODA / this: {cpu['scipy LSODA'] / cpu_secs:4.1f}x"
         print(f"  {label:<42}{secs * 1e3:8.2f} ms{vs}")
     print()
+    casadi_timing(loop, cpu.get("scipy LSODA"))
     p = time_dobtune("passive", "physical", GAINS, OPTIONS, rep_d)
     print(f"passive (physical), same scenario: {p['seconds'] * 1e3:.2f} ms warm simulate "
           f"(integrator calls + copies {p['cvodes'] * 1e3:.2f} ms, {p['traj'].stats['nsteps']} steps)")
@@ -317,10 +334,48 @@ def main(argv=None):
     return 0
 
 
+def casadi_timing(loop, lsoda_cpu, rounds=7, n=2000):
+    """What bounds the ratio to LSODA: CasADi's OracleFunction::calc_function reads
+    ``std::clock()`` (``clock_gettime(CLOCK_PROCESS_CPUTIME_ID)``, a system call) before and
+    after every right-hand-side and Jacobian evaluation, unconditionally in CasADi 3.8. CVODES's
+    every linear setup evaluates the Jacobian (CasADi's default ``always_recalculate_jacobian``),
+    so a simulation makes 2 (nfevals + nlinsetups) such calls, as ``strace -c`` counts them.
+
+    In CPU time (time.thread_time), interleaved: each round times one simulate and ``n`` calls
+    of time.process_time (the same system call), less ``n`` of time.perf_counter (the Python
+    call around it: a vDSO read, no system call); medians over the rounds. ``lsoda_cpu`` is
+    LSODA's CPU-time median from :func:`cpu_ratios` (None: no ratios)."""
+    def batch(fn):
+        t0 = time.thread_time()
+        for _ in range(n):
+            fn()
+        return (time.thread_time() - t0) / n
+
+    sim, clock = [], []
+    for _ in range(rounds):
+        t0 = time.thread_time()
+        traj = loop.simulate(GAINS, OPTIONS)
+        sim.append(time.thread_time() - t0)
+        clock.append(batch(time.process_time) - batch(time.perf_counter))
+    st, sim, clock = traj.stats, float(np.median(sim)), float(np.median(clock))
+    calls = 2 * (st["nfevals"] + st["nlinsetups"])
+    secs = calls * clock
+    print(f"CasADi timing its own calls (std::clock() around every RHS and Jacobian evaluation), "
+          f"CPU time, median of {rounds} rounds:")
+    print(f"  2 x ({st['nfevals']} rhs + {st['nlinsetups']} Jacobian evals) = {calls} clock() calls, "
+          f"{clock * 1e6:.2f} us each here: {secs * 1e3:.2f} ms of the simulate's {sim * 1e3:.2f} ms "
+          f"({100 * secs / sim:.0f}%)")
+    if lsoda_cpu:
+        print(f"  LSODA / simulate {lsoda_cpu / sim:.1f}x; the simulate less those calls "
+              f"{(sim - secs) * 1e3:.2f} ms: LSODA / that {lsoda_cpu / (sim - secs):.1f}x")
+    print()
+
+
 def cpu_ratios(loop, rounds):
     """The same comparison in CPU time (time.thread_time: what this process computed, not what
     it waited for on a shared machine), interleaved: each round runs simulate, LSODA and Radau
-    (scipy's own Jacobian) once; medians over the rounds, and the ratios of the medians."""
+    (scipy's own Jacobian) once; medians over the rounds, and the ratios of the medians.
+    Returns the medians by name."""
     runs = {"dobtune simulate": lambda: loop.simulate(GAINS, OPTIONS),
             "scipy LSODA": scipy_runner(loop, GAINS, OPTIONS, "LSODA", False),
             "scipy Radau": scipy_runner(loop, GAINS, OPTIONS, "Radau", False)}
@@ -336,6 +391,7 @@ def cpu_ratios(loop, rounds):
     for k, v in med.items():
         print(f"  {k:<20}{v * 1e3:9.2f} ms  {v / base:6.1f}x")
     print()
+    return med
 
 
 class _UnboundedBump(Bump):
