@@ -52,3 +52,21 @@ def test_loop_crossover_floor_is_golden_ratio_times_omega(paper_car, omega):
     i = int(np.argmin([abs(x - floor) for x in m["gain_crossovers"]]))
     assert m["gain_crossovers"][i] == pytest.approx(floor, rel=1e-4)
     assert abs(m["phase_margins"][i]) < 0.05
+
+
+def test_high_frequency_loop_gain_is_the_trace(paper_car):
+    """|L(j w)|*w -> |K B| = |sum (c_i + c_hat_i) - Ca (1/Mb + 1/Mus)|: one input, so K B is the
+    change of the closed loop's trace (the observer's and the reference car's poles appear on both
+    sides). The shipped design's gains; at w = 1e5 rad/s the next term, O(1/w^2), is below 1e-5
+    of it (1e-5 measured at 1e4 rad/s), so 1e-4."""
+    from dobtune.study.designs import load_design_file
+    import os
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    df = load_design_file(os.path.join(root, "configs", "designs", "road_law.yaml"))
+    d, g = df.design(), df.gains_object()
+    v = d.vector(g)
+    chat = np.array(d.aux(v)).ravel() * d.coordinates.omega
+    expect = v[:4].sum() + chat.sum() - paper_car.Ca * (1 / paper_car.Mb + 1 / paper_car.Mus)
+    w = 1e5
+    got = abs(ImplementedLoop(d, g, Implementation()).loop_transfer(w)[0]) * w
+    assert got == pytest.approx(abs(expect), rel=1e-4)
