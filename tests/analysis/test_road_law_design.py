@@ -1,5 +1,5 @@
-"""The shipped road-law design (configs/designs/road_law.yaml, issue 21's goal), checked outside
-the tool's loop.
+"""The shipped road-law designs (configs/designs/road_law.yaml, issue 21's goal, and
+road_law_iso.yaml, the design for ISO C alone), checked outside the tool's loop.
 
 The design is exported for `typical` (`export_controller`, the matrices `dobtune export` writes)
 and closed here with a car written from its parameters: the quarter car and its 30 Hz
@@ -39,15 +39,19 @@ from dobtune.model.road import ISO8608
 from dobtune.study.designs import load_design_file
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-DESIGN = os.path.join(ROOT, "configs", "designs", "road_law.yaml")
+DESIGNS = os.path.join(ROOT, "configs", "designs")
 TYPICAL = PRESETS["typical"]
 G = 9.81
 #: issue 21's goal, as docs/road-law.md states it
 GOAL = {"iso_wk": 0.75, "iso_tire": 1.6, "iso_travel": 1.0, "bump_acc": 0.5, "bump_travel": 0.08,
         "bump_force": 2500.0}
-#: what docs/road-law.md states the shipped design reaches (independent simulation, rounded to
-#: the digits the docs give: ratios to the passive car on the same realisation)
-STATED = {"iso_wk": 0.810, "iso_tire": 1.285, "iso_travel": 0.994, "bump_acc": 0.499}
+#: what docs/road-law.md states each shipped design reaches (independent simulation, rounded to
+#: the digits the docs give: ratios to the passive car on the same realisation), and the parts of
+#: the goal it misses (the docs say so)
+STATED = {"road_law.yaml": ({"iso_wk": 0.810, "iso_tire": 1.285, "iso_travel": 0.994, "bump_acc": 0.499},
+                            ("iso_wk",)),
+          "road_law_iso.yaml": ({"iso_wk": 0.730, "iso_tire": 1.380, "iso_travel": 0.989, "bump_acc": 0.657},
+                                ("bump_acc",))}
 
 
 def _car(v, bandwidth_hz):
@@ -188,17 +192,17 @@ def spectral_radius(v, ctrl):
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-@pytest.fixture(scope="module")
-def shipped():
-    df = load_design_file(DESIGN)
+@pytest.fixture(scope="module", params=sorted(STATED))
+def shipped(request):
+    df = load_design_file(os.path.join(DESIGNS, request.param))
     design, gains = df.design(), df.gains_object()
-    return df, design, gains, export_controller(design, gains, TYPICAL)
+    return df, design, gains, export_controller(design, gains, TYPICAL), request.param
 
 
 @pytest.fixture(scope="module")
 def passive_ctrl(shipped):
     """The passive car through the same run: an exported law with zero output."""
-    _, _, _, c = shipped
+    c = shipped[3]
     m = c.B.shape[1]
     return SimpleNamespace(A=np.zeros((1, 1)), B=np.zeros((1, m)), C=np.zeros((1, 1)), D=np.zeros((1, m)),
                            rate_hz=c.rate_hz, delay_samples=c.delay_samples, inputs=c.inputs)
@@ -218,7 +222,8 @@ def test_shipped_design_against_its_stated_figures(shipped, passive_ctrl):
     statistical error of the seeded sensor noise in the 25 s average and the midpoint rule,
     measured below 0.3%), and the tool's sampled-loop stationary metrics to 2% (the midpoint
     rule on a 0.04 Hz grid against the tool's Gauss-Legendre nodes, and the noise sample)."""
-    df, design, gains, ctrl = shipped
+    df, design, gains, ctrl, name = shipped
+    stated, missed = STATED[name]
     car = df.vehicle
     mine, ref = iso_metrics(car, ctrl), iso_metrics(car, passive_ctrl)
     ratio = {"iso_wk": mine["acc_wk_rms"] / ref["acc_wk_rms"], "iso_tire": mine["tire_load_rms"] / ref["tire_load_rms"],
@@ -228,20 +233,19 @@ def test_shipped_design_against_its_stated_figures(shipped, passive_ctrl):
         assert mine[k] == pytest.approx(tool[k], rel=0.02)
     bump, bump_p = bump_metrics(car, ctrl), bump_metrics(car, passive_ctrl)
     ratio["bump_acc"] = bump["acc_rms"] / bump_p["acc_rms"]
-    for k, v in STATED.items():
+    for k, v in stated.items():
         assert ratio[k] == pytest.approx(v, rel=0.005, abs=0.003), k
     assert bump["acc_rms"] == pytest.approx(ctrl.check["acc_rms"], rel=1e-3)
     assert bump["travel_peak"] <= GOAL["bump_travel"] and bump["force_peak"] <= GOAL["bump_force"]
     assert bump["tire_load_min"] > -(car.Mb + car.Mus) * G
-    for k in ("iso_tire", "iso_travel", "bump_acc"):          # the goal's parts the design meets
-        assert ratio[k] <= GOAL[k], k
-    assert ratio["iso_wk"] > GOAL["iso_wk"]                    # and the one it does not (the docs say so)
+    for k in stated:                                           # the goal's parts the design meets
+        assert (ratio[k] > GOAL[k]) == (k in missed), k        # and those it does not (the docs say so)
 
 
 def test_shipped_design_is_stable_on_typical_at_body_mass_pm_20(shipped):
     """Spectral radius of the exported law with the ZOH car, -20%, 0 and +20% body mass, against
     the tool's sampled loop with the same car (1e-6: the pole of a double root)."""
-    df, design, gains, ctrl = shipped
+    df, design, gains, ctrl, _ = shipped
     for m in (0.8, 1.0, 1.2):
         car = replace(df.vehicle, Mb=df.vehicle.Mb * m)
         rho = spectral_radius(car, ctrl)
