@@ -1,6 +1,6 @@
 """Print the figures of docs/road-law.md "Where the floor comes from" (issue 21). Run from the
-repository root: ``python docs/road_law_limits.py [--quick]`` (about 1 minute on an idle
-2-core machine; ``--quick`` skips the Pade-3 and 3 ms rows).
+repository root: ``python docs/road_law_limits.py [--quick]`` (about 1 minute of CPU;
+``--quick`` skips the Pade-3 and 3 ms rows).
 
 1. The loop crossover of dobc-reference at small gains on the ideal loop, against the closed form
    2*cos(pi/5)*omega and 2*cos(2*pi/5)*omega, for several time scales omega of the scaled
