@@ -73,6 +73,7 @@ import numpy as np
 
 from dobtune import _casadi
 from dobtune.analysis.implementation import ImplementedLoop, stationary_expressions
+from dobtune.analysis.implementation.stationary_adjoint import stationary_call
 from dobtune.errors import InputError
 from dobtune.tune.constraints import BACKOFF, rms_limit_terms
 from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
@@ -196,15 +197,21 @@ class SampledTranscription:
     (phase one, then a trust region). One per NLP: it keeps its simulations and solvers."""
 
     name = "sampled"
+    #: stationary metrics through the numpy callback with its adjoint (False: the CasADi graph of
+    #: the same metrics, as with an exact Hessian; tests compare the two)
+    stationary_adjoint = True
 
     def __init__(self, spec):
         self.spec = spec
         self.sims, self.decay, self.rate = [], [], spec.decay_min
+        #: the stationary scenarios' numpy callbacks (CasADi does not own them: kept alive here)
+        self.callbacks, self.hessian = [], None
 
     def build(self, nlp, scenarios, theta):
         """Simulations, objective terms and rows of every scenario: (objectives, loops)."""
         pb = nlp.problem
         self.rate = self.spec.certified_rate(pb)
+        self.hessian = nlp.settings.hessian
         gains0 = pb.family.gains_from_vector(nlp.base)
         loops, f_list, certified = {}, [], set()
         for k, sc in enumerate(scenarios):
@@ -239,7 +246,13 @@ class SampledTranscription:
         terms = [t for t, wt in pb.weights_at(sc) if wt > 0] + rms_limit_terms(pb.scenario_limits(sc))
         if pb.is_stationary(sc):
             J, _, _, _, Gn = sim.matrices(theta)
-            return stationary_expressions(sim.loop, sc.road, list(dict.fromkeys(terms)), J, Gn)
+            metrics = list(dict.fromkeys(terms))
+            if self.hessian == "exact" or not self.stationary_adjoint:
+                # the callback has no second derivatives: the CasADi graph
+                return stationary_expressions(sim.loop, sc.road, metrics, J, Gn)
+            # the same metrics from one numpy evaluation with its exact adjoint: 15-40x less
+            # time per evaluation with the Jacobian than the graph (docs/implementation.md)
+            return stationary_call(sim.loop, sc.road, metrics, J, Gn, self.callbacks)
         rms = {}
         for term in dict.fromkeys(terms):
             known = INPUT_ROAD_SIGNALS if sim.loop.road_is_input else RMS_SIGNALS
