@@ -51,3 +51,50 @@ def test_an_optimum_inside_the_first_box_takes_one_round():
     res = SampledTranscription.trust_region(None, nlp, np.zeros(2), None)
     np.testing.assert_allclose(res.gains, [0.2, -0.4], rtol=0, atol=1e-12)
     assert len(nlp.boxes) == 1
+
+
+class ConstrainedNLP(QuadraticNLP):
+    """min |w|^2 subject to w[0] >= 1, each round solved exactly in its box: the constrained
+    minimiser (1, 0) when the box reaches w[0] = 1, else the least violating point of the box
+    (its upper face in w[0]), with violation 1 - w[0]."""
+
+    def solve_start(self, theta, deadline=None, box=None):
+        self.boxes.append(box)
+        w = np.clip(np.zeros(self.target.size), box[0], box[1])
+        w[0] = min(max(1.0, box[0][0]), box[1][0])
+        viol = max(0.0, 1.0 - w[0])
+        return StartResult(status="Solve_Succeeded" if viol == 0 else "Infeasible_Problem_Detected",
+                           objective=float(np.sum(w ** 2)), iterations=3, seconds=0.0, violation=viol,
+                           gains=list(w), start=list(theta))
+
+
+def _infeasible_start(theta, violation):
+    return StartResult(status="start kept (infeasible)", objective=float(np.sum(np.square(theta))), iterations=0,
+                       seconds=0.0, violation=violation, gains=list(theta), start=list(theta))
+
+
+def test_an_infeasible_start_is_ranked_by_violation_until_feasible():
+    # from w = (-1.5, 0.5), violation 2.5: the first box (half-width 1) reaches w0 = -0.5, less
+    # violating (1.5) and on its face, so the next box is twice as wide and reaches the
+    # constrained minimiser (1, 0) inside it
+    nlp = ConstrainedNLP([0.0, 0.0])
+    theta0 = np.array([-1.5, 0.5])
+    res = SampledTranscription.trust_region(None, nlp, theta0, None, start=_infeasible_start(theta0, 2.5))
+    np.testing.assert_allclose(res.gains, [1.0, 0.0], rtol=0, atol=1e-12)
+    assert res.feasible and res.converged and len(nlp.boxes) == 2
+    np.testing.assert_allclose([float(hi[0] - lo[0]) / 2 for lo, hi in nlp.boxes], [1.0, 2.0], rtol=0, atol=1e-12)
+
+
+def test_an_infeasible_start_is_kept_when_no_round_lowers_its_violation():
+    class Worse(ConstrainedNLP):
+        def solve_start(self, theta, deadline=None, box=None):
+            res = super().solve_start(theta, deadline, box)
+            res.violation = 10.0  # every round ends more violating than the start
+            return res
+    nlp = Worse([0.0, 0.0])
+    theta0 = np.array([-1.5, 0.5])
+    start = _infeasible_start(theta0, 2.5)
+    res = SampledTranscription.trust_region(None, nlp, theta0, None, start=start)
+    assert res is start and res.gains == [-1.5, 0.5]
+    # the box halves after every round that does not improve, down to TRUST_RADIUS_MIN
+    assert len(nlp.boxes) == 6

@@ -357,8 +357,19 @@ class SampledTranscription:
                                    violation=worst + 1.0, gains=list(map(float, theta0)),
                                    start=list(map(float, start)), names=nlp.problem.family.names)
         f1, g1 = nlp.evaluate_fg(nlp.to_w(np.asarray(theta0, dtype=float)[nlp.index]))
-        if nlp.violation(g1) <= 1e-6 and math.isfinite(float(f1)):
+        v1, f1 = nlp.violation(g1), float(f1)
+        if v1 <= 1e-6 and math.isfinite(f1):
             res = self.trust_region(nlp, theta0, deadline)
+        elif nlp.problem.any_stationary:
+            # certified but outside the limits (e.g. the RMS limits after phase one): the trust
+            # region too, its rounds ranked by violation until one is feasible. Unconfined, the
+            # mixed tuning's paper's start left the stable designs and ended Invalid_Number_Detected
+            # or out of iterations at 2e8 (docs/implementation.md); the time-domain problems keep
+            # their unconfined run (their stored results unchanged)
+            kept = StartResult(status="start kept (infeasible)", objective=f1, iterations=0, seconds=0.0,
+                               violation=v1, gains=list(map(float, theta0)), start=list(map(float, theta0)),
+                               names=nlp.problem.family.names)
+            res = self.trust_region(nlp, theta0, deadline, start=kept)
         else:
             res = nlp.solve_start(theta0, deadline)
         res.iterations += iters
@@ -397,7 +408,7 @@ class SampledTranscription:
                 break
         return w, d, iters
 
-    def trust_region(self, nlp, theta0, deadline):
+    def trust_region(self, nlp, theta0, deadline, start=None):
         """IPOPT from a feasible (certified stable) design, confined to a box of half-width r in
         the decision variables around it, repeated from each improved design (r halved when a
         round does not improve, doubled up to :data:`TRUST_RADIUS_MAX` when it improves and ends
@@ -409,9 +420,13 @@ class SampledTranscription:
         worse than the start; it has converged when a round converges strictly inside its box
         (a local optimum of the whole problem). Each round runs at most ``max_iter``
         iterations; the rounds stop after :data:`TRUST_ROUNDS` rounds or
-        :data:`TRUST_ITER_BUDGET` x ``max_iter`` iterations in all, or at the deadline."""
+        :data:`TRUST_ITER_BUDGET` x ``max_iter`` iterations in all, or at the deadline.
+
+        ``start``: the result of the start itself when it is infeasible (certified stable but
+        outside the limits); a round then improves when it is feasible or lowers the violation
+        (:func:`improves`), and the start is kept when none does."""
         lbx, ubx = nlp.lbx, nlp.ubx
-        theta, r, best, iters, t0 = np.asarray(theta0, dtype=float), TRUST_RADIUS, None, 0, time.perf_counter()
+        theta, r, best, iters, t0 = np.asarray(theta0, dtype=float), TRUST_RADIUS, start, 0, time.perf_counter()
         converged = False
         for _ in range(TRUST_ROUNDS):
             w = nlp.to_w(theta[nlp.index])
@@ -419,13 +434,13 @@ class SampledTranscription:
             res = nlp.solve_start(theta, deadline, box=box)
             iters += res.iterations
             on_face = on_box(nlp.to_w(np.asarray(res.gains)[nlp.index]), box[0], box[1], nlp)
-            improved = best is None or (res.feasible and res.objective < best.objective)
+            improved = improves(res, best)
             if improved:
                 best, theta = res, np.asarray(res.gains, dtype=float)
             if res.converged and not on_face:
                 converged = best is res
                 break
-            if not res.feasible or "start kept" in res.status:
+            if (not res.feasible and not improved) or "start kept" in res.status:
                 r /= 2
                 if r < TRUST_RADIUS_MIN:
                     break
@@ -444,6 +459,17 @@ class SampledTranscription:
     def verify(self, nlp, gains):
         """Fresh numpy loops of the design on every scenario (:func:`verify_scenarios`)."""
         return verify_scenarios(nlp, self.spec, gains)
+
+
+def improves(res, best):
+    """Whether a trust-region round's result ``res`` improves on ``best`` (None: the first
+    round): a lower objective when ``best`` is feasible; otherwise any feasible result, or a
+    violation lower by at least 0.1%."""
+    if best is None:
+        return True
+    if best.feasible:
+        return res.feasible and res.objective < best.objective
+    return res.feasible or (math.isfinite(res.violation) and res.violation < (1 - 1e-3) * best.violation)
 
 
 def on_box(w, lo, hi, nlp):

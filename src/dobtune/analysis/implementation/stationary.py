@@ -44,6 +44,8 @@ from dobtune.model.comfort import wk_filter
 #: stationary metrics of the sampled loop (the core's names) and the signal each is the RMS of
 STATIONARY_SIGNALS = {"acc_rms": "acc", "acc_wk_rms": "acc_wk", "susp_travel_rms": "travel",
                       "tire_load_rms": "tire_load", "force_rms": "force"}
+#: the least mean square :func:`rms` takes the root of (m^2 or N^2: far below any variance here)
+MS_FLOOR = 1e-300
 #: terms of the stationary noise covariance's series, 2**NOISE_DOUBLINGS (as tune.sampled_loop's)
 NOISE_DOUBLINGS = 20
 
@@ -294,8 +296,16 @@ def stationary_expressions(loop, road, metrics, J, Gn):
     data = road_data(loop, road, signals)
     var = road_variances(loop, J, Gn, data)
     noise = noise_mean_squares(loop, J, Gn, data)
-    return {m: ca.sqrt(ca.fmax(var[STATIONARY_SIGNALS[m]] + noise.get(STATIONARY_SIGNALS[m], 0.0), 0.0))
-            for m in metrics}
+    return {m: rms(var[STATIONARY_SIGNALS[m]] + noise.get(STATIONARY_SIGNALS[m], 0.0)) for m in metrics}
+
+
+def rms(ms):
+    """sqrt(ms), kept finite with a finite gradient where ms <= 0: at an unstable trial point of
+    a tuning the periodic and Lyapunov solutions are no variances and can be negative, and
+    sqrt(fmax(ms, 0)) there had the gradient inf * 0 = NaN, which stopped IPOPT
+    (Invalid_Number_Detected, the mixed tuning of docs/implementation.md); the floor's branch has
+    gradient 0 and the certificate rows bring the design back. Unchanged where ms > MS_FLOOR."""
+    return ca.sqrt(ca.fmax(ms, MS_FLOOR))
 
 
 def stationary_metrics(loop, road, metrics=tuple(STATIONARY_SIGNALS)):

@@ -32,7 +32,7 @@ import scipy.linalg as sla
 
 from dobtune import interrupt
 from dobtune.analysis.implementation.blocks import van_loan
-from dobtune.analysis.implementation.stationary import STATIONARY_SIGNALS, road_data
+from dobtune.analysis.implementation.stationary import STATIONARY_SIGNALS, rms, road_data
 
 
 class StationaryKernel:
@@ -332,4 +332,4 @@ def stationary_call(loop, road, metrics, J, Gn, keep):
     cb = StationaryCallback(StationaryKernel(loop, road, signals), Gn.shape[1])
     keep.append(cb)
     ms = cb(J[idx, idx], Gn[idx, :])
-    return {m: ca.sqrt(ca.fmax(ms[signals.index(STATIONARY_SIGNALS[m])], 0.0)) for m in metrics}
+    return {m: rms(ms[signals.index(STATIONARY_SIGNALS[m])]) for m in metrics}
