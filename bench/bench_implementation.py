@@ -20,9 +20,10 @@ best starts. On a loaded machine the CPU ratio is the figure to read.
 together through `typical` over 3 cars (body mass -20/0/+20%, mean; docs/implementation.md,
 mixed scenarios: tire contact on the bump, travel RMS at most passive's 0.0133 m and tire-load
 RMS at most 1.6x passive's on the road), dobc, ``--mixed-starts`` space-filling starts (default
-2) + the paper's: one evaluation of g and its Jacobian and the whole tuning, each against the
-ideal NLP and the ideal default tune measured in the same run (issue 20's target: at most 2
-minutes on 2 idle cores).
+2) + the paper's: one evaluation of g and its Jacobian (wall and CPU; also of the ISO C tuning
+alone, acc_wk_rms over 3 cars, issue 20's must-show) and the whole tuning (wall, CPU,
+iterations, verified objective, each start), each against the ideal NLP and the ideal default
+tune measured in the same run (issue 20's target: at most 2 minutes on 2 idle cores).
 The one `typical` simulation against one ideal simulation is bench/bench_assess.py (a).
 
 Each figure of (a) is the best of ``--repeat`` runs (default 3). The script always exits 0.
@@ -105,7 +106,7 @@ def main():
     if args.full:
         full(args.jobs)
     if args.mixed:
-        mixed(args.jobs, args.mixed_starts, args.repeat, jac(ideal), t_ideal)
+        mixed(args.jobs, args.mixed_starts, args.repeat, jac(ideal), t_ideal, jac)
 
 
 def cpu_seconds():
@@ -157,30 +158,42 @@ def mixed_problem():
                                              weights=(("acc_wk_rms", 1.0),))))
 
 
-def mixed(jobs, starts, repeat, ideal_jac, t_ideal_jac):
-    """(e) the bump + ISO C stationary tuning over 3 cars against the ideal default tune."""
+def mixed(jobs, starts, repeat, ideal_jac, t_ideal_jac, jac):
+    """(e) the bump + ISO C stationary tuning over 3 cars against the ideal default tune: one
+    evaluation of g and its Jacobian (wall and CPU), then the whole tuning (wall and CPU,
+    iterations), each with its ratio to the ideal NLP / the ideal default tune of the same run."""
+    from dobtune.model.road import ISO8608
+
     spec = ImplementedTuning(PRESETS["typical"])
     problem = mixed_problem()
-    t = time.perf_counter()
-    nlp = spec(spec.robust_problem(problem), SolverSettings(starts=0))
-    t_build = time.perf_counter() - t
-    w, calls = np.log(MODERATE[nlp.index]), [0]
-
-    def once():
-        calls[0] += 1
-        nlp.solver.get_function("nlp_jac_g")(np.append(w + 1e-6 * calls[0], 1.0), [])
-    t_mixed = best_of(once, repeat)
-    t_ideal = min(t_ideal_jac, best_of(ideal_jac, repeat))
+    alone = TuningProblem(controller="dobc", theorem=False, road=ISO8608(road_class="C", speed=20.0),
+                          stationary=True, weights=(("acc_wk_rms", 1.0),))
+    c0 = cpu_seconds()
+    t_ideal = min(t_ideal_jac, best_of(ideal_jac, repeat)[0])
+    c_ideal = (cpu_seconds() - c0) / repeat
     print("(e) bump + ISO C (stationary) through typical over 3 cars (6 scenarios)")
-    print(f"    one evaluation of g and its Jacobian: {t_mixed * 1e3:8.1f} ms (build {t_build:.2f} s), "
-          f"ideal NLP {t_ideal * 1e3:.1f} ms: ratio {t_mixed / t_ideal:.2f}")
+    print(f"    ideal NLP, g and its Jacobian: {t_ideal * 1e3:.1f} ms wall, {c_ideal * 1e3:.1f} ms CPU")
+    for label, pb in (("ISO C alone (stationary, acc_wk_rms)", alone), ("bump + ISO C (mixed)", problem)):
+        t = time.perf_counter()
+        nlp = spec(spec.robust_problem(pb), SolverSettings(starts=0))
+        t_build = time.perf_counter() - t
+        once = jac(nlp)
+        c0 = cpu_seconds()
+        t_eval = best_of(once, repeat)[0]
+        c_eval = (cpu_seconds() - c0) / repeat
+        print(f"    {label}, g and its Jacobian: {t_eval * 1e3:8.1f} ms wall (best of {repeat}), {c_eval * 1e3:.1f} ms "
+              f"CPU (mean), build {t_build:.2f} s; ratio to the ideal NLP {t_eval / t_ideal:.2f} wall, "
+              f"{c_eval / c_ideal:.2f} CPU")
     r_ideal, t_ti, c_ti = timed(lambda: tune(TuningProblem(), SolverSettings(jobs=jobs)))
     settings = SolverSettings(starts=starts, jobs=jobs)
     r_mix, t_tm, c_tm = timed(lambda: tune_implemented(problem, settings, spec))
+    its = sum(r.iterations for r in r_mix.starts) if hasattr(r_mix, "starts") else None
     print(f"    ideal default tuning: {t_ti:7.2f} s wall, {c_ti:7.2f} s CPU, status {r_ideal.status}")
     print(f"    mixed tuning ({starts} + 1 starts, {jobs} process(es)): {t_tm:7.2f} s wall, {c_tm:7.2f} s CPU, "
-          f"status {r_mix.status}, verified objective {r_mix.implemented.objective_check:.5g}")
+          f"{its} iterations, status {r_mix.status}, verified objective {r_mix.implemented.objective_check:.5g}")
     print(f"    ratio mixed / ideal default: {t_tm / t_ti:.2f} wall, {c_tm / c_ti:.2f} CPU")
+    for r in sorted(r_mix.starts, key=lambda r: (not r.feasible, r.objective)) if hasattr(r_mix, "starts") else []:
+        print(f"    start {r.index}: objective {r.objective:.5g}, {r.iterations} iterations, {r.status}")
 
 
 if __name__ == "__main__":

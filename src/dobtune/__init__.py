@@ -20,19 +20,8 @@ The layers, what each may import, and how to add a controller family, a road or 
 ``docs/architecture.md``. The command line is :mod:`dobtune.cli` (``dobtune --help``).
 """
 import importlib
-import os
-import sys
 
 __version__ = "0.1.0"
-
-#: BLAS threads of numpy's and CasADi's OpenBLAS unless the environment says otherwise. Set here,
-#: before either library is loaded (OpenBLAS reads it once, at load; worker processes inherit
-#: it): the tool's linear algebra is on small matrices, where a second thread only waits for a
-#: core. Measured on 2 shared cores (docs/implementation.md, "Cost"): the stationary metrics'
-#: numpy evaluation 25-80x slower with OpenBLAS's default threads, the CasADi graph 1.5x.
-BLAS_THREADS = "1"
-if "numpy" not in sys.modules:
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", BLAS_THREADS)
 
 GAIN_NAMES = ("c1", "c2", "c3", "c4", "lambda1", "lambda2", "eps1", "eps2")
 PAPER_GAINS = (40.0, 40.0, 40.0, 40.0, 200.0, 200.0, 0.001, 0.001)

@@ -150,6 +150,71 @@ def _dm(m):
     return ca.DM(m)
 
 
+class NumpyFunction(ca.Callback):
+    """A CasADi function of dense matrix inputs (``shapes``: their (rows, columns)) with one dense
+    column output of ``n_out`` entries, computed in numpy by ``value(*inputs)``, its Jacobian by
+    ``jacobian(*inputs)``: one [n_out, rows, columns] array per input (the derivative of each
+    output entry in each input entry). No second derivatives (IPOPT with a limited-memory
+    Hessian). CasADi does not own Python callbacks: the caller keeps this object alive."""
+
+    def __init__(self, name, shapes, n_out, value, jacobian):
+        ca.Callback.__init__(self)
+        self.shapes, self.n_out, self.value, self.jacobian = [tuple(s) for s in shapes], int(n_out), value, jacobian
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return len(self.shapes)
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(*self.shapes[i])
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.n_out, 1)
+
+    def eval(self, arg):
+        _interrupt.check()  # after a signal every evaluation fails, so IPOPT returns at once
+        return [np.asarray(self.value(*(np.array(a) for a in arg)), dtype=float)]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _NumpyJacobian(self, name, opts)  # CasADi does not own it: keep it
+        return self._jac
+
+
+class _NumpyJacobian(ca.Callback):
+    """(inputs..., output) -> the Jacobian blocks of a :class:`NumpyFunction`, one
+    [n_out, rows * columns] per input (CasADi's column-major vec of the input)."""
+
+    def __init__(self, parent, name, opts):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return len(self.parent.shapes) + 1
+
+    def get_n_out(self):
+        return len(self.parent.shapes)
+
+    def get_sparsity_in(self, i):
+        p = self.parent
+        return p.get_sparsity_out(0) if i == len(p.shapes) else p.get_sparsity_in(i)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.parent.n_out, self.parent.get_sparsity_in(i).numel())
+
+    def eval(self, arg):
+        _interrupt.check()
+        p = self.parent
+        blocks = p.jacobian(*(np.array(a) for a in arg[:len(p.shapes)]))
+        return [np.asarray(b, dtype=float).reshape(p.n_out, -1, order="F") for b in blocks]
+
+
 class GainsCallback(ca.Callback):
     """A CasADi callback of the 8 gains (its first input) returning numpy arrays from
     ``_outputs(gains)``; through ``eval_buffer`` CasADi hands over its own buffers, so the large

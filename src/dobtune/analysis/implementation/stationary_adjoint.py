@@ -26,11 +26,11 @@ the gradients against central differences.
 """
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import scipy.linalg as sla
 
-from dobtune import interrupt
+from dobtune import _casadi
+from dobtune import _blas
 from dobtune.analysis.implementation.blocks import van_loan
 from dobtune.analysis.implementation.stationary import STATIONARY_SIGNALS, rms, road_data
 
@@ -259,77 +259,27 @@ def _upper_solve_adjoint(e, S, B):
     return X
 
 
-class StationaryCallback(ca.Callback):
-    """(Jl [nl, nl], Gl [nl, nm]) -> the mean squares [signals] of a :class:`StationaryKernel`,
-    as a CasADi function whose Jacobian is the kernel's adjoint (:class:`_StationaryJacobian`).
-    CasADi does not own Python callbacks: the caller keeps this object alive."""
-
-    def __init__(self, kernel, nm, name="stationary"):
-        ca.Callback.__init__(self)
-        self.kernel, self.nm = kernel, nm
-        self.construct(name, {})
-
-    def get_n_in(self):
-        return 2
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.kernel.nl, self.kernel.nl if i == 0 else self.nm)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(len(self.kernel.signals), 1)
-
-    def eval(self, arg):
-        interrupt.check()  # after a signal every evaluation fails, so IPOPT returns at once
-        return [self.kernel.evaluate(np.array(arg[0]), np.array(arg[1]))]
-
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _StationaryJacobian(self, name, opts)  # CasADi does not own it: keep it
-        return self._jac
-
-
-class _StationaryJacobian(ca.Callback):
-    """(Jl, Gl, ms) -> (d ms / d vec(Jl), d ms / d vec(Gl)) of a :class:`StationaryCallback`
-    (vec: CasADi's column-major order)."""
-
-    def __init__(self, parent, name, opts):
-        ca.Callback.__init__(self)
-        self.parent = parent
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 3
-
-    def get_n_out(self):
-        return 2
-
-    def get_sparsity_in(self, i):
-        return self.parent.get_sparsity_out(0) if i == 2 else self.parent.get_sparsity_in(i)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(len(self.parent.kernel.signals), self.parent.get_sparsity_in(i).numel())
-
-    def eval(self, arg):
-        interrupt.check()
-        _, dJ, dG = self.parent.kernel.evaluate(np.array(arg[0]), np.array(arg[1]), gradient=True)
-        n = dJ.shape[0]
-        return [dJ.reshape(n, -1, order="F"), dG.reshape(n, -1, order="F")]
-
-
 def stationary_call(loop, road, metrics, J, Gn, keep):
     """{metric: RMS} of :data:`~.stationary.STATIONARY_SIGNALS` metrics on the stationary ``road``,
-    as :func:`~.stationary.stationary_expressions` gives them, through one
-    :class:`StationaryCallback` of the loop's jump J and noise-input Gn (CasADi expressions of
-    the gains, full size: the road states are removed here). The callback is appended to
-    ``keep`` (a list the caller holds: CasADi does not own it)."""
+    as :func:`~.stationary.stationary_expressions` gives them, through one CasADi callback
+    (:class:`dobtune._casadi.NumpyFunction`) of a :class:`StationaryKernel` taking the loop's jump
+    J and noise-input Gn (CasADi expressions of the gains, full size: the road states are removed
+    here), its Jacobian the kernel's adjoint. The kernel runs on one BLAS thread
+    (:func:`dobtune._blas.single_threaded`). The callback is appended to ``keep`` (a list the
+    caller holds: CasADi does not own it)."""
     signals = list(dict.fromkeys(STATIONARY_SIGNALS[m] for m in metrics))
     idx = loop.loop_index
-    cb = StationaryCallback(StationaryKernel(loop, road, signals), Gn.shape[1])
+    kernel = StationaryKernel(loop, road, signals)
+
+    def value(Jl, Gl):
+        with _blas.single_threaded():
+            return kernel.evaluate(Jl, Gl)
+
+    def jacobian(Jl, Gl):
+        with _blas.single_threaded():
+            return kernel.evaluate(Jl, Gl, gradient=True)[1:]
+    nl, nm = len(idx), Gn.shape[1]
+    cb = _casadi.NumpyFunction("stationary", [(nl, nl), (nl, nm)], len(signals), value, jacobian)
     keep.append(cb)
     ms = cb(J[idx, idx], Gn[idx, :])
     return {m: rms(ms[signals.index(STATIONARY_SIGNALS[m])]) for m in metrics}
