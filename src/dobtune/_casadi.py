@@ -150,7 +150,22 @@ def _dm(m):
     return ca.DM(m)
 
 
-class NumpyFunction(ca.Callback):
+class JacobianByCallback:
+    """For a :class:`casadi.Callback` whose Jacobian is another callback, the class
+    ``JACOBIAN(parent, name, opts)``: CasADi asks for it through ``get_jacobian`` and does not own
+    Python callbacks, so the parent keeps it alive."""
+
+    JACOBIAN = None
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = self.JACOBIAN(self, name, opts)
+        return self._jac
+
+
+class NumpyFunction(JacobianByCallback, ca.Callback):
     """A CasADi function of dense matrix inputs (``shapes``: their (rows, columns)) with one dense
     column output of ``n_out`` entries, computed in numpy by ``value(*inputs)``, its Jacobian by
     ``jacobian(*inputs)``: one [n_out, rows, columns] array per input (the derivative of each
@@ -178,12 +193,6 @@ class NumpyFunction(ca.Callback):
         _interrupt.check()  # after a signal every evaluation fails, so IPOPT returns at once
         return [np.asarray(self.value(*(np.array(a) for a in arg)), dtype=float)]
 
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _NumpyJacobian(self, name, opts)  # CasADi does not own it: keep it
-        return self._jac
 
 
 class _NumpyJacobian(ca.Callback):
@@ -213,6 +222,9 @@ class _NumpyJacobian(ca.Callback):
         p = self.parent
         blocks = p.jacobian(*(np.array(a) for a in arg[:len(p.shapes)]))
         return [np.asarray(b, dtype=float).reshape(p.n_out, -1, order="F") for b in blocks]
+
+
+NumpyFunction.JACOBIAN = _NumpyJacobian
 
 
 class GainsCallback(ca.Callback):

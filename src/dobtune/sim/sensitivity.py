@@ -11,7 +11,7 @@ from dobtune.model.vehicle import PARAMETER_NAMES
 from dobtune.sim.loop import QUAD_SCALE, SENSITIVITY_SCALE, BufferedCall
 
 
-class DifferentiableSimulation(_casadi.GainsCallback):
+class DifferentiableSimulation(_casadi.JacobianByCallback, _casadi.GainsCallback):
     """gains -> (X [nx, N*K], Q [nq, K]) for K cars from rest, as a CasADi function whose
     Jacobian is computed by CVODES integrating the forward sensitivity equations.
 
@@ -228,13 +228,6 @@ class DifferentiableSimulation(_casadi.GainsCallback):
         """Drop the remembered last evaluation (benchmarks time cold evaluations with it)."""
         self._memo = None
 
-    def has_jacobian(self):
-        return True
-
-    def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _SimulationJacobian(self, name, opts)  # CasADi does not own it: keep it
-        return self._jac
-
 
 class _SimulationJacobian(_casadi.GainsCallback):
     """(gains, X, Q) -> (dvec(X)/dgains, dvec(Q)/dgains) of a DifferentiableSimulation (X: its
@@ -260,6 +253,9 @@ class _SimulationJacobian(_casadi.GainsCallback):
 
     def _outputs(self, theta):
         return self.sim.jacobian_blocks(theta)
+
+
+DifferentiableSimulation.JACOBIAN = _SimulationJacobian
 
 
 class StateSimulation(DifferentiableSimulation):
