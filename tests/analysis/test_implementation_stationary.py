@@ -206,6 +206,9 @@ def test_stationary_tuning_through_typical_ends_optimal_or_infeasible(controller
         assert out["status"] == "optimal"
 
 
+# scipy warns that the Kronecker system is ill conditioned (rcond ~1e-27 from the Wk filter's
+# spread of time scales); the solution's own residual is asserted below instead
+@pytest.mark.filterwarnings("ignore::scipy.linalg.LinAlgWarning")
 def test_wk_noise_against_the_full_discrete_lyapunov():
     """The noise part of acc_wk (the Wk states solved downstream of the loop: a Sylvester equation
     and a fixed Lyapunov operator) against scipy's discrete Lyapunov solution of the whole
