@@ -20,21 +20,21 @@
 # ended infeasible at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
 # the rounds of a start).
 #
-# The ISO 8608 class C road (stationary) waits on stationary metrics through an implementation
-# (not in main yet): `stationary` and roads other than bumps are refused through an
-# implementation today. When they land, add the scenario and the stationary limit below:
-#
-#  - name: iso-C
-#    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30}
-#    t_end: 2.0
-#    dt: 0.005
-# limits: {..., stationary: true}   # and objective acc_wk_rms on the iso-C points
+# The ISO 8608 class C road at 20 m/s is the second scenario, judged by its exact stationary
+# metrics through `typical` (`scenarios[].stationary`: the sampled loop's RMS on the road's PSD,
+# full ISO band, the sensor noise included; its own objective acc_wk_rms, the Wk-weighted body
+# acceleration over the passive car's). Every tuned family gets one point per road (no
+# `tune.aggregate`): the benchmark's families compared on each road, as studies/benchmark.yaml
+# does ideally. On the stationary road the tire-load limit is the stationary tire-load RMS; the
+# travel and force peaks and tire contact are imposed on the paper's bump (what the implementation
+# simulates), the decay rate by the sampled loop's certificate.
 name: benchmark_typical
 description: >
   Every controller family tuned through the typical implementation (sampled at 1 kHz, delayed,
   30 Hz actuator, practical noisy sensors; robust over body mass -20/0/+20 %) under the
   benchmark's travel and force limits and tire contact, a 0.3 1/s certified decay rate, without
-  and with a 400 N tire-load RMS limit, on the paper's bump.
+  and with a 400 N tire-load RMS limit, on the paper's bump and on ISO 8608 class C at 20 m/s
+  (stationary, Wk-weighted).
 vehicle: configs/vehicles/paper.yaml
 implementation: typical
 scenarios:
@@ -42,6 +42,12 @@ scenarios:
     road: {type: bump, height: 0.05, start: 0.5, duration: 0.25}
     t_end: 2.0
     dt: 0.005
+  - name: iso-C
+    road: {type: iso8608, road_class: C, speed: 20.0, seed: 2, components: 30}
+    t_end: 2.0
+    dt: 0.005
+    stationary: true
+    objective: {acc_wk_rms: 1.0}
 controllers:
   - {name: passive, type: passive}
   - {name: passive-tuned, type: passive, tune: {}}
@@ -52,6 +58,7 @@ controllers:
   - {name: backstepping, type: backstepping, coordinates: physical, tune: {}}
   - {name: dobc, type: dobc, coordinates: scaled, tune: {}}
 objective: {acc_rms: 1.0}
+comfort_weighting: true
 limits: {travel: 0.08, force: 2500, tire_contact: true, decay_rate: 0.3}
 solver: {starts: 2, seed: 0, max_iter: 60, reltol: 1.0e-6, abstol: 1.0e-8}
 sweep:
