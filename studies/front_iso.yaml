@@ -26,7 +26,14 @@ controllers:
   - {name: statefb, type: statefb, tune: {}}
   - {name: lqr, type: lqr, tune: {}}
   - {name: dobc, type: dobc, coordinates: scaled, tune: {}}
-  - {name: dobc-reference, type: dobc-reference, tune: {}}
+  - name: dobc-reference
+    type: dobc-reference
+    coordinates: scaled
+    tune:
+      initial: {c1: 2.087578442504171, c2: 0.4988398899657347, c3: 179.95086954312114,
+                c4: 0.49581435287836795, lambda1: 67.02924896512742, lambda2: 52.604821591374616,
+                eps1: 20.999351927613557, eps2: 21.87208942233111, k_ref: 15235.070339164935,
+                c_ref: 1090.6145484535184, c_sky_ref: 2549.677662815458, c_gnd_ref: 532.7238979772533}
 objective: {acc_wk_rms: 1.0}
 comfort_weighting: true
 implementation: typical
