@@ -14,11 +14,17 @@
 # itself and still rules out designs that hold the body with a pole near the origin
 # (docs/benchmark.md, "The benchmark on a car").
 #
-# Kept short to run within 10 minutes on 2 cores (measured: 151 s CPU; 17 min wall on 2 shared cores
-# at load 14-19): 2 s horizon, 5 ms output grid, the default
-# start and two space-filling ones (solver.starts: 2; with its default start alone, the proposed law
-# ended infeasible at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
-# the rounds of a start).
+# Kept short to run within 10 minutes on 2 cores: 2 s horizon, 5 ms output grid, the default
+# start and two space-filling ones (solver.starts: 2; with its default start alone, the proposed
+# law ended infeasible at 0.4 1/s), 60 IPOPT iterations a trust-region round (at most 4 x 60 over
+# the rounds of a start). The same settings hold on both roads (solver settings are the study's,
+# not a scenario's). Measured with both roads (`/usr/bin/time -v dobtune run
+# studies/benchmark_typical.yaml --jobs 2`, OPENBLAS_NUM_THREADS=1, 2 shared cores at a load of
+# 4.3-10): 721 s CPU, 22 min 33 s wall. On 2 idle cores 721 s CPU is about 6-7 min wall, not
+# measured (none were idle). One stationary dobc point alone (3 starts, --jobs 1): 35 s CPU with the
+# numpy adjoint of the stationary metrics, 244 s before it. The ideal reference (`--set
+# implementation=null --set solver.reltol=1e-8 --set solver.abstol=1e-10`; at 1e-6 the ideal
+# re-simulation refuses designs): 599 s CPU. Results: docs/benchmark.md, "The benchmark on a car".
 #
 # The ISO 8608 class C road at 20 m/s is the second scenario, judged by its exact stationary
 # metrics through `typical` (`scenarios[].stationary`: the sampled loop's RMS on the road's PSD,
@@ -27,7 +33,9 @@
 # `tune.aggregate`): the benchmark's families compared on each road, as studies/benchmark.yaml
 # does ideally. On the stationary road the tire-load limit is the stationary tire-load RMS; the
 # travel and force peaks and tire contact are imposed on the paper's bump (what the implementation
-# simulates), the decay rate by the sampled loop's certificate.
+# simulates), the decay rate by the sampled loop's certificate. With 400 N every family is
+# infeasible on the road (ideally too): 400 N is the bump's road-holding figure, the passive car
+# has 1012 N there; studies/front_iso.yaml sweeps the road's own tire-load limits.
 name: benchmark_typical
 description: >
   Every controller family tuned through the typical implementation (sampled at 1 kHz, delayed,
