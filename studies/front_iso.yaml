@@ -5,10 +5,13 @@
 # (`limits.travel_rms`), under a swept tire-load RMS limit from 0.8x to 2x the passive car's
 # stationary 1012 N. Every tuned point also gets the causal limit at its tire-load limit (and
 # the passive car's travel; docs/causal.md). The bump's peak limits (8 cm, 2.5 kN) still apply
-# on the simulated horizon. NOT RUN on branch roadlaw2: one stationary tuning of dobc-reference
-# through `typical` did not finish in 40 minutes on the machine of that session (loaded 10-20x
-# by other sessions), so this file's 25 tunings cannot be shown to fit in 20 minutes on 2 cores;
-# docs/road-law.md says so.
+# on the simulated horizon. dobc-reference also starts from the shipped configs/designs/road_law.yaml
+# (tune.initial, as studies/road_law.yaml). Measured (`/usr/bin/time -v dobtune run
+# studies/front_iso.yaml --jobs 2`, OPENBLAS_NUM_THREADS=1, 2 shared cores at a load of 0.9-14.6,
+# beside another study of the same session): 1669 s CPU, 39 min 02 s wall; before tune.initial
+# and stat-speed's 178accc (infeasible starts now run the trust region): 429 s CPU, 22 min 27 s.
+# On 2 idle cores 1669 s CPU is at least 14 min wall (not measured: none were idle). Results:
+# docs/road-law.md, "The front through `typical`".
 name: front_iso
 description: >
   Wk-weighted body acceleration against dynamic tire-load RMS on ISO 8608 class C at 20 m/s
