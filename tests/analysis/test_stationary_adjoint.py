@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 import scipy.linalg as sla
 
 from dobtune.analysis.implementation import PRESETS, ImplementedLoop
@@ -132,3 +133,19 @@ def test_the_nlp_with_the_callback_equals_the_one_with_the_expressions(monkeypat
         f, g = nlp.evaluate_fg(nlp.to_w(vec[nlp.index]))
         out.append(np.concatenate([np.array(f).ravel(), np.array(g).ravel()]))
     assert np.allclose(out[0], out[1], rtol=1e-8, atol=1e-12)
+
+
+def test_rms_is_finite_with_a_finite_gradient_where_the_mean_square_is_not_positive():
+    """rms(ms) is sqrt(ms) where ms > 0 (closed form, value and derivative 1/(2 sqrt(ms))) and,
+    where ms <= 0 (an unstable trial point's periodic or Lyapunov solution), finite with a zero
+    gradient: sqrt(fmax(ms, 0)) had the gradient inf * 0 = NaN there, which stopped IPOPT."""
+    from dobtune.analysis.implementation.stationary import rms
+
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [rms(x), ca.gradient(rms(x), x)])
+    for ms in (4.0, 1e-6):
+        v, g = (float(o) for o in f(ms))
+        assert v == pytest.approx(ms ** 0.5, rel=1e-15) and g == pytest.approx(0.5 / ms ** 0.5, rel=1e-12)
+    for ms in (0.0, -3.0):
+        v, g = (float(o) for o in f(ms))
+        assert np.isfinite(v) and v <= 1e-149 and g == 0.0

@@ -44,7 +44,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from dobtune.analysis.implementation.stationary import noise_series
+from dobtune.analysis.implementation.stationary import noise_series, rms
 from dobtune.analysis.implementation.wk import wk_input, wk_noise_system
 from dobtune.analysis.implementation import (PERF_SIGNALS, bump_events, idle_modes, same_length, sample_recurrence,
                                             split_sample)
@@ -257,7 +257,7 @@ class SampledSimulation:
             return None
         P, C = cov
         c = ca.mtimes(ca.DM(self.loop.perf[PERF_SIGNALS.index("force")][None, :]), C)
-        return ca.sqrt(ca.fmax(ca.bilin(P, c.T, c.T), 0.0))
+        return rms(ca.bilin(P, c.T, c.T))  # finite, with a finite gradient, at an unstable trial point
 
     def noise_mean_square(self, theta, signal):
         """Stationary mean square of a signal driven by the sensor noise, averaged between samples
