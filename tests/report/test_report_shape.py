@@ -186,3 +186,19 @@ def test_tune_comparison_shows_the_family_gains_and_fits_100_columns(capsys):
     cli.main(argv + ["--columns", "all", "--wide"])
     wide = capsys.readouterr().out.split("comparison under the same limits:")[1]
     assert "c_sky" in wide.splitlines()[1] and "tire_load_rms" in wide.splitlines()[1]
+
+
+def test_a_tuned_design_the_ideal_loop_refused_says_refused_in_its_metric_cells():
+    """A tuning through an implementation whose design the ideal loop refuses (no ideal-loop
+    metrics) keeps the tuning's status in its status cell, with the reason as a note, and its
+    metric cells say "refused", not the tuning's status ("optimal" there read as a value)."""
+    from dobtune.report.columns import display_cell, make_column
+    from dobtune.report.rows import IDEAL_REFUSED
+
+    row = {"status": "optimal", "_shown": False, "reason": IDEAL_REFUSED, "acc_rms": None}
+    notes = {}
+    assert display_cell(row, make_column("acc_rms", "m/s^2", metric=True), "markdown", notes) == "refused"
+    assert display_cell(row, make_column("status"), "markdown", notes) == "optimal (1)"
+    assert list(notes) == [IDEAL_REFUSED]
+    refused = dict(row, status="refused")
+    assert display_cell(refused, make_column("acc_rms", "m/s^2", metric=True), "markdown", {}) == "refused"

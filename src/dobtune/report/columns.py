@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 from dobtune import GAIN_NAMES
 from dobtune.report import latex as _latex
-from dobtune.report.results import KEY_UNITS
+from dobtune.report.results import KEY_UNITS, SHOWN_TUNED
 from dobtune.sim.metrics import METRIC_LATEX, METRIC_NAMES, METRIC_UNITS, at_bounds_text
 from dobtune.sim.judging import requirement_unit
 
@@ -342,9 +342,10 @@ _ACTIVE_WORDS = {"travel_limit": "travel", "force_limit": "force", "tire_load_rm
 
 
 def display_cell(row, col, fmt, notes, digits=4):
-    """Markdown/LaTeX cell: hidden metrics say the status; the status cell carries the note."""
+    """Markdown/LaTeX cell: hidden metrics say the status ("refused" for a tuned design the ideal
+    loop refused: its status is the tuning's); the status cell carries the note."""
     if col.metric and not row["_shown"]:
-        return row["status"]
+        return "refused" if row["status"] in SHOWN_TUNED else row["status"]
     value = row.get(col.key)
     if col.key == "at_bounds" and value and fmt == "latex":  # the gains by their symbols (LaTeX)
         return at_bounds_text({math_symbol(n): side for n, side in value.items()})

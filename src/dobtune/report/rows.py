@@ -71,6 +71,12 @@ class Row:
 
 
 # ---------------------------------------------------------------------------------------------
+#: why a tuned design has no metrics in the tables of the ideal loop (their cells say "refused")
+IDEAL_REFUSED = ("no ideal-loop metrics: the ideal loop's evaluation refused the tuned design (not verified at "
+                 "the study's tolerances, or unstable there); its figures through the implementation are in the "
+                 "'implemented' columns of the metrics table")
+
+
 # Rows: one per shown design (a fixed point; a tuned point gives its paper row and its tuned row)
 # ---------------------------------------------------------------------------------------------
 
@@ -183,8 +189,10 @@ def point_rows(point, study_limits=None):
                          rec.paper_trajectory if ok else None, paper.implementation, reqs))
     shown = rec.status in SHOWN_TUNED and res.metrics is not None
     reqs = _design_requirements(point, "tuned", limits) if shown and rec.trajectory is not None else None
-    rows.append(_row(point, "tuned", res, rec.status, res.metrics if shown else None,
-                     None if rec.status == "optimal" else res.message,
+    reason = None if rec.status == "optimal" else res.message
+    if rec.status in SHOWN_TUNED and res.metrics is None:  # tuned (through an implementation), refused on the ideal loop
+        reason = "; ".join(filter(None, [IDEAL_REFUSED, reason]))
+    rows.append(_row(point, "tuned", res, rec.status, res.metrics if shown else None, reason,
                      rec.trajectory if shown else None, rec.implementation, reqs))
     return rows
 
