@@ -20,8 +20,9 @@
 # the rounds of a start). The same settings hold on both roads (solver settings are the study's,
 # not a scenario's). Measured with both roads (`/usr/bin/time -v dobtune run
 # studies/benchmark_typical.yaml --jobs 2`, OPENBLAS_NUM_THREADS=1, 2 shared cores at a load of
-# 4.3-10): 721 s CPU, 22 min 33 s wall. On 2 idle cores 721 s CPU is about 6-7 min wall, not
-# measured (none were idle). One stationary dobc point alone (3 starts, --jobs 1): 35 s CPU with the
+# 4.3-10): 721 s CPU, 22 min 33 s wall. On 2 cores with no other session (load 0.35 before, 1.2-2.2
+# during: this run alone), the default environment, main at f28d3a8: 7 min 14 s wall, 768 s CPU,
+# exit 0. One stationary dobc point alone (3 starts, --jobs 1): 35 s CPU with the
 # numpy adjoint of the stationary metrics, 244 s before it. The ideal reference (`--set
 # implementation=null --set solver.reltol=1e-8 --set solver.abstol=1e-10`; at 1e-6 the ideal
 # re-simulation refuses designs): 599 s CPU. Results: docs/benchmark.md, "The benchmark on a car".
