@@ -5,8 +5,8 @@
 # (`limits.travel_rms`), under a swept tire-load RMS limit from 0.8x to 2x the passive car's
 # stationary 1012 N. Every tuned point also gets the causal limit at its tire-load limit (and
 # the passive car's travel; docs/causal.md). The bump's peak limits (8 cm, 2.5 kN) still apply
-# on the simulated horizon. dobc-reference also starts from the shipped configs/designs/road_law.yaml
-# (tune.initial, as studies/road_law.yaml). Measured (`/usr/bin/time -v dobtune run
+# on the simulated horizon. dobc-reference also starts from configs/designs/road_law_reference.yaml's
+# gains, dobc-reference-leaky from the shipped configs/designs/road_law.yaml's (tune.initial). Measured (`/usr/bin/time -v dobtune run
 # studies/front_iso.yaml --jobs 2`, OPENBLAS_NUM_THREADS=1, 2 shared cores at a load of 0.9-14.6,
 # beside another study of the same session): 1669 s CPU, 39 min 02 s wall; before tune.initial
 # and stat-speed's 178accc (infeasible starts now run the trust region): 429 s CPU, 22 min 27 s.
@@ -37,6 +37,16 @@ controllers:
                 c4: 0.49581435287836795, lambda1: 67.02924896512742, lambda2: 52.604821591374616,
                 eps1: 20.999351927613557, eps2: 21.87208942233111, k_ref: 15235.070339164935,
                 c_ref: 1090.6145484535184, c_sky_ref: 2549.677662815458, c_gnd_ref: 532.7238979772533}
+  - name: dobc-reference-leaky
+    type: dobc-reference-leaky
+    coordinates: scaled
+    omega: 36.40369170204039
+    tune:
+      initial: {c1: 0.939697622083987, c2: 0.5000000249342009, c3: 2.0348822418422814,
+                c4: 25.26364936292381, lambda1: 15.507061260904262, lambda2: 13.385940010745058,
+                eps1: 999.9925601770607, eps2: 328.3283481867937, k_ref: 1465.6097758405099,
+                c_ref: 1259.9268793790034, c_sky_ref: 437.762631706382, c_gnd_ref: 118.03900138431166,
+                leak_ref: 0.7030372044957421}
 objective: {acc_wk_rms: 1.0}
 comfort_weighting: true
 implementation: typical

@@ -208,6 +208,14 @@ def reference_metrics(signals, integrals, t_end):
     }
 
 
+def reference_car_matrix(v, k, c, sky, gnd):
+    """The reference car's state matrix of dobc-reference, [xs, xs', xw, xw'] (no road): Mb*xs'' = F,
+    Mus*xw'' = -F - Kt*xw, F = -k*(xs-xw) - c*(xs'-xw') + u_R, u_R = -sky*xs' - gnd*xw' (the
+    skyhook-groundhook family's force)."""
+    F = np.array([-k, -c, k, c]) + np.array([0, -sky, 0, -gnd])
+    return np.array([[0, 1, 0, 0], F / v.Mb, [0, 0, 0, 1], (-F - [0, 0, v.Kt, 0]) / v.Mus])
+
+
 def A_z(c, ch, omega):
     """z' matrix of the recursion for z = (z1, z2, M, P), design time units (test_design)."""
     cp = [ci / omega for ci in c]

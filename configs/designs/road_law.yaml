@@ -1,22 +1,23 @@
 format: dobtune-design/1
-controller: dobc-reference
+controller: dobc-reference-leaky
 coordinates: scaled
-omega: null
+omega: 36.40369170204039
 observer: nominal
 levelling: null
 gains:
-  c1: 2.087578442504171
-  c2: 0.4988398899657347
-  c3: 179.95086954312114
-  c4: 0.49581435287836795
-  lambda1: 67.02924896512742
-  lambda2: 52.604821591374616
-  eps1: 20.999351927613557
-  eps2: 21.87208942233111
-  k_ref: 15235.070339164935
-  c_ref: 1090.6145484535184
-  c_sky_ref: 2549.677662815458
-  c_gnd_ref: 532.7238979772533
+  c1: 0.939697622083987
+  c2: 0.5000000249342009
+  c3: 2.0348822418422814
+  c4: 25.26364936292381
+  lambda1: 15.507061260904262
+  lambda2: 13.385940010745058
+  eps1: 999.9925601770607
+  eps2: 328.3283481867937
+  k_ref: 1465.6097758405099
+  c_ref: 1259.9268793790034
+  c_sky_ref: 437.762631706382
+  c_gnd_ref: 118.03900138431166
+  leak_ref: 0.7030372044957421
 vehicle:
   name: paper
   body_mass: 290.0
@@ -25,8 +26,10 @@ vehicle:
   tire_stiffness: 190000.0
   damping: 1000.0
 provenance:
-  produced_by: 'issue 21 (branch roadlaw2): Nelder-Mead over the 12 gains in log space
-    through typical (sampled-loop stationary ISO C Wk, penalties on travel RMS > 0.99x
-    passive, tire-load RMS > 1.58x, bump acc > 0.48x, bump peaks; stable at body mass
-    -20%/+20%); docs/road-law.md'
-  goal_met: 'all but ISO C Wk <= 0.75x passive (0.81x); the bump 0.499x is noise-free, 0.539x with typical''s sensor noise'
+  produced_by: 'studies/road_law.yaml (`dobtune run studies/road_law.yaml`): dobc-reference-leaky tuned
+    through typical on the paper''s bump and ISO C at 20 m/s (stationary) together, over body mass -20/0/+20%
+    (worst goal-normalised ratio over scenarios x cars, 0.927, verified to 2.3e-11, every car stable;
+    IPOPT stopped at its iteration limit: unconverged); docs/road-law.md'
+  goal_met: 'issue 21''s goal on every part (independent simulation through typical): ISO C Wk 0.678x
+    passive at tire load 1.476x and travel 0.986x; bump acc 0.397x within 5.3 cm and 987 N, tire in contact;
+    stable at body mass -20%, 0, +20%'

@@ -1,5 +1,6 @@
-"""The shipped road-law designs (configs/designs/road_law.yaml, issue 21's goal, and
-road_law_iso.yaml, the design for ISO C alone), checked outside the tool's loop.
+"""The shipped road-law designs (configs/designs/road_law.yaml, dobc-reference-leaky, issue 21's
+goal; road_law_reference.yaml, the best dobc-reference design for both roads; road_law_iso.yaml,
+dobc-reference for ISO C alone), checked outside the tool's loop.
 
 The design is exported for `typical` (`export_controller`, the matrices `dobtune export` writes)
 and closed here with a car written from its parameters: the quarter car and its 30 Hz
@@ -48,8 +49,9 @@ GOAL = {"iso_wk": 0.75, "iso_tire": 1.6, "iso_travel": 1.0, "bump_acc": 0.5, "bu
 #: what docs/road-law.md states each shipped design reaches (independent simulation, rounded to
 #: the digits the docs give: ratios to the passive car on the same realisation), and the parts of
 #: the goal it misses (the docs say so)
-STATED = {"road_law.yaml": ({"iso_wk": 0.810, "iso_tire": 1.285, "iso_travel": 0.994, "bump_acc": 0.499},
-                            ("iso_wk",)),
+STATED = {"road_law.yaml": ({"iso_wk": 0.678, "iso_tire": 1.476, "iso_travel": 0.986, "bump_acc": 0.397}, ()),
+          "road_law_reference.yaml": ({"iso_wk": 0.810, "iso_tire": 1.285, "iso_travel": 0.994, "bump_acc": 0.499},
+                                      ("iso_wk",)),
           "road_law_iso.yaml": ({"iso_wk": 0.730, "iso_tire": 1.380, "iso_travel": 0.989, "bump_acc": 0.657},
                                 ("bump_acc",))}
 

@@ -57,12 +57,12 @@ def test_loop_crossover_floor_is_golden_ratio_times_omega(paper_car, omega):
 def test_high_frequency_loop_gain_is_the_trace(paper_car):
     """|L(j w)|*w -> |K B| = |sum (c_i + c_hat_i) - Ca (1/Mb + 1/Mus)|: one input, so K B is the
     change of the closed loop's trace (the observer's and the reference car's poles appear on both
-    sides). The shipped design's gains; at w = 1e5 rad/s the next term, O(1/w^2), is below 1e-5
+    sides). The gains of road_law_reference.yaml (dobc-reference); at w = 1e5 rad/s the next term, O(1/w^2), is below 1e-5
     of it (1e-5 measured at 1e4 rad/s), so 1e-4."""
     from dobtune.study.designs import load_design_file
     import os
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    df = load_design_file(os.path.join(root, "configs", "designs", "road_law.yaml"))
+    df = load_design_file(os.path.join(root, "configs", "designs", "road_law_reference.yaml"))
     d, g = df.design(), df.gains_object()
     v = d.vector(g)
     chat = np.array(d.aux(v)).ravel() * d.coordinates.omega

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from references import plant_matrices
+from references import plant_matrices, reference_car_matrix
 from dobtune.errors import InputError
 from dobtune.model.design import CONTROLLERS, Design, FamilyGains, Gains
 
@@ -34,14 +34,6 @@ def _gains(c, lam, eps, ref):
     values = dict(zip(NAMES, list(c) + list(lam) + list(eps)))
     values.update(ref)
     return FamilyGains("dobc-reference", tuple(values.items()))
-
-
-def _reference_car(v, k, c, sky, gnd):
-    """The reference car's state matrix, [xs, xs', xw, xw'] (no road): Mb*xs'' = F,
-    Mus*xw'' = -F - Kt*xw, F = -k*(xs-xw) - c*(xs'-xw') + u_R, u_R = -sky*xs' - gnd*xw' (the
-    skyhook-groundhook family's force)."""
-    F = np.array([-k, -c, k, c]) + np.array([0, -sky, 0, -gnd])
-    return np.array([[0, 1, 0, 0], F / v.Mb, [0, 0, 0, 1], (-F - [0, 0, v.Kt, 0]) / v.Mus])
 
 
 def _hand_loop(car, K, lam, ref):
@@ -65,7 +57,7 @@ def _hand_loop(car, K, lam, ref):
         known[:4] = Ap[row]
         known += Bp[row] * U + gr[j] * D[j]
         A[4 + j] = -ell[j] * known
-    A[6:, 6:] = _reference_car(car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
+    A[6:, 6:] = reference_car_matrix(car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
     A[9] += car.Kt / car.Mus * D[0]
     return A
 
@@ -86,7 +78,7 @@ def test_reference_law_poles_closed_form(paper_car, az_matrix, case):
     g = _gains(*case)
     w = d.coordinates.omega
     ch = np.array(d.aux(d.vector(g))).ravel()
-    A_R = _reference_car(paper_car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
+    A_R = reference_car_matrix(paper_car, ref["k_ref"], ref["c_ref"], ref["c_sky_ref"], ref["c_gnd_ref"])
     expect = np.concatenate([np.linalg.eigvals(az_matrix(c, ch, w)) * w, -np.array(lam), np.linalg.eigvals(A_R)])
     A_hand = _hand_loop(paper_car, d.gain_matrix(g), lam, ref)
     _assert_spectrum(expect, np.linalg.eigvals(A_hand))
@@ -206,7 +198,7 @@ def test_sampled_law_states_are_the_bilinear_transform(paper_car):
     nxt = ca.Function("n", [xc, dh], [d.law_states_next(dh, xc, ca.DM(th), T)])
     Ad_code = np.array(ca.Function("J", [xc, dh], [ca.jacobian(nxt(xc, dh), xc)])(0, 0))
     Bd_code = np.array(ca.Function("J", [xc, dh], [ca.jacobian(nxt(xc, dh), dh)])(0, 0))
-    A = _reference_car(paper_car, REF["k_ref"], REF["c_ref"], REF["c_sky_ref"], REF["c_gnd_ref"])
+    A = reference_car_matrix(paper_car, REF["k_ref"], REF["c_ref"], REF["c_sky_ref"], REF["c_gnd_ref"])
     B = np.array([[0.0], [0.0], [0.0], [paper_car.Kt / paper_car.Mus]])
     Ad, Bd, *_ = cont2discrete((A, B, np.eye(4), np.zeros((4, 1))), T, method="bilinear")
     assert np.allclose(Ad_code, Ad, rtol=1e-12, atol=1e-12)

@@ -26,6 +26,7 @@ controllers:
   - {name: backstepping, type: backstepping, coordinates: physical}
   - {name: dobc, type: dobc, coordinates: physical}
   - {name: dobc-reference, type: dobc-reference}
+  - {name: dobc-reference-leaky, type: dobc-reference-leaky}
   - {name: dobc-bump, type: dobc, coordinates: scaled}
   - {name: skyhook-tuned, type: skyhook, tune: {}}
 objective: {acc_rms: 1.0}

@@ -28,7 +28,7 @@ from dobtune.model import baselines as b
 # the registry's types live in model/family.py (baselines builds its families from them); they
 # are re-exported here, where every caller has always found them
 from dobtune.model.family import ControllerFamily, FamilyGains, Gains, Parameter  # noqa: F401
-from dobtune.model.parameters import RECURSION_PARAMETERS, REFERENCE_PARAMETERS
+from dobtune.model.parameters import LEAK_REF, RECURSION_PARAMETERS, REFERENCE_PARAMETERS
 from dobtune.model.reference import levelling_states
 
 def _recursion(design, y, dhat, theta):
@@ -59,6 +59,11 @@ def _registry():
         uses_observer=True, synthesize=ref.synthesize, law_states=ref.reference_states,
         parameters=tuple(replace(p, default=v) for p, v in zip(RECURSION_PARAMETERS, ref.RECURSION_DEFAULTS))
         + REFERENCE_PARAMETERS))
+    families.append(replace(
+        families[-1], name="dobc-reference-leaky", gains=GAIN_NAMES + ref.LEAKY_NAMES,
+        doc="dobc-reference for the practical sensors: its reference's y1 through the same leaky "
+            "double integration as the car's reconstructed y1", law_states=ref.leaky_reference_states,
+        parameters=families[-1].parameters + (LEAK_REF,)))
     families += baselines
     return {f.name: f for f in families}
 

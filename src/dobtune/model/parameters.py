@@ -82,8 +82,17 @@ REFERENCE_PARAMETERS = (
     Parameter("c_gnd_ref", "N s/m", 500.0, (1.0, 1e5), "reference car's groundhook gain (u_R = -c_gnd_ref*xw')"),
 )
 
+#: the leak of the practical sensors' reconstruction of y1 (rad/s; the implementation model's
+#: ``sensors.leak_rad_s`` default, which reads it from here)
+PRACTICAL_LEAK_RAD_S = 1.0
+#: dobc-reference-leaky (dobtune.model.reference): the corner of the leaky double integration its
+#: reference's y1 goes through, the same as the practical sensors' reconstruction of the car's y1
+LEAK_REF = Parameter("leak_ref", "1/s", PRACTICAL_LEAK_RAD_S, (0.05, 20.0),
+                     "corner of the leaky double integration of the reference's y1 (set it to the "
+                     "implementation's sensors.leak_rad_s)")
+
 ALL_PARAMETERS = (*RECURSION_PARAMETERS, *PASSIVE_PARAMETERS, C_SKY, C_GND, *STATEFB_PARAMETERS, *LQR_WEIGHTS,
-                  *REFERENCE_PARAMETERS)
+                  *REFERENCE_PARAMETERS, LEAK_REF)
 
 
 def parameter_unit(name):

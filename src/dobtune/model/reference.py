@@ -81,6 +81,8 @@ FIRST = 8
 RECURSION_DEFAULTS = (10.0, 10.0, 10.0, 10.0, 300.0, 300.0, 1.0, 1.0)
 #: the reference parameters, in vector order
 REFERENCE_NAMES = ("k_ref", "c_ref", "c_sky_ref", "c_gnd_ref")
+#: dobc-reference-leaky's extra parameter (after the reference car's): the leak of its reference
+LEAKY_NAMES = REFERENCE_NAMES + ("leak_ref",)
 
 
 def reference_car_matrices(vehicle, k, c, sky, gnd):
@@ -111,3 +113,31 @@ def reference_states(vehicle):
 
     return LawStates(("xs_ref", "vs_ref", "xw_ref", "vw_ref"), dynamics,
                      lambda xc, theta: vehicle.Mb * xc[0] + vehicle.Mus * xc[2])
+
+
+def leaky_reference_states(vehicle):
+    """The ``dobc-reference-leaky`` law states: the reference car of :func:`reference_states` and
+    its y1 through a leaky double integration, [xs_R, xs_R', xw_R, xw_R', q1, q2].
+
+    The practical sensors give no y1: the implementation rebuilds it from the accelerometers,
+    y2h' = y1'' - w*y2h, y1h' = y2h + w*(a - y1h) (w = ``sensors.leak_rad_s``; the anchor a is 0,
+    or the road-relative y1 - (Mb+Mus)*r that the tire load implies, `typical`'s). Either way y1h
+    is y1 above w and carries no absolute motion below it (a = 0: y1h = s^2/(s + w)^2 y1; the
+    road anchor: y1h -> y1 - (Mb+Mus)*r). The plain reference law regulates y1h - y1_R, a
+    measurement without the slow absolute motion against a reference with it, and corrects their
+    difference with force: on `typical` this costs it more than sampling, delay and the actuator
+    together (docs/road-law.md). This law passes its reference's y1 through the same double leak,
+    q2' = y1_R'' - w*q2, q1' = q2 - w*q1 with y1_R'' = -Kt*(xw_R - d_hat1) (one actuator), so
+    q1 = s^2/(s + w)^2 y1_R, and regulates y1 to q1: with the zero anchor y1h - q1 =
+    s^2/(s + w)^2 (y1 - y1_R) exactly. w is the gain ``leak_ref``, tuned with the others (default
+    the implementation's default leak). On exact sensors (the ideal loop, the full set) q1 forgets
+    a constant road, so this law does not level there: it holds y1 near 0 on a raised road.
+    """
+    base = reference_states(vehicle)
+
+    def dynamics(dhat, xc, theta):
+        w = theta[FIRST + len(REFERENCE_NAMES)]
+        y1dd = -vehicle.Kt * (xc[2] - dhat[0])
+        return ca.vertcat(base.dynamics(dhat, xc[:4], theta), xc[5] - w * xc[4], y1dd - w * xc[5])
+
+    return LawStates(base.names + ("y1_ref_leaky", "y1_ref_leaky_rate"), dynamics, lambda xc, theta: xc[4])

@@ -10,6 +10,7 @@ import numbers
 from dataclasses import dataclass, field
 
 from dobtune.errors import InputError
+from dobtune.model.parameters import PRACTICAL_LEAK_RAD_S
 from dobtune.model.vehicle import FILE_KEYS
 
 SENSOR_SETS = ("full", "practical")
@@ -95,7 +96,7 @@ class Sensors:
     noise: tuple = ()
     seed: int = 0
     quantization: tuple = ()
-    leak_rad_s: float = 1.0
+    leak_rad_s: float = PRACTICAL_LEAK_RAD_S
     filter_hz: float = 20.0
     anchor: str = "road"
 
