@@ -61,7 +61,8 @@ def _problem(scenarios):
     from dobtune.tune import TuningProblem
     from dobtune.model.vehicle import Vehicle
 
-    opts = SimOptions(t_end=2.0, dt=0.002, reltol=1e-6, abstol=1e-8)
+    # the study's tolerances: at 1e-6 the passive car on road B fails its verification (1.1e-5)
+    opts = SimOptions(t_end=2.0, dt=0.002, reltol=1e-7, abstol=1e-9)
     return TuningProblem(controller="dobc", coordinates="scaled", vehicle=Vehicle(), options=opts,
                          weights=(("acc_wk_rms", 1.0),), scenarios=tuple(scenarios), aggregate="mean")
 
