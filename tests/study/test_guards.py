@@ -188,3 +188,15 @@ def test_cli_grid_guard_before_work(argv, capsys):
         dt /= 2
     assert f"{math.floor(t_end / dt) + 1:.4g} samples" in err[0]
     assert time.perf_counter() - t0 < 30  # against hangs only: nothing was simulated
+
+
+def test_validate_counts_the_tune_initial_start(tmp_path, capfd):
+    """`validate`'s prediction counts a tuned point's starts as the tuning runs them:
+    solver.starts space-filling, the paper's (or the family's defaults), and one more for
+    tune.initial (3 + 1 + 1 for the first controller, 3 + 1 for the second)."""
+    f = tmp_path / "s.yaml"
+    f.write_text("name: s\nscenarios: [{name: a}]\nsolver: {starts: 3}\ncontrollers:\n"
+                 "  - {name: t, type: skyhook, tune: {initial: {c_sky: 1500.0}}}\n"
+                 "  - {name: u, type: skyhook, tune: {}}\n")
+    code, out, _ = _main(capfd, ["validate", str(f)])
+    assert code == 0 and "2 tuning(s) (9 IPOPT starts)" in out

@@ -398,13 +398,18 @@ def design_options(p):
     from dobtune.model.design import COORDINATES
 
     c, lam, eps = PAPER_GAINS[:4], PAPER_GAINS[4:6], PAPER_GAINS[6:8]
-    p.add_argument("--c", default=None, help=f"c1..c4 in 1/s (default {c[0]:g}s)")
-    p.add_argument("--lambda", dest="lam", default=None, help=f"lambda1,lambda2 in 1/s (default {lam[0]:g}s)")
-    p.add_argument("--epsilon", default=None, help=f"eps1,eps2; inf allowed (default {eps[0]:g}s)")
+    p.add_argument("--c", default=None, help=f"c1..c4 of the paper's laws (backstepping, dobc) in 1/s "
+                                             f"(default {c[0]:g}s, the paper's)")
+    p.add_argument("--lambda", dest="lam", default=None,
+                   help=f"lambda1,lambda2 of dobc in 1/s (default {lam[0]:g}s, the paper's)")
+    p.add_argument("--epsilon", default=None,
+                   help=f"eps1,eps2 of dobc; inf allowed (default {eps[0]:g}s, the paper's)")
     p.add_argument("--gain", action="append", metavar="NAME=VALUE",
-                   help="a gain of a baseline family (passive: spring_stiffness, damping; skyhook: c_sky; "
+                   help="a gain by name of any other family (passive: spring_stiffness, damping; skyhook: c_sky; "
                         "skyhook-groundhook: c_sky, c_gnd; statefb: k_body, k_body_rate, k_wheel, k_wheel_rate; "
-                        "lqr: q_acc, q_travel, q_tire); repeatable; the others at their defaults")
+                        "lqr: q_acc, q_travel, q_tire; dobc-reference: c1..c4, lambda1, lambda2, eps1, eps2, "
+                        "k_ref, c_ref, c_sky_ref, c_gnd_ref; dobc-reference-leaky: those and leak_ref); "
+                        "repeatable; the others at their family's defaults")
     p.add_argument("--coordinates", default=COORDINATES[0], choices=list(COORDINATES))
     p.add_argument("--omega", type=positive("--omega"), default=None,
                    help="time scale of scaled coordinates, rad/s (default sqrt(Kt*Mb/(Mus*(Mb+Mus))))")

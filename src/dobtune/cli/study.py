@@ -81,13 +81,15 @@ def predicted_work(study):
     """'N tuning(s) (S IPOPT starts), M simulation(s)': what running ``study`` will compute.
 
     A fixed point is one simulation; a tuned point is one tuning of ``solver.starts`` + 1
-    starts (the paper's gains), then one simulation of the paper's gains, and for a robust
+    starts (the paper's gains), one more with ``tune.initial``, then one simulation of the
+    paper's gains, and for a robust
     point the tuned design and the passive car on every scenario (the simulations inside a
     tuning, its verification and the passive normalisation, are not counted).
     """
     pts = study.points()
     tuned = [p for p in pts if p.tuned]
-    starts = sum(p.doc["solver"]["starts"] + 1 for p in tuned)
+    starts = sum(p.doc["solver"]["starts"] + 1 + bool((p.controller.get("tune") or {}).get("initial"))
+                 for p in tuned)
     sims = sum(1 for p in pts if not p.tuned)
     sims += sum(1 + 2 * len(p.evaluated_on or ()) for p in tuned)
     return f"{len(tuned)} tuning(s) ({starts} IPOPT starts), {sims} simulation(s)"

@@ -216,6 +216,7 @@ _STEPS = {"number": "number", "integer": "number", "string": "string", "bool": "
 
 def semantics(doc, chk):
     """Checks across fields: unique names, gains vs controller type, bounds low < high."""
+    from dobtune.errors import InputError
     from dobtune.model.design import CONTROLLERS
 
     for group in ("scenarios", "controllers"):
@@ -243,6 +244,13 @@ def semantics(doc, chk):
             for g in (tune.get(part) or {}):
                 if g not in used:
                     chk.add(["controllers", i, "tune", part, g], f"a gain {t} uses ({', '.join(used)})", _show(g))
+        fam = CONTROLLERS.get(t)
+        for g, val in (tune.get("initial") or {}).items():
+            if fam is not None and g in fam.names and val is not None:
+                try:  # a start point outside the family's sign is refused, not clipped to the box
+                    fam.parameter(g).check_value(val, g)
+                except InputError as e:
+                    chk.add(["controllers", i, "tune", "initial", g], e.expected, e.found)
         theorem = (doc.get("limits") or {}).get("theorem", True)
         for g, val in (tune.get("fixed") or {}).items():
             if theorem and g.startswith("eps") and val is not None and math.isinf(val):

@@ -75,7 +75,8 @@ class TranscriptionSettings(_Checked):
 class IpoptSettings(_Checked):
     """IPOPT's settings for every start, and the time budget of the whole tuning."""
 
-    max_iter: int = param(50, doc="IPOPT iteration limit per start")
+    max_iter: int = param(50, doc="IPOPT iteration limit per start (with an implementation: per trust-region "
+                                  "round, at most 4x over a start's rounds, besides its phase-one rounds of 50)")
     tol: float = param(1e-6, doc="IPOPT tolerance")
     hessian: str = param("limited-memory", choices=_HESSIANS, doc="IPOPT's Hessian: limited-memory or exact")
     ipopt: tuple = param((), doc="extra IPOPT options, (key, value) pairs")
