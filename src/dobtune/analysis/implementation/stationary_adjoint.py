@@ -176,14 +176,16 @@ class StationaryKernel:
             return None
         A, C = self._blocks(Jl, Gl)
         P = dlyap(A, self.noise["Q"][None])[0]
-        K = np.einsum("ki,skl,lj->sij", C, self.noise["W"], C)
-        return {"ms": np.einsum("sij,ij->s", K, P), "A": A, "C": C, "P": P, "K": K}
+        # tr(K P) with K = C' W C as tr(W C P C'): the small [z; q] covariance, without forming
+        # K (only the adjoint needs it)
+        return {"ms": np.einsum("sij,ij->s", self.noise["W"], C @ P @ C.T), "A": A, "C": C, "P": P}
 
     def _noise_adjoint(self, Jl, Gl, noise):
         nl, nzf, nq = self.nl, self.nzf, self.nq
         nm = self.noise["a"].size
         A, C, P = noise["A"], noise["C"], noise["P"]
-        gA = 2 * dlyap(A.T, noise["K"]) @ A @ P
+        K = np.einsum("ki,skl,lj->sij", C, self.noise["W"], C)
+        gA = 2 * dlyap(A.T, K) @ A @ P
         gC = 2 * np.einsum("sij,jk,kl->sil", self.noise["W"], C, P)
         dJ = np.einsum("ji,sjk->sik", self.Phi, gA[:, :nl, :nl])
         dG = np.einsum("ji,sjk->sik", self.Phi, gA[:, :nl, nl:nl + nm])
@@ -213,15 +215,25 @@ def dlyap(A, Q):
     B = A * (1 / d)[:, None] * d[None, :]
     Q = Q * (1 / d)[:, None] * (1 / d)[None, :]
     T, U = sla.schur(B.astype(complex), output="complex")
-    I = np.eye(T.shape[0])
+    n = T.shape[0]
+    trtrs, = sla.get_lapack_funcs(("trtrs",), (T,))
+    # LAPACK's triangular solve called directly, as scipy's solve_triangular calls it for these
+    # C-ordered matrices (the transpose, lower, trans=1): the same numbers without its checks,
+    # which cost 2/3 of the time here; the n matrices I - conj(T_jj) T are formed once for both
+    # solves (the refinement's too)
+    mats = [np.asfortranarray(m.T) for m in np.eye(n)[None] - np.conj(np.diag(T))[:, None, None] * T[None]]
+    cT, TT, Uh = np.conj(T), T.T, np.conj(U.T)
 
     def solve(R):
         X = np.zeros(R.shape, dtype=complex)
-        Rt = np.conj(U.T) @ R @ U
-        for j in range(T.shape[0] - 1, -1, -1):
-            rhs = Rt[:, :, j] + (X[:, :, j + 1:] @ np.conj(T[j, j + 1:])) @ T.T
-            X[:, :, j] = sla.solve_triangular(I - np.conj(T[j, j]) * T, rhs.T).T
-        return np.real(U @ X @ np.conj(U.T))
+        Rt = Uh @ R @ U
+        for j in range(n - 1, -1, -1):
+            rhs = Rt[:, :, j] + (X[:, :, j + 1:] @ cT[j, j + 1:]) @ TT
+            x, info = trtrs(mats[j], rhs.T, lower=1, trans=1)
+            if info:
+                raise np.linalg.LinAlgError(f"singular Stein equation at column {j}")
+            X[:, :, j] = x.T
+        return np.real(U @ X @ Uh)
     P = solve(Q)
     # one step of iterative refinement on the residual: the relative rounding noise of a
     # signal's mean square (a small combination of large covariances) 6e-10 -> 4e-12, measured
