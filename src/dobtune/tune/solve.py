@@ -49,22 +49,15 @@ def _run_starts(nlp, problem, starts, deadline, settings, progress, nlp_factory)
     n = len(starts)
     order = run_order(n)
     if settings.jobs > 1 and n > 1:
-        from concurrent.futures import as_completed
-        with interrupt.process_pool(min(settings.jobs, n)) as ex:
-            futs = {ex.submit(_solve_in_worker, problem, settings, starts[k], k, deadline, nlp_factory): k
-                    for k in order}
-            done = 0
-            for fut in as_completed(futs):
-                r = None if fut.cancelled() else fut.result()
-                if deadline is not None and time.monotonic() >= deadline:
-                    for f in futs:  # the budget is spent: starts not begun are not begun
-                        f.cancel()
-                if r is None:
-                    continue
-                results[futs[fut]] = r
-                done += 1
-                if progress:
-                    progress(done, n, r)
+        # the workers are forked (interrupt.process_pool): each inherits this process's NLP, the
+        # one it would build, instead of building it again (3-4 s each for the mixed tuning
+        # through an implementation); under another start method each builds its own
+        _WORKER_NLP.clear()
+        _WORKER_NLP[(nlp_factory, problem, settings)] = nlp
+        try:
+            _run_pool(problem, starts, deadline, settings, progress, nlp_factory, order, results)
+        finally:
+            _WORKER_NLP.clear()
     else:
         for done, k in enumerate(order):
             if done > 0 and deadline is not None and time.monotonic() >= deadline:
@@ -74,6 +67,27 @@ def _run_starts(nlp, problem, starts, deadline, settings, progress, nlp_factory)
             if progress:
                 progress(done + 1, n, results[k])
     return results
+
+
+def _run_pool(problem, starts, deadline, settings, progress, nlp_factory, order, results):
+    """The starts of :func:`_run_starts` over a process pool, into ``results`` by index."""
+    from concurrent.futures import as_completed
+    n = len(starts)
+    with interrupt.process_pool(min(settings.jobs, n)) as ex:
+        futs = {ex.submit(_solve_in_worker, problem, settings, starts[k], k, deadline, nlp_factory): k
+                for k in order}
+        done = 0
+        for fut in as_completed(futs):
+            r = None if fut.cancelled() else fut.result()
+            if deadline is not None and time.monotonic() >= deadline:
+                for f in futs:  # the budget is spent: starts not begun are not begun
+                    f.cancel()
+            if r is None:
+                continue
+            results[futs[fut]] = r
+            done += 1
+            if progress:
+                progress(done, n, r)
 
 
 def tune(problem=None, settings=None, *, progress=None, extra_starts=None, nlp_factory=TuningNLP,
