@@ -72,8 +72,17 @@ def differentiated_by_jacobian(name, inputs, outputs):
     mode by its own shape: a call with few outputs of many inputs (a simulation's few rows of
     the gains) is differentiated in reverse mode, one adjoint sweep per output. The values are
     the same; only the cost differs (bench/bench_implementation.py).
+
+    When the outputs have no more entries than the inputs, reverse mode is imposed
+    (``ad_weight`` 1): CasADi's own estimate chose forward mode, one sweep per gain, for the
+    sampled loop's bump rows (4 rows of 8 gains), measured 1.8x slower per Jacobian (12-14 ms
+    against 22-25 ms a car on the mixed tuning through typical); the derivatives are the same
+    to rounding.
     """
-    return ca.Function(name, inputs, outputs, {"jac_penalty": 0})
+    opts = {"jac_penalty": 0}
+    if sum(ca.MX(o).numel() for o in outputs) <= sum(ca.MX(i).numel() for i in inputs):
+        opts["ad_weight"] = 1.0
+    return ca.Function(name, inputs, outputs, opts)
 
 
 def buffered(F):
