@@ -177,16 +177,18 @@ class StationaryKernel:
         A, C = self._blocks(Jl, Gl)
         P = dlyap(A, self.noise["Q"][None])[0]
         # tr(K P) with K = C' W C as tr(W C P C'): the small [z; q] covariance, without forming
-        # K (only the adjoint needs it)
+        # K (the adjoint forms it)
         return {"ms": np.einsum("sij,ij->s", self.noise["W"], C @ P @ C.T), "A": A, "C": C, "P": P}
 
     def _noise_adjoint(self, Jl, Gl, noise):
         nl, nzf, nq = self.nl, self.nzf, self.nq
         nm = self.noise["a"].size
         A, C, P = noise["A"], noise["C"], noise["P"]
-        K = np.einsum("ki,skl,lj->sij", C, self.noise["W"], C)
-        gA = 2 * dlyap(A.T, K) @ A @ P
-        gC = 2 * np.einsum("sij,jk,kl->sil", self.noise["W"], C, P)
+        # K = C' W C and W C P as products (three-operand einsums loop over every index: 0.77 of
+        # the adjoint's 1.9 ms a car, against 0.01 ms)
+        W = self.noise["W"]
+        gA = 2 * dlyap(A.T, C.T @ W @ C) @ A @ P
+        gC = 2 * (W @ (C @ P))
         dJ = np.einsum("ji,sjk->sik", self.Phi, gA[:, :nl, :nl])
         dG = np.einsum("ji,sjk->sik", self.Phi, gA[:, :nl, nl:nl + nm])
         top = gC[:, :nzf, :nl + nm]
