@@ -68,7 +68,10 @@ def _car(v, bandwidth_hz):
     F[4, 4] = -w
     Gu, Er = w * np.eye(5)[4], v.Kt / v.Mus * np.eye(5)[3]
     rows = {"body_acc": (F[2], 0.0), "wheel_acc": (F[3], v.Kt / v.Mus), "deflection": (np.eye(5)[0] - np.eye(5)[1], 0.0),
-            "tire_load": (v.Kt * np.eye(5)[1], -v.Kt), "force": (np.eye(5)[4], 0.0)}
+            "tire_load": (v.Kt * np.eye(5)[1], -v.Kt), "force": (np.eye(5)[4], 0.0),
+            # the dynamic change of the ground's contact force on the wheel, Kt*(r - xw): the
+            # wheel's equation has +Kt*(r - xw); the tire lifts off where it is < -(Mb+Mus)*g
+            "contact_change": (-v.Kt * np.eye(5)[1], v.Kt)}
     return F, Gu, Er, rows
 
 
@@ -113,7 +116,7 @@ def closed_loop_run(v, ctrl, r, N, sub=10, noise=None):
         x = M[sub] @ Z[k]
     X = np.einsum("jsz,kz->kjs", np.array(M[:sub]), Z).reshape(N * sub, 5)   # states on the grid
     rr = r[:N * sub]
-    out = {n: X @ rows[n][0] + rows[n][1] * rr for n in ("body_acc", "tire_load", "force")}
+    out = {n: X @ rows[n][0] + rows[n][1] * rr for n in ("body_acc", "tire_load", "force", "contact_change")}
     out["travel"] = X[:, 0] - X[:, 1]
     return np.arange(N * sub) * T / sub, out
 
@@ -168,7 +171,8 @@ def iso_metrics(v, ctrl, period=25.0, warm=40.0, sub=10, seed=0):
 
 
 def bump_metrics(v, ctrl, sub=10):
-    """The paper's bump (T = 3 s): acc RMS (the rectangle rule on the 0.1 ms grid), peaks, least tire load."""
+    """The paper's bump (T = 3 s): acc RMS (the rectangle rule on the 0.1 ms grid), peaks, least
+    contact-force change."""
     T = 1.0 / ctrl.rate_hz
     bump = lambda t: np.where((t >= 0.5) & (t < 0.75), 0.025 * (1 - np.cos(8 * math.pi * (t - 0.5))), 0.0)  # noqa: E731
     N = int(round(3.0 / T))
@@ -176,7 +180,7 @@ def bump_metrics(v, ctrl, sub=10):
     _, s = closed_loop_run(v, ctrl, bump(t), N, sub)
     a2 = s["body_acc"] ** 2                                      # left points of the sub-steps
     return {"acc_rms": math.sqrt(np.mean(a2)), "travel_peak": np.abs(s["travel"]).max(),
-            "force_peak": np.abs(s["force"]).max(), "tire_load_min": s["tire_load"].min()}
+            "force_peak": np.abs(s["force"]).max(), "tire_load_min": s["contact_change"].min()}
 
 
 def spectral_radius(v, ctrl):

@@ -108,7 +108,7 @@ def test_paper_requirements_study_runs(tmp_path):
                       tuple(g.get("epsilon") or (0.001, 0.001)))
         ev = evaluate(doc["controller_type"], gains, res["coordinates"], options=SimOptions(t_end=1.0))
         assert ev.metrics["tire_load_rms"] <= 400.0 * (1 + 1e-5)
-        assert min(ev.assessment.trajectory.signals["tire_load"]) >= -static
+        assert max(ev.assessment.trajectory.signals["tire_load"]) <= static  # the tire never lifts off
         assert ev.assessment.diagnostics.slowest_pole >= 3.0 * (1 - 1e-9)
         checked += 1
     assert checked >= 1

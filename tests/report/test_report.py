@@ -473,7 +473,8 @@ def _bump_run(c_sky, h=0.05, start=0.2, duration=0.25, t_end=1.5, dt=0.01):
 def test_stored_requirement_values_of_fixed_designs_by_hand(req_results):
     """What the run stored for the fixed passive and skyhook designs on the bump, against
     independent references: the decay rate against numpy eigenvalues of the car typed here
-    (rel 1e-9: both are eigenvalues of the same 4x4 matrix), the least tire load against scipy's
+    (rel 1e-9: both are eigenvalues of the same 4x4 matrix), the least contact-force change
+    Kt*(r - xw) against scipy's
     solve_ivp on the output grid (rel 1e-6: the stored trajectory keeps 7 digits), and the end
     state (the run re-simulates a fixed design for rest at the end) against the same solutions
     at T over the passive car's peaks (rel 1e-6: CVODES ran at reltol 1e-8, abstol 1e-10; it
@@ -486,7 +487,8 @@ def test_stored_requirement_values_of_fixed_designs_by_hand(req_results):
         comp, tire_load = _bump_run(c_sky)
         A, _, _ = _quarter_car(c_sky)
         assert values["decay_rate"] == pytest.approx(-np.max(np.linalg.eigvals(A).real), rel=1e-9)
-        assert values["tire_load_min"] == pytest.approx(tire_load.min(), rel=1e-6)
+        # the least contact-force change Kt*(r - xw) = -Kt*(xw - r) (the tire lifts off below -static)
+        assert values["tire_load_min"] == pytest.approx((-tire_load).min(), rel=1e-6)
         assert values["end_state"] == pytest.approx(np.max(np.abs(comp[:, -1]) / scale), rel=1e-6)
         assert values["static_load"] == pytest.approx((290.0 + 59.0) * 9.80665, rel=1e-12)
 

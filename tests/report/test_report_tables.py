@@ -299,7 +299,8 @@ def test_benchmark_decision_table_is_at_most_two_parts_with_every_column(benchma
                                      for env, font, spec, head, body in fl), [(f[0], len(f[3])) for f in fl]
     assert sum(len(body) for *_, body in fl) == len(doc["rows"])
     caption = re.search(r"\\caption\{(.*?)\}\n", text).group(1)
-    for short in ("vs P = vs passive", "TL RMS = tire-load RMS", "contact = least tire load", "TL RMS limit ="):
+    for short in ("vs P = vs passive", "TL RMS = tire-load RMS", "contact = least contact-force change",
+                  "TL RMS limit ="):
         assert short in caption, short
     check_same_rows({"bench": benchmark_shaped})
     if PDFLATEX is None:

@@ -3,7 +3,8 @@ metrics table show each imposed requirement's achieved value and limit for every
 (fixed designs judged under the same requirements), end to end through the CLI.
 
 References: the decay rate against numpy eigenvalues of the loop assembled by hand (conftest's
-HandLoop, docs/design.md); the least tire load against the stored trajectory's samples (exact);
+HandLoop, docs/design.md); the least contact-force change -max(Kt*(xw - r)) against the stored
+trajectory's samples (exact);
 the tire-load RMS against the exact LTI response (matrix exponential, conftest) of the passive car
 and the paper's gains, and against the trapezoid rule on the stored trajectory; the static load
 typed as (Mb + Mus) * 9.80665.
@@ -130,9 +131,10 @@ def test_study_report_tire_load_rms_limit_for_every_design(tmp_path, capfd, pape
         tl = np.asarray(traj["signals"]["tire_load"], dtype=float)
         assert r["tire_load_rms_limit"] == limit
         assert r["tire_load_rms_margin"] == pytest.approx((limit - r["tire_load_rms"]) / limit, rel=1e-12)
-        # the stored trajectory: its least sample exactly, its RMS to the trapezoid rule's error on
-        # the 1 ms grid of 7-digit samples (the stored metric is the integrator's quadrature)
-        assert r["tire_load_min"] == pytest.approx(float(np.min(tl)), rel=1e-9, abs=0)
+        # the stored trajectory: its least contact-force change -Kt*(xw - r) exactly, its RMS to the
+        # trapezoid rule's error on the 1 ms grid of 7-digit samples (the stored metric is the
+        # integrator's quadrature)
+        assert r["tire_load_min"] == pytest.approx(float(np.min(-tl)), rel=1e-9, abs=0)
         assert r["tire_load_min_limit"] == pytest.approx(-static, rel=1e-12)
         assert r["tire_load_min_margin"] == pytest.approx((r["tire_load_min"] + static) / static, rel=1e-9)
         assert r["tire_load_rms"] == pytest.approx(_trapezoid_rms(traj["time"], tl), rel=1e-4)

@@ -42,14 +42,17 @@ def _resimulated(nlp, theta):
 
 def test_tire_rows_against_resimulation(nlp):
     """tire_load_rms row = RMS/limit from the re-simulated quadrature; tire_contact rows (pointwise)
-    = -Kt*(xw - r)/static load on the grid, both to 1e-6."""
+    = Kt*(xw - r)/static load on the grid (<= 1 - backoff: the contact force (Mb+Mus)*g - Kt*(xw - r)
+    stays >= 0, the lift-off side), both to 1e-6."""
     _, g = nlp.evaluate_fg(np.log(THETA[nlp.index]))
     e, tr = _resimulated(nlp, THETA)
     v = nlp.problem.vehicle
     rms = math.sqrt(tr.integrals["tire_load"] / OPTIONS.t_end)
     assert _rows(nlp, "tire_load_rms", g)[0] == pytest.approx(rms / LIMITS.tire_load_rms, rel=1e-6)
     tl = v.Kt * (tr.signals["wheel"] - tr.road)
-    np.testing.assert_allclose(_rows(nlp, "tire_contact", g), -tl / v.static_load, rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(_rows(nlp, "tire_contact", g), tl / v.static_load, rtol=1e-5, atol=1e-7)
+    _, start, n = next(grp for grp in nlp.groups if grp[0] == "tire_contact")
+    assert np.all(np.isinf(nlp.lbg[start:start + n])) and np.all(nlp.ubg[start:start + n] < 1.0)
 
 
 def test_rest_rows_against_resimulation(nlp):
@@ -208,8 +211,9 @@ def test_tuning_under_tire_load_rms_verified():
     _, tr = _resimulated_problem(pb, res.gains)
     rms = math.sqrt(tr.integrals["tire_load"] / OPTIONS.t_end)
     assert rms <= limit and rms >= 0.99 * limit
-    assert res.constraints["tire_load_min"]["value"] == pytest.approx(float(np.min(tr.signals["tire_load"])),
-                                                                        rel=1e-4)
+    # the least contact-force change Kt*(r - xw), from the independent re-simulation's wheel and road
+    least = float(np.min(pb.vehicle.Kt * (tr.road - tr.signals["wheel"])))
+    assert res.constraints["tire_load_min"]["value"] == pytest.approx(least, rel=1e-4)
 
 
 def _resimulated_problem(pb, gains):

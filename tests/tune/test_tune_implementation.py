@@ -368,8 +368,9 @@ def test_requirement_rows_equal_the_numpy_loop_and_their_gradients_central_diffe
     all_eigs = np.sort_complex(np.linalg.eigvals(M))
     rest = np.sort_complex(np.append(np.linalg.eigvals(M[np.ix_(keep, keep)]), M[idle[0], idle[0]]))
     assert np.max(np.abs(all_eigs - rest)) < 1e-9
-    # tire contact: KS of -load/static >= the grid's largest -load/static
-    assert g[_rows(nlp, "tire_contact")][0] >= np.max(-run.signals["tire_load"]) / CAR.static_load - 1e-12
+    # tire contact: KS of load/static >= the grid's largest Kt*(xw - r)/static (the lift-off side:
+    # the contact force (Mb+Mus)*g - Kt*(xw - r) stays >= 0 while this is <= 1)
+    assert g[_rows(nlp, "tire_contact")][0] >= np.max(run.signals["tire_load"]) / CAR.static_load - 1e-12
     jac = ca.Function("J", [nlp.w], [ca.jacobian(ca.vertcat(nlp.evaluate_fg(nlp.w)[0],
                                                             nlp.evaluate_fg(nlp.w)[1]), nlp.w)])
     J = np.array(jac(w0), dtype=float)
@@ -459,4 +460,4 @@ def test_every_family_tunes_through_typical_with_requirements(family, extra, rat
         load = np.sqrt(run.integrals["tire_load"] / run.t_end + loop.noise_mean_square("tire_load"))
         assert load <= 400 * (1 + 1e-6) and loop.moving_decay_rate() >= rate * (1 - 1e-6), row["name"]
         if "--tire-contact" in extra:
-            assert np.min(run.signals["tire_load"]) >= -car.static_load, row["name"]
+            assert np.max(run.signals["tire_load"]) <= car.static_load, row["name"]  # no lift-off

@@ -34,7 +34,7 @@ import numpy as np
 # BoundLimits and physical_bound's signature, and must not pay for them
 from dobtune.errors import DobtuneError, InputError
 from dobtune.model.road import Bump
-from dobtune.model.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle, least_contact_change
 
 #: names of the limits, as ``active`` lists them
 LIMIT_NAMES = ("travel_limit", "force_limit", "tire_load_rms_limit", "tire_contact")
@@ -63,7 +63,8 @@ class BoundLimits:
     tire_load_rms : float or None
         Dynamic tire-load RMS bound over [0, T], N.
     tire_contact : bool
-        Kt*(xw - r) >= -(Mb+Mus)*g at the knots (the tire never leaves the road).
+        Kt*(xw - r) <= (Mb+Mus)*g at the knots: the contact force (Mb+Mus)*g - Kt*(xw - r) stays
+        >= 0, the tire never leaves the road (:data:`~dobtune.model.vehicle.LIFT_OFF_SIDE`).
     """
 
     travel: float | None = 0.08
@@ -155,7 +156,7 @@ class Discretisation:
                    "wheel_travel_peak": float(np.max(np.abs(wheel))),
                    "force_peak": float(np.max(np.abs(u))),
                    "force_rms": _pwl_rms(u, self.dt),
-                   "tire_load_min": float(np.min(tire))}
+                   "tire_load_min": least_contact_change(tire)}
         return metrics, {"acc": acc, "tire_load": tire, "travel": travel, "wheel": wheel, "force": u,
                          "states": y}
 
@@ -323,9 +324,9 @@ class BoundProblem:
         if lim.tire_contact:
             e = np.zeros(5)
             e[:4] = cw / v.static_load
-            C.append(e)
-            lo.append(-1.0 + v.Kt * self.r[-1] / v.static_load)
-            hi.append(math.inf)
+            C.append(e)  # tire_load = Kt*(xw - r) <= static load: the tire keeps contact
+            lo.append(-math.inf)
+            hi.append(1.0 + v.Kt * self.r[-1] / v.static_load)
         self._general(C, lo, hi, self.xscale, row, col, rows, cols, vals, lba, uba)
         row += len(C)
         nx_list.append(5)
@@ -359,9 +360,9 @@ class BoundProblem:
                 hi.append(1.0)
         if lim.tire_contact:
             for j in range(mk):
-                C.append(cw @ Y[j] / v.static_load)
-                lo.append(-1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
-                hi.append(math.inf)
+                C.append(cw @ Y[j] / v.static_load)  # tire_load <= static load (lift-off side)
+                lo.append(-math.inf)
+                hi.append(1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
         return C, lo, hi
 
     def _state_bounds(self, nz_total):

@@ -59,7 +59,7 @@ def add_bound_parser(b):
                                                          "dynamic tire-load RMS limit, N (default none)",
                                                          type=positive("--tire-load-rms-limit")))
     b.add_argument("--tire-contact", action="store_true",
-                   help="keep the dynamic tire load above minus the static load (Mb+Mus)*g")
+                   help="keep the tire on the road: Kt*(xw - r) <= the static load (Mb+Mus)*g at the knots")
     b.add_argument("--causal", action="store_true",
                    help="instead: the least stationary RMS any causal linear controller reaches on an iso8608 "
                         "--road (H2, docs/causal.md)")

@@ -101,7 +101,8 @@ def _requirement_options(t):
                    help="requirement: suspension-travel RMS <= M (m) on every scenario, the stationary RMS "
                         "with --stationary (as bound --causal's; default none)")
     t.add_argument("--tire-contact", action="store_true",
-                   help="requirement: dynamic tire load >= -(Mb+Mus)*g at every grid point (the tire never lifts off)")
+                   help="requirement: the tire never lifts off: Kt*(xw - r) <= (Mb+Mus)*g at every grid point "
+                        "(the contact force (Mb+Mus)*g - Kt*(xw - r) stays >= 0)")
     t.add_argument("--decay-rate", metavar="SIGMA", type=positive("--decay-rate"), default=None,
                    help="requirement: every closed-loop pole has real part <= -SIGMA, 1/s (default none)")
     t.add_argument("--rest-at-end", metavar="TOL", nargs="?", const=REST_TOLERANCE, default=None,

@@ -13,6 +13,38 @@ from dobtune.fields import param, spec
 
 GRAVITY = 9.80665  # m/s^2
 
+#: the side of the dynamic tire load ``tire_load`` = Kt*(xw - r) on which the tire lifts off.
+#: The wheel's equation has -Kt*(xw - r), so the ground pushes the wheel up with the contact
+#: force (Mb+Mus)*g - tire_load: it reaches zero when tire_load rises to the static load. Tire
+#: contact is therefore LIFT_OFF_SIDE * tire_load <= (Mb+Mus)*g (the upper side; the lower side
+#: only limits the compression).
+LIFT_OFF_SIDE = 1
+
+
+def least_contact_change(tire_load):
+    """``tire_load_min``: the least dynamic change of the ground's contact force on the wheel, N.
+
+    The contact force is (Mb+Mus)*g - tire_load (see :data:`LIFT_OFF_SIDE`), so its least
+    dynamic change over the grid is min(-tire_load) = -max(tire_load); below -(Mb+Mus)*g the
+    tire lifts off. It is not the compression peak min(tire_load).
+
+    Parameters
+    ----------
+    tire_load : array_like
+        The signal ``tire_load`` Kt*(xw - r) on a grid (N).
+
+    Returns
+    -------
+    float
+    """
+    return -float(np.max(LIFT_OFF_SIDE * np.asarray(tire_load, dtype=float)))
+
+
+def contact_margin(least_change, static_load):
+    """The fraction of the static load (Mb+Mus)*g left in the contact force at its least,
+    (tire_load_min + static) / static from :func:`least_contact_change`; < 0: the tire lifts off."""
+    return (least_change + static_load) / static_load
+
 #: file key (study files, ``--json``) -> attribute of :class:`Vehicle`; units and descriptions
 #: are the attributes' field metadata (``dobtune.fields.spec(Vehicle, "Mb")``)
 FILE_KEYS = {
@@ -161,7 +193,8 @@ class Vehicle:
         """Physical outputs, exact in y (docs/design.md section 1), as a dict of CasADi expressions.
 
         Keys: ``body`` xs and ``wheel`` xw (m), ``travel`` xs - xw (m), ``acc`` body
-        acceleration (m/s^2, includes u), ``tire_load`` dynamic tire load Kt*(xw - r) (N).
+        acceleration (m/s^2, includes u), ``tire_load`` dynamic tire load Kt*(xw - r) (N): the
+        ground's contact force is (Mb+Mus)*g - tire_load (:func:`least_contact_change`).
         """
         m = self.Mb + self.Mus
         xw = (y[0] - self.Mb * y[2]) / m

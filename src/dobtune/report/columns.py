@@ -90,7 +90,7 @@ _LATEX_UNITS = {"m/s^2": "m/s$^2$", "1/s": "1/s", "m": "m", "N": "N", "kg": "kg"
 _HEADER_LATEX = {"travel_margin": "travel margin", "force_margin": "force margin",
                  "max_abs_gain": "$\\max|K|$", "at_bounds": "at bounds", "theorem": "theorem",
                  "acc_change": "$\\ddot x_s$ RMS vs paper", "tuned_over": "tuned over",
-                 "objective": "objective", "tire_load_min": "min tire load", "end_state": "end state",
+                 "objective": "objective", "tire_load_min": "least contact-force change", "end_state": "end state",
                  "decay_rate": "decay rate", "travel": "travel", "force": "force"}
 _GREEK = {"lambda": "\\lambda", "lam": "\\lambda", "eps": "\\varepsilon", "epsilon": "\\varepsilon",
           "omega": "\\omega", "alpha": "\\alpha", "beta": "\\beta", "gamma": "\\gamma",

@@ -135,7 +135,7 @@ def decision_rows(results, rows):
 
 #: short names of limited quantities for abbreviated LaTeX heads, and what each stands for
 _SHORT_NAMES = {"travel": ("travel", "suspension travel"), "force": ("force", "actuator force"),
-                "tire_load_min": ("contact", "least tire load"),
+                "tire_load_min": ("contact", "least contact-force change"),
                 "decay_rate": ("decay", "decay rate"), "tire_load_rms": ("TL RMS", "tire-load RMS"),
                 "end_state": ("rest", "rest at the end")}
 

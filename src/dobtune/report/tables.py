@@ -182,7 +182,8 @@ _EXPLAIN = {
 #: the sentence the tables with requirement columns add (limits.tire_load_rms, tire_contact, ...)
 _REQUIREMENTS_EXPLAINED = ("Requirements (each design judged under the study's limits): <name> = the "
                            "achieved value, <name>_limit = its limit, <name>_margin = the fraction of the "
-                           "limit left (negative: not met); tire_load_min_limit = -(Mb+Mus)*g (tire contact).")
+                           "limit left (negative: not met); tire_load_min = the least dynamic change of the "
+                           "contact force, -max(Kt*(xw - r)), tire_load_min_limit = -(Mb+Mus)*g (tire contact).")
 
 
 def markdown_table(columns, rows, digits=4):

@@ -43,7 +43,7 @@ def requirement_entries(limits, values):
         out["tire_load_rms"] = {"value": values["tire_load_rms"], "limit": limits.tire_load_rms}
     if getattr(limits, "travel_rms", None) is not None:
         out["susp_travel_rms"] = {"value": values["susp_travel_rms"], "limit": limits.travel_rms}
-    if limits.tire_contact:
+    if limits.tire_contact:  # tire_load_min: the least contact-force change (model.vehicle.least_contact_change)
         out["tire_load_min"] = {"value": values["tire_load_min"], "limit": -values["static_load"],
                                 "sense": ">"}
     if limits.decay_rate is not None:

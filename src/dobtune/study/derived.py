@@ -13,8 +13,6 @@ end state needs the velocities a stored trajectory does not keep: it is re-simul
 """
 from __future__ import annotations
 
-import numpy as np
-
 from dobtune import PAPER_GAINS
 from dobtune.sim.judging import RequirementLimits
 from dobtune.study.bounds import bound_limits
@@ -108,9 +106,10 @@ class _Judge:
 
 def requirement_values(judge, role, result, trajectory, stored, limits):
     """The requirement values a report judges a shown design on: the static load, the decay rate
-    (numpy eigenvalues of the loop on the scenario's car), the least tire load on the stored
-    trajectory's grid, the tire-load and travel RMS (the stored or the stationary one, as
-    ``limits.stationary`` says) and the end state (stored, or for a fixed design a re-simulation).
+    (numpy eigenvalues of the loop on the scenario's car), the least contact-force change
+    (``tire_load_min``, -max(tire_load)) on the stored trajectory's grid, the tire-load and
+    travel RMS (the stored or the stationary one, as ``limits.stationary`` says) and the end
+    state (stored, or for a fixed design a re-simulation).
 
     A tuned design (and the paper's gains beside it) has them when its ``limits`` impose a
     requirement (None otherwise). A fixed design has every value whatever the limits (its file
@@ -118,7 +117,7 @@ def requirement_values(judge, role, result, trajectory, stored, limits):
     unless ``limits`` imposes rest at the end. A robust design's are its stored worst-scenario ones.
     """
     from dobtune.analysis.frequency import stationary_metrics
-    from dobtune.model.vehicle import Vehicle, car_vector
+    from dobtune.model.vehicle import Vehicle, car_vector, least_contact_change
     from dobtune.tune.requirements import decay_rate
 
     fixed = role == "fixed"
@@ -133,7 +132,7 @@ def requirement_values(judge, role, result, trajectory, stored, limits):
     if fixed and limits.get("stationary"):  # a fixed design: judged as its case says
         values["tire_load_rms_stationary"] = _tire_load_rms(judge, role, result, limits)
     if fixed or lim.tire_contact:
-        values["tire_load_min"] = float(np.min(np.asarray(trajectory.signals["tire_load"], dtype=float)))
+        values["tire_load_min"] = least_contact_change(trajectory.signals["tire_load"])
     if values["tire_load_rms"] is None and (fixed or lim.tire_load_rms is not None):
         values["tire_load_rms"] = _tire_load_rms(judge, role, result, dict(limits, stationary=False))
     if lim.travel_rms is not None:

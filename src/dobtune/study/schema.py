@@ -125,7 +125,7 @@ LIMITS = _map("Limits and admissibility", {
     "tire_load": _field(Limits, "tire_load", "|dynamic tire load| <= static load", "bool"),
     "tire_load_rms": _field(Limits, "tire_load_rms", "dynamic tire-load RMS limit, N"),
     "travel_rms": _field(Limits, "travel_rms", "suspension-travel RMS limit, m"),
-    "tire_contact": _field(Limits, "tire_contact", "dynamic tire load >= -(Mb+Mus)*g", "bool"),
+    "tire_contact": _field(Limits, "tire_contact", "tire never lifts off: Kt*(xw - r) <= (Mb+Mus)*g", "bool"),
     "decay_rate": _field(Limits, "decay_rate", "closed-loop decay rate, 1/s"),
     "rest_at_end": _field(Limits, "rest_at_end", "end-state tolerance (fraction of the passive peak)"),
     "stationary": _field(TuningProblem, "stationary", "stationary objective on iso8608 roads", "bool"),

@@ -13,6 +13,7 @@ import numpy as np
 
 from dobtune.analysis.implementation import ImplementedLoop, assess, ladder, stationary_metrics
 from dobtune.model.road import Bump
+from dobtune.model.vehicle import least_contact_change
 from dobtune.tune.requirements import end_state
 from dobtune.tune.results import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_OPTIMAL, STATUS_UNCONVERGED,
                                   ImplementedSummary, TuningResult)
@@ -62,7 +63,7 @@ def _requirement_values(pb, spec, loop, lrun, sc, norm, stationary=None):
     if lim.travel_rms is not None:
         out["susp_travel_rms"] = _expected_rms(spec, loop, lrun, "susp_travel_rms", stationary)
     if lim.tire_contact or lim.tire_load:
-        out["tire_load_min"] = float(np.min(lrun.signals["tire_load"]))
+        out["tire_load_min"] = least_contact_change(lrun.signals["tire_load"])  # lift-off side
         out["tire_load_peak"] = float(np.max(np.abs(lrun.signals["tire_load"])))
         out["static_load"] = sc.vehicle.static_load
     if lim.decay_rate is not None:

@@ -56,8 +56,9 @@ class Limits:
         scenario (stationary problems: the stationary RMS, as ``bound --causal
         --travel-rms-limit``). None: off.
     tire_contact : bool
-        Requirement: Kt*(xw - r) >= -(Mb+Mus)*g at every grid point (the tire never lifts off;
-        the one-sided form of ``tire_load``).
+        Requirement: Kt*(xw - r) <= (Mb+Mus)*g at every grid point: the contact force
+        (Mb+Mus)*g - Kt*(xw - r) stays >= 0, the tire never lifts off (the lift-off side of
+        ``tire_load``, :data:`~dobtune.model.vehicle.LIFT_OFF_SIDE`).
     decay_rate : float or None
         Requirement: every pole of the closed loop (plant, observer and the law's own states:
         levelling's r_lp, a pole at -1/tau whatever the gains) has real part <= -this, 1/s. None: off.
@@ -72,7 +73,8 @@ class Limits:
     tire_load: bool = param(False, doc="also bound |dynamic tire load| by the static load (Mb+Mus)*g")
     tire_load_rms: float | None = param(None, unit="N", doc="dynamic tire-load RMS limit on every scenario "
                                                            "(none by default)")
-    tire_contact: bool = param(False, doc="keep the dynamic tire load >= -(Mb+Mus)*g: the tire never lifts off")
+    tire_contact: bool = param(False, doc="keep Kt*(xw - r) <= (Mb+Mus)*g: the contact force stays >= 0, "
+                                           "the tire never lifts off")
     decay_rate: float | None = param(None, unit="1/s", doc="closed-loop decay rate: every pole's real part "
                                                           "<= -decay_rate (none by default)")
     rest_at_end: float | None = param(None, doc="at T every component of (xs - r, xw - r, xs', xw') within this "

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 import casadi as ca
 import numpy as np
 
-from dobtune.model.vehicle import car_vector
+from dobtune.model.vehicle import LIFT_OFF_SIDE, car_vector
 from dobtune.tune.constraints import rms_limit_terms
 from dobtune.sim.sensitivity import AggregateSimulation, SignalSimulation, StateSimulation
 
@@ -35,8 +35,8 @@ class RoadPlan:
     integrals : tuple of str
         The quadratures those need, in the loop's order (the rows of the simulation's Q).
     peaks : tuple of (str, str, int)
-        Peak limits: (row name, signal, sense); sense 0 is two-sided (|v| <= limit), -1 the
-        lower side alone (tire contact: -tire_load <= static load).
+        Peak limits: (row name, signal, sense); sense 0 is two-sided (|v| <= limit), +-1 one
+        side alone, sense*v <= limit (tire contact: LIFT_OFF_SIDE = +1, tire_load <= static load).
     signals : tuple of str
         The peak-limited signals, each once.
     need_states : bool
@@ -66,11 +66,11 @@ def road_plan(problem, settings, loop, scenarios=None):
             rms_terms += rms_limit_terms(problem.scenario_limits(sc))
     rms_terms = list(dict.fromkeys(rms_terms))
     integrals = tuple(q for q in loop.quad_names if any(RMS_QUADRATURE[t] == q for t in rms_terms))
-    # tire contact is the lower side of tire_load alone (implied by the two-sided tire_load
-    # limit when that is on)
+    # tire contact is the lift-off side of tire_load alone, tire_load <= static load (implied
+    # by the two-sided tire_load limit when that is on)
     peaks = [("travel", "travel", 0), ("force", "force", 0)]
     peaks += [("tire_load", "tire_load", 0)] if lim.tire_load else []
-    peaks += [("tire_contact", "tire_load", -1)] if lim.tire_contact and not lim.tire_load else []
+    peaks += [("tire_contact", "tire_load", LIFT_OFF_SIDE)] if lim.tire_contact and not lim.tire_load else []
     need_states = lim.rest_at_end is not None
     ks_inside = (settings.sensitivity == "forward" and loop.signal_matrix_family is not None
                  and settings.constraints != "pointwise" and not need_states

@@ -75,6 +75,7 @@ from dobtune import _casadi
 from dobtune.analysis.implementation import ImplementedLoop, stationary_expressions
 from dobtune.analysis.implementation.stationary_adjoint import stationary_call
 from dobtune.errors import InputError
+from dobtune.model.vehicle import LIFT_OFF_SIDE
 from dobtune.tune.constraints import BACKOFF, rms_limit_terms
 from dobtune.tune.implemented_result import THEOREM_NOTE, VERIFY_RTOL, conclude, time_road, verify_scenarios
 from dobtune.tune.nlp import TuningNLP
@@ -292,7 +293,7 @@ class SampledTranscription:
         if lim.tire_load:
             con.peak("tire_load" + tag, load, pointwise=pointwise, rho=rho)
         elif lim.tire_contact:
-            con.peak("tire_contact" + tag, -load, two_sided=False, pointwise=pointwise, rho=rho)
+            con.peak("tire_contact" + tag, LIFT_OFF_SIDE * load, two_sided=False, pointwise=pointwise, rho=rho)
         con.rms_limits(tag, rms, lim)
         if lim.rest_at_end is not None:
             r_end = float(np.asarray(sim.loop.road(np.array([out["t_end"]])), dtype=float).ravel()[0])

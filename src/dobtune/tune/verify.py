@@ -12,7 +12,7 @@ import numpy as np
 from dobtune.errors import SimulationError
 from dobtune.sim.evaluation import CHECK_ABSTOL, CHECK_RELTOL, check_options, evaluate
 from dobtune.sim.metrics import compute_metrics
-from dobtune.model.vehicle import car_vector
+from dobtune.model.vehicle import car_vector, contact_margin, least_contact_change
 from dobtune.tune.judge import problem_notes
 from dobtune.tune.problem import _scenario_objective
 # the judging of values against requirements is numpy-free (a report reads it): re-exported here
@@ -31,11 +31,13 @@ SAME_OPTIMUM_RTOL = 1e-5
 def achieved(problem, loop, gains, scenario, traj, norm):
     """The requirements' values of a design on one scenario (whether or not they are imposed):
     decay_rate (1/s, numpy eigenvalues of the loop), tire_load_rms (N; stationary problems: the
-    stationary value from the road's PSD), susp_travel_rms (m, likewise), tire_load_min (N, on the grid), contact_margin (the
-    fraction of the static load left at the least tire load; < 0: the tire lifts off) and
-    end_state (see :func:`dobtune.tune.requirements.end_state`)."""
+    stationary value from the road's PSD), susp_travel_rms (m, likewise), tire_load_min (N, on
+    the grid: the least dynamic change of the contact force, -max(tire_load),
+    :func:`~dobtune.model.vehicle.least_contact_change`), contact_margin (the fraction of the
+    static load left in the contact force at its least; < 0: the tire lifts off) and end_state
+    (see :func:`dobtune.tune.requirements.end_state`)."""
     static = scenario.vehicle.static_load
-    tl_min = float(np.min(traj.signals["tire_load"]))
+    tl_min = least_contact_change(traj.signals["tire_load"])
     if problem.stationary or getattr(scenario, "stationary", False):
         st = _stationary_values(problem, loop, gains, scenario)
         tl_rms, tr_rms = st["tire_load_rms"], st["susp_travel_rms"]
@@ -43,7 +45,7 @@ def achieved(problem, loop, gains, scenario, traj, norm):
         tl_rms = compute_metrics(traj)["tire_load_rms"]
         tr_rms = math.sqrt(traj.integrals["travel"] / traj.options.t_end)
     return {"decay_rate": decay_rate(loop, loop.design.loop_vector(gains), car_vector(scenario.vehicle)),
-            "tire_load_rms": tl_rms, "tire_load_min": tl_min, "contact_margin": (tl_min + static) / static,
+            "tire_load_rms": tl_rms, "tire_load_min": tl_min, "contact_margin": contact_margin(tl_min, static),
             "end_state": end_state(traj, scenario.vehicle, norm["_end_scales"]), "susp_travel_rms": tr_rms}
 
 
