@@ -129,3 +129,29 @@ def test_the_preview_bound_keeps_the_tire_on_the_road():
     assert res.passive["tire_load_min"] < -static
     assert res.metrics["tire_load_min"] >= -static * (1 + 1e-6)
     assert "tire_contact" in res.active
+
+
+def test_the_sampled_loop_limits_the_lift_off_side():
+    """Through `typical` (noise-free), skyhook with c_sky ~ 0 (the passive car) on the dip: the
+    sampled loop's pointwise tire_contact rows are Kt*(xw - r)/static at the samples with only an
+    upper bound, and their largest times the static load is -tire_load_min of the exact
+    reference, to 2e-3 (the 1 ms samples against the reference's 0.1 ms grid near the peak)."""
+    from dataclasses import replace
+
+    from dobtune.analysis.implementation import PRESETS
+    from dobtune.tune.sampled import ImplementedTuning
+
+    typical = PRESETS["typical"]
+    quiet = replace(typical, sensors=replace(typical.sensors, noise=()))
+    bump = Bump(height=-0.125)
+    pb = TuningProblem(controller="skyhook", coordinates="physical", road=bump, options=SimOptions(t_end=1.0),
+                       limits=Limits(tire_contact=True), theorem=False)
+    spec = ImplementedTuning(quiet, mass_range=0.0)
+    nlp = spec(spec.robust_problem(pb), SolverSettings(starts=0, constraints="pointwise"))
+    name, start, n = next(grp for grp in nlp.groups if grp[0].startswith("tire_contact"))
+    assert np.all(np.isinf(nlp.lbg[start:start + n])) and np.all(nlp.ubg[start:start + n] <= 1.0)
+    _, g = nlp.evaluate_fg(nlp.to_w(np.array([1e-6])))
+    rows = np.asarray(g, dtype=float).ravel()[start:start + n]
+    ref = passive_contact_change(CAR, bump, np.linspace(0.0, 1.0, 10001))
+    assert rows.max() * CAR.static_load == pytest.approx(-ref.min(), rel=2e-3), name
+    assert rows.max() > 1.0 and rows.min() > -1.0             # it unloads past static, compresses less
