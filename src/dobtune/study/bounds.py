@@ -14,7 +14,7 @@ the seeded realisation over the scenario's horizon, not a stationary limit). The
 spacing is the scenario's output grid ``dt`` (the grid the tuner checks its peaks on).
 
 The tuner's limits map onto the bound's: ``limits.travel`` and ``limits.force`` as they are;
-``limits.tire_load`` (|dynamic tire load| <= static load) becomes tire contact (the lower side
+``limits.tire_load`` (|dynamic tire load| <= static load) becomes tire contact (the lift-off side
 only: a relaxation, so the bound stays a lower bound); ``limits.tire_load_rms`` and
 ``limits.tire_contact`` when the study has them.
 
