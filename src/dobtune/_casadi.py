@@ -113,17 +113,18 @@ def silenced():
             os.close(fd)
 
 
-def qp_solver(name, plugin, h, a, options=None):
+def qp_solver(name, plugin, h, a, options=None, tolerance=1e-10):
     """A QP solver through ``casadi.conic`` for the sparsity of Hessian ``h`` and constraint
-    matrix ``a`` (scipy sparse or numpy); ``options`` are conic options of the plugin."""
+    matrix ``a`` (scipy sparse or numpy); ``options`` are conic options of the plugin;
+    ``tolerance`` HPIPM's residuals (res_g, res_b, res_d, res_m)."""
     opts = {"error_on_fail": False}
     if plugin == "hpipm":
         # CasADi hands HPIPM every bound, an infinite one as +-opts['inf']: with the variables and
         # rows scaled to order 1 a finite stand-in of 1e3 is never reached, and unlike 1e8 it
         # lets the complementarity residual converge
         opts["inf"] = 1e3
-        opts["hpipm"] = {"iter_max": 200, "res_g_max": 1e-10, "res_b_max": 1e-10, "res_d_max": 1e-10,
-                         "res_m_max": 1e-10, "mode": "robust"}
+        opts["hpipm"] = {"iter_max": 200, "res_g_max": tolerance, "res_b_max": tolerance,
+                         "res_d_max": tolerance, "res_m_max": tolerance, "mode": "robust"}
     elif plugin == "osqp":
         opts["osqp"] = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "verbose": False}
     elif plugin == "highs":

@@ -155,3 +155,18 @@ def test_the_sampled_loop_limits_the_lift_off_side():
     ref = passive_contact_change(CAR, bump, np.linspace(0.0, 1.0, 10001))
     assert rows.max() * CAR.static_load == pytest.approx(-ref.min(), rel=2e-3), name
     assert rows.max() > 1.0 and rows.min() > -1.0             # it unloads past static, compresses less
+
+
+def test_the_preview_bound_with_contact_active_on_a_random_road():
+    """The benchmark's ISO C sample (seed 2, 30 components, T = 2 s, dt = 5 ms) with tire contact:
+    active, the optimum keeps Kt*(xw - r) <= static at the knots, and HPIPM (which stalls above
+    its 1e-10 residuals here and is retried at 1e-9) agrees with OSQP, a first-order ADMM solver
+    run to 1e-10, to 1e-6 (they agree to 1e-10; qpOASES too, but it takes 2 minutes)."""
+    from dobtune.model.road import ISO8608
+
+    road = ISO8608(road_class="C", speed=20.0, seed=2, components=30)
+    lim = BoundLimits(tire_contact=True)
+    hp = solve_bound(CAR, road, lim, t_end=2.0, dt=0.005)
+    qp = solve_bound(CAR, road, lim, t_end=2.0, dt=0.005, solver="osqp")
+    assert hp.acc_rms == pytest.approx(qp.acc_rms, rel=1e-6)
+    assert "tire_contact" in hp.active and hp.metrics["tire_load_min"] >= -CAR.static_load * (1 + 1e-6)

@@ -341,7 +341,7 @@ class BoundProblem:
         self.lba, self.uba = np.array(lba, dtype=float), np.array(uba, dtype=float)
         self.lbx, self.ubx = self._state_bounds(nz_total)
         self.nz = nz_total
-        self._solver = None
+        self._solver = self._loose = None
 
     def _knot_rows(self, k0, mk, Y, yc, U, cw):
         """General constraint rows (C, lo, hi) at the knots inside the stage of ``mk`` knots from
@@ -417,6 +417,15 @@ class BoundProblem:
             self._solver = _casadi.qp_solver("bound", self.solver_name, H, self.A, opts)
         z, ok = _casadi.qp_solve(self._solver, H, self._gradient(w), self.A, self.lbx, self.ubx,
                                  self.lba, self.uba)
+        if not ok and self.solver_name == "hpipm":
+            # HPIPM can stall just above its 1e-10 residuals (tire contact active on the
+            # benchmark's ISO C sample at dt = 5 ms: 1000 iterations); at 1e-9 it ends in about
+            # 20 at the qpOASES/OSQP optimum. Only then: every problem that converges keeps 1e-10
+            if self._loose is None:
+                self._loose = _casadi.qp_solver("bound_loose", "hpipm", H, self.A, self.hpipm_structure,
+                                                tolerance=1e-9)
+            z, ok = _casadi.qp_solve(self._loose, H, self._gradient(w), self.A, self.lbx, self.ubx,
+                                     self.lba, self.uba)
         if not ok:
             raise BoundInfeasible(f"the QP solver ({self.solver_name}) found no force history within the "
                                   f"limits ({_describe(self.limits)})")
