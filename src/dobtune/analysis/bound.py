@@ -34,7 +34,7 @@ import numpy as np
 # BoundLimits and physical_bound's signature, and must not pay for them
 from dobtune.errors import DobtuneError, InputError
 from dobtune.model.road import Bump
-from dobtune.model.vehicle import Vehicle
+from dobtune.model.vehicle import Vehicle, least_contact_change
 
 #: names of the limits, as ``active`` lists them
 LIMIT_NAMES = ("travel_limit", "force_limit", "tire_load_rms_limit", "tire_contact")
@@ -63,7 +63,8 @@ class BoundLimits:
     tire_load_rms : float or None
         Dynamic tire-load RMS bound over [0, T], N.
     tire_contact : bool
-        Kt*(xw - r) >= -(Mb+Mus)*g at the knots (the tire never leaves the road).
+        Kt*(xw - r) <= (Mb+Mus)*g at the knots: the contact force (Mb+Mus)*g - Kt*(xw - r) stays
+        >= 0, the tire never leaves the road (:data:`~dobtune.model.vehicle.LIFT_OFF_SIDE`).
     """
 
     travel: float | None = 0.08
@@ -155,7 +156,7 @@ class Discretisation:
                    "wheel_travel_peak": float(np.max(np.abs(wheel))),
                    "force_peak": float(np.max(np.abs(u))),
                    "force_rms": _pwl_rms(u, self.dt),
-                   "tire_load_min": float(np.min(tire))}
+                   "tire_load_min": least_contact_change(tire)}
         return metrics, {"acc": acc, "tire_load": tire, "travel": travel, "wheel": wheel, "force": u,
                          "states": y}
 
@@ -323,9 +324,9 @@ class BoundProblem:
         if lim.tire_contact:
             e = np.zeros(5)
             e[:4] = cw / v.static_load
-            C.append(e)
-            lo.append(-1.0 + v.Kt * self.r[-1] / v.static_load)
-            hi.append(math.inf)
+            C.append(e)  # tire_load = Kt*(xw - r) <= static load: the tire keeps contact
+            lo.append(-math.inf)
+            hi.append(1.0 + v.Kt * self.r[-1] / v.static_load)
         self._general(C, lo, hi, self.xscale, row, col, rows, cols, vals, lba, uba)
         row += len(C)
         nx_list.append(5)
@@ -340,7 +341,7 @@ class BoundProblem:
         self.lba, self.uba = np.array(lba, dtype=float), np.array(uba, dtype=float)
         self.lbx, self.ubx = self._state_bounds(nz_total)
         self.nz = nz_total
-        self._solver = None
+        self._solver = self._loose = None
 
     def _knot_rows(self, k0, mk, Y, yc, U, cw):
         """General constraint rows (C, lo, hi) at the knots inside the stage of ``mk`` knots from
@@ -359,9 +360,9 @@ class BoundProblem:
                 hi.append(1.0)
         if lim.tire_contact:
             for j in range(mk):
-                C.append(cw @ Y[j] / v.static_load)
-                lo.append(-1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
-                hi.append(math.inf)
+                C.append(cw @ Y[j] / v.static_load)  # tire_load <= static load (lift-off side)
+                lo.append(-math.inf)
+                hi.append(1.0 + (v.Kt * self.r[k0 + j] - cw @ yc[j]) / v.static_load)
         return C, lo, hi
 
     def _state_bounds(self, nz_total):
@@ -416,6 +417,15 @@ class BoundProblem:
             self._solver = _casadi.qp_solver("bound", self.solver_name, H, self.A, opts)
         z, ok = _casadi.qp_solve(self._solver, H, self._gradient(w), self.A, self.lbx, self.ubx,
                                  self.lba, self.uba)
+        if not ok and self.solver_name == "hpipm":
+            # HPIPM can stall just above its 1e-10 residuals (tire contact active on the
+            # benchmark's ISO C sample at dt = 5 ms: 1000 iterations); at 1e-9 it ends in about
+            # 20 at the qpOASES/OSQP optimum. Only then: every problem that converges keeps 1e-10
+            if self._loose is None:
+                self._loose = _casadi.qp_solver("bound_loose", "hpipm", H, self.A, self.hpipm_structure,
+                                                tolerance=1e-9)
+            z, ok = _casadi.qp_solve(self._loose, H, self._gradient(w), self.A, self.lbx, self.ubx,
+                                     self.lba, self.uba)
         if not ok:
             raise BoundInfeasible(f"the QP solver ({self.solver_name}) found no force history within the "
                                   f"limits ({_describe(self.limits)})")
