@@ -7,10 +7,10 @@
 # minimises the worst over scenarios x cars: below 1 everywhere means the goal's ride figures are
 # met. The variant is dobc-reference-leaky (its reference's y1 through the practical sensors'
 # leaky reconstruction, docs/road-law.md), at the time scale omega = 36.4 rad/s; `tune.initial` is
-# the best point of a Nelder-Mead search through the same figures, a start beside the defaults.
-# Its tuned design is the shipped configs/designs/road_law.yaml (the start from the defaults wins).
-# Measured: `/usr/bin/time -v dobtune run studies/road_law.yaml --jobs 2`, 2 min 0 s wall, 93 s CPU
-# (load 4: other work on the 2 cores).
+# an earlier result of this study (before the merges of Dec 24 2026 moved IPOPT's paths), a start
+# beside the family's defaults. Its tuned design is the shipped configs/designs/road_law.yaml.
+# Measured: `/usr/bin/time -v dobtune run studies/road_law.yaml --jobs 2` on 2 idle cores,
+# 1 min 13 s wall, 76 s CPU: optimal, worst goal-normalised ratio 0.9153.
 name: road_law
 description: >
   dobc-reference-leaky tuned through typical on the bump and on ISO C (stationary) together, over
@@ -32,7 +32,11 @@ controllers:
     omega: 36.40369170204039
     tune:
       aggregate: max
-      initial: {c1: 0.514367781631375, c2: 0.5123754591721154, c3: 18.256831371576684, c4: 1.0000848427935431, lambda1: 128.37281492231918, lambda2: 130.58078859871966, eps1: 1000.0, eps2: 1000.0, k_ref: 13617.049451369005, c_ref: 1051.3916697671152, c_sky_ref: 3429.261481563099, c_gnd_ref: 560.5858047282211, leak_ref: 1.0}
+      initial: {c1: 0.939697622083987, c2: 0.5000000249342009, c3: 2.0348822418422814,
+                c4: 25.26364936292381, lambda1: 15.507061260904262, lambda2: 13.385940010745058,
+                eps1: 999.9925601770607, eps2: 328.3283481867937, k_ref: 1465.6097758405099,
+                c_ref: 1259.9268793790034, c_sky_ref: 437.762631706382, c_gnd_ref: 118.03900138431166,
+                leak_ref: 0.7030372044957421}
 objective: {acc_rms: 1.0}
 limits: {travel: 0.08, force: 2500, tire_contact: true, tire_load_rms: 1619.0, travel_rms: 0.013277}
 solver: {starts: 0, seed: 0, max_iter: 50, max_seconds: 2400}

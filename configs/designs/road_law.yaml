@@ -5,19 +5,19 @@ omega: 36.40369170204039
 observer: nominal
 levelling: null
 gains:
-  c1: 0.939697622083987
-  c2: 0.5000000249342009
-  c3: 2.0348822418422814
-  c4: 25.26364936292381
-  lambda1: 15.507061260904262
-  lambda2: 13.385940010745058
-  eps1: 999.9925601770607
-  eps2: 328.3283481867937
-  k_ref: 1465.6097758405099
-  c_ref: 1259.9268793790034
-  c_sky_ref: 437.762631706382
-  c_gnd_ref: 118.03900138431166
-  leak_ref: 0.7030372044957421
+  c1: 6.330954963852773
+  c2: 0.5000000000073885
+  c3: 0.4999999985477261
+  c4: 28.479405792191777
+  lambda1: 19.92919852815824
+  lambda2: 16.31911939426967
+  eps1: 999.9995450127328
+  eps2: 326.89009287623946
+  k_ref: 840.59994497357
+  c_ref: 1105.112200804132
+  c_sky_ref: 296.31780980985803
+  c_gnd_ref: 58.48891309761852
+  leak_ref: 0.5961466826977527
 vehicle:
   name: paper
   body_mass: 290.0
@@ -26,10 +26,11 @@ vehicle:
   tire_stiffness: 190000.0
   damping: 1000.0
 provenance:
-  produced_by: 'studies/road_law.yaml (`dobtune run studies/road_law.yaml`): dobc-reference-leaky tuned
-    through typical on the paper''s bump and ISO C at 20 m/s (stationary) together, over body mass -20/0/+20%
-    (worst goal-normalised ratio over scenarios x cars, 0.927, verified to 2.3e-11, every car stable;
-    IPOPT stopped at its iteration limit: unconverged); docs/road-law.md'
-  goal_met: 'issue 21''s goal on every part (independent simulation through typical): ISO C Wk 0.678x
-    passive at tire load 1.476x and travel 0.986x; bump acc 0.397x within 5.3 cm and 987 N, tire in contact;
-    stable at body mass -20%, 0, +20%'
+  produced_by: 'studies/road_law.yaml (`dobtune run studies/road_law.yaml`, main of Dec 24 2026): dobc-reference-leaky
+    tuned through typical on the paper''s bump and ISO C at 20 m/s (stationary) together, over body mass
+    -20/0/+20%: optimal, worst goal-normalised ratio 0.9153 over scenarios x cars, verified to 3.5e-11,
+    every car stable; docs/road-law.md'
+  goal_met: 'issue 21''s goal on every part (independent simulation through typical): ISO C Wk 0.686x
+    passive at tire load 1.441x and travel 0.976x; bump acc 0.384x within 5.3 cm and 993 N, tire in contact;
+    stable at body mass -20%, 0, +20%. Below the ISO band (n < 0.011 cycles/m) its travel grows: 18.5
+    mm RMS with the band from 0.003 cycles/m (passive 13.3 mm)'

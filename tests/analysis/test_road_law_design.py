@@ -49,7 +49,7 @@ GOAL = {"iso_wk": 0.75, "iso_tire": 1.6, "iso_travel": 1.0, "bump_acc": 0.5, "bu
 #: what docs/road-law.md states each shipped design reaches (independent simulation, rounded to
 #: the digits the docs give: ratios to the passive car on the same realisation), and the parts of
 #: the goal it misses (the docs say so)
-STATED = {"road_law.yaml": ({"iso_wk": 0.678, "iso_tire": 1.476, "iso_travel": 0.986, "bump_acc": 0.397}, ()),
+STATED = {"road_law.yaml": ({"iso_wk": 0.686, "iso_tire": 1.441, "iso_travel": 0.976, "bump_acc": 0.384}, ()),
           "road_law_reference.yaml": ({"iso_wk": 0.810, "iso_tire": 1.285, "iso_travel": 0.994, "bump_acc": 0.499},
                                       ("iso_wk",)),
           "road_law_iso.yaml": ({"iso_wk": 0.730, "iso_tire": 1.380, "iso_travel": 0.989, "bump_acc": 0.657},
