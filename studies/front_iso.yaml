@@ -6,12 +6,10 @@
 # stationary 1012 N. Every tuned point also gets the causal limit at its tire-load limit (and
 # the passive car's travel; docs/causal.md). The bump's peak limits (8 cm, 2.5 kN) still apply
 # on the simulated horizon. dobc-reference also starts from configs/designs/road_law_reference.yaml's
-# gains, dobc-reference-leaky from the shipped configs/designs/road_law.yaml's (tune.initial). Measured (`/usr/bin/time -v dobtune run
-# studies/front_iso.yaml --jobs 2`, OPENBLAS_NUM_THREADS=1, 2 shared cores at a load of 0.9-14.6,
-# beside another study of the same session): 1669 s CPU, 39 min 02 s wall; before tune.initial
-# and stat-speed's 178accc (infeasible starts now run the trust region): 429 s CPU, 22 min 27 s.
-# On 2 idle cores 1669 s CPU is at least 14 min wall (not measured: none were idle). Results:
-# docs/road-law.md, "The front through `typical`".
+# gains, dobc-reference-leaky from an earlier result of studies/road_law.yaml (tune.initial).
+# Measured (`/usr/bin/time -v dobtune run studies/front_iso.yaml --jobs 2`, Dec 24 2026): on 2
+# idle cores 15 min 41 s wall, 1788 s CPU; on the shared machine (load 1.3-5) 23 min 05 s.
+# Results: docs/road-law.md, "The front through `typical`".
 name: front_iso
 description: >
   Wk-weighted body acceleration against dynamic tire-load RMS on ISO 8608 class C at 20 m/s
