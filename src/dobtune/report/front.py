@@ -225,10 +225,12 @@ def checked_sentence(front):
     if not compared:
         return "No tuned point within its limits has a stored causal limit to be compared with." + tail
     least = min(fp.y / fp.causal for fp in compared)
+    within = "" if least >= 1 else (" within its tolerance (below 1: the design's figures are on the road's "
+                                    "band, the limit's travel on the white road; docs/causal.md)")
     return (f"Every tuned point compared ({len(compared)}: within its limits, travel RMS at most the passive "
             f"car's) lies at or above the causal limit at its "
-            f"tire-load limit (least ratio {least:.4f}; tolerance {CAUSAL_RTOL:g}) and above the full-preview "
-            f"floor (tolerance {FLOOR_RTOL:g})." + tail)
+            f"tire-load limit{within} (least ratio {least:.4f}; tolerance {CAUSAL_RTOL:g}) and above the "
+            f"full-preview floor (tolerance {FLOOR_RTOL:g})." + tail)
 
 
 def front_rows(front):
