@@ -266,7 +266,6 @@ def semantics(doc, chk):
                     chk.add(["controllers", i, "tune", "scenarios"], "names of the study's scenarios",
                             _show(n), f"unknown scenario '{n}'" + _did_you_mean(str(n), known))
         gains = c.get("gains") or {}
-        fam = CONTROLLERS.get(t)
         for k, val in gains.items():
             if val is None or fam is None:
                 continue
